@@ -1,0 +1,63 @@
+//! Speed of the core pipeline: `design` of the shipped step channel at D = 28 with auto
+//! modes, against the paper's route (every patch response on a 281 x 281 grid, A and b by
+//! quadrature), measured in the same run.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use std::hint::black_box;
+use std::path::Path;
+use std::time::Duration;
+
+use eoshape::{design, quadrature_gram, DesignSettings, ModalBasis, PatchGrid, Target};
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+fn step_channel() -> Target {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel.png");
+    Target::from_image_path(&path, false).expect("shipped target")
+}
+
+fn bench_design(c: &mut Criterion) {
+    let target = step_channel();
+    let settings = DesignSettings {
+        grid: PatchGrid::square(28),
+        ..DesignSettings::default()
+    };
+    // per-stage medians from the library's own stage timers
+    let runs: Vec<_> = (0..60)
+        .map(|_| design(&target, &settings).expect("design").report)
+        .collect();
+    let stage = |f: &dyn Fn(&eoshape::DesignReport) -> f64| median(runs.iter().map(f).collect());
+    eprintln!(
+        "step channel D=28 (M = {}, evaluation modes {}): median stages ms: target {:.2}, gram {:.2}, solve {:.2}, evaluate {:.2}, total {:.2}",
+        runs[0].modes,
+        runs[0].evaluation_modes,
+        stage(&|r| r.timings_ms.target),
+        stage(&|r| r.timings_ms.gram),
+        stage(&|r| r.timings_ms.solve),
+        stage(&|r| r.timings_ms.evaluate),
+        stage(&|r| r.timings_ms.total),
+    );
+    let mut g = c.benchmark_group("step-channel-D28");
+    g.bench_function("design (parseval, auto modes)", |b| {
+        b.iter(|| design(black_box(&target), black_box(&settings)).expect("design"))
+    });
+    let basis = ModalBasis {
+        membrane: settings.membrane,
+        modes_x: runs[0].modes,
+        modes_y: runs[0].modes,
+        lambda: 0.0,
+        time: None,
+    };
+    g.sample_size(10);
+    g.measurement_time(Duration::from_secs(30));
+    g.bench_function("paper route: A and b by quadrature on 281x281", |b| {
+        b.iter(|| quadrature_gram(&settings.grid, black_box(&basis), &target, 281))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench_design);
+criterion_main!(benches);

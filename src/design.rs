@@ -1,0 +1,379 @@
+//! The least-squares inverse design of §5: patch amplitudes that best reproduce a target.
+//!
+//! Minimise $\|\sum_i a_i d_i - d\|^2 = a^\top A a - 2a^\top b + c$ (eqs. 5.1–5.2) over the
+//! $D_xD_y$ amplitudes; $A a = b$ (eq. 5.3) is assembled in modal space
+//! ([`crate::gram`]) and solved with the gauge removed exactly ([`crate::solve`]).
+//!
+//! The reported error is exact up to the mode truncation: with $r_{mn}$ the modal
+//! residual of the design over the retained modes and $t$ the target,
+//! $$\|\textstyle\sum_i a_i d_i - t\|^2 = \tfrac{l_xl_y}{4}\sum_{m,n\le M} r_{mn}^2
+//!   + \big(\|t\|^2 - \tfrac{l_xl_y}{4}\sum_{m,n\le M}t_{mn}^2\big),$$
+//! where $\|t\|^2$ is the target's own (pixel or closed-form) norm, so no quadrature and no
+//! cancellation between $a^\top A a$ and $c$.
+
+use faer::Mat;
+use serde::{Serialize, Serializer};
+use std::time::Instant;
+
+use crate::basis::{validate_lambda_time, Membrane, ModalBasis};
+use crate::error::{invalid, Result};
+use crate::field::{GridField, ModalField};
+use crate::gram::{auto_modes, gram, rhs, target_tail_sq, ModalBlock};
+use crate::patches::PatchGrid;
+use crate::solve::{helmert, solve_eig_threshold, solve_spd, Method};
+use crate::target::Target;
+
+/// How many modes to keep.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Modes {
+    /// Converge the Gram matrix and right side to this relative tolerance.
+    Auto { tolerance: f64 },
+    /// Exactly $M$ modes in each direction.
+    Fixed(usize),
+}
+
+impl Default for Modes {
+    fn default() -> Self {
+        Modes::Auto { tolerance: 1e-6 }
+    }
+}
+
+impl std::str::FromStr for Modes {
+    type Err = crate::Error;
+    fn from_str(s: &str) -> Result<Modes> {
+        if s == "auto" {
+            return Ok(Modes::default());
+        }
+        s.parse::<usize>()
+            .map(Modes::Fixed)
+            .map_err(|_| invalid(format!("modes must be 'auto' or a positive integer (got '{s}')")))
+    }
+}
+
+/// Settings of one design.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DesignSettings {
+    pub grid: PatchGrid,
+    pub modes: Modes,
+    pub lambda: f64,
+    /// Dimensionless time since switch-on; `None` is the steady state.
+    pub time: Option<f64>,
+    pub method: Method,
+    pub membrane: Membrane,
+    /// Render-grid nodes per side; `None` picks $\max(257, 4D+1)$.
+    pub render_points: Option<usize>,
+}
+
+impl Default for DesignSettings {
+    fn default() -> Self {
+        DesignSettings {
+            grid: PatchGrid::square(28),
+            modes: Modes::default(),
+            lambda: 0.0,
+            time: None,
+            method: Method::Gauge,
+            membrane: Membrane::default(),
+            render_points: None,
+        }
+    }
+}
+
+impl DesignSettings {
+    /// Checks every setting; each failure is one clear message.
+    pub fn validate(&self) -> Result<()> {
+        self.grid.validate()?;
+        self.membrane.validate()?;
+        validate_lambda_time(self.lambda, self.time)?;
+        if self.time == Some(0.0) {
+            return Err(invalid(
+                "time must be positive for a design: at t = 0 no patch has moved the sheet",
+            ));
+        }
+        let dmax = self.grid.nx.max(self.grid.ny);
+        match self.modes {
+            Modes::Fixed(m) if m < dmax => {
+                return Err(invalid(format!(
+                    "modes ({m}) must be at least the resolution ({dmax}): fewer modes cannot tell the patches apart"
+                )))
+            }
+            Modes::Auto { tolerance } if !(tolerance > 0.0 && tolerance < 1.0) => {
+                return Err(invalid(format!(
+                    "mode tolerance must lie in (0, 1) (got {tolerance})"
+                )))
+            }
+            _ => {}
+        }
+        if let Some(n) = self.render_points {
+            if n < 2 {
+                return Err(invalid("the render grid needs at least 2 points per side"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The render grid: at least 4 points per patch and 257 per side (nodes on the edges).
+    pub fn render_nodes(&self) -> usize {
+        self.render_points
+            .unwrap_or_else(|| (4 * self.grid.nx.max(self.grid.ny) + 1).max(257))
+    }
+}
+
+/// $D$ for a square grid, $[D_x, D_y]$ otherwise.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Resolution(pub PatchGrid);
+
+impl Serialize for Resolution {
+    fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        if self.0.nx == self.0.ny {
+            s.serialize_u64(self.0.nx as u64)
+        } else {
+            [self.0.nx, self.0.ny].serialize(s)
+        }
+    }
+}
+
+/// Wall-clock milliseconds per stage.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Timings {
+    /// Target coefficients and the choice of modes.
+    pub target: f64,
+    /// Gram matrix and right side.
+    pub gram: f64,
+    pub solve: f64,
+    /// Deformation, error and render grid.
+    pub evaluate: f64,
+    pub total: f64,
+}
+
+/// The numbers a user needs from one design (written as `report.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct DesignReport {
+    pub resolution: Resolution,
+    /// Modes of the Gram matrix and right side.
+    pub modes: usize,
+    /// Modes the deformation, error and extremes were evaluated with (>= `modes`).
+    pub evaluation_modes: usize,
+    pub modes_auto: bool,
+    /// Relative tolerance of `auto` (null for fixed modes).
+    pub mode_tolerance: Option<f64>,
+    /// Bound on the relative trace-norm truncation error of the Gram matrix.
+    pub gram_tail: Option<f64>,
+    /// Bound on the relative truncation error of the right side.
+    pub rhs_tail: Option<f64>,
+    pub lambda: f64,
+    pub time: Option<f64>,
+    pub method: &'static str,
+    pub target: String,
+    /// $\|\sum a_i d_i - d\| / \|d\|$.
+    pub rel_l2_error: f64,
+    /// Max and min of the reconstructed deformation on the render grid.
+    pub max: f64,
+    pub min: f64,
+    pub render_points: usize,
+    pub amplitude_min: f64,
+    pub amplitude_max: f64,
+    pub amplitude_norm: f64,
+    /// Numerical rank the solver used; the exact rank is `gauge_free_dim`.
+    pub rank: usize,
+    pub gauge_free_dim: usize,
+    pub warnings: Vec<String>,
+    pub timings_ms: Timings,
+}
+
+/// A finished design: amplitudes, deformation and report.
+#[derive(Clone, Debug)]
+pub struct Design {
+    pub grid: PatchGrid,
+    /// Amplitude of patch $(p, q)$ at index $qD_x + p$ ($q = 0$ the bottom row).
+    pub amplitudes: Vec<f64>,
+    /// The reconstructed deformation $\sum_i a_i d_i$.
+    pub deformation: ModalField,
+    /// The basis of `deformation` (its `evaluation_modes`).
+    pub basis: ModalBasis,
+    /// The deformation on the render grid.
+    pub rendered: GridField,
+    pub report: DesignReport,
+}
+
+impl Design {
+    /// Amplitude of the patch in column `p` (x) and row `q` (y, from the bottom).
+    pub fn amplitude(&self, p: usize, q: usize) -> f64 {
+        self.amplitudes[q * self.grid.nx + p]
+    }
+
+    /// `amplitudes.csv`: one line per patch row, top row first, smallest x first.
+    pub fn amplitudes_csv(&self) -> String {
+        let mut out = String::new();
+        for q in (0..self.grid.ny).rev() {
+            let row: Vec<String> = (0..self.grid.nx)
+                .map(|p| format!("{:.17e}", self.amplitude(p, q)))
+                .collect();
+            out.push_str(&row.join(","));
+            out.push('\n');
+        }
+        out
+    }
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Designs patch amplitudes for `target`.
+pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
+    settings.validate()?;
+    let start = Instant::now();
+    let grid = settings.grid;
+    let membrane = settings.membrane;
+    let norm_sq = target.norm_sq(&membrane);
+    if norm_sq.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+        return Err(invalid(
+            "the target is blank (zero everywhere): nothing to design",
+        ));
+    }
+    let basis_for = |m: usize| ModalBasis {
+        membrane,
+        modes_x: m,
+        modes_y: m,
+        lambda: settings.lambda,
+        time: settings.time,
+    };
+
+    // Stage 1: modes and target coefficients.
+    let t0 = Instant::now();
+    let (far, mode_tol, gram_tail, rhs_tail, m) = match settings.modes {
+        Modes::Fixed(m) => (
+            ModalBlock::new(&grid, basis_for(m), target),
+            None,
+            None,
+            None,
+            m,
+        ),
+        Modes::Auto { tolerance } => {
+            let (choice, far) =
+                auto_modes(&grid, &basis_for(grid.nx.max(grid.ny)), target, tolerance)?;
+            (
+                far,
+                Some(tolerance),
+                Some(choice.gram_tail),
+                Some(choice.rhs_tail),
+                choice.modes,
+            )
+        }
+    };
+    let block = if far.basis.modes_x == m {
+        far.clone()
+    } else {
+        far.restrict(m)
+    };
+    let basis = block.basis;
+    let t_target = ms(t0);
+
+    // Stage 2: Gram matrix and right side.
+    let t1 = Instant::now();
+    let q = helmert(grid.nx);
+    let xf = match settings.method {
+        Method::Gauge => &block.x * &q,
+        Method::EigThreshold => block.x.clone(),
+    };
+    let a = gram(&xf, &block.y, &block.gram_weight());
+    let b = rhs(&xf, &block.y, &block.rhs_weight());
+    let t_gram = ms(t1);
+
+    // Stage 3: solve.
+    let t2 = Instant::now();
+    let mut warnings = Vec::new();
+    let (amp, rank) = match settings.method {
+        Method::Gauge => {
+            let sol = solve_spd(&a, &b)?;
+            warnings.extend(sol.warnings);
+            let nk = grid.nx - 1;
+            // a(p, q) = sum_k Q(p, k) a_r(k, q)
+            let mut amp = vec![0.0; grid.len()];
+            for qq in 0..grid.ny {
+                for p in 0..grid.nx {
+                    amp[qq * grid.nx + p] = (0..nk).map(|k| q[(p, k)] * sol.x[qq * nk + k]).sum();
+                }
+            }
+            (amp, sol.rank)
+        }
+        Method::EigThreshold => {
+            let sol = solve_eig_threshold(&a, &b)?;
+            warnings.extend(sol.warnings);
+            (sol.x, sol.rank)
+        }
+    };
+    if rank < grid.gauge_free_dim() {
+        warnings.push(format!(
+            "the solve used rank {rank} of the {} gauge-free directions: the design may be far from the best achievable",
+            grid.gauge_free_dim()
+        ));
+    }
+    let t_solve = ms(t2);
+
+    // Stage 4: deformation, exact error, render grid.
+    let t3 = Instant::now();
+    // The deformation is evaluated on the (larger) block the convergence bounds used, so
+    // the error and extremes include the design's own modal tail beyond the solve's M.
+    let amat = Mat::from_fn(grid.nx, grid.ny, |p, qq| amp[qq * grid.nx + p]);
+    let mut dcoef = &far.x * &amat * far.y.transpose();
+    let mut resid = 0.0;
+    for j in 0..dcoef.ncols() {
+        for i in 0..dcoef.nrows() {
+            dcoef[(i, j)] *= far.s[(i, j)];
+            resid += (dcoef[(i, j)] - far.t[(i, j)]).powi(2);
+        }
+    }
+    let tail = target_tail_sq(&far.t, membrane.parseval(), norm_sq, far.basis.modes_x);
+    let err_sq = membrane.parseval() * resid + tail;
+    let rel_l2_error = (err_sq / norm_sq).sqrt();
+    let deformation = ModalField {
+        membrane,
+        coeffs: dcoef,
+    };
+    let n = settings.render_nodes();
+    let rendered = deformation.evaluate(n, n);
+    let t_eval = ms(t3);
+
+    if amp.iter().any(|v| !v.is_finite()) || !rel_l2_error.is_finite() {
+        warnings.push("the solve produced non-finite amplitudes".into());
+    }
+    let report = DesignReport {
+        resolution: Resolution(grid),
+        modes: basis.modes_x,
+        evaluation_modes: far.basis.modes_x,
+        modes_auto: matches!(settings.modes, Modes::Auto { .. }),
+        mode_tolerance: mode_tol,
+        gram_tail,
+        rhs_tail,
+        lambda: settings.lambda,
+        time: settings.time,
+        method: settings.method.name(),
+        target: target.describe(),
+        rel_l2_error,
+        max: rendered.max(),
+        min: rendered.min(),
+        render_points: n,
+        amplitude_min: amp.iter().copied().fold(f64::INFINITY, f64::min),
+        amplitude_max: amp.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        amplitude_norm: amp.iter().map(|v| v * v).sum::<f64>().sqrt(),
+        rank,
+        gauge_free_dim: grid.gauge_free_dim(),
+        warnings,
+        timings_ms: Timings {
+            target: t_target,
+            gram: t_gram,
+            solve: t_solve,
+            evaluate: t_eval,
+            total: ms(start),
+        },
+    };
+    Ok(Design {
+        grid,
+        amplitudes: amp,
+        deformation,
+        basis: far.basis,
+        rendered,
+        report,
+    })
+}

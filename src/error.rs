@@ -1,0 +1,44 @@
+//! The library's one error type.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong in eoshape, each with a one-line message for the user.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A setting or input value is out of its domain.
+    #[error("invalid input: {0}")]
+    Invalid(String),
+    /// An image could not be read or decoded.
+    #[error("cannot read image {path}: {reason}")]
+    Image { path: PathBuf, reason: String },
+    /// A JSON input is malformed.
+    #[error("cannot parse {path}: {reason}")]
+    Parse { path: PathBuf, reason: String },
+    /// File-system failure.
+    #[error("{context}: {source}")]
+    Io {
+        context: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The mode count needed to meet the convergence tolerance exceeds the cap.
+    #[error("modal series did not converge: {0}")]
+    NotConverged(String),
+    /// A linear-algebra routine failed.
+    #[error("linear algebra failure: {0}")]
+    LinearAlgebra(String),
+}
+
+/// Result alias used throughout the library.
+pub type Result<T> = std::result::Result<T, Error>;
+
+pub(crate) fn invalid(msg: impl Into<String>) -> Error {
+    Error::Invalid(msg.into())
+}
+
+pub(crate) fn io_err(context: impl Into<String>, source: std::io::Error) -> Error {
+    Error::Io {
+        context: context.into(),
+        source,
+    }
+}

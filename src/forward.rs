@@ -1,0 +1,203 @@
+//! The forward model: the deformation and pressure of given patches (eq. 3.2 superposed).
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::Instant;
+
+use crate::basis::{validate_lambda_time, Membrane, ModalBasis};
+use crate::error::{invalid, io_err, Error, Result};
+use crate::field::{GridField, ModalField};
+use crate::patches::{patch_response, Patch};
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PatchSpec {
+    cx: f64,
+    cy: f64,
+    half_width: Option<f64>,
+    half_width_x: Option<f64>,
+    half_width_y: Option<f64>,
+    amplitude: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PatchFile {
+    patches: Vec<PatchSpec>,
+}
+
+/// Patches with their amplitudes, as read from `PATCHES.json`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PatchSet {
+    pub patches: Vec<Patch>,
+    pub amplitudes: Vec<f64>,
+}
+
+impl PatchSet {
+    /// Parses `{"patches": [{"cx", "cy", "half_width" (or "half_width_x"/"half_width_y"), "amplitude"}]}`.
+    pub fn from_json(text: &str, origin: &Path) -> Result<PatchSet> {
+        let parse_err = |reason: String| Error::Parse {
+            path: origin.to_path_buf(),
+            reason,
+        };
+        let file: PatchFile = serde_json::from_str(text).map_err(|e| parse_err(e.to_string()))?;
+        let mut set = PatchSet {
+            patches: Vec::new(),
+            amplitudes: Vec::new(),
+        };
+        for (i, p) in file.patches.into_iter().enumerate() {
+            let (hx, hy) = match (p.half_width, p.half_width_x, p.half_width_y) {
+                (Some(h), None, None) => (h, h),
+                (None, Some(hx), Some(hy)) => (hx, hy),
+                _ => {
+                    return Err(parse_err(format!(
+                        "patch {i}: give either half_width or both half_width_x and half_width_y"
+                    )))
+                }
+            };
+            set.patches.push(Patch {
+                cx: p.cx,
+                cy: p.cy,
+                half_width_x: hx,
+                half_width_y: hy,
+            });
+            set.amplitudes.push(p.amplitude);
+        }
+        Ok(set)
+    }
+
+    /// Reads and parses a patch file.
+    pub fn from_path(path: &Path) -> Result<PatchSet> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| io_err(format!("cannot read {}", path.display()), e))?;
+        PatchSet::from_json(&text, path)
+    }
+
+    /// Checks every patch lies in the membrane and every amplitude is finite.
+    pub fn validate(&self, membrane: &Membrane) -> Result<()> {
+        if self.patches.is_empty() {
+            return Err(invalid("the patch list is empty"));
+        }
+        for (p, a) in self.patches.iter().zip(&self.amplitudes) {
+            p.validate(membrane)?;
+            if !a.is_finite() {
+                return Err(invalid(format!(
+                    "patch at ({}, {}) has a non-finite amplitude",
+                    p.cx, p.cy
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Settings of a forward run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ForwardSettings {
+    pub lambda: f64,
+    pub time: Option<f64>,
+    /// Modes per direction; `None` takes one per grid interval ($N - 1$).
+    pub modes: Option<usize>,
+    /// Grid nodes per side (edges included).
+    pub grid: usize,
+    pub membrane: Membrane,
+}
+
+impl Default for ForwardSettings {
+    fn default() -> Self {
+        ForwardSettings {
+            lambda: 0.0,
+            time: None,
+            modes: None,
+            grid: 257,
+            membrane: Membrane::default(),
+        }
+    }
+}
+
+impl ForwardSettings {
+    /// Checks λ, t, the modes and the grid.
+    pub fn validate(&self) -> Result<()> {
+        self.membrane.validate()?;
+        validate_lambda_time(self.lambda, self.time)?;
+        if self.grid < 2 {
+            return Err(invalid("the grid needs at least 2 points per side"));
+        }
+        if self.modes == Some(0) {
+            return Err(invalid("modes must be at least 1"));
+        }
+        Ok(())
+    }
+
+    /// The mode count used.
+    pub fn modes_used(&self) -> usize {
+        self.modes.unwrap_or(self.grid - 1).max(1)
+    }
+}
+
+/// Extremes of a forward run (written as `report.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct ForwardReport {
+    pub d_max: f64,
+    pub d_min: f64,
+    pub p_max: f64,
+    pub p_min: f64,
+    pub modes: usize,
+    pub grid: usize,
+    pub lambda: f64,
+    pub time: Option<f64>,
+    pub patches: usize,
+    pub total_ms: f64,
+}
+
+/// Deformation and pressure of a patch set.
+#[derive(Clone, Debug)]
+pub struct Forward {
+    pub deformation: ModalField,
+    pub pressure: ModalField,
+    pub deformation_grid: GridField,
+    pub pressure_grid: GridField,
+    pub report: ForwardReport,
+}
+
+/// Runs the forward model.
+pub fn forward(set: &PatchSet, settings: &ForwardSettings) -> Result<Forward> {
+    settings.validate()?;
+    set.validate(&settings.membrane)?;
+    let start = Instant::now();
+    let m = settings.modes_used();
+    let basis = ModalBasis {
+        membrane: settings.membrane,
+        modes_x: m,
+        modes_y: m,
+        lambda: settings.lambda,
+        time: settings.time,
+    };
+    let deformation = ModalField {
+        membrane: settings.membrane,
+        coeffs: patch_response(&basis, &set.patches, &set.amplitudes),
+    };
+    let pressure = deformation.pressure(&basis);
+    let n = settings.grid;
+    let deformation_grid = deformation.evaluate(n, n);
+    let pressure_grid = pressure.evaluate(n, n);
+    let report = ForwardReport {
+        d_max: deformation_grid.max(),
+        d_min: deformation_grid.min(),
+        p_max: pressure_grid.max(),
+        p_min: pressure_grid.min(),
+        modes: m,
+        grid: n,
+        lambda: settings.lambda,
+        time: settings.time,
+        patches: set.patches.len(),
+        total_ms: start.elapsed().as_secs_f64() * 1e3,
+    };
+    Ok(Forward {
+        deformation,
+        pressure,
+        deformation_grid,
+        pressure_grid,
+        report,
+    })
+}

@@ -1,0 +1,322 @@
+//! Gram matrix and right side of the least-squares design, by Parseval.
+//!
+//! With $c_{i,mn} = s(m,n) X_{p}(m) Y_{q}(n)$ the coefficients of patch $i = (p, q)$
+//! (see [`crate::patches`]), eq. (5.2) becomes exact sums over modes,
+//! $$A_{ij} = \frac{l_x l_y}{4}\sum_{m,n} c_{i,mn}c_{j,mn}, \qquad
+//!   b_i = \frac{l_x l_y}{4}\sum_{m,n} c_{i,mn}t_{mn}.$$
+//! Writing $g(m,n) = \tfrac{l_x l_y}{4}s(m,n)^2$,
+//! $$A_{(p,q),(p',q')} = \sum_m X_p(m)X_{p'}(m)\,H_m(q,q'),\qquad
+//!   H_m(q,q') = \sum_n Y_q(n)Y_{q'}(n)\,g(m,n),$$
+//! two dense products: $H = Z g^\top$ with $Z_{(q,q'),n} = Y_q(n)Y_{q'}(n)$, then
+//! $R = P H^\top$ with $P_{(p,p'),m} = X_p(m)X_{p'}(m)$, over the unordered pairs only
+//! (both factors are symmetric). The right side is $B = X^\top (g_b \circ t)\, Y$ with
+//! $g_b = \tfrac{l_xl_y}{4}s$. Passing the gauge-reduced $\hat X = XQ$ instead of $X$
+//! assembles the reduced system directly.
+//!
+//! **Mode selection** (`--modes auto`). Every mode adds a positive semi-definite rank-one
+//! term to $A$, so the truncation error in trace (nuclear) norm is the trace of the tail,
+//! bounded with $|X|,|Y|\le 1$, $k^2\ge\pi^2(m^2+n^2)/\ell^2$ ($\ell = \max(l_x,l_y)$) by
+//! $$\operatorname{tr}(A_\infty - A_M) \le D_xD_y\frac{64\,l_y\ell^8}{l_x\pi^{10}}
+//!   \frac{\pi^2/(42M^7) + 1/(9M^8)}{(1+\lambda\pi^2M^2/\ell^2)^2}.$$
+//! $M$ is the least with this below `tol`$\cdot\operatorname{tr}(A_M)$. For the right side,
+//! Cauchy–Schwarz gives $\|b_\infty - b_M\|_2 \le \sqrt{\operatorname{tr}(A_\infty-A_M)}\,
+//! \|t - t_M\|$, where the target's tail norm is exact (pixel norm minus Parseval sum);
+//! $M$ grows until this is below `tol`$\cdot\|b_M\|$.
+
+use faer::Mat;
+use std::f64::consts::PI;
+
+use crate::basis::ModalBasis;
+use crate::error::{Error, Result};
+use crate::patches::PatchGrid;
+use crate::target::Target;
+
+/// Largest mode count `auto` will try before giving up.
+pub(crate) const MAX_AUTO_MODES: usize = 4096;
+
+/// The Gram matrix for factor matrices `xf` ($M_x\times P$), `yf` ($M_y\times Q$) and modal
+/// weight `g` ($M_x\times M_y$). Unknown $(p, q)$ has index $qP + p$.
+pub(crate) fn gram(xf: &Mat<f64>, yf: &Mat<f64>, g: &Mat<f64>) -> Mat<f64> {
+    let (np, nq) = (xf.ncols(), yf.ncols());
+    let (mx, my) = (xf.nrows(), yf.nrows());
+    let pairs = |n: usize| -> Vec<(usize, usize)> {
+        (0..n).flat_map(|a| (a..n).map(move |b| (a, b))).collect()
+    };
+    let ppairs = pairs(np);
+    let qpairs = pairs(nq);
+    // Z: (q,q') x n ; H = Z g^T : (q,q') x m
+    let z = Mat::from_fn(qpairs.len(), my, |r, n| {
+        let (q, q2) = qpairs[r];
+        yf[(n, q)] * yf[(n, q2)]
+    });
+    let h = &z * g.transpose();
+    // P: (p,p') x m ; R = P H^T : (p,p') x (q,q')
+    let pm = Mat::from_fn(ppairs.len(), mx, |r, m| {
+        let (p, p2) = ppairs[r];
+        xf[(m, p)] * xf[(m, p2)]
+    });
+    let rmat = &pm * h.transpose();
+    let n = np * nq;
+    let mut a = Mat::<f64>::zeros(n, n);
+    for (cq, &(q, q2)) in qpairs.iter().enumerate() {
+        for (cp, &(p, p2)) in ppairs.iter().enumerate() {
+            let v = rmat[(cp, cq)];
+            let (i1, j1) = (q * np + p, q2 * np + p2);
+            let (i2, j2) = (q * np + p2, q2 * np + p);
+            a[(i1, j1)] = v;
+            a[(j1, i1)] = v;
+            a[(i2, j2)] = v;
+            a[(j2, i2)] = v;
+        }
+    }
+    a
+}
+
+/// The right side $b_{(p,q)} = \sum_{m,n} X_p(m)\,w(m,n)\,Y_q(n)$, as a vector indexed $qP+p$.
+pub(crate) fn rhs(xf: &Mat<f64>, yf: &Mat<f64>, w: &Mat<f64>) -> Vec<f64> {
+    let b = xf.transpose() * w * yf; // P x Q
+    let (np, nq) = (b.nrows(), b.ncols());
+    let mut out = vec![0.0; np * nq];
+    for q in 0..nq {
+        for p in 0..np {
+            out[q * np + p] = b[(p, q)];
+        }
+    }
+    out
+}
+
+/// What `auto` settled on and why.
+#[derive(Clone, Debug)]
+pub(crate) struct ModeChoice {
+    pub modes: usize,
+    /// Bound on $\operatorname{tr}(A_\infty - A_M)/\operatorname{tr}(A_M)$.
+    pub gram_tail: f64,
+    /// Bound on $\|b_\infty - b_M\|/\|b_M\|$.
+    pub rhs_tail: f64,
+}
+
+/// Bound on the trace of the Gram tail beyond `m` modes (see the module docs).
+pub(crate) fn gram_tail_bound(grid: &PatchGrid, basis: &ModalBasis, m: usize) -> f64 {
+    let (lx, ly) = (basis.membrane.length, basis.membrane.width);
+    let ell = lx.max(ly);
+    let mf = m as f64;
+    let base = PI * PI / (42.0 * mf.powi(7)) + 1.0 / (9.0 * mf.powi(8));
+    let stiff = 1.0 + basis.lambda * PI * PI * mf * mf / (ell * ell);
+    (grid.nx * grid.ny) as f64 * 64.0 * ly * ell.powi(8) / (lx * PI.powi(10)) * base / (stiff * stiff)
+}
+
+/// The least $M$ for which the Gram trace tail is within `tol`, searched shell by shell.
+pub(crate) fn modes_for_gram(grid: &PatchGrid, basis: &ModalBasis, tol: f64) -> Result<(usize, f64)> {
+    let start = grid.nx.max(grid.ny).max(1);
+    let mut probe = *basis;
+    probe.modes_x = MAX_AUTO_MODES;
+    probe.modes_y = MAX_AUTO_MODES;
+    let parseval = basis.membrane.parseval();
+    let xs: Vec<_> = (0..grid.nx).map(|p| grid.patch(&basis.membrane, p, 0)).collect();
+    let ys: Vec<_> = (0..grid.ny).map(|q| grid.patch(&basis.membrane, 0, q)).collect();
+    let xnorm = |m: usize| -> f64 {
+        let k = probe.kx(m);
+        xs.iter()
+            .map(|pa| ((k * pa.cx).cos() * (k * pa.half_width_x).sin()).powi(2))
+            .sum()
+    };
+    let ynorm = |n: usize| -> f64 {
+        let k = probe.ky(n);
+        ys.iter()
+            .map(|pa| ((k * pa.cy).sin() * (k * pa.half_width_y).sin()).powi(2))
+            .sum()
+    };
+    let c = 16.0 / (basis.membrane.length * basis.membrane.width);
+    let g = |m: usize, n: usize| -> f64 {
+        let f = probe.rate(m, n);
+        let s = c / (probe.ky(n) * f) * probe.growth(f);
+        parseval * s * s
+    };
+    let mut xn = vec![0.0; 1];
+    let mut yn = vec![0.0; 1];
+    let mut trace = 0.0;
+    for m in 1..=MAX_AUTO_MODES {
+        xn.push(xnorm(m));
+        yn.push(ynorm(m));
+        // the new shell max(i, j) = m
+        for j in 1..=m {
+            trace += g(m, j) * xn[m] * yn[j];
+        }
+        for i in 1..m {
+            trace += g(i, m) * xn[i] * yn[m];
+        }
+        if m >= start {
+            let tail = gram_tail_bound(grid, basis, m);
+            if trace > 0.0 && tail <= tol * trace {
+                return Ok((m, tail / trace));
+            }
+        }
+    }
+    Err(Error::NotConverged(format!(
+        "the Gram matrix needs more than {MAX_AUTO_MODES} modes for a relative tolerance of {tol:e}"
+    )))
+}
+
+/// Squared norm of the target's tail beyond the leading `m x m` block of `t`.
+pub(crate) fn target_tail_sq(t: &Mat<f64>, parseval: f64, norm_sq: f64, m: usize) -> f64 {
+    let mut s = 0.0;
+    for j in 0..m {
+        for i in 0..m {
+            s += t[(i, j)] * t[(i, j)];
+        }
+    }
+    (norm_sq - parseval * s).max(0.0)
+}
+
+/// Everything modal a design needs, at one mode count $M$ (both directions):
+/// the response scale $s$, the factors $X$, $Y$ and the target coefficients $t$.
+#[derive(Clone, Debug)]
+pub(crate) struct ModalBlock {
+    pub basis: ModalBasis,
+    pub s: Mat<f64>,
+    pub x: Mat<f64>,
+    pub y: Mat<f64>,
+    pub t: Mat<f64>,
+}
+
+impl ModalBlock {
+    pub fn new(grid: &PatchGrid, basis: ModalBasis, target: &Target) -> ModalBlock {
+        ModalBlock {
+            s: basis.response_scale(),
+            x: grid.x_factors(&basis),
+            y: grid.y_factors(&basis),
+            t: target.coefficients(&basis.membrane, basis.modes_x, basis.modes_y),
+            basis,
+        }
+    }
+
+    /// The leading $m\times m$ modes.
+    pub fn restrict(&self, m: usize) -> ModalBlock {
+        let mut basis = self.basis;
+        basis.modes_x = m;
+        basis.modes_y = m;
+        let sub = |a: &Mat<f64>, r: usize, c: usize| a.as_ref().submatrix(0, 0, r, c).to_owned();
+        ModalBlock {
+            basis,
+            s: sub(&self.s, m, m),
+            x: sub(&self.x, m, self.x.ncols()),
+            y: sub(&self.y, m, self.y.ncols()),
+            t: sub(&self.t, m, m),
+        }
+    }
+
+    /// $\tfrac{l_xl_y}{4}\,s\circ t$, the modal weight of the right side.
+    pub fn rhs_weight(&self) -> Mat<f64> {
+        let c = self.basis.membrane.parseval();
+        Mat::from_fn(self.s.nrows(), self.s.ncols(), |i, j| {
+            c * self.s[(i, j)] * self.t[(i, j)]
+        })
+    }
+
+    /// $\tfrac{l_xl_y}{4}\,s^2$, the modal weight of the Gram matrix.
+    pub fn gram_weight(&self) -> Mat<f64> {
+        let c = self.basis.membrane.parseval();
+        Mat::from_fn(self.s.nrows(), self.s.ncols(), |i, j| c * self.s[(i, j)].powi(2))
+    }
+}
+
+/// Picks $M$ for both $A$ and $b$; returns it with the far block the bounds were taken at.
+///
+/// The right-side error is bounded in two parts: for some $M' \ge M$,
+/// $\|b_\infty - b_M\| \le \|b_{M'} - b_M\| + \sqrt{\operatorname{tr}(A_\infty - A_{M'})}\,
+/// \|t - t_{M'}\|$; the first term is computed exactly, the second (Cauchy–Schwarz) is only
+/// needed far out. $M'$ is where the second term alone is below half the tolerance, using
+/// the target's tail at the Gram's $M$ (an upper bound: the tail only shrinks); $M$ is then
+/// the least mode count (by bisection) whose total bound meets the tolerance.
+pub(crate) fn auto_modes(
+    grid: &PatchGrid,
+    basis: &ModalBasis,
+    target: &Target,
+    tol: f64,
+) -> Result<(ModeChoice, ModalBlock)> {
+    let (m_gram, gram_rel) = modes_for_gram(grid, basis, tol)?;
+    // trace(A_M) >= trace(A_{m_gram}) for M >= m_gram
+    let trace_lower = gram_tail_bound(grid, basis, m_gram) / gram_rel;
+    let parseval = basis.membrane.parseval();
+    let norm_sq = target.norm_sq(&basis.membrane);
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let with_modes = |m: usize| {
+        let mut b = *basis;
+        b.modes_x = m;
+        b.modes_y = m;
+        b
+    };
+    let not_converged = || {
+        Error::NotConverged(format!(
+            "the right side needs more than {MAX_AUTO_MODES} modes for a relative tolerance of {tol:e}"
+        ))
+    };
+    let first = ModalBlock::new(grid, with_modes(m_gram), target);
+    let tail0 = target_tail_sq(&first.t, parseval, norm_sq, m_gram);
+    let b0 = norm(&rhs(&first.x, &first.y, &first.rhs_weight()));
+    let mut far = (m_gram..=MAX_AUTO_MODES)
+        .find(|&m| gram_tail_bound(grid, basis, m) * tail0 <= (0.5 * tol * b0).powi(2))
+        .ok_or_else(not_converged)?;
+    loop {
+        let block = if far > m_gram {
+            ModalBlock::new(grid, with_modes(far), target)
+        } else {
+            first.clone()
+        };
+        let w = block.rhs_weight();
+        let rhs_at = |m: usize| {
+            let sub = |a: &Mat<f64>, r: usize, c: usize| a.as_ref().submatrix(0, 0, r, c).to_owned();
+            rhs(
+                &sub(&block.x, m, block.x.ncols()),
+                &sub(&block.y, m, block.y.ncols()),
+                &sub(&w, m, m),
+            )
+        };
+        let b_far = rhs_at(far);
+        let far_bound =
+            (gram_tail_bound(grid, basis, far) * target_tail_sq(&block.t, parseval, norm_sq, far)).sqrt();
+        // relative right-side bound at m (<= far)
+        let bound_at = |m: usize| -> f64 {
+            let bm = rhs_at(m);
+            let diff: f64 = bm.iter().zip(&b_far).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+            let bn = norm(&bm);
+            if bn > 0.0 {
+                (diff + far_bound) / bn
+            } else {
+                f64::INFINITY
+            }
+        };
+        let far_rel = bound_at(far);
+        if far_rel <= tol {
+            // bisection for the least m in [m_gram, far] meeting the tolerance
+            let (mut lo, mut hi, mut hi_rel) = (m_gram, far, far_rel);
+            let lo_rel = bound_at(lo);
+            if lo_rel <= tol {
+                hi = lo;
+                hi_rel = lo_rel;
+            }
+            while hi - lo > 1 {
+                let mid = (lo + hi) / 2;
+                let r = bound_at(mid);
+                if r <= tol {
+                    hi = mid;
+                    hi_rel = r;
+                } else {
+                    lo = mid;
+                }
+            }
+            return Ok((
+                ModeChoice {
+                    modes: hi,
+                    gram_tail: gram_tail_bound(grid, basis, hi) / trace_lower,
+                    rhs_tail: hi_rel,
+                },
+                block,
+            ));
+        }
+        if far >= MAX_AUTO_MODES {
+            return Err(not_converged());
+        }
+        far = ((far as f64 * 1.25).ceil() as usize).min(MAX_AUTO_MODES);
+    }
+}

@@ -1,0 +1,44 @@
+//! # eoshape
+//!
+//! Inverse design of electro-osmotic actuation of a pre-stretched elastic sheet lying on a
+//! thin liquid film (Boyko et al., JFM, "Elastohydrodynamics of a pre-stretched finite
+//! elastic sheet lubricated by a thin viscous film …").
+//!
+//! The linearised sheet obeys (paper eq. 2.13)
+//! $$\partial_t d - \lambda\nabla^6 d + \nabla^4 d = -\partial_x f_{Fx}$$
+//! on $[0,\pi]^2$ with simply supported, zero-pressure edges. A $D\times D$ grid of patches
+//! each drives a uniform slip $f_{Fx} = a_i$; the closed-form double sine series (eq. 3.2)
+//! is the forward model and the least-squares fit (eqs. 5.1–5.3) the inverse design, all
+//! in modal-coefficient space:
+//!
+//! - [`basis`](ModalBasis): modes, rates $F(m,n)$, Parseval;
+//! - patches: [`PatchGrid`], [`Patch`], [`patch_response`];
+//! - [`Target`]: images and the paper's bump with exact sine coefficients;
+//! - Gram assembly by dense products, with the mode count chosen to a tolerance;
+//! - solvers: exact gauge removal ([`Method::Gauge`]) and the paper's eigenvalue threshold;
+//! - [`design`] and [`forward`], rendering and all-or-nothing output folders.
+
+mod basis;
+mod design;
+mod error;
+mod field;
+mod forward;
+mod gram;
+mod output;
+mod patches;
+mod quadrature;
+mod render;
+mod solve;
+mod target;
+
+pub use basis::{Membrane, ModalBasis};
+pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};
+pub use error::{Error, Result};
+pub use field::{GridField, ModalField};
+pub use forward::{forward, Forward, ForwardReport, ForwardSettings, PatchSet};
+pub use output::{write_design, write_files, write_forward};
+pub use patches::{patch_response, Patch, PatchGrid};
+pub use quadrature::quadrature_gram;
+pub use render::colour_map;
+pub use solve::Method;
+pub use target::Target;

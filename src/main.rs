@@ -1,0 +1,156 @@
+//! `eoshape`: the command line over the library.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+use eoshape::{DesignSettings, ForwardSettings, Method, Modes, PatchGrid, PatchSet, Target};
+
+#[derive(Parser)]
+#[command(name = "eoshape", version, about = "Inverse design of electro-osmotic actuation of a pre-stretched elastic sheet")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Design patch amplitudes for a target image (black = raised) or `bump`.
+    Design {
+        /// Image path, or `bump` for the paper's analytic target (eq. 5.4).
+        target: String,
+        /// D: patches per side (D x D grid).
+        #[arg(long, default_value_t = 28)]
+        resolution: usize,
+        /// Modes per direction, or `auto` to converge the Gram matrix and right side.
+        #[arg(long, default_value = "auto")]
+        modes: String,
+        /// Bending-to-stretching ratio lambda.
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        lambda: f64,
+        /// Dimensionless time since switch-on (steady state when absent).
+        #[arg(long, allow_negative_numbers = true)]
+        time: Option<f64>,
+        /// gauge (exact gauge removal) or eig-threshold (the paper's route).
+        #[arg(long, default_value = "gauge")]
+        method: String,
+        /// Target = luminance instead of 1 - luminance.
+        #[arg(long)]
+        invert: bool,
+        /// Relative tolerance of `--modes auto`.
+        #[arg(long, default_value_t = 1e-6)]
+        tolerance: f64,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Deformation and pressure of given patches.
+    Forward {
+        /// JSON: {"patches": [{"cx", "cy", "half_width", "amplitude"}, ...]}.
+        patches: PathBuf,
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        lambda: f64,
+        #[arg(long, allow_negative_numbers = true)]
+        time: Option<f64>,
+        /// Modes per direction (default: grid - 1).
+        #[arg(long)]
+        modes: Option<usize>,
+        /// Grid nodes per side.
+        #[arg(long, default_value_t = 257)]
+        grid: usize,
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+fn run() -> Result<()> {
+    match Cli::parse().command {
+        Command::Design {
+            target,
+            resolution,
+            modes,
+            lambda,
+            time,
+            method,
+            invert,
+            tolerance,
+            out,
+        } => {
+            let mut modes: Modes = modes.parse()?;
+            if let Modes::Auto { tolerance: t } = &mut modes {
+                *t = tolerance;
+            }
+            let settings = DesignSettings {
+                grid: PatchGrid::square(resolution),
+                modes,
+                lambda,
+                time,
+                method: method.parse::<Method>()?,
+                ..DesignSettings::default()
+            };
+            settings.validate()?;
+            let target = if target == "bump" {
+                Target::Bump
+            } else {
+                Target::from_image_path(std::path::Path::new(&target), invert)?
+            };
+            let d = eoshape::design(&target, &settings)?;
+            eoshape::write_design(&out, &d)?;
+            for w in &d.report.warnings {
+                eprintln!("warning: {w}");
+            }
+            let r = &d.report;
+            println!(
+                "D = {}, M = {}, rel_l2_error = {:.6e}, max = {:.6}, min = {:.6}, amplitudes in [{:.4e}, {:.4e}], {:.1} ms -> {}",
+                resolution,
+                r.modes,
+                r.rel_l2_error,
+                r.max,
+                r.min,
+                r.amplitude_min,
+                r.amplitude_max,
+                r.timings_ms.total,
+                out.display()
+            );
+        }
+        Command::Forward {
+            patches,
+            lambda,
+            time,
+            modes,
+            grid,
+            out,
+        } => {
+            let settings = ForwardSettings {
+                lambda,
+                time,
+                modes,
+                grid,
+                ..ForwardSettings::default()
+            };
+            settings.validate()?;
+            let set = PatchSet::from_path(&patches)?;
+            let run = eoshape::forward(&set, &settings)?;
+            eoshape::write_forward(&out, &run)?;
+            let r = &run.report;
+            println!(
+                "d in [{:.6e}, {:.6e}], p in [{:.6e}, {:.6e}] (M = {}, grid {}) -> {}",
+                r.d_min,
+                r.d_max,
+                r.p_min,
+                r.p_max,
+                r.modes,
+                r.grid,
+                out.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}

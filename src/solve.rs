@@ -1,0 +1,136 @@
+//! Solvers for the normal equations $A a = b$ (eq. 5.3).
+//!
+//! **Gauge** (default). $A$ has rank $(D_x-1)D_y$: adding a constant to every patch of an
+//! x-row changes no deformation, so $\mathbf 1_{D_x}\otimes e_q$ spans the null space. Let
+//! $Q\in\mathbb R^{D_x\times(D_x-1)}$ be the orthonormal Helmert basis of
+//! $\mathbf 1^\perp$; with $a = (I_{D_y}\otimes Q)\,\hat a$ the reduced Gram matrix
+//! $\hat A$ (assembled from $\hat X = XQ$, see [`crate::gram`]) is positive definite and
+//! $\hat A\hat a = \hat b$ is solved by Cholesky. The result is the minimum-norm solution:
+//! it is orthogonal to the null space, i.e. it sums to zero along every x-row.
+//!
+//! **Eigenvalue threshold** (the paper's route). $A = V\Lambda V^\top$; eigenvalues at or
+//! below MATLAB `lsqminnorm`'s default tolerance $\max(\text{size}(A))\,\epsilon\,\|A\|_2$
+//! are dropped and $a = \sum_{\lambda_k>\text{tol}} v_k v_k^\top b/\lambda_k$.
+
+use faer::linalg::solvers::Solve;
+use faer::{Mat, Side};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// How the least-squares system is solved.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Exact gauge removal and Cholesky of the reduced system.
+    #[default]
+    Gauge,
+    /// The paper's route: eigen-decomposition, drop eigenvalues under lsqminnorm's tolerance.
+    EigThreshold,
+}
+
+impl Method {
+    /// The CLI / report name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Method::Gauge => "gauge",
+            Method::EigThreshold => "eig-threshold",
+        }
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Method> {
+        match s {
+            "gauge" => Ok(Method::Gauge),
+            "eig-threshold" => Ok(Method::EigThreshold),
+            other => Err(Error::Invalid(format!(
+                "unknown method '{other}' (expected gauge or eig-threshold)"
+            ))),
+        }
+    }
+}
+
+/// The orthonormal Helmert basis of the complement of $\mathbf 1$ in $\mathbb R^n$:
+/// column $k$ is $(e_1+\dots+e_{k+1} - (k+1)e_{k+2})/\sqrt{(k+1)(k+2)}$.
+pub(crate) fn helmert(n: usize) -> Mat<f64> {
+    Mat::from_fn(n, n.saturating_sub(1), |p, k| {
+        let kk = (k + 1) as f64;
+        let norm = (kk * (kk + 1.0)).sqrt();
+        if p <= k {
+            1.0 / norm
+        } else if p == k + 1 {
+            -kk / norm
+        } else {
+            0.0
+        }
+    })
+}
+
+/// Output of a solve: the unknowns, the rank used and anything the user must know.
+pub(crate) struct Solution {
+    pub x: Vec<f64>,
+    pub rank: usize,
+    pub warnings: Vec<String>,
+}
+
+/// Cholesky solve of a symmetric positive-definite system; falls back to the eigenvalue
+/// threshold (and says so) when the factorisation breaks down.
+pub(crate) fn solve_spd(a: &Mat<f64>, b: &[f64]) -> Result<Solution> {
+    let n = a.nrows();
+    if n == 0 {
+        return Ok(Solution {
+            x: vec![],
+            rank: 0,
+            warnings: vec![],
+        });
+    }
+    let rhs = Mat::from_fn(n, 1, |i, _| b[i]);
+    match a.llt(Side::Lower) {
+        Ok(llt) => {
+            let x = llt.solve(&rhs);
+            Ok(Solution {
+                x: (0..n).map(|i| x[(i, 0)]).collect(),
+                rank: n,
+                warnings: vec![],
+            })
+        }
+        Err(_) => {
+            let mut s = solve_eig_threshold(a, b)?;
+            s.warnings.push(format!(
+                "Cholesky of the gauge-reduced Gram matrix broke down (numerically singular); fell back to the eigenvalue threshold, which kept rank {} of {n}",
+                s.rank
+            ));
+            Ok(s)
+        }
+    }
+}
+
+/// The paper's minimum-norm solve by eigenvalue thresholding.
+pub(crate) fn solve_eig_threshold(a: &Mat<f64>, b: &[f64]) -> Result<Solution> {
+    let n = a.nrows();
+    let evd = a
+        .self_adjoint_eigen(Side::Lower)
+        .map_err(|e| Error::LinearAlgebra(format!("eigen-decomposition failed: {e:?}")))?;
+    let u = evd.U();
+    let s = evd.S().column_vector();
+    let lmax = (0..n).map(|k| s[k].abs()).fold(0.0, f64::max);
+    let tol = n as f64 * f64::EPSILON * lmax;
+    let mut x = vec![0.0; n];
+    let mut rank = 0;
+    for k in 0..n {
+        if s[k] > tol {
+            rank += 1;
+            let proj: f64 = (0..n).map(|i| u[(i, k)] * b[i]).sum::<f64>() / s[k];
+            for (i, xi) in x.iter_mut().enumerate() {
+                *xi += u[(i, k)] * proj;
+            }
+        }
+    }
+    Ok(Solution {
+        x,
+        rank,
+        warnings: vec![],
+    })
+}

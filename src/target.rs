@@ -1,0 +1,252 @@
+//! Desired deformations and their exact sine coefficients.
+//!
+//! An image covers the whole membrane: pixel column $j$ spans
+//! $x\in[j\,\Delta x, (j+1)\Delta x]$ left to right and pixel row $r$ (from the top) spans
+//! $y\in[l_y - (r+1)\Delta y, l_y - r\Delta y]$. A pixel's value is $1 - Y$ with $Y$ its
+//! luminance in $[0,1]$ (Rec. 709 weights, alpha composited onto white), so black is 1.
+//! Taken as piecewise constant, the image has the exact coefficients
+//! $$t_{mn} = \frac{4}{l_x l_y}\sum_{r,j} v_{rj}\,S^x_j(m)\,S^y_r(n),\qquad
+//!   S^x_j(m) = \int_{x_j}^{x_{j+1}}\sin(k_x x)\,dx = \frac{\cos k_x x_j - \cos k_x x_{j+1}}{k_x},$$
+//! a product $S^{x\top} V S^y$ of three small matrices, and the exact norm
+//! $\|t\|^2 = \Delta x\,\Delta y \sum v_{rj}^2$.
+//!
+//! The paper's analytic bump (eq. 5.4), $t = (2/\pi)^{12} x^3(\pi-x)^3 y^3(\pi-y)^3$,
+//! generalised to $(2/l_x)^6(2/l_y)^6 x^3(l_x-x)^3 y^3(l_y-y)^3$, is separable; its 1-D sine
+//! integrals follow in closed form from repeated integration by parts,
+//! $\int_0^l P\sin(kx)\,dx = [P(0) - P(l)\cos kl]/k - k^{-2}\int_0^l P''\sin(kx)\,dx$.
+
+use faer::Mat;
+use std::path::Path;
+
+use crate::basis::Membrane;
+use crate::error::{invalid, Error, Result};
+
+/// A desired deformation $d(x, y)$ (1 = the full raised height).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Target {
+    /// A piecewise-constant image, row-major with the top row (largest y) first.
+    Image {
+        width: usize,
+        height: usize,
+        values: Vec<f64>,
+    },
+    /// The paper's analytic bump (eq. 5.4), peak 1 at the centre.
+    Bump,
+}
+
+impl Target {
+    /// Reads an image file (any bit depth, grey or colour, with or without alpha).
+    pub fn from_image_path(path: &Path, invert: bool) -> Result<Target> {
+        let img = image::ImageReader::open(path)
+            .map_err(|e| Error::Image {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            })?
+            .with_guessed_format()
+            .map_err(|e| Error::Image {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            })?
+            .decode()
+            .map_err(|e| Error::Image {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            })?;
+        Target::from_image(&img, invert)
+    }
+
+    /// Converts a decoded image: value $= 1 - Y$ (or $Y$ when `invert`).
+    pub fn from_image(img: &image::DynamicImage, invert: bool) -> Result<Target> {
+        let rgba = img.to_rgba32f();
+        let (w, h) = rgba.dimensions();
+        let values = rgba
+            .pixels()
+            .map(|px| {
+                let [r, g, b, a] = px.0.map(|c| f64::from(c).clamp(0.0, 1.0));
+                let white = 1.0 - a;
+                let lum = 0.2126 * (a * r + white) + 0.7152 * (a * g + white) + 0.0722 * (a * b + white);
+                let lum = lum.clamp(0.0, 1.0);
+                if invert {
+                    lum
+                } else {
+                    1.0 - lum
+                }
+            })
+            .collect();
+        Target::from_pixels(w as usize, h as usize, values)
+    }
+
+    /// A target from raw pixel values (row-major, top row first).
+    pub fn from_pixels(width: usize, height: usize, values: Vec<f64>) -> Result<Target> {
+        if width == 0 || height == 0 || values.len() != width * height {
+            return Err(invalid(format!(
+                "target image must be non-empty with width*height values (got {width} x {height}, {} values)",
+                values.len()
+            )));
+        }
+        if values.iter().any(|v| !v.is_finite()) {
+            return Err(invalid("target image has non-finite pixel values"));
+        }
+        Ok(Target::Image {
+            width,
+            height,
+            values,
+        })
+    }
+
+    /// A short human-readable name.
+    pub fn describe(&self) -> String {
+        match self {
+            Target::Image { width, height, .. } => format!("image {width}x{height}"),
+            Target::Bump => "bump".into(),
+        }
+    }
+
+    /// The exact squared $L^2$ norm over the membrane.
+    pub fn norm_sq(&self, membrane: &Membrane) -> f64 {
+        match self {
+            Target::Image {
+                width,
+                height,
+                values,
+            } => {
+                let cell = membrane.length / *width as f64 * membrane.width / *height as f64;
+                cell * values.iter().map(|v| v * v).sum::<f64>()
+            }
+            Target::Bump => bump_norm_sq_1d(membrane.length) * bump_norm_sq_1d(membrane.width),
+        }
+    }
+
+    /// The value at a point of the membrane.
+    pub fn value_at(&self, membrane: &Membrane, x: f64, y: f64) -> f64 {
+        match self {
+            Target::Image {
+                width,
+                height,
+                values,
+            } => {
+                let j = ((x / membrane.length * *width as f64).floor().max(0.0) as usize).min(width - 1);
+                let from_bottom =
+                    ((y / membrane.width * *height as f64).floor().max(0.0) as usize).min(height - 1);
+                values[(height - 1 - from_bottom) * width + j]
+            }
+            Target::Bump => bump_1d(membrane.length, x) * bump_1d(membrane.width, y),
+        }
+    }
+
+    /// The sine coefficients $t_{mn}$, $m = 1..M_x$, $n = 1..M_y$, exactly.
+    pub(crate) fn coefficients(&self, membrane: &Membrane, mx: usize, my: usize) -> Mat<f64> {
+        let c = 4.0 / (membrane.length * membrane.width);
+        match self {
+            Target::Image {
+                width,
+                height,
+                values,
+            } => {
+                // S^x: width x Mx; S^y: height x My (rows ordered top to bottom).
+                let sx = cell_sine_integrals(*width, membrane.length, mx, false);
+                let sy = cell_sine_integrals(*height, membrane.width, my, true);
+                let v = Mat::from_fn(*height, *width, |r, j| values[r * width + j]);
+                let vsx = &v * &sx; // height x Mx
+                let mut t = vsx.transpose() * &sy; // Mx x My
+                t *= faer::Scale(c);
+                t
+            }
+            Target::Bump => {
+                let ix: Vec<f64> = (1..=mx).map(|m| bump_sine_integral(membrane.length, m)).collect();
+                let iy: Vec<f64> = (1..=my).map(|n| bump_sine_integral(membrane.width, n)).collect();
+                Mat::from_fn(mx, my, |i, j| c * ix[i] * iy[j])
+            }
+        }
+    }
+}
+
+/// $\int_{\text{cell}}\sin(k x)\,dx$ for `cells` equal cells on $[0, l]$; with `top_first`
+/// the cell index runs from the top ($x = l$) down, as image rows do.
+fn cell_sine_integrals(cells: usize, side: f64, modes: usize, top_first: bool) -> Mat<f64> {
+    let h = side / cells as f64;
+    Mat::from_fn(cells, modes, |c, j| {
+        let k = (j + 1) as f64 * std::f64::consts::PI / side;
+        let lo_index = if top_first { cells - 1 - c } else { c };
+        let a = lo_index as f64 * h;
+        let b = a + h;
+        // cos(ka) - cos(kb) = 2 sin(k(a+b)/2) sin(k(b-a)/2), free of cancellation.
+        2.0 * (0.5 * k * (a + b)).sin() * (0.5 * k * h).sin() / k
+    })
+}
+
+/// $(2/l)^6 x^3 (l - x)^3$, peak 1 at $x = l/2$.
+fn bump_1d(l: f64, x: f64) -> f64 {
+    if !(0.0..=l).contains(&x) {
+        return 0.0;
+    }
+    (2.0 / l).powi(6) * x.powi(3) * (l - x).powi(3)
+}
+
+/// $\int_0^l [(2/l)^6 x^3(l-x)^3]^2 dx = (2/l)^{12}\, l^{13}\,(6!)^2/13!$.
+fn bump_norm_sq_1d(l: f64) -> f64 {
+    let beta = 518_400.0 / 6_227_020_800.0; // (6!)^2 / 13!
+    (2.0 / l).powi(12) * l.powi(13) * beta
+}
+
+/// $\int_0^l (2/l)^6 x^3(l-x)^3 \sin(m\pi x/l)\,dx$ in closed form.
+fn bump_sine_integral(l: f64, m: usize) -> f64 {
+    // P(x) = x^3 (l - x)^3 = l^3 x^3 - 3 l^2 x^4 + 3 l x^5 - x^6, as coefficients c[i] x^i.
+    let mut p = vec![0.0, 0.0, 0.0, l.powi(3), -3.0 * l * l, 3.0 * l, -1.0];
+    let k = m as f64 * std::f64::consts::PI / l;
+    let cos_kl = if m % 2 == 0 { 1.0 } else { -1.0 };
+    // I(P) = [P(0) - P(l) cos kl]/k - I(P'')/k^2, unrolled.
+    let mut total = 0.0;
+    let mut factor = 1.0 / k;
+    while p.iter().any(|c| *c != 0.0) {
+        let p0 = p[0];
+        let pl = p.iter().rev().fold(0.0, |acc, c| acc * l + c);
+        total += factor * (p0 - pl * cos_kl);
+        factor *= -1.0 / (k * k);
+        p = second_derivative(&p);
+    }
+    (2.0 / l).powi(6) * total
+}
+
+fn second_derivative(p: &[f64]) -> Vec<f64> {
+    (2..p.len())
+        .map(|i| p[i] * (i * (i - 1)) as f64)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bump_sine_integral_matches_quadrature() {
+        let l = std::f64::consts::PI;
+        for m in [1usize, 2, 3, 7, 20] {
+            let n = 20_000;
+            let h = l / n as f64;
+            // composite Simpson
+            let f = |x: f64| bump_1d(l, x) * (m as f64 * x).sin();
+            let mut s = f(0.0) + f(l);
+            for i in 1..n {
+                s += if i % 2 == 1 { 4.0 } else { 2.0 } * f(i as f64 * h);
+            }
+            s *= h / 3.0;
+            let exact = bump_sine_integral(l, m);
+            assert!((s - exact).abs() < 1e-12, "m={m}: {s} vs {exact}");
+        }
+    }
+
+    #[test]
+    fn bump_norm_matches_quadrature() {
+        let l = 2.5;
+        let n = 20_000;
+        let h = l / n as f64;
+        let f = |x: f64| bump_1d(l, x).powi(2);
+        let mut s = f(0.0) + f(l);
+        for i in 1..n {
+            s += if i % 2 == 1 { 4.0 } else { 2.0 } * f(i as f64 * h);
+        }
+        s *= h / 3.0;
+        assert!((s - bump_norm_sq_1d(l)).abs() < 1e-12);
+    }
+}
