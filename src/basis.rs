@@ -138,9 +138,40 @@ pub(crate) fn validate_lambda_time(lambda: f64, time: Option<f64>) -> Result<()>
     Ok(())
 }
 
-/// The table $\sin(k\,x_i)$ for points `xs` and wavenumbers $k = \pi j/l$, $j = 1..M$.
-pub(crate) fn sine_table(xs: &[f64], modes: usize, side: f64) -> faer::Mat<f64> {
-    faer::Mat::from_fn(xs.len(), modes, |i, j| {
-        ((j + 1) as f64 * PI / side * xs[i]).sin()
-    })
+/// The table $\sin(\pi\, s_i\, j / p)$ for rows $i$ (row step $s_i$ = `step(i)`) and modes
+/// $j = 1..M$: exact, as look-ups into one period of $2p$ sines, with the integer angle
+/// advanced by $s_i$ per mode (no division in the loop).
+pub(crate) fn periodic_sine_table(
+    rows: usize,
+    modes: usize,
+    p: usize,
+    step: impl Fn(usize) -> usize,
+) -> faer::Mat<f64> {
+    let period = 2 * p;
+    let table: Vec<f64> = (0..period)
+        .map(|r| (PI * r as f64 / p as f64).sin())
+        .collect();
+    let steps: Vec<usize> = (0..rows).map(|i| step(i) % period).collect();
+    let mut angle = vec![0usize; rows];
+    let mut out = faer::Mat::<f64>::zeros(rows, modes);
+    for j in 0..modes {
+        let col = out.col_as_slice_mut(j);
+        for ((v, a), s) in col.iter_mut().zip(angle.iter_mut()).zip(&steps) {
+            *a += s;
+            if *a >= period {
+                *a -= period;
+            }
+            *v = table[*a];
+        }
+    }
+    out
+}
+
+/// $\sin(k_j x_i)$ on `n` equally spaced nodes of $[0, l]$ (edges included), $j = 1..M$:
+/// $k_j x_i = \pi i j/(n-1)$.
+pub(crate) fn node_sine_table(n: usize, modes: usize) -> faer::Mat<f64> {
+    if n < 2 {
+        return faer::Mat::from_fn(n, modes, |_, j| (PI * (j + 1) as f64 / 2.0).sin());
+    }
+    periodic_sine_table(n, modes, n - 1, |i| i)
 }

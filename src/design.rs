@@ -276,8 +276,9 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
         Method::Gauge => &block.x * &q,
         Method::EigThreshold => block.x.clone(),
     };
-    let a = gram(&xf, &block.y, &block.gram_weight());
-    let b = rhs(&xf, &block.y, &block.rhs_weight());
+    let gram_weight = block.gram_weight();
+    let a = gram(&xf, &block.y, &gram_weight);
+    let b = rhs(xf.as_ref(), block.y.as_ref(), block.rhs_weight().as_ref());
     let t_gram = ms(t1);
 
     // Stage 3: solve.
@@ -285,7 +286,7 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
     let mut warnings = Vec::new();
     let (amp, rank) = match settings.method {
         Method::Gauge => {
-            let sol = solve_spd(&a, &b)?;
+            let sol = solve_spd(a, &b, || gram(&xf, &block.y, &gram_weight))?;
             warnings.extend(sol.warnings);
             let nk = grid.nx - 1;
             // a(p, q) = sum_k Q(p, k) a_r(k, q)

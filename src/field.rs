@@ -7,7 +7,7 @@
 
 use faer::Mat;
 
-use crate::basis::{sine_table, Membrane, ModalBasis};
+use crate::basis::{node_sine_table, Membrane, ModalBasis};
 
 /// A field on the membrane held as sine coefficients.
 #[derive(Clone, Debug)]
@@ -56,10 +56,8 @@ pub(crate) fn nodes(n: usize, l: f64) -> Vec<f64> {
 impl ModalField {
     /// Samples the field on `nx` x `ny` nodes.
     pub fn evaluate(&self, nx: usize, ny: usize) -> GridField {
-        let xs = nodes(nx, self.membrane.length);
-        let ys = nodes(ny, self.membrane.width);
-        let sx = sine_table(&xs, self.coeffs.nrows(), self.membrane.length);
-        let sy = sine_table(&ys, self.coeffs.ncols(), self.membrane.width);
+        let sx = node_sine_table(nx, self.coeffs.nrows());
+        let sy = node_sine_table(ny, self.coeffs.ncols());
         let v = &sx * &self.coeffs * sy.transpose(); // nx x ny
         let mut values = vec![0.0; nx * ny];
         for iy in 0..ny {
@@ -69,6 +67,16 @@ impl ModalField {
             }
         }
         GridField { nx, ny, values }
+    }
+
+    /// The leading `m x m` modes of the field.
+    pub fn truncated(&self, m: usize) -> ModalField {
+        let mx = m.min(self.coeffs.nrows());
+        let my = m.min(self.coeffs.ncols());
+        ModalField {
+            membrane: self.membrane,
+            coeffs: self.coeffs.as_ref().submatrix(0, 0, mx, my).to_owned(),
+        }
     }
 
     /// The field at one point.

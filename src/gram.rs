@@ -23,7 +23,7 @@
 //! \|t - t_M\|$, where the target's tail norm is exact (pixel norm minus Parseval sum);
 //! $M$ grows until this is below `tol`$\cdot\|b_M\|$.
 
-use faer::Mat;
+use faer::{Mat, MatRef};
 use std::f64::consts::PI;
 
 use crate::basis::ModalBasis;
@@ -36,45 +36,57 @@ pub(crate) const MAX_AUTO_MODES: usize = 4096;
 
 /// The Gram matrix for factor matrices `xf` ($M_x\times P$), `yf` ($M_y\times Q$) and modal
 /// weight `g` ($M_x\times M_y$). Unknown $(p, q)$ has index $qP + p$.
+///
+/// $H^\top = g\,Z^\top$ first ($Z_{(q',q),n} = Y_{q'}(n)Y_q(n)$); then each block column
+/// $q'$ of $A$ is one product written in place,
+/// $A_{(\cdot,\cdot),(q',\cdot)} = L_{q'}\,\hat X$ with $L_{q'}[(q,p), m] = X_p(m)\,H_m(q,q')$,
+/// so no intermediate of the size of $A$ is formed.
 pub(crate) fn gram(xf: &Mat<f64>, yf: &Mat<f64>, g: &Mat<f64>) -> Mat<f64> {
     let (np, nq) = (xf.ncols(), yf.ncols());
     let (mx, my) = (xf.nrows(), yf.nrows());
-    let pairs = |n: usize| -> Vec<(usize, usize)> {
-        (0..n).flat_map(|a| (a..n).map(move |b| (a, b))).collect()
-    };
-    let ppairs = pairs(np);
-    let qpairs = pairs(nq);
-    // Z: (q,q') x n ; H = Z g^T : (q,q') x m
-    let z = Mat::from_fn(qpairs.len(), my, |r, n| {
-        let (q, q2) = qpairs[r];
-        yf[(n, q)] * yf[(n, q2)]
-    });
-    let h = &z * g.transpose();
-    // P: (p,p') x m ; R = P H^T : (p,p') x (q,q')
-    let pm = Mat::from_fn(ppairs.len(), mx, |r, m| {
-        let (p, p2) = ppairs[r];
-        xf[(m, p)] * xf[(m, p2)]
-    });
-    let rmat = &pm * h.transpose();
+    let mut zt = Mat::<f64>::zeros(my, nq * nq);
+    for q2 in 0..nq {
+        for q in 0..nq {
+            let col = zt.col_as_slice_mut(q2 * nq + q);
+            for (n, z) in col.iter_mut().enumerate() {
+                *z = yf[(n, q2)] * yf[(n, q)];
+            }
+        }
+    }
+    let par = crate::solve::par_for(np * nq);
+    let mut ht = Mat::<f64>::zeros(mx, nq * nq); // H^T: mx x (q', q)
+    faer::linalg::matmul::matmul(ht.as_mut(), faer::Accum::Replace, g.as_ref(), zt.as_ref(), 1.0, par);
     let n = np * nq;
     let mut a = Mat::<f64>::zeros(n, n);
-    for (cq, &(q, q2)) in qpairs.iter().enumerate() {
-        for (cp, &(p, p2)) in ppairs.iter().enumerate() {
-            let v = rmat[(cp, cq)];
-            let (i1, j1) = (q * np + p, q2 * np + p2);
-            let (i2, j2) = (q * np + p2, q2 * np + p);
-            a[(i1, j1)] = v;
-            a[(j1, i1)] = v;
-            a[(i2, j2)] = v;
-            a[(j2, i2)] = v;
+    let mut l = Mat::<f64>::zeros(n, mx);
+    let xt = xf.transpose().to_owned(); // np x mx, a column per mode
+    for q2 in 0..nq {
+        for m in 0..mx {
+            let xm = xt.col_as_slice(m);
+            let col = l.col_as_slice_mut(m);
+            for q in 0..nq {
+                let h = ht[(m, q2 * nq + q)];
+                for (c, x) in col[q * np..(q + 1) * np].iter_mut().zip(xm) {
+                    *c = x * h;
+                }
+            }
         }
+        faer::linalg::matmul::matmul(
+            a.as_mut().submatrix_mut(0, q2 * np, n, np),
+            faer::Accum::Replace,
+            l.as_ref(),
+            xf.as_ref(),
+            1.0,
+            par,
+        );
     }
     a
 }
 
 /// The right side $b_{(p,q)} = \sum_{m,n} X_p(m)\,w(m,n)\,Y_q(n)$, as a vector indexed $qP+p$.
-pub(crate) fn rhs(xf: &Mat<f64>, yf: &Mat<f64>, w: &Mat<f64>) -> Vec<f64> {
-    let b = xf.transpose() * w * yf; // P x Q
+pub(crate) fn rhs(xf: MatRef<'_, f64>, yf: MatRef<'_, f64>, w: MatRef<'_, f64>) -> Vec<f64> {
+    let wy = w * yf; // Mx x Q
+    let b = xf.transpose() * wy; // P x Q
     let (np, nq) = (b.nrows(), b.ncols());
     let mut out = vec![0.0; np * nq];
     for q in 0..nq {
@@ -253,7 +265,7 @@ pub(crate) fn auto_modes(
     };
     let first = ModalBlock::new(grid, with_modes(m_gram), target);
     let tail0 = target_tail_sq(&first.t, parseval, norm_sq, m_gram);
-    let b0 = norm(&rhs(&first.x, &first.y, &first.rhs_weight()));
+    let b0 = norm(&rhs(first.x.as_ref(), first.y.as_ref(), first.rhs_weight().as_ref()));
     let mut far = (m_gram..=MAX_AUTO_MODES)
         .find(|&m| gram_tail_bound(grid, basis, m) * tail0 <= (0.5 * tol * b0).powi(2))
         .ok_or_else(not_converged)?;
@@ -265,11 +277,10 @@ pub(crate) fn auto_modes(
         };
         let w = block.rhs_weight();
         let rhs_at = |m: usize| {
-            let sub = |a: &Mat<f64>, r: usize, c: usize| a.as_ref().submatrix(0, 0, r, c).to_owned();
             rhs(
-                &sub(&block.x, m, block.x.ncols()),
-                &sub(&block.y, m, block.y.ncols()),
-                &sub(&w, m, m),
+                block.x.as_ref().submatrix(0, 0, m, block.x.ncols()),
+                block.y.as_ref().submatrix(0, 0, m, block.y.ncols()),
+                w.as_ref().submatrix(0, 0, m, m),
             )
         };
         let b_far = rhs_at(far);

@@ -12,8 +12,12 @@
 //! below MATLAB `lsqminnorm`'s default tolerance $\max(\text{size}(A))\,\epsilon\,\|A\|_2$
 //! are dropped and $a = \sum_{\lambda_k>\text{tol}} v_k v_k^\top b/\lambda_k$.
 
-use faer::linalg::solvers::Solve;
-use faer::{Mat, Side};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
+use faer::{Mat, Par, Side};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
@@ -75,9 +79,24 @@ pub(crate) struct Solution {
     pub warnings: Vec<String>,
 }
 
-/// Cholesky solve of a symmetric positive-definite system; falls back to the eigenvalue
-/// threshold (and says so) when the factorisation breaks down.
-pub(crate) fn solve_spd(a: &Mat<f64>, b: &[f64]) -> Result<Solution> {
+/// Parallelism for a dense factorisation of order `n`: on this class of machine the
+/// threads cost more than they save below a few thousand unknowns.
+pub(crate) fn par_for(n: usize) -> Par {
+    if n <= 2048 {
+        Par::Seq
+    } else {
+        faer::get_global_parallelism()
+    }
+}
+
+/// Cholesky solve of a symmetric positive-definite system, factored in place (only the
+/// lower triangle of `a` is read). When the factorisation breaks down the system is
+/// rebuilt with `rebuild` and solved by the eigenvalue threshold instead, and says so.
+pub(crate) fn solve_spd(
+    mut a: Mat<f64>,
+    b: &[f64],
+    rebuild: impl FnOnce() -> Mat<f64>,
+) -> Result<Solution> {
     let n = a.nrows();
     if n == 0 {
         return Ok(Solution {
@@ -86,10 +105,20 @@ pub(crate) fn solve_spd(a: &Mat<f64>, b: &[f64]) -> Result<Solution> {
             warnings: vec![],
         });
     }
-    let rhs = Mat::from_fn(n, 1, |i, _| b[i]);
-    match a.llt(Side::Lower) {
-        Ok(llt) => {
-            let x = llt.solve(&rhs);
+    let par = par_for(n);
+    let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
+    let factored = cholesky_in_place(
+        a.as_mut(),
+        Default::default(),
+        par,
+        MemStack::new(&mut mem),
+        Default::default(),
+    );
+    match factored {
+        Ok(_) => {
+            let mut x = Mat::from_fn(n, 1, |i, _| b[i]);
+            solve_lower_triangular_in_place(a.as_ref(), x.as_mut(), par);
+            solve_upper_triangular_in_place(a.as_ref().transpose(), x.as_mut(), par);
             Ok(Solution {
                 x: (0..n).map(|i| x[(i, 0)]).collect(),
                 rank: n,
@@ -97,7 +126,7 @@ pub(crate) fn solve_spd(a: &Mat<f64>, b: &[f64]) -> Result<Solution> {
             })
         }
         Err(_) => {
-            let mut s = solve_eig_threshold(a, b)?;
+            let mut s = solve_eig_threshold(&rebuild(), b)?;
             s.warnings.push(format!(
                 "Cholesky of the gauge-reduced Gram matrix broke down (numerically singular); fell back to the eigenvalue threshold, which kept rank {} of {n}",
                 s.rank

@@ -18,7 +18,7 @@
 use faer::Mat;
 use std::path::Path;
 
-use crate::basis::Membrane;
+use crate::basis::{periodic_sine_table, Membrane};
 use crate::error::{invalid, Error, Result};
 
 /// A desired deformation $d(x, y)$ (1 = the full raised height).
@@ -163,16 +163,27 @@ impl Target {
 
 /// $\int_{\text{cell}}\sin(k x)\,dx$ for `cells` equal cells on $[0, l]$; with `top_first`
 /// the cell index runs from the top ($x = l$) down, as image rows do.
+///
+/// $\cos k a - \cos k b = 2\sin(k\tfrac{a+b}{2})\sin(k\tfrac{h}{2})$, free of cancellation,
+/// and with $a = ch$, $h = l/W$, $k = \pi j/l$ both sines are exact table look-ups of
+/// multiples of $\pi/(2W)$.
 fn cell_sine_integrals(cells: usize, side: f64, modes: usize, top_first: bool) -> Mat<f64> {
-    let h = side / cells as f64;
-    Mat::from_fn(cells, modes, |c, j| {
-        let k = (j + 1) as f64 * std::f64::consts::PI / side;
-        let lo_index = if top_first { cells - 1 - c } else { c };
-        let a = lo_index as f64 * h;
-        let b = a + h;
-        // cos(ka) - cos(kb) = 2 sin(k(a+b)/2) sin(k(b-a)/2), free of cancellation.
-        2.0 * (0.5 * k * (a + b)).sin() * (0.5 * k * h).sin() / k
-    })
+    let p = 2 * cells;
+    let centre = periodic_sine_table(cells, modes, p, |c| {
+        let lo = if top_first { cells - 1 - c } else { c };
+        2 * lo + 1
+    });
+    let half = periodic_sine_table(1, modes, p, |_| 1);
+    let scale: Vec<f64> = (0..modes)
+        .map(|j| 2.0 * half[(0, j)] * side / ((j + 1) as f64 * std::f64::consts::PI))
+        .collect();
+    let mut out = centre;
+    for (j, sc) in scale.iter().enumerate() {
+        for v in out.col_as_slice_mut(j) {
+            *v *= sc;
+        }
+    }
+    out
 }
 
 /// $(2/l)^6 x^3 (l - x)^3$, peak 1 at $x = l/2$.
