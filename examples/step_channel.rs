@@ -26,14 +26,44 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // Wide section (left): channel rows 90..190; narrow section (right): rows 115..165.
     let walls = [
         // upper and lower walls of the wide section
-        Rect { x0: start, x1: mid + wall / 2, y0: 90 - wall, y1: 90 },
-        Rect { x0: start, x1: mid + wall / 2, y0: 190, y1: 190 + wall },
+        Rect {
+            x0: start,
+            x1: mid + wall / 2,
+            y0: 90 - wall,
+            y1: 90,
+        },
+        Rect {
+            x0: start,
+            x1: mid + wall / 2,
+            y0: 190,
+            y1: 190 + wall,
+        },
         // upper and lower walls of the narrow section
-        Rect { x0: mid - wall / 2, x1: end, y0: 115 - wall, y1: 115 },
-        Rect { x0: mid - wall / 2, x1: end, y0: 165, y1: 165 + wall },
+        Rect {
+            x0: mid - wall / 2,
+            x1: end,
+            y0: 115 - wall,
+            y1: 115,
+        },
+        Rect {
+            x0: mid - wall / 2,
+            x1: end,
+            y0: 165,
+            y1: 165 + wall,
+        },
         // the step: vertical wall segments joining the two sections
-        Rect { x0: mid - wall / 2, x1: mid + wall / 2, y0: 90 - wall, y1: 115 },
-        Rect { x0: mid - wall / 2, x1: mid + wall / 2, y0: 165, y1: 190 + wall },
+        Rect {
+            x0: mid - wall / 2,
+            x1: mid + wall / 2,
+            y0: 90 - wall,
+            y1: 115,
+        },
+        Rect {
+            x0: mid - wall / 2,
+            x1: mid + wall / 2,
+            y0: 165,
+            y1: 190 + wall,
+        },
     ];
     let img = GrayImage::from_fn(size, size, |x, y| {
         let black = walls

@@ -38,7 +38,10 @@ impl Default for Membrane {
 impl Membrane {
     /// Checks that both sides are finite and positive.
     pub fn validate(&self) -> Result<()> {
-        if !(self.length.is_finite() && self.length > 0.0 && self.width.is_finite() && self.width > 0.0)
+        if !(self.length.is_finite()
+            && self.length > 0.0
+            && self.width.is_finite()
+            && self.width > 0.0)
         {
             return Err(invalid(format!(
                 "membrane sides must be finite and positive (got {} x {})",

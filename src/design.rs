@@ -5,9 +5,9 @@
 //! ([`crate::gram`]) and solved with the gauge removed exactly ([`crate::solve`]).
 //!
 //! The reported error is exact up to the mode truncation: with $r_{mn}$ the modal
-//! residual of the design over the retained modes and $t$ the target,
-//! $$\|\textstyle\sum_i a_i d_i - t\|^2 = \tfrac{l_xl_y}{4}\sum_{m,n\le M} r_{mn}^2
-//!   + \big(\|t\|^2 - \tfrac{l_xl_y}{4}\sum_{m,n\le M}t_{mn}^2\big),$$
+//! residual of the design over the evaluation modes ($M_e \ge M$, the block the
+//! convergence bounds were taken on) and $t$ the target,
+//! $$\|\textstyle\sum_i a_i d_i - t\|^2 = \tfrac{l_xl_y}{4}\sum_{m,n\le M_e} r_{mn}^2 + \big(\|t\|^2 - \tfrac{l_xl_y}{4}\sum_{m,n\le M_e}t_{mn}^2\big),$$
 //! where $\|t\|^2$ is the target's own (pixel or closed-form) norm, so no quadrature and no
 //! cancellation between $a^\top A a$ and $c$.
 
@@ -44,9 +44,11 @@ impl std::str::FromStr for Modes {
         if s == "auto" {
             return Ok(Modes::default());
         }
-        s.parse::<usize>()
-            .map(Modes::Fixed)
-            .map_err(|_| invalid(format!("modes must be 'auto' or a positive integer (got '{s}')")))
+        s.parse::<usize>().map(Modes::Fixed).map_err(|_| {
+            invalid(format!(
+                "modes must be 'auto' or a positive integer (got '{s}')"
+            ))
+        })
     }
 }
 

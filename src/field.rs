@@ -31,7 +31,10 @@ pub struct GridField {
 impl GridField {
     /// Largest value.
     pub fn max(&self) -> f64 {
-        self.values.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+        self.values
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max)
     }
 
     /// Smallest value.
@@ -67,16 +70,6 @@ impl ModalField {
             }
         }
         GridField { nx, ny, values }
-    }
-
-    /// The leading `m x m` modes of the field.
-    pub fn truncated(&self, m: usize) -> ModalField {
-        let mx = m.min(self.coeffs.nrows());
-        let my = m.min(self.coeffs.ncols());
-        ModalField {
-            membrane: self.membrane,
-            coeffs: self.coeffs.as_ref().submatrix(0, 0, mx, my).to_owned(),
-        }
     }
 
     /// The field at one point.

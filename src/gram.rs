@@ -55,7 +55,14 @@ pub(crate) fn gram(xf: &Mat<f64>, yf: &Mat<f64>, g: &Mat<f64>) -> Mat<f64> {
     }
     let par = crate::solve::par_for(np * nq);
     let mut ht = Mat::<f64>::zeros(mx, nq * nq); // H^T: mx x (q', q)
-    faer::linalg::matmul::matmul(ht.as_mut(), faer::Accum::Replace, g.as_ref(), zt.as_ref(), 1.0, par);
+    faer::linalg::matmul::matmul(
+        ht.as_mut(),
+        faer::Accum::Replace,
+        g.as_ref(),
+        zt.as_ref(),
+        1.0,
+        par,
+    );
     let n = np * nq;
     let mut a = Mat::<f64>::zeros(n, n);
     let mut l = Mat::<f64>::zeros(n, mx);
@@ -114,18 +121,27 @@ pub(crate) fn gram_tail_bound(grid: &PatchGrid, basis: &ModalBasis, m: usize) ->
     let mf = m as f64;
     let base = PI * PI / (42.0 * mf.powi(7)) + 1.0 / (9.0 * mf.powi(8));
     let stiff = 1.0 + basis.lambda * PI * PI * mf * mf / (ell * ell);
-    (grid.nx * grid.ny) as f64 * 64.0 * ly * ell.powi(8) / (lx * PI.powi(10)) * base / (stiff * stiff)
+    (grid.nx * grid.ny) as f64 * 64.0 * ly * ell.powi(8) / (lx * PI.powi(10)) * base
+        / (stiff * stiff)
 }
 
 /// The least $M$ for which the Gram trace tail is within `tol`, searched shell by shell.
-pub(crate) fn modes_for_gram(grid: &PatchGrid, basis: &ModalBasis, tol: f64) -> Result<(usize, f64)> {
+pub(crate) fn modes_for_gram(
+    grid: &PatchGrid,
+    basis: &ModalBasis,
+    tol: f64,
+) -> Result<(usize, f64)> {
     let start = grid.nx.max(grid.ny).max(1);
     let mut probe = *basis;
     probe.modes_x = MAX_AUTO_MODES;
     probe.modes_y = MAX_AUTO_MODES;
     let parseval = basis.membrane.parseval();
-    let xs: Vec<_> = (0..grid.nx).map(|p| grid.patch(&basis.membrane, p, 0)).collect();
-    let ys: Vec<_> = (0..grid.ny).map(|q| grid.patch(&basis.membrane, 0, q)).collect();
+    let xs: Vec<_> = (0..grid.nx)
+        .map(|p| grid.patch(&basis.membrane, p, 0))
+        .collect();
+    let ys: Vec<_> = (0..grid.ny)
+        .map(|q| grid.patch(&basis.membrane, 0, q))
+        .collect();
     let xnorm = |m: usize| -> f64 {
         let k = probe.kx(m);
         xs.iter()
@@ -151,12 +167,14 @@ pub(crate) fn modes_for_gram(grid: &PatchGrid, basis: &ModalBasis, tol: f64) -> 
         xn.push(xnorm(m));
         yn.push(ynorm(m));
         // the new shell max(i, j) = m
-        for j in 1..=m {
-            trace += g(m, j) * xn[m] * yn[j];
-        }
-        for i in 1..m {
-            trace += g(i, m) * xn[i] * yn[m];
-        }
+        trace += (1..=m)
+            .zip(&yn[1..=m])
+            .map(|(j, y)| g(m, j) * xn[m] * y)
+            .sum::<f64>();
+        trace += (1..m)
+            .zip(&xn[1..m])
+            .map(|(i, x)| g(i, m) * x * yn[m])
+            .sum::<f64>();
         if m >= start {
             let tail = gram_tail_bound(grid, basis, m);
             if trace > 0.0 && tail <= tol * trace {
@@ -228,7 +246,9 @@ impl ModalBlock {
     /// $\tfrac{l_xl_y}{4}\,s^2$, the modal weight of the Gram matrix.
     pub fn gram_weight(&self) -> Mat<f64> {
         let c = self.basis.membrane.parseval();
-        Mat::from_fn(self.s.nrows(), self.s.ncols(), |i, j| c * self.s[(i, j)].powi(2))
+        Mat::from_fn(self.s.nrows(), self.s.ncols(), |i, j| {
+            c * self.s[(i, j)].powi(2)
+        })
     }
 }
 
@@ -265,7 +285,11 @@ pub(crate) fn auto_modes(
     };
     let first = ModalBlock::new(grid, with_modes(m_gram), target);
     let tail0 = target_tail_sq(&first.t, parseval, norm_sq, m_gram);
-    let b0 = norm(&rhs(first.x.as_ref(), first.y.as_ref(), first.rhs_weight().as_ref()));
+    let b0 = norm(&rhs(
+        first.x.as_ref(),
+        first.y.as_ref(),
+        first.rhs_weight().as_ref(),
+    ));
     let mut far = (m_gram..=MAX_AUTO_MODES)
         .find(|&m| gram_tail_bound(grid, basis, m) * tail0 <= (0.5 * tol * b0).powi(2))
         .ok_or_else(not_converged)?;
@@ -284,12 +308,18 @@ pub(crate) fn auto_modes(
             )
         };
         let b_far = rhs_at(far);
-        let far_bound =
-            (gram_tail_bound(grid, basis, far) * target_tail_sq(&block.t, parseval, norm_sq, far)).sqrt();
+        let far_bound = (gram_tail_bound(grid, basis, far)
+            * target_tail_sq(&block.t, parseval, norm_sq, far))
+        .sqrt();
         // relative right-side bound at m (<= far)
         let bound_at = |m: usize| -> f64 {
             let bm = rhs_at(m);
-            let diff: f64 = bm.iter().zip(&b_far).map(|(a, b)| (a - b).powi(2)).sum::<f64>().sqrt();
+            let diff: f64 = bm
+                .iter()
+                .zip(&b_far)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt();
             let bn = norm(&bm);
             if bn > 0.0 {
                 (diff + far_bound) / bn
@@ -329,5 +359,135 @@ pub(crate) fn auto_modes(
             return Err(not_converged());
         }
         far = ((far as f64 * 1.25).ceil() as usize).min(MAX_AUTO_MODES);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::basis::Membrane;
+    use crate::quadrature::quadrature_gram;
+    use crate::solve::helmert;
+
+    fn basis(m: usize, lambda: f64, time: Option<f64>) -> ModalBasis {
+        ModalBasis {
+            membrane: Membrane::default(),
+            modes_x: m,
+            modes_y: m,
+            lambda,
+            time,
+        }
+    }
+
+    fn full_gram(grid: &PatchGrid, b: &ModalBasis) -> Mat<f64> {
+        let block = ModalBlock::new(grid, *b, &Target::Bump);
+        gram(&block.x, &block.y, &block.gram_weight())
+    }
+
+    fn max_abs(a: &Mat<f64>) -> f64 {
+        let mut m = 0.0f64;
+        for j in 0..a.ncols() {
+            for i in 0..a.nrows() {
+                m = m.max(a[(i, j)].abs());
+            }
+        }
+        m
+    }
+
+    #[test]
+    fn parseval_gram_equals_fine_quadrature() {
+        // Fields truncated at M = 8 modes: the trapezoid rule on 33 nodes integrates every
+        // product sin(mx) sin(m'x) with m, m' <= 8 exactly, so the two must agree to rounding.
+        for (lambda, time) in [(0.0, None), (0.3, Some(0.05))] {
+            let grid = PatchGrid { nx: 3, ny: 2 };
+            let b = basis(8, lambda, time);
+            let parseval = full_gram(&grid, &b);
+            let (quad, _) = quadrature_gram(&grid, &b, &Target::Bump, 33);
+            let diff = &parseval - &quad;
+            let rel = max_abs(&diff) / max_abs(&parseval);
+            assert!(rel < 1e-10, "relative difference {rel:e}");
+        }
+    }
+
+    #[test]
+    fn parseval_rhs_matches_quadrature_of_the_bump() {
+        // The bump is not a finite sine series: the trapezoid rule converges like h^6 here.
+        let grid = PatchGrid::square(3);
+        let b = basis(12, 0.0, None);
+        let block = ModalBlock::new(&grid, b, &Target::Bump);
+        let exact = rhs(
+            block.x.as_ref(),
+            block.y.as_ref(),
+            block.rhs_weight().as_ref(),
+        );
+        let (_, quad) = quadrature_gram(&grid, &b, &Target::Bump, 513);
+        let scale = exact.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for (e, q) in exact.iter().zip(&quad) {
+            assert!((e - q).abs() < 1e-8 * scale, "{e} vs {q}");
+        }
+    }
+
+    #[test]
+    fn gram_has_rank_d2_minus_d_and_the_reduced_gram_is_definite() {
+        let grid = PatchGrid::square(5);
+        let b = basis(40, 0.0, None);
+        let a = full_gram(&grid, &b);
+        let ev = a.self_adjoint_eigenvalues(faer::Side::Lower).expect("evd");
+        let top = ev.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let tol = a.nrows() as f64 * f64::EPSILON * top;
+        assert_eq!(ev.iter().filter(|v| **v > tol).count(), 20);
+        let block = ModalBlock::new(&grid, b, &Target::Bump);
+        let xr = &block.x * helmert(5);
+        let ar = gram(&xr, &block.y, &block.gram_weight());
+        assert!(ar.llt(faer::Side::Lower).is_ok());
+    }
+
+    #[test]
+    fn gram_tail_bound_holds_against_many_more_modes() {
+        for (d, lambda) in [(4usize, 0.0), (8, 1e-3), (6, 10.0)] {
+            let grid = PatchGrid::square(d);
+            for m in [d, 2 * d, 5 * d] {
+                let a_m = full_gram(&grid, &basis(m, lambda, None));
+                let a_big = full_gram(&grid, &basis(12 * m, lambda, None));
+                let tr = |a: &Mat<f64>| (0..a.nrows()).map(|i| a[(i, i)]).sum::<f64>();
+                let tail = tr(&a_big) - tr(&a_m);
+                let bound = gram_tail_bound(&grid, &basis(m, lambda, None), m);
+                assert!(
+                    tail <= bound,
+                    "D={d} M={m}: tail {tail:e} > bound {bound:e}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn auto_modes_meet_their_tolerance() {
+        let grid = PatchGrid::square(6);
+        for tol in [1e-4, 1e-6] {
+            let (choice, far) =
+                auto_modes(&grid, &basis(6, 0.0, None), &Target::Bump, tol).expect("converges");
+            assert!(choice.gram_tail <= tol && choice.rhs_tail <= tol);
+            let m = choice.modes;
+            let tr = |a: &Mat<f64>| (0..a.nrows()).map(|i| a[(i, i)]).sum::<f64>();
+            let a_m = full_gram(&grid, &basis(m, 0.0, None));
+            let a_big = full_gram(&grid, &basis(6 * m, 0.0, None));
+            assert!((tr(&a_big) - tr(&a_m)) / tr(&a_m) <= tol);
+            let big = ModalBlock::new(&grid, basis(6 * m, 0.0, None), &Target::Bump);
+            let b_big = rhs(big.x.as_ref(), big.y.as_ref(), big.rhs_weight().as_ref());
+            let small = far.restrict(m);
+            let b_m = rhs(
+                small.x.as_ref(),
+                small.y.as_ref(),
+                small.rhs_weight().as_ref(),
+            );
+            let diff: f64 = b_big
+                .iter()
+                .zip(&b_m)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            let norm: f64 = b_m.iter().map(|v| v * v).sum::<f64>().sqrt();
+            assert!(diff / norm <= tol, "rhs moved by {:e}", diff / norm);
+        }
     }
 }

@@ -7,7 +7,11 @@ use std::path::PathBuf;
 use eoshape::{DesignSettings, ForwardSettings, Method, Modes, PatchGrid, PatchSet, Target};
 
 #[derive(Parser)]
-#[command(name = "eoshape", version, about = "Inverse design of electro-osmotic actuation of a pre-stretched elastic sheet")]
+#[command(
+    name = "eoshape",
+    version,
+    about = "Inverse design of electro-osmotic actuation of a pre-stretched elastic sheet"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -25,13 +25,19 @@ pub fn write_files(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
     for ((name, bytes), tmp) in files.iter().zip(&temps) {
         if let Err(e) = std::fs::write(tmp, bytes) {
             cleanup(&temps);
-            return Err(io_err(format!("cannot write {name} in {}", dir.display()), e));
+            return Err(io_err(
+                format!("cannot write {name} in {}", dir.display()),
+                e,
+            ));
         }
     }
     for ((name, _), tmp) in files.iter().zip(&temps) {
         if let Err(e) = std::fs::rename(tmp, dir.join(name)) {
             cleanup(&temps);
-            return Err(io_err(format!("cannot write {name} in {}", dir.display()), e));
+            return Err(io_err(
+                format!("cannot write {name} in {}", dir.display()),
+                e,
+            ));
         }
     }
     Ok(())
@@ -47,7 +53,10 @@ fn json(value: &impl serde::Serialize) -> Result<Vec<u8>> {
 /// `amplitudes.csv`, `report.json` and `deformation.png` of a design.
 pub fn write_design(dir: &Path, design: &Design) -> Result<()> {
     let files = vec![
-        ("amplitudes.csv".to_string(), design.amplitudes_csv().into_bytes()),
+        (
+            "amplitudes.csv".to_string(),
+            design.amplitudes_csv().into_bytes(),
+        ),
         ("report.json".to_string(), json(&design.report)?),
         (
             "deformation.png".to_string(),

@@ -36,7 +36,11 @@ const DIVERGING: [[u8; 3]; 11] = [
 ];
 
 fn lerp(table: &[[u8; 3]], u: f64) -> Rgb<u8> {
-    let u = if u.is_finite() { u.clamp(0.0, 1.0) } else { 0.0 };
+    let u = if u.is_finite() {
+        u.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let pos = u * (table.len() - 1) as f64;
     let i = (pos.floor() as usize).min(table.len() - 2);
     let f = pos - i as f64;

@@ -163,3 +163,48 @@ pub(crate) fn solve_eig_threshold(a: &Mat<f64>, b: &[f64]) -> Result<Solution> {
         warnings: vec![],
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn helmert_is_an_orthonormal_basis_of_the_complement_of_ones() {
+        for n in [2usize, 3, 7, 28] {
+            let q = helmert(n);
+            let qtq = q.transpose() * &q;
+            for i in 0..n - 1 {
+                let col_sum: f64 = (0..n).map(|p| q[(p, i)]).sum();
+                assert!(col_sum.abs() < 1e-13);
+                for j in 0..n - 1 {
+                    let want = if i == j { 1.0 } else { 0.0 };
+                    assert!((qtq[(i, j)] - want).abs() < 1e-13);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn eig_threshold_is_minimum_norm_on_a_singular_system() {
+        // A = v v^T + w w^T in R^3 (rank 2), b in its range: the min-norm solution is
+        // orthogonal to the null space.
+        let a = Mat::from_fn(3, 3, |i, j| {
+            let v = [1.0, 2.0, 0.0];
+            let w = [0.0, 1.0, 1.0];
+            v[i] * v[j] + w[i] * w[j]
+        });
+        let b = [1.0, 3.0, 1.0];
+        let s = solve_eig_threshold(&a, &b).expect("evd");
+        assert_eq!(s.rank, 2);
+        // null vector of A: orthogonal to v and w
+        let null = [2.0, -1.0, 1.0];
+        let dot: f64 = s.x.iter().zip(null).map(|(x, n)| x * n).sum();
+        assert!(dot.abs() < 1e-12);
+        let ax: Vec<f64> = (0..3)
+            .map(|i| (0..3).map(|j| a[(i, j)] * s.x[j]).sum())
+            .collect();
+        for (l, r) in ax.iter().zip(b) {
+            assert!((l - r).abs() < 1e-12);
+        }
+    }
+}

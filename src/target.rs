@@ -64,7 +64,8 @@ impl Target {
             .map(|px| {
                 let [r, g, b, a] = px.0.map(|c| f64::from(c).clamp(0.0, 1.0));
                 let white = 1.0 - a;
-                let lum = 0.2126 * (a * r + white) + 0.7152 * (a * g + white) + 0.0722 * (a * b + white);
+                let lum =
+                    0.2126 * (a * r + white) + 0.7152 * (a * g + white) + 0.0722 * (a * b + white);
                 let lum = lum.clamp(0.0, 1.0);
                 if invert {
                     lum
@@ -125,9 +126,10 @@ impl Target {
                 height,
                 values,
             } => {
-                let j = ((x / membrane.length * *width as f64).floor().max(0.0) as usize).min(width - 1);
-                let from_bottom =
-                    ((y / membrane.width * *height as f64).floor().max(0.0) as usize).min(height - 1);
+                let j = ((x / membrane.length * *width as f64).floor().max(0.0) as usize)
+                    .min(width - 1);
+                let from_bottom = ((y / membrane.width * *height as f64).floor().max(0.0) as usize)
+                    .min(height - 1);
                 values[(height - 1 - from_bottom) * width + j]
             }
             Target::Bump => bump_1d(membrane.length, x) * bump_1d(membrane.width, y),
@@ -153,8 +155,12 @@ impl Target {
                 t
             }
             Target::Bump => {
-                let ix: Vec<f64> = (1..=mx).map(|m| bump_sine_integral(membrane.length, m)).collect();
-                let iy: Vec<f64> = (1..=my).map(|n| bump_sine_integral(membrane.width, n)).collect();
+                let ix: Vec<f64> = (1..=mx)
+                    .map(|m| bump_sine_integral(membrane.length, m))
+                    .collect();
+                let iy: Vec<f64> = (1..=my)
+                    .map(|n| bump_sine_integral(membrane.width, n))
+                    .collect();
                 Mat::from_fn(mx, my, |i, j| c * ix[i] * iy[j])
             }
         }
@@ -220,9 +226,7 @@ fn bump_sine_integral(l: f64, m: usize) -> f64 {
 }
 
 fn second_derivative(p: &[f64]) -> Vec<f64> {
-    (2..p.len())
-        .map(|i| p[i] * (i * (i - 1)) as f64)
-        .collect()
+    (2..p.len()).map(|i| p[i] * (i * (i - 1)) as f64).collect()
 }
 
 #[cfg(test)]
@@ -245,6 +249,41 @@ mod tests {
             let exact = bump_sine_integral(l, m);
             assert!((s - exact).abs() < 1e-12, "m={m}: {s} vs {exact}");
         }
+    }
+
+    #[test]
+    fn image_coefficients_are_the_exact_integrals_over_pixels() {
+        // A 3 x 2 image (width 3, height 2) on a 2.0 x 1.5 membrane; the top row is y in
+        // [0.75, 1.5]. t_mn = 4/(lx ly) * sum_pixels v * int sin(kx x) dx * int sin(ky y) dy.
+        let m = Membrane {
+            length: 2.0,
+            width: 1.5,
+        };
+        let values = vec![0.1, 0.7, -0.3, 1.0, 0.0, 0.5];
+        let t = Target::from_pixels(3, 2, values.clone()).expect("image");
+        let c = t.coefficients(&m, 5, 4);
+        let int_sin = |k: f64, a: f64, b: f64| ((k * a).cos() - (k * b).cos()) / k;
+        for mi in 1..=5 {
+            for ni in 1..=4 {
+                let kx = mi as f64 * std::f64::consts::PI / m.length;
+                let ky = ni as f64 * std::f64::consts::PI / m.width;
+                let mut s = 0.0;
+                for r in 0..2 {
+                    for j in 0..3 {
+                        let (x0, x1) = (j as f64 * 2.0 / 3.0, (j + 1) as f64 * 2.0 / 3.0);
+                        let (y0, y1) = (1.5 - (r + 1) as f64 * 0.75, 1.5 - r as f64 * 0.75);
+                        s += values[r * 3 + j] * int_sin(kx, x0, x1) * int_sin(ky, y0, y1);
+                    }
+                }
+                let want = 4.0 / (m.length * m.width) * s;
+                assert!((c[(mi - 1, ni - 1)] - want).abs() < 1e-14, "({mi},{ni})");
+            }
+        }
+        let norm: f64 = values.iter().map(|v| v * v).sum::<f64>() * (2.0 / 3.0) * 0.75;
+        assert!((t.norm_sq(&m) - norm).abs() < 1e-14);
+        // top-left pixel is (x in [0, 2/3], y in [0.75, 1.5])
+        assert_eq!(t.value_at(&m, 0.1, 1.4), 0.1);
+        assert_eq!(t.value_at(&m, 1.9, 0.1), 0.5);
     }
 
     #[test]

@@ -1,0 +1,251 @@
+//! The `eoshape` binary: outputs, layouts and error paths.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use common::repo_path;
+
+fn scratch(name: &str) -> PathBuf {
+    static N: AtomicUsize = AtomicUsize::new(0);
+    let dir = std::env::temp_dir().join(format!(
+        "eoshape-cli-{}-{}-{name}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::SeqCst)
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn eoshape(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_eoshape"))
+        .args(args)
+        .output()
+        .expect("run eoshape")
+}
+
+fn read_json(p: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(p).expect("read")).expect("json")
+}
+
+#[test]
+fn design_writes_amplitudes_report_and_map() {
+    let out = scratch("design");
+    let o = eoshape(&[
+        "design",
+        "bump",
+        "--resolution",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(out.join("amplitudes.csv")).expect("csv");
+    let rows: Vec<Vec<f64>> = csv
+        .lines()
+        .map(|l| l.split(',').map(|v| v.parse().expect("number")).collect())
+        .collect();
+    assert_eq!(rows.len(), 4);
+    assert!(rows.iter().all(|r| r.len() == 4));
+    let r = read_json(&out.join("report.json"));
+    for key in [
+        "resolution",
+        "modes",
+        "lambda",
+        "time",
+        "method",
+        "rel_l2_error",
+        "max",
+        "min",
+        "amplitude_min",
+        "amplitude_max",
+        "rank",
+    ] {
+        assert!(r.get(key).is_some(), "report lacks {key}");
+    }
+    for key in ["target", "gram", "solve", "evaluate", "total"] {
+        assert!(r["timings_ms"].get(key).is_some(), "timings lack {key}");
+    }
+    assert_eq!(r["resolution"], 4);
+    assert!(r["time"].is_null());
+    assert_eq!(r["method"], "gauge");
+    assert_eq!(r["rank"], 12);
+    let amin = rows.iter().flatten().fold(f64::INFINITY, |a, &b| a.min(b));
+    assert!((amin - r["amplitude_min"].as_f64().unwrap()).abs() <= 1e-12 * amin.abs());
+    let png = image::open(out.join("deformation.png")).expect("png");
+    assert_eq!((png.width(), png.height()), (257, 257));
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn amplitudes_csv_is_laid_out_like_the_image() {
+    // first line = top row (largest y), first column = smallest x
+    let target = repo_path("targets/step-channel.png");
+    let out = scratch("layout");
+    let o = eoshape(&[
+        "design",
+        target.to_str().unwrap(),
+        "--resolution",
+        "6",
+        "--modes",
+        "40",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let t = eoshape::Target::from_image_path(&target, false).expect("target");
+    let s = eoshape::DesignSettings {
+        grid: eoshape::PatchGrid::square(6),
+        modes: eoshape::Modes::Fixed(40),
+        ..Default::default()
+    };
+    let d = eoshape::design(&t, &s).expect("design");
+    let csv = std::fs::read_to_string(out.join("amplitudes.csv")).expect("csv");
+    let first: Vec<f64> = csv
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    for (p, v) in first.iter().enumerate() {
+        let want = d.amplitude(p, 5);
+        assert!(
+            (v - want).abs() <= 1e-12 * want.abs().max(1.0),
+            "column {p}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn forward_writes_extremes_and_both_maps() {
+    let out = scratch("forward");
+    let patches = repo_path("tests/data/fig3-two-squares.json");
+    let o = eoshape(&[
+        "forward",
+        patches.to_str().unwrap(),
+        "--lambda",
+        "0.001",
+        "--grid",
+        "129",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = read_json(&out.join("report.json"));
+    let d_max = r["d_max"].as_f64().unwrap();
+    assert!((d_max - 3.66e-2).abs() < 1e-3, "{d_max}");
+    for key in ["d_min", "p_max", "p_min"] {
+        assert!(r[key].as_f64().is_some(), "{key}");
+    }
+    for f in ["deformation.png", "pressure.png"] {
+        let img = image::open(out.join(f)).expect("png");
+        assert_eq!(img.width(), 129);
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Runs a command that must fail: non-zero exit, one line on stderr, nothing in `out`.
+fn must_fail(args: &[&str], out: &Path, expect: &str) {
+    let o = eoshape(args);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{args:?} succeeded");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+    assert!(stderr.to_lowercase().contains(expect), "{args:?}: {stderr}");
+    let left = std::fs::read_dir(out).map(|d| d.count()).unwrap_or(0);
+    assert_eq!(left, 0, "{args:?} left files in {}", out.display());
+}
+
+#[test]
+fn bad_input_is_one_clear_line_and_leaves_nothing() {
+    let dir = scratch("bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    let corrupt = dir.join("corrupt.png");
+    std::fs::write(&corrupt, b"\x89PNG\r\n\x1a\nthis is not a png").unwrap();
+    let bad_json = dir.join("bad.json");
+    std::fs::write(&bad_json, "{\"patches\": [ {\"cx\": 1.0, ").unwrap();
+    let outside = dir.join("outside.json");
+    std::fs::write(
+        &outside,
+        r#"{"patches": [{"cx": 3.1, "cy": 1.0, "half_width": 0.2, "amplitude": 1.0}]}"#,
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let o = out.to_str().unwrap();
+    let fig3 = repo_path("tests/data/fig3-two-squares.json");
+    let f3 = fig3.to_str().unwrap();
+    must_fail(
+        &[
+            "design",
+            dir.join("missing.png").to_str().unwrap(),
+            "--out",
+            o,
+        ],
+        &out,
+        "cannot read image",
+    );
+    must_fail(
+        &["design", corrupt.to_str().unwrap(), "--out", o],
+        &out,
+        "cannot read image",
+    );
+    must_fail(
+        &["design", "bump", "--resolution", "0", "--out", o],
+        &out,
+        "resolution",
+    );
+    must_fail(
+        &[
+            "design",
+            "bump",
+            "--resolution",
+            "8",
+            "--modes",
+            "5",
+            "--out",
+            o,
+        ],
+        &out,
+        "modes",
+    );
+    must_fail(
+        &["design", "bump", "--modes", "many", "--out", o],
+        &out,
+        "modes",
+    );
+    must_fail(
+        &["design", "bump", "--lambda", "-1", "--out", o],
+        &out,
+        "lambda",
+    );
+    must_fail(
+        &["design", "bump", "--time", "-0.5", "--out", o],
+        &out,
+        "time",
+    );
+    must_fail(
+        &["design", "bump", "--method", "magic", "--out", o],
+        &out,
+        "method",
+    );
+    must_fail(
+        &["forward", bad_json.to_str().unwrap(), "--out", o],
+        &out,
+        "cannot parse",
+    );
+    must_fail(
+        &["forward", outside.to_str().unwrap(), "--out", o],
+        &out,
+        "outside the membrane",
+    );
+    must_fail(
+        &["forward", f3, "--lambda", "-2", "--out", o],
+        &out,
+        "lambda",
+    );
+    must_fail(&["forward", f3, "--time", "-1", "--out", o], &out, "time");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,162 @@
+//! Regression suite on the reconstruction error: `tests/golden/core.json` holds
+//! rel_l2_error, max, min and the amplitude norm for fixed (target, D, lambda, t, method)
+//! cases. A value that moves past its tolerance fails the test.
+//!
+//! When a change is meant to move them, regenerate the file and see what moved:
+//! `EOSHAPE_BLESS=1 cargo test --release --test regression`.
+
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+use eoshape::{design, DesignSettings, Method, PatchGrid, Target};
+
+/// Tolerances: the error is a minimum and stable to rounding; the extremes and the
+/// amplitudes inherit the conditioning of the Gram matrix (~1e10 at D = 28), so they get
+/// looser, stated bounds.
+const REL_ERROR_TOL: f64 = 1e-6;
+const EXTREME_ABS_TOL: f64 = 1e-5;
+const AMP_NORM_REL_TOL: f64 = 1e-4;
+
+#[derive(Serialize, Deserialize, Clone, Debug)]
+struct Case {
+    target: String,
+    resolution: usize,
+    lambda: f64,
+    time: Option<f64>,
+    method: String,
+    rel_l2_error: f64,
+    max: f64,
+    min: f64,
+    amplitude_norm: f64,
+}
+
+fn cases() -> Vec<(String, usize, f64, Option<f64>, Method)> {
+    vec![
+        ("step-channel.png".into(), 28, 0.0, None, Method::Gauge),
+        ("step-channel.png".into(), 14, 1e-3, None, Method::Gauge),
+        ("step-channel.png".into(), 14, 0.0, Some(0.5), Method::Gauge),
+        ("bump".into(), 4, 0.0, None, Method::Gauge),
+        ("bump".into(), 6, 0.0, None, Method::Gauge),
+        ("bump".into(), 8, 0.0, None, Method::Gauge),
+        ("bump".into(), 8, 1.0, None, Method::EigThreshold),
+    ]
+}
+
+fn golden_path() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/core.json")
+}
+
+fn run(target: &str, d: usize, lambda: f64, time: Option<f64>, method: Method) -> Case {
+    let t = if target == "bump" {
+        Target::Bump
+    } else {
+        let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("targets")
+            .join(target);
+        Target::from_image_path(&p, false).expect("shipped target")
+    };
+    let s = DesignSettings {
+        grid: PatchGrid::square(d),
+        lambda,
+        time,
+        method,
+        ..DesignSettings::default()
+    };
+    let r = design(&t, &s).expect("design").report;
+    Case {
+        target: target.into(),
+        resolution: d,
+        lambda,
+        time,
+        method: method.name().into(),
+        rel_l2_error: r.rel_l2_error,
+        max: r.max,
+        min: r.min,
+        amplitude_norm: r.amplitude_norm,
+    }
+}
+
+fn moved(old: &Case, new: &Case) -> Vec<String> {
+    let mut out = Vec::new();
+    let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(f64::MIN_POSITIVE);
+    if rel(new.rel_l2_error, old.rel_l2_error) > REL_ERROR_TOL {
+        out.push(format!(
+            "rel_l2_error {} -> {}",
+            old.rel_l2_error, new.rel_l2_error
+        ));
+    }
+    if (new.max - old.max).abs() > EXTREME_ABS_TOL {
+        out.push(format!("max {} -> {}", old.max, new.max));
+    }
+    if (new.min - old.min).abs() > EXTREME_ABS_TOL {
+        out.push(format!("min {} -> {}", old.min, new.min));
+    }
+    if rel(new.amplitude_norm, old.amplitude_norm) > AMP_NORM_REL_TOL {
+        out.push(format!(
+            "amplitude_norm {} -> {}",
+            old.amplitude_norm, new.amplitude_norm
+        ));
+    }
+    out
+}
+
+#[test]
+fn reconstruction_errors_match_the_golden_file() {
+    let fresh: Vec<Case> = cases()
+        .into_iter()
+        .map(|(t, d, l, time, m)| run(&t, d, l, time, m))
+        .collect();
+    let bless = std::env::var_os("EOSHAPE_BLESS").is_some();
+    let old: Vec<Case> = std::fs::read_to_string(golden_path())
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok())
+        .unwrap_or_default();
+    let mut report = Vec::new();
+    for new in &fresh {
+        let key = |c: &Case| {
+            (
+                c.target.clone(),
+                c.resolution,
+                c.lambda.to_bits(),
+                c.time.map(f64::to_bits),
+                c.method.clone(),
+            )
+        };
+        match old.iter().find(|o| key(o) == key(new)) {
+            Some(o) => {
+                for m in moved(o, new) {
+                    report.push(format!(
+                        "{} D={} lambda={} t={:?} {}: {m}",
+                        new.target, new.resolution, new.lambda, new.time, new.method
+                    ));
+                }
+            }
+            None => report.push(format!(
+                "{} D={} lambda={} t={:?} {}: new case",
+                new.target, new.resolution, new.lambda, new.time, new.method
+            )),
+        }
+    }
+    if bless {
+        let text = serde_json::to_string_pretty(&fresh).expect("serialise") + "\n";
+        std::fs::write(golden_path(), text).expect("write golden file");
+        eprintln!(
+            "blessed {} cases; moved:\n{}",
+            fresh.len(),
+            report.join("\n")
+        );
+        return;
+    }
+    assert_eq!(
+        old.len(),
+        fresh.len(),
+        "golden file has {} cases, suite has {}",
+        old.len(),
+        fresh.len()
+    );
+    assert!(
+        report.is_empty(),
+        "values moved past tolerance:\n{}",
+        report.join("\n")
+    );
+}
