@@ -172,6 +172,9 @@ pub struct DesignReport {
     pub max: f64,
     pub min: f64,
     pub render_points: usize,
+    /// $\|d - d_M\|/\|t\|$: the part of the design's deformation in the evaluation modes
+    /// beyond the $M$ the solve used (0 for fixed modes, where the two are the same).
+    pub unseen_deformation: f64,
     pub amplitude_min: f64,
     pub amplitude_max: f64,
     pub amplitude_norm: f64,
@@ -328,6 +331,16 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
         }
     }
     let tail = target_tail_sq(&far.t, membrane.parseval(), norm_sq, far.basis.modes_x);
+    // the design's deformation in modes the solve did not see (beyond M, within M_e)
+    let mut unseen = 0.0;
+    for j in 0..dcoef.ncols() {
+        for i in 0..dcoef.nrows() {
+            if i >= m || j >= m {
+                unseen += dcoef[(i, j)].powi(2);
+            }
+        }
+    }
+    let unseen_deformation = (membrane.parseval() * unseen / norm_sq).sqrt();
     let err_sq = membrane.parseval() * resid + tail;
     let rel_l2_error = (err_sq / norm_sq).sqrt();
     let deformation = ModalField {
@@ -357,6 +370,7 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
         max: rendered.max(),
         min: rendered.min(),
         render_points: n,
+        unseen_deformation,
         amplitude_min: amp.iter().copied().fold(f64::INFINITY, f64::min),
         amplitude_max: amp.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         amplitude_norm: amp.iter().map(|v| v * v).sum::<f64>().sqrt(),

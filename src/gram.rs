@@ -18,7 +18,8 @@
 //! bounded with $|X|,|Y|\le 1$, $k^2\ge\pi^2(m^2+n^2)/\ell^2$ ($\ell = \max(l_x,l_y)$) by
 //! $$\operatorname{tr}(A_\infty - A_M) \le D_xD_y\frac{64\,l_y\ell^8}{l_x\pi^{10}}
 //!   \frac{\pi^2/(42M^7) + 1/(9M^8)}{(1+\lambda\pi^2M^2/\ell^2)^2}.$$
-//! $M$ is the least with this below `tol`$\cdot\operatorname{tr}(A_M)$. For the right side,
+//! $M$ is the least with this below `tol`$\cdot\operatorname{tr}(A_M)$, and at least $2D$
+//! (the patch factors alias with period $2D$ in the mode index). For the right side,
 //! Cauchy–Schwarz gives $\|b_\infty - b_M\|_2 \le \sqrt{\operatorname{tr}(A_\infty-A_M)}\,
 //! \|t - t_M\|$, where the target's tail norm is exact (pixel norm minus Parseval sum);
 //! $M$ grows until this is below `tol`$\cdot\|b_M\|$.
@@ -131,7 +132,11 @@ pub(crate) fn modes_for_gram(
     basis: &ModalBasis,
     tol: f64,
 ) -> Result<(usize, f64)> {
-    let start = grid.nx.max(grid.ny).max(1);
+    // At least two modes per patch: X_p(m) repeats with period 2D_x in m (up to the decay
+    // of s), so modes up to 2D are needed to see every direction that tells neighbouring
+    // patches apart, however fast the trace converges (it converges at M ~ D when lambda
+    // is large, and the design then misses the small-eigenvalue directions it relies on).
+    let start = 2 * grid.nx.max(grid.ny);
     let mut probe = *basis;
     probe.modes_x = MAX_AUTO_MODES;
     probe.modes_y = MAX_AUTO_MODES;
