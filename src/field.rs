@@ -56,12 +56,51 @@ pub(crate) fn nodes(n: usize, l: f64) -> Vec<f64> {
     (0..n).map(|i| l * i as f64 / (n - 1) as f64).collect()
 }
 
+/// Where mode `m` (1-based) lands on `n` nodes: `Some((m', sign))` or `None` (zero there).
+fn alias(m: usize, n: usize) -> Option<(usize, f64)> {
+    let period = 2 * (n - 1);
+    let r = m % period;
+    if r == 0 || r == n - 1 {
+        None
+    } else if r < n - 1 {
+        Some((r, 1.0))
+    } else {
+        Some((period - r, -1.0))
+    }
+}
+
+/// The coefficients folded onto the modes a node grid can tell apart, when there are more.
+fn fold_for_nodes(c: &Mat<f64>, nx: usize, ny: usize) -> Option<Mat<f64>> {
+    if nx < 3 || ny < 3 || (c.nrows() < nx - 1 && c.ncols() < ny - 1) {
+        return None;
+    }
+    let (fx, fy) = (c.nrows().min(nx - 2), c.ncols().min(ny - 2));
+    let mut out = Mat::<f64>::zeros(fx, fy);
+    let rows: Vec<_> = (1..=c.nrows()).map(|m| alias(m, nx)).collect();
+    for (j, cy) in (1..=c.ncols()).map(|n| alias(n, ny)).enumerate() {
+        let Some((nj, sy)) = cy else { continue };
+        for (i, cx) in rows.iter().enumerate() {
+            if let Some((mi, sx)) = *cx {
+                out[(mi - 1, nj - 1)] += sx * sy * c[(i, j)];
+            }
+        }
+    }
+    Some(out)
+}
+
 impl ModalField {
     /// Samples the field on `nx` x `ny` nodes.
+    ///
+    /// On nodes $x_i = i\,l/(N-1)$ the mode $m$ takes the values of mode $m'$ (or minus
+    /// them) with $m \equiv \pm m' \pmod{2(N-1)}$, and vanishes where $m \equiv 0$ or
+    /// $N-1$; the coefficients are folded into the first $N-2$ modes first, so rendering
+    /// costs no more than $N$ modes however many the field has, and stays exact.
     pub fn evaluate(&self, nx: usize, ny: usize) -> GridField {
-        let sx = node_sine_table(nx, self.coeffs.nrows());
-        let sy = node_sine_table(ny, self.coeffs.ncols());
-        let v = &sx * &self.coeffs * sy.transpose(); // nx x ny
+        let folded = fold_for_nodes(&self.coeffs, nx, ny);
+        let c = folded.as_ref().unwrap_or(&self.coeffs);
+        let sx = node_sine_table(nx, c.nrows());
+        let sy = node_sine_table(ny, c.ncols());
+        let v = &sx * c * sy.transpose(); // nx x ny
         let mut values = vec![0.0; nx * ny];
         for iy in 0..ny {
             let row = ny - 1 - iy;
@@ -103,6 +142,31 @@ impl ModalField {
         ModalField {
             membrane: self.membrane,
             coeffs,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn folded_rendering_equals_direct_summation() {
+        let membrane = Membrane {
+            length: 2.0,
+            width: 3.0,
+        };
+        let coeffs = Mat::from_fn(70, 55, |i, j| ((i * 31 + j * 17) % 23) as f64 / 23.0 - 0.4);
+        let f = ModalField { membrane, coeffs };
+        let (nx, ny) = (17, 12);
+        let g = f.evaluate(nx, ny);
+        let xs = nodes(nx, membrane.length);
+        let ys = nodes(ny, membrane.width);
+        for iy in 0..ny {
+            for ix in 0..nx {
+                let direct = f.value_at(xs[ix], ys[iy]);
+                assert!((g.at(ix, iy) - direct).abs() < 1e-11, "({ix},{iy})");
+            }
         }
     }
 }

@@ -262,9 +262,10 @@ impl ModalBlock {
 /// The right-side error is bounded in two parts: for some $M' \ge M$,
 /// $\|b_\infty - b_M\| \le \|b_{M'} - b_M\| + \sqrt{\operatorname{tr}(A_\infty - A_{M'})}\,
 /// \|t - t_{M'}\|$; the first term is computed exactly, the second (Cauchy–Schwarz) is only
-/// needed far out. $M'$ is where the second term alone is below half the tolerance, using
-/// the target's tail at the Gram's $M$ (an upper bound: the tail only shrinks); $M$ is then
-/// the least mode count (by bisection) whose total bound meets the tolerance.
+/// needed far out. $M'$ is first guessed from the target's tail at the Gram's $M$ (taken to
+/// fall at least like $1/M$), then checked with the exact tail at $M'$ and grown by 25 %
+/// until the bound holds; $M$ is the least mode count (by bisection) whose total bound
+/// meets the tolerance.
 pub(crate) fn auto_modes(
     grid: &PatchGrid,
     basis: &ModalBasis,
@@ -295,8 +296,13 @@ pub(crate) fn auto_modes(
         first.y.as_ref(),
         first.rhs_weight().as_ref(),
     ));
+    // First guess for M': the target's tail energy decays at least like 1/M for an image
+    // with jumps; the guess is verified below with the exact tail and grown if short.
     let mut far = (m_gram..=MAX_AUTO_MODES)
-        .find(|&m| gram_tail_bound(grid, basis, m) * tail0 <= (0.5 * tol * b0).powi(2))
+        .find(|&m| {
+            let predicted_tail = tail0 * m_gram as f64 / m as f64;
+            gram_tail_bound(grid, basis, m) * predicted_tail <= (0.5 * tol * b0).powi(2)
+        })
         .ok_or_else(not_converged)?;
     loop {
         let block = if far > m_gram {
