@@ -162,9 +162,9 @@ mod tests {
         let g = f.evaluate(nx, ny);
         let xs = nodes(nx, membrane.length);
         let ys = nodes(ny, membrane.width);
-        for iy in 0..ny {
-            for ix in 0..nx {
-                let direct = f.value_at(xs[ix], ys[iy]);
+        for (iy, y) in ys.iter().enumerate() {
+            for (ix, x) in xs.iter().enumerate() {
+                let direct = f.value_at(*x, *y);
                 assert!((g.at(ix, iy) - direct).abs() < 1e-11, "({ix},{iy})");
             }
         }
