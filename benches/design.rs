@@ -59,5 +59,35 @@ fn bench_design(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_design);
+fn bench_bounded(c: &mut Criterion) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel.toml");
+    let scene = eoshape::Scene::from_path(&path).expect("shipped scene");
+    let target = step_channel();
+    let r = eoshape::design_scene(&scene, &target)
+        .expect("bounded")
+        .report;
+    eprintln!(
+        "bounded step channel D=28: rel error {:.4} (unbounded {:.4}), {} patches at a bound, {} QP iterations",
+        r.rel_l2_error, r.unbounded_rel_l2_error, r.bounds_active, r.solver.iterations
+    );
+    let mut g = c.benchmark_group("step-channel-D28-bounded");
+    g.sample_size(20);
+    g.measurement_time(Duration::from_secs(15));
+    g.bench_function("design_scene (clarabel QP)", |b| {
+        b.iter(|| eoshape::design_scene(black_box(&scene), black_box(&target)).expect("bounded"))
+    });
+    g.bench_function("unbounded design of the same scene", |b| {
+        let sc = scene.scaling();
+        let s = DesignSettings {
+            grid: PatchGrid::square(28),
+            lambda: sc.lambda,
+            membrane: sc.membrane,
+            ..DesignSettings::default()
+        };
+        b.iter(|| design(black_box(&target), black_box(&s)).expect("design"))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench_design, bench_bounded);
 criterion_main!(benches);

@@ -150,9 +150,20 @@ pub(crate) fn periodic_sine_table(
     p: usize,
     step: impl Fn(usize) -> usize,
 ) -> faer::Mat<f64> {
+    periodic_table(rows, modes, p, step, f64::sin)
+}
+
+/// As [`periodic_sine_table`] for any $2\pi$-periodic `wave` (sine or cosine).
+pub(crate) fn periodic_table(
+    rows: usize,
+    modes: usize,
+    p: usize,
+    step: impl Fn(usize) -> usize,
+    wave: fn(f64) -> f64,
+) -> faer::Mat<f64> {
     let period = 2 * p;
     let table: Vec<f64> = (0..period)
-        .map(|r| (PI * r as f64 / p as f64).sin())
+        .map(|r| wave(PI * r as f64 / p as f64))
         .collect();
     let steps: Vec<usize> = (0..rows).map(|i| step(i) % period).collect();
     let mut angle = vec![0usize; rows];
@@ -177,4 +188,12 @@ pub(crate) fn node_sine_table(n: usize, modes: usize) -> faer::Mat<f64> {
         return faer::Mat::from_fn(n, modes, |_, j| (PI * (j + 1) as f64 / 2.0).sin());
     }
     periodic_sine_table(n, modes, n - 1, |i| i)
+}
+
+/// $\cos(k_j x_i)$ on the same nodes.
+pub(crate) fn node_cosine_table(n: usize, modes: usize) -> faer::Mat<f64> {
+    if n < 2 {
+        return faer::Mat::from_fn(n, modes, |_, j| (PI * (j + 1) as f64 / 2.0).cos());
+    }
+    periodic_table(n, modes, n - 1, |i| i, f64::cos)
 }

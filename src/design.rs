@@ -208,15 +208,7 @@ impl Design {
 
     /// `amplitudes.csv`: one line per patch row, top row first, smallest x first.
     pub fn amplitudes_csv(&self) -> String {
-        let mut out = String::new();
-        for q in (0..self.grid.ny).rev() {
-            let row: Vec<String> = (0..self.grid.nx)
-                .map(|p| format!("{:.17e}", self.amplitude(p, q)))
-                .collect();
-            out.push_str(&row.join(","));
-            out.push('\n');
-        }
-        out
+        grid_csv(&self.grid, &self.amplitudes)
     }
 }
 
@@ -224,10 +216,24 @@ fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
-/// Designs patch amplitudes for `target`.
-pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
+/// Everything modal a design needs before its solve.
+pub(crate) struct Setup {
+    pub grid: PatchGrid,
+    pub membrane: Membrane,
+    /// The block the convergence bounds were taken on (evaluation modes $M_e$).
+    pub far: ModalBlock,
+    /// The solve's block ($M$ modes).
+    pub block: ModalBlock,
+    /// $\|t\|^2$.
+    pub norm_sq: f64,
+    pub mode_tol: Option<f64>,
+    pub gram_tail: Option<f64>,
+    pub rhs_tail: Option<f64>,
+}
+
+/// Picks the modes and computes the target's coefficients (stage 1 of a design).
+pub(crate) fn setup(target: &Target, settings: &DesignSettings) -> Result<Setup> {
     settings.validate()?;
-    let start = Instant::now();
     let grid = settings.grid;
     let membrane = settings.membrane;
     let norm_sq = target.norm_sq(&membrane);
@@ -243,9 +249,6 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
         lambda: settings.lambda,
         time: settings.time,
     };
-
-    // Stage 1: modes and target coefficients.
-    let t0 = Instant::now();
     let (far, mode_tol, gram_tail, rhs_tail, m) = match settings.modes {
         Modes::Fixed(m) => (
             ModalBlock::new(&grid, basis_for(m), target),
@@ -271,7 +274,105 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
     } else {
         far.restrict(m)
     };
-    let basis = block.basis;
+    Ok(Setup {
+        grid,
+        membrane,
+        far,
+        block,
+        norm_sq,
+        mode_tol,
+        gram_tail,
+        rhs_tail,
+    })
+}
+
+/// A design's deformation, evaluated on the far block.
+pub(crate) struct Evaluation {
+    pub deformation: ModalField,
+    pub rel_l2_error: f64,
+    pub unseen_deformation: f64,
+    pub rendered: GridField,
+}
+
+/// The deformation of amplitudes `amp` (index $qD_x+p$), its exact error against the
+/// target and its values on an `n` x `n` render grid.
+///
+/// The deformation is evaluated on the (larger) block the convergence bounds used, so
+/// the error and extremes include the design's own modal tail beyond the solve's M.
+pub(crate) fn evaluate(setup: &Setup, amp: &[f64], n: usize) -> Evaluation {
+    let (grid, far, m) = (&setup.grid, &setup.far, setup.block.basis.modes_x);
+    let parseval = setup.membrane.parseval();
+    let amat = Mat::from_fn(grid.nx, grid.ny, |p, qq| amp[qq * grid.nx + p]);
+    let mut dcoef = &far.x * &amat * far.y.transpose();
+    let (mut resid, mut unseen) = (0.0, 0.0);
+    for j in 0..dcoef.ncols() {
+        for i in 0..dcoef.nrows() {
+            dcoef[(i, j)] *= far.s[(i, j)];
+            resid += (dcoef[(i, j)] - far.t[(i, j)]).powi(2);
+            if i >= m || j >= m {
+                unseen += dcoef[(i, j)].powi(2);
+            }
+        }
+    }
+    let tail = target_tail_sq(&far.t, parseval, setup.norm_sq, far.basis.modes_x);
+    let deformation = ModalField {
+        membrane: setup.membrane,
+        coeffs: dcoef,
+    };
+    let rendered = deformation.evaluate(n, n);
+    Evaluation {
+        rel_l2_error: ((parseval * resid + tail) / setup.norm_sq).sqrt(),
+        unseen_deformation: (parseval * unseen / setup.norm_sq).sqrt(),
+        deformation,
+        rendered,
+    }
+}
+
+/// $a = (I_{D_y}\otimes Q)\,\hat a$: the reduced unknowns (index $q(D_x-1)+k$) back to
+/// patch amplitudes (index $qD_x + p$).
+fn expand_gauge(grid: &PatchGrid, q: &Mat<f64>, reduced: &[f64]) -> Vec<f64> {
+    let nk = grid.nx - 1;
+    let mut amp = vec![0.0; grid.len()];
+    for qq in 0..grid.ny {
+        for p in 0..grid.nx {
+            amp[qq * grid.nx + p] = (0..nk).map(|k| q[(p, k)] * reduced[qq * nk + k]).sum();
+        }
+    }
+    amp
+}
+
+/// The minimum-norm design by exact gauge removal: amplitudes and warnings.
+pub(crate) fn gauge_solve(su: &Setup) -> Result<(Vec<f64>, Vec<String>)> {
+    let block = &su.block;
+    let q = helmert(su.grid.nx);
+    let xf = &block.x * &q;
+    let gram_weight = block.gram_weight();
+    let a = gram(&xf, &block.y, &gram_weight);
+    let b = rhs(xf.as_ref(), block.y.as_ref(), block.rhs_weight().as_ref());
+    let sol = solve_spd(a, &b, || gram(&xf, &block.y, &gram_weight))?;
+    Ok((expand_gauge(&su.grid, &q, &sol.x), sol.warnings))
+}
+
+/// Values per patch (index $qD_x+p$) as CSV laid out like the image: top row first.
+pub(crate) fn grid_csv(grid: &PatchGrid, values: &[f64]) -> String {
+    let mut out = String::new();
+    for q in (0..grid.ny).rev() {
+        let row: Vec<String> = (0..grid.nx)
+            .map(|p| format!("{:.17e}", values[q * grid.nx + p]))
+            .collect();
+        out.push_str(&row.join(","));
+        out.push('\n');
+    }
+    out
+}
+
+/// Designs patch amplitudes for `target`.
+pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
+    let start = Instant::now();
+    // Stage 1: modes and target coefficients.
+    let t0 = Instant::now();
+    let su = setup(target, settings)?;
+    let (grid, block) = (su.grid, &su.block);
     let t_target = ms(t0);
 
     // Stage 2: Gram matrix and right side.
@@ -293,15 +394,7 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
         Method::Gauge => {
             let sol = solve_spd(a, &b, || gram(&xf, &block.y, &gram_weight))?;
             warnings.extend(sol.warnings);
-            let nk = grid.nx - 1;
-            // a(p, q) = sum_k Q(p, k) a_r(k, q)
-            let mut amp = vec![0.0; grid.len()];
-            for qq in 0..grid.ny {
-                for p in 0..grid.nx {
-                    amp[qq * grid.nx + p] = (0..nk).map(|k| q[(p, k)] * sol.x[qq * nk + k]).sum();
-                }
-            }
-            (amp, sol.rank)
+            (expand_gauge(&grid, &q, &sol.x), sol.rank)
         }
         Method::EigThreshold => {
             let sol = solve_eig_threshold(&a, &b)?;
@@ -319,58 +412,30 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
 
     // Stage 4: deformation, exact error, render grid.
     let t3 = Instant::now();
-    // The deformation is evaluated on the (larger) block the convergence bounds used, so
-    // the error and extremes include the design's own modal tail beyond the solve's M.
-    let amat = Mat::from_fn(grid.nx, grid.ny, |p, qq| amp[qq * grid.nx + p]);
-    let mut dcoef = &far.x * &amat * far.y.transpose();
-    let mut resid = 0.0;
-    for j in 0..dcoef.ncols() {
-        for i in 0..dcoef.nrows() {
-            dcoef[(i, j)] *= far.s[(i, j)];
-            resid += (dcoef[(i, j)] - far.t[(i, j)]).powi(2);
-        }
-    }
-    let tail = target_tail_sq(&far.t, membrane.parseval(), norm_sq, far.basis.modes_x);
-    // the design's deformation in modes the solve did not see (beyond M, within M_e)
-    let mut unseen = 0.0;
-    for j in 0..dcoef.ncols() {
-        for i in 0..dcoef.nrows() {
-            if i >= m || j >= m {
-                unseen += dcoef[(i, j)].powi(2);
-            }
-        }
-    }
-    let unseen_deformation = (membrane.parseval() * unseen / norm_sq).sqrt();
-    let err_sq = membrane.parseval() * resid + tail;
-    let rel_l2_error = (err_sq / norm_sq).sqrt();
-    let deformation = ModalField {
-        membrane,
-        coeffs: dcoef,
-    };
     let n = settings.render_nodes();
-    let rendered = deformation.evaluate(n, n);
+    let ev = evaluate(&su, &amp, n);
     let t_eval = ms(t3);
 
-    if amp.iter().any(|v| !v.is_finite()) || !rel_l2_error.is_finite() {
+    if amp.iter().any(|v| !v.is_finite()) || !ev.rel_l2_error.is_finite() {
         warnings.push("the solve produced non-finite amplitudes".into());
     }
     let report = DesignReport {
         resolution: Resolution(grid),
-        modes: basis.modes_x,
-        evaluation_modes: far.basis.modes_x,
+        modes: block.basis.modes_x,
+        evaluation_modes: su.far.basis.modes_x,
         modes_auto: matches!(settings.modes, Modes::Auto { .. }),
-        mode_tolerance: mode_tol,
-        gram_tail,
-        rhs_tail,
+        mode_tolerance: su.mode_tol,
+        gram_tail: su.gram_tail,
+        rhs_tail: su.rhs_tail,
         lambda: settings.lambda,
         time: settings.time,
         method: settings.method.name(),
         target: target.describe(),
-        rel_l2_error,
-        max: rendered.max(),
-        min: rendered.min(),
+        rel_l2_error: ev.rel_l2_error,
+        max: ev.rendered.max(),
+        min: ev.rendered.min(),
         render_points: n,
-        unseen_deformation,
+        unseen_deformation: ev.unseen_deformation,
         amplitude_min: amp.iter().copied().fold(f64::INFINITY, f64::min),
         amplitude_max: amp.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         amplitude_norm: amp.iter().map(|v| v * v).sum::<f64>().sqrt(),
@@ -388,9 +453,9 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
     Ok(Design {
         grid,
         amplitudes: amp,
-        deformation,
-        basis: far.basis,
-        rendered,
+        deformation: ev.deformation,
+        basis: su.far.basis,
+        rendered: ev.rendered,
         report,
     })
 }

@@ -7,7 +7,7 @@
 
 use faer::Mat;
 
-use crate::basis::{node_sine_table, Membrane, ModalBasis};
+use crate::basis::{node_cosine_table, node_sine_table, Membrane, ModalBasis};
 
 /// A field on the membrane held as sine coefficients.
 #[derive(Clone, Debug)]
@@ -111,6 +111,37 @@ impl ModalField {
         GridField { nx, ny, values }
     }
 
+    /// $|\nabla f|^2$ on `nx` x `ny` nodes, from the coefficients:
+    /// $\partial_x f = \sum c_{mn} k_x \cos(k_x x)\sin(k_y y)$ and likewise in y.
+    pub fn gradient_sq(&self, nx: usize, ny: usize) -> GridField {
+        let (mx, my) = (self.coeffs.nrows(), self.coeffs.ncols());
+        let (lx, ly) = (self.membrane.length, self.membrane.width);
+        let k = |j: usize, l: f64| (j + 1) as f64 * std::f64::consts::PI / l;
+        let sx = node_sine_table(nx, mx);
+        let sy = node_sine_table(ny, my);
+        let mut cx = node_cosine_table(nx, mx);
+        let mut cy = node_cosine_table(ny, my);
+        for j in 0..mx {
+            cx.col_as_slice_mut(j)
+                .iter_mut()
+                .for_each(|v| *v *= k(j, lx));
+        }
+        for j in 0..my {
+            cy.col_as_slice_mut(j)
+                .iter_mut()
+                .for_each(|v| *v *= k(j, ly));
+        }
+        let gx = &cx * &self.coeffs * sy.transpose();
+        let gy = &sx * &self.coeffs * cy.transpose();
+        let mut values = vec![0.0; nx * ny];
+        for iy in 0..ny {
+            for ix in 0..nx {
+                values[(ny - 1 - iy) * nx + ix] = gx[(ix, iy)].powi(2) + gy[(ix, iy)].powi(2);
+            }
+        }
+        GridField { nx, ny, values }
+    }
+
     /// The field at one point.
     pub fn value_at(&self, x: f64, y: f64) -> f64 {
         let (mx, my) = (self.coeffs.nrows(), self.coeffs.ncols());
@@ -131,7 +162,7 @@ impl ModalField {
 
     /// The exact $L^2$ norm squared (Parseval).
     pub fn norm_sq(&self) -> f64 {
-        self.membrane.parseval() * self.coeffs.squared_norm_l2()
+        self.membrane.parseval() * self.coeffs.norm_l2().powi(2)
     }
 
     /// The pressure $p = \lambda\nabla^4 d - \nabla^2 d$ of this deformation.
@@ -149,6 +180,23 @@ impl ModalField {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn gradient_matches_finite_differences() {
+        let membrane = Membrane::default();
+        let coeffs = Mat::from_fn(12, 9, |i, j| 1.0 / ((i + 1) * (j + 2)) as f64);
+        let f = ModalField { membrane, coeffs };
+        let n = 33;
+        let g = f.gradient_sq(n, n);
+        let xs = nodes(n, membrane.length);
+        let h = 1e-6;
+        for (iy, ix) in [(5usize, 7usize), (16, 16), (30, 2)] {
+            let (x, y) = (xs[ix], xs[iy]);
+            let dx = (f.value_at(x + h, y) - f.value_at(x - h, y)) / (2.0 * h);
+            let dy = (f.value_at(x, y + h) - f.value_at(x, y - h)) / (2.0 * h);
+            assert!((g.at(ix, iy) - (dx * dx + dy * dy)).abs() < 1e-7);
+        }
+    }
 
     #[test]
     fn folded_rendering_equals_direct_summation() {

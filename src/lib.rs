@@ -16,9 +16,11 @@
 //! - [`Target`]: images and the paper's bump with exact sine coefficients;
 //! - Gram assembly by dense products, with the mode count chosen to a tolerance;
 //! - solvers: exact gauge removal ([`Method::Gauge`]) and the paper's eigenvalue threshold;
-//! - [`design`] and [`forward`], rendering and all-or-nothing output folders.
+//! - [`design`] and [`forward`], rendering and all-or-nothing output folders;
+//! - physical [`Scene`]s in SI units and their bounded design ([`design_scene`], clarabel).
 
 mod basis;
+mod bounded;
 mod design;
 mod error;
 mod field;
@@ -28,17 +30,20 @@ mod output;
 mod patches;
 mod quadrature;
 mod render;
+mod scene;
 mod solve;
 mod target;
 
 pub use basis::{Membrane, ModalBasis};
+pub use bounded::{design_scene, SceneDesign, SceneReport, SolverReport, Validity};
 pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};
 pub use error::{Error, Result};
 pub use field::{GridField, ModalField};
 pub use forward::{forward, Forward, ForwardReport, ForwardSettings, PatchSet};
-pub use output::{write_design, write_files, write_forward};
+pub use output::{write_design, write_files, write_forward, write_scene_design};
 pub use patches::{patch_response, Patch, PatchGrid};
 pub use quadrature::quadrature_gram;
 pub use render::colour_map;
+pub use scene::{Actuation, Fluid, Hardware, ResolutionSpec, Scaling, Scene, SceneTarget, Sheet};
 pub use solve::Method;
 pub use target::Target;

@@ -4,7 +4,10 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
-use eoshape::{DesignSettings, ForwardSettings, Method, Modes, PatchGrid, PatchSet, Target};
+use eoshape::{
+    DesignSettings, ForwardSettings, Hardware, Method, Modes, PatchGrid, PatchSet, ResolutionSpec,
+    Scene, Target,
+};
 
 #[derive(Parser)]
 #[command(
@@ -19,13 +22,19 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Design patch amplitudes for a target image (black = raised) or `bump`.
+    /// Design patch amplitudes for a target image (black = raised) or `bump`; with
+    /// `--scene`, the bounded design of a physical device in SI units.
     Design {
-        /// Image path, or `bump` for the paper's analytic target (eq. 5.4).
-        target: String,
-        /// D: patches per side (D x D grid).
-        #[arg(long, default_value_t = 28)]
-        resolution: usize,
+        /// Image path, or `bump` for the paper's analytic target (eq. 5.4); overrides the
+        /// scene's target when `--scene` is given.
+        target: Option<String>,
+        /// A device description (TOML, SI units): design zeta potentials or fields within
+        /// the hardware's bounds.
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// D: patches per side (D x D grid); 28 unless a scene says otherwise.
+        #[arg(long)]
+        resolution: Option<usize>,
         /// Modes per direction, or `auto` to converge the Gram matrix and right side.
         #[arg(long, default_value = "auto")]
         modes: String,
@@ -44,9 +53,9 @@ enum Command {
         /// Relative tolerance of `--modes auto`.
         #[arg(long, default_value_t = 1e-6)]
         tolerance: f64,
-        /// Output folder.
+        /// Output folder (for a scene, `out/<scene name>` when absent).
         #[arg(long)]
-        out: PathBuf,
+        out: Option<PathBuf>,
     },
     /// Deformation and pressure of given patches.
     Forward {
@@ -71,6 +80,65 @@ fn run() -> Result<()> {
     match Cli::parse().command {
         Command::Design {
             target,
+            scene: Some(scene_path),
+            resolution,
+            invert,
+            out,
+            ..
+        } => {
+            let mut scene = Scene::from_path(&scene_path)?;
+            if let Some(d) = resolution {
+                scene.actuation.resolution = ResolutionSpec::Square(d);
+            }
+            if let Some(t) = target {
+                scene.target.image = if t == "bump" {
+                    t
+                } else {
+                    std::path::absolute(&t)?.display().to_string()
+                };
+                scene.target.invert = invert;
+            }
+            scene.validate()?;
+            let target = match scene.target_path() {
+                None => Target::Bump,
+                Some(p) => Target::from_image_path(&p, scene.target.invert)?,
+            };
+            let out = out.unwrap_or_else(|| {
+                let stem = scene_path
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| "scene".into());
+                PathBuf::from("out").join(stem)
+            });
+            let d = eoshape::design_scene(&scene, &target)?;
+            eoshape::write_scene_design(&out, &d)?;
+            for w in &d.report.warnings {
+                eprintln!("warning: {w}");
+            }
+            let r = &d.report;
+            let unit = match d.hardware {
+                Hardware::Field => "V/m",
+                Hardware::Zeta => "V",
+            };
+            println!(
+                "bounded rel_l2_error = {:.4e} (unbounded {:.4e}), {} of {} patches at a bound, {} in [{:.4e}, {:.4e}] {unit}, deformation in [{:.4e}, {:.4e}] m, solver {} in {} iterations -> {}",
+                r.rel_l2_error,
+                r.unbounded_rel_l2_error,
+                r.bounds_active,
+                r.patches,
+                d.per_patch_file(),
+                r.per_patch_min,
+                r.per_patch_max,
+                r.deformation_min,
+                r.deformation_max,
+                r.solver.status,
+                r.solver.iterations,
+                out.display()
+            );
+        }
+        Command::Design {
+            target,
+            scene: None,
             resolution,
             modes,
             lambda,
@@ -80,6 +148,11 @@ fn run() -> Result<()> {
             tolerance,
             out,
         } => {
+            let target = target.ok_or_else(|| {
+                anyhow::anyhow!("give a TARGET (an image or `bump`) or a --scene")
+            })?;
+            let out = out.ok_or_else(|| anyhow::anyhow!("--out DIR is required"))?;
+            let resolution = resolution.unwrap_or(28);
             let mut modes: Modes = modes.parse()?;
             if let Modes::Auto { tolerance: t } = &mut modes {
                 *t = tolerance;

@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use crate::bounded::SceneDesign;
 use crate::design::Design;
 use crate::error::{io_err, Error, Result};
 use crate::forward::Forward;
@@ -77,6 +78,22 @@ pub fn write_forward(dir: &Path, run: &Forward) -> Result<()> {
         (
             "pressure.png".to_string(),
             png_bytes(&colour_map(&run.pressure_grid))?,
+        ),
+    ];
+    write_files(dir, &files)
+}
+
+/// `report.json`, `field.csv` or `zeta.csv`, and `deformation.png` (metres) of a scene.
+pub fn write_scene_design(dir: &Path, design: &SceneDesign) -> Result<()> {
+    let files = vec![
+        (
+            design.per_patch_file().to_string(),
+            design.per_patch_csv().into_bytes(),
+        ),
+        ("report.json".to_string(), json(&design.report)?),
+        (
+            "deformation.png".to_string(),
+            png_bytes(&colour_map(&design.rendered))?,
         ),
     ];
     write_files(dir, &files)

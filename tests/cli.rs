@@ -249,3 +249,108 @@ fn bad_input_is_one_clear_line_and_leaves_nothing() {
     must_fail(&["forward", f3, "--time", "-1", "--out", o], &out, "time");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn scene_design_writes_fields_in_volts_per_metre() {
+    let out = scratch("scene");
+    let scene = repo_path("targets/step-channel.toml");
+    let o = eoshape(&[
+        "design",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--resolution",
+        "6",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(out.join("field.csv")).expect("field.csv");
+    let rows: Vec<Vec<f64>> = csv
+        .lines()
+        .map(|l| l.split(',').map(|v| v.parse().expect("number")).collect())
+        .collect();
+    assert_eq!(rows.len(), 6);
+    assert!(rows.iter().flatten().all(|e| e.abs() <= 1e4 * (1.0 + 1e-9)));
+    let r = read_json(&out.join("report.json"));
+    for key in [
+        "rel_l2_error",
+        "unbounded_rel_l2_error",
+        "bounds_active",
+        "deformation_max",
+        "deformation_min",
+        "scaling",
+        "validity",
+        "solver",
+    ] {
+        assert!(r.get(key).is_some(), "report lacks {key}");
+    }
+    for key in ["alpha", "deflection_to_gap", "epsilon", "warnings"] {
+        assert!(r["validity"].get(key).is_some(), "validity lacks {key}");
+    }
+    for key in [
+        "lambda",
+        "t_star",
+        "l_star",
+        "epsilon",
+        "deformation_factor",
+    ] {
+        assert!(r["scaling"].get(key).is_some(), "scaling lacks {key}");
+    }
+    assert!(r["solver"]["iterations"].as_u64().unwrap() > 0);
+    assert!(out.join("deformation.png").exists());
+    // the bump overrides the scene's image
+    let out2 = scratch("scene-bump");
+    let o = eoshape(&[
+        "design",
+        "bump",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--resolution",
+        "4",
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&out2);
+}
+
+#[test]
+fn an_infeasible_scene_is_one_line_and_leaves_nothing() {
+    let dir = scratch("bad-scene");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(repo_path("targets/step-channel.toml"))
+        .unwrap()
+        .replace(
+            "hardware = \"field\"",
+            "hardware = \"zeta\"\nzeta_min = 0.1\nzeta_max = -0.1",
+        );
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, text).unwrap();
+    let out = dir.join("out");
+    must_fail(
+        &[
+            "design",
+            "--scene",
+            bad.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &out,
+        "zeta_min",
+    );
+    let typo = dir.join("typo.toml");
+    std::fs::write(&typo, "[sheet]\nlenght = 1.0\n").unwrap();
+    must_fail(
+        &[
+            "design",
+            "--scene",
+            typo.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &out,
+        "cannot parse",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -160,3 +160,76 @@ fn reconstruction_errors_match_the_golden_file() {
         report.join("\n")
     );
 }
+
+/// The shipped device's bounded design (`targets/step-channel.toml`), in `tests/golden/scene.json`.
+/// The deformation of a least-squares optimum is unique, its patch values are not (the
+/// gauge), so the error and the deformation's extremes are held, not the patch values.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+struct SceneCase {
+    scene: String,
+    rel_l2_error: f64,
+    unbounded_rel_l2_error: f64,
+    deformation_max: f64,
+    deformation_min: f64,
+}
+
+/// The interior-point solve stops at a 1e-8 duality gap.
+const SCENE_REL_TOL: f64 = 1e-6;
+const SCENE_EXTREME_REL_TOL: f64 = 1e-4;
+
+#[test]
+fn bounded_design_of_the_shipped_scene_matches_the_golden_file() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel.toml");
+    let scene = eoshape::Scene::from_path(&path).expect("scene");
+    let target =
+        Target::from_image_path(&scene.target_path().expect("image"), false).expect("image");
+    let r = eoshape::design_scene(&scene, &target)
+        .expect("bounded design")
+        .report;
+    let fresh = SceneCase {
+        scene: "step-channel.toml".into(),
+        rel_l2_error: r.rel_l2_error,
+        unbounded_rel_l2_error: r.unbounded_rel_l2_error,
+        deformation_max: r.deformation_max,
+        deformation_min: r.deformation_min,
+    };
+    let golden = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/scene.json");
+    if std::env::var_os("EOSHAPE_BLESS").is_some() {
+        let old = std::fs::read_to_string(&golden).unwrap_or_default();
+        std::fs::write(
+            &golden,
+            serde_json::to_string_pretty(&fresh).expect("json") + "\n",
+        )
+        .expect("write");
+        eprintln!("blessed scene case (was: {})", old.trim());
+        return;
+    }
+    let old: SceneCase =
+        serde_json::from_str(&std::fs::read_to_string(&golden).expect("golden scene file"))
+            .expect("golden json");
+    let rel = |a: f64, b: f64| (a - b).abs() / b.abs();
+    assert!(
+        rel(fresh.rel_l2_error, old.rel_l2_error) <= SCENE_REL_TOL,
+        "{fresh:?} vs {old:?}"
+    );
+    assert!(
+        rel(fresh.unbounded_rel_l2_error, old.unbounded_rel_l2_error) <= SCENE_REL_TOL,
+        "{fresh:?} vs {old:?}"
+    );
+    assert!(
+        rel(fresh.deformation_max, old.deformation_max) <= SCENE_EXTREME_REL_TOL,
+        "{fresh:?} vs {old:?}"
+    );
+    assert!(
+        rel(fresh.deformation_min, old.deformation_min) <= SCENE_EXTREME_REL_TOL,
+        "{fresh:?} vs {old:?}"
+    );
+    // the device cannot follow the unbounded design: the bounds bind and cost accuracy
+    assert!(r.bounds_active > 0 && r.rel_l2_error > r.unbounded_rel_l2_error);
+    for e in &eoshape::design_scene(&scene, &target)
+        .expect("again")
+        .per_patch
+    {
+        assert!(e.abs() <= 1.0e4 * (1.0 + 1e-9));
+    }
+}

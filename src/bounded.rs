@@ -1,0 +1,479 @@
+//! Bounded design of a physical scene: the least squares of §5 in its Gram form, with the
+//! hardware's limits as linear constraints, solved with clarabel.
+//!
+//! With $s_i = \zeta_iE_i$ the deformation is $\tilde d = -K\sum_i s_i d_i$
+//! ([`crate::scene`]); for a target of height $h$, $a_i = -K s_i/h$ are the dimensionless
+//! amplitudes of the core pipeline and the relative error is
+//! $f(a) = (a^\top A a - 2a^\top b + c)/c$. Scaling $s = \sigma x$ by the largest
+//! admissible $|s|$ gives the QP
+//! $$\min_x \tfrac12 x^\top P x + q^\top x,\quad P = \frac{2\kappa^2}{c}A,\quad
+//!   q = -\frac{2\kappa}{c} b,\quad \kappa = -\frac{K\sigma}{h},$$
+//! subject to
+//! - field hardware: $-1 \le x_i \le 1$ ($|E_i|\le E_{max}$ at fixed $\zeta$);
+//! - zeta hardware, field $E$ given: $\zeta_{min}E \le s_i \le \zeta_{max}E$;
+//! - zeta hardware, field free: $\zeta_{min}E \le s_i \le \zeta_{max}E$, $0 \le E \le E_{max}$,
+//!   linear in $(s, E)$;
+//! - dead patches fixed at zero (removed from the problem).
+//!
+//! The gauge is not removed: $A$ is singular along one constant per x-row, and the solver
+//! is free to shift a min-norm design row by row into the bounds at no cost. The solution
+//! is finally projected onto the bounds (an interior-point iterate may sit a hair outside).
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use faer::Mat;
+use serde::Serialize;
+use std::time::Instant;
+
+use crate::design::{evaluate, gauge_solve, setup, DesignSettings, Modes, Resolution};
+use crate::error::{invalid, Error, Result};
+use crate::field::{GridField, ModalField};
+use crate::gram::{gram, rhs};
+use crate::patches::PatchGrid;
+use crate::scene::{Hardware, Scaling, Scene};
+use crate::target::Target;
+
+/// Validity of the linear model for this design (paper §2, eq. 2.1 and Fig. 3e).
+#[derive(Clone, Debug, Serialize)]
+pub struct Validity {
+    /// $\alpha = (\tilde d^*/l^*)^2 E_Y h_m/T$ with $(\tilde d^*/l^*)^2$ the largest squared slope.
+    pub alpha: f64,
+    /// Largest $|\tilde\nabla\tilde d|^2$ on the render grid.
+    pub slope_sq_max: f64,
+    /// Root mean square slope $\langle|\tilde\nabla\tilde d|^2\rangle^{1/2}$ on the render grid.
+    pub slope_rms: f64,
+    /// $\max|\tilde d|/h_0$.
+    pub deflection_to_gap: f64,
+    /// $\epsilon = h_0/l^*$.
+    pub epsilon: f64,
+    pub warnings: Vec<String>,
+}
+
+/// What clarabel reported.
+#[derive(Clone, Debug, Serialize)]
+pub struct SolverReport {
+    pub status: String,
+    pub iterations: u32,
+    /// Relative objective $\|\tilde d - h t\|^2/\|h t\|^2$ at the projected solution.
+    pub objective: f64,
+    pub solve_ms: f64,
+}
+
+/// The numbers a user needs from a bounded design (`report.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct SceneReport {
+    pub resolution: Resolution,
+    pub hardware: Hardware,
+    pub modes: usize,
+    pub evaluation_modes: usize,
+    pub scaling: Scaling,
+    /// Dimensionless time $t/t^*$, null at steady state.
+    pub time: Option<f64>,
+    /// s.
+    pub time_s: Option<f64>,
+    /// m.
+    pub target_height: f64,
+    pub rel_l2_error: f64,
+    /// The error of the unbounded (minimum-norm) design of the same scene.
+    pub unbounded_rel_l2_error: f64,
+    /// Patches at a bound.
+    pub bounds_active: usize,
+    pub patches: usize,
+    pub dead_patches: usize,
+    /// m: extremes of the bounded design's deformation on the render grid.
+    pub deformation_max: f64,
+    pub deformation_min: f64,
+    /// V/m: the shared field (zeta hardware).
+    pub shared_field: Option<f64>,
+    /// V/m (field hardware) or V (zeta hardware): per-patch extremes.
+    pub per_patch_min: f64,
+    pub per_patch_max: f64,
+    /// V/m (field hardware) or V (zeta hardware) the unbounded design would need at most.
+    pub unbounded_per_patch_max_abs: f64,
+    pub solver: SolverReport,
+    pub validity: Validity,
+    pub warnings: Vec<String>,
+    pub total_ms: f64,
+}
+
+/// A bounded design of a scene.
+#[derive(Clone, Debug)]
+pub struct SceneDesign {
+    pub grid: PatchGrid,
+    pub hardware: Hardware,
+    /// Per patch $\zeta_iE_i$ (V²/m), index $qD_x + p$.
+    pub slip_products: Vec<f64>,
+    /// Per patch field (V/m, field hardware) or zeta potential (V, zeta hardware).
+    pub per_patch: Vec<f64>,
+    /// The deformation in metres.
+    pub deformation: ModalField,
+    /// The deformation in metres on the render grid.
+    pub rendered: GridField,
+    pub report: SceneReport,
+}
+
+impl SceneDesign {
+    /// `field.csv` or `zeta.csv`.
+    pub fn per_patch_file(&self) -> &'static str {
+        match self.hardware {
+            Hardware::Field => "field.csv",
+            Hardware::Zeta => "zeta.csv",
+        }
+    }
+
+    /// The per-patch values in the amplitudes.csv layout (top row first).
+    pub fn per_patch_csv(&self) -> String {
+        crate::design::grid_csv(&self.grid, &self.per_patch)
+    }
+}
+
+/// The box (or cone) the scaled unknowns live in.
+enum Bounds {
+    /// lo <= x_i <= hi for every live patch.
+    Box { lo: f64, hi: f64 },
+    /// lo e <= x_i <= hi e, 0 <= e <= 1 (the shared field free).
+    Cone { lo: f64, hi: f64 },
+}
+
+/// Designs the bounded actuation of `scene` for `target`.
+pub fn design_scene(scene: &Scene, target: &Target) -> Result<SceneDesign> {
+    scene.validate()?;
+    let start = Instant::now();
+    let scaling = scene.scaling();
+    let grid = scene.actuation.resolution.grid();
+    let time = scene.target.time.map(|t| t / scaling.t_star);
+    let settings = DesignSettings {
+        grid,
+        modes: Modes::default(),
+        lambda: scaling.lambda,
+        time,
+        membrane: scaling.membrane,
+        ..DesignSettings::default()
+    };
+    let su = setup(target, &settings)?;
+    let n_render = settings.render_nodes();
+    let (unbounded, mut warnings) = gauge_solve(&su)?;
+    let unbounded_eval = evaluate(&su, &unbounded, n_render);
+
+    // Full (gauge-singular) Gram form of the objective.
+    let block = &su.block;
+    let a_full = gram(&block.x, &block.y, &block.gram_weight());
+    let b_full = rhs(
+        block.x.as_ref(),
+        block.y.as_ref(),
+        block.rhs_weight().as_ref(),
+    );
+    let c = su.norm_sq;
+
+    let act = &scene.actuation;
+    let k = scaling.deformation_factor;
+    let h = scene.target.height;
+    let (sigma, bounds) = match act.hardware {
+        Hardware::Field => {
+            let zeta = act.zeta.unwrap_or_default();
+            (
+                zeta.abs() * act.field_max,
+                Bounds::Box { lo: -1.0, hi: 1.0 },
+            )
+        }
+        Hardware::Zeta => {
+            let (zmin, zmax) = (
+                act.zeta_min.unwrap_or_default(),
+                act.zeta_max.unwrap_or_default(),
+            );
+            let zabs = zmin.abs().max(zmax.abs());
+            if zabs == 0.0 {
+                return Err(invalid(
+                    "zeta_min = zeta_max = 0: no patch can drive a slip",
+                ));
+            }
+            match act.field {
+                Some(e) => (
+                    zabs * e,
+                    Bounds::Box {
+                        lo: zmin / zabs,
+                        hi: zmax / zabs,
+                    },
+                ),
+                None => (
+                    zabs * act.field_max,
+                    Bounds::Cone {
+                        lo: zmin / zabs,
+                        hi: zmax / zabs,
+                    },
+                ),
+            }
+        }
+    };
+    let kappa = -k * sigma / h;
+    let dead: Vec<usize> = scene
+        .dead_patches()
+        .iter()
+        .map(|(p, q)| q * grid.nx + p)
+        .collect();
+    let live: Vec<usize> = (0..grid.len()).filter(|i| !dead.contains(i)).collect();
+
+    let t_qp = Instant::now();
+    let (x_live, e, status, iterations) = solve_qp(&a_full, &b_full, c, kappa, &live, &bounds)?;
+    let solve_ms = t_qp.elapsed().as_secs_f64() * 1e3;
+    if !matches!(status, SolverStatus::Solved) {
+        warnings.push(format!("the QP solver stopped with status {status:?}"));
+    }
+    let mut x = vec![0.0; grid.len()];
+    for (&i, v) in live.iter().zip(&x_live) {
+        x[i] = *v;
+    }
+    let slip: Vec<f64> = x.iter().map(|v| sigma * v).collect();
+    let amp: Vec<f64> = x.iter().map(|v| kappa * v).collect();
+    let ev = evaluate(&su, &amp, n_render);
+
+    // bounds at which each live patch sits
+    let (lo_b, hi_b, shared_field) = match bounds {
+        Bounds::Box { lo, hi } => (lo, hi, act.field.filter(|_| act.hardware == Hardware::Zeta)),
+        Bounds::Cone { lo, hi } => (lo * e, hi * e, Some(e * act.field_max)),
+    };
+    let span = (hi_b - lo_b).abs().max(f64::MIN_POSITIVE);
+    let bounds_active = live
+        .iter()
+        .filter(|&&i| (x[i] - lo_b).abs() <= 1e-6 * span || (hi_b - x[i]).abs() <= 1e-6 * span)
+        .count();
+    let per_patch: Vec<f64> = match act.hardware {
+        Hardware::Field => slip.iter().map(|s| s / act.zeta.unwrap_or(1.0)).collect(),
+        Hardware::Zeta => {
+            let field = shared_field.unwrap_or(act.field_max);
+            if field > 0.0 {
+                slip.iter().map(|s| s / field).collect()
+            } else {
+                warnings.push("the design chose a zero shared field: nothing moves".into());
+                vec![0.0; slip.len()]
+            }
+        }
+    };
+    let unbounded_divisor = match act.hardware {
+        Hardware::Field => act.zeta.unwrap_or(1.0),
+        Hardware::Zeta => shared_field.unwrap_or(act.field_max),
+    };
+    let unbounded_per_patch_max_abs = unbounded
+        .iter()
+        .map(|a| (-h * a / k / unbounded_divisor).abs())
+        .fold(0.0, f64::max);
+
+    // metres
+    let deformation = ModalField {
+        membrane: ev.deformation.membrane,
+        coeffs: {
+            let mut c = ev.deformation.coeffs.clone();
+            c *= faer::Scale(h);
+            c
+        },
+    };
+    let rendered = GridField {
+        nx: ev.rendered.nx,
+        ny: ev.rendered.ny,
+        values: ev.rendered.values.iter().map(|v| v * h).collect(),
+    };
+    let validity = validity(&scaling, &deformation, &rendered, n_render);
+    warnings.extend(validity.warnings.iter().cloned());
+    let report = SceneReport {
+        resolution: Resolution(grid),
+        hardware: act.hardware,
+        modes: su.block.basis.modes_x,
+        evaluation_modes: su.far.basis.modes_x,
+        scaling,
+        time,
+        time_s: scene.target.time,
+        target_height: h,
+        rel_l2_error: ev.rel_l2_error,
+        unbounded_rel_l2_error: unbounded_eval.rel_l2_error,
+        bounds_active,
+        patches: grid.len(),
+        dead_patches: dead.len(),
+        deformation_max: rendered.max(),
+        deformation_min: rendered.min(),
+        shared_field,
+        per_patch_min: per_patch.iter().copied().fold(f64::INFINITY, f64::min),
+        per_patch_max: per_patch.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        unbounded_per_patch_max_abs,
+        solver: SolverReport {
+            status: format!("{status:?}"),
+            iterations,
+            objective: ev.rel_l2_error.powi(2),
+            solve_ms,
+        },
+        validity,
+        warnings,
+        total_ms: start.elapsed().as_secs_f64() * 1e3,
+    };
+    Ok(SceneDesign {
+        grid,
+        hardware: act.hardware,
+        slip_products: slip,
+        per_patch,
+        deformation,
+        rendered,
+        report,
+    })
+}
+
+/// Runs clarabel on $\min \tfrac12 x^\top P x + q^\top x$, $Gx \le h$.
+fn run_clarabel(
+    p: &CscMatrix<f64>,
+    q: &[f64],
+    g: &CscMatrix<f64>,
+    h: &[f64],
+) -> Result<(Vec<f64>, SolverStatus, u32)> {
+    let cones = [SupportedConeT::NonnegativeConeT(h.len())];
+    // faer's supernodal LDL^T for the KKT system: the Hessian block is dense. Measured on
+    // the shipped scene (D = 28): iterative refinement cost a third of the time and moved
+    // the objective by ~1e-9 relative, so it is off; one thread beats two here.
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .direct_solve_method("faer".to_owned())
+        .iterative_refinement_enable(false)
+        .max_threads(1)
+        .max_iter(200)
+        .build()
+        .map_err(|e| Error::LinearAlgebra(format!("QP settings: {e:?}")))?;
+    let mut solver = DefaultSolver::new(p, q, g, h, &cones, settings)
+        .map_err(|e| Error::LinearAlgebra(format!("QP setup failed: {e:?}")))?;
+    solver.solve();
+    let sol = &solver.solution;
+    if matches!(
+        sol.status,
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
+    ) {
+        return Err(invalid(
+            "the hardware bounds admit no design (the QP is infeasible)",
+        ));
+    }
+    Ok((sol.x.clone(), sol.status, sol.iterations))
+}
+
+/// Solves the scaled QP over the live patches; returns (x, e, status, iterations) with `x`
+/// projected onto the bounds and `e` the shared-field fraction (1 for a fixed box).
+fn solve_qp(
+    a: &Mat<f64>,
+    b: &[f64],
+    c: f64,
+    kappa: f64,
+    live: &[usize],
+    bounds: &Bounds,
+) -> Result<(Vec<f64>, f64, SolverStatus, u32)> {
+    let n = live.len();
+    let cone = matches!(bounds, Bounds::Cone { .. });
+    let nv = n + usize::from(cone);
+    // P: upper triangle, column by column.
+    let pscale = 2.0 * kappa * kappa / c;
+    let mut colptr = Vec::with_capacity(nv + 1);
+    let mut rowval = Vec::with_capacity(n * (n + 1) / 2);
+    let mut nzval = Vec::with_capacity(n * (n + 1) / 2);
+    colptr.push(0);
+    for (j, &gj) in live.iter().enumerate() {
+        for (i, &gi) in live.iter().enumerate().take(j + 1) {
+            rowval.push(i);
+            nzval.push(pscale * a[(gi, gj)]);
+        }
+        colptr.push(rowval.len());
+    }
+    if cone {
+        colptr.push(rowval.len());
+    }
+    let p = CscMatrix::new(nv, nv, colptr, rowval, nzval);
+    let mut q: Vec<f64> = live.iter().map(|&i| -2.0 * kappa * b[i] / c).collect();
+    if cone {
+        q.push(0.0);
+    }
+    // Constraints G x <= h as G x + s = h, s >= 0.
+    let (mut ti, mut tj, mut tv, mut hv) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut row = 0;
+    match *bounds {
+        Bounds::Box { lo, hi } => {
+            for j in 0..n {
+                ti.push(row);
+                tj.push(j);
+                tv.push(1.0);
+                hv.push(hi);
+                row += 1;
+                ti.push(row);
+                tj.push(j);
+                tv.push(-1.0);
+                hv.push(-lo);
+                row += 1;
+            }
+        }
+        Bounds::Cone { lo, hi } => {
+            for j in 0..n {
+                // x_j - hi e <= 0
+                ti.extend([row, row]);
+                tj.extend([j, n]);
+                tv.extend([1.0, -hi]);
+                hv.push(0.0);
+                row += 1;
+                // lo e - x_j <= 0
+                ti.extend([row, row]);
+                tj.extend([j, n]);
+                tv.extend([-1.0, lo]);
+                hv.push(0.0);
+                row += 1;
+            }
+            ti.extend([row, row + 1]);
+            tj.extend([n, n]);
+            tv.extend([1.0, -1.0]);
+            hv.extend([1.0, 0.0]);
+            row += 2;
+        }
+    }
+    let g = CscMatrix::new_from_triplets(row, nv, ti, tj, tv);
+    let (xs, status, iterations) = run_clarabel(&p, &q, &g, &hv)?;
+    let (mut x, e) = (
+        xs[..n].to_vec(),
+        if cone { xs[n].clamp(0.0, 1.0) } else { 1.0 },
+    );
+    let (lo, hi) = match *bounds {
+        Bounds::Box { lo, hi } => (lo, hi),
+        Bounds::Cone { lo, hi } => (lo * e, hi * e),
+    };
+    for v in &mut x {
+        *v = v.clamp(lo.min(hi), hi.max(lo));
+    }
+    Ok((x, e, status, iterations))
+}
+
+/// $\alpha$, slopes, deflection and $\epsilon$ of a deformation in metres.
+fn validity(scaling: &Scaling, d: &ModalField, rendered: &GridField, n: usize) -> Validity {
+    // |grad d~|^2 = |grad_x d~|^2 / l*^2 in the dimensionless coordinates
+    let g2 = d.gradient_sq(n, n);
+    let inv = 1.0 / (scaling.l_star * scaling.l_star);
+    let slope_sq_max = g2.max() * inv;
+    let slope_rms = (g2.values.iter().sum::<f64>() / g2.values.len() as f64 * inv).sqrt();
+    let alpha = slope_sq_max * scaling.stretching_modulus / scaling.tension;
+    let dmax = rendered.max().abs().max(rendered.min().abs());
+    let deflection_to_gap = dmax / scaling.gap;
+    let mut warnings = Vec::new();
+    if alpha > 0.1 {
+        warnings.push(format!(
+            "alpha = {alpha:.3} > 0.1: the tension this deformation induces is not small against the pre-tension, so the linear model (2.13) does not hold"
+        ));
+    }
+    if deflection_to_gap > 0.1 {
+        warnings.push(format!(
+            "max |d| / h0 = {deflection_to_gap:.3} > 0.1: the deformation is not small against the film, so the linearised Reynolds equation does not hold"
+        ));
+    }
+    if scaling.epsilon > 0.1 {
+        warnings.push(format!(
+            "epsilon = h0 / l* = {:.3} > 0.1: the film is not thin against the sheet, so lubrication theory does not hold",
+            scaling.epsilon
+        ));
+    }
+    Validity {
+        alpha,
+        slope_sq_max,
+        slope_rms,
+        deflection_to_gap,
+        epsilon: scaling.epsilon,
+        warnings,
+    }
+}

@@ -1,0 +1,387 @@
+//! Physical scenes: the scaling of §2.1/§4 against the paper's closed forms (Fig. 4), the
+//! bounded design (gauge use, binding bounds against an independent solver), validation.
+
+mod common;
+
+use std::f64::consts::PI;
+use std::path::Path;
+
+use eoshape::{
+    design, design_scene, patch_response, DesignSettings, Fluid, Hardware, ModalBasis, PatchGrid,
+    Scene, Sheet, Target,
+};
+
+/// Fig. 4's device with a given sheet thickness.
+fn fig4(thickness: f64) -> (Sheet, Fluid) {
+    (
+        Sheet {
+            length: 0.04,
+            width: 0.04,
+            thickness,
+            youngs_modulus: 0.3e9,
+            poisson_ratio: 0.5,
+            tension: 15.0,
+        },
+        Fluid {
+            gap: 100e-6,
+            viscosity: 1e-3,
+            permittivity: 7.08e-10,
+        },
+    )
+}
+
+/// Eqs. (4.3) and (4.5), written out as in the paper.
+fn closed_form(s: &Sheet, f: &Fluid, kx: f64, ky: f64, zeta0: f64, e: f64) -> (f64, f64) {
+    let b = s.youngs_modulus * s.thickness.powi(3) / (12.0 * (1.0 - s.poisson_ratio.powi(2)));
+    let q = (kx / s.length).powi(2) + (ky / s.width).powi(2);
+    let den = q * q * (PI * PI * b * q + s.tension);
+    let d0 =
+        -6.0 * f.permittivity * zeta0 * e / (PI.powi(3) * f.gap.powi(2)) * (kx / s.length) / den;
+    let tau0 = 12.0 * f.viscosity / (PI.powi(4) * f.gap.powi(3)) / den;
+    (d0, tau0)
+}
+
+#[test]
+fn fig4_amplitude_and_timescale_match_the_closed_forms() {
+    for h in [10e-6, 100e-6, 1e-3] {
+        let (s, f) = fig4(h);
+        let sc = eoshape::Scaling::new(&s, &f);
+        for kx in [1.0, 2.0, 5.0, 13.0, 40.0, 100.0] {
+            let (d0, tau0) = closed_form(&s, &f, kx, 1.0, -0.07, 1e4);
+            let d = sc.sine_amplitude(kx, 1.0, -0.07, 1e4);
+            let t = sc.sine_timescale(kx, 1.0);
+            assert!(common::rel(d, d0) < 1e-12, "h={h} kx={kx}: {d} vs {d0}");
+            assert!(common::rel(t, tau0) < 1e-12, "h={h} kx={kx}: {t} vs {tau0}");
+        }
+    }
+}
+
+fn slope(f: impl Fn(f64) -> f64, k: f64) -> f64 {
+    let r = 1.01;
+    (f(k * r).abs().ln() - f(k / r).abs().ln()) / (2.0 * r.ln())
+}
+
+#[test]
+fn fig4_scaling_laws_in_the_tension_and_bending_regimes() {
+    // 10 um: tension dominated throughout (pi^2 B kx^2 << T l^2): d0 ~ kx^-3, tau0 ~ kx^-4
+    let (s, f) = fig4(10e-6);
+    let sc = eoshape::Scaling::new(&s, &f);
+    for kx in [10.0, 20.0, 30.0] {
+        let sd = slope(|k| sc.sine_amplitude(k, 1.0, -0.07, 1e4), kx);
+        let st = slope(|k| sc.sine_timescale(k, 1.0), kx);
+        assert!((sd + 3.0).abs() < 0.05, "10 um, kx={kx}: d0 slope {sd}");
+        assert!((st + 4.0).abs() < 0.05, "10 um, kx={kx}: tau0 slope {st}");
+    }
+    // 1 mm: bending dominated: kx^-5, kx^-6
+    let (s, f) = fig4(1e-3);
+    let sc = eoshape::Scaling::new(&s, &f);
+    for kx in [30.0, 60.0, 100.0] {
+        let sd = slope(|k| sc.sine_amplitude(k, 1.0, -0.07, 1e4), kx);
+        let st = slope(|k| sc.sine_timescale(k, 1.0), kx);
+        assert!((sd + 5.0).abs() < 0.05, "1 mm, kx={kx}: d0 slope {sd}");
+        assert!((st + 6.0).abs() < 0.05, "1 mm, kx={kx}: tau0 slope {st}");
+    }
+}
+
+fn scene_text(extra_actuation: &str, target: &str) -> String {
+    format!(
+        r#"
+[sheet]
+length = 0.04
+width = 0.04
+thickness = 10e-6
+youngs_modulus = 0.3e9
+poisson_ratio = 0.5
+tension = 15.0
+[fluid]
+gap = 100e-6
+viscosity = 1e-3
+permittivity = 7.08e-10
+[actuation]
+{extra_actuation}
+[target]
+{target}
+"#
+    )
+}
+
+fn scene(extra_actuation: &str, target: &str) -> Scene {
+    Scene::from_toml(&scene_text(extra_actuation, target), Path::new("test.toml")).expect("scene")
+}
+
+/// A lopsided ridge (steep on the left, gentle on the right): its forcing is not
+/// antisymmetric along x, so the min-norm rows are not centred between their extremes.
+fn blob() -> Target {
+    let n = 48;
+    let values = (0..n * n)
+        .map(|k| {
+            let (r, c) = ((k / n) as f64, (k % n) as f64);
+            let wx = if c < 14.0 { 2.0 } else { 14.0 };
+            let d2 = ((c - 14.0) / wx).powi(2) + ((r - 24.0) / 10.0).powi(2);
+            (-d2).exp()
+        })
+        .collect();
+    Target::from_pixels(n, n, values).expect("blob")
+}
+
+#[test]
+fn a_row_wise_gauge_shift_brings_the_min_norm_design_into_the_bounds() {
+    let height = 1e-7;
+    let probe = scene(
+        "resolution = 6\nhardware = \"field\"\nzeta = -0.07\nfield_max = 1e12",
+        &format!("image = \"blob\"\nheight = {height}"),
+    );
+    let target = blob();
+    let sc = probe.scaling();
+    // the unbounded min-norm design, in V/m
+    let unb = design(
+        &target,
+        &DesignSettings {
+            grid: PatchGrid::square(6),
+            lambda: sc.lambda,
+            membrane: sc.membrane,
+            ..DesignSettings::default()
+        },
+    )
+    .expect("design");
+    let field = |a: f64| -height * a / sc.deformation_factor / -0.07;
+    let fields: Vec<f64> = unb.amplitudes.iter().map(|&a| field(a)).collect();
+    let max_abs = fields.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let half_range = (0..6)
+        .map(|q| {
+            let row = &fields[q * 6..q * 6 + 6];
+            let (lo, hi) = row
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+                    (l.min(*v), h.max(*v))
+                });
+            0.5 * (hi - lo)
+        })
+        .fold(0.0, f64::max);
+    assert!(
+        half_range < 0.9 * max_abs,
+        "test needs an asymmetric design"
+    );
+    let field_max = 0.5 * (half_range + max_abs);
+    let bounded = scene(
+        &format!("resolution = 6\nhardware = \"field\"\nzeta = -0.07\nfield_max = {field_max}"),
+        &format!("image = \"blob\"\nheight = {height}"),
+    );
+    let d = design_scene(&bounded, &target).expect("bounded design");
+    let r = &d.report;
+    assert!(
+        max_abs > field_max,
+        "the min-norm design must break the bound"
+    );
+    assert!(
+        r.rel_l2_error <= r.unbounded_rel_l2_error * (1.0 + 1e-6),
+        "bounded {} vs unbounded {}",
+        r.rel_l2_error,
+        r.unbounded_rel_l2_error
+    );
+    for e in &d.per_patch {
+        assert!(e.abs() <= field_max * (1.0 + 1e-9), "{e} > {field_max}");
+    }
+}
+
+/// Accelerated projected gradient for min |C x - r|^2 over lo <= x <= hi.
+fn projected_gradient(c: &[Vec<f64>], r: &[f64], lo: f64, hi: f64) -> (Vec<f64>, f64) {
+    let n = c.len();
+    let m = r.len();
+    // Lipschitz constant of the gradient: 2 |C|^2 <= 2 |C|_F^2
+    let lip = 2.0 * c.iter().flatten().map(|v| v * v).sum::<f64>();
+    let obj = |x: &[f64]| -> f64 {
+        (0..m)
+            .map(|k| ((0..n).map(|i| c[i][k] * x[i]).sum::<f64>() - r[k]).powi(2))
+            .sum()
+    };
+    let grad = |x: &[f64]| -> Vec<f64> {
+        let res: Vec<f64> = (0..m)
+            .map(|k| (0..n).map(|i| c[i][k] * x[i]).sum::<f64>() - r[k])
+            .collect();
+        (0..n)
+            .map(|i| 2.0 * (0..m).map(|k| c[i][k] * res[k]).sum::<f64>())
+            .collect()
+    };
+    let mut x = vec![0.0; n];
+    let mut y = x.clone();
+    let mut t = 1.0f64;
+    for _ in 0..20_000 {
+        let g = grad(&y);
+        let xn: Vec<f64> = (0..n).map(|i| (y[i] - g[i] / lip).clamp(lo, hi)).collect();
+        let tn = 0.5 * (1.0 + (1.0 + 4.0 * t * t).sqrt());
+        y = (0..n)
+            .map(|i| xn[i] + (t - 1.0) / tn * (xn[i] - x[i]))
+            .collect();
+        x = xn;
+        t = tn;
+    }
+    let o = obj(&x);
+    (x, o)
+}
+
+#[test]
+fn binding_bounds_match_an_independent_bounded_least_squares() {
+    // D = 3 with the bump: in modal space (M = 40) the objective is |C s - t|^2 with C the
+    // patch responses and t the bump's sine coefficients (by quadrature here).
+    let height = 1e-6;
+    let field_max = 500.0;
+    let s = scene(
+        &format!("resolution = 3\nhardware = \"field\"\nzeta = -0.07\nfield_max = {field_max}"),
+        &format!("image = \"bump\"\nheight = {height}"),
+    );
+    let d = design_scene(&s, &Target::Bump).expect("design");
+    assert!(d.report.bounds_active > 0, "bounds must bind");
+    let sc = s.scaling();
+    let m = 40;
+    let basis = ModalBasis {
+        membrane: sc.membrane,
+        modes_x: m,
+        modes_y: m,
+        lambda: sc.lambda,
+        time: None,
+    };
+    let grid = PatchGrid::square(3);
+    let w = (PI * PI / 4.0f64).sqrt(); // Parseval weight, square root
+                                       // x_i = E_i / field_max; deformation / height = sum_i kappa x_i d_i
+    let kappa = -sc.deformation_factor * -0.07 * field_max / height;
+    let cols: Vec<Vec<f64>> = (0..9)
+        .map(|i| {
+            let patch = grid.patch(&sc.membrane, i % 3, i / 3);
+            let r = patch_response(&basis, &[patch], &[kappa]);
+            (0..m * m).map(|k| w * r[(k % m, k / m)]).collect()
+        })
+        .collect();
+    // bump coefficients by Simpson quadrature of the separable factors
+    let one_d = |j: usize| {
+        let n = 4000;
+        let h = PI / n as f64;
+        let f =
+            |x: f64| (2.0 / PI).powi(6) * x.powi(3) * (PI - x).powi(3) * ((j + 1) as f64 * x).sin();
+        let mut acc = f(0.0) + f(PI);
+        for i in 1..n {
+            acc += if i % 2 == 1 { 4.0 } else { 2.0 } * f(i as f64 * h);
+        }
+        acc * h / 3.0 * 2.0 / PI
+    };
+    let c1: Vec<f64> = (0..m).map(one_d).collect();
+    let t: Vec<f64> = (0..m * m).map(|k| w * c1[k % m] * c1[k / m]).collect();
+    let norm_sq = ((2.0 / PI).powi(12) * PI.powi(13) * 518_400.0 / 6_227_020_800.0).powi(2);
+    let (x, obj) = projected_gradient(&cols, &t, -1.0, 1.0);
+    // objective relative to the target's norm, including its tail beyond M
+    let tail = norm_sq - t.iter().map(|v| v * v).sum::<f64>();
+    let reference = (obj + tail) / norm_sq;
+    let ours = d.report.rel_l2_error.powi(2);
+    assert!(
+        common::rel(ours, reference) < 1e-6,
+        "clarabel {ours} vs projected gradient {reference} (x = {x:?})"
+    );
+    for e in &d.per_patch {
+        assert!(e.abs() <= field_max * (1.0 + 1e-9));
+    }
+}
+
+#[test]
+fn zeta_hardware_with_free_field_keeps_both_bounds() {
+    let s = scene(
+        "resolution = 4\nhardware = \"zeta\"\nzeta_min = -0.05\nzeta_max = 0.02\nfield_max = 5e3",
+        "image = \"bump\"\nheight = 1e-6",
+    );
+    let d = design_scene(&s, &Target::Bump).expect("design");
+    let e = d.report.shared_field.expect("shared field");
+    assert!(e > 0.0 && e <= 5e3 * (1.0 + 1e-9), "{e}");
+    for z in &d.per_patch {
+        assert!(
+            *z >= -0.05 * (1.0 + 1e-9) && *z <= 0.02 * (1.0 + 1e-9),
+            "{z}"
+        );
+    }
+    assert!(d.report.rel_l2_error >= d.report.unbounded_rel_l2_error * (1.0 - 1e-6));
+}
+
+#[test]
+fn dead_patches_stay_at_zero() {
+    let s = scene(
+        "resolution = 4\nhardware = \"field\"\nzeta = -0.07\nfield_max = 1e8\ndead = [[0, 0], [2, 3]]",
+        "image = \"bump\"\nheight = 1e-6",
+    );
+    let d = design_scene(&s, &Target::Bump).expect("design");
+    // [row, col] in the csv layout: row 0 is the top (q = 3)
+    assert_eq!(d.per_patch[3 * 4], 0.0);
+    assert_eq!(d.per_patch[4 + 3], 0.0);
+    let csv = d.per_patch_csv();
+    let first: Vec<f64> = csv
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(first[0], 0.0);
+}
+
+#[test]
+fn the_report_states_scaling_and_validity() {
+    let s = scene(
+        "resolution = 4\nhardware = \"field\"\nzeta = -0.07\nfield_max = 1e4",
+        "image = \"bump\"\nheight = 1e-6\ntime = 5.0",
+    );
+    let d = design_scene(&s, &Target::Bump).expect("design");
+    let r = &d.report;
+    let sc = s.scaling();
+    assert!(
+        common::rel(
+            r.scaling.t_star,
+            12e-3 * (0.04 / PI).powi(4) / (15.0 * 1e-12)
+        ) < 1e-12
+    );
+    assert!(common::rel(r.time.unwrap(), 5.0 / sc.t_star) < 1e-12);
+    assert!(r.validity.alpha >= 0.0 && r.validity.deflection_to_gap >= 0.0);
+    assert!(common::rel(r.validity.epsilon, 100e-6 / (0.04 / PI)) < 1e-12);
+    // a huge target on a slack sheet breaks the small-deflection assumption, and says so
+    let big = Scene::from_toml(
+        &scene_text(
+            "resolution = 4\nhardware = \"field\"\nzeta = -0.07\nfield_max = 1e9",
+            "image = \"bump\"\nheight = 50e-6",
+        )
+        .replace("tension = 15.0", "tension = 0.5"),
+        Path::new("t.toml"),
+    )
+    .expect("scene");
+    let d = design_scene(&big, &Target::Bump).expect("design");
+    assert!(d.report.validity.deflection_to_gap > 0.1);
+    assert!(
+        d.report.validity.warnings.iter().any(|w| w.contains("h0")),
+        "{:?}",
+        d.report.validity.warnings
+    );
+    assert!(d.report.warnings.len() >= d.report.validity.warnings.len());
+}
+
+#[test]
+fn unphysical_or_infeasible_scenes_are_errors() {
+    let ok_act = "resolution = 4\nhardware = \"field\"\nzeta = -0.07\nfield_max = 1e4";
+    let tgt = "image = \"bump\"\nheight = 1e-6";
+    let bad = [
+        (scene_text("resolution = 4\nhardware = \"zeta\"\nzeta_min = 0.1\nzeta_max = -0.1\nfield_max = 1e4", tgt), "zeta_min"),
+        (scene_text("resolution = 4\nhardware = \"field\"\nzeta = -0.07\nfield_max = 0.0", tgt), "field_max"),
+        (scene_text("resolution = 4\nhardware = \"field\"\nzeta = -0.07\nfield_max = -5.0", tgt), "field_max"),
+        (scene_text(ok_act, tgt).replace("tension = 15.0", "tension = -1.0"), "tension"),
+        (scene_text(ok_act, tgt).replace("gap = 100e-6", "gap = nan"), "gap"),
+        (scene_text(ok_act, tgt).replace("poisson_ratio = 0.5", "poisson_ratio = 0.6"), "poisson"),
+        (scene_text(ok_act, tgt).replace("poisson_ratio = 0.5", "poisson_ratio = -1.0"), "poisson"),
+        (scene_text(&format!("{ok_act}\ndead = [[4, 0]]"), tgt), "dead"),
+        (scene_text(ok_act, "image = \"bump\"\nheight = -1e-6"), "height"),
+        (scene_text("resolution = 4\nhardware = \"zeta\"\nzeta_min = -0.1\nzeta_max = 0.1\nfield_max = 1e3\nfield = 2e3", tgt), "field"),
+        (scene_text("resolution = 0\nhardware = \"field\"\nzeta = -0.07\nfield_max = 1e4", tgt), "resolution"),
+    ];
+    for (text, key) in bad {
+        let s = Scene::from_toml(&text, Path::new("bad.toml")).expect("parses");
+        let e = design_scene(&s, &Target::Bump).expect_err(key);
+        assert!(e.to_string().contains(key), "{key}: {e}");
+    }
+    let typo = scene_text(ok_act, tgt).replace("gap =", "gpa =");
+    assert!(Scene::from_toml(&typo, Path::new("typo.toml")).is_err());
+    let s = scene(ok_act, tgt);
+    assert_eq!(s.actuation.hardware, Hardware::Field);
+}
