@@ -18,9 +18,10 @@ use std::time::Instant;
 use crate::basis::{validate_lambda_time, Membrane, ModalBasis};
 use crate::error::{invalid, Result};
 use crate::field::{GridField, ModalField};
-use crate::gram::{auto_modes, gram, rhs, target_tail_sq, ModalBlock};
+use crate::gram::{auto_modes, target_tail_sq, ModalBlock};
+use crate::methods::solve_design;
 use crate::patches::PatchGrid;
-use crate::solve::{helmert, solve_eig_threshold, solve_spd, Method};
+use crate::solve::Method;
 use crate::target::Target;
 
 /// How many modes to keep.
@@ -64,6 +65,8 @@ pub struct DesignSettings {
     pub membrane: Membrane,
     /// Render-grid nodes per side; `None` picks $\max(257, 4D+1)$.
     pub render_points: Option<usize>,
+    /// Ridge weight for `tikhonov`; `None` picks it from the L-curve.
+    pub ridge: Option<f64>,
 }
 
 impl Default for DesignSettings {
@@ -76,6 +79,7 @@ impl Default for DesignSettings {
             method: Method::Gauge,
             membrane: Membrane::default(),
             render_points: None,
+            ridge: None,
         }
     }
 }
@@ -104,6 +108,13 @@ impl DesignSettings {
                 )))
             }
             _ => {}
+        }
+        if let Some(mu) = self.ridge {
+            if !(mu.is_finite() && mu > 0.0) {
+                return Err(invalid(format!(
+                    "ridge must be finite and positive (got {mu})"
+                )));
+            }
         }
         if let Some(n) = self.render_points {
             if n < 2 {
@@ -181,6 +192,14 @@ pub struct DesignReport {
     /// Numerical rank the solver used; the exact rank is `gauge_free_dim`.
     pub rank: usize,
     pub gauge_free_dim: usize,
+    /// An estimate of the condition number of the system the method solved.
+    pub condition_estimate: Option<f64>,
+    /// $\|Ax-b\|/(\|A\|\|x\|+\|b\|)$ of the solved system: rounding-sized when all is well.
+    pub residual_check: Option<f64>,
+    /// The ridge weight $\mu$ (tikhonov).
+    pub ridge: Option<f64>,
+    /// The method broke down and produced no design (the amplitudes are zero).
+    pub failed: bool,
     pub warnings: Vec<String>,
     pub timings_ms: Timings,
 }
@@ -328,29 +347,10 @@ pub(crate) fn evaluate(setup: &Setup, amp: &[f64], n: usize) -> Evaluation {
     }
 }
 
-/// $a = (I_{D_y}\otimes Q)\,\hat a$: the reduced unknowns (index $q(D_x-1)+k$) back to
-/// patch amplitudes (index $qD_x + p$).
-fn expand_gauge(grid: &PatchGrid, q: &Mat<f64>, reduced: &[f64]) -> Vec<f64> {
-    let nk = grid.nx - 1;
-    let mut amp = vec![0.0; grid.len()];
-    for qq in 0..grid.ny {
-        for p in 0..grid.nx {
-            amp[qq * grid.nx + p] = (0..nk).map(|k| q[(p, k)] * reduced[qq * nk + k]).sum();
-        }
-    }
-    amp
-}
-
 /// The minimum-norm design by exact gauge removal: amplitudes and warnings.
 pub(crate) fn gauge_solve(su: &Setup) -> Result<(Vec<f64>, Vec<String>)> {
-    let block = &su.block;
-    let q = helmert(su.grid.nx);
-    let xf = &block.x * &q;
-    let gram_weight = block.gram_weight();
-    let a = gram(&xf, &block.y, &gram_weight);
-    let b = rhs(xf.as_ref(), block.y.as_ref(), block.rhs_weight().as_ref());
-    let sol = solve_spd(a, &b, || gram(&xf, &block.y, &gram_weight))?;
-    Ok((expand_gauge(&su.grid, &q, &sol.x), sol.warnings))
+    let out = solve_design(su, Method::Gauge, None)?;
+    Ok((out.amplitudes, out.warnings))
 }
 
 /// Values per patch (index $qD_x+p$) as CSV laid out like the image: top row first.
@@ -375,40 +375,14 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
     let (grid, block) = (su.grid, &su.block);
     let t_target = ms(t0);
 
-    // Stage 2: Gram matrix and right side.
+    // Stages 2 and 3: Gram matrix (or square-root factor) and solve.
     let t1 = Instant::now();
-    let q = helmert(grid.nx);
-    let xf = match settings.method {
-        Method::Gauge => &block.x * &q,
-        Method::EigThreshold => block.x.clone(),
-    };
-    let gram_weight = block.gram_weight();
-    let a = gram(&xf, &block.y, &gram_weight);
-    let b = rhs(xf.as_ref(), block.y.as_ref(), block.rhs_weight().as_ref());
-    let t_gram = ms(t1);
-
-    // Stage 3: solve.
-    let t2 = Instant::now();
-    let mut warnings = Vec::new();
-    let (amp, rank) = match settings.method {
-        Method::Gauge => {
-            let sol = solve_spd(a, &b, || gram(&xf, &block.y, &gram_weight))?;
-            warnings.extend(sol.warnings);
-            (expand_gauge(&grid, &q, &sol.x), sol.rank)
-        }
-        Method::EigThreshold => {
-            let sol = solve_eig_threshold(&a, &b)?;
-            warnings.extend(sol.warnings);
-            (sol.x, sol.rank)
-        }
-    };
-    if rank < grid.gauge_free_dim() {
-        warnings.push(format!(
-            "the solve used rank {rank} of the {} gauge-free directions: the design may be far from the best achievable",
-            grid.gauge_free_dim()
-        ));
-    }
-    let t_solve = ms(t2);
+    let out = solve_design(&su, settings.method, settings.ridge)?;
+    let amp = out.amplitudes;
+    let mut warnings = out.warnings;
+    let rank = out.rank;
+    let t_gram = out.assembly_ms;
+    let t_solve = ms(t1) - t_gram;
 
     // Stage 4: deformation, exact error, render grid.
     let t3 = Instant::now();
@@ -441,6 +415,10 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
         amplitude_norm: amp.iter().map(|v| v * v).sum::<f64>().sqrt(),
         rank,
         gauge_free_dim: grid.gauge_free_dim(),
+        condition_estimate: out.condition,
+        residual_check: out.residual,
+        ridge: out.ridge,
+        failed: out.failed,
         warnings,
         timings_ms: Timings {
             target: t_target,

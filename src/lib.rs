@@ -26,6 +26,7 @@ mod error;
 mod field;
 mod forward;
 mod gram;
+mod methods;
 mod output;
 mod patches;
 mod quadrature;

@@ -3,6 +3,7 @@
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
+use std::process::ExitCode;
 
 use eoshape::{
     DesignSettings, ForwardSettings, Hardware, Method, Modes, PatchGrid, PatchSet, ResolutionSpec,
@@ -44,9 +45,13 @@ enum Command {
         /// Dimensionless time since switch-on (steady state when absent).
         #[arg(long, allow_negative_numbers = true)]
         time: Option<f64>,
-        /// gauge (exact gauge removal) or eig-threshold (the paper's route).
+        /// normal, eig-threshold (the paper's route), gauge (exact gauge removal),
+        /// orthogonal (QR of the gauge-free responses) or tikhonov (ridge).
         #[arg(long, default_value = "gauge")]
         method: String,
+        /// Ridge weight for `--method tikhonov` (chosen from the L-curve when absent).
+        #[arg(long)]
+        ridge: Option<f64>,
         /// Target = luminance instead of 1 - luminance.
         #[arg(long)]
         invert: bool,
@@ -76,7 +81,7 @@ enum Command {
     },
 }
 
-fn run() -> Result<()> {
+fn run() -> Result<ExitCode> {
     match Cli::parse().command {
         Command::Design {
             target,
@@ -144,6 +149,7 @@ fn run() -> Result<()> {
             lambda,
             time,
             method,
+            ridge,
             invert,
             tolerance,
             out,
@@ -163,6 +169,7 @@ fn run() -> Result<()> {
                 lambda,
                 time,
                 method: method.parse::<Method>()?,
+                ridge,
                 ..DesignSettings::default()
             };
             settings.validate()?;
@@ -189,6 +196,9 @@ fn run() -> Result<()> {
                 r.timings_ms.total,
                 out.display()
             );
+            if r.failed {
+                return Ok(ExitCode::from(2));
+            }
         }
         Command::Forward {
             patches,
@@ -222,12 +232,15 @@ fn run() -> Result<()> {
             );
         }
     }
-    Ok(())
+    Ok(ExitCode::SUCCESS)
 }
 
-fn main() {
-    if let Err(e) = run() {
-        eprintln!("error: {e}");
-        std::process::exit(1);
+fn main() -> ExitCode {
+    match run() {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(1)
+        }
     }
 }

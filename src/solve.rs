@@ -11,6 +11,9 @@
 //! **Eigenvalue threshold** (the paper's route). $A = V\Lambda V^\top$; eigenvalues at or
 //! below MATLAB `lsqminnorm`'s default tolerance $\max(\text{size}(A))\,\epsilon\,\|A\|_2$
 //! are dropped and $a = \sum_{\lambda_k>\text{tol}} v_k v_k^\top b/\lambda_k$.
+//!
+//! The other methods of [`Method`] (normal, orthogonal, Tikhonov) are in
+//! [`crate::methods`].
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
@@ -26,19 +29,41 @@ use crate::error::{Error, Result};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
+    /// Cholesky of the full, singular $A$ without gauge removal: expected to break down.
+    Normal,
+    /// The paper's route: eigen-decomposition, drop eigenvalues under lsqminnorm's tolerance.
+    EigThreshold,
     /// Exact gauge removal and Cholesky of the reduced system.
     #[default]
     Gauge,
-    /// The paper's route: eigen-decomposition, drop eigenvalues under lsqminnorm's tolerance.
-    EigThreshold,
+    /// Exact gauge removal solved without forming $A$: a QR of the square-root factor.
+    Orthogonal,
+    /// Ridge-regularised least squares, weight from the L-curve or given.
+    Tikhonov,
+    /// The clarabel QP of a physical scene (needs a scene).
+    Bounded,
 }
 
 impl Method {
+    /// Every method, in the order reports list them.
+    pub const ALL: [Method; 6] = [
+        Method::Normal,
+        Method::EigThreshold,
+        Method::Gauge,
+        Method::Orthogonal,
+        Method::Tikhonov,
+        Method::Bounded,
+    ];
+
     /// The CLI / report name.
     pub fn name(&self) -> &'static str {
         match self {
-            Method::Gauge => "gauge",
+            Method::Normal => "normal",
             Method::EigThreshold => "eig-threshold",
+            Method::Gauge => "gauge",
+            Method::Orthogonal => "orthogonal",
+            Method::Tikhonov => "tikhonov",
+            Method::Bounded => "bounded",
         }
     }
 }
@@ -46,13 +71,15 @@ impl Method {
 impl std::str::FromStr for Method {
     type Err = Error;
     fn from_str(s: &str) -> Result<Method> {
-        match s {
-            "gauge" => Ok(Method::Gauge),
-            "eig-threshold" => Ok(Method::EigThreshold),
-            other => Err(Error::Invalid(format!(
-                "unknown method '{other}' (expected gauge or eig-threshold)"
-            ))),
-        }
+        Method::ALL
+            .iter()
+            .find(|m| m.name() == s)
+            .copied()
+            .ok_or_else(|| {
+                Error::Invalid(format!(
+                    "unknown method '{s}' (expected normal, eig-threshold, gauge, orthogonal, tikhonov or bounded)"
+                ))
+            })
     }
 }
 
@@ -77,6 +104,108 @@ pub(crate) struct Solution {
     pub x: Vec<f64>,
     pub rank: usize,
     pub warnings: Vec<String>,
+    /// An estimate of the condition number of the system solved.
+    pub condition: Option<f64>,
+}
+
+/// Hager's (Higham's LAPACK `xLACON`) estimate of $\|M^{-1}\|_1$ from solves with $M$ and
+/// $M^\top$: a lower bound, usually within a small factor.
+pub(crate) fn inverse_norm1_estimate(
+    n: usize,
+    solve: impl Fn(&mut Mat<f64>),
+    solve_transpose: impl Fn(&mut Mat<f64>),
+) -> f64 {
+    if n == 0 {
+        return 0.0;
+    }
+    let mut x = Mat::from_fn(n, 1, |_, _| 1.0 / n as f64);
+    let mut est = 0.0;
+    for _ in 0..5 {
+        let mut y = x.clone();
+        solve(&mut y);
+        est = (0..n).map(|i| y[(i, 0)].abs()).sum::<f64>();
+        let mut z = Mat::from_fn(n, 1, |i, _| if y[(i, 0)] >= 0.0 { 1.0 } else { -1.0 });
+        solve_transpose(&mut z);
+        let (j, zmax) = (0..n).fold((0, 0.0f64), |(j, m), i| {
+            if z[(i, 0)].abs() > m {
+                (i, z[(i, 0)].abs())
+            } else {
+                (j, m)
+            }
+        });
+        let ztx: f64 = (0..n).map(|i| z[(i, 0)] * x[(i, 0)]).sum();
+        if zmax <= ztx {
+            break;
+        }
+        x = Mat::from_fn(n, 1, |i, _| if i == j { 1.0 } else { 0.0 });
+    }
+    est
+}
+
+/// $\|A\|_1$, the largest column sum.
+pub(crate) fn norm1(a: &Mat<f64>) -> f64 {
+    (0..a.ncols())
+        .map(|j| a.col_as_slice(j).iter().map(|v| v.abs()).sum::<f64>())
+        .fold(0.0, f64::max)
+}
+
+/// Cholesky factorisation and solve in place; `Err(())` on breakdown. Returns the
+/// solution and the 1-norm condition estimate $\|A\|_1\,\mathrm{est}\|A^{-1}\|_1$.
+pub(crate) fn cholesky_solve(
+    mut a: Mat<f64>,
+    b: &[f64],
+) -> std::result::Result<(Vec<f64>, f64), ()> {
+    let n = a.nrows();
+    let anorm = norm1_lower_symmetric(&a);
+    let par = par_for(n);
+    let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
+    cholesky_in_place(
+        a.as_mut(),
+        Default::default(),
+        par,
+        MemStack::new(&mut mem),
+        Default::default(),
+    )
+    .map_err(|_| ())?;
+    let l = a.as_ref();
+    let chol = |v: &mut Mat<f64>| {
+        solve_lower_triangular_in_place(l, v.as_mut(), par);
+        solve_upper_triangular_in_place(l.transpose(), v.as_mut(), par);
+    };
+    let mut x = Mat::from_fn(n, 1, |i, _| b[i]);
+    chol(&mut x);
+    let cond = anorm * inverse_norm1_estimate(n, chol, chol);
+    Ok(((0..n).map(|i| x[(i, 0)]).collect(), cond))
+}
+
+/// $\|A\|_1$ of a symmetric matrix of which only the lower triangle is trusted.
+fn norm1_lower_symmetric(a: &Mat<f64>) -> f64 {
+    let n = a.nrows();
+    let mut sums = vec![0.0; n];
+    for j in 0..n {
+        for i in j..n {
+            let v = a[(i, j)].abs();
+            sums[j] += v;
+            if i != j {
+                sums[i] += v;
+            }
+        }
+    }
+    sums.into_iter().fold(0.0, f64::max)
+}
+
+/// $\|Ax - b\| / (\|A\|_F\|x\| + \|b\|)$: of order $\epsilon$ for a backward-stable solve.
+pub(crate) fn residual_check(a: &Mat<f64>, x: &[f64], b: &[f64]) -> f64 {
+    let n = a.nrows();
+    let xm = Mat::from_fn(n, 1, |i, _| x[i]);
+    let ax = a * &xm;
+    let r = (0..n)
+        .map(|i| (ax[(i, 0)] - b[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let nx = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let nb = b.iter().map(|v| v * v).sum::<f64>().sqrt();
+    r / (a.norm_l2() * nx + nb).max(f64::MIN_POSITIVE)
 }
 
 /// Parallelism for a dense factorisation of order `n`: on this class of machine the
@@ -93,7 +222,7 @@ pub(crate) fn par_for(n: usize) -> Par {
 /// lower triangle of `a` is read). When the factorisation breaks down the system is
 /// rebuilt with `rebuild` and solved by the eigenvalue threshold instead, and says so.
 pub(crate) fn solve_spd(
-    mut a: Mat<f64>,
+    a: Mat<f64>,
     b: &[f64],
     rebuild: impl FnOnce() -> Mat<f64>,
 ) -> Result<Solution> {
@@ -103,29 +232,17 @@ pub(crate) fn solve_spd(
             x: vec![],
             rank: 0,
             warnings: vec![],
+            condition: None,
         });
     }
-    let par = par_for(n);
-    let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
-    let factored = cholesky_in_place(
-        a.as_mut(),
-        Default::default(),
-        par,
-        MemStack::new(&mut mem),
-        Default::default(),
-    );
-    match factored {
-        Ok(_) => {
-            let mut x = Mat::from_fn(n, 1, |i, _| b[i]);
-            solve_lower_triangular_in_place(a.as_ref(), x.as_mut(), par);
-            solve_upper_triangular_in_place(a.as_ref().transpose(), x.as_mut(), par);
-            Ok(Solution {
-                x: (0..n).map(|i| x[(i, 0)]).collect(),
-                rank: n,
-                warnings: vec![],
-            })
-        }
-        Err(_) => {
+    match cholesky_solve(a, b) {
+        Ok((x, cond)) => Ok(Solution {
+            x,
+            rank: n,
+            warnings: vec![],
+            condition: Some(cond),
+        }),
+        Err(()) => {
             let mut s = solve_eig_threshold(&rebuild(), b)?;
             s.warnings.push(format!(
                 "Cholesky of the gauge-reduced Gram matrix broke down (numerically singular); fell back to the eigenvalue threshold, which kept rank {} of {n}",
@@ -148,9 +265,11 @@ pub(crate) fn solve_eig_threshold(a: &Mat<f64>, b: &[f64]) -> Result<Solution> {
     let tol = n as f64 * f64::EPSILON * lmax;
     let mut x = vec![0.0; n];
     let mut rank = 0;
+    let mut smallest_kept = f64::INFINITY;
     for k in 0..n {
         if s[k] > tol {
             rank += 1;
+            smallest_kept = smallest_kept.min(s[k]);
             let proj: f64 = (0..n).map(|i| u[(i, k)] * b[i]).sum::<f64>() / s[k];
             for (i, xi) in x.iter_mut().enumerate() {
                 *xi += u[(i, k)] * proj;
@@ -161,7 +280,17 @@ pub(crate) fn solve_eig_threshold(a: &Mat<f64>, b: &[f64]) -> Result<Solution> {
         x,
         rank,
         warnings: vec![],
+        condition: (rank > 0).then(|| lmax / smallest_kept),
     })
+}
+
+/// The eigen-decomposition of a symmetric matrix: (values ascending, vectors).
+pub(crate) fn eigen(a: &Mat<f64>) -> Result<(Vec<f64>, Mat<f64>)> {
+    let evd = a
+        .self_adjoint_eigen(Side::Lower)
+        .map_err(|e| Error::LinearAlgebra(format!("eigen-decomposition failed: {e:?}")))?;
+    let s = evd.S().column_vector();
+    Ok(((0..a.nrows()).map(|k| s[k]).collect(), evd.U().to_owned()))
 }
 
 #[cfg(test)]

@@ -1,0 +1,137 @@
+//! The solver family: where each method holds and where it fails, and that it says so.
+
+mod common;
+
+use eoshape::{design, Design, DesignSettings, Method, PatchGrid, Target};
+
+fn step() -> Target {
+    Target::from_image_path(&common::repo_path("targets/step-channel.png"), false).expect("target")
+}
+
+fn run(t: &Target, d: usize, lambda: f64, method: Method) -> Design {
+    let s = DesignSettings {
+        grid: PatchGrid::square(d),
+        lambda,
+        method,
+        ..DesignSettings::default()
+    };
+    design(t, &s).expect("design")
+}
+
+#[test]
+fn orthogonal_reaches_the_best_error_for_every_lambda_up_to_d28() {
+    for (name, t) in [("bump", Target::Bump), ("step channel", step())] {
+        for d in [8, 16, 28] {
+            for lambda in [0.0, 1e-3, 1.0, 10.0] {
+                let errs: Vec<(Method, f64)> =
+                    [Method::Gauge, Method::Orthogonal, Method::EigThreshold]
+                        .into_iter()
+                        .map(|m| (m, run(&t, d, lambda, m).report.rel_l2_error))
+                        .collect();
+                let best = errs.iter().map(|e| e.1).fold(f64::INFINITY, f64::min);
+                let orth = errs[1].1;
+                assert!(
+                    orth <= best * 1.01,
+                    "{name} D={d} lambda={lambda}: orthogonal {orth} vs best {best} ({errs:?})"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn eig_threshold_loses_rank_at_lambda_10_and_says_so() {
+    let r = run(&Target::Bump, 28, 10.0, Method::EigThreshold).report;
+    assert!(r.rank < 756, "rank {}", r.rank);
+    assert!(
+        r.warnings.iter().any(|w| w.contains("rank")),
+        "{:?}",
+        r.warnings
+    );
+    let g = run(&Target::Bump, 28, 10.0, Method::Orthogonal).report;
+    assert_eq!(g.rank, 756);
+    assert!(g.warnings.is_empty(), "{:?}", g.warnings);
+}
+
+#[test]
+fn normal_equations_without_gauge_removal_report_their_breakdown() {
+    let r = run(&Target::Bump, 8, 0.0, Method::Normal).report;
+    assert!(r.failed);
+    assert!(
+        r.warnings.iter().any(|w| w.contains("broke down")),
+        "{:?}",
+        r.warnings
+    );
+    assert_eq!(r.rank, 0);
+    assert!((r.rel_l2_error - 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn every_design_reports_condition_rank_and_residual() {
+    for m in [
+        Method::EigThreshold,
+        Method::Gauge,
+        Method::Orthogonal,
+        Method::Tikhonov,
+    ] {
+        let r = run(&Target::Bump, 10, 1e-3, m).report;
+        assert!(r.condition_estimate.is_some_and(|c| c >= 1.0), "{m:?}");
+        let res = r.residual_check.expect("residual");
+        assert!(res < 1e-9, "{m:?}: residual {res:e}");
+        assert!(r.rank > 0);
+    }
+    // the gauge-reduced Gram matrix squares the conditioning of the responses
+    let g = run(&Target::Bump, 20, 0.0, Method::Gauge)
+        .report
+        .condition_estimate
+        .unwrap();
+    let o = run(&Target::Bump, 20, 0.0, Method::Orthogonal)
+        .report
+        .condition_estimate
+        .unwrap();
+    assert!(g > 100.0 * o, "gauge {g:e} vs orthogonal {o:e}");
+}
+
+#[test]
+fn tikhonov_reports_its_weight_and_trades_error_for_amplitude() {
+    let t = Target::Bump;
+    let auto = run(&t, 8, 0.0, Method::Tikhonov).report;
+    assert!(auto.ridge.is_some_and(|mu| mu > 0.0));
+    let mut last = (f64::INFINITY, 0.0);
+    for mu in [1e-14, 1e-11, 1e-8] {
+        let s = DesignSettings {
+            grid: PatchGrid::square(8),
+            method: Method::Tikhonov,
+            ridge: Some(mu),
+            ..DesignSettings::default()
+        };
+        let r = design(&t, &s).expect("design").report;
+        assert_eq!(r.ridge, Some(mu));
+        assert!(
+            r.amplitude_norm < last.0,
+            "amplitudes must shrink as the ridge grows"
+        );
+        assert!(
+            r.rel_l2_error >= last.1 * (1.0 - 1e-9),
+            "error must grow as the ridge grows"
+        );
+        last = (r.amplitude_norm, r.rel_l2_error);
+    }
+    let bad = DesignSettings {
+        method: Method::Tikhonov,
+        ridge: Some(-1.0),
+        ..DesignSettings::default()
+    };
+    assert!(design(&t, &bad).is_err());
+}
+
+#[test]
+fn bounded_needs_a_scene() {
+    let s = DesignSettings {
+        grid: PatchGrid::square(4),
+        method: Method::Bounded,
+        ..DesignSettings::default()
+    };
+    let e = design(&Target::Bump, &s).unwrap_err();
+    assert!(e.to_string().contains("scene"));
+}
