@@ -89,5 +89,26 @@ fn bench_bounded(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_design, bench_bounded);
+fn bench_methods(c: &mut Criterion) {
+    let target = step_channel();
+    let mut g = c.benchmark_group("step-channel-D28-methods");
+    g.sample_size(10);
+    g.measurement_time(Duration::from_secs(10));
+    for lambda in [0.0, 10.0] {
+        for method in [eoshape::Method::Gauge, eoshape::Method::Orthogonal] {
+            let s = DesignSettings {
+                grid: PatchGrid::square(28),
+                lambda,
+                method,
+                ..DesignSettings::default()
+            };
+            g.bench_function(format!("{} lambda={lambda}", method.name()), |b| {
+                b.iter(|| design(black_box(&target), black_box(&s)).expect("design"))
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_design, bench_bounded, bench_methods);
 criterion_main!(benches);

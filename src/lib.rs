@@ -21,6 +21,7 @@
 
 mod basis;
 mod bounded;
+mod chart;
 mod design;
 mod error;
 mod field;
@@ -33,6 +34,8 @@ mod quadrature;
 mod render;
 mod scene;
 mod solve;
+mod spec;
+mod stability;
 mod target;
 
 pub use basis::{Membrane, ModalBasis};
@@ -41,10 +44,12 @@ pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution
 pub use error::{Error, Result};
 pub use field::{GridField, ModalField};
 pub use forward::{forward, Forward, ForwardReport, ForwardSettings, PatchSet};
-pub use output::{write_design, write_files, write_forward, write_scene_design};
+pub use output::{write_design, write_files, write_forward, write_scene_design, write_stability};
 pub use patches::{patch_response, Patch, PatchGrid};
 pub use quadrature::quadrature_gram;
 pub use render::colour_map;
 pub use scene::{Actuation, Fluid, Hardware, ResolutionSpec, Scaling, Scene, SceneTarget, Sheet};
 pub use solve::Method;
+pub use spec::{parse_numbers, parse_resolutions};
+pub use stability::{stability, StabilityRow, StabilitySettings, StabilityStudy};
 pub use target::Target;

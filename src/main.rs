@@ -7,7 +7,7 @@ use std::process::ExitCode;
 
 use eoshape::{
     DesignSettings, ForwardSettings, Hardware, Method, Modes, PatchGrid, PatchSet, ResolutionSpec,
-    Scene, Target,
+    Scene, StabilitySettings, Target,
 };
 
 #[derive(Parser)]
@@ -61,6 +61,25 @@ enum Command {
         /// Output folder (for a scene, `out/<scene name>` when absent).
         #[arg(long)]
         out: Option<PathBuf>,
+    },
+    /// Every method against every (D, lambda): where each breaks down, loses rank or falls
+    /// behind the best.
+    Stability {
+        /// Image path or `bump` (the default).
+        target: Option<String>,
+        /// Resolutions: `4,6,8`, `4..48` or `4..48:4`.
+        #[arg(long, default_value = "4..48:4")]
+        resolutions: String,
+        /// Bending ratios, comma separated.
+        #[arg(long, default_value = "0,1e-3,1,10")]
+        lambda: String,
+        /// Methods, comma separated.
+        #[arg(long, default_value = "normal,eig-threshold,gauge,orthogonal,tikhonov")]
+        methods: String,
+        #[arg(long)]
+        invert: bool,
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Deformation and pressure of given patches.
     Forward {
@@ -198,6 +217,48 @@ fn run() -> Result<ExitCode> {
             );
             if r.failed {
                 return Ok(ExitCode::from(2));
+            }
+        }
+        Command::Stability {
+            target,
+            resolutions,
+            lambda,
+            methods,
+            invert,
+            out,
+        } => {
+            let settings = StabilitySettings {
+                resolutions: eoshape::parse_resolutions(&resolutions)?,
+                lambdas: eoshape::parse_numbers(&lambda, "lambda")?,
+                methods: methods
+                    .split(',')
+                    .map(|s| s.trim().parse::<Method>())
+                    .collect::<eoshape::Result<_>>()?,
+                ..StabilitySettings::default()
+            };
+            settings.validate()?;
+            let target = match target.as_deref() {
+                None | Some("bump") => Target::Bump,
+                Some(p) => Target::from_image_path(std::path::Path::new(p), invert)?,
+            };
+            let study = eoshape::stability(&target, &settings)?;
+            eoshape::write_stability(&out, &study)?;
+            let failures = study.rows.iter().filter(|r| r.failed()).count();
+            println!(
+                "{} runs, {failures} failures (breakdown, rank loss, residual or >1% excess error) -> {}",
+                study.rows.len(),
+                out.display()
+            );
+            for m in &settings.methods {
+                let fails: Vec<String> = study
+                    .rows
+                    .iter()
+                    .filter(|r| r.method == m.name() && r.failed())
+                    .map(|r| format!("D={} lambda={} ({})", r.resolution, r.lambda, r.status))
+                    .collect();
+                if !fails.is_empty() {
+                    println!("  {}: fails at {}", m.name(), fails.join(", "));
+                }
             }
         }
         Command::Forward {

@@ -40,6 +40,11 @@ use faer::linalg::triangular_solve::{
 /// A normal-equation residual above this is far above rounding.
 pub(crate) const RESIDUAL_WARNING: f64 = 1e-9;
 
+/// True for a residual far above rounding (or not a number).
+pub(crate) fn residual_lost(r: f64) -> bool {
+    r.is_nan() || r > RESIDUAL_WARNING
+}
+
 /// What a solve produced.
 pub(crate) struct Outcome {
     /// Amplitudes, index $qD_x + p$.
@@ -176,7 +181,7 @@ pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Re
             ));
         }
         if let Some(r) = out.residual {
-            if !(r <= RESIDUAL_WARNING) {
+            if residual_lost(r) {
                 out.warnings.push(format!(
                     "{}: normal-equation residual {r:.1e} is far above rounding: the amplitudes do not solve A a = b",
                     method.name()

@@ -8,6 +8,7 @@ use crate::design::Design;
 use crate::error::{io_err, Error, Result};
 use crate::forward::Forward;
 use crate::render::{colour_map, png_bytes};
+use crate::stability::StabilityStudy;
 
 /// Writes `files` (name, bytes) into `dir`, creating it; nothing partial is left on failure.
 pub fn write_files(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
@@ -95,6 +96,16 @@ pub fn write_scene_design(dir: &Path, design: &SceneDesign) -> Result<()> {
             "deformation.png".to_string(),
             png_bytes(&colour_map(&design.rendered))?,
         ),
+    ];
+    write_files(dir, &files)
+}
+
+/// `stability.csv`, `stability.png` and `stability.svg`.
+pub fn write_stability(dir: &Path, study: &StabilityStudy) -> Result<()> {
+    let files = vec![
+        ("stability.csv".to_string(), study.csv().into_bytes()),
+        ("stability.png".to_string(), study.chart_png()?),
+        ("stability.svg".to_string(), study.chart_svg()?.into_bytes()),
     ];
     write_files(dir, &files)
 }

@@ -354,3 +354,39 @@ fn an_infeasible_scene_is_one_line_and_leaves_nothing() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn stability_writes_csv_and_charts_and_rejects_bad_specs() {
+    let out = scratch("stability");
+    let o = eoshape(&[
+        "stability",
+        "--resolutions",
+        "4,6",
+        "--lambda",
+        "0,10",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(out.join("stability.csv")).expect("csv");
+    assert_eq!(csv.lines().count(), 1 + 2 * 2 * 5);
+    assert!(image::open(out.join("stability.png")).is_ok());
+    assert!(std::fs::read_to_string(out.join("stability.svg"))
+        .unwrap()
+        .contains("<svg"));
+    let bad_out = out.join("bad");
+    for spec in ["0..4", "8..2", "a"] {
+        must_fail(
+            &[
+                "stability",
+                "--resolutions",
+                spec,
+                "--out",
+                bad_out.to_str().unwrap(),
+            ],
+            &bad_out,
+            "spec",
+        );
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}

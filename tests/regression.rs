@@ -40,10 +40,22 @@ fn cases() -> Vec<(String, usize, f64, Option<f64>, Method)> {
         ("bump".into(), 8, 0.0, None, Method::Gauge),
         ("bump".into(), 8, 1.0, None, Method::EigThreshold),
         ("smooth-dimples.png".into(), 12, 0.0, None, Method::Gauge),
-        ("smooth-dimples.png".into(), 12, 1.0, None, Method::Orthogonal),
+        (
+            "smooth-dimples.png".into(),
+            12,
+            1.0,
+            None,
+            Method::Orthogonal,
+        ),
         ("thin-lines.png".into(), 20, 0.0, None, Method::Gauge),
         ("thin-lines.png".into(), 20, 1e-3, None, Method::Orthogonal),
-        ("step-channel.png".into(), 28, 10.0, None, Method::Orthogonal),
+        (
+            "step-channel.png".into(),
+            28,
+            10.0,
+            None,
+            Method::Orthogonal,
+        ),
         ("step-channel.png".into(), 16, 0.0, None, Method::Tikhonov),
     ]
 }

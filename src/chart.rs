@@ -1,0 +1,164 @@
+//! Charts with plotters and an embedded font (DejaVu Sans, no system font library):
+//! drawn into an RGB buffer and encoded with `image`, or into an SVG string.
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::sync::Once;
+
+use crate::error::{Error, Result};
+
+/// One series: a name, its points and which of them are failures (marked with a cross).
+pub(crate) struct Series {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+    pub failed: Vec<bool>,
+}
+
+/// A panel: title, axis labels and series; y is drawn on a log scale.
+pub(crate) struct Panel {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub series: Vec<Series>,
+}
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // a shipped, valid TTF: registration cannot fail on it
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
+    });
+}
+
+fn chart_err<E: std::fmt::Debug>(e: E) -> Error {
+    Error::Invalid(format!("chart drawing failed: {e:?}"))
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let finite: Vec<(f64, f64)> = panel
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter().copied())
+        .filter(|(x, y)| x.is_finite() && y.is_finite() && *y > 0.0)
+        .collect();
+    let (mut x0, mut x1) = finite
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.0), b.max(p.0))
+        });
+    let (mut y0, mut y1) = finite
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.1), b.max(p.1))
+        });
+    if !x0.is_finite() || !x1.is_finite() || x0 >= x1 {
+        (x0, x1) = (x0.min(0.0) - 1.0, x1.max(0.0) + 1.0);
+    }
+    if !y0.is_finite() || !y1.is_finite() || y0 >= y1 {
+        (y0, y1) = (1e-3, 1.0);
+    }
+    let mut chart = ChartBuilder::on(area)
+        .caption(&panel.title, ("sans-serif", 18))
+        .margin(8)
+        .x_label_area_size(36)
+        .y_label_area_size(64)
+        .build_cartesian_2d(x0..x1, (y0 / 2.0..y1 * 2.0).log_scale())
+        .map_err(chart_err)?;
+    chart
+        .configure_mesh()
+        .x_desc(&panel.x_label)
+        .y_desc(&panel.y_label)
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(chart_err)?;
+    for (k, s) in panel.series.iter().enumerate() {
+        let colour = Palette99::pick(k).to_rgba();
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|(x, y)| x.is_finite() && y.is_finite() && *y > 0.0)
+            .collect();
+        chart
+            .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2)))
+            .map_err(chart_err)?
+            .label(&s.name)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2))
+            });
+        chart
+            .draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
+            .map_err(chart_err)?;
+        let fails: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .zip(&s.failed)
+            .filter(|(p, f)| **f && p.0.is_finite() && p.1.is_finite() && p.1 > 0.0)
+            .map(|(p, _)| *p)
+            .collect();
+        chart
+            .draw_series(
+                fails
+                    .iter()
+                    .map(|&p| Cross::new(p, 7, BLACK.stroke_width(2))),
+            )
+            .map_err(chart_err)?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 12))
+        .draw()
+        .map_err(chart_err)?;
+    Ok(())
+}
+
+fn draw_all<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    panels: &[Panel],
+    cols: usize,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(chart_err)?;
+    let rows = panels.len().div_ceil(cols.max(1)).max(1);
+    let areas = root.split_evenly((rows, cols.max(1)));
+    for (area, panel) in areas.iter().zip(panels) {
+        draw_panel(area, panel)?;
+    }
+    root.present().map_err(chart_err)?;
+    Ok(())
+}
+
+/// PNG bytes of the panels laid out in `cols` columns.
+pub(crate) fn png(panels: &[Panel], cols: usize, width: u32, height: u32) -> Result<Vec<u8>> {
+    register_font();
+    let mut buf = vec![255u8; (width * height * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
+        draw_all(root, panels, cols)?;
+    }
+    let img = image::RgbImage::from_raw(width, height, buf)
+        .ok_or_else(|| Error::Invalid("chart buffer has the wrong size".into()))?;
+    crate::render::png_bytes(&img)
+}
+
+/// SVG text of the panels.
+pub(crate) fn svg(panels: &[Panel], cols: usize, width: u32, height: u32) -> Result<String> {
+    register_font();
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (width, height)).into_drawing_area();
+        draw_all(root, panels, cols)?;
+    }
+    Ok(out)
+}

@@ -1,0 +1,279 @@
+//! The stability study: every method against every $(D, \lambda)$, and where each fails.
+//!
+//! A method *fails* at a point when it breaks down (`normal`'s Cholesky), uses a rank below
+//! $D^2 - D$, leaves a normal-equation residual far above rounding, or returns an error
+//! more than 1 % above the best of the methods at that point.
+
+use rayon::prelude::*;
+use serde::Serialize;
+use std::time::Instant;
+
+use crate::chart::{png, svg, Panel, Series};
+use crate::design::{design, DesignSettings, Modes};
+use crate::error::{invalid, Result};
+use crate::methods::residual_lost;
+use crate::patches::PatchGrid;
+use crate::solve::Method;
+use crate::target::Target;
+
+/// What to study.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StabilitySettings {
+    pub resolutions: Vec<usize>,
+    pub lambdas: Vec<f64>,
+    pub methods: Vec<Method>,
+    /// Excess error over the best method that counts as a failure (0.01 = 1 %).
+    pub excess_threshold: f64,
+}
+
+impl Default for StabilitySettings {
+    fn default() -> Self {
+        StabilitySettings {
+            resolutions: (4..=48).step_by(4).collect(),
+            lambdas: vec![0.0, 1e-3, 1.0, 10.0],
+            methods: vec![
+                Method::Normal,
+                Method::EigThreshold,
+                Method::Gauge,
+                Method::Orthogonal,
+                Method::Tikhonov,
+            ],
+            excess_threshold: 0.01,
+        }
+    }
+}
+
+impl StabilitySettings {
+    /// Checks the lists are non-empty and each value is usable.
+    pub fn validate(&self) -> Result<()> {
+        if self.resolutions.is_empty() || self.lambdas.is_empty() || self.methods.is_empty() {
+            return Err(invalid(
+                "the study needs at least one resolution, lambda and method",
+            ));
+        }
+        if self.methods.contains(&Method::Bounded) {
+            return Err(invalid(
+                "the bounded method needs a scene and is not part of the stability study",
+            ));
+        }
+        for &d in &self.resolutions {
+            PatchGrid::square(d).validate()?;
+        }
+        for &l in &self.lambdas {
+            crate::basis::validate_lambda_time(l, None)?;
+        }
+        Ok(())
+    }
+}
+
+/// One (method, lambda, D) point of the study.
+#[derive(Clone, Debug, Serialize)]
+pub struct StabilityRow {
+    pub method: &'static str,
+    pub lambda: f64,
+    pub resolution: usize,
+    pub modes: usize,
+    pub rank: usize,
+    pub gauge_free_dim: usize,
+    pub rel_l2_error: f64,
+    /// The best error of any method at this (D, lambda).
+    pub best_rel_l2_error: f64,
+    /// rel_l2_error / best - 1.
+    pub excess_error: f64,
+    pub amplitude_norm: f64,
+    pub condition_estimate: f64,
+    pub residual_check: f64,
+    pub time_ms: f64,
+    /// `ok`, `breakdown`, `rank loss`, `residual`, `excess error` or `error: ...`.
+    pub status: String,
+}
+
+impl StabilityRow {
+    /// True when the method failed at this point.
+    pub fn failed(&self) -> bool {
+        self.status != "ok"
+    }
+}
+
+/// The study's rows.
+#[derive(Clone, Debug, Serialize)]
+pub struct StabilityStudy {
+    pub target: String,
+    pub rows: Vec<StabilityRow>,
+}
+
+/// Runs every method at every (D, lambda); (D, lambda) pairs run in parallel, the methods
+/// of one pair one after another, so times include the other core's load.
+pub fn stability(target: &Target, settings: &StabilitySettings) -> Result<StabilityStudy> {
+    settings.validate()?;
+    let pairs: Vec<(usize, f64)> = settings
+        .resolutions
+        .iter()
+        .flat_map(|&d| settings.lambdas.iter().map(move |&l| (d, l)))
+        .collect();
+    let groups: Vec<Vec<StabilityRow>> = pairs
+        .par_iter()
+        .map(|&(d, lambda)| {
+            let mut rows: Vec<StabilityRow> = settings
+                .methods
+                .iter()
+                .map(|&m| run_one(target, d, lambda, m))
+                .collect();
+            let best = rows
+                .iter()
+                .filter(|r| r.status != "breakdown" && r.rel_l2_error.is_finite())
+                .map(|r| r.rel_l2_error)
+                .fold(f64::INFINITY, f64::min);
+            for r in &mut rows {
+                r.best_rel_l2_error = best;
+                r.excess_error = r.rel_l2_error / best - 1.0;
+                if r.status == "ok" && r.excess_error > settings.excess_threshold {
+                    r.status = "excess error".into();
+                }
+            }
+            rows
+        })
+        .collect();
+    Ok(StabilityStudy {
+        target: target.describe(),
+        rows: groups.into_iter().flatten().collect(),
+    })
+}
+
+fn run_one(target: &Target, d: usize, lambda: f64, method: Method) -> StabilityRow {
+    let s = DesignSettings {
+        grid: PatchGrid::square(d),
+        modes: Modes::default(),
+        lambda,
+        method,
+        ..DesignSettings::default()
+    };
+    let t = Instant::now();
+    let result = design(target, &s);
+    let time_ms = t.elapsed().as_secs_f64() * 1e3;
+    let dim = d * (d - 1);
+    match result {
+        Ok(des) => {
+            let r = des.report;
+            let status = if r.failed {
+                "breakdown"
+            } else if r.rank < dim {
+                "rank loss"
+            } else if r.residual_check.is_some_and(residual_lost) {
+                "residual"
+            } else {
+                "ok"
+            };
+            StabilityRow {
+                method: method.name(),
+                lambda,
+                resolution: d,
+                modes: r.modes,
+                rank: r.rank,
+                gauge_free_dim: dim,
+                rel_l2_error: r.rel_l2_error,
+                best_rel_l2_error: f64::NAN,
+                excess_error: f64::NAN,
+                amplitude_norm: r.amplitude_norm,
+                condition_estimate: r.condition_estimate.unwrap_or(f64::NAN),
+                residual_check: r.residual_check.unwrap_or(f64::NAN),
+                time_ms,
+                status: status.into(),
+            }
+        }
+        Err(e) => StabilityRow {
+            method: method.name(),
+            lambda,
+            resolution: d,
+            modes: 0,
+            rank: 0,
+            gauge_free_dim: dim,
+            rel_l2_error: f64::NAN,
+            best_rel_l2_error: f64::NAN,
+            excess_error: f64::NAN,
+            amplitude_norm: f64::NAN,
+            condition_estimate: f64::NAN,
+            residual_check: f64::NAN,
+            time_ms,
+            status: format!("error: {e}"),
+        },
+    }
+}
+
+impl StabilityStudy {
+    /// `stability.csv`.
+    pub fn csv(&self) -> String {
+        let mut out = String::from(
+            "method,lambda,resolution,modes,rank,gauge_free_dim,rel_l2_error,best_rel_l2_error,excess_error,amplitude_norm,condition_estimate,residual_check,time_ms,status\n",
+        );
+        for r in &self.rows {
+            out.push_str(&format!(
+                "{},{},{},{},{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:.3},{}\n",
+                r.method,
+                r.lambda,
+                r.resolution,
+                r.modes,
+                r.rank,
+                r.gauge_free_dim,
+                r.rel_l2_error,
+                r.best_rel_l2_error,
+                r.excess_error,
+                r.amplitude_norm,
+                r.condition_estimate,
+                r.residual_check,
+                r.time_ms,
+                r.status.replace(',', ";")
+            ));
+        }
+        out
+    }
+
+    fn panels(&self) -> Vec<Panel> {
+        let mut lambdas: Vec<f64> = self.rows.iter().map(|r| r.lambda).collect();
+        lambdas.sort_by(f64::total_cmp);
+        lambdas.dedup();
+        let mut methods: Vec<&'static str> = Vec::new();
+        for r in &self.rows {
+            if !methods.contains(&r.method) {
+                methods.push(r.method);
+            }
+        }
+        lambdas
+            .iter()
+            .map(|&l| Panel {
+                title: format!("lambda = {l}: error vs D (x = failure)"),
+                x_label: "D".into(),
+                y_label: "relative L2 error".into(),
+                series: methods
+                    .iter()
+                    .map(|&m| {
+                        let mut rows: Vec<&StabilityRow> = self
+                            .rows
+                            .iter()
+                            .filter(|r| r.method == m && r.lambda == l)
+                            .collect();
+                        rows.sort_by_key(|r| r.resolution);
+                        Series {
+                            name: m.to_string(),
+                            points: rows
+                                .iter()
+                                .map(|r| (r.resolution as f64, r.rel_l2_error))
+                                .collect(),
+                            failed: rows.iter().map(|r| r.failed()).collect(),
+                        }
+                    })
+                    .collect(),
+            })
+            .collect()
+    }
+
+    /// `stability.png`: one panel per lambda, failures crossed.
+    pub fn chart_png(&self) -> Result<Vec<u8>> {
+        png(&self.panels(), 2, 1200, 900)
+    }
+
+    /// `stability.svg`.
+    pub fn chart_svg(&self) -> Result<String> {
+        svg(&self.panels(), 2, 1200, 900)
+    }
+}

@@ -1,0 +1,54 @@
+//! The stability study and its outputs.
+
+mod common;
+
+use eoshape::{stability, Method, StabilitySettings, Target};
+
+#[test]
+fn study_has_every_point_and_marks_failures() {
+    let s = StabilitySettings {
+        resolutions: vec![4, 8],
+        lambdas: vec![0.0, 10.0],
+        ..StabilitySettings::default()
+    };
+    let study = stability(&Target::Bump, &s).expect("study");
+    assert_eq!(study.rows.len(), 2 * 2 * 5);
+    for r in &study.rows {
+        if r.method == "normal" {
+            assert_eq!(r.status, "breakdown");
+        }
+        if r.method == "orthogonal" {
+            assert_eq!(r.status, "ok", "{r:?}");
+            assert!(r.excess_error <= 0.01);
+        }
+        assert!(r.best_rel_l2_error.is_finite() && r.best_rel_l2_error > 0.0);
+    }
+    let csv = study.csv();
+    assert_eq!(csv.lines().count(), 1 + study.rows.len());
+    let png = image::load_from_memory(&study.chart_png().expect("png")).expect("decodes");
+    assert_eq!((png.width(), png.height()), (1200, 900));
+    let rgb = png.to_rgb8();
+    let mut colours: Vec<[u8; 3]> = rgb.pixels().map(|p| p.0).collect();
+    colours.sort();
+    colours.dedup();
+    assert!(colours.len() > 8, "chart looks blank");
+    let svg = study.chart_svg().expect("svg");
+    assert!(svg.starts_with("<svg") && svg.contains("<text") && svg.contains("orthogonal"));
+}
+
+#[test]
+fn bad_study_settings_are_errors() {
+    let s = StabilitySettings {
+        methods: vec![Method::Bounded],
+        ..StabilitySettings::default()
+    };
+    assert!(stability(&Target::Bump, &s).is_err());
+    let s = StabilitySettings {
+        resolutions: vec![1],
+        ..StabilitySettings::default()
+    };
+    assert!(stability(&Target::Bump, &s).is_err());
+    for bad in ["0..4", "8..2", "a"] {
+        assert!(eoshape::parse_resolutions(bad).is_err(), "{bad}");
+    }
+}
