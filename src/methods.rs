@@ -7,7 +7,8 @@
 //!   so this is expected to break down; the breakdown is reported, the design is empty.
 //! - `eig-threshold`: the paper's route ([`crate::solve`]); it drops every eigenvalue under
 //!   $n\epsilon\lambda_{max}$, which at large $\lambda$ removes directions that matter.
-//! - `gauge`: exact gauge removal and Cholesky of $\hat A$ (condition $\kappa(C)^2$).
+//! - `gauge`: exact gauge removal and Cholesky of $\hat A$ (condition $\kappa(C)^2$); when
+//!   the Cholesky breaks down it says so and solves by `orthogonal` instead.
 //! - `orthogonal`: exact gauge removal without forming $A$: the gauge-free responses
 //!   $\hat C_{(m,n),(k,q)} = \sqrt{l_xl_y/4}\; s(m,n)\hat X_k(m)Y_q(n)$ ($M^2$ rows for the
 //!   $M$ modes of the solve, $(D_x-1)D_y$ columns) are factored by a column-pivoted QR and
@@ -31,7 +32,7 @@ use crate::error::{invalid, Result};
 use crate::gram::{gram, rhs};
 use crate::solve::{
     cholesky_solve, eigen, helmert, inverse_norm1_estimate, norm1, residual_check,
-    solve_eig_threshold, solve_spd, Method,
+    solve_eig_threshold, Method,
 };
 use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
@@ -91,20 +92,28 @@ pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Re
     let dim = su.grid.gauge_free_dim();
     let mut out = match method {
         Method::Gauge => {
-            let (a, b, q, xf) = reduced_system(su);
+            let (a, b, q, _) = reduced_system(su);
             let assembly_ms = lap();
-            let keep = a.clone();
-            let gw = block.gram_weight();
-            let sol = solve_spd(a, &b, || gram(&xf, &block.y, &gw))?;
-            Outcome {
-                amplitudes: expand(su, &q, &sol.x),
-                rank: sol.rank,
-                condition: sol.condition,
-                residual: Some(residual_check(&keep, &sol.x, &b)),
-                ridge: None,
-                warnings: sol.warnings,
-                failed: false,
-                assembly_ms,
+            match cholesky_solve(a.clone(), &b) {
+                Ok((x, cond)) => Outcome {
+                    residual: Some(residual_check(&a, &x, &b)),
+                    amplitudes: expand(su, &q, &x),
+                    rank: x.len(),
+                    condition: Some(cond),
+                    ridge: None,
+                    warnings: vec![],
+                    failed: false,
+                    assembly_ms,
+                },
+                Err(()) => {
+                    // the squared conditioning defeated Cholesky: use the square-root factor
+                    let mut o = orthogonal(su)?;
+                    o.warnings.push(format!(
+                        "gauge: Cholesky of the gauge-reduced Gram matrix broke down (its condition is the square of the responses', here ~{:.0e}); solved by the orthogonal method instead",
+                        o.condition.unwrap_or(f64::NAN).powi(2)
+                    ));
+                    o
+                }
             }
         }
         Method::Normal => {

@@ -5,7 +5,7 @@
 //! $Q\in\mathbb R^{D_x\times(D_x-1)}$ be the orthonormal Helmert basis of
 //! $\mathbf 1^\perp$; with $a = (I_{D_y}\otimes Q)\,\hat a$ the reduced Gram matrix
 //! $\hat A$ (assembled from $\hat X = XQ$, see [`crate::gram`]) is positive definite and
-//! $\hat A\hat a = \hat b$ is solved by Cholesky. The result is the minimum-norm solution:
+//! $\hat A\hat a = \hat b$ is solved by Cholesky ([`cholesky_solve`]). The result is the minimum-norm solution:
 //! it is orthogonal to the null space, i.e. it sums to zero along every x-row.
 //!
 //! **Eigenvalue threshold** (the paper's route). $A = V\Lambda V^\top$; eigenvalues at or
@@ -215,41 +215,6 @@ pub(crate) fn par_for(n: usize) -> Par {
         Par::Seq
     } else {
         faer::get_global_parallelism()
-    }
-}
-
-/// Cholesky solve of a symmetric positive-definite system, factored in place (only the
-/// lower triangle of `a` is read). When the factorisation breaks down the system is
-/// rebuilt with `rebuild` and solved by the eigenvalue threshold instead, and says so.
-pub(crate) fn solve_spd(
-    a: Mat<f64>,
-    b: &[f64],
-    rebuild: impl FnOnce() -> Mat<f64>,
-) -> Result<Solution> {
-    let n = a.nrows();
-    if n == 0 {
-        return Ok(Solution {
-            x: vec![],
-            rank: 0,
-            warnings: vec![],
-            condition: None,
-        });
-    }
-    match cholesky_solve(a, b) {
-        Ok((x, cond)) => Ok(Solution {
-            x,
-            rank: n,
-            warnings: vec![],
-            condition: Some(cond),
-        }),
-        Err(()) => {
-            let mut s = solve_eig_threshold(&rebuild(), b)?;
-            s.warnings.push(format!(
-                "Cholesky of the gauge-reduced Gram matrix broke down (numerically singular); fell back to the eigenvalue threshold, which kept rank {} of {n}",
-                s.rank
-            ));
-            Ok(s)
-        }
     }
 }
 
