@@ -91,6 +91,20 @@ pub(crate) fn gram(xf: &Mat<f64>, yf: &Mat<f64>, g: &Mat<f64>) -> Mat<f64> {
     a
 }
 
+/// $A x$ from the factors, without the assembled Gram matrix:
+/// $A x = X^\top\big(g\circ (X\,x\,Y^\top)\big)Y$ with $x$ laid out $P\times Q$ (index $qP+p$).
+pub(crate) fn gram_apply(xf: &Mat<f64>, yf: &Mat<f64>, g: &Mat<f64>, x: &[f64]) -> Vec<f64> {
+    let (np, nq) = (xf.ncols(), yf.ncols());
+    let xm = Mat::from_fn(np, nq, |p, q| x[q * np + p]);
+    let mut d = xf * &xm * yf.transpose();
+    for j in 0..d.ncols() {
+        for i in 0..d.nrows() {
+            d[(i, j)] *= g[(i, j)];
+        }
+    }
+    rhs(xf.as_ref(), yf.as_ref(), d.as_ref())
+}
+
 /// The right side $b_{(p,q)} = \sum_{m,n} X_p(m)\,w(m,n)\,Y_q(n)$, as a vector indexed $qP+p$.
 pub(crate) fn rhs(xf: MatRef<'_, f64>, yf: MatRef<'_, f64>, w: MatRef<'_, f64>) -> Vec<f64> {
     let wy = w * yf; // Mx x Q

@@ -29,10 +29,10 @@ use faer::Mat;
 
 use crate::design::Setup;
 use crate::error::{invalid, Result};
-use crate::gram::{gram, rhs};
+use crate::gram::{gram, gram_apply, rhs};
 use crate::solve::{
-    cholesky_solve, eigen, helmert, inverse_norm1_estimate, norm1, residual_check,
-    solve_eig_threshold, Method,
+    cholesky_solve, eigen, frobenius, helmert, inverse_norm1_estimate, norm1, relative_residual,
+    residual_check, solve_eig_threshold, Method,
 };
 use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
@@ -92,11 +92,19 @@ pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Re
     let dim = su.grid.gauge_free_dim();
     let mut out = match method {
         Method::Gauge => {
-            let (a, b, q, _) = reduced_system(su);
+            let (a, b, q, xf) = reduced_system(su);
             let assembly_ms = lap();
-            match cholesky_solve(a.clone(), &b) {
+            // the factorisation is in place: the residual check applies A from its factors
+            // (which also checks the assembly), normed by tr(A) >= |A|_2
+            let trace: f64 = (0..a.nrows()).map(|i| a[(i, i)]).sum();
+            match cholesky_solve(a, &b) {
                 Ok((x, cond)) => Outcome {
-                    residual: Some(residual_check(&a, &x, &b)),
+                    residual: Some(relative_residual(
+                        &gram_apply(&xf, &block.y, &block.gram_weight(), &x),
+                        &x,
+                        &b,
+                        trace,
+                    )),
                     amplitudes: expand(su, &q, &x),
                     rank: x.len(),
                     condition: Some(cond),
@@ -249,7 +257,8 @@ fn orthogonal(su: &Setup) -> Result<Outcome> {
     let g = c.transpose() * &res;
     let ctt = c.transpose() * Mat::from_fn(m * m, 1, |i, _| tvec[i]);
     let nx = x.iter().map(|v| v * v).sum::<f64>().sqrt();
-    let residual = g.norm_l2() / (c.norm_l2().powi(2) * nx + ctt.norm_l2()).max(f64::MIN_POSITIVE);
+    let residual =
+        frobenius(&g) / (frobenius(&c).powi(2) * nx + frobenius(&ctt)).max(f64::MIN_POSITIVE);
     Ok(Outcome {
         amplitudes: expand(su, &q, &x),
         rank,

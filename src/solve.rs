@@ -108,7 +108,7 @@ pub(crate) struct Solution {
     pub condition: Option<f64>,
 }
 
-/// Hager's (Higham's LAPACK `xLACON`) estimate of $\|M^{-1}\|_1$ from solves with $M$ and
+/// Hager's (Higham's LAPACK `xLACON`, two sweeps) estimate of $\|M^{-1}\|_1$ from solves with $M$ and
 /// $M^\top$: a lower bound, usually within a small factor.
 pub(crate) fn inverse_norm1_estimate(
     n: usize,
@@ -120,7 +120,7 @@ pub(crate) fn inverse_norm1_estimate(
     }
     let mut x = Mat::from_fn(n, 1, |_, _| 1.0 / n as f64);
     let mut est = 0.0;
-    for _ in 0..5 {
+    for _ in 0..2 {
         let mut y = x.clone();
         solve(&mut y);
         est = (0..n).map(|i| y[(i, 0)].abs()).sum::<f64>();
@@ -183,13 +183,12 @@ fn norm1_lower_symmetric(a: &Mat<f64>) -> f64 {
     let n = a.nrows();
     let mut sums = vec![0.0; n];
     for j in 0..n {
-        for i in j..n {
-            let v = a[(i, j)].abs();
-            sums[j] += v;
-            if i != j {
-                sums[i] += v;
-            }
+        let col = &a.col_as_slice(j)[j..];
+        sums[j] += col[0].abs();
+        for (s, v) in sums[j + 1..].iter_mut().zip(&col[1..]) {
+            *s += v.abs();
         }
+        sums[j] += col[1..].iter().map(|v| v.abs()).sum::<f64>();
     }
     sums.into_iter().fold(0.0, f64::max)
 }
@@ -199,13 +198,36 @@ pub(crate) fn residual_check(a: &Mat<f64>, x: &[f64], b: &[f64]) -> f64 {
     let n = a.nrows();
     let xm = Mat::from_fn(n, 1, |i, _| x[i]);
     let ax = a * &xm;
-    let r = (0..n)
-        .map(|i| (ax[(i, 0)] - b[i]).powi(2))
+    let ax: Vec<f64> = (0..n).map(|i| ax[(i, 0)]).collect();
+    relative_residual(&ax, x, b, frobenius(a))
+}
+
+/// $\|Ax - b\| / (\|A\|\,\|x\| + \|b\|)$ for a given $Ax$ and a norm of $A$.
+pub(crate) fn relative_residual(ax: &[f64], x: &[f64], b: &[f64], anorm: f64) -> f64 {
+    let r = ax
+        .iter()
+        .zip(b)
+        .map(|(l, r)| (l - r).powi(2))
         .sum::<f64>()
         .sqrt();
     let nx = x.iter().map(|v| v * v).sum::<f64>().sqrt();
     let nb = b.iter().map(|v| v * v).sum::<f64>().sqrt();
-    r / (a.norm_l2() * nx + nb).max(f64::MIN_POSITIVE)
+    r / (anorm * nx + nb).max(f64::MIN_POSITIVE)
+}
+
+/// $\|A\|_F$, scaled by the largest entry against overflow (faster than faer's robust
+/// norm, which dominated the residual check at D = 28).
+pub(crate) fn frobenius(a: &Mat<f64>) -> f64 {
+    let cols = (0..a.ncols()).map(|j| a.col_as_slice(j));
+    let big = cols.clone().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+    if big == 0.0 || !big.is_finite() {
+        return big;
+    }
+    big * cols
+        .flatten()
+        .map(|v| (v / big).powi(2))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// Parallelism for a dense factorisation of order `n`: on this class of machine the
