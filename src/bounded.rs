@@ -30,7 +30,7 @@ use std::time::Instant;
 use crate::design::{evaluate, gauge_solve, setup, DesignSettings, Modes, Resolution};
 use crate::error::{invalid, Error, Result};
 use crate::field::{GridField, ModalField};
-use crate::gram::{gram, rhs};
+use crate::methods::full_system;
 use crate::patches::PatchGrid;
 use crate::scene::{Hardware, Scaling, Scene};
 use crate::target::Target;
@@ -158,13 +158,7 @@ pub fn design_scene(scene: &Scene, target: &Target) -> Result<SceneDesign> {
     let unbounded_eval = evaluate(&su, &unbounded, n_render);
 
     // Full (gauge-singular) Gram form of the objective.
-    let block = &su.block;
-    let a_full = gram(&block.x, &block.y, &block.gram_weight());
-    let b_full = rhs(
-        block.x.as_ref(),
-        block.y.as_ref(),
-        block.rhs_weight().as_ref(),
-    );
+    let (a_full, b_full) = full_system(&su);
     let c = su.norm_sq;
 
     let act = &scene.actuation;

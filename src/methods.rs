@@ -84,6 +84,18 @@ fn reduced_system(su: &Setup) -> (Mat<f64>, Vec<f64>, Mat<f64>, Mat<f64>) {
     (a, b, q, xf)
 }
 
+/// The full, gauge-singular system $(A, b)$ of eq. (5.3).
+pub(crate) fn full_system(su: &Setup) -> (Mat<f64>, Vec<f64>) {
+    let block = &su.block;
+    let a = gram(&block.x, &block.y, &block.gram_weight());
+    let b = rhs(
+        block.x.as_ref(),
+        block.y.as_ref(),
+        block.rhs_weight().as_ref(),
+    );
+    (a, b)
+}
+
 /// Solves the least-squares design of `su` by `method`.
 pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Result<Outcome> {
     let block = &su.block;
@@ -125,12 +137,7 @@ pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Re
             }
         }
         Method::Normal => {
-            let a = gram(&block.x, &block.y, &block.gram_weight());
-            let b = rhs(
-                block.x.as_ref(),
-                block.y.as_ref(),
-                block.rhs_weight().as_ref(),
-            );
+            let (a, b) = full_system(su);
             let assembly_ms = lap();
             match cholesky_solve(a.clone(), &b) {
                 Ok((x, cond)) => Outcome {
@@ -162,12 +169,7 @@ pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Re
             }
         }
         Method::EigThreshold => {
-            let a = gram(&block.x, &block.y, &block.gram_weight());
-            let b = rhs(
-                block.x.as_ref(),
-                block.y.as_ref(),
-                block.rhs_weight().as_ref(),
-            );
+            let (a, b) = full_system(su);
             let assembly_ms = lap();
             let sol = solve_eig_threshold(&a, &b)?;
             Outcome {
