@@ -110,5 +110,29 @@ fn bench_methods(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_design, bench_bounded, bench_methods);
+fn bench_sweep(c: &mut Criterion) {
+    let target = step_channel();
+    let settings = eoshape::SweepSettings {
+        resolutions: (2..=32).collect(),
+        ..eoshape::SweepSettings::default()
+    };
+    let mut g = c.benchmark_group("step-channel-sweep");
+    g.sample_size(10);
+    g.measurement_time(Duration::from_secs(15));
+    g.bench_function("sweep D=2..32, auto modes, with charts", |b| {
+        b.iter(|| {
+            let s = eoshape::sweep(black_box(&target), &settings, &|| {}).expect("sweep");
+            black_box(s.charts().expect("charts"))
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(
+    benches,
+    bench_design,
+    bench_bounded,
+    bench_methods,
+    bench_sweep
+);
 criterion_main!(benches);

@@ -12,14 +12,18 @@ pub(crate) struct Series {
     pub name: String,
     pub points: Vec<(f64, f64)>,
     pub failed: Vec<bool>,
+    /// Join the points with a line (else markers only).
+    pub line: bool,
 }
 
-/// A panel: title, axis labels and series; y is drawn on a log scale.
+/// A panel: title, axis labels and series; y is drawn on a log scale, x on a log scale
+/// when `log_x`.
 pub(crate) struct Panel {
     pub title: String,
     pub x_label: String,
     pub y_label: String,
     pub series: Vec<Series>,
+    pub log_x: bool,
 }
 
 fn register_font() {
@@ -64,13 +68,40 @@ where
     if !y0.is_finite() || !y1.is_finite() || y0 >= y1 {
         (y0, y1) = (1e-3, 1.0);
     }
-    let mut chart = ChartBuilder::on(area)
+    if panel.log_x {
+        let (lx0, lx1) = if x0 > 0.0 {
+            (x0 / 1.2, x1 * 1.2)
+        } else {
+            (1e-3, x1.max(1.0) * 1.2)
+        };
+        let chart = ChartBuilder::on(area)
+            .caption(&panel.title, ("sans-serif", 18))
+            .margin(8)
+            .x_label_area_size(36)
+            .y_label_area_size(64)
+            .build_cartesian_2d((lx0..lx1).log_scale(), (y0 / 2.0..y1 * 2.0).log_scale())
+            .map_err(chart_err)?;
+        return draw_series(chart, panel);
+    }
+    let chart = ChartBuilder::on(area)
         .caption(&panel.title, ("sans-serif", 18))
         .margin(8)
         .x_label_area_size(36)
         .y_label_area_size(64)
         .build_cartesian_2d(x0..x1, (y0 / 2.0..y1 * 2.0).log_scale())
         .map_err(chart_err)?;
+    draw_series(chart, panel)
+}
+
+fn draw_series<'a, DB, X>(
+    mut chart: ChartContext<'a, DB, Cartesian2d<X, LogCoord<f64>>>,
+    panel: &Panel,
+) -> Result<()>
+where
+    DB: DrawingBackend + 'a,
+    DB::ErrorType: 'static,
+    X: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
+{
     chart
         .configure_mesh()
         .x_desc(&panel.x_label)
@@ -87,7 +118,10 @@ where
             .filter(|(x, y)| x.is_finite() && y.is_finite() && *y > 0.0)
             .collect();
         chart
-            .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                if s.line { pts.clone() } else { Vec::new() },
+                colour.stroke_width(2),
+            ))
             .map_err(chart_err)?
             .label(&s.name)
             .legend(move |(x, y)| {

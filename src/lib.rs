@@ -36,6 +36,7 @@ mod scene;
 mod solve;
 mod spec;
 mod stability;
+mod sweep;
 mod target;
 
 pub use basis::{Membrane, ModalBasis};
@@ -44,7 +45,9 @@ pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution
 pub use error::{Error, Result};
 pub use field::{GridField, ModalField};
 pub use forward::{forward, Forward, ForwardReport, ForwardSettings, PatchSet};
-pub use output::{write_design, write_files, write_forward, write_scene_design, write_stability};
+pub use output::{
+    write_design, write_files, write_forward, write_scene_design, write_stability, write_sweep,
+};
 pub use patches::{patch_response, Patch, PatchGrid};
 pub use quadrature::quadrature_gram;
 pub use render::colour_map;
@@ -52,4 +55,5 @@ pub use scene::{Actuation, Fluid, Hardware, ResolutionSpec, Scaling, Scene, Scen
 pub use solve::Method;
 pub use spec::{parse_numbers, parse_resolutions};
 pub use stability::{stability, StabilityRow, StabilitySettings, StabilityStudy};
+pub use sweep::{sweep, Sweep, SweepRow, SweepSettings};
 pub use target::Target;

@@ -7,8 +7,9 @@ use std::process::ExitCode;
 
 use eoshape::{
     DesignSettings, ForwardSettings, Hardware, Method, Modes, PatchGrid, PatchSet, ResolutionSpec,
-    Scene, StabilitySettings, Target,
+    Scene, StabilitySettings, SweepSettings, Target,
 };
+use std::io::IsTerminal;
 
 #[derive(Parser)]
 #[command(
@@ -61,6 +62,36 @@ enum Command {
         /// Output folder (for a scene, `out/<scene name>` when absent).
         #[arg(long)]
         out: Option<PathBuf>,
+    },
+    /// Compare D x D resolutions: every combination in parallel, `sweep.csv` and charts.
+    Sweep {
+        /// Image path or `bump`.
+        target: String,
+        /// Resolutions: `4,6,8`, `2..32` or `2..32:2`.
+        #[arg(long)]
+        resolutions: String,
+        /// `auto` or a comma list of mode counts (`auto,64,128` mixes both).
+        #[arg(long, default_value = "auto")]
+        modes: String,
+        /// Bending ratios, comma separated.
+        #[arg(long, default_value = "0")]
+        lambda: String,
+        /// Methods, comma separated.
+        #[arg(long, default_value = "gauge")]
+        method: String,
+        /// Dimensionless time (steady state when absent).
+        #[arg(long)]
+        time: Option<f64>,
+        /// A scene: its lambda, membrane and time replace --lambda and --time.
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Name the coarsest D whose error is at most this.
+        #[arg(long)]
+        max_error: Option<f64>,
+        #[arg(long)]
+        invert: bool,
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Every method against every (D, lambda): where each breaks down, loses rank or falls
     /// behind the best.
@@ -217,6 +248,89 @@ fn run() -> Result<ExitCode> {
             );
             if r.failed {
                 return Ok(ExitCode::from(2));
+            }
+        }
+        Command::Sweep {
+            target,
+            resolutions,
+            modes,
+            lambda,
+            method,
+            time,
+            scene,
+            max_error,
+            invert,
+            out,
+        } => {
+            let mut settings = SweepSettings {
+                resolutions: eoshape::parse_resolutions(&resolutions)?,
+                modes: modes
+                    .split(',')
+                    .map(|s| s.trim().parse::<Modes>())
+                    .collect::<eoshape::Result<_>>()?,
+                lambdas: eoshape::parse_numbers(&lambda, "lambda")?,
+                methods: method
+                    .split(',')
+                    .map(|s| s.trim().parse::<Method>())
+                    .collect::<eoshape::Result<_>>()?,
+                time,
+                ..SweepSettings::default()
+            };
+            if let Some(path) = scene {
+                let scene = Scene::from_path(&path)?;
+                scene.validate()?;
+                let sc = scene.scaling();
+                settings.lambdas = vec![sc.lambda];
+                settings.membrane = sc.membrane;
+                settings.time = scene.target.time.map(|t| t / sc.t_star);
+            }
+            settings.validate()?;
+            let target = if target == "bump" {
+                Target::Bump
+            } else {
+                Target::from_image_path(std::path::Path::new(&target), invert)?
+            };
+            let started = std::time::Instant::now();
+            let total = settings.resolutions.len()
+                * settings.modes.len()
+                * settings.lambdas.len()
+                * settings.methods.len();
+            let bar: std::sync::Mutex<Option<indicatif::ProgressBar>> = std::sync::Mutex::new(None);
+            let done = std::sync::atomic::AtomicUsize::new(0);
+            let tty = std::io::stderr().is_terminal();
+            let tick = || {
+                let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                if tty && started.elapsed().as_secs_f64() > 1.0 {
+                    if let Ok(mut b) = bar.lock() {
+                        b.get_or_insert_with(|| indicatif::ProgressBar::new(total as u64))
+                            .set_position(n as u64);
+                    }
+                }
+            };
+            let result = eoshape::sweep(&target, &settings, &tick)?;
+            if let Ok(mut b) = bar.lock() {
+                if let Some(b) = b.take() {
+                    b.finish_and_clear();
+                }
+            }
+            eoshape::write_sweep(&out, &result)?;
+            println!(
+                "{} runs in {:.2} s -> {}",
+                result.rows.len(),
+                started.elapsed().as_secs_f64(),
+                out.display()
+            );
+            if let Some(e) = max_error {
+                for (l, m, s, d) in result.coarsest(e) {
+                    match d {
+                        Some(d) => println!(
+                            "  {m} lambda={l} modes={s}: coarsest D with rel_l2_error <= {e}: {d}"
+                        ),
+                        None => println!(
+                            "  {m} lambda={l} modes={s}: no swept D reaches rel_l2_error <= {e}"
+                        ),
+                    }
+                }
             }
         }
         Command::Stability {

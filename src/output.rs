@@ -9,6 +9,7 @@ use crate::error::{io_err, Error, Result};
 use crate::forward::Forward;
 use crate::render::{colour_map, png_bytes};
 use crate::stability::StabilityStudy;
+use crate::sweep::Sweep;
 
 /// Writes `files` (name, bytes) into `dir`, creating it; nothing partial is left on failure.
 pub fn write_files(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
@@ -107,5 +108,12 @@ pub fn write_stability(dir: &Path, study: &StabilityStudy) -> Result<()> {
         ("stability.png".to_string(), study.chart_png()?),
         ("stability.svg".to_string(), study.chart_svg()?.into_bytes()),
     ];
+    write_files(dir, &files)
+}
+
+/// `sweep.csv` and the sweep's charts (`error`, `speed-accuracy`, `modes`; PNG and SVG).
+pub fn write_sweep(dir: &Path, sweep: &Sweep) -> Result<()> {
+    let mut files = vec![("sweep.csv".to_string(), sweep.csv().into_bytes())];
+    files.extend(sweep.charts()?);
     write_files(dir, &files)
 }

@@ -244,6 +244,7 @@ impl StabilityStudy {
                 title: format!("lambda = {l}: error vs D (x = failure)"),
                 x_label: "D".into(),
                 y_label: "relative L2 error".into(),
+                log_x: false,
                 series: methods
                     .iter()
                     .map(|&m| {
@@ -260,6 +261,7 @@ impl StabilityStudy {
                                 .map(|r| (r.resolution as f64, r.rel_l2_error))
                                 .collect(),
                             failed: rows.iter().map(|r| r.failed()).collect(),
+                            line: true,
                         }
                     })
                     .collect(),

@@ -390,3 +390,46 @@ fn stability_writes_csv_and_charts_and_rejects_bad_specs() {
     }
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn sweep_writes_csv_and_charts_names_the_coarsest_d_and_rejects_bad_specs() {
+    let out = scratch("sweep");
+    let o = eoshape(&[
+        "sweep",
+        "bump",
+        "--resolutions",
+        "2..8:2",
+        "--max-error",
+        "0.01",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("coarsest D with rel_l2_error <= 0.01: 8"),
+        "{stdout}"
+    );
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).expect("csv");
+    assert_eq!(csv.lines().count(), 1 + 4);
+    for f in ["error", "speed-accuracy", "modes"] {
+        assert!(image::open(out.join(format!("{f}.png"))).is_ok());
+        assert!(out.join(format!("{f}.svg")).exists());
+    }
+    let bad_out = out.join("bad");
+    for spec in ["0..4", "8..2", "a"] {
+        must_fail(
+            &[
+                "sweep",
+                "bump",
+                "--resolutions",
+                spec,
+                "--out",
+                bad_out.to_str().unwrap(),
+            ],
+            &bad_out,
+            "spec",
+        );
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
