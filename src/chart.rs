@@ -26,7 +26,7 @@ pub(crate) struct Panel {
     pub log_x: bool,
 }
 
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // a shipped, valid TTF: registration cannot fail on it
@@ -38,7 +38,7 @@ fn register_font() {
     });
 }
 
-fn chart_err<E: std::fmt::Debug>(e: E) -> Error {
+pub(crate) fn chart_err<E: std::fmt::Debug>(e: E) -> Error {
     Error::Invalid(format!("chart drawing failed: {e:?}"))
 }
 

@@ -30,6 +30,7 @@ mod gram;
 mod methods;
 mod output;
 mod patches;
+mod pictures;
 mod quadrature;
 mod render;
 mod scene;

@@ -229,7 +229,7 @@ fn run() -> Result<ExitCode> {
                 Target::from_image_path(std::path::Path::new(&target), invert)?
             };
             let d = eoshape::design(&target, &settings)?;
-            eoshape::write_design(&out, &d)?;
+            eoshape::write_design(&out, &d, &target)?;
             for w in &d.report.warnings {
                 eprintln!("warning: {w}");
             }

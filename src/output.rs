@@ -7,9 +7,10 @@ use crate::bounded::SceneDesign;
 use crate::design::Design;
 use crate::error::{io_err, Error, Result};
 use crate::forward::Forward;
-use crate::render::{colour_map, png_bytes};
+use crate::pictures::{cross_sections_png, field_png, map_png};
 use crate::stability::StabilityStudy;
 use crate::sweep::Sweep;
+use crate::target::Target;
 
 /// Writes `files` (name, bytes) into `dir`, creating it; nothing partial is left on failure.
 pub fn write_files(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
@@ -53,8 +54,23 @@ fn json(value: &impl serde::Serialize) -> Result<Vec<u8>> {
     Ok(v)
 }
 
-/// `amplitudes.csv`, `report.json` and `deformation.png` of a design.
-pub fn write_design(dir: &Path, design: &Design) -> Result<()> {
+/// `amplitudes.csv`, `report.json`, `deformation.png` (colour bar, axes, title),
+/// `cross-sections.png` (target and achieved through the target's peak) and
+/// `amplitudes.png` of a design of `target`.
+pub fn write_design(dir: &Path, design: &Design, target: &Target) -> Result<()> {
+    let m = design.deformation.membrane;
+    let extent = (m.length, m.width);
+    let r = &design.report;
+    let title = format!(
+        "deformation, D = {}, lambda = {}, rel. L2 error {:.3e}",
+        design.grid.nx, r.lambda, r.rel_l2_error
+    );
+    let (nx, ny) = (design.grid.nx, design.grid.ny);
+    let amps: Vec<f64> = (0..ny)
+        .rev()
+        .flat_map(|q| (0..nx).map(move |p| (p, q)))
+        .map(|(p, q)| design.amplitude(p, q))
+        .collect();
     let files = vec![
         (
             "amplitudes.csv".to_string(),
@@ -63,7 +79,22 @@ pub fn write_design(dir: &Path, design: &Design) -> Result<()> {
         ("report.json".to_string(), json(&design.report)?),
         (
             "deformation.png".to_string(),
-            png_bytes(&colour_map(&design.rendered))?,
+            field_png(&design.rendered, extent, &title, "d")?,
+        ),
+        (
+            "cross-sections.png".to_string(),
+            cross_sections_png(&design.rendered, &|x, y| target.value_at(&m, x, y), extent)?,
+        ),
+        (
+            "amplitudes.png".to_string(),
+            map_png(
+                &amps,
+                nx,
+                ny,
+                extent,
+                &format!("patch amplitudes, {nx} x {ny}"),
+                "a",
+            )?,
         ),
     ];
     write_files(dir, &files)
@@ -71,15 +102,17 @@ pub fn write_design(dir: &Path, design: &Design) -> Result<()> {
 
 /// `report.json`, `deformation.png` and `pressure.png` of a forward run.
 pub fn write_forward(dir: &Path, run: &Forward) -> Result<()> {
+    let m = run.deformation.membrane;
+    let extent = (m.length, m.width);
     let files = vec![
         ("report.json".to_string(), json(&run.report)?),
         (
             "deformation.png".to_string(),
-            png_bytes(&colour_map(&run.deformation_grid))?,
+            field_png(&run.deformation_grid, extent, "deformation", "d")?,
         ),
         (
             "pressure.png".to_string(),
-            png_bytes(&colour_map(&run.pressure_grid))?,
+            field_png(&run.pressure_grid, extent, "pressure", "p")?,
         ),
     ];
     write_files(dir, &files)
@@ -87,6 +120,11 @@ pub fn write_forward(dir: &Path, run: &Forward) -> Result<()> {
 
 /// `report.json`, `field.csv` or `zeta.csv`, and `deformation.png` (metres) of a scene.
 pub fn write_scene_design(dir: &Path, design: &SceneDesign) -> Result<()> {
+    let m = design.deformation.membrane;
+    let title = format!(
+        "bounded design, rel. L2 error {:.3e}",
+        design.report.rel_l2_error
+    );
     let files = vec![
         (
             design.per_patch_file().to_string(),
@@ -95,7 +133,7 @@ pub fn write_scene_design(dir: &Path, design: &SceneDesign) -> Result<()> {
         ("report.json".to_string(), json(&design.report)?),
         (
             "deformation.png".to_string(),
-            png_bytes(&colour_map(&design.rendered))?,
+            field_png(&design.rendered, (m.length, m.width), &title, "d [m]")?,
         ),
     ];
     write_files(dir, &files)

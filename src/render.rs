@@ -48,20 +48,54 @@ fn lerp(table: &[[u8; 3]], u: f64) -> Rgb<u8> {
     Rgb([c(0), c(1), c(2)])
 }
 
-/// The colour map of `field`, one pixel per node, top row = largest y.
-pub fn colour_map(field: &GridField) -> RgbImage {
-    let (lo, hi) = (field.min(), field.max());
-    let diverging = lo < 0.0 && hi > 0.0;
-    let scale = lo.abs().max(hi.abs());
-    RgbImage::from_fn(field.nx as u32, field.ny as u32, |x, y| {
-        let v = field.values[y as usize * field.nx + x as usize];
-        if diverging {
-            lerp(&DIVERGING, 0.5 + 0.5 * v / scale)
+/// A colour scale over `[lo, hi]`: viridis, or the diverging map (symmetric about zero)
+/// when the values change sign.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct ColourScale {
+    pub lo: f64,
+    pub hi: f64,
+}
+
+impl ColourScale {
+    /// The scale of a set of values.
+    pub fn of(values: &[f64]) -> ColourScale {
+        let lo = values.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        ColourScale { lo, hi }
+    }
+
+    fn diverging(&self) -> bool {
+        self.lo < 0.0 && self.hi > 0.0
+    }
+
+    /// The drawn range: symmetric about zero when diverging.
+    pub fn range(&self) -> (f64, f64) {
+        if self.diverging() {
+            let s = self.lo.abs().max(self.hi.abs());
+            (-s, s)
+        } else {
+            (self.lo, self.hi)
+        }
+    }
+
+    /// The colour of a value.
+    pub fn colour(&self, v: f64) -> Rgb<u8> {
+        let (lo, hi) = self.range();
+        if self.diverging() {
+            lerp(&DIVERGING, (v - lo) / (hi - lo))
         } else if hi > lo {
             lerp(&VIRIDIS, (v - lo) / (hi - lo))
         } else {
             lerp(&VIRIDIS, 0.5)
         }
+    }
+}
+
+/// The colour map of `field`, one pixel per node, top row = largest y.
+pub fn colour_map(field: &GridField) -> RgbImage {
+    let scale = ColourScale::of(&field.values);
+    RgbImage::from_fn(field.nx as u32, field.ny as u32, |x, y| {
+        scale.colour(field.values[y as usize * field.nx + x as usize])
     })
 }
 

@@ -74,8 +74,13 @@ fn design_writes_amplitudes_report_and_map() {
     assert_eq!(r["rank"], 12);
     let amin = rows.iter().flatten().fold(f64::INFINITY, |a, &b| a.min(b));
     assert!((amin - r["amplitude_min"].as_f64().unwrap()).abs() <= 1e-12 * amin.abs());
-    let png = image::open(out.join("deformation.png")).expect("png");
-    assert_eq!((png.width(), png.height()), (257, 257));
+    for f in ["deformation.png", "cross-sections.png", "amplitudes.png"] {
+        let png = image::open(out.join(f)).expect("png");
+        let mut colours: Vec<[u8; 3]> = png.to_rgb8().pixels().map(|p| p.0).collect();
+        colours.sort();
+        colours.dedup();
+        assert!(colours.len() > 8, "{f} looks blank");
+    }
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -142,8 +147,7 @@ fn forward_writes_extremes_and_both_maps() {
         assert!(r[key].as_f64().is_some(), "{key}");
     }
     for f in ["deformation.png", "pressure.png"] {
-        let img = image::open(out.join(f)).expect("png");
-        assert_eq!(img.width(), 129);
+        assert!(image::open(out.join(f)).is_ok(), "{f}");
     }
     let _ = std::fs::remove_dir_all(&out);
 }

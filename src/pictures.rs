@@ -1,0 +1,221 @@
+//! Pictures of a design: colour maps with a colour bar, axes in membrane coordinates and a
+//! title; cross-sections of target and achieved deformation; the amplitudes as a map.
+//! Drawn with plotters (embedded font) into a buffer, encoded with `image`.
+
+use plotters::prelude::*;
+
+use crate::chart::{chart_err, register_font};
+use crate::error::{Error, Result};
+use crate::field::{nodes, GridField};
+use crate::render::{png_bytes, ColourScale};
+
+fn rgb(c: image::Rgb<u8>) -> RGBColor {
+    RGBColor(c.0[0], c.0[1], c.0[2])
+}
+
+/// A map of `values` (row-major, top row first, `nx` x `ny` cells) over `[0, lx] x [0, ly]`,
+/// with a colour bar.
+pub(crate) fn map_png(
+    values: &[f64],
+    nx: usize,
+    ny: usize,
+    extent: (f64, f64),
+    title: &str,
+    unit: &str,
+) -> Result<Vec<u8>> {
+    register_font();
+    let (w, h) = (760u32, 640u32);
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    let scale = ColourScale::of(values);
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(chart_err)?;
+        let (main, bar) = root.split_horizontally(w - 130);
+        let (lx, ly) = extent;
+        let mut chart = ChartBuilder::on(&main)
+            .caption(title, ("sans-serif", 20))
+            .margin(10)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..lx, 0.0..ly)
+            .map_err(chart_err)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("x")
+            .y_desc("y")
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(chart_err)?;
+        let (dx, dy) = (lx / nx as f64, ly / ny as f64);
+        chart
+            .draw_series(
+                (0..ny)
+                    .flat_map(|r| {
+                        (0..nx).map(move |c| {
+                            let y0 = ly - (r + 1) as f64 * dy;
+                            let x0 = c as f64 * dx;
+                            (x0, y0, values[r * nx + c])
+                        })
+                    })
+                    .map(|(x0, y0, v)| {
+                        Rectangle::new(
+                            [(x0, y0), (x0 + dx, y0 + dy)],
+                            rgb(scale.colour(v)).filled(),
+                        )
+                    }),
+            )
+            .map_err(chart_err)?;
+        let (lo, hi) = scale.range();
+        let (lo, hi) = if hi > lo {
+            (lo, hi)
+        } else {
+            (lo - 0.5, hi + 0.5)
+        };
+        let mut cb = ChartBuilder::on(&bar)
+            .margin_top(40)
+            .margin_bottom(50)
+            .margin_right(10)
+            .y_label_area_size(70)
+            .caption(unit, ("sans-serif", 14))
+            .build_cartesian_2d(0.0..1.0, lo..hi)
+            .map_err(chart_err)?;
+        cb.configure_mesh()
+            .disable_mesh()
+            .disable_x_axis()
+            .label_style(("sans-serif", 12))
+            .y_label_formatter(&|v| format!("{v:.3e}"))
+            .draw()
+            .map_err(chart_err)?;
+        let steps = 200;
+        cb.draw_series((0..steps).map(|i| {
+            let a = lo + (hi - lo) * i as f64 / steps as f64;
+            let b = lo + (hi - lo) * (i + 1) as f64 / steps as f64;
+            Rectangle::new(
+                [(0.0, a), (1.0, b)],
+                rgb(scale.colour(0.5 * (a + b))).filled(),
+            )
+        }))
+        .map_err(chart_err)?;
+        root.present().map_err(chart_err)?;
+    }
+    let img = image::RgbImage::from_raw(w, h, buf)
+        .ok_or_else(|| Error::Invalid("picture buffer has the wrong size".into()))?;
+    png_bytes(&img)
+}
+
+/// A map of a grid field (nodes on the edges) over the membrane.
+pub(crate) fn field_png(
+    field: &GridField,
+    extent: (f64, f64),
+    title: &str,
+    unit: &str,
+) -> Result<Vec<u8>> {
+    map_png(&field.values, field.nx, field.ny, extent, title, unit)
+}
+
+/// Target and achieved deformation along x through the target's peak and along y.
+pub(crate) fn cross_sections_png(
+    achieved: &GridField,
+    target: &dyn Fn(f64, f64) -> f64,
+    extent: (f64, f64),
+) -> Result<Vec<u8>> {
+    register_font();
+    let (n, m) = (achieved.nx, achieved.ny);
+    let xs = nodes(n, extent.0);
+    let ys = nodes(m, extent.1);
+    // the target's peak on the render nodes; on a plateau, where the achieved deformation
+    // is highest (away from the plateau's edges)
+    let peak = ys
+        .iter()
+        .flat_map(|&y| xs.iter().map(move |&x| target(x, y)))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let (mut px, mut py, mut best) = (0, 0, f64::NEG_INFINITY);
+    for (iy, &y) in ys.iter().enumerate() {
+        for (ix, &x) in xs.iter().enumerate() {
+            if target(x, y) >= peak - 1e-12 && achieved.at(ix, iy) > best {
+                (px, py, best) = (ix, iy, achieved.at(ix, iy));
+            }
+        }
+    }
+    let (w, h) = (1200u32, 500u32);
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(chart_err)?;
+        let halves = root.split_evenly((1, 2));
+        let cuts = [
+            (
+                format!("along x at y = {:.3}", ys[py]),
+                "x",
+                xs.iter()
+                    .enumerate()
+                    .map(|(i, &x)| (x, target(x, ys[py]), achieved.at(i, py)))
+                    .collect::<Vec<_>>(),
+            ),
+            (
+                format!("along y at x = {:.3}", xs[px]),
+                "y",
+                ys.iter()
+                    .enumerate()
+                    .map(|(j, &y)| (y, target(xs[px], y), achieved.at(px, j)))
+                    .collect::<Vec<_>>(),
+            ),
+        ];
+        for (area, (title, axis, pts)) in halves.iter().zip(cuts) {
+            let lo = pts
+                .iter()
+                .map(|p| p.1.min(p.2))
+                .fold(f64::INFINITY, f64::min);
+            let hi = pts
+                .iter()
+                .map(|p| p.1.max(p.2))
+                .fold(f64::NEG_INFINITY, f64::max);
+            let pad = 0.05 * (hi - lo).max(1e-12);
+            let x1 = pts.last().map(|p| p.0).unwrap_or(1.0);
+            let mut chart = ChartBuilder::on(area)
+                .caption(&title, ("sans-serif", 18))
+                .margin(10)
+                .x_label_area_size(36)
+                .y_label_area_size(60)
+                .build_cartesian_2d(0.0..x1, (lo - pad)..(hi + pad))
+                .map_err(chart_err)?;
+            chart
+                .configure_mesh()
+                .x_desc(axis)
+                .y_desc("d")
+                .label_style(("sans-serif", 13))
+                .draw()
+                .map_err(chart_err)?;
+            chart
+                .draw_series(LineSeries::new(
+                    pts.iter().map(|p| (p.0, p.1)),
+                    BLACK.stroke_width(2),
+                ))
+                .map_err(chart_err)?
+                .label("target")
+                .legend(|(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 16, y)], BLACK.stroke_width(2))
+                });
+            chart
+                .draw_series(LineSeries::new(
+                    pts.iter().map(|p| (p.0, p.2)),
+                    RED.stroke_width(2),
+                ))
+                .map_err(chart_err)?
+                .label("achieved")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], RED.stroke_width(2)));
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 13))
+                .draw()
+                .map_err(chart_err)?;
+        }
+        root.present().map_err(chart_err)?;
+    }
+    let img = image::RgbImage::from_raw(w, h, buf)
+        .ok_or_else(|| Error::Invalid("picture buffer has the wrong size".into()))?;
+    png_bytes(&img)
+}
