@@ -8,7 +8,7 @@ use std::sync::Once;
 use crate::error::{Error, Result};
 
 /// One series: a name, its points and which of them are failures (marked with a cross).
-pub(crate) struct Series {
+pub struct Series {
     pub name: String,
     pub points: Vec<(f64, f64)>,
     pub failed: Vec<bool>,
@@ -16,14 +16,27 @@ pub(crate) struct Series {
     pub line: bool,
 }
 
-/// A panel: title, axis labels and series; y is drawn on a log scale, x on a log scale
-/// when `log_x`.
-pub(crate) struct Panel {
+/// A panel: title, axis labels and series; each axis linear or logarithmic.
+pub struct Panel {
     pub title: String,
     pub x_label: String,
     pub y_label: String,
     pub series: Vec<Series>,
     pub log_x: bool,
+    pub log_y: bool,
+}
+
+/// Tick labels: plain for moderate values, scientific otherwise.
+fn tick(v: &f64) -> String {
+    let a = v.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if !(1e-3..1e4).contains(&a) {
+        format!("{v:.0e}")
+    } else {
+        let s = format!("{v:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
 }
 
 pub(crate) fn register_font() {
@@ -46,76 +59,110 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
 where
     DB::ErrorType: 'static,
 {
+    let usable = |x: f64, y: f64| {
+        x.is_finite() && y.is_finite() && (!panel.log_x || x > 0.0) && (!panel.log_y || y > 0.0)
+    };
     let finite: Vec<(f64, f64)> = panel
         .series
         .iter()
         .flat_map(|s| s.points.iter().copied())
-        .filter(|(x, y)| x.is_finite() && y.is_finite() && *y > 0.0)
+        .filter(|&(x, y)| usable(x, y))
         .collect();
-    let (mut x0, mut x1) = finite
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-            (a.min(p.0), b.max(p.0))
-        });
-    let (mut y0, mut y1) = finite
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-            (a.min(p.1), b.max(p.1))
-        });
+    let span = |v: &mut dyn Iterator<Item = f64>| {
+        v.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p), b.max(p))
+        })
+    };
+    let (mut x0, mut x1) = span(&mut finite.iter().map(|p| p.0));
+    let (mut y0, mut y1) = span(&mut finite.iter().map(|p| p.1));
     if !x0.is_finite() || !x1.is_finite() || x0 >= x1 {
-        (x0, x1) = (x0.min(0.0) - 1.0, x1.max(0.0) + 1.0);
+        (x0, x1) = if panel.log_x {
+            (1e-3, 1.0)
+        } else {
+            (x0.min(0.0) - 1.0, x1.max(0.0) + 1.0)
+        };
     }
     if !y0.is_finite() || !y1.is_finite() || y0 >= y1 {
-        (y0, y1) = (1e-3, 1.0);
-    }
-    if panel.log_x {
-        let (lx0, lx1) = if x0 > 0.0 {
-            (x0 / 1.2, x1 * 1.2)
+        (y0, y1) = if panel.log_y {
+            (1e-3, 1.0)
         } else {
-            (1e-3, x1.max(1.0) * 1.2)
+            (y0.min(0.0) - 1.0, y1.max(0.0) + 1.0)
         };
-        let chart = ChartBuilder::on(area)
-            .caption(&panel.title, ("sans-serif", 18))
-            .margin(8)
-            .x_label_area_size(36)
-            .y_label_area_size(64)
-            .build_cartesian_2d((lx0..lx1).log_scale(), (y0 / 2.0..y1 * 2.0).log_scale())
-            .map_err(chart_err)?;
-        return draw_series(chart, panel);
     }
-    let chart = ChartBuilder::on(area)
+    let (x0, x1) = if panel.log_x {
+        (x0 / 1.2, x1 * 1.2)
+    } else {
+        (x0, x1)
+    };
+    let (y0, y1) = if panel.log_y {
+        (y0 / 2.0, y1 * 2.0)
+    } else {
+        let pad = 0.05 * (y1 - y0);
+        (y0 - pad, y1 + pad)
+    };
+    let mut builder = ChartBuilder::on(area);
+    builder
         .caption(&panel.title, ("sans-serif", 18))
         .margin(8)
         .x_label_area_size(36)
-        .y_label_area_size(64)
-        .build_cartesian_2d(x0..x1, (y0 / 2.0..y1 * 2.0).log_scale())
-        .map_err(chart_err)?;
-    draw_series(chart, panel)
+        .y_label_area_size(64);
+    match (panel.log_x, panel.log_y) {
+        (true, true) => draw_series(
+            builder
+                .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+                .map_err(chart_err)?,
+            panel,
+        ),
+        (false, true) => draw_series(
+            builder
+                .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
+                .map_err(chart_err)?,
+            panel,
+        ),
+        (true, false) => draw_series(
+            builder
+                .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
+                .map_err(chart_err)?,
+            panel,
+        ),
+        (false, false) => draw_series(
+            builder
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .map_err(chart_err)?,
+            panel,
+        ),
+    }
 }
 
-fn draw_series<'a, DB, X>(
-    mut chart: ChartContext<'a, DB, Cartesian2d<X, LogCoord<f64>>>,
+fn draw_series<'a, DB, X, Y>(
+    mut chart: ChartContext<'a, DB, Cartesian2d<X, Y>>,
     panel: &Panel,
 ) -> Result<()>
 where
     DB: DrawingBackend + 'a,
     DB::ErrorType: 'static,
     X: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
 {
     chart
         .configure_mesh()
         .x_desc(&panel.x_label)
         .y_desc(&panel.y_label)
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(chart_err)?;
     for (k, s) in panel.series.iter().enumerate() {
         let colour = Palette99::pick(k).to_rgba();
+        let usable = |x: f64, y: f64| {
+            x.is_finite() && y.is_finite() && (!panel.log_x || x > 0.0) && (!panel.log_y || y > 0.0)
+        };
         let pts: Vec<(f64, f64)> = s
             .points
             .iter()
             .copied()
-            .filter(|(x, y)| x.is_finite() && y.is_finite() && *y > 0.0)
+            .filter(|&(x, y)| usable(x, y))
             .collect();
         chart
             .draw_series(LineSeries::new(
@@ -134,7 +181,7 @@ where
             .points
             .iter()
             .zip(&s.failed)
-            .filter(|(p, f)| **f && p.0.is_finite() && p.1.is_finite() && p.1 > 0.0)
+            .filter(|(p, f)| **f && usable(p.0, p.1))
             .map(|(p, _)| *p)
             .collect();
         chart
@@ -174,7 +221,7 @@ where
 }
 
 /// PNG bytes of the panels laid out in `cols` columns.
-pub(crate) fn png(panels: &[Panel], cols: usize, width: u32, height: u32) -> Result<Vec<u8>> {
+pub fn png(panels: &[Panel], cols: usize, width: u32, height: u32) -> Result<Vec<u8>> {
     register_font();
     let mut buf = vec![255u8; (width * height * 3) as usize];
     {
@@ -187,7 +234,7 @@ pub(crate) fn png(panels: &[Panel], cols: usize, width: u32, height: u32) -> Res
 }
 
 /// SVG text of the panels.
-pub(crate) fn svg(panels: &[Panel], cols: usize, width: u32, height: u32) -> Result<String> {
+pub fn svg(panels: &[Panel], cols: usize, width: u32, height: u32) -> Result<String> {
     register_font();
     let mut out = String::new();
     {

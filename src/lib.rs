@@ -42,6 +42,7 @@ mod target;
 
 pub use basis::{Membrane, ModalBasis};
 pub use bounded::{design_scene, SceneDesign, SceneReport, SolverReport, Validity};
+pub use chart::{png as chart_png, svg as chart_svg, Panel, Series};
 pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};
 pub use error::{Error, Result};
 pub use field::{GridField, ModalField};
@@ -50,6 +51,7 @@ pub use output::{
     write_design, write_files, write_forward, write_scene_design, write_stability, write_sweep,
 };
 pub use patches::{patch_response, Patch, PatchGrid};
+pub use pictures::{cross_sections_png, field_png};
 pub use quadrature::quadrature_gram;
 pub use render::colour_map;
 pub use scene::{Actuation, Fluid, Hardware, ResolutionSpec, Scaling, Scene, SceneTarget, Sheet};

@@ -104,8 +104,8 @@ pub(crate) fn map_png(
     png_bytes(&img)
 }
 
-/// A map of a grid field (nodes on the edges) over the membrane.
-pub(crate) fn field_png(
+/// A map of a grid field (nodes on the edges) over the membrane, with a colour bar.
+pub fn field_png(
     field: &GridField,
     extent: (f64, f64),
     title: &str,
@@ -115,7 +115,7 @@ pub(crate) fn field_png(
 }
 
 /// Target and achieved deformation along x through the target's peak and along y.
-pub(crate) fn cross_sections_png(
+pub fn cross_sections_png(
     achieved: &GridField,
     target: &dyn Fn(f64, f64) -> f64,
     extent: (f64, f64),

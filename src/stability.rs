@@ -245,6 +245,7 @@ impl StabilityStudy {
                 x_label: "D".into(),
                 y_label: "relative L2 error".into(),
                 log_x: false,
+                log_y: true,
                 series: methods
                     .iter()
                     .map(|&m| {

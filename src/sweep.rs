@@ -263,6 +263,7 @@ impl Sweep {
                 y_label: "relative L2 error".into(),
                 series: series(&|r| r.rel_l2_error, ""),
                 log_x: true,
+                log_y: true,
             },
             Panel {
                 title: "overshoot |max - 1| and undershoot |min|".into(),
@@ -270,6 +271,7 @@ impl Sweep {
                 y_label: "deviation".into(),
                 series: extremes,
                 log_x: true,
+                log_y: true,
             },
         ]
     }
@@ -314,6 +316,7 @@ impl Sweep {
             y_label: "compute ms".into(),
             series,
             log_x: true,
+            log_y: true,
         }]
     }
 
@@ -345,6 +348,7 @@ impl Sweep {
                 })
                 .collect(),
             log_x: true,
+            log_y: true,
         }]
     }
 
