@@ -77,6 +77,15 @@ fn every_chart_is_a_valid_png_and_svg_with_content() {
         } else {
             let text = String::from_utf8(bytes.clone()).expect("utf8");
             assert!(text.starts_with("<svg") && text.contains("<text"), "{name}");
+            let size = match name.as_str() {
+                "error.svg" => "width=\"1400\" height=\"600\"",
+                _ => "width=\"900\" height=\"650\"",
+            };
+            assert!(
+                text[..200.min(text.len())].contains(size),
+                "{name}: {}",
+                &text[..120.min(text.len())]
+            );
         }
     }
 }
