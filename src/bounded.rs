@@ -27,12 +27,13 @@ use faer::Mat;
 use serde::Serialize;
 use std::time::Instant;
 
-use crate::design::{evaluate, gauge_solve, setup, DesignSettings, Modes, Resolution};
+use crate::design::{evaluate, setup, DesignSettings, Modes, Resolution};
 use crate::error::{invalid, Error, Result};
 use crate::field::{GridField, ModalField};
-use crate::methods::full_system;
+use crate::methods::{full_system, solve_design};
 use crate::patches::PatchGrid;
 use crate::scene::{Hardware, Scaling, Scene};
+use crate::solve::Method;
 use crate::target::Target;
 
 /// Validity of the linear model for this design (paper §2, eq. 2.1 and Fig. 3e).
@@ -154,7 +155,8 @@ pub fn design_scene(scene: &Scene, target: &Target) -> Result<SceneDesign> {
     };
     let su = setup(target, &settings)?;
     let n_render = settings.render_nodes();
-    let (unbounded, mut warnings) = gauge_solve(&su)?;
+    let min_norm = solve_design(&su, Method::Gauge, None)?;
+    let (unbounded, mut warnings) = (min_norm.amplitudes, min_norm.warnings);
     let unbounded_eval = evaluate(&su, &unbounded, n_render);
 
     // Full (gauge-singular) Gram form of the objective.

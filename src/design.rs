@@ -347,12 +347,6 @@ pub(crate) fn evaluate(setup: &Setup, amp: &[f64], n: usize) -> Evaluation {
     }
 }
 
-/// The minimum-norm design by exact gauge removal: amplitudes and warnings.
-pub(crate) fn gauge_solve(su: &Setup) -> Result<(Vec<f64>, Vec<String>)> {
-    let out = solve_design(su, Method::Gauge, None)?;
-    Ok((out.amplitudes, out.warnings))
-}
-
 /// Values per patch (index $qD_x+p$) as CSV laid out like the image: top row first.
 pub(crate) fn grid_csv(grid: &PatchGrid, values: &[f64]) -> String {
     let mut out = String::new();

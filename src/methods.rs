@@ -75,13 +75,24 @@ fn expand(su: &Setup, q: &Mat<f64>, reduced: &[f64]) -> Vec<f64> {
 }
 
 /// The gauge-reduced system $(\hat A, \hat b)$ and the Helmert basis.
-fn reduced_system(su: &Setup) -> (Mat<f64>, Vec<f64>, Mat<f64>, Mat<f64>) {
+/// The gauge-reduced system: $\hat A$, $\hat b$, the Helmert basis $Q$, $\hat X = XQ$ and
+/// the Gram weight $g$ (kept for applying $\hat A$ from its factors).
+struct Reduced {
+    a: Mat<f64>,
+    b: Vec<f64>,
+    q: Mat<f64>,
+    xf: Mat<f64>,
+    gw: Mat<f64>,
+}
+
+fn reduced_system(su: &Setup) -> Reduced {
     let block = &su.block;
     let q = helmert(su.grid.nx);
     let xf = &block.x * &q;
-    let a = gram(&xf, &block.y, &block.gram_weight());
+    let gw = block.gram_weight();
+    let a = gram(&xf, &block.y, &gw);
     let b = rhs(xf.as_ref(), block.y.as_ref(), block.rhs_weight().as_ref());
-    (a, b, q, xf)
+    Reduced { a, b, q, xf, gw }
 }
 
 /// The full, gauge-singular system $(A, b)$ of eq. (5.3).
@@ -104,7 +115,7 @@ pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Re
     let dim = su.grid.gauge_free_dim();
     let mut out = match method {
         Method::Gauge => {
-            let (a, b, q, xf) = reduced_system(su);
+            let Reduced { a, b, q, xf, gw } = reduced_system(su);
             let assembly_ms = lap();
             // the factorisation is in place: the residual check applies A from its factors
             // (which also checks the assembly), normed by tr(A) >= |A|_2
@@ -112,7 +123,7 @@ pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Re
             match cholesky_solve(a, &b) {
                 Ok((x, cond)) => Outcome {
                     residual: Some(relative_residual(
-                        &gram_apply(&xf, &block.y, &block.gram_weight(), &x),
+                        &gram_apply(&xf, &block.y, &gw, &x),
                         &x,
                         &b,
                         trace,
@@ -276,7 +287,7 @@ fn orthogonal(su: &Setup) -> Result<Outcome> {
 /// Ridge regression in the gauge-free space; $\mu$ from the L-curve unless given.
 fn tikhonov(su: &Setup, ridge: Option<f64>) -> Result<Outcome> {
     let clock = std::time::Instant::now();
-    let (a, b, q, _) = reduced_system(su);
+    let Reduced { a, b, q, .. } = reduced_system(su);
     let assembly_ms = clock.elapsed().as_secs_f64() * 1e3;
     let n = a.nrows();
     if let Some(mu) = ridge {

@@ -243,11 +243,7 @@ pub(crate) fn par_for(n: usize) -> Par {
 /// The paper's minimum-norm solve by eigenvalue thresholding.
 pub(crate) fn solve_eig_threshold(a: &Mat<f64>, b: &[f64]) -> Result<Solution> {
     let n = a.nrows();
-    let evd = a
-        .self_adjoint_eigen(Side::Lower)
-        .map_err(|e| Error::LinearAlgebra(format!("eigen-decomposition failed: {e:?}")))?;
-    let u = evd.U();
-    let s = evd.S().column_vector();
+    let (s, u) = eigen(a)?;
     let lmax = (0..n).map(|k| s[k].abs()).fold(0.0, f64::max);
     let tol = n as f64 * f64::EPSILON * lmax;
     let mut x = vec![0.0; n];
