@@ -67,14 +67,30 @@ fn bench_bounded(c: &mut Criterion) {
         .expect("bounded")
         .report;
     eprintln!(
-        "bounded step channel D=28: rel error {:.4} (unbounded {:.4}), {} patches at a bound, {} QP iterations",
-        r.rel_l2_error, r.unbounded_rel_l2_error, r.bounds_active, r.solver.iterations
+        "bounded step channel D=28: rel error {:.4} (unbounded {:.4}), {} patches at a bound, {} QP iterations, {:?}",
+        r.rel_l2_error, r.unbounded_rel_l2_error, r.bounds_active, r.solver.iterations, r.solver.active_set
     );
     let mut g = c.benchmark_group("step-channel-D28-bounded");
     g.sample_size(20);
     g.measurement_time(Duration::from_secs(15));
-    g.bench_function("design_scene (clarabel QP)", |b| {
-        b.iter(|| eoshape::design_scene(black_box(&scene), black_box(&target)).expect("bounded"))
+    g.bench_function(
+        "design_scene (active set + clarabel on the free patches)",
+        |b| {
+            b.iter(|| {
+                eoshape::design_scene(black_box(&scene), black_box(&target)).expect("bounded")
+            })
+        },
+    );
+    // baseline: clarabel on the full 784-unknown QP
+    let full = eoshape::BoundedSettings {
+        active_set: false,
+        ..Default::default()
+    };
+    g.bench_function("design_scene, full QP to clarabel (baseline)", |b| {
+        b.iter(|| {
+            eoshape::design_scene_with(black_box(&scene), black_box(&target), &full)
+                .expect("bounded")
+        })
     });
     g.bench_function("unbounded design of the same scene", |b| {
         let sc = scene.scaling();

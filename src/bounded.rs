@@ -16,22 +16,24 @@
 //! - dead patches fixed at zero (removed from the problem).
 //!
 //! The gauge is not removed: $A$ is singular along one constant per x-row, and the solver
-//! is free to shift a min-norm design row by row into the bounds at no cost. The solution
-//! is finally projected onto the bounds (an interior-point iterate may sit a hair outside).
+//! is free to shift a min-norm design row by row into the bounds at no cost. The QP is
+//! solved by `crate::qp` ([`BoundedSettings`]): a primal active-set predictor proposes which patches sit at a
+//! bound, clarabel solves the QP over the others, and a Frank–Wolfe certificate on the
+//! full problem accepts the answer or frees more patches (clarabel gets the full QP when
+//! the bounds are loose, or with [`BoundedSettings::active_set`] off). The solution is
+//! finally projected onto the bounds (an interior-point iterate may sit a hair outside).
 
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::SolverStatus;
 use faer::Mat;
 use serde::Serialize;
 use std::time::Instant;
 
 use crate::design::{evaluate, setup, DesignSettings, Modes, Resolution};
-use crate::error::{invalid, Error, Result};
+use crate::error::{invalid, Result};
 use crate::field::{GridField, ModalField};
 use crate::methods::{full_system, solve_design};
 use crate::patches::PatchGrid;
+use crate::qp::{solve_bounded, ActiveSetReport, Bounds, Qp, QpSolution};
 use crate::scene::{Hardware, Scaling, Scene};
 use crate::solve::Method;
 use crate::target::Target;
@@ -56,7 +58,10 @@ pub struct Validity {
 #[derive(Clone, Debug, Serialize)]
 pub struct SolverReport {
     pub status: String,
+    /// clarabel's interior-point iterations, summed over the active-set rounds.
     pub iterations: u32,
+    /// How the active set was found and certified (see [`BoundedSettings`]).
+    pub active_set: ActiveSetReport,
     /// Relative objective $\|\tilde d - h t\|^2/\|h t\|^2$ at the projected solution.
     pub objective: f64,
     pub solve_ms: f64,
@@ -130,17 +135,64 @@ impl SceneDesign {
     }
 }
 
-/// The box (or cone) the scaled unknowns live in.
-enum Bounds {
-    /// lo <= x_i <= hi for every live patch.
-    Box { lo: f64, hi: f64 },
-    /// lo e <= x_i <= hi e, 0 <= e <= 1 (the shared field free).
-    Cone { lo: f64, hi: f64 },
+/// How the QP of a scene is solved.
+///
+/// With `active_set` (the default): a primal active-set method for bounded-variable least
+/// squares in Gram form (Stark & Parker 1995) proposes which patches sit at which bound;
+/// clarabel solves the QP over the other patches (and the shared field, when free) with
+/// those held; the Frank–Wolfe gap
+/// $G = g^\top x - \min_{y\ \text{admissible}} g^\top y \ge f(x) - f^*$, $g = Px + q$, of
+/// the full problem certifies the answer, and while $G >$ `gap_rel`$\,f$ the held patches
+/// that contribute to $G$ are freed and clarabel solves again. When the predictor would
+/// free more than a quarter of the patches or spend more than half a dense factorisation
+/// of $P$ (loose bounds), when the rounds would free more than half, or after six rounds,
+/// clarabel gets the full QP. The answer is the same optimum either way; the report's `solver.active_set` says
+/// which route ran.
+#[derive(Clone, Debug, Serialize)]
+pub struct BoundedSettings {
+    /// Reduce the QP to the patches an active-set predictor leaves free and certify the
+    /// answer on the full problem (the default); `false` hands clarabel the full QP.
+    pub active_set: bool,
+    /// Relative optimality asked of the answer: the Frank–Wolfe gap (an upper bound on how
+    /// much lower the squared relative error could go) at most `gap_rel` times it.
+    pub gap_rel: f64,
+}
+
+impl Default for BoundedSettings {
+    fn default() -> Self {
+        BoundedSettings {
+            active_set: true,
+            gap_rel: 1e-8,
+        }
+    }
+}
+
+impl BoundedSettings {
+    pub fn validate(&self) -> Result<()> {
+        if !(self.gap_rel.is_finite() && (1e-14..=1e-2).contains(&self.gap_rel)) {
+            return Err(invalid(format!(
+                "gap_rel must lie in [1e-14, 1e-2], got {}",
+                self.gap_rel
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Designs the bounded actuation of `scene` for `target` with the default
+/// [`BoundedSettings`].
+pub fn design_scene(scene: &Scene, target: &Target) -> Result<SceneDesign> {
+    design_scene_with(scene, target, &BoundedSettings::default())
 }
 
 /// Designs the bounded actuation of `scene` for `target`.
-pub fn design_scene(scene: &Scene, target: &Target) -> Result<SceneDesign> {
+pub fn design_scene_with(
+    scene: &Scene,
+    target: &Target,
+    qp_settings: &BoundedSettings,
+) -> Result<SceneDesign> {
     scene.validate()?;
+    qp_settings.validate()?;
     let start = Instant::now();
     let scaling = scene.scaling();
     let grid = scene.actuation.resolution.grid();
@@ -212,7 +264,13 @@ pub fn design_scene(scene: &Scene, target: &Target) -> Result<SceneDesign> {
     let live: Vec<usize> = (0..grid.len()).filter(|i| !dead.contains(i)).collect();
 
     let t_qp = Instant::now();
-    let (x_live, e, status, iterations) = solve_qp(&a_full, &b_full, c, kappa, &live, &bounds)?;
+    let QpSolution {
+        x: x_live,
+        e,
+        status,
+        iterations,
+        active_set,
+    } = solve_qp(&a_full, &b_full, c, kappa, &live, bounds, qp_settings)?;
     let solve_ms = t_qp.elapsed().as_secs_f64() * 1e3;
     if !matches!(status, SolverStatus::Solved) {
         warnings.push(format!("the QP solver stopped with status {status:?}"));
@@ -295,6 +353,7 @@ pub fn design_scene(scene: &Scene, target: &Target) -> Result<SceneDesign> {
         solver: SolverReport {
             status: format!("{status:?}"),
             iterations,
+            active_set,
             objective: ev.rel_l2_error.powi(2),
             solve_ms,
         },
@@ -313,128 +372,29 @@ pub fn design_scene(scene: &Scene, target: &Target) -> Result<SceneDesign> {
     })
 }
 
-/// Runs clarabel on $\min \tfrac12 x^\top P x + q^\top x$, $Gx \le h$.
-fn run_clarabel(
-    p: &CscMatrix<f64>,
-    q: &[f64],
-    g: &CscMatrix<f64>,
-    h: &[f64],
-) -> Result<(Vec<f64>, SolverStatus, u32)> {
-    let cones = [SupportedConeT::NonnegativeConeT(h.len())];
-    // faer's supernodal LDL^T for the KKT system: the Hessian block is dense. Measured on
-    // the shipped scene (D = 28): iterative refinement cost a third of the time and moved
-    // the objective by ~1e-9 relative, so it is off; one thread beats two here.
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .direct_solve_method("faer".to_owned())
-        .iterative_refinement_enable(false)
-        .max_threads(1)
-        .max_iter(200)
-        .build()
-        .map_err(|e| Error::LinearAlgebra(format!("QP settings: {e:?}")))?;
-    let mut solver = DefaultSolver::new(p, q, g, h, &cones, settings)
-        .map_err(|e| Error::LinearAlgebra(format!("QP setup failed: {e:?}")))?;
-    solver.solve();
-    let sol = &solver.solution;
-    if matches!(
-        sol.status,
-        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
-    ) {
-        return Err(invalid(
-            "the hardware bounds admit no design (the QP is infeasible)",
-        ));
-    }
-    Ok((sol.x.clone(), sol.status, sol.iterations))
-}
-
-/// Solves the scaled QP over the live patches; returns (x, e, status, iterations) with `x`
-/// projected onto the bounds and `e` the shared-field fraction (1 for a fixed box).
+/// Solves the scaled QP over the live patches (module docs).
 fn solve_qp(
     a: &Mat<f64>,
     b: &[f64],
     c: f64,
     kappa: f64,
     live: &[usize],
-    bounds: &Bounds,
-) -> Result<(Vec<f64>, f64, SolverStatus, u32)> {
-    let n = live.len();
-    let cone = matches!(bounds, Bounds::Cone { .. });
-    let nv = n + usize::from(cone);
-    // P: upper triangle, column by column.
+    bounds: Bounds,
+    settings: &BoundedSettings,
+) -> Result<QpSolution> {
     let pscale = 2.0 * kappa * kappa / c;
-    let mut colptr = Vec::with_capacity(nv + 1);
-    let mut rowval = Vec::with_capacity(n * (n + 1) / 2);
-    let mut nzval = Vec::with_capacity(n * (n + 1) / 2);
-    colptr.push(0);
-    for (j, &gj) in live.iter().enumerate() {
-        for (i, &gi) in live.iter().enumerate().take(j + 1) {
-            rowval.push(i);
-            nzval.push(pscale * a[(gi, gj)]);
-        }
-        colptr.push(rowval.len());
-    }
-    if cone {
-        colptr.push(rowval.len());
-    }
-    let p = CscMatrix::new(nv, nv, colptr, rowval, nzval);
-    let mut q: Vec<f64> = live.iter().map(|&i| -2.0 * kappa * b[i] / c).collect();
-    if cone {
-        q.push(0.0);
-    }
-    // Constraints G x <= h as G x + s = h, s >= 0.
-    let (mut ti, mut tj, mut tv, mut hv) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut row = 0;
-    match *bounds {
-        Bounds::Box { lo, hi } => {
-            for j in 0..n {
-                ti.push(row);
-                tj.push(j);
-                tv.push(1.0);
-                hv.push(hi);
-                row += 1;
-                ti.push(row);
-                tj.push(j);
-                tv.push(-1.0);
-                hv.push(-lo);
-                row += 1;
-            }
-        }
-        Bounds::Cone { lo, hi } => {
-            for j in 0..n {
-                // x_j - hi e <= 0
-                ti.extend([row, row]);
-                tj.extend([j, n]);
-                tv.extend([1.0, -hi]);
-                hv.push(0.0);
-                row += 1;
-                // lo e - x_j <= 0
-                ti.extend([row, row]);
-                tj.extend([j, n]);
-                tv.extend([-1.0, lo]);
-                hv.push(0.0);
-                row += 1;
-            }
-            ti.extend([row, row + 1]);
-            tj.extend([n, n]);
-            tv.extend([1.0, -1.0]);
-            hv.extend([1.0, 0.0]);
-            row += 2;
-        }
-    }
-    let g = CscMatrix::new_from_triplets(row, nv, ti, tj, tv);
-    let (xs, status, iterations) = run_clarabel(&p, &q, &g, &hv)?;
-    let (mut x, e) = (
-        xs[..n].to_vec(),
-        if cone { xs[n].clamp(0.0, 1.0) } else { 1.0 },
-    );
-    let (lo, hi) = match *bounds {
-        Bounds::Box { lo, hi } => (lo, hi),
-        Bounds::Cone { lo, hi } => (lo * e, hi * e),
+    let p = Mat::from_fn(live.len(), live.len(), |i, j| {
+        pscale * a[(live[i], live[j])]
+    });
+    let q: Vec<f64> = live.iter().map(|&i| -2.0 * kappa * b[i] / c).collect();
+    let qp = Qp {
+        p: &p,
+        q: &q,
+        constant: 1.0,
+        bounds,
+        gap_rel: settings.gap_rel,
     };
-    for v in &mut x {
-        *v = v.clamp(lo.min(hi), hi.max(lo));
-    }
-    Ok((x, e, status, iterations))
+    solve_bounded(&qp, settings.active_set)
 }
 
 /// $\alpha$, slopes, deflection and $\epsilon$ of a deformation in metres.

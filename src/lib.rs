@@ -17,8 +17,10 @@
 //! - Gram assembly by dense products, with the mode count chosen to a tolerance;
 //! - solvers: exact gauge removal ([`Method::Gauge`]) and the paper's eigenvalue threshold;
 //! - [`design`] and [`forward`], rendering and all-or-nothing output folders;
-//! - physical [`Scene`]s in SI units and their bounded design ([`design_scene`], clarabel).
+//! - physical [`Scene`]s in SI units and their bounded design ([`design_scene`]: an
+//!   active-set reduction, clarabel on the free patches, a certificate on the full QP).
 
+mod active_set;
 mod basis;
 mod bounded;
 mod chart;
@@ -31,6 +33,7 @@ mod methods;
 mod output;
 mod patches;
 mod pictures;
+mod qp;
 mod quadrature;
 mod render;
 mod scene;
@@ -41,7 +44,10 @@ mod sweep;
 mod target;
 
 pub use basis::{Membrane, ModalBasis};
-pub use bounded::{design_scene, SceneDesign, SceneReport, SolverReport, Validity};
+pub use bounded::{
+    design_scene, design_scene_with, BoundedSettings, SceneDesign, SceneReport, SolverReport,
+    Validity,
+};
 pub use chart::{png as chart_png, svg as chart_svg, Panel, Series};
 pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};
 pub use error::{Error, Result};
@@ -52,6 +58,7 @@ pub use output::{
 };
 pub use patches::{patch_response, Patch, PatchGrid};
 pub use pictures::{cross_sections_png, field_png};
+pub use qp::ActiveSetReport;
 pub use quadrature::quadrature_gram;
 pub use render::colour_map;
 pub use scene::{Actuation, Fluid, Hardware, ResolutionSpec, Scaling, Scene, SceneTarget, Sheet};

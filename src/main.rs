@@ -62,6 +62,9 @@ enum Command {
         /// Output folder (for a scene, `out/<scene name>` when absent).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// With `--scene`: hand clarabel the full QP instead of the active-set reduction.
+        #[arg(long)]
+        full_qp: bool,
     },
     /// Compare D x D resolutions: every combination in parallel, `sweep.csv` and charts.
     Sweep {
@@ -139,6 +142,7 @@ fn run() -> Result<ExitCode> {
             resolution,
             invert,
             out,
+            full_qp,
             ..
         } => {
             let mut scene = Scene::from_path(&scene_path)?;
@@ -165,7 +169,11 @@ fn run() -> Result<ExitCode> {
                     .unwrap_or_else(|| "scene".into());
                 PathBuf::from("out").join(stem)
             });
-            let d = eoshape::design_scene(&scene, &target)?;
+            let qp = eoshape::BoundedSettings {
+                active_set: !full_qp,
+                ..Default::default()
+            };
+            let d = eoshape::design_scene_with(&scene, &target, &qp)?;
             eoshape::write_scene_design(&out, &d)?;
             for w in &d.report.warnings {
                 eprintln!("warning: {w}");
@@ -176,7 +184,7 @@ fn run() -> Result<ExitCode> {
                 Hardware::Zeta => "V",
             };
             println!(
-                "bounded rel_l2_error = {:.4e} (unbounded {:.4e}), {} of {} patches at a bound, {} in [{:.4e}, {:.4e}] {unit}, deformation in [{:.4e}, {:.4e}] m, solver {} in {} iterations -> {}",
+                "bounded rel_l2_error = {:.4e} (unbounded {:.4e}), {} of {} patches at a bound, {} in [{:.4e}, {:.4e}] {unit}, deformation in [{:.4e}, {:.4e}] m, solver {} in {} iterations on {} unknowns ({} of {} patches held at a bound by the active set) -> {}",
                 r.rel_l2_error,
                 r.unbounded_rel_l2_error,
                 r.bounds_active,
@@ -188,6 +196,9 @@ fn run() -> Result<ExitCode> {
                 r.deformation_max,
                 r.solver.status,
                 r.solver.iterations,
+                r.solver.active_set.reduced_unknowns,
+                r.solver.active_set.held,
+                r.patches - r.dead_patches,
                 out.display()
             );
         }
@@ -203,7 +214,11 @@ fn run() -> Result<ExitCode> {
             invert,
             tolerance,
             out,
+            full_qp,
         } => {
+            if full_qp {
+                anyhow::bail!("--full-qp applies to a bounded design: give a --scene");
+            }
             let target = target.ok_or_else(|| {
                 anyhow::anyhow!("give a TARGET (an image or `bump`) or a --scene")
             })?;

@@ -195,11 +195,21 @@ fn norm1_lower_symmetric(a: &Mat<f64>) -> f64 {
 
 /// $\|Ax - b\| / (\|A\|_F\|x\| + \|b\|)$: of order $\epsilon$ for a backward-stable solve.
 pub(crate) fn residual_check(a: &Mat<f64>, x: &[f64], b: &[f64]) -> f64 {
-    let n = a.nrows();
-    let xm = Mat::from_fn(n, 1, |i, _| x[i]);
-    let ax = a * &xm;
-    let ax: Vec<f64> = (0..n).map(|i| ax[(i, 0)]).collect();
-    relative_residual(&ax, x, b, frobenius(a))
+    relative_residual(&matvec(a, x), x, b, frobenius(a))
+}
+
+/// $Ax$, sequentially.
+pub(crate) fn matvec(a: &Mat<f64>, x: &[f64]) -> Vec<f64> {
+    let mut y = faer::Col::<f64>::zeros(a.nrows());
+    faer::linalg::matmul::matmul(
+        y.as_mut(),
+        faer::Accum::Replace,
+        a.as_ref(),
+        faer::ColRef::from_slice(x),
+        1.0,
+        Par::Seq,
+    );
+    y.iter().copied().collect()
 }
 
 /// $\|Ax - b\| / (\|A\|\,\|x\| + \|b\|)$ for a given $Ax$ and a norm of $A$.

@@ -197,6 +197,11 @@ fn bad_input_is_one_clear_line_and_leaves_nothing() {
         "cannot read image",
     );
     must_fail(
+        &["design", "bump", "--full-qp", "--out", o],
+        &out,
+        "--scene",
+    );
+    must_fail(
         &["design", "bump", "--resolution", "0", "--out", o],
         &out,
         "resolution",
@@ -301,6 +306,12 @@ fn scene_design_writes_fields_in_volts_per_metre() {
         assert!(r["scaling"].get(key).is_some(), "scaling lacks {key}");
     }
     assert!(r["solver"]["iterations"].as_u64().unwrap() > 0);
+    for key in ["rounds", "reduced_unknowns", "full_qp", "optimality_gap"] {
+        assert!(
+            r["solver"]["active_set"].get(key).is_some(),
+            "solver.active_set lacks {key}"
+        );
+    }
     assert!(out.join("deformation.png").exists());
     // the bump overrides the scene's image
     let out2 = scratch("scene-bump");

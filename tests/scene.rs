@@ -7,8 +7,8 @@ use std::f64::consts::PI;
 use std::path::Path;
 
 use eoshape::{
-    design, design_scene, patch_response, DesignSettings, Fluid, Hardware, ModalBasis, PatchGrid,
-    Scene, Sheet, Target,
+    design, design_scene, design_scene_with, patch_response, BoundedSettings, DesignSettings,
+    Fluid, Hardware, ModalBasis, PatchGrid, Scene, Sheet, Target,
 };
 
 /// Fig. 4's device with a given sheet thickness.
@@ -384,4 +384,43 @@ fn unphysical_or_infeasible_scenes_are_errors() {
     assert!(Scene::from_toml(&typo, Path::new("typo.toml")).is_err());
     let s = scene(ok_act, tgt);
     assert_eq!(s.actuation.hardware, Hardware::Field);
+}
+
+/// The shipped step channel (field hardware) and the same device with zeta hardware and a
+/// free shared field, at D = 28: the active-set reduction (the default) and clarabel on the
+/// full QP give the same optimum; the reduction's certificate holds and it is the path taken.
+#[test]
+fn the_active_set_reduction_gives_the_full_qp_optimum_on_the_shipped_device() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel.toml");
+    let shipped = Scene::from_path(&path).expect("shipped scene");
+    let target =
+        Target::from_image_path(&shipped.target_path().expect("image"), false).expect("image");
+    let mut zeta = shipped.clone();
+    zeta.actuation.hardware = Hardware::Zeta;
+    zeta.actuation.zeta = None;
+    zeta.actuation.zeta_min = Some(-0.1);
+    zeta.actuation.zeta_max = Some(0.05);
+    for s in [&shipped, &zeta] {
+        let fast = design_scene(s, &target).expect("active set").report;
+        let full = design_scene_with(
+            s,
+            &target,
+            &BoundedSettings {
+                active_set: false,
+                ..BoundedSettings::default()
+            },
+        )
+        .expect("full QP")
+        .report;
+        let (a, b) = (&fast.solver.active_set, &full.solver.active_set);
+        assert!(!a.full_qp && a.reduced_unknowns < 100, "{a:?}");
+        assert!(b.full_qp, "{b:?}");
+        let (ff, fu) = (fast.solver.objective, full.solver.objective);
+        // both are within their certified gaps of the one optimum
+        assert!(ff - fu <= a.optimality_gap + 1e-12, "{ff} vs {fu} ({a:?})");
+        assert!(fu - ff <= b.optimality_gap + 1e-12, "{ff} vs {fu} ({b:?})");
+        assert!(a.optimality_gap <= 1e-8 * ff, "{a:?}");
+        assert!(common::rel(ff, fu) < 1e-8, "{ff} vs {fu}");
+        assert!(fast.bounds_active >= full.bounds_active);
+    }
 }
