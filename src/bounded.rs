@@ -17,11 +17,12 @@
 //!
 //! The gauge is not removed: $A$ is singular along one constant per x-row, and the solver
 //! is free to shift a min-norm design row by row into the bounds at no cost. The QP is
-//! solved by `crate::qp` ([`BoundedSettings`]): a primal active-set predictor proposes which patches sit at a
-//! bound, clarabel solves the QP over the others, and a Frank–Wolfe certificate on the
-//! full problem accepts the answer or frees more patches (clarabel gets the full QP when
-//! the bounds are loose, or with [`BoundedSettings::active_set`] off). The solution is
-//! finally projected onto the bounds (an interior-point iterate may sit a hair outside).
+//! solved by `crate::qp` ([`BoundedSettings`]): a primal active-set predictor proposes
+//! which patches sit at a bound, clarabel solves the QP over the others, and a Frank–Wolfe
+//! certificate on the full problem accepts the answer or frees more patches (clarabel gets
+//! the full QP when the bounds are loose, or with [`BoundedSettings::active_set`] off). The
+//! solution is finally projected onto the bounds (an interior-point iterate may sit a hair
+//! outside).
 
 use clarabel::solver::SolverStatus;
 use faer::Mat;
@@ -146,8 +147,8 @@ impl SceneDesign {
 /// that contribute to $G$ are freed and clarabel solves again. When the predictor would
 /// free more than a quarter of the patches or spend more than half a dense factorisation
 /// of $P$ (loose bounds), when the rounds would free more than half, or after six rounds,
-/// clarabel gets the full QP. The answer is the same optimum either way; the report's `solver.active_set` says
-/// which route ran.
+/// clarabel gets the full QP. The answer is the same optimum either way; the report's
+/// `solver.active_set` says which route ran.
 #[derive(Clone, Debug, Serialize)]
 pub struct BoundedSettings {
     /// Reduce the QP to the patches an active-set predictor leaves free and certify the
@@ -274,6 +275,13 @@ pub fn design_scene_with(
     let solve_ms = t_qp.elapsed().as_secs_f64() * 1e3;
     if !matches!(status, SolverStatus::Solved) {
         warnings.push(format!("the QP solver stopped with status {status:?}"));
+    }
+    let certified = qp_settings.gap_rel * active_set.objective;
+    if !active_set.full_qp && active_set.optimality_gap > certified {
+        warnings.push(format!(
+            "the bounded design is certified optimal only to {:.1e} in the squared relative error (asked {certified:.1e})",
+            active_set.optimality_gap
+        ));
     }
     let mut x = vec![0.0; grid.len()];
     for (&i, v) in live.iter().zip(&x_live) {

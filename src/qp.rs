@@ -83,6 +83,8 @@ pub struct ActiveSetReport {
     /// The Frank–Wolfe gap $G \ge f(x) - f^*$ at the answer, in units of the squared
     /// relative error.
     pub optimality_gap: f64,
+    /// $f(x)$ at the answer (the squared relative error on the QP's modes).
+    pub objective: f64,
 }
 
 /// The solution of the QP.
@@ -188,6 +190,7 @@ fn solve_from(qp: &Qp, mut hold: Vec<Hold>, predicted: Predicted) -> Result<QpSo
                     held: n - free,
                     full_qp: full,
                     optimality_gap: gap.max(0.0),
+                    objective: f,
                 },
             });
         }
