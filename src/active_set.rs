@@ -24,29 +24,32 @@ pub(crate) enum Hold {
     Free,
 }
 
-/// How the predictor ended.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) enum Prediction {
-    /// No held patch has a wrong-signed multiplier: the proposal is the optimum up to rounding.
-    Converged,
-    /// $P_{FF}$ singular, or a freed patch could not move: the proposal is worth a reduced solve.
-    Stalled,
+/// What the predictor proposes.
+pub(crate) struct Proposal {
+    pub hold: Vec<Hold>,
+    /// Newton steps taken.
+    pub steps: usize,
     /// Over the free-set cap or the work budget: the bounds are loose, solve the full QP.
-    Abandoned,
+    /// Otherwise no held patch has a wrong-signed multiplier, or the predictor stalled
+    /// ($P_{FF}$ singular, a freed patch that cannot move): either way worth a reduced solve.
+    pub abandoned: bool,
 }
 
 /// The predictor (module docs). The free set is capped at a quarter of the patches and the
 /// work at half a dense factorisation of $P$ ($n^3/6$ flops; one interior-point iteration
-/// of the full QP costs more than a factorisation). Returns the proposal, the Newton
-/// steps taken and how it ended.
-pub(crate) fn predict(p: &Mat<f64>, q: &[f64], lo: f64, hi: f64) -> (Vec<Hold>, usize, Prediction) {
+/// of the full QP costs more than a factorisation).
+pub(crate) fn predict(p: &Mat<f64>, q: &[f64], lo: f64, hi: f64) -> Proposal {
     let n = q.len();
     let mut hold: Vec<Hold> = q
         .iter()
         .map(|v| if *v < 0.0 { Hold::Hi } else { Hold::Lo })
         .collect();
     if hi <= lo {
-        return (hold, 0, Prediction::Converged);
+        return Proposal {
+            hold,
+            steps: 0,
+            abandoned: false,
+        };
     }
     let mut x: Vec<f64> = hold
         .iter()
@@ -81,10 +84,18 @@ pub(crate) fn predict(p: &Mat<f64>, q: &[f64], lo: f64, hi: f64) -> (Vec<Hold>, 
         }
         let j = best.1;
         if j == usize::MAX {
-            return (hold, steps, Prediction::Converged);
+            return Proposal {
+                hold,
+                steps,
+                abandoned: false,
+            };
         }
         if free.len() >= nf_cap {
-            return (hold, steps, Prediction::Abandoned);
+            return Proposal {
+                hold,
+                steps,
+                abandoned: true,
+            };
         }
         hold[j] = Hold::Free;
         free.push(j);
@@ -94,12 +105,20 @@ pub(crate) fn predict(p: &Mat<f64>, q: &[f64], lo: f64, hi: f64) -> (Vec<Hold>, 
             steps += 1;
             work += (nf * nf * nf) as f64 / 3.0 + (2 * n * nf) as f64;
             if work > budget {
-                return (hold, steps, Prediction::Abandoned);
+                return Proposal {
+                    hold,
+                    steps,
+                    abandoned: true,
+                };
             }
             let pff = Mat::from_fn(nf, nf, |a, b| p[(free[a], free[b])]);
             let rhs = Mat::from_fn(nf, 1, |a, _| -g[free[a]]);
             let Ok(llt) = pff.llt(Side::Lower) else {
-                return (hold, steps, Prediction::Stalled);
+                return Proposal {
+                    hold,
+                    steps,
+                    abandoned: false,
+                };
             };
             let d = llt.solve(&rhs);
             let (mut alpha, mut block) = (1.0, None);
@@ -119,7 +138,11 @@ pub(crate) fn predict(p: &Mat<f64>, q: &[f64], lo: f64, hi: f64) -> (Vec<Hold>, 
             }
             if alpha == 0.0 && block.map(|a| free[a]) == Some(j) {
                 // the freed patch cannot move (rounding): leave it to clarabel
-                return (hold, steps, Prediction::Stalled);
+                return Proposal {
+                    hold,
+                    steps,
+                    abandoned: false,
+                };
             }
             for (a, &i) in free.iter().enumerate() {
                 let v = x[i] + alpha * d[(a, 0)];

@@ -38,7 +38,7 @@ use faer::Mat;
 use serde::Serialize;
 use std::time::Instant;
 
-use crate::active_set::{predict, Hold, Prediction};
+use crate::active_set::{predict, Hold};
 use crate::error::{invalid, Error, Result};
 use crate::solve::matvec;
 
@@ -119,10 +119,11 @@ pub(crate) fn solve_bounded(qp: &Qp, active_set: bool) -> Result<QpSolution> {
     }
     let (lo, hi) = qp.bounds.lo_hi();
     let clock = Instant::now();
-    let (mut hold, steps, prediction) = predict(qp.p, qp.q, lo, hi);
+    let proposal = predict(qp.p, qp.q, lo, hi);
+    let mut hold = proposal.hold;
     let predicted = Predicted {
-        steps,
-        abandoned: prediction == Prediction::Abandoned,
+        steps: proposal.steps,
+        abandoned: proposal.abandoned,
         ms: clock.elapsed().as_secs_f64() * 1e3,
         free: hold.iter().filter(|h| **h == Hold::Free).count(),
     };
@@ -149,7 +150,7 @@ fn solve_from(qp: &Qp, mut hold: Vec<Hold>, predicted: Predicted) -> Result<QpSo
     let mut rounds = 0;
     loop {
         let free = hold.iter().filter(|h| **h == Hold::Free).count();
-        let full = free == n || rounds >= MAX_ROUNDS || 2 * free > n;
+        let full = rounds >= MAX_ROUNDS || 2 * free > n;
         if full {
             hold.iter_mut().for_each(|h| *h = Hold::Free);
         }
