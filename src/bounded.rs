@@ -208,7 +208,7 @@ pub fn design_scene_with(
     };
     let su = setup(target, &settings)?;
     let n_render = settings.render_nodes();
-    let min_norm = solve_design(&su, Method::Gauge, None)?;
+    let min_norm = solve_design(&su, Method::Spectral, None)?;
     let (unbounded, mut warnings) = (min_norm.amplitudes, min_norm.warnings);
     let unbounded_eval = evaluate(&su, &unbounded, n_render);
 

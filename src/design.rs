@@ -76,7 +76,7 @@ impl Default for DesignSettings {
             modes: Modes::default(),
             lambda: 0.0,
             time: None,
-            method: Method::Gauge,
+            method: Method::Spectral,
             membrane: Membrane::default(),
             render_points: None,
             ridge: None,
@@ -173,6 +173,9 @@ pub struct DesignReport {
     pub gram_tail: Option<f64>,
     /// Bound on the relative truncation error of the right side.
     pub rhs_tail: Option<f64>,
+    /// Spectral `auto` only: the relative change of `rel_l2_error` from $M/2$ to $M$ modes
+    /// (the a-posteriori check; above the tolerance only with a warning).
+    pub error_change: Option<f64>,
     pub lambda: f64,
     pub time: Option<f64>,
     pub method: &'static str,
@@ -255,12 +258,7 @@ pub(crate) fn setup(target: &Target, settings: &DesignSettings) -> Result<Setup>
     settings.validate()?;
     let grid = settings.grid;
     let membrane = settings.membrane;
-    let norm_sq = target.norm_sq(&membrane);
-    if norm_sq.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
-        return Err(invalid(
-            "the target is blank (zero everywhere): nothing to design",
-        ));
-    }
+    let norm_sq = target_norm_sq(target, &membrane)?;
     let basis_for = |m: usize| ModalBasis {
         membrane,
         modes_x: m,
@@ -349,52 +347,315 @@ pub(crate) fn evaluate(setup: &Setup, amp: &[f64], n: usize) -> Evaluation {
 
 /// Values per patch (index $qD_x+p$) as CSV laid out like the image: top row first.
 pub(crate) fn grid_csv(grid: &PatchGrid, values: &[f64]) -> String {
-    let mut out = String::new();
+    // shortest representation that reads back to the same double (ryu)
+    let mut out = String::with_capacity(grid.len() * 24);
+    let mut buf = ryu::Buffer::new();
     for q in (0..grid.ny).rev() {
-        let row: Vec<String> = (0..grid.nx)
-            .map(|p| format!("{:.17e}", values[q * grid.nx + p]))
-            .collect();
-        out.push_str(&row.join(","));
+        for p in 0..grid.nx {
+            if p > 0 {
+                out.push(',');
+            }
+            let v = values[q * grid.nx + p];
+            out.push_str(if v.is_finite() {
+                buf.format_finite(v)
+            } else {
+                "NaN"
+            });
+        }
         out.push('\n');
     }
     out
 }
 
-/// Designs patch amplitudes for `target`.
-pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
-    let start = Instant::now();
-    // Stage 1: modes and target coefficients.
+/// What either route (dense or spectral) hands to the report.
+struct Core {
+    setup_modes: usize,
+    evaluation_modes: usize,
+    mode_tol: Option<f64>,
+    gram_tail: Option<f64>,
+    rhs_tail: Option<f64>,
+    error_change: Option<f64>,
+    amplitudes: Vec<f64>,
+    ev: Evaluation,
+    basis: ModalBasis,
+    rank: usize,
+    condition: Option<f64>,
+    residual: Option<f64>,
+    ridge: Option<f64>,
+    failed: bool,
+    warnings: Vec<String>,
+    timings: Timings,
+}
+
+/// Peak bytes a design of `target` needs at grid `grid` (an estimate that errs high):
+/// the modal arrays, the route's matrices, the image transform and the render grid.
+pub(crate) fn design_bytes(target: &Target, settings: &DesignSettings, grid: PatchGrid) -> f64 {
+    let dmax = grid.nx.max(grid.ny);
+    let m = match settings.modes {
+        Modes::Fixed(m) => m,
+        Modes::Auto { .. } => 2 * dmax,
+    } as f64;
+    let render = {
+        let mut s = settings.clone();
+        s.grid = grid;
+        let n = s.render_nodes() as f64;
+        8.0 * 3.0 * n * n
+    };
+    let (w, h) = match target {
+        Target::Image { width, height, .. } => (*width as f64, *height as f64),
+        Target::Bump => (0.0, 0.0),
+    };
+    let n = grid.len() as f64;
+    let nr = grid.gauge_free_dim() as f64;
+    let (dx, dy) = (grid.nx as f64, grid.ny as f64);
+    let modal = 8.0 * (4.0 * m * m + 2.0 * m * (dx + dy));
+    match settings.method {
+        Method::Spectral => {
+            let table = if w > 0.0 {
+                crate::target::CoefficientTable::bytes_for(w as usize, h as usize)
+            } else {
+                0.0
+            };
+            crate::spectral::bytes_for(&grid, m as usize) + table + render
+        }
+        method => {
+            // the dense image coefficients: V (h x w) and V S^x (h x M)
+            let pixels = 8.0 * (w * h + h * m + w * m);
+            let system = match method {
+                Method::Gauge => 8.0 * (nr * nr + 2.0 * m * dy * dy + m * m * nr / dy.max(1.0)),
+                Method::Orthogonal => 8.0 * 2.0 * m * m * nr,
+                _ => 8.0 * 3.0 * n * n,
+            };
+            modal + pixels + system + render
+        }
+    }
+}
+
+/// Refuses a design whose memory need passes what the machine has.
+fn check_memory(target: &Target, settings: &DesignSettings) -> Result<()> {
+    let (nx, ny) = (settings.grid.nx, settings.grid.ny);
+    let scaled = |d: usize| PatchGrid {
+        nx: d,
+        ny: (d * ny).div_ceil(nx).max(1),
+    };
+    crate::resources::ensure_fits(
+        "resolution",
+        nx,
+        &|d| design_bytes(target, settings, scaled(d)),
+        &format!("a {} design", settings.method.name()),
+    )
+}
+
+/// $\|t\|^2$, refusing a blank target.
+fn target_norm_sq(target: &Target, membrane: &Membrane) -> Result<f64> {
+    let norm_sq = target.norm_sq(membrane);
+    if norm_sq.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+        return Err(invalid(
+            "the target is blank (zero everywhere): nothing to design",
+        ));
+    }
+    Ok(norm_sq)
+}
+
+/// The dense route: modes, Gram matrix (or square-root factor), solve, far-block evaluation.
+fn dense_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     let t0 = Instant::now();
     let su = setup(target, settings)?;
-    let (grid, block) = (su.grid, &su.block);
     let t_target = ms(t0);
-
-    // Stages 2 and 3: Gram matrix (or square-root factor) and solve.
     let t1 = Instant::now();
     let out = solve_design(&su, settings.method, settings.ridge)?;
-    let amp = out.amplitudes;
-    let mut warnings = out.warnings;
-    let rank = out.rank;
     let t_gram = out.assembly_ms;
     let t_solve = ms(t1) - t_gram;
-
-    // Stage 4: deformation, exact error, render grid.
     let t3 = Instant::now();
-    let n = settings.render_nodes();
-    let ev = evaluate(&su, &amp, n);
+    let ev = evaluate(&su, &out.amplitudes, settings.render_nodes());
     let t_eval = ms(t3);
-
-    if amp.iter().any(|v| !v.is_finite()) || !ev.rel_l2_error.is_finite() {
-        warnings.push("the solve produced non-finite amplitudes".into());
-    }
-    let report = DesignReport {
-        resolution: Resolution(grid),
-        modes: block.basis.modes_x,
+    Ok(Core {
+        setup_modes: su.block.basis.modes_x,
         evaluation_modes: su.far.basis.modes_x,
-        modes_auto: matches!(settings.modes, Modes::Auto { .. }),
-        mode_tolerance: su.mode_tol,
+        mode_tol: su.mode_tol,
         gram_tail: su.gram_tail,
         rhs_tail: su.rhs_tail,
+        error_change: None,
+        amplitudes: out.amplitudes,
+        ev,
+        basis: su.far.basis,
+        rank: out.rank,
+        condition: out.condition,
+        residual: out.residual,
+        ridge: out.ridge,
+        failed: out.failed,
+        warnings: out.warnings,
+        timings: Timings {
+            target: t_target,
+            gram: t_gram,
+            solve: t_solve,
+            evaluate: t_eval,
+            total: 0.0,
+        },
+    })
+}
+
+/// The spectral route ([`crate::spectral`]): exact coefficients from one transform of the
+/// image, the decoupled solve on the evaluation modes, the error from the same modes.
+fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
+    use crate::spectral::{auto_problem, bytes_for, synthesise, SpectralProblem};
+    let grid = settings.grid;
+    let membrane = settings.membrane;
+    let t0 = Instant::now();
+    let norm_sq = target_norm_sq(target, &membrane)?;
+    let table = crate::target::CoefficientTable::new(target, &membrane);
+    let t_target = ms(t0);
+    let basis_for = |m: usize| ModalBasis {
+        membrane,
+        modes_x: m,
+        modes_y: m,
+        lambda: settings.lambda,
+        time: settings.time,
+    };
+    let check = |m: usize| {
+        crate::resources::ensure_fits(
+            "modes",
+            m,
+            &|mm| bytes_for(&grid, mm),
+            "the spectral design",
+        )
+    };
+    let t1 = Instant::now();
+    let mut early_warnings = vec![];
+    let (problem, ahat, error_sq, mode_tol, gram_tail, rhs_tail, error_change) = match settings
+        .modes
+    {
+        Modes::Fixed(m) => {
+            check(m)?;
+            let p = SpectralProblem::new(&grid, &basis_for(m), table.reader(m, m));
+            let ahat = p.solve();
+            let e = p.error_sq(&ahat, norm_sq);
+            (p, ahat, e, None, None, None, None)
+        }
+        Modes::Auto { tolerance } => {
+            let c = auto_problem(
+                &grid,
+                &basis_for(2 * grid.nx.max(grid.ny)),
+                &table,
+                norm_sq,
+                tolerance,
+                &check,
+            )?;
+            if c.error_change > tolerance {
+                early_warnings.push(format!(
+                        "spectral: the error moved by {:.1e} (relative) from M = {} to {} modes, more than the tolerance {tolerance:.0e}; the reported error (at M = {}) is settled to about that or better (tail bounds first held at M = {}); pass a larger --modes to check",
+                        c.error_change,
+                        c.problem.basis.modes_x / 2,
+                        c.problem.basis.modes_x,
+                        c.problem.basis.modes_x,
+                        c.bound_modes
+                    ));
+            }
+            (
+                c.problem,
+                c.ahat,
+                c.error_sq,
+                Some(tolerance),
+                Some(c.gram_tail),
+                Some(c.rhs_tail),
+                Some(c.error_change),
+            )
+        }
+    };
+    // the decoupled solve itself ran inside the mode choice; what remains is synthesis
+    let t_gram = ms(t1);
+    let t2 = Instant::now();
+    let amplitudes = synthesise(&grid, &ahat);
+    let t_solve = ms(t2);
+    let t3 = Instant::now();
+    let residual = problem.residual_check(&amplitudes);
+    let condition = problem.condition();
+    let rank = problem.rank();
+    let m = problem.basis.modes_x;
+    let basis = problem.basis;
+    let coeffs = problem.into_deformation(&ahat);
+    let deformation = ModalField { membrane, coeffs };
+    let n = settings.render_nodes();
+    let rendered = deformation.evaluate(n, n);
+    let t_eval = ms(t3);
+    let mut warnings = early_warnings;
+    let dim = grid.gauge_free_dim();
+    if rank < dim {
+        warnings.push(format!(
+            "spectral: {} of the {dim} gauge-free directions are driven by none of the {} modes; raise --modes",
+            dim - rank,
+            m
+        ));
+    }
+    if crate::methods::residual_lost(residual) {
+        warnings.push(format!(
+            "spectral: the round trip through the patch basis misses by {residual:.1e}: the amplitudes do not reproduce the design"
+        ));
+    }
+    Ok(Core {
+        setup_modes: m,
+        evaluation_modes: m,
+        mode_tol,
+        gram_tail,
+        rhs_tail,
+        error_change,
+        amplitudes,
+        ev: Evaluation {
+            deformation,
+            rel_l2_error: (error_sq / norm_sq).sqrt(),
+            unseen_deformation: 0.0,
+            rendered,
+        },
+        basis,
+        rank,
+        condition,
+        residual: Some(residual),
+        ridge: None,
+        failed: false,
+        warnings,
+        timings: Timings {
+            target: t_target,
+            gram: t_gram,
+            solve: t_solve,
+            evaluate: t_eval,
+            total: 0.0,
+        },
+    })
+}
+
+/// Designs patch amplitudes for `target`.
+///
+/// ```
+/// use eoshape::{design, DesignSettings, PatchGrid, Target};
+/// let settings = DesignSettings { grid: PatchGrid::square(8), ..DesignSettings::default() };
+/// let d = design(&Target::Bump, &settings).unwrap();
+/// assert!(d.report.rel_l2_error < 0.1);
+/// ```
+pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
+    let start = Instant::now();
+    settings.validate()?;
+    check_memory(target, settings)?;
+    let grid = settings.grid;
+    let mut core = match settings.method {
+        Method::Spectral => spectral_core(target, settings)?,
+        _ => dense_core(target, settings)?,
+    };
+    let amp = core.amplitudes;
+    let ev = core.ev;
+    if amp.iter().any(|v| !v.is_finite()) || !ev.rel_l2_error.is_finite() {
+        core.warnings
+            .push("the solve produced non-finite amplitudes".into());
+    }
+    core.timings.total = ms(start);
+    let report = DesignReport {
+        resolution: Resolution(grid),
+        modes: core.setup_modes,
+        evaluation_modes: core.evaluation_modes,
+        modes_auto: matches!(settings.modes, Modes::Auto { .. }),
+        mode_tolerance: core.mode_tol,
+        gram_tail: core.gram_tail,
+        rhs_tail: core.rhs_tail,
+        error_change: core.error_change,
         lambda: settings.lambda,
         time: settings.time,
         method: settings.method.name(),
@@ -402,31 +663,25 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
         rel_l2_error: ev.rel_l2_error,
         max: ev.rendered.max(),
         min: ev.rendered.min(),
-        render_points: n,
+        render_points: settings.render_nodes(),
         unseen_deformation: ev.unseen_deformation,
         amplitude_min: amp.iter().copied().fold(f64::INFINITY, f64::min),
         amplitude_max: amp.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         amplitude_norm: amp.iter().map(|v| v * v).sum::<f64>().sqrt(),
-        rank,
+        rank: core.rank,
         gauge_free_dim: grid.gauge_free_dim(),
-        condition_estimate: out.condition,
-        residual_check: out.residual,
-        ridge: out.ridge,
-        failed: out.failed,
-        warnings,
-        timings_ms: Timings {
-            target: t_target,
-            gram: t_gram,
-            solve: t_solve,
-            evaluate: t_eval,
-            total: ms(start),
-        },
+        condition_estimate: core.condition,
+        residual_check: core.residual,
+        ridge: core.ridge,
+        failed: core.failed,
+        warnings: core.warnings,
+        timings_ms: core.timings,
     };
     Ok(Design {
         grid,
         amplitudes: amp,
         deformation: ev.deformation,
-        basis: su.far.basis,
+        basis: core.basis,
         rendered: ev.rendered,
         report,
     })

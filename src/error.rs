@@ -24,6 +24,9 @@ pub enum Error {
     /// The mode count needed to meet the convergence tolerance exceeds the cap.
     #[error("modal series did not converge: {0}")]
     NotConverged(String),
+    /// The request needs more memory than the machine has; nothing was allocated.
+    #[error("request too large for this machine: {0}")]
+    TooLarge(String),
     /// A linear-algebra routine failed.
     #[error("linear algebra failure: {0}")]
     LinearAlgebra(String),

@@ -8,6 +8,7 @@
 use faer::Mat;
 
 use crate::basis::{node_cosine_table, node_sine_table, Membrane, ModalBasis};
+use crate::transform::{rows, transposed, Kind};
 
 /// A field on the membrane held as sine coefficients.
 #[derive(Clone, Debug)]
@@ -69,35 +70,50 @@ fn alias(m: usize, n: usize) -> Option<(usize, f64)> {
     }
 }
 
-/// The coefficients folded onto the modes a node grid can tell apart, when there are more.
-fn fold_for_nodes(c: &Mat<f64>, nx: usize, ny: usize) -> Option<Mat<f64>> {
-    if nx < 3 || ny < 3 || (c.nrows() < nx - 1 && c.ncols() < ny - 1) {
-        return None;
-    }
-    let (fx, fy) = (c.nrows().min(nx - 2), c.ncols().min(ny - 2));
-    let mut out = Mat::<f64>::zeros(fx, fy);
-    let rows: Vec<_> = (1..=c.nrows()).map(|m| alias(m, nx)).collect();
-    for (j, cy) in (1..=c.ncols()).map(|n| alias(n, ny)).enumerate() {
-        let Some((nj, sy)) = cy else { continue };
-        for (i, cx) in rows.iter().enumerate() {
-            if let Some((mi, sx)) = *cx {
-                out[(mi - 1, nj - 1)] += sx * sy * c[(i, j)];
-            }
-        }
-    }
-    Some(out)
-}
-
 impl ModalField {
     /// Samples the field on `nx` x `ny` nodes.
     ///
     /// On nodes $x_i = i\,l/(N-1)$ the mode $m$ takes the values of mode $m'$ (or minus
     /// them) with $m \equiv \pm m' \pmod{2(N-1)}$, and vanishes where $m \equiv 0$ or
-    /// $N-1$; the coefficients are folded into the first $N-2$ modes first, so rendering
-    /// costs no more than $N$ modes however many the field has, and stays exact.
+    /// $N-1$; the coefficients are folded onto the $N-2$ modes a grid can tell apart and
+    /// synthesised on the interior nodes by one DST-I per direction,
+    /// $f(x_i, y_{i'}) = \sum_{m',n'=1}^{N-2} c'_{m'n'}\sin\frac{\pi m'i}{N-1}\sin\frac{\pi n'i'}{N'-1}$,
+    /// exact and $O(N^2\log N)$ however many modes the field has (edges are 0).
     pub fn evaluate(&self, nx: usize, ny: usize) -> GridField {
-        let folded = fold_for_nodes(&self.coeffs, nx, ny);
-        let c = folded.as_ref().unwrap_or(&self.coeffs);
+        if nx < 3 || ny < 3 {
+            return self.evaluate_dense(nx, ny);
+        }
+        let c = &self.coeffs;
+        let (lx, ly) = (nx - 2, ny - 2);
+        // folded coefficients, rows of fixed n' (contiguous in m')
+        let mut buf = vec![0.0; lx * ly];
+        let xs: Vec<_> = (1..=c.nrows()).map(|m| alias(m, nx)).collect();
+        for (j, ya) in (1..=c.ncols()).map(|n| alias(n, ny)).enumerate() {
+            let Some((nj, sy)) = ya else { continue };
+            let row = &mut buf[(nj - 1) * lx..nj * lx];
+            for (v, xa) in c.col_as_slice(j).iter().zip(&xs) {
+                if let Some((mi, sx)) = xa {
+                    row[mi - 1] += sx * sy * v;
+                }
+            }
+        }
+        rows(&mut buf, lx, Kind::Dst1); // [n'][ix]
+        let mut t = transposed(&buf, lx, ly); // [ix][n']
+        drop(buf);
+        rows(&mut t, ly, Kind::Dst1); // [ix][iy]
+        let v = transposed(&t, ly, lx); // [iy][ix]
+        drop(t);
+        let mut values = vec![0.0; nx * ny];
+        for iy in 1..=ly {
+            let out = &mut values[(ny - 1 - iy) * nx + 1..][..lx];
+            out.copy_from_slice(&v[(iy - 1) * lx..iy * lx]);
+        }
+        GridField { nx, ny, values }
+    }
+
+    /// Direct summation $S_x C S_y^\top$ (tiny grids).
+    fn evaluate_dense(&self, nx: usize, ny: usize) -> GridField {
+        let c = &self.coeffs;
         let sx = node_sine_table(nx, c.nrows());
         let sy = node_sine_table(ny, c.ncols());
         let v = &sx * c * sy.transpose(); // nx x ny

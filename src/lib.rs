@@ -36,12 +36,15 @@ mod pictures;
 mod qp;
 mod quadrature;
 mod render;
+mod resources;
 mod scene;
 mod solve;
 mod spec;
+mod spectral;
 mod stability;
 mod sweep;
 mod target;
+mod transform;
 
 pub use basis::{Membrane, ModalBasis};
 pub use bounded::{

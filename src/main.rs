@@ -46,9 +46,10 @@ enum Command {
         /// Dimensionless time since switch-on (steady state when absent).
         #[arg(long, allow_negative_numbers = true)]
         time: Option<f64>,
-        /// normal, eig-threshold (the paper's route), gauge (exact gauge removal),
-        /// orthogonal (QR of the gauge-free responses) or tikhonov (ridge).
-        #[arg(long, default_value = "gauge")]
+        /// spectral (exact decoupling on the uniform grid, the default), normal,
+        /// eig-threshold (the paper's route), gauge (exact gauge removal), orthogonal (QR of
+        /// the gauge-free responses) or tikhonov (ridge).
+        #[arg(long, default_value = "spectral")]
         method: String,
         /// Ridge weight for `--method tikhonov` (chosen from the L-curve when absent).
         #[arg(long)]
@@ -80,7 +81,7 @@ enum Command {
         #[arg(long, default_value = "0")]
         lambda: String,
         /// Methods, comma separated.
-        #[arg(long, default_value = "gauge")]
+        #[arg(long, default_value = "spectral")]
         method: String,
         /// Dimensionless time (steady state when absent).
         #[arg(long)]
@@ -108,7 +109,10 @@ enum Command {
         #[arg(long, default_value = "0,1e-3,1,10")]
         lambda: String,
         /// Methods, comma separated.
-        #[arg(long, default_value = "normal,eig-threshold,gauge,orthogonal,tikhonov")]
+        #[arg(
+            long,
+            default_value = "spectral,normal,eig-threshold,gauge,orthogonal,tikhonov"
+        )]
         methods: String,
         #[arg(long)]
         invert: bool,

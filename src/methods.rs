@@ -34,6 +34,7 @@ use crate::solve::{
     cholesky_solve, eigen, frobenius, helmert, inverse_norm1_estimate, norm1, relative_residual,
     residual_check, solve_eig_threshold, Method,
 };
+use crate::spectral::{synthesise, SpectralProblem};
 use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
@@ -190,6 +191,25 @@ pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Re
                 condition: sol.condition,
                 ridge: None,
                 warnings: sol.warnings,
+                failed: false,
+                assembly_ms,
+            }
+        }
+        Method::Spectral => {
+            let p = SpectralProblem::new(
+                &su.grid,
+                &block.basis,
+                crate::target::ColumnReader::dense(&block.t),
+            );
+            let assembly_ms = lap();
+            let amplitudes = synthesise(&su.grid, &p.solve());
+            Outcome {
+                residual: Some(p.residual_check(&amplitudes)),
+                amplitudes,
+                rank: p.rank(),
+                condition: p.condition(),
+                ridge: None,
+                warnings: vec![],
                 failed: false,
                 assembly_ms,
             }

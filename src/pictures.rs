@@ -27,6 +27,7 @@ pub(crate) fn map_png(
     let (w, h) = (760u32, 640u32);
     let mut buf = vec![255u8; (w * h * 3) as usize];
     let scale = ColourScale::of(values);
+    let area;
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(chart_err)?;
@@ -47,25 +48,9 @@ pub(crate) fn map_png(
             .label_style(("sans-serif", 14))
             .draw()
             .map_err(chart_err)?;
-        let (dx, dy) = (lx / nx as f64, ly / ny as f64);
-        chart
-            .draw_series(
-                (0..ny)
-                    .flat_map(|r| {
-                        (0..nx).map(move |c| {
-                            let y0 = ly - (r + 1) as f64 * dy;
-                            let x0 = c as f64 * dx;
-                            (x0, y0, values[r * nx + c])
-                        })
-                    })
-                    .map(|(x0, y0, v)| {
-                        Rectangle::new(
-                            [(x0, y0), (x0 + dx, y0 + dy)],
-                            rgb(scale.colour(v)).filled(),
-                        )
-                    }),
-            )
-            .map_err(chart_err)?;
+        // the cells are painted straight into the plotting area's pixels below (one
+        // look-up per pixel, whatever the number of cells)
+        area = chart.plotting_area().get_pixel_range();
         let (lo, hi) = scale.range();
         let (lo, hi) = if hi > lo {
             (lo, hi)
@@ -98,6 +83,30 @@ pub(crate) fn map_png(
         }))
         .map_err(chart_err)?;
         root.present().map_err(chart_err)?;
+    }
+    {
+        let (xr, yr) = area;
+        let (x0, x1) = (
+            xr.start.max(0) as usize,
+            (xr.end.max(0) as usize).min(w as usize),
+        );
+        let (y0, y1) = (
+            yr.start.max(0) as usize,
+            (yr.end.max(0) as usize).min(h as usize),
+        );
+        let (pw, ph) = ((x1 - x0).max(1), (y1 - y0).max(1));
+        // cell of each pixel column / row (rows of `values` run from the top)
+        let cols: Vec<usize> = (0..pw)
+            .map(|i| ((2 * i + 1) * nx / (2 * pw)).min(nx - 1))
+            .collect();
+        for (py, y) in (y0..y1).enumerate() {
+            let r = ((2 * py + 1) * ny / (2 * ph)).min(ny - 1);
+            let line = &values[r * nx..(r + 1) * nx];
+            let row = &mut buf[(y * w as usize + x0) * 3..(y * w as usize + x1) * 3];
+            for (px, c) in row.chunks_exact_mut(3).zip(&cols) {
+                px.copy_from_slice(&scale.colour(line[*c]).0);
+            }
+        }
     }
     let img = image::RgbImage::from_raw(w, h, buf)
         .ok_or_else(|| Error::Invalid("picture buffer has the wrong size".into()))?;

@@ -34,7 +34,6 @@ pub enum Method {
     /// The paper's route: eigen-decomposition, drop eigenvalues under lsqminnorm's tolerance.
     EigThreshold,
     /// Exact gauge removal and Cholesky of the reduced system.
-    #[default]
     Gauge,
     /// Exact gauge removal solved without forming $A$: a QR of the square-root factor.
     Orthogonal,
@@ -42,11 +41,16 @@ pub enum Method {
     Tikhonov,
     /// The clarabel QP of a physical scene (needs a scene).
     Bounded,
+    /// The exact decoupling of a uniform grid in a DCT-II x DST-II basis
+    /// ([`crate::spectral`]): $D_xD_y$ scalar problems, $O(M^2 + D^2\log D)$.
+    #[default]
+    Spectral,
 }
 
 impl Method {
     /// Every method, in the order reports list them.
-    pub const ALL: [Method; 6] = [
+    pub const ALL: [Method; 7] = [
+        Method::Spectral,
         Method::Normal,
         Method::EigThreshold,
         Method::Gauge,
@@ -64,6 +68,7 @@ impl Method {
             Method::Orthogonal => "orthogonal",
             Method::Tikhonov => "tikhonov",
             Method::Bounded => "bounded",
+            Method::Spectral => "spectral",
         }
     }
 }
@@ -77,7 +82,7 @@ impl std::str::FromStr for Method {
             .copied()
             .ok_or_else(|| {
                 Error::Invalid(format!(
-                    "unknown method '{s}' (expected normal, eig-threshold, gauge, orthogonal, tikhonov or bounded)"
+                    "unknown method '{s}' (expected spectral, normal, eig-threshold, gauge, orthogonal, tikhonov or bounded)"
                 ))
             })
     }

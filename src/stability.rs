@@ -2,16 +2,22 @@
 //!
 //! A method *fails* at a point when it breaks down (`normal`'s Cholesky), uses a rank below
 //! $D^2 - D$, leaves a normal-equation residual far above rounding, or returns an error
-//! more than 1 % above the best of the methods at that point.
+//! more than 1 % above the reference at that point.
+//!
+//! The reference is the exact optimum of the dense methods' own truncated problem: the
+//! spectral solve ([`crate::spectral`]) of the same modal block (same $M$, same target
+//! coefficients), so the excess error and the amplitude deviation
+//! $\|a - a_{\text{ref}}\|/\|a_{\text{ref}}\|$ measure the solver alone. The `spectral` row
+//! itself is the default design, with its own (larger) automatic mode count.
 
 use rayon::prelude::*;
 use serde::Serialize;
 use std::time::Instant;
 
 use crate::chart::{png, svg, Panel, Series};
-use crate::design::{design, DesignSettings, Modes};
+use crate::design::{design, evaluate, setup, DesignSettings, Modes};
 use crate::error::{invalid, Result};
-use crate::methods::residual_lost;
+use crate::methods::{residual_lost, solve_design};
 use crate::patches::PatchGrid;
 use crate::solve::Method;
 use crate::target::Target;
@@ -32,6 +38,7 @@ impl Default for StabilitySettings {
             resolutions: (4..=48).step_by(4).collect(),
             lambdas: vec![0.0, 1e-3, 1.0, 10.0],
             methods: vec![
+                Method::Spectral,
                 Method::Normal,
                 Method::EigThreshold,
                 Method::Gauge,
@@ -76,10 +83,14 @@ pub struct StabilityRow {
     pub rank: usize,
     pub gauge_free_dim: usize,
     pub rel_l2_error: f64,
-    /// The best error of any method at this (D, lambda).
+    /// The reference error at this (D, lambda): the exact optimum of the dense route's
+    /// truncated problem, or the best of the methods when that could not be formed.
     pub best_rel_l2_error: f64,
     /// rel_l2_error / best - 1.
     pub excess_error: f64,
+    /// $\|a - a_{\text{ref}}\|/\|a_{\text{ref}}\|$ against the reference amplitudes (NaN
+    /// without a reference or a design).
+    pub amplitude_deviation: f64,
     pub amplitude_norm: f64,
     pub condition_estimate: f64,
     pub residual_check: f64,
@@ -114,19 +125,37 @@ pub fn stability(target: &Target, settings: &StabilitySettings) -> Result<Stabil
     let groups: Vec<Vec<StabilityRow>> = pairs
         .par_iter()
         .map(|&(d, lambda)| {
-            let mut rows: Vec<StabilityRow> = settings
+            let reference = reference(target, d, lambda);
+            let (mut rows, amps): (Vec<StabilityRow>, Vec<Option<Vec<f64>>>) = settings
                 .methods
                 .iter()
                 .map(|&m| run_one(target, d, lambda, m))
-                .collect();
-            let best = rows
-                .iter()
-                .filter(|r| r.status != "breakdown" && r.rel_l2_error.is_finite())
-                .map(|r| r.rel_l2_error)
-                .fold(f64::INFINITY, f64::min);
-            for r in &mut rows {
+                .unzip();
+            let best = reference.as_ref().map_or_else(
+                || {
+                    rows.iter()
+                        .filter(|r| r.status != "breakdown" && r.rel_l2_error.is_finite())
+                        .map(|r| r.rel_l2_error)
+                        .fold(f64::INFINITY, f64::min)
+                },
+                |(e, _)| *e,
+            );
+            for (r, a) in rows.iter_mut().zip(&amps) {
                 r.best_rel_l2_error = best;
                 r.excess_error = r.rel_l2_error / best - 1.0;
+                r.amplitude_deviation = match (&reference, a) {
+                    (Some((_, ar)), Some(a)) => {
+                        let nr = ar.iter().map(|v| v * v).sum::<f64>().sqrt();
+                        let diff = a
+                            .iter()
+                            .zip(ar)
+                            .map(|(x, y)| (x - y).powi(2))
+                            .sum::<f64>()
+                            .sqrt();
+                        diff / nr
+                    }
+                    _ => f64::NAN,
+                };
                 if r.status == "ok" && r.excess_error > settings.excess_threshold {
                     r.status = "excess error".into();
                 }
@@ -140,7 +169,28 @@ pub fn stability(target: &Target, settings: &StabilitySettings) -> Result<Stabil
     })
 }
 
-fn run_one(target: &Target, d: usize, lambda: f64, method: Method) -> StabilityRow {
+/// The exact optimum of the dense route's truncated problem at (D, lambda): its error and
+/// amplitudes.
+fn reference(target: &Target, d: usize, lambda: f64) -> Option<(f64, Vec<f64>)> {
+    let s = DesignSettings {
+        grid: PatchGrid::square(d),
+        modes: Modes::default(),
+        lambda,
+        method: Method::Gauge,
+        ..DesignSettings::default()
+    };
+    let su = setup(target, &s).ok()?;
+    let out = solve_design(&su, Method::Spectral, None).ok()?;
+    let ev = evaluate(&su, &out.amplitudes, 3);
+    Some((ev.rel_l2_error, out.amplitudes))
+}
+
+fn run_one(
+    target: &Target,
+    d: usize,
+    lambda: f64,
+    method: Method,
+) -> (StabilityRow, Option<Vec<f64>>) {
     let s = DesignSettings {
         grid: PatchGrid::square(d),
         modes: Modes::default(),
@@ -154,6 +204,7 @@ fn run_one(target: &Target, d: usize, lambda: f64, method: Method) -> StabilityR
     let dim = d * (d - 1);
     match result {
         Ok(des) => {
+            let amplitudes = (!des.report.failed).then(|| des.amplitudes.clone());
             let r = des.report;
             let status = if r.failed {
                 "breakdown"
@@ -164,7 +215,7 @@ fn run_one(target: &Target, d: usize, lambda: f64, method: Method) -> StabilityR
             } else {
                 "ok"
             };
-            StabilityRow {
+            let row = StabilityRow {
                 method: method.name(),
                 lambda,
                 resolution: d,
@@ -174,29 +225,35 @@ fn run_one(target: &Target, d: usize, lambda: f64, method: Method) -> StabilityR
                 rel_l2_error: r.rel_l2_error,
                 best_rel_l2_error: f64::NAN,
                 excess_error: f64::NAN,
+                amplitude_deviation: f64::NAN,
                 amplitude_norm: r.amplitude_norm,
                 condition_estimate: r.condition_estimate.unwrap_or(f64::NAN),
                 residual_check: r.residual_check.unwrap_or(f64::NAN),
                 time_ms,
                 status: status.into(),
-            }
+            };
+            (row, amplitudes)
         }
-        Err(e) => StabilityRow {
-            method: method.name(),
-            lambda,
-            resolution: d,
-            modes: 0,
-            rank: 0,
-            gauge_free_dim: dim,
-            rel_l2_error: f64::NAN,
-            best_rel_l2_error: f64::NAN,
-            excess_error: f64::NAN,
-            amplitude_norm: f64::NAN,
-            condition_estimate: f64::NAN,
-            residual_check: f64::NAN,
-            time_ms,
-            status: format!("error: {e}"),
-        },
+        Err(e) => (
+            StabilityRow {
+                method: method.name(),
+                lambda,
+                resolution: d,
+                modes: 0,
+                rank: 0,
+                gauge_free_dim: dim,
+                rel_l2_error: f64::NAN,
+                best_rel_l2_error: f64::NAN,
+                excess_error: f64::NAN,
+                amplitude_deviation: f64::NAN,
+                amplitude_norm: f64::NAN,
+                condition_estimate: f64::NAN,
+                residual_check: f64::NAN,
+                time_ms,
+                status: format!("error: {e}"),
+            },
+            None,
+        ),
     }
 }
 
@@ -204,11 +261,11 @@ impl StabilityStudy {
     /// `stability.csv`.
     pub fn csv(&self) -> String {
         let mut out = String::from(
-            "method,lambda,resolution,modes,rank,gauge_free_dim,rel_l2_error,best_rel_l2_error,excess_error,amplitude_norm,condition_estimate,residual_check,time_ms,status\n",
+            "method,lambda,resolution,modes,rank,gauge_free_dim,rel_l2_error,best_rel_l2_error,excess_error,amplitude_deviation,amplitude_norm,condition_estimate,residual_check,time_ms,status\n",
         );
         for r in &self.rows {
             out.push_str(&format!(
-                "{},{},{},{},{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:.3},{}\n",
+                "{},{},{},{},{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:.3},{}\n",
                 r.method,
                 r.lambda,
                 r.resolution,
@@ -218,6 +275,7 @@ impl StabilityStudy {
                 r.rel_l2_error,
                 r.best_rel_l2_error,
                 r.excess_error,
+                r.amplitude_deviation,
                 r.amplitude_norm,
                 r.condition_estimate,
                 r.residual_check,

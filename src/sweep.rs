@@ -30,7 +30,7 @@ impl Default for SweepSettings {
             resolutions: (2..=32).collect(),
             modes: vec![Modes::default()],
             lambdas: vec![0.0],
-            methods: vec![Method::Gauge],
+            methods: vec![Method::Spectral],
             time: None,
             membrane: Membrane::default(),
         }

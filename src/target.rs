@@ -20,6 +20,7 @@ use std::path::Path;
 
 use crate::basis::{periodic_sine_table, Membrane};
 use crate::error::{invalid, Error, Result};
+use std::f64::consts::PI;
 
 /// A desired deformation $d(x, y)$ (1 = the full raised height).
 #[derive(Clone, Debug, PartialEq)]
@@ -167,6 +168,200 @@ impl Target {
     }
 }
 
+/// The exact sine coefficients of a target for *any* mode, each in $O(1)$ after one
+/// transform of the image.
+///
+/// With $x_j = j\,l_x/W$ and $\cos a - \cos b = 2\sin\frac{a+b}{2}\sin\frac{b-a}{2}$,
+/// $$\sum_j v_j\int_{x_j}^{x_{j+1}}\sin(k_x x)\,dx = \frac{G(m)}{k_x},\qquad
+///   G(m) = 2\sin\frac{\pi m}{2W}\sum_{j=0}^{W-1} v_j\sin\frac{\pi m(2j+1)}{2W},$$
+/// and $G$ is even and $2W$-periodic in $m$: $G(m) = G(\bar m)$ with
+/// $\bar m = m \bmod 2W$ folded onto $[0, W]$, $G(0) = 0$. The sums for $\bar m = 1..W$
+/// are one DST-II of each row. Doing the same along y (rows counted from the bottom) gives
+/// the table $T(\bar m, \bar n)$ from which
+/// $$t_{mn} = \frac{4}{l_xl_y}\,\frac{T(\bar m, \bar n)}{k_xk_y}$$
+/// exactly, in $O(WH\log(WH))$ for the table and $O(1)$ per mode.
+pub(crate) struct CoefficientTable {
+    membrane: Membrane,
+    kind: TableKind,
+}
+
+enum TableKind {
+    /// `table[nbar * (w + 1) + mbar]`.
+    Image {
+        w: usize,
+        h: usize,
+        table: Vec<f64>,
+    },
+    Bump,
+}
+
+/// The target's coefficients column by column, without an $M_x\times M_y$ array: from the
+/// transform table of an image, the separable closed form of the bump, or a given matrix.
+pub(crate) struct ColumnReader<'a> {
+    mx: usize,
+    my: usize,
+    kind: ReaderKind<'a>,
+}
+
+enum ReaderKind<'a> {
+    Image {
+        table: &'a [f64],
+        w: usize,
+        h: usize,
+        /// $(\bar m, l_x/(m\pi))$ per $m$.
+        xs: Vec<(usize, f64)>,
+        /// $\tfrac{4}{l_xl_y}\,l_y/\pi$.
+        scale: f64,
+    },
+    Separable {
+        cx: Vec<f64>,
+        cy: Vec<f64>,
+    },
+    Dense(&'a Mat<f64>),
+}
+
+impl<'a> ColumnReader<'a> {
+    /// Reads the columns of a given coefficient matrix.
+    pub fn dense(t: &'a Mat<f64>) -> ColumnReader<'a> {
+        ColumnReader {
+            mx: t.nrows(),
+            my: t.ncols(),
+            kind: ReaderKind::Dense(t),
+        }
+    }
+
+    /// $(M_x, M_y)$.
+    pub fn shape(&self) -> (usize, usize) {
+        (self.mx, self.my)
+    }
+
+    /// Writes $t_{m,n+1}$, $m = 1..$`out.len()` ($\le M_x$), into `out` (`n` from 0).
+    pub fn column(&self, n: usize, out: &mut [f64]) {
+        match &self.kind {
+            ReaderKind::Image {
+                table,
+                w,
+                h,
+                xs,
+                scale,
+            } => {
+                let row = &table[fold_even(n + 1, *h) * (w + 1)..][..w + 1];
+                let cy = scale / (n + 1) as f64;
+                for (v, (mb, ix)) in out.iter_mut().zip(xs) {
+                    *v = cy * ix * row[*mb];
+                }
+            }
+            ReaderKind::Separable { cx, cy } => {
+                for (v, x) in out.iter_mut().zip(cx) {
+                    *v = x * cy[n];
+                }
+            }
+            ReaderKind::Dense(t) => {
+                let k = out.len();
+                out.copy_from_slice(&t.col_as_slice(n)[..k]);
+            }
+        }
+    }
+}
+
+/// $m \bmod 2W$ folded onto $[0, W]$.
+fn fold_even(m: usize, w: usize) -> usize {
+    let r = m % (2 * w);
+    if r > w {
+        2 * w - r
+    } else {
+        r
+    }
+}
+
+/// $G(\bar m)$, $\bar m = 0..len$, of each row (`rows` rows of `len` values), into rows of
+/// `len + 1`: a DST-II per row scaled by $2\sin(\pi\bar m/2\,len)$.
+fn folded_sums(data: &[f64], len: usize, rows: usize) -> Vec<f64> {
+    let mut buf = data.to_vec();
+    crate::transform::rows(&mut buf, len, crate::transform::Kind::Dst2);
+    let scale: Vec<f64> = (1..=len)
+        .map(|m| 2.0 * (PI * m as f64 / (2.0 * len as f64)).sin())
+        .collect();
+    let mut out = vec![0.0; rows * (len + 1)];
+    for (src, dst) in buf.chunks(len).zip(out.chunks_mut(len + 1)) {
+        for ((d, v), s) in dst[1..].iter_mut().zip(src).zip(&scale) {
+            *d = v * s;
+        }
+    }
+    out
+}
+
+impl CoefficientTable {
+    /// Transforms the target once.
+    pub fn new(target: &Target, membrane: &Membrane) -> CoefficientTable {
+        let kind = match target {
+            Target::Bump => TableKind::Bump,
+            Target::Image {
+                width,
+                height,
+                values,
+            } => {
+                let (w, h) = (*width, *height);
+                // rows from the bottom (y = 0) up
+                let mut bottom_first = Vec::with_capacity(w * h);
+                for r in (0..h).rev() {
+                    bottom_first.extend_from_slice(&values[r * w..(r + 1) * w]);
+                }
+                let gx = folded_sums(&bottom_first, w, h); // h rows of w + 1
+                drop(bottom_first);
+                let gt = crate::transform::transposed(&gx, w + 1, h); // w + 1 rows of h
+                drop(gx);
+                let t = folded_sums(&gt, h, w + 1); // w + 1 rows of h + 1
+                drop(gt);
+                let table = crate::transform::transposed(&t, h + 1, w + 1); // h + 1 rows of w + 1
+                TableKind::Image { w, h, table }
+            }
+        };
+        CoefficientTable {
+            membrane: *membrane,
+            kind,
+        }
+    }
+
+    /// The coefficients $t_{mn}$, $m = 1..M_x$, $n = 1..M_y$, as an $M_x\times M_y$ matrix.
+    #[cfg(test)]
+    pub fn block(&self, mx: usize, my: usize) -> Mat<f64> {
+        let r = self.reader(mx, my);
+        let mut out = Mat::<f64>::zeros(mx, my);
+        for n in 0..my {
+            r.column(n, out.col_as_slice_mut(n));
+        }
+        out
+    }
+
+    /// A reader of the columns $t_{\cdot n}$ ($m = 1..M_x$) for $n = 1..M_y$.
+    pub fn reader(&self, mx: usize, my: usize) -> ColumnReader<'_> {
+        let (lx, ly) = (self.membrane.length, self.membrane.width);
+        let c = 4.0 / (lx * ly);
+        let kind = match &self.kind {
+            TableKind::Bump => ReaderKind::Separable {
+                cx: (1..=mx).map(|m| c * bump_sine_integral(lx, m)).collect(),
+                cy: (1..=my).map(|n| bump_sine_integral(ly, n)).collect(),
+            },
+            TableKind::Image { w, h, table } => ReaderKind::Image {
+                table,
+                w: *w,
+                h: *h,
+                xs: (1..=mx)
+                    .map(|m| (fold_even(m, *w), lx / (m as f64 * PI)))
+                    .collect(),
+                scale: c * ly / PI,
+            },
+        };
+        ColumnReader { mx, my, kind }
+    }
+
+    /// Bytes the table of an image of `pixels` pixels needs while it is built.
+    pub fn bytes_for(pixels_w: usize, pixels_h: usize) -> f64 {
+        3.0 * 8.0 * (pixels_w as f64 + 1.0) * (pixels_h as f64 + 1.0)
+    }
+}
+
 /// $\int_{\text{cell}}\sin(k x)\,dx$ for `cells` equal cells on $[0, l]$; with `top_first`
 /// the cell index runs from the top ($x = l$) down, as image rows do.
 ///
@@ -284,6 +479,34 @@ mod tests {
         // top-left pixel is (x in [0, 2/3], y in [0.75, 1.5])
         assert_eq!(t.value_at(&m, 0.1, 1.4), 0.1);
         assert_eq!(t.value_at(&m, 1.9, 0.1), 0.5);
+    }
+
+    #[test]
+    fn coefficient_table_equals_the_pixel_integrals_for_every_mode() {
+        // Modes far beyond the image's own period (m > 2W) included: the table is exact.
+        let m = Membrane {
+            length: 2.0,
+            width: 1.5,
+        };
+        for (w, h) in [(3usize, 2usize), (7, 5), (16, 16)] {
+            let values: Vec<f64> = (0..w * h)
+                .map(|i| ((i * 7919 + 13) % 101) as f64 / 50.0 - 1.0)
+                .collect();
+            let t = Target::from_pixels(w, h, values).expect("image");
+            let (mx, my) = (5 * w + 3, 4 * h + 1);
+            let dense = t.coefficients(&m, mx, my);
+            let fast = CoefficientTable::new(&t, &m).block(mx, my);
+            let scale = dense.norm_max();
+            for j in 0..my {
+                for i in 0..mx {
+                    let d = (dense[(i, j)] - fast[(i, j)]).abs();
+                    assert!(d <= 1e-13 * scale, "{w}x{h} ({i},{j}): {d:e}");
+                }
+            }
+        }
+        let dense = Target::Bump.coefficients(&m, 9, 7);
+        let fast = CoefficientTable::new(&Target::Bump, &m).block(9, 7);
+        assert!((&dense - &fast).norm_max() <= 1e-15 * dense.norm_max());
     }
 
     #[test]

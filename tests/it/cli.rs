@@ -1,12 +1,10 @@
 //! The `eoshape` binary: outputs, layouts and error paths.
 
-mod common;
-
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use common::repo_path;
+use crate::common::repo_path;
 
 fn scratch(name: &str) -> PathBuf {
     static N: AtomicUsize = AtomicUsize::new(0);
@@ -70,7 +68,7 @@ fn design_writes_amplitudes_report_and_map() {
     }
     assert_eq!(r["resolution"], 4);
     assert!(r["time"].is_null());
-    assert_eq!(r["method"], "gauge");
+    assert_eq!(r["method"], "spectral");
     assert_eq!(r["rank"], 12);
     let amin = rows.iter().flatten().fold(f64::INFINITY, |a, &b| a.min(b));
     assert!((amin - r["amplitude_min"].as_f64().unwrap()).abs() <= 1e-12 * amin.abs());
@@ -384,7 +382,7 @@ fn stability_writes_csv_and_charts_and_rejects_bad_specs() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let csv = std::fs::read_to_string(out.join("stability.csv")).expect("csv");
-    assert_eq!(csv.lines().count(), 1 + 2 * 2 * 5);
+    assert_eq!(csv.lines().count(), 1 + 2 * 2 * 6);
     assert!(image::open(out.join("stability.png")).is_ok());
     assert!(std::fs::read_to_string(out.join("stability.svg"))
         .unwrap()

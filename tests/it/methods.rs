@@ -1,11 +1,10 @@
 //! The solver family: where each method holds and where it fails, and that it says so.
 
-mod common;
-
 use eoshape::{design, Design, DesignSettings, Method, PatchGrid, Target};
 
 fn step() -> Target {
-    Target::from_image_path(&common::repo_path("targets/step-channel.png"), false).expect("target")
+    Target::from_image_path(&crate::common::repo_path("targets/step-channel.png"), false)
+        .expect("target")
 }
 
 fn run(t: &Target, d: usize, lambda: f64, method: Method) -> Design {

@@ -1,8 +1,6 @@
 //! Paper §3, Fig. 3: two oppositely actuated squares (L = pi/10).
 
-mod common;
-
-use common::{fig3_pair, rel};
+use crate::common::{fig3_pair, rel};
 use eoshape::{forward, ForwardSettings};
 
 /// Rounds to two significant digits.

@@ -1,8 +1,6 @@
 //! Physical scenes: the scaling of §2.1/§4 against the paper's closed forms (Fig. 4), the
 //! bounded design (gauge use, binding bounds against an independent solver), validation.
 
-mod common;
-
 use std::f64::consts::PI;
 use std::path::Path;
 
@@ -50,8 +48,14 @@ fn fig4_amplitude_and_timescale_match_the_closed_forms() {
             let (d0, tau0) = closed_form(&s, &f, kx, 1.0, -0.07, 1e4);
             let d = sc.sine_amplitude(kx, 1.0, -0.07, 1e4);
             let t = sc.sine_timescale(kx, 1.0);
-            assert!(common::rel(d, d0) < 1e-12, "h={h} kx={kx}: {d} vs {d0}");
-            assert!(common::rel(t, tau0) < 1e-12, "h={h} kx={kx}: {t} vs {tau0}");
+            assert!(
+                crate::common::rel(d, d0) < 1e-12,
+                "h={h} kx={kx}: {d} vs {d0}"
+            );
+            assert!(
+                crate::common::rel(t, tau0) < 1e-12,
+                "h={h} kx={kx}: {t} vs {tau0}"
+            );
         }
     }
 }
@@ -273,7 +277,7 @@ fn binding_bounds_match_an_independent_bounded_least_squares() {
     let reference = (obj + tail) / norm_sq;
     let ours = d.report.rel_l2_error.powi(2);
     assert!(
-        common::rel(ours, reference) < 1e-6,
+        crate::common::rel(ours, reference) < 1e-6,
         "clarabel {ours} vs projected gradient {reference} (x = {x:?})"
     );
     for e in &d.per_patch {
@@ -330,14 +334,14 @@ fn the_report_states_scaling_and_validity() {
     let r = &d.report;
     let sc = s.scaling();
     assert!(
-        common::rel(
+        crate::common::rel(
             r.scaling.t_star,
             12e-3 * (0.04 / PI).powi(4) / (15.0 * 1e-12)
         ) < 1e-12
     );
-    assert!(common::rel(r.time.unwrap(), 5.0 / sc.t_star) < 1e-12);
+    assert!(crate::common::rel(r.time.unwrap(), 5.0 / sc.t_star) < 1e-12);
     assert!(r.validity.alpha >= 0.0 && r.validity.deflection_to_gap >= 0.0);
-    assert!(common::rel(r.validity.epsilon, 100e-6 / (0.04 / PI)) < 1e-12);
+    assert!(crate::common::rel(r.validity.epsilon, 100e-6 / (0.04 / PI)) < 1e-12);
     // a huge target on a slack sheet breaks the small-deflection assumption, and says so
     let big = Scene::from_toml(
         &scene_text(
@@ -420,7 +424,7 @@ fn the_active_set_reduction_gives_the_full_qp_optimum_on_the_shipped_device() {
         assert!(ff - fu <= a.optimality_gap + 1e-12, "{ff} vs {fu} ({a:?})");
         assert!(fu - ff <= b.optimality_gap + 1e-12, "{ff} vs {fu} ({b:?})");
         assert!(a.optimality_gap <= 1e-8 * ff, "{a:?}");
-        assert!(common::rel(ff, fu) < 1e-8, "{ff} vs {fu}");
+        assert!(crate::common::rel(ff, fu) < 1e-8, "{ff} vs {fu}");
         assert!(fast.bounds_active >= full.bounds_active);
     }
 }

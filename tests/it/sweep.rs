@@ -1,7 +1,5 @@
 //! Resolution sweeps: one row per combination, error falling with D, valid charts.
 
-mod common;
-
 use eoshape::{sweep, Method, Modes, SweepSettings, Target};
 
 #[test]

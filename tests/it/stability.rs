@@ -1,7 +1,5 @@
 //! The stability study and its outputs.
 
-mod common;
-
 use eoshape::{stability, Method, StabilitySettings, Target};
 
 #[test]
@@ -12,8 +10,16 @@ fn study_has_every_point_and_marks_failures() {
         ..StabilitySettings::default()
     };
     let study = stability(&Target::Bump, &s).expect("study");
-    assert_eq!(study.rows.len(), 2 * 2 * 5);
+    assert_eq!(study.rows.len(), 2 * 2 * 6);
     for r in &study.rows {
+        if r.method == "orthogonal" {
+            // the QR route solves the reference's own problem: same amplitudes
+            assert!(r.amplitude_deviation < 1e-6, "{r:?}");
+        }
+        if r.method == "spectral" {
+            assert_eq!(r.status, "ok", "{r:?}");
+            assert!(r.excess_error.abs() <= 1e-3, "{r:?}");
+        }
         if r.method == "normal" {
             assert_eq!(r.status, "breakdown");
         }

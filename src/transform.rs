@@ -1,0 +1,158 @@
+//! Fast trigonometric transforms over the rows of row-major 2-D arrays (rustdct), and the
+//! transposes between them.
+//!
+//! All transforms are rustdct's unnormalised ones, for a row $x_0,\dots,x_{N-1}$:
+//!
+//! | kind | $X_k$ |
+//! |---|---|
+//! | DCT-II | $\sum_i x_i\cos\frac{\pi k(2i+1)}{2N}$ |
+//! | DCT-III | $\tfrac12 x_0 + \sum_{i\ge1} x_i\cos\frac{\pi i(2k+1)}{2N}$ |
+//! | DST-I | $\sum_i x_i\sin\frac{\pi(i+1)(k+1)}{N+1}$ |
+//! | DST-II | $\sum_i x_i\sin\frac{\pi(k+1)(2i+1)}{2N}$ |
+//! | DST-III | $\tfrac12(-1)^k x_{N-1} + \sum_{i\le N-2} x_i\sin\frac{\pi(i+1)(2k+1)}{2N}$ |
+//!
+//! Each costs $O(N\log N)$; rows run in parallel (rayon) once the array is large.
+
+use rayon::prelude::*;
+use rustdct::DctPlanner;
+
+/// Which transform to apply.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Kind {
+    Dct2,
+    Dct3,
+    Dst1,
+    Dst2,
+    Dst3,
+}
+
+/// Arrays smaller than this are transformed on the calling thread.
+const PARALLEL_MIN: usize = 1 << 15;
+
+fn for_rows(
+    data: &mut [f64],
+    len: usize,
+    scratch: usize,
+    f: impl Fn(&mut [f64], &mut [f64]) + Sync,
+) {
+    if data.len() >= PARALLEL_MIN {
+        data.par_chunks_mut(len)
+            .for_each_init(|| vec![0.0; scratch], |s, row| f(row, s));
+    } else {
+        let mut s = vec![0.0; scratch];
+        for row in data.chunks_mut(len) {
+            f(row, &mut s);
+        }
+    }
+}
+
+/// Applies `kind` in place to every row (of `len` values) of `data`.
+pub(crate) fn rows(data: &mut [f64], len: usize, kind: Kind) {
+    if len == 0 || data.is_empty() {
+        return;
+    }
+    debug_assert_eq!(data.len() % len, 0);
+    let mut planner = DctPlanner::<f64>::new();
+    match kind {
+        Kind::Dst1 => {
+            let p = planner.plan_dst1(len);
+            for_rows(data, len, p.get_scratch_len(), |r, s| {
+                p.process_dst1_with_scratch(r, s)
+            });
+        }
+        Kind::Dct2 | Kind::Dct3 | Kind::Dst2 | Kind::Dst3 => {
+            let p = planner.plan_dct2(len);
+            let n = p.get_scratch_len();
+            match kind {
+                Kind::Dct2 => for_rows(data, len, n, |r, s| p.process_dct2_with_scratch(r, s)),
+                Kind::Dct3 => for_rows(data, len, n, |r, s| p.process_dct3_with_scratch(r, s)),
+                Kind::Dst2 => for_rows(data, len, n, |r, s| p.process_dst2_with_scratch(r, s)),
+                _ => for_rows(data, len, n, |r, s| p.process_dst3_with_scratch(r, s)),
+            }
+        }
+    }
+}
+
+/// The transpose of a row-major `height` x `width` array (rows of `width` values).
+pub(crate) fn transposed(data: &[f64], width: usize, height: usize) -> Vec<f64> {
+    let mut out = vec![0.0; data.len()];
+    if !data.is_empty() {
+        transpose::transpose(data, &mut out, width, height);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    fn naive(x: &[f64], kind: Kind) -> Vec<f64> {
+        let n = x.len();
+        let nf = n as f64;
+        (0..n)
+            .map(|k| {
+                let kf = k as f64;
+                (0..n)
+                    .map(|i| {
+                        let i_f = i as f64;
+                        let w = match kind {
+                            Kind::Dct2 => (PI * kf * (2.0 * i_f + 1.0) / (2.0 * nf)).cos(),
+                            Kind::Dct3 => {
+                                let c = (PI * i_f * (2.0 * kf + 1.0) / (2.0 * nf)).cos();
+                                if i == 0 {
+                                    0.5 * c
+                                } else {
+                                    c
+                                }
+                            }
+                            Kind::Dst1 => (PI * (i_f + 1.0) * (kf + 1.0) / (nf + 1.0)).sin(),
+                            Kind::Dst2 => (PI * (kf + 1.0) * (2.0 * i_f + 1.0) / (2.0 * nf)).sin(),
+                            Kind::Dst3 => {
+                                let s = (PI * (i_f + 1.0) * (2.0 * kf + 1.0) / (2.0 * nf)).sin();
+                                if i == n - 1 {
+                                    0.5 * s
+                                } else {
+                                    s
+                                }
+                            }
+                        };
+                        w * x[i]
+                    })
+                    .sum()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn every_kind_matches_its_definition() {
+        for kind in [Kind::Dct2, Kind::Dct3, Kind::Dst1, Kind::Dst2, Kind::Dst3] {
+            for n in [2usize, 3, 5, 8, 13, 64] {
+                let rowsn = 3;
+                let mut data: Vec<f64> = (0..n * rowsn)
+                    .map(|i| ((i * 37 + 11) % 17) as f64 / 17.0 - 0.4)
+                    .collect();
+                let want: Vec<f64> = data.chunks(n).flat_map(|r| naive(r, kind)).collect();
+                rows(&mut data, n, kind);
+                for (a, b) in data.iter().zip(&want) {
+                    assert!(
+                        (a - b).abs() < 1e-12 * n as f64,
+                        "{kind:?} n={n}: {a} vs {b}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn transpose_is_the_transpose() {
+        let (w, h) = (5usize, 3usize);
+        let a: Vec<f64> = (0..w * h).map(|i| i as f64).collect();
+        let t = transposed(&a, w, h);
+        for r in 0..h {
+            for c in 0..w {
+                assert_eq!(t[c * h + r], a[r * w + c]);
+            }
+        }
+    }
+}

@@ -1,0 +1,15 @@
+//! The integration tests, one binary: the CLI, the paper's figures, invariants, the golden
+//! regression suite, scenes, sweeps, studies and the spectral design.
+
+mod cli;
+mod common;
+mod invariants;
+mod methods;
+mod paper_fig3;
+mod paper_fig5;
+mod regression;
+mod scene;
+mod spectral;
+mod stability;
+mod sweep;
+mod targets;

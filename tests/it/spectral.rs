@@ -1,0 +1,319 @@
+//! The spectral design: the structure it rests on (the Gram matrix is diagonal in a
+//! DCT-II x DST-II basis), its agreement with the dense QR route, the gauge, and scale.
+
+use eoshape::{
+    design, patch_response, DesignSettings, Membrane, Method, ModalBasis, Modes, PatchGrid, Target,
+};
+use proptest::prelude::*;
+use std::f64::consts::PI;
+
+fn rect() -> Membrane {
+    Membrane {
+        length: 2.0,
+        width: 1.3,
+    }
+}
+
+/// A deterministic, signed, non-separable test image.
+fn image(w: usize, h: usize, seed: usize) -> Target {
+    let values = (0..w * h)
+        .map(|i| (((i + seed) * 7919 + 17 * seed) % 211) as f64 / 105.0 - 0.6)
+        .collect();
+    Target::from_pixels(w, h, values).expect("image")
+}
+
+fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |a, x| a.max(x.abs()))
+}
+
+/// $V^\top A V$ for the dense Gram matrix $A$ (from the public forward model) and the
+/// columns $v_{jl}(p, q) = \cos(j\theta_p)\sin(l\varphi_q)$.
+fn transformed_gram(grid: &PatchGrid, basis: &ModalBasis) -> Vec<Vec<f64>> {
+    let (dx, dy) = (grid.nx, grid.ny);
+    let patches: Vec<_> = (0..dy)
+        .flat_map(|q| (0..dx).map(move |p| (p, q)))
+        .map(|(p, q)| grid.patch(&basis.membrane, p, q))
+        .collect();
+    let parseval = basis.membrane.length * basis.membrane.width / 4.0;
+    // responses of each basis vector v_jl directly (linearity of the forward model)
+    let responses: Vec<Vec<f64>> = (1..=dy)
+        .flat_map(|l| (0..dx).map(move |j| (j, l)))
+        .map(|(j, l)| {
+            let a: Vec<f64> = (0..dy)
+                .flat_map(|q| (0..dx).map(move |p| (p, q)))
+                .map(|(p, q)| {
+                    let th = (2 * p + 1) as f64 * PI / (2.0 * dx as f64);
+                    let ph = (2 * q + 1) as f64 * PI / (2.0 * dy as f64);
+                    (j as f64 * th).cos() * (l as f64 * ph).sin()
+                })
+                .collect();
+            let c = patch_response(basis, &patches, &a);
+            (0..c.ncols())
+                .flat_map(|n| (0..c.nrows()).map(move |m| (m, n)))
+                .map(|(m, n)| c[(m, n)])
+                .collect()
+        })
+        .collect();
+    responses
+        .iter()
+        .map(|ri| {
+            responses
+                .iter()
+                .map(|rj| parseval * ri.iter().zip(rj).map(|(a, b)| a * b).sum::<f64>())
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn the_gram_matrix_is_diagonal_in_the_dct_dst_basis_and_spectral_equals_orthogonal() {
+    for (dx, dy) in [(4usize, 4usize), (7, 5), (12, 12)] {
+        let grid = PatchGrid { nx: dx, ny: dy };
+        let m = 3 * dx.max(dy);
+        for lambda in [0.0, 1e-3, 10.0] {
+            for time in [None, Some(0.05)] {
+                let basis = ModalBasis {
+                    membrane: rect(),
+                    modes_x: m,
+                    modes_y: m,
+                    lambda,
+                    time,
+                };
+                let g = transformed_gram(&grid, &basis);
+                let diag = (0..g.len()).map(|i| g[i][i]).fold(0.0f64, f64::max);
+                let mut off = 0.0f64;
+                for (i, row) in g.iter().enumerate() {
+                    for (k, v) in row.iter().enumerate() {
+                        if i != k {
+                            off = off.max(v.abs());
+                        }
+                    }
+                    // the j = 0 column (the gauge) drives nothing
+                    if i % dx == 0 {
+                        assert!(
+                            row[i].abs() <= 1e-12 * diag,
+                            "gauge class {i}: {:e}",
+                            row[i]
+                        );
+                    }
+                }
+                assert!(
+                    off <= 1e-12 * diag,
+                    "{dx}x{dy} lambda={lambda} t={time:?}: off-diagonal {:e} of {diag:e}",
+                    off / diag
+                );
+
+                let target = image(9, 7, dx + dy);
+                let run = |method| {
+                    let s = DesignSettings {
+                        grid,
+                        modes: Modes::Fixed(m),
+                        lambda,
+                        time,
+                        method,
+                        membrane: rect(),
+                        ..DesignSettings::default()
+                    };
+                    design(&target, &s).expect("design")
+                };
+                let sp = run(Method::Spectral);
+                let or = run(Method::Orthogonal);
+                let scale = max_abs(&or.amplitudes);
+                let dev = sp
+                    .amplitudes
+                    .iter()
+                    .zip(&or.amplitudes)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                assert!(
+                    dev <= 1e-8 * scale,
+                    "{dx}x{dy} lambda={lambda} t={time:?}: amplitudes differ by {:e} of max",
+                    dev / scale
+                );
+                let (es, eo) = (sp.report.rel_l2_error, or.report.rel_l2_error);
+                assert!(
+                    (es - eo).abs() <= 1e-10 * eo,
+                    "{dx}x{dy} lambda={lambda} t={time:?}: error {es} vs {eo}"
+                );
+                assert_eq!(sp.report.rank, grid.gauge_free_dim());
+                assert!(sp.report.warnings.is_empty(), "{:?}", sp.report.warnings);
+            }
+        }
+    }
+}
+
+#[test]
+fn the_spectral_condition_is_the_exact_condition_of_the_reduced_gram() {
+    // The eigenvalues of the gauge-reduced Gram matrix, from the dense matrix, against the
+    // closed form the spectral solve reports.
+    let grid = PatchGrid { nx: 5, ny: 4 };
+    let basis = ModalBasis {
+        membrane: rect(),
+        modes_x: 15,
+        modes_y: 15,
+        lambda: 1e-3,
+        time: None,
+    };
+    let patches: Vec<_> = (0..4)
+        .flat_map(|q| (0..5).map(move |p| (p, q)))
+        .map(|(p, q)| grid.patch(&basis.membrane, p, q))
+        .collect();
+    let parseval = 2.0 * 1.3 / 4.0;
+    let cols: Vec<Vec<f64>> = (0..20)
+        .map(|i| {
+            let mut a = vec![0.0; 20];
+            a[i] = 1.0;
+            let c = patch_response(&basis, &patches, &a);
+            (0..15)
+                .flat_map(|n| (0..15).map(move |m| (m, n)))
+                .map(|(m, n)| c[(m, n)])
+                .collect()
+        })
+        .collect();
+    let a = faer::Mat::from_fn(20, 20, |i, j| {
+        parseval
+            * cols[i]
+                .iter()
+                .zip(&cols[j])
+                .map(|(x, y)| x * y)
+                .sum::<f64>()
+    });
+    let mut ev: Vec<f64> = a
+        .self_adjoint_eigenvalues(faer::Side::Lower)
+        .expect("evd")
+        .into_iter()
+        .collect();
+    ev.sort_by(f64::total_cmp);
+    // four gauge directions, then the 16 positive ones
+    let top = ev[19];
+    assert!(ev[..4].iter().all(|v| v.abs() < 1e-12 * top));
+    let exact = top / ev[4];
+    let s = DesignSettings {
+        grid,
+        modes: Modes::Fixed(15),
+        lambda: 1e-3,
+        membrane: rect(),
+        ..DesignSettings::default()
+    };
+    let d = design(&image(6, 6, 3), &s).expect("design");
+    let reported = d.report.condition_estimate.expect("condition");
+    assert!(
+        (reported - exact).abs() <= 1e-6 * exact,
+        "{reported:e} vs {exact:e}"
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, rng_seed: proptest::test_runner::RngSeed::Fixed(10), ..ProptestConfig::default() })]
+
+    /// Over random uniform grids, membranes and targets: every x-row of the spectral
+    /// design sums to zero (the minimum-norm gauge), a constant added along an x-row
+    /// changes no deformation, and the design equals the dense QR route's.
+    #[test]
+    fn spectral_designs_are_gauge_free_and_equal_the_qr_route(
+        dx in 2usize..10,
+        dy in 1usize..9,
+        w in 1usize..13,
+        h in 1usize..13,
+        seed in 0usize..1000,
+        lambda in prop_oneof![Just(0.0), 1e-4f64..20.0],
+        lx in 0.5f64..4.0,
+        ly in 0.5f64..4.0,
+    ) {
+        let membrane = Membrane { length: lx, width: ly };
+        let grid = PatchGrid { nx: dx, ny: dy };
+        let target = image(w, h, seed);
+        prop_assume!(target.norm_sq(&membrane) > 0.0);
+        let m = 2 * dx.max(dy) + 3;
+        let run = |method| {
+            let s = DesignSettings {
+                grid,
+                modes: Modes::Fixed(m),
+                lambda,
+                method,
+                membrane,
+                ..DesignSettings::default()
+            };
+            design(&target, &s).expect("design")
+        };
+        let sp = run(Method::Spectral);
+        let scale = max_abs(&sp.amplitudes).max(f64::MIN_POSITIVE);
+        for q in 0..dy {
+            let row: f64 = (0..dx).map(|p| sp.amplitude(p, q)).sum();
+            prop_assert!(row.abs() <= 1e-12 * scale * dx as f64, "row {q} sums to {row:e}");
+        }
+        let basis = ModalBasis { membrane, modes_x: m, modes_y: m, lambda, time: None };
+        let patches: Vec<_> = (0..dy)
+            .flat_map(|q| (0..dx).map(move |p| (p, q)))
+            .map(|(p, q)| grid.patch(&membrane, p, q))
+            .collect();
+        let shifted: Vec<f64> = sp
+            .amplitudes
+            .iter()
+            .enumerate()
+            .map(|(i, a)| a + (i / dx) as f64 * scale)
+            .collect();
+        let d0 = patch_response(&basis, &patches, &sp.amplitudes);
+        let d1 = patch_response(&basis, &patches, &shifted);
+        let dscale = d0.norm_max().max(f64::MIN_POSITIVE);
+        prop_assert!((&d0 - &d1).norm_max() <= 1e-9 * dscale * (dy as f64 + 1.0));
+        let or = run(Method::Orthogonal);
+        let dev = sp
+            .amplitudes
+            .iter()
+            .zip(&or.amplitudes)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        prop_assert!(dev <= 1e-7 * scale, "amplitudes differ by {:e} of max", dev / scale);
+        let (es, eo) = (sp.report.rel_l2_error, or.report.rel_l2_error);
+        prop_assert!((es - eo).abs() <= 1e-9 * eo.max(1e-12), "{es} vs {eo}");
+    }
+}
+
+#[test]
+fn auto_modes_meet_their_bounds_and_approach_the_converged_error() {
+    let target =
+        Target::from_image_path(&crate::common::repo_path("targets/step-channel.png"), false)
+            .expect("target");
+    for lambda in [0.0, 10.0] {
+        let s = DesignSettings {
+            grid: PatchGrid::square(28),
+            lambda,
+            ..DesignSettings::default()
+        };
+        let d = design(&target, &s).expect("design");
+        let r = &d.report;
+        assert_eq!(r.method, "spectral");
+        assert_eq!(r.modes, r.evaluation_modes);
+        assert!(r.gram_tail.expect("bound") <= 1e-6 && r.rhs_tail.expect("bound") <= 1e-6);
+        // four times the modes: the error moves by far less than the tolerance
+        let fine = design(
+            &target,
+            &DesignSettings {
+                modes: Modes::Fixed(4 * r.modes),
+                ..s.clone()
+            },
+        )
+        .expect("design");
+        let moved = (fine.report.rel_l2_error - r.rel_l2_error).abs() / r.rel_l2_error;
+        assert!(moved < 1e-6, "lambda={lambda}: moved {moved:e}");
+    }
+}
+
+#[test]
+fn a_million_patch_grid_is_refused_by_dense_methods_before_it_allocates() {
+    let s = DesignSettings {
+        grid: PatchGrid::square(256),
+        method: Method::Gauge,
+        ..DesignSettings::default()
+    };
+    let t0 = std::time::Instant::now();
+    // the gauge-reduced Gram matrix at D = 256 alone is (255 * 256)^2 doubles = 34 GB
+    let err = design(&Target::Bump, &s).expect_err("too large");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("too large") && msg.contains("resolution"),
+        "{msg}"
+    );
+    assert!(t0.elapsed().as_secs_f64() < 5.0);
+}
