@@ -133,16 +133,21 @@ pub fn cross_sections_png(
     let (n, m) = (achieved.nx, achieved.ny);
     let xs = nodes(n, extent.0);
     let ys = nodes(m, extent.1);
-    // the target's peak on the render nodes; on a plateau, where the achieved deformation
-    // is highest (away from the plateau's edges)
-    let peak = ys
+    // the target's peak on the render nodes (every `step`-th, at most 1025 per side: the
+    // picture is 1200 pixels wide); on a plateau, where the achieved deformation is highest
+    // (away from the plateau's edges)
+    let step = n.max(m).div_ceil(1024).max(1);
+    let sx: Vec<usize> = (0..n).step_by(step).collect();
+    let sy: Vec<usize> = (0..m).step_by(step).collect();
+    let (xr, yr) = (&xs, &ys);
+    let peak = sy
         .iter()
-        .flat_map(|&y| xs.iter().map(move |&x| target(x, y)))
+        .flat_map(|&iy| sx.iter().map(move |&ix| target(xr[ix], yr[iy])))
         .fold(f64::NEG_INFINITY, f64::max);
     let (mut px, mut py, mut best) = (0, 0, f64::NEG_INFINITY);
-    for (iy, &y) in ys.iter().enumerate() {
-        for (ix, &x) in xs.iter().enumerate() {
-            if target(x, y) >= peak - 1e-12 && achieved.at(ix, iy) > best {
+    for &iy in &sy {
+        for &ix in &sx {
+            if target(xs[ix], ys[iy]) >= peak - 1e-12 && achieved.at(ix, iy) > best {
                 (px, py, best) = (ix, iy, achieved.at(ix, iy));
             }
         }
