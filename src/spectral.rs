@@ -139,6 +139,57 @@ pub(crate) fn synthesise(grid: &PatchGrid, ahat: &[f64]) -> Vec<f64> {
     b
 }
 
+/// A run of modes $m_0+1, \dots, m_0+\ell$ (0-based indices $m_0..m_0+\ell$) whose DCT-II
+/// indices are $j_0, j_0+1, \dots$ (ascending) or $j_0, j_0-1, \dots$ (descending).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Run {
+    pub m0: usize,
+    pub len: usize,
+    pub j0: usize,
+    pub ascending: bool,
+}
+
+/// The runs covering every mode $m = 1..M$ with $j(m)\ge 1$: per period $2D$, $j = 1..D-1$
+/// up and $D-1..1$ down (the modes between, $j = 0$ and $m\equiv D$, drive nothing).
+pub(crate) fn runs(modes: usize, d: usize) -> Vec<Run> {
+    let mut out = vec![];
+    if d < 2 {
+        return out;
+    }
+    let mut start = 0;
+    while start < modes {
+        // m = start + 1 .. start + d - 1: j = 1..d-1 (0-based index start..)
+        let len = (d - 1).min(modes - start);
+        out.push(Run {
+            m0: start,
+            len,
+            j0: 1,
+            ascending: true,
+        });
+        let down = start + d; // m = start + d + 1: j = d - 1
+        if down < modes {
+            out.push(Run {
+                m0: down,
+                len: (d - 1).min(modes - down),
+                j0: d - 1,
+                ascending: false,
+            });
+        }
+        start += 2 * d;
+    }
+    out
+}
+
+/// The (j, mode index) pairs of one run, in order.
+#[cfg(test)]
+fn run_pairs(run: &Run) -> impl Iterator<Item = (usize, usize)> {
+    let r = *run;
+    (0..r.len).map(move |k| {
+        let j = if r.ascending { r.j0 + k } else { r.j0 - k };
+        (j, r.m0 + k)
+    })
+}
+
 /// The class sums over the leading $M\times M$ modes.
 #[derive(Clone, Debug)]
 pub(crate) struct Sums {
@@ -178,8 +229,8 @@ pub(crate) struct SpectralProblem<'a> {
     #[cfg_attr(not(test), allow(dead_code))]
     class_x: Vec<Option<(usize, f64)>>,
     class_y: Vec<Option<(usize, f64)>>,
-    /// $j(m)$, 0 where $m$ is unreachable (where $\kappa = 0$ and the gauge $\hat a_{0l} = 0$).
-    jx: Vec<usize>,
+    /// The runs of modes with $j(m)\ge1$ (everywhere else $\kappa = 0$).
+    runs: Vec<Run>,
     /// Sums over all $M\times M$ modes.
     pub sums: Sums,
     /// Sums over the leading block, when asked for.
@@ -230,7 +281,7 @@ impl<'a> SpectralProblem<'a> {
         // per-axis tables; kappa = s fx fy is 0 wherever fx or fy is
         let c = 16.0 / (basis.membrane.length * basis.membrane.width);
         let kx2: Vec<f64> = (1..=mx).map(|m| basis.kx(m).powi(2)).collect();
-        let jx: Vec<usize> = class_x.iter().map(|c| c.map_or(0, |(j, _)| j)).collect();
+        let xruns = runs(mx, dx);
         let lambda = basis.lambda;
         let mut kappa = Mat::<f64>::zeros(mx, my);
         let mut full = Sums::zeros(mx, dx * dy);
@@ -240,10 +291,9 @@ impl<'a> SpectralProblem<'a> {
         for n in 0..my {
             t.column(n, &mut tcol);
             let tcol = &tcol[..];
-            let t2: f64 = tcol.iter().map(|v| v * v).sum();
-            full.t_sq += t2;
+            full.t_sq += sum_sq(tcol);
             if let Some(p) = part.as_mut().filter(|p| n < p.modes) {
-                p.t_sq += tcol[..p.modes].iter().map(|v| v * v).sum::<f64>();
+                p.t_sq += sum_sq(&tcol[..p.modes]);
             }
             let Some((l, _)) = class_y[n] else { continue };
             if fy[n] == 0.0 {
@@ -264,16 +314,31 @@ impl<'a> SpectralProblem<'a> {
                 }
             }
             let base = (l - 1) * dx;
+            let kcol = &kcol[..];
             let accumulate = |sums: &mut Sums, upto: usize| {
                 let num = &mut sums.numer[base..base + dx];
                 let den = &mut sums.denom[base..base + dx];
-                let mut ks = 0.0;
-                for ((k, tv), j) in kcol[..upto].iter().zip(&tcol[..upto]).zip(&jx) {
-                    num[*j] += k * tv;
-                    den[*j] += k * k;
-                    ks += k * k;
+                for r in xruns.iter().take_while(|r| r.m0 < upto) {
+                    let len = r.len.min(upto - r.m0);
+                    let (ks, ts) = (&kcol[r.m0..r.m0 + len], &tcol[r.m0..r.m0 + len]);
+                    if r.ascending {
+                        let (nu, de) = (&mut num[r.j0..r.j0 + len], &mut den[r.j0..r.j0 + len]);
+                        for (((n, d), k), t) in nu.iter_mut().zip(de.iter_mut()).zip(ks).zip(ts) {
+                            *n += k * t;
+                            *d += k * k;
+                        }
+                    } else {
+                        let lo = r.j0 + 1 - len;
+                        let (nu, de) = (&mut num[lo..=r.j0], &mut den[lo..=r.j0]);
+                        for (((n, d), k), t) in
+                            nu.iter_mut().rev().zip(de.iter_mut().rev()).zip(ks).zip(ts)
+                        {
+                            *n += k * t;
+                            *d += k * k;
+                        }
+                    }
                 }
-                sums.kappa_sq += ks;
+                sums.kappa_sq += sum_sq(&kcol[..upto]);
             };
             accumulate(&mut full, mx);
             if let Some(p) = part.as_mut().filter(|p| n < p.modes) {
@@ -295,7 +360,7 @@ impl<'a> SpectralProblem<'a> {
             t,
             class_x,
             class_y,
-            jx,
+            runs: xruns,
             sums: full,
             inner: part,
         }
@@ -372,19 +437,19 @@ impl<'a> SpectralProblem<'a> {
         let w = self.basis.membrane.parseval();
         let mut resid = 0.0;
         let mut buf = vec![0.0; upto];
+        let mut arow = vec![0.0; upto];
+        let mut last_l = usize::MAX;
         for n in 0..upto.min(self.kappa.ncols()) {
             self.t.column(n, &mut buf);
-            let tcol = &buf[..];
             match self.class_y[n] {
-                None => resid += tcol.iter().map(|v| v * v).sum::<f64>(),
+                None => resid += sum_sq(&buf),
                 Some((l, _)) => {
-                    // kappa is exactly 0 where m is unreachable, so j = 0 there is harmless
-                    let row = &ahat[(l - 1) * dx..l * dx];
-                    let kcol = self.kappa.col_as_slice(n);
-                    for ((t, k), j) in tcol.iter().zip(kcol).zip(&self.jx) {
-                        let d = k * row[*j];
-                        resid += (d - t) * (d - t);
+                    // d = kappa a-hat, with kappa = 0 off the runs (residual t there)
+                    if l != last_l {
+                        spread_row(&ahat[(l - 1) * dx..l * dx], &self.runs, &mut arow);
+                        last_l = l;
                     }
+                    resid += sum_sq_diff(&self.kappa.col_as_slice(n)[..upto], &arow, &buf);
                 }
             }
         }
@@ -396,15 +461,16 @@ impl<'a> SpectralProblem<'a> {
     pub fn into_deformation(self, ahat: &[f64]) -> Mat<f64> {
         let dx = self.grid.nx;
         let mut d = self.kappa;
+        let mut arow = vec![0.0; d.nrows()];
         for n in 0..d.ncols() {
             let col = d.col_as_slice_mut(n);
             let Some((l, _)) = self.class_y[n] else {
                 col.fill(0.0);
                 continue;
             };
-            let row = &ahat[(l - 1) * dx..l * dx];
-            for (v, j) in col.iter_mut().zip(&self.jx) {
-                *v *= row[*j];
+            spread_row(&ahat[(l - 1) * dx..l * dx], &self.runs, &mut arow);
+            for (v, a) in col.iter_mut().zip(&arow) {
+                *v *= a;
             }
         }
         d
@@ -453,6 +519,63 @@ impl<'a> SpectralProblem<'a> {
             nn += n * n;
         }
         r.sqrt() / (kmax * xn.sqrt() + nn.sqrt()).max(f64::MIN_POSITIVE)
+    }
+}
+
+/// $\sum_i (a_i b_i - c_i)^2$ with four partial sums (no serial dependency chain).
+#[inline]
+fn sum_sq_diff(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let n = a.len().min(b.len()).min(c.len());
+    let (a4, b4, c4) = (
+        a[..n].chunks_exact(4),
+        b[..n].chunks_exact(4),
+        c[..n].chunks_exact(4),
+    );
+    let tail: f64 = a4
+        .remainder()
+        .iter()
+        .zip(b4.remainder())
+        .zip(c4.remainder())
+        .map(|((x, y), z)| (x * y - z) * (x * y - z))
+        .sum();
+    for ((x, y), z) in a4.zip(b4).zip(c4) {
+        for k in 0..4 {
+            let r = x[k] * y[k] - z[k];
+            acc[k] += r * r;
+        }
+    }
+    acc.iter().sum::<f64>() + tail
+}
+
+/// $\sum_i a_i^2$ with four partial sums.
+#[inline]
+pub(crate) fn sum_sq(a: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let a4 = a.chunks_exact(4);
+    let tail: f64 = a4.remainder().iter().map(|x| x * x).sum();
+    for x in a4 {
+        for k in 0..4 {
+            acc[k] += x[k] * x[k];
+        }
+    }
+    acc.iter().sum::<f64>() + tail
+}
+
+/// The class row $\hat a_{l,\cdot}$ spread over the modes: `out[m] = â[l, j(m)]` on the runs
+/// (the rest is left 0, where $\kappa = 0$).
+fn spread_row(row: &[f64], runs: &[Run], out: &mut [f64]) {
+    let upto = out.len();
+    for r in runs.iter().take_while(|r| r.m0 < upto) {
+        let len = r.len.min(upto - r.m0);
+        let dst = &mut out[r.m0..r.m0 + len];
+        if r.ascending {
+            dst.copy_from_slice(&row[r.j0..r.j0 + len]);
+        } else {
+            for (d, a) in dst.iter_mut().zip(row[r.j0 + 1 - len..=r.j0].iter().rev()) {
+                *d = *a;
+            }
+        }
     }
 }
 
@@ -622,6 +745,32 @@ mod tests {
                         None => 0.0,
                     };
                     assert!((s - want).abs() < 1e-12, "sin d={d} m={m} p={p}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn runs_cover_exactly_the_modes_with_a_class() {
+        for d in [1usize, 2, 3, 5, 8] {
+            for modes in [1usize, d, 2 * d, 2 * d + 1, 7 * d + 3] {
+                let mut seen = vec![None; modes];
+                for r in runs(modes, d) {
+                    for (j, i) in run_pairs(&r) {
+                        assert!(seen[i].is_none(), "mode {} twice", i + 1);
+                        seen[i] = Some(j);
+                    }
+                }
+                for (i, s) in seen.iter().enumerate() {
+                    let want = cosine_alias(i + 1, d).map(|(j, _)| j).filter(|j| *j > 0);
+                    assert_eq!(*s, want, "d={d} m={}", i + 1);
+                }
+                // the spread row puts a-hat(j) on exactly those modes and 0 elsewhere
+                let row: Vec<f64> = (0..d).map(|j| 10.0 + j as f64).collect();
+                let mut out = vec![0.0; modes];
+                spread_row(&row, &runs(modes, d), &mut out);
+                for (i, s) in seen.iter().enumerate() {
+                    assert_eq!(out[i], s.map_or(0.0, |j| row[j]));
                 }
             }
         }
