@@ -89,6 +89,9 @@ enum Command {
         /// A scene: its lambda, membrane and time replace --lambda and --time.
         #[arg(long)]
         scene: Option<PathBuf>,
+        /// Relative tolerance of every `auto` modes setting.
+        #[arg(long, default_value_t = 1e-6)]
+        tolerance: f64,
         /// Name the coarsest D whose error is at most this.
         #[arg(long)]
         max_error: Option<f64>,
@@ -277,6 +280,7 @@ fn run() -> Result<ExitCode> {
             method,
             time,
             scene,
+            tolerance,
             max_error,
             invert,
             out,
@@ -285,7 +289,12 @@ fn run() -> Result<ExitCode> {
                 resolutions: eoshape::parse_resolutions(&resolutions)?,
                 modes: modes
                     .split(',')
-                    .map(|s| s.trim().parse::<Modes>())
+                    .map(|s| {
+                        s.trim().parse::<Modes>().map(|m| match m {
+                            Modes::Auto { .. } => Modes::Auto { tolerance },
+                            fixed => fixed,
+                        })
+                    })
                     .collect::<eoshape::Result<_>>()?,
                 lambdas: eoshape::parse_numbers(&lambda, "lambda")?,
                 methods: method

@@ -46,6 +46,55 @@ fn for_rows(
     }
 }
 
+/// DST-I of every row, two rows per complex FFT.
+///
+/// For a row $x$ of length $L$ let $y = (0, x_0, \dots, x_{L-1}, 0, -x_{L-1}, \dots, -x_0)$
+/// (length $2(L+1)$); then $\mathrm{FFT}(y)_{k+1} = -2i\,X_k$ with $X$ the DST-I of $x$,
+/// purely imaginary for real $x$. For two rows $a$, $b$ the FFT of $y_a + i\,y_b$ is
+/// $-2i\,A + 2B$: $A_k = -\tfrac12\operatorname{Im}$, $B_k = \tfrac12\operatorname{Re}$ of entry
+/// $k+1$. rustdct's DST-I spends one such FFT on every row; this spends one on two.
+fn dst1_paired(data: &mut [f64], len: usize) {
+    use rustdct::rustfft::{num_complex::Complex, FftPlanner};
+    let n = 2 * (len + 1);
+    let fft = FftPlanner::<f64>::new().plan_fft_forward(n);
+    let scratch_len = fft.get_inplace_scratch_len();
+    let work = |pair: &mut [f64], buf: &mut Vec<Complex<f64>>, scratch: &mut Vec<Complex<f64>>| {
+        let (a, b) = pair.split_at_mut(len.min(pair.len()));
+        let has_b = !b.is_empty();
+        buf.clear();
+        buf.resize(n, Complex::new(0.0, 0.0));
+        for k in 0..len {
+            let v = Complex::new(a[k], if has_b { b[k] } else { 0.0 });
+            buf[k + 1] = v;
+            buf[n - 1 - k] = -v;
+        }
+        fft.process_with_scratch(buf, scratch);
+        for k in 0..len {
+            a[k] = -0.5 * buf[k + 1].im;
+        }
+        if has_b {
+            for k in 0..len {
+                b[k] = 0.5 * buf[k + 1].re;
+            }
+        }
+    };
+    let init = || {
+        (
+            Vec::with_capacity(n),
+            vec![Complex::new(0.0, 0.0); scratch_len],
+        )
+    };
+    if data.len() >= PARALLEL_MIN {
+        data.par_chunks_mut(2 * len)
+            .for_each_init(init, |(buf, scratch), pair| work(pair, buf, scratch));
+    } else {
+        let (mut buf, mut scratch) = init();
+        for pair in data.chunks_mut(2 * len) {
+            work(pair, &mut buf, &mut scratch);
+        }
+    }
+}
+
 /// Applies `kind` in place to every row (of `len` values) of `data`.
 pub(crate) fn rows(data: &mut [f64], len: usize, kind: Kind) {
     if len == 0 || data.is_empty() {
@@ -54,12 +103,7 @@ pub(crate) fn rows(data: &mut [f64], len: usize, kind: Kind) {
     debug_assert_eq!(data.len() % len, 0);
     let mut planner = DctPlanner::<f64>::new();
     match kind {
-        Kind::Dst1 => {
-            let p = planner.plan_dst1(len);
-            for_rows(data, len, p.get_scratch_len(), |r, s| {
-                p.process_dst1_with_scratch(r, s)
-            });
-        }
+        Kind::Dst1 => dst1_paired(data, len),
         Kind::Dct2 | Kind::Dct3 | Kind::Dst2 | Kind::Dst3 => {
             let p = planner.plan_dct2(len);
             let n = p.get_scratch_len();
@@ -127,7 +171,7 @@ mod tests {
     #[test]
     fn every_kind_matches_its_definition() {
         for kind in [Kind::Dct2, Kind::Dct3, Kind::Dst1, Kind::Dst2, Kind::Dst3] {
-            for n in [2usize, 3, 5, 8, 13, 64] {
+            for n in [1usize, 2, 3, 5, 8, 13, 64] {
                 let rowsn = 3;
                 let mut data: Vec<f64> = (0..n * rowsn)
                     .map(|i| ((i * 37 + 11) % 17) as f64 / 17.0 - 0.4)
