@@ -57,6 +57,17 @@ fn cases() -> Vec<(String, usize, f64, Option<f64>, Method)> {
             Method::Orthogonal,
         ),
         ("step-channel.png".into(), 16, 0.0, None, Method::Tikhonov),
+        // the default route: exact decoupling, its own automatic modes (bounds, then the
+        // a-posteriori doubling), so its numbers are the converged ones
+        ("step-channel.png".into(), 28, 0.0, None, Method::Spectral),
+        ("step-channel.png".into(), 28, 10.0, None, Method::Spectral),
+        ("step-channel.png".into(), 14, 1e-3, None, Method::Spectral),
+        ("step-channel.png".into(), 14, 0.0, Some(0.5), Method::Spectral),
+        ("step-channel.png".into(), 64, 0.0, None, Method::Spectral),
+        ("bump".into(), 4, 0.0, None, Method::Spectral),
+        ("bump".into(), 8, 1.0, None, Method::Spectral),
+        ("smooth-dimples.png".into(), 12, 1.0, None, Method::Spectral),
+        ("thin-lines.png".into(), 20, 1e-3, None, Method::Spectral),
     ]
 }
 
