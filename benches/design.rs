@@ -1,6 +1,8 @@
 //! Speed of the core pipeline: `design` of the shipped step channel at D = 28 with auto
-//! modes, against the paper's route (every patch response on a 281 x 281 grid, A and b by
-//! quadrature), measured in the same run.
+//! modes, spectral (the default) against the dense gauge route and the paper's route
+//! (every patch response on a 281 x 281 grid, A and b by quadrature), measured in the same
+//! run; then the spectral design at D = 128 and at D = 1024 on a generated 1536 x 1536
+//! image.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
@@ -19,11 +21,71 @@ fn step_channel() -> Target {
     Target::from_image_path(&path, false).expect("shipped target")
 }
 
+/// A generated `n` x `n` image: a disc, a ring and a bar (signed values).
+fn generated(n: usize) -> Target {
+    let values = (0..n * n)
+        .map(|i| {
+            let (x, y) = ((i % n) as f64 / n as f64, (i / n) as f64 / n as f64);
+            let r = ((x - 0.4).powi(2) + (y - 0.55).powi(2)).sqrt();
+            let disc = if r < 0.15 { 1.0 } else { 0.0 };
+            let ring = if (r - 0.3).abs() < 0.02 { -0.5 } else { 0.0 };
+            let bar = if (0.7..0.8).contains(&x) && y > 0.2 { 0.8 } else { 0.0 };
+            disc + ring + bar
+        })
+        .collect();
+    Target::from_pixels(n, n, values).expect("generated target")
+}
+
+fn stage_line(name: &str, target: &Target, settings: &DesignSettings, runs: usize) {
+    let runs: Vec<_> = (0..runs)
+        .map(|_| design(target, settings).expect("design").report)
+        .collect();
+    let stage = |f: &dyn Fn(&eoshape::DesignReport) -> f64| median(runs.iter().map(f).collect());
+    eprintln!(
+        "{name} (M = {}): median stages ms: target {:.2}, modes+sums {:.2}, synthesis {:.2}, evaluate {:.2}, total {:.2}",
+        runs[0].modes,
+        stage(&|r| r.timings_ms.target),
+        stage(&|r| r.timings_ms.gram),
+        stage(&|r| r.timings_ms.solve),
+        stage(&|r| r.timings_ms.evaluate),
+        stage(&|r| r.timings_ms.total),
+    );
+}
+
+fn bench_spectral_scale(c: &mut Criterion) {
+    let step = step_channel();
+    let s128 = DesignSettings {
+        grid: PatchGrid::square(128),
+        ..DesignSettings::default()
+    };
+    stage_line("spectral step channel D=128", &step, &s128, 10);
+    let big = generated(1536);
+    let s1024 = DesignSettings {
+        grid: PatchGrid::square(1024),
+        ..DesignSettings::default()
+    };
+    stage_line("spectral 1536^2 image D=1024", &big, &s1024, 3);
+    let mut g = c.benchmark_group("spectral-scale");
+    g.sample_size(10);
+    g.bench_function("step channel D=128 (auto modes)", |b| {
+        b.iter(|| design(black_box(&step), black_box(&s128)).expect("design"))
+    });
+    g.measurement_time(Duration::from_secs(20));
+    g.bench_function("1536x1536 image D=1024 (auto modes)", |b| {
+        b.iter(|| design(black_box(&big), black_box(&s1024)).expect("design"))
+    });
+    g.finish();
+}
+
 fn bench_design(c: &mut Criterion) {
     let target = step_channel();
     let settings = DesignSettings {
         grid: PatchGrid::square(28),
         ..DesignSettings::default()
+    };
+    let gauge = DesignSettings {
+        method: eoshape::Method::Gauge,
+        ..settings.clone()
     };
     // per-stage medians from the library's own stage timers
     let runs: Vec<_> = (0..60)
@@ -41,8 +103,11 @@ fn bench_design(c: &mut Criterion) {
         stage(&|r| r.timings_ms.total),
     );
     let mut g = c.benchmark_group("step-channel-D28");
-    g.bench_function("design (parseval, auto modes)", |b| {
+    g.bench_function("design, spectral (default, auto modes)", |b| {
         b.iter(|| design(black_box(&target), black_box(&settings)).expect("design"))
+    });
+    g.bench_function("design, gauge (dense Gram, auto modes)", |b| {
+        b.iter(|| design(black_box(&target), black_box(&gauge)).expect("design"))
     });
     let basis = ModalBasis {
         membrane: settings.membrane,
@@ -147,6 +212,7 @@ fn bench_sweep(c: &mut Criterion) {
 criterion_group!(
     benches,
     bench_design,
+    bench_spectral_scale,
     bench_bounded,
     bench_methods,
     bench_sweep

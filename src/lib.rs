@@ -15,7 +15,10 @@
 //! - patches: [`PatchGrid`], [`Patch`], [`patch_response`];
 //! - [`Target`]: images and the paper's bump with exact sine coefficients;
 //! - Gram assembly by dense products, with the mode count chosen to a tolerance;
-//! - solvers: exact gauge removal ([`Method::Gauge`]) and the paper's eigenvalue threshold;
+//! - [`spectral`]: the default solver — on a uniform patch grid the Gram matrix is exactly
+//!   diagonal in a DCT-II × DST-II basis, so the design is $D_xD_y$ scalar problems;
+//! - dense solvers for comparison: exact gauge removal ([`Method::Gauge`]), QR, ridge and
+//!   the paper's eigenvalue threshold;
 //! - [`design`] and [`forward`], rendering and all-or-nothing output folders;
 //! - physical [`Scene`]s in SI units and their bounded design ([`design_scene`]: an
 //!   active-set reduction, clarabel on the free patches, a certificate on the full QP).
@@ -40,7 +43,7 @@ mod resources;
 mod scene;
 mod solve;
 mod spec;
-mod spectral;
+pub mod spectral;
 mod stability;
 mod sweep;
 mod target;

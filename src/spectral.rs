@@ -2,7 +2,7 @@
 //!
 //! **Aliasing of the patch factors.** Patch $(p, q)$ of a $D_x\times D_y$ grid (1-based)
 //! has its centre at $c_p = (2p-1)\,l_x/(2D_x)$; with $\theta_p = (2p-1)\pi/(2D_x)$ and
-//! $\varphi_q = (2q-1)\pi/(2D_y)$ its factors (see [`crate::patches`]) are
+//! $\varphi_q = (2q-1)\pi/(2D_y)$ its factors (see [`crate::patch_response`]) are
 //! $$X_p(m) = \cos(m\theta_p)\,\sin\frac{m\pi}{2D_x},\qquad
 //!   Y_q(n) = \sin(n\varphi_q)\,\sin\frac{n\pi}{2D_y}.$$
 //! $\cos(m\theta_p)$ is even in $m$ and changes sign under $m \to m + 2D_x$, with
@@ -38,8 +38,8 @@
 //! patch layouts.
 //!
 //! **Error.** With $r_{mn} = d_{mn} - t_{mn}$ over the $M\times M$ modes of the solve,
-//! $$\|d - t\|^2 = \tfrac{l_xl_y}{4}\Big(\sum_{jl}\big(T_{jl} - N_{jl}^2/K_{jl}\big)
-//!   + \sum_{\text{unreachable}}t_{mn}^2\Big) + \Big(\|t\|^2 - \tfrac{l_xl_y}{4}\sum_{m,n\le M}t_{mn}^2\Big),$$
+//! $$\|d - t\|^2 = \tfrac{l_xl_y}{4}\Big(\sum_{jl}\big(T_{jl} - N_{jl}^2/K_{jl}\big) +
+//!   \sum_{\text{unreachable}}t_{mn}^2\Big) + \Big(\|t\|^2 - \tfrac{l_xl_y}{4}\sum_{m,n\le M}t_{mn}^2\Big),$$
 //! $T_{jl}$ the class sums of $t^2$: the error is the sum of the per-class residuals plus
 //! what no patch can reach, and the code computes it directly as $\sum r^2$.
 //!
@@ -47,7 +47,7 @@
 //! modes. $M$ starts at $2\max(D_x, D_y)$ (two members of every class) and grows until two
 //! rigorous bounds meet the tolerance: the tail $G(M)$ of
 //! $\tfrac{l_xl_y}{4}\sum\kappa^2$ beyond $M$ (bounded as the Gram trace tail of
-//! [`crate::gram`] per patch, since $|\kappa|\le|s|$) relative to
+//! the dense route per patch, since $|\kappa|\le|s|$) relative to
 //! $\tfrac{l_xl_y}{4}\sum_{m,n\le M}\kappa^2$, and, by Cauchy–Schwarz per class,
 //! $\|N_\infty - N_M\|\tfrac{l_xl_y}{4} \le \sqrt{G(M)\,\|t - t_M\|^2}$ relative to
 //! $\tfrac{l_xl_y}{4}\|N_M\|$, with the target's tail norm exact.
