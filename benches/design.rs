@@ -29,7 +29,11 @@ fn generated(n: usize) -> Target {
             let r = ((x - 0.4).powi(2) + (y - 0.55).powi(2)).sqrt();
             let disc = if r < 0.15 { 1.0 } else { 0.0 };
             let ring = if (r - 0.3).abs() < 0.02 { -0.5 } else { 0.0 };
-            let bar = if (0.7..0.8).contains(&x) && y > 0.2 { 0.8 } else { 0.0 };
+            let bar = if (0.7..0.8).contains(&x) && y > 0.2 {
+                0.8
+            } else {
+                0.0
+            };
             disc + ring + bar
         })
         .collect();
