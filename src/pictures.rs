@@ -7,7 +7,7 @@ use plotters::prelude::*;
 use crate::chart::{chart_err, register_font};
 use crate::error::{Error, Result};
 use crate::field::{nodes, GridField};
-use crate::render::{png_bytes, ColourScale};
+use crate::render::{png_bytes, ColourScale, ColourTable};
 
 fn rgb(c: image::Rgb<u8>) -> RGBColor {
     RGBColor(c.0[0], c.0[1], c.0[2])
@@ -95,6 +95,7 @@ pub(crate) fn map_png(
             (yr.end.max(0) as usize).min(h as usize),
         );
         let (pw, ph) = ((x1 - x0).max(1), (y1 - y0).max(1));
+        let table = ColourTable::new(&scale);
         // cell of each pixel column / row (rows of `values` run from the top)
         let cols: Vec<usize> = (0..pw)
             .map(|i| ((2 * i + 1) * nx / (2 * pw)).min(nx - 1))
@@ -104,7 +105,7 @@ pub(crate) fn map_png(
             let line = &values[r * nx..(r + 1) * nx];
             let row = &mut buf[(y * w as usize + x0) * 3..(y * w as usize + x1) * 3];
             for (px, c) in row.chunks_exact_mut(3).zip(&cols) {
-                px.copy_from_slice(&scale.colour(line[*c]).0);
+                px.copy_from_slice(&table.colour(line[*c]));
             }
         }
     }

@@ -91,6 +91,41 @@ impl ColourScale {
     }
 }
 
+/// A colour scale tabulated at 1024 levels over its drawn range (finer than the 8-bit
+/// channels it produces), for colouring many values.
+pub(crate) struct ColourTable {
+    lo: f64,
+    step: f64,
+    table: Vec<[u8; 3]>,
+}
+
+impl ColourTable {
+    const LEVELS: usize = 1024;
+
+    /// Tabulates `scale`.
+    pub fn new(scale: &ColourScale) -> ColourTable {
+        let (lo, hi) = scale.range();
+        let span = if hi > lo { hi - lo } else { 1.0 };
+        let step = span / (Self::LEVELS - 1) as f64;
+        let table = (0..Self::LEVELS)
+            .map(|i| scale.colour(lo + i as f64 * step).0)
+            .collect();
+        ColourTable { lo, step, table }
+    }
+
+    /// The colour of a value (the nearest tabulated level; non-finite values as the low end).
+    #[inline]
+    pub fn colour(&self, v: f64) -> [u8; 3] {
+        let u = (v - self.lo) / self.step + 0.5;
+        let i = if u.is_finite() && u > 0.0 {
+            (u as usize).min(Self::LEVELS - 1)
+        } else {
+            0
+        };
+        self.table[i]
+    }
+}
+
 /// The colour map of `field`, one pixel per node, top row = largest y.
 pub fn colour_map(field: &GridField) -> RgbImage {
     let scale = ColourScale::of(&field.values);

@@ -446,3 +446,46 @@ fn sweep_writes_csv_and_charts_names_the_coarsest_d_and_rejects_bad_specs() {
     }
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn a_design_too_large_for_the_memory_is_refused_in_one_line_before_it_allocates() {
+    let dir = scratch("too-large");
+    let out = dir.join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_eoshape"))
+        .args([
+            "design",
+            "bump",
+            "--resolution",
+            "64",
+            "--method",
+            "gauge",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("EOSHAPE_MEMORY_LIMIT", "50e6")
+        .output()
+        .expect("run");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("too large") && stderr.contains("the largest that fits is resolution"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+    // the spectral route needs a few MB at the same D and runs
+    let o = Command::new(env!("CARGO_BIN_EXE_eoshape"))
+        .args([
+            "design",
+            "bump",
+            "--resolution",
+            "64",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("EOSHAPE_MEMORY_LIMIT", "50e6")
+        .output()
+        .expect("run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let _ = std::fs::remove_dir_all(&dir);
+}
