@@ -9,6 +9,10 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::Duration;
 
+/// The binary's allocator, so the benchmarks measure what `eoshape` runs.
+#[global_allocator]
+static ALLOC: eoshape::HugePages = eoshape::HugePages;
+
 use eoshape::{design, quadrature_gram, DesignSettings, ModalBasis, PatchGrid, Target};
 
 fn median(mut v: Vec<f64>) -> f64 {

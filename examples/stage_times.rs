@@ -1,6 +1,9 @@
 //! Median stage times of repeated designs: `cargo run --release --example stage_times -- TARGET D [METHOD] [RUNS]`.
 use eoshape::{design, DesignSettings, PatchGrid, Target};
 
+#[global_allocator]
+static ALLOC: eoshape::HugePages = eoshape::HugePages;
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let target = match args.get(1).map(String::as_str) {

@@ -32,6 +32,7 @@ mod error;
 mod field;
 mod forward;
 mod gram;
+mod huge_pages;
 mod methods;
 mod output;
 mod patches;
@@ -59,6 +60,7 @@ pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution
 pub use error::{Error, Result};
 pub use field::{GridField, ModalField};
 pub use forward::{forward, Forward, ForwardReport, ForwardSettings, PatchSet};
+pub use huge_pages::HugePages;
 pub use output::{
     write_design, write_files, write_forward, write_scene_design, write_stability, write_sweep,
 };

@@ -11,6 +11,10 @@ use eoshape::{
 };
 use std::io::IsTerminal;
 
+/// Large arrays on transparent huge pages: far fewer page faults (see `eoshape::HugePages`).
+#[global_allocator]
+static ALLOC: eoshape::HugePages = eoshape::HugePages;
+
 #[derive(Parser)]
 #[command(
     name = "eoshape",

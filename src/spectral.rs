@@ -52,7 +52,9 @@
 //! $\|N_\infty - N_M\|\tfrac{l_xl_y}{4} \le \sqrt{G(M)\,\|t - t_M\|^2}$ relative to
 //! $\tfrac{l_xl_y}{4}\|N_M\|$, with the target's tail norm exact.
 
+use faer::reborrow::ReborrowMut;
 use faer::Mat;
+use rayon::prelude::*;
 use std::f64::consts::PI;
 
 use crate::basis::ModalBasis;
@@ -139,6 +141,9 @@ pub(crate) fn synthesise(grid: &PatchGrid, ahat: &[f64]) -> Vec<f64> {
     b
 }
 
+/// Mode counts $M^2$ from which the build runs in two parallel chunks.
+const PARALLEL_MODES: usize = 1 << 17;
+
 /// A run of modes $m_0+1, \dots, m_0+\ell$ (0-based indices $m_0..m_0+\ell$) whose DCT-II
 /// indices are $j_0, j_0+1, \dots$ (ascending) or $j_0, j_0-1, \dots$ (descending).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -205,6 +210,18 @@ pub(crate) struct Sums {
 }
 
 impl Sums {
+    /// Adds another block's sums (same modes and classes).
+    fn add(&mut self, other: &Sums) {
+        for (a, b) in self.numer.iter_mut().zip(&other.numer) {
+            *a += b;
+        }
+        for (a, b) in self.denom.iter_mut().zip(&other.denom) {
+            *a += b;
+        }
+        self.kappa_sq += other.kappa_sq;
+        self.t_sq += other.t_sq;
+    }
+
     fn zeros(modes: usize, classes: usize) -> Sums {
         Sums {
             modes,
@@ -284,25 +301,26 @@ impl<'a> SpectralProblem<'a> {
         let xruns = runs(mx, dx);
         let lambda = basis.lambda;
         let mut kappa = Mat::<f64>::zeros(mx, my);
-        let mut full = Sums::zeros(mx, dx * dy);
         let inner_m = inner.filter(|&m| m < mx.min(my));
-        let mut part = inner_m.map(|m| Sums::zeros(m, dx * dy));
-        let mut tcol = vec![0.0; mx];
-        for n in 0..my {
-            t.column(n, &mut tcol);
-            let tcol = &tcol[..];
+        // one column: kappa into `kcol`, its sums into (full, part)
+        let column = |n: usize,
+                      kcol: &mut [f64],
+                      tbuf: &mut [f64],
+                      full: &mut Sums,
+                      part: &mut Option<Sums>| {
+            t.column(n, tbuf);
+            let tcol = &tbuf[..];
             full.t_sq += sum_sq(tcol);
             if let Some(p) = part.as_mut().filter(|p| n < p.modes) {
                 p.t_sq += sum_sq(&tcol[..p.modes]);
             }
-            let Some((l, _)) = class_y[n] else { continue };
+            let Some((l, _)) = class_y[n] else { return };
             if fy[n] == 0.0 {
-                continue;
+                return;
             }
             let ky = basis.ky(n + 1);
             let ky2 = ky * ky;
             let pre = c / ky * fy[n];
-            let kcol = kappa.col_as_slice_mut(n);
             for ((k, k2x), f) in kcol.iter_mut().zip(&kx2).zip(&fx) {
                 let k2 = k2x + ky2;
                 *k = pre * f / (k2 * k2 * (lambda * k2 + 1.0));
@@ -340,10 +358,47 @@ impl<'a> SpectralProblem<'a> {
                 }
                 sums.kappa_sq += sum_sq(&kcol[..upto]);
             };
-            accumulate(&mut full, mx);
+            accumulate(full, mx);
             if let Some(p) = part.as_mut().filter(|p| n < p.modes) {
                 let upto = p.modes;
                 accumulate(p, upto);
+            }
+        };
+        // columns in a fixed number of chunks (independent of the thread count, so the
+        // sums are added in the same order on every machine), the chunks in parallel
+        let chunks = if mx * my >= PARALLEL_MODES { 2 } else { 1 };
+        let width = my.div_ceil(chunks).max(1);
+        let locals: Vec<(Sums, Option<Sums>)> = kappa
+            .par_col_chunks_mut(width)
+            .enumerate()
+            .map(|(ci, chunk)| {
+                let mut full = Sums::zeros(mx, dx * dy);
+                let mut part = inner_m.map(|m| Sums::zeros(m, dx * dy));
+                let mut tbuf = vec![0.0; mx];
+                let mut scratch = vec![0.0; mx];
+                for (jj, mut col) in chunk.col_iter_mut().enumerate() {
+                    let n = ci * width + jj;
+                    if let Some(c) = col.rb_mut().try_as_col_major_mut() {
+                        column(n, c.as_slice_mut(), &mut tbuf, &mut full, &mut part);
+                    } else {
+                        // an owned matrix's columns are contiguous; were they not, the
+                        // column is computed aside and copied in
+                        scratch.fill(0.0);
+                        column(n, &mut scratch, &mut tbuf, &mut full, &mut part);
+                        for (dst, v) in col.iter_mut().zip(&scratch) {
+                            *dst = *v;
+                        }
+                    }
+                }
+                (full, part)
+            })
+            .collect();
+        let mut full = Sums::zeros(mx, dx * dy);
+        let mut part = inner_m.map(|m| Sums::zeros(m, dx * dy));
+        for (f, p) in locals {
+            full.add(&f);
+            if let (Some(acc), Some(p)) = (part.as_mut(), p.as_ref()) {
+                acc.add(p);
             }
         }
         // the gauge class j = 0 gathers nothing but exact zeros; keep it exactly zero
@@ -435,25 +490,36 @@ impl<'a> SpectralProblem<'a> {
     fn error_sq_over(&self, ahat: &[f64], norm_sq: f64, upto: usize, t_sq: f64) -> f64 {
         let dx = self.grid.nx;
         let w = self.basis.membrane.parseval();
-        let mut resid = 0.0;
-        let mut buf = vec![0.0; upto];
-        let mut arow = vec![0.0; upto];
-        let mut last_l = usize::MAX;
-        for n in 0..upto.min(self.kappa.ncols()) {
-            self.t.column(n, &mut buf);
-            match self.class_y[n] {
-                None => resid += sum_sq(&buf),
-                Some((l, _)) => {
-                    // d = kappa a-hat, with kappa = 0 off the runs (residual t there)
-                    if l != last_l {
-                        spread_row(&ahat[(l - 1) * dx..l * dx], &self.runs, &mut arow);
-                        last_l = l;
+        let cols = upto.min(self.kappa.ncols());
+        // a fixed number of chunks, added in order: the same sum on every machine
+        let chunks = if upto * cols >= PARALLEL_MODES { 2 } else { 1 };
+        let width = cols.div_ceil(chunks).max(1);
+        let partial = |range: std::ops::Range<usize>| -> f64 {
+            let mut resid = 0.0;
+            let mut buf = vec![0.0; upto];
+            let mut arow = vec![0.0; upto];
+            let mut last_l = usize::MAX;
+            for n in range {
+                self.t.column(n, &mut buf);
+                match self.class_y[n] {
+                    None => resid += sum_sq(&buf),
+                    Some((l, _)) => {
+                        // d = kappa a-hat, with kappa = 0 off the runs (residual t there)
+                        if l != last_l {
+                            spread_row(&ahat[(l - 1) * dx..l * dx], &self.runs, &mut arow);
+                            last_l = l;
+                        }
+                        resid += sum_sq_diff(&self.kappa.col_as_slice(n)[..upto], &arow, &buf);
                     }
-                    resid += sum_sq_diff(&self.kappa.col_as_slice(n)[..upto], &arow, &buf);
                 }
             }
-        }
-        w * resid + (norm_sq - w * t_sq).max(0.0)
+            resid
+        };
+        let parts: Vec<f64> = (0..chunks)
+            .into_par_iter()
+            .map(|c| partial(c * width..((c + 1) * width).min(cols)))
+            .collect();
+        w * parts.iter().sum::<f64>() + (norm_sq - w * t_sq).max(0.0)
     }
 
     /// The deformation's coefficients $d_{mn} = \kappa_{mn}\hat a_{j(m)l(n)}$, written over
