@@ -14,6 +14,10 @@ use eoshape::{chart_png, design, DesignSettings, Method, Panel, PatchGrid, Serie
 
 const LIMIT_S: f64 = 120.0;
 
+/// The binary's allocator, so the points are what `eoshape` runs.
+#[global_allocator]
+static ALLOC: eoshape::HugePages = eoshape::HugePages;
+
 fn peak_rss_mb() -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()

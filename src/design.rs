@@ -433,6 +433,20 @@ pub(crate) fn design_bytes(target: &Target, settings: &DesignSettings, grid: Pat
 
 /// Refuses a design whose memory need passes what the machine has.
 fn check_memory(target: &Target, settings: &DesignSettings) -> Result<()> {
+    let route = format!("a {} design", settings.method.name());
+    if let Modes::Fixed(m) = settings.modes {
+        // the mode count alone may be what does not fit: name it
+        crate::resources::ensure_fits(
+            "modes",
+            m,
+            &|mm| {
+                let mut s = settings.clone();
+                s.modes = Modes::Fixed(mm);
+                design_bytes(target, &s, settings.grid)
+            },
+            &route,
+        )?;
+    }
     let (nx, ny) = (settings.grid.nx, settings.grid.ny);
     let scaled = |d: usize| PatchGrid {
         nx: d,
@@ -442,7 +456,7 @@ fn check_memory(target: &Target, settings: &DesignSettings) -> Result<()> {
         "resolution",
         nx,
         &|d| design_bytes(target, settings, scaled(d)),
-        &format!("a {} design", settings.method.name()),
+        &route,
     )
 }
 
