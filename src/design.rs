@@ -595,11 +595,22 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     let mut warnings = early_warnings;
     let dim = grid.gauge_free_dim();
     if rank < dim {
-        warnings.push(format!(
-            "spectral: {} of the {dim} gauge-free directions are driven by none of the {} modes; raise --modes",
-            dim - rank,
-            m
-        ));
+        // a class with a member among the modes but no response has underflowed
+        let reachable = grid.nx.saturating_sub(1).min(m) * grid.ny.min(m);
+        if rank < reachable {
+            warnings.push(format!(
+                "spectral: the responses of {} of the {dim} gauge-free directions underflow to zero (lambda = {:e}, time = {}): the sheet cannot be driven there at these settings",
+                reachable - rank,
+                settings.lambda,
+                settings.time.map_or("steady".to_string(), |t| format!("{t:e}"))
+            ));
+        }
+        if reachable < dim {
+            warnings.push(format!(
+                "spectral: {} of the {dim} gauge-free directions are driven by none of the {m} modes; raise --modes",
+                dim - reachable
+            ));
+        }
     }
     if crate::methods::residual_lost(residual) {
         warnings.push(format!(

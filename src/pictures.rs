@@ -9,6 +9,62 @@ use crate::error::{Error, Result};
 use crate::field::{nodes, GridField};
 use crate::render::{png_bytes, ColourScale, ColourTable};
 
+/// A value axis plotters can tick. Its tick search does not return on non-finite ends, on
+/// magnitudes near the ends of the floating-point range or on spans at rounding level, so
+/// the range is divided by $10^e$ to an $O(1)$ magnitude (`e` is 0 for magnitudes in
+/// $[10^{-3}, 10^5)$), non-finite ends become $[0, 1]$, and a span below $10^{-6}$ of the
+/// magnitude is widened to that. Returns the scaled range and $10^e$ (plot `v / scale`).
+pub(crate) fn tickable(lo: f64, hi: f64) -> (f64, f64, f64, i32) {
+    let (lo, hi) = if lo.is_finite() && hi.is_finite() && lo <= hi {
+        (lo, hi)
+    } else {
+        (0.0, 1.0)
+    };
+    let mag = lo.abs().max(hi.abs());
+    let e = if mag > 0.0 {
+        mag.log10().floor() as i32
+    } else {
+        0
+    };
+    let e = if (-3..5).contains(&e) { 0 } else { e };
+    // 10^e in two halves: powi(-322) alone is 1/10^322 = 0
+    let scale = 10f64.powi(e / 2) * 10f64.powi(e - e / 2);
+    let (scale, e) = if scale > 0.0 && scale.is_finite() {
+        (scale, e)
+    } else {
+        (1.0, 0)
+    };
+    let (mut a, mut b) = (lo / scale, hi / scale);
+    let min_span = 1e-6 * a.abs().max(b.abs()).max(1.0);
+    if !(b - a >= min_span) {
+        let mid = 0.5 * (a + b);
+        a = mid - 0.5 * min_span;
+        b = mid + 0.5 * min_span;
+    }
+    (a, b, scale, e)
+}
+
+/// A colour-bar label on a [`tickable`] axis (magnitudes in $[10^{-3}, 10^5)$ or 0):
+/// three decimals with the trailing zeros dropped.
+fn bar_label(v: f64) -> String {
+    let s = format!("{v:.3}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" || s.is_empty() {
+        "0".into()
+    } else {
+        s.to_string()
+    }
+}
+
+/// " [x1e{e}]" for a scaled axis, nothing otherwise.
+fn scale_note(e: i32) -> String {
+    if e == 0 {
+        String::new()
+    } else {
+        format!(" [x1e{e}]")
+    }
+}
+
 fn rgb(c: image::Rgb<u8>) -> RGBColor {
     RGBColor(c.0[0], c.0[1], c.0[2])
 }
@@ -52,24 +108,21 @@ pub(crate) fn map_png(
         // look-up per pixel, whatever the number of cells)
         area = chart.plotting_area().get_pixel_range();
         let (lo, hi) = scale.range();
-        let (lo, hi) = if hi > lo {
-            (lo, hi)
-        } else {
-            (lo - 0.5, hi + 0.5)
-        };
+        let (lo, hi, f, e) = tickable(lo, hi);
+        let caption = format!("{unit}{}", scale_note(e));
         let mut cb = ChartBuilder::on(&bar)
             .margin_top(40)
             .margin_bottom(50)
             .margin_right(10)
             .y_label_area_size(70)
-            .caption(unit, ("sans-serif", 14))
+            .caption(&caption, ("sans-serif", 14))
             .build_cartesian_2d(0.0..1.0, lo..hi)
             .map_err(chart_err)?;
         cb.configure_mesh()
             .disable_mesh()
             .disable_x_axis()
             .label_style(("sans-serif", 12))
-            .y_label_formatter(&|v| format!("{v:.3e}"))
+            .y_label_formatter(&|v| bar_label(*v))
             .draw()
             .map_err(chart_err)?;
         let steps = 200;
@@ -78,7 +131,7 @@ pub(crate) fn map_png(
             let b = lo + (hi - lo) * (i + 1) as f64 / steps as f64;
             Rectangle::new(
                 [(0.0, a), (1.0, b)],
-                rgb(scale.colour(0.5 * (a + b))).filled(),
+                rgb(scale.colour(0.5 * (a + b) * f)).filled(),
             )
         }))
         .map_err(chart_err)?;
@@ -186,8 +239,12 @@ pub fn cross_sections_png(
                 .iter()
                 .map(|p| p.1.max(p.2))
                 .fold(f64::NEG_INFINITY, f64::max);
-            let pad = 0.05 * (hi - lo).max(1e-12);
+            let (lo, hi, f, e) = tickable(lo, hi);
+            let pad = 0.05 * (hi - lo);
             let x1 = pts.last().map(|p| p.0).unwrap_or(1.0);
+            // non-finite samples are left out of the lines
+            let pts: Vec<(f64, f64, f64)> = pts.iter().map(|p| (p.0, p.1 / f, p.2 / f)).collect();
+            let y_desc = format!("d{}", scale_note(e));
             let mut chart = ChartBuilder::on(area)
                 .caption(&title, ("sans-serif", 18))
                 .margin(10)
@@ -198,13 +255,13 @@ pub fn cross_sections_png(
             chart
                 .configure_mesh()
                 .x_desc(axis)
-                .y_desc("d")
+                .y_desc(&y_desc)
                 .label_style(("sans-serif", 13))
                 .draw()
                 .map_err(chart_err)?;
             chart
                 .draw_series(LineSeries::new(
-                    pts.iter().map(|p| (p.0, p.1)),
+                    pts.iter().filter(|p| p.1.is_finite()).map(|p| (p.0, p.1)),
                     BLACK.stroke_width(2),
                 ))
                 .map_err(chart_err)?
@@ -214,7 +271,7 @@ pub fn cross_sections_png(
                 });
             chart
                 .draw_series(LineSeries::new(
-                    pts.iter().map(|p| (p.0, p.2)),
+                    pts.iter().filter(|p| p.2.is_finite()).map(|p| (p.0, p.2)),
                     RED.stroke_width(2),
                 ))
                 .map_err(chart_err)?
@@ -233,4 +290,39 @@ pub fn cross_sections_png(
     let img = image::RgbImage::from_raw(w, h, buf)
         .ok_or_else(|| Error::Invalid("picture buffer has the wrong size".into()))?;
     png_bytes(&img)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn extreme_and_non_finite_fields_draw_without_hanging() {
+        // ranges whose ticks plotters never finds: near the top of the float range, at the
+        // bottom of the subnormals, at rounding-level spans, and non-finite values
+        let cases: Vec<Vec<f64>> = vec![
+            vec![1.7e308, 1.0e308, 1.2e308, 1.69e308],
+            vec![5e-324, 1e-322, 0.0, 2e-323],
+            vec![1.0, 1.0 + 1e-15, 1.0, 1.0],
+            vec![f64::NAN, 1.0, f64::INFINITY, -2.0],
+            vec![f64::NAN; 4],
+            vec![-3e-200, 2e-200, 0.0, 1e-201],
+        ];
+        for values in cases {
+            let png = map_png(&values, 2, 2, (1.0, 1.0), "t", "d").expect("picture");
+            assert!(image::load_from_memory(&png).is_ok());
+            let field = GridField {
+                nx: 2,
+                ny: 2,
+                values: values.clone(),
+            };
+            let png = cross_sections_png(&field, &|_, _| 1.0, (1.0, 1.0)).expect("sections");
+            assert!(image::load_from_memory(&png).is_ok());
+            let (a, b, f, _) = tickable(
+                values.iter().copied().fold(f64::INFINITY, f64::min),
+                values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            );
+            assert!(a.is_finite() && b.is_finite() && b > a && f.is_finite() && f > 0.0);
+        }
+    }
 }
