@@ -962,4 +962,63 @@ mod tests {
         );
         assert!(per_class.iter().all(|v| *v >= -1e-12 * norm_sq));
     }
+
+    #[test]
+    fn the_dense_routes_far_block_error_misses_the_designs_aliased_deformation() {
+        // The bump at D = 28: the gauge design (solved at its auto M, evaluated on its far
+        // block) reports an error below the spectral optimum's; evaluated over M = 896 modes
+        // it is above it, as an optimum requires.
+        use crate::design::{design, DesignSettings};
+        use crate::solve::Method;
+        use crate::target::{CoefficientTable, Target};
+        let grid = PatchGrid::square(28);
+        let g = design(
+            &Target::Bump,
+            &DesignSettings {
+                grid,
+                method: Method::Gauge,
+                ..DesignSettings::default()
+            },
+        )
+        .expect("gauge");
+        let sp = design(
+            &Target::Bump,
+            &DesignSettings {
+                grid,
+                ..DesignSettings::default()
+            },
+        )
+        .expect("spectral");
+        let m = sp.report.modes;
+        let membrane = crate::basis::Membrane::default();
+        let table = CoefficientTable::new(&Target::Bump, &membrane);
+        let basis = ModalBasis {
+            membrane,
+            modes_x: m,
+            modes_y: m,
+            lambda: 0.0,
+            time: None,
+        };
+        let p = SpectralProblem::new(&grid, &basis, table.reader(m, m));
+        let norm = Target::Bump.norm_sq(&membrane);
+        let at_m = |a: &[f64]| (p.error_sq(&analyse(&grid, a), norm) / norm).sqrt();
+        let (eg, es) = (at_m(&g.amplitudes), at_m(&sp.amplitudes));
+        eprintln!(
+            "gauge reported {:.6e}, over {m} modes {eg:.6e}; spectral {:.6e} (recomputed {es:.6e})",
+            g.report.rel_l2_error, sp.report.rel_l2_error
+        );
+        // The target's tail is |t|^2 minus its Parseval sum, a cancellation: an ulp of |t|^2
+        // (the two code paths compute it an ulp apart) moves the error by ~eps/err^2
+        // relative, 2e-6 here where err = 1.4e-5.
+        let rounding = 16.0 * f64::EPSILON / (es * es);
+        assert!((es - sp.report.rel_l2_error).abs() <= rounding * es);
+        assert!(
+            g.report.rel_l2_error < es,
+            "the far-block figure is optimistic"
+        );
+        assert!(
+            eg > es,
+            "over the same modes the optimum is the spectral design"
+        );
+    }
 }

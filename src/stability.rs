@@ -8,7 +8,11 @@
 //! spectral solve ([`crate::spectral`]) of the same modal block (same $M$, same target
 //! coefficients), so the excess error and the amplitude deviation
 //! $\|a - a_{\text{ref}}\|/\|a_{\text{ref}}\|$ measure the solver alone. The `spectral` row
-//! itself is the default design, with its own (larger) automatic mode count.
+//! itself is the default design, with its own (larger) automatic mode count and its error
+//! evaluated over all of its modes; its excess against the reference is reported but not
+//! counted as a failure, since the dense route's far-block error leaves out the design's
+//! aliased deformation beyond the far block (for the smooth bump at $D \ge 24$ that makes
+//! the dense figure 2–9 % lower than the same amplitudes' error over the spectral modes).
 
 use rayon::prelude::*;
 use serde::Serialize;
@@ -156,7 +160,14 @@ pub fn stability(target: &Target, settings: &StabilitySettings) -> Result<Stabil
                     }
                     _ => f64::NAN,
                 };
-                if r.status == "ok" && r.excess_error > settings.excess_threshold {
+                // the spectral row has its own modes and evaluates its error over all of them;
+                // the reference is the dense route's far-block figure, which leaves out the
+                // design's aliased deformation (optimistic by up to ~9 % for the smooth bump),
+                // so the spectral row's excess is reported, not judged
+                if r.status == "ok"
+                    && r.method != Method::Spectral.name()
+                    && r.excess_error > settings.excess_threshold
+                {
                     r.status = "excess error".into();
                 }
             }
