@@ -36,7 +36,7 @@ pub(crate) fn tickable(lo: f64, hi: f64) -> (f64, f64, f64, i32) {
     };
     let (mut a, mut b) = (lo / scale, hi / scale);
     let min_span = 1e-6 * a.abs().max(b.abs()).max(1.0);
-    if !(b - a >= min_span) {
+    if (b - a).is_nan() || b - a < min_span {
         let mid = 0.5 * (a + b);
         a = mid - 0.5 * min_span;
         b = mid + 0.5 * min_span;
