@@ -96,20 +96,9 @@ fn bench_design(c: &mut Criterion) {
         ..settings.clone()
     };
     // per-stage medians from the library's own stage timers
-    let runs: Vec<_> = (0..60)
-        .map(|_| design(&target, &settings).expect("design").report)
-        .collect();
-    let stage = |f: &dyn Fn(&eoshape::DesignReport) -> f64| median(runs.iter().map(f).collect());
-    eprintln!(
-        "step channel D=28 (M = {}, evaluation modes {}): median stages ms: target {:.2}, gram {:.2}, solve {:.2}, evaluate {:.2}, total {:.2}",
-        runs[0].modes,
-        runs[0].evaluation_modes,
-        stage(&|r| r.timings_ms.target),
-        stage(&|r| r.timings_ms.gram),
-        stage(&|r| r.timings_ms.solve),
-        stage(&|r| r.timings_ms.evaluate),
-        stage(&|r| r.timings_ms.total),
-    );
+    stage_line("step channel D=28", &target, &settings, 60);
+    // the paper's route at the dense route's mode count (as in earlier sessions' runs)
+    let modes = design(&target, &gauge).expect("design").report.modes;
     let mut g = c.benchmark_group("step-channel-D28");
     g.bench_function("design, spectral (default, auto modes)", |b| {
         b.iter(|| design(black_box(&target), black_box(&settings)).expect("design"))
@@ -119,8 +108,8 @@ fn bench_design(c: &mut Criterion) {
     });
     let basis = ModalBasis {
         membrane: settings.membrane,
-        modes_x: runs[0].modes,
-        modes_y: runs[0].modes,
+        modes_x: modes,
+        modes_y: modes,
         lambda: 0.0,
         time: None,
     };
