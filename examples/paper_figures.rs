@@ -39,13 +39,12 @@ fn save(dir: &Path, name: &str, bytes: Vec<u8>) -> Res<()> {
 }
 
 fn fig3_pair() -> PatchSet {
-    PatchSet {
-        patches: vec![
-            Patch::square(2.0 * PI / 5.0, PI / 2.0, PI / 10.0),
-            Patch::square(3.0 * PI / 5.0, PI / 2.0, PI / 10.0),
-        ],
-        amplitudes: vec![1.0, -1.0],
-    }
+    let patches = vec![
+        Patch::square(2.0 * PI / 5.0, PI / 2.0, PI / 10.0),
+        Patch::square(3.0 * PI / 5.0, PI / 2.0, PI / 10.0),
+    ];
+    // two finite amplitudes for two patches: cannot fail
+    PatchSet::steps(patches, &[1.0, -1.0]).expect("the Fig. 3 pair")
 }
 
 fn run(lambda: f64, time: Option<f64>, modes: usize, grid: usize) -> Res<eoshape::Forward> {

@@ -5,9 +5,11 @@ use std::path::Path;
 use std::time::Instant;
 
 use crate::basis::{validate_lambda_time, Membrane, ModalBasis};
+use crate::drive::{drive_from_spec, Drive, OneOrMany, SineSpec, StepsSpec};
 use crate::error::{invalid, io_err, Error, Result};
 use crate::field::{GridField, ModalField};
 use crate::patches::{patch_response, Patch};
+use crate::timeline::Actuators;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -17,7 +19,12 @@ struct PatchSpec {
     half_width: Option<f64>,
     half_width_x: Option<f64>,
     half_width_y: Option<f64>,
-    amplitude: f64,
+    /// A step of this value switched on at $t = 0$.
+    amplitude: Option<f64>,
+    /// Piecewise constant: `values[k]` from `times[k]` on.
+    drive: Option<StepsSpec>,
+    /// One sinusoid or a list.
+    sine: Option<OneOrMany<SineSpec>>,
 }
 
 #[derive(Deserialize)]
@@ -26,15 +33,39 @@ struct PatchFile {
     patches: Vec<PatchSpec>,
 }
 
-/// Patches with their amplitudes, as read from `PATCHES.json`.
+/// Patches with their drives, as read from `PATCHES.json`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PatchSet {
     pub patches: Vec<Patch>,
-    pub amplitudes: Vec<f64>,
+    /// One drive per patch ([`PatchSet::validate`] checks the counts match).
+    pub drives: Vec<Drive>,
 }
 
 impl PatchSet {
-    /// Parses `{"patches": [{"cx", "cy", "half_width" (or "half_width_x"/"half_width_y"), "amplitude"}]}`.
+    /// Patches each driven by a step of its amplitude at $t = 0$.
+    pub fn steps(patches: Vec<Patch>, amplitudes: &[f64]) -> Result<PatchSet> {
+        if patches.len() != amplitudes.len() {
+            return Err(invalid(format!(
+                "{} patches but {} amplitudes",
+                patches.len(),
+                amplitudes.len()
+            )));
+        }
+        let drives = amplitudes
+            .iter()
+            .map(|a| Drive::step(*a))
+            .collect::<Result<_>>()?;
+        Ok(PatchSet { patches, drives })
+    }
+
+    /// The amplitudes when every drive is a step at $t = 0$.
+    pub fn step_amplitudes(&self) -> Option<Vec<f64>> {
+        self.drives.iter().map(Drive::as_step).collect()
+    }
+
+    /// Parses `{"patches": [{"cx", "cy", "half_width" (or "half_width_x"/"half_width_y"),
+    /// and "amplitude", "drive": {"times", "values"} or "sine": {"amplitude", "omega",
+    /// "phase"} (a list of sines too; the parts given are summed)}]}`.
     pub fn from_json(text: &str, origin: &Path) -> Result<PatchSet> {
         let parse_err = |reason: String| Error::Parse {
             path: origin.to_path_buf(),
@@ -43,7 +74,7 @@ impl PatchSet {
         let file: PatchFile = serde_json::from_str(text).map_err(|e| parse_err(e.to_string()))?;
         let mut set = PatchSet {
             patches: Vec::new(),
-            amplitudes: Vec::new(),
+            drives: Vec::new(),
         };
         for (i, p) in file.patches.into_iter().enumerate() {
             let (hx, hy) = match (p.half_width, p.half_width_x, p.half_width_y) {
@@ -61,7 +92,9 @@ impl PatchSet {
                 half_width_x: hx,
                 half_width_y: hy,
             });
-            set.amplitudes.push(p.amplitude);
+            let drive = drive_from_spec(p.amplitude, p.drive, p.sine)
+                .map_err(|e| parse_err(format!("patch {i}: {e}")))?;
+            set.drives.push(drive);
         }
         Ok(set)
     }
@@ -78,11 +111,18 @@ impl PatchSet {
         if self.patches.is_empty() {
             return Err(invalid("the patch list is empty"));
         }
-        for (p, a) in self.patches.iter().zip(&self.amplitudes) {
+        if self.patches.len() != self.drives.len() {
+            return Err(invalid(format!(
+                "{} patches but {} drives; give one drive per patch",
+                self.patches.len(),
+                self.drives.len()
+            )));
+        }
+        for (p, d) in self.patches.iter().zip(&self.drives) {
             p.validate(membrane)?;
-            if !a.is_finite() {
+            if d.is_empty() {
                 return Err(invalid(format!(
-                    "patch at ({}, {}) has a non-finite amplitude",
+                    "patch at ({}, {}) has an empty drive",
                     p.cx, p.cy
                 )));
             }
@@ -162,8 +202,13 @@ pub struct Forward {
 
 /// Runs the forward model.
 pub fn forward(set: &PatchSet, settings: &ForwardSettings) -> Result<Forward> {
+    forward_driven(Actuators::Patches(set), settings)
+}
+
+/// Runs the forward model of patches with their drives or of a grid drive, at
+/// `settings.time` (the steady state when `None`).
+pub fn forward_driven(act: Actuators<'_>, settings: &ForwardSettings) -> Result<Forward> {
     settings.validate()?;
-    set.validate(&settings.membrane)?;
     let start = Instant::now();
     let m = settings.modes_used();
     let basis = ModalBasis {
@@ -173,9 +218,28 @@ pub fn forward(set: &PatchSet, settings: &ForwardSettings) -> Result<Forward> {
         lambda: settings.lambda,
         time: settings.time,
     };
+    let steps = match act {
+        Actuators::Patches(set) => {
+            set.validate(&settings.membrane)?;
+            set.step_amplitudes().map(|a| (set, a))
+        }
+        Actuators::Grid(_) => None,
+    };
+    let patches = match act {
+        Actuators::Patches(set) => set.patches.len(),
+        Actuators::Grid(g) => g.grid().len(),
+    };
+    let coeffs = match steps {
+        Some((set, a)) => patch_response(&basis, &set.patches, &a),
+        None => {
+            let times = settings.time.map(|t| vec![t]);
+            let mut frames = crate::timeline::coefficients(act, settings, times.as_deref())?;
+            frames.pop().ok_or_else(|| invalid("no output time"))?
+        }
+    };
     let deformation = ModalField {
         membrane: settings.membrane,
-        coeffs: patch_response(&basis, &set.patches, &set.amplitudes),
+        coeffs,
     };
     let pressure = deformation.pressure(&basis);
     let n = settings.grid;
@@ -190,7 +254,7 @@ pub fn forward(set: &PatchSet, settings: &ForwardSettings) -> Result<Forward> {
         grid: n,
         lambda: settings.lambda,
         time: settings.time,
-        patches: set.patches.len(),
+        patches,
         total_ms: start.elapsed().as_secs_f64() * 1e3,
     };
     Ok(Forward {

@@ -28,6 +28,7 @@ mod basis;
 mod bounded;
 mod chart;
 mod design;
+mod drive;
 mod error;
 mod field;
 mod forward;
@@ -42,12 +43,14 @@ mod quadrature;
 mod render;
 mod resources;
 mod scene;
+mod sequence;
 mod solve;
 mod spec;
 pub mod spectral;
 mod stability;
 mod sweep;
 mod target;
+mod timeline;
 mod transform;
 
 pub use basis::{Membrane, ModalBasis};
@@ -57,12 +60,14 @@ pub use bounded::{
 };
 pub use chart::{png as chart_png, svg as chart_svg, Panel, Series};
 pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};
+pub use drive::{Drive, Sine, Steps};
 pub use error::{Error, Result};
 pub use field::{GridField, ModalField};
-pub use forward::{forward, Forward, ForwardReport, ForwardSettings, PatchSet};
+pub use forward::{forward, forward_driven, Forward, ForwardReport, ForwardSettings, PatchSet};
 pub use huge_pages::HugePages;
 pub use output::{
-    write_design, write_files, write_forward, write_scene_design, write_stability, write_sweep,
+    write_design, write_files, write_forward, write_scene_design, write_sequence, write_series,
+    write_stability, write_sweep,
 };
 pub use patches::{patch_response, Patch, PatchGrid};
 pub use pictures::{cross_sections_png, field_png};
@@ -70,8 +75,16 @@ pub use qp::ActiveSetReport;
 pub use quadrature::quadrature_gram;
 pub use render::colour_map;
 pub use scene::{Actuation, Fluid, Hardware, ResolutionSpec, Scaling, Scene, SceneTarget, Sheet};
+pub use sequence::{
+    design_sequence, travelling_targets, FrameReport, SequenceDesign, SequenceReport,
+    SequenceSettings, SequenceTimings,
+};
 pub use solve::Method;
 pub use spec::{parse_numbers, parse_resolutions};
 pub use stability::{stability, StabilityRow, StabilitySettings, StabilityStudy};
 pub use sweep::{sweep, Sweep, SweepRow, SweepSettings};
 pub use target::Target;
+pub use timeline::{
+    forward_series, parse_times, Actuators, DriveGrid, SeriesRow, TimeScales, TimeSeries,
+    TimeSeriesReport,
+};

@@ -70,6 +70,30 @@ enum Command {
         /// With `--scene`: hand clarabel the full QP instead of the active-set reduction.
         #[arg(long)]
         full_qp: bool,
+        /// Design in time: one target image per frame (a comma list, or a folder whose PNG
+        /// files are taken in name order); writes drive.csv.
+        #[arg(long)]
+        frames: Option<String>,
+        /// Design in time of TARGET moving at `vx,vy` (membrane units per unit time), with
+        /// --frame-count frames.
+        #[arg(long, allow_hyphen_values = true)]
+        velocity: Option<String>,
+        /// Number of frames of a moving target.
+        #[arg(long)]
+        frame_count: Option<usize>,
+        /// Frames at dt, 2 dt, ... (or give --frame-times).
+        #[arg(long)]
+        frame_interval: Option<f64>,
+        /// Frame times `t1,t2,...` (increasing, positive).
+        #[arg(long)]
+        frame_times: Option<String>,
+        /// One weight per frame, comma separated.
+        #[arg(long)]
+        frame_weights: Option<String>,
+        /// The drive repeats with the period of the last frame time; frames are read in
+        /// the periodic steady state.
+        #[arg(long)]
+        periodic: bool,
     },
     /// Compare D x D resolutions: every combination in parallel, `sweep.csv` and charts.
     Sweep {
@@ -126,14 +150,26 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Deformation and pressure of given patches.
+    /// Deformation and pressure of given patches, at one time, at many or at steady state.
     Forward {
-        /// JSON: {"patches": [{"cx", "cy", "half_width", "amplitude"}, ...]}.
-        patches: PathBuf,
+        /// JSON: {"patches": [{"cx", "cy", "half_width", and "amplitude", "drive": {"times",
+        /// "values"} or "sine": {"amplitude", "omega", "phase"}}, ...]}.
+        patches: Option<PathBuf>,
+        /// A grid drive instead of PATCHES.json: drive.csv (time, then the patch values in
+        /// amplitudes.csv order, one row per breakpoint).
+        #[arg(long)]
+        drive: Option<PathBuf>,
+        /// D of the --drive grid (taken from the column count when absent).
+        #[arg(long)]
+        resolution: Option<usize>,
         #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
         lambda: f64,
         #[arg(long, allow_negative_numbers = true)]
         time: Option<f64>,
+        /// Output times `t1,t2,...` or `start..end:step`: extremes against time, frames,
+        /// an animation and cross-sections.
+        #[arg(long)]
+        times: Option<String>,
         /// Modes per direction (default: grid - 1).
         #[arg(long)]
         modes: Option<usize>,
@@ -226,7 +262,47 @@ fn run() -> Result<ExitCode> {
             tolerance,
             out,
             full_qp,
+            frames,
+            velocity,
+            frame_count,
+            frame_interval,
+            frame_times,
+            frame_weights,
+            periodic,
         } => {
+            if frames.is_some() || velocity.is_some() {
+                let seq = SequenceArgs {
+                    target,
+                    resolution,
+                    modes,
+                    lambda,
+                    time,
+                    method,
+                    ridge,
+                    invert,
+                    tolerance,
+                    out,
+                    full_qp,
+                    frames,
+                    velocity,
+                    frame_count,
+                    frame_interval,
+                    frame_times,
+                    frame_weights,
+                    periodic,
+                };
+                return sequence(seq);
+            }
+            if frame_count.is_some()
+                || frame_interval.is_some()
+                || frame_times.is_some()
+                || frame_weights.is_some()
+                || periodic
+            {
+                anyhow::bail!(
+                    "--frame-count, --frame-interval, --frame-times, --frame-weights and --periodic belong to a design in time: give --frames or --velocity"
+                );
+            }
             if full_qp {
                 anyhow::bail!("--full-qp applies to a bounded design: give a --scene");
             }
@@ -409,8 +485,11 @@ fn run() -> Result<ExitCode> {
         }
         Command::Forward {
             patches,
+            drive,
+            resolution,
             lambda,
             time,
+            times,
             modes,
             grid,
             out,
@@ -423,8 +502,59 @@ fn run() -> Result<ExitCode> {
                 ..ForwardSettings::default()
             };
             settings.validate()?;
-            let set = PatchSet::from_path(&patches)?;
-            let run = eoshape::forward(&set, &settings)?;
+            let (set, grid_drive) = match (patches, drive) {
+                (Some(p), None) => {
+                    if resolution.is_some() {
+                        anyhow::bail!(
+                            "--resolution applies to a --drive grid, not to PATCHES.json"
+                        );
+                    }
+                    (Some(PatchSet::from_path(&p)?), None)
+                }
+                (None, Some(d)) => {
+                    let text = std::fs::read_to_string(&d)
+                        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", d.display()))?;
+                    let g = resolution.map(PatchGrid::square);
+                    (None, Some(eoshape::DriveGrid::from_csv(&text, &d, g)?))
+                }
+                (Some(_), Some(_)) => anyhow::bail!("give PATCHES.json or --drive, not both"),
+                (None, None) => anyhow::bail!("give PATCHES.json or --drive drive.csv"),
+            };
+            let act = match (&set, &grid_drive) {
+                (Some(s), _) => eoshape::Actuators::Patches(s),
+                (None, Some(g)) => eoshape::Actuators::Grid(g),
+                (None, None) => anyhow::bail!("nothing to drive"),
+            };
+            if let Some(times) = times {
+                if time.is_some() {
+                    anyhow::bail!("give --time or --times, not both");
+                }
+                let times = eoshape::parse_times(&times)?;
+                let run = eoshape::forward_series(act, &settings, &times)?;
+                eoshape::write_series(&out, &run)?;
+                let r = &run.report;
+                let dmax = r
+                    .rows
+                    .iter()
+                    .map(|x| x.d_max)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                let dmin = r.rows.iter().map(|x| x.d_min).fold(f64::INFINITY, f64::min);
+                println!(
+                    "{} times in [{}, {}]: d in [{:.6e}, {:.6e}] (M = {}, grid {}); slowest mode settles in {:.3e}, a patch-sized feature in {:.3e} -> {}",
+                    r.rows.len(),
+                    times[0],
+                    times[times.len() - 1],
+                    dmin,
+                    dmax,
+                    r.modes,
+                    r.grid,
+                    r.time_scales.slowest,
+                    r.time_scales.patch_scale,
+                    out.display()
+                );
+                return Ok(ExitCode::SUCCESS);
+            }
+            let run = eoshape::forward_driven(act, &settings)?;
             eoshape::write_forward(&out, &run)?;
             let r = &run.report;
             println!(
@@ -439,6 +569,165 @@ fn run() -> Result<ExitCode> {
             );
         }
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The flags of a design in time.
+struct SequenceArgs {
+    target: Option<String>,
+    resolution: Option<usize>,
+    modes: String,
+    lambda: f64,
+    time: Option<f64>,
+    method: String,
+    ridge: Option<f64>,
+    invert: bool,
+    tolerance: f64,
+    out: Option<PathBuf>,
+    full_qp: bool,
+    frames: Option<String>,
+    velocity: Option<String>,
+    frame_count: Option<usize>,
+    frame_interval: Option<f64>,
+    frame_times: Option<String>,
+    frame_weights: Option<String>,
+    periodic: bool,
+}
+
+fn read_target(t: &str, invert: bool) -> Result<Target> {
+    Ok(if t == "bump" {
+        Target::Bump
+    } else {
+        Target::from_image_path(std::path::Path::new(t), invert)?
+    })
+}
+
+/// `design --frames` / `--velocity`: the drive of a sequence of shapes.
+fn sequence(a: SequenceArgs) -> Result<ExitCode> {
+    if a.time.is_some() {
+        anyhow::bail!(
+            "--time does not apply to a design in time: give --frame-times or --frame-interval"
+        );
+    }
+    if a.method != "spectral" || a.ridge.is_some() || a.full_qp {
+        anyhow::bail!("a design in time is spectral: --method, --ridge and --full-qp do not apply");
+    }
+    let out = a
+        .out
+        .ok_or_else(|| anyhow::anyhow!("--out DIR is required"))?;
+    let (targets_in, moving) = match (&a.frames, &a.velocity) {
+        (Some(_), Some(_)) => anyhow::bail!("give --frames or --velocity, not both"),
+        (Some(list), None) => {
+            if a.target.is_some() || a.frame_count.is_some() {
+                anyhow::bail!(
+                    "with --frames the targets are the frames: drop TARGET and --frame-count"
+                );
+            }
+            let p = std::path::Path::new(list);
+            let paths: Vec<PathBuf> = if p.is_dir() {
+                let mut v: Vec<PathBuf> = std::fs::read_dir(p)
+                    .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", p.display()))?
+                    .filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|x| x.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")))
+                    .collect();
+                v.sort();
+                if v.is_empty() {
+                    anyhow::bail!("{} holds no PNG frames", p.display());
+                }
+                v
+            } else {
+                list.split(',').map(|s| PathBuf::from(s.trim())).collect()
+            };
+            let targets = paths
+                .iter()
+                .map(|p| read_target(&p.to_string_lossy(), a.invert))
+                .collect::<Result<Vec<_>>>()?;
+            (targets, None)
+        }
+        (None, Some(v)) => {
+            let t = a
+                .target
+                .as_deref()
+                .ok_or_else(|| anyhow::anyhow!("--velocity moves TARGET: give one"))?;
+            let vel = eoshape::parse_numbers(v, "velocity")?;
+            let [vx, vy] = vel[..] else {
+                anyhow::bail!("--velocity takes two numbers vx,vy");
+            };
+            (vec![read_target(t, a.invert)?], Some((vx, vy)))
+        }
+        (None, None) => anyhow::bail!("give --frames or --velocity"),
+    };
+    let count = match (moving, a.frame_count) {
+        (Some(_), Some(k)) => k,
+        (Some(_), None) => a
+            .frame_times
+            .as_deref()
+            .map(|s| s.split(',').count())
+            .ok_or_else(|| {
+                anyhow::anyhow!("a moving target needs --frame-count (or --frame-times)")
+            })?,
+        (None, _) => targets_in.len(),
+    };
+    let frame_times = match (a.frame_interval, &a.frame_times) {
+        (Some(_), Some(_)) => anyhow::bail!("give --frame-interval or --frame-times, not both"),
+        (Some(dt), None) => {
+            if !(dt.is_finite() && dt > 0.0) {
+                anyhow::bail!("--frame-interval must be finite and positive (got {dt})");
+            }
+            (1..=count).map(|k| k as f64 * dt).collect()
+        }
+        (None, Some(s)) => eoshape::parse_numbers(s, "frame times")?,
+        (None, None) => anyhow::bail!("give --frame-interval or --frame-times"),
+    };
+    if frame_times.len() != count {
+        anyhow::bail!("{} frame times for {count} frames", frame_times.len());
+    }
+    let mut modes: Modes = a.modes.parse()?;
+    if let Modes::Auto { tolerance: t } = &mut modes {
+        *t = a.tolerance;
+    }
+    let settings = eoshape::SequenceSettings {
+        grid: PatchGrid::square(a.resolution.unwrap_or(28)),
+        modes,
+        lambda: a.lambda,
+        frame_times,
+        weights: a
+            .frame_weights
+            .as_deref()
+            .map(|w| eoshape::parse_numbers(w, "frame weights"))
+            .transpose()?,
+        periodic: a.periodic,
+        ..eoshape::SequenceSettings::default()
+    };
+    settings.validate()?;
+    let targets = match moving {
+        Some(v) => eoshape::travelling_targets(
+            &targets_in[0],
+            &settings.membrane,
+            v,
+            &settings.frame_times,
+        )?,
+        None => targets_in,
+    };
+    let d = eoshape::design_sequence(&targets, &settings)?;
+    eoshape::write_sequence(&out, &d)?;
+    for w in &d.report.warnings {
+        eprintln!("warning: {w}");
+    }
+    let r = &d.report;
+    println!(
+        "D = {}, K = {} frames{}, M = {}, rel_l2_error = {:.6e} (static floor {:.6e}), drive in [{:.4e}, {:.4e}], {:.1} ms -> {}",
+        settings.grid.nx,
+        r.frames,
+        if r.periodic { " (periodic)" } else { "" },
+        r.modes,
+        r.rel_l2_error,
+        r.static_rel_l2_error,
+        r.amplitude_min,
+        r.amplitude_max,
+        r.timings_ms.total,
+        out.display()
+    );
     Ok(ExitCode::SUCCESS)
 }
 

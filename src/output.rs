@@ -3,14 +3,23 @@
 
 use std::path::Path;
 
+use crate::basis::Membrane;
 use crate::bounded::SceneDesign;
+use crate::chart::{Panel, Series};
 use crate::design::Design;
 use crate::error::{io_err, Error, Result};
+use crate::field::GridField;
 use crate::forward::Forward;
-use crate::pictures::{cross_sections_png, field_png, map_png};
+use crate::pictures::{
+    animation_gif, cross_sections_png, field_png, map_png, map_png_in, side_by_side,
+};
+use crate::render::ColourScale;
+use crate::sequence::SequenceDesign;
 use crate::stability::StabilityStudy;
 use crate::sweep::Sweep;
 use crate::target::Target;
+use crate::timeline::TimeSeries;
+use rayon::prelude::*;
 
 /// Writes `files` (name, bytes) into `dir`, creating it; nothing partial is left on failure.
 pub fn write_files(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
@@ -153,5 +162,286 @@ pub fn write_stability(dir: &Path, study: &StabilityStudy) -> Result<()> {
 pub fn write_sweep(dir: &Path, sweep: &Sweep) -> Result<()> {
     let mut files = vec![("sweep.csv".to_string(), sweep.csv().into_bytes())];
     files.extend(sweep.charts()?);
+    write_files(dir, &files)
+}
+
+/// The common colour scale of several grid fields.
+fn common_scale(fields: &[&GridField]) -> ColourScale {
+    let (lo, hi) = fields
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), f| {
+            (a.min(f.min()), b.max(f.max()))
+        });
+    ColourScale { lo, hi }
+}
+
+/// Up to `count` indices spread evenly over `0..n` (first and last included).
+fn spread(n: usize, count: usize) -> Vec<usize> {
+    if n <= count {
+        return (0..n).collect();
+    }
+    let mut v: Vec<usize> = (0..count)
+        .map(|i| i * (n - 1) / (count - 1).max(1))
+        .collect();
+    v.dedup();
+    v
+}
+
+/// Deformation along x at the row `iy`, for the frames `which`.
+fn sections_chart(
+    frames: &[&GridField],
+    times: &[f64],
+    which: &[usize],
+    iy: usize,
+    extent: (f64, f64),
+    title: &str,
+) -> Result<Vec<u8>> {
+    let series = which
+        .iter()
+        .map(|&f| {
+            let g = frames[f];
+            let xs = crate::field::nodes(g.nx, extent.0);
+            Series {
+                name: format!("t = {}", short(times[f])),
+                points: xs
+                    .iter()
+                    .enumerate()
+                    .map(|(ix, x)| (*x, g.at(ix, iy)))
+                    .collect(),
+                failed: vec![],
+                line: true,
+            }
+        })
+        .collect();
+    let panel = Panel {
+        title: title.to_string(),
+        x_label: "x".into(),
+        y_label: "d".into(),
+        series,
+        log_x: false,
+        log_y: false,
+    };
+    crate::chart::png(&[panel], 1, 1000, 560)
+}
+
+/// A number in at most 4 significant digits.
+fn short(v: f64) -> String {
+    let s = format!("{v:.4}");
+    if v != 0.0 && (v.abs() < 1e-3 || v.abs() >= 1e5) {
+        format!("{v:.3e}")
+    } else {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+/// The row through the largest value of any frame.
+fn peak_row(frames: &[&GridField]) -> usize {
+    let mut best = (f64::NEG_INFINITY, 0);
+    for g in frames {
+        for iy in 0..g.ny {
+            for ix in 0..g.nx {
+                let v = g.at(ix, iy).abs();
+                if v > best.0 {
+                    best = (v, iy);
+                }
+            }
+        }
+    }
+    best.1
+}
+
+/// A forward run in time: `report.json`, `timeseries.csv` and `timeseries.png` (extremes
+/// against time), `frame-NNNN.png` (the deformation at each time on one colour scale),
+/// `animation.gif` and `cross-sections.png` (along x through the peak, against time).
+pub fn write_series(dir: &Path, run: &TimeSeries) -> Result<()> {
+    let m = run.membrane;
+    let extent = (m.length, m.width);
+    let rows = &run.report.rows;
+    let mut csv = String::from("time,d_max,d_min,p_max,p_min\n");
+    let mut buf = ryu::Buffer::new();
+    for r in rows {
+        for (i, v) in [r.time, r.d_max, r.d_min, r.p_max, r.p_min]
+            .iter()
+            .enumerate()
+        {
+            if i > 0 {
+                csv.push(',');
+            }
+            csv.push_str(buf.format(*v));
+        }
+        csv.push('\n');
+    }
+    let line = |name: &str, pick: &dyn Fn(&crate::timeline::SeriesRow) -> f64| Series {
+        name: name.to_string(),
+        points: rows.iter().map(|r| (r.time, pick(r))).collect(),
+        failed: vec![],
+        line: true,
+    };
+    let panels = [
+        Panel {
+            title: "deformation extremes".into(),
+            x_label: "t".into(),
+            y_label: "d".into(),
+            series: vec![line("d_max", &|r| r.d_max), line("d_min", &|r| r.d_min)],
+            log_x: false,
+            log_y: false,
+        },
+        Panel {
+            title: "pressure extremes".into(),
+            x_label: "t".into(),
+            y_label: "p".into(),
+            series: vec![line("p_max", &|r| r.p_max), line("p_min", &|r| r.p_min)],
+            log_x: false,
+            log_y: false,
+        },
+    ];
+    let frames: Vec<&GridField> = run.frames.iter().collect();
+    let scale = common_scale(&frames);
+    let times: Vec<f64> = rows.iter().map(|r| r.time).collect();
+    let digits = rows.len().to_string().len().max(4);
+    let mut files = vec![
+        ("report.json".to_string(), json(&run.report)?),
+        ("timeseries.csv".to_string(), csv.into_bytes()),
+        (
+            "timeseries.png".to_string(),
+            crate::chart::png(&panels, 2, 1200, 480)?,
+        ),
+    ];
+    let pictures: Vec<(String, Vec<u8>)> = frames
+        .par_iter()
+        .enumerate()
+        .map(|(f, g)| {
+            map_png_in(
+                &g.values,
+                g.nx,
+                g.ny,
+                extent,
+                &format!("deformation at t = {}", short(times[f])),
+                "d",
+                scale,
+            )
+            .map(|png| (format!("frame-{f:0digits$}.png"), png))
+        })
+        .collect::<Result<_>>()?;
+    files.extend(pictures);
+    let gif_frames: Vec<Vec<&GridField>> = frames.iter().map(|g| vec![*g]).collect();
+    files.push((
+        "animation.gif".to_string(),
+        animation_gif(&gif_frames, scale, 120)?,
+    ));
+    let iy = peak_row(&frames);
+    let ys = crate::field::nodes(frames.first().map_or(2, |g| g.ny), m.width);
+    files.push((
+        "cross-sections.png".to_string(),
+        sections_chart(
+            &frames,
+            &times,
+            &spread(frames.len(), 8),
+            iy,
+            extent,
+            &format!(
+                "deformation along x at y = {} (through the peak)",
+                short(ys[iy])
+            ),
+        )?,
+    ));
+    write_files(dir, &files)
+}
+
+/// A sequence design: `drive.csv`, `report.json`, `frame-NN.png` (target and achieved side
+/// by side on one colour scale), `errors.png` (error against time, with the static floor)
+/// and `animation.gif` (target | achieved).
+pub fn write_sequence(dir: &Path, design: &SequenceDesign) -> Result<()> {
+    let m = design
+        .frames
+        .first()
+        .map_or_else(Membrane::default, |f| f.membrane);
+    let extent = (m.length, m.width);
+    let r = &design.report;
+    let all: Vec<&GridField> = design.targets.iter().chain(&design.rendered).collect();
+    let scale = common_scale(&all);
+    let digits = r.frames.to_string().len().max(2);
+    let mut files = vec![
+        ("drive.csv".to_string(), design.drive.to_csv().into_bytes()),
+        ("report.json".to_string(), json(r)?),
+    ];
+    let pictures: Vec<(String, Vec<u8>)> = (0..r.frames)
+        .into_par_iter()
+        .map(|f| {
+            let fr = &r.frame_errors[f];
+            let (t, a) = (&design.targets[f], &design.rendered[f]);
+            let left = map_png_in(
+                &t.values,
+                t.nx,
+                t.ny,
+                extent,
+                &format!("target, t = {}", short(fr.time)),
+                "d",
+                scale,
+            )?;
+            let right = map_png_in(
+                &a.values,
+                a.nx,
+                a.ny,
+                extent,
+                &format!(
+                    "achieved, rel. L2 error {}",
+                    fr.rel_l2_error.map_or("-".into(), short)
+                ),
+                "d",
+                scale,
+            )?;
+            Ok((
+                format!("frame-{f:0digits$}.png"),
+                side_by_side(&[left, right])?,
+            ))
+        })
+        .collect::<Result<_>>()?;
+    files.extend(pictures);
+    let pts = |pick: &dyn Fn(&crate::sequence::FrameReport) -> Option<f64>| -> Vec<(f64, f64)> {
+        r.frame_errors
+            .iter()
+            .filter_map(|fr| pick(fr).map(|e| (fr.time, e)))
+            .collect()
+    };
+    let panel = Panel {
+        title: format!(
+            "error per frame (overall {}, static floor {})",
+            short(r.rel_l2_error),
+            short(r.static_rel_l2_error)
+        ),
+        x_label: "t".into(),
+        y_label: "rel. L2 error".into(),
+        series: vec![
+            Series {
+                name: "sequence design".into(),
+                points: pts(&|fr| fr.rel_l2_error),
+                failed: vec![],
+                line: true,
+            },
+            Series {
+                name: "static (sheet following instantly)".into(),
+                points: pts(&|fr| fr.static_rel_l2_error),
+                failed: vec![],
+                line: true,
+            },
+        ],
+        log_x: false,
+        log_y: false,
+    };
+    files.push((
+        "errors.png".to_string(),
+        crate::chart::png(&[panel], 1, 1000, 520)?,
+    ));
+    let gif_frames: Vec<Vec<&GridField>> = design
+        .targets
+        .iter()
+        .zip(&design.rendered)
+        .map(|(t, a)| vec![t, a])
+        .collect();
+    files.push((
+        "animation.gif".to_string(),
+        animation_gif(&gif_frames, scale, 150)?,
+    ));
     write_files(dir, &files)
 }

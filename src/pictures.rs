@@ -79,10 +79,22 @@ pub(crate) fn map_png(
     title: &str,
     unit: &str,
 ) -> Result<Vec<u8>> {
+    map_png_in(values, nx, ny, extent, title, unit, ColourScale::of(values))
+}
+
+/// As [`map_png`] on a given colour range (one scale for the frames of an animation).
+pub(crate) fn map_png_in(
+    values: &[f64],
+    nx: usize,
+    ny: usize,
+    extent: (f64, f64),
+    title: &str,
+    unit: &str,
+    scale: ColourScale,
+) -> Result<Vec<u8>> {
     register_font();
     let (w, h) = (760u32, 640u32);
     let mut buf = vec![255u8; (w * h * 3) as usize];
-    let scale = ColourScale::of(values);
     let area;
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
@@ -165,6 +177,74 @@ pub(crate) fn map_png(
     let img = image::RgbImage::from_raw(w, h, buf)
         .ok_or_else(|| Error::Invalid("picture buffer has the wrong size".into()))?;
     png_bytes(&img)
+}
+
+/// PNG pictures side by side (decoded and laid out left to right on white).
+pub(crate) fn side_by_side(pngs: &[Vec<u8>]) -> Result<Vec<u8>> {
+    let imgs = pngs
+        .iter()
+        .map(|p| {
+            image::load_from_memory(p)
+                .map(|i| i.to_rgb8())
+                .map_err(|e| Error::Invalid(format!("picture decoding failed: {e}")))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let w: u32 = imgs.iter().map(|i| i.width()).sum();
+    let h = imgs.iter().map(|i| i.height()).max().unwrap_or(1);
+    let mut out = image::RgbImage::from_pixel(w.max(1), h, image::Rgb([255, 255, 255]));
+    let mut x0 = 0;
+    for i in &imgs {
+        image::imageops::replace(&mut out, i, i64::from(x0), 0);
+        x0 += i.width();
+    }
+    png_bytes(&out)
+}
+
+/// An animated GIF of grid fields on one colour scale, each frame the fields of one time
+/// laid out left to right (one pixel per node, at most 400 per side), `delay_ms` apart.
+pub(crate) fn animation_gif(
+    frames: &[Vec<&GridField>],
+    scale: ColourScale,
+    delay_ms: u32,
+) -> Result<Vec<u8>> {
+    use image::codecs::gif::{GifEncoder, Repeat};
+    let table = crate::render::ColourTable::new(&scale);
+    let mut bytes = vec![];
+    {
+        let mut enc = GifEncoder::new_with_speed(&mut bytes, 30);
+        enc.set_repeat(Repeat::Infinite)
+            .map_err(|e| Error::Invalid(format!("GIF encoding failed: {e}")))?;
+        for fields in frames {
+            let side = |f: &GridField| (f.nx.min(400), f.ny.min(400));
+            let gap = 8usize;
+            let w: usize = fields.iter().map(|f| side(f).0).sum::<usize>()
+                + gap * fields.len().saturating_sub(1);
+            let h = fields.iter().map(|f| side(f).1).max().unwrap_or(1);
+            let mut img = image::RgbaImage::from_pixel(
+                w.max(1) as u32,
+                h.max(1) as u32,
+                image::Rgba([255, 255, 255, 255]),
+            );
+            let mut x0 = 0;
+            for f in fields {
+                let (pw, ph) = side(f);
+                for py in 0..ph {
+                    let r = (py * f.ny / ph).min(f.ny - 1);
+                    for px in 0..pw {
+                        let c = (px * f.nx / pw).min(f.nx - 1);
+                        let [a, b, cc] = table.colour(f.values[r * f.nx + c]);
+                        img.put_pixel((x0 + px) as u32, py as u32, image::Rgba([a, b, cc, 255]));
+                    }
+                }
+                x0 += pw + gap;
+            }
+            let frame =
+                image::Frame::from_parts(img, 0, 0, image::Delay::from_numer_denom_ms(delay_ms, 1));
+            enc.encode_frame(frame)
+                .map_err(|e| Error::Invalid(format!("GIF encoding failed: {e}")))?;
+        }
+    }
+    Ok(bytes)
 }
 
 /// A map of a grid field (nodes on the edges) over the membrane, with a colour bar.

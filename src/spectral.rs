@@ -120,6 +120,11 @@ fn col_norm_y(l: usize, dy: usize) -> f64 {
     }
 }
 
+/// $c_j s_l$: the squared norm of the amplitude pattern of class $(j, l)$.
+pub(crate) fn col_norm(j: usize, dx: usize, l: usize, dy: usize) -> f64 {
+    col_norm_x(j, dx) * col_norm_y(l, dy)
+}
+
 /// The inverse of [`analyse`]: $a = C\operatorname{diag}(1/c)\,\hat a\,\operatorname{diag}(1/s)\,S^\top$.
 pub(crate) fn synthesise(grid: &PatchGrid, ahat: &[f64]) -> Vec<f64> {
     let (dx, dy) = (grid.nx, grid.ny);
@@ -233,6 +238,92 @@ impl Sums {
     }
 }
 
+/// $\kappa_{mn}$ column by column, from per-axis tables: the aliasing of each mode, the
+/// half-sine factors and the rates.
+pub(crate) struct Kappa {
+    pub class_x: Vec<Option<(usize, f64)>>,
+    pub class_y: Vec<Option<(usize, f64)>>,
+    /// The runs of modes with $j(m)\ge1$ (everywhere else $\kappa = 0$).
+    pub runs: Vec<Run>,
+    fx: Vec<f64>,
+    fy: Vec<f64>,
+    kx2: Vec<f64>,
+    basis: ModalBasis,
+}
+
+impl Kappa {
+    pub fn new(grid: &PatchGrid, basis: &ModalBasis) -> Kappa {
+        let (mx, my) = (basis.modes_x, basis.modes_y);
+        let (dx, dy) = (grid.nx, grid.ny);
+        let class_x: Vec<_> = (1..=mx).map(|m| cosine_alias(m, dx)).collect();
+        let class_y: Vec<_> = (1..=my).map(|n| sine_alias(n, dy)).collect();
+        // sin(m pi / 2D) from one exact period of 4D values
+        let half_sine = |m: usize, d: usize| (PI * (m % (4 * d)) as f64 / (2.0 * d as f64)).sin();
+        let fx: Vec<f64> = (1..=mx)
+            .zip(&class_x)
+            .map(|(m, c)| match c {
+                Some((j, s)) if *j > 0 => s * half_sine(m, dx),
+                _ => 0.0,
+            })
+            .collect();
+        let fy: Vec<f64> = (1..=my)
+            .zip(&class_y)
+            .map(|(n, c)| match c {
+                Some((_, s)) => s * half_sine(n, dy),
+                None => 0.0,
+            })
+            .collect();
+        Kappa {
+            kx2: (1..=mx).map(|m| basis.kx(m).powi(2)).collect(),
+            runs: runs(mx, dx),
+            class_x,
+            class_y,
+            fx,
+            fy,
+            basis: *basis,
+        }
+    }
+
+    /// Column $n$ (0-based) of $\kappa$ into `out` ($M_x$ values), returning its DST-II
+    /// index $l(n)$; `None` (and `out` untouched) where the column drives nothing.
+    ///
+    /// $s(m, n) = \frac{16}{l_xl_yk_yF}(1 - e^{-Ft})$ with $F = k^4(\lambda k^2 + 1)$;
+    /// $\kappa = s f_x f_y$ is 0 wherever $f_x$ or $f_y$ is.
+    pub fn column(&self, n: usize, out: &mut [f64]) -> Option<usize> {
+        let (l, _) = self.class_y[n]?;
+        if self.fy[n] == 0.0 {
+            return None;
+        }
+        let b = &self.basis;
+        let c = 16.0 / (b.membrane.length * b.membrane.width);
+        let ky = b.ky(n + 1);
+        let ky2 = ky * ky;
+        let pre = c / ky * self.fy[n];
+        let lambda = b.lambda;
+        for ((k, k2x), f) in out.iter_mut().zip(&self.kx2).zip(&self.fx) {
+            let k2 = k2x + ky2;
+            *k = pre * f / (k2 * k2 * (lambda * k2 + 1.0));
+        }
+        if b.time.is_some() {
+            for (k, k2x) in out.iter_mut().zip(&self.kx2) {
+                let k2 = k2x + ky2;
+                *k *= b.growth(k2 * k2 * (lambda * k2 + 1.0));
+            }
+        }
+        Some(l)
+    }
+
+    /// The rates $F(m, n)$ of column $n$ (0-based).
+    pub fn rates(&self, n: usize, out: &mut [f64]) {
+        let ky2 = self.basis.ky(n + 1).powi(2);
+        let lambda = self.basis.lambda;
+        for (f, k2x) in out.iter_mut().zip(&self.kx2) {
+            let k2 = k2x + ky2;
+            *f = k2 * k2 * (lambda * k2 + 1.0);
+        }
+    }
+}
+
 /// The decoupled problem at $M$ modes: $\kappa$, $t$ and the class sums, optionally also
 /// over a leading block of fewer modes (the a-posteriori check of `auto`).
 pub(crate) struct SpectralProblem<'a> {
@@ -276,30 +367,10 @@ impl<'a> SpectralProblem<'a> {
         let (mx, my) = (basis.modes_x, basis.modes_y);
         debug_assert_eq!(t.shape(), (mx, my));
         let (dx, dy) = (grid.nx, grid.ny);
-        let class_x: Vec<_> = (1..=mx).map(|m| cosine_alias(m, dx)).collect();
-        let class_y: Vec<_> = (1..=my).map(|n| sine_alias(n, dy)).collect();
-        // sin(m pi / 2D) from one exact period of 4D values
-        let half_sine = |m: usize, d: usize| (PI * (m % (4 * d)) as f64 / (2.0 * d as f64)).sin();
-        let fx: Vec<f64> = (1..=mx)
-            .zip(&class_x)
-            .map(|(m, c)| match c {
-                Some((j, s)) if *j > 0 => s * half_sine(m, dx),
-                _ => 0.0,
-            })
-            .collect();
-        let fy: Vec<f64> = (1..=my)
-            .zip(&class_y)
-            .map(|(n, c)| match c {
-                Some((_, s)) => s * half_sine(n, dy),
-                None => 0.0,
-            })
-            .collect();
-        // s(m, n) = 16 / (lx ly ky F) (1 - e^{-F t}), F = k^4 (lambda k^2 + 1), from
-        // per-axis tables; kappa = s fx fy is 0 wherever fx or fy is
-        let c = 16.0 / (basis.membrane.length * basis.membrane.width);
-        let kx2: Vec<f64> = (1..=mx).map(|m| basis.kx(m).powi(2)).collect();
-        let xruns = runs(mx, dx);
-        let lambda = basis.lambda;
+        let kap = Kappa::new(grid, basis);
+        let xruns = kap.runs.clone();
+        let class_x = kap.class_x.clone();
+        let class_y = kap.class_y.clone();
         let mut kappa = Mat::<f64>::zeros(mx, my);
         let inner_m = inner.filter(|&m| m < mx.min(my));
         // one column: kappa into `kcol`, its sums into (full, part)
@@ -314,23 +385,9 @@ impl<'a> SpectralProblem<'a> {
             if let Some(p) = part.as_mut().filter(|p| n < p.modes) {
                 p.t_sq += sum_sq(&tcol[..p.modes]);
             }
-            let Some((l, _)) = class_y[n] else { return };
-            if fy[n] == 0.0 {
+            let Some(l) = kap.column(n, kcol) else {
                 return;
-            }
-            let ky = basis.ky(n + 1);
-            let ky2 = ky * ky;
-            let pre = c / ky * fy[n];
-            for ((k, k2x), f) in kcol.iter_mut().zip(&kx2).zip(&fx) {
-                let k2 = k2x + ky2;
-                *k = pre * f / (k2 * k2 * (lambda * k2 + 1.0));
-            }
-            if basis.time.is_some() {
-                for (k, k2x) in kcol.iter_mut().zip(&kx2) {
-                    let k2 = k2x + ky2;
-                    *k *= basis.growth(k2 * k2 * (lambda * k2 + 1.0));
-                }
-            }
+            };
             let base = (l - 1) * dx;
             let kcol = &kcol[..];
             let accumulate = |sums: &mut Sums, upto: usize| {
@@ -630,7 +687,7 @@ pub(crate) fn sum_sq(a: &[f64]) -> f64 {
 
 /// The class row $\hat a_{l,\cdot}$ spread over the modes: `out[m] = â[l, j(m)]` on the runs
 /// (the rest is left 0, where $\kappa = 0$).
-fn spread_row(row: &[f64], runs: &[Run], out: &mut [f64]) {
+pub(crate) fn spread_row(row: &[f64], runs: &[Run], out: &mut [f64]) {
     let upto = out.len();
     for r in runs.iter().take_while(|r| r.m0 < upto) {
         let len = r.len.min(upto - r.m0);

@@ -96,6 +96,38 @@ impl Target {
         })
     }
 
+    /// The image moved by whole pixels, `right` along x and `up` along y; what leaves the
+    /// membrane is lost and what enters is 0. A travelling target (the bump has no pixels
+    /// to move: an error).
+    pub fn shifted(&self, right: i64, up: i64) -> Result<Target> {
+        let Target::Image {
+            width,
+            height,
+            values,
+        } = self
+        else {
+            return Err(invalid(
+                "only an image target can be moved (draw the bump as an image)",
+            ));
+        };
+        let (w, h) = (*width as i64, *height as i64);
+        let mut out = vec![0.0; values.len()];
+        for r in 0..h {
+            // rows run from the top: moving up lowers the row index
+            let src_r = r + up;
+            if !(0..h).contains(&src_r) {
+                continue;
+            }
+            for c in 0..w {
+                let src_c = c - right;
+                if (0..w).contains(&src_c) {
+                    out[(r * w + c) as usize] = values[(src_r * w + src_c) as usize];
+                }
+            }
+        }
+        Target::from_pixels(*width, *height, out)
+    }
+
     /// A short human-readable name.
     pub fn describe(&self) -> String {
         match self {

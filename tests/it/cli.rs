@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use crate::common::repo_path;
 
-fn scratch(name: &str) -> PathBuf {
+pub(crate) fn scratch(name: &str) -> PathBuf {
     static N: AtomicUsize = AtomicUsize::new(0);
     let dir = std::env::temp_dir().join(format!(
         "eoshape-cli-{}-{}-{name}",
@@ -17,14 +17,14 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-fn eoshape(args: &[&str]) -> Output {
+pub(crate) fn eoshape(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_eoshape"))
         .args(args)
         .output()
         .expect("run eoshape")
 }
 
-fn read_json(p: &Path) -> serde_json::Value {
+pub(crate) fn read_json(p: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(p).expect("read")).expect("json")
 }
 

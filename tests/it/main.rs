@@ -13,3 +13,4 @@ mod spectral;
 mod stability;
 mod sweep;
 mod targets;
+mod time;
