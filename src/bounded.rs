@@ -101,8 +101,25 @@ pub struct SceneReport {
     pub unbounded_per_patch_max_abs: f64,
     pub solver: SolverReport,
     pub validity: Validity,
+    /// How fast the device can move (paper §4), in seconds.
+    pub time_scales_s: SceneTimeScales,
     pub warnings: Vec<String>,
     pub total_ms: f64,
+}
+
+/// The modal time scales of a device in seconds: the broad part of a shape is the slow
+/// part; a patch-sized feature follows fast but weakly.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct SceneTimeScales {
+    /// $t^*/F(1,1)$: how long the broadest mode takes to settle (s).
+    pub slowest_s: f64,
+    /// $t^*/F(k_p)$ for a feature one patch wide (s).
+    pub patch_scale_s: f64,
+    /// That feature's steady amplitude per unit slip over the broadest mode's.
+    pub amplitude_ratio: f64,
+    /// The drive frequency (rad/s) above which the broadest mode falls behind (gain
+    /// $1/\sqrt2$, lag 45°): $F(1,1)/t^*$.
+    pub slowest_corner_rad_s: f64,
 }
 
 /// A bounded design of a scene.
@@ -338,7 +355,15 @@ pub fn design_scene_with(
     };
     let validity = validity(&scaling, &deformation, &rendered, n_render);
     warnings.extend(validity.warnings.iter().cloned());
+    let ts = crate::timeline::TimeScales::of_grid(&scaling.membrane, scaling.lambda, &grid);
+    let time_scales_s = SceneTimeScales {
+        slowest_s: ts.slowest * scaling.t_star,
+        patch_scale_s: ts.patch_scale * scaling.t_star,
+        amplitude_ratio: ts.amplitude_ratio,
+        slowest_corner_rad_s: 1.0 / (ts.slowest * scaling.t_star),
+    };
     let report = SceneReport {
+        time_scales_s,
         resolution: Resolution(grid),
         hardware: act.hardware,
         modes: su.block.basis.modes_x,

@@ -144,12 +144,25 @@ where
     X: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
     Y: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
 {
+    // a tick within rounding of zero (plotters' key points carry it) is labelled 0
+    let near_zero = |r: std::ops::Range<f64>, log: bool| {
+        let span = if log { 0.0 } else { (r.end - r.start).abs() };
+        move |v: &f64| {
+            if v.abs() <= 1e-9 * span {
+                "0".to_string()
+            } else {
+                tick(v)
+            }
+        }
+    };
+    let (xr, yr) = (chart.x_range(), chart.y_range());
+    let (xt, yt) = (near_zero(xr, panel.log_x), near_zero(yr, panel.log_y));
     chart
         .configure_mesh()
         .x_desc(&panel.x_label)
         .y_desc(&panel.y_label)
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
+        .x_label_formatter(&xt)
+        .y_label_formatter(&yt)
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(chart_err)?;

@@ -15,8 +15,8 @@
 //!
 //! **Sinusoid** ($u = A\sin(\omega t + \varphi)$ from rest at $t = 0$): with
 //! $\theta = \omega t + \varphi$ and $\epsilon = \omega/F$,
-//! $$r(F,t) = \frac{A}{1+\epsilon^2}\Big(\sin\theta - \epsilon\cos\theta
-//!   - e^{-Ft}\big(\sin\varphi - \epsilon\cos\varphi\big)\Big),$$
+//! $$r(F,t) = \frac{A}{1+\epsilon^2}\Big(\sin\theta - \epsilon\cos\theta -
+//!   e^{-Ft}\big(\sin\varphi - \epsilon\cos\varphi\big)\Big),$$
 //! whose periodic part has the gain $1/\sqrt{1 + (\omega/F)^2}$ and the lag
 //! $\operatorname{atan}(\omega/F)$: a mode follows a frequency well below its rate and
 //! falls behind above it. A sinusoid has no steady state.

@@ -20,6 +20,9 @@
 //! - dense solvers for comparison: exact gauge removal ([`Method::Gauge`]), QR, ridge and
 //!   the paper's eigenvalue threshold;
 //! - [`design`] and [`forward`], rendering and all-or-nothing output folders;
+//! - drives in time ([`Drive`]: steps, sinusoids, sums) with the exact modal response,
+//!   the forward model at many times ([`forward_series`], grid drives by the spectral
+//!   recursion) and the design of shape sequences ([`design_sequence`]);
 //! - physical [`Scene`]s in SI units and their bounded design ([`design_scene`]: an
 //!   active-set reduction, clarabel on the free patches, a certificate on the full QP).
 
@@ -55,8 +58,8 @@ mod transform;
 
 pub use basis::{Membrane, ModalBasis};
 pub use bounded::{
-    design_scene, design_scene_with, BoundedSettings, SceneDesign, SceneReport, SolverReport,
-    Validity,
+    design_scene, design_scene_with, BoundedSettings, SceneDesign, SceneReport, SceneTimeScales,
+    SolverReport, Validity,
 };
 pub use chart::{png as chart_png, svg as chart_svg, Panel, Series};
 pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};

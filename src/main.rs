@@ -710,7 +710,7 @@ fn sequence(a: SequenceArgs) -> Result<ExitCode> {
         None => targets_in,
     };
     let d = eoshape::design_sequence(&targets, &settings)?;
-    eoshape::write_sequence(&out, &d)?;
+    eoshape::write_sequence(&out, &d, &targets)?;
     for w in &d.report.warnings {
         eprintln!("warning: {w}");
     }

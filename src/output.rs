@@ -351,14 +351,40 @@ pub fn write_series(dir: &Path, run: &TimeSeries) -> Result<()> {
 /// A sequence design: `drive.csv`, `report.json`, `frame-NN.png` (target and achieved side
 /// by side on one colour scale), `errors.png` (error against time, with the static floor)
 /// and `animation.gif` (target | achieved).
-pub fn write_sequence(dir: &Path, design: &SequenceDesign) -> Result<()> {
+pub fn write_sequence(dir: &Path, design: &SequenceDesign, targets: &[Target]) -> Result<()> {
     let m = design
         .frames
         .first()
         .map_or_else(Membrane::default, |f| f.membrane);
     let extent = (m.length, m.width);
     let r = &design.report;
-    let all: Vec<&GridField> = design.targets.iter().chain(&design.rendered).collect();
+    if targets.len() != r.frames {
+        return Err(Error::Invalid(format!(
+            "{} targets for a design of {} frames",
+            targets.len(),
+            r.frames
+        )));
+    }
+    // the targets on the render grid, for the pictures
+    let target_grids: Vec<GridField> = targets
+        .par_iter()
+        .zip(&design.rendered)
+        .map(|(t, a)| {
+            let (nx, ny) = (a.nx, a.ny);
+            let xs = crate::field::nodes(nx, m.length);
+            let ys = crate::field::nodes(ny, m.width);
+            GridField {
+                nx,
+                ny,
+                values: (0..ny)
+                    .rev()
+                    .flat_map(|iy| xs.iter().map(move |x| (*x, iy)))
+                    .map(|(x, iy)| t.value_at(&m, x, ys[iy]))
+                    .collect(),
+            }
+        })
+        .collect();
+    let all: Vec<&GridField> = target_grids.iter().chain(&design.rendered).collect();
     let scale = common_scale(&all);
     let digits = r.frames.to_string().len().max(2);
     let mut files = vec![
@@ -369,7 +395,7 @@ pub fn write_sequence(dir: &Path, design: &SequenceDesign) -> Result<()> {
         .into_par_iter()
         .map(|f| {
             let fr = &r.frame_errors[f];
-            let (t, a) = (&design.targets[f], &design.rendered[f]);
+            let (t, a) = (&target_grids[f], &design.rendered[f]);
             let left = map_png_in(
                 &t.values,
                 t.nx,
@@ -433,8 +459,7 @@ pub fn write_sequence(dir: &Path, design: &SequenceDesign) -> Result<()> {
         "errors.png".to_string(),
         crate::chart::png(&[panel], 1, 1000, 520)?,
     ));
-    let gif_frames: Vec<Vec<&GridField>> = design
-        .targets
+    let gif_frames: Vec<Vec<&GridField>> = target_grids
         .iter()
         .zip(&design.rendered)
         .map(|(t, a)| vec![t, a])

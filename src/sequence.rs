@@ -143,6 +143,8 @@ pub struct FrameReport {
     /// The same for the best steady design of this frame's shape (what a sheet that
     /// followed instantly would reach).
     pub static_rel_l2_error: Option<f64>,
+    /// The same when each frame's steady design is held over its interval.
+    pub held_rel_l2_error: Option<f64>,
     /// Extremes of the achieved deformation on the render grid.
     pub max: f64,
     pub min: f64,
@@ -179,11 +181,15 @@ pub struct SequenceReport {
     pub frame_errors: Vec<FrameReport>,
     pub amplitude_min: f64,
     pub amplitude_max: f64,
+    /// The error when each frame's steady design is simply held over its interval (the
+    /// naive drive): how far the sheet lags a drive that does not anticipate.
+    pub held_rel_l2_error: f64,
     /// Largest $|a|$ of the per-frame steady designs.
     pub static_amplitude_max: f64,
-    /// $\max|a|$ of the drive over `static_amplitude_max`: how much harder the drive pushes
-    /// than holding each shape would (a sheet that follows only by overshooting the drive
-    /// is one that a hardware bound will slow down).
+    /// How much harder the drive pushes than holding the shapes needs: the largest, over
+    /// the alias classes that carry at least $10^{-6}$ of the held drive's energy, of
+    /// $\max_k|\hat a^k| / \max_f|\hat a^f_{\text{static}}|$. A sheet that follows a sequence
+    /// only by overshooting is one that bounded hardware will slow down.
     pub drive_overshoot: f64,
     /// Unknowns determined, of `unknowns` = $K(D_x - 1)D_y$.
     pub rank: usize,
@@ -205,8 +211,6 @@ pub struct SequenceDesign {
     pub frames: Vec<ModalField>,
     /// The same on the render grid.
     pub rendered: Vec<GridField>,
-    /// The targets on the render grid.
-    pub targets: Vec<GridField>,
     pub report: SequenceReport,
 }
 
@@ -254,6 +258,10 @@ struct Solved {
     pivots: (f64, f64),
     /// Per frame, the static design's $\hat a$.
     static_ahat: Vec<Vec<f64>>,
+    /// Per frame: $\sum r^2$ of the static designs held frame by frame.
+    held_resid: Vec<f64>,
+    /// The largest per-class overshoot (report docs).
+    overshoot: f64,
 }
 
 /// Per alias row $l$ of classes: the sums, the solves and the errors.
@@ -267,6 +275,9 @@ struct RowOut {
     rank: usize,
     pivots: (f64, f64),
     static_ahat: Vec<f64>, // dx * K, [j][f]
+    held_resid: Vec<f64>,
+    /// Per class: $c_js_l\max_f|\hat a_s^f|^2$ and $\max_k|\hat a^k| / \max_f|\hat a_s^f|$.
+    overshoot: Vec<(f64, f64)>,
 }
 
 fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize) -> Result<Solved> {
@@ -335,6 +346,8 @@ fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize)
                 rank: 0,
                 pivots: (f64::INFINITY, 0.0),
                 static_ahat: vec![0.0; dx * kf],
+                held_resid: vec![0.0; kf],
+                overshoot: vec![],
             };
             // the targets of these columns, frame by frame: [c][f][m]
             let mut tcols = vec![0.0; cols.len() * kf * m];
@@ -472,9 +485,16 @@ fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize)
                     ro.pivots.1 = ro.pivots.1.max(hi * scale);
                 }
                 ro.ahat[j * kf..(j + 1) * kf].copy_from_slice(&x);
+                let held = ro.static_ahat[j * kf..(j + 1) * kf]
+                    .iter()
+                    .fold(0.0f64, |m, v| m.max(v.abs()));
+                let drive = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                if held > 0.0 {
+                    ro.overshoot.push((scale * held * held, drive / held));
+                }
             }
-            for f in 0..kf {
-                ro.static_resid[f] += unreachable[f];
+            for (s, u) in ro.static_resid.iter_mut().zip(&unreachable) {
+                *s += u;
             }
             // pass 2: the deformation at every frame and its residual
             for (ci, &n) in cols.iter().enumerate() {
@@ -484,16 +504,19 @@ fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize)
                     let Some(j) = reachable(ci, mi) else {
                         for f in 0..kf {
                             ro.resid[f] += tv(f) * tv(f);
+                            ro.held_resid[f] += tv(f) * tv(f);
                         }
                         continue;
                     };
                     let kv = kcols[ci * m + mi];
                     let x = &ro.ahat[j * kf..(j + 1) * kf];
+                    let xs = &ro.static_ahat[j * kf..(j + 1) * kf];
                     if settles(rcols[ci * m + mi]) {
                         for f in 0..kf {
                             let v = kv * x[f];
                             d[f * m + mi] = v;
                             ro.resid[f] += (v - tv(f)).powi(2);
+                            ro.held_resid[f] += (kv * xs[f] - tv(f)).powi(2);
                         }
                         continue;
                     }
@@ -503,6 +526,8 @@ fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize)
                         let v = kv * row.iter().zip(x).map(|(g, a)| g * a).sum::<f64>();
                         d[f * m + mi] = v;
                         ro.resid[f] += (v - tv(f)).powi(2);
+                        let h = kv * row.iter().zip(xs).map(|(g, a)| g * a).sum::<f64>();
+                        ro.held_resid[f] += (h - tv(f)).powi(2);
                     }
                 }
                 ro.cols.push((n, d));
@@ -515,8 +540,12 @@ fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize)
     let mut frames = vec![Mat::<f64>::zeros(m, m); kf];
     let (mut resid, mut t_sq, mut static_resid) = (vec![0.0; kf], vec![0.0; kf], vec![0.0; kf]);
     let (mut rank, mut pivots) = (0, (f64::INFINITY, 0.0f64));
+    let mut held_resid = vec![0.0; kf];
+    let mut overshoot: Vec<(f64, f64)> = vec![];
     for ro in out {
+        overshoot.extend_from_slice(&ro.overshoot);
         for f in 0..kf {
+            held_resid[f] += ro.held_resid[f];
             resid[f] += ro.resid[f];
             t_sq[f] += ro.t_sq[f];
             static_resid[f] += ro.static_resid[f];
@@ -552,6 +581,16 @@ fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize)
         rank,
         pivots,
         static_ahat,
+        held_resid,
+        overshoot: {
+            // over the classes that carry at least 1e-6 of the largest held energy
+            let top = overshoot.iter().map(|o| o.0).fold(0.0, f64::max);
+            overshoot
+                .iter()
+                .filter(|o| o.0 >= 1e-6 * top)
+                .map(|o| o.1)
+                .fold(0.0, f64::max)
+        },
     })
 }
 
@@ -620,7 +659,7 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
         .enumerate()
         .map(|(f, n)| settings.weight(f) * n)
         .sum();
-    if !(total_norm > 0.0) {
+    if total_norm.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
         return Err(invalid(
             "every weighted frame is blank (zero everywhere): nothing to design",
         ));
@@ -698,29 +737,17 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
         .map(|coeffs| ModalField { membrane, coeffs })
         .collect();
     let rendered: Vec<GridField> = frames.par_iter().map(|f| f.evaluate(n, n)).collect();
-    let nodes_x = crate::field::nodes(n, membrane.length);
-    let nodes_y = crate::field::nodes(n, membrane.width);
-    let target_grids: Vec<GridField> = targets
-        .par_iter()
-        .map(|t| GridField {
-            nx: n,
-            ny: n,
-            values: (0..n)
-                .rev()
-                .flat_map(|iy| nodes_x.iter().map(move |x| (*x, iy)))
-                .map(|(x, iy)| t.value_at(&membrane, x, nodes_y[iy]))
-                .collect(),
-        })
-        .collect();
     let t_eval = ms(t2);
     let w = membrane.parseval();
     let mut frame_errors = vec![];
-    let mut static_total = 0.0;
+    let (mut static_total, mut held_total) = (0.0, 0.0);
     for f in 0..kf {
         let tail = (norms[f] - w * solved.t_sq[f]).max(0.0);
         let e2 = w * solved.resid[f] + tail;
         let s2 = w * solved.static_resid[f] + tail;
+        let h2 = w * solved.held_resid[f] + tail;
         static_total += settings.weight(f) * s2;
+        held_total += settings.weight(f) * h2;
         let rel = |v: f64| (norms[f] > 0.0).then(|| (v / norms[f]).sqrt());
         frame_errors.push(FrameReport {
             time: settings.frame_times[f],
@@ -728,6 +755,7 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
             l2_error: e2.sqrt(),
             rel_l2_error: rel(e2),
             static_rel_l2_error: rel(s2),
+            held_rel_l2_error: rel(h2),
             max: rendered[f].max(),
             min: rendered[f].min(),
         });
@@ -738,12 +766,7 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
         .iter()
         .flat_map(|a| synthesise(&grid, a))
         .fold(0.0f64, |m, v| m.max(v.abs()));
-    let drive_max = all.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let overshoot = if static_max > 0.0 {
-        drive_max / static_max
-    } else {
-        f64::INFINITY
-    };
+    let overshoot = solved.overshoot;
     let time_scales = TimeScales::of_grid(&membrane, settings.lambda, &grid);
     let shortest_interval = settings
         .frame_times
@@ -756,31 +779,16 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
         .fold(f64::INFINITY, f64::min);
     let rel = error_of_parts(&solved.resid, &solved.t_sq, &norms, settings, total_norm, w);
     let mut warnings = vec![];
-    let lagging: Vec<usize> = frame_errors
-        .iter()
-        .enumerate()
-        .filter(|(_, fr)| match (fr.rel_l2_error, fr.static_rel_l2_error) {
-            (Some(e), Some(s)) => fr.weight > 0.0 && e > 2.0 * s && e > s + 0.02,
-            _ => false,
-        })
-        .map(|(f, _)| f)
-        .collect();
-    if !lagging.is_empty() {
-        let worst = lagging
-            .iter()
-            .map(|&f| frame_errors[f].rel_l2_error.unwrap_or(0.0))
-            .fold(0.0, f64::max);
+    let held_rel = (held_total / total_norm).sqrt();
+    let static_rel = (static_total / total_norm).sqrt();
+    if held_rel > 1.5 * static_rel && held_rel > static_rel + 0.02 {
         warnings.push(format!(
-            "the sheet cannot follow {} of the {kf} frames at this frame rate: their errors reach {:.3} against the static floor of each shape; the broadest mode settles in {:.3e}, frames are {:.3e} apart, so shapes that change faster than that are out of reach (slow the sequence down or accept the lag)",
-            lagging.len(),
-            worst,
-            time_scales.slowest,
-            shortest_interval
+            "at this frame rate the sheet lags: holding each frame's steady design over its interval would miss by {held_rel:.3} (the static floor is {static_rel:.3}); the designed drive anticipates and reaches {rel:.3} by pushing some shapes up to {overshoot:.1} times harder than holding them needs. The broadest mode settles in {:.3e} and frames are {:.3e} apart: bounded hardware will lag",
+            time_scales.slowest, shortest_interval
         ));
-    }
-    if overshoot > 3.0 {
+    } else if overshoot > 3.0 {
         warnings.push(format!(
-            "the drive reaches {overshoot:.1} times the largest amplitude that holding any one frame's shape needs: the sheet follows this sequence only by overshooting (its broadest mode settles in {:.3e}, frames are {:.3e} apart); bounded hardware will lag",
+            "the drive pushes some shapes up to {overshoot:.1} times harder than holding them needs (the broadest mode settles in {:.3e}, frames are {:.3e} apart): bounded hardware will lag",
             time_scales.slowest, shortest_interval
         ));
     }
@@ -809,7 +817,8 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
         },
         error_change,
         rel_l2_error: rel,
-        static_rel_l2_error: (static_total / total_norm).sqrt(),
+        static_rel_l2_error: static_rel,
+        held_rel_l2_error: held_rel,
         frame_errors,
         amplitude_min: all.iter().copied().fold(f64::INFINITY, f64::min),
         amplitude_max: all.iter().copied().fold(f64::NEG_INFINITY, f64::max),
@@ -832,7 +841,6 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
         drive,
         frames,
         rendered,
-        targets: target_grids,
         report,
     })
 }

@@ -6,6 +6,7 @@
 //! `EOSHAPE_BLESS=1 cargo test --release --test regression`.
 
 use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
 use std::path::PathBuf;
 
 use eoshape::{design, DesignSettings, Method, PatchGrid, Target};
@@ -266,5 +267,120 @@ fn bounded_design_of_the_shipped_scene_matches_the_golden_file() {
         .per_patch
     {
         assert!(e.abs() <= 1.0e4 * (1.0 + 1e-9));
+    }
+}
+
+/// Sequence designs in `tests/golden/sequence.json`: a bump travelling along x at D = 28
+/// over K = 16 frames (from rest), and the same motion as a periodic drive at D = 16, K = 8.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+struct SequenceCase {
+    name: String,
+    rel_l2_error: f64,
+    static_rel_l2_error: f64,
+    /// The naive drive (each frame's steady design held): how far the sheet lags.
+    held_rel_l2_error: f64,
+    drive_overshoot: f64,
+    frame_errors: Vec<f64>,
+    modes: usize,
+    drive_max_abs: f64,
+}
+
+fn sequence_cases() -> Vec<SequenceCase> {
+    use eoshape::{design_sequence, travelling_targets, Membrane, SequenceSettings};
+    let bump = crate::common::bump_image(280, 280, PI / 4.0, PI / 2.0, PI / 6.0);
+    let run = |name: &str, d: usize, k: usize, dt: f64, periodic: bool| {
+        let times: Vec<f64> = (1..=k).map(|f| f as f64 * dt).collect();
+        let targets =
+            travelling_targets(&bump, &Membrane::default(), (4.0, 0.0), &times).expect("frames");
+        let s = SequenceSettings {
+            grid: PatchGrid::square(d),
+            frame_times: times,
+            periodic,
+            ..SequenceSettings::default()
+        };
+        let r = design_sequence(&targets, &s).expect("sequence").report;
+        SequenceCase {
+            name: name.into(),
+            rel_l2_error: r.rel_l2_error,
+            static_rel_l2_error: r.static_rel_l2_error,
+            held_rel_l2_error: r.held_rel_l2_error,
+            drive_overshoot: r.drive_overshoot,
+            frame_errors: r
+                .frame_errors
+                .iter()
+                .map(|f| f.rel_l2_error.unwrap_or(f64::NAN))
+                .collect(),
+            modes: r.modes,
+            drive_max_abs: r.amplitude_max.abs().max(r.amplitude_min.abs()),
+        }
+    };
+    vec![
+        run(
+            "travelling bump, D = 28, K = 16, dt = 0.025",
+            28,
+            16,
+            0.025,
+            false,
+        ),
+        run(
+            "periodic travelling bump, D = 16, K = 8, dt = 0.05",
+            16,
+            8,
+            0.05,
+            true,
+        ),
+    ]
+}
+
+#[test]
+fn sequence_errors_match_the_golden_file() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/sequence.json");
+    let fresh = sequence_cases();
+    if std::env::var_os("EOSHAPE_BLESS").is_some() {
+        let text = serde_json::to_string_pretty(&fresh).expect("serialise") + "\n";
+        std::fs::write(&path, text).expect("write golden file");
+        return;
+    }
+    let old: Vec<SequenceCase> =
+        serde_json::from_str(&std::fs::read_to_string(&path).expect("golden file"))
+            .expect("golden json");
+    assert_eq!(old.len(), fresh.len());
+    let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(f64::MIN_POSITIVE);
+    for (o, n) in old.iter().zip(&fresh) {
+        assert_eq!(o.name, n.name);
+        assert!(
+            rel(n.rel_l2_error, o.rel_l2_error) < REL_ERROR_TOL,
+            "{}: {} -> {}",
+            o.name,
+            o.rel_l2_error,
+            n.rel_l2_error
+        );
+        assert!(
+            rel(n.static_rel_l2_error, o.static_rel_l2_error) < REL_ERROR_TOL,
+            "{}",
+            o.name
+        );
+        assert!(
+            rel(n.held_rel_l2_error, o.held_rel_l2_error) < REL_ERROR_TOL,
+            "{}",
+            o.name
+        );
+        assert!(
+            rel(n.drive_overshoot, o.drive_overshoot) < AMP_NORM_REL_TOL,
+            "{}",
+            o.name
+        );
+        for (a, b) in n.frame_errors.iter().zip(&o.frame_errors) {
+            assert!(
+                rel(*a, *b) < REL_ERROR_TOL,
+                "{}: frame error {b} -> {a}",
+                o.name
+            );
+        }
+        assert!(
+            rel(n.drive_max_abs, o.drive_max_abs) < AMP_NORM_REL_TOL,
+            "{}",
+            o.name
+        );
     }
 }

@@ -29,7 +29,14 @@ fn fig4(thickness: f64) -> (Sheet, Fluid) {
 }
 
 /// Eqs. (4.3) and (4.5), written out as in the paper.
-fn closed_form(s: &Sheet, f: &Fluid, kx: f64, ky: f64, zeta0: f64, e: f64) -> (f64, f64) {
+pub(crate) fn closed_form(
+    s: &Sheet,
+    f: &Fluid,
+    kx: f64,
+    ky: f64,
+    zeta0: f64,
+    e: f64,
+) -> (f64, f64) {
     let b = s.youngs_modulus * s.thickness.powi(3) / (12.0 * (1.0 - s.poisson_ratio.powi(2)));
     let q = (kx / s.length).powi(2) + (ky / s.width).powi(2);
     let den = q * q * (PI * PI * b * q + s.tension);

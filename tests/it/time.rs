@@ -419,3 +419,208 @@ fn bad_sequences_get_one_clear_error() {
         assert!(e.starts_with("invalid input") && !e.contains('\n'), "{e}");
     }
 }
+
+mod cli {
+    use crate::cli::{eoshape, read_json, scratch};
+    use crate::common::repo_path;
+
+    fn fails_with_one_line(args: &[&str], needle: &str) {
+        let o = eoshape(args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains(needle), "{err}");
+    }
+
+    #[test]
+    fn a_designed_sequence_plays_back_through_forward() {
+        let out = scratch("seq");
+        let o = eoshape(&[
+            "design",
+            repo_path("targets/smooth-dimples.png").to_str().unwrap(),
+            "--resolution",
+            "8",
+            "--velocity",
+            "1.5,0",
+            "--frame-count",
+            "4",
+            "--frame-interval",
+            "0.05",
+            "--modes",
+            "32",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        for f in [
+            "drive.csv",
+            "report.json",
+            "errors.png",
+            "animation.gif",
+            "frame-00.png",
+            "frame-03.png",
+        ] {
+            assert!(out.join(f).exists(), "{f}");
+        }
+        let r = read_json(&out.join("report.json"));
+        assert_eq!(r["frames"], 4);
+        let fwd = scratch("seq-fwd");
+        let o = eoshape(&[
+            "forward",
+            "--drive",
+            out.join("drive.csv").to_str().unwrap(),
+            "--times",
+            "0.05,0.1,0.15,0.2",
+            "--modes",
+            "32",
+            "--grid",
+            "257",
+            "--out",
+            fwd.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let s = read_json(&fwd.join("report.json"));
+        // the same modes, the same render grid: the extremes of every frame agree
+        for f in 0..4 {
+            let a = s["rows"][f]["d_max"].as_f64().unwrap();
+            let b = r["frame_errors"][f]["max"].as_f64().unwrap();
+            assert!((a - b).abs() < 1e-9 * b.abs(), "frame {f}: {a} vs {b}");
+        }
+        for f in [
+            "timeseries.csv",
+            "timeseries.png",
+            "animation.gif",
+            "cross-sections.png",
+            "frame-0000.png",
+        ] {
+            assert!(fwd.join(f).exists(), "{f}");
+        }
+    }
+
+    #[test]
+    fn bad_drives_and_time_flags_get_one_clear_line() {
+        let dir = scratch("bad-drive");
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = |name: &str, text: &str| {
+            let f = dir.join(name);
+            std::fs::write(&f, text).unwrap();
+            f.to_str().unwrap().to_string()
+        };
+        let patch = |extra: &str| {
+            format!(r#"{{"patches": [{{"cx": 1.5, "cy": 1.5, "half_width": 0.3, {extra}}}]}}"#)
+        };
+        let out = dir.join("out");
+        let out = out.to_str().unwrap();
+        let unsorted = p(
+            "unsorted.json",
+            &patch(r#""drive": {"times": [0, 0.5, 0.2], "values": [1, 2, 3]}"#),
+        );
+        fails_with_one_line(
+            &["forward", &unsorted, "--time", "1", "--out", out],
+            "increase strictly",
+        );
+        let negative = p(
+            "negative.json",
+            &patch(r#""drive": {"times": [-1], "values": [1]}"#),
+        );
+        fails_with_one_line(
+            &["forward", &negative, "--time", "1", "--out", out],
+            "non-negative",
+        );
+        let count = p(
+            "count.json",
+            &patch(r#""drive": {"times": [0, 1], "values": [1]}"#),
+        );
+        fails_with_one_line(
+            &["forward", &count, "--time", "1", "--out", out],
+            "one value per time",
+        );
+        let none = p("none.json", &patch(r#""cy2": 1"#));
+        fails_with_one_line(&["forward", &none, "--out", out], "cannot parse");
+        let sine = p(
+            "sine.json",
+            &patch(r#""sine": {"amplitude": 1, "omega": 3}"#),
+        );
+        fails_with_one_line(&["forward", &sine, "--out", out], "no steady state");
+        fails_with_one_line(
+            &[
+                "forward", &sine, "--time", "1", "--times", "1,2", "--out", out,
+            ],
+            "not both",
+        );
+        fails_with_one_line(
+            &["forward", &sine, "--times", "0.2,0.1", "--out", out],
+            "increase strictly",
+        );
+        let csv = p("drive.csv", "time,a,b,c,d\n0,1,2,3,4\n0.5,1,2,NaN,4\n");
+        fails_with_one_line(
+            &["forward", "--drive", &csv, "--time", "1", "--out", out],
+            "finite",
+        );
+        let csv = p("wrong.csv", "time,a,b,c\n0,1,2,3\n");
+        fails_with_one_line(
+            &["forward", "--drive", &csv, "--time", "1", "--out", out],
+            "not a square grid",
+        );
+        fails_with_one_line(
+            &[
+                "forward",
+                "--drive",
+                &csv,
+                "--resolution",
+                "4",
+                "--time",
+                "1",
+                "--out",
+                out,
+            ],
+            "for a 4 x 4 grid",
+        );
+        fails_with_one_line(
+            &[
+                "design",
+                "bump",
+                "--velocity",
+                "1,0",
+                "--frame-count",
+                "3",
+                "--frame-interval",
+                "0.1",
+                "--out",
+                out,
+            ],
+            "must be an image",
+        );
+        fails_with_one_line(
+            &["design", "bump", "--frame-interval", "0.1", "--out", out],
+            "belong to a design in time",
+        );
+        assert!(!std::path::Path::new(out).exists(), "nothing written");
+    }
+}
+
+#[test]
+fn a_scene_reports_its_time_scales_in_seconds() {
+    let scene = eoshape::Scene::from_path(&repo_path("targets/step-channel.toml")).expect("scene");
+    let target =
+        Target::from_image_path(&repo_path("targets/step-channel.png"), false).expect("image");
+    let d = eoshape::design_scene(&scene, &target).expect("design");
+    let ts = d.report.time_scales_s;
+    // eq. (4.5) for the broadest mode (1, 1), written out as in the paper
+    let (_, tau11) = crate::scene::closed_form(&scene.sheet, &scene.fluid, 1.0, 1.0, 1.0, 1.0);
+    assert!(
+        crate::common::rel(ts.slowest_s, tau11) < 1e-12,
+        "{} vs {tau11}",
+        ts.slowest_s
+    );
+    assert!(crate::common::rel(ts.slowest_corner_rad_s * ts.slowest_s, 1.0) < 1e-14);
+    // a patch-wide feature: k = pi D / l along one axis
+    let dpatch = d.grid.nx as f64;
+    let (_, taup) = crate::scene::closed_form(&scene.sheet, &scene.fluid, dpatch, 0.0, 1.0, 1.0);
+    assert!(
+        crate::common::rel(ts.patch_scale_s, taup) < 1e-12,
+        "{} vs {taup}",
+        ts.patch_scale_s
+    );
+    assert!(ts.amplitude_ratio < 1e-2 && ts.amplitude_ratio > 0.0);
+}
