@@ -190,8 +190,27 @@ fn run() -> Result<ExitCode> {
             invert,
             out,
             full_qp,
+            frames,
+            velocity,
+            frame_count,
+            frame_interval,
+            frame_times,
+            frame_weights,
+            periodic,
             ..
         } => {
+            if frames.is_some()
+                || velocity.is_some()
+                || frame_count.is_some()
+                || frame_interval.is_some()
+                || frame_times.is_some()
+                || frame_weights.is_some()
+                || periodic
+            {
+                anyhow::bail!(
+                    "a design in time (--frames, --velocity, --frame-*, --periodic) is dimensionless for now: drop --scene"
+                );
+            }
             let mut scene = Scene::from_path(&scene_path)?;
             if let Some(d) = resolution {
                 scene.actuation.resolution = ResolutionSpec::Square(d);
@@ -532,6 +551,9 @@ fn run() -> Result<ExitCode> {
                 let times = eoshape::parse_times(&times)?;
                 let run = eoshape::forward_series(act, &settings, &times)?;
                 eoshape::write_series(&out, &run)?;
+                for n in &run.report.notes {
+                    eprintln!("note: {n}");
+                }
                 let r = &run.report;
                 let dmax = r
                     .rows

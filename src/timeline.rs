@@ -444,7 +444,29 @@ pub struct TimeSeriesReport {
     pub shortest_step: Option<f64>,
     /// Highest sinusoid frequency (null without sinusoids).
     pub highest_omega: Option<f64>,
+    /// The wavenumber $k_c$ whose rate $F(k_c)$ equals the drive's fastest rate of change
+    /// ($\max(\omega, 1/\Delta t_{\min})$): features finer than $\pi/k_c$ follow the drive,
+    /// broader ones lag it (null when the drive never changes).
+    pub following_wavenumber: Option<f64>,
+    /// What the time scales mean for this drive, in words.
+    pub notes: Vec<String>,
     pub total_ms: f64,
+}
+
+/// The wavenumber whose rate $k^4(\lambda k^2 + 1)$ is `rate`.
+fn wavenumber_of_rate(rate: f64, lambda: f64) -> f64 {
+    // k^4 (lambda k^2 + 1) is increasing in k: bisect on a bracket
+    let f = |k: f64| k.powi(4) * (lambda * k * k + 1.0) - rate;
+    let (mut lo, mut hi) = (0.0f64, rate.powf(0.25).max(1.0));
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if f(mid) > 0.0 {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    0.5 * (lo + hi)
 }
 
 /// The deformation of a driven layout at many times, with its extremes.
@@ -531,15 +553,42 @@ pub fn forward_series(
             "the deformation is not finite at these settings (amplitudes or times out of range)",
         ));
     }
+    let time_scales = TimeScales::new(&membrane, settings.lambda, half);
+    let fastest = match (shortest, omega) {
+        (Some(d), Some(w)) => Some((1.0 / d).max(w)),
+        (Some(d), None) => Some(1.0 / d),
+        (None, Some(w)) if w > 0.0 => Some(w),
+        _ => None,
+    };
+    let following = fastest.map(|r| wavenumber_of_rate(r, settings.lambda));
+    let mut notes = vec![];
+    if let (Some(r), Some(kc)) = (fastest, following) {
+        if 1.0 / r < time_scales.slowest {
+            notes.push(format!(
+                "the drive changes on a time scale of {:.3e}, faster than the broadest mode settles ({:.3e}): the broad part of the shape lags the drive; features finer than about {:.3} (k > {kc:.3}) follow it",
+                1.0 / r,
+                time_scales.slowest,
+                PI / kc
+            ));
+        } else {
+            notes.push(format!(
+                "the drive changes on a time scale of {:.3e}, slower than the broadest mode settles ({:.3e}): the sheet follows it closely",
+                1.0 / r,
+                time_scales.slowest
+            ));
+        }
+    }
     let report = TimeSeriesReport {
         rows,
         modes: basis.modes_x,
         grid: n,
         lambda: settings.lambda,
         patches,
-        time_scales: TimeScales::new(&membrane, settings.lambda, half),
+        time_scales,
         shortest_step: shortest,
         highest_omega: omega,
+        following_wavenumber: following,
+        notes,
         total_ms: start.elapsed().as_secs_f64() * 1e3,
     };
     Ok(TimeSeries {
@@ -581,4 +630,43 @@ pub fn parse_times(s: &str) -> Result<Vec<f64>> {
     };
     validate_times(&times, "output times")?;
     Ok(times)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_following_wavenumber_has_the_drive_rate() {
+        for lambda in [0.0, 1e-3, 10.0] {
+            for rate in [0.5, 40.0, 1e6] {
+                let k = wavenumber_of_rate(rate, lambda);
+                let f = k.powi(4) * (lambda * k * k + 1.0);
+                assert!(
+                    (f - rate).abs() < 1e-12 * rate,
+                    "lambda {lambda} rate {rate}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn time_scales_follow_the_paper_s_power_laws() {
+        // tension-dominated: 1/F ~ k^-4 and k/F ~ k^-3; bending-dominated: k^-6 and k^-5
+        let m = Membrane::default();
+        let (a, b) = (
+            TimeScales::new(&m, 0.0, 0.01),
+            TimeScales::new(&m, 0.0, 0.02),
+        );
+        let slope = (a.patch_scale / b.patch_scale).ln() / 2f64.ln();
+        assert!((slope + 4.0).abs() < 1e-12, "{slope}");
+        let amp = (a.amplitude_ratio / b.amplitude_ratio).ln() / 2f64.ln();
+        assert!((amp + 3.0).abs() < 1e-12, "{amp}");
+        let (a, b) = (
+            TimeScales::new(&m, 1e6, 1e-4),
+            TimeScales::new(&m, 1e6, 2e-4),
+        );
+        let slope = (a.patch_scale / b.patch_scale).ln() / 2f64.ln();
+        assert!((slope + 6.0).abs() < 1e-6, "{slope}");
+    }
 }
