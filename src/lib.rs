@@ -27,6 +27,7 @@
 //!   active-set reduction, clarabel on the free patches, a certificate on the full QP).
 
 mod active_set;
+pub mod axisym;
 mod basis;
 mod bounded;
 mod chart;
@@ -56,6 +57,10 @@ mod target;
 mod timeline;
 mod transform;
 
+pub use axisym::{
+    solve_steady, solve_transient, sweep_alpha, AxisymReport, AxisymSettings, AxisymSolution,
+    Forcing, Profiles,
+};
 pub use basis::{Membrane, ModalBasis};
 pub use bounded::{
     design_scene, design_scene_with, BoundedSettings, SceneDesign, SceneReport, SceneTimeScales,
