@@ -74,8 +74,8 @@ pub use field::{GridField, ModalField};
 pub use forward::{forward, forward_driven, Forward, ForwardReport, ForwardSettings, PatchSet};
 pub use huge_pages::HugePages;
 pub use output::{
-    write_design, write_files, write_forward, write_scene_design, write_sequence, write_series,
-    write_stability, write_sweep,
+    write_axisym, write_design, write_files, write_forward, write_scene_design, write_sequence,
+    write_series, write_stability, write_sweep,
 };
 pub use patches::{patch_response, Patch, PatchGrid};
 pub use pictures::{cross_sections_png, field_png};

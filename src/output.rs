@@ -470,3 +470,109 @@ pub fn write_sequence(dir: &Path, design: &SequenceDesign, targets: &[Target]) -
     ));
     write_files(dir, &files)
 }
+
+/// An axisymmetric run: `report.json`, `profiles.csv` (r, d, h, T_r, p and the leading
+/// order d0 when there is one), `profiles.png`, and for a transient `history.csv` and
+/// `history.png` ($d_{\max}$ against time).
+pub fn write_axisym(dir: &Path, sol: &crate::axisym::AxisymSolution) -> Result<()> {
+    let p = &sol.profiles;
+    let mut csv = String::from(if p.d0.is_some() {
+        "r,d,h,tension,p,d0\n"
+    } else {
+        "r,d,h,tension,p\n"
+    });
+    let mut buf = ryu::Buffer::new();
+    for i in 0..p.r.len() {
+        let mut vals = vec![p.r[i], p.d[i], p.h[i], p.tension[i], p.p[i]];
+        if let Some(d0) = &p.d0 {
+            vals.push(d0[i]);
+        }
+        for (k, v) in vals.iter().enumerate() {
+            if k > 0 {
+                csv.push(',');
+            }
+            csv.push_str(buf.format(*v));
+        }
+        csv.push('\n');
+    }
+    let series = |name: &str, ys: &[f64]| Series {
+        name: name.to_string(),
+        points: p.r.iter().copied().zip(ys.iter().copied()).collect(),
+        failed: vec![],
+        line: true,
+    };
+    let r = &sol.report;
+    let when = r
+        .time
+        .map_or("steady".to_string(), |t| format!("t = {}", short(t)));
+    let mut d_series = vec![series("d (numerical)", &p.d)];
+    if let Some(d0) = &p.d0 {
+        d_series.push(series("d0 (eq. 6.12)", d0));
+    }
+    let panel = |title: String, y: &str, series: Vec<Series>| Panel {
+        title,
+        x_label: "r".into(),
+        y_label: y.into(),
+        series,
+        log_x: false,
+        log_y: false,
+    };
+    let panels = [
+        panel(
+            format!(
+                "deflection, alpha = {}, beta = {}, {when}",
+                short(r.alpha),
+                short(r.beta)
+            ),
+            "d",
+            d_series,
+        ),
+        panel(
+            "film thickness h = 1 + beta d".into(),
+            "h",
+            vec![series("h", &p.h)],
+        ),
+        panel(
+            "radial tension".into(),
+            "T_r",
+            vec![series("T_r", &p.tension)],
+        ),
+        panel("pressure".into(), "p", vec![series("p", &p.p)]),
+    ];
+    let mut files = vec![
+        ("report.json".to_string(), json(r)?),
+        ("profiles.csv".to_string(), csv.into_bytes()),
+        (
+            "profiles.png".to_string(),
+            crate::chart::png(&panels, 2, 1200, 900)?,
+        ),
+    ];
+    if !sol.history.is_empty() {
+        let mut h = String::from("time,d_max\n");
+        for (t, d) in &sol.history {
+            h.push_str(buf.format(*t));
+            h.push(',');
+            h.push_str(buf.format(*d));
+            h.push('\n');
+        }
+        files.push(("history.csv".to_string(), h.into_bytes()));
+        let chart = Panel {
+            title: "deflection at the centre against time".into(),
+            x_label: "t".into(),
+            y_label: "d_max".into(),
+            series: vec![Series {
+                name: "d(0, t)".into(),
+                points: sol.history.clone(),
+                failed: vec![],
+                line: true,
+            }],
+            log_x: false,
+            log_y: false,
+        };
+        files.push((
+            "history.png".to_string(),
+            crate::chart::png(&[chart], 1, 1000, 520)?,
+        ));
+    }
+    write_files(dir, &files)
+}

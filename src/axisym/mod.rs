@@ -514,14 +514,15 @@ fn newton(model: &Model<'_>, mut u: Vec<f64>) -> Result<(Vec<f64>, f64, usize)> 
             lam *= 0.5;
         }
         if !accepted {
-            // no step lowers the residual: at the rounding floor if the step is tiny
-            if norm(&du) <= 1e-9 * size {
+            // no step lowers the residual: converged at the rounding floor if the step is
+            // tiny or the residual already at the 1e-10 the answer is held to
+            if norm(&du) <= 1e-9 * size || rn <= 1e-10 {
                 return Ok((u, rn, it));
             }
             break;
         }
         let step = lam * norm(&du);
-        if step <= 1e-14 * (1.0 + norm(&u)) || rn < 1e-14 * (1.0 + norm(&u)) {
+        if step <= 1e-13 * size || rn <= 1e-12 * size {
             return Ok((u, rn, it));
         }
     }

@@ -1,6 +1,7 @@
 //! The integration tests, one binary: the CLI, the paper's figures, invariants, the golden
 //! regression suite, scenes, sweeps, studies and the spectral design.
 
+mod axisym;
 mod cli;
 mod common;
 mod invariants;
