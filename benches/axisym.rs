@@ -26,7 +26,9 @@ fn bench_axisym(c: &mut Criterion) {
     g.bench_function("transient to t=4, beta=0.5", |b| {
         b.iter(|| solve_transient(black_box(&transient), &[]).expect("transient"))
     });
-    let alphas: Vec<f64> = (0..30).map(|k| 10f64.powf(-2.0 + 7.0 * k as f64 / 29.0)).collect();
+    let alphas: Vec<f64> = (0..30)
+        .map(|k| 10f64.powf(-2.0 + 7.0 * k as f64 / 29.0))
+        .collect();
     g.bench_function("Fig. 9 sweep, 3 beta x 30 alpha", |b| {
         b.iter(|| {
             for beta in [0.1, 0.5, 1.0] {

@@ -53,9 +53,21 @@ fn main() -> Res<()> {
         "alpha",
         "d_max",
         vec![
-            line("numerical", rows.iter().map(|r| (r.alpha, r.d_max)).collect(), false),
-            line("leading order", alphas.iter().map(|x| (*x, d0)).collect(), true),
-            line("first order", alphas.iter().map(|x| (*x, d0 + x * d1)).collect(), true),
+            line(
+                "numerical",
+                rows.iter().map(|r| (r.alpha, r.d_max)).collect(),
+                false,
+            ),
+            line(
+                "leading order",
+                alphas.iter().map(|x| (*x, d0)).collect(),
+                true,
+            ),
+            line(
+                "first order",
+                alphas.iter().map(|x| (*x, d0 + x * d1)).collect(),
+                true,
+            ),
         ],
         false,
     );
@@ -64,16 +76,31 @@ fn main() -> Res<()> {
         "alpha",
         "T_max",
         vec![
-            line("numerical", rows.iter().map(|r| (r.alpha, r.tension_max)).collect(), false),
-            line("leading order", alphas.iter().map(|x| (*x, 1.0)).collect(), true),
-            line("first order", alphas.iter().map(|x| (*x, 1.0 + x * t1)).collect(), true),
+            line(
+                "numerical",
+                rows.iter().map(|r| (r.alpha, r.tension_max)).collect(),
+                false,
+            ),
+            line(
+                "leading order",
+                alphas.iter().map(|x| (*x, 1.0)).collect(),
+                true,
+            ),
+            line(
+                "first order",
+                alphas.iter().map(|x| (*x, 1.0 + x * t1)).collect(),
+                true,
+            ),
         ],
         false,
     );
     let mut prof_d = vec![];
     let mut prof_t = vec![];
     for alpha in [0.0, 0.5, 1.0] {
-        let s = solve_steady(&AxisymSettings { alpha, ..base.clone() })?;
+        let s = solve_steady(&AxisymSettings {
+            alpha,
+            ..base.clone()
+        })?;
         let p = &s.profiles;
         prof_d.push(line(
             &format!("numerical, alpha = {alpha}"),
@@ -82,7 +109,9 @@ fn main() -> Res<()> {
         ));
         prof_d.push(line(
             &format!("first order, alpha = {alpha}"),
-            p.r.iter().map(|r| (*r, a.d0(*r, None) + alpha * a.d1_steady(*r))).collect(),
+            p.r.iter()
+                .map(|r| (*r, a.d0(*r, None) + alpha * a.d1_steady(*r)))
+                .collect(),
             false,
         ));
         prof_t.push(line(
@@ -92,7 +121,9 @@ fn main() -> Res<()> {
         ));
         prof_t.push(line(
             &format!("first order, alpha = {alpha}"),
-            p.r.iter().map(|r| (*r, 1.0 + alpha * a.t1(*r, None))).collect(),
+            p.r.iter()
+                .map(|r| (*r, 1.0 + alpha * a.t1(*r, None)))
+                .collect(),
             false,
         ));
     }
@@ -139,7 +170,10 @@ fn main() -> Res<()> {
             }
         }
         fig8.push(panel(
-            &format!("Fig. 8{}: d(r, t), beta = {beta} (markers: eq. 6.12)", if beta == 0.0 { "a" } else { "b" }),
+            &format!(
+                "Fig. 8{}: d(r, t), beta = {beta} (markers: eq. 6.12)",
+                if beta == 0.0 { "a" } else { "b" }
+            ),
             "r",
             "d",
             series,
@@ -166,19 +200,32 @@ fn main() -> Res<()> {
     }
     hist.push(line(
         "eq. 6.12",
-        (0..=80).map(|k| {
-            let t = 0.05 * k as f64;
-            (t, a.d0(0.0, Some(t)))
-        }).collect(),
+        (0..=80)
+            .map(|k| {
+                let t = 0.05 * k as f64;
+                (t, a.d0(0.0, Some(t)))
+            })
+            .collect(),
         false,
     ));
-    fig8.push(panel("Fig. 8c: d_max(t), alpha = 0", "t", "d_max", hist, false));
+    fig8.push(panel(
+        "Fig. 8c: d_max(t), alpha = 0",
+        "t",
+        "d_max",
+        hist,
+        false,
+    ));
     let betas: Vec<f64> = (0..=10).map(|k| 0.1 * k as f64).collect();
     let mut bd = vec![];
     for alpha in [0.0, 2.0, 8.0] {
         let mut pts = vec![];
         for &beta in &betas {
-            let r = solve_steady(&AxisymSettings { alpha, beta, ..base.clone() })?.report;
+            let r = solve_steady(&AxisymSettings {
+                alpha,
+                beta,
+                ..base.clone()
+            })?
+            .report;
             pts.push((beta, r.beta_d_max));
             if (beta - 0.1).abs() < 1e-12 {
                 println!(
@@ -189,17 +236,42 @@ fn main() -> Res<()> {
         }
         bd.push(line(&format!("alpha = {alpha}"), pts, false));
     }
-    bd.push(line("eq. 6.12", betas.iter().map(|b| (*b, b * d0)).collect(), true));
-    fig8.push(panel("Fig. 8d: beta d_max against beta", "beta", "beta d_max", bd, false));
-    std::fs::write(figs.join("fig8-film-nonlinearity.png"), chart_png(&fig8, 2, 1400, 1000)?)?;
+    bd.push(line(
+        "eq. 6.12",
+        betas.iter().map(|b| (*b, b * d0)).collect(),
+        true,
+    ));
+    fig8.push(panel(
+        "Fig. 8d: beta d_max against beta",
+        "beta",
+        "beta d_max",
+        bd,
+        false,
+    ));
+    std::fs::write(
+        figs.join("fig8-film-nonlinearity.png"),
+        chart_png(&fig8, 2, 1400, 1000)?,
+    )?;
 
     // Fig. 9: large alpha
-    let alphas: Vec<f64> = (0..=30).map(|k| 10f64.powf(-2.0 + 7.0 * k as f64 / 30.0)).collect();
+    let alphas: Vec<f64> = (0..=30)
+        .map(|k| 10f64.powf(-2.0 + 7.0 * k as f64 / 30.0))
+        .collect();
     let (mut fd, mut ft) = (vec![], vec![]);
     for beta in [0.1, 0.5, 1.0] {
         let t0 = std::time::Instant::now();
-        let rows = sweep_alpha(&AxisymSettings { beta, ..base.clone() }, &alphas)?;
-        println!("Fig. 9 sweep, beta {beta}: {} alphas in {:.1} ms", rows.len(), t0.elapsed().as_secs_f64() * 1e3);
+        let rows = sweep_alpha(
+            &AxisymSettings {
+                beta,
+                ..base.clone()
+            },
+            &alphas,
+        )?;
+        println!(
+            "Fig. 9 sweep, beta {beta}: {} alphas in {:.1} ms",
+            rows.len(),
+            t0.elapsed().as_secs_f64() * 1e3
+        );
         for target in [10.0, 100.0, 1e3, 1e4, 1e5] {
             if let Some(k) = rows.iter().position(|r| r.alpha >= target * 0.999) {
                 if k > 0 {
@@ -214,14 +286,28 @@ fn main() -> Res<()> {
                 }
             }
         }
-        fd.push(line(&format!("beta = {beta}"), rows.iter().map(|r| (r.alpha, r.beta_d_max)).collect(), true));
-        ft.push(line(&format!("beta = {beta}"), rows.iter().map(|r| (r.alpha, r.tension_max)).collect(), true));
+        fd.push(line(
+            &format!("beta = {beta}"),
+            rows.iter().map(|r| (r.alpha, r.beta_d_max)).collect(),
+            true,
+        ));
+        ft.push(line(
+            &format!("beta = {beta}"),
+            rows.iter().map(|r| (r.alpha, r.tension_max)).collect(),
+            true,
+        ));
     }
     std::fs::write(
         figs.join("fig9-large-alpha.png"),
         chart_png(
             &[
-                panel("Fig. 9a: beta d_max against alpha", "alpha", "beta d_max", fd, true),
+                panel(
+                    "Fig. 9a: beta d_max against alpha",
+                    "alpha",
+                    "beta d_max",
+                    fd,
+                    true,
+                ),
                 panel("Fig. 9b: T_max against alpha", "alpha", "T_max", ft, true),
             ],
             2,

@@ -27,6 +27,7 @@
 use clarabel::solver::SolverStatus;
 use faer::Mat;
 use serde::Serialize;
+use std::f64::consts::PI;
 use std::time::Instant;
 
 use crate::design::{evaluate, setup, DesignSettings, Modes, Resolution};
@@ -52,7 +53,33 @@ pub struct Validity {
     pub deflection_to_gap: f64,
     /// $\epsilon = h_0/l^*$.
     pub epsilon: f64,
+    /// When $\alpha$ or $\max|d|/h_0$ passes 0.1: the nonlinear correction predicted by
+    /// the axisymmetric model of §6 (an estimate, see [`NonlinearEstimate`]).
+    pub nonlinear_estimate: Option<NonlinearEstimate>,
     pub warnings: Vec<String>,
+}
+
+/// An axisymmetric estimate of how far the nonlinear sheet departs from the linear design.
+///
+/// The design's peak deflection $\tilde d_{\max}$ and its energy-weighted wavenumber
+/// $\tilde k = (\sum k^2d_{mn}^2/\sum d_{mn}^2)^{1/2}$ pose a circular membrane of radius
+/// $\tilde R = \chi_1/\tilde k$ (its first Bessel mode has that wavenumber) driven by the
+/// Bessel actuation (eq. 6.11) whose linear peak is $\tilde d_{\max}$; with
+/// $\tilde l^* = \tilde R/2$, $\alpha = (\tilde d_{\max}/\tilde l^*)^2E_Yh_m/T$ and
+/// $\beta = \tilde d_{\max}/h_0$, the steady nonlinear solution gives the ratios.
+#[derive(Clone, Debug, Serialize)]
+pub struct NonlinearEstimate {
+    /// Always "axisymmetric estimate": one circular bump of the design's scale, not the
+    /// design itself.
+    pub kind: &'static str,
+    pub alpha: f64,
+    pub beta: f64,
+    /// $\tilde R$ (m).
+    pub radius_m: f64,
+    /// Nonlinear over linear peak deflection.
+    pub deflection_ratio: f64,
+    /// Peak tension over the pre-tension.
+    pub tension_ratio: f64,
 }
 
 /// What clarabel reported.
@@ -457,12 +484,75 @@ fn validity(scaling: &Scaling, d: &ModalField, rendered: &GridField, n: usize) -
             scaling.epsilon
         ));
     }
+    let nonlinear_estimate = if alpha > 0.1 || deflection_to_gap > 0.1 {
+        match nonlinear_estimate(scaling, d, dmax) {
+            Ok(e) => {
+                warnings.push(format!(
+                    "axisymmetric estimate of the nonlinear sheet (alpha = {:.3e}, beta = {:.3}): the peak deflection would be {:.3} of the linear design's and the peak tension {:.3} times the pre-tension",
+                    e.alpha, e.beta, e.deflection_ratio, e.tension_ratio
+                ));
+                Some(e)
+            }
+            Err(e) => {
+                warnings.push(format!(
+                    "the axisymmetric estimate of the nonlinear sheet did not solve: {e}"
+                ));
+                None
+            }
+        }
+    } else {
+        None
+    };
     Validity {
         alpha,
         slope_sq_max,
         slope_rms,
         deflection_to_gap,
         epsilon: scaling.epsilon,
+        nonlinear_estimate,
         warnings,
     }
+}
+
+/// See [`NonlinearEstimate`].
+fn nonlinear_estimate(scaling: &Scaling, d: &ModalField, dmax: f64) -> Result<NonlinearEstimate> {
+    use crate::axisym::{asymptotic::CHI1, solve_steady, AxisymSettings, Forcing};
+    let (mx, my) = (d.coeffs.nrows(), d.coeffs.ncols());
+    let m = d.membrane;
+    let (mut num, mut den) = (0.0, 0.0);
+    for j in 0..my {
+        for i in 0..mx {
+            let k2 =
+                (PI * (i + 1) as f64 / m.length).powi(2) + (PI * (j + 1) as f64 / m.width).powi(2);
+            let c2 = d.coeffs[(i, j)].powi(2);
+            num += k2 * c2;
+            den += c2;
+        }
+    }
+    if !(den > 0.0 && dmax > 0.0) {
+        return Err(invalid("the design does not deflect the sheet"));
+    }
+    let k = (num / den).sqrt() / scaling.l_star;
+    let radius_m = CHI1 / k;
+    let l = radius_m / 2.0;
+    let alpha = (dmax / l).powi(2) * scaling.stretching_modulus / scaling.tension;
+    let beta = dmax / scaling.gap;
+    let settings = AxisymSettings {
+        alpha,
+        beta,
+        forcing: Forcing::Bessel {
+            vr: -(CHI1 / 2.0).powi(3),
+        },
+        tolerance: 1e-8,
+        ..AxisymSettings::default()
+    };
+    let sol = solve_steady(&settings)?;
+    Ok(NonlinearEstimate {
+        kind: "axisymmetric estimate",
+        alpha,
+        beta,
+        radius_m,
+        deflection_ratio: sol.report.d_max / sol.report.d0_max.unwrap_or(1.0),
+        tension_ratio: sol.report.tension_max,
+    })
 }

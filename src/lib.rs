@@ -63,8 +63,8 @@ pub use axisym::{
 };
 pub use basis::{Membrane, ModalBasis};
 pub use bounded::{
-    design_scene, design_scene_with, BoundedSettings, SceneDesign, SceneReport, SceneTimeScales,
-    SolverReport, Validity,
+    design_scene, design_scene_with, BoundedSettings, NonlinearEstimate, SceneDesign, SceneReport,
+    SceneTimeScales, SolverReport, Validity,
 };
 pub use chart::{png as chart_png, svg as chart_svg, Panel, Series};
 pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};

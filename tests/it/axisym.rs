@@ -251,3 +251,41 @@ fn libm_j1(x: f64) -> f64 {
     }
     sum
 }
+
+#[test]
+fn a_scene_outside_the_linear_regime_gets_an_axisymmetric_estimate() {
+    let path = crate::common::repo_path("targets/step-channel.toml");
+    let text = std::fs::read_to_string(&path).expect("scene");
+    let target = eoshape::Target::from_image_path(
+        &crate::common::repo_path("targets/step-channel.png"),
+        false,
+    )
+    .expect("image");
+    // the shipped device: well inside the linear regime, no estimate
+    let scene = eoshape::Scene::from_toml(&text, &path).expect("scene");
+    let d = eoshape::design_scene(&scene, &target).expect("design");
+    assert!(d.report.validity.nonlinear_estimate.is_none());
+    // a 4 um film and fields to 10^7 V/m: the 1 um target is a quarter of the film
+    let thin = text
+        .replace("gap = 100e-6", "gap = 4e-6")
+        .replace("field_max = 1.0e4", "field_max = 1.0e7");
+    let scene = eoshape::Scene::from_toml(&thin, &path).expect("scene");
+    let d = eoshape::design_scene(&scene, &target).expect("design");
+    let v = &d.report.validity;
+    assert!(v.deflection_to_gap > 0.1, "{}", v.deflection_to_gap);
+    let e = v.nonlinear_estimate.as_ref().expect("an estimate");
+    assert_eq!(e.kind, "axisymmetric estimate");
+    assert!((e.beta - v.deflection_to_gap).abs() < 1e-12);
+    // a thicker film under the raised sheet carries less pressure: the sheet falls short
+    assert!(
+        e.deflection_ratio > 0.0 && e.deflection_ratio < 1.0,
+        "{}",
+        e.deflection_ratio
+    );
+    assert!(e.tension_ratio >= 1.0);
+    assert!(d
+        .report
+        .warnings
+        .iter()
+        .any(|w| w.contains("axisymmetric estimate")));
+}
