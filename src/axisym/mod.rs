@@ -27,8 +27,8 @@
 //! $\int_0^{R_m}r\,d\,dr$ against $-\int_0^t q(R_m)\,dt$.
 
 pub mod asymptotic;
-pub(crate) mod cheb;
-pub(crate) mod radau;
+pub mod cheb;
+pub mod radau;
 
 use faer::linalg::solvers::Solve;
 use faer::Mat;
