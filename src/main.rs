@@ -70,30 +70,8 @@ enum Command {
         /// With `--scene`: hand clarabel the full QP instead of the active-set reduction.
         #[arg(long)]
         full_qp: bool,
-        /// Design in time: one target image per frame (a comma list, or a folder whose PNG
-        /// files are taken in name order); writes drive.csv.
-        #[arg(long)]
-        frames: Option<String>,
-        /// Design in time of TARGET moving at `vx,vy` (membrane units per unit time), with
-        /// --frame-count frames.
-        #[arg(long, allow_hyphen_values = true)]
-        velocity: Option<String>,
-        /// Number of frames of a moving target.
-        #[arg(long)]
-        frame_count: Option<usize>,
-        /// Frames at dt, 2 dt, ... (or give --frame-times).
-        #[arg(long)]
-        frame_interval: Option<f64>,
-        /// Frame times `t1,t2,...` (increasing, positive).
-        #[arg(long)]
-        frame_times: Option<String>,
-        /// One weight per frame, comma separated.
-        #[arg(long)]
-        frame_weights: Option<String>,
-        /// The drive repeats with the period of the last frame time; frames are read in
-        /// the periodic steady state.
-        #[arg(long)]
-        periodic: bool,
+        #[command(flatten)]
+        in_time: TimeDesign,
     },
     /// Compare D x D resolutions: every combination in parallel, `sweep.csv` and charts.
     Sweep {
@@ -211,6 +189,52 @@ enum Command {
     },
 }
 
+/// The flags of a design in time (`design --frames` / `--velocity`).
+#[derive(clap::Args)]
+struct TimeDesign {
+    /// Design in time: one target image per frame (a comma list, or a folder whose PNG
+    /// files are taken in name order); writes drive.csv.
+    #[arg(long)]
+    frames: Option<String>,
+    /// Design in time of TARGET moving at `vx,vy` (membrane units per unit time), with
+    /// --frame-count frames.
+    #[arg(long, allow_hyphen_values = true)]
+    velocity: Option<String>,
+    /// Number of frames of a moving target.
+    #[arg(long)]
+    frame_count: Option<usize>,
+    /// Frames at dt, 2 dt, ... (or give --frame-times).
+    #[arg(long)]
+    frame_interval: Option<f64>,
+    /// Frame times `t1,t2,...` (increasing, positive).
+    #[arg(long)]
+    frame_times: Option<String>,
+    /// One weight per frame, comma separated.
+    #[arg(long)]
+    frame_weights: Option<String>,
+    /// The drive repeats with the period of the last frame time; frames are read in
+    /// the periodic steady state.
+    #[arg(long)]
+    periodic: bool,
+}
+
+impl TimeDesign {
+    /// A design in time was asked for.
+    fn starts(&self) -> bool {
+        self.frames.is_some() || self.velocity.is_some()
+    }
+
+    /// Any of its flags was given.
+    fn any(&self) -> bool {
+        self.starts()
+            || self.frame_count.is_some()
+            || self.frame_interval.is_some()
+            || self.frame_times.is_some()
+            || self.frame_weights.is_some()
+            || self.periodic
+    }
+}
+
 fn run() -> Result<ExitCode> {
     match Cli::parse().command {
         Command::Design {
@@ -220,23 +244,10 @@ fn run() -> Result<ExitCode> {
             invert,
             out,
             full_qp,
-            frames,
-            velocity,
-            frame_count,
-            frame_interval,
-            frame_times,
-            frame_weights,
-            periodic,
+            in_time,
             ..
         } => {
-            if frames.is_some()
-                || velocity.is_some()
-                || frame_count.is_some()
-                || frame_interval.is_some()
-                || frame_times.is_some()
-                || frame_weights.is_some()
-                || periodic
-            {
+            if in_time.any() {
                 anyhow::bail!(
                     "a design in time (--frames, --velocity, --frame-*, --periodic) is dimensionless for now: drop --scene"
                 );
@@ -311,15 +322,9 @@ fn run() -> Result<ExitCode> {
             tolerance,
             out,
             full_qp,
-            frames,
-            velocity,
-            frame_count,
-            frame_interval,
-            frame_times,
-            frame_weights,
-            periodic,
+            in_time,
         } => {
-            if frames.is_some() || velocity.is_some() {
+            if in_time.starts() {
                 let seq = SequenceArgs {
                     target,
                     resolution,
@@ -332,22 +337,11 @@ fn run() -> Result<ExitCode> {
                     tolerance,
                     out,
                     full_qp,
-                    frames,
-                    velocity,
-                    frame_count,
-                    frame_interval,
-                    frame_times,
-                    frame_weights,
-                    periodic,
+                    in_time,
                 };
                 return sequence(seq);
             }
-            if frame_count.is_some()
-                || frame_interval.is_some()
-                || frame_times.is_some()
-                || frame_weights.is_some()
-                || periodic
-            {
+            if in_time.any() {
                 anyhow::bail!(
                     "--frame-count, --frame-interval, --frame-times, --frame-weights and --periodic belong to a design in time: give --frames or --velocity"
                 );
@@ -710,13 +704,7 @@ struct SequenceArgs {
     tolerance: f64,
     out: Option<PathBuf>,
     full_qp: bool,
-    frames: Option<String>,
-    velocity: Option<String>,
-    frame_count: Option<usize>,
-    frame_interval: Option<f64>,
-    frame_times: Option<String>,
-    frame_weights: Option<String>,
-    periodic: bool,
+    in_time: TimeDesign,
 }
 
 fn read_target(t: &str, invert: bool) -> Result<Target> {
@@ -740,10 +728,10 @@ fn sequence(a: SequenceArgs) -> Result<ExitCode> {
     let out = a
         .out
         .ok_or_else(|| anyhow::anyhow!("--out DIR is required"))?;
-    let (targets_in, moving) = match (&a.frames, &a.velocity) {
+    let (targets_in, moving) = match (&a.in_time.frames, &a.in_time.velocity) {
         (Some(_), Some(_)) => anyhow::bail!("give --frames or --velocity, not both"),
         (Some(list), None) => {
-            if a.target.is_some() || a.frame_count.is_some() {
+            if a.target.is_some() || a.in_time.frame_count.is_some() {
                 anyhow::bail!(
                     "with --frames the targets are the frames: drop TARGET and --frame-count"
                 );
@@ -782,9 +770,10 @@ fn sequence(a: SequenceArgs) -> Result<ExitCode> {
         }
         (None, None) => anyhow::bail!("give --frames or --velocity"),
     };
-    let count = match (moving, a.frame_count) {
+    let count = match (moving, a.in_time.frame_count) {
         (Some(_), Some(k)) => k,
         (Some(_), None) => a
+            .in_time
             .frame_times
             .as_deref()
             .map(|s| s.split(',').count())
@@ -793,7 +782,7 @@ fn sequence(a: SequenceArgs) -> Result<ExitCode> {
             })?,
         (None, _) => targets_in.len(),
     };
-    let frame_times = match (a.frame_interval, &a.frame_times) {
+    let frame_times = match (a.in_time.frame_interval, &a.in_time.frame_times) {
         (Some(_), Some(_)) => anyhow::bail!("give --frame-interval or --frame-times, not both"),
         (Some(dt), None) => {
             if !(dt.is_finite() && dt > 0.0) {
@@ -817,11 +806,12 @@ fn sequence(a: SequenceArgs) -> Result<ExitCode> {
         lambda: a.lambda,
         frame_times,
         weights: a
+            .in_time
             .frame_weights
             .as_deref()
             .map(|w| eoshape::parse_numbers(w, "frame weights"))
             .transpose()?,
-        periodic: a.periodic,
+        periodic: a.in_time.periodic,
         ..eoshape::SequenceSettings::default()
     };
     settings.validate()?;

@@ -683,12 +683,15 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
         .collect();
     let t_targets = ms(t0);
     let t1 = Instant::now();
-    let error_of = |s: &Solved| -> f64 {
-        let w = membrane.parseval();
-        let e: f64 = (0..kf)
-            .map(|f| settings.weight(f) * (w * s.resid[f] + (norms[f] - w * s.t_sq[f]).max(0.0)))
-            .sum();
-        (e / total_norm).sqrt()
+    let error_of = |s: &Solved| {
+        error_of_parts(
+            &s.resid,
+            &s.t_sq,
+            &norms,
+            settings,
+            total_norm,
+            membrane.parseval(),
+        )
     };
     let run = |m: usize| -> Result<Solved> {
         crate::resources::ensure_fits(

@@ -245,10 +245,13 @@ impl TimeScales {
 
     /// For a uniform grid.
     pub fn of_grid(membrane: &Membrane, lambda: f64, grid: &PatchGrid) -> TimeScales {
-        let l =
-            (membrane.length / (2.0 * grid.nx as f64)).min(membrane.width / (2.0 * grid.ny as f64));
-        TimeScales::new(membrane, lambda, l)
+        TimeScales::new(membrane, lambda, grid_half_width(membrane, grid))
     }
+}
+
+/// The smaller half-width of a grid's patches.
+fn grid_half_width(membrane: &Membrane, grid: &PatchGrid) -> f64 {
+    (membrane.length / (2.0 * grid.nx as f64)).min(membrane.width / (2.0 * grid.ny as f64))
 }
 
 fn steady_basis(settings: &ForwardSettings) -> ModalBasis {
@@ -539,8 +542,7 @@ pub fn forward_series(
             (s.patches.len(), half, shortest, omega)
         }
         Actuators::Grid(g) => {
-            let half = (membrane.length / (2.0 * g.grid.nx as f64))
-                .min(membrane.width / (2.0 * g.grid.ny as f64));
+            let half = grid_half_width(&membrane, &g.grid);
             let shortest = g.times.windows(2).map(|w| w[1] - w[0]).reduce(f64::min);
             (g.grid.len(), half, shortest, None)
         }

@@ -386,25 +386,15 @@ impl Model<'_> {
         for i in 2..n {
             res[i] = -dq[i] / g.r[i];
         }
-        // the tension rows, from the steady layout
-        let u = {
+        // the tension rows, from the steady layout (this model has tension when they exist)
+        let mut sjac = Mat::<f64>::zeros(0, 0);
+        if self.tension {
             let mut u = d.to_vec();
             u.extend(p.iter().copied());
             u.extend(t.iter().copied());
-            u
-        };
-        let mut sres = vec![0.0; 3 * n];
-        let mut sjac = Mat::<f64>::zeros(3 * n, 3 * n);
-        let full = Model {
-            g,
-            alpha: self.alpha,
-            beta: self.beta,
-            nu: self.nu,
-            f: self.f.clone(),
-            tension: true,
-        };
-        if self.tension {
-            full.elastic_rows(&u, &mut sres, &mut sjac);
+            let mut sres = vec![0.0; 3 * n];
+            sjac = Mat::<f64>::zeros(3 * n, 3 * n);
+            self.elastic_rows(&u, &mut sres, &mut sjac);
             res[n..2 * n].copy_from_slice(&sres[2 * n..3 * n]);
         }
         if !want_jac {
@@ -769,7 +759,6 @@ fn refine_steady(s: &AxisymSettings, start: Option<(&EvenGrid, &[f64])>) -> Resu
         return Err(Error::NotConverged("no grid was tried".into()));
     };
     if change <= 100.0 * s.tolerance {
-        let n = g.len();
         let model = Model {
             g: &g,
             alpha: s.alpha,
@@ -783,7 +772,6 @@ fn refine_steady(s: &AxisymSettings, start: Option<(&EvenGrid, &[f64])>) -> Resu
             .0
             .iter()
             .fold(0.0f64, |m, v| m.max(v.abs()));
-        let _ = n;
         return Ok((g, u, r, change, its, cont));
     }
     Err(Error::NotConverged(format!(
@@ -879,14 +867,18 @@ fn report_solution(
     })
 }
 
-/// Solves the steady state, refining the grid until the peak values settle.
-pub fn solve_steady(settings: &AxisymSettings) -> Result<AxisymSolution> {
-    settings.validate()?;
+/// The steady solution of `s` (its time ignored), refined, from an optional seed; returns
+/// the grid and unknowns too, to seed the next solve of a sweep.
+fn steady_solution(
+    s: &AxisymSettings,
+    seed: Option<(&EvenGrid, &[f64])>,
+) -> Result<(AxisymSolution, EvenGrid, Vec<f64>)> {
     let start = Instant::now();
-    let mut s = settings.clone();
+    let mut s = s.clone();
     s.time = None;
-    let (g, u, residual, change, its, cont) = refine_steady(&s, None)?;
-    report_solution(
+    s.validate()?;
+    let (g, u, residual, change, its, cont) = refine_steady(&s, seed)?;
+    let sol = report_solution(
         &s,
         &g,
         &u,
@@ -898,7 +890,14 @@ pub fn solve_steady(settings: &AxisymSettings) -> Result<AxisymSolution> {
         start,
         None,
         vec![],
-    )
+    )?;
+    Ok((sol, g, u))
+}
+
+/// Solves the steady state, refining the grid until the peak values settle.
+pub fn solve_steady(settings: &AxisymSettings) -> Result<AxisymSolution> {
+    settings.validate()?;
+    Ok(steady_solution(settings, None)?.0)
 }
 
 /// Steady states along `alphas` (increasing) at one $\beta$, each continued from the last
@@ -908,29 +907,13 @@ pub fn sweep_alpha(settings: &AxisymSettings, alphas: &[f64]) -> Result<Vec<Axis
     let mut out = vec![];
     let mut last: Option<(EvenGrid, Vec<f64>)> = None;
     for &a in alphas {
-        let start = Instant::now();
-        let mut s = settings.clone();
-        s.alpha = a;
-        s.time = None;
-        s.validate()?;
+        let s = AxisymSettings {
+            alpha: a,
+            ..settings.clone()
+        };
         let seed = last.as_ref().map(|(g, u)| (g, u.as_slice()));
-        let (g, u, residual, change, its, cont) = refine_steady(&s, seed)?;
-        out.push(
-            report_solution(
-                &s,
-                &g,
-                &u,
-                true,
-                residual,
-                change,
-                its,
-                cont,
-                start,
-                None,
-                vec![],
-            )?
-            .report,
-        );
+        let (sol, g, u) = steady_solution(&s, seed)?;
+        out.push(sol.report);
         last = Some((g, u));
     }
     Ok(out)
