@@ -24,21 +24,21 @@
 //! solution is finally projected onto the bounds (an interior-point iterate may sit a hair
 //! outside).
 
-use clarabel::solver::SolverStatus;
-use faer::Mat;
 use serde::Serialize;
 use std::f64::consts::PI;
 use std::time::Instant;
 
-use crate::design::{evaluate, setup, DesignSettings, Modes, Resolution};
+use crate::basis::ModalBasis;
+use crate::constrained::{ConstraintReport, QpStatus, SolveOptions};
+use crate::constraints::Limits;
+use crate::design::{design, DesignSettings, Modes, Resolution};
 use crate::error::{invalid, Result};
 use crate::field::{GridField, ModalField};
-use crate::methods::{full_system, solve_design};
+use crate::operator::SpectralQuadratic;
 use crate::patches::PatchGrid;
-use crate::qp::{solve_bounded, ActiveSetReport, Bounds, Qp, QpSolution};
 use crate::scene::{Hardware, Scaling, Scene};
-use crate::solve::Method;
-use crate::target::Target;
+use crate::spectral::{analyse, SpectralProblem};
+use crate::target::{CoefficientTable, Target};
 
 /// Validity of the linear model for this design (paper §2, eq. 2.1 and Fig. 3e).
 #[derive(Clone, Debug, Serialize)]
@@ -82,19 +82,6 @@ pub struct NonlinearEstimate {
     pub tension_ratio: f64,
 }
 
-/// What clarabel reported.
-#[derive(Clone, Debug, Serialize)]
-pub struct SolverReport {
-    pub status: String,
-    /// clarabel's interior-point iterations, summed over the active-set rounds.
-    pub iterations: u32,
-    /// How the active set was found and certified (see [`BoundedSettings`]).
-    pub active_set: ActiveSetReport,
-    /// Relative objective $\|\tilde d - h t\|^2/\|h t\|^2$ at the projected solution.
-    pub objective: f64,
-    pub solve_ms: f64,
-}
-
 /// The numbers a user needs from a bounded design (`report.json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct SceneReport {
@@ -126,7 +113,8 @@ pub struct SceneReport {
     pub per_patch_max: f64,
     /// V/m (field hardware) or V (zeta hardware) the unbounded design would need at most.
     pub unbounded_per_patch_max_abs: f64,
-    pub solver: SolverReport,
+    /// The constrained solve: route, status, iterations, what binds, the certificate.
+    pub solver: ConstraintReport,
     pub validity: Validity,
     /// How fast the device can move (paper §4), in seconds.
     pub time_scales_s: SceneTimeScales,
@@ -250,26 +238,32 @@ pub fn design_scene_with(
         membrane: scaling.membrane,
         ..DesignSettings::default()
     };
-    let su = setup(target, &settings)?;
-    let n_render = settings.render_nodes();
-    let min_norm = solve_design(&su, Method::Spectral, None)?;
-    let (unbounded, mut warnings) = (min_norm.amplitudes, min_norm.warnings);
-    let unbounded_eval = evaluate(&su, &unbounded, n_render);
-
-    // Full (gauge-singular) Gram form of the objective.
-    let (a_full, b_full) = full_system(&su);
-    let c = su.norm_sq;
+    // the unbounded (minimum-norm) spectral design fixes the modes
+    let unbounded_design = design(target, &settings)?;
+    let mut warnings = unbounded_design.report.warnings.clone();
+    let unbounded = &unbounded_design.amplitudes;
+    let m = unbounded_design.report.modes;
+    let membrane = scaling.membrane;
+    let norm_sq = target.norm_sq(&membrane);
+    let table = CoefficientTable::new(target, &membrane);
+    let basis = ModalBasis {
+        membrane,
+        modes_x: m,
+        modes_y: m,
+        lambda: scaling.lambda,
+        time,
+    };
+    let problem = SpectralProblem::new(&grid, &basis, table.reader(m, m));
 
     let act = &scene.actuation;
     let k = scaling.deformation_factor;
     let h = scene.target.height;
-    let (sigma, bounds) = match act.hardware {
+    // sigma: the slip scale; (lo, hi): the box of x = s / sigma; alpha: per-patch value of x
+    let (sigma, lo, hi, alpha, homogeneous) = match act.hardware {
         Hardware::Field => {
             let zeta = act.zeta.unwrap_or_default();
-            (
-                zeta.abs() * act.field_max,
-                Bounds::Box { lo: -1.0, hi: 1.0 },
-            )
+            let sigma = zeta.abs() * act.field_max;
+            (sigma, -1.0, 1.0, sigma / zeta, false)
         }
         Hardware::Zeta => {
             let (zmin, zmax) = (
@@ -283,22 +277,14 @@ pub fn design_scene_with(
                 ));
             }
             match act.field {
-                Some(e) => (
-                    zabs * e,
-                    Bounds::Box {
-                        lo: zmin / zabs,
-                        hi: zmax / zabs,
-                    },
-                ),
-                None => (
-                    zabs * act.field_max,
-                    Bounds::Cone {
-                        lo: zmin / zabs,
-                        hi: zmax / zabs,
-                    },
-                ),
+                Some(e) => (zabs * e, zmin / zabs, zmax / zabs, zabs, false),
+                None => (zabs * act.field_max, zmin / zabs, zmax / zabs, zabs, true),
             }
         }
+    };
+    let unit = match act.hardware {
+        Hardware::Field => " V/m",
+        Hardware::Zeta => " V",
     };
     let kappa = -k * sigma / h;
     let dead: Vec<usize> = scene
@@ -306,44 +292,59 @@ pub fn design_scene_with(
         .iter()
         .map(|(p, q)| q * grid.nx + p)
         .collect();
-    let live: Vec<usize> = (0..grid.len()).filter(|i| !dead.contains(i)).collect();
-
-    let t_qp = Instant::now();
-    let QpSolution {
-        x: x_live,
-        e,
-        status,
-        iterations,
-        active_set,
-    } = solve_qp(&a_full, &b_full, c, kappa, &live, bounds, qp_settings)?;
-    let solve_ms = t_qp.elapsed().as_secs_f64() * 1e3;
-    if !matches!(status, SolverStatus::Solved) {
-        warnings.push(format!("the QP solver stopped with status {status:?}"));
+    let limits = Limits::new(
+        &grid,
+        &act.constraints(),
+        alpha,
+        unit,
+        lo,
+        hi,
+        &dead,
+        homogeneous,
+    )?;
+    let op = SpectralQuadratic::new(&grid, &problem.sums, membrane.parseval(), norm_sq, kappa);
+    let sol = crate::constrained::solve(
+        &op,
+        &limits,
+        SolveOptions {
+            gap_rel: qp_settings.gap_rel,
+            active_set: qp_settings.active_set,
+        },
+    )?;
+    if sol.report.status == QpStatus::AlmostSolved {
+        warnings.push("the QP was solved only to clarabel's reduced tolerances".into());
     }
-    let certified = qp_settings.gap_rel * active_set.objective;
-    if !active_set.full_qp && active_set.optimality_gap > certified {
-        warnings.push(format!(
-            "the bounded design is certified optimal only to {:.1e} in the squared relative error (asked {certified:.1e})",
-            active_set.optimality_gap
-        ));
+    if let Some(a) = &sol.report.active_set {
+        let certified = qp_settings.gap_rel * a.objective;
+        if !a.full_qp && a.optimality_gap > certified {
+            warnings.push(format!(
+                "the bounded design is certified optimal only to {:.1e} in the squared relative error (asked {certified:.1e})",
+                a.optimality_gap
+            ));
+        }
     }
-    let mut x = vec![0.0; grid.len()];
-    for (&i, v) in live.iter().zip(&x_live) {
-        x[i] = *v;
-    }
+    let (x, e) = (&sol.x, sol.e);
     let slip: Vec<f64> = x.iter().map(|v| sigma * v).collect();
     let amp: Vec<f64> = x.iter().map(|v| kappa * v).collect();
-    let ev = evaluate(&su, &amp, n_render);
+    let ahat = analyse(&grid, &amp);
+    let error_sq = problem.error_sq(&ahat, norm_sq);
+    let coeffs = problem.into_deformation(&ahat);
 
-    // bounds at which each live patch sits
-    let (lo_b, hi_b, shared_field) = match bounds {
-        Bounds::Box { lo, hi } => (lo, hi, act.field.filter(|_| act.hardware == Hardware::Zeta)),
-        Bounds::Cone { lo, hi } => (lo * e, hi * e, Some(e * act.field_max)),
+    let shared_field = match act.hardware {
+        Hardware::Zeta if homogeneous => Some(e * act.field_max),
+        Hardware::Zeta => act.field,
+        Hardware::Field => None,
     };
-    let span = (hi_b - lo_b).abs().max(f64::MIN_POSITIVE);
-    let bounds_active = live
-        .iter()
-        .filter(|&&i| (x[i] - lo_b).abs() <= 1e-6 * span || (hi_b - x[i]).abs() <= 1e-6 * span)
+    let scale_e = if homogeneous { e } else { 1.0 };
+    let (lo_b, hi_b) = (lo * scale_e, hi * scale_e);
+    let span = (hi_b - lo_b).abs();
+    let dead_set: std::collections::BTreeSet<usize> = dead.iter().copied().collect();
+    let bounds_active = (0..grid.len())
+        .filter(|i| !dead_set.contains(i))
+        .filter(|&i| {
+            let tol = 1e-6 * span.max(f64::MIN_POSITIVE);
+            (x[i] - lo_b).abs() <= tol || (hi_b - x[i]).abs() <= tol
+        })
         .count();
     let per_patch: Vec<f64> = match act.hardware {
         Hardware::Field => slip.iter().map(|s| s / act.zeta.unwrap_or(1.0)).collect(),
@@ -368,18 +369,15 @@ pub fn design_scene_with(
 
     // metres
     let deformation = ModalField {
-        membrane: ev.deformation.membrane,
+        membrane,
         coeffs: {
-            let mut c = ev.deformation.coeffs.clone();
+            let mut c = coeffs;
             c *= faer::Scale(h);
             c
         },
     };
-    let rendered = GridField {
-        nx: ev.rendered.nx,
-        ny: ev.rendered.ny,
-        values: ev.rendered.values.iter().map(|v| v * h).collect(),
-    };
+    let n_render = settings.render_nodes();
+    let rendered = deformation.evaluate(n_render, n_render);
     let validity = validity(&scaling, &deformation, &rendered, n_render);
     warnings.extend(validity.warnings.iter().cloned());
     let ts = crate::timeline::TimeScales::of_grid(&scaling.membrane, scaling.lambda, &grid);
@@ -393,30 +391,24 @@ pub fn design_scene_with(
         time_scales_s,
         resolution: Resolution(grid),
         hardware: act.hardware,
-        modes: su.block.basis.modes_x,
-        evaluation_modes: su.far.basis.modes_x,
+        modes: m,
+        evaluation_modes: m,
         scaling,
         time,
         time_s: scene.target.time,
         target_height: h,
-        rel_l2_error: ev.rel_l2_error,
-        unbounded_rel_l2_error: unbounded_eval.rel_l2_error,
+        rel_l2_error: (error_sq / norm_sq).sqrt(),
+        unbounded_rel_l2_error: unbounded_design.report.rel_l2_error,
         bounds_active,
         patches: grid.len(),
-        dead_patches: dead.len(),
+        dead_patches: dead_set.len(),
         deformation_max: rendered.max(),
         deformation_min: rendered.min(),
         shared_field,
         per_patch_min: per_patch.iter().copied().fold(f64::INFINITY, f64::min),
         per_patch_max: per_patch.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         unbounded_per_patch_max_abs,
-        solver: SolverReport {
-            status: format!("{status:?}"),
-            iterations,
-            active_set,
-            objective: ev.rel_l2_error.powi(2),
-            solve_ms,
-        },
+        solver: sol.report,
         validity,
         warnings,
         total_ms: start.elapsed().as_secs_f64() * 1e3,
@@ -430,31 +422,6 @@ pub fn design_scene_with(
         rendered,
         report,
     })
-}
-
-/// Solves the scaled QP over the live patches (module docs).
-fn solve_qp(
-    a: &Mat<f64>,
-    b: &[f64],
-    c: f64,
-    kappa: f64,
-    live: &[usize],
-    bounds: Bounds,
-    settings: &BoundedSettings,
-) -> Result<QpSolution> {
-    let pscale = 2.0 * kappa * kappa / c;
-    let p = Mat::from_fn(live.len(), live.len(), |i, j| {
-        pscale * a[(live[i], live[j])]
-    });
-    let q: Vec<f64> = live.iter().map(|&i| -2.0 * kappa * b[i] / c).collect();
-    let qp = Qp {
-        p: &p,
-        q: &q,
-        constant: 1.0,
-        bounds,
-        gap_rel: settings.gap_rel,
-    };
-    solve_bounded(&qp, settings.active_set)
 }
 
 /// $\alpha$, slopes, deflection and $\epsilon$ of a deformation in metres.

@@ -16,6 +16,8 @@ use serde::{Serialize, Serializer};
 use std::time::Instant;
 
 use crate::basis::{validate_lambda_time, Membrane, ModalBasis};
+use crate::constrained::ConstraintReport;
+use crate::constraints::Constraints;
 use crate::error::{invalid, Result};
 use crate::field::{GridField, ModalField};
 use crate::gram::{auto_modes, target_tail_sq, ModalBlock};
@@ -67,6 +69,8 @@ pub struct DesignSettings {
     pub render_points: Option<usize>,
     /// Ridge weight for `tikhonov`; `None` picks it from the L-curve.
     pub ridge: Option<f64>,
+    /// The hardware's limits (spectral method only); the default constrains nothing.
+    pub constraints: Constraints,
 }
 
 impl Default for DesignSettings {
@@ -80,6 +84,7 @@ impl Default for DesignSettings {
             membrane: Membrane::default(),
             render_points: None,
             ridge: None,
+            constraints: Constraints::default(),
         }
     }
 }
@@ -115,6 +120,13 @@ impl DesignSettings {
                     "ridge must be finite and positive (got {mu})"
                 )));
             }
+        }
+        self.constraints.validate(&self.grid)?;
+        if !self.constraints.is_empty() && self.method != Method::Spectral {
+            return Err(invalid(format!(
+                "constraints are solved on the spectral operator: drop --method {} (or use spectral)",
+                self.method.name()
+            )));
         }
         if let Some(n) = self.render_points {
             if n < 2 {
@@ -201,6 +213,10 @@ pub struct DesignReport {
     pub residual_check: Option<f64>,
     /// The ridge weight $\mu$ (tikhonov).
     pub ridge: Option<f64>,
+    /// The constrained solve, when the design has constraints: route, status, what binds.
+    pub constraints: Option<ConstraintReport>,
+    /// The error of the same design without its constraints.
+    pub unconstrained_rel_l2_error: Option<f64>,
     /// The method broke down and produced no design (the amplitudes are zero).
     pub failed: bool,
     pub warnings: Vec<String>,
@@ -382,6 +398,8 @@ struct Core {
     condition: Option<f64>,
     residual: Option<f64>,
     ridge: Option<f64>,
+    constraints: Option<ConstraintReport>,
+    unconstrained_rel_l2_error: Option<f64>,
     failed: bool,
     warnings: Vec<String>,
     timings: Timings,
@@ -497,6 +515,8 @@ fn dense_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
         condition: out.condition,
         residual: out.residual,
         ridge: out.ridge,
+        constraints: None,
+        unconstrained_rel_l2_error: None,
         failed: out.failed,
         warnings: out.warnings,
         timings: Timings {
@@ -579,10 +599,55 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     // the decoupled solve itself ran inside the mode choice; what remains is synthesis
     let t_gram = ms(t1);
     let t2 = Instant::now();
-    let amplitudes = synthesise(&grid, &ahat);
+    let (amplitudes, ahat, error_sq, constraints, unconstrained) = if settings
+        .constraints
+        .is_empty()
+    {
+        (synthesise(&grid, &ahat), ahat, error_sq, None, None)
+    } else {
+        let op = crate::operator::SpectralQuadratic::new(
+            &grid,
+            &problem.sums,
+            membrane.parseval(),
+            norm_sq,
+            1.0,
+        );
+        let (lo, hi) = settings.constraints.bounds();
+        let limits = crate::constraints::Limits::new(
+            &grid,
+            &settings.constraints,
+            1.0,
+            "",
+            lo,
+            hi,
+            &[],
+            false,
+        )?;
+        let sol = crate::constrained::solve(
+            &op,
+            &limits,
+            crate::constrained::SolveOptions {
+                gap_rel: 1e-9,
+                active_set: true,
+            },
+        )?;
+        if sol.report.status == crate::constrained::QpStatus::AlmostSolved {
+            early_warnings.push(
+                "the constrained QP was solved only to clarabel's reduced tolerances".into(),
+            );
+        }
+        let ahat_c = crate::spectral::analyse(&grid, &sol.x);
+        let e = problem.error_sq(&ahat_c, norm_sq);
+        let unconstrained = (error_sq / norm_sq).sqrt();
+        (sol.x, ahat_c, e, Some(sol.report), Some(unconstrained))
+    };
     let t_solve = ms(t2);
     let t3 = Instant::now();
-    let residual = problem.residual_check(&amplitudes);
+    let residual = if constraints.is_none() {
+        Some(problem.residual_check(&amplitudes))
+    } else {
+        None
+    };
     let condition = problem.condition();
     let rank = problem.rank();
     let m = problem.basis.modes_x;
@@ -612,7 +677,7 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
             ));
         }
     }
-    if crate::methods::residual_lost(residual) {
+    if let Some(residual) = residual.filter(|r| crate::methods::residual_lost(*r)) {
         warnings.push(format!(
             "spectral: the round trip through the patch basis misses by {residual:.1e}: the amplitudes do not reproduce the design"
         ));
@@ -634,8 +699,10 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
         basis,
         rank,
         condition,
-        residual: Some(residual),
+        residual,
         ridge: None,
+        constraints,
+        unconstrained_rel_l2_error: unconstrained,
         failed: false,
         warnings,
         timings: Timings {
@@ -698,6 +765,8 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
         condition_estimate: core.condition,
         residual_check: core.residual,
         ridge: core.ridge,
+        constraints: core.constraints,
+        unconstrained_rel_l2_error: core.unconstrained_rel_l2_error,
         failed: core.failed,
         warnings: core.warnings,
         timings_ms: core.timings,

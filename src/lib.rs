@@ -31,6 +31,8 @@ pub mod axisym;
 mod basis;
 mod bounded;
 mod chart;
+mod constrained;
+mod constraints;
 mod design;
 mod drive;
 mod error;
@@ -39,6 +41,7 @@ mod forward;
 mod gram;
 mod huge_pages;
 mod methods;
+mod operator;
 mod output;
 mod patches;
 mod pictures;
@@ -64,8 +67,10 @@ pub use axisym::{
 pub use basis::{Membrane, ModalBasis};
 pub use bounded::{
     design_scene, design_scene_with, BoundedSettings, NonlinearEstimate, SceneDesign, SceneReport,
-    SceneTimeScales, SolverReport, Validity,
+    SceneTimeScales, Validity,
 };
+pub use constrained::{ActiveConstraints, ConstraintReport, QpStatus, Route};
+pub use constraints::{parse_stuck, parse_tie, Constraints};
 pub use chart::{png as chart_png, svg as chart_svg, Panel, Series};
 pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};
 pub use drive::{Drive, Sine, Steps};

@@ -72,6 +72,8 @@ enum Command {
         full_qp: bool,
         #[command(flatten)]
         in_time: TimeDesign,
+        #[command(flatten)]
+        limits: LimitArgs,
     },
     /// Compare D x D resolutions: every combination in parallel, `sweep.csv` and charts.
     Sweep {
@@ -189,6 +191,59 @@ enum Command {
     },
 }
 
+/// The hardware's limits on a plain (dimensionless) design.
+#[derive(clap::Args)]
+struct LimitArgs {
+    /// Lower bound on every amplitude.
+    #[arg(long, allow_negative_numbers = true)]
+    amplitude_min: Option<f64>,
+    /// Upper bound on every amplitude; alone, |a_i| <= A.
+    #[arg(long, allow_negative_numbers = true)]
+    amplitude_max: Option<f64>,
+    /// |a_i - a_j| <= this over edge-adjacent patches (in x and in y).
+    #[arg(long, allow_negative_numbers = true)]
+    neighbour_max: Option<f64>,
+    /// The neighbour limit also binds diagonal pairs.
+    #[arg(long)]
+    neighbour_diagonal: bool,
+    /// sum |a_i| <= P.
+    #[arg(long, allow_negative_numbers = true)]
+    budget_l1: Option<f64>,
+    /// sum a_i^2 <= P.
+    #[arg(long, allow_negative_numbers = true)]
+    budget_l2: Option<f64>,
+    /// A patch stuck at a value: `row,col,value` (amplitudes.csv layout, row 0 at the top);
+    /// repeatable.
+    #[arg(long, allow_hyphen_values = true)]
+    stuck: Vec<String>,
+    /// Patches wired together: `row,col:row,col:...`; repeatable.
+    #[arg(long)]
+    tie: Vec<String>,
+}
+
+impl LimitArgs {
+    fn constraints(&self) -> eoshape::Result<eoshape::Constraints> {
+        Ok(eoshape::Constraints {
+            amplitude_min: self.amplitude_min,
+            amplitude_max: self.amplitude_max,
+            neighbour_max: self.neighbour_max,
+            neighbour_diagonal: self.neighbour_diagonal,
+            budget_l1: self.budget_l1,
+            budget_l2: self.budget_l2,
+            stuck: self
+                .stuck
+                .iter()
+                .map(|s| eoshape::parse_stuck(s))
+                .collect::<eoshape::Result<_>>()?,
+            tied: self
+                .tie
+                .iter()
+                .map(|s| eoshape::parse_tie(s))
+                .collect::<eoshape::Result<_>>()?,
+        })
+    }
+}
+
 /// The flags of a design in time (`design --frames` / `--velocity`).
 #[derive(clap::Args)]
 struct TimeDesign {
@@ -245,8 +300,14 @@ fn run() -> Result<ExitCode> {
             out,
             full_qp,
             in_time,
+            limits,
             ..
         } => {
+            if !limits.constraints()?.is_empty() {
+                anyhow::bail!(
+                    "--amplitude-*, --neighbour-*, --budget-*, --stuck and --tie constrain a dimensionless design; a scene's limits go in its [actuation] table"
+                );
+            }
             if in_time.any() {
                 anyhow::bail!(
                     "a design in time (--frames, --velocity, --frame-*, --periodic) is dimensionless for now: drop --scene"
@@ -291,7 +352,7 @@ fn run() -> Result<ExitCode> {
                 Hardware::Zeta => "V",
             };
             println!(
-                "bounded rel_l2_error = {:.4e} (unbounded {:.4e}), {} of {} patches at a bound, {} in [{:.4e}, {:.4e}] {unit}, deformation in [{:.4e}, {:.4e}] m, solver {} in {} iterations on {} unknowns ({} of {} patches held at a bound by the active set) -> {}",
+                "bounded rel_l2_error = {:.4e} (unbounded {:.4e}), {} of {} patches at a bound, {} in [{:.4e}, {:.4e}] {unit}, deformation in [{:.4e}, {:.4e}] m, {:?} route {:?} in {} iterations on {} unknowns -> {}",
                 r.rel_l2_error,
                 r.unbounded_rel_l2_error,
                 r.bounds_active,
@@ -301,11 +362,10 @@ fn run() -> Result<ExitCode> {
                 r.per_patch_max,
                 r.deformation_min,
                 r.deformation_max,
+                r.solver.route,
                 r.solver.status,
                 r.solver.iterations,
-                r.solver.active_set.reduced_unknowns,
-                r.solver.active_set.held,
-                r.patches - r.dead_patches,
+                r.solver.unknowns,
                 out.display()
             );
         }
@@ -323,8 +383,13 @@ fn run() -> Result<ExitCode> {
             out,
             full_qp,
             in_time,
+            limits,
         } => {
+            let constraints = limits.constraints()?;
             if in_time.starts() {
+                if !constraints.is_empty() {
+                    anyhow::bail!("a design in time takes no hardware limits yet: drop --amplitude-*, --neighbour-*, --budget-*, --stuck and --tie");
+                }
                 let seq = SequenceArgs {
                     target,
                     resolution,
@@ -365,6 +430,7 @@ fn run() -> Result<ExitCode> {
                 time,
                 method: method.parse::<Method>()?,
                 ridge,
+                constraints,
                 ..DesignSettings::default()
             };
             settings.validate()?;
@@ -391,6 +457,24 @@ fn run() -> Result<ExitCode> {
                 r.timings_ms.total,
                 out.display()
             );
+            if let Some(c) = &r.constraints {
+                let a = &c.active;
+                println!(
+                    "constrained ({:?} route, {:?}): unconstrained rel_l2_error = {:.6e}; at a bound {} lower / {} upper, {} neighbour pairs at the limit, budget_l1 {}, budget_l2 {}, {} stuck, {} tied groups; gap {:.1e}, max violation {:.1e}",
+                    c.route,
+                    c.status,
+                    r.unconstrained_rel_l2_error.unwrap_or(f64::NAN),
+                    a.lower,
+                    a.upper,
+                    a.neighbour,
+                    if a.budget_l1 { "active" } else { "slack" },
+                    if a.budget_l2 { "active" } else { "slack" },
+                    a.stuck,
+                    a.tied_groups,
+                    c.optimality_gap,
+                    c.max_violation
+                );
+            }
             if r.failed {
                 return Ok(ExitCode::from(2));
             }

@@ -108,6 +108,9 @@ pub(crate) struct Qp<'a> {
     pub bounds: Bounds,
     /// $\varepsilon$: the certificate asks $G \le \varepsilon f$.
     pub gap_rel: f64,
+    /// A lower bound on the optimum (the unconstrained objective): clarabel's absolute
+    /// gap tolerance is $\varepsilon$ times it, as its objective omits the constant.
+    pub floor: f64,
 }
 
 /// Solves `qp`: by the active-set reduction (module docs) or, with `active_set` false, as
@@ -155,7 +158,7 @@ fn solve_from(qp: &Qp, mut hold: Vec<Hold>, predicted: Predicted) -> Result<QpSo
             hold.iter_mut().for_each(|h| *h = Hold::Free);
         }
         rounds += 1;
-        let (x, e, status, it) = solve_reduced(qp.p, qp.q, qp.bounds, &hold)?;
+        let (x, e, status, it) = solve_reduced(qp.p, qp.q, qp.bounds, &hold, gap_tolerance(qp))?;
         iterations += it;
         let g: Vec<f64> = matvec(qp.p, &x)
             .iter()
@@ -198,6 +201,12 @@ fn solve_from(qp: &Qp, mut hold: Vec<Hold>, predicted: Predicted) -> Result<QpSo
     }
 }
 
+/// clarabel's absolute gap tolerance for `qp` (see [`Qp::floor`]); rounding of an objective
+/// of order `constant` sets the least.
+pub(crate) fn gap_tolerance(qp: &Qp) -> f64 {
+    (qp.gap_rel * qp.floor).max(1e-15 * qp.constant.abs().max(1.0))
+}
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
@@ -228,6 +237,7 @@ fn solve_reduced(
     q: &[f64],
     bounds: Bounds,
     hold: &[Hold],
+    tol_abs: f64,
 ) -> Result<(Vec<f64>, f64, SolverStatus, u32)> {
     let n = q.len();
     let (lo, hi) = bounds.lo_hi();
@@ -303,7 +313,7 @@ fn solve_reduced(
     let (z, status, iterations) = if nv == 0 {
         (Vec::new(), SolverStatus::Solved, 0)
     } else {
-        run_clarabel(&pr, &qr, &g, &hv)?
+        run_clarabel(&pr, &qr, &g, &hv, tol_abs)?
     };
     let e = if cone { z[nf].clamp(0.0, 1.0) } else { 1.0 };
     let mut x: Vec<f64> = held.iter().map(|c| c * e).collect();
@@ -320,6 +330,7 @@ fn run_clarabel(
     q: &[f64],
     g: &CscMatrix<f64>,
     h: &[f64],
+    tol_abs: f64,
 ) -> Result<(Vec<f64>, SolverStatus, u32)> {
     let cones = [SupportedConeT::NonnegativeConeT(h.len())];
     // faer's supernodal LDL^T for the KKT system: the Hessian block is dense. Measured on
@@ -331,6 +342,8 @@ fn run_clarabel(
         .iterative_refinement_enable(false)
         .max_threads(1)
         .max_iter(200)
+        .tol_gap_abs(tol_abs)
+        .tol_gap_rel(1e-14)
         .build()
         .map_err(|e| Error::LinearAlgebra(format!("QP settings: {e:?}")))?;
     let mut solver = DefaultSolver::new(p, q, g, h, &cones, settings)
@@ -385,6 +398,7 @@ mod tests {
             constant,
             bounds,
             gap_rel: 1e-8,
+            floor: 0.0,
         }
     }
 

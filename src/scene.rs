@@ -96,6 +96,37 @@ pub struct Actuation {
     /// `[row, col]` pairs in the amplitudes.csv layout (row 0 = top) held at zero.
     #[serde(default)]
     pub dead: Vec<[usize; 2]>,
+    /// V/m (field hardware) or V (zeta hardware): $|v_i - v_j|$ over edge-adjacent patches.
+    pub neighbour_max: Option<f64>,
+    /// The neighbour limit binds diagonal pairs too.
+    #[serde(default)]
+    pub neighbour_diagonal: bool,
+    /// $\sum_i|v_i|$ at most this (V/m or V).
+    pub budget_l1: Option<f64>,
+    /// $\sum_i v_i^2$ at most this ((V/m)² or V²).
+    pub budget_l2: Option<f64>,
+    /// `[row, col, value]`: patches stuck at a value (V/m or V).
+    #[serde(default)]
+    pub stuck: Vec<(usize, usize, f64)>,
+    /// Groups of `[row, col]` patches wired together.
+    #[serde(default)]
+    pub tied: Vec<Vec<[usize; 2]>>,
+}
+
+impl Actuation {
+    /// The limits beyond the hardware's own bounds, in its units.
+    pub fn constraints(&self) -> crate::constraints::Constraints {
+        crate::constraints::Constraints {
+            amplitude_min: None,
+            amplitude_max: None,
+            neighbour_max: self.neighbour_max,
+            neighbour_diagonal: self.neighbour_diagonal,
+            budget_l1: self.budget_l1,
+            budget_l2: self.budget_l2,
+            stuck: self.stuck.clone(),
+            tied: self.tied.clone(),
+        }
+    }
 }
 
 /// What to make.
@@ -229,6 +260,7 @@ impl Scene {
                 )));
             }
         }
+        a.constraints().validate(&grid)?;
         let t = &self.target;
         positive("target.height", t.height)?;
         if let Some(time) = t.time {

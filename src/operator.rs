@@ -1,0 +1,235 @@
+//! The spectral design's objective as an operator on patch amplitudes: exact, with no Gram
+//! matrix.
+//!
+//! With $\hat a = \Phi a = C^\top a S$ the DCT-II × DST-II of the amplitudes and $N$, $K$ the
+//! class sums of [`crate::spectral`], the squared relative error over the solve's modes is
+//! (Parseval, eq. 5.1, with $w = l_xl_y/4$ and $c = \|t\|^2$)
+//! $$E(a) = 1 + \frac{w}{c}\sum_{jl}\big(K_{jl}\hat a_{jl}^2 - 2N_{jl}\hat a_{jl}\big)
+//!   = \tfrac12 a^\top P a + q^\top a + 1,\qquad
+//!   P = \Phi^\top\operatorname{diag}(h)\,\Phi,\quad h = \frac{2w}{c}K,\quad
+//!   q = -\frac{2w}{c}\Phi^\top N.$$
+//! The rows of $\Phi$ are orthogonal, $\Phi\Phi^\top = \operatorname{diag}(c_js_l)$, so with
+//! $U = \operatorname{diag}(c_js_l)^{-1/2}\Phi$ orthogonal, $P = U^\top\operatorname{diag}(h_{jl}c_js_l)U$
+//! and every shifted solve is two transforms:
+//! $$(P + \sigma I)^{-1} r = \Phi^{-1}\Big[\frac{(\Phi r)_{jl}}{h_{jl}c_js_l + \sigma}\Big].$$
+//!
+//! **Dense $P$ in $O(D^4)$.** With $\theta_p = (2p+1)\pi/(2D_x)$ (0-based $p$),
+//! $\cos j\theta_p\cos j\theta_{p'} = \tfrac12[\cos\tfrac{j(p-p')\pi}{D_x} + \cos\tfrac{j(p+p'+1)\pi}{D_x}]$
+//! and $\sin l\varphi_q\sin l\varphi_{q'} = \tfrac12[\cos\tfrac{l(q-q')\pi}{D_y} - \cos\tfrac{l(q+q'+1)\pi}{D_y}]$,
+//! so every entry of $P$ is a sum of four values of
+//! $G_{qq'}(k) = \sum_j m_j(q,q')\cos\tfrac{jk\pi}{D_x}$, $m_j(q,q') = \tfrac12[H_j(|q-q'|) - H_j(q+q'+1)]$,
+//! $H_j(k) = \sum_l h_{jl}\cos\tfrac{lk\pi}{D_y}$: no $n^3$ product.
+
+use faer::Mat;
+use std::f64::consts::PI;
+
+use crate::patches::PatchGrid;
+use crate::spectral::{analyse, col_norm, synthesise, Sums};
+
+/// $E(a) = \tfrac12a^\top Pa + q^\top a + 1$ of the module docs, for amplitudes scaled by
+/// `scale` ($a = \kappa x$: the operator acts on $x$).
+#[derive(Clone, Debug)]
+pub(crate) struct SpectralQuadratic {
+    pub grid: PatchGrid,
+    /// $\kappa^2 h_{jl}$ at `(l-1) D_x + j` (0 on the gauge class).
+    h: Vec<f64>,
+    /// $\kappa\,\tfrac{2w}{c}N_{jl}$.
+    g: Vec<f64>,
+    /// $c_js_l$.
+    cs: Vec<f64>,
+    /// $q = -\Phi^\top g$ in patch space.
+    pub q: Vec<f64>,
+}
+
+impl SpectralQuadratic {
+    /// The operator of the class sums `sums` with Parseval weight `w` and $c = \|t\|^2$, in
+    /// the unknowns $x = a/\kappa$.
+    pub fn new(grid: &PatchGrid, sums: &Sums, w: f64, c: f64, kappa: f64) -> SpectralQuadratic {
+        let (dx, dy) = (grid.nx, grid.ny);
+        let f = 2.0 * w / c;
+        let h: Vec<f64> = sums
+            .denom
+            .iter()
+            .enumerate()
+            .map(|(i, k)| if i % dx == 0 { 0.0 } else { f * k * kappa * kappa })
+            .collect();
+        let g: Vec<f64> = sums
+            .numer
+            .iter()
+            .enumerate()
+            .map(|(i, n)| if i % dx == 0 { 0.0 } else { f * n * kappa })
+            .collect();
+        let cs: Vec<f64> = (0..dx * dy)
+            .map(|i| col_norm(i % dx, dx, i / dx + 1, dy))
+            .collect();
+        let q: Vec<f64> = adjoint(grid, &g, &cs).iter().map(|v| -v).collect();
+        SpectralQuadratic { grid: *grid, h, g, cs, q }
+    }
+
+    /// Number of unknowns.
+    pub fn len(&self) -> usize {
+        self.q.len()
+    }
+
+    /// $Px$.
+    pub fn apply(&self, x: &[f64]) -> Vec<f64> {
+        let xh = analyse(&self.grid, x);
+        let v: Vec<f64> = xh.iter().zip(&self.h).map(|(a, h)| a * h).collect();
+        adjoint(&self.grid, &v, &self.cs)
+    }
+
+    /// $E(x)$, from the transform of $x$ alone.
+    pub fn objective(&self, x: &[f64]) -> f64 {
+        let xh = analyse(&self.grid, x);
+        1.0 + xh
+            .iter()
+            .zip(&self.h)
+            .zip(&self.g)
+            .map(|((a, h), g)| 0.5 * h * a * a - g * a)
+            .sum::<f64>()
+    }
+
+    /// $\nabla E = Px + q$.
+    pub fn gradient(&self, x: &[f64]) -> Vec<f64> {
+        let mut p = self.apply(x);
+        for (a, b) in p.iter_mut().zip(&self.q) {
+            *a += b;
+        }
+        p
+    }
+
+    /// $(P + \sigma I)^{-1} r$ ($\sigma > 0$; on the gauge class it is $r/\sigma$).
+    pub fn solve_shifted(&self, r: &[f64], sigma: f64) -> Vec<f64> {
+        let rh = analyse(&self.grid, r);
+        let v: Vec<f64> = rh
+            .iter()
+            .zip(&self.h)
+            .zip(&self.cs)
+            .map(|((a, h), cs)| a / (h * cs + sigma))
+            .collect();
+        synthesise(&self.grid, &v)
+    }
+
+    /// The unconstrained minimiser of least norm, $P^+(-q)$.
+    pub fn minimiser(&self) -> Vec<f64> {
+        let v: Vec<f64> = self
+            .g
+            .iter()
+            .zip(&self.h)
+            .map(|(g, h)| if *h > 0.0 { g / h } else { 0.0 })
+            .collect();
+        synthesise(&self.grid, &v)
+    }
+
+    /// The dense $P$ (module docs), $n\times n$ in patch order $qD_x + p$.
+    pub fn dense(&self) -> Mat<f64> {
+        let (dx, dy) = (self.grid.nx, self.grid.ny);
+        let cos_y: Vec<f64> = (0..2 * dy).map(|i| (PI * i as f64 / dy as f64).cos()).collect();
+        let cos_x: Vec<f64> = (0..2 * dx).map(|i| (PI * i as f64 / dx as f64).cos()).collect();
+        // H_j(k) for k in 0..2 D_y, at [j][k]
+        let mut hj = vec![0.0; dx * 2 * dy];
+        for j in 0..dx {
+            for k in 0..2 * dy {
+                let mut s = 0.0;
+                for l in 1..=dy {
+                    s += self.h[(l - 1) * dx + j] * cos_y[(l * k) % (2 * dy)];
+                }
+                hj[j * 2 * dy + k] = s;
+            }
+        }
+        let n = dx * dy;
+        let mut p = Mat::<f64>::zeros(n, n);
+        let mut m = vec![0.0; dx];
+        let mut gk = vec![0.0; 2 * dx];
+        for q in 0..dy {
+            for q2 in q..dy {
+                let (d, s) = ((q2 - q), q + q2 + 1);
+                for (j, mj) in m.iter_mut().enumerate() {
+                    let row = &hj[j * 2 * dy..(j + 1) * 2 * dy];
+                    *mj = 0.5 * (row[d] - row[s]);
+                }
+                for (k, gv) in gk.iter_mut().enumerate() {
+                    let mut s = 0.0;
+                    for (j, mj) in m.iter().enumerate() {
+                        s += mj * cos_x[(j * k) % (2 * dx)];
+                    }
+                    *gv = s;
+                }
+                for pp in 0..dx {
+                    for p2 in 0..dx {
+                        let v = 0.5 * (gk[pp.abs_diff(p2)] + gk[pp + p2 + 1]);
+                        p[(q * dx + pp, q2 * dx + p2)] = v;
+                        p[(q2 * dx + p2, q * dx + pp)] = v;
+                    }
+                }
+            }
+        }
+        p
+    }
+}
+
+/// $\Phi^\top v = C v S^\top$, the adjoint of [`analyse`], from [`synthesise`]
+/// ($\Phi^{-1} = \Phi^\top\operatorname{diag}(c_js_l)^{-1}$).
+pub(crate) fn adjoint(grid: &PatchGrid, v: &[f64], cs: &[f64]) -> Vec<f64> {
+    let scaled: Vec<f64> = v.iter().zip(cs).map(|(a, b)| a * b).collect();
+    synthesise(grid, &scaled)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn operator(dx: usize, dy: usize) -> SpectralQuadratic {
+        let grid = PatchGrid { nx: dx, ny: dy };
+        let classes = dx * dy;
+        let sums = Sums {
+            modes: 0,
+            numer: (0..classes).map(|i| ((i * 7 + 3) % 11) as f64 - 5.0).collect(),
+            denom: (0..classes)
+                .map(|i| if i % dx == 0 { 0.0 } else { 1.0 / (1 + i) as f64 })
+                .collect(),
+            kappa_sq: 0.0,
+            t_sq: 0.0,
+        };
+        SpectralQuadratic::new(&grid, &sums, 0.7, 3.0, 1.3)
+    }
+
+    #[test]
+    fn the_dense_matrix_is_the_operator_and_the_shifted_solve_inverts_it() {
+        // odd, even and unequal sides
+        for (dx, dy) in [(1usize, 1usize), (2, 3), (5, 4), (7, 7), (6, 9)] {
+            let op = operator(dx, dy);
+            let p = op.dense();
+            let n = dx * dy;
+            let scale = (0..n).map(|i| p[(i, i)].abs()).fold(0.0, f64::max).max(1e-300);
+            for i in 0..n {
+                let mut e = vec![0.0; n];
+                e[i] = 1.0;
+                let col = op.apply(&e);
+                for (k, v) in col.iter().enumerate() {
+                    assert!((p[(k, i)] - v).abs() <= 1e-12 * scale, "{dx}x{dy} ({k},{i})");
+                }
+            }
+            let x: Vec<f64> = (0..n).map(|i| ((i * 13 + 5) % 17) as f64 / 8.0 - 1.0).collect();
+            let sigma = 0.37;
+            let mut r = op.apply(&x);
+            for (a, b) in r.iter_mut().zip(&x) {
+                *a += sigma * b;
+            }
+            let back = op.solve_shifted(&r, sigma);
+            for (a, b) in back.iter().zip(&x) {
+                assert!((a - b).abs() < 1e-10, "{dx}x{dy}: {a} vs {b}");
+            }
+            // objective = 1/2 x'Px + q'x + 1
+            let quad: f64 = 0.5 * x.iter().zip(op.apply(&x)).map(|(a, b)| a * b).sum::<f64>()
+                + x.iter().zip(&op.q).map(|(a, b)| a * b).sum::<f64>()
+                + 1.0;
+            assert!((op.objective(&x) - quad).abs() < 1e-10 * quad.abs().max(1.0));
+            // the minimiser zeroes the gradient
+            let g = op.gradient(&op.minimiser());
+            let gn = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let qn = op.q.iter().map(|v| v * v).sum::<f64>().sqrt();
+            assert!(gn <= 1e-12 * qn.max(1.0), "{dx}x{dy}: |g| = {gn}");
+        }
+    }
+}
