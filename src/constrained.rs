@@ -140,7 +140,19 @@ pub(crate) fn solve(
     let unbounded = !(limits.lo.is_finite() || limits.hi.is_finite());
     if unbounded && limits.box_only() && nothing_reduced {
         let x = op.minimiser();
-        return finish(op, limits, &red, x, 1.0, Route::Spectral, QpStatus::Solved, 0, 0.0, None, clock);
+        return finish(
+            op,
+            limits,
+            &red,
+            x,
+            1.0,
+            Route::Spectral,
+            QpStatus::Solved,
+            0,
+            0.0,
+            None,
+            clock,
+        );
     }
     let nu = red.len();
     if nu > DENSE_MAX {
@@ -174,7 +186,19 @@ pub(crate) fn solve(
             }
         }
         let x = red.expand(&u, 1.0);
-        return finish(op, limits, &red, x, 1.0, Route::Spectral, QpStatus::Solved, 0, 0.0, None, clock);
+        return finish(
+            op,
+            limits,
+            &red,
+            x,
+            1.0,
+            Route::Spectral,
+            QpStatus::Solved,
+            0,
+            0.0,
+            None,
+            clock,
+        );
     }
     if limits.box_only() && limits.bounded() && simple_cone && opts.active_set {
         let bounds = if limits.homogeneous {
@@ -217,7 +241,19 @@ pub(crate) fn solve(
     let tol_abs = (opts.gap_rel * floor).max(1e-15);
     let (u, e, status, iterations, gap) = conic(&sys, limits, &red, tol_abs)?;
     let x = red.expand(&u, e);
-    finish(op, limits, &red, x, e, Route::Conic, status, iterations, gap, None, clock)
+    finish(
+        op,
+        limits,
+        &red,
+        x,
+        e,
+        Route::Conic,
+        status,
+        iterations,
+        gap,
+        None,
+        clock,
+    )
 }
 
 /// The reduced quadratic: $B^\top PB$, its linear term, and (homogeneous) the column of $e$.
@@ -251,7 +287,9 @@ fn reduce(p: &Mat<f64>, q: &[f64], red: &Reduction, homogeneous: bool) -> Reduce
                 }
             }
         }
-        Mat::from_fn(nu, nu, |a, b| red.groups[b].iter().map(|&c| rows[(a, c)]).sum())
+        Mat::from_fn(nu, nu, |a, b| {
+            red.groups[b].iter().map(|&c| rows[(a, c)]).sum()
+        })
     };
     let gsum = |v: &[f64]| -> Vec<f64> {
         red.groups
@@ -439,19 +477,34 @@ fn conic(
         cones.push(SupportedConeT::SecondOrderConeT(row - start));
     }
     let am = CscMatrix::new_from_triplets(row, nv, ti, tj, tv);
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .direct_solve_method("faer".to_owned())
-        .max_threads(1)
-        .max_iter(400)
-        .tol_gap_abs(tol_abs)
-        .tol_gap_rel(1e-14)
-        .tol_feas(1e-10)
-        .build()
-        .map_err(|e| Error::LinearAlgebra(format!("QP settings: {e:?}")))?;
-    let mut solver = DefaultSolver::new(&pm, &qv, &am, &bv, &cones, settings)
-        .map_err(|e| Error::LinearAlgebra(format!("QP setup failed: {e:?}")))?;
-    solver.solve();
+    // the asked absolute gap first, clarabel's default tolerances where that is out of reach
+    let mut solver = None;
+    for (gap_abs, gap_rel, feas) in [(tol_abs, 1e-14, 1e-10), (1e-8, 1e-8, 1e-8)] {
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .direct_solve_method("faer".to_owned())
+            .max_threads(1)
+            .max_iter(400)
+            .tol_gap_abs(gap_abs)
+            .tol_gap_rel(gap_rel)
+            .tol_feas(feas)
+            .build()
+            .map_err(|e| Error::LinearAlgebra(format!("QP settings: {e:?}")))?;
+        let mut s = DefaultSolver::new(&pm, &qv, &am, &bv, &cones, settings)
+            .map_err(|e| Error::LinearAlgebra(format!("QP setup failed: {e:?}")))?;
+        s.solve();
+        let done = matches!(
+            s.solution.status,
+            SolverStatus::Solved | SolverStatus::PrimalInfeasible
+        );
+        solver = Some(s);
+        if done {
+            break;
+        }
+    }
+    let Some(solver) = solver else {
+        return Err(Error::LinearAlgebra("no QP solve ran".into()));
+    };
     let sol = &solver.solution;
     let status = QpStatus::from_clarabel(sol.status)?;
     let e = if hom { sol.x[ie].clamp(0.0, 1.0) } else { 1.0 };
@@ -475,7 +528,10 @@ fn finish(
     clock: Instant,
 ) -> Result<Constrained> {
     let s = if limits.homogeneous { e } else { 1.0 };
-    let (lo, hi) = ((limits.lo * s).min(limits.hi * s), (limits.lo * s).max(limits.hi * s));
+    let (lo, hi) = (
+        (limits.lo * s).min(limits.hi * s),
+        (limits.lo * s).max(limits.hi * s),
+    );
     for (v, k) in x.iter_mut().zip(&red.unknown) {
         if k.is_some() {
             *v = v.clamp(lo, hi);
@@ -486,7 +542,11 @@ fn finish(
             "the constrained design produced non-finite amplitudes".into(),
         ));
     }
-    let span = if limits.bounded() { (hi - lo).abs() } else { 0.0 };
+    let span = if limits.bounded() {
+        (hi - lo).abs()
+    } else {
+        0.0
+    };
     let near = |a: f64, b: f64, scale: f64| (a - b).abs() <= 1e-7 * scale.max(f64::MIN_POSITIVE);
     let mut active = ActiveConstraints {
         stuck: red.stuck(),
@@ -561,8 +621,8 @@ mod tests {
         let grid = PatchGrid::square(d);
         let membrane = Membrane::default();
         let target = if dimples {
-            let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("targets/smooth-dimples.png");
+            let p =
+                std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/smooth-dimples.png");
             Target::from_image_path(&p, false).unwrap()
         } else {
             Target::Bump
@@ -720,7 +780,10 @@ mod tests {
         let mut s = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).unwrap();
         s.solve();
         assert!(
-            matches!(s.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved),
+            matches!(
+                s.solution.status,
+                SolverStatus::Solved | SolverStatus::AlmostSolved
+            ),
             "{:?}",
             s.solution.status
         );
@@ -746,7 +809,10 @@ mod tests {
         let (lo, hi) = c.bounds();
         let tol = |s: f64| 1e-9 * s.abs().max(1e-300);
         for v in x {
-            assert!(*v >= lo - tol(lo) && *v <= hi + tol(hi), "{v} outside [{lo}, {hi}]");
+            assert!(
+                *v >= lo - tol(lo) && *v <= hi + tol(hi),
+                "{v} outside [{lo}, {hi}]"
+            );
         }
         let idx = |r: usize, col: usize| (grid.ny - 1 - r) * grid.nx + col;
         for &(r, col, v) in &c.stuck {
@@ -776,13 +842,72 @@ mod tests {
     fn each_constraint_matches_a_plain_clarabel_problem() {
         let base = Constraints::default();
         let cases: Vec<(usize, bool, Constraints, Route)> = vec![
-            (6, false, Constraints { amplitude_max: Some(12.0), ..base.clone() }, Route::ActiveSet),
-            (6, false, Constraints { amplitude_min: Some(-3.0), amplitude_max: Some(8.0), ..base.clone() }, Route::ActiveSet),
-            (6, false, Constraints { neighbour_max: Some(4.0), ..base.clone() }, Route::Conic),
-            (7, true, Constraints { neighbour_max: Some(0.5), amplitude_max: Some(2.0), ..base.clone() }, Route::Conic),
-            (6, false, Constraints { budget_l1: Some(60.0), ..base.clone() }, Route::Conic),
-            (6, false, Constraints { budget_l2: Some(400.0), ..base.clone() }, Route::Conic),
-            (8, true, Constraints { budget_l2: Some(3.0), budget_l1: Some(9.0), ..base.clone() }, Route::Conic),
+            (
+                6,
+                false,
+                Constraints {
+                    amplitude_max: Some(12.0),
+                    ..base.clone()
+                },
+                Route::ActiveSet,
+            ),
+            (
+                6,
+                false,
+                Constraints {
+                    amplitude_min: Some(-3.0),
+                    amplitude_max: Some(8.0),
+                    ..base.clone()
+                },
+                Route::ActiveSet,
+            ),
+            (
+                6,
+                false,
+                Constraints {
+                    neighbour_max: Some(4.0),
+                    ..base.clone()
+                },
+                Route::Conic,
+            ),
+            (
+                7,
+                true,
+                Constraints {
+                    neighbour_max: Some(0.5),
+                    amplitude_max: Some(2.0),
+                    ..base.clone()
+                },
+                Route::Conic,
+            ),
+            (
+                6,
+                false,
+                Constraints {
+                    budget_l1: Some(60.0),
+                    ..base.clone()
+                },
+                Route::Conic,
+            ),
+            (
+                6,
+                false,
+                Constraints {
+                    budget_l2: Some(400.0),
+                    ..base.clone()
+                },
+                Route::Conic,
+            ),
+            (
+                8,
+                true,
+                Constraints {
+                    budget_l2: Some(3.0),
+                    budget_l1: Some(9.0),
+                    ..base.clone()
+                },
+                Route::Conic,
+            ),
             (
                 6,
                 false,
@@ -822,7 +947,10 @@ mod tests {
             let got = ours(&op, &c);
             let (f_plain, _) = plain(&op, &c);
             let f = got.report.objective;
-            eprintln!("{:?} {:?}: ours {f:.12e} plain {f_plain:.12e}", got.report.route, got.report.active);
+            eprintln!(
+                "{:?} {:?}: ours {f:.12e} plain {f_plain:.12e}",
+                got.report.route, got.report.active
+            );
             assert_eq!(got.report.route, route, "{c:?}");
             assert!(
                 ((f - f_plain) / f_plain).abs() < 1e-7,
@@ -832,7 +960,10 @@ mod tests {
             assert!(got.report.max_violation <= 1e-9, "{:?}", got.report);
             // something binds: each case is built so its constraints cost error
             let free = op.objective(&op.minimiser());
-            assert!(f > free * (1.0 + 1e-6), "{c:?}: {f} vs unconstrained {free}");
+            assert!(
+                f > free * (1.0 + 1e-6),
+                "{c:?}: {f} vs unconstrained {free}"
+            );
         }
     }
 
@@ -855,7 +986,10 @@ mod tests {
             },
         )
         .unwrap();
-        assert_eq!((a.report.route, b.report.route), (Route::ActiveSet, Route::Conic));
+        assert_eq!(
+            (a.report.route, b.report.route),
+            (Route::ActiveSet, Route::Conic)
+        );
         let (fa, fb) = (a.report.objective, b.report.objective);
         assert!(((fa - fb) / fb).abs() < 1e-7, "{fa} vs {fb}");
     }

@@ -477,7 +477,11 @@ mod tests {
     #[test]
     fn ties_merge_and_stuck_values_spread_over_their_group() {
         let c = Constraints {
-            tied: vec![vec![[0, 0], [0, 1]], vec![[0, 1], [1, 1]], vec![[3, 3], [2, 3]]],
+            tied: vec![
+                vec![[0, 0], [0, 1]],
+                vec![[0, 1], [1, 1]],
+                vec![[3, 3], [2, 3]],
+            ],
             stuck: vec![(2, 3, 0.5), (2, 3, 0.5)],
             ..Constraints::default()
         };

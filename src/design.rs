@@ -599,48 +599,46 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     // the decoupled solve itself ran inside the mode choice; what remains is synthesis
     let t_gram = ms(t1);
     let t2 = Instant::now();
-    let (amplitudes, ahat, error_sq, constraints, unconstrained) = if settings
-        .constraints
-        .is_empty()
-    {
-        (synthesise(&grid, &ahat), ahat, error_sq, None, None)
-    } else {
-        let op = crate::operator::SpectralQuadratic::new(
-            &grid,
-            &problem.sums,
-            membrane.parseval(),
-            norm_sq,
-            1.0,
-        );
-        let (lo, hi) = settings.constraints.bounds();
-        let limits = crate::constraints::Limits::new(
-            &grid,
-            &settings.constraints,
-            1.0,
-            "",
-            lo,
-            hi,
-            &[],
-            false,
-        )?;
-        let sol = crate::constrained::solve(
-            &op,
-            &limits,
-            crate::constrained::SolveOptions {
-                gap_rel: 1e-9,
-                active_set: true,
-            },
-        )?;
-        if sol.report.status == crate::constrained::QpStatus::AlmostSolved {
-            early_warnings.push(
-                "the constrained QP was solved only to clarabel's reduced tolerances".into(),
+    let (amplitudes, ahat, error_sq, constraints, unconstrained) =
+        if settings.constraints.is_empty() {
+            (synthesise(&grid, &ahat), ahat, error_sq, None, None)
+        } else {
+            let op = crate::operator::SpectralQuadratic::new(
+                &grid,
+                &problem.sums,
+                membrane.parseval(),
+                norm_sq,
+                1.0,
             );
-        }
-        let ahat_c = crate::spectral::analyse(&grid, &sol.x);
-        let e = problem.error_sq(&ahat_c, norm_sq);
-        let unconstrained = (error_sq / norm_sq).sqrt();
-        (sol.x, ahat_c, e, Some(sol.report), Some(unconstrained))
-    };
+            let (lo, hi) = settings.constraints.bounds();
+            let limits = crate::constraints::Limits::new(
+                &grid,
+                &settings.constraints,
+                1.0,
+                "",
+                lo,
+                hi,
+                &[],
+                false,
+            )?;
+            let sol = crate::constrained::solve(
+                &op,
+                &limits,
+                crate::constrained::SolveOptions {
+                    gap_rel: 1e-9,
+                    active_set: true,
+                },
+            )?;
+            if sol.report.status == crate::constrained::QpStatus::AlmostSolved {
+                early_warnings.push(
+                    "the constrained QP was solved only to clarabel's reduced tolerances".into(),
+                );
+            }
+            let ahat_c = crate::spectral::analyse(&grid, &sol.x);
+            let e = problem.error_sq(&ahat_c, norm_sq);
+            let unconstrained = (error_sq / norm_sq).sqrt();
+            (sol.x, ahat_c, e, Some(sol.report), Some(unconstrained))
+        };
     let t_solve = ms(t2);
     let t3 = Instant::now();
     let residual = if constraints.is_none() {

@@ -69,9 +69,9 @@ pub use bounded::{
     design_scene, design_scene_with, BoundedSettings, NonlinearEstimate, SceneDesign, SceneReport,
     SceneTimeScales, Validity,
 };
+pub use chart::{png as chart_png, svg as chart_svg, Panel, Series};
 pub use constrained::{ActiveConstraints, ConstraintReport, QpStatus, Route};
 pub use constraints::{parse_stuck, parse_tie, Constraints};
-pub use chart::{png as chart_png, svg as chart_svg, Panel, Series};
 pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};
 pub use drive::{Drive, Sine, Steps};
 pub use error::{Error, Result};

@@ -51,7 +51,13 @@ impl SpectralQuadratic {
             .denom
             .iter()
             .enumerate()
-            .map(|(i, k)| if i % dx == 0 { 0.0 } else { f * k * kappa * kappa })
+            .map(|(i, k)| {
+                if i % dx == 0 {
+                    0.0
+                } else {
+                    f * k * kappa * kappa
+                }
+            })
             .collect();
         let g: Vec<f64> = sums
             .numer
@@ -63,7 +69,13 @@ impl SpectralQuadratic {
             .map(|i| col_norm(i % dx, dx, i / dx + 1, dy))
             .collect();
         let q: Vec<f64> = adjoint(grid, &g, &cs).iter().map(|v| -v).collect();
-        SpectralQuadratic { grid: *grid, h, g, cs, q }
+        SpectralQuadratic {
+            grid: *grid,
+            h,
+            g,
+            cs,
+            q,
+        }
     }
 
     /// Number of unknowns.
@@ -124,8 +136,12 @@ impl SpectralQuadratic {
     /// The dense $P$ (module docs), $n\times n$ in patch order $qD_x + p$.
     pub fn dense(&self) -> Mat<f64> {
         let (dx, dy) = (self.grid.nx, self.grid.ny);
-        let cos_y: Vec<f64> = (0..2 * dy).map(|i| (PI * i as f64 / dy as f64).cos()).collect();
-        let cos_x: Vec<f64> = (0..2 * dx).map(|i| (PI * i as f64 / dx as f64).cos()).collect();
+        let cos_y: Vec<f64> = (0..2 * dy)
+            .map(|i| (PI * i as f64 / dy as f64).cos())
+            .collect();
+        let cos_x: Vec<f64> = (0..2 * dx)
+            .map(|i| (PI * i as f64 / dx as f64).cos())
+            .collect();
         // H_j(k) for k in 0..2 D_y, at [j][k]
         let mut hj = vec![0.0; dx * 2 * dy];
         for j in 0..dx {
@@ -184,9 +200,17 @@ mod tests {
         let classes = dx * dy;
         let sums = Sums {
             modes: 0,
-            numer: (0..classes).map(|i| ((i * 7 + 3) % 11) as f64 - 5.0).collect(),
+            numer: (0..classes)
+                .map(|i| ((i * 7 + 3) % 11) as f64 - 5.0)
+                .collect(),
             denom: (0..classes)
-                .map(|i| if i % dx == 0 { 0.0 } else { 1.0 / (1 + i) as f64 })
+                .map(|i| {
+                    if i % dx == 0 {
+                        0.0
+                    } else {
+                        1.0 / (1 + i) as f64
+                    }
+                })
                 .collect(),
             kappa_sq: 0.0,
             t_sq: 0.0,
@@ -201,16 +225,24 @@ mod tests {
             let op = operator(dx, dy);
             let p = op.dense();
             let n = dx * dy;
-            let scale = (0..n).map(|i| p[(i, i)].abs()).fold(0.0, f64::max).max(1e-300);
+            let scale = (0..n)
+                .map(|i| p[(i, i)].abs())
+                .fold(0.0, f64::max)
+                .max(1e-300);
             for i in 0..n {
                 let mut e = vec![0.0; n];
                 e[i] = 1.0;
                 let col = op.apply(&e);
                 for (k, v) in col.iter().enumerate() {
-                    assert!((p[(k, i)] - v).abs() <= 1e-12 * scale, "{dx}x{dy} ({k},{i})");
+                    assert!(
+                        (p[(k, i)] - v).abs() <= 1e-12 * scale,
+                        "{dx}x{dy} ({k},{i})"
+                    );
                 }
             }
-            let x: Vec<f64> = (0..n).map(|i| ((i * 13 + 5) % 17) as f64 / 8.0 - 1.0).collect();
+            let x: Vec<f64> = (0..n)
+                .map(|i| ((i * 13 + 5) % 17) as f64 / 8.0 - 1.0)
+                .collect();
             let sigma = 0.37;
             let mut r = op.apply(&x);
             for (a, b) in r.iter_mut().zip(&x) {

@@ -304,6 +304,8 @@ fn scene_design_writes_fields_in_volts_per_metre() {
         assert!(r["scaling"].get(key).is_some(), "scaling lacks {key}");
     }
     assert!(r["solver"]["iterations"].as_u64().unwrap() > 0);
+    assert_eq!(r["solver"]["route"], "active_set");
+    assert_eq!(r["solver"]["status"], "solved");
     for key in ["rounds", "reduced_unknowns", "full_qp", "optimality_gap"] {
         assert!(
             r["solver"]["active_set"].get(key).is_some(),

@@ -4,6 +4,7 @@
 mod axisym;
 mod cli;
 mod common;
+mod constraints;
 mod invariants;
 mod methods;
 mod paper_fig3;

@@ -384,3 +384,115 @@ fn sequence_errors_match_the_golden_file() {
         );
     }
 }
+
+/// Constrained designs in `tests/golden/constrained.json`: bounds with a neighbour limit on
+/// the step channel, budgets with stuck and tied patches on the smooth dimples.
+#[derive(Serialize, Deserialize, Clone, Debug)]
+struct ConstrainedCase {
+    name: String,
+    route: String,
+    rel_l2_error: f64,
+    unconstrained_rel_l2_error: f64,
+    amplitude_norm: f64,
+}
+
+fn constrained_cases() -> Vec<ConstrainedCase> {
+    let image = |name: &str| {
+        let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("targets")
+            .join(name);
+        Target::from_image_path(&p, false).expect("target")
+    };
+    let cases: Vec<(&str, &str, usize, eoshape::Constraints)> = vec![
+        (
+            "step channel D=16, |a| <= 2, neighbour 1",
+            "step-channel.png",
+            16,
+            eoshape::Constraints {
+                amplitude_max: Some(2.0),
+                neighbour_max: Some(1.0),
+                ..Default::default()
+            },
+        ),
+        (
+            "step channel D=20, a in [-1, 3] (bounds only)",
+            "step-channel.png",
+            20,
+            eoshape::Constraints {
+                amplitude_min: Some(-1.0),
+                amplitude_max: Some(3.0),
+                ..Default::default()
+            },
+        ),
+        (
+            "smooth dimples D=12, L1 40 and L2 30, stuck and tied",
+            "smooth-dimples.png",
+            12,
+            eoshape::Constraints {
+                budget_l1: Some(40.0),
+                budget_l2: Some(30.0),
+                stuck: vec![(0, 0, 0.5), (11, 3, -0.25)],
+                tied: vec![vec![[5, 5], [5, 6], [6, 6]]],
+                ..Default::default()
+            },
+        ),
+    ];
+    cases
+        .into_iter()
+        .map(|(name, file, d, constraints)| {
+            let s = DesignSettings {
+                grid: PatchGrid::square(d),
+                constraints,
+                ..DesignSettings::default()
+            };
+            let r = design(&image(file), &s).expect("constrained design").report;
+            let c = r.constraints.expect("a constraint report");
+            ConstrainedCase {
+                name: name.into(),
+                route: format!("{:?}", c.route),
+                rel_l2_error: r.rel_l2_error,
+                unconstrained_rel_l2_error: r.unconstrained_rel_l2_error.expect("set"),
+                amplitude_norm: r.amplitude_norm,
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn constrained_errors_match_the_golden_file() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/constrained.json");
+    let fresh = constrained_cases();
+    if std::env::var_os("EOSHAPE_BLESS").is_some() {
+        let text = serde_json::to_string_pretty(&fresh).expect("serialise") + "\n";
+        std::fs::write(&path, text).expect("write golden file");
+        return;
+    }
+    let old: Vec<ConstrainedCase> =
+        serde_json::from_str(&std::fs::read_to_string(&path).expect("golden file"))
+            .expect("golden json");
+    assert_eq!(old.len(), fresh.len());
+    let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(f64::MIN_POSITIVE);
+    for (o, n) in old.iter().zip(&fresh) {
+        assert_eq!((&o.name, &o.route), (&n.name, &n.route));
+        // a constrained optimum is certified to 1e-9 in the squared error
+        assert!(
+            rel(n.rel_l2_error, o.rel_l2_error) < REL_ERROR_TOL,
+            "{}: {} -> {}",
+            o.name,
+            o.rel_l2_error,
+            n.rel_l2_error
+        );
+        assert!(
+            rel(n.unconstrained_rel_l2_error, o.unconstrained_rel_l2_error) < REL_ERROR_TOL,
+            "{}",
+            o.name
+        );
+        assert!(
+            rel(n.amplitude_norm, o.amplitude_norm) < AMP_NORM_REL_TOL,
+            "{}: amplitude norm {} -> {}",
+            o.name,
+            o.amplitude_norm,
+            n.amplitude_norm
+        );
+    }
+}

@@ -423,13 +423,20 @@ fn the_active_set_reduction_gives_the_full_qp_optimum_on_the_shipped_device() {
         )
         .expect("full QP")
         .report;
-        let (a, b) = (&fast.solver.active_set, &full.solver.active_set);
+        let a = fast
+            .solver
+            .active_set
+            .as_ref()
+            .expect("the active-set route");
+        assert_eq!(fast.solver.route, eoshape::Route::ActiveSet);
         assert!(!a.full_qp && a.reduced_unknowns < 100, "{a:?}");
-        assert!(b.full_qp, "{b:?}");
+        // the full QP goes to clarabel whole, with every cone
+        assert_eq!(full.solver.route, eoshape::Route::Conic);
         let (ff, fu) = (fast.solver.objective, full.solver.objective);
+        let (ga, gb) = (fast.solver.optimality_gap, full.solver.optimality_gap);
         // both are within their certified gaps of the one optimum
-        assert!(ff - fu <= a.optimality_gap + 1e-12, "{ff} vs {fu} ({a:?})");
-        assert!(fu - ff <= b.optimality_gap + 1e-12, "{ff} vs {fu} ({b:?})");
+        assert!(ff - fu <= ga + 1e-12, "{ff} vs {fu} ({a:?})");
+        assert!(fu - ff <= gb + 1e-12, "{ff} vs {fu} (gap {gb})");
         assert!(a.optimality_gap <= 1e-8 * ff, "{a:?}");
         assert!(crate::common::rel(ff, fu) < 1e-8, "{ff} vs {fu}");
         assert!(fast.bounds_active >= full.bounds_active);

@@ -1,0 +1,199 @@
+//! Hardware constraints on plain and scene designs, read back from the output files.
+
+use crate::cli::{eoshape, read_json, scratch};
+use crate::common::repo_path;
+
+/// amplitudes.csv (or field.csv) rows, top row first.
+fn grid_file(path: &std::path::Path) -> Vec<Vec<f64>> {
+    std::fs::read_to_string(path)
+        .expect("read")
+        .lines()
+        .map(|l| l.split(',').map(|v| v.parse().expect("number")).collect())
+        .collect()
+}
+
+#[test]
+fn cli_limits_hold_in_the_written_amplitudes() {
+    let out = scratch("limits");
+    let o = eoshape(&[
+        "design",
+        &repo_path("targets/smooth-dimples.png")
+            .display()
+            .to_string(),
+        "--resolution",
+        "10",
+        "--amplitude-max",
+        "6",
+        "--neighbour-max",
+        "2.5",
+        "--neighbour-diagonal",
+        "--budget-l1",
+        "250",
+        "--stuck",
+        "0,0,1.25",
+        "--stuck",
+        "9,9,-0.5",
+        "--tie",
+        "4,4:4,5:5,5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let a = grid_file(&out.join("amplitudes.csv"));
+    assert_eq!((a.len(), a[0].len()), (10, 10));
+    let tol = 1e-9;
+    for row in &a {
+        for v in row {
+            assert!(v.abs() <= 6.0 * (1.0 + tol), "{v}");
+        }
+    }
+    for r in 0..10 {
+        for c in 0..10 {
+            let mut nb = vec![];
+            if c + 1 < 10 {
+                nb.push((r, c + 1));
+            }
+            if r + 1 < 10 {
+                nb.push((r + 1, c));
+                if c + 1 < 10 {
+                    nb.push((r + 1, c + 1));
+                }
+                if c > 0 {
+                    nb.push((r + 1, c - 1));
+                }
+            }
+            for (r2, c2) in nb {
+                let d = (a[r][c] - a[r2][c2]).abs();
+                assert!(d <= 2.5 * (1.0 + tol), "[{r},{c}]-[{r2},{c2}]: {d}");
+            }
+        }
+    }
+    let l1: f64 = a.iter().flatten().map(|v| v.abs()).sum();
+    assert!(l1 <= 250.0 * (1.0 + tol), "{l1}");
+    assert_eq!(a[0][0], 1.25);
+    assert_eq!(a[9][9], -0.5);
+    assert_eq!(a[4][4], a[4][5]);
+    assert_eq!(a[4][4], a[5][5]);
+    let r = read_json(&out.join("report.json"));
+    let c = &r["constraints"];
+    assert_eq!(c["route"], "conic");
+    assert_eq!(c["status"], "solved");
+    assert_eq!(c["active"]["stuck"], 2);
+    assert_eq!(c["active"]["tied_groups"], 1);
+    assert!(c["active"]["neighbour"].as_u64().unwrap() > 0);
+    assert!(c["max_violation"].as_f64().unwrap() <= 1e-9);
+    let (e, free) = (
+        r["rel_l2_error"].as_f64().unwrap(),
+        r["unconstrained_rel_l2_error"].as_f64().unwrap(),
+    );
+    assert!(e > free, "{e} vs {free}");
+}
+
+#[test]
+fn conflicting_limits_are_one_line_and_write_nothing() {
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["--amplitude-max", "1", "--stuck", "0,0,2"],
+            "outside the bounds",
+        ),
+        (
+            vec![
+                "--budget-l1",
+                "1",
+                "--stuck",
+                "0,0,0.75",
+                "--stuck",
+                "1,1,-0.75",
+            ],
+            "budget_l1",
+        ),
+        (
+            vec!["--budget-l2", "0.1", "--stuck", "0,0,0.5"],
+            "budget_l2",
+        ),
+        (
+            vec![
+                "--neighbour-max",
+                "0.1",
+                "--stuck",
+                "0,0,0",
+                "--stuck",
+                "0,1,1",
+            ],
+            "neighbour_max",
+        ),
+        (
+            vec!["--stuck", "0,0,1", "--stuck", "0,1,2", "--tie", "0,0:0,1"],
+            "different values",
+        ),
+        (vec!["--stuck", "0,9,1"], "off the 4 x 4 grid"),
+        (vec!["--tie", "0,0:x"], "--tie wants"),
+        (vec!["--neighbour-max", "-1"], "neighbour_max"),
+        (
+            vec!["--amplitude-max", "1", "--method", "gauge"],
+            "spectral",
+        ),
+    ];
+    for (flags, want) in cases {
+        let out = scratch("conflict");
+        let mut args = vec!["design", "bump", "--resolution", "4"];
+        args.extend(flags.iter().copied());
+        let o_str = out.to_str().unwrap().to_string();
+        args.extend(["--out", &o_str]);
+        let o = eoshape(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{flags:?} succeeded");
+        assert!(err.contains(want), "{flags:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(!out.exists(), "{flags:?} wrote {}", out.display());
+    }
+}
+
+#[test]
+fn a_scene_takes_neighbour_limits_budgets_and_stuck_patches_in_its_units() {
+    let path = repo_path("targets/step-channel.toml");
+    let text = std::fs::read_to_string(&path).expect("scene");
+    let extra = "neighbour_max = 4000.0\nbudget_l2 = 2.0e9\nstuck = [[0, 0, 2500.0]]\ntied = [[[10, 10], [10, 11]]]\n";
+    let text = text.replace(
+        "field_max = 1.0e4        # V/m\n",
+        &format!("field_max = 1.0e4\nresolution_note = 0\n{extra}"),
+    );
+    // an unknown key is refused
+    let bad = eoshape::Scene::from_toml(&text, &path);
+    assert!(bad.is_err());
+    let text = text
+        .replace("resolution_note = 0\n", "")
+        .replace("resolution = 28", "resolution = 12");
+    let scene = eoshape::Scene::from_toml(&text, &path).expect("scene with limits");
+    let target = eoshape::Target::from_image_path(&repo_path("targets/step-channel.png"), false)
+        .expect("image");
+    let d = eoshape::design_scene(&scene, &target).expect("design");
+    let r = &d.report;
+    assert_eq!(r.solver.route, eoshape::Route::Conic);
+    let grid = d.grid;
+    let at = |row: usize, col: usize| d.per_patch[(grid.ny - 1 - row) * grid.nx + col];
+    assert!((at(0, 0) - 2500.0).abs() <= 1e-9 * 2500.0, "{}", at(0, 0));
+    assert_eq!(at(10, 10), at(10, 11));
+    let tol = 1e-9;
+    let e = &d.per_patch;
+    assert!(e.iter().all(|v| v.abs() <= 1e4 * (1.0 + tol)));
+    assert!(e.iter().map(|v| v * v).sum::<f64>() <= 2.0e9 * (1.0 + tol));
+    for q in 0..grid.ny {
+        for p in 0..grid.nx {
+            let i = q * grid.nx + p;
+            if p + 1 < grid.nx {
+                assert!((e[i] - e[i + 1]).abs() <= 4000.0 * (1.0 + tol));
+            }
+            if q + 1 < grid.ny {
+                assert!((e[i] - e[i + grid.nx]).abs() <= 4000.0 * (1.0 + tol));
+            }
+        }
+    }
+    let used: f64 = e.iter().map(|v| v * v).sum();
+    assert!(
+        r.solver.active.neighbour > 0 && r.solver.active.budget_l2,
+        "{:?} l2 used {used:e}",
+        r.solver
+    );
+    assert!(r.rel_l2_error > r.unbounded_rel_l2_error);
+}
