@@ -130,7 +130,7 @@ fn bench_bounded(c: &mut Criterion) {
         .report;
     eprintln!(
         "bounded step channel D=28: rel error {:.4} (unbounded {:.4}), {} patches at a bound, {} QP iterations, {:?}",
-        r.rel_l2_error, r.unbounded_rel_l2_error, r.bounds_active, r.solver.iterations, r.solver.active_set
+        r.rel_l2_error, r.unbounded_rel_l2_error, r.bounds_active, r.solver.iterations, r.solver.route
     );
     let mut g = c.benchmark_group("step-channel-D28-bounded");
     g.sample_size(20);
@@ -153,6 +153,12 @@ fn bench_bounded(c: &mut Criterion) {
             eoshape::design_scene_with(black_box(&scene), black_box(&target), &full)
                 .expect("bounded")
         })
+    });
+    // the same device with a neighbour limit of 4000 V/m: the conic route
+    let mut limited = scene.clone();
+    limited.actuation.neighbour_max = Some(4000.0);
+    g.bench_function("design_scene with neighbour_max (conic route)", |b| {
+        b.iter(|| eoshape::design_scene(black_box(&limited), black_box(&target)).expect("bounded"))
     });
     g.bench_function("unbounded design of the same scene", |b| {
         let sc = scene.scaling();

@@ -568,10 +568,10 @@ fn finish(
         for (i, j) in limits.pairs() {
             let diff = (x[i] - x[j]).abs();
             viol = viol.max((diff - d) / d.max(f64::MIN_POSITIVE));
-            if red.unknown[i] != red.unknown[j] || red.unknown[i].is_none() {
-                if near(diff, d, d) && !(red.unknown[i].is_none() && red.unknown[j].is_none()) {
-                    active.neighbour += 1;
-                }
+            let both_fixed = red.unknown[i].is_none() && red.unknown[j].is_none();
+            let same = red.unknown[i].is_some() && red.unknown[i] == red.unknown[j];
+            if !both_fixed && !same && near(diff, d, d) {
+                active.neighbour += 1;
             }
         }
     }

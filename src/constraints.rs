@@ -67,7 +67,7 @@ impl Constraints {
     }
 
     /// Checks every value on `grid` (the conflicts between them are checked when the
-    /// problem is reduced, [`Limits::reduce`]).
+    /// problem is reduced for a solve).
     pub fn validate(&self, grid: &PatchGrid) -> Result<()> {
         for (name, v) in [
             ("amplitude_min", self.amplitude_min),
@@ -494,7 +494,7 @@ mod tests {
         assert!(k.is_some());
         assert_eq!(r.unknown[index_of(&grid, 1, 1)], k);
         assert_eq!(r.constant[index_of(&grid, 3, 3)], 0.5);
-        let a = r.expand(&vec![2.0; 12], 1.0);
+        let a = r.expand(&[2.0; 12], 1.0);
         assert_eq!(a[index_of(&grid, 3, 3)], 0.5);
         assert_eq!(a[index_of(&grid, 0, 1)], 2.0);
     }

@@ -73,7 +73,7 @@ enum Command {
         #[command(flatten)]
         in_time: TimeDesign,
         #[command(flatten)]
-        limits: LimitArgs,
+        limits: Box<LimitArgs>,
     },
     /// Compare D x D resolutions: every combination in parallel, `sweep.csv` and charts.
     Sweep {

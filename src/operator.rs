@@ -8,10 +8,8 @@
 //!   = \tfrac12 a^\top P a + q^\top a + 1,\qquad
 //!   P = \Phi^\top\operatorname{diag}(h)\,\Phi,\quad h = \frac{2w}{c}K,\quad
 //!   q = -\frac{2w}{c}\Phi^\top N.$$
-//! The rows of $\Phi$ are orthogonal, $\Phi\Phi^\top = \operatorname{diag}(c_js_l)$, so with
-//! $U = \operatorname{diag}(c_js_l)^{-1/2}\Phi$ orthogonal, $P = U^\top\operatorname{diag}(h_{jl}c_js_l)U$
-//! and every shifted solve is two transforms:
-//! $$(P + \sigma I)^{-1} r = \Phi^{-1}\Big[\frac{(\Phi r)_{jl}}{h_{jl}c_js_l + \sigma}\Big].$$
+//! The rows of $\Phi$ are orthogonal, $\Phi\Phi^\top = \operatorname{diag}(c_js_l)$, so
+//! $\Phi^\top v = \Phi^{-1}[c_js_lv_{jl}]$ and every product with $P$ is two transforms.
 //!
 //! **Dense $P$ in $O(D^4)$.** With $\theta_p = (2p+1)\pi/(2D_x)$ (0-based $p$),
 //! $\cos j\theta_p\cos j\theta_{p'} = \tfrac12[\cos\tfrac{j(p-p')\pi}{D_x} + \cos\tfrac{j(p+p'+1)\pi}{D_x}]$
@@ -35,8 +33,6 @@ pub(crate) struct SpectralQuadratic {
     h: Vec<f64>,
     /// $\kappa\,\tfrac{2w}{c}N_{jl}$.
     g: Vec<f64>,
-    /// $c_js_l$.
-    cs: Vec<f64>,
     /// $q = -\Phi^\top g$ in patch space.
     pub q: Vec<f64>,
 }
@@ -73,7 +69,6 @@ impl SpectralQuadratic {
             grid: *grid,
             h,
             g,
-            cs,
             q,
         }
     }
@@ -84,10 +79,15 @@ impl SpectralQuadratic {
     }
 
     /// $Px$.
+    #[cfg(test)]
     pub fn apply(&self, x: &[f64]) -> Vec<f64> {
         let xh = analyse(&self.grid, x);
         let v: Vec<f64> = xh.iter().zip(&self.h).map(|(a, h)| a * h).collect();
-        adjoint(&self.grid, &v, &self.cs)
+        let (dx, dy) = (self.grid.nx, self.grid.ny);
+        let cs: Vec<f64> = (0..dx * dy)
+            .map(|i| col_norm(i % dx, dx, i / dx + 1, dy))
+            .collect();
+        adjoint(&self.grid, &v, &cs)
     }
 
     /// $E(x)$, from the transform of $x$ alone.
@@ -99,27 +99,6 @@ impl SpectralQuadratic {
             .zip(&self.g)
             .map(|((a, h), g)| 0.5 * h * a * a - g * a)
             .sum::<f64>()
-    }
-
-    /// $\nabla E = Px + q$.
-    pub fn gradient(&self, x: &[f64]) -> Vec<f64> {
-        let mut p = self.apply(x);
-        for (a, b) in p.iter_mut().zip(&self.q) {
-            *a += b;
-        }
-        p
-    }
-
-    /// $(P + \sigma I)^{-1} r$ ($\sigma > 0$; on the gauge class it is $r/\sigma$).
-    pub fn solve_shifted(&self, r: &[f64], sigma: f64) -> Vec<f64> {
-        let rh = analyse(&self.grid, r);
-        let v: Vec<f64> = rh
-            .iter()
-            .zip(&self.h)
-            .zip(&self.cs)
-            .map(|((a, h), cs)| a / (h * cs + sigma))
-            .collect();
-        synthesise(&self.grid, &v)
     }
 
     /// The unconstrained minimiser of least norm, $P^+(-q)$.
@@ -219,7 +198,7 @@ mod tests {
     }
 
     #[test]
-    fn the_dense_matrix_is_the_operator_and_the_shifted_solve_inverts_it() {
+    fn the_dense_matrix_is_the_operator_and_the_minimiser_zeroes_the_gradient() {
         // odd, even and unequal sides
         for (dx, dy) in [(1usize, 1usize), (2, 3), (5, 4), (7, 7), (6, 9)] {
             let op = operator(dx, dy);
@@ -243,22 +222,16 @@ mod tests {
             let x: Vec<f64> = (0..n)
                 .map(|i| ((i * 13 + 5) % 17) as f64 / 8.0 - 1.0)
                 .collect();
-            let sigma = 0.37;
-            let mut r = op.apply(&x);
-            for (a, b) in r.iter_mut().zip(&x) {
-                *a += sigma * b;
-            }
-            let back = op.solve_shifted(&r, sigma);
-            for (a, b) in back.iter().zip(&x) {
-                assert!((a - b).abs() < 1e-10, "{dx}x{dy}: {a} vs {b}");
-            }
             // objective = 1/2 x'Px + q'x + 1
             let quad: f64 = 0.5 * x.iter().zip(op.apply(&x)).map(|(a, b)| a * b).sum::<f64>()
                 + x.iter().zip(&op.q).map(|(a, b)| a * b).sum::<f64>()
                 + 1.0;
             assert!((op.objective(&x) - quad).abs() < 1e-10 * quad.abs().max(1.0));
             // the minimiser zeroes the gradient
-            let g = op.gradient(&op.minimiser());
+            let mut g = op.apply(&op.minimiser());
+            for (a, b) in g.iter_mut().zip(&op.q) {
+                *a += b;
+            }
             let gn = g.iter().map(|v| v * v).sum::<f64>().sqrt();
             let qn = op.q.iter().map(|v| v * v).sum::<f64>().sqrt();
             assert!(gn <= 1e-12 * qn.max(1.0), "{dx}x{dy}: |g| = {gn}");
