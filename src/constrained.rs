@@ -127,9 +127,58 @@ pub(crate) struct SolveOptions {
     pub active_set: bool,
 }
 
+/// An objective $\tfrac12x^\top Px + q^\top x + 1$ the routes can solve: the spectral one,
+/// or a weighted one ([`crate::weights`]).
+pub(crate) trait Quadratic {
+    fn len(&self) -> usize;
+    /// $q$.
+    fn linear(&self) -> Vec<f64>;
+    /// The dense $P$.
+    fn dense(&self) -> Mat<f64>;
+    fn objective(&self, x: &[f64]) -> f64;
+    /// The unconstrained minimiser (of least norm where $P$ is singular).
+    fn minimiser(&self) -> Result<Vec<f64>>;
+}
+
+impl Quadratic for SpectralQuadratic {
+    fn len(&self) -> usize {
+        SpectralQuadratic::len(self)
+    }
+    fn linear(&self) -> Vec<f64> {
+        self.q.clone()
+    }
+    fn dense(&self) -> Mat<f64> {
+        SpectralQuadratic::dense(self)
+    }
+    fn objective(&self, x: &[f64]) -> f64 {
+        SpectralQuadratic::objective(self, x)
+    }
+    fn minimiser(&self) -> Result<Vec<f64>> {
+        Ok(SpectralQuadratic::minimiser(self))
+    }
+}
+
+impl Quadratic for crate::weights::WeightedObjective<'_, '_> {
+    fn len(&self) -> usize {
+        self.patches()
+    }
+    fn linear(&self) -> Vec<f64> {
+        self.linear_term()
+    }
+    fn dense(&self) -> Mat<f64> {
+        crate::weights::WeightedObjective::dense(self)
+    }
+    fn objective(&self, x: &[f64]) -> f64 {
+        crate::weights::WeightedObjective::objective(self, x)
+    }
+    fn minimiser(&self) -> Result<Vec<f64>> {
+        Ok(self.solve(1e-12, 1e-10, 3000)?.0)
+    }
+}
+
 /// Solves the constrained design of `op` under `limits` (module docs).
 pub(crate) fn solve(
-    op: &SpectralQuadratic,
+    op: &dyn Quadratic,
     limits: &Limits,
     opts: SolveOptions,
 ) -> Result<Constrained> {
@@ -139,7 +188,7 @@ pub(crate) fn solve(
     let nothing_reduced = red.len() == n;
     let unbounded = !(limits.lo.is_finite() || limits.hi.is_finite());
     if unbounded && limits.box_only() && nothing_reduced {
-        let x = op.minimiser();
+        let x = op.minimiser()?;
         return finish(
             op,
             limits,
@@ -167,9 +216,9 @@ pub(crate) fn solve(
         "the constrained design",
     )?;
     // the unconstrained optimum bounds every constrained objective from below
-    let floor = op.objective(&op.minimiser()).max(0.0);
+    let floor = op.objective(&op.minimiser()?).max(0.0);
     let p = op.dense();
-    let sys = reduce(&p, &op.q, &red, limits.homogeneous);
+    let sys = reduce(&p, &op.linear(), &red, limits.homogeneous);
     let simple_cone = !limits.homogeneous || red.constant.iter().all(|c| *c == 0.0);
     if unbounded && limits.box_only() {
         // stuck or tied only: the least-norm solution of the reduced normal equations
@@ -515,7 +564,7 @@ fn conic(
 /// Projects onto the box, measures what binds and how far anything is violated, reports.
 #[allow(clippy::too_many_arguments)]
 fn finish(
-    op: &SpectralQuadratic,
+    op: &dyn Quadratic,
     limits: &Limits,
     red: &Reduction,
     mut x: Vec<f64>,

@@ -71,6 +71,8 @@ pub struct DesignSettings {
     pub ridge: Option<f64>,
     /// The hardware's limits (spectral method only); the default constrains nothing.
     pub constraints: Constraints,
+    /// Where the target matters (spectral method only); `None` weighs it evenly.
+    pub weight: Option<crate::weights::Weight>,
 }
 
 impl Default for DesignSettings {
@@ -85,6 +87,7 @@ impl Default for DesignSettings {
             render_points: None,
             ridge: None,
             constraints: Constraints::default(),
+            weight: None,
         }
     }
 }
@@ -122,9 +125,11 @@ impl DesignSettings {
             }
         }
         self.constraints.validate(&self.grid)?;
-        if !self.constraints.is_empty() && self.method != Method::Spectral {
+        if (!self.constraints.is_empty() || self.weight.is_some())
+            && self.method != Method::Spectral
+        {
             return Err(invalid(format!(
-                "constraints are solved on the spectral operator: drop --method {} (or use spectral)",
+                "constraints and weights are solved on the spectral operator: drop --method {} (or use spectral)",
                 self.method.name()
             )));
         }
@@ -215,8 +220,10 @@ pub struct DesignReport {
     pub ridge: Option<f64>,
     /// The constrained solve, when the design has constraints: route, status, what binds.
     pub constraints: Option<ConstraintReport>,
-    /// The error of the same design without its constraints.
+    /// The error of the same design without its constraints and weight.
     pub unconstrained_rel_l2_error: Option<f64>,
+    /// The weighted objective, when the design has a weight.
+    pub weighted: Option<crate::weights::WeightedReport>,
     /// The method broke down and produced no design (the amplitudes are zero).
     pub failed: bool,
     pub warnings: Vec<String>,
@@ -400,6 +407,7 @@ struct Core {
     ridge: Option<f64>,
     constraints: Option<ConstraintReport>,
     unconstrained_rel_l2_error: Option<f64>,
+    weighted: Option<crate::weights::WeightedReport>,
     failed: bool,
     warnings: Vec<String>,
     timings: Timings,
@@ -517,6 +525,7 @@ fn dense_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
         ridge: out.ridge,
         constraints: None,
         unconstrained_rel_l2_error: None,
+        weighted: None,
         failed: out.failed,
         warnings: out.warnings,
         timings: Timings {
@@ -599,49 +608,88 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     // the decoupled solve itself ran inside the mode choice; what remains is synthesis
     let t_gram = ms(t1);
     let t2 = Instant::now();
-    let (amplitudes, ahat, error_sq, constraints, unconstrained) =
-        if settings.constraints.is_empty() {
-            (synthesise(&grid, &ahat), ahat, error_sq, None, None)
+    let (amplitudes, ahat, error_sq, constraints, unconstrained, weighted) =
+        if settings.constraints.is_empty() && settings.weight.is_none() {
+            (synthesise(&grid, &ahat), ahat, error_sq, None, None, None)
         } else {
-            let op = crate::operator::SpectralQuadratic::new(
-                &grid,
-                &problem.sums,
-                membrane.parseval(),
-                norm_sq,
-                1.0,
-            );
-            let (lo, hi) = settings.constraints.bounds();
-            let limits = crate::constraints::Limits::new(
-                &grid,
-                &settings.constraints,
-                1.0,
-                "",
-                lo,
-                hi,
-                &[],
-                false,
-            )?;
-            let sol = crate::constrained::solve(
-                &op,
-                &limits,
-                crate::constrained::SolveOptions {
-                    gap_rel: 1e-9,
-                    active_set: true,
-                },
-            )?;
-            if sol.report.status == crate::constrained::QpStatus::AlmostSolved {
+            let free = synthesise(&grid, &ahat);
+            let (x, report, weighted) = match &settings.weight {
+                None => {
+                    let op = crate::operator::SpectralQuadratic::new(
+                        &grid,
+                        &problem.sums,
+                        membrane.parseval(),
+                        norm_sq,
+                        1.0,
+                    );
+                    let (x, r) = constrained_solve(&op, settings)?;
+                    (x, r, None)
+                }
+                Some(w) => {
+                    // the solve over at most 4 D modes (each CG step is two G x G transforms,
+                    // G > M); the errors over all M
+                    let m_full = problem.kappa.nrows();
+                    let m_w =
+                        m_full.min(crate::weights::WEIGHTED_MODES_PER_PATCH * grid.nx.max(grid.ny));
+                    let small = (m_w < m_full).then(|| {
+                        SpectralProblem::new(&grid, &basis_for(m_w), table.reader(m_w, m_w))
+                    });
+                    let op = crate::weights::WeightedObjective::new(
+                        small.as_ref().unwrap_or(&problem),
+                        small.as_ref().map(|_| &problem),
+                        target,
+                        w,
+                        &membrane,
+                    )?;
+                    let (x, r, iterations, residual) = if settings.constraints.is_empty() {
+                        let (x, it, res) = op.solve(1e-12, 1e-10, 3000)?;
+                        (x, None, it, res)
+                    } else {
+                        let (x, r) = constrained_solve(&op, settings)?;
+                        (x, r, 0, 0.0)
+                    };
+                    let (full, x, iterations, residual) = if small.is_some() {
+                        let full = crate::weights::WeightedObjective::new(
+                            &problem, None, target, w, &membrane,
+                        )?;
+                        if r.is_none() {
+                            // the same objective over all M modes, from the M_w answer
+                            let (x, it, res) = full.solve_from(x, 1e-12, 1e-10, 3000)?;
+                            (full, x, iterations + it, res)
+                        } else {
+                            (full, x, iterations, residual)
+                        }
+                    } else {
+                        (op, x, iterations, residual)
+                    };
+                    let werr = |a: &[f64]| full.weighted_error_sq(a).max(0.0).sqrt();
+                    let wr = crate::weights::WeightedReport {
+                        weighted_rel_l2_error: werr(&x),
+                        unweighted_design_weighted_error: werr(&free),
+                        iterations,
+                        relative_residual: residual,
+                        solve_modes: m_w,
+                        quadrature_nodes: full.nodes,
+                    };
+                    (x, r, Some(wr))
+                }
+            };
+            if report
+                .as_ref()
+                .is_some_and(|r| r.status == crate::constrained::QpStatus::AlmostSolved)
+            {
                 early_warnings.push(
                     "the constrained QP was solved only to clarabel's reduced tolerances".into(),
                 );
             }
-            let ahat_c = crate::spectral::analyse(&grid, &sol.x);
+            let ahat_c = crate::spectral::analyse(&grid, &x);
             let e = problem.error_sq(&ahat_c, norm_sq);
             let unconstrained = (error_sq / norm_sq).sqrt();
-            (sol.x, ahat_c, e, Some(sol.report), Some(unconstrained))
+            (x, ahat_c, e, report, Some(unconstrained), weighted)
         };
     let t_solve = ms(t2);
     let t3 = Instant::now();
-    let residual = if constraints.is_none() {
+    let residual = if constraints.is_none() && weighted.is_none() {
         Some(problem.residual_check(&amplitudes))
     } else {
         None
@@ -701,6 +749,7 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
         ridge: None,
         constraints,
         unconstrained_rel_l2_error: unconstrained,
+        weighted,
         failed: false,
         warnings,
         timings: Timings {
@@ -711,6 +760,26 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
             total: 0.0,
         },
     })
+}
+
+/// The constrained solve of a plain design (unknowns = amplitudes).
+fn constrained_solve(
+    op: &dyn crate::constrained::Quadratic,
+    settings: &DesignSettings,
+) -> Result<(Vec<f64>, Option<ConstraintReport>)> {
+    let grid = settings.grid;
+    let (lo, hi) = settings.constraints.bounds();
+    let limits =
+        crate::constraints::Limits::new(&grid, &settings.constraints, 1.0, "", lo, hi, &[], false)?;
+    let sol = crate::constrained::solve(
+        op,
+        &limits,
+        crate::constrained::SolveOptions {
+            gap_rel: 1e-9,
+            active_set: true,
+        },
+    )?;
+    Ok((sol.x, Some(sol.report)))
 }
 
 /// Designs patch amplitudes for `target`.
@@ -765,6 +834,7 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
         ridge: core.ridge,
         constraints: core.constraints,
         unconstrained_rel_l2_error: core.unconstrained_rel_l2_error,
+        weighted: core.weighted,
         failed: core.failed,
         warnings: core.warnings,
         timings_ms: core.timings,

@@ -59,6 +59,7 @@ mod sweep;
 mod target;
 mod timeline;
 mod transform;
+mod weights;
 
 pub use axisym::{
     solve_steady, solve_transient, sweep_alpha, AxisymReport, AxisymSettings, AxisymSolution,
@@ -101,3 +102,4 @@ pub use timeline::{
     forward_series, parse_times, Actuators, DriveGrid, SeriesRow, TimeScales, TimeSeries,
     TimeSeriesReport,
 };
+pub use weights::{Weight, WeightedReport};

@@ -219,6 +219,9 @@ struct LimitArgs {
     /// Patches wired together: `row,col:row,col:...`; repeatable.
     #[arg(long)]
     tie: Vec<String>,
+    /// A weight image read like targets: black = weight 1, white = weight 0 (don't care).
+    #[arg(long)]
+    weight: Option<PathBuf>,
 }
 
 impl LimitArgs {
@@ -303,9 +306,9 @@ fn run() -> Result<ExitCode> {
             limits,
             ..
         } => {
-            if !limits.constraints()?.is_empty() {
+            if !limits.constraints()?.is_empty() || limits.weight.is_some() {
                 anyhow::bail!(
-                    "--amplitude-*, --neighbour-*, --budget-*, --stuck and --tie constrain a dimensionless design; a scene's limits go in its [actuation] table"
+                    "--amplitude-*, --neighbour-*, --budget-*, --stuck, --tie and --weight belong to a dimensionless design; a scene's limits go in its [actuation] table (a scene takes no weight yet)"
                 );
             }
             if in_time.any() {
@@ -387,8 +390,8 @@ fn run() -> Result<ExitCode> {
         } => {
             let constraints = limits.constraints()?;
             if in_time.starts() {
-                if !constraints.is_empty() {
-                    anyhow::bail!("a design in time takes no hardware limits yet: drop --amplitude-*, --neighbour-*, --budget-*, --stuck and --tie");
+                if !constraints.is_empty() || limits.weight.is_some() {
+                    anyhow::bail!("a design in time takes no hardware limits or weight yet: drop --amplitude-*, --neighbour-*, --budget-*, --stuck, --tie and --weight");
                 }
                 let seq = SequenceArgs {
                     target,
@@ -431,6 +434,11 @@ fn run() -> Result<ExitCode> {
                 method: method.parse::<Method>()?,
                 ridge,
                 constraints,
+                weight: limits
+                    .weight
+                    .as_deref()
+                    .map(eoshape::Weight::from_image_path)
+                    .transpose()?,
                 ..DesignSettings::default()
             };
             settings.validate()?;
@@ -457,6 +465,15 @@ fn run() -> Result<ExitCode> {
                 r.timings_ms.total,
                 out.display()
             );
+            if let Some(w) = &r.weighted {
+                println!(
+                    "weighted: weighted_rel_l2_error = {:.6e} (the unweighted design's {:.6e}), {} CG iterations to a relative residual of {:.1e}",
+                    w.weighted_rel_l2_error,
+                    w.unweighted_design_weighted_error,
+                    w.iterations,
+                    w.relative_residual
+                );
+            }
             if let Some(c) = &r.constraints {
                 let a = &c.active;
                 println!(

@@ -599,6 +599,57 @@ impl<'a> SpectralProblem<'a> {
         d
     }
 
+    /// $d_{mn} = \kappa_{mn}\hat a_{j(m)l(n)}$ into a new $M\times M$ matrix.
+    pub fn spread(&self, ahat: &[f64]) -> Mat<f64> {
+        let dx = self.grid.nx;
+        let (mx, my) = (self.kappa.nrows(), self.kappa.ncols());
+        let mut d = Mat::<f64>::zeros(mx, my);
+        let mut arow = vec![0.0; mx];
+        let mut last = usize::MAX;
+        for n in 0..my {
+            let Some((l, _)) = self.class_y[n] else {
+                continue;
+            };
+            if l != last {
+                arow.fill(0.0);
+                spread_row(&ahat[(l - 1) * dx..l * dx], &self.runs, &mut arow);
+                last = l;
+            }
+            let k = self.kappa.col_as_slice(n);
+            for ((v, a), kk) in d.col_as_slice_mut(n).iter_mut().zip(&arow).zip(k) {
+                *v = a * kk;
+            }
+        }
+        d
+    }
+
+    /// The adjoint of [`SpectralProblem::spread`]: $\sum_{\text{class}}\kappa_{mn}c_{mn}$ per
+    /// class, for an $M\times M$ array `c`.
+    pub fn gather(&self, c: &Mat<f64>) -> Vec<f64> {
+        let dx = self.grid.nx;
+        let mut out = vec![0.0; self.sums.numer.len()];
+        for n in 0..self.kappa.ncols().min(c.ncols()) {
+            let Some((l, _)) = self.class_y[n] else {
+                continue;
+            };
+            let row = &mut out[(l - 1) * dx..l * dx];
+            let (k, cc) = (self.kappa.col_as_slice(n), c.col_as_slice(n));
+            for r in &self.runs {
+                for t in 0..r.len {
+                    let j = if r.ascending { r.j0 + t } else { r.j0 - t };
+                    let m = r.m0 + t;
+                    if m < cc.len() {
+                        row[j] += k[m] * cc[m];
+                    }
+                }
+            }
+        }
+        for l in 0..self.grid.ny {
+            out[l * dx] = 0.0;
+        }
+        out
+    }
+
     #[cfg(test)]
     /// Per-class residuals $T_{jl} - N_{jl}^2/K_{jl}$ of the optimum and the energy of the
     /// unreachable modes (both without the Parseval weight).

@@ -197,3 +197,90 @@ fn a_scene_takes_neighbour_limits_budgets_and_stuck_patches_in_its_units() {
     );
     assert!(r.rel_l2_error > r.unbounded_rel_l2_error);
 }
+
+#[test]
+fn a_weight_image_counts_where_it_is_dark_and_is_reported() {
+    let out = scratch("weighted");
+    let o = eoshape(&[
+        "design",
+        &repo_path("targets/step-channel.png").display().to_string(),
+        "--resolution",
+        "12",
+        "--weight",
+        &repo_path("targets/step-channel-weight.pgm")
+            .display()
+            .to_string(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = read_json(&out.join("report.json"));
+    let w = &r["weighted"];
+    let (we, wu) = (
+        w["weighted_rel_l2_error"].as_f64().unwrap(),
+        w["unweighted_design_weighted_error"].as_f64().unwrap(),
+    );
+    // the weighted design is at least as good where it counts, and worse overall
+    assert!(we <= wu * (1.0 + 1e-9), "{we} vs {wu}");
+    assert!(
+        r["rel_l2_error"].as_f64().unwrap() >= r["unconstrained_rel_l2_error"].as_f64().unwrap()
+    );
+    assert!(w["iterations"].as_u64().unwrap() > 0);
+    assert!(w["relative_residual"].as_f64().unwrap() < 1e-6);
+    // weights with bounds: the constrained route on the weighted objective
+    let out2 = scratch("weighted-bounded");
+    let o = eoshape(&[
+        "design",
+        &repo_path("targets/step-channel.png").display().to_string(),
+        "--resolution",
+        "8",
+        "--weight",
+        &repo_path("targets/step-channel-weight.pgm")
+            .display()
+            .to_string(),
+        "--amplitude-max",
+        "3",
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = read_json(&out2.join("report.json"));
+    assert!(r["weighted"]["weighted_rel_l2_error"].as_f64().unwrap() > 0.0);
+    assert_eq!(r["constraints"]["status"], "solved");
+    for row in grid_file(&out2.join("amplitudes.csv")) {
+        for v in row {
+            assert!(v.abs() <= 3.0 * (1.0 + 1e-9), "{v}");
+        }
+    }
+    // a blank weight and a scene with a weight are refused
+    let blank = std::env::temp_dir().join(format!("eoshape-white-{}.pgm", std::process::id()));
+    let mut bytes = b"P5\n4 4\n255\n".to_vec();
+    bytes.extend([255u8; 16]);
+    std::fs::write(&blank, bytes).expect("write");
+    let o = eoshape(&[
+        "design",
+        "bump",
+        "--resolution",
+        "4",
+        "--weight",
+        blank.to_str().unwrap(),
+        "--out",
+        scratch("blank").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("zero everywhere"),
+        "{err}"
+    );
+    let o = eoshape(&[
+        "design",
+        "--scene",
+        repo_path("targets/step-channel.toml").to_str().unwrap(),
+        "--weight",
+        blank.to_str().unwrap(),
+        "--out",
+        scratch("sw").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let _ = std::fs::remove_file(&blank);
+}

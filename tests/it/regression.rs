@@ -394,6 +394,8 @@ struct ConstrainedCase {
     rel_l2_error: f64,
     unconstrained_rel_l2_error: f64,
     amplitude_norm: f64,
+    #[serde(default)]
+    weighted_rel_l2_error: Option<f64>,
 }
 
 fn constrained_cases() -> Vec<ConstrainedCase> {
@@ -403,7 +405,17 @@ fn constrained_cases() -> Vec<ConstrainedCase> {
             .join(name);
         Target::from_image_path(&p, false).expect("target")
     };
-    let cases: Vec<(&str, &str, usize, eoshape::Constraints)> = vec![
+    let weight = || {
+        let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel-weight.pgm");
+        eoshape::Weight::from_image_path(&p).expect("weight")
+    };
+    let mut cases: Vec<(
+        &str,
+        &str,
+        usize,
+        eoshape::Constraints,
+        Option<eoshape::Weight>,
+    )> = vec![
         (
             "step channel D=16, |a| <= 2, neighbour 1",
             "step-channel.png",
@@ -413,6 +425,7 @@ fn constrained_cases() -> Vec<ConstrainedCase> {
                 neighbour_max: Some(1.0),
                 ..Default::default()
             },
+            None,
         ),
         (
             "step channel D=20, a in [-1, 3] (bounds only)",
@@ -423,6 +436,7 @@ fn constrained_cases() -> Vec<ConstrainedCase> {
                 amplitude_max: Some(3.0),
                 ..Default::default()
             },
+            None,
         ),
         (
             "smooth dimples D=12, L1 40 and L2 30, stuck and tied",
@@ -435,21 +449,34 @@ fn constrained_cases() -> Vec<ConstrainedCase> {
                 tied: vec![vec![[5, 5], [5, 6], [6, 6]]],
                 ..Default::default()
             },
+            None,
         ),
     ];
+    cases.push((
+        "step channel D=14, weighted (right third don't care)",
+        "step-channel.png",
+        14,
+        eoshape::Constraints::default(),
+        Some(weight()),
+    ));
     cases
         .into_iter()
-        .map(|(name, file, d, constraints)| {
+        .map(|(name, file, d, constraints, weight)| {
             let s = DesignSettings {
                 grid: PatchGrid::square(d),
                 constraints,
+                weight,
                 ..DesignSettings::default()
             };
             let r = design(&image(file), &s).expect("constrained design").report;
-            let c = r.constraints.expect("a constraint report");
+            let route = r
+                .constraints
+                .as_ref()
+                .map_or("Weighted".to_string(), |c| format!("{:?}", c.route));
             ConstrainedCase {
                 name: name.into(),
-                route: format!("{:?}", c.route),
+                route,
+                weighted_rel_l2_error: r.weighted.as_ref().map(|w| w.weighted_rel_l2_error),
                 rel_l2_error: r.rel_l2_error,
                 unconstrained_rel_l2_error: r.unconstrained_rel_l2_error.expect("set"),
                 amplitude_norm: r.amplitude_norm,
@@ -494,5 +521,10 @@ fn constrained_errors_match_the_golden_file() {
             o.amplitude_norm,
             n.amplitude_norm
         );
+        match (o.weighted_rel_l2_error, n.weighted_rel_l2_error) {
+            (Some(a), Some(b)) => assert!(rel(b, a) < REL_ERROR_TOL, "{}: {a} -> {b}", o.name),
+            (None, None) => {}
+            other => panic!("{}: weighted error {other:?}", o.name),
+        }
     }
 }
