@@ -31,13 +31,13 @@ use std::time::Instant;
 use crate::basis::ModalBasis;
 use crate::constrained::{ConstraintReport, QpStatus, SolveOptions};
 use crate::constraints::Limits;
-use crate::design::{design, DesignSettings, Modes, Resolution};
+use crate::design::{DesignSettings, Modes, Resolution};
 use crate::error::{invalid, Result};
 use crate::field::{GridField, ModalField};
 use crate::operator::SpectralQuadratic;
 use crate::patches::PatchGrid;
 use crate::scene::{Hardware, Scaling, Scene};
-use crate::spectral::{analyse, SpectralProblem};
+use crate::spectral::{analyse, auto_problem, synthesise};
 use crate::target::{CoefficientTable, Target};
 
 /// Validity of the linear model for this design (paper §2, eq. 2.1 and Fig. 3e).
@@ -238,22 +238,48 @@ pub fn design_scene_with(
         membrane: scaling.membrane,
         ..DesignSettings::default()
     };
-    // the unbounded (minimum-norm) spectral design fixes the modes
-    let unbounded_design = design(target, &settings)?;
-    let mut warnings = unbounded_design.report.warnings.clone();
-    let unbounded = &unbounded_design.amplitudes;
-    let m = unbounded_design.report.modes;
+    // the unbounded (minimum-norm) spectral design and its automatic modes: the same
+    // problem then carries the bounded one
+    settings.validate()?;
     let membrane = scaling.membrane;
     let norm_sq = target.norm_sq(&membrane);
+    if norm_sq.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+        return Err(invalid(
+            "the target is blank (zero everywhere): nothing to design",
+        ));
+    }
     let table = CoefficientTable::new(target, &membrane);
+    let tolerance = match settings.modes {
+        Modes::Auto { tolerance } => tolerance,
+        Modes::Fixed(_) => 1e-6,
+    };
     let basis = ModalBasis {
         membrane,
-        modes_x: m,
-        modes_y: m,
+        modes_x: 2 * grid.nx.max(grid.ny),
+        modes_y: 2 * grid.nx.max(grid.ny),
         lambda: scaling.lambda,
         time,
     };
-    let problem = SpectralProblem::new(&grid, &basis, table.reader(m, m));
+    let check = |m: usize| {
+        crate::resources::ensure_fits(
+            "modes",
+            m,
+            &|mm| crate::spectral::bytes_for(&grid, mm),
+            "the bounded design",
+        )
+    };
+    let choice = auto_problem(&grid, &basis, &table, norm_sq, tolerance, &check)?;
+    let mut warnings = Vec::new();
+    if choice.error_change > tolerance {
+        warnings.push(format!(
+            "spectral: the error moved by {:.1e} (relative) over the last doubling of the modes, more than the tolerance {tolerance:.0e}",
+            choice.error_change
+        ));
+    }
+    let unbounded = synthesise(&grid, &choice.ahat);
+    let unbounded_rel_l2_error = (choice.error_sq / norm_sq).sqrt();
+    let problem = choice.problem;
+    let m = problem.basis.modes_x;
 
     let act = &scene.actuation;
     let k = scaling.deformation_factor;
@@ -398,7 +424,7 @@ pub fn design_scene_with(
         time_s: scene.target.time,
         target_height: h,
         rel_l2_error: (error_sq / norm_sq).sqrt(),
-        unbounded_rel_l2_error: unbounded_design.report.rel_l2_error,
+        unbounded_rel_l2_error,
         bounds_active,
         patches: grid.len(),
         dead_patches: dead_set.len(),

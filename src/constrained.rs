@@ -218,7 +218,7 @@ pub(crate) fn solve(
     // the unconstrained optimum bounds every constrained objective from below
     let floor = op.objective(&op.minimiser()?).max(0.0);
     let p = op.dense();
-    let sys = reduce(&p, &op.linear(), &red, limits.homogeneous);
+    let sys = reduce(p, &op.linear(), &red, limits.homogeneous);
     let simple_cone = !limits.homogeneous || red.constant.iter().all(|c| *c == 0.0);
     if unbounded && limits.box_only() {
         // stuck or tied only: the least-norm solution of the reduced normal equations
@@ -317,15 +317,19 @@ struct Reduced {
     qe: f64,
 }
 
-fn reduce(p: &Mat<f64>, q: &[f64], red: &Reduction, homogeneous: bool) -> Reduced {
+fn reduce(p: Mat<f64>, q: &[f64], red: &Reduction, homogeneous: bool) -> Reduced {
     let n = q.len();
     let nu = red.len();
     let x0 = &red.constant;
-    let px0 = matvec(p, x0);
+    let px0 = if x0.iter().all(|v| *v == 0.0) {
+        vec![0.0; n]
+    } else {
+        matvec(&p, x0)
+    };
     let x0px0: f64 = x0.iter().zip(&px0).map(|(a, b)| a * b).sum();
     let qx0: f64 = x0.iter().zip(q).map(|(a, b)| a * b).sum();
     let pu = if nu == n && red.groups.iter().enumerate().all(|(k, g)| g == &[k]) {
-        p.clone()
+        p
     } else {
         // rows summed by group, then columns
         let mut rows = Mat::<f64>::zeros(nu, n);

@@ -129,7 +129,92 @@ impl ModalField {
 
     /// $|\nabla f|^2$ on `nx` x `ny` nodes, from the coefficients:
     /// $\partial_x f = \sum c_{mn} k_x \cos(k_x x)\sin(k_y y)$ and likewise in y.
+    ///
+    /// Folded as in [`ModalField::evaluate`]: on the nodes $\cos(m\pi i/(N-1))$ is even in
+    /// $m$ with period $2(N-1)$, so the cosine factors fold onto $m' = 0..N-1$ and are
+    /// synthesised by one DCT-I (ends included), the sine factors by one DST-I.
     pub fn gradient_sq(&self, nx: usize, ny: usize) -> GridField {
+        if nx < 3 || ny < 3 {
+            return self.gradient_sq_dense(nx, ny);
+        }
+        let c = &self.coeffs;
+        let (mx, my) = (c.nrows(), c.ncols());
+        let pi = std::f64::consts::PI;
+        let kx: Vec<f64> = (1..=mx)
+            .map(|m| m as f64 * pi / self.membrane.length)
+            .collect();
+        let ky: Vec<f64> = (1..=my)
+            .map(|n| n as f64 * pi / self.membrane.width)
+            .collect();
+        let cos_fold = |m: usize, n: usize| {
+            let period = 2 * (n - 1);
+            let r = m % period;
+            if r <= n - 1 {
+                r
+            } else {
+                period - r
+            }
+        };
+        let (ix_in, iy_in) = (nx - 2, ny - 2);
+        // d/dx: cos along x (nx nodes), sin along y (interior)
+        let mut bx = vec![0.0; nx * iy_in];
+        let xs_cos: Vec<usize> = (1..=mx).map(|m| cos_fold(m, nx)).collect();
+        for (j, ya) in (1..=my).map(|n| alias(n, ny)).enumerate() {
+            let Some((nj, sy)) = ya else { continue };
+            let row = &mut bx[(nj - 1) * nx..nj * nx];
+            for ((v, &mi), k) in c.col_as_slice(j).iter().zip(&xs_cos).zip(&kx) {
+                row[mi] += sy * k * v;
+            }
+        }
+        for row in bx.chunks_mut(nx) {
+            row[0] *= 2.0;
+            row[nx - 1] *= 2.0;
+        }
+        rows(&mut bx, nx, Kind::Dct1); // [n'][ix]
+        let mut t = transposed(&bx, nx, iy_in); // [ix][n']
+        rows(&mut t, iy_in, Kind::Dst1); // [ix][iy interior]
+        let gx = t;
+        // d/dy: sin along x (interior), cos along y (ny nodes)
+        let mut by = vec![0.0; ny * ix_in];
+        let xs_sin: Vec<_> = (1..=mx).map(|m| alias(m, nx)).collect();
+        for (j, k) in ky.iter().enumerate() {
+            let nj = cos_fold(j + 1, ny);
+            let row = &mut by[nj * ix_in..(nj + 1) * ix_in];
+            for (v, xa) in c.col_as_slice(j).iter().zip(&xs_sin) {
+                if let Some((mi, sx)) = xa {
+                    row[mi - 1] += sx * k * v;
+                }
+            }
+        }
+        rows(&mut by, ix_in, Kind::Dst1); // [n'][ix interior]
+        let mut t = transposed(&by, ix_in, ny); // [ix interior][n']
+        for row in t.chunks_mut(ny) {
+            row[0] *= 2.0;
+            row[ny - 1] *= 2.0;
+        }
+        rows(&mut t, ny, Kind::Dct1); // [ix interior][iy]
+        let gy = t;
+        let mut values = vec![0.0; nx * ny];
+        for iy in 0..ny {
+            for ix in 0..nx {
+                let a = if (1..=iy_in).contains(&iy) {
+                    gx[ix * iy_in + iy - 1]
+                } else {
+                    0.0
+                };
+                let b = if (1..=ix_in).contains(&ix) {
+                    gy[(ix - 1) * ny + iy]
+                } else {
+                    0.0
+                };
+                values[(ny - 1 - iy) * nx + ix] = a * a + b * b;
+            }
+        }
+        GridField { nx, ny, values }
+    }
+
+    /// [`ModalField::gradient_sq`] by direct summation (tiny grids, and the check).
+    fn gradient_sq_dense(&self, nx: usize, ny: usize) -> GridField {
         let (mx, my) = (self.coeffs.nrows(), self.coeffs.ncols());
         let (lx, ly) = (self.membrane.length, self.membrane.width);
         let k = |j: usize, l: f64| (j + 1) as f64 * std::f64::consts::PI / l;
@@ -196,6 +281,30 @@ impl ModalField {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn folded_gradient_equals_direct_summation() {
+        // more modes than nodes, unequal sides, a rectangle: every fold is exercised
+        let membrane = crate::basis::Membrane {
+            length: 2.0,
+            width: 3.5,
+        };
+        let c = faer::Mat::from_fn(37, 29, |i, j| {
+            (((i * 7 + j * 13) % 19) as f64 - 9.0) / (1.0 + (i + j) as f64)
+        });
+        let f = ModalField {
+            membrane,
+            coeffs: c,
+        };
+        for (nx, ny) in [(3usize, 3usize), (9, 7), (17, 12), (40, 33)] {
+            let fast = f.gradient_sq(nx, ny);
+            let slow = f.gradient_sq_dense(nx, ny);
+            let scale = slow.values.iter().copied().fold(0.0, f64::max);
+            for (a, b) in fast.values.iter().zip(&slow.values) {
+                assert!((a - b).abs() <= 1e-11 * scale, "{nx}x{ny}: {a} vs {b}");
+            }
+        }
+    }
 
     #[test]
     fn gradient_matches_finite_differences() {

@@ -150,11 +150,20 @@ impl SpectralQuadratic {
                     }
                     *gv = s;
                 }
-                for pp in 0..dx {
-                    for p2 in 0..dx {
-                        let v = 0.5 * (gk[pp.abs_diff(p2)] + gk[pp + p2 + 1]);
-                        p[(q * dx + pp, q2 * dx + p2)] = v;
-                        p[(q2 * dx + p2, q * dx + pp)] = v;
+                // column q2 D_x + p2 of rows q D_x + pp, and its mirror, each written down
+                // a column (contiguous)
+                for p2 in 0..dx {
+                    let col = p.col_as_slice_mut(q2 * dx + p2);
+                    for (pp, v) in col[q * dx..(q + 1) * dx].iter_mut().enumerate() {
+                        *v = 0.5 * (gk[pp.abs_diff(p2)] + gk[pp + p2 + 1]);
+                    }
+                }
+                if q2 != q {
+                    for pp in 0..dx {
+                        let col = p.col_as_slice_mut(q * dx + pp);
+                        for (p2, v) in col[q2 * dx..(q2 + 1) * dx].iter_mut().enumerate() {
+                            *v = 0.5 * (gk[pp.abs_diff(p2)] + gk[pp + p2 + 1]);
+                        }
                     }
                 }
             }

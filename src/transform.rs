@@ -5,6 +5,7 @@
 //!
 //! | kind | $X_k$ |
 //! |---|---|
+//! | DCT-I | $\tfrac12(x_0 + (-1)^kx_{N-1}) + \sum_{i=1}^{N-2}x_i\cos\frac{\pi ik}{N-1}$ |
 //! | DCT-II | $\sum_i x_i\cos\frac{\pi k(2i+1)}{2N}$ |
 //! | DCT-III | $\tfrac12 x_0 + \sum_{i\ge1} x_i\cos\frac{\pi i(2k+1)}{2N}$ |
 //! | DST-I | $\sum_i x_i\sin\frac{\pi(i+1)(k+1)}{N+1}$ |
@@ -19,6 +20,7 @@ use rustdct::DctPlanner;
 /// Which transform to apply.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Kind {
+    Dct1,
     Dct2,
     Dct3,
     Dst1,
@@ -104,6 +106,11 @@ pub(crate) fn rows(data: &mut [f64], len: usize, kind: Kind) {
     let mut planner = DctPlanner::<f64>::new();
     match kind {
         Kind::Dst1 => dst1_paired(data, len),
+        Kind::Dct1 => {
+            let p = planner.plan_dct1(len);
+            let n = p.get_scratch_len();
+            for_rows(data, len, n, |r, s| p.process_dct1_with_scratch(r, s));
+        }
         Kind::Dct2 | Kind::Dct3 | Kind::Dst2 | Kind::Dst3 => {
             let p = planner.plan_dct2(len);
             let n = p.get_scratch_len();
@@ -141,6 +148,14 @@ mod tests {
                     .map(|i| {
                         let i_f = i as f64;
                         let w = match kind {
+                            Kind::Dct1 => {
+                                let c = (PI * i_f * kf / (nf - 1.0)).cos();
+                                if i == 0 || i == n - 1 {
+                                    0.5 * c
+                                } else {
+                                    c
+                                }
+                            }
                             Kind::Dct2 => (PI * kf * (2.0 * i_f + 1.0) / (2.0 * nf)).cos(),
                             Kind::Dct3 => {
                                 let c = (PI * i_f * (2.0 * kf + 1.0) / (2.0 * nf)).cos();
@@ -170,8 +185,18 @@ mod tests {
 
     #[test]
     fn every_kind_matches_its_definition() {
-        for kind in [Kind::Dct2, Kind::Dct3, Kind::Dst1, Kind::Dst2, Kind::Dst3] {
+        for kind in [
+            Kind::Dct1,
+            Kind::Dct2,
+            Kind::Dct3,
+            Kind::Dst1,
+            Kind::Dst2,
+            Kind::Dst3,
+        ] {
             for n in [1usize, 2, 3, 5, 8, 13, 64] {
+                if kind == Kind::Dct1 && n < 2 {
+                    continue;
+                }
                 let rowsn = 3;
                 let mut data: Vec<f64> = (0..n * rowsn)
                     .map(|i| ((i * 37 + 11) % 17) as f64 / 17.0 - 0.4)
