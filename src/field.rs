@@ -149,7 +149,7 @@ impl ModalField {
         let cos_fold = |m: usize, n: usize| {
             let period = 2 * (n - 1);
             let r = m % period;
-            if r <= n - 1 {
+            if r < n {
                 r
             } else {
                 period - r
