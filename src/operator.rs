@@ -133,37 +133,37 @@ impl SpectralQuadratic {
             }
         }
         let n = dx * dy;
+        // m_j(q, q') for every pair q <= q' (rows) and j (columns), then all G_{qq'}(k) at
+        // once as one product with the table cos(j k pi / D_x)
+        let pairs: Vec<(usize, usize)> = (0..dy)
+            .flat_map(|q| (q..dy).map(move |q2| (q, q2)))
+            .collect();
+        let mq = Mat::from_fn(pairs.len(), dx, |r, j| {
+            let (q, q2) = pairs[r];
+            let row = &hj[j * 2 * dy..(j + 1) * 2 * dy];
+            0.5 * (row[q2 - q] - row[q + q2 + 1])
+        });
+        let table = Mat::from_fn(dx, 2 * dx, |j, k| cos_x[(j * k) % (2 * dx)]);
+        let g = &mq * &table;
         let mut p = Mat::<f64>::zeros(n, n);
-        let mut m = vec![0.0; dx];
         let mut gk = vec![0.0; 2 * dx];
-        for q in 0..dy {
-            for q2 in q..dy {
-                let (d, s) = ((q2 - q), q + q2 + 1);
-                for (j, mj) in m.iter_mut().enumerate() {
-                    let row = &hj[j * 2 * dy..(j + 1) * 2 * dy];
-                    *mj = 0.5 * (row[d] - row[s]);
+        for (r, &(q, q2)) in pairs.iter().enumerate() {
+            for (k, v) in gk.iter_mut().enumerate() {
+                *v = g[(r, k)];
+            }
+            // column q2 D_x + p2 of rows q D_x + pp, and its mirror, each written down a
+            // column (contiguous)
+            for p2 in 0..dx {
+                let col = p.col_as_slice_mut(q2 * dx + p2);
+                for (pp, v) in col[q * dx..(q + 1) * dx].iter_mut().enumerate() {
+                    *v = 0.5 * (gk[pp.abs_diff(p2)] + gk[pp + p2 + 1]);
                 }
-                for (k, gv) in gk.iter_mut().enumerate() {
-                    let mut s = 0.0;
-                    for (j, mj) in m.iter().enumerate() {
-                        s += mj * cos_x[(j * k) % (2 * dx)];
-                    }
-                    *gv = s;
-                }
-                // column q2 D_x + p2 of rows q D_x + pp, and its mirror, each written down
-                // a column (contiguous)
-                for p2 in 0..dx {
-                    let col = p.col_as_slice_mut(q2 * dx + p2);
-                    for (pp, v) in col[q * dx..(q + 1) * dx].iter_mut().enumerate() {
+            }
+            if q2 != q {
+                for pp in 0..dx {
+                    let col = p.col_as_slice_mut(q * dx + pp);
+                    for (p2, v) in col[q2 * dx..(q2 + 1) * dx].iter_mut().enumerate() {
                         *v = 0.5 * (gk[pp.abs_diff(p2)] + gk[pp + p2 + 1]);
-                    }
-                }
-                if q2 != q {
-                    for pp in 0..dx {
-                        let col = p.col_as_slice_mut(q * dx + pp);
-                        for (p2, v) in col[q2 * dx..(q2 + 1) * dx].iter_mut().enumerate() {
-                            *v = 0.5 * (gk[pp.abs_diff(p2)] + gk[pp + p2 + 1]);
-                        }
                     }
                 }
             }
