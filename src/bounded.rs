@@ -39,6 +39,7 @@ use crate::patches::PatchGrid;
 use crate::scene::{Hardware, Scaling, Scene};
 use crate::spectral::{analyse, auto_problem, synthesise};
 use crate::target::{CoefficientTable, Target};
+use crate::weights::{Weight, WeightedObjective, WeightedReport};
 
 /// Validity of the linear model for this design (paper §2, eq. 2.1 and Fig. 3e).
 #[derive(Clone, Debug, Serialize)]
@@ -115,6 +116,9 @@ pub struct SceneReport {
     pub unbounded_per_patch_max_abs: f64,
     /// The constrained solve: route, status, iterations, what binds, the certificate.
     pub solver: ConstraintReport,
+    /// With a weight (`[target] weight`): the weighted error of the bounded design and of
+    /// the unbounded one.
+    pub weighted: Option<WeightedReport>,
     pub validity: Validity,
     /// How fast the device can move (paper §4), in seconds.
     pub time_scales_s: SceneTimeScales,
@@ -328,15 +332,35 @@ pub fn design_scene_with(
         &dead,
         homogeneous,
     )?;
-    let op = SpectralQuadratic::new(&grid, &problem.sums, membrane.parseval(), norm_sq, kappa);
-    let sol = crate::constrained::solve(
-        &op,
-        &limits,
-        SolveOptions {
-            gap_rel: qp_settings.gap_rel,
-            active_set: qp_settings.active_set,
-        },
-    )?;
+    let opts = SolveOptions {
+        gap_rel: qp_settings.gap_rel,
+        active_set: qp_settings.active_set,
+    };
+    let (sol, weighted) = match scene.weight_path() {
+        None => {
+            let op =
+                SpectralQuadratic::new(&grid, &problem.sums, membrane.parseval(), norm_sq, kappa);
+            (crate::constrained::solve(&op, &limits, opts)?, None)
+        }
+        Some(path) => {
+            // the weighted objective over the scene's modes, in the scaled slips
+            let weight = Weight::from_image_path(&path)?;
+            let mut op = WeightedObjective::new(&problem, None, target, &weight, &membrane)?;
+            op.kappa = kappa;
+            let sol = crate::constrained::solve(&op, &limits, opts)?;
+            let amp: Vec<f64> = sol.x.iter().map(|v| kappa * v).collect();
+            let werr = |a: &[f64]| op.weighted_error_sq(a).max(0.0).sqrt();
+            let report = WeightedReport {
+                weighted_rel_l2_error: werr(&amp),
+                unweighted_design_weighted_error: werr(&unbounded),
+                iterations: 0,
+                relative_residual: 0.0,
+                solve_modes: m,
+                quadrature_nodes: op.nodes,
+            };
+            (sol, Some(report))
+        }
+    };
     if sol.report.status == QpStatus::AlmostSolved {
         warnings.push("the QP was solved only to clarabel's reduced tolerances".into());
     }
@@ -435,6 +459,7 @@ pub fn design_scene_with(
         per_patch_max: per_patch.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         unbounded_per_patch_max_abs,
         solver: sol.report,
+        weighted,
         validity,
         warnings,
         total_ms: start.elapsed().as_secs_f64() * 1e3,

@@ -163,16 +163,21 @@ impl Quadratic for crate::weights::WeightedObjective<'_, '_> {
         self.patches()
     }
     fn linear(&self) -> Vec<f64> {
-        self.linear_term()
+        let k = self.kappa;
+        self.linear_term().iter().map(|v| k * v).collect()
     }
     fn dense(&self) -> Mat<f64> {
-        crate::weights::WeightedObjective::dense(self)
+        let mut p = crate::weights::WeightedObjective::dense(self);
+        p *= faer::Scale(self.kappa * self.kappa);
+        p
     }
     fn objective(&self, x: &[f64]) -> f64 {
-        crate::weights::WeightedObjective::objective(self, x)
+        let a: Vec<f64> = x.iter().map(|v| self.kappa * v).collect();
+        crate::weights::WeightedObjective::objective(self, &a)
     }
     fn minimiser(&self) -> Result<Vec<f64>> {
-        Ok(self.solve(1e-12, 1e-10, 3000)?.0)
+        let a = self.solve(1e-12, 1e-10, 3000)?.0;
+        Ok(a.iter().map(|v| v / self.kappa).collect())
     }
 }
 

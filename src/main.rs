@@ -308,7 +308,7 @@ fn run() -> Result<ExitCode> {
         } => {
             if !limits.constraints()?.is_empty() || limits.weight.is_some() {
                 anyhow::bail!(
-                    "--amplitude-*, --neighbour-*, --budget-*, --stuck, --tie and --weight belong to a dimensionless design; a scene's limits go in its [actuation] table (a scene takes no weight yet)"
+                    "--amplitude-*, --neighbour-*, --budget-*, --stuck, --tie and --weight belong to a dimensionless design; a scene's limits go in its [actuation] table and its weight in [target]"
                 );
             }
             if in_time.any() {

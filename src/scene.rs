@@ -142,6 +142,8 @@ pub struct SceneTarget {
     /// Target = luminance instead of 1 - luminance.
     #[serde(default)]
     pub invert: bool,
+    /// A weight image relative to the scene file (black = 1, white = 0 = don't care).
+    pub weight: Option<String>,
 }
 
 /// A device: sheet, film, electrodes and target (`SCENE.toml`).
@@ -267,6 +269,11 @@ impl Scene {
             positive("target.time", time)?;
         }
         Ok(())
+    }
+
+    /// The weight image's path (resolved against the scene's folder), if any.
+    pub fn weight_path(&self) -> Option<PathBuf> {
+        self.target.weight.as_ref().map(|w| self.base_dir.join(w))
     }
 
     /// The image path (resolved against the scene's folder), or `None` for the bump.

@@ -158,6 +158,9 @@ pub(crate) struct WeightedObjective<'p, 'a> {
     h1: Vec<f64>,
     /// The part of `h1` from the modes beyond the quadrature's, when there are any.
     tail: Option<Vec<f64>>,
+    /// $\kappa$: as a [`crate::constrained::Quadratic`] the unknowns are $x = a/\kappa$
+    /// (a scene's scaled slips); 1 for a plain design.
+    pub kappa: f64,
 }
 
 /// Least $G > M$ with no prime factor above 7 (fast transforms).
@@ -281,6 +284,7 @@ impl<'p, 'a> WeightedObjective<'p, 'a> {
         let low = eig(&problem.sums.denom);
         let tail: Vec<f64> = h1.iter().zip(&low).map(|(a, b)| (a - b).max(0.0)).collect();
         Ok(WeightedObjective {
+            kappa: 1.0,
             tail: full.map(|_| tail),
             problem,
             grid,

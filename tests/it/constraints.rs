@@ -284,3 +284,44 @@ fn a_weight_image_counts_where_it_is_dark_and_is_reported() {
     assert!(!o.status.success());
     let _ = std::fs::remove_file(&blank);
 }
+
+#[test]
+fn a_scene_weight_of_ones_is_the_unweighted_scene_and_a_mask_is_reported() {
+    let dir = std::env::temp_dir().join(format!("eoshape-scene-weight-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let mut black = b"P5\n1 1\n255\n".to_vec();
+    black.push(0);
+    std::fs::write(dir.join("ones.pgm"), black).expect("write");
+    std::fs::copy(
+        repo_path("targets/step-channel.png"),
+        dir.join("step-channel.png"),
+    )
+    .expect("copy");
+    std::fs::copy(
+        repo_path("targets/step-channel-weight.pgm"),
+        dir.join("step-channel-weight.pgm"),
+    )
+    .expect("copy");
+    let text = std::fs::read_to_string(repo_path("targets/step-channel.toml"))
+        .expect("scene")
+        .replace("resolution = 28", "resolution = 10");
+    let with = |w: &str| text.replace("height = 1e-6", &format!("height = 1e-6\nweight = \"{w}\""));
+    let target = eoshape::Target::from_image_path(&repo_path("targets/step-channel.png"), false)
+        .expect("image");
+    let path = dir.join("scene.toml");
+    let plain = eoshape::Scene::from_toml(&text, &path).expect("scene");
+    let ones = eoshape::Scene::from_toml(&with("ones.pgm"), &path).expect("scene");
+    let a = eoshape::design_scene(&plain, &target).expect("plain");
+    let b = eoshape::design_scene(&ones, &target).expect("ones");
+    let (ea, eb) = (a.report.rel_l2_error, b.report.rel_l2_error);
+    assert!(crate::common::rel(eb, ea) < 1e-7, "{eb} vs {ea}");
+    let w = b.report.weighted.as_ref().expect("weighted");
+    assert!(crate::common::rel(w.weighted_rel_l2_error, ea) < 1e-7);
+    // a mask: the weighted error is reported and the bounds hold
+    let masked = eoshape::Scene::from_toml(&with("step-channel-weight.pgm"), &path).expect("scene");
+    let c = eoshape::design_scene(&masked, &target).expect("masked");
+    let wc = c.report.weighted.as_ref().expect("weighted");
+    assert!(wc.weighted_rel_l2_error > 0.0 && wc.weighted_rel_l2_error < 1.0);
+    assert!(c.per_patch.iter().all(|v| v.abs() <= 1e4 * (1.0 + 1e-9)));
+    let _ = std::fs::remove_dir_all(&dir);
+}
