@@ -246,12 +246,7 @@ pub fn design_scene_with(
     // problem then carries the bounded one
     settings.validate()?;
     let membrane = scaling.membrane;
-    let norm_sq = target.norm_sq(&membrane);
-    if norm_sq.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
-        return Err(invalid(
-            "the target is blank (zero everywhere): nothing to design",
-        ));
-    }
+    let norm_sq = crate::design::target_norm_sq(target, &membrane)?;
     let table = CoefficientTable::new(target, &membrane);
     let tolerance = match settings.modes {
         Modes::Auto { tolerance } => tolerance,

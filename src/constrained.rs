@@ -22,9 +22,7 @@
 //!   certificate is clarabel's primal–dual gap.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::{SolverStatus, SupportedConeT};
 use faer::Mat;
 use serde::Serialize;
 use std::time::Instant;
@@ -194,19 +192,7 @@ pub(crate) fn solve(
     let unbounded = !(limits.lo.is_finite() || limits.hi.is_finite());
     if unbounded && limits.box_only() && nothing_reduced {
         let x = op.minimiser()?;
-        return finish(
-            op,
-            limits,
-            &red,
-            x,
-            1.0,
-            Route::Spectral,
-            QpStatus::Solved,
-            0,
-            0.0,
-            None,
-            clock,
-        );
+        return spectral_finish(op, limits, &red, x, clock);
     }
     let nu = red.len();
     if nu > DENSE_MAX {
@@ -227,32 +213,9 @@ pub(crate) fn solve(
     let simple_cone = !limits.homogeneous || red.constant.iter().all(|c| *c == 0.0);
     if unbounded && limits.box_only() {
         // stuck or tied only: the least-norm solution of the reduced normal equations
-        let (vals, vecs) = crate::solve::eigen(&sys.p)?;
-        let vmax = vals.iter().copied().fold(0.0, f64::max);
-        let mut u = vec![0.0; nu];
-        for (k, lam) in vals.iter().enumerate() {
-            if *lam > 1e-13 * vmax {
-                let col = vecs.col_as_slice(k);
-                let c: f64 = col.iter().zip(&sys.q).map(|(a, b)| a * b).sum::<f64>() / lam;
-                for (ui, v) in u.iter_mut().zip(col) {
-                    *ui -= c * v;
-                }
-            }
-        }
-        let x = red.expand(&u, 1.0);
-        return finish(
-            op,
-            limits,
-            &red,
-            x,
-            1.0,
-            Route::Spectral,
-            QpStatus::Solved,
-            0,
-            0.0,
-            None,
-            clock,
-        );
+        let minus_q: Vec<f64> = sys.q.iter().map(|v| -v).collect();
+        let u = crate::solve::solve_eig_threshold(&sys.p, &minus_q)?.x;
+        return spectral_finish(op, limits, &red, red.expand(&u, 1.0), clock);
     }
     if limits.box_only() && limits.bounded() && simple_cone && opts.active_set {
         let bounds = if limits.homogeneous {
@@ -535,39 +498,47 @@ fn conic(
         cones.push(SupportedConeT::SecondOrderConeT(row - start));
     }
     let am = CscMatrix::new_from_triplets(row, nv, ti, tj, tv);
-    // the asked absolute gap first, clarabel's default tolerances where that is out of reach
-    let mut solver = None;
-    for (gap_abs, gap_rel, feas) in [(tol_abs, 1e-14, 1e-10), (1e-8, 1e-8, 1e-8)] {
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .direct_solve_method("faer".to_owned())
-            .max_threads(1)
-            .max_iter(400)
-            .tol_gap_abs(gap_abs)
-            .tol_gap_rel(gap_rel)
-            .tol_feas(feas)
-            .build()
-            .map_err(|e| Error::LinearAlgebra(format!("QP settings: {e:?}")))?;
-        let mut s = DefaultSolver::new(&pm, &qv, &am, &bv, &cones, settings)
-            .map_err(|e| Error::LinearAlgebra(format!("QP setup failed: {e:?}")))?;
-        s.solve();
-        let done = matches!(
-            s.solution.status,
-            SolverStatus::Solved | SolverStatus::PrimalInfeasible
-        );
-        solver = Some(s);
-        if done {
-            break;
-        }
-    }
-    let Some(solver) = solver else {
-        return Err(Error::LinearAlgebra("no QP solve ran".into()));
-    };
-    let sol = &solver.solution;
+    let sol = crate::qp::clarabel_solve(
+        &pm,
+        &qv,
+        &am,
+        &bv,
+        &cones,
+        crate::qp::Attempt {
+            gap_abs: tol_abs,
+            feas: Some(1e-10),
+            refine: true,
+            max_iter: 400,
+        },
+    )?;
     let status = QpStatus::from_clarabel(sol.status)?;
     let e = if hom { sol.x[ie].clamp(0.0, 1.0) } else { 1.0 };
     let gap = (sol.obj_val - sol.obj_val_dual).abs();
     Ok((sol.x[..nu].to_vec(), e, status, sol.iterations, gap))
+}
+
+/// [`finish`] for the closed forms (nothing binds but the reduction).
+fn spectral_finish(
+    op: &dyn Quadratic,
+    limits: &Limits,
+    red: &Reduction,
+    x: Vec<f64>,
+    clock: Instant,
+) -> Result<Constrained> {
+    let solved = QpStatus::Solved;
+    finish(
+        op,
+        limits,
+        red,
+        x,
+        1.0,
+        Route::Spectral,
+        solved,
+        0,
+        0.0,
+        None,
+        clock,
+    )
 }
 
 /// Projects onto the box, measures what binds and how far anything is violated, reports.
@@ -672,6 +643,7 @@ mod tests {
     use crate::patches::PatchGrid;
     use crate::spectral::SpectralProblem;
     use crate::target::{CoefficientTable, Target};
+    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver};
     use proptest::prelude::*;
 
     /// The operator of the bump (or the smooth dimples image) on a D x D grid at 8D modes.

@@ -487,7 +487,7 @@ fn check_memory(target: &Target, settings: &DesignSettings) -> Result<()> {
 }
 
 /// $\|t\|^2$, refusing a blank target.
-fn target_norm_sq(target: &Target, membrane: &Membrane) -> Result<f64> {
+pub(crate) fn target_norm_sq(target: &Target, membrane: &Membrane) -> Result<f64> {
     let norm_sq = target.norm_sq(membrane);
     if norm_sq.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
         return Err(invalid(

@@ -332,41 +332,24 @@ fn run_clarabel(
     h: &[f64],
     tol_abs: f64,
 ) -> Result<(Vec<f64>, SolverStatus, u32)> {
-    let cones = [SupportedConeT::NonnegativeConeT(h.len())];
-    // the asked absolute gap first; where clarabel cannot reach it (an ill-conditioned P
-    // with loose bounds), its own default tolerances (1e-8), with the status saying so
-    let mut solver = None;
-    for (tol_abs, tol_rel, refine) in [(tol_abs, 1e-14, false), (1e-8, 1e-8, true)] {
-        // faer's supernodal LDL^T for the KKT system: the Hessian block is dense. Measured
-        // on the shipped scene (D = 28, full QP): iterative refinement cost a third of the
-        // time and moved the objective by ~1e-9 relative, so it is off; one thread beats
-        // two here.
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .direct_solve_method("faer".to_owned())
-            .iterative_refinement_enable(refine)
-            .max_threads(1)
-            .max_iter(200)
-            .tol_gap_abs(tol_abs)
-            .tol_gap_rel(tol_rel)
-            .build()
-            .map_err(|e| Error::LinearAlgebra(format!("QP settings: {e:?}")))?;
-        let mut s = DefaultSolver::new(p, q, g, h, &cones, settings)
-            .map_err(|e| Error::LinearAlgebra(format!("QP setup failed: {e:?}")))?;
-        s.solve();
-        let done = matches!(
-            s.solution.status,
-            SolverStatus::Solved | SolverStatus::PrimalInfeasible
-        );
-        solver = Some(s);
-        if done {
-            break;
-        }
-    }
-    let Some(solver) = solver else {
-        return Err(Error::LinearAlgebra("no QP solve ran".into()));
+    // faer's supernodal LDL^T for the KKT system: the Hessian block is dense. Measured on
+    // the shipped scene (D = 28, full QP): iterative refinement cost a third of the time
+    // and moved the objective by ~1e-9 relative, so the first attempt goes without it;
+    // one thread beats two here.
+    let first = Attempt {
+        gap_abs: tol_abs,
+        feas: None,
+        refine: false,
+        max_iter: 200,
     };
-    let sol = &solver.solution;
+    let sol = clarabel_solve(
+        p,
+        q,
+        g,
+        h,
+        &[SupportedConeT::NonnegativeConeT(h.len())],
+        first,
+    )?;
     if matches!(
         sol.status,
         SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
@@ -375,7 +358,68 @@ fn run_clarabel(
             "the hardware bounds admit no design (the QP is infeasible)",
         ));
     }
-    Ok((sol.x.clone(), sol.status, sol.iterations))
+    Ok((sol.x, sol.status, sol.iterations))
+}
+
+/// The tolerances of clarabel's first attempt (see [`clarabel_solve`]).
+#[derive(Clone, Copy)]
+pub(crate) struct Attempt {
+    /// Absolute duality-gap tolerance (the relative one is left out of the way).
+    pub gap_abs: f64,
+    /// Feasibility tolerance (clarabel's default when `None`).
+    pub feas: Option<f64>,
+    pub refine: bool,
+    pub max_iter: u32,
+}
+
+/// clarabel on $\min\tfrac12z^\top Pz + q^\top z$, $Az + s = b$, $s\in$ `cones`: first at
+/// `first`'s tolerances; where clarabel cannot reach them (an ill-conditioned $P$), again at
+/// its default tolerances ($10^{-8}$) with iterative refinement, the status saying how it
+/// ended.
+pub(crate) fn clarabel_solve(
+    p: &CscMatrix<f64>,
+    q: &[f64],
+    a: &CscMatrix<f64>,
+    b: &[f64],
+    cones: &[SupportedConeT<f64>],
+    first: Attempt,
+) -> Result<clarabel::solver::DefaultSolution<f64>> {
+    let fallback = Attempt {
+        gap_abs: 1e-8,
+        feas: Some(1e-8),
+        refine: true,
+        max_iter: first.max_iter,
+    };
+    let mut last = None;
+    for (k, at) in [first, fallback].into_iter().enumerate() {
+        let mut builder = DefaultSettingsBuilder::default();
+        builder
+            .verbose(false)
+            .direct_solve_method("faer".to_owned())
+            .iterative_refinement_enable(at.refine)
+            .max_threads(1)
+            .max_iter(at.max_iter)
+            .tol_gap_abs(at.gap_abs)
+            .tol_gap_rel(if k == 0 { 1e-14 } else { 1e-8 });
+        if let Some(f) = at.feas {
+            builder.tol_feas(f);
+        }
+        let settings = builder
+            .build()
+            .map_err(|e| Error::LinearAlgebra(format!("QP settings: {e:?}")))?;
+        let mut s = DefaultSolver::new(p, q, a, b, cones, settings)
+            .map_err(|e| Error::LinearAlgebra(format!("QP setup failed: {e:?}")))?;
+        s.solve();
+        let done = matches!(
+            s.solution.status,
+            SolverStatus::Solved | SolverStatus::PrimalInfeasible
+        );
+        last = Some(s.solution);
+        if done {
+            break;
+        }
+    }
+    last.ok_or_else(|| Error::LinearAlgebra("no QP solve ran".into()))
 }
 
 #[cfg(test)]

@@ -35,6 +35,22 @@ pub enum Target {
     Bump,
 }
 
+/// The value of the pixel of a `width` x `height` image (row-major, top row first) that
+/// contains the membrane point `(x, y)`.
+pub(crate) fn pixel_at(
+    width: usize,
+    height: usize,
+    values: &[f64],
+    membrane: &Membrane,
+    x: f64,
+    y: f64,
+) -> f64 {
+    let j = ((x / membrane.length * width as f64).floor().max(0.0) as usize).min(width - 1);
+    let from_bottom =
+        ((y / membrane.width * height as f64).floor().max(0.0) as usize).min(height - 1);
+    values[(height - 1 - from_bottom) * width + j]
+}
+
 impl Target {
     /// Reads an image file (any bit depth, grey or colour, with or without alpha).
     pub fn from_image_path(path: &Path, invert: bool) -> Result<Target> {
@@ -158,13 +174,7 @@ impl Target {
                 width,
                 height,
                 values,
-            } => {
-                let j = ((x / membrane.length * *width as f64).floor().max(0.0) as usize)
-                    .min(width - 1);
-                let from_bottom = ((y / membrane.width * *height as f64).floor().max(0.0) as usize)
-                    .min(height - 1);
-                values[(height - 1 - from_bottom) * width + j]
-            }
+            } => pixel_at(*width, *height, values, membrane, x, y),
             Target::Bump => bump_1d(membrane.length, x) * bump_1d(membrane.width, y),
         }
     }

@@ -115,10 +115,7 @@ impl Weight {
 
     /// The weight at a point of the membrane (the pixel containing it).
     pub fn value_at(&self, membrane: &Membrane, x: f64, y: f64) -> f64 {
-        let (w, h) = (self.width, self.height);
-        let j = ((x / membrane.length * w as f64).floor().max(0.0) as usize).min(w - 1);
-        let from_bottom = ((y / membrane.width * h as f64).floor().max(0.0) as usize).min(h - 1);
-        self.values[(h - 1 - from_bottom) * w + j]
+        crate::target::pixel_at(self.width, self.height, &self.values, membrane, x, y)
     }
 }
 
@@ -221,25 +218,11 @@ impl<'p, 'a> WeightedObjective<'p, 'a> {
             } => (*width, *height, values.clone()),
             Target::Bump => {
                 let (ww, hh) = (weight.width, weight.height);
-                let t: Vec<f64> = (0..ww * hh)
-                    .map(|idx| {
-                        let (r, c) = (idx / ww, idx % ww);
-                        let x = membrane.length * (c as f64 + 0.5) / ww as f64;
-                        let y = membrane.width * (hh as f64 - r as f64 - 0.5) / hh as f64;
-                        target.value_at(membrane, x, y)
-                    })
-                    .collect();
+                let t = pixel_centres(ww, hh, membrane, |x, y| target.value_at(membrane, x, y));
                 (ww, hh, t)
             }
         };
-        let wpix: Vec<f64> = (0..pw * ph)
-            .map(|idx| {
-                let (r, c) = (idx / pw, idx % pw);
-                let x = membrane.length * (c as f64 + 0.5) / pw as f64;
-                let y = membrane.width * (ph as f64 - r as f64 - 0.5) / ph as f64;
-                weight.value_at(membrane, x, y)
-            })
-            .collect();
+        let wpix = pixel_centres(pw, ph, membrane, |x, y| weight.value_at(membrane, x, y));
         let wt: Vec<f64> = wpix.iter().zip(&t_pixels).map(|(a, b)| a * b).collect();
         let pcell = membrane.length * membrane.width / (pw * ph) as f64;
         let c: f64 = pcell
@@ -482,6 +465,18 @@ impl<'p, 'a> WeightedObjective<'p, 'a> {
             "the weighted design's conjugate gradients did not settle in {max_iter} iterations (relative residual {rel:.1e})"
         )))
     }
+}
+
+/// `f` at the centres of a `w` x `h` pixel grid over the membrane, row-major, top row first.
+fn pixel_centres(w: usize, h: usize, membrane: &Membrane, f: impl Fn(f64, f64) -> f64) -> Vec<f64> {
+    (0..w * h)
+        .map(|idx| {
+            let (r, c) = (idx / w, idx % w);
+            let x = membrane.length * (c as f64 + 0.5) / w as f64;
+            let y = membrane.width * (h as f64 - r as f64 - 0.5) / h as f64;
+            f(x, y)
+        })
+        .collect()
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
