@@ -339,7 +339,7 @@ pub fn design_scene_with(
         }
         Some(path) => {
             // the weighted objective over the scene's modes, in the scaled slips
-            let weight = Weight::from_image_path(&path)?;
+            let weight = Weight::open(&path.to_string_lossy())?;
             let mut op = WeightedObjective::new(&problem, None, target, &weight, &membrane)?;
             op.kappa = kappa;
             let sol = crate::constrained::solve(&op, &limits, opts)?;

@@ -195,6 +195,8 @@ pub struct DesignReport {
     pub error_change: Option<f64>,
     pub lambda: f64,
     pub time: Option<f64>,
+    /// The membrane's side lengths (read back by `forward --design`).
+    pub membrane: Membrane,
     pub method: &'static str,
     pub target: String,
     /// $\|\sum a_i d_i - d\| / \|d\|$.
@@ -817,6 +819,7 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
         error_change: core.error_change,
         lambda: settings.lambda,
         time: settings.time,
+        membrane: settings.membrane,
         method: settings.method.name(),
         target: target.describe(),
         rel_l2_error: ev.rel_l2_error,

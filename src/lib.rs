@@ -27,6 +27,7 @@
 //!   active-set reduction, clarabel on the free patches, a certificate on the full QP).
 
 mod active_set;
+mod arrays;
 pub mod axisym;
 mod basis;
 mod bounded;
@@ -47,6 +48,7 @@ mod patches;
 mod pictures;
 mod qp;
 mod quadrature;
+mod readback;
 mod render;
 mod resources;
 mod scene;
@@ -61,6 +63,7 @@ mod timeline;
 mod transform;
 mod weights;
 
+pub use arrays::{is_array_path, read_array, Array2};
 pub use axisym::{
     solve_steady, solve_transient, sweep_alpha, AxisymReport, AxisymSettings, AxisymSolution,
     Forcing, Profiles,
@@ -87,6 +90,7 @@ pub use patches::{patch_response, Patch, PatchGrid};
 pub use pictures::{cross_sections_png, field_png};
 pub use qp::ActiveSetReport;
 pub use quadrature::quadrature_gram;
+pub use readback::{read_amplitudes, SavedDesign};
 pub use render::colour_map;
 pub use scene::{Actuation, Fluid, Hardware, ResolutionSpec, Scaling, Scene, SceneTarget, Sheet};
 pub use sequence::{
@@ -97,7 +101,7 @@ pub use solve::Method;
 pub use spec::{parse_numbers, parse_resolutions};
 pub use stability::{stability, StabilityRow, StabilitySettings, StabilityStudy};
 pub use sweep::{sweep, Sweep, SweepRow, SweepSettings};
-pub use target::Target;
+pub use target::{Target, TargetOptions};
 pub use timeline::{
     forward_series, parse_times, Actuators, DriveGrid, SeriesRow, TimeScales, TimeSeries,
     TimeSeriesReport,

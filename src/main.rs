@@ -7,7 +7,7 @@ use std::process::ExitCode;
 
 use eoshape::{
     DesignSettings, ForwardSettings, Hardware, Method, Modes, PatchGrid, PatchSet, ResolutionSpec,
-    Scene, StabilitySettings, SweepSettings, Target,
+    Scene, StabilitySettings, SweepSettings, Target, TargetOptions,
 };
 use std::io::IsTerminal;
 
@@ -58,9 +58,8 @@ enum Command {
         /// Ridge weight for `--method tikhonov` (chosen from the L-curve when absent).
         #[arg(long)]
         ridge: Option<f64>,
-        /// Target = luminance instead of 1 - luminance.
-        #[arg(long)]
-        invert: bool,
+        #[command(flatten)]
+        read: ReadArgs,
         /// Relative tolerance of `--modes auto`.
         #[arg(long, default_value_t = 1e-6)]
         tolerance: f64,
@@ -103,8 +102,8 @@ enum Command {
         /// Name the coarsest D whose error is at most this.
         #[arg(long)]
         max_error: Option<f64>,
-        #[arg(long)]
-        invert: bool,
+        #[command(flatten)]
+        read: ReadArgs,
         #[arg(long)]
         out: PathBuf,
     },
@@ -125,8 +124,8 @@ enum Command {
             default_value = "spectral,normal,eig-threshold,gauge,orthogonal,tikhonov"
         )]
         methods: String,
-        #[arg(long)]
-        invert: bool,
+        #[command(flatten)]
+        read: ReadArgs,
         #[arg(long)]
         out: PathBuf,
     },
@@ -169,11 +168,20 @@ enum Command {
         /// amplitudes.csv order, one row per breakpoint).
         #[arg(long)]
         drive: Option<PathBuf>,
-        /// D of the --drive grid (taken from the column count when absent).
+        /// A design's output folder: its amplitudes with the lambda, time, membrane, modes
+        /// and render grid of its report.json (a flag given overrides each).
+        #[arg(long)]
+        design: Option<PathBuf>,
+        /// Amplitudes of a uniform grid: amplitudes.npy (row 0 at y = 0) or amplitudes.csv
+        /// (its first line the top row).
+        #[arg(long)]
+        amplitudes: Option<PathBuf>,
+        /// D of the --drive or --amplitudes grid (taken from the file's shape when absent).
         #[arg(long)]
         resolution: Option<usize>,
-        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-        lambda: f64,
+        /// Bending ratio (0 unless a --design says otherwise).
+        #[arg(long, allow_negative_numbers = true)]
+        lambda: Option<f64>,
         #[arg(long, allow_negative_numbers = true)]
         time: Option<f64>,
         /// Output times `t1,t2,...` or `start..end:step`: extremes against time, frames,
@@ -183,12 +191,33 @@ enum Command {
         /// Modes per direction (default: grid - 1).
         #[arg(long)]
         modes: Option<usize>,
-        /// Grid nodes per side.
-        #[arg(long, default_value_t = 257)]
-        grid: usize,
+        /// Grid nodes per side (257 unless a --design says otherwise).
+        #[arg(long)]
+        grid: Option<usize>,
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+/// How a target file is read.
+#[derive(clap::Args, Clone, Copy)]
+struct ReadArgs {
+    /// Image targets: target = luminance instead of 1 - luminance.
+    #[arg(long)]
+    invert: bool,
+    /// Array targets (.npy, .npz, .csv): row 0 is the top edge, as in an image (arrays are
+    /// read with row 0 at y = 0).
+    #[arg(long)]
+    flip_y: bool,
+}
+
+impl ReadArgs {
+    fn options(self) -> TargetOptions {
+        TargetOptions {
+            invert: self.invert,
+            flip_y: self.flip_y,
+        }
+    }
 }
 
 /// The hardware's limits on a plain (dimensionless) design.
@@ -250,8 +279,8 @@ impl LimitArgs {
 /// The flags of a design in time (`design --frames` / `--velocity`).
 #[derive(clap::Args)]
 struct TimeDesign {
-    /// Design in time: one target image per frame (a comma list, or a folder whose PNG
-    /// files are taken in name order); writes drive.csv.
+    /// Design in time: one target per frame (a comma list of images or arrays, or a folder
+    /// whose PNG or NPY files are taken in name order); writes drive.csv.
     #[arg(long)]
     frames: Option<String>,
     /// Design in time of TARGET moving at `vx,vy` (membrane units per unit time), with
@@ -299,7 +328,7 @@ fn run() -> Result<ExitCode> {
             target,
             scene: Some(scene_path),
             resolution,
-            invert,
+            read,
             out,
             full_qp,
             in_time,
@@ -326,13 +355,11 @@ fn run() -> Result<ExitCode> {
                 } else {
                     std::path::absolute(&t)?.display().to_string()
                 };
-                scene.target.invert = invert;
+                scene.target.invert = read.invert;
+                scene.target.flip_y = read.flip_y;
             }
             scene.validate()?;
-            let target = match scene.target_path() {
-                None => Target::Bump,
-                Some(p) => Target::from_image_path(&p, scene.target.invert)?,
-            };
+            let target = scene.open_target()?;
             let out = out.unwrap_or_else(|| {
                 let stem = scene_path
                     .file_stem()
@@ -381,7 +408,7 @@ fn run() -> Result<ExitCode> {
             time,
             method,
             ridge,
-            invert,
+            read,
             tolerance,
             out,
             full_qp,
@@ -401,7 +428,7 @@ fn run() -> Result<ExitCode> {
                     time,
                     method,
                     ridge,
-                    invert,
+                    read,
                     tolerance,
                     out,
                     full_qp,
@@ -437,16 +464,12 @@ fn run() -> Result<ExitCode> {
                 weight: limits
                     .weight
                     .as_deref()
-                    .map(eoshape::Weight::from_image_path)
+                    .map(|p| eoshape::Weight::open(&p.to_string_lossy()))
                     .transpose()?,
                 ..DesignSettings::default()
             };
             settings.validate()?;
-            let target = if target == "bump" {
-                Target::Bump
-            } else {
-                Target::from_image_path(std::path::Path::new(&target), invert)?
-            };
+            let target = Target::open(&target, read.options())?;
             let d = eoshape::design(&target, &settings)?;
             eoshape::write_design(&out, &d, &target)?;
             for w in &d.report.warnings {
@@ -506,7 +529,7 @@ fn run() -> Result<ExitCode> {
             scene,
             tolerance,
             max_error,
-            invert,
+            read,
             out,
         } => {
             let mut settings = SweepSettings {
@@ -537,11 +560,7 @@ fn run() -> Result<ExitCode> {
                 settings.time = scene.target.time.map(|t| t / sc.t_star);
             }
             settings.validate()?;
-            let target = if target == "bump" {
-                Target::Bump
-            } else {
-                Target::from_image_path(std::path::Path::new(&target), invert)?
-            };
+            let target = Target::open(&target, read.options())?;
             let started = std::time::Instant::now();
             let total = settings.resolutions.len()
                 * settings.modes.len()
@@ -590,7 +609,7 @@ fn run() -> Result<ExitCode> {
             resolutions,
             lambda,
             methods,
-            invert,
+            read,
             out,
         } => {
             let settings = StabilitySettings {
@@ -603,10 +622,7 @@ fn run() -> Result<ExitCode> {
                 ..StabilitySettings::default()
             };
             settings.validate()?;
-            let target = match target.as_deref() {
-                None | Some("bump") => Target::Bump,
-                Some(p) => Target::from_image_path(std::path::Path::new(p), invert)?,
-            };
+            let target = Target::open(target.as_deref().unwrap_or("bump"), read.options())?;
             let study = eoshape::stability(&target, &settings)?;
             eoshape::write_stability(&out, &study)?;
             let failures = study.rows.iter().filter(|r| r.failed()).count();
@@ -703,6 +719,8 @@ fn run() -> Result<ExitCode> {
         Command::Forward {
             patches,
             drive,
+            design: design_dir,
+            amplitudes,
             resolution,
             lambda,
             time,
@@ -711,31 +729,61 @@ fn run() -> Result<ExitCode> {
             grid,
             out,
         } => {
+            let saved = match (&design_dir, &amplitudes) {
+                (Some(_), Some(_)) => anyhow::bail!("give --design DIR or --amplitudes FILE, not both"),
+                (Some(dir), None) => Some(eoshape::SavedDesign::from_folder(dir)?),
+                (None, Some(file)) => {
+                    let g = resolution.map(PatchGrid::square);
+                    let (grid, amplitudes) =
+                        eoshape::read_amplitudes(&file.to_string_lossy(), g)?;
+                    Some(eoshape::SavedDesign {
+                        grid,
+                        amplitudes,
+                        settings: ForwardSettings::default(),
+                    })
+                }
+                (None, None) => None,
+            };
+            // a saved design's settings, each overridden by a flag given
+            let base = saved
+                .as_ref()
+                .map(|s| s.settings.clone())
+                .unwrap_or_default();
             let settings = ForwardSettings {
-                lambda,
-                time,
-                modes,
-                grid,
-                ..ForwardSettings::default()
+                lambda: lambda.unwrap_or(base.lambda),
+                time: time.or(base.time),
+                modes: modes.or(base.modes),
+                grid: grid.unwrap_or(base.grid),
+                ..base
             };
             settings.validate()?;
-            let (set, grid_drive) = match (patches, drive) {
-                (Some(p), None) => {
+            let (set, grid_drive) = match (patches, drive, saved) {
+                (Some(p), None, None) => {
                     if resolution.is_some() {
                         anyhow::bail!(
-                            "--resolution applies to a --drive grid, not to PATCHES.json"
+                            "--resolution applies to a --drive grid or --amplitudes, not to PATCHES.json"
                         );
                     }
                     (Some(PatchSet::from_path(&p)?), None)
                 }
-                (None, Some(d)) => {
+                (None, Some(d), None) => {
                     let text = std::fs::read_to_string(&d)
                         .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", d.display()))?;
                     let g = resolution.map(PatchGrid::square);
                     (None, Some(eoshape::DriveGrid::from_csv(&text, &d, g)?))
                 }
-                (Some(_), Some(_)) => anyhow::bail!("give PATCHES.json or --drive, not both"),
-                (None, None) => anyhow::bail!("give PATCHES.json or --drive drive.csv"),
+                (None, None, Some(saved)) => {
+                    if design_dir.is_some() && resolution.is_some() {
+                        anyhow::bail!("--resolution is read from the design's report: drop it");
+                    }
+                    (None, Some(saved.drive()?))
+                }
+                (None, None, None) => anyhow::bail!(
+                    "give PATCHES.json, --drive drive.csv, --design DIR or --amplitudes FILE"
+                ),
+                _ => anyhow::bail!(
+                    "give one of PATCHES.json, --drive, --design and --amplitudes"
+                ),
             };
             let act = match (&set, &grid_drive) {
                 (Some(s), _) => eoshape::Actuators::Patches(s),
@@ -801,20 +849,13 @@ struct SequenceArgs {
     time: Option<f64>,
     method: String,
     ridge: Option<f64>,
-    invert: bool,
+    read: ReadArgs,
     tolerance: f64,
     out: Option<PathBuf>,
     full_qp: bool,
     in_time: TimeDesign,
 }
 
-fn read_target(t: &str, invert: bool) -> Result<Target> {
-    Ok(if t == "bump" {
-        Target::Bump
-    } else {
-        Target::from_image_path(std::path::Path::new(t), invert)?
-    })
-}
 
 /// `design --frames` / `--velocity`: the drive of a sequence of shapes.
 fn sequence(a: SequenceArgs) -> Result<ExitCode> {
@@ -842,11 +883,15 @@ fn sequence(a: SequenceArgs) -> Result<ExitCode> {
                 let mut v: Vec<PathBuf> = std::fs::read_dir(p)
                     .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", p.display()))?
                     .filter_map(|e| e.ok().map(|e| e.path()))
-                    .filter(|x| x.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")))
+                    .filter(|x| {
+                        x.extension().is_some_and(|e| {
+                            e.eq_ignore_ascii_case("png") || e.eq_ignore_ascii_case("npy")
+                        })
+                    })
                     .collect();
                 v.sort();
                 if v.is_empty() {
-                    anyhow::bail!("{} holds no PNG frames", p.display());
+                    anyhow::bail!("{} holds no PNG or NPY frames", p.display());
                 }
                 v
             } else {
@@ -854,8 +899,8 @@ fn sequence(a: SequenceArgs) -> Result<ExitCode> {
             };
             let targets = paths
                 .iter()
-                .map(|p| read_target(&p.to_string_lossy(), a.invert))
-                .collect::<Result<Vec<_>>>()?;
+                .map(|p| Target::open(&p.to_string_lossy(), a.read.options()))
+                .collect::<eoshape::Result<Vec<_>>>()?;
             (targets, None)
         }
         (None, Some(v)) => {
@@ -867,7 +912,7 @@ fn sequence(a: SequenceArgs) -> Result<ExitCode> {
             let [vx, vy] = vel[..] else {
                 anyhow::bail!("--velocity takes two numbers vx,vy");
             };
-            (vec![read_target(t, a.invert)?], Some((vx, vy)))
+            (vec![Target::open(t, a.read.options())?], Some((vx, vy)))
         }
         (None, None) => anyhow::bail!("give --frames or --velocity"),
     };

@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use crate::arrays::{grid_npy, npy_bytes};
 use crate::basis::Membrane;
 use crate::bounded::SceneDesign;
 use crate::chart::{Panel, Series};
@@ -56,6 +57,13 @@ pub fn write_files(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
     Ok(())
 }
 
+/// A render grid as NPY, shape (rows, columns), row 0 at $y = 0$ (the grid itself is held
+/// top row first).
+fn field_npy(f: &GridField) -> Result<Vec<u8>> {
+    let bottom_first: Vec<f64> = f.values.chunks(f.nx).rev().flatten().copied().collect();
+    npy_bytes(f.ny, f.nx, &bottom_first)
+}
+
 fn json(value: &impl serde::Serialize) -> Result<Vec<u8>> {
     let mut v = serde_json::to_vec_pretty(value)
         .map_err(|e| Error::Invalid(format!("cannot serialise report: {e}")))?;
@@ -85,6 +93,11 @@ pub fn write_design(dir: &Path, design: &Design, target: &Target) -> Result<()> 
             "amplitudes.csv".to_string(),
             design.amplitudes_csv().into_bytes(),
         ),
+        (
+            "amplitudes.npy".to_string(),
+            grid_npy(nx, ny, &design.amplitudes)?,
+        ),
+        ("deformation.npy".to_string(), field_npy(&design.rendered)?),
         ("report.json".to_string(), json(&design.report)?),
         (
             "deformation.png".to_string(),
@@ -116,6 +129,11 @@ pub fn write_forward(dir: &Path, run: &Forward) -> Result<()> {
     let files = vec![
         ("report.json".to_string(), json(&run.report)?),
         (
+            "deformation.npy".to_string(),
+            field_npy(&run.deformation_grid)?,
+        ),
+        ("pressure.npy".to_string(), field_npy(&run.pressure_grid)?),
+        (
             "deformation.png".to_string(),
             field_png(&run.deformation_grid, extent, "deformation", "d")?,
         ),
@@ -139,6 +157,11 @@ pub fn write_scene_design(dir: &Path, design: &SceneDesign) -> Result<()> {
             design.per_patch_file().to_string(),
             design.per_patch_csv().into_bytes(),
         ),
+        (
+            design.per_patch_file().replace(".csv", ".npy"),
+            grid_npy(design.grid.nx, design.grid.ny, &design.per_patch)?,
+        ),
+        ("deformation.npy".to_string(), field_npy(&design.rendered)?),
         ("report.json".to_string(), json(&design.report)?),
         (
             "deformation.png".to_string(),

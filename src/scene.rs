@@ -142,6 +142,9 @@ pub struct SceneTarget {
     /// Target = luminance instead of 1 - luminance.
     #[serde(default)]
     pub invert: bool,
+    /// An array target whose row 0 is the top edge (arrays are read row 0 at y = 0).
+    #[serde(default)]
+    pub flip_y: bool,
     /// A weight image relative to the scene file (black = 1, white = 0 = don't care).
     pub weight: Option<String>,
 }
@@ -282,6 +285,19 @@ impl Scene {
             None
         } else {
             Some(self.base_dir.join(&self.target.image))
+        }
+    }
+
+    /// Reads the target (`bump`, an image or an array file, resolved against the scene's
+    /// folder).
+    pub fn open_target(&self) -> Result<crate::target::Target> {
+        let options = crate::target::TargetOptions {
+            invert: self.target.invert,
+            flip_y: self.target.flip_y,
+        };
+        match self.target_path() {
+            None => crate::target::Target::open("bump", options),
+            Some(p) => crate::target::Target::open(&p.to_string_lossy(), options),
         }
     }
 

@@ -51,7 +51,52 @@ pub(crate) fn pixel_at(
     values[(height - 1 - from_bottom) * width + j]
 }
 
+/// How to read a target named on the command line, in a scene or from Python.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TargetOptions {
+    /// Images only: target = luminance instead of $1 - Y$.
+    pub invert: bool,
+    /// Arrays only: row 0 is the top ($y = l_y$) edge, as in an image, instead of $y = 0$.
+    pub flip_y: bool,
+}
+
 impl Target {
+    /// Opens a target by name: `bump`, an array file (`.npy`, `.npz`, `.npz:NAME`, `.csv`:
+    /// signed values, the deformation wanted, row 0 at $y = 0$) or any image.
+    pub fn open(spec: &str, options: TargetOptions) -> Result<Target> {
+        if spec == "bump" {
+            if options.invert || options.flip_y {
+                return Err(invalid(
+                    "the bump is analytic: --invert and --flip-y do not apply to it",
+                ));
+            }
+            return Ok(Target::Bump);
+        }
+        if crate::arrays::is_array_path(spec) {
+            if options.invert {
+                return Err(invalid(format!(
+                    "--invert applies to images; {spec} is an array of heights (negate it instead)"
+                )));
+            }
+            let a = crate::arrays::read_array(spec)?;
+            let a = if options.flip_y { a.flipped_rows() } else { a };
+            return Target::from_array(&a);
+        }
+        if options.flip_y {
+            return Err(invalid(format!(
+                "--flip-y applies to arrays (.npy, .npz, .csv); an image such as {spec} is read top row first"
+            )));
+        }
+        Target::from_image_path(Path::new(spec), options.invert)
+    }
+
+    /// A target from a numeric array: row 0 at $y = 0$, column 0 at $x = 0$, each value the
+    /// deformation wanted over its cell (any sign).
+    pub fn from_array(array: &crate::arrays::Array2) -> Result<Target> {
+        let top_first = array.flipped_rows();
+        Target::from_pixels(top_first.cols, top_first.rows, top_first.values)
+    }
+
     /// Reads an image file (any bit depth, grey or colour, with or without alpha).
     pub fn from_image_path(path: &Path, invert: bool) -> Result<Target> {
         let img = image::ImageReader::open(path)

@@ -66,6 +66,16 @@ pub const WEIGHTED_MODES_PER_PATCH: usize = 4;
 pub const WEIGHT_FLOOR: f64 = 1e-3;
 
 impl Weight {
+    /// Reads a weight: an image like a target (black = weight 1, white = weight 0), or an
+    /// array file (`.npy`, `.npz`, `.csv`; row 0 at $y = 0$) of non-negative weights.
+    pub fn open(spec: &str) -> Result<Weight> {
+        if crate::arrays::is_array_path(spec) {
+            let a = crate::arrays::read_array(spec)?.flipped_rows();
+            return Weight::from_pixels(a.cols, a.rows, a.values);
+        }
+        Weight::from_image_path(std::path::Path::new(spec))
+    }
+
     /// Reads an image like a target: black = weight 1, white = weight 0.
     pub fn from_image_path(path: &std::path::Path) -> Result<Weight> {
         match Target::from_image_path(path, false)? {

@@ -1,0 +1,650 @@
+//! `eoshape._core`: the Python binding of the eoshape library.
+//!
+//! Conversion only: arrays in and out (row 0 at $y = 0$ everywhere), settings from keyword
+//! arguments, reports as JSON text (the `eoshape` package turns them into dicts), errors as
+//! `eoshape.EoshapeError` (a `ValueError`). Every solve runs with the GIL released. The
+//! Python package in `python/eoshape` normalises arguments; the work is the library's.
+
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyTuple};
+
+use eoshape::{
+    Constraints, DesignSettings, ForwardSettings, Membrane, Method, ModalField, Modes, PatchGrid,
+    Target, TargetOptions,
+};
+
+pyo3::create_exception!(
+    eoshape,
+    EoshapeError,
+    PyValueError,
+    "An input eoshape refused or a solve that failed; the message is the library's."
+);
+
+fn err(e: eoshape::Error) -> PyErr {
+    EoshapeError::new_err(e.to_string())
+}
+
+fn report_json(r: &impl serde::Serialize) -> PyResult<String> {
+    serde_json::to_string(r).map_err(|e| EoshapeError::new_err(format!("report: {e}")))
+}
+
+/// Row-major values, row 0 at y = 0, as a (rows, cols) array.
+fn to_array<'py>(
+    py: Python<'py>,
+    rows: usize,
+    cols: usize,
+    values: Vec<f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    Array2::from_shape_vec((rows, cols), values)
+        .map(|a| a.into_pyarray(py))
+        .map_err(|e| EoshapeError::new_err(format!("array shape: {e}")))
+}
+
+/// A (rows, cols) float array in logical order, row 0 first.
+fn from_array(a: &PyReadonlyArray2<'_, f64>) -> eoshape::Array2 {
+    let view = a.as_array();
+    let (rows, cols) = view.dim();
+    // an Array2 refuses what it cannot hold; callers map its error
+    eoshape::Array2 {
+        rows,
+        cols,
+        values: view.iter().copied().collect(),
+    }
+}
+
+fn checked(a: eoshape::Array2) -> PyResult<eoshape::Array2> {
+    eoshape::Array2::new(a.rows, a.cols, a.values).map_err(err)
+}
+
+/// A target: an array (row 0 at y = 0) or a name (`bump`, an image or an array file).
+fn target_from(
+    array: Option<PyReadonlyArray2<'_, f64>>,
+    spec: Option<&str>,
+    options: TargetOptions,
+) -> PyResult<Target> {
+    match (array, spec) {
+        (Some(a), None) => {
+            let a = checked(from_array(&a))?;
+            let a = if options.flip_y { a.flipped_rows() } else { a };
+            Target::from_array(&a).map_err(err)
+        }
+        (None, Some(s)) => Target::open(s, options).map_err(err),
+        _ => Err(EoshapeError::new_err(
+            "give a target: a 2-D array, a path, or 'bump'",
+        )),
+    }
+}
+
+fn field_grid<'py>(py: Python<'py>, field: &ModalField, n: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    if n < 2 {
+        return Err(EoshapeError::new_err(format!(
+            "the grid needs at least 2 nodes per side (got {n})"
+        )));
+    }
+    let g = py.detach(|| field.evaluate(n, n));
+    let bottom_first: Vec<f64> = g.values.chunks(g.nx).rev().flatten().copied().collect();
+    to_array(py, g.ny, g.nx, bottom_first)
+}
+
+fn f64_bytes(v: &[f64]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+fn bytes_f64(b: &[u8]) -> PyResult<Vec<f64>> {
+    if b.len() % 8 != 0 {
+        return Err(EoshapeError::new_err("corrupt pickled state"));
+    }
+    Ok(b
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
+        .collect())
+}
+
+/// The state a design or scene design pickles: its grid, per-patch values, modal
+/// deformation and report.
+struct State {
+    nx: usize,
+    ny: usize,
+    values: Vec<f64>,
+    membrane: Membrane,
+    rows: usize,
+    cols: usize,
+    coeffs: Vec<f64>,
+    render_points: usize,
+    report: String,
+}
+
+impl State {
+    fn field(&self) -> PyResult<ModalField> {
+        if self.rows * self.cols != self.coeffs.len() || self.nx * self.ny != self.values.len() {
+            return Err(EoshapeError::new_err("corrupt pickled state"));
+        }
+        Ok(ModalField {
+            membrane: self.membrane,
+            coeffs: faer_mat(self.rows, self.cols, &self.coeffs),
+        })
+    }
+
+    fn to_py<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        (
+            self.nx,
+            self.ny,
+            PyBytes::new(py, &f64_bytes(&self.values)),
+            (self.membrane.length, self.membrane.width),
+            self.rows,
+            self.cols,
+            PyBytes::new(py, &f64_bytes(&self.coeffs)),
+            self.render_points,
+            self.report.clone(),
+        )
+            .into_pyobject(py)
+    }
+}
+
+type StateTuple = (
+    usize,
+    usize,
+    Vec<u8>,
+    (f64, f64),
+    usize,
+    usize,
+    Vec<u8>,
+    usize,
+    String,
+);
+
+fn state_from(t: StateTuple) -> PyResult<State> {
+    let (nx, ny, values, (length, width), rows, cols, coeffs, render_points, report) = t;
+    let s = State {
+        nx,
+        ny,
+        values: bytes_f64(&values)?,
+        membrane: Membrane { length, width },
+        rows,
+        cols,
+        coeffs: bytes_f64(&coeffs)?,
+        render_points,
+        report,
+    };
+    s.field()?;
+    Ok(s)
+}
+
+fn faer_mat(rows: usize, cols: usize, data: &[f64]) -> faer::Mat<f64> {
+    faer::Mat::from_fn(rows, cols, |i, j| data[j * rows + i])
+}
+
+fn mat_data(m: &faer::Mat<f64>) -> Vec<f64> {
+    (0..m.ncols())
+        .flat_map(|j| (0..m.nrows()).map(move |i| (i, j)))
+        .map(|(i, j)| m[(i, j)])
+        .collect()
+}
+
+/// A finished design (from `eoshape.design`).
+#[pyclass(module = "eoshape._core", frozen)]
+struct Design {
+    state: State,
+    field: ModalField,
+    rel_l2_error: f64,
+}
+
+impl Design {
+    fn from_state(state: State) -> PyResult<Design> {
+        let field = state.field()?;
+        let rel_l2_error = serde_json::from_str::<serde_json::Value>(&state.report)
+            .ok()
+            .and_then(|v| v.get("rel_l2_error").and_then(|e| e.as_f64()))
+            .unwrap_or(f64::NAN);
+        Ok(Design {
+            state,
+            field,
+            rel_l2_error,
+        })
+    }
+}
+
+#[pymethods]
+impl Design {
+    /// Amplitudes, shape (D_y, D_x), row 0 at y = 0.
+    #[getter]
+    fn amplitudes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        to_array(py, self.state.ny, self.state.nx, self.state.values.clone())
+    }
+
+    /// The report as JSON text (the same keys as report.json).
+    #[getter]
+    fn report_json(&self) -> String {
+        self.state.report.clone()
+    }
+
+    #[getter]
+    fn rel_l2_error(&self) -> f64 {
+        self.rel_l2_error
+    }
+
+    /// The reconstructed deformation on `grid` x `grid` nodes (edges included; the design's
+    /// render grid when None), row 0 at y = 0.
+    #[pyo3(signature = (grid=None))]
+    fn deformation<'py>(
+        &self,
+        py: Python<'py>,
+        grid: Option<usize>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        field_grid(py, &self.field, grid.unwrap_or(self.state.render_points))
+    }
+
+    fn _state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        self.state.to_py(py)
+    }
+
+    #[staticmethod]
+    fn _from_state(state: StateTuple) -> PyResult<Design> {
+        Design::from_state(state_from(state)?)
+    }
+}
+
+/// A bounded scene design (from `Scene.design`), in SI units.
+#[pyclass(module = "eoshape._core", frozen)]
+struct SceneDesign {
+    state: State,
+    field: ModalField,
+}
+
+#[pymethods]
+impl SceneDesign {
+    /// Per patch field (V/m) or zeta potential (V), shape (D_y, D_x), row 0 at y = 0.
+    #[getter]
+    fn per_patch<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        to_array(py, self.state.ny, self.state.nx, self.state.values.clone())
+    }
+
+    #[getter]
+    fn report_json(&self) -> String {
+        self.state.report.clone()
+    }
+
+    /// The deformation in metres on `grid` x `grid` nodes, row 0 at y = 0.
+    #[pyo3(signature = (grid=None))]
+    fn deformation<'py>(
+        &self,
+        py: Python<'py>,
+        grid: Option<usize>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        field_grid(py, &self.field, grid.unwrap_or(self.state.render_points))
+    }
+
+    fn _state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        self.state.to_py(py)
+    }
+
+    #[staticmethod]
+    fn _from_state(state: StateTuple) -> PyResult<SceneDesign> {
+        let state = state_from(state)?;
+        let field = state.field()?;
+        Ok(SceneDesign { state, field })
+    }
+}
+
+/// A device read from its TOML description.
+#[pyclass(module = "eoshape._core", frozen)]
+struct Scene {
+    scene: eoshape::Scene,
+    text: String,
+    origin: String,
+}
+
+#[pymethods]
+impl Scene {
+    /// Reads and validates a scene file (target and weight paths resolve against its folder).
+    #[staticmethod]
+    fn from_toml(py: Python<'_>, path: &str) -> PyResult<Scene> {
+        let p = std::path::Path::new(path);
+        let text = std::fs::read_to_string(p)
+            .map_err(|e| EoshapeError::new_err(format!("cannot read {path}: {e}")))?;
+        Scene::parse(py, text, path.to_string())
+    }
+
+    /// A scene from TOML text; relative paths resolve against `origin`'s folder.
+    #[staticmethod]
+    fn parse(py: Python<'_>, text: String, origin: String) -> PyResult<Scene> {
+        let scene = py.detach(|| {
+            let s = eoshape::Scene::from_toml(&text, std::path::Path::new(&origin))?;
+            s.validate()?;
+            Ok::<_, eoshape::Error>(s)
+        });
+        Ok(Scene {
+            scene: scene.map_err(err)?,
+            text,
+            origin,
+        })
+    }
+
+    /// The bounded design of this device.
+    #[pyo3(signature = (full_qp=false))]
+    fn design(&self, py: Python<'_>, full_qp: bool) -> PyResult<SceneDesign> {
+        let scene = &self.scene;
+        let d = py
+            .detach(|| {
+                let target = scene.open_target()?;
+                let qp = eoshape::BoundedSettings {
+                    active_set: !full_qp,
+                    ..Default::default()
+                };
+                eoshape::design_scene_with(scene, &target, &qp)
+            })
+            .map_err(err)?;
+        let state = State {
+            nx: d.grid.nx,
+            ny: d.grid.ny,
+            values: d.per_patch.clone(),
+            membrane: d.deformation.membrane,
+            rows: d.deformation.coeffs.nrows(),
+            cols: d.deformation.coeffs.ncols(),
+            coeffs: mat_data(&d.deformation.coeffs),
+            render_points: d.rendered.nx,
+            report: report_json(&d.report)?,
+        };
+        Ok(SceneDesign {
+            state,
+            field: d.deformation,
+        })
+    }
+
+    /// (TOML text, origin): what `parse` rebuilds the scene from.
+    fn _state(&self) -> (String, String) {
+        (self.text.clone(), self.origin.clone())
+    }
+}
+
+/// `4,6,8`, `2..32` or `2..32:2`, as on the command line.
+#[pyfunction]
+fn parse_resolutions(spec: &str) -> PyResult<Vec<usize>> {
+    eoshape::parse_resolutions(spec).map_err(err)
+}
+
+/// Hardware limits from keyword arguments.
+#[allow(clippy::too_many_arguments)]
+fn constraints(
+    amplitude_min: Option<f64>,
+    amplitude_max: Option<f64>,
+    neighbour_max: Option<f64>,
+    neighbour_diagonal: bool,
+    budget_l1: Option<f64>,
+    budget_l2: Option<f64>,
+    stuck: Vec<(usize, usize, f64)>,
+    tied: Vec<Vec<(usize, usize)>>,
+) -> Constraints {
+    Constraints {
+        amplitude_min,
+        amplitude_max,
+        neighbour_max,
+        neighbour_diagonal,
+        budget_l1,
+        budget_l2,
+        stuck,
+        tied: tied
+            .into_iter()
+            .map(|g| g.into_iter().map(|(r, c)| [r, c]).collect())
+            .collect(),
+    }
+}
+
+/// The design of one target; see `eoshape.design` for the arguments.
+#[pyfunction]
+#[pyo3(signature = (
+    target_array, target_spec, resolution, lam, time, method, modes, tolerance, ridge,
+    membrane, render_points, invert, flip_y, amplitude_min, amplitude_max, neighbour_max,
+    neighbour_diagonal, budget_l1, budget_l2, stuck, tied, weight_array, weight_spec
+))]
+#[allow(clippy::too_many_arguments)]
+fn design(
+    py: Python<'_>,
+    target_array: Option<PyReadonlyArray2<'_, f64>>,
+    target_spec: Option<String>,
+    resolution: (usize, usize),
+    lam: f64,
+    time: Option<f64>,
+    method: &str,
+    modes: &str,
+    tolerance: f64,
+    ridge: Option<f64>,
+    membrane: (f64, f64),
+    render_points: Option<usize>,
+    invert: bool,
+    flip_y: bool,
+    amplitude_min: Option<f64>,
+    amplitude_max: Option<f64>,
+    neighbour_max: Option<f64>,
+    neighbour_diagonal: bool,
+    budget_l1: Option<f64>,
+    budget_l2: Option<f64>,
+    stuck: Vec<(usize, usize, f64)>,
+    tied: Vec<Vec<(usize, usize)>>,
+    weight_array: Option<PyReadonlyArray2<'_, f64>>,
+    weight_spec: Option<String>,
+) -> PyResult<Design> {
+    let target = target_from(
+        target_array,
+        target_spec.as_deref(),
+        TargetOptions { invert, flip_y },
+    )?;
+    let weight = match (weight_array, weight_spec) {
+        (Some(w), None) => {
+            let w = checked(from_array(&w))?.flipped_rows();
+            Some(eoshape::Weight::from_pixels(w.cols, w.rows, w.values).map_err(err)?)
+        }
+        (None, Some(s)) => Some(eoshape::Weight::open(&s).map_err(err)?),
+        _ => None,
+    };
+    let mut modes: Modes = modes.parse().map_err(err)?;
+    if let Modes::Auto { tolerance: t } = &mut modes {
+        *t = tolerance;
+    }
+    let settings = DesignSettings {
+        grid: PatchGrid {
+            nx: resolution.0,
+            ny: resolution.1,
+        },
+        modes,
+        lambda: lam,
+        time,
+        method: method.parse::<Method>().map_err(err)?,
+        membrane: Membrane {
+            length: membrane.0,
+            width: membrane.1,
+        },
+        render_points,
+        ridge,
+        constraints: constraints(
+            amplitude_min,
+            amplitude_max,
+            neighbour_max,
+            neighbour_diagonal,
+            budget_l1,
+            budget_l2,
+            stuck,
+            tied,
+        ),
+        weight,
+    };
+    let d = py
+        .detach(|| {
+            settings.validate()?;
+            eoshape::design(&target, &settings)
+        })
+        .map_err(err)?;
+    let state = State {
+        nx: d.grid.nx,
+        ny: d.grid.ny,
+        values: d.amplitudes.clone(),
+        membrane: d.deformation.membrane,
+        rows: d.deformation.coeffs.nrows(),
+        cols: d.deformation.coeffs.ncols(),
+        coeffs: mat_data(&d.deformation.coeffs),
+        render_points: d.report.render_points,
+        report: report_json(&d.report)?,
+    };
+    Ok(Design {
+        state,
+        field: d.deformation,
+        rel_l2_error: d.report.rel_l2_error,
+    })
+}
+
+/// The forward run of a uniform grid of amplitudes (row 0 at y = 0), or of patches given as
+/// PATCHES.json text; returns (deformation, pressure, report JSON).
+#[pyfunction]
+#[pyo3(signature = (amplitudes, patches_json, lam, time, modes, grid, membrane))]
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+fn forward<'py>(
+    py: Python<'py>,
+    amplitudes: Option<PyReadonlyArray2<'_, f64>>,
+    patches_json: Option<String>,
+    lam: f64,
+    time: Option<f64>,
+    modes: Option<usize>,
+    grid: usize,
+    membrane: (f64, f64),
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, String)> {
+    let settings = ForwardSettings {
+        lambda: lam,
+        time,
+        modes,
+        grid,
+        membrane: Membrane {
+            length: membrane.0,
+            width: membrane.1,
+        },
+    };
+    let run = match (amplitudes, patches_json) {
+        (Some(a), None) => {
+            let a = checked(from_array(&a))?;
+            let g = PatchGrid {
+                nx: a.cols,
+                ny: a.rows,
+            };
+            py.detach(|| {
+                let drive = eoshape::DriveGrid::new(g, vec![0.0], vec![a.values])?;
+                eoshape::forward_driven(eoshape::Actuators::Grid(&drive), &settings)
+            })
+        }
+        (None, Some(text)) => py.detach(|| {
+            let set = eoshape::PatchSet::from_json(&text, std::path::Path::new("patches"))?;
+            eoshape::forward(&set, &settings)
+        }),
+        _ => {
+            return Err(EoshapeError::new_err(
+                "give amplitudes (a 2-D array) or patches",
+            ))
+        }
+    }
+    .map_err(err)?;
+    let flip = |g: &eoshape::GridField| -> Vec<f64> {
+        g.values.chunks(g.nx).rev().flatten().copied().collect()
+    };
+    let n = run.deformation_grid.nx;
+    Ok((
+        to_array(py, n, n, flip(&run.deformation_grid))?,
+        to_array(py, n, n, flip(&run.pressure_grid))?,
+        report_json(&run.report)?,
+    ))
+}
+
+/// The settings a design folder records, and its amplitudes: (amplitudes, lambda, time,
+/// evaluation modes, render points, (length, width)).
+#[pyfunction]
+#[allow(clippy::type_complexity)]
+fn read_design<'py>(
+    py: Python<'py>,
+    folder: &str,
+) -> PyResult<(
+    Bound<'py, PyArray2<f64>>,
+    f64,
+    Option<f64>,
+    Option<usize>,
+    usize,
+    (f64, f64),
+)> {
+    let saved = eoshape::SavedDesign::from_folder(std::path::Path::new(folder)).map_err(err)?;
+    let s = &saved.settings;
+    Ok((
+        to_array(py, saved.grid.ny, saved.grid.nx, saved.amplitudes.clone())?,
+        s.lambda,
+        s.time,
+        s.modes,
+        s.grid,
+        (s.membrane.length, s.membrane.width),
+    ))
+}
+
+/// A resolution sweep; returns the rows as JSON text.
+#[pyfunction]
+#[pyo3(signature = (target_array, target_spec, resolutions, modes, lams, methods, time, tolerance, invert, flip_y))]
+#[allow(clippy::too_many_arguments)]
+fn sweep(
+    py: Python<'_>,
+    target_array: Option<PyReadonlyArray2<'_, f64>>,
+    target_spec: Option<String>,
+    resolutions: Vec<usize>,
+    modes: Vec<String>,
+    lams: Vec<f64>,
+    methods: Vec<String>,
+    time: Option<f64>,
+    tolerance: f64,
+    invert: bool,
+    flip_y: bool,
+) -> PyResult<String> {
+    let target = target_from(
+        target_array,
+        target_spec.as_deref(),
+        TargetOptions { invert, flip_y },
+    )?;
+    let settings = eoshape::SweepSettings {
+        resolutions,
+        modes: modes
+            .iter()
+            .map(|s| {
+                s.parse::<Modes>().map(|m| match m {
+                    Modes::Auto { .. } => Modes::Auto { tolerance },
+                    fixed => fixed,
+                })
+            })
+            .collect::<eoshape::Result<_>>()
+            .map_err(err)?,
+        lambdas: lams,
+        methods: methods
+            .iter()
+            .map(|s| s.parse::<Method>())
+            .collect::<eoshape::Result<_>>()
+            .map_err(err)?,
+        time,
+        ..Default::default()
+    };
+    let result = py
+        .detach(|| {
+            settings.validate()?;
+            eoshape::sweep(&target, &settings, &|| {})
+        })
+        .map_err(err)?;
+    report_json(&result.rows)
+}
+
+/// `eoshape._core`.
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("EoshapeError", m.py().get_type::<EoshapeError>())?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_class::<Design>()?;
+    m.add_class::<SceneDesign>()?;
+    m.add_class::<Scene>()?;
+    m.add_function(wrap_pyfunction!(design, m)?)?;
+    m.add_function(wrap_pyfunction!(forward, m)?)?;
+    m.add_function(wrap_pyfunction!(read_design, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(parse_resolutions, m)?)?;
+    Ok(())
+}
