@@ -125,10 +125,12 @@ fn read_npy(reader: impl Read, file_len: u64, path: &Path) -> Result<Array2> {
         usize::try_from(rows).unwrap_or(usize::MAX),
         usize::try_from(cols).unwrap_or(usize::MAX),
     );
-    let count = rows
-        .checked_mul(cols)
-        .filter(|&n| n > 0)
-        .ok_or_else(|| parse_err(path, format!("array shape {rows} x {cols} is empty or too large")))?;
+    let count = rows.checked_mul(cols).filter(|&n| n > 0).ok_or_else(|| {
+        parse_err(
+            path,
+            format!("array shape {rows} x {cols} is empty or too large"),
+        )
+    })?;
     let npyz::DType::Plain(ts) = npy.dtype() else {
         return Err(parse_err(
             path,
@@ -136,8 +138,10 @@ fn read_npy(reader: impl Read, file_len: u64, path: &Path) -> Result<Array2> {
         ));
     };
     let item = ts.num_bytes().unwrap_or(0);
-    if !matches!(ts.type_char(), TypeChar::Float | TypeChar::Int | TypeChar::Uint)
-        || !matches!(item, 1 | 2 | 4 | 8)
+    if !matches!(
+        ts.type_char(),
+        TypeChar::Float | TypeChar::Int | TypeChar::Uint
+    ) || !matches!(item, 1 | 2 | 4 | 8)
         || (ts.type_char() == TypeChar::Float && item < 4)
     {
         return Err(parse_err(
@@ -221,7 +225,10 @@ fn read_npz(path: &Path, name: Option<&str>) -> Result<Array2> {
         Some(n) => {
             return Err(parse_err(
                 path,
-                format!("no array '{n}' in the archive (it has: {})", members.join(", ")),
+                format!(
+                    "no array '{n}' in the archive (it has: {})",
+                    members.join(", ")
+                ),
             ))
         }
         None if members.len() == 1 => members[0].clone(),
@@ -362,7 +369,10 @@ mod tests {
         };
         let e = read_npy(&one_d[..], 0, Path::new("a.npy")).unwrap_err();
         assert!(e.to_string().contains("must be 2-D"), "{e}");
-        let complex = raw_npy("{'descr': '<c16', 'fortran_order': False, 'shape': (1, 1), }", &[0u8; 16]);
+        let complex = raw_npy(
+            "{'descr': '<c16', 'fortran_order': False, 'shape': (1, 1), }",
+            &[0u8; 16],
+        );
         let e = read_npy(&complex[..], 0, Path::new("c.npy")).unwrap_err();
         assert!(e.to_string().contains("not a real number"), "{e}");
     }
@@ -374,7 +384,10 @@ mod tests {
             .iter()
             .flat_map(|v| v.to_le_bytes())
             .collect();
-        let out = raw_npy("{'descr': '<f8', 'fortran_order': True, 'shape': (2, 3), }", &data);
+        let out = raw_npy(
+            "{'descr': '<f8', 'fortran_order': True, 'shape': (2, 3), }",
+            &data,
+        );
         let a = read_npy(&out[..], 0, Path::new("f.npy")).unwrap();
         assert_eq!(a.values, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
     }

@@ -730,12 +730,13 @@ fn run() -> Result<ExitCode> {
             out,
         } => {
             let saved = match (&design_dir, &amplitudes) {
-                (Some(_), Some(_)) => anyhow::bail!("give --design DIR or --amplitudes FILE, not both"),
+                (Some(_), Some(_)) => {
+                    anyhow::bail!("give --design DIR or --amplitudes FILE, not both")
+                }
                 (Some(dir), None) => Some(eoshape::SavedDesign::from_folder(dir)?),
                 (None, Some(file)) => {
                     let g = resolution.map(PatchGrid::square);
-                    let (grid, amplitudes) =
-                        eoshape::read_amplitudes(&file.to_string_lossy(), g)?;
+                    let (grid, amplitudes) = eoshape::read_amplitudes(&file.to_string_lossy(), g)?;
                     Some(eoshape::SavedDesign {
                         grid,
                         amplitudes,
@@ -781,9 +782,7 @@ fn run() -> Result<ExitCode> {
                 (None, None, None) => anyhow::bail!(
                     "give PATCHES.json, --drive drive.csv, --design DIR or --amplitudes FILE"
                 ),
-                _ => anyhow::bail!(
-                    "give one of PATCHES.json, --drive, --design and --amplitudes"
-                ),
+                _ => anyhow::bail!("give one of PATCHES.json, --drive, --design and --amplitudes"),
             };
             let act = match (&set, &grid_drive) {
                 (Some(s), _) => eoshape::Actuators::Patches(s),
@@ -855,7 +854,6 @@ struct SequenceArgs {
     full_qp: bool,
     in_time: TimeDesign,
 }
-
 
 /// `design --frames` / `--velocity`: the drive of a sequence of shapes.
 fn sequence(a: SequenceArgs) -> Result<ExitCode> {

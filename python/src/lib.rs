@@ -23,6 +23,43 @@ pyo3::create_exception!(
     "An input eoshape refused or a solve that failed; the message is the library's."
 );
 
+/// The thread pool of the calling Python thread. Each thread that solves has its own, so
+/// two threads' designs never queue for one pool's workers; and a pool's threads do not
+/// survive `fork` (Python's multiprocessing on Linux), so a forked child builds a new one
+/// on first use instead of waiting on its parent's forever.
+fn pool() -> PyResult<std::sync::Arc<rayon::ThreadPool>> {
+    use std::cell::RefCell;
+    use std::sync::Arc;
+    thread_local! {
+        static POOL: RefCell<Option<(u32, Arc<rayon::ThreadPool>)>> = const { RefCell::new(None) };
+    }
+    let pid = std::process::id();
+    POOL.with(|slot| {
+        let mut slot = slot.borrow_mut();
+        if let Some((owner, pool)) = slot.as_ref() {
+            if *owner == pid {
+                return Ok(pool.clone());
+            }
+        }
+        let pool = Arc::new(
+            rayon::ThreadPoolBuilder::new()
+                .build()
+                .map_err(|e| EoshapeError::new_err(format!("cannot start threads: {e}")))?,
+        );
+        // a pool inherited through fork has no threads here: never drop (join) it
+        if let Some(old) = slot.replace((pid, pool.clone())) {
+            std::mem::forget(old);
+        }
+        Ok(pool)
+    })
+}
+
+/// Runs `f` without the GIL on this process's pool.
+fn solve<T: Send>(py: Python<'_>, f: impl FnOnce() -> T + Send) -> PyResult<T> {
+    let pool = pool()?;
+    Ok(py.detach(|| pool.install(f)))
+}
+
 fn err(e: eoshape::Error) -> PyErr {
     EoshapeError::new_err(e.to_string())
 }
@@ -78,13 +115,17 @@ fn target_from(
     }
 }
 
-fn field_grid<'py>(py: Python<'py>, field: &ModalField, n: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+fn field_grid<'py>(
+    py: Python<'py>,
+    field: &ModalField,
+    n: usize,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     if n < 2 {
         return Err(EoshapeError::new_err(format!(
             "the grid needs at least 2 nodes per side (got {n})"
         )));
     }
-    let g = py.detach(|| field.evaluate(n, n));
+    let g = solve(py, || field.evaluate(n, n))?;
     let bottom_first: Vec<f64> = g.values.chunks(g.nx).rev().flatten().copied().collect();
     to_array(py, g.ny, g.nx, bottom_first)
 }
@@ -97,8 +138,7 @@ fn bytes_f64(b: &[u8]) -> PyResult<Vec<f64>> {
     if b.len() % 8 != 0 {
         return Err(EoshapeError::new_err("corrupt pickled state"));
     }
-    Ok(b
-        .chunks_exact(8)
+    Ok(b.chunks_exact(8)
         .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
         .collect())
 }
@@ -311,11 +351,11 @@ impl Scene {
     /// A scene from TOML text; relative paths resolve against `origin`'s folder.
     #[staticmethod]
     fn parse(py: Python<'_>, text: String, origin: String) -> PyResult<Scene> {
-        let scene = py.detach(|| {
+        let scene = solve(py, || {
             let s = eoshape::Scene::from_toml(&text, std::path::Path::new(&origin))?;
             s.validate()?;
             Ok::<_, eoshape::Error>(s)
-        });
+        })?;
         Ok(Scene {
             scene: scene.map_err(err)?,
             text,
@@ -327,16 +367,15 @@ impl Scene {
     #[pyo3(signature = (full_qp=false))]
     fn design(&self, py: Python<'_>, full_qp: bool) -> PyResult<SceneDesign> {
         let scene = &self.scene;
-        let d = py
-            .detach(|| {
-                let target = scene.open_target()?;
-                let qp = eoshape::BoundedSettings {
-                    active_set: !full_qp,
-                    ..Default::default()
-                };
-                eoshape::design_scene_with(scene, &target, &qp)
-            })
-            .map_err(err)?;
+        let d = solve(py, || {
+            let target = scene.open_target()?;
+            let qp = eoshape::BoundedSettings {
+                active_set: !full_qp,
+                ..Default::default()
+            };
+            eoshape::design_scene_with(scene, &target, &qp)
+        })?
+        .map_err(err)?;
         let state = State {
             nx: d.grid.nx,
             ny: d.grid.ny,
@@ -471,12 +510,11 @@ fn design(
         ),
         weight,
     };
-    let d = py
-        .detach(|| {
-            settings.validate()?;
-            eoshape::design(&target, &settings)
-        })
-        .map_err(err)?;
+    let d = solve(py, || {
+        settings.validate()?;
+        eoshape::design(&target, &settings)
+    })?
+    .map_err(err)?;
     let state = State {
         nx: d.grid.nx,
         ny: d.grid.ny,
@@ -527,15 +565,15 @@ fn forward<'py>(
                 nx: a.cols,
                 ny: a.rows,
             };
-            py.detach(|| {
+            solve(py, || {
                 let drive = eoshape::DriveGrid::new(g, vec![0.0], vec![a.values])?;
                 eoshape::forward_driven(eoshape::Actuators::Grid(&drive), &settings)
-            })
+            })?
         }
-        (None, Some(text)) => py.detach(|| {
+        (None, Some(text)) => solve(py, || {
             let set = eoshape::PatchSet::from_json(&text, std::path::Path::new("patches"))?;
             eoshape::forward(&set, &settings)
-        }),
+        })?,
         _ => {
             return Err(EoshapeError::new_err(
                 "give amplitudes (a 2-D array) or patches",
@@ -624,12 +662,11 @@ fn sweep(
         time,
         ..Default::default()
     };
-    let result = py
-        .detach(|| {
-            settings.validate()?;
-            eoshape::sweep(&target, &settings, &|| {})
-        })
-        .map_err(err)?;
+    let result = solve(py, || {
+        settings.validate()?;
+        eoshape::sweep(&target, &settings, &|| {})
+    })?
+    .map_err(err)?;
     report_json(&result.rows)
 }
 

@@ -1,0 +1,259 @@
+"""The Python package against the CLI, on the shipped targets and on arrays.
+
+Run by scripts/test after the wheel is built and installed; EOSHAPE_BIN names the CLI
+binary (target/release/eoshape by default).
+"""
+
+import concurrent.futures
+import csv
+import json
+import os
+import pickle
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import eoshape
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(os.environ.get("EOSHAPE_BIN", ROOT / "target" / "release" / "eoshape"))
+TARGETS = ROOT / "targets"
+IMAGES = sorted(p.name for p in TARGETS.glob("*.png"))
+KEYS = ["rel_l2_error", "max", "min", "amplitude_min", "amplitude_max", "amplitude_norm",
+        "modes", "evaluation_modes", "render_points"]
+
+
+def cli(*args, check=True):
+    run = subprocess.run([str(BIN), *map(str, args)], capture_output=True, text=True)
+    if check and run.returncode != 0:
+        raise AssertionError(f"eoshape {' '.join(map(str, args))}: {run.stderr}")
+    return run
+
+
+def close(a, b, tol=1e-12):
+    """Relative agreement to tol (of the larger magnitude; absolute near zero)."""
+    a, b = float(a), float(b)
+    return abs(a - b) <= tol * max(abs(a), abs(b), 1e-300) or a == b
+
+
+def assert_same_design(report, amplitudes, folder):
+    cli_report = json.loads((folder / "report.json").read_text())
+    for key in KEYS:
+        assert close(report[key], cli_report[key]), (key, report[key], cli_report[key])
+    cli_amps = np.load(folder / "amplitudes.npy")
+    assert cli_amps.shape == amplitudes.shape
+    scale = np.abs(cli_amps).max()
+    assert np.abs(cli_amps - amplitudes).max() <= 1e-12 * scale
+
+
+@pytest.mark.parametrize("name", IMAGES + ["bump"])
+def test_design_matches_cli_on_shipped_targets(tmp_path, name):
+    spec = name if name == "bump" else str(TARGETS / name)
+    cli("design", spec, "--resolution", 12, "--out", tmp_path / "out")
+    d = eoshape.design(spec, resolution=12)
+    assert_same_design(d.report, d.amplitudes, tmp_path / "out")
+    assert d.rel_l2_error == d.report["rel_l2_error"]
+    # the deformation on the render grid is the CLI's deformation.npy
+    cli_d = np.load(tmp_path / "out" / "deformation.npy")
+    assert np.abs(d.deformation() - cli_d).max() <= 1e-12 * np.abs(cli_d).max()
+
+
+def test_signed_array_target_matches_cli_and_orientation(tmp_path):
+    rng = np.random.default_rng(7)
+    y, x = np.mgrid[0:40, 0:50]
+    target = np.sin(np.pi * x / 49) * (y / 39.0 - 0.3) + 0.05 * rng.standard_normal((40, 50))
+    np.save(tmp_path / "t.npy", target)
+    cli("design", tmp_path / "t.npy", "--resolution", 10, "--out", tmp_path / "out")
+    d = eoshape.design(target, resolution=10)
+    assert_same_design(d.report, d.amplitudes, tmp_path / "out")
+    assert d.report["min"] < 0 < d.report["max"]
+    # a path, an array and the flipped array stored top row first are one design
+    d_path = eoshape.design(tmp_path / "t.npy", resolution=10)
+    assert np.array_equal(d_path.amplitudes, d.amplitudes)
+    d_flip = eoshape.design(target[::-1], resolution=10, flip_y=True)
+    assert np.array_equal(d_flip.amplitudes, d.amplitudes)
+    # row 0 is y = 0: a target raised only near y = 0 is followed by bottom-row patches
+    low = np.zeros((40, 40))
+    low[:10, :] = 1.0
+    a = eoshape.design(low, resolution=4).amplitudes
+    dd = eoshape.design(low, resolution=4).deformation(41)
+    assert dd[5, 20] > dd[35, 20]
+    assert np.abs(a[0]).sum() > np.abs(a[-1]).sum()
+
+
+def test_npz_and_csv_targets(tmp_path):
+    target = np.outer(np.sin(np.linspace(0, np.pi, 30)), np.sin(np.linspace(0, np.pi, 20)))
+    np.savez(tmp_path / "many.npz", shape=target, other=target * 2)
+    np.savetxt(tmp_path / "t.csv", target, delimiter=",")
+    a = eoshape.design(target, resolution=6)
+    b = eoshape.design(str(tmp_path / "many.npz") + ":shape", resolution=6)
+    c = eoshape.design(tmp_path / "t.csv", resolution=6)
+    assert np.array_equal(a.amplitudes, b.amplitudes)
+    assert np.abs(a.amplitudes - c.amplitudes).max() <= 1e-12 * np.abs(a.amplitudes).max()
+    run = cli("design", tmp_path / "many.npz", "--out", tmp_path / "o", check=False)
+    assert run.returncode != 0 and "name one as" in run.stderr
+
+
+def test_npy_round_trip(tmp_path):
+    cli("design", "bump", "--resolution", 8, "--out", tmp_path / "d")
+    amps = np.load(tmp_path / "d" / "amplitudes.npy")
+    assert amps.dtype == np.float64 and amps.shape == (8, 8)
+    # amplitudes.csv is the picture layout: its first line is the top row
+    rows = [[float(v) for v in r] for r in csv.reader(open(tmp_path / "d" / "amplitudes.csv"))]
+    assert np.array_equal(np.array(rows)[::-1], amps)
+    # numpy's file read back by eoshape: the forward run of the same amplitudes
+    perturbed = amps * 1.5
+    np.save(tmp_path / "p.npy", perturbed)
+    cli("forward", "--amplitudes", tmp_path / "p.npy", "--grid", 65, "--modes", 64,
+        "--out", tmp_path / "f")
+    f = eoshape.forward(perturbed, grid=65, modes=64)
+    cli_f = json.loads((tmp_path / "f" / "report.json").read_text())
+    assert close(f.report["d_max"], cli_f["d_max"])
+    assert np.abs(np.load(tmp_path / "f" / "deformation.npy") - f.deformation).max() <= 1e-12 * np.abs(f.deformation).max()
+
+
+def test_forward_design_reproduces_reported_extremes(tmp_path):
+    for args in (["bump", "--resolution", 12],
+                 [str(TARGETS / "step-channel.png"), "--resolution", 10, "--lambda", 0.01,
+                  "--time", 0.3]):
+        cli("design", *args, "--out", tmp_path / "d")
+        cli("forward", "--design", tmp_path / "d", "--out", tmp_path / "f")
+        design = json.loads((tmp_path / "d" / "report.json").read_text())
+        fwd = json.loads((tmp_path / "f" / "report.json").read_text())
+        scale = max(abs(design["max"]), abs(design["min"]))
+        assert abs(fwd["d_max"] - design["max"]) <= 1e-12 * scale
+        assert abs(fwd["d_min"] - design["min"]) <= 1e-12 * scale
+        # and from Python, from the folder and from the Design object
+        f = eoshape.forward(tmp_path / "d")
+        assert abs(f.report["d_max"] - design["max"]) <= 1e-12 * scale
+    d = eoshape.design("bump", resolution=9)
+    f = eoshape.forward(d)
+    assert abs(f.report["d_max"] - d.report["max"]) <= 1e-12 * d.report["max"]
+
+
+def test_results_pickle(tmp_path):
+    d = eoshape.design("bump", resolution=8, amplitude_max=20.0)
+    back = pickle.loads(pickle.dumps(d))
+    assert np.array_equal(back.amplitudes, d.amplitudes)
+    assert back.report == d.report
+    assert np.array_equal(back.deformation(33), d.deformation(33))
+    scene = eoshape.Scene.from_toml(TARGETS / "step-channel.toml")
+    s = pickle.loads(pickle.dumps(scene)).design()
+    s_back = pickle.loads(pickle.dumps(s))
+    assert np.array_equal(s_back.per_patch, s.per_patch)
+    assert np.array_equal(s_back.deformation(17), s.deformation(17))
+    f = eoshape.forward(d)
+    assert pickle.loads(pickle.dumps(f)).report == f.report
+    e = pickle.loads(pickle.dumps(eoshape.EoshapeError("x")))
+    assert isinstance(e, eoshape.EoshapeError)
+
+
+def _design_in_child(d):
+    return eoshape.design("bump", resolution=d).rel_l2_error
+
+
+def test_designs_cross_process_boundaries():
+    with concurrent.futures.ProcessPoolExecutor(max_workers=2) as pool:
+        errors = list(pool.map(_design_in_child, [4, 6, 8]))
+    assert errors == [eoshape.design("bump", resolution=d).rel_l2_error for d in (4, 6, 8)]
+
+
+def test_scene_design_matches_cli(tmp_path):
+    cli("design", "--scene", TARGETS / "step-channel.toml", "--out", tmp_path / "s")
+    s = eoshape.Scene.from_toml(TARGETS / "step-channel.toml").design()
+    cli_report = json.loads((tmp_path / "s" / "report.json").read_text())
+    assert close(s.rel_l2_error, cli_report["rel_l2_error"])
+    cli_field = np.load(tmp_path / "s" / "field.npy")
+    assert np.abs(cli_field - s.per_patch).max() <= 1e-12 * np.abs(cli_field).max()
+
+
+def test_sweep_rows_match_cli(tmp_path):
+    cli("sweep", "bump", "--resolutions", "2..6:2", "--lambda", "0,0.1", "--out", tmp_path / "w")
+    rows = eoshape.sweep("bump", resolutions="2..6:2", lam=[0.0, 0.1])
+    with open(tmp_path / "w" / "sweep.csv") as fh:
+        cli_rows = list(csv.DictReader(fh))
+    assert len(rows) == len(cli_rows) == 6
+    for r, c in zip(rows, cli_rows):
+        assert r["resolution"] == int(c["resolution"])
+        assert close(r["rel_l2_error"], float(c["rel_l2_error"]), 1e-9)
+
+
+def test_solves_release_the_gil():
+    # a design in another thread leaves this one free to run Python
+    ticks = 0
+    done = threading.Event()
+
+    def work():
+        eoshape.design("bump", resolution=512)
+        done.set()
+
+    t = threading.Thread(target=work)
+    start = time.perf_counter()
+    t.start()
+    while not done.is_set():
+        ticks += 1
+        time.sleep(0)
+    t.join()
+    elapsed = time.perf_counter() - start
+    assert elapsed > 0.05, "the design must take long enough to measure"
+    assert ticks > 100, f"only {ticks} Python steps ran during a {elapsed:.2f} s design"
+
+
+TIMING = """
+import concurrent.futures, sys, time, eoshape
+job = dict(target=sys.argv[1], resolution=200, render_points=201)
+run = lambda _=None: [eoshape.design(**job) for _ in range(4)]
+run()
+ratios = []
+for _ in range(4):
+    t = time.perf_counter(); run(); run()
+    sequential = time.perf_counter() - t
+    t = time.perf_counter()
+    with concurrent.futures.ThreadPoolExecutor(max_workers=2) as pool:
+        list(pool.map(run, range(2)))
+    ratios.append((time.perf_counter() - t) / sequential)
+print(min(ratios))
+"""
+
+
+def test_two_threads_design_faster_than_in_sequence():
+    # one thread per solve (each design alone would use both cores): with the GIL held the
+    # two threads would take as long as the sequence, released they take about half
+    env = dict(os.environ, RAYON_NUM_THREADS="1")
+    run = subprocess.run([sys.executable, "-c", TIMING, str(TARGETS / "smooth-dimples.png")],
+                         capture_output=True, text=True, env=env, check=True)
+    ratio = float(run.stdout.strip())
+    # measured 0.57-0.59 on 2 cores (allocation and page faults do not overlap fully)
+    assert ratio < 0.8, f"two threads took {ratio:.2f} of the sequential time"
+
+
+def test_errors_are_eoshape_errors(tmp_path):
+    with pytest.raises(eoshape.EoshapeError, match="resolution"):
+        eoshape.design("bump", resolution=0)
+    with pytest.raises(ValueError, match="2-D"):
+        eoshape.design(np.zeros(5))
+    np.save(tmp_path / "c.npy", np.zeros((4, 4), dtype=np.complex128))
+    with pytest.raises(eoshape.EoshapeError, match="not a real number"):
+        eoshape.design(tmp_path / "c.npy")
+    np.save(tmp_path / "r3.npy", np.zeros((2, 2, 2)))
+    with pytest.raises(eoshape.EoshapeError, match="2-D"):
+        eoshape.design(tmp_path / "r3.npy")
+    with pytest.raises(eoshape.EoshapeError, match="not finite"):
+        eoshape.design(np.full((3, 3), np.nan))
+    with pytest.raises(eoshape.EoshapeError, match="blank|zero"):
+        eoshape.design(np.zeros((3, 3)))
+    with pytest.raises(eoshape.EoshapeError, match="method"):
+        eoshape.design("bump", method="magic")
+    with pytest.raises(eoshape.EoshapeError):
+        eoshape.Scene.from_toml(tmp_path / "missing.toml")
+    # the CLI refuses the same files with one line and a non-zero exit
+    for f in ("c.npy", "r3.npy"):
+        run = cli("design", tmp_path / f, "--out", tmp_path / "o", check=False)
+        assert run.returncode != 0
+        assert len(run.stderr.strip().splitlines()) == 1, run.stderr
+        assert not (tmp_path / "o").exists()
