@@ -256,6 +256,7 @@ fn read_csv(path: &Path) -> Result<Array2> {
         .has_headers(false)
         .trim(csv::Trim::All)
         .comment(Some(b'#'))
+        .flexible(true)
         .from_path(path)
         .map_err(|e| parse_err(path, e.to_string()))?;
     let mut values = Vec::new();
@@ -346,10 +347,11 @@ mod tests {
         assert_eq!(&bytes[..6], b"\x93NUMPY");
         let header = String::from_utf8_lossy(&bytes[10..]);
         assert!(header.contains("'descr': '<f8'"), "{header}");
-        assert!(header.contains("'shape': (2, 3)"), "{header}");
+        // npyz writes the tuple with a trailing comma, "(2, 3, )", which numpy reads
+        assert!(header.contains("'shape': (2, 3"), "{header}");
         assert!(header.contains("'fortran_order': False"), "{header}");
-        // numpy pads the header so the data starts on a 64-byte boundary
-        assert_eq!(bytes.len() - 6 * 8, 128);
+        // the data starts on a 64-byte boundary, as numpy writes it
+        assert_eq!((bytes.len() - 6 * 8) % 64, 0);
     }
 
     #[test]

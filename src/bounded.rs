@@ -86,6 +86,9 @@ pub struct NonlinearEstimate {
 /// The numbers a user needs from a bounded design (`report.json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct SceneReport {
+    /// Version, command line and input files (SHA-256) of the run.
+    #[serde(flatten)]
+    pub provenance: crate::provenance::Provenance,
     pub resolution: Resolution,
     pub hardware: Hardware,
     pub modes: usize,
@@ -433,6 +436,7 @@ pub fn design_scene_with(
         slowest_corner_rad_s: 1.0 / (ts.slowest * scaling.t_star),
     };
     let report = SceneReport {
+        provenance: crate::provenance::Provenance::default(),
         time_scales_s,
         resolution: Resolution(grid),
         hardware: act.hardware,

@@ -178,6 +178,9 @@ pub struct Timings {
 /// The numbers a user needs from one design (written as `report.json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct DesignReport {
+    /// Version, command line and input files (SHA-256) of the run.
+    #[serde(flatten)]
+    pub provenance: crate::provenance::Provenance,
     pub resolution: Resolution,
     /// Modes of the Gram matrix and right side.
     pub modes: usize,
@@ -201,8 +204,11 @@ pub struct DesignReport {
     pub target: String,
     /// $\|\sum a_i d_i - d\| / \|d\|$.
     pub rel_l2_error: f64,
-    /// Max and min of the reconstructed deformation on the render grid.
+    /// Max and min of the reconstructed deformation on the render grid (the keys
+    /// `deformation_max`/`deformation_min`, as in the scene and forward reports).
+    #[serde(rename = "deformation_max")]
     pub max: f64,
+    #[serde(rename = "deformation_min")]
     pub min: f64,
     pub render_points: usize,
     /// $\|d - d_M\|/\|t\|$: the part of the design's deformation in the evaluation modes
@@ -809,6 +815,7 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
     }
     core.timings.total = ms(start);
     let report = DesignReport {
+        provenance: crate::provenance::Provenance::default(),
         resolution: Resolution(grid),
         modes: core.setup_modes,
         evaluation_modes: core.evaluation_modes,

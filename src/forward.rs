@@ -178,9 +178,16 @@ impl ForwardSettings {
 /// Extremes of a forward run (written as `report.json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct ForwardReport {
+    /// Version, command line and input files (SHA-256) of the run.
+    #[serde(flatten)]
+    pub provenance: crate::provenance::Provenance,
+    #[serde(rename = "deformation_max")]
     pub d_max: f64,
+    #[serde(rename = "deformation_min")]
     pub d_min: f64,
+    #[serde(rename = "pressure_max")]
     pub p_max: f64,
+    #[serde(rename = "pressure_min")]
     pub p_min: f64,
     pub modes: usize,
     pub grid: usize,
@@ -246,6 +253,7 @@ pub fn forward_driven(act: Actuators<'_>, settings: &ForwardSettings) -> Result<
     let deformation_grid = deformation.evaluate(n, n);
     let pressure_grid = pressure.evaluate(n, n);
     let report = ForwardReport {
+        provenance: crate::provenance::Provenance::default(),
         d_max: deformation_grid.max(),
         d_min: deformation_grid.min(),
         p_max: pressure_grid.max(),

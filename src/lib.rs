@@ -46,6 +46,7 @@ mod operator;
 mod output;
 mod patches;
 mod pictures;
+mod provenance;
 mod qp;
 mod quadrature;
 mod readback;
@@ -84,10 +85,11 @@ pub use forward::{forward, forward_driven, Forward, ForwardReport, ForwardSettin
 pub use huge_pages::HugePages;
 pub use output::{
     write_axisym, write_design, write_files, write_forward, write_scene_design, write_sequence,
-    write_series, write_stability, write_sweep,
+    write_series, write_stability, write_sweep, write_sweep_part,
 };
 pub use patches::{patch_response, Patch, PatchGrid};
 pub use pictures::{cross_sections_png, field_png};
+pub use provenance::{InputFile, Provenance};
 pub use qp::ActiveSetReport;
 pub use quadrature::quadrature_gram;
 pub use readback::{read_amplitudes, SavedDesign};
@@ -100,7 +102,9 @@ pub use sequence::{
 pub use solve::Method;
 pub use spec::{parse_numbers, parse_resolutions};
 pub use stability::{stability, StabilityRow, StabilitySettings, StabilityStudy};
-pub use sweep::{sweep, Sweep, SweepRow, SweepSettings};
+pub use sweep::{
+    merge_parts, sweep, sweep_shard, Shard, Sweep, SweepPart, SweepRow, SweepSettings,
+};
 pub use target::{Target, TargetOptions};
 pub use timeline::{
     forward_series, parse_times, Actuators, DriveGrid, SeriesRow, TimeScales, TimeSeries,

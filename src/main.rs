@@ -22,8 +22,50 @@ static ALLOC: eoshape::HugePages = eoshape::HugePages;
     about = "Inverse design of electro-osmotic actuation of a pre-stretched elastic sheet"
 )]
 struct Cli {
+    /// Print the run's report (JSON, the keys of report.json) on stdout instead of the
+    /// summary line.
+    #[arg(long, global = true)]
+    json: bool,
+    /// Print nothing on success (warnings still go to stderr).
+    #[arg(long, global = true, conflicts_with = "json")]
+    quiet: bool,
     #[command(subcommand)]
     command: Command,
+}
+
+/// What goes to stdout: the summary line, the report as JSON, or nothing.
+#[derive(Clone, Copy, Default)]
+struct Stdout {
+    json: bool,
+    quiet: bool,
+}
+
+static STDOUT: std::sync::OnceLock<Stdout> = std::sync::OnceLock::new();
+
+fn stdout_mode() -> Stdout {
+    STDOUT.get().copied().unwrap_or_default()
+}
+
+/// A summary line for a person at a terminal (not with --json or --quiet).
+macro_rules! summary {
+    ($($t:tt)*) => {
+        if !stdout_mode().json && !stdout_mode().quiet {
+            println!($($t)*);
+        }
+    };
+}
+
+/// The report on stdout with --json.
+fn emit_json(report: &impl serde::Serialize) -> Result<()> {
+    if stdout_mode().json {
+        println!("{}", serde_json::to_string_pretty(report)?);
+    }
+    Ok(())
+}
+
+/// The provenance of this run: the command line and the input files given.
+fn provenance(inputs: &[(&str, &std::path::Path)]) -> eoshape::Result<eoshape::Provenance> {
+    eoshape::Provenance::new(std::env::args().collect(), inputs)
 }
 
 #[derive(Subcommand)]
@@ -104,9 +146,30 @@ enum Command {
         max_error: Option<f64>,
         #[command(flatten)]
         read: ReadArgs,
+        /// Run only the I-th of N deterministic slices (`1/4` ... `4/4`) and write
+        /// OUT/sweep-part.json for `eoshape merge`; taken from SLURM_ARRAY_TASK_ID and
+        /// SLURM_ARRAY_TASK_COUNT inside a Slurm job array.
+        #[arg(long)]
+        shard: Option<String>,
         #[arg(long)]
         out: PathBuf,
     },
+    /// Combine the parts of a sharded sweep (folders with sweep-part.json) into sweep.csv
+    /// and its charts.
+    Merge {
+        /// The shards' output folders (or their sweep-part.json files).
+        #[arg(required = true)]
+        parts: Vec<PathBuf>,
+        /// Name the coarsest D whose error is at most this.
+        #[arg(long)]
+        max_error: Option<f64>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Print a shell completion script (bash, zsh, fish, elvish, powershell).
+    Completions { shell: clap_complete::Shell },
+    /// Print the manual page (roff) on stdout.
+    Man,
     /// Every method against every (D, lambda): where each breaks down, loses rank or falls
     /// behind the best.
     Stability {
@@ -322,8 +385,79 @@ impl TimeDesign {
     }
 }
 
+/// The flags given on the command line (not defaulted) among `ids`, as `--flag` names.
+fn given(matches: &clap::ArgMatches, ids: &[&str]) -> Vec<String> {
+    ids.iter()
+        .filter(|id| {
+            matches.try_get_raw(id).ok().flatten().is_some()
+                && matches.value_source(id) == Some(clap::parser::ValueSource::CommandLine)
+        })
+        .map(|id| format!("--{}", id.replace('_', "-")))
+        .collect()
+}
+
+/// Refuses flags a scene run would otherwise ignore: the scene file sets these.
+fn refuse_with_scene(matches: &clap::ArgMatches) -> Result<()> {
+    let Some((name, sub)) = matches.subcommand() else {
+        return Ok(());
+    };
+    let ignored: &[&str] = match name {
+        "design" => &["modes", "lambda", "time", "method", "ridge", "tolerance"],
+        "sweep" => &["lambda", "time"],
+        _ => &[],
+    };
+    if sub.value_source("scene") != Some(clap::parser::ValueSource::CommandLine) {
+        return Ok(());
+    }
+    let flags = given(sub, ignored);
+    if !flags.is_empty() {
+        anyhow::bail!(
+            "{} {} not apply with --scene: the scene file sets {} (edit the scene, or drop --scene)",
+            flags.join(", "),
+            if flags.len() == 1 { "does" } else { "do" },
+            if name == "design" {
+                "the physics, and a scene design is the spectral bounded design"
+            } else {
+                "lambda and time"
+            }
+        );
+    }
+    Ok(())
+}
+
 fn run() -> Result<ExitCode> {
-    match Cli::parse().command {
+    use clap::{CommandFactory, FromArgMatches};
+    let matches = match Cli::command().try_get_matches() {
+        Ok(m) => m,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(
+                e.kind(),
+                ErrorKind::DisplayHelp
+                    | ErrorKind::DisplayVersion
+                    | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+            ) {
+                e.exit();
+            }
+            // one line: clap's first, with the accepted values when it lists them
+            let text = e.render().to_string();
+            let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty());
+            let first = lines.next().unwrap_or("invalid arguments");
+            let values = lines.find(|l| l.starts_with("[possible values"));
+            match values {
+                Some(v) => eprintln!("{first} {v}"),
+                None => eprintln!("{first}"),
+            }
+            return Ok(ExitCode::from(2));
+        }
+    };
+    refuse_with_scene(&matches)?;
+    let cli = Cli::from_arg_matches(&matches)?;
+    let _ = STDOUT.set(Stdout {
+        json: cli.json,
+        quiet: cli.quiet,
+    });
+    match cli.command {
         Command::Design {
             target,
             scene: Some(scene_path),
@@ -371,8 +505,14 @@ fn run() -> Result<ExitCode> {
                 active_set: !full_qp,
                 ..Default::default()
             };
-            let d = eoshape::design_scene_with(&scene, &target, &qp)?;
+            let mut d = eoshape::design_scene_with(&scene, &target, &qp)?;
+            let (tp, wp) = (scene.target_path(), scene.weight_path());
+            let mut inputs: Vec<(&str, &std::path::Path)> = vec![("scene", &scene_path)];
+            inputs.extend(tp.as_deref().map(|p| ("target", p)));
+            inputs.extend(wp.as_deref().map(|p| ("weight", p)));
+            d.report.provenance = provenance(&inputs)?;
             eoshape::write_scene_design(&out, &d)?;
+            emit_json(&d.report)?;
             for w in &d.report.warnings {
                 eprintln!("warning: {w}");
             }
@@ -381,7 +521,7 @@ fn run() -> Result<ExitCode> {
                 Hardware::Field => "V/m",
                 Hardware::Zeta => "V",
             };
-            println!(
+            summary!(
                 "bounded rel_l2_error = {:.4e} (unbounded {:.4e}), {} of {} patches at a bound, {} in [{:.4e}, {:.4e}] {unit}, deformation in [{:.4e}, {:.4e}] m, {:?} route {:?} in {} iterations on {} unknowns -> {}",
                 r.rel_l2_error,
                 r.unbounded_rel_l2_error,
@@ -469,14 +609,19 @@ fn run() -> Result<ExitCode> {
                 ..DesignSettings::default()
             };
             settings.validate()?;
+            let target_path = PathBuf::from(&target);
             let target = Target::open(&target, read.options())?;
-            let d = eoshape::design(&target, &settings)?;
+            let mut d = eoshape::design(&target, &settings)?;
+            let mut inputs: Vec<(&str, &std::path::Path)> = vec![("target", &target_path)];
+            inputs.extend(limits.weight.as_deref().map(|p| ("weight", p)));
+            d.report.provenance = provenance(&inputs)?;
             eoshape::write_design(&out, &d, &target)?;
+            emit_json(&d.report)?;
             for w in &d.report.warnings {
                 eprintln!("warning: {w}");
             }
             let r = &d.report;
-            println!(
+            summary!(
                 "D = {}, M = {}, rel_l2_error = {:.6e}, max = {:.6}, min = {:.6}, amplitudes in [{:.4e}, {:.4e}], {:.1} ms -> {}",
                 resolution,
                 r.modes,
@@ -489,7 +634,7 @@ fn run() -> Result<ExitCode> {
                 out.display()
             );
             if let Some(w) = &r.weighted {
-                println!(
+                summary!(
                     "weighted: weighted_rel_l2_error = {:.6e} (the unweighted design's {:.6e}), {} CG iterations to a relative residual of {:.1e}",
                     w.weighted_rel_l2_error,
                     w.unweighted_design_weighted_error,
@@ -499,7 +644,7 @@ fn run() -> Result<ExitCode> {
             }
             if let Some(c) = &r.constraints {
                 let a = &c.active;
-                println!(
+                summary!(
                     "constrained ({:?} route, {:?}): unconstrained rel_l2_error = {:.6e}; at a bound {} lower / {} upper, {} neighbour pairs at the limit, budget_l1 {}, budget_l2 {}, {} stuck, {} tied groups; gap {:.1e}, max violation {:.1e}",
                     c.route,
                     c.status,
@@ -530,6 +675,7 @@ fn run() -> Result<ExitCode> {
             tolerance,
             max_error,
             read,
+            shard,
             out,
         } => {
             let mut settings = SweepSettings {
@@ -578,6 +724,35 @@ fn run() -> Result<ExitCode> {
                     }
                 }
             };
+            let shard = match shard {
+                Some(s) => Some(s.parse::<eoshape::Shard>()?),
+                None => eoshape::Shard::from_slurm(&|k| std::env::var(k).ok())?,
+            };
+            if let Some(shard) = shard {
+                if max_error.is_some() {
+                    anyhow::bail!(
+                        "--max-error applies to the whole sweep: give it to `eoshape merge`"
+                    );
+                }
+                let part = eoshape::sweep_shard(&target, &settings, shard, &tick)?;
+                if let Ok(mut b) = bar.lock() {
+                    if let Some(b) = b.take() {
+                        b.finish_and_clear();
+                    }
+                }
+                eoshape::write_sweep_part(&out, &part)?;
+                emit_json(&part)?;
+                summary!(
+                    "shard {}/{}: {} of the sweep's {} runs in {:.2} s -> {}",
+                    shard.index,
+                    shard.count,
+                    part.len(),
+                    part.jobs,
+                    started.elapsed().as_secs_f64(),
+                    out.join("sweep-part.json").display()
+                );
+                return Ok(ExitCode::SUCCESS);
+            }
             let result = eoshape::sweep(&target, &settings, &tick)?;
             if let Ok(mut b) = bar.lock() {
                 if let Some(b) = b.take() {
@@ -585,24 +760,51 @@ fn run() -> Result<ExitCode> {
                 }
             }
             eoshape::write_sweep(&out, &result)?;
-            println!(
+            emit_json(&result.rows)?;
+            summary!(
                 "{} runs in {:.2} s -> {}",
                 result.rows.len(),
                 started.elapsed().as_secs_f64(),
                 out.display()
             );
-            if let Some(e) = max_error {
-                for (l, m, s, d) in result.coarsest(e) {
-                    match d {
-                        Some(d) => println!(
-                            "  {m} lambda={l} modes={s}: coarsest D with rel_l2_error <= {e}: {d}"
-                        ),
-                        None => println!(
-                            "  {m} lambda={l} modes={s}: no swept D reaches rel_l2_error <= {e}"
-                        ),
-                    }
-                }
-            }
+            print_coarsest(&result, max_error);
+        }
+        Command::Completions { shell } => {
+            let mut cmd = Cli::command();
+            clap_complete::generate(shell, &mut cmd, "eoshape", &mut std::io::stdout());
+        }
+        Command::Man => {
+            let mut page = Vec::new();
+            clap_mangen::Man::new(Cli::command()).render(&mut page)?;
+            use std::io::Write;
+            std::io::stdout().write_all(&page)?;
+        }
+        Command::Merge {
+            parts,
+            max_error,
+            out,
+        } => {
+            let parts = parts
+                .iter()
+                .map(|p| {
+                    let file = if p.is_dir() {
+                        p.join("sweep-part.json")
+                    } else {
+                        p.clone()
+                    };
+                    eoshape::SweepPart::from_path(&file)
+                })
+                .collect::<eoshape::Result<Vec<_>>>()?;
+            let result = eoshape::merge_parts(&parts)?;
+            eoshape::write_sweep(&out, &result)?;
+            emit_json(&result.rows)?;
+            summary!(
+                "{} parts, {} runs -> {}",
+                parts.len(),
+                result.rows.len(),
+                out.display()
+            );
+            print_coarsest(&result, max_error);
         }
         Command::Stability {
             target,
@@ -625,8 +827,9 @@ fn run() -> Result<ExitCode> {
             let target = Target::open(target.as_deref().unwrap_or("bump"), read.options())?;
             let study = eoshape::stability(&target, &settings)?;
             eoshape::write_stability(&out, &study)?;
+            emit_json(&study.rows)?;
             let failures = study.rows.iter().filter(|r| r.failed()).count();
-            println!(
+            summary!(
                 "{} runs, {failures} failures (breakdown, rank loss, residual or >1% excess error) -> {}",
                 study.rows.len(),
                 out.display()
@@ -639,7 +842,7 @@ fn run() -> Result<ExitCode> {
                     .map(|r| format!("D={} lambda={} ({})", r.resolution, r.lambda, r.status))
                     .collect();
                 if !fails.is_empty() {
-                    println!("  {}: fails at {}", m.name(), fails.join(", "));
+                    summary!("  {}: fails at {}", m.name(), fails.join(", "));
                 }
             }
         }
@@ -699,11 +902,12 @@ fn run() -> Result<ExitCode> {
                 Some(_) => eoshape::solve_transient(&settings, &[])?.0,
             };
             eoshape::write_axisym(&out, &sol)?;
+            emit_json(&sol.report)?;
             for w in &sol.report.warnings {
                 eprintln!("warning: {w}");
             }
             let r = &sol.report;
-            println!(
+            summary!(
                 "d_max = {:.10e} (leading order {}), T_max = {:.10e} (first order {}), residual {:.1e}, refinement change {:.1e} at {} points, {:.1} ms -> {}",
                 r.d_max,
                 r.d0_max.map_or("-".into(), |v| format!("{v:.6e}")),
@@ -729,6 +933,23 @@ fn run() -> Result<ExitCode> {
             grid,
             out,
         } => {
+            let report_file = design_dir.as_ref().map(|d| d.join("report.json"));
+            let amplitude_file = design_dir
+                .as_ref()
+                .map(|d| {
+                    let npy = d.join("amplitudes.npy");
+                    if npy.exists() {
+                        npy
+                    } else {
+                        d.join("amplitudes.csv")
+                    }
+                })
+                .or_else(|| amplitudes.clone());
+            let mut inputs: Vec<(&str, &std::path::Path)> = Vec::new();
+            inputs.extend(patches.as_deref().map(|p| ("patches", p)));
+            inputs.extend(drive.as_deref().map(|p| ("drive", p)));
+            inputs.extend(report_file.as_deref().map(|p| ("design_report", p)));
+            inputs.extend(amplitude_file.as_deref().map(|p| ("amplitudes", p)));
             let saved = match (&design_dir, &amplitudes) {
                 (Some(_), Some(_)) => {
                     anyhow::bail!("give --design DIR or --amplitudes FILE, not both")
@@ -758,7 +979,7 @@ fn run() -> Result<ExitCode> {
                 ..base
             };
             settings.validate()?;
-            let (set, grid_drive) = match (patches, drive, saved) {
+            let (set, grid_drive) = match (patches.clone(), drive.clone(), saved) {
                 (Some(p), None, None) => {
                     if resolution.is_some() {
                         anyhow::bail!(
@@ -796,6 +1017,7 @@ fn run() -> Result<ExitCode> {
                 let times = eoshape::parse_times(&times)?;
                 let run = eoshape::forward_series(act, &settings, &times)?;
                 eoshape::write_series(&out, &run)?;
+                emit_json(&run.report)?;
                 for n in &run.report.notes {
                     eprintln!("note: {n}");
                 }
@@ -806,7 +1028,7 @@ fn run() -> Result<ExitCode> {
                     .map(|x| x.d_max)
                     .fold(f64::NEG_INFINITY, f64::max);
                 let dmin = r.rows.iter().map(|x| x.d_min).fold(f64::INFINITY, f64::min);
-                println!(
+                summary!(
                     "{} times in [{}, {}]: d in [{:.6e}, {:.6e}] (M = {}, grid {}); slowest mode settles in {:.3e}, a patch-sized feature in {:.3e} -> {}",
                     r.rows.len(),
                     times[0],
@@ -821,10 +1043,12 @@ fn run() -> Result<ExitCode> {
                 );
                 return Ok(ExitCode::SUCCESS);
             }
-            let run = eoshape::forward_driven(act, &settings)?;
+            let mut run = eoshape::forward_driven(act, &settings)?;
+            run.report.provenance = provenance(&inputs)?;
             eoshape::write_forward(&out, &run)?;
+            emit_json(&run.report)?;
             let r = &run.report;
-            println!(
+            summary!(
                 "d in [{:.6e}, {:.6e}], p in [{:.6e}, {:.6e}] (M = {}, grid {}) -> {}",
                 r.d_min,
                 r.d_max,
@@ -837,6 +1061,21 @@ fn run() -> Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The coarsest D of each (method, lambda, modes) whose error is at most `max_error`.
+fn print_coarsest(result: &eoshape::Sweep, max_error: Option<f64>) {
+    let Some(e) = max_error else { return };
+    for (l, m, s, d) in result.coarsest(e) {
+        match d {
+            Some(d) => {
+                summary!("  {m} lambda={l} modes={s}: coarsest D with rel_l2_error <= {e}: {d}")
+            }
+            None => {
+                summary!("  {m} lambda={l} modes={s}: no swept D reaches rel_l2_error <= {e}")
+            }
+        }
+    }
 }
 
 /// The flags of a design in time.
@@ -970,11 +1209,12 @@ fn sequence(a: SequenceArgs) -> Result<ExitCode> {
     };
     let d = eoshape::design_sequence(&targets, &settings)?;
     eoshape::write_sequence(&out, &d, &targets)?;
+    emit_json(&d.report)?;
     for w in &d.report.warnings {
         eprintln!("warning: {w}");
     }
     let r = &d.report;
-    println!(
+    summary!(
         "D = {}, K = {} frames{}, M = {}, rel_l2_error = {:.6e} (static floor {:.6e}), drive in [{:.4e}, {:.4e}], {:.1} ms -> {}",
         settings.grid.nx,
         r.frames,

@@ -188,6 +188,11 @@ pub fn write_sweep(dir: &Path, sweep: &Sweep) -> Result<()> {
     write_files(dir, &files)
 }
 
+/// `sweep-part.json`: one shard of a sweep, for `eoshape merge`.
+pub fn write_sweep_part(dir: &Path, part: &crate::sweep::SweepPart) -> Result<()> {
+    write_files(dir, &[("sweep-part.json".to_string(), json(part)?)])
+}
+
 /// The common colour scale of several grid fields.
 fn common_scale(fields: &[&GridField]) -> ColourScale {
     let (lo, hi) = fields

@@ -185,7 +185,7 @@ class Forward:
 
     def __repr__(self) -> str:
         r = self.report
-        return f"<eoshape.Forward d in [{r['d_min']:.4e}, {r['d_max']:.4e}]>"
+        return f"<eoshape.Forward d in [{r['deformation_min']:.4e}, {r['deformation_max']:.4e}]>"
 
 
 def forward(

@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(os.environ.get("EOSHAPE_BIN", ROOT / "target" / "release" / "eoshape"))
 TARGETS = ROOT / "targets"
 IMAGES = sorted(p.name for p in TARGETS.glob("*.png"))
-KEYS = ["rel_l2_error", "max", "min", "amplitude_min", "amplitude_max", "amplitude_norm",
+KEYS = ["rel_l2_error", "deformation_max", "deformation_min", "amplitude_min", "amplitude_max", "amplitude_norm",
         "modes", "evaluation_modes", "render_points"]
 
 
@@ -71,7 +71,7 @@ def test_signed_array_target_matches_cli_and_orientation(tmp_path):
     cli("design", tmp_path / "t.npy", "--resolution", 10, "--out", tmp_path / "out")
     d = eoshape.design(target, resolution=10)
     assert_same_design(d.report, d.amplitudes, tmp_path / "out")
-    assert d.report["min"] < 0 < d.report["max"]
+    assert d.report["deformation_min"] < 0 < d.report["deformation_max"]
     # a path, an array and the flipped array stored top row first are one design
     d_path = eoshape.design(tmp_path / "t.npy", resolution=10)
     assert np.array_equal(d_path.amplitudes, d.amplitudes)
@@ -113,7 +113,7 @@ def test_npy_round_trip(tmp_path):
         "--out", tmp_path / "f")
     f = eoshape.forward(perturbed, grid=65, modes=64)
     cli_f = json.loads((tmp_path / "f" / "report.json").read_text())
-    assert close(f.report["d_max"], cli_f["d_max"])
+    assert close(f.report["deformation_max"], cli_f["deformation_max"])
     assert np.abs(np.load(tmp_path / "f" / "deformation.npy") - f.deformation).max() <= 1e-12 * np.abs(f.deformation).max()
 
 
@@ -125,15 +125,15 @@ def test_forward_design_reproduces_reported_extremes(tmp_path):
         cli("forward", "--design", tmp_path / "d", "--out", tmp_path / "f")
         design = json.loads((tmp_path / "d" / "report.json").read_text())
         fwd = json.loads((tmp_path / "f" / "report.json").read_text())
-        scale = max(abs(design["max"]), abs(design["min"]))
-        assert abs(fwd["d_max"] - design["max"]) <= 1e-12 * scale
-        assert abs(fwd["d_min"] - design["min"]) <= 1e-12 * scale
+        scale = max(abs(design["deformation_max"]), abs(design["deformation_min"]))
+        assert abs(fwd["deformation_max"] - design["deformation_max"]) <= 1e-12 * scale
+        assert abs(fwd["deformation_min"] - design["deformation_min"]) <= 1e-12 * scale
         # and from Python, from the folder and from the Design object
         f = eoshape.forward(tmp_path / "d")
-        assert abs(f.report["d_max"] - design["max"]) <= 1e-12 * scale
+        assert abs(f.report["deformation_max"] - design["deformation_max"]) <= 1e-12 * scale
     d = eoshape.design("bump", resolution=9)
     f = eoshape.forward(d)
-    assert abs(f.report["d_max"] - d.report["max"]) <= 1e-12 * d.report["max"]
+    assert abs(f.report["deformation_max"] - d.report["deformation_max"]) <= 1e-12 * d.report["deformation_max"]
 
 
 def test_results_pickle(tmp_path):

@@ -55,9 +55,12 @@ fn design_writes_amplitudes_report_and_map() {
         "time",
         "method",
         "rel_l2_error",
-        "max",
-        "min",
+        "deformation_max",
+        "deformation_min",
         "amplitude_min",
+        "eoshape_version",
+        "command",
+        "inputs",
         "amplitude_max",
         "rank",
     ] {
@@ -139,9 +142,9 @@ fn forward_writes_extremes_and_both_maps() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r = read_json(&out.join("report.json"));
-    let d_max = r["d_max"].as_f64().unwrap();
+    let d_max = r["deformation_max"].as_f64().unwrap();
     assert!((d_max - 3.66e-2).abs() < 1e-3, "{d_max}");
-    for key in ["d_min", "p_max", "p_min"] {
+    for key in ["deformation_min", "pressure_max", "pressure_min"] {
         assert!(r[key].as_f64().is_some(), "{key}");
     }
     for f in ["deformation.png", "pressure.png"] {

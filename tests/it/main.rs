@@ -6,6 +6,7 @@ mod cli;
 mod common;
 mod constraints;
 mod invariants;
+mod io;
 mod methods;
 mod paper_fig3;
 mod paper_fig5;
