@@ -857,6 +857,7 @@ fn run() -> Result<ExitCode> {
             tolerance,
             out,
         } => {
+            let slip_path = slip.clone();
             let forcing = match slip {
                 None => eoshape::Forcing::Bessel {
                     vr: vr.unwrap_or(-2.0),
@@ -897,10 +898,13 @@ fn run() -> Result<ExitCode> {
                 tolerance,
             };
             settings.validate()?;
-            let sol = match time {
+            let mut sol = match time {
                 None => eoshape::solve_steady(&settings)?,
                 Some(_) => eoshape::solve_transient(&settings, &[])?.0,
             };
+            let inputs: Vec<(&str, &std::path::Path)> =
+                slip_path.iter().map(|p| ("slip", p.as_path())).collect();
+            sol.report.provenance = provenance(&inputs)?;
             eoshape::write_axisym(&out, &sol)?;
             emit_json(&sol.report)?;
             for w in &sol.report.warnings {
@@ -1015,7 +1019,8 @@ fn run() -> Result<ExitCode> {
                     anyhow::bail!("give --time or --times, not both");
                 }
                 let times = eoshape::parse_times(&times)?;
-                let run = eoshape::forward_series(act, &settings, &times)?;
+                let mut run = eoshape::forward_series(act, &settings, &times)?;
+                run.report.provenance = provenance(&inputs)?;
                 eoshape::write_series(&out, &run)?;
                 emit_json(&run.report)?;
                 for n in &run.report.notes {
@@ -1107,6 +1112,7 @@ fn sequence(a: SequenceArgs) -> Result<ExitCode> {
     let out = a
         .out
         .ok_or_else(|| anyhow::anyhow!("--out DIR is required"))?;
+    let input_paths: Vec<PathBuf>;
     let (targets_in, moving) = match (&a.in_time.frames, &a.in_time.velocity) {
         (Some(_), Some(_)) => anyhow::bail!("give --frames or --velocity, not both"),
         (Some(list), None) => {
@@ -1138,6 +1144,7 @@ fn sequence(a: SequenceArgs) -> Result<ExitCode> {
                 .iter()
                 .map(|p| Target::open(&p.to_string_lossy(), a.read.options()))
                 .collect::<eoshape::Result<Vec<_>>>()?;
+            input_paths = paths;
             (targets, None)
         }
         (None, Some(v)) => {
@@ -1149,6 +1156,7 @@ fn sequence(a: SequenceArgs) -> Result<ExitCode> {
             let [vx, vy] = vel[..] else {
                 anyhow::bail!("--velocity takes two numbers vx,vy");
             };
+            input_paths = vec![PathBuf::from(t)];
             (vec![Target::open(t, a.read.options())?], Some((vx, vy)))
         }
         (None, None) => anyhow::bail!("give --frames or --velocity"),
@@ -1207,7 +1215,12 @@ fn sequence(a: SequenceArgs) -> Result<ExitCode> {
         )?,
         None => targets_in,
     };
-    let d = eoshape::design_sequence(&targets, &settings)?;
+    let mut d = eoshape::design_sequence(&targets, &settings)?;
+    let inputs: Vec<(&str, &std::path::Path)> = input_paths
+        .iter()
+        .map(|p| ("target", p.as_path()))
+        .collect();
+    d.report.provenance = provenance(&inputs)?;
     eoshape::write_sequence(&out, &d, &targets)?;
     emit_json(&d.report)?;
     for w in &d.report.warnings {

@@ -165,6 +165,9 @@ pub struct SequenceTimings {
 /// The numbers a user needs from a sequence design (`report.json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct SequenceReport {
+    /// Version, command line and input files (SHA-256) of the run.
+    #[serde(flatten)]
+    pub provenance: crate::provenance::Provenance,
     pub resolution: Resolution,
     pub frames: usize,
     pub periodic: bool,
@@ -808,6 +811,7 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
         ));
     }
     let report = SequenceReport {
+        provenance: crate::provenance::Provenance::default(),
         resolution: Resolution(grid),
         frames: kf,
         periodic: settings.periodic,

@@ -437,6 +437,9 @@ pub struct SeriesRow {
 /// The report of a forward run at many times (`report.json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct TimeSeriesReport {
+    /// Version, command line and input files (SHA-256) of the run.
+    #[serde(flatten)]
+    pub provenance: crate::provenance::Provenance,
     pub rows: Vec<SeriesRow>,
     pub modes: usize,
     pub grid: usize,
@@ -581,6 +584,7 @@ pub fn forward_series(
         }
     }
     let report = TimeSeriesReport {
+        provenance: crate::provenance::Provenance::default(),
         rows,
         modes: basis.modes_x,
         grid: n,

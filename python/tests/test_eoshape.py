@@ -257,3 +257,10 @@ def test_errors_are_eoshape_errors(tmp_path):
         assert run.returncode != 0
         assert len(run.stderr.strip().splitlines()) == 1, run.stderr
         assert not (tmp_path / "o").exists()
+
+
+def test_parallel_sweep_example_runs():
+    run = subprocess.run([sys.executable, str(ROOT / "examples" / "python" / "parallel_sweep.py")],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert "agree with eoshape.sweep" in run.stdout

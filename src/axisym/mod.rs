@@ -626,6 +626,9 @@ pub struct Profiles {
 /// The numbers a user needs from an axisymmetric run (`report.json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct AxisymReport {
+    /// Version, command line and input files (SHA-256) of the run.
+    #[serde(flatten)]
+    pub provenance: crate::provenance::Provenance,
     pub alpha: f64,
     pub beta: f64,
     pub nu: f64,
@@ -832,6 +835,7 @@ fn report_solution(
         ));
     }
     let report = AxisymReport {
+        provenance: crate::provenance::Provenance::default(),
         alpha: s.alpha,
         beta: s.beta,
         nu: s.nu,
