@@ -32,7 +32,7 @@ use crate::basis::ModalBasis;
 use crate::constrained::{ConstraintReport, QpStatus, SolveOptions};
 use crate::constraints::Limits;
 use crate::design::{DesignSettings, Modes, Resolution};
-use crate::error::{invalid, Result};
+use crate::error::{ensure_finite, invalid, Error, Result};
 use crate::field::{GridField, ModalField};
 use crate::operator::SpectralQuadratic;
 use crate::patches::PatchGrid;
@@ -315,6 +315,15 @@ pub fn design_scene_with(
         Hardware::Zeta => " V",
     };
     let kappa = -k * sigma / h;
+    // the design works in x = s / sigma with deformations kappa * (response): a ratio
+    // beyond double precision's range cannot be designed, only refused
+    if !(kappa.is_finite() && (1e-150..=1e150).contains(&kappa.abs())) {
+        return Err(Error::NonFinite(format!(
+            "the hardware's largest slip moves the sheet by {:.3e} m per unit of response against target.height = {h:.3e} m, a ratio of {:.3e} outside [1e-150, 1e150] that double precision cannot design; check fluid.permittivity, fluid.gap, sheet.tension, the field or zeta bounds and target.height",
+            (k * sigma).abs(),
+            kappa.abs()
+        )));
+    }
     let dead: Vec<usize> = scene
         .dead_patches()
         .iter()
@@ -426,6 +435,16 @@ pub fn design_scene_with(
     };
     let n_render = settings.render_nodes();
     let rendered = deformation.evaluate(n_render, n_render);
+    let first_bad = |v: &[f64]| v.iter().copied().find(|x| !x.is_finite()).unwrap_or(0.0);
+    ensure_finite(
+        "the scene design",
+        "the device's scales are beyond double precision",
+        &[
+            ("rel_l2_error", (error_sq / norm_sq).sqrt()),
+            ("a per-patch value", first_bad(&per_patch)),
+            ("the deformation", first_bad(&rendered.values)),
+        ],
+    )?;
     let validity = validity(&scaling, &deformation, &rendered, n_render);
     warnings.extend(validity.warnings.iter().cloned());
     let ts = crate::timeline::TimeScales::of_grid(&scaling.membrane, scaling.lambda, &grid);

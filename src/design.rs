@@ -809,10 +809,25 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
     };
     let amp = core.amplitudes;
     let ev = core.ev;
-    if amp.iter().any(|v| !v.is_finite()) || !ev.rel_l2_error.is_finite() {
-        core.warnings
-            .push("the solve produced non-finite amplitudes".into());
-    }
+    let worst = amp.iter().copied().find(|v| !v.is_finite()).unwrap_or(0.0);
+    let worst_d = (ev.rendered.values.iter().copied())
+        .find(|v| !v.is_finite())
+        .unwrap_or(0.0);
+    crate::error::ensure_finite(
+        "the design",
+        &format!(
+            "lambda = {:e} and time = {} put the modal rates or the amplitudes beyond double precision",
+            settings.lambda,
+            settings
+                .time
+                .map_or("steady".to_string(), |t| format!("{t:e}"))
+        ),
+        &[
+            ("an amplitude", worst),
+            ("rel_l2_error", ev.rel_l2_error),
+            ("the deformation", worst_d),
+        ],
+    )?;
     core.timings.total = ms(start);
     let report = DesignReport {
         provenance: crate::provenance::Provenance::default(),

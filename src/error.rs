@@ -27,6 +27,9 @@ pub enum Error {
     /// The request needs more memory than the machine has; nothing was allocated.
     #[error("request too large for this machine: {0}")]
     TooLarge(String),
+    /// A result came out infinite or NaN: the settings are beyond double precision.
+    #[error("numerical range exceeded: {0}")]
+    NonFinite(String),
     /// A linear-algebra routine failed.
     #[error("linear algebra failure: {0}")]
     LinearAlgebra(String),
@@ -44,4 +47,20 @@ pub(crate) fn io_err(context: impl Into<String>, source: std::io::Error) -> Erro
         context: context.into(),
         source,
     }
+}
+
+/// Refuses a result whose named numbers are not all finite.
+pub(crate) fn ensure_finite(what: &str, hint: &str, values: &[(&str, f64)]) -> Result<()> {
+    let bad: Vec<String> = values
+        .iter()
+        .filter(|(_, v)| !v.is_finite())
+        .map(|(name, v)| format!("{name} = {v}"))
+        .collect();
+    if bad.is_empty() {
+        return Ok(());
+    }
+    Err(Error::NonFinite(format!(
+        "{what} came out non-finite ({}); {hint}",
+        bad.join(", ")
+    )))
 }

@@ -252,6 +252,15 @@ pub fn forward_driven(act: Actuators<'_>, settings: &ForwardSettings) -> Result<
     let n = settings.grid;
     let deformation_grid = deformation.evaluate(n, n);
     let pressure_grid = pressure.evaluate(n, n);
+    let first_bad = |v: &[f64]| v.iter().copied().find(|x| !x.is_finite()).unwrap_or(0.0);
+    crate::error::ensure_finite(
+        "the forward run",
+        "the amplitudes or lambda are beyond double precision",
+        &[
+            ("the deformation", first_bad(&deformation_grid.values)),
+            ("the pressure", first_bad(&pressure_grid.values)),
+        ],
+    )?;
     let report = ForwardReport {
         provenance: crate::provenance::Provenance::default(),
         d_max: deformation_grid.max(),

@@ -105,7 +105,7 @@ enum Command {
         /// Relative tolerance of `--modes auto`.
         #[arg(long, default_value_t = 1e-6)]
         tolerance: f64,
-        /// Output folder (for a scene, `out/<scene name>` when absent).
+        /// Output folder (for a scene, `out/<scene name>-scene` when absent).
         #[arg(long)]
         out: Option<PathBuf>,
         /// With `--scene`: hand clarabel the full QP instead of the active-set reduction.
@@ -499,7 +499,7 @@ fn run() -> Result<ExitCode> {
                     .file_stem()
                     .map(|s| s.to_string_lossy().into_owned())
                     .unwrap_or_else(|| "scene".into());
-                PathBuf::from("out").join(stem)
+                PathBuf::from("out").join(format!("{stem}-scene"))
             });
             let qp = eoshape::BoundedSettings {
                 active_set: !full_qp,

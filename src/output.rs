@@ -1,5 +1,6 @@
-//! Output folders written all-or-nothing: every file goes to a temporary name first and is
-//! renamed into place only when all of them have been written.
+//! Output folders written all-or-nothing: every file of a run goes into a fresh staging
+//! folder, published whole by one rename that replaces an earlier result (see
+//! [`write_files`]).
 
 use std::path::Path;
 
@@ -22,39 +23,209 @@ use crate::target::Target;
 use crate::timeline::TimeSeries;
 use rayon::prelude::*;
 
-/// Writes `files` (name, bytes) into `dir`, creating it; nothing partial is left on failure.
+/// The extensions of the files eoshape writes: a folder holding only such files (and no
+/// sub-folders) is one eoshape may replace.
+const OUTPUT_EXTENSIONS: [&str; 6] = ["csv", "npy", "json", "png", "svg", "gif"];
+
+/// Writes `files` (name, bytes) as the whole content of the folder `dir`, all or nothing.
+///
+/// Everything goes into a fresh folder beside `dir` with an unpredictable name (tempfile,
+/// mode 0700 until it is complete; files created with `O_EXCL`, so no planted link is
+/// followed), which is then published by one rename. An earlier result at `dir` is swapped
+/// out in the same step (`renameat2(RENAME_EXCHANGE)` on Linux) and removed, so `dir` is
+/// always the old folder or the new one, never a mix, and no stale file of an earlier run
+/// stays; of concurrent writers, the last to publish wins with its complete set. A failed
+/// run leaves nothing new. `dir` must be absent, empty or a folder of eoshape outputs
+/// (files with the extensions eoshape writes); a symbolic link or a folder of other files
+/// is refused.
 pub fn write_files(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
-    std::fs::create_dir_all(dir)
-        .map_err(|e| io_err(format!("cannot create {}", dir.display()), e))?;
-    let tag = std::process::id();
-    let temps: Vec<_> = files
-        .iter()
-        .map(|(name, _)| dir.join(format!(".{name}.tmp-{tag}")))
-        .collect();
-    let cleanup = |temps: &[std::path::PathBuf]| {
-        for t in temps {
-            let _ = std::fs::remove_file(t);
-        }
-    };
-    for ((name, bytes), tmp) in files.iter().zip(&temps) {
-        if let Err(e) = std::fs::write(tmp, bytes) {
-            cleanup(&temps);
-            return Err(io_err(
-                format!("cannot write {name} in {}", dir.display()),
-                e,
-            ));
+    for (name, _) in files {
+        if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
+            return Err(Error::Invalid(format!("bad output file name '{name}'")));
         }
     }
-    for ((name, _), tmp) in files.iter().zip(&temps) {
-        if let Err(e) = std::fs::rename(tmp, dir.join(name)) {
-            cleanup(&temps);
-            return Err(io_err(
-                format!("cannot write {name} in {}", dir.display()),
-                e,
-            ));
+    let fail = |what: String| move |e: std::io::Error| io_err(what, e);
+    let name = dir
+        .file_name()
+        .filter(|n| *n != "." && *n != "..")
+        .ok_or_else(|| {
+            Error::Invalid(format!(
+                "--out {} must name a folder (not . or ..)",
+                dir.display()
+            ))
+        })?;
+    let parent = match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    check_replaceable(dir)?;
+    std::fs::create_dir_all(&parent)
+        .map_err(fail(format!("cannot create {}", parent.display())))?;
+    let staging = tempfile::Builder::new()
+        .prefix(&format!(".{}.eoshape-", name.to_string_lossy()))
+        .tempdir_in(&parent)
+        .map_err(fail(format!(
+            "cannot create a folder in {}",
+            parent.display()
+        )))?;
+    for (file, bytes) in files {
+        use std::io::Write;
+        let path = staging.path().join(file);
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&path)
+            .map_err(fail(format!("cannot write {file} for {}", dir.display())))?;
+        f.write_all(bytes)
+            .and_then(|_| f.sync_data())
+            .map_err(fail(format!("cannot write {file} for {}", dir.display())))?;
+    }
+    set_folder_mode(staging.path());
+    publish(staging.path(), dir)?;
+    // after a swap the staging path holds the earlier result: dropping removes it
+    drop(staging);
+    Ok(())
+}
+
+/// Refuses a `dir` that eoshape must not replace.
+fn check_replaceable(dir: &Path) -> Result<()> {
+    let meta = match std::fs::symlink_metadata(dir) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(io_err(format!("cannot inspect {}", dir.display()), e)),
+        Ok(m) => m,
+    };
+    if meta.file_type().is_symlink() {
+        return Err(Error::Invalid(format!(
+            "--out {} is a symbolic link: give the folder itself",
+            dir.display()
+        )));
+    }
+    if !meta.is_dir() {
+        return Err(Error::Invalid(format!(
+            "--out {} exists and is not a folder",
+            dir.display()
+        )));
+    }
+    let entries =
+        std::fs::read_dir(dir).map_err(|e| io_err(format!("cannot read {}", dir.display()), e))?;
+    for entry in entries {
+        let entry = entry.map_err(|e| io_err(format!("cannot read {}", dir.display()), e))?;
+        let ours = entry.file_type().is_ok_and(|t| t.is_file())
+            && Path::new(&entry.file_name())
+                .extension()
+                .and_then(|e| e.to_str())
+                .is_some_and(|e| OUTPUT_EXTENSIONS.contains(&e));
+        if !ours {
+            return Err(Error::Invalid(format!(
+                "--out {} holds {}, which eoshape did not write: give a new or empty folder (eoshape replaces its output folders whole)",
+                dir.display(),
+                entry.file_name().to_string_lossy()
+            )));
         }
     }
     Ok(())
+}
+
+/// The staging folder gets the mode a new folder would (0777 less the umask).
+fn set_folder_mode(path: &Path) {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let umask = std::fs::read_to_string("/proc/self/status")
+            .ok()
+            .and_then(|s| {
+                s.lines()
+                    .find_map(|l| l.strip_prefix("Umask:"))
+                    .and_then(|v| u32::from_str_radix(v.trim(), 8).ok())
+            })
+            .unwrap_or(0o022);
+        let _ = std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o777 & !umask));
+    }
+}
+
+/// Moves the complete `staging` folder to `dir`, swapping out what is there.
+fn publish(staging: &Path, dir: &Path) -> Result<()> {
+    let fail = |e: std::io::Error| io_err(format!("cannot publish {}", dir.display()), e);
+    loop {
+        match std::fs::rename(staging, dir) {
+            Ok(()) => return Ok(()),
+            // an earlier result (or a concurrent writer's) is there: swap it out
+            Err(e) if dir.is_dir() => match exchange(staging, dir) {
+                Ok(()) => return Ok(()),
+                // it vanished between the two calls: try the plain rename again
+                Err(x) if x.kind() == std::io::ErrorKind::NotFound => continue,
+                Err(x)
+                    if x.raw_os_error() == Some(libc_enosys())
+                        || x.kind() == std::io::ErrorKind::Unsupported =>
+                {
+                    return swap_by_renames(staging, dir).map_err(fail)
+                }
+                Err(_) => return Err(fail(e)),
+            },
+            Err(e) => return Err(fail(e)),
+        }
+    }
+}
+
+#[cfg(target_os = "linux")]
+fn libc_enosys() -> i32 {
+    libc::ENOSYS
+}
+
+#[cfg(not(target_os = "linux"))]
+fn libc_enosys() -> i32 {
+    38
+}
+
+/// Atomically exchanges two paths (Linux `renameat2(RENAME_EXCHANGE)`).
+#[cfg(target_os = "linux")]
+fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
+    use std::ffi::CString;
+    use std::os::unix::ffi::OsStrExt;
+    let c = |p: &Path| {
+        CString::new(p.as_os_str().as_bytes())
+            .map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidInput, "NUL in path"))
+    };
+    let (ca, cb) = (c(a)?, c(b)?);
+    // SAFETY: both are valid NUL-terminated paths that outlive the call
+    let r = unsafe {
+        libc::syscall(
+            libc::SYS_renameat2,
+            libc::AT_FDCWD,
+            ca.as_ptr(),
+            libc::AT_FDCWD,
+            cb.as_ptr(),
+            libc::RENAME_EXCHANGE,
+        )
+    };
+    if r == 0 {
+        Ok(())
+    } else {
+        let e = std::io::Error::last_os_error();
+        if e.raw_os_error() == Some(libc::EINVAL) {
+            // a file system without the exchange
+            return Err(std::io::Error::new(std::io::ErrorKind::Unsupported, e));
+        }
+        Err(e)
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn exchange(_: &Path, _: &Path) -> std::io::Result<()> {
+    Err(std::io::Error::new(
+        std::io::ErrorKind::Unsupported,
+        "no atomic exchange here",
+    ))
+}
+
+/// Where there is no exchange: move the old folder aside, the new one in, then the old one
+/// to the staging path (removed by the caller). Between the first two renames `dir` is
+/// briefly absent, never mixed.
+fn swap_by_renames(staging: &Path, dir: &Path) -> std::io::Result<()> {
+    let aside = staging.with_extension("old");
+    std::fs::rename(dir, &aside)?;
+    std::fs::rename(staging, dir)?;
+    std::fs::rename(&aside, staging)
 }
 
 /// A render grid as NPY, shape (rows, columns), row 0 at $y = 0$ (the grid itself is held

@@ -271,6 +271,40 @@ impl Scene {
         if let Some(time) = t.time {
             positive("target.time", time)?;
         }
+        // the scales of §2.1 must exist in double precision
+        let sc = self.scaling();
+        for (name, v, from) in [
+            (
+                "lambda = B/(T l*^2)",
+                sc.lambda,
+                "sheet.youngs_modulus, sheet.thickness, sheet.tension and sheet.length",
+            ),
+            (
+                "t* = 12 mu l*^4/(T h0^3)",
+                sc.t_star,
+                "fluid.viscosity, fluid.gap, sheet.tension and sheet.length",
+            ),
+            (
+                "K = 6 eps l*^3/(T h0^2)",
+                sc.deformation_factor,
+                "fluid.permittivity, fluid.gap, sheet.tension and sheet.length",
+            ),
+        ] {
+            if !(v.is_finite() && v >= 0.0 && (v == 0.0 || (1e-250..=1e250).contains(&v))) {
+                return Err(invalid(format!(
+                    "the scale {name} = {v:e} is beyond double precision (accepted: 1e-250 to 1e250); it comes from {from}"
+                )));
+            }
+        }
+        if let Some(time) = t.time {
+            let tau = time / sc.t_star;
+            if !(tau.is_finite() && tau > 0.0) {
+                return Err(invalid(format!(
+                    "target.time / t* = {tau:e} is not a usable dimensionless time (t* = {:e} s)",
+                    sc.t_star
+                )));
+            }
+        }
         Ok(())
     }
 

@@ -11,6 +11,7 @@ mod methods;
 mod paper_fig3;
 mod paper_fig5;
 mod regression;
+mod robust;
 mod scene;
 mod spectral;
 mod stability;

@@ -1,0 +1,194 @@
+//! Output folders replaced whole and never mixed, symlinks refused, and numbers beyond
+//! double precision refused instead of written.
+
+use std::path::Path;
+use std::process::Command;
+
+use crate::cli::{eoshape, read_json};
+use crate::common::repo_path;
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn names(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+fn one_line_error(o: &std::process::Output, needle: &str) {
+    assert!(!o.status.success(), "expected a failure");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains(needle), "{err}");
+}
+
+#[test]
+fn a_new_run_replaces_the_folder_whole() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let image = repo_path("targets/step-channel.png");
+    let o = eoshape(&["design", s(&image), "--resolution", "6", "--out", s(&out)]);
+    assert!(o.status.success());
+    assert!(out.join("cross-sections.png").exists());
+    // a scene design into the same folder: none of the image design's files stay
+    let o = eoshape(&[
+        "design",
+        "--scene",
+        s(&repo_path("targets/step-channel.toml")),
+        "--resolution",
+        "6",
+        "--out",
+        s(&out),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        names(&out),
+        [
+            "deformation.npy",
+            "deformation.png",
+            "field.csv",
+            "field.npy",
+            "report.json"
+        ]
+    );
+    // nothing but the folder itself is left beside it
+    assert_eq!(names(dir.path()), ["out"]);
+}
+
+#[test]
+fn folders_and_links_eoshape_did_not_write_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let outside = dir.path().join("outside.txt");
+    std::fs::write(&outside, "keep me").unwrap();
+    // a planted link inside an earlier result
+    let out = dir.path().join("out");
+    std::fs::create_dir(&out).unwrap();
+    std::os::unix::fs::symlink(&outside, out.join("report.json")).unwrap();
+    one_line_error(
+        &eoshape(&["design", "bump", "--resolution", "4", "--out", s(&out)]),
+        "which eoshape did not write",
+    );
+    // the output folder itself a link
+    let link = dir.path().join("link");
+    std::os::unix::fs::symlink(dir.path(), &link).unwrap();
+    one_line_error(
+        &eoshape(&["design", "bump", "--resolution", "4", "--out", s(&link)]),
+        "is a symbolic link",
+    );
+    // a folder of the user's own files is never replaced
+    let mine = dir.path().join("mine");
+    std::fs::create_dir(&mine).unwrap();
+    std::fs::write(mine.join("notes.txt"), "mine").unwrap();
+    one_line_error(
+        &eoshape(&["design", "bump", "--resolution", "4", "--out", s(&mine)]),
+        "notes.txt",
+    );
+    assert_eq!(std::fs::read_to_string(&outside).unwrap(), "keep me");
+    assert_eq!(names(&mine), ["notes.txt"]);
+    assert!(std::fs::symlink_metadata(out.join("report.json"))
+        .unwrap()
+        .file_type()
+        .is_symlink());
+}
+
+#[test]
+fn concurrent_writers_leave_one_complete_set() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let bin = env!("CARGO_BIN_EXE_eoshape");
+    let expected = [
+        "amplitudes.csv",
+        "amplitudes.npy",
+        "amplitudes.png",
+        "cross-sections.png",
+        "deformation.npy",
+        "deformation.png",
+        "report.json",
+    ];
+    for round in 0..20 {
+        // one slow writer (a larger render grid) and one fast, started together
+        let slow = Command::new(bin)
+            .args(["--quiet", "design", "bump", "--resolution", "24"])
+            .args(["--out", s(&out)])
+            .spawn()
+            .unwrap();
+        let fast = Command::new(bin)
+            .args(["--quiet", "design", "bump", "--resolution", "5"])
+            .args(["--out", s(&out)])
+            .spawn()
+            .unwrap();
+        for mut child in [slow, fast] {
+            assert!(child.wait().unwrap().success(), "round {round}");
+        }
+        assert_eq!(names(&out), expected, "round {round}");
+        let r = read_json(&out.join("report.json"));
+        let d = r["resolution"].as_u64().unwrap() as usize;
+        let csv = std::fs::read_to_string(out.join("amplitudes.csv")).unwrap();
+        assert_eq!(csv.lines().count(), d, "round {round}: mixed files");
+        let (grid, _) = eoshape::read_amplitudes(s(&out.join("amplitudes.npy")), None).unwrap();
+        assert_eq!((grid.nx, grid.ny), (d, d), "round {round}: mixed files");
+        assert_eq!(names(dir.path()), ["out"], "round {round}: staging left");
+    }
+}
+
+#[test]
+fn numbers_beyond_double_precision_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    one_line_error(
+        &eoshape(&[
+            "design",
+            "bump",
+            "--resolution",
+            "4",
+            "--modes",
+            "8",
+            "--lambda",
+            "1e251",
+            "--time",
+            "1e-172",
+            "--method",
+            "tikhonov",
+            "--out",
+            s(&out),
+        ]),
+        "beyond double precision",
+    );
+    let scene = std::fs::read_to_string(repo_path("targets/step-channel.toml")).unwrap();
+    let image = repo_path("targets/step-channel.png");
+    for (from, to) in [
+        ("permittivity = 7.08e-10", "permittivity = 1e300"),
+        ("height = 1e-6 ", "height = 5e-324 "),
+        ("gap = 100e-6 ", "gap = 1e-200 "),
+        ("field_max = 1.0e4 ", "field_max = 1e300 "),
+        ("tension = 15.0 ", "tension = 1e-300 "),
+    ] {
+        assert!(scene.contains(from), "{from}");
+        let text = scene
+            .replace(from, to)
+            .replace("\"step-channel.png\"", &format!("\"{}\"", image.display()));
+        let path = dir.path().join("scene.toml");
+        std::fs::write(&path, text).unwrap();
+        one_line_error(
+            &eoshape(&["design", "--scene", s(&path), "--out", s(&out)]),
+            "double precision",
+        );
+    }
+    let patches = dir.path().join("p.json");
+    std::fs::write(
+        &patches,
+        r#"{"patches": [{"cx": 1.5, "cy": 1.5, "half_width": 0.3, "amplitude": 1.7e308},
+                        {"cx": 1.6, "cy": 1.5, "half_width": 0.3, "amplitude": 1.7e308}]}"#,
+    )
+    .unwrap();
+    one_line_error(
+        &eoshape(&["forward", s(&patches), "--out", s(&out)]),
+        "beyond double precision",
+    );
+    assert!(!out.exists());
+}
