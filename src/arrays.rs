@@ -293,18 +293,37 @@ fn read_csv(path: &Path) -> Result<Array2> {
 
 /// The NPY bytes (`<f8`, C order) of a `rows` x `cols` array.
 pub(crate) fn npy_bytes(rows: usize, cols: usize, values: &[f64]) -> Result<Vec<u8>> {
+    npy_rows(rows, cols, values.chunks(cols.max(1)))
+}
+
+/// The NPY bytes of the rows `data` gives, in order (npyz writes the header; the values
+/// are copied in bulk, twice as fast as one write per element at 4097²).
+pub(crate) fn npy_rows<'a>(
+    rows: usize,
+    cols: usize,
+    data: impl Iterator<Item = &'a [f64]>,
+) -> Result<Vec<u8>> {
     use npyz::WriterBuilder;
-    let mut out = Vec::with_capacity(128 + 8 * values.len());
-    let failed = |e: std::io::Error| Error::Invalid(format!("cannot encode an NPY array: {e}"));
-    {
-        let mut w = npyz::WriteOptions::<f64>::new()
-            .default_dtype()
-            .shape(&[rows as u64, cols as u64])
-            .writer(&mut out)
-            .begin_nd()
-            .map_err(failed)?;
-        w.extend(values.iter().copied()).map_err(failed)?;
-        w.finish().map_err(failed)?;
+    let mut out = Vec::with_capacity(128 + 8 * rows * cols);
+    npyz::WriteOptions::new_header_only()
+        .dtype(npyz::DType::Plain("<f8".parse().map_err(|_| {
+            Error::Invalid("cannot encode an NPY array: dtype".into())
+        })?))
+        .shape(&[rows as u64, cols as u64])
+        .writer(&mut out)
+        .write_header_only()
+        .map_err(|e| Error::Invalid(format!("cannot encode an NPY array: {e}")))?;
+    let mut count = 0;
+    for row in data {
+        for v in row {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        count += row.len();
+    }
+    if count != rows * cols {
+        return Err(Error::Invalid(format!(
+            "cannot encode an NPY array: {count} values for {rows} x {cols}"
+        )));
     }
     Ok(out)
 }

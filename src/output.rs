@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use crate::arrays::{grid_npy, npy_bytes};
+use crate::arrays::{grid_npy, npy_rows};
 use crate::basis::Membrane;
 use crate::bounded::SceneDesign;
 use crate::chart::{Panel, Series};
@@ -77,7 +77,6 @@ pub fn write_files(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
             .open(&path)
             .map_err(fail(format!("cannot write {file} for {}", dir.display())))?;
         f.write_all(bytes)
-            .and_then(|_| f.sync_data())
             .map_err(fail(format!("cannot write {file} for {}", dir.display())))?;
     }
     set_folder_mode(staging.path());
@@ -231,8 +230,7 @@ fn swap_by_renames(staging: &Path, dir: &Path) -> std::io::Result<()> {
 /// A render grid as NPY, shape (rows, columns), row 0 at $y = 0$ (the grid itself is held
 /// top row first).
 fn field_npy(f: &GridField) -> Result<Vec<u8>> {
-    let bottom_first: Vec<f64> = f.values.chunks(f.nx).rev().flatten().copied().collect();
-    npy_bytes(f.ny, f.nx, &bottom_first)
+    npy_rows(f.ny, f.nx, f.values.chunks(f.nx.max(1)).rev())
 }
 
 fn json(value: &impl serde::Serialize) -> Result<Vec<u8>> {
