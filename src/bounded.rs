@@ -232,6 +232,7 @@ pub fn design_scene_with(
     qp_settings: &BoundedSettings,
 ) -> Result<SceneDesign> {
     scene.validate()?;
+    target.validate()?;
     qp_settings.validate()?;
     let start = Instant::now();
     let scaling = scene.scaling();

@@ -466,7 +466,7 @@ pub(crate) fn design_bytes(target: &Target, settings: &DesignSettings, grid: Pat
 }
 
 /// Refuses a design whose memory need passes what the machine has.
-fn check_memory(target: &Target, settings: &DesignSettings) -> Result<()> {
+pub(crate) fn check_memory(target: &Target, settings: &DesignSettings) -> Result<()> {
     let route = format!("a {} design", settings.method.name());
     if let Modes::Fixed(m) = settings.modes {
         // the mode count alone may be what does not fit: name it
@@ -799,6 +799,7 @@ fn constrained_solve(
 /// assert!(d.report.rel_l2_error < 0.1);
 /// ```
 pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
+    target.validate()?;
     let start = Instant::now();
     settings.validate()?;
     check_memory(target, settings)?;

@@ -236,6 +236,17 @@ pub fn forward_driven(act: Actuators<'_>, settings: &ForwardSettings) -> Result<
         Actuators::Patches(set) => set.patches.len(),
         Actuators::Grid(g) => g.grid().len(),
     };
+    if let Some((set, _)) = &steps {
+        // the step route's response (M x M), its sine integrals (M x patches, twice) and
+        // the pressure, plus the two grids
+        let (p, n) = (set.patches.len() as f64, settings.grid as f64);
+        crate::resources::ensure_fits(
+            "modes",
+            m,
+            &|mm| 8.0 * (3.0 * (mm as f64).powi(2) + 2.0 * mm as f64 * p) + 16.0 * n * n,
+            "a forward run",
+        )?;
+    }
     let coeffs = match steps {
         Some((set, a)) => patch_response(&basis, &set.patches, &a),
         None => {

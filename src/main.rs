@@ -678,6 +678,7 @@ fn run() -> Result<ExitCode> {
             shard,
             out,
         } => {
+            check_max_error(max_error)?;
             let mut settings = SweepSettings {
                 resolutions: eoshape::parse_resolutions(&resolutions)?,
                 modes: modes
@@ -784,6 +785,7 @@ fn run() -> Result<ExitCode> {
             max_error,
             out,
         } => {
+            check_max_error(max_error)?;
             let parts = parts
                 .iter()
                 .map(|p| {
@@ -1069,6 +1071,16 @@ fn run() -> Result<ExitCode> {
 }
 
 /// The coarsest D of each (method, lambda, modes) whose error is at most `max_error`.
+/// `--max-error` must be a positive number.
+fn check_max_error(max_error: Option<f64>) -> Result<()> {
+    if let Some(e) = max_error {
+        if !(e.is_finite() && e > 0.0) {
+            anyhow::bail!("--max-error must be a positive number (got {e})");
+        }
+    }
+    Ok(())
+}
+
 fn print_coarsest(result: &eoshape::Sweep, max_error: Option<f64>) {
     let Some(e) = max_error else { return };
     for (l, m, s, d) in result.coarsest(e) {
@@ -1247,7 +1259,20 @@ fn main() -> ExitCode {
     match run() {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e}");
+            // one line, whatever a file name or a parser quoted into the message
+            let line: String = e
+                .to_string()
+                .chars()
+                .flat_map(|c| {
+                    let esc: Vec<char> = if c.is_control() {
+                        c.escape_default().collect()
+                    } else {
+                        vec![c]
+                    };
+                    esc
+                })
+                .collect();
+            eprintln!("error: {line}");
             ExitCode::from(1)
         }
     }

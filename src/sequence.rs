@@ -645,6 +645,9 @@ fn bytes_for(settings: &SequenceSettings, m: usize) -> f64 {
 
 /// Designs the drive of a sequence of targets, one per frame time.
 pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Result<SequenceDesign> {
+    for t in targets {
+        t.validate()?;
+    }
     let start = Instant::now();
     settings.validate()?;
     let kf = settings.frame_times.len();

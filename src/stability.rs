@@ -120,6 +120,7 @@ pub struct StabilityStudy {
 /// Runs every method at every (D, lambda); (D, lambda) pairs run in parallel, the methods
 /// of one pair one after another, so times include the other core's load.
 pub fn stability(target: &Target, settings: &StabilitySettings) -> Result<StabilityStudy> {
+    target.validate()?;
     settings.validate()?;
     let pairs: Vec<(usize, f64)> = settings
         .resolutions

@@ -288,6 +288,11 @@ fn run_jobs(
     jobs: &[(usize, &Job)],
     tick: &(dyn Fn() + Sync),
 ) -> Result<Vec<(usize, Outcome)>> {
+    // every design must fit before any starts: a sweep is refused whole, up front
+    for (_, job) in jobs {
+        let (Job::Row(s) | Job::Study(s)) = job;
+        crate::design::check_memory(target, s)?;
+    }
     jobs.par_iter()
         .map(|(k, job)| {
             let out = run_job(target, job);
@@ -316,6 +321,7 @@ fn assemble(settings_d: usize, mut outcomes: Vec<(usize, Outcome)>) -> Sweep {
 
 /// Runs the sweep; `tick` is called after each run (for a progress bar).
 pub fn sweep(target: &Target, settings: &SweepSettings, tick: &(dyn Fn() + Sync)) -> Result<Sweep> {
+    target.validate()?;
     settings.validate()?;
     let jobs = settings.jobs();
     let all: Vec<(usize, &Job)> = jobs.iter().enumerate().collect();
@@ -330,6 +336,7 @@ pub fn sweep_shard(
     shard: Shard,
     tick: &(dyn Fn() + Sync),
 ) -> Result<SweepPart> {
+    target.validate()?;
     settings.validate()?;
     let shard = Shard::new(shard.index, shard.count)?;
     let jobs = settings.jobs();

@@ -189,6 +189,30 @@ impl Target {
         Target::from_pixels(*width, *height, out)
     }
 
+    /// Checks an image's values match its size and are finite (a `Target::Image` built by
+    /// hand may not); every design entry point calls this first.
+    pub fn validate(&self) -> Result<()> {
+        match self {
+            Target::Bump => Ok(()),
+            Target::Image {
+                width,
+                height,
+                values,
+            } => {
+                if *width == 0 || *height == 0 || width.checked_mul(*height) != Some(values.len()) {
+                    return Err(invalid(format!(
+                        "target image must be non-empty with width*height values (got {width} x {height}, {} values)",
+                        values.len()
+                    )));
+                }
+                if values.iter().any(|v| !v.is_finite()) {
+                    return Err(invalid("target image has non-finite pixel values"));
+                }
+                Ok(())
+            }
+        }
+    }
+
     /// A short human-readable name.
     pub fn describe(&self) -> String {
         match self {

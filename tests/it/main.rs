@@ -5,6 +5,7 @@ mod axisym;
 mod cli;
 mod common;
 mod constraints;
+mod fuzz;
 mod invariants;
 mod io;
 mod methods;

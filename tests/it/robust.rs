@@ -192,3 +192,62 @@ fn numbers_beyond_double_precision_are_refused() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn hand_built_values_of_the_public_api_are_refused_not_panicked_on() {
+    let settings = eoshape::DesignSettings {
+        grid: eoshape::PatchGrid::square(4),
+        ..Default::default()
+    };
+    let bad = eoshape::Target::Image {
+        width: 3,
+        height: 3,
+        values: vec![1.0; 4],
+    };
+    let e = eoshape::design(&bad, &settings).unwrap_err().to_string();
+    assert!(e.contains("width*height"), "{e}");
+    let nan = eoshape::Target::Image {
+        width: 1,
+        height: 1,
+        values: vec![f64::NAN],
+    };
+    assert!(eoshape::design(&nan, &settings).is_err());
+    assert!(eoshape::sweep(&bad, &eoshape::SweepSettings::default(), &|| {}).is_err());
+    let set = eoshape::PatchSet {
+        patches: vec![eoshape::Patch::square(1.0, 1.0, 0.2); 2],
+        drives: vec![eoshape::Drive::step(1.0).unwrap()],
+    };
+    let e = eoshape::forward(&set, &eoshape::ForwardSettings::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("2 patches but 1 drives"), "{e}");
+}
+
+/// Two findings of the long fuzz run, kept: a forward run of patches at a mode count past
+/// the machine panicked in an allocation, and a parser's message quoting a newline came out
+/// on two lines.
+#[test]
+fn fuzz_findings_stay_fixed() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    one_line_error(
+        &eoshape(&[
+            "forward",
+            s(&repo_path("tests/data/fig3-two-squares.json")),
+            "--grid",
+            "2",
+            "--modes",
+            "100000",
+            "--out",
+            s(&out),
+        ]),
+        "request too large",
+    );
+    let p = dir.path().join("p.json");
+    std::fs::write(&p, "{\"patch\n\": 1}").unwrap();
+    one_line_error(
+        &eoshape(&["forward", s(&p), "--out", s(&out)]),
+        "cannot parse",
+    );
+    assert!(!out.exists());
+}
