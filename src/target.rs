@@ -98,32 +98,55 @@ impl Target {
     }
 
     /// Reads an image file (any bit depth, grey or colour, with or without alpha).
+    ///
+    /// The header is read first: an image whose decoded pixels and target values would
+    /// not fit in the memory available is refused before it is decoded, and the decoder's
+    /// own allocation limit is set from the same budget (a decompression bomb cannot pass
+    /// it).
     pub fn from_image_path(path: &Path, invert: bool) -> Result<Target> {
-        let img = image::ImageReader::open(path)
-            .map_err(|e| Error::Image {
-                path: path.to_path_buf(),
-                reason: e.to_string(),
-            })?
-            .with_guessed_format()
-            .map_err(|e| Error::Image {
-                path: path.to_path_buf(),
-                reason: e.to_string(),
-            })?
-            .decode()
-            .map_err(|e| Error::Image {
-                path: path.to_path_buf(),
-                reason: e.to_string(),
-            })?;
+        use image::ImageDecoder;
+        let fail = |reason: String| Error::Image {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let open = || {
+            image::ImageReader::open(path)
+                .map_err(|e| fail(e.to_string()))?
+                .with_guessed_format()
+                .map_err(|e| fail(e.to_string()))
+        };
+        let mut decoder = open()?.into_decoder().map_err(|e| fail(e.to_string()))?;
+        let (w, h) = decoder.dimensions();
+        let pixels = u64::from(w) * u64::from(h);
+        let decoded = decoder.total_bytes();
+        // decoded pixels, the target's values and one strip of conversion
+        let need = |px: usize| decoded as f64 / pixels.max(1) as f64 * px as f64 + 8.0 * px as f64;
+        crate::resources::ensure_fits(
+            "pixels",
+            usize::try_from(pixels).unwrap_or(usize::MAX),
+            &need,
+            &format!("reading the {w} x {h} image {}", path.display()),
+        )?;
+        let mut limits = image::Limits::default();
+        limits.max_alloc = Some(decoded.saturating_add(decoded / 4).max(1 << 20));
+        decoder
+            .set_limits(limits)
+            .map_err(|e| fail(e.to_string()))?;
+        let img = image::DynamicImage::from_decoder(decoder).map_err(|e| fail(e.to_string()))?;
         Target::from_image(&img, invert)
     }
 
-    /// Converts a decoded image: value $= 1 - Y$ (or $Y$ when `invert`).
+    /// Converts a decoded image: value $= 1 - Y$ (or $Y$ when `invert`), converted in
+    /// strips of rows so no full-size float copy of the image is made.
     pub fn from_image(img: &image::DynamicImage, invert: bool) -> Result<Target> {
-        let rgba = img.to_rgba32f();
-        let (w, h) = rgba.dimensions();
-        let values = rgba
-            .pixels()
-            .map(|px| {
+        let (w, h) = (img.width(), img.height());
+        let mut values = Vec::with_capacity(w as usize * h as usize);
+        const STRIP: u32 = 64;
+        let mut y0 = 0;
+        while y0 < h {
+            let rows = STRIP.min(h - y0);
+            let strip = img.crop_imm(0, y0, w, rows).to_rgba32f();
+            values.extend(strip.pixels().map(|px| {
                 let [r, g, b, a] = px.0.map(|c| f64::from(c).clamp(0.0, 1.0));
                 let white = 1.0 - a;
                 let lum =
@@ -134,8 +157,9 @@ impl Target {
                 } else {
                     1.0 - lum
                 }
-            })
-            .collect();
+            }));
+            y0 += rows;
+        }
         Target::from_pixels(w as usize, h as usize, values)
     }
 

@@ -30,7 +30,7 @@ fn runner(seed: u8) -> TestRunner {
     let config = Config {
         cases: cases(),
         failure_persistence: None,
-        max_shrink_iters: 64,
+        max_shrink_iters: 16,
         ..Config::default()
     };
     TestRunner::new_with_rng(
@@ -246,9 +246,11 @@ fn command() -> impl Strategy<Value = Vec<String>> {
             v.extend(flags.into_iter().flatten());
             v
         });
+    // resolutions up to 19: a dense method's sweep to D = 52 is minutes of honest work
+    // (the D^4 Gram matrix and its eigendecomposition per row), not a hang
     let sweep = (
         target(),
-        "[0-9]{1,2}\\.\\.[0-9]{1,2}(:[0-3])?",
+        "[0-9]\\.\\.(1[0-9]|[0-9])(:[0-3])?",
         prop::collection::vec(flag(), 0..3),
     )
         .prop_map(|(t, r, flags)| {

@@ -251,3 +251,24 @@ fn fuzz_findings_stay_fixed() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn a_huge_image_is_refused_from_its_header() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("big.png");
+    // 4000 x 4000 grey, a few kB compressed: 16 MB decoded and 128 MB of values
+    image::GrayImage::from_pixel(4000, 4000, image::Luma([0u8]))
+        .save(&path)
+        .unwrap();
+    assert!(std::fs::metadata(&path).unwrap().len() < 200_000);
+    let out = dir.path().join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_eoshape"))
+        .env("EOSHAPE_MEMORY_LIMIT", "100000000")
+        .args(["design", s(&path), "--resolution", "4", "--out", s(&out)])
+        .output()
+        .unwrap();
+    one_line_error(&o, "reading the 4000 x 4000 image");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("the largest that fits is pixels"), "{err}");
+    assert!(!out.exists());
+}
