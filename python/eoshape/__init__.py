@@ -59,39 +59,48 @@ def _resolution(resolution: Union[int, Sequence[int]]) -> tuple:
     return int(nx), int(ny)
 
 
-class Design:
-    """A finished design.
-
-    ``amplitudes`` has shape (D_y, D_x), row 0 at y = 0; ``report`` holds the keys of
-    report.json; ``deformation(grid)`` evaluates the sheet on ``grid`` x ``grid`` nodes.
-    """
+class _Solved:
+    """What a design and a scene design share: report, deformation, pickling."""
 
     __slots__ = ("_inner", "_report")
 
-    def __init__(self, inner: "_core.Design"):
+    def __init__(self, inner: "_core.Solved"):
         self._inner = inner
         self._report = None
 
     @property
-    def amplitudes(self) -> np.ndarray:
-        return self._inner.amplitudes
-
-    @property
     def report(self) -> dict:
+        """The keys of report.json."""
         if self._report is None:
             self._report = json.loads(self._inner.report_json)
         return self._report
 
     @property
     def rel_l2_error(self) -> float:
-        return self._inner.rel_l2_error
+        return self.report["rel_l2_error"]
 
     def deformation(self, grid: Optional[int] = None) -> np.ndarray:
-        """The deformation on grid x grid nodes (the design's render grid by default)."""
+        """The deformation on grid x grid nodes (the design's render grid by default), row 0
+        at y = 0 (metres for a scene design)."""
         return self._inner.deformation(grid)
 
     def __reduce__(self):
-        return (_restore_design, (self._inner._state(),))
+        return (_restore, (type(self), self._inner._state()))
+
+
+def _restore(cls, state):
+    return cls(_core.Solved._from_state(state))
+
+
+class Design(_Solved):
+    """A finished design: ``amplitudes`` (shape (D_y, D_x), row 0 at y = 0), ``report``,
+    ``rel_l2_error`` and ``deformation(grid)``."""
+
+    __slots__ = ()
+
+    @property
+    def amplitudes(self) -> np.ndarray:
+        return self._inner.values
 
     def __repr__(self) -> str:
         r = self.report
@@ -99,10 +108,6 @@ class Design:
             f"<eoshape.Design D={r['resolution']} M={r['modes']} "
             f"rel_l2_error={self.rel_l2_error:.4e}>"
         )
-
-
-def _restore_design(state) -> Design:
-    return Design(_core.Design._from_state(state))
 
 
 def design(
@@ -239,39 +244,15 @@ def forward(
     return Forward(d, p, json.loads(report))
 
 
-class SceneDesign:
+class SceneDesign(_Solved):
     """A bounded design of a device, in SI units: ``per_patch`` (V/m or V, shape
     (D_y, D_x), row 0 at y = 0), ``report`` and ``deformation(grid)`` in metres."""
 
-    __slots__ = ("_inner", "_report")
-
-    def __init__(self, inner: "_core.SceneDesign"):
-        self._inner = inner
-        self._report = None
+    __slots__ = ()
 
     @property
     def per_patch(self) -> np.ndarray:
-        return self._inner.per_patch
-
-    @property
-    def report(self) -> dict:
-        if self._report is None:
-            self._report = json.loads(self._inner.report_json)
-        return self._report
-
-    @property
-    def rel_l2_error(self) -> float:
-        return self.report["rel_l2_error"]
-
-    def deformation(self, grid: Optional[int] = None) -> np.ndarray:
-        return self._inner.deformation(grid)
-
-    def __reduce__(self):
-        return (_restore_scene_design, (self._inner._state(),))
-
-
-def _restore_scene_design(state) -> SceneDesign:
-    return SceneDesign(_core.SceneDesign._from_state(state))
+        return self._inner.values
 
 
 class Scene:

@@ -224,34 +224,42 @@ fn mat_data(m: &faer::Mat<f64>) -> Vec<f64> {
         .collect()
 }
 
-/// A finished design (from `eoshape.design`).
+/// A finished design, plain (`eoshape.design`) or of a device (`Scene.design`): its
+/// per-patch values (amplitudes, or V/m or V), its modal deformation and its report.
 #[pyclass(module = "eoshape._core", frozen)]
-struct Design {
+struct Solved {
     state: State,
     field: ModalField,
-    rel_l2_error: f64,
 }
 
-impl Design {
-    fn from_state(state: State) -> PyResult<Design> {
-        let field = state.field()?;
-        let rel_l2_error = serde_json::from_str::<serde_json::Value>(&state.report)
-            .ok()
-            .and_then(|v| v.get("rel_l2_error").and_then(|e| e.as_f64()))
-            .unwrap_or(f64::NAN);
-        Ok(Design {
-            state,
-            field,
-            rel_l2_error,
-        })
+impl Solved {
+    fn new(
+        grid: PatchGrid,
+        values: Vec<f64>,
+        field: ModalField,
+        render_points: usize,
+        report: &impl serde::Serialize,
+    ) -> PyResult<Solved> {
+        let state = State {
+            nx: grid.nx,
+            ny: grid.ny,
+            values,
+            membrane: field.membrane,
+            rows: field.coeffs.nrows(),
+            cols: field.coeffs.ncols(),
+            coeffs: mat_data(&field.coeffs),
+            render_points,
+            report: report_json(report)?,
+        };
+        Ok(Solved { state, field })
     }
 }
 
 #[pymethods]
-impl Design {
-    /// Amplitudes, shape (D_y, D_x), row 0 at y = 0.
+impl Solved {
+    /// The per-patch values, shape (D_y, D_x), row 0 at y = 0.
     #[getter]
-    fn amplitudes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn values<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         to_array(py, self.state.ny, self.state.nx, self.state.values.clone())
     }
 
@@ -261,13 +269,8 @@ impl Design {
         self.state.report.clone()
     }
 
-    #[getter]
-    fn rel_l2_error(&self) -> f64 {
-        self.rel_l2_error
-    }
-
-    /// The reconstructed deformation on `grid` x `grid` nodes (edges included; the design's
-    /// render grid when None), row 0 at y = 0.
+    /// The deformation on `grid` x `grid` nodes (edges included; the design's render grid
+    /// when None), row 0 at y = 0.
     #[pyo3(signature = (grid=None))]
     fn deformation<'py>(
         &self,
@@ -282,50 +285,10 @@ impl Design {
     }
 
     #[staticmethod]
-    fn _from_state(state: StateTuple) -> PyResult<Design> {
-        Design::from_state(state_from(state)?)
-    }
-}
-
-/// A bounded scene design (from `Scene.design`), in SI units.
-#[pyclass(module = "eoshape._core", frozen)]
-struct SceneDesign {
-    state: State,
-    field: ModalField,
-}
-
-#[pymethods]
-impl SceneDesign {
-    /// Per patch field (V/m) or zeta potential (V), shape (D_y, D_x), row 0 at y = 0.
-    #[getter]
-    fn per_patch<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        to_array(py, self.state.ny, self.state.nx, self.state.values.clone())
-    }
-
-    #[getter]
-    fn report_json(&self) -> String {
-        self.state.report.clone()
-    }
-
-    /// The deformation in metres on `grid` x `grid` nodes, row 0 at y = 0.
-    #[pyo3(signature = (grid=None))]
-    fn deformation<'py>(
-        &self,
-        py: Python<'py>,
-        grid: Option<usize>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        field_grid(py, &self.field, grid.unwrap_or(self.state.render_points))
-    }
-
-    fn _state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        self.state.to_py(py)
-    }
-
-    #[staticmethod]
-    fn _from_state(state: StateTuple) -> PyResult<SceneDesign> {
+    fn _from_state(state: StateTuple) -> PyResult<Solved> {
         let state = state_from(state)?;
         let field = state.field()?;
-        Ok(SceneDesign { state, field })
+        Ok(Solved { state, field })
     }
 }
 
@@ -365,7 +328,7 @@ impl Scene {
 
     /// The bounded design of this device.
     #[pyo3(signature = (full_qp=false))]
-    fn design(&self, py: Python<'_>, full_qp: bool) -> PyResult<SceneDesign> {
+    fn design(&self, py: Python<'_>, full_qp: bool) -> PyResult<Solved> {
         let scene = &self.scene;
         let d = solve(py, || {
             let target = scene.open_target()?;
@@ -376,21 +339,13 @@ impl Scene {
             eoshape::design_scene_with(scene, &target, &qp)
         })?
         .map_err(err)?;
-        let state = State {
-            nx: d.grid.nx,
-            ny: d.grid.ny,
-            values: d.per_patch.clone(),
-            membrane: d.deformation.membrane,
-            rows: d.deformation.coeffs.nrows(),
-            cols: d.deformation.coeffs.ncols(),
-            coeffs: mat_data(&d.deformation.coeffs),
-            render_points: d.rendered.nx,
-            report: report_json(&d.report)?,
-        };
-        Ok(SceneDesign {
-            state,
-            field: d.deformation,
-        })
+        Solved::new(
+            d.grid,
+            d.per_patch.clone(),
+            d.deformation,
+            d.rendered.nx,
+            &d.report,
+        )
     }
 
     /// (TOML text, origin): what `parse` rebuilds the scene from.
@@ -465,7 +420,7 @@ fn design(
     tied: Vec<Vec<(usize, usize)>>,
     weight_array: Option<PyReadonlyArray2<'_, f64>>,
     weight_spec: Option<String>,
-) -> PyResult<Design> {
+) -> PyResult<Solved> {
     let target = target_from(
         target_array,
         target_spec.as_deref(),
@@ -515,22 +470,13 @@ fn design(
         eoshape::design(&target, &settings)
     })?
     .map_err(err)?;
-    let state = State {
-        nx: d.grid.nx,
-        ny: d.grid.ny,
-        values: d.amplitudes.clone(),
-        membrane: d.deformation.membrane,
-        rows: d.deformation.coeffs.nrows(),
-        cols: d.deformation.coeffs.ncols(),
-        coeffs: mat_data(&d.deformation.coeffs),
-        render_points: d.report.render_points,
-        report: report_json(&d.report)?,
-    };
-    Ok(Design {
-        state,
-        field: d.deformation,
-        rel_l2_error: d.report.rel_l2_error,
-    })
+    Solved::new(
+        d.grid,
+        d.amplitudes.clone(),
+        d.deformation,
+        d.report.render_points,
+        &d.report,
+    )
 }
 
 /// The forward run of a uniform grid of amplitudes (row 0 at y = 0), or of patches given as
@@ -675,8 +621,7 @@ fn sweep(
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("EoshapeError", m.py().get_type::<EoshapeError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    m.add_class::<Design>()?;
-    m.add_class::<SceneDesign>()?;
+    m.add_class::<Solved>()?;
     m.add_class::<Scene>()?;
     m.add_function(wrap_pyfunction!(design, m)?)?;
     m.add_function(wrap_pyfunction!(forward, m)?)?;
