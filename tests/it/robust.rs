@@ -272,3 +272,48 @@ fn a_huge_image_is_refused_from_its_header() {
     assert!(err.contains("the largest that fits is pixels"), "{err}");
     assert!(!out.exists());
 }
+
+/// The size reproducers of the issue: each ends in one clean line (or, where the request
+/// fits, a correct answer) within seconds.
+#[test]
+fn size_reproducers_end_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let amps = dir.path().join("a.npy");
+    std::fs::write(
+        &amps,
+        eoshape::Array2::new(4, 4, vec![1.0; 16])
+            .unwrap()
+            .npy()
+            .unwrap(),
+    )
+    .unwrap();
+    for args in [
+        vec!["design", "bump", "--resolution", "4", "--modes", "100000"],
+        vec!["design", "bump", "--modes", "18446744073709551615"],
+        vec!["design", "bump", "--resolution", "100000"],
+        vec!["design", "bump", "--resolution", "400", "--method", "gauge"],
+        vec!["forward", "--amplitudes", s(&amps), "--grid", "100000"],
+        vec!["forward", "--amplitudes", s(&amps), "--modes", "100000"],
+        vec!["sweep", "bump", "--resolutions", "2..100000:50000"],
+    ] {
+        let start = std::time::Instant::now();
+        let mut a = args.clone();
+        a.extend(["--out", s(&out)]);
+        one_line_error(&eoshape(&a), "request too large");
+        assert!(start.elapsed().as_secs_f64() < 10.0, "{args:?}");
+        assert!(!out.exists(), "{args:?}");
+    }
+    // what fits runs: D = 200 (12.7 GB asked once) and the sweep that exited 101
+    let o = eoshape(&["design", "bump", "--resolution", "200", "--out", s(&out)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = eoshape(&[
+        "sweep",
+        "bump",
+        "--resolutions",
+        "2..200:66",
+        "--out",
+        s(&out),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
