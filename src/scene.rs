@@ -265,6 +265,13 @@ impl Scene {
                 )));
             }
         }
+        let dead: std::collections::BTreeSet<&[usize; 2]> = a.dead.iter().collect();
+        if dead.len() == grid.len() {
+            return Err(invalid(format!(
+                "all {} patches are dead: nothing can move the sheet",
+                grid.len()
+            )));
+        }
         a.constraints().validate(&grid)?;
         let t = &self.target;
         positive("target.height", t.height)?;

@@ -122,6 +122,8 @@ pub struct StabilityStudy {
 pub fn stability(target: &Target, settings: &StabilitySettings) -> Result<StabilityStudy> {
     target.validate()?;
     settings.validate()?;
+    // a blank target fails every row the same way: refuse it once, up front
+    crate::design::target_norm_sq(target, &crate::basis::Membrane::default())?;
     let pairs: Vec<(usize, f64)> = settings
         .resolutions
         .iter()

@@ -317,3 +317,41 @@ fn size_reproducers_end_cleanly() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+#[test]
+fn a_blank_study_and_an_all_dead_device_are_refused_up_front() {
+    let dir = tempfile::tempdir().unwrap();
+    let blank = dir.path().join("blank.png");
+    image::GrayImage::from_pixel(16, 16, image::Luma([255u8]))
+        .save(&blank)
+        .unwrap();
+    let out = dir.path().join("out");
+    one_line_error(
+        &eoshape(&[
+            "stability",
+            s(&blank),
+            "--resolutions",
+            "4",
+            "--out",
+            s(&out),
+        ]),
+        "blank",
+    );
+    let scene = std::fs::read_to_string(repo_path("targets/step-channel.toml"))
+        .unwrap()
+        .replace(
+            "resolution = 28",
+            "resolution = 2\ndead = [[0, 0], [0, 1], [1, 0], [1, 1], [1, 1]]",
+        )
+        .replace(
+            "\"step-channel.png\"",
+            &format!("\"{}\"", repo_path("targets/step-channel.png").display()),
+        );
+    let path = dir.path().join("dead.toml");
+    std::fs::write(&path, scene).unwrap();
+    one_line_error(
+        &eoshape(&["design", "--scene", s(&path), "--out", s(&out)]),
+        "all 4 patches are dead",
+    );
+    assert!(!out.exists());
+}
