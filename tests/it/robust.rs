@@ -355,3 +355,27 @@ fn a_blank_study_and_an_all_dead_device_are_refused_up_front() {
     );
     assert!(!out.exists());
 }
+
+/// A sweep stops at its first failed design: the other workers start nothing new.
+#[test]
+fn a_sweep_stops_at_its_first_error() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let settings = eoshape::SweepSettings {
+        resolutions: (2..=60).collect(),
+        // lambda = 1e300 cannot converge (the first job of every D), lambda = 0 can
+        lambdas: vec![1e300, 0.0],
+        ..eoshape::SweepSettings::default()
+    };
+    let ran = AtomicUsize::new(0);
+    let e = eoshape::sweep(&eoshape::Target::Bump, &settings, &|| {
+        ran.fetch_add(1, Ordering::Relaxed);
+    })
+    .unwrap_err();
+    assert!(e.to_string().contains("did not converge"), "{e}");
+    let total = 2 * 59 + 7 * 2;
+    let ran = ran.into_inner();
+    assert!(
+        ran < total / 4,
+        "{ran} of {total} designs ran after the first error"
+    );
+}
