@@ -101,7 +101,7 @@ pub use sequence::{
 };
 pub use solve::Method;
 pub use spec::{parse_numbers, parse_resolutions};
-pub use stability::{stability, StabilityRow, StabilitySettings, StabilityStudy};
+pub use stability::{stability, stability_with, StabilityRow, StabilitySettings, StabilityStudy};
 pub use sweep::{
     merge_parts, sweep, sweep_shard, Shard, Sweep, SweepPart, SweepRow, SweepSettings,
 };

@@ -709,26 +709,13 @@ fn run() -> Result<ExitCode> {
             settings.validate()?;
             let target = Target::open(&target, read.options())?;
             let started = std::time::Instant::now();
-            let total = settings.resolutions.len()
-                * settings.modes.len()
-                * settings.lambdas.len()
-                * settings.methods.len();
-            let bar: std::sync::Mutex<Option<indicatif::ProgressBar>> = std::sync::Mutex::new(None);
-            let done = std::sync::atomic::AtomicUsize::new(0);
-            let tty = std::io::stderr().is_terminal();
-            let tick = || {
-                let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                if tty && started.elapsed().as_secs_f64() > 1.0 {
-                    if let Ok(mut b) = bar.lock() {
-                        b.get_or_insert_with(|| indicatif::ProgressBar::new(total as u64))
-                            .set_position(n as u64);
-                    }
-                }
-            };
             let shard = match shard {
                 Some(s) => Some(s.parse::<eoshape::Shard>()?),
                 None => eoshape::Shard::from_slurm(&|k| std::env::var(k).ok())?,
             };
+            let jobs = settings.job_count();
+            let progress = Progress::new(shard.map_or(jobs, |s| s.share(jobs)));
+            let tick = || progress.tick();
             if let Some(shard) = shard {
                 if max_error.is_some() {
                     anyhow::bail!(
@@ -736,11 +723,7 @@ fn run() -> Result<ExitCode> {
                     );
                 }
                 let part = eoshape::sweep_shard(&target, &settings, shard, &tick)?;
-                if let Ok(mut b) = bar.lock() {
-                    if let Some(b) = b.take() {
-                        b.finish_and_clear();
-                    }
-                }
+                progress.finish();
                 eoshape::write_sweep_part(&out, &part)?;
                 emit_json(&part)?;
                 summary!(
@@ -755,11 +738,7 @@ fn run() -> Result<ExitCode> {
                 return Ok(ExitCode::SUCCESS);
             }
             let result = eoshape::sweep(&target, &settings, &tick)?;
-            if let Ok(mut b) = bar.lock() {
-                if let Some(b) = b.take() {
-                    b.finish_and_clear();
-                }
-            }
+            progress.finish();
             eoshape::write_sweep(&out, &result)?;
             emit_json(&result.rows)?;
             summary!(
@@ -827,7 +806,9 @@ fn run() -> Result<ExitCode> {
             };
             settings.validate()?;
             let target = Target::open(target.as_deref().unwrap_or("bump"), read.options())?;
-            let study = eoshape::stability(&target, &settings)?;
+            let progress = Progress::new(settings.resolutions.len() * settings.lambdas.len());
+            let study = eoshape::stability_with(&target, &settings, &|| progress.tick())?;
+            progress.finish();
             eoshape::write_stability(&out, &study)?;
             emit_json(&study.rows)?;
             let failures = study.rows.iter().filter(|r| r.failed()).count();
@@ -1068,6 +1049,43 @@ fn run() -> Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// A progress bar on a terminal, shown once a run has taken a second.
+struct Progress {
+    total: usize,
+    started: std::time::Instant,
+    done: std::sync::atomic::AtomicUsize,
+    bar: std::sync::OnceLock<indicatif::ProgressBar>,
+    tty: bool,
+}
+
+impl Progress {
+    fn new(total: usize) -> Progress {
+        Progress {
+            total,
+            started: std::time::Instant::now(),
+            done: std::sync::atomic::AtomicUsize::new(0),
+            bar: std::sync::OnceLock::new(),
+            tty: std::io::stderr().is_terminal() && !stdout_mode().quiet,
+        }
+    }
+
+    /// One more step done.
+    fn tick(&self) {
+        let n = self.done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        if self.tty && self.started.elapsed().as_secs_f64() > 1.0 {
+            self.bar
+                .get_or_init(|| indicatif::ProgressBar::new(self.total as u64))
+                .set_position(n as u64);
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(b) = self.bar.get() {
+            b.finish_and_clear();
+        }
+    }
 }
 
 /// The coarsest D of each (method, lambda, modes) whose error is at most `max_error`.

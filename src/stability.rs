@@ -120,6 +120,15 @@ pub struct StabilityStudy {
 /// Runs every method at every (D, lambda); (D, lambda) pairs run in parallel, the methods
 /// of one pair one after another, so times include the other core's load.
 pub fn stability(target: &Target, settings: &StabilitySettings) -> Result<StabilityStudy> {
+    stability_with(target, settings, &|| {})
+}
+
+/// [`stability`], calling `tick` after each (D, lambda) (for a progress bar).
+pub fn stability_with(
+    target: &Target,
+    settings: &StabilitySettings,
+    tick: &(dyn Fn() + Sync),
+) -> Result<StabilityStudy> {
     target.validate()?;
     settings.validate()?;
     // a blank target fails every row the same way: refuse it once, up front
@@ -174,6 +183,7 @@ pub fn stability(target: &Target, settings: &StabilitySettings) -> Result<Stabil
                     r.status = "excess error".into();
                 }
             }
+            tick();
             rows
         })
         .collect();

@@ -154,6 +154,11 @@ impl SweepSettings {
         jobs
     }
 
+    /// How many designs the sweep runs (its rows and its modes study).
+    pub fn job_count(&self) -> usize {
+        self.jobs().len()
+    }
+
     /// The SHA-256 that names this sweep of `target`: parts of one sweep share it.
     pub fn hash(&self, target: &Target) -> String {
         use sha2::{Digest, Sha256};
@@ -251,6 +256,11 @@ impl Shard {
             ))
         })?;
         Shard::new(index + 1, count).map(Some)
+    }
+
+    /// How many of `jobs` designs this shard runs.
+    pub fn share(&self, jobs: usize) -> usize {
+        (jobs + self.count - self.index) / self.count
     }
 
     fn owns(&self, job: usize) -> bool {
