@@ -360,33 +360,6 @@ fn parse_resolutions(spec: &str) -> PyResult<Vec<usize>> {
     eoshape::parse_resolutions(spec).map_err(err)
 }
 
-/// Hardware limits from keyword arguments.
-#[allow(clippy::too_many_arguments)]
-fn constraints(
-    amplitude_min: Option<f64>,
-    amplitude_max: Option<f64>,
-    neighbour_max: Option<f64>,
-    neighbour_diagonal: bool,
-    budget_l1: Option<f64>,
-    budget_l2: Option<f64>,
-    stuck: Vec<(usize, usize, f64)>,
-    tied: Vec<Vec<(usize, usize)>>,
-) -> Constraints {
-    Constraints {
-        amplitude_min,
-        amplitude_max,
-        neighbour_max,
-        neighbour_diagonal,
-        budget_l1,
-        budget_l2,
-        stuck,
-        tied: tied
-            .into_iter()
-            .map(|g| g.into_iter().map(|(r, c)| [r, c]).collect())
-            .collect(),
-    }
-}
-
 /// The design of one target; see `eoshape.design` for the arguments.
 #[pyfunction]
 #[pyo3(signature = (
@@ -453,7 +426,7 @@ fn design(
         },
         render_points,
         ridge,
-        constraints: constraints(
+        constraints: Constraints {
             amplitude_min,
             amplitude_max,
             neighbour_max,
@@ -461,8 +434,11 @@ fn design(
             budget_l1,
             budget_l2,
             stuck,
-            tied,
-        ),
+            tied: tied
+                .into_iter()
+                .map(|g| g.into_iter().map(|(r, c)| [r, c]).collect())
+                .collect(),
+        },
         weight,
     };
     let d = solve(py, || {
