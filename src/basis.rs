@@ -70,6 +70,17 @@ pub struct ModalBasis {
 }
 
 impl ModalBasis {
+    /// $M$ modes in each direction on `membrane`.
+    pub(crate) fn square(membrane: Membrane, m: usize, lambda: f64, time: Option<f64>) -> Self {
+        ModalBasis {
+            membrane,
+            modes_x: m,
+            modes_y: m,
+            lambda,
+            time,
+        }
+    }
+
     /// $k_x$ for the 1-based mode index `m`.
     pub(crate) fn kx(&self, m: usize) -> f64 {
         m as f64 * PI / self.membrane.length

@@ -658,13 +658,7 @@ mod tests {
             Target::Bump
         };
         let m = 8 * d;
-        let basis = ModalBasis {
-            membrane,
-            modes_x: m,
-            modes_y: m,
-            lambda: 0.0,
-            time: None,
-        };
+        let basis = ModalBasis::square(membrane, m, 0.0, None);
         let table = CoefficientTable::new(&target, &membrane);
         let p = SpectralProblem::new(&grid, &basis, table.reader(m, m));
         SpectralQuadratic::new(

@@ -290,13 +290,7 @@ pub(crate) fn setup(target: &Target, settings: &DesignSettings) -> Result<Setup>
     let grid = settings.grid;
     let membrane = settings.membrane;
     let norm_sq = target_norm_sq(target, &membrane)?;
-    let basis_for = |m: usize| ModalBasis {
-        membrane,
-        modes_x: m,
-        modes_y: m,
-        lambda: settings.lambda,
-        time: settings.time,
-    };
+    let basis_for = |m: usize| ModalBasis::square(membrane, m, settings.lambda, settings.time);
     let (far, mode_tol, gram_tail, rhs_tail, m) = match settings.modes {
         Modes::Fixed(m) => (
             ModalBlock::new(&grid, basis_for(m), target),
@@ -556,13 +550,7 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     let norm_sq = target_norm_sq(target, &membrane)?;
     let table = crate::target::CoefficientTable::new(target, &membrane);
     let t_target = ms(t0);
-    let basis_for = |m: usize| ModalBasis {
-        membrane,
-        modes_x: m,
-        modes_y: m,
-        lambda: settings.lambda,
-        time: settings.time,
-    };
+    let basis_for = |m: usize| ModalBasis::square(membrane, m, settings.lambda, settings.time);
     let check = |m: usize| {
         crate::resources::ensure_fits(
             "modes",

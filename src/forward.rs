@@ -218,13 +218,7 @@ pub fn forward_driven(act: Actuators<'_>, settings: &ForwardSettings) -> Result<
     settings.validate()?;
     let start = Instant::now();
     let m = settings.modes_used();
-    let basis = ModalBasis {
-        membrane: settings.membrane,
-        modes_x: m,
-        modes_y: m,
-        lambda: settings.lambda,
-        time: settings.time,
-    };
+    let basis = ModalBasis::square(settings.membrane, m, settings.lambda, settings.time);
     let steps = match act {
         Actuators::Patches(set) => {
             set.validate(&settings.membrane)?;

@@ -395,13 +395,7 @@ mod tests {
     use crate::solve::helmert;
 
     fn basis(m: usize, lambda: f64, time: Option<f64>) -> ModalBasis {
-        ModalBasis {
-            membrane: Membrane::default(),
-            modes_x: m,
-            modes_y: m,
-            lambda,
-            time,
-        }
+        ModalBasis::square(Membrane::default(), m, lambda, time)
     }
 
     fn full_gram(grid: &PatchGrid, b: &ModalBasis) -> Mat<f64> {

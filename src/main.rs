@@ -922,15 +922,8 @@ fn run() -> Result<ExitCode> {
         } => {
             let report_file = design_dir.as_ref().map(|d| d.join("report.json"));
             let amplitude_file = design_dir
-                .as_ref()
-                .map(|d| {
-                    let npy = d.join("amplitudes.npy");
-                    if npy.exists() {
-                        npy
-                    } else {
-                        d.join("amplitudes.csv")
-                    }
-                })
+                .as_deref()
+                .map(eoshape::SavedDesign::amplitudes_file)
                 .or_else(|| amplitudes.clone());
             let mut inputs: Vec<(&str, &std::path::Path)> = Vec::new();
             inputs.extend(patches.as_deref().map(|p| ("patches", p)));

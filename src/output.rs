@@ -153,10 +153,9 @@ fn publish(staging: &Path, dir: &Path) -> Result<()> {
                 Ok(()) => return Ok(()),
                 // it vanished between the two calls: try the plain rename again
                 Err(x) if x.kind() == std::io::ErrorKind::NotFound => continue,
-                Err(x)
-                    if x.raw_os_error() == Some(libc_enosys())
-                        || x.kind() == std::io::ErrorKind::Unsupported =>
-                {
+                // no renameat2 (ENOSYS, which std reports as Unsupported) or a file
+                // system without the exchange
+                Err(x) if x.kind() == std::io::ErrorKind::Unsupported => {
                     return swap_by_renames(staging, dir).map_err(fail)
                 }
                 Err(_) => return Err(fail(e)),
@@ -164,16 +163,6 @@ fn publish(staging: &Path, dir: &Path) -> Result<()> {
             Err(e) => return Err(fail(e)),
         }
     }
-}
-
-#[cfg(target_os = "linux")]
-fn libc_enosys() -> i32 {
-    libc::ENOSYS
-}
-
-#[cfg(not(target_os = "linux"))]
-fn libc_enosys() -> i32 {
-    38
 }
 
 /// Atomically exchanges two paths (Linux `renameat2(RENAME_EXCHANGE)`).

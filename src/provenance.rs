@@ -34,17 +34,18 @@ impl InputFile {
             }
             hasher.update(&buf[..n]);
         }
-        let sha256 = hasher
-            .finalize()
-            .iter()
-            .map(|b| format!("{b:02x}"))
-            .collect();
+        let sha256 = hex(&hasher.finalize());
         Ok(InputFile {
             role: role.to_string(),
             path: path.display().to_string(),
             sha256,
         })
     }
+}
+
+/// Lower-case hex of a digest.
+pub(crate) fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// The provenance keys of a report.

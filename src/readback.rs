@@ -31,6 +31,17 @@ impl SavedDesign {
         DriveGrid::new(self.grid, vec![0.0], vec![self.amplitudes.clone()])
     }
 
+    /// The amplitudes a design folder holds: `amplitudes.npy`, or `amplitudes.csv` when
+    /// there is no NPY.
+    pub fn amplitudes_file(dir: &Path) -> std::path::PathBuf {
+        let npy = dir.join("amplitudes.npy");
+        if npy.exists() {
+            npy
+        } else {
+            dir.join("amplitudes.csv")
+        }
+    }
+
     /// Reads a design's output folder: `report.json` and `amplitudes.npy` (or
     /// `amplitudes.csv` when there is no NPY).
     pub fn from_folder(dir: &Path) -> Result<SavedDesign> {
@@ -89,12 +100,11 @@ impl SavedDesign {
             grid: count("render_points")?,
             membrane,
         };
-        let npy = dir.join("amplitudes.npy");
-        let amplitudes = if npy.exists() {
-            read_amplitudes(&npy.to_string_lossy(), Some(grid))?.1
-        } else {
-            read_amplitudes(&dir.join("amplitudes.csv").to_string_lossy(), Some(grid))?.1
-        };
+        let amplitudes = read_amplitudes(
+            &SavedDesign::amplitudes_file(dir).to_string_lossy(),
+            Some(grid),
+        )?
+        .1;
         settings.validate()?;
         Ok(SavedDesign {
             grid,

@@ -287,13 +287,7 @@ fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize)
     let grid = settings.grid;
     let (dx, dy) = (grid.nx, grid.ny);
     let kf = settings.frame_times.len();
-    let basis = ModalBasis {
-        membrane: settings.membrane,
-        modes_x: m,
-        modes_y: m,
-        lambda: settings.lambda,
-        time: None,
-    };
+    let basis = ModalBasis::square(settings.membrane, m, settings.lambda, None);
     let kap = Kappa::new(&grid, &basis);
     let w: Vec<f64> = (0..kf).map(|f| settings.weight(f)).collect();
     let deltas: Vec<f64> = (0..kf)

@@ -1100,13 +1100,7 @@ mod tests {
         let m = sp.report.modes;
         let membrane = crate::basis::Membrane::default();
         let table = CoefficientTable::new(&Target::Bump, &membrane);
-        let basis = ModalBasis {
-            membrane,
-            modes_x: m,
-            modes_y: m,
-            lambda: 0.0,
-            time: None,
-        };
+        let basis = ModalBasis::square(membrane, m, 0.0, None);
         let p = SpectralProblem::new(&grid, &basis, table.reader(m, m));
         let norm = Target::Bump.norm_sq(&membrane);
         let at_m = |a: &[f64]| (p.error_sq(&analyse(&grid, a), norm) / norm).sqrt();

@@ -178,7 +178,7 @@ impl SweepSettings {
                 }
             }
         }
-        h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+        crate::provenance::hex(&h.finalize())
     }
 }
 

@@ -109,13 +109,12 @@ impl Target {
             path: path.to_path_buf(),
             reason,
         };
-        let open = || {
-            image::ImageReader::open(path)
-                .map_err(|e| fail(e.to_string()))?
-                .with_guessed_format()
-                .map_err(|e| fail(e.to_string()))
-        };
-        let mut decoder = open()?.into_decoder().map_err(|e| fail(e.to_string()))?;
+        let mut decoder = image::ImageReader::open(path)
+            .map_err(|e| fail(e.to_string()))?
+            .with_guessed_format()
+            .map_err(|e| fail(e.to_string()))?
+            .into_decoder()
+            .map_err(|e| fail(e.to_string()))?;
         let (w, h) = decoder.dimensions();
         let pixels = u64::from(w) * u64::from(h);
         let decoded = decoder.total_bytes();
@@ -165,20 +164,13 @@ impl Target {
 
     /// A target from raw pixel values (row-major, top row first).
     pub fn from_pixels(width: usize, height: usize, values: Vec<f64>) -> Result<Target> {
-        if width == 0 || height == 0 || values.len() != width * height {
-            return Err(invalid(format!(
-                "target image must be non-empty with width*height values (got {width} x {height}, {} values)",
-                values.len()
-            )));
-        }
-        if values.iter().any(|v| !v.is_finite()) {
-            return Err(invalid("target image has non-finite pixel values"));
-        }
-        Ok(Target::Image {
+        let t = Target::Image {
             width,
             height,
             values,
-        })
+        };
+        t.validate()?;
+        Ok(t)
     }
 
     /// The image moved by whole pixels, `right` along x and `up` along y; what leaves the

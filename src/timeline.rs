@@ -256,13 +256,7 @@ fn grid_half_width(membrane: &Membrane, grid: &PatchGrid) -> f64 {
 
 fn steady_basis(settings: &ForwardSettings) -> ModalBasis {
     let m = settings.modes_used();
-    ModalBasis {
-        membrane: settings.membrane,
-        modes_x: m,
-        modes_y: m,
-        lambda: settings.lambda,
-        time: None,
-    }
+    ModalBasis::square(settings.membrane, m, settings.lambda, None)
 }
 
 /// Bytes of `outputs` modal frames of $M^2$ coefficients and their work arrays.

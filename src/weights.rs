@@ -533,13 +533,7 @@ mod tests {
         let grid = PatchGrid::square(6);
         let membrane = Membrane::default();
         let m = 40;
-        let basis = ModalBasis {
-            membrane,
-            modes_x: m,
-            modes_y: m,
-            lambda: 0.0,
-            time: None,
-        };
+        let basis = ModalBasis::square(membrane, m, 0.0, None);
         let table = CoefficientTable::new(&t, &membrane);
         let p = SpectralProblem::new(&grid, &basis, table.reader(m, m));
         let ones = Weight::from_pixels(3, 2, vec![1.0; 6]).unwrap();
@@ -641,13 +635,7 @@ mod tests {
         // the same objective, dense: P = 2H/c from the operator column by column, the gauge
         // (one constant per x-row) filled with the identity so Cholesky applies
         let membrane = Membrane::default();
-        let basis = ModalBasis {
-            membrane,
-            modes_x: m,
-            modes_y: m,
-            lambda: 0.0,
-            time: None,
-        };
+        let basis = ModalBasis::square(membrane, m, 0.0, None);
         let table = CoefficientTable::new(&t, &membrane);
         let p = SpectralProblem::new(&s.grid, &basis, table.reader(m, m));
         let wo = WeightedObjective::new(&p, None, &t, &weight, &membrane).unwrap();

@@ -81,19 +81,10 @@ fn to_array<'py>(
 }
 
 /// A (rows, cols) float array in logical order, row 0 first.
-fn from_array(a: &PyReadonlyArray2<'_, f64>) -> eoshape::Array2 {
+fn from_array(a: &PyReadonlyArray2<'_, f64>) -> PyResult<eoshape::Array2> {
     let view = a.as_array();
     let (rows, cols) = view.dim();
-    // an Array2 refuses what it cannot hold; callers map its error
-    eoshape::Array2 {
-        rows,
-        cols,
-        values: view.iter().copied().collect(),
-    }
-}
-
-fn checked(a: eoshape::Array2) -> PyResult<eoshape::Array2> {
-    eoshape::Array2::new(a.rows, a.cols, a.values).map_err(err)
+    eoshape::Array2::new(rows, cols, view.iter().copied().collect()).map_err(err)
 }
 
 /// A target: an array (row 0 at y = 0) or a name (`bump`, an image or an array file).
@@ -104,7 +95,7 @@ fn target_from(
 ) -> PyResult<Target> {
     match (array, spec) {
         (Some(a), None) => {
-            let a = checked(from_array(&a))?;
+            let a = from_array(&a)?;
             let a = if options.flip_y { a.flipped_rows() } else { a };
             Target::from_array(&a).map_err(err)
         }
@@ -143,47 +134,8 @@ fn bytes_f64(b: &[u8]) -> PyResult<Vec<f64>> {
         .collect())
 }
 
-/// The state a design or scene design pickles: its grid, per-patch values, modal
-/// deformation and report.
-struct State {
-    nx: usize,
-    ny: usize,
-    values: Vec<f64>,
-    membrane: Membrane,
-    rows: usize,
-    cols: usize,
-    coeffs: Vec<f64>,
-    render_points: usize,
-    report: String,
-}
-
-impl State {
-    fn field(&self) -> PyResult<ModalField> {
-        if self.rows * self.cols != self.coeffs.len() || self.nx * self.ny != self.values.len() {
-            return Err(EoshapeError::new_err("corrupt pickled state"));
-        }
-        Ok(ModalField {
-            membrane: self.membrane,
-            coeffs: faer_mat(self.rows, self.cols, &self.coeffs),
-        })
-    }
-
-    fn to_py<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        (
-            self.nx,
-            self.ny,
-            PyBytes::new(py, &f64_bytes(&self.values)),
-            (self.membrane.length, self.membrane.width),
-            self.rows,
-            self.cols,
-            PyBytes::new(py, &f64_bytes(&self.coeffs)),
-            self.render_points,
-            self.report.clone(),
-        )
-            .into_pyobject(py)
-    }
-}
-
+/// The pickled state of a [`Solved`]: (D_x, D_y, values, (length, width), rows, cols,
+/// coefficients column-major, render points, report).
 type StateTuple = (
     usize,
     usize,
@@ -196,40 +148,15 @@ type StateTuple = (
     String,
 );
 
-fn state_from(t: StateTuple) -> PyResult<State> {
-    let (nx, ny, values, (length, width), rows, cols, coeffs, render_points, report) = t;
-    let s = State {
-        nx,
-        ny,
-        values: bytes_f64(&values)?,
-        membrane: Membrane { length, width },
-        rows,
-        cols,
-        coeffs: bytes_f64(&coeffs)?,
-        render_points,
-        report,
-    };
-    s.field()?;
-    Ok(s)
-}
-
-fn faer_mat(rows: usize, cols: usize, data: &[f64]) -> faer::Mat<f64> {
-    faer::Mat::from_fn(rows, cols, |i, j| data[j * rows + i])
-}
-
-fn mat_data(m: &faer::Mat<f64>) -> Vec<f64> {
-    (0..m.ncols())
-        .flat_map(|j| (0..m.nrows()).map(move |i| (i, j)))
-        .map(|(i, j)| m[(i, j)])
-        .collect()
-}
-
 /// A finished design, plain (`eoshape.design`) or of a device (`Scene.design`): its
 /// per-patch values (amplitudes, or V/m or V), its modal deformation and its report.
 #[pyclass(module = "eoshape._core", frozen)]
 struct Solved {
-    state: State,
+    grid: PatchGrid,
+    values: Vec<f64>,
     field: ModalField,
+    render_points: usize,
+    report: String,
 }
 
 impl Solved {
@@ -240,18 +167,13 @@ impl Solved {
         render_points: usize,
         report: &impl serde::Serialize,
     ) -> PyResult<Solved> {
-        let state = State {
-            nx: grid.nx,
-            ny: grid.ny,
+        Ok(Solved {
+            grid,
             values,
-            membrane: field.membrane,
-            rows: field.coeffs.nrows(),
-            cols: field.coeffs.ncols(),
-            coeffs: mat_data(&field.coeffs),
+            field,
             render_points,
             report: report_json(report)?,
-        };
-        Ok(Solved { state, field })
+        })
     }
 }
 
@@ -260,13 +182,13 @@ impl Solved {
     /// The per-patch values, shape (D_y, D_x), row 0 at y = 0.
     #[getter]
     fn values<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        to_array(py, self.state.ny, self.state.nx, self.state.values.clone())
+        to_array(py, self.grid.ny, self.grid.nx, self.values.clone())
     }
 
     /// The report as JSON text (the same keys as report.json).
     #[getter]
     fn report_json(&self) -> String {
-        self.state.report.clone()
+        self.report.clone()
     }
 
     /// The deformation on `grid` x `grid` nodes (edges included; the design's render grid
@@ -277,18 +199,47 @@ impl Solved {
         py: Python<'py>,
         grid: Option<usize>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        field_grid(py, &self.field, grid.unwrap_or(self.state.render_points))
+        field_grid(py, &self.field, grid.unwrap_or(self.render_points))
     }
 
     fn _state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        self.state.to_py(py)
+        let c = &self.field.coeffs;
+        let coeffs: Vec<f64> = (0..c.ncols())
+            .flat_map(|j| (0..c.nrows()).map(move |i| c[(i, j)]))
+            .collect();
+        let m = self.field.membrane;
+        (
+            self.grid.nx,
+            self.grid.ny,
+            PyBytes::new(py, &f64_bytes(&self.values)),
+            (m.length, m.width),
+            c.nrows(),
+            c.ncols(),
+            PyBytes::new(py, &f64_bytes(&coeffs)),
+            self.render_points,
+            self.report.clone(),
+        )
+            .into_pyobject(py)
     }
 
     #[staticmethod]
     fn _from_state(state: StateTuple) -> PyResult<Solved> {
-        let state = state_from(state)?;
-        let field = state.field()?;
-        Ok(Solved { state, field })
+        let (nx, ny, values, (length, width), rows, cols, coeffs, render_points, report) = state;
+        let (values, coeffs) = (bytes_f64(&values)?, bytes_f64(&coeffs)?);
+        if nx.checked_mul(ny) != Some(values.len()) || rows.checked_mul(cols) != Some(coeffs.len())
+        {
+            return Err(EoshapeError::new_err("corrupt pickled state"));
+        }
+        Ok(Solved {
+            grid: PatchGrid { nx, ny },
+            values,
+            field: ModalField {
+                membrane: Membrane { length, width },
+                coeffs: faer::Mat::from_fn(rows, cols, |i, j| coeffs[j * rows + i]),
+            },
+            render_points,
+            report,
+        })
     }
 }
 
@@ -401,7 +352,7 @@ fn design(
     )?;
     let weight = match (weight_array, weight_spec) {
         (Some(w), None) => {
-            let w = checked(from_array(&w))?.flipped_rows();
+            let w = from_array(&w)?.flipped_rows();
             Some(eoshape::Weight::from_pixels(w.cols, w.rows, w.values).map_err(err)?)
         }
         (None, Some(s)) => Some(eoshape::Weight::open(&s).map_err(err)?),
@@ -482,7 +433,7 @@ fn forward<'py>(
     };
     let run = match (amplitudes, patches_json) {
         (Some(a), None) => {
-            let a = checked(from_array(&a))?;
+            let a = from_array(&a)?;
             let g = PatchGrid {
                 nx: a.cols,
                 ny: a.rows,

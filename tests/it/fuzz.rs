@@ -4,7 +4,7 @@
 //! staging folder left beside it).
 //!
 //! `EOSHAPE_FUZZ_CASES` sets the cases per input class (default 150; `scripts/test` runs
-//! 1000, a long run e.g. `EOSHAPE_FUZZ_CASES=20000 cargo test --release --test it fuzz`).
+//! 1000, a long run e.g. `EOSHAPE_FUZZ_CASES=20000 scripts/test`).
 
 use std::io::Read;
 use std::path::{Path, PathBuf};

@@ -3,7 +3,7 @@
 //! cases. A value that moves past its tolerance fails the test.
 //!
 //! When a change is meant to move them, regenerate the file and see what moved:
-//! `EOSHAPE_BLESS=1 cargo test --release --test regression`.
+//! `EOSHAPE_BLESS=1 scripts/test`.
 
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
