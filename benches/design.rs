@@ -154,12 +154,26 @@ fn bench_bounded(c: &mut Criterion) {
                 .expect("bounded")
         })
     });
-    // the same device with a neighbour limit of 4000 V/m: the conic route
+    // the same device with a neighbour limit of 4000 V/m: the splitting route, against
+    // clarabel on the whole reduced problem (the conic route) as the baseline
     let mut limited = scene.clone();
     limited.actuation.neighbour_max = Some(4000.0);
-    g.bench_function("design_scene with neighbour_max (conic route)", |b| {
+    g.bench_function("design_scene with neighbour_max (splitting route)", |b| {
         b.iter(|| eoshape::design_scene(black_box(&limited), black_box(&target)).expect("bounded"))
     });
+    let dense = eoshape::BoundedSettings {
+        route: eoshape::RouteChoice::Dense,
+        ..Default::default()
+    };
+    g.bench_function(
+        "design_scene with neighbour_max (conic route, baseline)",
+        |b| {
+            b.iter(|| {
+                eoshape::design_scene_with(black_box(&limited), black_box(&target), &dense)
+                    .expect("bounded")
+            })
+        },
+    );
     g.bench_function("unbounded design of the same scene", |b| {
         let sc = scene.scaling();
         let s = DesignSettings {
@@ -169,6 +183,27 @@ fn bench_bounded(c: &mut Criterion) {
             ..DesignSettings::default()
         };
         b.iter(|| design(black_box(&target), black_box(&s)).expect("design"))
+    });
+    g.finish();
+    // 16 384 patches, the field bounds binding on most, and the neighbour limit
+    let mut big = limited.clone();
+    big.actuation.resolution = eoshape::ResolutionSpec::Square(128);
+    let r = eoshape::design_scene(&big, &target).expect("D=128").report;
+    eprintln!(
+        "step channel D=128 with neighbour_max: rel error {:.6}, {:?}, objective {:.10e}, gap {:.2e} ({:.1e} of it), {} at a bound, {} neighbour pairs at the limit",
+        r.rel_l2_error,
+        r.solver.route,
+        r.solver.objective,
+        r.solver.optimality_gap,
+        r.solver.optimality_gap / r.solver.objective,
+        r.bounds_active,
+        r.solver.active.neighbour
+    );
+    let mut g = c.benchmark_group("step-channel-D128-bounded");
+    g.sample_size(10);
+    g.measurement_time(Duration::from_secs(40));
+    g.bench_function("design_scene with neighbour_max (splitting route)", |b| {
+        b.iter(|| eoshape::design_scene(black_box(&big), black_box(&target)).expect("bounded"))
     });
     g.finish();
 }

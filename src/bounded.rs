@@ -29,7 +29,7 @@ use std::f64::consts::PI;
 use std::time::Instant;
 
 use crate::basis::ModalBasis;
-use crate::constrained::{ConstraintReport, QpStatus, SolveOptions};
+use crate::constrained::{ConstraintReport, QpStatus, RouteChoice, SolveOptions};
 use crate::constraints::Limits;
 use crate::design::{DesignSettings, Modes, Resolution};
 use crate::error::{ensure_finite, invalid, Error, Result};
@@ -196,6 +196,9 @@ pub struct BoundedSettings {
     /// Relative optimality asked of the answer: the Frank–Wolfe gap (an upper bound on how
     /// much lower the squared relative error could go) at most `gap_rel` times it.
     pub gap_rel: f64,
+    /// Which routes may answer: by default the dense ones at small sizes and the splitting
+    /// route ([`crate::Route::Splitting`]) where it is faster or the only one that fits.
+    pub route: RouteChoice,
 }
 
 impl Default for BoundedSettings {
@@ -203,6 +206,7 @@ impl Default for BoundedSettings {
         BoundedSettings {
             active_set: true,
             gap_rel: 1e-8,
+            route: RouteChoice::Auto,
         }
     }
 }
@@ -343,6 +347,7 @@ pub fn design_scene_with(
     let opts = SolveOptions {
         gap_rel: qp_settings.gap_rel,
         active_set: qp_settings.active_set,
+        choice: qp_settings.route,
     };
     let (sol, weighted) = match scene.weight_path() {
         None => {

@@ -19,7 +19,10 @@
 //! - `active_set`: bounds only: the active-set reduction and Frank–Wolfe certificate of
 //!   [`crate::qp`];
 //! - `conic`: anything else: clarabel on the reduced problem with every cone above; its
-//!   certificate is clarabel's primal–dual gap.
+//!   certificate is clarabel's primal–dual gap;
+//! - `splitting`: above [`DENSE_MAX`] unknowns (or when asked), bounds, neighbour limits,
+//!   stuck and tied patches on the unweighted objective: [`crate::splitting`], certified by
+//!   its Lagrangian gap on the full problem.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{SolverStatus, SupportedConeT};
@@ -35,6 +38,23 @@ use crate::solve::matvec;
 
 /// Largest number of unknowns the dense routes take (their matrix is $n^2$ doubles).
 pub(crate) const DENSE_MAX: usize = 6400;
+/// Unknowns from which the splitting route answers a problem with neighbour limits or
+/// ties (measured on the step channel: 0.08 s against clarabel's 0.12 s at D = 16, 0.16 s
+/// against 0.89 s at D = 28, 0.8 s against 50 s at D = 64).
+const SPLIT_CONIC_MIN: usize = 256;
+/// Unknowns above which it answers bounds alone (0.22 s against the active-set route's
+/// 0.28 s at D = 64, 0.12 s against 0.10 s at D = 48).
+const SPLIT_BOX_MIN: usize = 4096;
+
+/// Whether the splitting route takes the problem: the unweighted objective, a fixed field,
+/// finite bounds and no budget.
+fn splitting_takes(op: &dyn Quadratic, limits: &Limits) -> bool {
+    op.spectral().is_some()
+        && !limits.homogeneous
+        && limits.bounded()
+        && limits.l1.is_none()
+        && limits.l2.is_none()
+}
 
 /// Which solver answered.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -46,6 +66,9 @@ pub enum Route {
     ActiveSet,
     /// clarabel on the whole reduced problem with every cone.
     Conic,
+    /// Bounds and neighbour limits above the dense routes' size: ADMM on the spectral
+    /// operator, an equality polish and a Lagrangian certificate ([`SplittingReport`](crate::SplittingReport) says how it ran).
+    Splitting,
 }
 
 /// How the solver ended.
@@ -67,7 +90,7 @@ impl QpStatus {
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Err(invalid(
                 "the constraints admit no design (the QP is infeasible)",
             )),
-            other => Err(Error::NotConverged(format!(
+            other => Err(Error::StoppedShort(format!(
                 "the constrained design's QP stopped short ({other:?}); nothing was written"
             ))),
         }
@@ -107,6 +130,8 @@ pub struct ConstraintReport {
     pub active: ActiveConstraints,
     /// The active-set route's account.
     pub active_set: Option<ActiveSetReport>,
+    /// The splitting route's account.
+    pub splitting: Option<crate::splitting::SplittingReport>,
     pub solve_ms: f64,
 }
 
@@ -123,6 +148,22 @@ pub(crate) struct SolveOptions {
     pub gap_rel: f64,
     /// The active-set route (false: bounds go to clarabel whole).
     pub active_set: bool,
+    /// Which family of routes may answer.
+    pub choice: RouteChoice,
+}
+
+/// Which family of routes a constrained design may take.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RouteChoice {
+    /// The dense routes at small sizes, the splitting route where it is faster or the only
+    /// one that fits.
+    #[default]
+    Auto,
+    /// The dense routes only (refused above 6400 unknowns).
+    Dense,
+    /// The splitting route wherever it takes the problem.
+    Splitting,
 }
 
 /// An objective $\tfrac12x^\top Px + q^\top x + 1$ the routes can solve: the spectral one,
@@ -136,6 +177,10 @@ pub(crate) trait Quadratic {
     fn objective(&self, x: &[f64]) -> f64;
     /// The unconstrained minimiser (of least norm where $P$ is singular).
     fn minimiser(&self) -> Result<Vec<f64>>;
+    /// The spectral operator, when the objective is one (the splitting route needs it).
+    fn spectral(&self) -> Option<&SpectralQuadratic> {
+        None
+    }
 }
 
 impl Quadratic for SpectralQuadratic {
@@ -153,6 +198,9 @@ impl Quadratic for SpectralQuadratic {
     }
     fn minimiser(&self) -> Result<Vec<f64>> {
         Ok(SpectralQuadratic::minimiser(self))
+    }
+    fn spectral(&self) -> Option<&SpectralQuadratic> {
+        Some(self)
     }
 }
 
@@ -195,9 +243,21 @@ pub(crate) fn solve(
         return spectral_finish(op, limits, &red, x, clock);
     }
     let nu = red.len();
+    let takes = splitting_takes(op, limits);
+    let conic_like = !limits.box_only();
+    let auto = takes && (nu > SPLIT_BOX_MIN || (conic_like && nu >= SPLIT_CONIC_MIN));
+    let split = match opts.choice {
+        RouteChoice::Auto => auto || nu > DENSE_MAX,
+        RouteChoice::Splitting => takes || nu > DENSE_MAX,
+        RouteChoice::Dense => false,
+    };
+    if split {
+        // refuses, naming why, what it does not take above the dense routes' size
+        return splitting(op, limits, &red, opts, clock);
+    }
     if nu > DENSE_MAX {
         return Err(Error::TooLarge(format!(
-            "the constrained design has {nu} unknowns and its dense route takes at most {DENSE_MAX}: lower the resolution"
+            "the constrained design has {nu} unknowns and its dense routes take at most {DENSE_MAX}: lower the resolution or let the splitting route answer"
         )));
     }
     crate::resources::ensure_fits(
@@ -271,6 +331,62 @@ pub(crate) fn solve(
         None,
         clock,
     )
+}
+
+/// The splitting route ([`crate::splitting`]): what it takes, or one line saying why not.
+fn splitting(
+    op: &dyn Quadratic,
+    limits: &Limits,
+    red: &Reduction,
+    opts: SolveOptions,
+    clock: Instant,
+) -> Result<Constrained> {
+    let nu = red.len();
+    let refuse = |why: &str| {
+        Err(Error::TooLarge(format!(
+            "the constrained design has {nu} unknowns, more than the {DENSE_MAX} of its dense route, and the splitting route that takes larger ones {why}: lower the resolution"
+        )))
+    };
+    let Some(spec) = op.spectral() else {
+        return refuse("does not take a weighted objective");
+    };
+    if limits.homogeneous {
+        return refuse("needs a fixed field (the shared field is free here)");
+    }
+    if !limits.bounded() {
+        return refuse("needs finite bounds on every patch (amplitude_min and amplitude_max, or amplitude_max alone)");
+    }
+    if limits.l1.is_some() || limits.l2.is_some() {
+        return refuse("does not take budgets yet");
+    }
+    crate::resources::ensure_fits(
+        "resolution",
+        op.len(),
+        &|m| {
+            let side = (m as f64).sqrt().ceil() as usize;
+            SpectralQuadratic::table_bytes(&crate::patches::PatchGrid::square(side))
+                + 8.0 * (crate::splitting::POLISH_MAX as f64).powi(2) * 2.0
+                + 8.0 * 40.0 * m as f64
+        },
+        "the constrained design's splitting route",
+    )?;
+    let s = crate::splitting::solve(spec, limits, red, opts.gap_rel)?;
+    let iterations = u32::try_from(s.report.admm_iterations).unwrap_or(u32::MAX);
+    let mut c = finish(
+        op,
+        limits,
+        red,
+        s.x,
+        1.0,
+        Route::Splitting,
+        QpStatus::Solved,
+        iterations,
+        s.gap,
+        None,
+        clock,
+    )?;
+    c.report.splitting = Some(s.report);
+    Ok(c)
 }
 
 /// The reduced quadratic: $B^\top PB$, its linear term, and (homogeneous) the column of $e$.
@@ -628,6 +744,7 @@ fn finish(
             max_violation: viol.max(0.0),
             active,
             active_set,
+            splitting: None,
             solve_ms: clock.elapsed().as_secs_f64() * 1e3,
         },
         x,
@@ -745,7 +862,11 @@ mod tests {
                     if qq + 1 < dy {
                         js.push(i + dx);
                     }
-                    for j in js {
+                    let mut pairs: Vec<(usize, usize)> = js.into_iter().map(|j| (i, j)).collect();
+                    if c.neighbour_diagonal && p + 1 < dx && qq + 1 < dy {
+                        pairs.extend([(i, i + dx + 1), (i + 1, i + dx)]);
+                    }
+                    for (i, j) in pairs {
                         for s in [1.0, -1.0] {
                             ti.extend([row, row]);
                             tj.extend([i, j]);
@@ -819,6 +940,7 @@ mod tests {
         SolveOptions {
             gap_rel: 1e-9,
             active_set: true,
+            choice: RouteChoice::Auto,
         }
     }
 
@@ -989,6 +1111,128 @@ mod tests {
                 "{c:?}: {f} vs unconstrained {free}"
             );
         }
+    }
+
+    #[test]
+    fn the_splitting_route_answers_the_plain_problem_and_its_gap_bounds_the_excess() {
+        let base = Constraints::default();
+        let cases: Vec<(usize, bool, Constraints)> = vec![
+            (
+                6,
+                false,
+                Constraints {
+                    amplitude_max: Some(12.0),
+                    ..base.clone()
+                },
+            ),
+            (
+                7,
+                true,
+                Constraints {
+                    neighbour_max: Some(0.5),
+                    amplitude_max: Some(2.0),
+                    ..base.clone()
+                },
+            ),
+            (
+                8,
+                false,
+                Constraints {
+                    neighbour_max: Some(3.0),
+                    neighbour_diagonal: true,
+                    amplitude_min: Some(-4.0),
+                    amplitude_max: Some(9.0),
+                    ..base.clone()
+                },
+            ),
+            (
+                8,
+                true,
+                Constraints {
+                    neighbour_max: Some(0.8),
+                    amplitude_max: Some(3.0),
+                    stuck: vec![(4, 4, 0.3), (0, 7, -1.0)],
+                    tied: vec![vec![[0, 0], [7, 7]], vec![[2, 2], [2, 3], [5, 1]]],
+                    ..base.clone()
+                },
+            ),
+        ];
+        for (d, dimples, c) in cases {
+            let op = operator(d, dimples);
+            let (lo, hi) = c.bounds();
+            let l = Limits::new(&op.grid, &c, 1.0, "", lo, hi, &[], false).unwrap();
+            let got = solve(
+                &op,
+                &l,
+                SolveOptions {
+                    choice: RouteChoice::Splitting,
+                    ..opts()
+                },
+            )
+            .unwrap();
+            let (f_plain, _) = plain(&op, &c);
+            let f = got.report.objective;
+            assert_eq!(got.report.route, Route::Splitting, "{c:?}");
+            assert!(
+                ((f - f_plain) / f_plain).abs() < 1e-7,
+                "{c:?}: ours {f:.12e} vs plain {f_plain:.12e}"
+            );
+            holds(&c, &op.grid, &got.x);
+            assert!(got.report.max_violation <= 1e-9, "{:?}", got.report);
+            // the certificate: f - f* <= gap, and f* <= f_plain
+            let gap = got.report.optimality_gap;
+            assert!(gap <= 1e-9 * f, "{c:?}: gap {gap:e}");
+            assert!(
+                f - f_plain <= gap + 1e-10 * f,
+                "{c:?}: {f} - {f_plain} > {gap:e}"
+            );
+            let s = got.report.splitting.as_ref().unwrap();
+            assert!(s.admm_iterations > 0 && s.polish_rounds > 0, "{s:?}");
+        }
+    }
+
+    #[test]
+    fn the_splitting_route_refuses_what_it_does_not_take_above_the_dense_size() {
+        // 81 x 81 = 6561 unknowns: above the dense routes
+        let grid = PatchGrid::square(81);
+        let sums = crate::spectral::Sums {
+            modes: 0,
+            numer: vec![1.0; grid.len()],
+            denom: vec![1.0; grid.len()],
+            kappa_sq: 0.0,
+            t_sq: 0.0,
+        };
+        let op = SpectralQuadratic::new(&grid, &sums, 1.0, 1.0, 1.0);
+        let cases = [
+            (
+                Constraints {
+                    amplitude_max: Some(1.0),
+                    budget_l1: Some(10.0),
+                    ..Constraints::default()
+                },
+                "budgets",
+            ),
+            (
+                Constraints {
+                    neighbour_max: Some(1.0),
+                    ..Constraints::default()
+                },
+                "finite bounds",
+            ),
+        ];
+        for (c, why) in cases {
+            let (lo, hi) = c.bounds();
+            let l = Limits::new(&grid, &c, 1.0, "", lo, hi, &[], false).unwrap();
+            let e = solve(&op, &l, opts()).err().expect("refused").to_string();
+            assert!(e.contains(why) && e.contains("6561"), "{e}");
+        }
+        let c = Constraints {
+            amplitude_max: Some(1.0),
+            ..Constraints::default()
+        };
+        let l = Limits::new(&grid, &c, 1.0, "", -1.0, 1.0, &[], true).unwrap();
+        let e = solve(&op, &l, opts()).err().expect("refused").to_string();
+        assert!(e.contains("shared field"), "{e}");
     }
 
     #[test]

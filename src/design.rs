@@ -773,6 +773,7 @@ fn constrained_solve(
         crate::constrained::SolveOptions {
             gap_rel: 1e-9,
             active_set: true,
+            choice: crate::constrained::RouteChoice::Auto,
         },
     )?;
     Ok((sol.x, Some(sol.report)))

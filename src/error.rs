@@ -24,6 +24,10 @@ pub enum Error {
     /// The mode count needed to meet the convergence tolerance exceeds the cap.
     #[error("modal series did not converge: {0}")]
     NotConverged(String),
+    /// An iterative solver (a QP, the splitting route) stopped before its answer was
+    /// certified; nothing was written.
+    #[error("solver stopped short: {0}")]
+    StoppedShort(String),
     /// The request needs more memory than the machine has; nothing was allocated.
     #[error("request too large for this machine: {0}")]
     TooLarge(String),

@@ -57,6 +57,7 @@ mod sequence;
 mod solve;
 mod spec;
 pub mod spectral;
+mod splitting;
 mod stability;
 mod sweep;
 mod target;
@@ -75,7 +76,7 @@ pub use bounded::{
     SceneTimeScales, Validity,
 };
 pub use chart::{png as chart_png, svg as chart_svg, Panel, Series};
-pub use constrained::{ActiveConstraints, ConstraintReport, QpStatus, Route};
+pub use constrained::{ActiveConstraints, ConstraintReport, QpStatus, Route, RouteChoice};
 pub use constraints::{parse_stuck, parse_tie, Constraints};
 pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};
 pub use drive::{Drive, Sine, Steps};
@@ -101,6 +102,7 @@ pub use sequence::{
 };
 pub use solve::Method;
 pub use spec::{parse_numbers, parse_resolutions};
+pub use splitting::SplittingReport;
 pub use stability::{stability, stability_with, StabilityRow, StabilitySettings, StabilityStudy};
 pub use sweep::{
     merge_parts, sweep, sweep_shard, Shard, Sweep, SweepPart, SweepRow, SweepSettings,

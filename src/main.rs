@@ -108,7 +108,7 @@ enum Command {
         /// Output folder (for a scene, `out/<scene name>-scene` when absent).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// With `--scene`: hand clarabel the full QP instead of the active-set reduction.
+        /// With `--scene`: hand clarabel the full QP (no active-set reduction, no splitting).
         #[arg(long)]
         full_qp: bool,
         #[command(flatten)]
@@ -503,6 +503,11 @@ fn run() -> Result<ExitCode> {
             });
             let qp = eoshape::BoundedSettings {
                 active_set: !full_qp,
+                route: if full_qp {
+                    eoshape::RouteChoice::Dense
+                } else {
+                    eoshape::RouteChoice::Auto
+                },
                 ..Default::default()
             };
             let mut d = eoshape::design_scene_with(&scene, &target, &qp)?;

@@ -35,6 +35,11 @@ pub(crate) struct SpectralQuadratic {
     g: Vec<f64>,
     /// $q = -\Phi^\top g$ in patch space.
     pub q: Vec<f64>,
+    /// The eigenvalues $\mu_{jl} = h_{jl}c_js_l$ of $P$ (module docs of
+    /// [`crate::splitting`]).
+    mu: Vec<f64>,
+    /// $\sqrt{c_js_l}$: $Ux = \operatorname{diag}(c_js_l)^{-1/2}\Phi x$ is orthogonal.
+    cs_sqrt: Vec<f64>,
 }
 
 impl SpectralQuadratic {
@@ -65,11 +70,15 @@ impl SpectralQuadratic {
             .map(|i| col_norm(i % dx, dx, i / dx + 1, dy))
             .collect();
         let q: Vec<f64> = adjoint(grid, &g, &cs).iter().map(|v| -v).collect();
+        let mu = h.iter().zip(&cs).map(|(a, b)| a * b).collect();
+        let cs_sqrt = cs.iter().map(|v| v.sqrt()).collect();
         SpectralQuadratic {
             grid: *grid,
             h,
             g,
             q,
+            mu,
+            cs_sqrt,
         }
     }
 
@@ -78,16 +87,31 @@ impl SpectralQuadratic {
         self.q.len()
     }
 
-    /// $Px$.
-    #[cfg(test)]
+    /// $Px = \Phi^{-1}[\mu\,\Phi x]$: two transforms.
     pub fn apply(&self, x: &[f64]) -> Vec<f64> {
         let xh = analyse(&self.grid, x);
-        let v: Vec<f64> = xh.iter().zip(&self.h).map(|(a, h)| a * h).collect();
-        let (dx, dy) = (self.grid.nx, self.grid.ny);
-        let cs: Vec<f64> = (0..dx * dy)
-            .map(|i| col_norm(i % dx, dx, i / dx + 1, dy))
-            .collect();
-        adjoint(&self.grid, &v, &cs)
+        let v: Vec<f64> = xh.iter().zip(&self.mu).map(|(a, m)| a * m).collect();
+        synthesise(&self.grid, &v)
+    }
+
+    /// $Ux$, the coordinates of $x$ in the orthonormal eigenbasis of $P$.
+    pub fn modes_of(&self, x: &[f64]) -> Vec<f64> {
+        let mut v = analyse(&self.grid, x);
+        for (a, c) in v.iter_mut().zip(&self.cs_sqrt) {
+            *a /= c;
+        }
+        v
+    }
+
+    /// $U^\top w$, the inverse of [`SpectralQuadratic::modes_of`].
+    pub fn patches_of(&self, w: &[f64]) -> Vec<f64> {
+        let v: Vec<f64> = w.iter().zip(&self.cs_sqrt).map(|(a, c)| a * c).collect();
+        synthesise(&self.grid, &v)
+    }
+
+    /// The eigenvalues of $P$, one per class (0 on the gauge class).
+    pub fn eigenvalues(&self) -> &[f64] {
+        &self.mu
     }
 
     /// $E(x)$, from the transform of $x$ alone.
@@ -112,8 +136,8 @@ impl SpectralQuadratic {
         synthesise(&self.grid, &v)
     }
 
-    /// The dense $P$ (module docs), $n\times n$ in patch order $qD_x + p$.
-    pub fn dense(&self) -> Mat<f64> {
+    /// The table of [`GramTable`]: every entry of $P$ in $O(1)$ after $O(D^3)$ work.
+    pub fn table(&self) -> GramTable {
         let (dx, dy) = (self.grid.nx, self.grid.ny);
         let cos_y: Vec<f64> = (0..2 * dy)
             .map(|i| (PI * i as f64 / dy as f64).cos())
@@ -132,7 +156,6 @@ impl SpectralQuadratic {
                 hj[j * 2 * dy + k] = s;
             }
         }
-        let n = dx * dy;
         // m_j(q, q') for every pair q <= q' (rows) and j (columns), then all G_{qq'}(k) at
         // once as one product with the table cos(j k pi / D_x)
         let pairs: Vec<(usize, usize)> = (0..dy)
@@ -145,30 +168,76 @@ impl SpectralQuadratic {
         });
         let table = Mat::from_fn(dx, 2 * dx, |j, k| cos_x[(j * k) % (2 * dx)]);
         let g = &mq * &table;
-        let mut p = Mat::<f64>::zeros(n, n);
-        let mut gk = vec![0.0; 2 * dx];
-        for (r, &(q, q2)) in pairs.iter().enumerate() {
-            for (k, v) in gk.iter_mut().enumerate() {
+        // rows of G contiguous: [pair][k]
+        let mut rows = vec![0.0; pairs.len() * 2 * dx];
+        for (r, chunk) in rows.chunks_mut(2 * dx).enumerate() {
+            for (k, v) in chunk.iter_mut().enumerate() {
                 *v = g[(r, k)];
             }
-            // column q2 D_x + p2 of rows q D_x + pp, and its mirror, each written down a
-            // column (contiguous)
-            for p2 in 0..dx {
-                let col = p.col_as_slice_mut(q2 * dx + p2);
-                for (pp, v) in col[q * dx..(q + 1) * dx].iter_mut().enumerate() {
-                    *v = 0.5 * (gk[pp.abs_diff(p2)] + gk[pp + p2 + 1]);
-                }
-            }
-            if q2 != q {
-                for pp in 0..dx {
-                    let col = p.col_as_slice_mut(q * dx + pp);
-                    for (p2, v) in col[q2 * dx..(q2 + 1) * dx].iter_mut().enumerate() {
+        }
+        GramTable { dx, dy, rows }
+    }
+
+    /// The bytes [`SpectralQuadratic::table`] holds.
+    pub fn table_bytes(grid: &PatchGrid) -> f64 {
+        let (dx, dy) = (grid.nx as f64, grid.ny as f64);
+        8.0 * (dy * (dy + 1.0) / 2.0) * 2.0 * dx * 2.0
+    }
+
+    /// The dense $P$ (module docs), $n\times n$ in patch order $qD_x + p$.
+    pub fn dense(&self) -> Mat<f64> {
+        let (dx, dy) = (self.grid.nx, self.grid.ny);
+        let t = self.table();
+        let n = dx * dy;
+        let mut p = Mat::<f64>::zeros(n, n);
+        for q in 0..dy {
+            for q2 in q..dy {
+                let gk = t.row(q, q2);
+                // column q2 D_x + p2 of rows q D_x + pp, and its mirror, each written down a
+                // column (contiguous)
+                for p2 in 0..dx {
+                    let col = p.col_as_slice_mut(q2 * dx + p2);
+                    for (pp, v) in col[q * dx..(q + 1) * dx].iter_mut().enumerate() {
                         *v = 0.5 * (gk[pp.abs_diff(p2)] + gk[pp + p2 + 1]);
+                    }
+                }
+                if q2 != q {
+                    for pp in 0..dx {
+                        let col = p.col_as_slice_mut(q * dx + pp);
+                        for (p2, v) in col[q2 * dx..(q2 + 1) * dx].iter_mut().enumerate() {
+                            *v = 0.5 * (gk[pp.abs_diff(p2)] + gk[pp + p2 + 1]);
+                        }
                     }
                 }
             }
         }
         p
+    }
+}
+
+/// $G_{qq'}(k)$ of the module docs for every $q\le q'$ and $k < 2D_x$: any entry of $P$ is
+/// $P_{qD_x+p,\,q'D_x+p'} = \tfrac12[G_{qq'}(|p-p'|) + G_{qq'}(p+p'+1)]$.
+pub(crate) struct GramTable {
+    dx: usize,
+    dy: usize,
+    rows: Vec<f64>,
+}
+
+impl GramTable {
+    fn row(&self, q: usize, q2: usize) -> &[f64] {
+        // pairs (q, q2 >= q) in order: rows q' < q hold D_y - q' pairs each
+        let r = q * self.dy - q * q.saturating_sub(1) / 2 + (q2 - q);
+        let w = 2 * self.dx;
+        &self.rows[r * w..(r + 1) * w]
+    }
+
+    /// $P_{ij}$.
+    pub fn entry(&self, i: usize, j: usize) -> f64 {
+        let (q, p) = (i / self.dx, i % self.dx);
+        let (q2, p2) = (j / self.dx, j % self.dx);
+        let (q, q2) = if q <= q2 { (q, q2) } else { (q2, q) };
+        let g = self.row(q, q2);
+        0.5 * (g[p.abs_diff(p2)] + g[p + p2 + 1])
     }
 }
 
@@ -204,6 +273,39 @@ mod tests {
             t_sq: 0.0,
         };
         SpectralQuadratic::new(&grid, &sums, 0.7, 3.0, 1.3)
+    }
+
+    #[test]
+    fn the_eigenbasis_is_orthonormal_and_diagonalises_the_operator() {
+        for (dx, dy) in [(1usize, 1usize), (3, 2), (5, 4), (6, 9)] {
+            let op = operator(dx, dy);
+            let n = dx * dy;
+            let x: Vec<f64> = (0..n)
+                .map(|i| ((i * 7 + 3) % 13) as f64 / 6.0 - 1.0)
+                .collect();
+            let v = op.modes_of(&x);
+            // |Ux| = |x| and U^T U x = x
+            let (nx, nv): (f64, f64) =
+                (x.iter().map(|a| a * a).sum(), v.iter().map(|a| a * a).sum());
+            assert!((nx - nv).abs() <= 1e-12 * nx, "{dx}x{dy}");
+            for (a, b) in op.patches_of(&v).iter().zip(&x) {
+                assert!((a - b).abs() < 1e-12);
+            }
+            // P x = U^T diag(mu) U x
+            let w: Vec<f64> = v.iter().zip(op.eigenvalues()).map(|(a, m)| a * m).collect();
+            let px = op.apply(&x);
+            let scale = px.iter().fold(1e-300, |m: f64, a| m.max(a.abs()));
+            for (a, b) in op.patches_of(&w).iter().zip(&px) {
+                assert!((a - b).abs() <= 1e-12 * scale);
+            }
+            // every entry of the table is the dense matrix's
+            let (t, p) = (op.table(), op.dense());
+            for i in 0..n {
+                for j in 0..n {
+                    assert_eq!(t.entry(i, j), p[(i, j)], "{dx}x{dy} ({i},{j})");
+                }
+            }
+        }
     }
 
     #[test]

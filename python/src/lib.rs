@@ -285,6 +285,11 @@ impl Scene {
             let target = scene.open_target()?;
             let qp = eoshape::BoundedSettings {
                 active_set: !full_qp,
+                route: if full_qp {
+                    eoshape::RouteChoice::Dense
+                } else {
+                    eoshape::RouteChoice::Auto
+                },
                 ..Default::default()
             };
             eoshape::design_scene_with(scene, &target, &qp)

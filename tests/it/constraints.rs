@@ -325,3 +325,89 @@ fn a_scene_weight_of_ones_is_the_unweighted_scene_and_a_mask_is_reported() {
     assert!(c.per_patch.iter().all(|v| v.abs() <= 1e4 * (1.0 + 1e-9)));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The step channel with a neighbour limit, a stuck and a tied pair, at `d` patches a side.
+fn limited_step_channel(d: usize) -> (eoshape::Scene, eoshape::Target) {
+    let path = repo_path("targets/step-channel.toml");
+    let text = std::fs::read_to_string(&path).expect("scene");
+    let extra = "neighbour_max = 4000.0\nstuck = [[0, 0, 2500.0]]\ntied = [[[10, 10], [10, 11]]]\n";
+    let text = text
+        .replace(
+            "field_max = 1.0e4        # V/m\n",
+            &format!("field_max = 1.0e4\n{extra}"),
+        )
+        .replace("resolution = 28", &format!("resolution = {d}"));
+    let scene = eoshape::Scene::from_toml(&text, &path).expect("scene with limits");
+    let target = scene.open_target().expect("image");
+    (scene, target)
+}
+
+/// Every limit of [`limited_step_channel`] holds to 1e-9 of its scale.
+fn limits_hold(d: &eoshape::SceneDesign) {
+    let grid = d.grid;
+    let e = &d.per_patch;
+    let at = |row: usize, col: usize| e[(grid.ny - 1 - row) * grid.nx + col];
+    assert!((at(0, 0) - 2500.0).abs() <= 1e-9 * 2500.0, "{}", at(0, 0));
+    assert_eq!(at(10, 10), at(10, 11));
+    let tol = 1e-9;
+    assert!(e.iter().all(|v| v.abs() <= 1e4 * (1.0 + tol)));
+    for q in 0..grid.ny {
+        for p in 0..grid.nx {
+            let i = q * grid.nx + p;
+            if p + 1 < grid.nx {
+                assert!((e[i] - e[i + 1]).abs() <= 4000.0 * (1.0 + tol));
+            }
+            if q + 1 < grid.ny {
+                assert!((e[i] - e[i + grid.nx]).abs() <= 4000.0 * (1.0 + tol));
+            }
+        }
+    }
+}
+
+#[test]
+fn the_splitting_route_agrees_with_clarabel_where_both_run() {
+    let (scene, target) = limited_step_channel(20);
+    let dense = eoshape::design_scene_with(
+        &scene,
+        &target,
+        &eoshape::BoundedSettings {
+            route: eoshape::RouteChoice::Dense,
+            ..Default::default()
+        },
+    );
+    // 400 unknowns with neighbour limits: the splitting route by default
+    let split = eoshape::design_scene(&scene, &target).expect("splitting");
+    assert_eq!(split.report.solver.route, eoshape::Route::Splitting);
+    limits_hold(&split);
+    let dense = dense.expect("dense");
+    assert_eq!(dense.report.solver.route, eoshape::Route::Conic);
+    let (fs, fd) = (split.report.solver.objective, dense.report.solver.objective);
+    assert!(
+        ((fs - fd) / fd).abs() < 1e-7,
+        "splitting {fs:.12e} vs {fd:.12e}"
+    );
+}
+
+#[test]
+fn above_the_dense_size_the_splitting_route_designs_and_certifies() {
+    // 84 x 84 = 7056 unknowns, more than the dense routes take
+    let (scene, target) = limited_step_channel(84);
+    let d = eoshape::design_scene(&scene, &target).expect("design at D = 84");
+    let s = &d.report.solver;
+    assert_eq!(s.route, eoshape::Route::Splitting);
+    limits_hold(&d);
+    let asked = eoshape::BoundedSettings::default().gap_rel;
+    assert!(
+        s.optimality_gap <= asked * s.objective,
+        "gap {:e} of {:e}",
+        s.optimality_gap,
+        s.objective
+    );
+    assert!(
+        s.active.neighbour > 0 && s.active.lower + s.active.upper > 0,
+        "{s:?}"
+    );
+    let sp = s.splitting.as_ref().expect("splitting account");
+    assert!(sp.admm_iterations > 0 && sp.polish_rounds > 0);
+    assert!(d.report.rel_l2_error > d.report.unbounded_rel_l2_error);
+}
