@@ -39,6 +39,58 @@ fn tick(v: &f64) -> String {
     }
 }
 
+/// Key points of a log axis over `[lo, hi]`: 1-2-5 (or finer) within a few decades, whole
+/// decades (thinned to at most eight) over more, so that a narrow range still gets labels.
+fn log_keys(lo: f64, hi: f64) -> Vec<f64> {
+    if !(lo > 0.0 && hi > lo && lo.is_finite() && hi.is_finite()) {
+        return Vec::new();
+    }
+    let decades = (hi / lo).log10();
+    let mantissas: &[f64] = if decades <= 1.2 {
+        &[1.0, 1.5, 2.0, 3.0, 5.0, 7.0]
+    } else if decades <= 3.0 {
+        &[1.0, 2.0, 5.0]
+    } else {
+        &[1.0]
+    };
+    let (first, last) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+    let step = ((last - first) as usize).div_ceil(8).max(1);
+    let mut out = Vec::new();
+    for e in (first..=last).step_by(step) {
+        for m in mantissas {
+            let v = m * 10f64.powi(e);
+            if v >= lo && v <= hi {
+                out.push(v);
+            }
+        }
+    }
+    out
+}
+
+/// The corner of the plot with the fewest points under a legend of `rows` entries (points in
+/// axis fractions, log axes taken in logarithms).
+fn legend_corner(points: &[(f64, f64)], rows: usize) -> SeriesLabelPosition {
+    let h = (0.07 * rows as f64 + 0.04).min(0.6);
+    let w = 0.45;
+    let corners = [
+        (SeriesLabelPosition::UpperRight, 1.0 - w, 1.0 - h),
+        (SeriesLabelPosition::UpperLeft, 0.0, 1.0 - h),
+        (SeriesLabelPosition::LowerRight, 1.0 - w, 0.0),
+        (SeriesLabelPosition::LowerLeft, 0.0, 0.0),
+    ];
+    let mut best = (usize::MAX, SeriesLabelPosition::UpperRight);
+    for (pos, x0, y0) in corners {
+        let n = points
+            .iter()
+            .filter(|(x, y)| *x >= x0 && *x <= x0 + w && *y >= y0 && *y <= y0 + h)
+            .count();
+        if n < best.0 {
+            best = (n, pos);
+        }
+    }
+    best.1
+}
+
 pub(crate) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
@@ -102,26 +154,35 @@ where
     };
     let mut builder = ChartBuilder::on(area);
     builder
-        .caption(&panel.title, ("sans-serif", 18))
+        .caption(crate::error::tidy_numbers(&panel.title), ("sans-serif", 18))
         .margin(8)
         .x_label_area_size(36)
         .y_label_area_size(64);
     match (panel.log_x, panel.log_y) {
         (true, true) => draw_series(
             builder
-                .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+                .build_cartesian_2d(
+                    (x0..x1).log_scale().with_key_points(log_keys(x0, x1)),
+                    (y0..y1).log_scale().with_key_points(log_keys(y0, y1)),
+                )
                 .map_err(chart_err)?,
             panel,
         ),
         (false, true) => draw_series(
             builder
-                .build_cartesian_2d(x0..x1, (y0..y1).log_scale())
+                .build_cartesian_2d(
+                    x0..x1,
+                    (y0..y1).log_scale().with_key_points(log_keys(y0, y1)),
+                )
                 .map_err(chart_err)?,
             panel,
         ),
         (true, false) => draw_series(
             builder
-                .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
+                .build_cartesian_2d(
+                    (x0..x1).log_scale().with_key_points(log_keys(x0, x1)),
+                    y0..y1,
+                )
                 .map_err(chart_err)?,
             panel,
         ),
@@ -205,8 +266,46 @@ where
             )
             .map_err(chart_err)?;
     }
+    // the legend goes where it covers the fewest points
+    let frac = |v: f64, r: &std::ops::Range<f64>, log: bool| {
+        if log {
+            (v.ln() - r.start.ln()) / (r.end.ln() - r.start.ln())
+        } else {
+            (v - r.start) / (r.end - r.start)
+        }
+    };
+    let (xr, yr) = (chart.x_range(), chart.y_range());
+    let mut placed: Vec<(f64, f64)> = Vec::new();
+    for s in &panel.series {
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|&(x, y)| {
+                x.is_finite()
+                    && y.is_finite()
+                    && (!panel.log_x || x > 0.0)
+                    && (!panel.log_y || y > 0.0)
+            })
+            .map(|(x, y)| (frac(x, &xr, panel.log_x), frac(y, &yr, panel.log_y)))
+            .collect();
+        placed.extend(&pts);
+        if s.line {
+            // the lines count too, sampled along each segment
+            for w in pts.windows(2) {
+                for k in 1..8 {
+                    let t = f64::from(k) / 8.0;
+                    placed.push((
+                        w[0].0 + t * (w[1].0 - w[0].0),
+                        w[0].1 + t * (w[1].1 - w[0].1),
+                    ));
+                }
+            }
+        }
+    }
     chart
         .configure_series_labels()
+        .position(legend_corner(&placed, panel.series.len()))
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 12))
@@ -255,4 +354,59 @@ pub fn svg(panels: &[Panel], cols: usize, width: u32, height: u32) -> Result<Str
         draw_all(root, panels, cols)?;
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_axes_get_labels_over_narrow_and_wide_ranges() {
+        // under a decade: the 1-1.5-2-3-5-7 mantissas
+        let k = log_keys(0.3 * (1.0 - 1e-12), 1.0);
+        let want = [0.3, 0.5, 0.7, 1.0];
+        assert_eq!(k.len(), want.len(), "{k:?}");
+        assert!(
+            k.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-12),
+            "{k:?}"
+        );
+        // three decades: 1-2-5
+        let k = log_keys(2e-3, 1.3);
+        let has = |v: f64| k.iter().any(|a| (a - v).abs() < 1e-12 * v);
+        assert!(has(0.005) && has(0.2) && k.len() >= 8, "{k:?}");
+        // twenty decades: whole decades, at most nine labels
+        let k = log_keys(1e-10, 1e10);
+        assert!(k.len() <= 9 && k.len() >= 5, "{k:?}");
+        assert!(k
+            .iter()
+            .all(|v| (v.log10() - v.log10().round()).abs() < 1e-12));
+        // nothing to label on a broken range
+        assert!(log_keys(0.0, 1.0).is_empty() && log_keys(2.0, 1.0).is_empty());
+    }
+
+    #[test]
+    fn the_legend_goes_to_the_emptiest_corner() {
+        // points along the top edge: the legend goes below
+        let top: Vec<(f64, f64)> = (0..20).map(|i| (f64::from(i) / 19.0, 0.95)).collect();
+        let c = legend_corner(&top, 2);
+        assert!(
+            matches!(
+                c,
+                SeriesLabelPosition::LowerLeft | SeriesLabelPosition::LowerRight
+            ),
+            "{c:?}"
+        );
+        // a diagonal from lower left to upper right: the other two corners
+        let diag: Vec<(f64, f64)> = (0..20)
+            .map(|i| (f64::from(i) / 19.0, f64::from(i) / 19.0))
+            .collect();
+        let c = legend_corner(&diag, 1);
+        assert!(
+            matches!(
+                c,
+                SeriesLabelPosition::UpperLeft | SeriesLabelPosition::LowerRight
+            ),
+            "{c:?}"
+        );
+    }
 }

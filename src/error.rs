@@ -68,3 +68,75 @@ pub(crate) fn ensure_finite(what: &str, hint: &str, values: &[(&str, f64)]) -> R
         bad.join(", ")
     )))
 }
+
+/// `s` with every decimal number of more than 21 digits (only magnitudes beyond
+/// $10^{21}$ or far below 1 print so long) rewritten in the shortest
+/// scientific form that reads back as the same double (`1e300` for the 301 digits Rust's
+/// `{}` prints for it, `5e-324` for its 324 decimals): messages stay one readable line
+/// whatever magnitudes a user gave. Digit runs inside words (hashes, names) are left alone.
+pub fn tidy_numbers(s: &str) -> String {
+    let b = s.as_bytes();
+    let mut out = String::with_capacity(s.len());
+    let mut i = 0;
+    while i < b.len() {
+        let word_before = i > 0 && (b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'_');
+        if b[i].is_ascii_digit() && !word_before {
+            let start = i;
+            while i < b.len() && b[i].is_ascii_digit() {
+                i += 1;
+            }
+            if i + 1 < b.len() && b[i] == b'.' && b[i + 1].is_ascii_digit() {
+                i += 1;
+                while i < b.len() && b[i].is_ascii_digit() {
+                    i += 1;
+                }
+            }
+            let token = &s[start..i];
+            let word_after = i < b.len() && (b[i].is_ascii_alphabetic() || b[i] == b'_');
+            let digits = token.bytes().filter(u8::is_ascii_digit).count();
+            match token.parse::<f64>() {
+                Ok(v) if digits > 21 && !word_after && v.is_finite() => {
+                    out.push_str(&format!("{v:e}"));
+                }
+                _ => out.push_str(token),
+            }
+        } else {
+            let ch = s[i..].chars().next().unwrap_or(' ');
+            out.push(ch);
+            i += ch.len_utf8();
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn long_numbers_are_shortened_and_the_rest_kept() {
+        let big = format!("amplitude_min ({}) exceeds ({})", 2e300, -1.5e200);
+        assert_eq!(
+            tidy_numbers(&big),
+            "amplitude_min (2e300) exceeds (-1.5e200)"
+        );
+        let tiny = format!("height = {} m", 5e-324);
+        assert_eq!(tidy_numbers(&tiny), "height = 5e-324 m");
+        // every shortened number reads back as the same double
+        for v in [1.7976931348623157e308, 1e-300, 1.2345678901234567e-7, 4e21] {
+            let t = tidy_numbers(&format!("{v}"));
+            assert_eq!(t.parse::<f64>().unwrap(), v, "{t}");
+        }
+        // short numbers, hashes and names stay
+        let keep = "D = 128, 0.30000000000000004 x, sha256 ab1234567890123456789c, file_12345678901234567890.npy, 1.5e-3";
+        let t = tidy_numbers(keep);
+        assert!(t.contains("D = 128") && t.contains("ab1234567890123456789c"));
+        assert!(t.contains("file_12345678901234567890.npy") && t.contains("1.5e-3"));
+        assert!(t.contains("0.30000000000000004"), "{t}");
+        assert_eq!(
+            tidy_numbers(&format!("{}", 123456789012345680.0)),
+            "123456789012345680"
+        );
+        assert_eq!(tidy_numbers("é 1 ü"), "é 1 ü");
+    }
+}

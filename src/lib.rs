@@ -80,7 +80,7 @@ pub use constrained::{ActiveConstraints, ConstraintReport, QpStatus, Route, Rout
 pub use constraints::{parse_stuck, parse_tie, Constraints};
 pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};
 pub use drive::{Drive, Sine, Steps};
-pub use error::{Error, Result};
+pub use error::{tidy_numbers, Error, Result};
 pub use field::{GridField, ModalField};
 pub use forward::{forward, forward_driven, Forward, ForwardReport, ForwardSettings, PatchSet};
 pub use huge_pages::HugePages;

@@ -519,7 +519,7 @@ fn run() -> Result<ExitCode> {
             eoshape::write_scene_design(&out, &d)?;
             emit_json(&d.report)?;
             for w in &d.report.warnings {
-                eprintln!("warning: {w}");
+                eprintln!("warning: {}", eoshape::tidy_numbers(w));
             }
             let r = &d.report;
             let unit = match d.hardware {
@@ -623,7 +623,7 @@ fn run() -> Result<ExitCode> {
             eoshape::write_design(&out, &d, &target)?;
             emit_json(&d.report)?;
             for w in &d.report.warnings {
-                eprintln!("warning: {w}");
+                eprintln!("warning: {}", eoshape::tidy_numbers(w));
             }
             let r = &d.report;
             summary!(
@@ -896,7 +896,7 @@ fn run() -> Result<ExitCode> {
             eoshape::write_axisym(&out, &sol)?;
             emit_json(&sol.report)?;
             for w in &sol.report.warnings {
-                eprintln!("warning: {w}");
+                eprintln!("warning: {}", eoshape::tidy_numbers(w));
             }
             let r = &sol.report;
             summary!(
@@ -1252,7 +1252,7 @@ fn sequence(a: SequenceArgs) -> Result<ExitCode> {
     eoshape::write_sequence(&out, &d, &targets)?;
     emit_json(&d.report)?;
     for w in &d.report.warnings {
-        eprintln!("warning: {w}");
+        eprintln!("warning: {}", eoshape::tidy_numbers(w));
     }
     let r = &d.report;
     summary!(
@@ -1276,8 +1276,7 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             // one line, whatever a file name or a parser quoted into the message
-            let line: String = e
-                .to_string()
+            let line: String = eoshape::tidy_numbers(&e.to_string())
                 .chars()
                 .flat_map(|c| {
                     let esc: Vec<char> = if c.is_control() {

@@ -61,7 +61,7 @@ fn solve<T: Send>(py: Python<'_>, f: impl FnOnce() -> T + Send) -> PyResult<T> {
 }
 
 fn err(e: eoshape::Error) -> PyErr {
-    EoshapeError::new_err(e.to_string())
+    EoshapeError::new_err(eoshape::tidy_numbers(&e.to_string()))
 }
 
 fn report_json(r: &impl serde::Serialize) -> PyResult<String> {

@@ -379,3 +379,24 @@ fn a_sweep_stops_at_its_first_error() {
         "{ran} of {total} designs ran after the first error"
     );
 }
+
+#[test]
+fn huge_and_tiny_numbers_print_short_in_errors() {
+    let out = std::env::temp_dir().join(format!("eoshape-tidy-{}", std::process::id()));
+    let o = eoshape(&[
+        "design",
+        "bump",
+        "--resolution",
+        "4",
+        "--amplitude-max",
+        "1e300",
+        "--amplitude-min",
+        "2e300",
+        "--out",
+        s(&out),
+    ]);
+    one_line_error(&o, "amplitude_min (2e300) exceeds amplitude_max (1e300)");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.len() < 200, "{err}");
+    assert!(!out.exists());
+}
