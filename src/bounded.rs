@@ -366,8 +366,8 @@ pub fn design_scene_with(
             let report = WeightedReport {
                 weighted_rel_l2_error: werr(&amp),
                 unweighted_design_weighted_error: werr(&unbounded),
-                iterations: 0,
-                relative_residual: 0.0,
+                iterations: None,
+                relative_residual: None,
                 solve_modes: m,
                 quadrature_nodes: op.nodes,
             };

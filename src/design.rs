@@ -639,10 +639,10 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
                     )?;
                     let (x, r, iterations, residual) = if settings.constraints.is_empty() {
                         let (x, it, res) = op.solve(1e-12, 1e-10, 3000)?;
-                        (x, None, it, res)
+                        (x, None, Some(it), Some(res))
                     } else {
                         let (x, r) = constrained_solve(&op, settings)?;
-                        (x, r, 0, 0.0)
+                        (x, r, None, None)
                     };
                     let (full, x, iterations, residual) = if small.is_some() {
                         let full = crate::weights::WeightedObjective::new(
@@ -651,7 +651,7 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
                         if r.is_none() {
                             // the same objective over all M modes, from the M_w answer
                             let (x, it, res) = full.solve_from(x, 1e-12, 1e-10, 3000)?;
-                            (full, x, iterations + it, res)
+                            (full, x, iterations.map(|i| i + it), Some(res))
                         } else {
                             (full, x, iterations, residual)
                         }

@@ -639,12 +639,16 @@ fn run() -> Result<ExitCode> {
                 out.display()
             );
             if let Some(w) = &r.weighted {
+                let how = match (w.iterations, w.relative_residual) {
+                    (Some(i), Some(res)) => {
+                        format!("{i} CG iterations to a relative residual of {res:.1e}")
+                    }
+                    _ => "by the constrained route".to_string(),
+                };
                 summary!(
-                    "weighted: weighted_rel_l2_error = {:.6e} (the unweighted design's {:.6e}), {} CG iterations to a relative residual of {:.1e}",
+                    "weighted: weighted_rel_l2_error = {:.6e} (the unweighted design's {:.6e}), {how}",
                     w.weighted_rel_l2_error,
                     w.unweighted_design_weighted_error,
-                    w.iterations,
-                    w.relative_residual
                 );
             }
             if let Some(c) = &r.constraints {

@@ -365,6 +365,13 @@ fn tikhonov(su: &Setup, ridge: Option<f64>) -> Result<Outcome> {
         }
     }
     let mu = best.1;
+    let mut warnings = Vec::new();
+    if best.0 <= 0.0 {
+        // the curve never turns towards the horizontal branch: no corner to pick
+        warnings.push(format!(
+            "the L-curve has no corner over the 16 decades below the largest eigenvalue: the ridge {mu:.3e} is the middle of the scan, not a corner; give --ridge"
+        ));
+    }
     let mut x = vec![0.0; n];
     for k in 0..n {
         let coef = beta[k] / (lam[k].max(0.0) + mu);
@@ -383,7 +390,7 @@ fn tikhonov(su: &Setup, ridge: Option<f64>) -> Result<Outcome> {
         condition: Some((lmax + mu) / (lmin + mu)),
         residual: Some(residual_check(&am, &x, &b)),
         ridge: Some(mu),
-        warnings: vec![],
+        warnings,
         failed: false,
         assembly_ms,
     })

@@ -137,9 +137,10 @@ pub struct WeightedReport {
     /// The same for the unweighted design (what the weight changed).
     pub unweighted_design_weighted_error: f64,
     /// Conjugate-gradient iterations and the achieved $\|Ha - b\|/\|b\|$ (CG stops when
-    /// this reaches $10^{-12}$ or $E_w$ settles to $10^{-10}$ of itself over ten iterations).
-    pub iterations: usize,
-    pub relative_residual: f64,
+    /// this reaches $10^{-12}$ or $E_w$ settles to $10^{-10}$ of itself over ten iterations);
+    /// `None` when a constrained route answered instead (its account is `constraints`).
+    pub iterations: Option<usize>,
+    pub relative_residual: Option<f64>,
     /// Modes per direction of the weighted solve ($\min(M, 4D)$).
     pub solve_modes: usize,
     /// Quadrature nodes per side for $\int w d^2$ in the reported errors.
@@ -611,7 +612,7 @@ mod tests {
         // and the weight pays off where it counts
         let wa = a.report.weighted.as_ref().unwrap();
         assert!(wa.weighted_rel_l2_error < wa.unweighted_design_weighted_error);
-        assert!(wa.iterations > 0, "{wa:?}");
+        assert!(wa.iterations.is_some_and(|i| i > 0), "{wa:?}");
     }
 
     #[test]
@@ -685,7 +686,7 @@ mod tests {
             }
         }
         let (fd, fc) = (wo.objective(&xs), wo.objective(&got.amplitudes));
-        eprintln!("D=64 weighted: CG {} iterations, residual {:.1e}; objective CG {fc:.12e} dense {fd:.12e}", wr.iterations, wr.relative_residual);
+        eprintln!("D=64 weighted: CG {:?} iterations, residual {:?}; objective CG {fc:.12e} dense {fd:.12e}", wr.iterations, wr.relative_residual);
         assert!(((fc - fd) / fd).abs() < 1e-6, "{fc} vs {fd}");
         // with the floor the problem is well posed: the amplitudes agree too
         let scale = xs.iter().map(|v| v.abs()).fold(0.0, f64::max);
