@@ -170,25 +170,9 @@ fn a_scene_takes_neighbour_limits_budgets_and_stuck_patches_in_its_units() {
     let d = eoshape::design_scene(&scene, &target).expect("design");
     let r = &d.report;
     assert_eq!(r.solver.route, eoshape::Route::Conic);
-    let grid = d.grid;
-    let at = |row: usize, col: usize| d.per_patch[(grid.ny - 1 - row) * grid.nx + col];
-    assert!((at(0, 0) - 2500.0).abs() <= 1e-9 * 2500.0, "{}", at(0, 0));
-    assert_eq!(at(10, 10), at(10, 11));
-    let tol = 1e-9;
+    limits_hold(&d);
     let e = &d.per_patch;
-    assert!(e.iter().all(|v| v.abs() <= 1e4 * (1.0 + tol)));
-    assert!(e.iter().map(|v| v * v).sum::<f64>() <= 2.0e9 * (1.0 + tol));
-    for q in 0..grid.ny {
-        for p in 0..grid.nx {
-            let i = q * grid.nx + p;
-            if p + 1 < grid.nx {
-                assert!((e[i] - e[i + 1]).abs() <= 4000.0 * (1.0 + tol));
-            }
-            if q + 1 < grid.ny {
-                assert!((e[i] - e[i + grid.nx]).abs() <= 4000.0 * (1.0 + tol));
-            }
-        }
-    }
+    assert!(e.iter().map(|v| v * v).sum::<f64>() <= 2.0e9 * (1.0 + 1e-9));
     let used: f64 = e.iter().map(|v| v * v).sum();
     assert!(
         r.solver.active.neighbour > 0 && r.solver.active.budget_l2,
