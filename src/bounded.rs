@@ -199,6 +199,9 @@ pub struct BoundedSettings {
     /// Which routes may answer: by default the dense ones at small sizes and the splitting
     /// route ([`crate::Route::Splitting`]) where it is faster or the only one that fits.
     pub route: RouteChoice,
+    /// Wall-clock seconds the splitting route may take before it stops short (an error
+    /// naming what it reached; nothing is written).
+    pub time_budget_s: f64,
 }
 
 impl Default for BoundedSettings {
@@ -207,6 +210,7 @@ impl Default for BoundedSettings {
             active_set: true,
             gap_rel: 1e-8,
             route: RouteChoice::Auto,
+            time_budget_s: 600.0,
         }
     }
 }
@@ -217,6 +221,12 @@ impl BoundedSettings {
             return Err(invalid(format!(
                 "gap_rel must lie in [1e-14, 1e-2], got {}",
                 self.gap_rel
+            )));
+        }
+        if !(self.time_budget_s.is_finite() && self.time_budget_s > 0.0) {
+            return Err(invalid(format!(
+                "time_budget_s must be finite and positive, got {}",
+                self.time_budget_s
             )));
         }
         Ok(())
@@ -348,6 +358,7 @@ pub fn design_scene_with(
         gap_rel: qp_settings.gap_rel,
         active_set: qp_settings.active_set,
         choice: qp_settings.route,
+        time_budget: std::time::Duration::from_secs_f64(qp_settings.time_budget_s),
     };
     let (sol, weighted) = match scene.weight_path() {
         None => {

@@ -150,6 +150,8 @@ pub(crate) struct SolveOptions {
     pub active_set: bool,
     /// Which family of routes may answer.
     pub choice: RouteChoice,
+    /// Wall clock the splitting route may take.
+    pub time_budget: std::time::Duration,
 }
 
 /// Which family of routes a constrained design may take.
@@ -370,7 +372,7 @@ fn splitting(
         },
         "the constrained design's splitting route",
     )?;
-    let s = crate::splitting::solve(spec, limits, red, opts.gap_rel)?;
+    let s = crate::splitting::solve(spec, limits, red, opts.gap_rel, clock + opts.time_budget)?;
     let iterations = u32::try_from(s.report.admm_iterations).unwrap_or(u32::MAX);
     let mut c = finish(
         op,
@@ -941,6 +943,7 @@ mod tests {
             gap_rel: 1e-9,
             active_set: true,
             choice: RouteChoice::Auto,
+            time_budget: std::time::Duration::from_secs(600),
         }
     }
 

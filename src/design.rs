@@ -774,6 +774,7 @@ fn constrained_solve(
             gap_rel: 1e-9,
             active_set: true,
             choice: crate::constrained::RouteChoice::Auto,
+            time_budget: std::time::Duration::from_secs(600),
         },
     )?;
     Ok((sol.x, Some(sol.report)))

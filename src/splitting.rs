@@ -165,6 +165,7 @@ pub(crate) fn solve(
     limits: &Limits,
     red: &Reduction,
     gap_rel: f64,
+    deadline: Instant,
 ) -> Result<Split> {
     let n = op.len();
     let mut lo = vec![limits.lo; n];
@@ -238,7 +239,7 @@ pub(crate) fn solve(
     let mut last_gap = f64::INFINITY;
     for eps in EPS {
         let t = Instant::now();
-        iterate(&prob, &mut admm, eps)?;
+        iterate(&prob, &mut admm, eps, deadline)?;
         report.admm_ms += t.elapsed().as_secs_f64() * 1e3;
         report.admm_iterations = admm.iterations;
         report.cg_iterations = admm.cg;
@@ -246,7 +247,7 @@ pub(crate) fn solve(
         report.dual_residual = admm.dual;
         report.rho = admm.rho;
         let t = Instant::now();
-        let out = polish(&prob, &admm, red, gap_rel, &mut report);
+        let out = polish(&prob, &admm, red, gap_rel, &mut report, deadline);
         report.polish_ms += t.elapsed().as_secs_f64() * 1e3;
         match out? {
             Polished::Certified(x, gap) => {
@@ -259,6 +260,13 @@ pub(crate) fn solve(
         "the constrained design's splitting route could not certify its answer (optimality gap {last_gap:.2e} above {gap_rel:.0e} of the objective after {} ADMM iterations); nothing was written",
         admm.iterations
     )))
+}
+
+/// The error of a run past its time budget.
+fn out_of_time(iterations: usize, reached: f64) -> Error {
+    Error::StoppedShort(format!(
+        "the constrained design's splitting route ran past its time budget after {iterations} ADMM iterations (residual or gap {reached:.1e}); nothing was written"
+    ))
 }
 
 /// The starting point: the unconstrained minimiser projected, zero multipliers.
@@ -349,7 +357,7 @@ fn pcg(prob: &Problem, rho: f64, b: &[f64], v: &mut [f64], tol: f64) -> usize {
 }
 
 /// ADMM iterations until the relative residuals fall below `eps` (module docs).
-fn iterate(prob: &Problem, s: &mut Admm, eps: f64) -> Result<()> {
+fn iterate(prob: &Problem, s: &mut Admm, eps: f64, deadline: Instant) -> Result<()> {
     let n = prob.n();
     let qs: Vec<f64> = prob.op.q.iter().map(|v| prob.scale * v).collect();
     let qn = inf_norm(&qs);
@@ -426,6 +434,9 @@ fn iterate(prob: &Problem, s: &mut Admm, eps: f64) -> Result<()> {
         }
         if s.primal <= eps && s.dual <= eps {
             return Ok(());
+        }
+        if Instant::now() > deadline {
+            return Err(out_of_time(s.iterations, s.primal.max(s.dual)));
         }
         if s.iterations >= MAX_ADMM {
             // the polish may still certify an answer from here
@@ -549,6 +560,7 @@ fn polish(
     red: &Reduction,
     gap_rel: f64,
     report: &mut SplittingReport,
+    deadline: Instant,
 ) -> Result<Polished> {
     let n = prob.n();
     let span = (0..n)
@@ -591,6 +603,9 @@ fn polish(
     let feas = 1e-9 * span;
     let mut best = f64::INFINITY;
     for _ in 0..MAX_ROUNDS {
+        if Instant::now() > deadline {
+            return Err(out_of_time(s.iterations, best));
+        }
         report.polish_rounds += 1;
         let (mut comp, edges) = working(prob, &mut hold, &mut act, 1e-12 * span);
         let red_qp = match reduced(prob, &mut comp, feas) {

@@ -395,3 +395,28 @@ fn above_the_dense_size_the_splitting_route_designs_and_certifies() {
     assert!(sp.admm_iterations > 0 && sp.polish_rounds > 0);
     assert!(d.report.rel_l2_error > d.report.unbounded_rel_l2_error);
 }
+
+#[test]
+fn the_splitting_route_stops_at_its_time_budget_and_says_so() {
+    let (scene, target) = limited_step_channel(40);
+    let tight = eoshape::BoundedSettings {
+        time_budget_s: 1e-6,
+        ..Default::default()
+    };
+    let e = eoshape::design_scene_with(&scene, &target, &tight)
+        .err()
+        .expect("out of time")
+        .to_string();
+    assert!(e.contains("time budget"), "{e}");
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let s = eoshape::BoundedSettings {
+            time_budget_s: bad,
+            ..Default::default()
+        };
+        let e = eoshape::design_scene_with(&scene, &target, &s)
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(e.contains("time_budget_s"), "{e}");
+    }
+}
