@@ -403,20 +403,20 @@ fn the_splitting_route_stops_at_its_time_budget_and_says_so() {
         time_budget_s: 1e-6,
         ..Default::default()
     };
-    let e = eoshape::design_scene_with(&scene, &target, &tight)
-        .err()
-        .expect("out of time")
-        .to_string();
+    let Err(e) = eoshape::design_scene_with(&scene, &target, &tight) else {
+        panic!("out of time, yet solved");
+    };
+    let e = e.to_string();
     assert!(e.contains("time budget"), "{e}");
     for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
         let s = eoshape::BoundedSettings {
             time_budget_s: bad,
             ..Default::default()
         };
-        let e = eoshape::design_scene_with(&scene, &target, &s)
-            .err()
-            .expect("refused")
-            .to_string();
+        let Err(e) = eoshape::design_scene_with(&scene, &target, &s) else {
+            panic!("time_budget_s = {bad} accepted");
+        };
+        let e = e.to_string();
         assert!(e.contains("time_budget_s"), "{e}");
     }
 }
