@@ -111,6 +111,13 @@ enum Command {
         /// With `--scene`: hand clarabel the full QP (no active-set reduction, no splitting).
         #[arg(long)]
         full_qp: bool,
+        /// With `--scene`: which routes may answer the bounded design (`auto`: the dense ones
+        /// at small sizes, the splitting route where it is faster or the only one that fits).
+        #[arg(long, value_parser = ["auto", "dense", "splitting"], requires = "scene", conflicts_with = "full_qp")]
+        qp_route: Option<String>,
+        /// With `--scene`: wall-clock seconds the splitting route may take [default: 600].
+        #[arg(long, requires = "scene", allow_negative_numbers = true)]
+        time_budget: Option<f64>,
         #[command(flatten)]
         in_time: TimeDesign,
         #[command(flatten)]
@@ -443,6 +450,14 @@ fn run() -> Result<ExitCode> {
             let text = e.render().to_string();
             let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty());
             let first = lines.next().unwrap_or("invalid arguments");
+            if first.ends_with(':') {
+                // a list follows (missing arguments): it goes on the same line
+                let items: Vec<&str> = lines
+                    .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more"))
+                    .collect();
+                eprintln!("{first} {}", items.join(", "));
+                return Ok(ExitCode::from(2));
+            }
             let values = lines.find(|l| l.starts_with("[possible values"));
             match values {
                 Some(v) => eprintln!("{first} {v}"),
@@ -465,6 +480,8 @@ fn run() -> Result<ExitCode> {
             read,
             out,
             full_qp,
+            qp_route,
+            time_budget,
             in_time,
             limits,
             ..
@@ -503,11 +520,13 @@ fn run() -> Result<ExitCode> {
             });
             let qp = eoshape::BoundedSettings {
                 active_set: !full_qp,
-                route: if full_qp {
-                    eoshape::RouteChoice::Dense
-                } else {
-                    eoshape::RouteChoice::Auto
+                route: match (full_qp, qp_route.as_deref()) {
+                    (true, _) | (_, Some("dense")) => eoshape::RouteChoice::Dense,
+                    (_, Some("splitting")) => eoshape::RouteChoice::Splitting,
+                    _ => eoshape::RouteChoice::Auto,
                 },
+                time_budget_s: time_budget
+                    .unwrap_or(eoshape::BoundedSettings::default().time_budget_s),
                 ..Default::default()
             };
             let mut d = eoshape::design_scene_with(&scene, &target, &qp)?;
@@ -557,6 +576,9 @@ fn run() -> Result<ExitCode> {
             tolerance,
             out,
             full_qp,
+            // clap lets these through only with --scene
+            qp_route: _,
+            time_budget: _,
             in_time,
             limits,
         } => {

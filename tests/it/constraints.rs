@@ -420,3 +420,52 @@ fn the_splitting_route_stops_at_its_time_budget_and_says_so() {
         assert!(e.contains("time_budget_s"), "{e}");
     }
 }
+
+#[test]
+fn the_cli_picks_the_qp_route_and_its_budget_for_a_scene_only() {
+    let scene = repo_path("targets/step-channel.toml");
+    let scene = scene.to_str().unwrap();
+    let out = scratch("qp-route");
+    let o_str = out.to_str().unwrap().to_string();
+    for (args, want) in [
+        (vec!["design", "bump", "--qp-route", "dense"], "--scene"),
+        (vec!["design", "bump", "--time-budget", "5"], "--scene"),
+        (
+            vec![
+                "design",
+                "--scene",
+                scene,
+                "--qp-route",
+                "dense",
+                "--full-qp",
+            ],
+            "cannot be used with",
+        ),
+        (
+            vec!["design", "--scene", scene, "--time-budget", "-1"],
+            "time_budget_s",
+        ),
+    ] {
+        let mut a = args.clone();
+        a.extend(["--out", &o_str]);
+        let o = eoshape(&a);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?} succeeded");
+        assert!(err.contains(want), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(!out.exists());
+    }
+    // the shipped scene by the splitting route, asked for
+    let o = eoshape(&[
+        "design",
+        "--scene",
+        scene,
+        "--qp-route",
+        "splitting",
+        "--out",
+        &o_str,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = read_json(&out.join("report.json"));
+    assert_eq!(r["solver"]["route"], "splitting");
+}
