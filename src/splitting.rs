@@ -872,7 +872,8 @@ struct ReducedQp {
     /// Bounds on each column (the tightest over its patches).
     lo: Vec<f64>,
     hi: Vec<f64>,
-    /// Pairs with a patch in a free component whose difference is not fixed.
+    /// Pairs between two free components (a pair from one to a fixed patch is in the
+    /// column's bounds).
     rows: Vec<usize>,
 }
 
@@ -911,26 +912,44 @@ fn reduced(
             }
         }
     }
-    for i in 0..n {
-        if let Some(c) = col[i] {
-            if lo[c] > hi[c] + feas {
-                bad.push(i);
+    // a pair from a free component to a fixed patch bounds the component's unknown: it
+    // tightens the column's box instead of adding a row
+    let mut fixed_ends: Vec<Vec<usize>> = vec![Vec::new(); lo.len()];
+    let mut rows = Vec::new();
+    for (k, p) in prob.pairs.iter().enumerate() {
+        match (col[p.i], col[p.j]) {
+            (Some(a), Some(b)) if a != b => rows.push(k),
+            (Some(a), None) => {
+                // u_a + x0_i - x0_j in [-d, d]
+                let c = x0[p.j] - x0[p.i];
+                lo[a] = lo[a].max(c - p.d);
+                hi[a] = hi[a].min(c + p.d);
+                fixed_ends[a].push(p.j);
+            }
+            (None, Some(b)) => {
+                // x0_i - u_b - x0_j in [-d, d]
+                let c = x0[p.i] - x0[p.j];
+                lo[b] = lo[b].max(c - p.d);
+                hi[b] = hi[b].min(c + p.d);
+                fixed_ends[b].push(p.i);
+            }
+            _ => {
+                if (x0[p.i] - x0[p.j]).abs() > p.d + feas {
+                    bad.extend([p.i, p.j]);
+                }
             }
         }
     }
-    let mut rows = Vec::new();
-    for (k, p) in prob.pairs.iter().enumerate() {
-        let fixed_diff = match (col[p.i], col[p.j]) {
-            (Some(a), Some(b)) => a == b,
-            (None, None) => true,
-            _ => false,
-        };
-        if fixed_diff {
-            if (x0[p.i] - x0[p.j]).abs() > p.d + feas {
-                bad.extend([p.i, p.j]);
-            }
-        } else {
-            rows.push(k);
+    let mut empty = vec![false; lo.len()];
+    for c in 0..lo.len() {
+        if lo[c] > hi[c] + feas {
+            empty[c] = true;
+            bad.extend(&fixed_ends[c]);
+        }
+    }
+    for i in 0..n {
+        if col[i].is_some_and(|c| empty[c]) {
+            bad.push(i);
         }
     }
     if !bad.is_empty() {
