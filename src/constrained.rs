@@ -46,14 +46,20 @@ const SPLIT_CONIC_MIN: usize = 256;
 /// 0.28 s at D = 64, 0.12 s against 0.10 s at D = 48).
 const SPLIT_BOX_MIN: usize = 4096;
 
-/// Whether the splitting route takes the problem: the unweighted objective, a fixed field,
-/// finite bounds and no budget.
-fn splitting_takes(op: &dyn Quadratic, limits: &Limits) -> bool {
-    op.spectral().is_some()
-        && !limits.homogeneous
-        && limits.bounded()
-        && limits.l1.is_none()
-        && limits.l2.is_none()
+/// Why the splitting route does not take the problem, or `None` when it does (the
+/// unweighted objective, a fixed field, finite bounds, no budget).
+fn splitting_refusal(op: &dyn Quadratic, limits: &Limits) -> Option<&'static str> {
+    if op.spectral().is_none() {
+        Some("does not take a weighted objective")
+    } else if limits.homogeneous {
+        Some("needs a fixed field (the shared field is free here)")
+    } else if !limits.bounded() {
+        Some("needs finite bounds on every patch (amplitude_min and amplitude_max, or amplitude_max alone)")
+    } else if limits.l1.is_some() || limits.l2.is_some() {
+        Some("does not take budgets yet")
+    } else {
+        None
+    }
 }
 
 /// Which solver answered.
@@ -245,7 +251,7 @@ pub(crate) fn solve(
         return spectral_finish(op, limits, &red, x, clock);
     }
     let nu = red.len();
-    let takes = splitting_takes(op, limits);
+    let takes = splitting_refusal(op, limits).is_none();
     let conic_like = !limits.box_only();
     let auto = takes && (nu > SPLIT_BOX_MIN || (conic_like && nu >= SPLIT_CONIC_MIN));
     let split = match opts.choice {
@@ -344,23 +350,15 @@ fn splitting(
     clock: Instant,
 ) -> Result<Constrained> {
     let nu = red.len();
-    let refuse = |why: &str| {
-        Err(Error::TooLarge(format!(
-            "the constrained design has {nu} unknowns, more than the {DENSE_MAX} of its dense route, and the splitting route that takes larger ones {why}: lower the resolution"
-        )))
+    let spec = match (splitting_refusal(op, limits), op.spectral()) {
+        (None, Some(spec)) => spec,
+        (why, _) => {
+            let why = why.unwrap_or("does not take a weighted objective");
+            return Err(Error::TooLarge(format!(
+                "the constrained design has {nu} unknowns, more than the {DENSE_MAX} of its dense route, and the splitting route that takes larger ones {why}: lower the resolution"
+            )));
+        }
     };
-    let Some(spec) = op.spectral() else {
-        return refuse("does not take a weighted objective");
-    };
-    if limits.homogeneous {
-        return refuse("needs a fixed field (the shared field is free here)");
-    }
-    if !limits.bounded() {
-        return refuse("needs finite bounds on every patch (amplitude_min and amplitude_max, or amplitude_max alone)");
-    }
-    if limits.l1.is_some() || limits.l2.is_some() {
-        return refuse("does not take budgets yet");
-    }
     crate::resources::ensure_fits(
         "resolution",
         op.len(),

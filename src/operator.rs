@@ -94,6 +94,15 @@ impl SpectralQuadratic {
         synthesise(&self.grid, &v)
     }
 
+    /// $g = Px + q$, the gradient of $E$ at $x$.
+    pub fn gradient(&self, x: &[f64]) -> Vec<f64> {
+        let mut g = self.apply(x);
+        for (a, b) in g.iter_mut().zip(&self.q) {
+            *a += b;
+        }
+        g
+    }
+
     /// $Ux$, the coordinates of $x$ in the orthonormal eigenbasis of $P$.
     pub fn modes_of(&self, x: &[f64]) -> Vec<f64> {
         let mut v = analyse(&self.grid, x);
@@ -339,10 +348,7 @@ mod tests {
                 + 1.0;
             assert!((op.objective(&x) - quad).abs() < 1e-10 * quad.abs().max(1.0));
             // the minimiser zeroes the gradient
-            let mut g = op.apply(&op.minimiser());
-            for (a, b) in g.iter_mut().zip(&op.q) {
-                *a += b;
-            }
+            let g = op.gradient(&op.minimiser());
             let gn = g.iter().map(|v| v * v).sum::<f64>().sqrt();
             let qn = op.q.iter().map(|v| v * v).sum::<f64>().sqrt();
             assert!(gn <= 1e-12 * qn.max(1.0), "{dx}x{dy}: |g| = {gn}");

@@ -112,6 +112,8 @@ struct Problem<'a> {
     /// $1/\max\mu$.
     scale: f64,
     degree: f64,
+    /// The widest box, the scale of the feasibility and activity tolerances.
+    span: f64,
     /// The unconstrained optimum, a lower bound on every constrained one.
     floor: f64,
     /// Entries of $P$ for the polish, built once.
@@ -212,6 +214,12 @@ pub(crate) fn solve(
         deg[p.i] += 1;
         deg[p.j] += 1;
     }
+    let span = lo
+        .iter()
+        .zip(&hi)
+        .map(|(l, h)| h - l)
+        .fold(0.0, f64::max)
+        .max(f64::MIN_POSITIVE);
     let prob = Problem {
         op,
         lo,
@@ -219,6 +227,7 @@ pub(crate) fn solve(
         pairs,
         scale: 1.0 / mu_max,
         degree: deg.iter().copied().max().unwrap_or(0) as f64,
+        span,
         table: std::cell::OnceCell::new(),
         floor: op.objective(&op.minimiser()).max(0.0),
     };
@@ -563,10 +572,7 @@ fn polish(
     deadline: Instant,
 ) -> Result<Polished> {
     let n = prob.n();
-    let span = (0..n)
-        .map(|i| prob.hi[i] - prob.lo[i])
-        .fold(0.0, f64::max)
-        .max(f64::MIN_POSITIVE);
+    let span = prob.span;
     let mut hold: Vec<Hold> = (0..n)
         .map(|i| {
             if prob.lo[i] == prob.hi[i] || s.zb[i] - prob.lo[i] < -s.yb[i] {
@@ -812,10 +818,19 @@ fn feasible(prob: &Problem, x: &[f64], feas: f64) -> bool {
             .all(|p| (x[p.i] - x[p.j]).abs() <= p.d + feas)
 }
 
-/// $B^\top PB$, $B^\top(Px_0 + q)$ and the (patch, column) list of [`ReducedQp`].
-fn hessian(prob: &Problem, r: &ReducedQp) -> (Mat<f64>, Vec<f64>, Vec<(usize, usize)>) {
+/// $B^\top PB$, $B^\top(Px_0 + q)$ and the (patch, column) list of a [`ReducedQp`].
+type Hessian = (Mat<f64>, Vec<f64>, Vec<(usize, usize)>);
+
+/// [`Hessian`] of `r`; refused
+/// past [`POLISH_MAX`] columns.
+fn hessian(prob: &Problem, r: &ReducedQp) -> Result<Hessian> {
     let n = prob.n();
     let nc = r.columns;
+    if nc > POLISH_MAX {
+        return Err(Error::TooLarge(format!(
+            "the constrained design's polish has {nc} free unknowns, more than the {POLISH_MAX} its dense solve takes: tighten the bounds or lower the resolution"
+        )));
+    }
     let table = prob.table.get_or_init(|| prob.op.table());
     let free: Vec<(usize, usize)> = (0..n).filter_map(|i| r.col[i].map(|c| (i, c))).collect();
     let mut h = Mat::<f64>::zeros(nc, nc);
@@ -827,15 +842,12 @@ fn hessian(prob: &Problem, r: &ReducedQp) -> (Mat<f64>, Vec<f64>, Vec<(usize, us
         }
         h[(ca, ca)] += table.entry(i, i);
     }
-    let mut g0 = prob.op.apply(&r.x0);
-    for (a, b) in g0.iter_mut().zip(&prob.op.q) {
-        *a += b;
-    }
+    let g0 = prob.op.gradient(&r.x0);
     let mut lin = vec![0.0; nc];
     for &(i, c) in &free {
         lin[c] += g0[i];
     }
-    (h, lin, free)
+    Ok((h, lin, free))
 }
 
 /// The equality problem of [`ReducedQp`] without its inequalities: $B^\top PBu = -B^\top(Px_0 + q)$.
@@ -844,12 +856,7 @@ fn exact_solve(prob: &Problem, r: &ReducedQp) -> Result<Vec<f64>> {
     if nc == 0 {
         return Ok(r.x0.clone());
     }
-    if nc > POLISH_MAX {
-        return Err(Error::TooLarge(format!(
-            "the constrained design's polish has {nc} free unknowns, more than the {POLISH_MAX} its dense solve takes: tighten the bounds or lower the resolution"
-        )));
-    }
-    let (h, lin, free) = hessian(prob, r);
+    let (h, lin, free) = hessian(prob, r)?;
     let rhs: Vec<f64> = lin.iter().map(|v| -v).collect();
     let u = match crate::solve::cholesky_solve(h.clone(), &rhs) {
         Ok((u, cond)) if cond * f64::EPSILON < 1e-6 => u,
@@ -982,12 +989,7 @@ fn solve_reduced(prob: &Problem, r: &ReducedQp) -> Result<(Vec<f64>, Vec<f64>)> 
     if nc == 0 {
         return Ok((r.x0.clone(), y));
     }
-    if nc > POLISH_MAX {
-        return Err(Error::TooLarge(format!(
-            "the constrained design's polish has {nc} free unknowns, more than the {POLISH_MAX} its dense solve takes: tighten the bounds or lower the resolution"
-        )));
-    }
-    let (h, lin, free) = hessian(prob, r);
+    let (h, lin, free) = hessian(prob, r)?;
     // the objective scaled to order one for clarabel
     let hs = (0..nc).map(|c| h[(c, c)].abs()).fold(0.0, f64::max);
     let sc = if hs > 0.0 { 1.0 / hs } else { 1.0 };
@@ -1101,10 +1103,7 @@ fn certificate(
     y0: &[f64],
 ) -> (f64, Vec<(f64, Item)>, Vec<f64>) {
     let n = prob.n();
-    let mut g = prob.op.apply(x);
-    for (a, b) in g.iter_mut().zip(&prob.op.q) {
-        *a += b;
-    }
+    let g = prob.op.gradient(x);
     // the ADMM's multipliers on the active pairs, corrected by flows: in reverse
     // breadth-first order from a root per component (a held patch where there is one),
     // each free patch passes what is left of its stationarity residual to its parent;
@@ -1210,11 +1209,7 @@ fn best_multipliers(
 ) -> Option<Vec<f64>> {
     use clarabel::algebra::CscMatrix;
     use clarabel::solver::{SolverStatus, SupportedConeT};
-    let span = (0..prob.n())
-        .map(|i| prob.hi[i] - prob.lo[i])
-        .fold(0.0, f64::max)
-        .max(f64::MIN_POSITIVE);
-    let near = 1e-7 * span;
+    let near = 1e-7 * prob.span;
     let vars: Vec<usize> = prob
         .pairs
         .iter()

@@ -24,6 +24,14 @@ pub(crate) fn eoshape(args: &[&str]) -> Output {
         .expect("run eoshape")
 }
 
+/// `o` failed with one line on stderr that contains `needle`.
+pub(crate) fn one_line_error(o: &Output, needle: &str) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "expected a failure: {err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains(needle), "wanted {needle:?}: {err}");
+}
+
 pub(crate) fn read_json(p: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(p).expect("read")).expect("json")
 }

@@ -1,6 +1,6 @@
 //! Hardware constraints on plain and scene designs, read back from the output files.
 
-use crate::cli::{eoshape, read_json, scratch};
+use crate::cli::{eoshape, one_line_error, read_json, scratch};
 use crate::common::repo_path;
 
 /// amplitudes.csv (or field.csv) rows, top row first.
@@ -140,11 +140,7 @@ fn conflicting_limits_are_one_line_and_write_nothing() {
         args.extend(flags.iter().copied());
         let o_str = out.to_str().unwrap().to_string();
         args.extend(["--out", &o_str]);
-        let o = eoshape(&args);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(!o.status.success(), "{flags:?} succeeded");
-        assert!(err.contains(want), "{flags:?}: {err}");
-        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        one_line_error(&eoshape(&args), want);
         assert!(!out.exists(), "{flags:?} wrote {}", out.display());
     }
 }
@@ -448,12 +444,8 @@ fn the_cli_picks_the_qp_route_and_its_budget_for_a_scene_only() {
     ] {
         let mut a = args.clone();
         a.extend(["--out", &o_str]);
-        let o = eoshape(&a);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(!o.status.success(), "{args:?} succeeded");
-        assert!(err.contains(want), "{args:?}: {err}");
-        assert_eq!(err.trim().lines().count(), 1, "{err}");
-        assert!(!out.exists());
+        one_line_error(&eoshape(&a), want);
+        assert!(!out.exists(), "{args:?} wrote {}", out.display());
     }
     // the shipped scene by the splitting route, asked for
     let o = eoshape(&[

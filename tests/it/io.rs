@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use crate::cli::{eoshape, read_json};
+use crate::cli::{eoshape, one_line_error, read_json};
 use crate::common::repo_path;
 use eoshape::{
     merge_parts, sweep, sweep_shard, Array2, DesignSettings, Modes, PatchGrid, SavedDesign, Shard,
@@ -16,13 +16,6 @@ fn ok(o: &std::process::Output) {
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );
-}
-
-fn one_line_error(o: &std::process::Output, needle: &str) {
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(err.trim().lines().count(), 1, "{err}");
-    assert!(err.contains(needle), "{err}");
 }
 
 fn s(p: &Path) -> &str {

@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::process::Command;
 
-use crate::cli::{eoshape, read_json};
+use crate::cli::{eoshape, one_line_error, read_json};
 use crate::common::repo_path;
 
 fn s(p: &Path) -> &str {
@@ -18,13 +18,6 @@ fn names(dir: &Path) -> Vec<String> {
         .collect();
     v.sort();
     v
-}
-
-fn one_line_error(o: &std::process::Output, needle: &str) {
-    assert!(!o.status.success(), "expected a failure");
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(err.trim().lines().count(), 1, "{err}");
-    assert!(err.contains(needle), "{err}");
 }
 
 #[test]
