@@ -247,9 +247,50 @@ fn bench_sweep(c: &mut Criterion) {
     g.finish();
 }
 
+/// The weighted (masked) design of the step channel at D = 128 with the shipped weight
+/// (right third don't care, top rows half weight), against the unweighted design of the
+/// same target in the same run.
+fn bench_weighted(c: &mut Criterion) {
+    let step = step_channel();
+    let weight_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel-weight.pgm");
+    let weight = eoshape::Weight::open(&weight_path.to_string_lossy()).expect("shipped weight");
+    let plain = DesignSettings {
+        grid: PatchGrid::square(128),
+        ..DesignSettings::default()
+    };
+    let weighted = DesignSettings {
+        weight: Some(weight),
+        ..plain.clone()
+    };
+    let r = design(&step, &weighted).expect("weighted design").report;
+    if let Some(w) = &r.weighted {
+        eprintln!(
+            "weighted D=128 (M = {}): error {:.9} (+- {:.1e}), unweighted design's {:.9}; {:?} CG iterations, {:?} corrections, gap {:.1e}, nodes {:?}",
+            r.modes,
+            w.weighted_rel_l2_error,
+            w.weighted_error_uncertainty.unwrap_or(f64::NAN),
+            w.unweighted_design_weighted_error,
+            w.iterations,
+            w.refinements,
+            w.gap_estimate.unwrap_or(f64::NAN),
+            w.quadrature_nodes
+        );
+    }
+    let mut g = c.benchmark_group("weighted");
+    g.sample_size(10);
+    g.bench_function("step channel D=128, masked (auto modes)", |b| {
+        b.iter(|| design(black_box(&step), black_box(&weighted)).expect("design"))
+    });
+    g.bench_function("step channel D=128, unweighted (baseline)", |b| {
+        b.iter(|| design(black_box(&step), black_box(&plain)).expect("design"))
+    });
+    g.finish();
+}
+
 criterion_group!(
     benches,
     bench_design,
+    bench_weighted,
     bench_spectral_scale,
     bench_bounded,
     bench_methods,

@@ -369,18 +369,21 @@ pub fn design_scene_with(
         Some(path) => {
             // the weighted objective over the scene's modes, in the scaled slips
             let weight = Weight::open(&path.to_string_lossy())?;
-            let mut op = WeightedObjective::new(&problem, None, target, &weight, &membrane)?;
+            let mut op = WeightedObjective::new(&problem, target, &weight, &membrane)?;
             op.kappa = kappa;
             let sol = crate::constrained::solve(&op, &limits, opts)?;
             let amp: Vec<f64> = sol.x.iter().map(|v| kappa * v).collect();
-            let werr = |a: &[f64]| op.weighted_error_sq(a).max(0.0).sqrt();
+            let error_sq = op.weighted_error_sq(&amp);
             let report = WeightedReport {
-                weighted_rel_l2_error: werr(&amp),
-                unweighted_design_weighted_error: werr(&unbounded),
+                weighted_rel_l2_error: error_sq.max(0.0).sqrt(),
+                weighted_error_uncertainty: op.error_uncertainty(&amp, error_sq),
+                unweighted_design_weighted_error: op.weighted_error_sq(&unbounded).max(0.0).sqrt(),
                 iterations: None,
+                refinements: None,
                 relative_residual: None,
+                gap_estimate: None,
                 solve_modes: m,
-                quadrature_nodes: op.nodes,
+                quadrature_nodes: [op.nodes.0, op.nodes.1],
             };
             (sol, Some(report))
         }

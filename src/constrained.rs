@@ -230,7 +230,7 @@ impl Quadratic for crate::weights::WeightedObjective<'_, '_> {
         crate::weights::WeightedObjective::objective(self, &a)
     }
     fn minimiser(&self) -> Result<Vec<f64>> {
-        let a = self.solve(1e-12, 1e-10, 3000)?.0;
+        let a = self.solve(None)?.x;
         Ok(a.iter().map(|v| v / self.kappa).collect())
     }
 }

@@ -604,85 +604,77 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     // the decoupled solve itself ran inside the mode choice; what remains is synthesis
     let t_gram = ms(t1);
     let t2 = Instant::now();
-    let (amplitudes, ahat, error_sq, constraints, unconstrained, weighted) =
-        if settings.constraints.is_empty() && settings.weight.is_none() {
-            (synthesise(&grid, &ahat), ahat, error_sq, None, None, None)
-        } else {
-            let free = synthesise(&grid, &ahat);
-            let (x, report, weighted) = match &settings.weight {
-                None => {
-                    let op = crate::operator::SpectralQuadratic::new(
-                        &grid,
-                        &problem.sums,
-                        membrane.parseval(),
-                        norm_sq,
-                        1.0,
-                    );
-                    let (x, r) = constrained_solve(&op, settings)?;
-                    (x, r, None)
-                }
-                Some(w) => {
-                    // the solve over at most 4 D modes (each CG step is two G x G transforms,
-                    // G > M); the errors over all M
-                    let m_full = problem.kappa.nrows();
-                    let m_w =
-                        m_full.min(crate::weights::WEIGHTED_MODES_PER_PATCH * grid.nx.max(grid.ny));
-                    let small = (m_w < m_full).then(|| {
-                        SpectralProblem::new(&grid, &basis_for(m_w), table.reader(m_w, m_w))
-                    });
-                    let op = crate::weights::WeightedObjective::new(
-                        small.as_ref().unwrap_or(&problem),
-                        small.as_ref().map(|_| &problem),
-                        target,
-                        w,
-                        &membrane,
-                    )?;
-                    let (x, r, iterations, residual) = if settings.constraints.is_empty() {
-                        let (x, it, res) = op.solve(1e-12, 1e-10, 3000)?;
-                        (x, None, Some(it), Some(res))
-                    } else {
-                        let (x, r) = constrained_solve(&op, settings)?;
-                        (x, r, None, None)
-                    };
-                    let (full, x, iterations, residual) = if small.is_some() {
-                        let full = crate::weights::WeightedObjective::new(
-                            &problem, None, target, w, &membrane,
-                        )?;
-                        if r.is_none() {
-                            // the same objective over all M modes, from the M_w answer
-                            let (x, it, res) = full.solve_from(x, 1e-12, 1e-10, 3000)?;
-                            (full, x, iterations.map(|i| i + it), Some(res))
-                        } else {
-                            (full, x, iterations, residual)
-                        }
-                    } else {
-                        (op, x, iterations, residual)
-                    };
-                    let werr = |a: &[f64]| full.weighted_error_sq(a).max(0.0).sqrt();
-                    let wr = crate::weights::WeightedReport {
-                        weighted_rel_l2_error: werr(&x),
-                        unweighted_design_weighted_error: werr(&free),
-                        iterations,
-                        relative_residual: residual,
-                        solve_modes: m_w,
-                        quadrature_nodes: full.nodes,
-                    };
-                    (x, r, Some(wr))
-                }
-            };
-            if report
-                .as_ref()
-                .is_some_and(|r| r.status == crate::constrained::QpStatus::AlmostSolved)
-            {
-                early_warnings.push(
-                    "the constrained QP was solved only to clarabel's reduced tolerances".into(),
+    let (amplitudes, ahat, error_sq, constraints, unconstrained, weighted) = if settings
+        .constraints
+        .is_empty()
+        && settings.weight.is_none()
+    {
+        (synthesise(&grid, &ahat), ahat, error_sq, None, None, None)
+    } else {
+        let free = synthesise(&grid, &ahat);
+        let (x, report, weighted) = match &settings.weight {
+            None => {
+                let op = crate::operator::SpectralQuadratic::new(
+                    &grid,
+                    &problem.sums,
+                    membrane.parseval(),
+                    norm_sq,
+                    1.0,
                 );
+                let (x, r) = constrained_solve(&op, settings)?;
+                (x, r, None)
             }
-            let ahat_c = crate::spectral::analyse(&grid, &x);
-            let e = problem.error_sq(&ahat_c, norm_sq);
-            let unconstrained = (error_sq / norm_sq).sqrt();
-            (x, ahat_c, e, report, Some(unconstrained), weighted)
+            Some(w) => {
+                // the solve over at most 4 D modes (each CG step is two G x G transforms,
+                // G > M); the errors over all M
+                let m_full = problem.kappa.nrows();
+                let m_w =
+                    m_full.min(crate::weights::WEIGHTED_MODES_PER_PATCH * grid.nx.max(grid.ny));
+                let small = (m_w < m_full)
+                    .then(|| SpectralProblem::new(&grid, &basis_for(m_w), table.reader(m_w, m_w)));
+                let full = crate::weights::WeightedObjective::new(&problem, target, w, &membrane)?;
+                let model = match &small {
+                    Some(sp) => Some(full.model(sp)?),
+                    None => None,
+                };
+                let op = model.as_ref().unwrap_or(&full);
+                let (x, r, solved) = if settings.constraints.is_empty() {
+                    let s = full.solve(model.as_ref())?;
+                    (s.x.clone(), None, Some(s))
+                } else {
+                    // the constrained route on the solve's modes; errors over all M
+                    let (x, r) = constrained_solve(op, settings)?;
+                    (x, r, None)
+                };
+                let error_sq = solved
+                    .as_ref()
+                    .map_or_else(|| full.weighted_error_sq(&x), |s| s.error_sq);
+                let wr = crate::weights::WeightedReport {
+                    weighted_rel_l2_error: error_sq.max(0.0).sqrt(),
+                    weighted_error_uncertainty: full.error_uncertainty(&x, error_sq),
+                    unweighted_design_weighted_error: full.weighted_error_sq(&free).max(0.0).sqrt(),
+                    iterations: solved.as_ref().map(|s| s.iterations),
+                    refinements: solved.as_ref().map(|s| s.refinements),
+                    relative_residual: solved.as_ref().map(|s| s.relative_residual),
+                    gap_estimate: solved.as_ref().map(|s| s.gap_estimate),
+                    solve_modes: m_w,
+                    quadrature_nodes: [full.nodes.0, full.nodes.1],
+                };
+                (x, r, Some(wr))
+            }
         };
+        if report
+            .as_ref()
+            .is_some_and(|r| r.status == crate::constrained::QpStatus::AlmostSolved)
+        {
+            early_warnings
+                .push("the constrained QP was solved only to clarabel's reduced tolerances".into());
+        }
+        let ahat_c = crate::spectral::analyse(&grid, &x);
+        let e = problem.error_sq(&ahat_c, norm_sq);
+        let unconstrained = (error_sq / norm_sq).sqrt();
+        (x, ahat_c, e, report, Some(unconstrained), weighted)
+    };
     let t_solve = ms(t2);
     let t3 = Instant::now();
     let residual = if constraints.is_none() && weighted.is_none() {

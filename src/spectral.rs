@@ -599,55 +599,61 @@ impl<'a> SpectralProblem<'a> {
         d
     }
 
-    /// $d_{mn} = \kappa_{mn}\hat a_{j(m)l(n)}$ into a new $M\times M$ matrix.
-    pub fn spread(&self, ahat: &[f64]) -> Mat<f64> {
+    /// Column $n$ of $d_{mn} = \kappa_{mn}\hat a_{j(m)l(n)}$ into `out` ($M_x$ values) without forming
+    /// the matrix; false (and `out` untouched) for a column of no class. `row` caches the
+    /// class's spread row between calls (start it as `(vec![], usize::MAX)`).
+    pub(crate) fn spread_column(
+        &self,
+        ahat: &[f64],
+        n: usize,
+        row: &mut (Vec<f64>, usize),
+        out: &mut [f64],
+    ) -> bool {
         let dx = self.grid.nx;
-        let (mx, my) = (self.kappa.nrows(), self.kappa.ncols());
-        let mut d = Mat::<f64>::zeros(mx, my);
-        let mut arow = vec![0.0; mx];
-        let mut last = usize::MAX;
-        for n in 0..my {
-            let Some((l, _)) = self.class_y[n] else {
-                continue;
-            };
-            if l != last {
-                arow.fill(0.0);
-                spread_row(&ahat[(l - 1) * dx..l * dx], &self.runs, &mut arow);
-                last = l;
-            }
-            let k = self.kappa.col_as_slice(n);
-            for ((v, a), kk) in d.col_as_slice_mut(n).iter_mut().zip(&arow).zip(k) {
-                *v = a * kk;
-            }
+        let Some((l, _)) = self.class_y[n] else {
+            return false;
+        };
+        let mx = self.kappa.nrows();
+        if row.1 != l || row.0.len() != mx {
+            row.0.clear();
+            row.0.resize(mx, 0.0);
+            spread_row(&ahat[(l - 1) * dx..l * dx], &self.runs, &mut row.0);
+            row.1 = l;
         }
-        d
+        for ((v, a), k) in out.iter_mut().zip(&row.0).zip(self.kappa.col_as_slice(n)) {
+            *v = a * k;
+        }
+        true
     }
 
-    /// The adjoint of [`SpectralProblem::spread`]: $\sum_{\text{class}}\kappa_{mn}c_{mn}$ per
-    /// class, for an $M\times M$ array `c`.
-    pub fn gather(&self, c: &Mat<f64>) -> Vec<f64> {
+    /// The adjoint of [`SpectralProblem::spread_column`], a column at a time: adds
+    /// $\sum_{m\in\text{class}}\kappa_{mn}c_m$ for column $n$ of an $M_x\times M_y$ array (`col`,
+    /// $M_x$ values) to its classes in `out`; [`SpectralProblem::gather_gauge`] finishes the
+    /// sum.
+    pub(crate) fn gather_column(&self, n: usize, col: &[f64], out: &mut [f64]) {
         let dx = self.grid.nx;
-        let mut out = vec![0.0; self.sums.numer.len()];
-        for n in 0..self.kappa.ncols().min(c.ncols()) {
-            let Some((l, _)) = self.class_y[n] else {
-                continue;
-            };
-            let row = &mut out[(l - 1) * dx..l * dx];
-            let (k, cc) = (self.kappa.col_as_slice(n), c.col_as_slice(n));
-            for r in &self.runs {
-                for t in 0..r.len {
-                    let j = if r.ascending { r.j0 + t } else { r.j0 - t };
-                    let m = r.m0 + t;
-                    if m < cc.len() {
-                        row[j] += k[m] * cc[m];
-                    }
+        let Some((l, _)) = self.class_y[n] else {
+            return;
+        };
+        let row = &mut out[(l - 1) * dx..l * dx];
+        let k = self.kappa.col_as_slice(n);
+        for r in &self.runs {
+            for t in 0..r.len {
+                let j = if r.ascending { r.j0 + t } else { r.j0 - t };
+                let m = r.m0 + t;
+                if m < col.len() {
+                    row[j] += k[m] * col[m];
                 }
             }
         }
+    }
+
+    /// Zeroes the gauge classes ($j = 0$) of a gathered vector.
+    pub(crate) fn gather_gauge(&self, out: &mut [f64]) {
+        let dx = self.grid.nx;
         for l in 0..self.grid.ny {
             out[l * dx] = 0.0;
         }
-        out
     }
 
     #[cfg(test)]

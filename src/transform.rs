@@ -97,6 +97,146 @@ fn dst1_paired(data: &mut [f64], len: usize) {
     }
 }
 
+/// DCT-II, DST-II, DCT-III or DST-III of every row, two rows per complex FFT of the row
+/// length (rustdct's conversion spends one on every row).
+///
+/// DCT-II (Makhoul): with $v_m = x_{2m}$, $v_{N-1-m} = x_{2m+1}$ and $V = \mathrm{FFT}(v)$,
+/// $X_k = \operatorname{Re}(\omega_kV_k)$, $\omega_k = e^{-i\pi k/2N}$. Two real rows $a$, $b$
+/// share the FFT of $v_a + iv_b = Z$: $V_a = \tfrac12(Z_k + \bar Z_{N-k})$,
+/// $V_b = -\tfrac i2(Z_k - \bar Z_{N-k})$.
+/// DCT-III is the transpose of DCT-II with $x_0$ halved: the FFT of
+/// $h_k = \tfrac12\omega_k(x_k + ix_{N-k})$ ($h_0 = \tfrac12x_0$), read back in the order of
+/// $v$. $h$ is Hermitian ($h_{N-k} = \bar h_k$), so its FFT is real and two rows share one
+/// as $h_a + ih_b$.
+/// DST-II of $x$ is DCT-II of $(-1)^ix_i$ read backwards; DST-III of $x$ is $(-1)^k$ times
+/// DCT-III of $x$ reversed.
+fn type23_paired(data: &mut [f64], len: usize, kind: Kind) {
+    use rustdct::rustfft::{num_complex::Complex, FftPlanner};
+    let n = len;
+    let fft = FftPlanner::<f64>::new().plan_fft_forward(n);
+    let scratch_len = fft.get_inplace_scratch_len();
+    let tw: Vec<Complex<f64>> = (0..n)
+        .map(|k| {
+            let t = std::f64::consts::PI * k as f64 / (2 * n) as f64;
+            Complex::new(t.cos(), -t.sin())
+        })
+        .collect();
+    let dst = matches!(kind, Kind::Dst2 | Kind::Dst3);
+    let type2 = matches!(kind, Kind::Dct2 | Kind::Dst2);
+    let work = |pair: &mut [f64], state: &mut State| {
+        let (buf, scratch, zero) = state;
+        let (a, b) = pair.split_at_mut(n.min(pair.len()));
+        // a lone last row is paired with zeros
+        let b: &mut [f64] = if b.is_empty() {
+            zero.clear();
+            zero.resize(n, 0.0);
+            zero
+        } else {
+            b
+        };
+        // every entry of buf is written before the FFT reads it
+        buf.resize(n, Complex::new(0.0, 0.0));
+        match (type2, dst) {
+            (true, false) => type2_pair::<false>(a, b, buf, scratch, &*fft, &tw),
+            (true, true) => type2_pair::<true>(a, b, buf, scratch, &*fft, &tw),
+            (false, false) => type3_pair::<false>(a, b, buf, scratch, &*fft, &tw),
+            (false, true) => type3_pair::<true>(a, b, buf, scratch, &*fft, &tw),
+        }
+    };
+    type State = (Vec<Complex<f64>>, Vec<Complex<f64>>, Vec<f64>);
+    let init = || -> State {
+        (
+            Vec::with_capacity(n),
+            vec![Complex::new(0.0, 0.0); scratch_len],
+            Vec::new(),
+        )
+    };
+    if data.len() >= PARALLEL_MIN {
+        data.par_chunks_mut(2 * len)
+            .for_each_init(init, |state, pair| work(pair, state));
+    } else {
+        let mut state = init();
+        for pair in data.chunks_mut(2 * len) {
+            work(pair, &mut state);
+        }
+    }
+}
+
+type Cx = rustdct::rustfft::num_complex::Complex<f64>;
+
+/// DCT-II (DST-II with `DST`) of the rows `a` and `b` through one FFT ([`type23_paired`]).
+fn type2_pair<const DST: bool>(
+    a: &mut [f64],
+    b: &mut [f64],
+    buf: &mut [Cx],
+    scratch: &mut [Cx],
+    fft: &dyn rustdct::rustfft::Fft<f64>,
+    tw: &[Cx],
+) {
+    let n = a.len();
+    // DST-II: the odd-indexed inputs change sign
+    let odd = if DST { -1.0 } else { 1.0 };
+    for m in 0..n.div_ceil(2) {
+        buf[m] = Cx::new(a[2 * m], b[2 * m]);
+    }
+    for m in 0..n / 2 {
+        buf[n - 1 - m] = Cx::new(odd * a[2 * m + 1], odd * b[2 * m + 1]);
+    }
+    fft.process_with_scratch(buf, scratch);
+    // DST-II reads the spectrum backwards
+    let at = |k: usize| if DST { n - 1 - k } else { k };
+    a[at(0)] = buf[0].re;
+    b[at(0)] = buf[0].im;
+    // V_a, V_b are Hermitian: entries k and N - k from one pair of FFT values, and
+    // Re(w_{N-k} conj(V)) = -Im(w_k V)
+    for k in 1..=n / 2 {
+        let (z, zc) = (buf[k], buf[n - k].conj());
+        let wa = tw[k] * ((z + zc) * 0.5);
+        let wb = tw[k] * ((z - zc) * Cx::new(0.0, -0.5));
+        a[at(k)] = wa.re;
+        b[at(k)] = wb.re;
+        if n - k != k {
+            a[at(n - k)] = -wa.im;
+            b[at(n - k)] = -wb.im;
+        }
+    }
+}
+
+/// DCT-III (DST-III with `DST`) of the rows `a` and `b` through one FFT ([`type23_paired`]).
+fn type3_pair<const DST: bool>(
+    a: &mut [f64],
+    b: &mut [f64],
+    buf: &mut [Cx],
+    scratch: &mut [Cx],
+    fft: &dyn rustdct::rustfft::Fft<f64>,
+    tw: &[Cx],
+) {
+    let n = a.len();
+    // DST-III: the DCT-III of the reversed row
+    let u = |j: usize| if DST { n - 1 - j } else { j };
+    buf[0] = Cx::new(0.5 * a[u(0)], 0.5 * b[u(0)]);
+    for k in 1..=n / 2 {
+        let ha = tw[k] * Cx::new(a[u(k)], a[u(n - k)]) * 0.5;
+        let hb = tw[k] * Cx::new(b[u(k)], b[u(n - k)]) * 0.5;
+        buf[k] = Cx::new(ha.re - hb.im, ha.im + hb.re);
+        if n - k != k {
+            // h_{N-k} = conj(h_k)
+            buf[n - k] = Cx::new(ha.re + hb.im, hb.re - ha.im);
+        }
+    }
+    fft.process_with_scratch(buf, scratch);
+    // in the order of v; DST-III: the odd-indexed outputs change sign
+    let odd = if DST { -1.0 } else { 1.0 };
+    for m in 0..n.div_ceil(2) {
+        a[2 * m] = buf[m].re;
+        b[2 * m] = buf[m].im;
+    }
+    for m in 0..n / 2 {
+        a[2 * m + 1] = odd * buf[n - 1 - m].re;
+        b[2 * m + 1] = odd * buf[n - 1 - m].im;
+    }
+}
+
 /// Applies `kind` in place to every row (of `len` values) of `data`.
 pub(crate) fn rows(data: &mut [f64], len: usize, kind: Kind) {
     if len == 0 || data.is_empty() {
@@ -111,16 +251,7 @@ pub(crate) fn rows(data: &mut [f64], len: usize, kind: Kind) {
             let n = p.get_scratch_len();
             for_rows(data, len, n, |r, s| p.process_dct1_with_scratch(r, s));
         }
-        Kind::Dct2 | Kind::Dct3 | Kind::Dst2 | Kind::Dst3 => {
-            let p = planner.plan_dct2(len);
-            let n = p.get_scratch_len();
-            match kind {
-                Kind::Dct2 => for_rows(data, len, n, |r, s| p.process_dct2_with_scratch(r, s)),
-                Kind::Dct3 => for_rows(data, len, n, |r, s| p.process_dct3_with_scratch(r, s)),
-                Kind::Dst2 => for_rows(data, len, n, |r, s| p.process_dst2_with_scratch(r, s)),
-                _ => for_rows(data, len, n, |r, s| p.process_dst3_with_scratch(r, s)),
-            }
-        }
+        Kind::Dct2 | Kind::Dct3 | Kind::Dst2 | Kind::Dst3 => type23_paired(data, len, kind),
     }
 }
 
@@ -207,6 +338,39 @@ mod tests {
                     assert!(
                         (a - b).abs() < 1e-12 * n as f64,
                         "{kind:?} n={n}: {a} vs {b}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn paired_rows_match_rustdct_row_by_row_in_parallel_too() {
+        // an odd number of rows (the last one alone) above PARALLEL_MIN, even and odd lengths
+        for n in [96usize, 97] {
+            let nrows = 351;
+            assert!(n * nrows >= PARALLEL_MIN);
+            for kind in [Kind::Dct2, Kind::Dct3, Kind::Dst2, Kind::Dst3] {
+                let mut data: Vec<f64> = (0..n * nrows)
+                    .map(|i| (((i * 7919) % 1013) as f64 / 1013.0 - 0.5) * (1.0 + (i % 5) as f64))
+                    .collect();
+                let mut want = data.clone();
+                let p = DctPlanner::<f64>::new().plan_dct2(n);
+                let mut s = vec![0.0; p.get_scratch_len()];
+                for r in want.chunks_mut(n) {
+                    match kind {
+                        Kind::Dct2 => p.process_dct2_with_scratch(r, &mut s),
+                        Kind::Dct3 => p.process_dct3_with_scratch(r, &mut s),
+                        Kind::Dst2 => p.process_dst2_with_scratch(r, &mut s),
+                        _ => p.process_dst3_with_scratch(r, &mut s),
+                    }
+                }
+                rows(&mut data, n, kind);
+                let scale = want.iter().map(|v| v.abs()).fold(0.0, f64::max);
+                for (i, (a, b)) in data.iter().zip(&want).enumerate() {
+                    assert!(
+                        (a - b).abs() < 1e-13 * scale,
+                        "{kind:?} n={n} at {i}: {a} vs {b}"
                     );
                 }
             }

@@ -206,7 +206,11 @@ fn a_weight_image_counts_where_it_is_dark_and_is_reported() {
         r["rel_l2_error"].as_f64().unwrap() >= r["unconstrained_rel_l2_error"].as_f64().unwrap()
     );
     assert!(w["iterations"].as_u64().unwrap() > 0);
-    assert!(w["relative_residual"].as_f64().unwrap() < 1e-6);
+    // the solve stops on the estimated gap; the residual is what it reached
+    assert!(w["gap_estimate"].as_f64().unwrap() <= 1e-6, "{w}");
+    assert!(w["relative_residual"].as_f64().unwrap() < 1e-3, "{w}");
+    let nodes = w["quadrature_nodes"].as_array().unwrap();
+    assert!(nodes.iter().all(|g| g.as_u64().unwrap() % 280 == 0), "{w}");
     // weights with bounds: the constrained route on the weighted objective
     let out2 = scratch("weighted-bounded");
     let o = eoshape(&[
