@@ -174,6 +174,21 @@ pub enum RouteChoice {
     Splitting,
 }
 
+impl std::str::FromStr for RouteChoice {
+    type Err = Error;
+    /// `auto`, `dense` or `splitting`.
+    fn from_str(s: &str) -> Result<RouteChoice> {
+        match s {
+            "auto" => Ok(RouteChoice::Auto),
+            "dense" => Ok(RouteChoice::Dense),
+            "splitting" => Ok(RouteChoice::Splitting),
+            other => Err(crate::error::invalid(format!(
+                "unknown QP route {other:?}: auto, dense or splitting"
+            ))),
+        }
+    }
+}
+
 /// An objective $\tfrac12x^\top Px + q^\top x + 1$ the routes can solve: the spectral one,
 /// or a weighted one ([`crate::weights`]).
 pub(crate) trait Quadratic {

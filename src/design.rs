@@ -123,6 +123,12 @@ impl DesignSettings {
                     "ridge must be finite and positive (got {mu})"
                 )));
             }
+            if self.method != Method::Tikhonov {
+                return Err(invalid(format!(
+                    "a ridge is the weight of the tikhonov method; method {} would ignore it",
+                    self.method.name()
+                )));
+            }
         }
         self.constraints.validate(&self.grid)?;
         if (!self.constraints.is_empty() || self.weight.is_some())

@@ -432,6 +432,24 @@ fn refuse_with_scene(matches: &clap::ArgMatches) -> Result<()> {
     Ok(())
 }
 
+/// Refuses a design flag that its other settings would ignore: `--ridge` without
+/// `--method tikhonov`, `--tolerance` with a fixed `--modes`.
+fn refuse_ignored(matches: &clap::ArgMatches) -> Result<()> {
+    let Some(("design", sub)) = matches.subcommand() else {
+        return Ok(());
+    };
+    let value = |id: &str| sub.get_one::<String>(id).map(String::as_str);
+    if !given(sub, &["ridge"]).is_empty() && value("method") != Some("tikhonov") {
+        anyhow::bail!(
+            "--ridge is the weight of --method tikhonov: give --method tikhonov, or drop --ridge"
+        );
+    }
+    if !given(sub, &["tolerance"]).is_empty() && value("modes") != Some("auto") {
+        anyhow::bail!("--tolerance is the tolerance of --modes auto: drop it with a fixed --modes");
+    }
+    Ok(())
+}
+
 fn run() -> Result<ExitCode> {
     use clap::{CommandFactory, FromArgMatches};
     let matches = match Cli::command().try_get_matches() {
@@ -467,6 +485,7 @@ fn run() -> Result<ExitCode> {
         }
     };
     refuse_with_scene(&matches)?;
+    refuse_ignored(&matches)?;
     let cli = Cli::from_arg_matches(&matches)?;
     let _ = STDOUT.set(Stdout {
         json: cli.json,
@@ -521,9 +540,9 @@ fn run() -> Result<ExitCode> {
             let qp = eoshape::BoundedSettings {
                 active_set: !full_qp,
                 route: match (full_qp, qp_route.as_deref()) {
-                    (true, _) | (_, Some("dense")) => eoshape::RouteChoice::Dense,
-                    (_, Some("splitting")) => eoshape::RouteChoice::Splitting,
-                    _ => eoshape::RouteChoice::Auto,
+                    (true, _) => eoshape::RouteChoice::Dense,
+                    (false, Some(r)) => r.parse()?,
+                    (false, None) => eoshape::RouteChoice::Auto,
                 },
                 time_budget_s: time_budget
                     .unwrap_or(eoshape::BoundedSettings::default().time_budget_s),

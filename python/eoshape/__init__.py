@@ -118,7 +118,7 @@ def design(
     method: str = "spectral",
     modes: Union[str, int] = "auto",
     *,
-    tolerance: float = 1e-6,
+    tolerance: Optional[float] = None,
     ridge: Optional[float] = None,
     membrane: Sequence[float] = (math.pi, math.pi),
     render_points: Optional[int] = None,
@@ -144,6 +144,10 @@ def design(
     (row, col), rows in the amplitudes.csv layout (row 0 at the top); ``weight`` an array
     (row 0 at y = 0) or a path.
     """
+    if tolerance is not None and str(modes) != "auto":
+        raise ValueError(
+            f"tolerance is the tolerance of modes='auto'; modes={modes!r} would ignore it"
+        )
     arr, spec = _split_target(target)
     w_arr, w_spec = (None, None) if weight is None else _split_target(weight)
     inner = _core.design(
@@ -154,7 +158,7 @@ def design(
         None if time is None else float(time),
         str(method),
         str(modes),
-        float(tolerance),
+        1e-6 if tolerance is None else float(tolerance),
         None if ridge is None else float(ridge),
         (float(membrane[0]), float(membrane[1])),
         None if render_points is None else int(render_points),
@@ -267,9 +271,23 @@ class Scene:
     def from_toml(cls, path: Union[str, "os.PathLike[str]"]) -> "Scene":
         return cls(_core.Scene.from_toml(os.fspath(path)))
 
-    def design(self, full_qp: bool = False) -> SceneDesign:
-        """The bounded design within the hardware's limits."""
-        return SceneDesign(self._inner.design(bool(full_qp)))
+    def design(
+        self,
+        full_qp: bool = False,
+        *,
+        qp_route: Optional[str] = None,
+        time_budget: Optional[float] = None,
+    ) -> SceneDesign:
+        """The bounded design within the hardware's limits. ``qp_route``: "auto", "dense"
+        or "splitting" (the routes that may answer, as ``--qp-route``); ``time_budget``: the
+        splitting route's wall-clock seconds (``--time-budget``, 600 by default)."""
+        return SceneDesign(
+            self._inner.design(
+                bool(full_qp),
+                None if qp_route is None else str(qp_route),
+                None if time_budget is None else float(time_budget),
+            )
+        )
 
     def __reduce__(self):
         return (_restore_scene, self._inner._state())

@@ -277,21 +277,38 @@ impl Scene {
         })
     }
 
-    /// The bounded design of this device.
-    #[pyo3(signature = (full_qp=false))]
-    fn design(&self, py: Python<'_>, full_qp: bool) -> PyResult<Solved> {
+    /// The bounded design of this device: `full_qp` hands clarabel the whole QP; `qp_route`
+    /// (`auto`, `dense` or `splitting`) picks the routes that may answer; `time_budget` the
+    /// splitting route's wall-clock seconds.
+    #[pyo3(signature = (full_qp=false, qp_route=None, time_budget=None))]
+    fn design(
+        &self,
+        py: Python<'_>,
+        full_qp: bool,
+        qp_route: Option<String>,
+        time_budget: Option<f64>,
+    ) -> PyResult<Solved> {
         let scene = &self.scene;
         let d = solve(py, || {
-            let target = scene.open_target()?;
+            let route = match (full_qp, qp_route.as_deref()) {
+                (true, Some(_)) => {
+                    return Err(eoshape::Error::Invalid(
+                        "full_qp and qp_route both choose the route: give one".into(),
+                    ))
+                }
+                (true, None) => eoshape::RouteChoice::Dense,
+                (false, Some(r)) => r.parse()?,
+                (false, None) => eoshape::RouteChoice::Auto,
+            };
             let qp = eoshape::BoundedSettings {
                 active_set: !full_qp,
-                route: if full_qp {
-                    eoshape::RouteChoice::Dense
-                } else {
-                    eoshape::RouteChoice::Auto
-                },
+                route,
+                time_budget_s: time_budget
+                    .unwrap_or(eoshape::BoundedSettings::default().time_budget_s),
                 ..Default::default()
             };
+            qp.validate()?;
+            let target = scene.open_target()?;
             eoshape::design_scene_with(scene, &target, &qp)
         })?
         .map_err(err)?;

@@ -172,6 +172,23 @@ def test_scene_design_matches_cli(tmp_path):
     assert np.abs(cli_field - s.per_patch).max() <= 1e-12 * np.abs(cli_field).max()
 
 
+def test_scene_routes_match_cli(tmp_path):
+    scene = TARGETS / "step-channel.toml"
+    cli("design", "--scene", scene, "--qp-route", "splitting", "--out", tmp_path / "s")
+    cli_report = json.loads((tmp_path / "s" / "report.json").read_text())
+    s = eoshape.Scene.from_toml(scene).design(qp_route="splitting", time_budget=60)
+    assert s.report["solver"]["route"] == "splitting" == cli_report["solver"]["route"]
+    assert close(s.rel_l2_error, cli_report["rel_l2_error"])
+    dense = eoshape.Scene.from_toml(scene).design(qp_route="dense")
+    assert dense.report["solver"]["route"] != "splitting"
+    with pytest.raises(eoshape.EoshapeError, match="route"):
+        eoshape.Scene.from_toml(scene).design(qp_route="fastest")
+    with pytest.raises(eoshape.EoshapeError, match="full_qp and qp_route"):
+        eoshape.Scene.from_toml(scene).design(full_qp=True, qp_route="dense")
+    with pytest.raises(eoshape.EoshapeError, match="time_budget"):
+        eoshape.Scene.from_toml(scene).design(time_budget=-1)
+
+
 def test_sweep_rows_match_cli(tmp_path):
     cli("sweep", "bump", "--resolutions", "2..6:2", "--lambda", "0,0.1", "--out", tmp_path / "w")
     rows = eoshape.sweep("bump", resolutions="2..6:2", lam=[0.0, 0.1])
@@ -249,6 +266,11 @@ def test_errors_are_eoshape_errors(tmp_path):
         eoshape.design(np.zeros((3, 3)))
     with pytest.raises(eoshape.EoshapeError, match="method"):
         eoshape.design("bump", method="magic")
+    # settings the others would ignore
+    with pytest.raises(eoshape.EoshapeError, match="ridge"):
+        eoshape.design("bump", resolution=4, ridge=3.0)
+    with pytest.raises(ValueError, match="tolerance"):
+        eoshape.design("bump", resolution=4, modes=40, tolerance=1e-3)
     with pytest.raises(eoshape.EoshapeError):
         eoshape.Scene.from_toml(tmp_path / "missing.toml")
     # the CLI refuses the same files with one line and a non-zero exit

@@ -376,7 +376,7 @@ fn bad_shards_and_mismatched_parts_are_refused() {
 }
 
 #[test]
-fn scene_runs_refuse_the_flags_a_scene_sets() {
+fn runs_refuse_the_flags_they_would_ignore() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("o");
     let scene = repo_path("targets/step-channel.toml");
@@ -417,6 +417,45 @@ fn scene_runs_refuse_the_flags_a_scene_sets() {
         "--time does not apply with --scene",
     );
     assert!(!out.exists());
+    // flags the other settings of a plain design would ignore
+    for (extra, want) in [
+        (
+            &["--ridge", "3"][..],
+            "--ridge is the weight of --method tikhonov",
+        ),
+        (
+            &["--method", "gauge", "--ridge", "3"][..],
+            "--ridge is the weight of --method tikhonov",
+        ),
+        (
+            &["--modes", "40", "--tolerance", "1e-3"][..],
+            "--tolerance is the tolerance of --modes auto",
+        ),
+    ] {
+        let mut a = vec!["design", "bump", "--resolution", "4", "--out", s(&out)];
+        a.extend_from_slice(extra);
+        one_line_error(&eoshape(&a), want);
+        assert!(!out.exists());
+    }
+    // and what they apply to runs
+    let o = eoshape(&[
+        "design",
+        "bump",
+        "--resolution",
+        "4",
+        "--method",
+        "tikhonov",
+        "--ridge",
+        "3",
+        "--modes",
+        "auto",
+        "--tolerance",
+        "1e-4",
+        "--out",
+        s(&out),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 #[test]

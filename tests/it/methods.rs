@@ -122,6 +122,17 @@ fn tikhonov_reports_its_weight_and_trades_error_for_amplitude() {
         ..DesignSettings::default()
     };
     assert!(design(&t, &bad).is_err());
+    // a ridge another method would ignore is refused, naming the method
+    let ignored = DesignSettings {
+        ridge: Some(1e-8),
+        ..DesignSettings::default()
+    };
+    let e = design(&t, &ignored).err().map(|e| e.to_string());
+    assert!(
+        e.as_deref()
+            .is_some_and(|e| e.contains("ridge") && e.contains("spectral")),
+        "{e:?}"
+    );
 }
 
 #[test]
