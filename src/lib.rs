@@ -25,91 +25,87 @@
 //!   recursion) and the design of shape sequences ([`design_sequence`]);
 //! - physical [`Scene`]s in SI units and their bounded design ([`design_scene`]: an
 //!   active-set reduction, clarabel on the free patches, a certificate on the full QP).
+//!
+//! The source is laid out by the paper's layers, each using only those before it:
+//! `model` (§2–3: basis, patches, fields, the forward map, drives) → `target` (images,
+//! arrays, exact sine coefficients) → `problem` (§5: Gram matrices, the spectral
+//! decoupling, the spectral and weighted quadratic forms, the constraints) → `solvers` (the
+//! dense family, the active-set, conic and splitting routes) → `axisym` (§6, the nonlinear
+//! axisymmetric regime) → `design` (the design, scenes and their bounded design, designs in
+//! time) → `studies` (sweeps, stability) → `plot` (charts and pictures, the studies' charts
+//! among them) → `io` (output folders, reading designs back). One exception: the forward
+//! model's grid drives in time (`model::timeline`) use the aliasing of the uniform grid
+//! from `problem::spectral`. `error`, `resources` (the memory model, thread choices),
+//! `provenance`, `transform` (fast trigonometric transforms) and `huge_pages` serve every
+//! layer.
 
-mod active_set;
-mod arrays;
 pub mod axisym;
-mod basis;
-mod bounded;
-mod chart;
-mod constrained;
-mod constraints;
 mod design;
-mod drive;
 mod error;
-mod field;
-mod forward;
-mod gram;
 mod huge_pages;
-mod methods;
-mod operator;
-mod output;
-mod patches;
-mod pictures;
+mod io;
+mod model;
+mod plot;
+mod problem;
 mod provenance;
-mod qp;
-mod quadrature;
-mod readback;
-mod render;
 mod resources;
-mod scene;
-mod sequence;
-mod solve;
-mod spec;
-pub mod spectral;
-mod splitting;
-mod stability;
-mod sweep;
+mod solvers;
+mod studies;
 mod target;
-mod timeline;
 mod transform;
-mod weights;
 
-pub use arrays::{is_array_path, read_array, Array2};
 pub use axisym::{
     solve_steady, solve_transient, sweep_alpha, AxisymReport, AxisymSettings, AxisymSolution,
     Forcing, Profiles,
 };
-pub use basis::{Membrane, ModalBasis};
-pub use bounded::{
+pub use design::bounded::{
     design_scene, design_scene_with, BoundedSettings, NonlinearEstimate, SceneDesign, SceneReport,
     SceneTimeScales, Validity,
 };
-pub use chart::{png as chart_png, svg as chart_svg, Panel, Series};
-pub use constrained::{ActiveConstraints, ConstraintReport, QpStatus, Route, RouteChoice};
-pub use constraints::{parse_stuck, parse_tie, Constraints};
-pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};
-pub use drive::{Drive, Sine, Steps};
-pub use error::{tidy_numbers, Error, Result};
-pub use field::{GridField, ModalField};
-pub use forward::{forward, forward_driven, Forward, ForwardReport, ForwardSettings, PatchSet};
-pub use huge_pages::HugePages;
-pub use output::{
-    write_axisym, write_design, write_files, write_forward, write_scene_design, write_sequence,
-    write_series, write_stability, write_sweep, write_sweep_part,
+pub use design::scene::{
+    Actuation, Fluid, Hardware, ResolutionSpec, Scaling, Scene, SceneTarget, Sheet,
 };
-pub use patches::{patch_response, Patch, PatchGrid};
-pub use pictures::{cross_sections_png, field_png};
-pub use provenance::{InputFile, Provenance};
-pub use qp::ActiveSetReport;
-pub use quadrature::quadrature_gram;
-pub use readback::{read_amplitudes, SavedDesign};
-pub use render::colour_map;
-pub use scene::{Actuation, Fluid, Hardware, ResolutionSpec, Scaling, Scene, SceneTarget, Sheet};
-pub use sequence::{
+pub use design::sequence::{
     design_sequence, travelling_targets, FrameReport, SequenceDesign, SequenceReport,
     SequenceSettings, SequenceTimings,
 };
-pub use solve::Method;
-pub use spec::{parse_numbers, parse_resolutions};
-pub use splitting::SplittingReport;
-pub use stability::{stability, stability_with, StabilityRow, StabilitySettings, StabilityStudy};
-pub use sweep::{
-    merge_parts, sweep, sweep_shard, Shard, Sweep, SweepPart, SweepRow, SweepSettings,
+pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};
+pub use error::{tidy_numbers, Error, Result};
+pub use huge_pages::HugePages;
+pub use io::output::{
+    write_axisym, write_design, write_files, write_forward, write_scene_design, write_sequence,
+    write_series, write_stability, write_sweep, write_sweep_part,
 };
-pub use target::{Target, TargetOptions};
-pub use timeline::{
+pub use io::readback::{read_amplitudes, SavedDesign};
+pub use model::basis::{Membrane, ModalBasis};
+pub use model::drive::{Drive, Sine, Steps};
+pub use model::field::{GridField, ModalField};
+pub use model::forward::{
+    forward, forward_driven, Forward, ForwardReport, ForwardSettings, PatchSet,
+};
+pub use model::patches::{patch_response, Patch, PatchGrid};
+pub use model::timeline::{
     forward_series, parse_times, Actuators, DriveGrid, SeriesRow, TimeScales, TimeSeries,
     TimeSeriesReport,
 };
-pub use weights::{Weight, WeightedReport};
+pub use plot::chart::{png as chart_png, svg as chart_svg, Panel, Series};
+pub use plot::pictures::{cross_sections_png, field_png};
+pub use plot::render::colour_map;
+pub use problem::constraints::{parse_stuck, parse_tie, Constraints};
+pub use problem::quadrature::quadrature_gram;
+pub use problem::spectral;
+pub use problem::weights::{Weight, WeightedReport};
+pub use provenance::{InputFile, Provenance};
+pub use solvers::constrained::{ActiveConstraints, ConstraintReport, QpStatus, Route, RouteChoice};
+pub use solvers::qp::ActiveSetReport;
+pub use solvers::solve::Method;
+pub use solvers::splitting::SplittingReport;
+pub use studies::spec::{parse_numbers, parse_resolutions};
+pub use studies::stability::{
+    stability, stability_with, StabilityRow, StabilitySettings, StabilityStudy,
+};
+pub use studies::sweep::{
+    merge_parts, sweep, sweep_shard, Shard, Sweep, SweepPart, SweepRow, SweepSettings,
+};
+pub use target::arrays::{is_array_path, read_array, Array2};
+pub use target::{Target, TargetOptions};

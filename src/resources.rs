@@ -79,3 +79,13 @@ pub(crate) fn ensure_fits(
         format_bytes(avail)
     )))
 }
+
+/// Parallelism for a dense factorisation of order `n`: on this class of machine the
+/// threads cost more than they save below a few thousand unknowns.
+pub(crate) fn par_for(n: usize) -> faer::Par {
+    if n <= 2048 {
+        faer::Par::Seq
+    } else {
+        faer::get_global_parallelism()
+    }
+}

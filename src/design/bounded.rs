@@ -1,0 +1,617 @@
+//! Bounded design of a physical scene: the least squares of §5 in its Gram form, with the
+//! hardware's limits as linear constraints, solved with clarabel.
+//!
+//! With $s_i = \zeta_iE_i$ the deformation is $\tilde d = -K\sum_i s_i d_i$
+//! ([`crate::design::scene`]); for a target of height $h$, $a_i = -K s_i/h$ are the dimensionless
+//! amplitudes of the core pipeline and the relative error is
+//! $f(a) = (a^\top A a - 2a^\top b + c)/c$. Scaling $s = \sigma x$ by the largest
+//! admissible $|s|$ gives the QP
+//! $$\min_x \tfrac12 x^\top P x + q^\top x,\quad P = \frac{2\kappa^2}{c}A,\quad
+//!   q = -\frac{2\kappa}{c} b,\quad \kappa = -\frac{K\sigma}{h},$$
+//! subject to
+//! - field hardware: $-1 \le x_i \le 1$ ($|E_i|\le E_{max}$ at fixed $\zeta$);
+//! - zeta hardware, field $E$ given: $\zeta_{min}E \le s_i \le \zeta_{max}E$;
+//! - zeta hardware, field free: $\zeta_{min}E \le s_i \le \zeta_{max}E$, $0 \le E \le E_{max}$,
+//!   linear in $(s, E)$;
+//! - dead patches fixed at zero (removed from the problem).
+//!
+//! The gauge is not removed: $A$ is singular along one constant per x-row, and the solver
+//! is free to shift a min-norm design row by row into the bounds at no cost. The QP is
+//! solved by `crate::solvers::qp` ([`BoundedSettings`]): a primal active-set predictor proposes
+//! which patches sit at a bound, clarabel solves the QP over the others, and a Frank–Wolfe
+//! certificate on the full problem accepts the answer or frees more patches (clarabel gets
+//! the full QP when the bounds are loose, or with [`BoundedSettings::active_set`] off). The
+//! solution is finally projected onto the bounds (an interior-point iterate may sit a hair
+//! outside).
+
+use serde::Serialize;
+use std::f64::consts::PI;
+use std::time::Instant;
+
+use crate::design::scene::{Hardware, Scaling, Scene};
+use crate::design::{DesignSettings, Modes, Resolution};
+use crate::error::{ensure_finite, invalid, Error, Result};
+use crate::model::basis::ModalBasis;
+use crate::model::field::{GridField, ModalField};
+use crate::model::patches::PatchGrid;
+use crate::problem::constraints::Limits;
+use crate::problem::operator::SpectralQuadratic;
+use crate::problem::spectral::{analyse, auto_problem, synthesise};
+use crate::problem::weights::{Weight, WeightedObjective, WeightedReport};
+use crate::solvers::constrained::{ConstraintReport, QpStatus, RouteChoice, SolveOptions};
+use crate::target::{CoefficientTable, Target};
+
+/// Validity of the linear model for this design (paper §2, eq. 2.1 and Fig. 3e).
+#[derive(Clone, Debug, Serialize)]
+pub struct Validity {
+    /// $\alpha = (\tilde d^*/l^*)^2 E_Y h_m/T$ with $(\tilde d^*/l^*)^2$ the largest squared slope.
+    pub alpha: f64,
+    /// Largest $|\tilde\nabla\tilde d|^2$ on the render grid.
+    pub slope_sq_max: f64,
+    /// Root mean square slope $\langle|\tilde\nabla\tilde d|^2\rangle^{1/2}$ on the render grid.
+    pub slope_rms: f64,
+    /// $\max|\tilde d|/h_0$.
+    pub deflection_to_gap: f64,
+    /// $\epsilon = h_0/l^*$.
+    pub epsilon: f64,
+    /// When $\alpha$ or $\max|d|/h_0$ passes 0.1: the nonlinear correction predicted by
+    /// the axisymmetric model of §6 (an estimate, see [`NonlinearEstimate`]).
+    pub nonlinear_estimate: Option<NonlinearEstimate>,
+    pub warnings: Vec<String>,
+}
+
+/// An axisymmetric estimate of how far the nonlinear sheet departs from the linear design.
+///
+/// The design's peak deflection $\tilde d_{\max}$ and its energy-weighted wavenumber
+/// $\tilde k = (\sum k^2d_{mn}^2/\sum d_{mn}^2)^{1/2}$ pose a circular membrane of radius
+/// $\tilde R = \chi_1/\tilde k$ (its first Bessel mode has that wavenumber) driven by the
+/// Bessel actuation (eq. 6.11) whose linear peak is $\tilde d_{\max}$; with
+/// $\tilde l^* = \tilde R/2$, $\alpha = (\tilde d_{\max}/\tilde l^*)^2E_Yh_m/T$ and
+/// $\beta = \tilde d_{\max}/h_0$, the steady nonlinear solution gives the ratios.
+#[derive(Clone, Debug, Serialize)]
+pub struct NonlinearEstimate {
+    /// Always "axisymmetric estimate": one circular bump of the design's scale, not the
+    /// design itself.
+    pub kind: &'static str,
+    pub alpha: f64,
+    pub beta: f64,
+    /// $\tilde R$ (m).
+    pub radius_m: f64,
+    /// Nonlinear over linear peak deflection.
+    pub deflection_ratio: f64,
+    /// Peak tension over the pre-tension.
+    pub tension_ratio: f64,
+}
+
+/// The numbers a user needs from a bounded design (`report.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct SceneReport {
+    /// Version, command line and input files (SHA-256) of the run.
+    #[serde(flatten)]
+    pub provenance: crate::provenance::Provenance,
+    pub resolution: Resolution,
+    pub hardware: Hardware,
+    pub modes: usize,
+    pub evaluation_modes: usize,
+    pub scaling: Scaling,
+    /// Dimensionless time $t/t^*$, null at steady state.
+    pub time: Option<f64>,
+    /// s.
+    pub time_s: Option<f64>,
+    /// m.
+    pub target_height: f64,
+    pub rel_l2_error: f64,
+    /// The error of the unbounded (minimum-norm) design of the same scene.
+    pub unbounded_rel_l2_error: f64,
+    /// Patches at a bound.
+    pub bounds_active: usize,
+    pub patches: usize,
+    pub dead_patches: usize,
+    /// m: extremes of the bounded design's deformation on the render grid.
+    pub deformation_max: f64,
+    pub deformation_min: f64,
+    /// V/m: the shared field (zeta hardware).
+    pub shared_field: Option<f64>,
+    /// V/m (field hardware) or V (zeta hardware): per-patch extremes.
+    pub per_patch_min: f64,
+    pub per_patch_max: f64,
+    /// V/m (field hardware) or V (zeta hardware) the unbounded design would need at most.
+    pub unbounded_per_patch_max_abs: f64,
+    /// The constrained solve: route, status, iterations, what binds, the certificate.
+    pub solver: ConstraintReport,
+    /// With a weight (`[target] weight`): the weighted error of the bounded design and of
+    /// the unbounded one.
+    pub weighted: Option<WeightedReport>,
+    pub validity: Validity,
+    /// How fast the device can move (paper §4), in seconds.
+    pub time_scales_s: SceneTimeScales,
+    pub warnings: Vec<String>,
+    pub total_ms: f64,
+}
+
+/// The modal time scales of a device in seconds: the broad part of a shape is the slow
+/// part; a patch-sized feature follows fast but weakly.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct SceneTimeScales {
+    /// $t^*/F(1,1)$: how long the broadest mode takes to settle (s).
+    pub slowest_s: f64,
+    /// $t^*/F(k_p)$ for a feature one patch wide (s).
+    pub patch_scale_s: f64,
+    /// That feature's steady amplitude per unit slip over the broadest mode's.
+    pub amplitude_ratio: f64,
+    /// The drive frequency (rad/s) above which the broadest mode falls behind (gain
+    /// $1/\sqrt2$, lag 45°): $F(1,1)/t^*$.
+    pub slowest_corner_rad_s: f64,
+}
+
+/// A bounded design of a scene.
+#[derive(Clone, Debug)]
+pub struct SceneDesign {
+    pub grid: PatchGrid,
+    pub hardware: Hardware,
+    /// Per patch $\zeta_iE_i$ (V²/m), index $qD_x + p$.
+    pub slip_products: Vec<f64>,
+    /// Per patch field (V/m, field hardware) or zeta potential (V, zeta hardware).
+    pub per_patch: Vec<f64>,
+    /// The deformation in metres.
+    pub deformation: ModalField,
+    /// The deformation in metres on the render grid.
+    pub rendered: GridField,
+    pub report: SceneReport,
+}
+
+impl SceneDesign {
+    /// `field.csv` or `zeta.csv`.
+    pub fn per_patch_file(&self) -> &'static str {
+        match self.hardware {
+            Hardware::Field => "field.csv",
+            Hardware::Zeta => "zeta.csv",
+        }
+    }
+
+    /// The per-patch values in the amplitudes.csv layout (top row first).
+    pub fn per_patch_csv(&self) -> String {
+        crate::design::grid_csv(&self.grid, &self.per_patch)
+    }
+}
+
+/// How the QP of a scene is solved.
+///
+/// With `active_set` (the default): a primal active-set method for bounded-variable least
+/// squares in Gram form (Stark & Parker 1995) proposes which patches sit at which bound;
+/// clarabel solves the QP over the other patches (and the shared field, when free) with
+/// those held; the Frank–Wolfe gap
+/// $G = g^\top x - \min_{y\ \text{admissible}} g^\top y \ge f(x) - f^*$, $g = Px + q$, of
+/// the full problem certifies the answer, and while $G >$ `gap_rel`$\,f$ the held patches
+/// that contribute to $G$ are freed and clarabel solves again. When the predictor would
+/// free more than a quarter of the patches or spend more than half a dense factorisation
+/// of $P$ (loose bounds), when the rounds would free more than half, or after six rounds,
+/// clarabel gets the full QP. The answer is the same optimum either way; the report's
+/// `solver.active_set` says which route ran.
+#[derive(Clone, Debug, Serialize)]
+pub struct BoundedSettings {
+    /// Reduce the QP to the patches an active-set predictor leaves free and certify the
+    /// answer on the full problem (the default); `false` hands clarabel the full QP.
+    pub active_set: bool,
+    /// Relative optimality asked of the answer: the Frank–Wolfe gap (an upper bound on how
+    /// much lower the squared relative error could go) at most `gap_rel` times it.
+    pub gap_rel: f64,
+    /// Which routes may answer: by default the dense ones at small sizes and the splitting
+    /// route ([`crate::Route::Splitting`]) where it is faster or the only one that fits.
+    pub route: RouteChoice,
+    /// Wall-clock seconds the splitting route may take before it stops short (an error
+    /// naming what it reached; nothing is written).
+    pub time_budget_s: f64,
+}
+
+impl Default for BoundedSettings {
+    fn default() -> Self {
+        BoundedSettings {
+            active_set: true,
+            gap_rel: 1e-8,
+            route: RouteChoice::Auto,
+            time_budget_s: 600.0,
+        }
+    }
+}
+
+impl BoundedSettings {
+    pub fn validate(&self) -> Result<()> {
+        if !(self.gap_rel.is_finite() && (1e-14..=1e-2).contains(&self.gap_rel)) {
+            return Err(invalid(format!(
+                "gap_rel must lie in [1e-14, 1e-2], got {}",
+                self.gap_rel
+            )));
+        }
+        if !(self.time_budget_s.is_finite() && self.time_budget_s > 0.0) {
+            return Err(invalid(format!(
+                "time_budget_s must be finite and positive, got {}",
+                self.time_budget_s
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Designs the bounded actuation of `scene` for `target` with the default
+/// [`BoundedSettings`].
+pub fn design_scene(scene: &Scene, target: &Target) -> Result<SceneDesign> {
+    design_scene_with(scene, target, &BoundedSettings::default())
+}
+
+/// Designs the bounded actuation of `scene` for `target`.
+pub fn design_scene_with(
+    scene: &Scene,
+    target: &Target,
+    qp_settings: &BoundedSettings,
+) -> Result<SceneDesign> {
+    scene.validate()?;
+    target.validate()?;
+    qp_settings.validate()?;
+    let start = Instant::now();
+    let scaling = scene.scaling();
+    let grid = scene.actuation.resolution.grid();
+    let time = scene.target.time.map(|t| t / scaling.t_star);
+    let settings = DesignSettings {
+        grid,
+        modes: Modes::default(),
+        lambda: scaling.lambda,
+        time,
+        membrane: scaling.membrane,
+        ..DesignSettings::default()
+    };
+    // the unbounded (minimum-norm) spectral design and its automatic modes: the same
+    // problem then carries the bounded one
+    settings.validate()?;
+    let membrane = scaling.membrane;
+    let norm_sq = crate::design::target_norm_sq(target, &membrane)?;
+    let table = CoefficientTable::new(target, &membrane);
+    let tolerance = match settings.modes {
+        Modes::Auto { tolerance } => tolerance,
+        Modes::Fixed(_) => 1e-6,
+    };
+    let basis = ModalBasis {
+        membrane,
+        modes_x: 2 * grid.nx.max(grid.ny),
+        modes_y: 2 * grid.nx.max(grid.ny),
+        lambda: scaling.lambda,
+        time,
+    };
+    let check = |m: usize| {
+        crate::resources::ensure_fits(
+            "modes",
+            m,
+            &|mm| crate::problem::spectral::bytes_for(&grid, mm),
+            "the bounded design",
+        )
+    };
+    let choice = auto_problem(&grid, &basis, &table, norm_sq, tolerance, &check)?;
+    let mut warnings = Vec::new();
+    if choice.error_change > tolerance {
+        warnings.push(format!(
+            "spectral: the error moved by {:.1e} (relative) over the last doubling of the modes, more than the tolerance {tolerance:.0e}",
+            choice.error_change
+        ));
+    }
+    let unbounded = synthesise(&grid, &choice.ahat);
+    let unbounded_rel_l2_error = (choice.error_sq / norm_sq).sqrt();
+    let problem = choice.problem;
+    let m = problem.basis.modes_x;
+
+    let act = &scene.actuation;
+    let k = scaling.deformation_factor;
+    let h = scene.target.height;
+    // sigma: the slip scale; (lo, hi): the box of x = s / sigma; alpha: per-patch value of x
+    let (sigma, lo, hi, alpha, homogeneous) = match act.hardware {
+        Hardware::Field => {
+            let zeta = act.zeta.unwrap_or_default();
+            let sigma = zeta.abs() * act.field_max;
+            (sigma, -1.0, 1.0, sigma / zeta, false)
+        }
+        Hardware::Zeta => {
+            let (zmin, zmax) = (
+                act.zeta_min.unwrap_or_default(),
+                act.zeta_max.unwrap_or_default(),
+            );
+            let zabs = zmin.abs().max(zmax.abs());
+            if zabs == 0.0 {
+                return Err(invalid(
+                    "zeta_min = zeta_max = 0: no patch can drive a slip",
+                ));
+            }
+            match act.field {
+                Some(e) => (zabs * e, zmin / zabs, zmax / zabs, zabs, false),
+                None => (zabs * act.field_max, zmin / zabs, zmax / zabs, zabs, true),
+            }
+        }
+    };
+    let unit = match act.hardware {
+        Hardware::Field => " V/m",
+        Hardware::Zeta => " V",
+    };
+    let kappa = -k * sigma / h;
+    // the design works in x = s / sigma with deformations kappa * (response): a ratio
+    // beyond double precision's range cannot be designed, only refused
+    if !(kappa.is_finite() && (1e-150..=1e150).contains(&kappa.abs())) {
+        return Err(Error::NonFinite(format!(
+            "the hardware's largest slip moves the sheet by {:.3e} m per unit of response against target.height = {h:.3e} m, a ratio of {:.3e} outside [1e-150, 1e150] that double precision cannot design; check fluid.permittivity, fluid.gap, sheet.tension, the field or zeta bounds and target.height",
+            (k * sigma).abs(),
+            kappa.abs()
+        )));
+    }
+    let dead: Vec<usize> = scene
+        .dead_patches()
+        .iter()
+        .map(|(p, q)| q * grid.nx + p)
+        .collect();
+    let limits = Limits::new(
+        &grid,
+        &act.constraints(),
+        alpha,
+        unit,
+        lo,
+        hi,
+        &dead,
+        homogeneous,
+    )?;
+    let opts = SolveOptions {
+        gap_rel: qp_settings.gap_rel,
+        active_set: qp_settings.active_set,
+        choice: qp_settings.route,
+        time_budget: std::time::Duration::from_secs_f64(qp_settings.time_budget_s),
+    };
+    let (sol, weighted) = match scene.weight_path() {
+        None => {
+            let op =
+                SpectralQuadratic::new(&grid, &problem.sums, membrane.parseval(), norm_sq, kappa);
+            (
+                crate::solvers::constrained::solve(&op, &limits, opts)?,
+                None,
+            )
+        }
+        Some(path) => {
+            // the weighted objective over the scene's modes, in the scaled slips
+            let weight = Weight::open(&path.to_string_lossy())?;
+            let mut op = WeightedObjective::new(&problem, target, &weight, &membrane)?;
+            op.kappa = kappa;
+            let sol = crate::solvers::constrained::solve(&op, &limits, opts)?;
+            let amp: Vec<f64> = sol.x.iter().map(|v| kappa * v).collect();
+            let error_sq = op.weighted_error_sq(&amp);
+            let report = WeightedReport {
+                weighted_rel_l2_error: error_sq.max(0.0).sqrt(),
+                weighted_error_uncertainty: op.error_uncertainty(&amp, error_sq),
+                unweighted_design_weighted_error: op.weighted_error_sq(&unbounded).max(0.0).sqrt(),
+                iterations: None,
+                refinements: None,
+                relative_residual: None,
+                gap_estimate: None,
+                solve_modes: m,
+                quadrature_nodes: [op.nodes.0, op.nodes.1],
+            };
+            (sol, Some(report))
+        }
+    };
+    if sol.report.status == QpStatus::AlmostSolved {
+        warnings.push("the QP was solved only to clarabel's reduced tolerances".into());
+    }
+    if let Some(a) = &sol.report.active_set {
+        let certified = qp_settings.gap_rel * a.objective;
+        if !a.full_qp && a.optimality_gap > certified {
+            warnings.push(format!(
+                "the bounded design is certified optimal only to {:.1e} in the squared relative error (asked {certified:.1e})",
+                a.optimality_gap
+            ));
+        }
+    }
+    let (x, e) = (&sol.x, sol.e);
+    let slip: Vec<f64> = x.iter().map(|v| sigma * v).collect();
+    let amp: Vec<f64> = x.iter().map(|v| kappa * v).collect();
+    let ahat = analyse(&grid, &amp);
+    let error_sq = problem.error_sq(&ahat, norm_sq);
+    let coeffs = problem.into_deformation(&ahat);
+
+    let shared_field = match act.hardware {
+        Hardware::Zeta if homogeneous => Some(e * act.field_max),
+        Hardware::Zeta => act.field,
+        Hardware::Field => None,
+    };
+    let scale_e = if homogeneous { e } else { 1.0 };
+    let (lo_b, hi_b) = (lo * scale_e, hi * scale_e);
+    let span = (hi_b - lo_b).abs();
+    let dead_set: std::collections::BTreeSet<usize> = dead.iter().copied().collect();
+    let bounds_active = (0..grid.len())
+        .filter(|i| !dead_set.contains(i))
+        .filter(|&i| {
+            let tol = 1e-6 * span.max(f64::MIN_POSITIVE);
+            (x[i] - lo_b).abs() <= tol || (hi_b - x[i]).abs() <= tol
+        })
+        .count();
+    let per_patch: Vec<f64> = match act.hardware {
+        Hardware::Field => slip.iter().map(|s| s / act.zeta.unwrap_or(1.0)).collect(),
+        Hardware::Zeta => {
+            let field = shared_field.unwrap_or(act.field_max);
+            if field > 0.0 {
+                slip.iter().map(|s| s / field).collect()
+            } else {
+                warnings.push("the design chose a zero shared field: nothing moves".into());
+                vec![0.0; slip.len()]
+            }
+        }
+    };
+    let unbounded_divisor = match act.hardware {
+        Hardware::Field => act.zeta.unwrap_or(1.0),
+        Hardware::Zeta => shared_field.unwrap_or(act.field_max),
+    };
+    let unbounded_per_patch_max_abs = unbounded
+        .iter()
+        .map(|a| (-h * a / k / unbounded_divisor).abs())
+        .fold(0.0, f64::max);
+
+    // metres
+    let deformation = ModalField {
+        membrane,
+        coeffs: {
+            let mut c = coeffs;
+            c *= faer::Scale(h);
+            c
+        },
+    };
+    let n_render = settings.render_nodes();
+    let rendered = deformation.evaluate(n_render, n_render);
+    let first_bad = |v: &[f64]| v.iter().copied().find(|x| !x.is_finite()).unwrap_or(0.0);
+    ensure_finite(
+        "the scene design",
+        "the device's scales are beyond double precision",
+        &[
+            ("rel_l2_error", (error_sq / norm_sq).sqrt()),
+            ("a per-patch value", first_bad(&per_patch)),
+            ("the deformation", first_bad(&rendered.values)),
+        ],
+    )?;
+    let validity = validity(&scaling, &deformation, &rendered, n_render);
+    warnings.extend(validity.warnings.iter().cloned());
+    let ts = crate::model::timeline::TimeScales::of_grid(&scaling.membrane, scaling.lambda, &grid);
+    let time_scales_s = SceneTimeScales {
+        slowest_s: ts.slowest * scaling.t_star,
+        patch_scale_s: ts.patch_scale * scaling.t_star,
+        amplitude_ratio: ts.amplitude_ratio,
+        slowest_corner_rad_s: 1.0 / (ts.slowest * scaling.t_star),
+    };
+    let report = SceneReport {
+        provenance: crate::provenance::Provenance::default(),
+        time_scales_s,
+        resolution: Resolution(grid),
+        hardware: act.hardware,
+        modes: m,
+        evaluation_modes: m,
+        scaling,
+        time,
+        time_s: scene.target.time,
+        target_height: h,
+        rel_l2_error: (error_sq / norm_sq).sqrt(),
+        unbounded_rel_l2_error,
+        bounds_active,
+        patches: grid.len(),
+        dead_patches: dead_set.len(),
+        deformation_max: rendered.max(),
+        deformation_min: rendered.min(),
+        shared_field,
+        per_patch_min: per_patch.iter().copied().fold(f64::INFINITY, f64::min),
+        per_patch_max: per_patch.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        unbounded_per_patch_max_abs,
+        solver: sol.report,
+        weighted,
+        validity,
+        warnings,
+        total_ms: start.elapsed().as_secs_f64() * 1e3,
+    };
+    Ok(SceneDesign {
+        grid,
+        hardware: act.hardware,
+        slip_products: slip,
+        per_patch,
+        deformation,
+        rendered,
+        report,
+    })
+}
+
+/// $\alpha$, slopes, deflection and $\epsilon$ of a deformation in metres.
+fn validity(scaling: &Scaling, d: &ModalField, rendered: &GridField, n: usize) -> Validity {
+    // |grad d~|^2 = |grad_x d~|^2 / l*^2 in the dimensionless coordinates
+    let g2 = d.gradient_sq(n, n);
+    let inv = 1.0 / (scaling.l_star * scaling.l_star);
+    let slope_sq_max = g2.max() * inv;
+    let slope_rms = (g2.values.iter().sum::<f64>() / g2.values.len() as f64 * inv).sqrt();
+    let alpha = slope_sq_max * scaling.stretching_modulus / scaling.tension;
+    let dmax = rendered.max().abs().max(rendered.min().abs());
+    let deflection_to_gap = dmax / scaling.gap;
+    let mut warnings = Vec::new();
+    if alpha > 0.1 {
+        warnings.push(format!(
+            "alpha = {alpha:.3} > 0.1: the tension this deformation induces is not small against the pre-tension, so the linear model (2.13) does not hold"
+        ));
+    }
+    if deflection_to_gap > 0.1 {
+        warnings.push(format!(
+            "max |d| / h0 = {deflection_to_gap:.3} > 0.1: the deformation is not small against the film, so the linearised Reynolds equation does not hold"
+        ));
+    }
+    if scaling.epsilon > 0.1 {
+        warnings.push(format!(
+            "epsilon = h0 / l* = {:.3} > 0.1: the film is not thin against the sheet, so lubrication theory does not hold",
+            scaling.epsilon
+        ));
+    }
+    let nonlinear_estimate = if alpha > 0.1 || deflection_to_gap > 0.1 {
+        match nonlinear_estimate(scaling, d, dmax) {
+            Ok(e) => {
+                warnings.push(format!(
+                    "axisymmetric estimate of the nonlinear sheet (alpha = {:.3e}, beta = {:.3}): the peak deflection would be {:.3} of the linear design's and the peak tension {:.3} times the pre-tension",
+                    e.alpha, e.beta, e.deflection_ratio, e.tension_ratio
+                ));
+                Some(e)
+            }
+            Err(e) => {
+                warnings.push(format!(
+                    "the axisymmetric estimate of the nonlinear sheet did not solve: {e}"
+                ));
+                None
+            }
+        }
+    } else {
+        None
+    };
+    Validity {
+        alpha,
+        slope_sq_max,
+        slope_rms,
+        deflection_to_gap,
+        epsilon: scaling.epsilon,
+        nonlinear_estimate,
+        warnings,
+    }
+}
+
+/// See [`NonlinearEstimate`].
+fn nonlinear_estimate(scaling: &Scaling, d: &ModalField, dmax: f64) -> Result<NonlinearEstimate> {
+    use crate::axisym::{asymptotic::CHI1, solve_steady, AxisymSettings, Forcing};
+    let (mx, my) = (d.coeffs.nrows(), d.coeffs.ncols());
+    let m = d.membrane;
+    let (mut num, mut den) = (0.0, 0.0);
+    for j in 0..my {
+        for i in 0..mx {
+            let k2 =
+                (PI * (i + 1) as f64 / m.length).powi(2) + (PI * (j + 1) as f64 / m.width).powi(2);
+            let c2 = d.coeffs[(i, j)].powi(2);
+            num += k2 * c2;
+            den += c2;
+        }
+    }
+    if !(den > 0.0 && dmax > 0.0) {
+        return Err(invalid("the design does not deflect the sheet"));
+    }
+    let k = (num / den).sqrt() / scaling.l_star;
+    let radius_m = CHI1 / k;
+    let l = radius_m / 2.0;
+    let alpha = (dmax / l).powi(2) * scaling.stretching_modulus / scaling.tension;
+    let beta = dmax / scaling.gap;
+    let settings = AxisymSettings {
+        alpha,
+        beta,
+        forcing: Forcing::Bessel {
+            vr: -(CHI1 / 2.0).powi(3),
+        },
+        tolerance: 1e-8,
+        ..AxisymSettings::default()
+    };
+    let sol = solve_steady(&settings)?;
+    Ok(NonlinearEstimate {
+        kind: "axisymmetric estimate",
+        alpha,
+        beta,
+        radius_m,
+        deflection_ratio: sol.report.d_max / sol.report.d0_max.unwrap_or(1.0),
+        tension_ratio: sol.report.tension_max,
+    })
+}

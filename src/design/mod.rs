@@ -1,0 +1,863 @@
+//! The least-squares inverse design of §5: patch amplitudes that best reproduce a target.
+//!
+//! Minimise $\|\sum_i a_i d_i - d\|^2 = a^\top A a - 2a^\top b + c$ (eqs. 5.1–5.2) over the
+//! $D_xD_y$ amplitudes; $A a = b$ (eq. 5.3) is assembled in modal space
+//! ([`crate::problem::gram`]) and solved with the gauge removed exactly ([`crate::solvers::solve`]).
+//!
+//! The reported error is exact up to the mode truncation: with $r_{mn}$ the modal
+//! residual of the design over the evaluation modes ($M_e \ge M$, the block the
+//! convergence bounds were taken on) and $t$ the target,
+//! $$\|\textstyle\sum_i a_i d_i - t\|^2 = \tfrac{l_xl_y}{4}\sum_{m,n\le M_e} r_{mn}^2 + \big(\|t\|^2 - \tfrac{l_xl_y}{4}\sum_{m,n\le M_e}t_{mn}^2\big),$$
+//! where $\|t\|^2$ is the target's own (pixel or closed-form) norm, so no quadrature and no
+//! cancellation between $a^\top A a$ and $c$.
+
+pub(crate) mod bounded;
+pub(crate) mod scene;
+pub(crate) mod sequence;
+
+use faer::Mat;
+use serde::{Serialize, Serializer};
+use std::time::Instant;
+
+use crate::error::{invalid, Result};
+use crate::model::basis::{validate_lambda_time, Membrane, ModalBasis};
+use crate::model::field::{GridField, ModalField};
+use crate::model::patches::PatchGrid;
+use crate::problem::constraints::Constraints;
+use crate::problem::gram::{auto_modes, target_tail_sq, ModalBlock, Setup};
+use crate::solvers::constrained::ConstraintReport;
+use crate::solvers::methods::solve_design;
+use crate::solvers::solve::Method;
+use crate::target::Target;
+
+/// How many modes to keep.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Modes {
+    /// Converge the Gram matrix and right side to this relative tolerance.
+    Auto { tolerance: f64 },
+    /// Exactly $M$ modes in each direction.
+    Fixed(usize),
+}
+
+impl Default for Modes {
+    fn default() -> Self {
+        Modes::Auto { tolerance: 1e-6 }
+    }
+}
+
+impl std::str::FromStr for Modes {
+    type Err = crate::Error;
+    fn from_str(s: &str) -> Result<Modes> {
+        if s == "auto" {
+            return Ok(Modes::default());
+        }
+        s.parse::<usize>().map(Modes::Fixed).map_err(|_| {
+            invalid(format!(
+                "modes must be 'auto' or a positive integer (got '{s}')"
+            ))
+        })
+    }
+}
+
+/// Settings of one design.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DesignSettings {
+    pub grid: PatchGrid,
+    pub modes: Modes,
+    pub lambda: f64,
+    /// Dimensionless time since switch-on; `None` is the steady state.
+    pub time: Option<f64>,
+    pub method: Method,
+    pub membrane: Membrane,
+    /// Render-grid nodes per side; `None` picks $\max(257, 4D+1)$.
+    pub render_points: Option<usize>,
+    /// Ridge weight for `tikhonov`; `None` picks it from the L-curve.
+    pub ridge: Option<f64>,
+    /// The hardware's limits (spectral method only); the default constrains nothing.
+    pub constraints: Constraints,
+    /// Where the target matters (spectral method only); `None` weighs it evenly.
+    pub weight: Option<crate::problem::weights::Weight>,
+}
+
+impl Default for DesignSettings {
+    fn default() -> Self {
+        DesignSettings {
+            grid: PatchGrid::square(28),
+            modes: Modes::default(),
+            lambda: 0.0,
+            time: None,
+            method: Method::Spectral,
+            membrane: Membrane::default(),
+            render_points: None,
+            ridge: None,
+            constraints: Constraints::default(),
+            weight: None,
+        }
+    }
+}
+
+impl DesignSettings {
+    /// Checks every setting; each failure is one clear message.
+    pub fn validate(&self) -> Result<()> {
+        self.grid.validate()?;
+        self.membrane.validate()?;
+        validate_lambda_time(self.lambda, self.time)?;
+        if self.time == Some(0.0) {
+            return Err(invalid(
+                "time must be positive for a design: at t = 0 no patch has moved the sheet",
+            ));
+        }
+        let dmax = self.grid.nx.max(self.grid.ny);
+        match self.modes {
+            Modes::Fixed(m) if m < dmax => {
+                return Err(invalid(format!(
+                    "modes ({m}) must be at least the resolution ({dmax}): fewer modes cannot tell the patches apart"
+                )))
+            }
+            Modes::Auto { tolerance } if !(tolerance > 0.0 && tolerance < 1.0) => {
+                return Err(invalid(format!(
+                    "mode tolerance must lie in (0, 1) (got {tolerance})"
+                )))
+            }
+            _ => {}
+        }
+        if let Some(mu) = self.ridge {
+            if !(mu.is_finite() && mu > 0.0) {
+                return Err(invalid(format!(
+                    "ridge must be finite and positive (got {mu})"
+                )));
+            }
+            if self.method != Method::Tikhonov {
+                return Err(invalid(format!(
+                    "a ridge is the weight of the tikhonov method; method {} would ignore it",
+                    self.method.name()
+                )));
+            }
+        }
+        self.constraints.validate(&self.grid)?;
+        if (!self.constraints.is_empty() || self.weight.is_some())
+            && self.method != Method::Spectral
+        {
+            return Err(invalid(format!(
+                "constraints and weights are solved on the spectral operator: drop --method {} (or use spectral)",
+                self.method.name()
+            )));
+        }
+        if let Some(n) = self.render_points {
+            if n < 2 {
+                return Err(invalid("the render grid needs at least 2 points per side"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The render grid: at least 4 points per patch and 257 per side (nodes on the edges).
+    pub fn render_nodes(&self) -> usize {
+        self.render_points
+            .unwrap_or_else(|| (4 * self.grid.nx.max(self.grid.ny) + 1).max(257))
+    }
+}
+
+/// $D$ for a square grid, $[D_x, D_y]$ otherwise.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Resolution(pub PatchGrid);
+
+impl Serialize for Resolution {
+    fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        if self.0.nx == self.0.ny {
+            s.serialize_u64(self.0.nx as u64)
+        } else {
+            [self.0.nx, self.0.ny].serialize(s)
+        }
+    }
+}
+
+/// Wall-clock milliseconds per stage.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Timings {
+    /// Target coefficients and the choice of modes.
+    pub target: f64,
+    /// Gram matrix and right side.
+    pub gram: f64,
+    pub solve: f64,
+    /// Deformation, error and render grid.
+    pub evaluate: f64,
+    pub total: f64,
+}
+
+/// The numbers a user needs from one design (written as `report.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct DesignReport {
+    /// Version, command line and input files (SHA-256) of the run.
+    #[serde(flatten)]
+    pub provenance: crate::provenance::Provenance,
+    pub resolution: Resolution,
+    /// Modes of the Gram matrix and right side.
+    pub modes: usize,
+    /// Modes the deformation, error and extremes were evaluated with (>= `modes`).
+    pub evaluation_modes: usize,
+    pub modes_auto: bool,
+    /// Relative tolerance of `auto` (null for fixed modes).
+    pub mode_tolerance: Option<f64>,
+    /// Bound on the relative trace-norm truncation error of the Gram matrix.
+    pub gram_tail: Option<f64>,
+    /// Bound on the relative truncation error of the right side.
+    pub rhs_tail: Option<f64>,
+    /// Spectral `auto` only: the relative change of `rel_l2_error` from $M/2$ to $M$ modes
+    /// (the a-posteriori check; above the tolerance only with a warning).
+    pub error_change: Option<f64>,
+    pub lambda: f64,
+    pub time: Option<f64>,
+    /// The membrane's side lengths (read back by `forward --design`).
+    pub membrane: Membrane,
+    pub method: &'static str,
+    pub target: String,
+    /// $\|\sum a_i d_i - d\| / \|d\|$.
+    pub rel_l2_error: f64,
+    /// Max and min of the reconstructed deformation on the render grid (the keys
+    /// `deformation_max`/`deformation_min`, as in the scene and forward reports).
+    #[serde(rename = "deformation_max")]
+    pub max: f64,
+    #[serde(rename = "deformation_min")]
+    pub min: f64,
+    pub render_points: usize,
+    /// $\|d - d_M\|/\|t\|$: the part of the design's deformation in the evaluation modes
+    /// beyond the $M$ the solve used (0 for fixed modes, where the two are the same).
+    pub unseen_deformation: f64,
+    pub amplitude_min: f64,
+    pub amplitude_max: f64,
+    pub amplitude_norm: f64,
+    /// Numerical rank the solver used; the exact rank is `gauge_free_dim`.
+    pub rank: usize,
+    pub gauge_free_dim: usize,
+    /// An estimate of the condition number of the system the method solved.
+    pub condition_estimate: Option<f64>,
+    /// $\|Ax-b\|/(\|A\|\|x\|+\|b\|)$ of the solved system: rounding-sized when all is well.
+    pub residual_check: Option<f64>,
+    /// The ridge weight $\mu$ (tikhonov).
+    pub ridge: Option<f64>,
+    /// The constrained solve, when the design has constraints: route, status, what binds.
+    pub constraints: Option<ConstraintReport>,
+    /// The error of the same design without its constraints and weight.
+    pub unconstrained_rel_l2_error: Option<f64>,
+    /// The weighted objective, when the design has a weight.
+    pub weighted: Option<crate::problem::weights::WeightedReport>,
+    /// The method broke down and produced no design (the amplitudes are zero).
+    pub failed: bool,
+    pub warnings: Vec<String>,
+    pub timings_ms: Timings,
+}
+
+/// A finished design: amplitudes, deformation and report.
+#[derive(Clone, Debug)]
+pub struct Design {
+    pub grid: PatchGrid,
+    /// Amplitude of patch $(p, q)$ at index $qD_x + p$ ($q = 0$ the bottom row).
+    pub amplitudes: Vec<f64>,
+    /// The reconstructed deformation $\sum_i a_i d_i$.
+    pub deformation: ModalField,
+    /// The basis of `deformation` (its `evaluation_modes`).
+    pub basis: ModalBasis,
+    /// The deformation on the render grid.
+    pub rendered: GridField,
+    pub report: DesignReport,
+}
+
+impl Design {
+    /// Amplitude of the patch in column `p` (x) and row `q` (y, from the bottom).
+    pub fn amplitude(&self, p: usize, q: usize) -> f64 {
+        self.amplitudes[q * self.grid.nx + p]
+    }
+
+    /// `amplitudes.csv`: one line per patch row, top row first, smallest x first.
+    pub fn amplitudes_csv(&self) -> String {
+        grid_csv(&self.grid, &self.amplitudes)
+    }
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Picks the modes and computes the target's coefficients (stage 1 of a design).
+pub(crate) fn setup(target: &Target, settings: &DesignSettings) -> Result<Setup> {
+    settings.validate()?;
+    let grid = settings.grid;
+    let membrane = settings.membrane;
+    let norm_sq = target_norm_sq(target, &membrane)?;
+    let basis_for = |m: usize| ModalBasis::square(membrane, m, settings.lambda, settings.time);
+    let (far, mode_tol, gram_tail, rhs_tail, m) = match settings.modes {
+        Modes::Fixed(m) => (
+            ModalBlock::new(&grid, basis_for(m), target),
+            None,
+            None,
+            None,
+            m,
+        ),
+        Modes::Auto { tolerance } => {
+            let (choice, far) =
+                auto_modes(&grid, &basis_for(grid.nx.max(grid.ny)), target, tolerance)?;
+            (
+                far,
+                Some(tolerance),
+                Some(choice.gram_tail),
+                Some(choice.rhs_tail),
+                choice.modes,
+            )
+        }
+    };
+    let block = if far.basis.modes_x == m {
+        far.clone()
+    } else {
+        far.restrict(m)
+    };
+    Ok(Setup {
+        grid,
+        membrane,
+        far,
+        block,
+        norm_sq,
+        mode_tol,
+        gram_tail,
+        rhs_tail,
+    })
+}
+
+/// A design's deformation, evaluated on the far block.
+pub(crate) struct Evaluation {
+    pub deformation: ModalField,
+    pub rel_l2_error: f64,
+    pub unseen_deformation: f64,
+    pub rendered: GridField,
+}
+
+/// The deformation of amplitudes `amp` (index $qD_x+p$), its exact error against the
+/// target and its values on an `n` x `n` render grid.
+///
+/// The deformation is evaluated on the (larger) block the convergence bounds used, so
+/// the error and extremes include the design's own modal tail beyond the solve's M.
+pub(crate) fn evaluate(setup: &Setup, amp: &[f64], n: usize) -> Evaluation {
+    let (grid, far, m) = (&setup.grid, &setup.far, setup.block.basis.modes_x);
+    let parseval = setup.membrane.parseval();
+    let amat = Mat::from_fn(grid.nx, grid.ny, |p, qq| amp[qq * grid.nx + p]);
+    let mut dcoef = &far.x * &amat * far.y.transpose();
+    let (mut resid, mut unseen) = (0.0, 0.0);
+    for j in 0..dcoef.ncols() {
+        for i in 0..dcoef.nrows() {
+            dcoef[(i, j)] *= far.s[(i, j)];
+            resid += (dcoef[(i, j)] - far.t[(i, j)]).powi(2);
+            if i >= m || j >= m {
+                unseen += dcoef[(i, j)].powi(2);
+            }
+        }
+    }
+    let tail = target_tail_sq(&far.t, parseval, setup.norm_sq, far.basis.modes_x);
+    let deformation = ModalField {
+        membrane: setup.membrane,
+        coeffs: dcoef,
+    };
+    let rendered = deformation.evaluate(n, n);
+    Evaluation {
+        rel_l2_error: ((parseval * resid + tail) / setup.norm_sq).sqrt(),
+        unseen_deformation: (parseval * unseen / setup.norm_sq).sqrt(),
+        deformation,
+        rendered,
+    }
+}
+
+/// Values per patch (index $qD_x+p$) as CSV laid out like the image: top row first.
+pub(crate) fn grid_csv(grid: &PatchGrid, values: &[f64]) -> String {
+    // shortest representation that reads back to the same double (ryu)
+    let mut out = String::with_capacity(grid.len() * 24);
+    let mut buf = ryu::Buffer::new();
+    for q in (0..grid.ny).rev() {
+        for p in 0..grid.nx {
+            if p > 0 {
+                out.push(',');
+            }
+            let v = values[q * grid.nx + p];
+            out.push_str(if v.is_finite() {
+                buf.format_finite(v)
+            } else {
+                "NaN"
+            });
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// What either route (dense or spectral) hands to the report.
+struct Core {
+    setup_modes: usize,
+    evaluation_modes: usize,
+    mode_tol: Option<f64>,
+    gram_tail: Option<f64>,
+    rhs_tail: Option<f64>,
+    error_change: Option<f64>,
+    amplitudes: Vec<f64>,
+    ev: Evaluation,
+    basis: ModalBasis,
+    rank: usize,
+    condition: Option<f64>,
+    residual: Option<f64>,
+    ridge: Option<f64>,
+    constraints: Option<ConstraintReport>,
+    unconstrained_rel_l2_error: Option<f64>,
+    weighted: Option<crate::problem::weights::WeightedReport>,
+    failed: bool,
+    warnings: Vec<String>,
+    timings: Timings,
+}
+
+/// Peak bytes a design of `target` needs at grid `grid` (an estimate that errs high):
+/// the modal arrays, the route's matrices, the image transform and the render grid.
+pub(crate) fn design_bytes(target: &Target, settings: &DesignSettings, grid: PatchGrid) -> f64 {
+    let dmax = grid.nx.max(grid.ny);
+    let m = match settings.modes {
+        Modes::Fixed(m) => m,
+        Modes::Auto { .. } => 2 * dmax,
+    } as f64;
+    let render = {
+        let mut s = settings.clone();
+        s.grid = grid;
+        let n = s.render_nodes() as f64;
+        8.0 * 3.0 * n * n
+    };
+    let (w, h) = match target {
+        Target::Image { width, height, .. } => (*width as f64, *height as f64),
+        Target::Bump => (0.0, 0.0),
+    };
+    let n = grid.len() as f64;
+    let nr = grid.gauge_free_dim() as f64;
+    let (dx, dy) = (grid.nx as f64, grid.ny as f64);
+    let modal = 8.0 * (4.0 * m * m + 2.0 * m * (dx + dy));
+    match settings.method {
+        Method::Spectral => {
+            let table = if w > 0.0 {
+                crate::target::CoefficientTable::bytes_for(w as usize, h as usize)
+            } else {
+                0.0
+            };
+            crate::problem::spectral::bytes_for(&grid, m as usize) + table + render
+        }
+        method => {
+            // the dense image coefficients: V (h x w) and V S^x (h x M)
+            let pixels = 8.0 * (w * h + h * m + w * m);
+            let system = match method {
+                Method::Gauge => 8.0 * (nr * nr + 2.0 * m * dy * dy + m * m * nr / dy.max(1.0)),
+                Method::Orthogonal => 8.0 * 2.0 * m * m * nr,
+                _ => 8.0 * 3.0 * n * n,
+            };
+            modal + pixels + system + render
+        }
+    }
+}
+
+/// Refuses a design whose memory need passes what the machine has.
+pub(crate) fn check_memory(target: &Target, settings: &DesignSettings) -> Result<()> {
+    let route = format!("a {} design", settings.method.name());
+    if let Modes::Fixed(m) = settings.modes {
+        // the mode count alone may be what does not fit: name it
+        crate::resources::ensure_fits(
+            "modes",
+            m,
+            &|mm| {
+                let mut s = settings.clone();
+                s.modes = Modes::Fixed(mm);
+                design_bytes(target, &s, settings.grid)
+            },
+            &route,
+        )?;
+    }
+    let (nx, ny) = (settings.grid.nx, settings.grid.ny);
+    let scaled = |d: usize| PatchGrid {
+        nx: d,
+        ny: (d * ny).div_ceil(nx).max(1),
+    };
+    crate::resources::ensure_fits(
+        "resolution",
+        nx,
+        &|d| design_bytes(target, settings, scaled(d)),
+        &route,
+    )
+}
+
+/// $\|t\|^2$, refusing a blank target.
+pub(crate) fn target_norm_sq(target: &Target, membrane: &Membrane) -> Result<f64> {
+    let norm_sq = target.norm_sq(membrane);
+    if norm_sq.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+        return Err(invalid(
+            "the target is blank (zero everywhere): nothing to design",
+        ));
+    }
+    Ok(norm_sq)
+}
+
+/// The dense route: modes, Gram matrix (or square-root factor), solve, far-block evaluation.
+fn dense_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
+    let t0 = Instant::now();
+    let su = setup(target, settings)?;
+    let t_target = ms(t0);
+    let t1 = Instant::now();
+    let out = solve_design(&su, settings.method, settings.ridge)?;
+    let t_gram = out.assembly_ms;
+    let t_solve = ms(t1) - t_gram;
+    let t3 = Instant::now();
+    let ev = evaluate(&su, &out.amplitudes, settings.render_nodes());
+    let t_eval = ms(t3);
+    Ok(Core {
+        setup_modes: su.block.basis.modes_x,
+        evaluation_modes: su.far.basis.modes_x,
+        mode_tol: su.mode_tol,
+        gram_tail: su.gram_tail,
+        rhs_tail: su.rhs_tail,
+        error_change: None,
+        amplitudes: out.amplitudes,
+        ev,
+        basis: su.far.basis,
+        rank: out.rank,
+        condition: out.condition,
+        residual: out.residual,
+        ridge: out.ridge,
+        constraints: None,
+        unconstrained_rel_l2_error: None,
+        weighted: None,
+        failed: out.failed,
+        warnings: out.warnings,
+        timings: Timings {
+            target: t_target,
+            gram: t_gram,
+            solve: t_solve,
+            evaluate: t_eval,
+            total: 0.0,
+        },
+    })
+}
+
+/// The spectral route ([`crate::problem::spectral`]): exact coefficients from one transform of the
+/// image, the decoupled solve on the evaluation modes, the error from the same modes.
+fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
+    use crate::problem::spectral::{auto_problem, bytes_for, synthesise, SpectralProblem};
+    let grid = settings.grid;
+    let membrane = settings.membrane;
+    let t0 = Instant::now();
+    let norm_sq = target_norm_sq(target, &membrane)?;
+    let table = crate::target::CoefficientTable::new(target, &membrane);
+    let t_target = ms(t0);
+    let basis_for = |m: usize| ModalBasis::square(membrane, m, settings.lambda, settings.time);
+    let check = |m: usize| {
+        crate::resources::ensure_fits(
+            "modes",
+            m,
+            &|mm| bytes_for(&grid, mm),
+            "the spectral design",
+        )
+    };
+    let t1 = Instant::now();
+    let mut early_warnings = vec![];
+    let (problem, ahat, error_sq, mode_tol, gram_tail, rhs_tail, error_change) = match settings
+        .modes
+    {
+        Modes::Fixed(m) => {
+            check(m)?;
+            let p = SpectralProblem::new(&grid, &basis_for(m), table.reader(m, m));
+            let ahat = p.solve();
+            let e = p.error_sq(&ahat, norm_sq);
+            (p, ahat, e, None, None, None, None)
+        }
+        Modes::Auto { tolerance } => {
+            let c = auto_problem(
+                &grid,
+                &basis_for(2 * grid.nx.max(grid.ny)),
+                &table,
+                norm_sq,
+                tolerance,
+                &check,
+            )?;
+            if c.error_change > tolerance {
+                early_warnings.push(format!(
+                        "spectral: the error moved by {:.1e} (relative) from M = {} to {} modes, more than the tolerance {tolerance:.0e}; the reported error (at M = {}) is settled to about that or better (tail bounds first held at M = {}); pass a larger --modes to check",
+                        c.error_change,
+                        c.problem.basis.modes_x / 2,
+                        c.problem.basis.modes_x,
+                        c.problem.basis.modes_x,
+                        c.bound_modes
+                    ));
+            }
+            (
+                c.problem,
+                c.ahat,
+                c.error_sq,
+                Some(tolerance),
+                Some(c.gram_tail),
+                Some(c.rhs_tail),
+                Some(c.error_change),
+            )
+        }
+    };
+    // the decoupled solve itself ran inside the mode choice; what remains is synthesis
+    let t_gram = ms(t1);
+    let t2 = Instant::now();
+    let (amplitudes, ahat, error_sq, constraints, unconstrained, weighted) = if settings
+        .constraints
+        .is_empty()
+        && settings.weight.is_none()
+    {
+        (synthesise(&grid, &ahat), ahat, error_sq, None, None, None)
+    } else {
+        let free = synthesise(&grid, &ahat);
+        let (x, report, weighted) = match &settings.weight {
+            None => {
+                let op = crate::problem::operator::SpectralQuadratic::new(
+                    &grid,
+                    &problem.sums,
+                    membrane.parseval(),
+                    norm_sq,
+                    1.0,
+                );
+                let (x, r) = constrained_solve(&op, settings)?;
+                (x, r, None)
+            }
+            Some(w) => {
+                // the solve over at most 4 D modes (each CG step is two G x G transforms,
+                // G > M); the errors over all M
+                let m_full = problem.kappa.nrows();
+                let m_w = m_full
+                    .min(crate::problem::weights::WEIGHTED_MODES_PER_PATCH * grid.nx.max(grid.ny));
+                let small = (m_w < m_full)
+                    .then(|| SpectralProblem::new(&grid, &basis_for(m_w), table.reader(m_w, m_w)));
+                let full = crate::problem::weights::WeightedObjective::new(
+                    &problem, target, w, &membrane,
+                )?;
+                let model = match &small {
+                    Some(sp) => Some(full.model(sp)?),
+                    None => None,
+                };
+                let op = model.as_ref().unwrap_or(&full);
+                let (x, r, solved) = if settings.constraints.is_empty() {
+                    let s = full.solve(model.as_ref())?;
+                    (s.x.clone(), None, Some(s))
+                } else {
+                    // the constrained route on the solve's modes; errors over all M
+                    let (x, r) = constrained_solve(op, settings)?;
+                    (x, r, None)
+                };
+                let error_sq = solved
+                    .as_ref()
+                    .map_or_else(|| full.weighted_error_sq(&x), |s| s.error_sq);
+                let wr = crate::problem::weights::WeightedReport {
+                    weighted_rel_l2_error: error_sq.max(0.0).sqrt(),
+                    weighted_error_uncertainty: full.error_uncertainty(&x, error_sq),
+                    unweighted_design_weighted_error: full.weighted_error_sq(&free).max(0.0).sqrt(),
+                    iterations: solved.as_ref().map(|s| s.iterations),
+                    refinements: solved.as_ref().map(|s| s.refinements),
+                    relative_residual: solved.as_ref().map(|s| s.relative_residual),
+                    gap_estimate: solved.as_ref().map(|s| s.gap_estimate),
+                    solve_modes: m_w,
+                    quadrature_nodes: [full.nodes.0, full.nodes.1],
+                };
+                (x, r, Some(wr))
+            }
+        };
+        if report
+            .as_ref()
+            .is_some_and(|r| r.status == crate::solvers::constrained::QpStatus::AlmostSolved)
+        {
+            early_warnings
+                .push("the constrained QP was solved only to clarabel's reduced tolerances".into());
+        }
+        let ahat_c = crate::problem::spectral::analyse(&grid, &x);
+        let e = problem.error_sq(&ahat_c, norm_sq);
+        let unconstrained = (error_sq / norm_sq).sqrt();
+        (x, ahat_c, e, report, Some(unconstrained), weighted)
+    };
+    let t_solve = ms(t2);
+    let t3 = Instant::now();
+    let residual = if constraints.is_none() && weighted.is_none() {
+        Some(problem.residual_check(&amplitudes))
+    } else {
+        None
+    };
+    let condition = problem.condition();
+    let rank = problem.rank();
+    let m = problem.basis.modes_x;
+    let basis = problem.basis;
+    let coeffs = problem.into_deformation(&ahat);
+    let deformation = ModalField { membrane, coeffs };
+    let n = settings.render_nodes();
+    let rendered = deformation.evaluate(n, n);
+    let t_eval = ms(t3);
+    let mut warnings = early_warnings;
+    let dim = grid.gauge_free_dim();
+    if rank < dim {
+        // a class with a member among the modes but no response has underflowed
+        let reachable = grid.nx.saturating_sub(1).min(m) * grid.ny.min(m);
+        if rank < reachable {
+            warnings.push(format!(
+                "spectral: the responses of {} of the {dim} gauge-free directions underflow to zero (lambda = {:e}, time = {}): the sheet cannot be driven there at these settings",
+                reachable - rank,
+                settings.lambda,
+                settings.time.map_or("steady".to_string(), |t| format!("{t:e}"))
+            ));
+        }
+        if reachable < dim {
+            warnings.push(format!(
+                "spectral: {} of the {dim} gauge-free directions are driven by none of the {m} modes; raise --modes",
+                dim - reachable
+            ));
+        }
+    }
+    if let Some(residual) = residual.filter(|r| crate::solvers::methods::residual_lost(*r)) {
+        warnings.push(format!(
+            "spectral: the round trip through the patch basis misses by {residual:.1e}: the amplitudes do not reproduce the design"
+        ));
+    }
+    Ok(Core {
+        setup_modes: m,
+        evaluation_modes: m,
+        mode_tol,
+        gram_tail,
+        rhs_tail,
+        error_change,
+        amplitudes,
+        ev: Evaluation {
+            deformation,
+            rel_l2_error: (error_sq / norm_sq).sqrt(),
+            unseen_deformation: 0.0,
+            rendered,
+        },
+        basis,
+        rank,
+        condition,
+        residual,
+        ridge: None,
+        constraints,
+        unconstrained_rel_l2_error: unconstrained,
+        weighted,
+        failed: false,
+        warnings,
+        timings: Timings {
+            target: t_target,
+            gram: t_gram,
+            solve: t_solve,
+            evaluate: t_eval,
+            total: 0.0,
+        },
+    })
+}
+
+/// The constrained solve of a plain design (unknowns = amplitudes).
+fn constrained_solve(
+    op: &dyn crate::solvers::constrained::Quadratic,
+    settings: &DesignSettings,
+) -> Result<(Vec<f64>, Option<ConstraintReport>)> {
+    let grid = settings.grid;
+    let (lo, hi) = settings.constraints.bounds();
+    let limits = crate::problem::constraints::Limits::new(
+        &grid,
+        &settings.constraints,
+        1.0,
+        "",
+        lo,
+        hi,
+        &[],
+        false,
+    )?;
+    let sol = crate::solvers::constrained::solve(
+        op,
+        &limits,
+        crate::solvers::constrained::SolveOptions {
+            gap_rel: 1e-9,
+            active_set: true,
+            choice: crate::solvers::constrained::RouteChoice::Auto,
+            time_budget: std::time::Duration::from_secs(600),
+        },
+    )?;
+    Ok((sol.x, Some(sol.report)))
+}
+
+/// Designs patch amplitudes for `target`.
+///
+/// ```
+/// use eoshape::{design, DesignSettings, PatchGrid, Target};
+/// let settings = DesignSettings { grid: PatchGrid::square(8), ..DesignSettings::default() };
+/// let d = design(&Target::Bump, &settings).unwrap();
+/// assert!(d.report.rel_l2_error < 0.1);
+/// ```
+pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
+    target.validate()?;
+    let start = Instant::now();
+    settings.validate()?;
+    check_memory(target, settings)?;
+    let grid = settings.grid;
+    let mut core = match settings.method {
+        Method::Spectral => spectral_core(target, settings)?,
+        _ => dense_core(target, settings)?,
+    };
+    let amp = core.amplitudes;
+    let ev = core.ev;
+    let worst = amp.iter().copied().find(|v| !v.is_finite()).unwrap_or(0.0);
+    let worst_d = (ev.rendered.values.iter().copied())
+        .find(|v| !v.is_finite())
+        .unwrap_or(0.0);
+    crate::error::ensure_finite(
+        "the design",
+        &format!(
+            "lambda = {:e} and time = {} put the modal rates or the amplitudes beyond double precision",
+            settings.lambda,
+            settings
+                .time
+                .map_or("steady".to_string(), |t| format!("{t:e}"))
+        ),
+        &[
+            ("an amplitude", worst),
+            ("rel_l2_error", ev.rel_l2_error),
+            ("the deformation", worst_d),
+        ],
+    )?;
+    core.timings.total = ms(start);
+    let report = DesignReport {
+        provenance: crate::provenance::Provenance::default(),
+        resolution: Resolution(grid),
+        modes: core.setup_modes,
+        evaluation_modes: core.evaluation_modes,
+        modes_auto: matches!(settings.modes, Modes::Auto { .. }),
+        mode_tolerance: core.mode_tol,
+        gram_tail: core.gram_tail,
+        rhs_tail: core.rhs_tail,
+        error_change: core.error_change,
+        lambda: settings.lambda,
+        time: settings.time,
+        membrane: settings.membrane,
+        method: settings.method.name(),
+        target: target.describe(),
+        rel_l2_error: ev.rel_l2_error,
+        max: ev.rendered.max(),
+        min: ev.rendered.min(),
+        render_points: settings.render_nodes(),
+        unseen_deformation: ev.unseen_deformation,
+        amplitude_min: amp.iter().copied().fold(f64::INFINITY, f64::min),
+        amplitude_max: amp.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        amplitude_norm: amp.iter().map(|v| v * v).sum::<f64>().sqrt(),
+        rank: core.rank,
+        gauge_free_dim: grid.gauge_free_dim(),
+        condition_estimate: core.condition,
+        residual_check: core.residual,
+        ridge: core.ridge,
+        constraints: core.constraints,
+        unconstrained_rel_l2_error: core.unconstrained_rel_l2_error,
+        weighted: core.weighted,
+        failed: core.failed,
+        warnings: core.warnings,
+        timings_ms: core.timings,
+    };
+    Ok(Design {
+        grid,
+        amplitudes: amp,
+        deformation: ev.deformation,
+        basis: core.basis,
+        rendered: ev.rendered,
+        report,
+    })
+}

@@ -1,0 +1,439 @@
+//! Physical scenes: a device in SI units, its dimensionless scaling (paper §2.1, §4), and
+//! the conversion between patch amplitudes and zeta potentials / electric fields.
+//!
+//! With $l^* = l/\pi$ ($l$ the sheet's length along x), the scaling of §2.1 is
+//! $$\epsilon = \frac{h_0}{l^*},\quad B = \frac{E_Y h_m^3}{12(1-\nu^2)},\quad
+//!   \lambda = \frac{B}{T l^{*2}},\quad t^* = \frac{12\mu l^{*4}}{T h_0^3}.$$
+//! The Helmholtz–Smoluchowski slip $u = -\varepsilon_p\zeta E/\mu$ with $f_F = u/2$ turns
+//! eq. (2.14) into the dimensionless eq. (2.13) with the deformation, in metres,
+//! $$\tilde d(x, y) = -K\sum_i \zeta_i E_i\, d_i(x, y),\qquad K = \frac{6\varepsilon_p l^{*3}}{T h_0^2},$$
+//! $d_i$ the dimensionless unit-patch response. A sine deformation
+//! $\tilde d_0 \sin(k_x\pi\tilde x/l)\sin(k_y\pi\tilde y/w)$ needs $\zeta = \zeta_0\cos(\cdot)\sin(\cdot)$ and
+//! has (eqs. 4.3, 4.5) $\tilde d_0 = -K\zeta_0 E\,k_x/F$ and $\tilde\tau_0 = t^*/F$ with
+//! $F = F(k_x, k_y l/w)$ the modal rate on the $\pi\times\pi w/l$ membrane.
+
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+use std::path::{Path, PathBuf};
+
+use crate::error::{invalid, io_err, Error, Result};
+use crate::model::basis::{Membrane, ModalBasis};
+use crate::model::patches::PatchGrid;
+
+/// The elastic sheet.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sheet {
+    /// m, along x (image columns).
+    pub length: f64,
+    /// m, along y (image rows).
+    pub width: f64,
+    /// m, $h_m$.
+    pub thickness: f64,
+    /// Pa, $E_Y$.
+    pub youngs_modulus: f64,
+    pub poisson_ratio: f64,
+    /// N/m, isotropic pre-tension $T$.
+    pub tension: f64,
+}
+
+/// The liquid film.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fluid {
+    /// m, initial film thickness $h_0$.
+    pub gap: f64,
+    /// Pa s, $\mu$.
+    pub viscosity: f64,
+    /// F/m, $\varepsilon_p$.
+    pub permittivity: f64,
+}
+
+/// What the electrodes can set per patch.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Hardware {
+    /// Fixed zeta potential, a field per patch: $|E_i| \le E_{max}$.
+    Field,
+    /// One shared field, a zeta potential per patch: $\zeta_{min}\le\zeta_i\le\zeta_{max}$.
+    Zeta,
+}
+
+/// $D$ or $[D_x, D_y]$.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum ResolutionSpec {
+    Square(usize),
+    Grid([usize; 2]),
+}
+
+impl ResolutionSpec {
+    /// The patch grid.
+    pub fn grid(&self) -> PatchGrid {
+        match *self {
+            ResolutionSpec::Square(d) => PatchGrid::square(d),
+            ResolutionSpec::Grid([nx, ny]) => PatchGrid { nx, ny },
+        }
+    }
+}
+
+/// The electrodes and their limits.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Actuation {
+    pub resolution: ResolutionSpec,
+    pub hardware: Hardware,
+    /// V: the surface's zeta potential (field hardware).
+    pub zeta: Option<f64>,
+    /// V/m: $|E_i|$ bound (field hardware) or the shared field's bound (zeta hardware).
+    pub field_max: f64,
+    /// V (zeta hardware).
+    pub zeta_min: Option<f64>,
+    /// V (zeta hardware).
+    pub zeta_max: Option<f64>,
+    /// V/m: the shared field (zeta hardware); absent, the design chooses it in (0, field_max].
+    pub field: Option<f64>,
+    /// `[row, col]` pairs in the amplitudes.csv layout (row 0 = top) held at zero.
+    #[serde(default)]
+    pub dead: Vec<[usize; 2]>,
+    /// V/m (field hardware) or V (zeta hardware): $|v_i - v_j|$ over edge-adjacent patches.
+    pub neighbour_max: Option<f64>,
+    /// The neighbour limit binds diagonal pairs too.
+    #[serde(default)]
+    pub neighbour_diagonal: bool,
+    /// $\sum_i|v_i|$ at most this (V/m or V).
+    pub budget_l1: Option<f64>,
+    /// $\sum_i v_i^2$ at most this ((V/m)² or V²).
+    pub budget_l2: Option<f64>,
+    /// `[row, col, value]`: patches stuck at a value (V/m or V).
+    #[serde(default)]
+    pub stuck: Vec<(usize, usize, f64)>,
+    /// Groups of `[row, col]` patches wired together.
+    #[serde(default)]
+    pub tied: Vec<Vec<[usize; 2]>>,
+}
+
+impl Actuation {
+    /// The limits beyond the hardware's own bounds, in its units.
+    pub fn constraints(&self) -> crate::problem::constraints::Constraints {
+        crate::problem::constraints::Constraints {
+            amplitude_min: None,
+            amplitude_max: None,
+            neighbour_max: self.neighbour_max,
+            neighbour_diagonal: self.neighbour_diagonal,
+            budget_l1: self.budget_l1,
+            budget_l2: self.budget_l2,
+            stuck: self.stuck.clone(),
+            tied: self.tied.clone(),
+        }
+    }
+}
+
+/// What to make.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneTarget {
+    /// Image path relative to the scene file, or `bump`.
+    pub image: String,
+    /// m: the deformation wanted where the image is black.
+    pub height: f64,
+    /// s since switch-on; steady state when absent.
+    pub time: Option<f64>,
+    /// Target = luminance instead of 1 - luminance.
+    #[serde(default)]
+    pub invert: bool,
+    /// An array target whose row 0 is the top edge (arrays are read row 0 at y = 0).
+    #[serde(default)]
+    pub flip_y: bool,
+    /// A weight image relative to the scene file (black = 1, white = 0 = don't care).
+    pub weight: Option<String>,
+}
+
+/// A device: sheet, film, electrodes and target (`SCENE.toml`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    pub sheet: Sheet,
+    pub fluid: Fluid,
+    pub actuation: Actuation,
+    pub target: SceneTarget,
+    /// Folder the scene was read from (relative image paths resolve against it).
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+fn positive(name: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(format!(
+            "{name} must be finite and positive (got {v})"
+        )))
+    }
+}
+
+fn finite(name: &str, v: f64) -> Result<()> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(format!("{name} must be finite (got {v})")))
+    }
+}
+
+impl Scene {
+    /// Parses a scene from TOML text; `origin` names it in errors and anchors relative paths.
+    pub fn from_toml(text: &str, origin: &Path) -> Result<Scene> {
+        let mut scene: Scene = toml::from_str(text).map_err(|e| Error::Parse {
+            path: origin.to_path_buf(),
+            reason: e.message().to_string(),
+        })?;
+        scene.base_dir = origin.parent().map(Path::to_path_buf).unwrap_or_default();
+        Ok(scene)
+    }
+
+    /// Reads and parses a scene file.
+    pub fn from_path(path: &Path) -> Result<Scene> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| io_err(format!("cannot read {}", path.display()), e))?;
+        Scene::from_toml(&text, path)
+    }
+
+    /// Checks every value is physical and the bounds are feasible.
+    pub fn validate(&self) -> Result<()> {
+        let s = &self.sheet;
+        positive("sheet.length", s.length)?;
+        positive("sheet.width", s.width)?;
+        positive("sheet.thickness", s.thickness)?;
+        positive("sheet.youngs_modulus", s.youngs_modulus)?;
+        positive("sheet.tension", s.tension)?;
+        if !(s.poisson_ratio.is_finite() && s.poisson_ratio > -1.0 && s.poisson_ratio <= 0.5) {
+            return Err(invalid(format!(
+                "sheet.poisson_ratio must lie in (-1, 0.5] (got {})",
+                s.poisson_ratio
+            )));
+        }
+        let f = &self.fluid;
+        positive("fluid.gap", f.gap)?;
+        positive("fluid.viscosity", f.viscosity)?;
+        positive("fluid.permittivity", f.permittivity)?;
+        let a = &self.actuation;
+        a.resolution.grid().validate()?;
+        positive("actuation.field_max", a.field_max)?;
+        match a.hardware {
+            Hardware::Field => {
+                let z = a
+                    .zeta
+                    .ok_or_else(|| invalid("actuation.zeta is required for field hardware"))?;
+                finite("actuation.zeta", z)?;
+                if z == 0.0 {
+                    return Err(invalid(
+                        "actuation.zeta must be non-zero: a zero zeta potential drives no slip",
+                    ));
+                }
+            }
+            Hardware::Zeta => {
+                let (lo, hi) = match (a.zeta_min, a.zeta_max) {
+                    (Some(lo), Some(hi)) => (lo, hi),
+                    _ => return Err(invalid(
+                        "actuation.zeta_min and actuation.zeta_max are required for zeta hardware",
+                    )),
+                };
+                finite("actuation.zeta_min", lo)?;
+                finite("actuation.zeta_max", hi)?;
+                if lo > hi {
+                    return Err(invalid(format!(
+                        "actuation.zeta_min ({lo}) exceeds actuation.zeta_max ({hi}): no zeta potential fits"
+                    )));
+                }
+                if let Some(e) = a.field {
+                    positive("actuation.field", e)?;
+                    if e > a.field_max {
+                        return Err(invalid(format!(
+                            "actuation.field ({e}) exceeds actuation.field_max ({})",
+                            a.field_max
+                        )));
+                    }
+                }
+            }
+        }
+        let grid = a.resolution.grid();
+        for [row, col] in &a.dead {
+            if *row >= grid.ny || *col >= grid.nx {
+                return Err(invalid(format!(
+                    "dead patch [{row}, {col}] is off the {} x {} grid (rows 0..{}, columns 0..{})",
+                    grid.nx, grid.ny, grid.ny, grid.nx
+                )));
+            }
+        }
+        let dead: std::collections::BTreeSet<&[usize; 2]> = a.dead.iter().collect();
+        if dead.len() == grid.len() {
+            return Err(invalid(format!(
+                "all {} patches are dead: nothing can move the sheet",
+                grid.len()
+            )));
+        }
+        a.constraints().validate(&grid)?;
+        let t = &self.target;
+        positive("target.height", t.height)?;
+        if let Some(time) = t.time {
+            positive("target.time", time)?;
+        }
+        // the scales of §2.1 must exist in double precision
+        let sc = self.scaling();
+        for (name, v, from) in [
+            (
+                "lambda = B/(T l*^2)",
+                sc.lambda,
+                "sheet.youngs_modulus, sheet.thickness, sheet.tension and sheet.length",
+            ),
+            (
+                "t* = 12 mu l*^4/(T h0^3)",
+                sc.t_star,
+                "fluid.viscosity, fluid.gap, sheet.tension and sheet.length",
+            ),
+            (
+                "K = 6 eps l*^3/(T h0^2)",
+                sc.deformation_factor,
+                "fluid.permittivity, fluid.gap, sheet.tension and sheet.length",
+            ),
+        ] {
+            if !(v.is_finite() && v >= 0.0 && (v == 0.0 || (1e-250..=1e250).contains(&v))) {
+                return Err(invalid(format!(
+                    "the scale {name} = {v:e} is beyond double precision (accepted: 1e-250 to 1e250); it comes from {from}"
+                )));
+            }
+        }
+        if let Some(time) = t.time {
+            let tau = time / sc.t_star;
+            if !(tau.is_finite() && tau > 0.0) {
+                return Err(invalid(format!(
+                    "target.time / t* = {tau:e} is not a usable dimensionless time (t* = {:e} s)",
+                    sc.t_star
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// The weight image's path (resolved against the scene's folder), if any.
+    pub fn weight_path(&self) -> Option<PathBuf> {
+        self.target.weight.as_ref().map(|w| self.base_dir.join(w))
+    }
+
+    /// The image path (resolved against the scene's folder), or `None` for the bump.
+    pub fn target_path(&self) -> Option<PathBuf> {
+        if self.target.image == "bump" {
+            None
+        } else {
+            Some(self.base_dir.join(&self.target.image))
+        }
+    }
+
+    /// Reads the target (`bump`, an image or an array file, resolved against the scene's
+    /// folder).
+    pub fn open_target(&self) -> Result<crate::target::Target> {
+        let options = crate::target::TargetOptions {
+            invert: self.target.invert,
+            flip_y: self.target.flip_y,
+        };
+        match self.target_path() {
+            None => crate::target::Target::open("bump", options),
+            Some(p) => crate::target::Target::open(&p.to_string_lossy(), options),
+        }
+    }
+
+    /// The dimensionless scaling of this device.
+    pub fn scaling(&self) -> Scaling {
+        Scaling::new(&self.sheet, &self.fluid)
+    }
+
+    /// Dead patches as (p, q) grid indices (q = 0 the bottom row).
+    pub fn dead_patches(&self) -> Vec<(usize, usize)> {
+        let grid = self.actuation.resolution.grid();
+        self.actuation
+            .dead
+            .iter()
+            .map(|[row, col]| (*col, grid.ny - 1 - row))
+            .collect()
+    }
+}
+
+/// The scaling of §2.1 and the factor from $\zeta E$ to metres.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Scaling {
+    /// m, $l^* = l/\pi$.
+    pub l_star: f64,
+    /// $\epsilon = h_0/l^*$.
+    pub epsilon: f64,
+    /// N m, $B = E_Y h_m^3/12(1-\nu^2)$.
+    pub bending_stiffness: f64,
+    /// $\lambda = B/(T l^{*2})$.
+    pub lambda: f64,
+    /// s, $t^* = 12\mu l^{*4}/(T h_0^3)$.
+    pub t_star: f64,
+    /// m per (V · V/m): $K = 6\varepsilon_p l^{*3}/(T h_0^2)$, so $\tilde d = -K\sum\zeta_iE_i d_i$.
+    pub deformation_factor: f64,
+    /// The dimensionless membrane $\pi \times \pi w/l$.
+    #[serde(skip)]
+    pub membrane: Membrane,
+    /// N/m: $E_Y h_m$, for the stretching ratio $\alpha$ (eq. 2.1).
+    pub stretching_modulus: f64,
+    /// N/m.
+    pub tension: f64,
+    /// m.
+    pub gap: f64,
+}
+
+impl Scaling {
+    /// Derives the scaling of a sheet on a film.
+    pub fn new(sheet: &Sheet, fluid: &Fluid) -> Scaling {
+        let l_star = sheet.length / PI;
+        let b = sheet.youngs_modulus * sheet.thickness.powi(3)
+            / (12.0 * (1.0 - sheet.poisson_ratio.powi(2)));
+        Scaling {
+            l_star,
+            epsilon: fluid.gap / l_star,
+            bending_stiffness: b,
+            lambda: b / (sheet.tension * l_star * l_star),
+            t_star: 12.0 * fluid.viscosity * l_star.powi(4) / (sheet.tension * fluid.gap.powi(3)),
+            deformation_factor: 6.0 * fluid.permittivity * l_star.powi(3)
+                / (sheet.tension * fluid.gap.powi(2)),
+            membrane: Membrane {
+                length: PI,
+                width: PI * sheet.width / sheet.length,
+            },
+            stretching_modulus: sheet.youngs_modulus * sheet.thickness,
+            tension: sheet.tension,
+            gap: fluid.gap,
+        }
+    }
+
+    fn sine_rate(&self, kx: f64, ky: f64) -> f64 {
+        // on the pi x (pi w/l) membrane the modes are sin(kx x) sin(ky (l/w) y)
+        let kyd = ky * self.membrane.length / self.membrane.width;
+        let k2 = kx * kx + kyd * kyd;
+        k2 * k2 * (self.lambda * k2 + 1.0)
+    }
+
+    /// The steady amplitude $\tilde d_0$ (m) of the sine deformation with wavenumbers
+    /// $(k_x, k_y)$ driven by $\zeta_0\cos\sin$ under a field $E$ (eq. 4.3).
+    pub fn sine_amplitude(&self, kx: f64, ky: f64, zeta0: f64, field: f64) -> f64 {
+        -self.deformation_factor * zeta0 * field * kx / self.sine_rate(kx, ky)
+    }
+
+    /// The viscous–elastic timescale $\tilde\tau_0$ (s) of that deformation (eq. 4.5).
+    pub fn sine_timescale(&self, kx: f64, ky: f64) -> f64 {
+        self.t_star / self.sine_rate(kx, ky)
+    }
+
+    /// The dimensionless modal basis for a mode count and an optional time in seconds.
+    pub fn basis(&self, modes: usize, time_s: Option<f64>) -> ModalBasis {
+        ModalBasis {
+            membrane: self.membrane,
+            modes_x: modes,
+            modes_y: modes,
+            lambda: self.lambda,
+            time: time_s.map(|t| t / self.t_star),
+        }
+    }
+}

@@ -1,0 +1,765 @@
+//! Output folders written all-or-nothing: every file of a run goes into a fresh staging
+//! folder, published whole by one rename that replaces an earlier result (see
+//! [`write_files`]).
+
+use std::path::Path;
+
+use crate::design::bounded::SceneDesign;
+use crate::design::sequence::SequenceDesign;
+use crate::design::Design;
+use crate::error::{io_err, Error, Result};
+use crate::model::basis::Membrane;
+use crate::model::field::GridField;
+use crate::model::forward::Forward;
+use crate::model::timeline::TimeSeries;
+use crate::plot::chart::{Panel, Series};
+use crate::plot::pictures::{
+    animation_gif, cross_sections_png, field_png, map_png, map_png_in, side_by_side,
+};
+use crate::plot::render::ColourScale;
+use crate::studies::stability::StabilityStudy;
+use crate::studies::sweep::Sweep;
+use crate::target::arrays::{grid_npy, npy_rows};
+use crate::target::Target;
+use rayon::prelude::*;
+
+/// The extensions of the files eoshape writes: a folder holding only such files (and no
+/// sub-folders) is one eoshape may replace.
+const OUTPUT_EXTENSIONS: [&str; 6] = ["csv", "npy", "json", "png", "svg", "gif"];
+
+/// Writes `files` (name, bytes) as the whole content of the folder `dir`, all or nothing.
+///
+/// Everything goes into a fresh folder beside `dir` with an unpredictable name (tempfile,
+/// mode 0700 until it is complete; files created with `O_EXCL`, so no planted link is
+/// followed), which is then published by one rename. An earlier result at `dir` is swapped
+/// out in the same step (`renameat2(RENAME_EXCHANGE)` on Linux) and removed, so `dir` is
+/// always the old folder or the new one, never a mix, and no stale file of an earlier run
+/// stays; of concurrent writers, the last to publish wins with its complete set. A failed
+/// run leaves nothing new. `dir` must be absent, empty or a folder of eoshape outputs
+/// (files with the extensions eoshape writes); a symbolic link or a folder of other files
+/// is refused.
+pub fn write_files(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
+    for (name, _) in files {
+        if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
+            return Err(Error::Invalid(format!("bad output file name '{name}'")));
+        }
+    }
+    let fail = |what: String| move |e: std::io::Error| io_err(what, e);
+    let name = dir
+        .file_name()
+        .filter(|n| *n != "." && *n != "..")
+        .ok_or_else(|| {
+            Error::Invalid(format!(
+                "--out {} must name a folder (not . or ..)",
+                dir.display()
+            ))
+        })?;
+    let parent = match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    check_replaceable(dir)?;
+    std::fs::create_dir_all(&parent)
+        .map_err(fail(format!("cannot create {}", parent.display())))?;
+    let staging = tempfile::Builder::new()
+        .prefix(&format!(".{}.eoshape-", name.to_string_lossy()))
+        .tempdir_in(&parent)
+        .map_err(fail(format!(
+            "cannot create a folder in {}",
+            parent.display()
+        )))?;
+    for (file, bytes) in files {
+        use std::io::Write;
+        let path = staging.path().join(file);
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&path)
+            .map_err(fail(format!("cannot write {file} for {}", dir.display())))?;
+        f.write_all(bytes)
+            .map_err(fail(format!("cannot write {file} for {}", dir.display())))?;
+    }
+    set_folder_mode(staging.path());
+    publish(staging.path(), dir)?;
+    // after a swap the staging path holds the earlier result: dropping removes it
+    drop(staging);
+    Ok(())
+}
+
+/// Refuses a `dir` that eoshape must not replace.
+fn check_replaceable(dir: &Path) -> Result<()> {
+    let meta = match std::fs::symlink_metadata(dir) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(io_err(format!("cannot inspect {}", dir.display()), e)),
+        Ok(m) => m,
+    };
+    if meta.file_type().is_symlink() {
+        return Err(Error::Invalid(format!(
+            "--out {} is a symbolic link: give the folder itself",
+            dir.display()
+        )));
+    }
+    if !meta.is_dir() {
+        return Err(Error::Invalid(format!(
+            "--out {} exists and is not a folder",
+            dir.display()
+        )));
+    }
+    let entries =
+        std::fs::read_dir(dir).map_err(|e| io_err(format!("cannot read {}", dir.display()), e))?;
+    for entry in entries {
+        let entry = entry.map_err(|e| io_err(format!("cannot read {}", dir.display()), e))?;
+        let ours = entry.file_type().is_ok_and(|t| t.is_file())
+            && Path::new(&entry.file_name())
+                .extension()
+                .and_then(|e| e.to_str())
+                .is_some_and(|e| OUTPUT_EXTENSIONS.contains(&e));
+        if !ours {
+            return Err(Error::Invalid(format!(
+                "--out {} holds {}, which eoshape did not write: give a new or empty folder (eoshape replaces its output folders whole)",
+                dir.display(),
+                entry.file_name().to_string_lossy()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The staging folder gets the mode a new folder would (0777 less the umask).
+fn set_folder_mode(path: &Path) {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let umask = std::fs::read_to_string("/proc/self/status")
+            .ok()
+            .and_then(|s| {
+                s.lines()
+                    .find_map(|l| l.strip_prefix("Umask:"))
+                    .and_then(|v| u32::from_str_radix(v.trim(), 8).ok())
+            })
+            .unwrap_or(0o022);
+        let _ = std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o777 & !umask));
+    }
+}
+
+/// Moves the complete `staging` folder to `dir`, swapping out what is there.
+fn publish(staging: &Path, dir: &Path) -> Result<()> {
+    let fail = |e: std::io::Error| io_err(format!("cannot publish {}", dir.display()), e);
+    loop {
+        match std::fs::rename(staging, dir) {
+            Ok(()) => return Ok(()),
+            // an earlier result (or a concurrent writer's) is there: swap it out
+            Err(e) if dir.is_dir() => match exchange(staging, dir) {
+                Ok(()) => return Ok(()),
+                // it vanished between the two calls: try the plain rename again
+                Err(x) if x.kind() == std::io::ErrorKind::NotFound => continue,
+                // no renameat2 (ENOSYS, which std reports as Unsupported) or a file
+                // system without the exchange
+                Err(x) if x.kind() == std::io::ErrorKind::Unsupported => {
+                    return swap_by_renames(staging, dir).map_err(fail)
+                }
+                Err(_) => return Err(fail(e)),
+            },
+            Err(e) => return Err(fail(e)),
+        }
+    }
+}
+
+/// Atomically exchanges two paths (Linux `renameat2(RENAME_EXCHANGE)`).
+#[cfg(target_os = "linux")]
+fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
+    use std::ffi::CString;
+    use std::os::unix::ffi::OsStrExt;
+    let c = |p: &Path| {
+        CString::new(p.as_os_str().as_bytes())
+            .map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidInput, "NUL in path"))
+    };
+    let (ca, cb) = (c(a)?, c(b)?);
+    // SAFETY: both are valid NUL-terminated paths that outlive the call
+    let r = unsafe {
+        libc::syscall(
+            libc::SYS_renameat2,
+            libc::AT_FDCWD,
+            ca.as_ptr(),
+            libc::AT_FDCWD,
+            cb.as_ptr(),
+            libc::RENAME_EXCHANGE,
+        )
+    };
+    if r == 0 {
+        Ok(())
+    } else {
+        let e = std::io::Error::last_os_error();
+        if e.raw_os_error() == Some(libc::EINVAL) {
+            // a file system without the exchange
+            return Err(std::io::Error::new(std::io::ErrorKind::Unsupported, e));
+        }
+        Err(e)
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn exchange(_: &Path, _: &Path) -> std::io::Result<()> {
+    Err(std::io::Error::new(
+        std::io::ErrorKind::Unsupported,
+        "no atomic exchange here",
+    ))
+}
+
+/// Where there is no exchange: move the old folder aside, the new one in, then the old one
+/// to the staging path (removed by the caller). Between the first two renames `dir` is
+/// briefly absent, never mixed.
+fn swap_by_renames(staging: &Path, dir: &Path) -> std::io::Result<()> {
+    let aside = staging.with_extension("old");
+    std::fs::rename(dir, &aside)?;
+    std::fs::rename(staging, dir)?;
+    std::fs::rename(&aside, staging)
+}
+
+/// A render grid as NPY, shape (rows, columns), row 0 at $y = 0$ (the grid itself is held
+/// top row first).
+fn field_npy(f: &GridField) -> Result<Vec<u8>> {
+    npy_rows(f.ny, f.nx, f.values.chunks(f.nx.max(1)).rev())
+}
+
+fn json(value: &impl serde::Serialize) -> Result<Vec<u8>> {
+    let mut v = serde_json::to_vec_pretty(value)
+        .map_err(|e| Error::Invalid(format!("cannot serialise report: {e}")))?;
+    v.push(b'\n');
+    Ok(v)
+}
+
+/// `amplitudes.csv`, `report.json`, `deformation.png` (colour bar, axes, title),
+/// `cross-sections.png` (target and achieved through the target's peak) and
+/// `amplitudes.png` of a design of `target`.
+pub fn write_design(dir: &Path, design: &Design, target: &Target) -> Result<()> {
+    let m = design.deformation.membrane;
+    let extent = (m.length, m.width);
+    let r = &design.report;
+    let title = format!(
+        "deformation, D = {}, lambda = {}, rel. L2 error {:.3e}",
+        design.grid.nx, r.lambda, r.rel_l2_error
+    );
+    let (nx, ny) = (design.grid.nx, design.grid.ny);
+    let amps: Vec<f64> = (0..ny)
+        .rev()
+        .flat_map(|q| (0..nx).map(move |p| (p, q)))
+        .map(|(p, q)| design.amplitude(p, q))
+        .collect();
+    let files = vec![
+        (
+            "amplitudes.csv".to_string(),
+            design.amplitudes_csv().into_bytes(),
+        ),
+        (
+            "amplitudes.npy".to_string(),
+            grid_npy(nx, ny, &design.amplitudes)?,
+        ),
+        ("deformation.npy".to_string(), field_npy(&design.rendered)?),
+        ("report.json".to_string(), json(&design.report)?),
+        (
+            "deformation.png".to_string(),
+            field_png(&design.rendered, extent, &title, "d")?,
+        ),
+        (
+            "cross-sections.png".to_string(),
+            cross_sections_png(&design.rendered, &|x, y| target.value_at(&m, x, y), extent)?,
+        ),
+        (
+            "amplitudes.png".to_string(),
+            map_png(
+                &amps,
+                nx,
+                ny,
+                extent,
+                &format!("patch amplitudes, {nx} x {ny}"),
+                "a",
+            )?,
+        ),
+    ];
+    write_files(dir, &files)
+}
+
+/// `report.json`, `deformation.png` and `pressure.png` of a forward run.
+pub fn write_forward(dir: &Path, run: &Forward) -> Result<()> {
+    let m = run.deformation.membrane;
+    let extent = (m.length, m.width);
+    let files = vec![
+        ("report.json".to_string(), json(&run.report)?),
+        (
+            "deformation.npy".to_string(),
+            field_npy(&run.deformation_grid)?,
+        ),
+        ("pressure.npy".to_string(), field_npy(&run.pressure_grid)?),
+        (
+            "deformation.png".to_string(),
+            field_png(&run.deformation_grid, extent, "deformation", "d")?,
+        ),
+        (
+            "pressure.png".to_string(),
+            field_png(&run.pressure_grid, extent, "pressure", "p")?,
+        ),
+    ];
+    write_files(dir, &files)
+}
+
+/// `report.json`, `field.csv` or `zeta.csv`, and `deformation.png` (metres) of a scene.
+pub fn write_scene_design(dir: &Path, design: &SceneDesign) -> Result<()> {
+    let m = design.deformation.membrane;
+    let title = format!(
+        "bounded design, rel. L2 error {:.3e}",
+        design.report.rel_l2_error
+    );
+    let files = vec![
+        (
+            design.per_patch_file().to_string(),
+            design.per_patch_csv().into_bytes(),
+        ),
+        (
+            design.per_patch_file().replace(".csv", ".npy"),
+            grid_npy(design.grid.nx, design.grid.ny, &design.per_patch)?,
+        ),
+        ("deformation.npy".to_string(), field_npy(&design.rendered)?),
+        ("report.json".to_string(), json(&design.report)?),
+        (
+            "deformation.png".to_string(),
+            field_png(&design.rendered, (m.length, m.width), &title, "d [m]")?,
+        ),
+    ];
+    write_files(dir, &files)
+}
+
+/// `stability.csv`, `stability.png` and `stability.svg`.
+pub fn write_stability(dir: &Path, study: &StabilityStudy) -> Result<()> {
+    let files = vec![
+        ("stability.csv".to_string(), study.csv().into_bytes()),
+        ("stability.png".to_string(), study.chart_png()?),
+        ("stability.svg".to_string(), study.chart_svg()?.into_bytes()),
+    ];
+    write_files(dir, &files)
+}
+
+/// `sweep.csv` and the sweep's charts (`error`, `speed-accuracy`, `modes`; PNG and SVG).
+pub fn write_sweep(dir: &Path, sweep: &Sweep) -> Result<()> {
+    let mut files = vec![("sweep.csv".to_string(), sweep.csv().into_bytes())];
+    files.extend(sweep.charts()?);
+    write_files(dir, &files)
+}
+
+/// `sweep-part.json`: one shard of a sweep, for `eoshape merge`.
+pub fn write_sweep_part(dir: &Path, part: &crate::studies::sweep::SweepPart) -> Result<()> {
+    write_files(dir, &[("sweep-part.json".to_string(), json(part)?)])
+}
+
+/// The common colour scale of several grid fields.
+fn common_scale(fields: &[&GridField]) -> ColourScale {
+    let (lo, hi) = fields
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), f| {
+            (a.min(f.min()), b.max(f.max()))
+        });
+    ColourScale { lo, hi }
+}
+
+/// Up to `count` indices spread evenly over `0..n` (first and last included).
+fn spread(n: usize, count: usize) -> Vec<usize> {
+    if n <= count {
+        return (0..n).collect();
+    }
+    let mut v: Vec<usize> = (0..count)
+        .map(|i| i * (n - 1) / (count - 1).max(1))
+        .collect();
+    v.dedup();
+    v
+}
+
+/// Deformation along x at the row `iy`, for the frames `which`.
+fn sections_chart(
+    frames: &[&GridField],
+    times: &[f64],
+    which: &[usize],
+    iy: usize,
+    extent: (f64, f64),
+    title: &str,
+) -> Result<Vec<u8>> {
+    let series = which
+        .iter()
+        .map(|&f| {
+            let g = frames[f];
+            let xs = crate::model::field::nodes(g.nx, extent.0);
+            Series {
+                name: format!("t = {}", short(times[f])),
+                points: xs
+                    .iter()
+                    .enumerate()
+                    .map(|(ix, x)| (*x, g.at(ix, iy)))
+                    .collect(),
+                failed: vec![],
+                line: true,
+            }
+        })
+        .collect();
+    let panel = Panel {
+        title: title.to_string(),
+        x_label: "x".into(),
+        y_label: "d".into(),
+        series,
+        log_x: false,
+        log_y: false,
+    };
+    crate::plot::chart::png(&[panel], 1, 1000, 560)
+}
+
+/// A number in at most 4 significant digits.
+fn short(v: f64) -> String {
+    let s = format!("{v:.4}");
+    if v != 0.0 && (v.abs() < 1e-3 || v.abs() >= 1e5) {
+        format!("{v:.3e}")
+    } else {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+/// The row through the largest value of any frame.
+fn peak_row(frames: &[&GridField]) -> usize {
+    let mut best = (f64::NEG_INFINITY, 0);
+    for g in frames {
+        for iy in 0..g.ny {
+            for ix in 0..g.nx {
+                let v = g.at(ix, iy).abs();
+                if v > best.0 {
+                    best = (v, iy);
+                }
+            }
+        }
+    }
+    best.1
+}
+
+/// A forward run in time: `report.json`, `timeseries.csv` and `timeseries.png` (extremes
+/// against time), `frame-NNNN.png` (the deformation at each time on one colour scale),
+/// `animation.gif` and `cross-sections.png` (along x through the peak, against time).
+pub fn write_series(dir: &Path, run: &TimeSeries) -> Result<()> {
+    let m = run.membrane;
+    let extent = (m.length, m.width);
+    let rows = &run.report.rows;
+    let mut csv = String::from("time,d_max,d_min,p_max,p_min\n");
+    let mut buf = ryu::Buffer::new();
+    for r in rows {
+        for (i, v) in [r.time, r.d_max, r.d_min, r.p_max, r.p_min]
+            .iter()
+            .enumerate()
+        {
+            if i > 0 {
+                csv.push(',');
+            }
+            csv.push_str(buf.format(*v));
+        }
+        csv.push('\n');
+    }
+    let line = |name: &str, pick: &dyn Fn(&crate::model::timeline::SeriesRow) -> f64| Series {
+        name: name.to_string(),
+        points: rows.iter().map(|r| (r.time, pick(r))).collect(),
+        failed: vec![],
+        line: true,
+    };
+    let panels = [
+        Panel {
+            title: "deformation extremes".into(),
+            x_label: "t".into(),
+            y_label: "d".into(),
+            series: vec![line("d_max", &|r| r.d_max), line("d_min", &|r| r.d_min)],
+            log_x: false,
+            log_y: false,
+        },
+        Panel {
+            title: "pressure extremes".into(),
+            x_label: "t".into(),
+            y_label: "p".into(),
+            series: vec![line("p_max", &|r| r.p_max), line("p_min", &|r| r.p_min)],
+            log_x: false,
+            log_y: false,
+        },
+    ];
+    let frames: Vec<&GridField> = run.frames.iter().collect();
+    let scale = common_scale(&frames);
+    let times: Vec<f64> = rows.iter().map(|r| r.time).collect();
+    let digits = rows.len().to_string().len().max(4);
+    let mut files = vec![
+        ("report.json".to_string(), json(&run.report)?),
+        ("timeseries.csv".to_string(), csv.into_bytes()),
+        (
+            "timeseries.png".to_string(),
+            crate::plot::chart::png(&panels, 2, 1200, 480)?,
+        ),
+    ];
+    let pictures: Vec<(String, Vec<u8>)> = frames
+        .par_iter()
+        .enumerate()
+        .map(|(f, g)| {
+            map_png_in(
+                &g.values,
+                g.nx,
+                g.ny,
+                extent,
+                &format!("deformation at t = {}", short(times[f])),
+                "d",
+                scale,
+            )
+            .map(|png| (format!("frame-{f:0digits$}.png"), png))
+        })
+        .collect::<Result<_>>()?;
+    files.extend(pictures);
+    let gif_frames: Vec<Vec<&GridField>> = frames.iter().map(|g| vec![*g]).collect();
+    files.push((
+        "animation.gif".to_string(),
+        animation_gif(&gif_frames, scale, 120)?,
+    ));
+    let iy = peak_row(&frames);
+    let ys = crate::model::field::nodes(frames.first().map_or(2, |g| g.ny), m.width);
+    files.push((
+        "cross-sections.png".to_string(),
+        sections_chart(
+            &frames,
+            &times,
+            &spread(frames.len(), 8),
+            iy,
+            extent,
+            &format!(
+                "deformation along x at y = {} (through the peak)",
+                short(ys[iy])
+            ),
+        )?,
+    ));
+    write_files(dir, &files)
+}
+
+/// A sequence design: `drive.csv`, `report.json`, `frame-NN.png` (target and achieved side
+/// by side on one colour scale), `errors.png` (error against time, with the static floor)
+/// and `animation.gif` (target | achieved).
+pub fn write_sequence(dir: &Path, design: &SequenceDesign, targets: &[Target]) -> Result<()> {
+    let m = design
+        .frames
+        .first()
+        .map_or_else(Membrane::default, |f| f.membrane);
+    let extent = (m.length, m.width);
+    let r = &design.report;
+    if targets.len() != r.frames {
+        return Err(Error::Invalid(format!(
+            "{} targets for a design of {} frames",
+            targets.len(),
+            r.frames
+        )));
+    }
+    // the targets on the render grid, for the pictures
+    let target_grids: Vec<GridField> = targets
+        .par_iter()
+        .zip(&design.rendered)
+        .map(|(t, a)| {
+            let (nx, ny) = (a.nx, a.ny);
+            let xs = crate::model::field::nodes(nx, m.length);
+            let ys = crate::model::field::nodes(ny, m.width);
+            GridField {
+                nx,
+                ny,
+                values: (0..ny)
+                    .rev()
+                    .flat_map(|iy| xs.iter().map(move |x| (*x, iy)))
+                    .map(|(x, iy)| t.value_at(&m, x, ys[iy]))
+                    .collect(),
+            }
+        })
+        .collect();
+    let all: Vec<&GridField> = target_grids.iter().chain(&design.rendered).collect();
+    let scale = common_scale(&all);
+    let digits = r.frames.to_string().len().max(2);
+    let mut files = vec![
+        ("drive.csv".to_string(), design.drive.to_csv().into_bytes()),
+        ("report.json".to_string(), json(r)?),
+    ];
+    let pictures: Vec<(String, Vec<u8>)> = (0..r.frames)
+        .into_par_iter()
+        .map(|f| {
+            let fr = &r.frame_errors[f];
+            let (t, a) = (&target_grids[f], &design.rendered[f]);
+            let left = map_png_in(
+                &t.values,
+                t.nx,
+                t.ny,
+                extent,
+                &format!("target, t = {}", short(fr.time)),
+                "d",
+                scale,
+            )?;
+            let right = map_png_in(
+                &a.values,
+                a.nx,
+                a.ny,
+                extent,
+                &format!(
+                    "achieved, rel. L2 error {}",
+                    fr.rel_l2_error.map_or("-".into(), short)
+                ),
+                "d",
+                scale,
+            )?;
+            Ok((
+                format!("frame-{f:0digits$}.png"),
+                side_by_side(&[left, right])?,
+            ))
+        })
+        .collect::<Result<_>>()?;
+    files.extend(pictures);
+    let pts =
+        |pick: &dyn Fn(&crate::design::sequence::FrameReport) -> Option<f64>| -> Vec<(f64, f64)> {
+            r.frame_errors
+                .iter()
+                .filter_map(|fr| pick(fr).map(|e| (fr.time, e)))
+                .collect()
+        };
+    let panel = Panel {
+        title: format!(
+            "error per frame (overall {}, static floor {})",
+            short(r.rel_l2_error),
+            short(r.static_rel_l2_error)
+        ),
+        x_label: "t".into(),
+        y_label: "rel. L2 error".into(),
+        series: vec![
+            Series {
+                name: "sequence design".into(),
+                points: pts(&|fr| fr.rel_l2_error),
+                failed: vec![],
+                line: true,
+            },
+            Series {
+                name: "static (sheet following instantly)".into(),
+                points: pts(&|fr| fr.static_rel_l2_error),
+                failed: vec![],
+                line: true,
+            },
+        ],
+        log_x: false,
+        log_y: false,
+    };
+    files.push((
+        "errors.png".to_string(),
+        crate::plot::chart::png(&[panel], 1, 1000, 520)?,
+    ));
+    let gif_frames: Vec<Vec<&GridField>> = target_grids
+        .iter()
+        .zip(&design.rendered)
+        .map(|(t, a)| vec![t, a])
+        .collect();
+    files.push((
+        "animation.gif".to_string(),
+        animation_gif(&gif_frames, scale, 150)?,
+    ));
+    write_files(dir, &files)
+}
+
+/// An axisymmetric run: `report.json`, `profiles.csv` (r, d, h, T_r, p and the leading
+/// order d0 when there is one), `profiles.png`, and for a transient `history.csv` and
+/// `history.png` ($d_{\max}$ against time).
+pub fn write_axisym(dir: &Path, sol: &crate::axisym::AxisymSolution) -> Result<()> {
+    let p = &sol.profiles;
+    let mut csv = String::from(if p.d0.is_some() {
+        "r,d,h,tension,p,d0\n"
+    } else {
+        "r,d,h,tension,p\n"
+    });
+    let mut buf = ryu::Buffer::new();
+    for i in 0..p.r.len() {
+        let mut vals = vec![p.r[i], p.d[i], p.h[i], p.tension[i], p.p[i]];
+        if let Some(d0) = &p.d0 {
+            vals.push(d0[i]);
+        }
+        for (k, v) in vals.iter().enumerate() {
+            if k > 0 {
+                csv.push(',');
+            }
+            csv.push_str(buf.format(*v));
+        }
+        csv.push('\n');
+    }
+    let series = |name: &str, ys: &[f64]| Series {
+        name: name.to_string(),
+        points: p.r.iter().copied().zip(ys.iter().copied()).collect(),
+        failed: vec![],
+        line: true,
+    };
+    let r = &sol.report;
+    let when = r
+        .time
+        .map_or("steady".to_string(), |t| format!("t = {}", short(t)));
+    let mut d_series = vec![series("d (numerical)", &p.d)];
+    if let Some(d0) = &p.d0 {
+        d_series.push(series("d0 (eq. 6.12)", d0));
+    }
+    let panel = |title: String, y: &str, series: Vec<Series>| Panel {
+        title,
+        x_label: "r".into(),
+        y_label: y.into(),
+        series,
+        log_x: false,
+        log_y: false,
+    };
+    let panels = [
+        panel(
+            format!(
+                "deflection, alpha = {}, beta = {}, {when}",
+                short(r.alpha),
+                short(r.beta)
+            ),
+            "d",
+            d_series,
+        ),
+        panel(
+            "film thickness h = 1 + beta d".into(),
+            "h",
+            vec![series("h", &p.h)],
+        ),
+        panel(
+            "radial tension".into(),
+            "T_r",
+            vec![series("T_r", &p.tension)],
+        ),
+        panel("pressure".into(), "p", vec![series("p", &p.p)]),
+    ];
+    let mut files = vec![
+        ("report.json".to_string(), json(r)?),
+        ("profiles.csv".to_string(), csv.into_bytes()),
+        (
+            "profiles.png".to_string(),
+            crate::plot::chart::png(&panels, 2, 1200, 900)?,
+        ),
+    ];
+    if !sol.history.is_empty() {
+        let mut h = String::from("time,d_max\n");
+        for (t, d) in &sol.history {
+            h.push_str(buf.format(*t));
+            h.push(',');
+            h.push_str(buf.format(*d));
+            h.push('\n');
+        }
+        files.push(("history.csv".to_string(), h.into_bytes()));
+        let chart = Panel {
+            title: "deflection at the centre against time".into(),
+            x_label: "t".into(),
+            y_label: "d_max".into(),
+            series: vec![Series {
+                name: "d(0, t)".into(),
+                points: sol.history.clone(),
+                failed: vec![],
+                line: true,
+            }],
+            log_x: false,
+            log_y: false,
+        };
+        files.push((
+            "history.png".to_string(),
+            crate::plot::chart::png(&[chart], 1, 1000, 520)?,
+        ));
+    }
+    write_files(dir, &files)
+}

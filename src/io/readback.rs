@@ -1,0 +1,142 @@
+//! Reading a design back: its amplitudes and the settings its report records, so that
+//! `forward --design DIR` re-simulates exactly what the design evaluated.
+//!
+//! A design's deformation, error and extremes were evaluated with `evaluation_modes` modes
+//! on a `render_points`² grid; the forward run of the same amplitudes (steps at $t = 0$ on
+//! the uniform grid, by the spectral recursion) with those modes, that grid, $\lambda$, $t$
+//! and the membrane gives the same field.
+
+use std::path::Path;
+
+use crate::error::{invalid, io_err, Error, Result};
+use crate::model::basis::Membrane;
+use crate::model::forward::ForwardSettings;
+use crate::model::patches::PatchGrid;
+use crate::model::timeline::DriveGrid;
+use crate::target::arrays::{read_array, Array2};
+
+/// Amplitudes on a patch grid with the settings to simulate them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SavedDesign {
+    pub grid: PatchGrid,
+    /// Index $qD_x + p$, $q = 0$ the bottom row.
+    pub amplitudes: Vec<f64>,
+    /// λ, t, membrane, modes and grid of the design (defaults when read from a bare file).
+    pub settings: ForwardSettings,
+}
+
+impl SavedDesign {
+    /// The steady (or switched-on at $t = 0$) drive of these amplitudes.
+    pub fn drive(&self) -> Result<DriveGrid> {
+        DriveGrid::new(self.grid, vec![0.0], vec![self.amplitudes.clone()])
+    }
+
+    /// The amplitudes a design folder holds: `amplitudes.npy`, or `amplitudes.csv` when
+    /// there is no NPY.
+    pub fn amplitudes_file(dir: &Path) -> std::path::PathBuf {
+        let npy = dir.join("amplitudes.npy");
+        if npy.exists() {
+            npy
+        } else {
+            dir.join("amplitudes.csv")
+        }
+    }
+
+    /// Reads a design's output folder: `report.json` and `amplitudes.npy` (or
+    /// `amplitudes.csv` when there is no NPY).
+    pub fn from_folder(dir: &Path) -> Result<SavedDesign> {
+        let report_path = dir.join("report.json");
+        let text = std::fs::read_to_string(&report_path)
+            .map_err(|e| io_err(format!("cannot read {}", report_path.display()), e))?;
+        let parse_err = |reason: String| Error::Parse {
+            path: report_path.clone(),
+            reason,
+        };
+        let v: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| parse_err(e.to_string()))?;
+        let get = |key: &str| {
+            v.get(key).ok_or_else(|| {
+                parse_err(format!(
+                    "no '{key}': forward --design reads the folder of a dimensionless design (eoshape design TARGET --out DIR)"
+                ))
+            })
+        };
+        let count = |key: &str| -> Result<usize> {
+            get(key)?
+                .as_u64()
+                .and_then(|n| usize::try_from(n).ok())
+                .ok_or_else(|| parse_err(format!("'{key}' is not a count")))
+        };
+        // D for a square grid, [D_x, D_y] otherwise
+        let resolution: [usize; 2] = match get("resolution")? {
+            serde_json::Value::Array(_) => serde_json::from_value(get("resolution")?.clone())
+                .map_err(|e| parse_err(format!("'resolution': {e}")))?,
+            d => {
+                let d = count("resolution")
+                    .map_err(|_| parse_err(format!("'resolution' is not a count ({d})")))?;
+                [d, d]
+            }
+        };
+        let membrane: Membrane = serde_json::from_value(get("membrane")?.clone())
+            .map_err(|e| parse_err(format!("'membrane': {e}")))?;
+        let lambda = get("lambda")?
+            .as_f64()
+            .ok_or_else(|| parse_err("'lambda' is not a number".into()))?;
+        let time = match get("time")? {
+            serde_json::Value::Null => None,
+            t => Some(
+                t.as_f64()
+                    .ok_or_else(|| parse_err("'time' is not a number".into()))?,
+            ),
+        };
+        let grid = PatchGrid {
+            nx: resolution[0],
+            ny: resolution[1],
+        };
+        let settings = ForwardSettings {
+            lambda,
+            time,
+            modes: Some(count("evaluation_modes")?),
+            grid: count("render_points")?,
+            membrane,
+        };
+        let amplitudes = read_amplitudes(
+            &SavedDesign::amplitudes_file(dir).to_string_lossy(),
+            Some(grid),
+        )?
+        .1;
+        settings.validate()?;
+        Ok(SavedDesign {
+            grid,
+            amplitudes,
+            settings,
+        })
+    }
+}
+
+/// Reads amplitudes from `amplitudes.npy` (shape $(D_y, D_x)$, row 0 at $y = 0$) or
+/// `amplitudes.csv` (eoshape's picture layout: first line the top row); checks the shape
+/// against `grid` when given. Returns the grid and the values, index $qD_x + p$.
+pub fn read_amplitudes(spec: &str, grid: Option<PatchGrid>) -> Result<(PatchGrid, Vec<f64>)> {
+    let a: Array2 = read_array(spec)?;
+    // CSV is eoshape's picture layout (top row first); NPY is row 0 at y = 0
+    let a = if spec.to_ascii_lowercase().ends_with(".csv") {
+        a.flipped_rows()
+    } else {
+        a
+    };
+    let found = PatchGrid {
+        nx: a.cols,
+        ny: a.rows,
+    };
+    if let Some(g) = grid {
+        if g != found {
+            return Err(invalid(format!(
+                "{spec} holds a {} x {} grid of amplitudes but the design is {} x {}",
+                found.nx, found.ny, g.nx, g.ny
+            )));
+        }
+    }
+    found.validate()?;
+    Ok((found, a.values))
+}

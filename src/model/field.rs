@@ -1,0 +1,345 @@
+//! Modal fields and their evaluation on a render grid.
+//!
+//! A field is its $M_x\times M_y$ sine-coefficient array $c_{mn}$;
+//! $f(x,y) = \sum_{m,n} c_{mn}\sin(k_x x)\sin(k_y y)$ is evaluated on a grid as the product
+//! $S_x\,C\,S_y^\top$ of two sine tables. The pressure of a deformation is
+//! $p = \lambda\nabla^4 d - \nabla^2 d$ (eq. 2.8), i.e. $p_{mn} = (\lambda k^4 + k^2)d_{mn}$.
+
+use faer::Mat;
+
+use crate::model::basis::{node_cosine_table, node_sine_table, Membrane, ModalBasis};
+use crate::transform::{rows, transposed, Kind};
+
+/// A field on the membrane held as sine coefficients.
+#[derive(Clone, Debug)]
+pub struct ModalField {
+    pub membrane: Membrane,
+    /// $c_{mn}$ at row $m-1$, column $n-1$.
+    pub coeffs: Mat<f64>,
+}
+
+/// A field sampled on a grid of nodes that includes the edges.
+#[derive(Clone, Debug)]
+pub struct GridField {
+    /// Nodes along x.
+    pub nx: usize,
+    /// Nodes along y.
+    pub ny: usize,
+    /// Row-major, first row the top edge ($y = l_y$), first column $x = 0$.
+    pub values: Vec<f64>,
+}
+
+impl GridField {
+    /// Largest value.
+    pub fn max(&self) -> f64 {
+        self.values
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// Smallest value.
+    pub fn min(&self) -> f64 {
+        self.values.iter().copied().fold(f64::INFINITY, f64::min)
+    }
+
+    /// The value at column `ix` (from x = 0) and row `iy` from the bottom.
+    pub fn at(&self, ix: usize, iy: usize) -> f64 {
+        self.values[(self.ny - 1 - iy) * self.nx + ix]
+    }
+}
+
+/// `n` equally spaced nodes on $[0, l]$, both ends included.
+pub(crate) fn nodes(n: usize, l: f64) -> Vec<f64> {
+    if n == 1 {
+        return vec![0.5 * l];
+    }
+    (0..n).map(|i| l * i as f64 / (n - 1) as f64).collect()
+}
+
+/// Where mode `m` (1-based) lands on `n` nodes: `Some((m', sign))` or `None` (zero there).
+fn alias(m: usize, n: usize) -> Option<(usize, f64)> {
+    let period = 2 * (n - 1);
+    let r = m % period;
+    if r == 0 || r == n - 1 {
+        None
+    } else if r < n - 1 {
+        Some((r, 1.0))
+    } else {
+        Some((period - r, -1.0))
+    }
+}
+
+impl ModalField {
+    /// Samples the field on `nx` x `ny` nodes.
+    ///
+    /// On nodes $x_i = i\,l/(N-1)$ the mode $m$ takes the values of mode $m'$ (or minus
+    /// them) with $m \equiv \pm m' \pmod{2(N-1)}$, and vanishes where $m \equiv 0$ or
+    /// $N-1$; the coefficients are folded onto the $N-2$ modes a grid can tell apart and
+    /// synthesised on the interior nodes by one DST-I per direction,
+    /// $f(x_i, y_{i'}) = \sum_{m',n'=1}^{N-2} c'_{m'n'}\sin\frac{\pi m'i}{N-1}\sin\frac{\pi n'i'}{N'-1}$,
+    /// exact and $O(N^2\log N)$ however many modes the field has (edges are 0).
+    pub fn evaluate(&self, nx: usize, ny: usize) -> GridField {
+        if nx < 3 || ny < 3 {
+            return self.evaluate_dense(nx, ny);
+        }
+        let c = &self.coeffs;
+        let (lx, ly) = (nx - 2, ny - 2);
+        // folded coefficients, rows of fixed n' (contiguous in m')
+        let mut buf = vec![0.0; lx * ly];
+        let xs: Vec<_> = (1..=c.nrows()).map(|m| alias(m, nx)).collect();
+        for (j, ya) in (1..=c.ncols()).map(|n| alias(n, ny)).enumerate() {
+            let Some((nj, sy)) = ya else { continue };
+            let row = &mut buf[(nj - 1) * lx..nj * lx];
+            for (v, xa) in c.col_as_slice(j).iter().zip(&xs) {
+                if let Some((mi, sx)) = xa {
+                    row[mi - 1] += sx * sy * v;
+                }
+            }
+        }
+        rows(&mut buf, lx, Kind::Dst1); // [n'][ix]
+        let mut t = transposed(&buf, lx, ly); // [ix][n']
+        drop(buf);
+        rows(&mut t, ly, Kind::Dst1); // [ix][iy]
+        let v = transposed(&t, ly, lx); // [iy][ix]
+        drop(t);
+        let mut values = vec![0.0; nx * ny];
+        for iy in 1..=ly {
+            let out = &mut values[(ny - 1 - iy) * nx + 1..][..lx];
+            out.copy_from_slice(&v[(iy - 1) * lx..iy * lx]);
+        }
+        GridField { nx, ny, values }
+    }
+
+    /// Direct summation $S_x C S_y^\top$ (tiny grids).
+    fn evaluate_dense(&self, nx: usize, ny: usize) -> GridField {
+        let c = &self.coeffs;
+        let sx = node_sine_table(nx, c.nrows());
+        let sy = node_sine_table(ny, c.ncols());
+        let v = &sx * c * sy.transpose(); // nx x ny
+        let mut values = vec![0.0; nx * ny];
+        for iy in 0..ny {
+            let row = ny - 1 - iy;
+            for ix in 0..nx {
+                values[row * nx + ix] = v[(ix, iy)];
+            }
+        }
+        GridField { nx, ny, values }
+    }
+
+    /// $|\nabla f|^2$ on `nx` x `ny` nodes, from the coefficients:
+    /// $\partial_x f = \sum c_{mn} k_x \cos(k_x x)\sin(k_y y)$ and likewise in y.
+    ///
+    /// Folded as in [`ModalField::evaluate`]: on the nodes $\cos(m\pi i/(N-1))$ is even in
+    /// $m$ with period $2(N-1)$, so the cosine factors fold onto $m' = 0..N-1$ and are
+    /// synthesised by one DCT-I (ends included), the sine factors by one DST-I.
+    pub fn gradient_sq(&self, nx: usize, ny: usize) -> GridField {
+        if nx < 3 || ny < 3 {
+            return self.gradient_sq_dense(nx, ny);
+        }
+        let c = &self.coeffs;
+        let (mx, my) = (c.nrows(), c.ncols());
+        let pi = std::f64::consts::PI;
+        let kx: Vec<f64> = (1..=mx)
+            .map(|m| m as f64 * pi / self.membrane.length)
+            .collect();
+        let ky: Vec<f64> = (1..=my)
+            .map(|n| n as f64 * pi / self.membrane.width)
+            .collect();
+        let cos_fold = |m: usize, n: usize| {
+            let period = 2 * (n - 1);
+            let r = m % period;
+            if r < n {
+                r
+            } else {
+                period - r
+            }
+        };
+        let (ix_in, iy_in) = (nx - 2, ny - 2);
+        // d/dx: cos along x (nx nodes), sin along y (interior)
+        let mut bx = vec![0.0; nx * iy_in];
+        let xs_cos: Vec<usize> = (1..=mx).map(|m| cos_fold(m, nx)).collect();
+        for (j, ya) in (1..=my).map(|n| alias(n, ny)).enumerate() {
+            let Some((nj, sy)) = ya else { continue };
+            let row = &mut bx[(nj - 1) * nx..nj * nx];
+            for ((v, &mi), k) in c.col_as_slice(j).iter().zip(&xs_cos).zip(&kx) {
+                row[mi] += sy * k * v;
+            }
+        }
+        for row in bx.chunks_mut(nx) {
+            row[0] *= 2.0;
+            row[nx - 1] *= 2.0;
+        }
+        rows(&mut bx, nx, Kind::Dct1); // [n'][ix]
+        let mut t = transposed(&bx, nx, iy_in); // [ix][n']
+        rows(&mut t, iy_in, Kind::Dst1); // [ix][iy interior]
+        let gx = t;
+        // d/dy: sin along x (interior), cos along y (ny nodes)
+        let mut by = vec![0.0; ny * ix_in];
+        let xs_sin: Vec<_> = (1..=mx).map(|m| alias(m, nx)).collect();
+        for (j, k) in ky.iter().enumerate() {
+            let nj = cos_fold(j + 1, ny);
+            let row = &mut by[nj * ix_in..(nj + 1) * ix_in];
+            for (v, xa) in c.col_as_slice(j).iter().zip(&xs_sin) {
+                if let Some((mi, sx)) = xa {
+                    row[mi - 1] += sx * k * v;
+                }
+            }
+        }
+        rows(&mut by, ix_in, Kind::Dst1); // [n'][ix interior]
+        let mut t = transposed(&by, ix_in, ny); // [ix interior][n']
+        for row in t.chunks_mut(ny) {
+            row[0] *= 2.0;
+            row[ny - 1] *= 2.0;
+        }
+        rows(&mut t, ny, Kind::Dct1); // [ix interior][iy]
+        let gy = t;
+        let mut values = vec![0.0; nx * ny];
+        for iy in 0..ny {
+            for ix in 0..nx {
+                let a = if (1..=iy_in).contains(&iy) {
+                    gx[ix * iy_in + iy - 1]
+                } else {
+                    0.0
+                };
+                let b = if (1..=ix_in).contains(&ix) {
+                    gy[(ix - 1) * ny + iy]
+                } else {
+                    0.0
+                };
+                values[(ny - 1 - iy) * nx + ix] = a * a + b * b;
+            }
+        }
+        GridField { nx, ny, values }
+    }
+
+    /// [`ModalField::gradient_sq`] by direct summation (tiny grids, and the check).
+    fn gradient_sq_dense(&self, nx: usize, ny: usize) -> GridField {
+        let (mx, my) = (self.coeffs.nrows(), self.coeffs.ncols());
+        let (lx, ly) = (self.membrane.length, self.membrane.width);
+        let k = |j: usize, l: f64| (j + 1) as f64 * std::f64::consts::PI / l;
+        let sx = node_sine_table(nx, mx);
+        let sy = node_sine_table(ny, my);
+        let mut cx = node_cosine_table(nx, mx);
+        let mut cy = node_cosine_table(ny, my);
+        for j in 0..mx {
+            cx.col_as_slice_mut(j)
+                .iter_mut()
+                .for_each(|v| *v *= k(j, lx));
+        }
+        for j in 0..my {
+            cy.col_as_slice_mut(j)
+                .iter_mut()
+                .for_each(|v| *v *= k(j, ly));
+        }
+        let gx = &cx * &self.coeffs * sy.transpose();
+        let gy = &sx * &self.coeffs * cy.transpose();
+        let mut values = vec![0.0; nx * ny];
+        for iy in 0..ny {
+            for ix in 0..nx {
+                values[(ny - 1 - iy) * nx + ix] = gx[(ix, iy)].powi(2) + gy[(ix, iy)].powi(2);
+            }
+        }
+        GridField { nx, ny, values }
+    }
+
+    /// The field at one point.
+    pub fn value_at(&self, x: f64, y: f64) -> f64 {
+        let (mx, my) = (self.coeffs.nrows(), self.coeffs.ncols());
+        let sx: Vec<f64> = (1..=mx)
+            .map(|m| (m as f64 * std::f64::consts::PI / self.membrane.length * x).sin())
+            .collect();
+        let sy: Vec<f64> = (1..=my)
+            .map(|n| (n as f64 * std::f64::consts::PI / self.membrane.width * y).sin())
+            .collect();
+        let mut acc = 0.0;
+        for (j, syj) in sy.iter().enumerate() {
+            for (i, sxi) in sx.iter().enumerate() {
+                acc += self.coeffs[(i, j)] * sxi * syj;
+            }
+        }
+        acc
+    }
+
+    /// The exact $L^2$ norm squared (Parseval).
+    pub fn norm_sq(&self) -> f64 {
+        self.membrane.parseval() * self.coeffs.norm_l2().powi(2)
+    }
+
+    /// The pressure $p = \lambda\nabla^4 d - \nabla^2 d$ of this deformation.
+    pub fn pressure(&self, basis: &ModalBasis) -> ModalField {
+        let coeffs = Mat::from_fn(self.coeffs.nrows(), self.coeffs.ncols(), |i, j| {
+            basis.pressure_factor(i + 1, j + 1) * self.coeffs[(i, j)]
+        });
+        ModalField {
+            membrane: self.membrane,
+            coeffs,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn folded_gradient_equals_direct_summation() {
+        // more modes than nodes, unequal sides, a rectangle: every fold is exercised
+        let membrane = crate::model::basis::Membrane {
+            length: 2.0,
+            width: 3.5,
+        };
+        let c = faer::Mat::from_fn(37, 29, |i, j| {
+            (((i * 7 + j * 13) % 19) as f64 - 9.0) / (1.0 + (i + j) as f64)
+        });
+        let f = ModalField {
+            membrane,
+            coeffs: c,
+        };
+        for (nx, ny) in [(3usize, 3usize), (9, 7), (17, 12), (40, 33)] {
+            let fast = f.gradient_sq(nx, ny);
+            let slow = f.gradient_sq_dense(nx, ny);
+            let scale = slow.values.iter().copied().fold(0.0, f64::max);
+            for (a, b) in fast.values.iter().zip(&slow.values) {
+                assert!((a - b).abs() <= 1e-11 * scale, "{nx}x{ny}: {a} vs {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn gradient_matches_finite_differences() {
+        let membrane = Membrane::default();
+        let coeffs = Mat::from_fn(12, 9, |i, j| 1.0 / ((i + 1) * (j + 2)) as f64);
+        let f = ModalField { membrane, coeffs };
+        let n = 33;
+        let g = f.gradient_sq(n, n);
+        let xs = nodes(n, membrane.length);
+        let h = 1e-6;
+        for (iy, ix) in [(5usize, 7usize), (16, 16), (30, 2)] {
+            let (x, y) = (xs[ix], xs[iy]);
+            let dx = (f.value_at(x + h, y) - f.value_at(x - h, y)) / (2.0 * h);
+            let dy = (f.value_at(x, y + h) - f.value_at(x, y - h)) / (2.0 * h);
+            assert!((g.at(ix, iy) - (dx * dx + dy * dy)).abs() < 1e-7);
+        }
+    }
+
+    #[test]
+    fn folded_rendering_equals_direct_summation() {
+        let membrane = Membrane {
+            length: 2.0,
+            width: 3.0,
+        };
+        let coeffs = Mat::from_fn(70, 55, |i, j| ((i * 31 + j * 17) % 23) as f64 / 23.0 - 0.4);
+        let f = ModalField { membrane, coeffs };
+        let (nx, ny) = (17, 12);
+        let g = f.evaluate(nx, ny);
+        let xs = nodes(nx, membrane.length);
+        let ys = nodes(ny, membrane.width);
+        for (iy, y) in ys.iter().enumerate() {
+            for (ix, x) in xs.iter().enumerate() {
+                let direct = f.value_at(*x, *y);
+                assert!((g.at(ix, iy) - direct).abs() < 1e-11, "({ix},{iy})");
+            }
+        }
+    }
+}

@@ -1,0 +1,289 @@
+//! The forward model: the deformation and pressure of given patches (eq. 3.2 superposed).
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::Instant;
+
+use crate::error::{invalid, io_err, Error, Result};
+use crate::model::basis::{validate_lambda_time, Membrane, ModalBasis};
+use crate::model::drive::{drive_from_spec, Drive, OneOrMany, SineSpec, StepsSpec};
+use crate::model::field::{GridField, ModalField};
+use crate::model::patches::{patch_response, Patch};
+use crate::model::timeline::Actuators;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PatchSpec {
+    cx: f64,
+    cy: f64,
+    half_width: Option<f64>,
+    half_width_x: Option<f64>,
+    half_width_y: Option<f64>,
+    /// A step of this value switched on at $t = 0$.
+    amplitude: Option<f64>,
+    /// Piecewise constant: `values[k]` from `times[k]` on.
+    drive: Option<StepsSpec>,
+    /// One sinusoid or a list.
+    sine: Option<OneOrMany<SineSpec>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PatchFile {
+    patches: Vec<PatchSpec>,
+}
+
+/// Patches with their drives, as read from `PATCHES.json`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PatchSet {
+    pub patches: Vec<Patch>,
+    /// One drive per patch ([`PatchSet::validate`] checks the counts match).
+    pub drives: Vec<Drive>,
+}
+
+impl PatchSet {
+    /// Patches each driven by a step of its amplitude at $t = 0$.
+    pub fn steps(patches: Vec<Patch>, amplitudes: &[f64]) -> Result<PatchSet> {
+        if patches.len() != amplitudes.len() {
+            return Err(invalid(format!(
+                "{} patches but {} amplitudes",
+                patches.len(),
+                amplitudes.len()
+            )));
+        }
+        let drives = amplitudes
+            .iter()
+            .map(|a| Drive::step(*a))
+            .collect::<Result<_>>()?;
+        Ok(PatchSet { patches, drives })
+    }
+
+    /// The amplitudes when every drive is a step at $t = 0$.
+    pub fn step_amplitudes(&self) -> Option<Vec<f64>> {
+        self.drives.iter().map(Drive::as_step).collect()
+    }
+
+    /// Parses `{"patches": [{"cx", "cy", "half_width" (or "half_width_x"/"half_width_y"),
+    /// and "amplitude", "drive": {"times", "values"} or "sine": {"amplitude", "omega",
+    /// "phase"} (a list of sines too; the parts given are summed)}]}`.
+    pub fn from_json(text: &str, origin: &Path) -> Result<PatchSet> {
+        let parse_err = |reason: String| Error::Parse {
+            path: origin.to_path_buf(),
+            reason,
+        };
+        let file: PatchFile = serde_json::from_str(text).map_err(|e| parse_err(e.to_string()))?;
+        let mut set = PatchSet {
+            patches: Vec::new(),
+            drives: Vec::new(),
+        };
+        for (i, p) in file.patches.into_iter().enumerate() {
+            let (hx, hy) = match (p.half_width, p.half_width_x, p.half_width_y) {
+                (Some(h), None, None) => (h, h),
+                (None, Some(hx), Some(hy)) => (hx, hy),
+                _ => {
+                    return Err(parse_err(format!(
+                        "patch {i}: give either half_width or both half_width_x and half_width_y"
+                    )))
+                }
+            };
+            set.patches.push(Patch {
+                cx: p.cx,
+                cy: p.cy,
+                half_width_x: hx,
+                half_width_y: hy,
+            });
+            let drive = drive_from_spec(p.amplitude, p.drive, p.sine)
+                .map_err(|e| parse_err(format!("patch {i}: {e}")))?;
+            set.drives.push(drive);
+        }
+        Ok(set)
+    }
+
+    /// Reads and parses a patch file.
+    pub fn from_path(path: &Path) -> Result<PatchSet> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| io_err(format!("cannot read {}", path.display()), e))?;
+        PatchSet::from_json(&text, path)
+    }
+
+    /// Checks every patch lies in the membrane and every amplitude is finite.
+    pub fn validate(&self, membrane: &Membrane) -> Result<()> {
+        if self.patches.is_empty() {
+            return Err(invalid("the patch list is empty"));
+        }
+        if self.patches.len() != self.drives.len() {
+            return Err(invalid(format!(
+                "{} patches but {} drives; give one drive per patch",
+                self.patches.len(),
+                self.drives.len()
+            )));
+        }
+        for (p, d) in self.patches.iter().zip(&self.drives) {
+            p.validate(membrane)?;
+            if d.is_empty() {
+                return Err(invalid(format!(
+                    "patch at ({}, {}) has an empty drive",
+                    p.cx, p.cy
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Settings of a forward run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ForwardSettings {
+    pub lambda: f64,
+    pub time: Option<f64>,
+    /// Modes per direction; `None` takes one per grid interval ($N - 1$).
+    pub modes: Option<usize>,
+    /// Grid nodes per side (edges included).
+    pub grid: usize,
+    pub membrane: Membrane,
+}
+
+impl Default for ForwardSettings {
+    fn default() -> Self {
+        ForwardSettings {
+            lambda: 0.0,
+            time: None,
+            modes: None,
+            grid: 257,
+            membrane: Membrane::default(),
+        }
+    }
+}
+
+impl ForwardSettings {
+    /// Checks λ, t, the modes and the grid.
+    pub fn validate(&self) -> Result<()> {
+        self.membrane.validate()?;
+        validate_lambda_time(self.lambda, self.time)?;
+        if self.grid < 2 {
+            return Err(invalid("the grid needs at least 2 points per side"));
+        }
+        if self.modes == Some(0) {
+            return Err(invalid("modes must be at least 1"));
+        }
+        Ok(())
+    }
+
+    /// The mode count used.
+    pub fn modes_used(&self) -> usize {
+        self.modes.unwrap_or(self.grid - 1).max(1)
+    }
+}
+
+/// Extremes of a forward run (written as `report.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct ForwardReport {
+    /// Version, command line and input files (SHA-256) of the run.
+    #[serde(flatten)]
+    pub provenance: crate::provenance::Provenance,
+    #[serde(rename = "deformation_max")]
+    pub d_max: f64,
+    #[serde(rename = "deformation_min")]
+    pub d_min: f64,
+    #[serde(rename = "pressure_max")]
+    pub p_max: f64,
+    #[serde(rename = "pressure_min")]
+    pub p_min: f64,
+    pub modes: usize,
+    pub grid: usize,
+    pub lambda: f64,
+    pub time: Option<f64>,
+    pub patches: usize,
+    pub total_ms: f64,
+}
+
+/// Deformation and pressure of a patch set.
+#[derive(Clone, Debug)]
+pub struct Forward {
+    pub deformation: ModalField,
+    pub pressure: ModalField,
+    pub deformation_grid: GridField,
+    pub pressure_grid: GridField,
+    pub report: ForwardReport,
+}
+
+/// Runs the forward model.
+pub fn forward(set: &PatchSet, settings: &ForwardSettings) -> Result<Forward> {
+    forward_driven(Actuators::Patches(set), settings)
+}
+
+/// Runs the forward model of patches with their drives or of a grid drive, at
+/// `settings.time` (the steady state when `None`).
+pub fn forward_driven(act: Actuators<'_>, settings: &ForwardSettings) -> Result<Forward> {
+    settings.validate()?;
+    let start = Instant::now();
+    let m = settings.modes_used();
+    let basis = ModalBasis::square(settings.membrane, m, settings.lambda, settings.time);
+    let steps = match act {
+        Actuators::Patches(set) => {
+            set.validate(&settings.membrane)?;
+            set.step_amplitudes().map(|a| (set, a))
+        }
+        Actuators::Grid(_) => None,
+    };
+    let patches = match act {
+        Actuators::Patches(set) => set.patches.len(),
+        Actuators::Grid(g) => g.grid().len(),
+    };
+    if let Some((set, _)) = &steps {
+        // the step route's response (M x M), its sine integrals (M x patches, twice) and
+        // the pressure, plus the two grids
+        let (p, n) = (set.patches.len() as f64, settings.grid as f64);
+        crate::resources::ensure_fits(
+            "modes",
+            m,
+            &|mm| 8.0 * (3.0 * (mm as f64).powi(2) + 2.0 * mm as f64 * p) + 16.0 * n * n,
+            "a forward run",
+        )?;
+    }
+    let coeffs = match steps {
+        Some((set, a)) => patch_response(&basis, &set.patches, &a),
+        None => {
+            let times = settings.time.map(|t| vec![t]);
+            let mut frames = crate::model::timeline::coefficients(act, settings, times.as_deref())?;
+            frames.pop().ok_or_else(|| invalid("no output time"))?
+        }
+    };
+    let deformation = ModalField {
+        membrane: settings.membrane,
+        coeffs,
+    };
+    let pressure = deformation.pressure(&basis);
+    let n = settings.grid;
+    let deformation_grid = deformation.evaluate(n, n);
+    let pressure_grid = pressure.evaluate(n, n);
+    let first_bad = |v: &[f64]| v.iter().copied().find(|x| !x.is_finite()).unwrap_or(0.0);
+    crate::error::ensure_finite(
+        "the forward run",
+        "the amplitudes or lambda are beyond double precision",
+        &[
+            ("the deformation", first_bad(&deformation_grid.values)),
+            ("the pressure", first_bad(&pressure_grid.values)),
+        ],
+    )?;
+    let report = ForwardReport {
+        provenance: crate::provenance::Provenance::default(),
+        d_max: deformation_grid.max(),
+        d_min: deformation_grid.min(),
+        p_max: pressure_grid.max(),
+        p_min: pressure_grid.min(),
+        modes: m,
+        grid: n,
+        lambda: settings.lambda,
+        time: settings.time,
+        patches,
+        total_ms: start.elapsed().as_secs_f64() * 1e3,
+    };
+    Ok(Forward {
+        deformation,
+        pressure,
+        deformation_grid,
+        pressure_grid,
+        report,
+    })
+}

@@ -1,0 +1,179 @@
+//! Actuation patches and their closed-form modal responses.
+//!
+//! A rectangle patch $|x - c_x| \le L_x$, $|y - c_y| \le L_y$ with $f_{Fx} = a$ on it has the
+//! sine coefficients (paper eq. 3.2, generalised to a rectangle and a $l_x\times l_y$ membrane)
+//! $$d_{mn} = a\, s(m,n)\, X(m)\, Y(n),\quad X(m) = \cos(k_x c_x)\sin(k_x L_x),\quad
+//!   Y(n) = \sin(k_y c_y)\sin(k_y L_y),$$
+//! with $s(m,n)$ from [`crate::model::basis`]. Everything but $s$ separates in $m$ and $n$, which is
+//! what makes the Gram matrix a product of small dense matrices.
+//!
+//! The $D_x\times D_y$ grid tiles the membrane: half-widths $L_x = l_x/(2D_x)$,
+//! $L_y = l_y/(2D_y)$, centres $(2p-1)L_x$ and $(2q-1)L_y$. Because the $X$ factors of one
+//! x-row telescope, $\sum_p X_p(m) = \tfrac12[\sin(k_x l_x) - \sin 0] = 0$: adding one
+//! constant to every patch of an x-row changes no deformation (the gauge of §5).
+
+use faer::Mat;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{invalid, Result};
+use crate::model::basis::{Membrane, ModalBasis};
+
+/// One rectangular patch of uniform slip forcing $f_{Fx}$.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Patch {
+    pub cx: f64,
+    pub cy: f64,
+    pub half_width_x: f64,
+    pub half_width_y: f64,
+}
+
+impl Patch {
+    /// A square patch of half-width `half_width` centred at `(cx, cy)`.
+    pub fn square(cx: f64, cy: f64, half_width: f64) -> Patch {
+        Patch {
+            cx,
+            cy,
+            half_width_x: half_width,
+            half_width_y: half_width,
+        }
+    }
+
+    /// Checks that the patch is non-degenerate and lies inside the membrane.
+    pub fn validate(&self, membrane: &Membrane) -> Result<()> {
+        let vals = [self.cx, self.cy, self.half_width_x, self.half_width_y];
+        if vals.iter().any(|v| !v.is_finite()) {
+            return Err(invalid(format!("patch {self:?} has a non-finite value")));
+        }
+        if self.half_width_x <= 0.0 || self.half_width_y <= 0.0 {
+            return Err(invalid(format!(
+                "patch at ({}, {}) must have a positive half-width",
+                self.cx, self.cy
+            )));
+        }
+        let slack = 1e-12 * membrane.length.max(membrane.width);
+        if self.cx - self.half_width_x < -slack
+            || self.cx + self.half_width_x > membrane.length + slack
+            || self.cy - self.half_width_y < -slack
+            || self.cy + self.half_width_y > membrane.width + slack
+        {
+            return Err(invalid(format!(
+                "patch at ({}, {}) with half-widths ({}, {}) lies outside the membrane [0, {}] x [0, {}]",
+                self.cx,
+                self.cy,
+                self.half_width_x,
+                self.half_width_y,
+                membrane.length,
+                membrane.width
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// The $D_x\times D_y$ grid of patches tiling the membrane.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PatchGrid {
+    /// $D_x$: patches along x (image columns).
+    pub nx: usize,
+    /// $D_y$: patches along y (image rows).
+    pub ny: usize,
+}
+
+impl PatchGrid {
+    /// The paper's square $D\times D$ grid.
+    pub fn square(d: usize) -> PatchGrid {
+        PatchGrid { nx: d, ny: d }
+    }
+
+    /// Number of patches $D_x D_y$.
+    pub fn len(&self) -> usize {
+        self.nx * self.ny
+    }
+
+    /// True when the grid has no patch.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The rank of the Gram matrix: $(D_x - 1) D_y$, one gauge direction per x-row.
+    pub fn gauge_free_dim(&self) -> usize {
+        self.nx.saturating_sub(1) * self.ny
+    }
+
+    /// The patch in column `p` (x, from 0) and row `q` (y, from 0 at the bottom).
+    pub fn patch(&self, membrane: &Membrane, p: usize, q: usize) -> Patch {
+        let lx = membrane.length / (2.0 * self.nx as f64);
+        let ly = membrane.width / (2.0 * self.ny as f64);
+        Patch {
+            cx: (2 * p + 1) as f64 * lx,
+            cy: (2 * q + 1) as f64 * ly,
+            half_width_x: lx,
+            half_width_y: ly,
+        }
+    }
+
+    /// Checks the grid has at least two columns and one row.
+    pub fn validate(&self) -> Result<()> {
+        if self.nx == 0 || self.ny == 0 {
+            return Err(invalid(format!(
+                "resolution must be at least 1 (got {} x {})",
+                self.nx, self.ny
+            )));
+        }
+        if self.nx < 2 {
+            return Err(invalid(
+                "resolution along x must be at least 2: a single column of patches drives no deformation (its gauge absorbs it)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// $X(m, p) = \cos(k_x c_{x,p})\sin(k_x L_x)$, an $M_x\times D_x$ matrix.
+    pub(crate) fn x_factors(&self, basis: &ModalBasis) -> Mat<f64> {
+        let patches: Vec<Patch> = (0..self.nx)
+            .map(|p| self.patch(&basis.membrane, p, 0))
+            .collect();
+        x_factors(basis, &patches)
+    }
+
+    /// $Y(n, q) = \sin(k_y c_{y,q})\sin(k_y L_y)$, an $M_y\times D_y$ matrix.
+    pub(crate) fn y_factors(&self, basis: &ModalBasis) -> Mat<f64> {
+        let patches: Vec<Patch> = (0..self.ny)
+            .map(|q| self.patch(&basis.membrane, 0, q))
+            .collect();
+        y_factors(basis, &patches)
+    }
+}
+
+/// $X(m, i) = \cos(k_x c_{x,i})\sin(k_x L_{x,i})$ for each patch `i`.
+pub(crate) fn x_factors(basis: &ModalBasis, patches: &[Patch]) -> Mat<f64> {
+    Mat::from_fn(basis.modes_x, patches.len(), |i, j| {
+        let k = basis.kx(i + 1);
+        (k * patches[j].cx).cos() * (k * patches[j].half_width_x).sin()
+    })
+}
+
+/// $Y(n, i) = \sin(k_y c_{y,i})\sin(k_y L_{y,i})$ for each patch `i`.
+pub(crate) fn y_factors(basis: &ModalBasis, patches: &[Patch]) -> Mat<f64> {
+    Mat::from_fn(basis.modes_y, patches.len(), |i, j| {
+        let k = basis.ky(i + 1);
+        (k * patches[j].cy).sin() * (k * patches[j].half_width_y).sin()
+    })
+}
+
+/// The modal coefficients ($M_x\times M_y$) of the deformation driven by patches with the
+/// given amplitudes: $d_{mn} = s(m,n)\sum_i a_i X_i(m) Y_i(n)$, as one product
+/// $s \circ (X\,\mathrm{diag}(a)\,Y^\top)$.
+pub fn patch_response(basis: &ModalBasis, patches: &[Patch], amplitudes: &[f64]) -> Mat<f64> {
+    let x = x_factors(basis, patches);
+    let y = y_factors(basis, patches);
+    let xa = Mat::from_fn(x.nrows(), x.ncols(), |i, j| x[(i, j)] * amplitudes[j]);
+    let mut d = &xa * y.transpose();
+    let s = basis.response_scale();
+    for j in 0..d.ncols() {
+        for i in 0..d.nrows() {
+            d[(i, j)] *= s[(i, j)];
+        }
+    }
+    d
+}

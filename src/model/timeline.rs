@@ -1,0 +1,672 @@
+//! The forward model in time: the deformation of driven patches at any times, exactly.
+//!
+//! Every mode answers its drive on its own ([`crate::model::drive`]): with $d^{s}_{mn}$ the
+//! steady coefficients of a unit drive on a patch (eq. 3.2 at $t\to\infty$),
+//! $$d_{mn}(t) = \sum_i d^{s,i}_{mn}\,r_i\big(F(m,n), t\big).$$
+//! For any patch set the sum runs over patches, each with its drive's closed form.
+//!
+//! A uniform $D_x\times D_y$ grid driven piecewise constant with common breakpoints
+//! ([`DriveGrid`], `drive.csv`) has, by the aliasing of [`crate::problem::spectral`], the steady
+//! coefficients $\kappa_{mn}\hat a^{k}_{j(m)l(n)}$ of its $k$-th set of values, so one
+//! transform per breakpoint and the exact per-mode recursion
+//! $$c_{mn} \leftarrow e^{-F\Delta}c_{mn} + \big(1 - e^{-F\Delta}\big)\kappa_{mn}\hat a^{k}_{j(m)l(n)}$$
+//! between events give every output time at $O(M^2)$ per event, with no patch sum.
+//!
+//! **Time scales** (paper §4). A mode of wavenumber $k$ relaxes in $1/F = 1/(k^4(\lambda
+//! k^2 + 1))$ — like $k^{-4}$ for a tension-dominated sheet and $k^{-6}$ for a
+//! bending-dominated one — while its steady amplitude per unit slip falls like $k/F$,
+//! $k^{-3}$ or $k^{-5}$. The broad part of a shape is the slow part; a patch-sized
+//! feature follows fast but weakly. [`TimeScales`] states both ends for a layout.
+
+use faer::Mat;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::f64::consts::PI;
+use std::path::Path;
+use std::time::Instant;
+
+use crate::error::{invalid, Error, Result};
+use crate::model::basis::{Membrane, ModalBasis};
+use crate::model::drive::{events, steps_responses, validate_times, Event, StepFactors};
+use crate::model::field::{GridField, ModalField};
+use crate::model::forward::{ForwardSettings, PatchSet};
+use crate::model::patches::{patch_response, PatchGrid};
+use crate::problem::spectral::{analyse, Kappa};
+
+/// A patch grid driven piecewise constant with common breakpoints: `values[k]` (one value
+/// per patch, index $qD_x + p$, $q = 0$ the bottom row) from `times[k]` on, the last held.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DriveGrid {
+    grid: PatchGrid,
+    times: Vec<f64>,
+    values: Vec<Vec<f64>>,
+}
+
+impl DriveGrid {
+    /// A validated grid drive.
+    pub fn new(grid: PatchGrid, times: Vec<f64>, values: Vec<Vec<f64>>) -> Result<DriveGrid> {
+        grid.validate()?;
+        validate_times(&times, "drive")?;
+        if values.len() != times.len() {
+            return Err(invalid(format!(
+                "drive: {} times but {} sets of values",
+                times.len(),
+                values.len()
+            )));
+        }
+        for (k, v) in values.iter().enumerate() {
+            if v.len() != grid.len() {
+                return Err(invalid(format!(
+                    "drive: row {k} has {} values for {} patches ({} x {})",
+                    v.len(),
+                    grid.len(),
+                    grid.nx,
+                    grid.ny
+                )));
+            }
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(invalid(format!(
+                    "drive: row {k}, value {i} is {}; values must be finite",
+                    v[i]
+                )));
+            }
+        }
+        Ok(DriveGrid {
+            grid,
+            times,
+            values,
+        })
+    }
+
+    pub fn grid(&self) -> PatchGrid {
+        self.grid
+    }
+
+    pub fn times(&self) -> &[f64] {
+        &self.times
+    }
+
+    /// The values from `times[k]` on.
+    pub fn values(&self, k: usize) -> &[f64] {
+        &self.values[k]
+    }
+
+    /// Every value of every breakpoint, in order.
+    pub fn values_flat(&self) -> Vec<f64> {
+        self.values.iter().flatten().copied().collect()
+    }
+
+    /// `drive.csv`: a header, then one row per breakpoint: its time and the patch values in
+    /// `amplitudes.csv` order (top row first, smallest x first).
+    pub fn to_csv(&self) -> String {
+        let (nx, ny) = (self.grid.nx, self.grid.ny);
+        let mut out = String::from("time");
+        for r in 0..ny {
+            for c in 0..nx {
+                out.push_str(&format!(",r{r}c{c}"));
+            }
+        }
+        out.push('\n');
+        let mut buf = ryu::Buffer::new();
+        for (t, v) in self.times.iter().zip(&self.values) {
+            out.push_str(buf.format(*t));
+            for q in (0..ny).rev() {
+                for p in 0..nx {
+                    out.push(',');
+                    out.push_str(buf.format(v[q * nx + p]));
+                }
+            }
+            out.push('\n');
+        }
+        out
+    }
+
+    /// Reads `drive.csv` (the header line is optional). The grid is `grid` when given, else
+    /// the square one the column count implies.
+    pub fn from_csv(text: &str, origin: &Path, grid: Option<PatchGrid>) -> Result<DriveGrid> {
+        let parse_err = |reason: String| Error::Parse {
+            path: origin.to_path_buf(),
+            reason,
+        };
+        let mut rows: Vec<Vec<f64>> = vec![];
+        for (i, line) in text.lines().enumerate() {
+            let line = line.trim();
+            if line.is_empty() {
+                continue;
+            }
+            if i == 0 && line.starts_with(|c: char| c.is_ascii_alphabetic()) {
+                continue; // the header
+            }
+            let row = line
+                .split(',')
+                .map(|f| f.trim().parse::<f64>())
+                .collect::<std::result::Result<Vec<f64>, _>>()
+                .map_err(|e| parse_err(format!("line {}: {e}", i + 1)))?;
+            rows.push(row);
+        }
+        let Some(first) = rows.first() else {
+            return Err(parse_err("no drive rows".into()));
+        };
+        let width = first.len();
+        if let Some(r) = rows.iter().position(|r| r.len() != width) {
+            return Err(parse_err(format!(
+                "row {} has {} fields, the first row {width}",
+                r + 1,
+                rows[r].len()
+            )));
+        }
+        let patches = width.saturating_sub(1);
+        let grid = match grid {
+            Some(g) => g,
+            None => {
+                let d = (patches as f64).sqrt().round() as usize;
+                if d * d != patches || d == 0 {
+                    return Err(parse_err(format!(
+                        "{patches} patch columns are not a square grid; give --resolution"
+                    )));
+                }
+                PatchGrid::square(d)
+            }
+        };
+        if grid.len() != patches {
+            return Err(parse_err(format!(
+                "{patches} patch columns for a {} x {} grid ({} patches)",
+                grid.nx,
+                grid.ny,
+                grid.len()
+            )));
+        }
+        let (nx, ny) = (grid.nx, grid.ny);
+        let mut times = Vec::with_capacity(rows.len());
+        let mut values = Vec::with_capacity(rows.len());
+        for r in rows {
+            times.push(r[0]);
+            let mut v = vec![0.0; grid.len()];
+            for (i, x) in r[1..].iter().enumerate() {
+                let (row_from_top, p) = (i / nx, i % nx);
+                v[(ny - 1 - row_from_top) * nx + p] = *x;
+            }
+            values.push(v);
+        }
+        DriveGrid::new(grid, times, values).map_err(|e| parse_err(e.to_string()))
+    }
+
+    /// The same drive as a patch set (each patch its own piecewise drive), for checks.
+    pub fn patch_set(&self, membrane: &Membrane) -> Result<PatchSet> {
+        let (nx, ny) = (self.grid.nx, self.grid.ny);
+        let mut patches = vec![];
+        let mut drives = vec![];
+        for q in 0..ny {
+            for p in 0..nx {
+                patches.push(self.grid.patch(membrane, p, q));
+                let vals = self.values.iter().map(|v| v[q * nx + p]).collect();
+                drives.push(crate::model::drive::Steps::new(self.times.clone(), vals)?.into());
+            }
+        }
+        Ok(PatchSet { patches, drives })
+    }
+}
+
+/// What drives the sheet: patches with their own drives, or a grid drive.
+#[derive(Clone, Copy, Debug)]
+pub enum Actuators<'a> {
+    Patches(&'a PatchSet),
+    Grid(&'a DriveGrid),
+}
+
+/// The two ends of the modal time scales of a layout (dimensionless; paper §4).
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct TimeScales {
+    /// $1/F(1,1)$: how long the broadest mode takes to settle.
+    pub slowest: f64,
+    /// $1/F(k_p)$ at the wavenumber $k_p = \pi/(2L)$ of a feature one patch wide ($L$ the
+    /// smallest half-width).
+    pub patch_scale: f64,
+    pub patch_wavenumber: f64,
+    /// The steady amplitude per unit slip of that feature over that of the broadest
+    /// mode, $(k_p/F(k_p)) / (k_1/F(k_1))$.
+    pub amplitude_ratio: f64,
+}
+
+impl TimeScales {
+    /// The time scales for patches whose smallest half-width is `half_width`.
+    pub fn new(membrane: &Membrane, lambda: f64, half_width: f64) -> TimeScales {
+        let rate = |k2: f64| k2 * k2 * (lambda * k2 + 1.0);
+        let k1 = ((PI / membrane.length).powi(2) + (PI / membrane.width).powi(2)).sqrt();
+        let kp = PI / (2.0 * half_width);
+        let (f1, fp) = (rate(k1 * k1), rate(kp * kp));
+        TimeScales {
+            slowest: 1.0 / f1,
+            patch_scale: 1.0 / fp,
+            patch_wavenumber: kp,
+            amplitude_ratio: (kp / fp) / (k1 / f1),
+        }
+    }
+
+    /// For a uniform grid.
+    pub fn of_grid(membrane: &Membrane, lambda: f64, grid: &PatchGrid) -> TimeScales {
+        TimeScales::new(membrane, lambda, grid_half_width(membrane, grid))
+    }
+}
+
+/// The smaller half-width of a grid's patches.
+fn grid_half_width(membrane: &Membrane, grid: &PatchGrid) -> f64 {
+    (membrane.length / (2.0 * grid.nx as f64)).min(membrane.width / (2.0 * grid.ny as f64))
+}
+
+fn steady_basis(settings: &ForwardSettings) -> ModalBasis {
+    let m = settings.modes_used();
+    ModalBasis::square(settings.membrane, m, settings.lambda, None)
+}
+
+/// Bytes of `outputs` modal frames of $M^2$ coefficients and their work arrays.
+fn frames_bytes(m: usize, outputs: usize, patches: usize) -> f64 {
+    8.0 * (m as f64).powi(2) * (outputs as f64 + 3.0) + 8.0 * patches as f64 * m as f64 * 2.0
+}
+
+/// The deformation's coefficients at each of `times` (sorted, strictly increasing), or at
+/// the steady state when `times` is `None`.
+pub(crate) fn coefficients(
+    act: Actuators<'_>,
+    settings: &ForwardSettings,
+    times: Option<&[f64]>,
+) -> Result<Vec<Mat<f64>>> {
+    settings.validate()?;
+    if let Some(t) = times {
+        validate_times(t, "output times")?;
+    }
+    let basis = steady_basis(settings);
+    let m = basis.modes_x;
+    let outputs = times.map_or(1, <[f64]>::len);
+    let npatch = match act {
+        Actuators::Patches(s) => s.patches.len(),
+        Actuators::Grid(g) => g.grid.len(),
+    };
+    crate::resources::ensure_fits(
+        "modes",
+        m,
+        &|mm| frames_bytes(mm, outputs, npatch),
+        "a forward run in time",
+    )?;
+    match act {
+        Actuators::Patches(set) => {
+            set.validate(&settings.membrane)?;
+            patches_coefficients(set, &basis, times)
+        }
+        Actuators::Grid(g) => grid_coefficients(g, &basis, times),
+    }
+}
+
+fn patches_coefficients(
+    set: &PatchSet,
+    basis: &ModalBasis,
+    times: Option<&[f64]>,
+) -> Result<Vec<Mat<f64>>> {
+    let (mx, my) = (basis.modes_x, basis.modes_y);
+    let outputs = times.map_or(1, <[f64]>::len);
+    let mut frames = vec![Mat::<f64>::zeros(mx, my); outputs];
+    let rates: Vec<f64> = (0..my)
+        .flat_map(|j| (0..mx).map(move |i| (i, j)))
+        .map(|(i, j)| basis.rate(i + 1, j + 1))
+        .collect();
+    let n = mx * my;
+    for (patch, drive) in set.patches.iter().zip(&set.drives) {
+        let unit = patch_response(basis, std::slice::from_ref(patch), &[1.0]);
+        let ucol = |j: usize| unit.col_as_slice(j);
+        let Some(times) = times else {
+            let v = drive.steady_value()?;
+            for j in 0..my {
+                for (d, u) in frames[0].col_as_slice_mut(j).iter_mut().zip(ucol(j)) {
+                    *d += v * u;
+                }
+            }
+            continue;
+        };
+        let mut r = vec![0.0; n * outputs];
+        for s in drive.steps() {
+            for (a, b) in r.iter_mut().zip(steps_responses(s, &rates, times)) {
+                *a += b;
+            }
+        }
+        for sine in drive.sines() {
+            for (f, t) in times.iter().enumerate() {
+                for (a, rate) in r[f * n..(f + 1) * n].iter_mut().zip(&rates) {
+                    *a += sine.response(*rate, *t);
+                }
+            }
+        }
+        for (f, frame) in frames.iter_mut().enumerate() {
+            for j in 0..my {
+                let rf = &r[f * n + j * mx..f * n + (j + 1) * mx];
+                for ((d, u), g) in frame.col_as_slice_mut(j).iter_mut().zip(ucol(j)).zip(rf) {
+                    *d += u * g;
+                }
+            }
+        }
+    }
+    Ok(frames)
+}
+
+fn grid_coefficients(
+    g: &DriveGrid,
+    basis: &ModalBasis,
+    times: Option<&[f64]>,
+) -> Result<Vec<Mat<f64>>> {
+    let grid = g.grid;
+    let (mx, my) = (basis.modes_x, basis.modes_y);
+    let dx = grid.nx;
+    let kap = Kappa::new(&grid, basis);
+    // the transform of each set of values
+    let ahat: Vec<Vec<f64>> = g.values.iter().map(|v| analyse(&grid, v)).collect();
+    let steady_times = [f64::INFINITY];
+    let outputs: &[f64] = times.unwrap_or(&steady_times);
+    let nout = outputs.len();
+    let ev = events(&g.times, outputs);
+    let columns: Vec<Vec<f64>> = (0..my)
+        .into_par_iter()
+        .map(|n| {
+            let mut out = vec![0.0; nout * mx];
+            let mut kcol = vec![0.0; mx];
+            let Some(l) = kap.column(n, &mut kcol) else {
+                return out;
+            };
+            let mut rates = vec![0.0; mx];
+            kap.rates(n, &mut rates);
+            let mut c = vec![0.0; mx];
+            let mut target = vec![0.0; mx];
+            let mut factors = StepFactors::new(mx);
+            let mut now = 0.0f64;
+            for (t, e) in &ev {
+                if *t > now {
+                    if t.is_infinite() {
+                        c.copy_from_slice(&target);
+                    } else {
+                        factors.set(&rates, t - now, *t);
+                        for (((ci, k), gn), v) in c
+                            .iter_mut()
+                            .zip(&factors.keep)
+                            .zip(&factors.gain)
+                            .zip(&target)
+                        {
+                            *ci = k * *ci + gn * v;
+                        }
+                    }
+                    now = *t;
+                }
+                match e {
+                    Event::Break(k) => {
+                        let row = &ahat[*k][(l - 1) * dx..l * dx];
+                        crate::problem::spectral::spread_row(row, &kap.runs, &mut target);
+                        for (v, k) in target.iter_mut().zip(&kcol) {
+                            *v *= k;
+                        }
+                    }
+                    Event::Output(f) => out[f * mx..(f + 1) * mx].copy_from_slice(&c),
+                }
+            }
+            out
+        })
+        .collect();
+    let mut frames = vec![Mat::<f64>::zeros(mx, my); nout];
+    for (n, col) in columns.iter().enumerate() {
+        for (f, frame) in frames.iter_mut().enumerate() {
+            frame
+                .col_as_slice_mut(n)
+                .copy_from_slice(&col[f * mx..(f + 1) * mx]);
+        }
+    }
+    Ok(frames)
+}
+
+/// Extremes at one output time.
+#[derive(Clone, Debug, Serialize)]
+pub struct SeriesRow {
+    pub time: f64,
+    pub d_max: f64,
+    pub d_min: f64,
+    pub p_max: f64,
+    pub p_min: f64,
+}
+
+/// The report of a forward run at many times (`report.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct TimeSeriesReport {
+    /// Version, command line and input files (SHA-256) of the run.
+    #[serde(flatten)]
+    pub provenance: crate::provenance::Provenance,
+    pub rows: Vec<SeriesRow>,
+    pub modes: usize,
+    pub grid: usize,
+    pub lambda: f64,
+    pub patches: usize,
+    pub time_scales: TimeScales,
+    /// Shortest interval between the drive's breakpoints (null without breakpoints).
+    pub shortest_step: Option<f64>,
+    /// Highest sinusoid frequency (null without sinusoids).
+    pub highest_omega: Option<f64>,
+    /// The wavenumber $k_c$ whose rate $F(k_c)$ equals the drive's fastest rate of change
+    /// ($\max(\omega, 1/\Delta t_{\min})$): features finer than $\pi/k_c$ follow the drive,
+    /// broader ones lag it (null when the drive never changes).
+    pub following_wavenumber: Option<f64>,
+    /// What the time scales mean for this drive, in words.
+    pub notes: Vec<String>,
+    pub total_ms: f64,
+}
+
+/// The wavenumber whose rate $k^4(\lambda k^2 + 1)$ is `rate`.
+fn wavenumber_of_rate(rate: f64, lambda: f64) -> f64 {
+    // k^4 (lambda k^2 + 1) is increasing in k: bisect on a bracket
+    let f = |k: f64| k.powi(4) * (lambda * k * k + 1.0) - rate;
+    let (mut lo, mut hi) = (0.0f64, rate.powf(0.25).max(1.0));
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if f(mid) > 0.0 {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// The deformation of a driven layout at many times, with its extremes.
+#[derive(Clone, Debug)]
+pub struct TimeSeries {
+    pub membrane: Membrane,
+    /// The deformation on the render grid at each time.
+    pub frames: Vec<GridField>,
+    pub report: TimeSeriesReport,
+}
+
+/// Runs the forward model at sorted, strictly increasing `times`.
+pub fn forward_series(
+    act: Actuators<'_>,
+    settings: &ForwardSettings,
+    times: &[f64],
+) -> Result<TimeSeries> {
+    let start = Instant::now();
+    let n = settings.grid;
+    let outputs = times.len();
+    crate::resources::ensure_fits(
+        "output times",
+        outputs,
+        &|k| 8.0 * k as f64 * (n as f64).powi(2) + frames_bytes(settings.modes_used(), k, 0),
+        "a forward run in time",
+    )?;
+    let coeffs = coefficients(act, settings, Some(times))?;
+    let basis = steady_basis(settings);
+    let membrane = settings.membrane;
+    let results: Vec<(GridField, SeriesRow)> = coeffs
+        .into_par_iter()
+        .zip(times.par_iter())
+        .map(|(c, t)| {
+            let d = ModalField {
+                membrane,
+                coeffs: c,
+            };
+            let p = d.pressure(&basis).evaluate(n, n);
+            let dg = d.evaluate(n, n);
+            let row = SeriesRow {
+                time: *t,
+                d_max: dg.max(),
+                d_min: dg.min(),
+                p_max: p.max(),
+                p_min: p.min(),
+            };
+            (dg, row)
+        })
+        .collect();
+    let (frames, rows): (Vec<GridField>, Vec<SeriesRow>) = results.into_iter().unzip();
+    let (patches, half, shortest, omega) = match act {
+        Actuators::Patches(s) => {
+            let half = s
+                .patches
+                .iter()
+                .map(|p| p.half_width_x.min(p.half_width_y))
+                .fold(f64::INFINITY, f64::min);
+            let mut shortest: Option<f64> = None;
+            let mut omega: Option<f64> = None;
+            for d in &s.drives {
+                for st in d.steps() {
+                    for w in st.times().windows(2) {
+                        shortest = Some(shortest.map_or(w[1] - w[0], |v| v.min(w[1] - w[0])));
+                    }
+                }
+                for sn in d.sines() {
+                    omega = Some(omega.map_or(sn.omega(), |v| v.max(sn.omega())));
+                }
+            }
+            (s.patches.len(), half, shortest, omega)
+        }
+        Actuators::Grid(g) => {
+            let half = grid_half_width(&membrane, &g.grid);
+            let shortest = g.times.windows(2).map(|w| w[1] - w[0]).reduce(f64::min);
+            (g.grid.len(), half, shortest, None)
+        }
+    };
+    if rows
+        .iter()
+        .any(|r| !(r.d_max.is_finite() && r.d_min.is_finite()))
+    {
+        return Err(invalid(
+            "the deformation is not finite at these settings (amplitudes or times out of range)",
+        ));
+    }
+    let time_scales = TimeScales::new(&membrane, settings.lambda, half);
+    let fastest = match (shortest, omega) {
+        (Some(d), Some(w)) => Some((1.0 / d).max(w)),
+        (Some(d), None) => Some(1.0 / d),
+        (None, Some(w)) if w > 0.0 => Some(w),
+        _ => None,
+    };
+    let following = fastest.map(|r| wavenumber_of_rate(r, settings.lambda));
+    let mut notes = vec![];
+    if let (Some(r), Some(kc)) = (fastest, following) {
+        if 1.0 / r < time_scales.slowest {
+            notes.push(format!(
+                "the drive changes on a time scale of {:.3e}, faster than the broadest mode settles ({:.3e}): the broad part of the shape lags the drive; features finer than about {:.3} (k > {kc:.3}) follow it",
+                1.0 / r,
+                time_scales.slowest,
+                PI / kc
+            ));
+        } else {
+            notes.push(format!(
+                "the drive changes on a time scale of {:.3e}, slower than the broadest mode settles ({:.3e}): the sheet follows it closely",
+                1.0 / r,
+                time_scales.slowest
+            ));
+        }
+    }
+    let report = TimeSeriesReport {
+        provenance: crate::provenance::Provenance::default(),
+        rows,
+        modes: basis.modes_x,
+        grid: n,
+        lambda: settings.lambda,
+        patches,
+        time_scales,
+        shortest_step: shortest,
+        highest_omega: omega,
+        following_wavenumber: following,
+        notes,
+        total_ms: start.elapsed().as_secs_f64() * 1e3,
+    };
+    Ok(TimeSeries {
+        membrane,
+        frames,
+        report,
+    })
+}
+
+/// Parses output times: `t1,t2,...` or `start..end:step` (end included when it falls on a
+/// step).
+pub fn parse_times(s: &str) -> Result<Vec<f64>> {
+    let bad = || {
+        invalid(format!(
+            "times must be a comma list `0.1,0.2` or a range `0..2:0.1` (got '{s}')"
+        ))
+    };
+    let times = if let Some((range, step)) = s.split_once(':') {
+        let (a, b) = range.split_once("..").ok_or_else(bad)?;
+        let (a, b, h): (f64, f64, f64) = (
+            a.trim().parse().map_err(|_| bad())?,
+            b.trim().parse().map_err(|_| bad())?,
+            step.trim().parse().map_err(|_| bad())?,
+        );
+        if !(a.is_finite() && b.is_finite() && h.is_finite() && h > 0.0 && b >= a) {
+            return Err(bad());
+        }
+        let count = ((b - a) / h * (1.0 + 1e-12)).floor() as usize + 1;
+        if count > 100_000 {
+            return Err(invalid(format!(
+                "{count} output times asked for; at most 100000"
+            )));
+        }
+        (0..count).map(|i| a + h * i as f64).collect()
+    } else {
+        s.split(',')
+            .map(|v| v.trim().parse::<f64>().map_err(|_| bad()))
+            .collect::<Result<Vec<f64>>>()?
+    };
+    validate_times(&times, "output times")?;
+    Ok(times)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_following_wavenumber_has_the_drive_rate() {
+        for lambda in [0.0, 1e-3, 10.0] {
+            for rate in [0.5, 40.0, 1e6] {
+                let k = wavenumber_of_rate(rate, lambda);
+                let f = k.powi(4) * (lambda * k * k + 1.0);
+                assert!(
+                    (f - rate).abs() < 1e-12 * rate,
+                    "lambda {lambda} rate {rate}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn time_scales_follow_the_paper_s_power_laws() {
+        // tension-dominated: 1/F ~ k^-4 and k/F ~ k^-3; bending-dominated: k^-6 and k^-5
+        let m = Membrane::default();
+        let (a, b) = (
+            TimeScales::new(&m, 0.0, 0.01),
+            TimeScales::new(&m, 0.0, 0.02),
+        );
+        let slope = (a.patch_scale / b.patch_scale).ln() / 2f64.ln();
+        assert!((slope + 4.0).abs() < 1e-12, "{slope}");
+        let amp = (a.amplitude_ratio / b.amplitude_ratio).ln() / 2f64.ln();
+        assert!((amp + 3.0).abs() < 1e-12, "{amp}");
+        let (a, b) = (
+            TimeScales::new(&m, 1e6, 1e-4),
+            TimeScales::new(&m, 1e6, 2e-4),
+        );
+        let slope = (a.patch_scale / b.patch_scale).ln() / 2f64.ln();
+        assert!((slope + 6.0).abs() < 1e-6, "{slope}");
+    }
+}

@@ -1,0 +1,412 @@
+//! Charts with plotters and an embedded font (DejaVu Sans, no system font library):
+//! drawn into an RGB buffer and encoded with `image`, or into an SVG string.
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::sync::Once;
+
+use crate::error::{Error, Result};
+
+/// One series: a name, its points and which of them are failures (marked with a cross).
+pub struct Series {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+    pub failed: Vec<bool>,
+    /// Join the points with a line (else markers only).
+    pub line: bool,
+}
+
+/// A panel: title, axis labels and series; each axis linear or logarithmic.
+pub struct Panel {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub series: Vec<Series>,
+    pub log_x: bool,
+    pub log_y: bool,
+}
+
+/// Tick labels: plain for moderate values, scientific otherwise.
+fn tick(v: &f64) -> String {
+    let a = v.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if !(1e-3..1e4).contains(&a) {
+        format!("{v:.0e}")
+    } else {
+        let s = format!("{v:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+/// Key points of a log axis over `[lo, hi]`: 1-2-5 (or finer) within a few decades, whole
+/// decades (thinned to at most eight) over more, so that a narrow range still gets labels.
+fn log_keys(lo: f64, hi: f64) -> Vec<f64> {
+    if !(lo > 0.0 && hi > lo && lo.is_finite() && hi.is_finite()) {
+        return Vec::new();
+    }
+    let decades = (hi / lo).log10();
+    let mantissas: &[f64] = if decades <= 1.2 {
+        &[1.0, 1.5, 2.0, 3.0, 5.0, 7.0]
+    } else if decades <= 3.0 {
+        &[1.0, 2.0, 5.0]
+    } else {
+        &[1.0]
+    };
+    let (first, last) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+    let step = ((last - first) as usize).div_ceil(8).max(1);
+    let mut out = Vec::new();
+    for e in (first..=last).step_by(step) {
+        for m in mantissas {
+            let v = m * 10f64.powi(e);
+            if v >= lo && v <= hi {
+                out.push(v);
+            }
+        }
+    }
+    out
+}
+
+/// The corner of the plot with the fewest points under a legend of `rows` entries (points in
+/// axis fractions, log axes taken in logarithms).
+fn legend_corner(points: &[(f64, f64)], rows: usize) -> SeriesLabelPosition {
+    let h = (0.07 * rows as f64 + 0.04).min(0.6);
+    let w = 0.45;
+    let corners = [
+        (SeriesLabelPosition::UpperRight, 1.0 - w, 1.0 - h),
+        (SeriesLabelPosition::UpperLeft, 0.0, 1.0 - h),
+        (SeriesLabelPosition::LowerRight, 1.0 - w, 0.0),
+        (SeriesLabelPosition::LowerLeft, 0.0, 0.0),
+    ];
+    let mut best = (usize::MAX, SeriesLabelPosition::UpperRight);
+    for (pos, x0, y0) in corners {
+        let n = points
+            .iter()
+            .filter(|(x, y)| *x >= x0 && *x <= x0 + w && *y >= y0 && *y <= y0 + h)
+            .count();
+        if n < best.0 {
+            best = (n, pos);
+        }
+    }
+    best.1
+}
+
+pub(crate) fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // a shipped, valid TTF: registration cannot fail on it
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
+    });
+}
+
+pub(crate) fn chart_err<E: std::fmt::Debug>(e: E) -> Error {
+    Error::Invalid(format!("chart drawing failed: {e:?}"))
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let usable = |x: f64, y: f64| {
+        x.is_finite() && y.is_finite() && (!panel.log_x || x > 0.0) && (!panel.log_y || y > 0.0)
+    };
+    let finite: Vec<(f64, f64)> = panel
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter().copied())
+        .filter(|&(x, y)| usable(x, y))
+        .collect();
+    let span = |v: &mut dyn Iterator<Item = f64>| {
+        v.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p), b.max(p))
+        })
+    };
+    let (mut x0, mut x1) = span(&mut finite.iter().map(|p| p.0));
+    let (mut y0, mut y1) = span(&mut finite.iter().map(|p| p.1));
+    if !x0.is_finite() || !x1.is_finite() || x0 >= x1 {
+        (x0, x1) = if panel.log_x {
+            (1e-3, 1.0)
+        } else {
+            (x0.min(0.0) - 1.0, x1.max(0.0) + 1.0)
+        };
+    }
+    if !y0.is_finite() || !y1.is_finite() || y0 >= y1 {
+        (y0, y1) = if panel.log_y {
+            (1e-3, 1.0)
+        } else {
+            (y0.min(0.0) - 1.0, y1.max(0.0) + 1.0)
+        };
+    }
+    let (x0, x1) = if panel.log_x {
+        (x0 / 1.2, x1 * 1.2)
+    } else {
+        (x0, x1)
+    };
+    let (y0, y1) = if panel.log_y {
+        (y0 / 2.0, y1 * 2.0)
+    } else {
+        let pad = 0.05 * (y1 - y0);
+        (y0 - pad, y1 + pad)
+    };
+    let mut builder = ChartBuilder::on(area);
+    builder
+        .caption(crate::error::tidy_numbers(&panel.title), ("sans-serif", 18))
+        .margin(8)
+        .x_label_area_size(36)
+        .y_label_area_size(64);
+    match (panel.log_x, panel.log_y) {
+        (true, true) => draw_series(
+            builder
+                .build_cartesian_2d(
+                    (x0..x1).log_scale().with_key_points(log_keys(x0, x1)),
+                    (y0..y1).log_scale().with_key_points(log_keys(y0, y1)),
+                )
+                .map_err(chart_err)?,
+            panel,
+        ),
+        (false, true) => draw_series(
+            builder
+                .build_cartesian_2d(
+                    x0..x1,
+                    (y0..y1).log_scale().with_key_points(log_keys(y0, y1)),
+                )
+                .map_err(chart_err)?,
+            panel,
+        ),
+        (true, false) => draw_series(
+            builder
+                .build_cartesian_2d(
+                    (x0..x1).log_scale().with_key_points(log_keys(x0, x1)),
+                    y0..y1,
+                )
+                .map_err(chart_err)?,
+            panel,
+        ),
+        (false, false) => draw_series(
+            builder
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .map_err(chart_err)?,
+            panel,
+        ),
+    }
+}
+
+fn draw_series<'a, DB, X, Y>(
+    mut chart: ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    panel: &Panel,
+) -> Result<()>
+where
+    DB: DrawingBackend + 'a,
+    DB::ErrorType: 'static,
+    X: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
+{
+    // a tick within rounding of zero (plotters' key points carry it) is labelled 0
+    let near_zero = |r: std::ops::Range<f64>, log: bool| {
+        let span = if log { 0.0 } else { (r.end - r.start).abs() };
+        move |v: &f64| {
+            if v.abs() <= 1e-9 * span {
+                "0".to_string()
+            } else {
+                tick(v)
+            }
+        }
+    };
+    let (xr, yr) = (chart.x_range(), chart.y_range());
+    let (xt, yt) = (near_zero(xr, panel.log_x), near_zero(yr, panel.log_y));
+    chart
+        .configure_mesh()
+        .x_desc(&panel.x_label)
+        .y_desc(&panel.y_label)
+        .x_label_formatter(&xt)
+        .y_label_formatter(&yt)
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(chart_err)?;
+    for (k, s) in panel.series.iter().enumerate() {
+        let colour = Palette99::pick(k).to_rgba();
+        let usable = |x: f64, y: f64| {
+            x.is_finite() && y.is_finite() && (!panel.log_x || x > 0.0) && (!panel.log_y || y > 0.0)
+        };
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|&(x, y)| usable(x, y))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(
+                if s.line { pts.clone() } else { Vec::new() },
+                colour.stroke_width(2),
+            ))
+            .map_err(chart_err)?
+            .label(&s.name)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2))
+            });
+        chart
+            .draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
+            .map_err(chart_err)?;
+        let fails: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .zip(&s.failed)
+            .filter(|(p, f)| **f && usable(p.0, p.1))
+            .map(|(p, _)| *p)
+            .collect();
+        chart
+            .draw_series(
+                fails
+                    .iter()
+                    .map(|&p| Cross::new(p, 7, BLACK.stroke_width(2))),
+            )
+            .map_err(chart_err)?;
+    }
+    // the legend goes where it covers the fewest points
+    let frac = |v: f64, r: &std::ops::Range<f64>, log: bool| {
+        if log {
+            (v.ln() - r.start.ln()) / (r.end.ln() - r.start.ln())
+        } else {
+            (v - r.start) / (r.end - r.start)
+        }
+    };
+    let (xr, yr) = (chart.x_range(), chart.y_range());
+    let mut placed: Vec<(f64, f64)> = Vec::new();
+    for s in &panel.series {
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|&(x, y)| {
+                x.is_finite()
+                    && y.is_finite()
+                    && (!panel.log_x || x > 0.0)
+                    && (!panel.log_y || y > 0.0)
+            })
+            .map(|(x, y)| (frac(x, &xr, panel.log_x), frac(y, &yr, panel.log_y)))
+            .collect();
+        placed.extend(&pts);
+        if s.line {
+            // the lines count too, sampled along each segment
+            for w in pts.windows(2) {
+                for k in 1..8 {
+                    let t = f64::from(k) / 8.0;
+                    placed.push((
+                        w[0].0 + t * (w[1].0 - w[0].0),
+                        w[0].1 + t * (w[1].1 - w[0].1),
+                    ));
+                }
+            }
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(legend_corner(&placed, panel.series.len()))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 12))
+        .draw()
+        .map_err(chart_err)?;
+    Ok(())
+}
+
+fn draw_all<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    panels: &[Panel],
+    cols: usize,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(chart_err)?;
+    let rows = panels.len().div_ceil(cols.max(1)).max(1);
+    let areas = root.split_evenly((rows, cols.max(1)));
+    for (area, panel) in areas.iter().zip(panels) {
+        draw_panel(area, panel)?;
+    }
+    root.present().map_err(chart_err)?;
+    Ok(())
+}
+
+/// PNG bytes of the panels laid out in `cols` columns.
+pub fn png(panels: &[Panel], cols: usize, width: u32, height: u32) -> Result<Vec<u8>> {
+    register_font();
+    let mut buf = vec![255u8; (width * height * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
+        draw_all(root, panels, cols)?;
+    }
+    let img = image::RgbImage::from_raw(width, height, buf)
+        .ok_or_else(|| Error::Invalid("chart buffer has the wrong size".into()))?;
+    crate::plot::render::png_bytes(&img)
+}
+
+/// SVG text of the panels.
+pub fn svg(panels: &[Panel], cols: usize, width: u32, height: u32) -> Result<String> {
+    register_font();
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (width, height)).into_drawing_area();
+        draw_all(root, panels, cols)?;
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_axes_get_labels_over_narrow_and_wide_ranges() {
+        // under a decade: the 1-1.5-2-3-5-7 mantissas
+        let k = log_keys(0.3 * (1.0 - 1e-12), 1.0);
+        let want = [0.3, 0.5, 0.7, 1.0];
+        assert_eq!(k.len(), want.len(), "{k:?}");
+        assert!(
+            k.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-12),
+            "{k:?}"
+        );
+        // three decades: 1-2-5
+        let k = log_keys(2e-3, 1.3);
+        let has = |v: f64| k.iter().any(|a| (a - v).abs() < 1e-12 * v);
+        assert!(has(0.005) && has(0.2) && k.len() >= 8, "{k:?}");
+        // twenty decades: whole decades, at most nine labels
+        let k = log_keys(1e-10, 1e10);
+        assert!(k.len() <= 9 && k.len() >= 5, "{k:?}");
+        assert!(k
+            .iter()
+            .all(|v| (v.log10() - v.log10().round()).abs() < 1e-12));
+        // nothing to label on a broken range
+        assert!(log_keys(0.0, 1.0).is_empty() && log_keys(2.0, 1.0).is_empty());
+    }
+
+    #[test]
+    fn the_legend_goes_to_the_emptiest_corner() {
+        // points along the top edge: the legend goes below
+        let top: Vec<(f64, f64)> = (0..20).map(|i| (f64::from(i) / 19.0, 0.95)).collect();
+        let c = legend_corner(&top, 2);
+        assert!(
+            matches!(
+                c,
+                SeriesLabelPosition::LowerLeft | SeriesLabelPosition::LowerRight
+            ),
+            "{c:?}"
+        );
+        // a diagonal from lower left to upper right: the other two corners
+        let diag: Vec<(f64, f64)> = (0..20)
+            .map(|i| (f64::from(i) / 19.0, f64::from(i) / 19.0))
+            .collect();
+        let c = legend_corner(&diag, 1);
+        assert!(
+            matches!(
+                c,
+                SeriesLabelPosition::UpperLeft | SeriesLabelPosition::LowerRight
+            ),
+            "{c:?}"
+        );
+    }
+}

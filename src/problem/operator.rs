@@ -1,0 +1,357 @@
+//! The spectral design's objective as an operator on patch amplitudes: exact, with no Gram
+//! matrix.
+//!
+//! With $\hat a = \Phi a = C^\top a S$ the DCT-II × DST-II of the amplitudes and $N$, $K$ the
+//! class sums of [`crate::problem::spectral`], the squared relative error over the solve's modes is
+//! (Parseval, eq. 5.1, with $w = l_xl_y/4$ and $c = \|t\|^2$)
+//! $$E(a) = 1 + \frac{w}{c}\sum_{jl}\big(K_{jl}\hat a_{jl}^2 - 2N_{jl}\hat a_{jl}\big)
+//!   = \tfrac12 a^\top P a + q^\top a + 1,\qquad
+//!   P = \Phi^\top\operatorname{diag}(h)\,\Phi,\quad h = \frac{2w}{c}K,\quad
+//!   q = -\frac{2w}{c}\Phi^\top N.$$
+//! The rows of $\Phi$ are orthogonal, $\Phi\Phi^\top = \operatorname{diag}(c_js_l)$, so
+//! $\Phi^\top v = \Phi^{-1}[c_js_lv_{jl}]$ and every product with $P$ is two transforms.
+//!
+//! **Dense $P$ in $O(D^4)$.** With $\theta_p = (2p+1)\pi/(2D_x)$ (0-based $p$),
+//! $\cos j\theta_p\cos j\theta_{p'} = \tfrac12[\cos\tfrac{j(p-p')\pi}{D_x} + \cos\tfrac{j(p+p'+1)\pi}{D_x}]$
+//! and $\sin l\varphi_q\sin l\varphi_{q'} = \tfrac12[\cos\tfrac{l(q-q')\pi}{D_y} - \cos\tfrac{l(q+q'+1)\pi}{D_y}]$,
+//! so every entry of $P$ is a sum of four values of
+//! $G_{qq'}(k) = \sum_j m_j(q,q')\cos\tfrac{jk\pi}{D_x}$, $m_j(q,q') = \tfrac12[H_j(|q-q'|) - H_j(q+q'+1)]$,
+//! $H_j(k) = \sum_l h_{jl}\cos\tfrac{lk\pi}{D_y}$: no $n^3$ product.
+
+use faer::Mat;
+use std::f64::consts::PI;
+
+use crate::model::patches::PatchGrid;
+use crate::problem::spectral::{analyse, col_norm, synthesise, Sums};
+
+/// $E(a) = \tfrac12a^\top Pa + q^\top a + 1$ of the module docs, for amplitudes scaled by
+/// `scale` ($a = \kappa x$: the operator acts on $x$).
+#[derive(Clone, Debug)]
+pub(crate) struct SpectralQuadratic {
+    pub grid: PatchGrid,
+    /// $\kappa^2 h_{jl}$ at `(l-1) D_x + j` (0 on the gauge class).
+    h: Vec<f64>,
+    /// $\kappa\,\tfrac{2w}{c}N_{jl}$.
+    g: Vec<f64>,
+    /// $q = -\Phi^\top g$ in patch space.
+    pub q: Vec<f64>,
+    /// The eigenvalues $\mu_{jl} = h_{jl}c_js_l$ of $P$ (module docs of
+    /// [`crate::solvers::splitting`]).
+    mu: Vec<f64>,
+    /// $\sqrt{c_js_l}$: $Ux = \operatorname{diag}(c_js_l)^{-1/2}\Phi x$ is orthogonal.
+    cs_sqrt: Vec<f64>,
+}
+
+impl SpectralQuadratic {
+    /// The operator of the class sums `sums` with Parseval weight `w` and $c = \|t\|^2$, in
+    /// the unknowns $x = a/\kappa$.
+    pub fn new(grid: &PatchGrid, sums: &Sums, w: f64, c: f64, kappa: f64) -> SpectralQuadratic {
+        let (dx, dy) = (grid.nx, grid.ny);
+        let f = 2.0 * w / c;
+        let h: Vec<f64> = sums
+            .denom
+            .iter()
+            .enumerate()
+            .map(|(i, k)| {
+                if i % dx == 0 {
+                    0.0
+                } else {
+                    f * k * kappa * kappa
+                }
+            })
+            .collect();
+        let g: Vec<f64> = sums
+            .numer
+            .iter()
+            .enumerate()
+            .map(|(i, n)| if i % dx == 0 { 0.0 } else { f * n * kappa })
+            .collect();
+        let cs: Vec<f64> = (0..dx * dy)
+            .map(|i| col_norm(i % dx, dx, i / dx + 1, dy))
+            .collect();
+        let q: Vec<f64> = adjoint(grid, &g, &cs).iter().map(|v| -v).collect();
+        let mu = h.iter().zip(&cs).map(|(a, b)| a * b).collect();
+        let cs_sqrt = cs.iter().map(|v| v.sqrt()).collect();
+        SpectralQuadratic {
+            grid: *grid,
+            h,
+            g,
+            q,
+            mu,
+            cs_sqrt,
+        }
+    }
+
+    /// Number of unknowns.
+    pub fn len(&self) -> usize {
+        self.q.len()
+    }
+
+    /// $Px = \Phi^{-1}[\mu\,\Phi x]$: two transforms.
+    pub fn apply(&self, x: &[f64]) -> Vec<f64> {
+        let xh = analyse(&self.grid, x);
+        let v: Vec<f64> = xh.iter().zip(&self.mu).map(|(a, m)| a * m).collect();
+        synthesise(&self.grid, &v)
+    }
+
+    /// $g = Px + q$, the gradient of $E$ at $x$.
+    pub fn gradient(&self, x: &[f64]) -> Vec<f64> {
+        let mut g = self.apply(x);
+        for (a, b) in g.iter_mut().zip(&self.q) {
+            *a += b;
+        }
+        g
+    }
+
+    /// $Ux$, the coordinates of $x$ in the orthonormal eigenbasis of $P$.
+    pub fn modes_of(&self, x: &[f64]) -> Vec<f64> {
+        let mut v = analyse(&self.grid, x);
+        for (a, c) in v.iter_mut().zip(&self.cs_sqrt) {
+            *a /= c;
+        }
+        v
+    }
+
+    /// $U^\top w$, the inverse of [`SpectralQuadratic::modes_of`].
+    pub fn patches_of(&self, w: &[f64]) -> Vec<f64> {
+        let v: Vec<f64> = w.iter().zip(&self.cs_sqrt).map(|(a, c)| a * c).collect();
+        synthesise(&self.grid, &v)
+    }
+
+    /// The eigenvalues of $P$, one per class (0 on the gauge class).
+    pub fn eigenvalues(&self) -> &[f64] {
+        &self.mu
+    }
+
+    /// $E(x)$, from the transform of $x$ alone.
+    pub fn objective(&self, x: &[f64]) -> f64 {
+        let xh = analyse(&self.grid, x);
+        1.0 + xh
+            .iter()
+            .zip(&self.h)
+            .zip(&self.g)
+            .map(|((a, h), g)| 0.5 * h * a * a - g * a)
+            .sum::<f64>()
+    }
+
+    /// The unconstrained minimiser of least norm, $P^+(-q)$.
+    pub fn minimiser(&self) -> Vec<f64> {
+        let v: Vec<f64> = self
+            .g
+            .iter()
+            .zip(&self.h)
+            .map(|(g, h)| if *h > 0.0 { g / h } else { 0.0 })
+            .collect();
+        synthesise(&self.grid, &v)
+    }
+
+    /// The table of [`GramTable`]: every entry of $P$ in $O(1)$ after $O(D^3)$ work.
+    pub fn table(&self) -> GramTable {
+        let (dx, dy) = (self.grid.nx, self.grid.ny);
+        let cos_y: Vec<f64> = (0..2 * dy)
+            .map(|i| (PI * i as f64 / dy as f64).cos())
+            .collect();
+        let cos_x: Vec<f64> = (0..2 * dx)
+            .map(|i| (PI * i as f64 / dx as f64).cos())
+            .collect();
+        // H_j(k) for k in 0..2 D_y, at [j][k]
+        let mut hj = vec![0.0; dx * 2 * dy];
+        for j in 0..dx {
+            for k in 0..2 * dy {
+                let mut s = 0.0;
+                for l in 1..=dy {
+                    s += self.h[(l - 1) * dx + j] * cos_y[(l * k) % (2 * dy)];
+                }
+                hj[j * 2 * dy + k] = s;
+            }
+        }
+        // m_j(q, q') for every pair q <= q' (rows) and j (columns), then all G_{qq'}(k) at
+        // once as one product with the table cos(j k pi / D_x)
+        let pairs: Vec<(usize, usize)> = (0..dy)
+            .flat_map(|q| (q..dy).map(move |q2| (q, q2)))
+            .collect();
+        let mq = Mat::from_fn(pairs.len(), dx, |r, j| {
+            let (q, q2) = pairs[r];
+            let row = &hj[j * 2 * dy..(j + 1) * 2 * dy];
+            0.5 * (row[q2 - q] - row[q + q2 + 1])
+        });
+        let table = Mat::from_fn(dx, 2 * dx, |j, k| cos_x[(j * k) % (2 * dx)]);
+        let g = &mq * &table;
+        // rows of G contiguous: [pair][k]
+        let mut rows = vec![0.0; pairs.len() * 2 * dx];
+        for (r, chunk) in rows.chunks_mut(2 * dx).enumerate() {
+            for (k, v) in chunk.iter_mut().enumerate() {
+                *v = g[(r, k)];
+            }
+        }
+        GramTable { dx, dy, rows }
+    }
+
+    /// The bytes [`SpectralQuadratic::table`] holds.
+    pub fn table_bytes(grid: &PatchGrid) -> f64 {
+        let (dx, dy) = (grid.nx as f64, grid.ny as f64);
+        8.0 * (dy * (dy + 1.0) / 2.0) * 2.0 * dx * 2.0
+    }
+
+    /// The dense $P$ (module docs), $n\times n$ in patch order $qD_x + p$.
+    pub fn dense(&self) -> Mat<f64> {
+        let (dx, dy) = (self.grid.nx, self.grid.ny);
+        let t = self.table();
+        let n = dx * dy;
+        let mut p = Mat::<f64>::zeros(n, n);
+        for q in 0..dy {
+            for q2 in q..dy {
+                let gk = t.row(q, q2);
+                // column q2 D_x + p2 of rows q D_x + pp, and its mirror, each written down a
+                // column (contiguous)
+                for p2 in 0..dx {
+                    let col = p.col_as_slice_mut(q2 * dx + p2);
+                    for (pp, v) in col[q * dx..(q + 1) * dx].iter_mut().enumerate() {
+                        *v = 0.5 * (gk[pp.abs_diff(p2)] + gk[pp + p2 + 1]);
+                    }
+                }
+                if q2 != q {
+                    for pp in 0..dx {
+                        let col = p.col_as_slice_mut(q * dx + pp);
+                        for (p2, v) in col[q2 * dx..(q2 + 1) * dx].iter_mut().enumerate() {
+                            *v = 0.5 * (gk[pp.abs_diff(p2)] + gk[pp + p2 + 1]);
+                        }
+                    }
+                }
+            }
+        }
+        p
+    }
+}
+
+/// $G_{qq'}(k)$ of the module docs for every $q\le q'$ and $k < 2D_x$: any entry of $P$ is
+/// $P_{qD_x+p,\,q'D_x+p'} = \tfrac12[G_{qq'}(|p-p'|) + G_{qq'}(p+p'+1)]$.
+pub(crate) struct GramTable {
+    dx: usize,
+    dy: usize,
+    rows: Vec<f64>,
+}
+
+impl GramTable {
+    fn row(&self, q: usize, q2: usize) -> &[f64] {
+        // pairs (q, q2 >= q) in order: rows q' < q hold D_y - q' pairs each
+        let r = q * self.dy - q * q.saturating_sub(1) / 2 + (q2 - q);
+        let w = 2 * self.dx;
+        &self.rows[r * w..(r + 1) * w]
+    }
+
+    /// $P_{ij}$.
+    pub fn entry(&self, i: usize, j: usize) -> f64 {
+        let (q, p) = (i / self.dx, i % self.dx);
+        let (q2, p2) = (j / self.dx, j % self.dx);
+        let (q, q2) = if q <= q2 { (q, q2) } else { (q2, q) };
+        let g = self.row(q, q2);
+        0.5 * (g[p.abs_diff(p2)] + g[p + p2 + 1])
+    }
+}
+
+/// $\Phi^\top v = C v S^\top$, the adjoint of [`analyse`], from [`synthesise`]
+/// ($\Phi^{-1} = \Phi^\top\operatorname{diag}(c_js_l)^{-1}$).
+pub(crate) fn adjoint(grid: &PatchGrid, v: &[f64], cs: &[f64]) -> Vec<f64> {
+    let scaled: Vec<f64> = v.iter().zip(cs).map(|(a, b)| a * b).collect();
+    synthesise(grid, &scaled)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn operator(dx: usize, dy: usize) -> SpectralQuadratic {
+        let grid = PatchGrid { nx: dx, ny: dy };
+        let classes = dx * dy;
+        let sums = Sums {
+            modes: 0,
+            numer: (0..classes)
+                .map(|i| ((i * 7 + 3) % 11) as f64 - 5.0)
+                .collect(),
+            denom: (0..classes)
+                .map(|i| {
+                    if i % dx == 0 {
+                        0.0
+                    } else {
+                        1.0 / (1 + i) as f64
+                    }
+                })
+                .collect(),
+            kappa_sq: 0.0,
+            t_sq: 0.0,
+        };
+        SpectralQuadratic::new(&grid, &sums, 0.7, 3.0, 1.3)
+    }
+
+    #[test]
+    fn the_eigenbasis_is_orthonormal_and_diagonalises_the_operator() {
+        for (dx, dy) in [(1usize, 1usize), (3, 2), (5, 4), (6, 9)] {
+            let op = operator(dx, dy);
+            let n = dx * dy;
+            let x: Vec<f64> = (0..n)
+                .map(|i| ((i * 7 + 3) % 13) as f64 / 6.0 - 1.0)
+                .collect();
+            let v = op.modes_of(&x);
+            // |Ux| = |x| and U^T U x = x
+            let (nx, nv): (f64, f64) =
+                (x.iter().map(|a| a * a).sum(), v.iter().map(|a| a * a).sum());
+            assert!((nx - nv).abs() <= 1e-12 * nx, "{dx}x{dy}");
+            for (a, b) in op.patches_of(&v).iter().zip(&x) {
+                assert!((a - b).abs() < 1e-12);
+            }
+            // P x = U^T diag(mu) U x
+            let w: Vec<f64> = v.iter().zip(op.eigenvalues()).map(|(a, m)| a * m).collect();
+            let px = op.apply(&x);
+            let scale = px.iter().fold(1e-300, |m: f64, a| m.max(a.abs()));
+            for (a, b) in op.patches_of(&w).iter().zip(&px) {
+                assert!((a - b).abs() <= 1e-12 * scale);
+            }
+            // every entry of the table is the dense matrix's
+            let (t, p) = (op.table(), op.dense());
+            for i in 0..n {
+                for j in 0..n {
+                    assert_eq!(t.entry(i, j), p[(i, j)], "{dx}x{dy} ({i},{j})");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_dense_matrix_is_the_operator_and_the_minimiser_zeroes_the_gradient() {
+        // odd, even and unequal sides
+        for (dx, dy) in [(1usize, 1usize), (2, 3), (5, 4), (7, 7), (6, 9)] {
+            let op = operator(dx, dy);
+            let p = op.dense();
+            let n = dx * dy;
+            let scale = (0..n)
+                .map(|i| p[(i, i)].abs())
+                .fold(0.0, f64::max)
+                .max(1e-300);
+            for i in 0..n {
+                let mut e = vec![0.0; n];
+                e[i] = 1.0;
+                let col = op.apply(&e);
+                for (k, v) in col.iter().enumerate() {
+                    assert!(
+                        (p[(k, i)] - v).abs() <= 1e-12 * scale,
+                        "{dx}x{dy} ({k},{i})"
+                    );
+                }
+            }
+            let x: Vec<f64> = (0..n)
+                .map(|i| ((i * 13 + 5) % 17) as f64 / 8.0 - 1.0)
+                .collect();
+            // objective = 1/2 x'Px + q'x + 1
+            let quad: f64 = 0.5 * x.iter().zip(op.apply(&x)).map(|(a, b)| a * b).sum::<f64>()
+                + x.iter().zip(&op.q).map(|(a, b)| a * b).sum::<f64>()
+                + 1.0;
+            assert!((op.objective(&x) - quad).abs() < 1e-10 * quad.abs().max(1.0));
+            // the minimiser zeroes the gradient
+            let g = op.gradient(&op.minimiser());
+            let gn = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let qn = op.q.iter().map(|v| v * v).sum::<f64>().sqrt();
+            assert!(gn <= 1e-12 * qn.max(1.0), "{dx}x{dy}: |g| = {gn}");
+        }
+    }
+}

@@ -1,0 +1,1132 @@
+//! The spectral design: on a uniform patch grid the least squares of §5 decouples exactly.
+//!
+//! **Aliasing of the patch factors.** Patch $(p, q)$ of a $D_x\times D_y$ grid (1-based)
+//! has its centre at $c_p = (2p-1)\,l_x/(2D_x)$; with $\theta_p = (2p-1)\pi/(2D_x)$ and
+//! $\varphi_q = (2q-1)\pi/(2D_y)$ its factors (see [`crate::patch_response`]) are
+//! $$X_p(m) = \cos(m\theta_p)\,\sin\frac{m\pi}{2D_x},\qquad
+//!   Y_q(n) = \sin(n\varphi_q)\,\sin\frac{n\pi}{2D_y}.$$
+//! $\cos(m\theta_p)$ is even in $m$ and changes sign under $m \to m + 2D_x$, with
+//! $\cos((2D_x - j)\theta_p) = -\cos(j\theta_p)$ and $\cos(D_x\theta_p) = 0$: every mode
+//! $m$ maps to one DCT-II index $j(m)\in\{0,\dots,D_x-1\}$ with a sign $\sigma_x(m)$, or to
+//! nothing ($m \equiv D_x \bmod 2D_x$). Likewise $\sin(n\varphi_q)$ changes sign under
+//! $n\to n+2D_y$, $\sin((2D_y - l)\varphi_q) = \sin(l\varphi_q)$ and $\sin(2D_y\varphi_q) = 0$:
+//! every $n$ maps to one DST-II index $l(n)\in\{1,\dots,D_y\}$ with a sign $\sigma_y(n)$, or
+//! to nothing ($n\equiv 0 \bmod 2D_y$). Hence the deformation of amplitudes $a_{pq}$ has the
+//! modal coefficients
+//! $$d_{mn} = \kappa_{mn}\,\hat a_{j(m)\,l(n)},\qquad
+//!   \kappa_{mn} = s(m,n)\,\sigma_x(m)\sin\frac{m\pi}{2D_x}\,\sigma_y(n)\sin\frac{n\pi}{2D_y},
+//!   \qquad \hat a = C^\top a\,S,$$
+//! with $C_{pj} = \cos(j\theta_p)$ (DCT-II) and $S_{ql} = \sin(l\varphi_q)$ (DST-II), both
+//! with orthogonal columns: $C^\top C = \operatorname{diag}(c_j)$, $c_0 = D_x$,
+//! $c_{j>0} = D_x/2$, and $S^\top S = \operatorname{diag}(s_l)$, $s_{D_y} = D_y$,
+//! $s_{l<D_y} = D_y/2$.
+//!
+//! **Decoupling.** The alias classes $\{(m,n): j(m) = j,\ l(n) = l\}$ are disjoint, so the
+//! Parseval objective (eq. 5.1) is a sum of $D_xD_y$ independent scalar problems,
+//! $$\hat a_{jl} = \frac{N_{jl}}{K_{jl}},\qquad N_{jl} = \sum_{\text{class}}\kappa_{mn}t_{mn},
+//!   \qquad K_{jl} = \sum_{\text{class}}\kappa_{mn}^2,$$
+//! and in this basis the Gram matrix is the diagonal $\tfrac{l_xl_y}{4}K$. The class
+//! $j = 0$ holds only $m\equiv 0 \bmod 2D_x$, where $\sin(m\pi/2D_x) = 0$: it drives
+//! nothing. That is the gauge of §5, exactly; $\hat a_{0l} = 0$ gives the minimum-norm
+//! design (every x-row sums to zero). The amplitudes are
+//! $a = C\operatorname{diag}(1/c)\,\hat a\,\operatorname{diag}(1/s)\,S^\top$, a DCT-III
+//! and a DST-III. The eigenvalues of the gauge-reduced Gram matrix in the orthonormal
+//! amplitude basis are $\tfrac{l_xl_y}{4}K_{jl}c_js_l$, so its condition is known exactly.
+//!
+//! The same holds for every $\lambda$, for the transient factor $1 - e^{-Ft}$ inside
+//! $s(m,n)$, for rectangular membranes and for $D_x\ne D_y$; it does not hold for arbitrary
+//! patch layouts.
+//!
+//! **Error.** With $r_{mn} = d_{mn} - t_{mn}$ over the $M\times M$ modes of the solve,
+//! $$\|d - t\|^2 = \tfrac{l_xl_y}{4}\Big(\sum_{jl}\big(T_{jl} - N_{jl}^2/K_{jl}\big) +
+//!   \sum_{\text{unreachable}}t_{mn}^2\Big) + \Big(\|t\|^2 - \tfrac{l_xl_y}{4}\sum_{m,n\le M}t_{mn}^2\Big),$$
+//! $T_{jl}$ the class sums of $t^2$: the error is the sum of the per-class residuals plus
+//! what no patch can reach, and the code computes it directly as $\sum r^2$.
+//!
+//! **Modes** (`auto`). The solve costs $O(M^2)$, so the evaluation modes are the solve's
+//! modes. $M$ starts at $2\max(D_x, D_y)$ (two members of every class) and grows until two
+//! rigorous bounds meet the tolerance: the tail $G(M)$ of
+//! $\tfrac{l_xl_y}{4}\sum\kappa^2$ beyond $M$ (bounded as the Gram trace tail of
+//! the dense route per patch, since $|\kappa|\le|s|$) relative to
+//! $\tfrac{l_xl_y}{4}\sum_{m,n\le M}\kappa^2$, and, by Cauchy–Schwarz per class,
+//! $\|N_\infty - N_M\|\tfrac{l_xl_y}{4} \le \sqrt{G(M)\,\|t - t_M\|^2}$ relative to
+//! $\tfrac{l_xl_y}{4}\|N_M\|$, with the target's tail norm exact.
+
+use faer::reborrow::ReborrowMut;
+use faer::Mat;
+use rayon::prelude::*;
+use std::f64::consts::PI;
+
+use crate::error::{Error, Result};
+use crate::model::basis::ModalBasis;
+use crate::model::patches::PatchGrid;
+use crate::problem::gram::gram_tail_bound;
+use crate::target::{CoefficientTable, ColumnReader};
+use crate::transform::{rows, transposed, Kind};
+
+/// Where mode `m` ($\ge 1$) lands among the DCT-II indices $j\in 0..d$: `Some((j, sign))`,
+/// or `None` where $\cos(m\theta_p) = 0$ for every patch.
+pub(crate) fn cosine_alias(m: usize, d: usize) -> Option<(usize, f64)> {
+    let period = 2 * d;
+    let r = m % period;
+    let sign = if (m / period) % 2 == 0 { 1.0 } else { -1.0 };
+    match r.cmp(&d) {
+        std::cmp::Ordering::Less => Some((r, sign)),
+        std::cmp::Ordering::Equal => None,
+        std::cmp::Ordering::Greater => Some((period - r, -sign)),
+    }
+}
+
+/// Where mode `n` ($\ge 1$) lands among the DST-II indices $l\in 1..=d$: `Some((l, sign))`,
+/// or `None` where $\sin(n\varphi_q) = 0$ for every patch.
+pub(crate) fn sine_alias(n: usize, d: usize) -> Option<(usize, f64)> {
+    let period = 2 * d;
+    let r = n % period;
+    let sign = if (n / period) % 2 == 0 { 1.0 } else { -1.0 };
+    if r == 0 {
+        None
+    } else if r <= d {
+        Some((r, sign))
+    } else {
+        Some((period - r, sign))
+    }
+}
+
+/// $\hat a = C^\top a\,S$: a DCT-II along x and a DST-II along y. `a[q D_x + p]` in,
+/// `â[(l-1) D_x + j]` out.
+pub(crate) fn analyse(grid: &PatchGrid, a: &[f64]) -> Vec<f64> {
+    let (dx, dy) = (grid.nx, grid.ny);
+    let mut buf = a.to_vec();
+    rows(&mut buf, dx, Kind::Dct2); // [q][j]
+    let mut t = transposed(&buf, dx, dy); // [j][q]
+    rows(&mut t, dy, Kind::Dst2); // [j][l-1]
+    transposed(&t, dy, dx) // [l-1][j]
+}
+
+/// The column norms $c_j = \|C_{\cdot j}\|^2$ and $s_l = \|S_{\cdot l}\|^2$.
+fn col_norm_x(j: usize, dx: usize) -> f64 {
+    if j == 0 {
+        dx as f64
+    } else {
+        0.5 * dx as f64
+    }
+}
+
+fn col_norm_y(l: usize, dy: usize) -> f64 {
+    if l == dy {
+        dy as f64
+    } else {
+        0.5 * dy as f64
+    }
+}
+
+/// $c_j s_l$: the squared norm of the amplitude pattern of class $(j, l)$.
+pub(crate) fn col_norm(j: usize, dx: usize, l: usize, dy: usize) -> f64 {
+    col_norm_x(j, dx) * col_norm_y(l, dy)
+}
+
+/// The inverse of [`analyse`]: $a = C\operatorname{diag}(1/c)\,\hat a\,\operatorname{diag}(1/s)\,S^\top$.
+pub(crate) fn synthesise(grid: &PatchGrid, ahat: &[f64]) -> Vec<f64> {
+    let (dx, dy) = (grid.nx, grid.ny);
+    let buf: Vec<f64> = ahat
+        .iter()
+        .enumerate()
+        .map(|(i, v)| v / (col_norm_x(i % dx, dx) * col_norm_y(i / dx + 1, dy)))
+        .collect();
+    let mut t = transposed(&buf, dx, dy); // [j][l-1]
+    for row in t.chunks_mut(dy) {
+        row[dy - 1] *= 2.0; // DST-III halves the last input
+    }
+    rows(&mut t, dy, Kind::Dst3); // [j][q]
+    let mut b = transposed(&t, dy, dx); // [q][j]
+    for row in b.chunks_mut(dx) {
+        row[0] *= 2.0; // DCT-III halves the first input
+    }
+    rows(&mut b, dx, Kind::Dct3); // [q][p]
+    b
+}
+
+/// Mode counts $M^2$ from which the build runs in two parallel chunks.
+const PARALLEL_MODES: usize = 1 << 17;
+
+/// A run of modes $m_0+1, \dots, m_0+\ell$ (0-based indices $m_0..m_0+\ell$) whose DCT-II
+/// indices are $j_0, j_0+1, \dots$ (ascending) or $j_0, j_0-1, \dots$ (descending).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Run {
+    pub m0: usize,
+    pub len: usize,
+    pub j0: usize,
+    pub ascending: bool,
+}
+
+/// The runs covering every mode $m = 1..M$ with $j(m)\ge 1$: per period $2D$, $j = 1..D-1$
+/// up and $D-1..1$ down (the modes between, $j = 0$ and $m\equiv D$, drive nothing).
+pub(crate) fn runs(modes: usize, d: usize) -> Vec<Run> {
+    let mut out = vec![];
+    if d < 2 {
+        return out;
+    }
+    let mut start = 0;
+    while start < modes {
+        // m = start + 1 .. start + d - 1: j = 1..d-1 (0-based index start..)
+        let len = (d - 1).min(modes - start);
+        out.push(Run {
+            m0: start,
+            len,
+            j0: 1,
+            ascending: true,
+        });
+        let down = start + d; // m = start + d + 1: j = d - 1
+        if down < modes {
+            out.push(Run {
+                m0: down,
+                len: (d - 1).min(modes - down),
+                j0: d - 1,
+                ascending: false,
+            });
+        }
+        start += 2 * d;
+    }
+    out
+}
+
+/// The (j, mode index) pairs of one run, in order.
+#[cfg(test)]
+fn run_pairs(run: &Run) -> impl Iterator<Item = (usize, usize)> {
+    let r = *run;
+    (0..r.len).map(move |k| {
+        let j = if r.ascending { r.j0 + k } else { r.j0 - k };
+        (j, r.m0 + k)
+    })
+}
+
+/// The class sums over the leading $M\times M$ modes.
+#[derive(Clone, Debug)]
+pub(crate) struct Sums {
+    /// $M$.
+    pub modes: usize,
+    /// $N_{jl}$ at `(l-1) D_x + j`.
+    pub numer: Vec<f64>,
+    /// $K_{jl}$.
+    pub denom: Vec<f64>,
+    /// $\sum_{m,n\le M}\kappa^2$ and $\sum_{m,n\le M} t^2$.
+    pub kappa_sq: f64,
+    pub t_sq: f64,
+}
+
+impl Sums {
+    /// Adds another block's sums (same modes and classes).
+    fn add(&mut self, other: &Sums) {
+        for (a, b) in self.numer.iter_mut().zip(&other.numer) {
+            *a += b;
+        }
+        for (a, b) in self.denom.iter_mut().zip(&other.denom) {
+            *a += b;
+        }
+        self.kappa_sq += other.kappa_sq;
+        self.t_sq += other.t_sq;
+    }
+
+    fn zeros(modes: usize, classes: usize) -> Sums {
+        Sums {
+            modes,
+            numer: vec![0.0; classes],
+            denom: vec![0.0; classes],
+            kappa_sq: 0.0,
+            t_sq: 0.0,
+        }
+    }
+}
+
+/// $\kappa_{mn}$ column by column, from per-axis tables: the aliasing of each mode, the
+/// half-sine factors and the rates.
+pub(crate) struct Kappa {
+    pub class_x: Vec<Option<(usize, f64)>>,
+    pub class_y: Vec<Option<(usize, f64)>>,
+    /// The runs of modes with $j(m)\ge1$ (everywhere else $\kappa = 0$).
+    pub runs: Vec<Run>,
+    fx: Vec<f64>,
+    fy: Vec<f64>,
+    kx2: Vec<f64>,
+    basis: ModalBasis,
+}
+
+impl Kappa {
+    pub fn new(grid: &PatchGrid, basis: &ModalBasis) -> Kappa {
+        let (mx, my) = (basis.modes_x, basis.modes_y);
+        let (dx, dy) = (grid.nx, grid.ny);
+        let class_x: Vec<_> = (1..=mx).map(|m| cosine_alias(m, dx)).collect();
+        let class_y: Vec<_> = (1..=my).map(|n| sine_alias(n, dy)).collect();
+        // sin(m pi / 2D) from one exact period of 4D values
+        let half_sine = |m: usize, d: usize| (PI * (m % (4 * d)) as f64 / (2.0 * d as f64)).sin();
+        let fx: Vec<f64> = (1..=mx)
+            .zip(&class_x)
+            .map(|(m, c)| match c {
+                Some((j, s)) if *j > 0 => s * half_sine(m, dx),
+                _ => 0.0,
+            })
+            .collect();
+        let fy: Vec<f64> = (1..=my)
+            .zip(&class_y)
+            .map(|(n, c)| match c {
+                Some((_, s)) => s * half_sine(n, dy),
+                None => 0.0,
+            })
+            .collect();
+        Kappa {
+            kx2: (1..=mx).map(|m| basis.kx(m).powi(2)).collect(),
+            runs: runs(mx, dx),
+            class_x,
+            class_y,
+            fx,
+            fy,
+            basis: *basis,
+        }
+    }
+
+    /// Column $n$ (0-based) of $\kappa$ into `out` ($M_x$ values), returning its DST-II
+    /// index $l(n)$; `None` (and `out` untouched) where the column drives nothing.
+    ///
+    /// $s(m, n) = \frac{16}{l_xl_yk_yF}(1 - e^{-Ft})$ with $F = k^4(\lambda k^2 + 1)$;
+    /// $\kappa = s f_x f_y$ is 0 wherever $f_x$ or $f_y$ is.
+    pub fn column(&self, n: usize, out: &mut [f64]) -> Option<usize> {
+        let (l, _) = self.class_y[n]?;
+        if self.fy[n] == 0.0 {
+            return None;
+        }
+        let b = &self.basis;
+        let c = 16.0 / (b.membrane.length * b.membrane.width);
+        let ky = b.ky(n + 1);
+        let ky2 = ky * ky;
+        let pre = c / ky * self.fy[n];
+        let lambda = b.lambda;
+        for ((k, k2x), f) in out.iter_mut().zip(&self.kx2).zip(&self.fx) {
+            let k2 = k2x + ky2;
+            *k = pre * f / (k2 * k2 * (lambda * k2 + 1.0));
+        }
+        if b.time.is_some() {
+            for (k, k2x) in out.iter_mut().zip(&self.kx2) {
+                let k2 = k2x + ky2;
+                *k *= b.growth(k2 * k2 * (lambda * k2 + 1.0));
+            }
+        }
+        Some(l)
+    }
+
+    /// The rates $F(m, n)$ of column $n$ (0-based).
+    pub fn rates(&self, n: usize, out: &mut [f64]) {
+        let ky2 = self.basis.ky(n + 1).powi(2);
+        let lambda = self.basis.lambda;
+        for (f, k2x) in out.iter_mut().zip(&self.kx2) {
+            let k2 = k2x + ky2;
+            *f = k2 * k2 * (lambda * k2 + 1.0);
+        }
+    }
+}
+
+/// The decoupled problem at $M$ modes: $\kappa$, $t$ and the class sums, optionally also
+/// over a leading block of fewer modes (the a-posteriori check of `auto`).
+pub(crate) struct SpectralProblem<'a> {
+    pub grid: PatchGrid,
+    pub basis: ModalBasis,
+    /// $\kappa_{mn}$ ($M\times M$; 0 where the mode is unreachable or in the gauge class).
+    pub kappa: Mat<f64>,
+    /// $t_{mn}$, column by column.
+    t: ColumnReader<'a>,
+    /// Class of each $m = 1..M$ (index $m-1$): `Some((j, sign))`.
+    #[cfg_attr(not(test), allow(dead_code))]
+    class_x: Vec<Option<(usize, f64)>>,
+    class_y: Vec<Option<(usize, f64)>>,
+    /// The runs of modes with $j(m)\ge1$ (everywhere else $\kappa = 0$).
+    runs: Vec<Run>,
+    /// Sums over all $M\times M$ modes.
+    pub sums: Sums,
+    /// Sums over the leading block, when asked for.
+    pub inner: Option<Sums>,
+}
+
+/// Bytes a spectral problem and its evaluation need at $M$ modes (with the render grid
+/// counted separately).
+pub(crate) fn bytes_for(grid: &PatchGrid, m: usize) -> f64 {
+    8.0 * (4.0 * (m as f64).powi(2) + 8.0 * grid.len() as f64)
+}
+
+impl<'a> SpectralProblem<'a> {
+    /// Builds $\kappa$, $t$ and the class sums at the modes of `basis`.
+    pub fn new(grid: &PatchGrid, basis: &ModalBasis, t: ColumnReader<'a>) -> SpectralProblem<'a> {
+        Self::nested(grid, basis, t, None)
+    }
+
+    /// As [`SpectralProblem::new`], with the sums over the leading `inner` x `inner` block too.
+    pub fn nested(
+        grid: &PatchGrid,
+        basis: &ModalBasis,
+        t: ColumnReader<'a>,
+        inner: Option<usize>,
+    ) -> SpectralProblem<'a> {
+        let (mx, my) = (basis.modes_x, basis.modes_y);
+        debug_assert_eq!(t.shape(), (mx, my));
+        let (dx, dy) = (grid.nx, grid.ny);
+        let kap = Kappa::new(grid, basis);
+        let xruns = kap.runs.clone();
+        let class_x = kap.class_x.clone();
+        let class_y = kap.class_y.clone();
+        let mut kappa = Mat::<f64>::zeros(mx, my);
+        let inner_m = inner.filter(|&m| m < mx.min(my));
+        // one column: kappa into `kcol`, its sums into (full, part)
+        let column = |n: usize,
+                      kcol: &mut [f64],
+                      tbuf: &mut [f64],
+                      full: &mut Sums,
+                      part: &mut Option<Sums>| {
+            t.column(n, tbuf);
+            let tcol = &tbuf[..];
+            full.t_sq += sum_sq(tcol);
+            if let Some(p) = part.as_mut().filter(|p| n < p.modes) {
+                p.t_sq += sum_sq(&tcol[..p.modes]);
+            }
+            let Some(l) = kap.column(n, kcol) else {
+                return;
+            };
+            let base = (l - 1) * dx;
+            let kcol = &kcol[..];
+            let accumulate = |sums: &mut Sums, upto: usize| {
+                let num = &mut sums.numer[base..base + dx];
+                let den = &mut sums.denom[base..base + dx];
+                for r in xruns.iter().take_while(|r| r.m0 < upto) {
+                    let len = r.len.min(upto - r.m0);
+                    let (ks, ts) = (&kcol[r.m0..r.m0 + len], &tcol[r.m0..r.m0 + len]);
+                    if r.ascending {
+                        let (nu, de) = (&mut num[r.j0..r.j0 + len], &mut den[r.j0..r.j0 + len]);
+                        for (((n, d), k), t) in nu.iter_mut().zip(de.iter_mut()).zip(ks).zip(ts) {
+                            *n += k * t;
+                            *d += k * k;
+                        }
+                    } else {
+                        let lo = r.j0 + 1 - len;
+                        let (nu, de) = (&mut num[lo..=r.j0], &mut den[lo..=r.j0]);
+                        for (((n, d), k), t) in
+                            nu.iter_mut().rev().zip(de.iter_mut().rev()).zip(ks).zip(ts)
+                        {
+                            *n += k * t;
+                            *d += k * k;
+                        }
+                    }
+                }
+                sums.kappa_sq += sum_sq(&kcol[..upto]);
+            };
+            accumulate(full, mx);
+            if let Some(p) = part.as_mut().filter(|p| n < p.modes) {
+                let upto = p.modes;
+                accumulate(p, upto);
+            }
+        };
+        // columns in a fixed number of chunks (independent of the thread count, so the
+        // sums are added in the same order on every machine), the chunks in parallel
+        let chunks = if mx * my >= PARALLEL_MODES { 2 } else { 1 };
+        let width = my.div_ceil(chunks).max(1);
+        let locals: Vec<(Sums, Option<Sums>)> = kappa
+            .par_col_chunks_mut(width)
+            .enumerate()
+            .map(|(ci, chunk)| {
+                let mut full = Sums::zeros(mx, dx * dy);
+                let mut part = inner_m.map(|m| Sums::zeros(m, dx * dy));
+                let mut tbuf = vec![0.0; mx];
+                let mut scratch = vec![0.0; mx];
+                for (jj, mut col) in chunk.col_iter_mut().enumerate() {
+                    let n = ci * width + jj;
+                    if let Some(c) = col.rb_mut().try_as_col_major_mut() {
+                        column(n, c.as_slice_mut(), &mut tbuf, &mut full, &mut part);
+                    } else {
+                        // an owned matrix's columns are contiguous; were they not, the
+                        // column is computed aside and copied in
+                        scratch.fill(0.0);
+                        column(n, &mut scratch, &mut tbuf, &mut full, &mut part);
+                        for (dst, v) in col.iter_mut().zip(&scratch) {
+                            *dst = *v;
+                        }
+                    }
+                }
+                (full, part)
+            })
+            .collect();
+        let mut full = Sums::zeros(mx, dx * dy);
+        let mut part = inner_m.map(|m| Sums::zeros(m, dx * dy));
+        for (f, p) in locals {
+            full.add(&f);
+            if let (Some(acc), Some(p)) = (part.as_mut(), p.as_ref()) {
+                acc.add(p);
+            }
+        }
+        // the gauge class j = 0 gathers nothing but exact zeros; keep it exactly zero
+        for sums in std::iter::once(&mut full).chain(part.as_mut()) {
+            for l in 0..dy {
+                sums.numer[l * dx] = 0.0;
+                sums.denom[l * dx] = 0.0;
+            }
+        }
+        SpectralProblem {
+            grid: *grid,
+            basis: *basis,
+            kappa,
+            t,
+            class_x,
+            class_y,
+            runs: xruns,
+            sums: full,
+            inner: part,
+        }
+    }
+
+    /// $\hat a = N/K$ on every class that drives the sheet, 0 on the gauge class and on any
+    /// class no mode of the truncation reaches.
+    pub fn solve(&self) -> Vec<f64> {
+        Self::solve_sums(&self.sums, self.grid.nx)
+    }
+
+    fn solve_sums(sums: &Sums, dx: usize) -> Vec<f64> {
+        sums.numer
+            .iter()
+            .zip(&sums.denom)
+            .enumerate()
+            .map(
+                |(i, (n, k))| {
+                    if i % dx == 0 || *k <= 0.0 {
+                        0.0
+                    } else {
+                        n / k
+                    }
+                },
+            )
+            .collect()
+    }
+
+    /// The design of the leading block and its $\|d - t\|^2$, when there is one.
+    pub fn inner_design(&self, norm_sq: f64) -> Option<(Vec<f64>, f64)> {
+        let p = self.inner.as_ref()?;
+        let ahat = Self::solve_sums(p, self.grid.nx);
+        let e = self.error_sq_over(&ahat, norm_sq, p.modes, p.t_sq);
+        Some((ahat, e))
+    }
+
+    /// Number of classes the solve determined (the rank it used).
+    pub fn rank(&self) -> usize {
+        let dx = self.grid.nx;
+        self.sums
+            .denom
+            .iter()
+            .enumerate()
+            .filter(|(i, k)| i % dx != 0 && **k > 0.0)
+            .count()
+    }
+
+    /// The exact condition of the gauge-reduced Gram matrix: the ratio of the largest to
+    /// the smallest of its eigenvalues $\tfrac{l_xl_y}{4}K_{jl}c_js_l$.
+    pub fn condition(&self) -> Option<f64> {
+        let (dx, dy) = (self.grid.nx, self.grid.ny);
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        for (i, k) in self.sums.denom.iter().enumerate() {
+            let j = i % dx;
+            if j == 0 || *k <= 0.0 {
+                continue;
+            }
+            let ev = k * col_norm_x(j, dx) * col_norm_y(i / dx + 1, dy);
+            lo = lo.min(ev);
+            hi = hi.max(ev);
+        }
+        (hi > 0.0).then(|| hi / lo)
+    }
+
+    /// $\|d - t\|^2$ of the design $\hat a$ over these modes, plus the target's exact tail.
+    pub fn error_sq(&self, ahat: &[f64], norm_sq: f64) -> f64 {
+        self.error_sq_over(ahat, norm_sq, self.kappa.nrows(), self.sums.t_sq)
+    }
+
+    /// As [`SpectralProblem::error_sq`] over the leading `upto` x `upto` block, whose
+    /// $\sum t^2$ is `t_sq`.
+    fn error_sq_over(&self, ahat: &[f64], norm_sq: f64, upto: usize, t_sq: f64) -> f64 {
+        let dx = self.grid.nx;
+        let w = self.basis.membrane.parseval();
+        let cols = upto.min(self.kappa.ncols());
+        // a fixed number of chunks, added in order: the same sum on every machine
+        let chunks = if upto * cols >= PARALLEL_MODES { 2 } else { 1 };
+        let width = cols.div_ceil(chunks).max(1);
+        let partial = |range: std::ops::Range<usize>| -> f64 {
+            let mut resid = 0.0;
+            let mut buf = vec![0.0; upto];
+            let mut arow = vec![0.0; upto];
+            let mut last_l = usize::MAX;
+            for n in range {
+                self.t.column(n, &mut buf);
+                match self.class_y[n] {
+                    None => resid += sum_sq(&buf),
+                    Some((l, _)) => {
+                        // d = kappa a-hat, with kappa = 0 off the runs (residual t there)
+                        if l != last_l {
+                            spread_row(&ahat[(l - 1) * dx..l * dx], &self.runs, &mut arow);
+                            last_l = l;
+                        }
+                        resid += sum_sq_diff(&self.kappa.col_as_slice(n)[..upto], &arow, &buf);
+                    }
+                }
+            }
+            resid
+        };
+        let parts: Vec<f64> = (0..chunks)
+            .into_par_iter()
+            .map(|c| partial(c * width..((c + 1) * width).min(cols)))
+            .collect();
+        w * parts.iter().sum::<f64>() + (norm_sq - w * t_sq).max(0.0)
+    }
+
+    /// The deformation's coefficients $d_{mn} = \kappa_{mn}\hat a_{j(m)l(n)}$, written over
+    /// $\kappa$ (no second $M\times M$ array).
+    pub fn into_deformation(self, ahat: &[f64]) -> Mat<f64> {
+        let dx = self.grid.nx;
+        let mut d = self.kappa;
+        let mut arow = vec![0.0; d.nrows()];
+        for n in 0..d.ncols() {
+            let col = d.col_as_slice_mut(n);
+            let Some((l, _)) = self.class_y[n] else {
+                col.fill(0.0);
+                continue;
+            };
+            spread_row(&ahat[(l - 1) * dx..l * dx], &self.runs, &mut arow);
+            for (v, a) in col.iter_mut().zip(&arow) {
+                *v *= a;
+            }
+        }
+        d
+    }
+
+    /// Column $n$ of $d_{mn} = \kappa_{mn}\hat a_{j(m)l(n)}$ into `out` ($M_x$ values) without forming
+    /// the matrix; false (and `out` untouched) for a column of no class. `row` caches the
+    /// class's spread row between calls (start it as `(vec![], usize::MAX)`).
+    pub(crate) fn spread_column(
+        &self,
+        ahat: &[f64],
+        n: usize,
+        row: &mut (Vec<f64>, usize),
+        out: &mut [f64],
+    ) -> bool {
+        let dx = self.grid.nx;
+        let Some((l, _)) = self.class_y[n] else {
+            return false;
+        };
+        let mx = self.kappa.nrows();
+        if row.1 != l || row.0.len() != mx {
+            row.0.clear();
+            row.0.resize(mx, 0.0);
+            spread_row(&ahat[(l - 1) * dx..l * dx], &self.runs, &mut row.0);
+            row.1 = l;
+        }
+        for ((v, a), k) in out.iter_mut().zip(&row.0).zip(self.kappa.col_as_slice(n)) {
+            *v = a * k;
+        }
+        true
+    }
+
+    /// The adjoint of [`SpectralProblem::spread_column`], a column at a time: adds
+    /// $\sum_{m\in\text{class}}\kappa_{mn}c_m$ for column $n$ of an $M_x\times M_y$ array (`col`,
+    /// $M_x$ values) to its classes in `out`; [`SpectralProblem::gather_gauge`] finishes the
+    /// sum.
+    pub(crate) fn gather_column(&self, n: usize, col: &[f64], out: &mut [f64]) {
+        let dx = self.grid.nx;
+        let Some((l, _)) = self.class_y[n] else {
+            return;
+        };
+        let row = &mut out[(l - 1) * dx..l * dx];
+        let k = self.kappa.col_as_slice(n);
+        for r in &self.runs {
+            for t in 0..r.len {
+                let j = if r.ascending { r.j0 + t } else { r.j0 - t };
+                let m = r.m0 + t;
+                if m < col.len() {
+                    row[j] += k[m] * col[m];
+                }
+            }
+        }
+    }
+
+    /// Zeroes the gauge classes ($j = 0$) of a gathered vector.
+    pub(crate) fn gather_gauge(&self, out: &mut [f64]) {
+        let dx = self.grid.nx;
+        for l in 0..self.grid.ny {
+            out[l * dx] = 0.0;
+        }
+    }
+
+    #[cfg(test)]
+    /// Per-class residuals $T_{jl} - N_{jl}^2/K_{jl}$ of the optimum and the energy of the
+    /// unreachable modes (both without the Parseval weight).
+    pub fn class_residuals(&self) -> (Vec<f64>, f64) {
+        let dx = self.grid.nx;
+        let mut t2 = vec![0.0; self.sums.numer.len()];
+        let mut unreachable = 0.0;
+        let mut buf = vec![0.0; self.kappa.nrows()];
+        for n in 0..self.kappa.ncols() {
+            self.t.column(n, &mut buf);
+            let tcol = &buf[..];
+            for (m, tv) in tcol.iter().enumerate() {
+                match (self.class_x[m], self.class_y[n]) {
+                    (Some((j, _)), Some((l, _))) if j > 0 => t2[(l - 1) * dx + j] += tv * tv,
+                    _ => unreachable += tv * tv,
+                }
+            }
+        }
+        let per_class = t2
+            .iter()
+            .zip(&self.sums.numer)
+            .zip(&self.sums.denom)
+            .map(|((t, n), k)| if *k > 0.0 { t - n * n / k } else { *t })
+            .collect();
+        (per_class, unreachable)
+    }
+
+    /// $\|K\hat a' - N\|/(\max K\,\|\hat a'\| + \|N\|)$ with $\hat a'$ the transform of the
+    /// synthesised amplitudes: checks the round trip through the patch basis.
+    pub fn residual_check(&self, amplitudes: &[f64]) -> f64 {
+        let back = analyse(&self.grid, amplitudes);
+        let dx = self.grid.nx;
+        let (numer, denom) = (&self.sums.numer, &self.sums.denom);
+        let kmax = denom.iter().copied().fold(0.0, f64::max);
+        let (mut r, mut xn, mut nn) = (0.0, 0.0, 0.0);
+        for (i, ((b, n), k)) in back.iter().zip(numer).zip(denom).enumerate() {
+            // the gauge class must come back as zero: weigh it like the largest class
+            let kk = if i % dx == 0 { kmax } else { *k };
+            r += (kk * b - n).powi(2);
+            xn += b * b;
+            nn += n * n;
+        }
+        r.sqrt() / (kmax * xn.sqrt() + nn.sqrt()).max(f64::MIN_POSITIVE)
+    }
+}
+
+/// $\sum_i (a_i b_i - c_i)^2$ with four partial sums (no serial dependency chain).
+#[inline]
+fn sum_sq_diff(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let n = a.len().min(b.len()).min(c.len());
+    let (a4, b4, c4) = (
+        a[..n].chunks_exact(4),
+        b[..n].chunks_exact(4),
+        c[..n].chunks_exact(4),
+    );
+    let tail: f64 = a4
+        .remainder()
+        .iter()
+        .zip(b4.remainder())
+        .zip(c4.remainder())
+        .map(|((x, y), z)| (x * y - z) * (x * y - z))
+        .sum();
+    for ((x, y), z) in a4.zip(b4).zip(c4) {
+        for k in 0..4 {
+            let r = x[k] * y[k] - z[k];
+            acc[k] += r * r;
+        }
+    }
+    acc.iter().sum::<f64>() + tail
+}
+
+/// $\sum_i a_i^2$ with four partial sums.
+#[inline]
+pub(crate) fn sum_sq(a: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let a4 = a.chunks_exact(4);
+    let tail: f64 = a4.remainder().iter().map(|x| x * x).sum();
+    for x in a4 {
+        for k in 0..4 {
+            acc[k] += x[k] * x[k];
+        }
+    }
+    acc.iter().sum::<f64>() + tail
+}
+
+/// The class row $\hat a_{l,\cdot}$ spread over the modes: `out[m] = â[l, j(m)]` on the runs
+/// (the rest is left 0, where $\kappa = 0$).
+pub(crate) fn spread_row(row: &[f64], runs: &[Run], out: &mut [f64]) {
+    let upto = out.len();
+    for r in runs.iter().take_while(|r| r.m0 < upto) {
+        let len = r.len.min(upto - r.m0);
+        let dst = &mut out[r.m0..r.m0 + len];
+        if r.ascending {
+            dst.copy_from_slice(&row[r.j0..r.j0 + len]);
+        } else {
+            for (d, a) in dst.iter_mut().zip(row[r.j0 + 1 - len..=r.j0].iter().rev()) {
+                *d = *a;
+            }
+        }
+    }
+}
+
+/// Largest mode count `auto` may reach for a grid.
+pub(crate) fn max_auto_modes(grid: &PatchGrid) -> usize {
+    crate::problem::gram::MAX_AUTO_MODES.max(8 * grid.nx.max(grid.ny))
+}
+
+/// The bound $G(M)$ on $\tfrac{l_xl_y}{4}\sum_{\max(m,n)>M}\kappa^2$.
+pub(crate) fn kappa_tail_bound(grid: &PatchGrid, basis: &ModalBasis, m: usize) -> f64 {
+    gram_tail_bound(grid, basis, m) / grid.len() as f64
+}
+
+/// The relative bounds of the module docs for the sums over $M$ modes:
+/// (Gram-diagonal tail, class-numerator tail).
+pub(crate) fn tail_bounds(
+    grid: &PatchGrid,
+    basis: &ModalBasis,
+    sums: &Sums,
+    norm_sq: f64,
+) -> (f64, f64) {
+    let w = basis.membrane.parseval();
+    let g = kappa_tail_bound(grid, basis, sums.modes);
+    let tail_t = (norm_sq - w * sums.t_sq).max(0.0);
+    let nn = w * sums.numer.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let gram = if sums.kappa_sq > 0.0 {
+        g / (w * sums.kappa_sq)
+    } else {
+        f64::INFINITY
+    };
+    let rhs = if nn > 0.0 {
+        (g * tail_t).sqrt() / nn
+    } else {
+        f64::INFINITY
+    };
+    (gram, rhs)
+}
+
+/// What `auto` settled on.
+pub(crate) struct AutoChoice<'a> {
+    pub problem: SpectralProblem<'a>,
+    /// The design $\hat a$ at the chosen modes.
+    pub ahat: Vec<f64>,
+    /// $\|d - t\|^2$ of that design.
+    pub error_sq: f64,
+    /// The two tail bounds at the chosen modes.
+    pub gram_tail: f64,
+    pub rhs_tail: f64,
+    /// Relative change of the error from $M/2$ modes to the chosen $M$.
+    pub error_change: f64,
+    /// $M_b$, where the tail bounds first held.
+    pub bound_modes: usize,
+}
+
+/// Largest $M$ the a-posteriori doubling of `auto` goes to beyond one doubling.
+pub(crate) const DOUBLING_MODES: usize = 4096;
+
+/// Chooses $M$ (`auto`).
+///
+/// 1. $M_b$: the least $M\ge 2\max(D_x, D_y)$ where both tail bounds of the module docs
+///    hold. They control the Gram diagonal and the class numerators in norm, not every
+///    class: at large $\lambda$ they hold at $M = 2D$ while the error there is still
+///    $4\cdot10^{-5}$ off its limit (the step channel at $D = 28$, $\lambda = 10$).
+/// 2. A-posteriori: the design is solved again at $2M$ and its error compared with the one
+///    at $M$; while the relative change exceeds `tol` the modes double again, up to
+///    [`DOUBLING_MODES`] (one doubling always). The answer is the one at the largest $M$,
+///    and [`AutoChoice::error_change`] is the last change (a warning says when it is
+///    above `tol`: the error of a pixel image at $D = 512$ oscillates by $10^{-5}$ with $M$
+///    against the pixel period $2W$ until $M\approx 6000$).
+///
+/// Each round is one build at $2M$ with the sums over the leading $M\times M$ block kept on
+/// the side. `check` is called with each $M$ before its arrays are allocated (a memory
+/// guard).
+pub(crate) fn auto_problem<'a>(
+    grid: &PatchGrid,
+    basis: &ModalBasis,
+    table: &'a CoefficientTable,
+    norm_sq: f64,
+    tol: f64,
+    check: &dyn Fn(usize) -> Result<()>,
+) -> Result<AutoChoice<'a>> {
+    let cap = max_auto_modes(grid);
+    let with = |m: usize| {
+        let mut b = *basis;
+        b.modes_x = m;
+        b.modes_y = m;
+        b
+    };
+    let w = basis.membrane.parseval();
+    let mut m = 2 * grid.nx.max(grid.ny);
+    let mut bounds_at: Option<usize> = None;
+    loop {
+        let m2 = 2 * m;
+        if m2 > cap {
+            return Err(Error::NotConverged(format!(
+                "the spectral design needs more than {cap} modes for a relative tolerance of {tol:e}"
+            )));
+        }
+        check(m2)?;
+        let p = SpectralProblem::nested(grid, &with(m2), table.reader(m2, m2), Some(m));
+        let Some(inner) = p.inner.as_ref() else {
+            return Err(Error::NotConverged("no inner block".into()));
+        };
+        if bounds_at.is_none() {
+            let (g, r) = tail_bounds(grid, &with(m), inner, norm_sq);
+            if g > tol || r > tol {
+                // next M from the analytic tail: the target's tail can only shrink, so this
+                // M meets both bounds unless the sums themselves move
+                let tail_t = (norm_sq - w * inner.t_sq).max(0.0);
+                let nn = w * inner.numer.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let target_g = 0.9 * tol * w * inner.kappa_sq;
+                let target_r = (0.9 * tol * nn).powi(2);
+                let grow = ((m as f64) * 1.1).ceil() as usize;
+                m = (grow..=cap / 2)
+                    .find(|&mm| {
+                        let gt = kappa_tail_bound(grid, basis, mm);
+                        gt <= target_g && gt * tail_t <= target_r
+                    })
+                    .unwrap_or(cap);
+                continue;
+            }
+            bounds_at = Some(m);
+        }
+        let Some((_, e_in)) = p.inner_design(norm_sq) else {
+            return Err(Error::NotConverged("no inner block".into()));
+        };
+        let ahat = p.solve();
+        let e = p.error_sq(&ahat, norm_sq);
+        let change = (e.sqrt() - e_in.sqrt()).abs() / e.sqrt().max(f64::MIN_POSITIVE);
+        let next = 2 * m2;
+        let may_double = next <= DOUBLING_MODES && next <= cap && check(next).is_ok();
+        if change <= tol || e <= f64::MIN_POSITIVE || !may_double {
+            let (g, r) = tail_bounds(grid, &p.basis, &p.sums, norm_sq);
+            return Ok(AutoChoice {
+                problem: p,
+                ahat,
+                error_sq: e,
+                gram_tail: g,
+                rhs_tail: r,
+                error_change: change,
+                bound_modes: bounds_at.unwrap_or(m),
+            });
+        }
+        m = m2;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn aliases_reproduce_the_patch_factors() {
+        for d in [1usize, 2, 3, 5, 8] {
+            for m in 1..=9 * d {
+                for p in 0..d {
+                    let theta = (2 * p + 1) as f64 * PI / (2.0 * d as f64);
+                    let c = (m as f64 * theta).cos();
+                    let want = match cosine_alias(m, d) {
+                        Some((j, s)) => s * (j as f64 * theta).cos(),
+                        None => 0.0,
+                    };
+                    assert!((c - want).abs() < 1e-12, "cos d={d} m={m} p={p}");
+                    let s = (m as f64 * theta).sin();
+                    let want = match sine_alias(m, d) {
+                        Some((l, sg)) => sg * (l as f64 * theta).sin(),
+                        None => 0.0,
+                    };
+                    assert!((s - want).abs() < 1e-12, "sin d={d} m={m} p={p}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn runs_cover_exactly_the_modes_with_a_class() {
+        for d in [1usize, 2, 3, 5, 8] {
+            for modes in [1usize, d, 2 * d, 2 * d + 1, 7 * d + 3] {
+                let mut seen = vec![None; modes];
+                for r in runs(modes, d) {
+                    for (j, i) in run_pairs(&r) {
+                        assert!(seen[i].is_none(), "mode {} twice", i + 1);
+                        seen[i] = Some(j);
+                    }
+                }
+                for (i, s) in seen.iter().enumerate() {
+                    let want = cosine_alias(i + 1, d).map(|(j, _)| j).filter(|j| *j > 0);
+                    assert_eq!(*s, want, "d={d} m={}", i + 1);
+                }
+                // the spread row puts a-hat(j) on exactly those modes and 0 elsewhere
+                let row: Vec<f64> = (0..d).map(|j| 10.0 + j as f64).collect();
+                let mut out = vec![0.0; modes];
+                spread_row(&row, &runs(modes, d), &mut out);
+                for (i, s) in seen.iter().enumerate() {
+                    assert_eq!(out[i], s.map_or(0.0, |j| row[j]));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn synthesise_inverts_analyse_and_analyse_is_the_matrix_product() {
+        for (dx, dy) in [(2usize, 1usize), (4, 4), (7, 5), (12, 3)] {
+            let grid = PatchGrid { nx: dx, ny: dy };
+            let a: Vec<f64> = (0..dx * dy)
+                .map(|i| ((i * 31 + 7) % 19) as f64 / 9.0 - 1.0)
+                .collect();
+            let ahat = analyse(&grid, &a);
+            for l in 1..=dy {
+                for j in 0..dx {
+                    let mut s = 0.0;
+                    for q in 0..dy {
+                        for p in 0..dx {
+                            let th = (2 * p + 1) as f64 * PI / (2.0 * dx as f64);
+                            let ph = (2 * q + 1) as f64 * PI / (2.0 * dy as f64);
+                            s += (j as f64 * th).cos() * a[q * dx + p] * (l as f64 * ph).sin();
+                        }
+                    }
+                    assert!((ahat[(l - 1) * dx + j] - s).abs() < 1e-12);
+                }
+            }
+            let back = synthesise(&grid, &ahat);
+            for (x, y) in back.iter().zip(&a) {
+                assert!((x - y).abs() < 1e-12, "{dx}x{dy}: {x} vs {y}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_gauge_class_drives_nothing_exactly() {
+        use crate::model::basis::Membrane;
+        for (dx, dy) in [(2usize, 3usize), (5, 4), (8, 8)] {
+            let grid = PatchGrid { nx: dx, ny: dy };
+            let basis = ModalBasis {
+                membrane: Membrane::default(),
+                modes_x: 7 * dx,
+                modes_y: 7 * dy,
+                lambda: 0.1,
+                time: None,
+            };
+            let t = Mat::from_fn(7 * dx, 7 * dy, |i, j| 1.0 / (1 + i + 2 * j) as f64);
+            let p = SpectralProblem::new(&grid, &basis, ColumnReader::dense(&t));
+            let xf = grid.x_factors(&basis);
+            let xmax = xf.norm_max();
+            for m in 1..=7 * dx {
+                if cosine_alias(m, dx).is_some_and(|(j, _)| j == 0) {
+                    assert_eq!(m % (2 * dx), 0);
+                    // exactly zero in the spectral operator; rounding-sized in the dense one
+                    assert!((0..7 * dy).all(|n| p.kappa[(m - 1, n)] == 0.0));
+                    for q in 0..dx {
+                        assert!(xf[(m - 1, q)].abs() <= 1e-14 * xmax);
+                    }
+                }
+            }
+            // no class j = 0 gets a numerator or a denominator
+            for l in 0..dy {
+                assert_eq!(p.sums.numer[l * dx], 0.0);
+                assert_eq!(p.sums.denom[l * dx], 0.0);
+            }
+        }
+    }
+
+    #[test]
+    fn at_d512_the_error_is_the_sum_of_the_per_class_residuals() {
+        use crate::design::{design, DesignSettings};
+        use crate::target::{CoefficientTable, Target};
+        // a generated 768 x 768 image: a disc, a ring and a bar
+        let n = 768usize;
+        let values: Vec<f64> = (0..n * n)
+            .map(|i| {
+                let (x, y) = ((i % n) as f64 / n as f64, (i / n) as f64 / n as f64);
+                let r = ((x - 0.4).powi(2) + (y - 0.55).powi(2)).sqrt();
+                let disc = if r < 0.15 { 1.0 } else { 0.0 };
+                let ring = if (r - 0.3).abs() < 0.02 { -0.5 } else { 0.0 };
+                let bar = if (0.7..0.8).contains(&x) && y > 0.2 {
+                    0.8
+                } else {
+                    0.0
+                };
+                disc + ring + bar
+            })
+            .collect();
+        let target = Target::from_pixels(n, n, values).expect("image");
+        let settings = DesignSettings {
+            grid: PatchGrid::square(512),
+            ..DesignSettings::default()
+        };
+        let d = design(&target, &settings).expect("design");
+        let r = &d.report;
+        assert_eq!(r.rank, 512 * 511);
+        // the only warning a pixel image may get here says how far the error is settled
+        assert!(
+            r.warnings.iter().all(|w| w.contains("settled")),
+            "{:?}",
+            r.warnings
+        );
+        // the same problem, its residuals summed class by class
+        let membrane = settings.membrane;
+        let basis = ModalBasis {
+            membrane,
+            modes_x: r.modes,
+            modes_y: r.modes,
+            lambda: 0.0,
+            time: None,
+        };
+        let table = CoefficientTable::new(&target, &membrane);
+        let p = SpectralProblem::new(&settings.grid, &basis, table.reader(r.modes, r.modes));
+        let (per_class, unreachable) = p.class_residuals();
+        let w = membrane.parseval();
+        let norm_sq = target.norm_sq(&membrane);
+        let tail = (norm_sq - w * p.sums.t_sq).max(0.0);
+        let summed = w * (per_class.iter().sum::<f64>() + unreachable) + tail;
+        let err = (summed / norm_sq).sqrt();
+        assert!(
+            (err - r.rel_l2_error).abs() <= 1e-9 * r.rel_l2_error,
+            "{err} vs {}",
+            r.rel_l2_error
+        );
+        assert!(per_class.iter().all(|v| *v >= -1e-12 * norm_sq));
+    }
+
+    #[test]
+    fn the_dense_routes_far_block_error_misses_the_designs_aliased_deformation() {
+        // The bump at D = 28: the gauge design (solved at its auto M, evaluated on its far
+        // block) reports an error below the spectral optimum's; evaluated over M = 896 modes
+        // it is above it, as an optimum requires.
+        use crate::design::{design, DesignSettings};
+        use crate::solvers::solve::Method;
+        use crate::target::{CoefficientTable, Target};
+        let grid = PatchGrid::square(28);
+        let g = design(
+            &Target::Bump,
+            &DesignSettings {
+                grid,
+                method: Method::Gauge,
+                ..DesignSettings::default()
+            },
+        )
+        .expect("gauge");
+        let sp = design(
+            &Target::Bump,
+            &DesignSettings {
+                grid,
+                ..DesignSettings::default()
+            },
+        )
+        .expect("spectral");
+        let m = sp.report.modes;
+        let membrane = crate::model::basis::Membrane::default();
+        let table = CoefficientTable::new(&Target::Bump, &membrane);
+        let basis = ModalBasis::square(membrane, m, 0.0, None);
+        let p = SpectralProblem::new(&grid, &basis, table.reader(m, m));
+        let norm = Target::Bump.norm_sq(&membrane);
+        let at_m = |a: &[f64]| (p.error_sq(&analyse(&grid, a), norm) / norm).sqrt();
+        let (eg, es) = (at_m(&g.amplitudes), at_m(&sp.amplitudes));
+        eprintln!(
+            "gauge reported {:.6e}, over {m} modes {eg:.6e}; spectral {:.6e} (recomputed {es:.6e})",
+            g.report.rel_l2_error, sp.report.rel_l2_error
+        );
+        // The target's tail is |t|^2 minus its Parseval sum, a cancellation: an ulp of |t|^2
+        // (the two code paths compute it an ulp apart) moves the error by ~eps/err^2
+        // relative, 2e-6 here where err = 1.4e-5.
+        let rounding = 16.0 * f64::EPSILON / (es * es);
+        assert!((es - sp.report.rel_l2_error).abs() <= rounding * es);
+        assert!(
+            g.report.rel_l2_error < es,
+            "the far-block figure is optimistic"
+        );
+        assert!(
+            eg > es,
+            "over the same modes the optimum is the spectral design"
+        );
+    }
+}

@@ -1,0 +1,1305 @@
+//! The constrained design: the spectral objective ([`crate::problem::operator`]) under the hardware's
+//! limits ([`crate::problem::constraints`]), solved as what each constraint is.
+//!
+//! In the unknowns $u$ left after stuck and tied patches are taken out, $x = Bu + x_0$ ($B$
+//! the 0/1 group matrix, $x_0$ the stuck values; with a free shared field $x = Bu + x_0e$),
+//! the problem is
+//! $$\min_u\ \tfrac12 u^\top B^\top PBu + (B^\top(Px_0 + q))^\top u + \text{const}$$
+//! subject to
+//! - bounds $\ell\le u_k\le h$ (times $e$ when homogeneous): nonnegative-cone rows;
+//! - neighbour limits $\pm(x_i - x_j)\le\delta$: two linear rows per pair;
+//! - $\sum|x_i|\le P_1$: auxiliaries $t_k\ge|u_k|$ and $\sum_k|G_k|t_k\le P_1 - \sum_{\text{stuck}}|x_{0i}|$;
+//! - $\sum x_i^2\le P_2$: the second-order cone $\big\|(\sqrt{|G_k|}u_k,\ \|x_0\|)\big\|\le\sqrt{P_2}$;
+//!
+//! with $B^\top PB$ assembled in $O(D^4)$ from the spectral operator
+//! ([`SpectralQuadratic::dense`]), never from a quadrature. Routes ([`Route`]):
+//! - `spectral`: nothing binds but stuck or tied patches, or nothing at all: the closed
+//!   form of [`crate::problem::spectral`] (nothing stuck or tied) or the least-norm solve of the
+//!   reduced normal equations;
+//! - `active_set`: bounds only: the active-set reduction and Frank–Wolfe certificate of
+//!   [`crate::solvers::qp`];
+//! - `conic`: anything else: clarabel on the reduced problem with every cone above; its
+//!   certificate is clarabel's primal–dual gap;
+//! - `splitting`: above [`DENSE_MAX`] unknowns (or when asked), bounds, neighbour limits,
+//!   stuck and tied patches on the unweighted objective: [`crate::solvers::splitting`], certified by
+//!   its Lagrangian gap on the full problem.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{SolverStatus, SupportedConeT};
+use faer::Mat;
+use serde::Serialize;
+use std::time::Instant;
+
+use crate::error::{invalid, Error, Result};
+use crate::problem::constraints::{Limits, Reduction};
+use crate::problem::operator::SpectralQuadratic;
+use crate::solvers::qp::{solve_bounded, ActiveSetReport, Bounds, Qp};
+use crate::solvers::solve::matvec;
+
+/// Largest number of unknowns the dense routes take (their matrix is $n^2$ doubles).
+pub(crate) const DENSE_MAX: usize = 6400;
+/// Unknowns from which the splitting route answers a problem with neighbour limits or
+/// ties (measured on the step channel: 0.08 s against clarabel's 0.12 s at D = 16, 0.16 s
+/// against 0.89 s at D = 28, 0.8 s against 50 s at D = 64).
+const SPLIT_CONIC_MIN: usize = 256;
+/// Unknowns above which it answers bounds alone (0.22 s against the active-set route's
+/// 0.28 s at D = 64, 0.12 s against 0.10 s at D = 48).
+const SPLIT_BOX_MIN: usize = 4096;
+
+/// Why the splitting route does not take the problem, or `None` when it does (the
+/// unweighted objective, a fixed field, finite bounds, no budget).
+fn splitting_refusal(op: &dyn Quadratic, limits: &Limits) -> Option<&'static str> {
+    if op.spectral().is_none() {
+        Some("does not take a weighted objective")
+    } else if limits.homogeneous {
+        Some("needs a fixed field (the shared field is free here)")
+    } else if !limits.bounded() {
+        Some("needs finite bounds on every patch (amplitude_min and amplitude_max, or amplitude_max alone)")
+    } else if limits.l1.is_some() || limits.l2.is_some() {
+        Some("does not take budgets yet")
+    } else {
+        None
+    }
+}
+
+/// Which solver answered.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Route {
+    /// The closed-form spectral solve (or the reduced normal equations): nothing binds.
+    Spectral,
+    /// Bounds only: the active-set reduction with clarabel on the free patches.
+    ActiveSet,
+    /// clarabel on the whole reduced problem with every cone.
+    Conic,
+    /// Bounds and neighbour limits above the dense routes' size: ADMM on the spectral
+    /// operator, an equality polish and a Lagrangian certificate ([`SplittingReport`](crate::SplittingReport) says how it ran).
+    Splitting,
+}
+
+/// How the solver ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QpStatus {
+    /// Solved to the asked tolerances.
+    Solved,
+    /// Solved to reduced tolerances (a warning says so).
+    AlmostSolved,
+}
+
+impl QpStatus {
+    /// Maps clarabel's status; a solver that stopped short is an error naming why.
+    pub(crate) fn from_clarabel(s: SolverStatus) -> Result<QpStatus> {
+        match s {
+            SolverStatus::Solved => Ok(QpStatus::Solved),
+            SolverStatus::AlmostSolved => Ok(QpStatus::AlmostSolved),
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Err(invalid(
+                "the constraints admit no design (the QP is infeasible)",
+            )),
+            other => Err(Error::StoppedShort(format!(
+                "the constrained design's QP stopped short ({other:?}); nothing was written"
+            ))),
+        }
+    }
+}
+
+/// What binds at the answer (`report.json`, `constraints.active`).
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct ActiveConstraints {
+    /// Unknowns (patches or tied groups) at the lower and at the upper bound.
+    pub lower: usize,
+    pub upper: usize,
+    /// Neighbour pairs at $|a_i - a_j| = \delta$.
+    pub neighbour: usize,
+    pub budget_l1: bool,
+    pub budget_l2: bool,
+    /// Patches stuck (dead patches included) and tied groups.
+    pub stuck: usize,
+    pub tied_groups: usize,
+}
+
+/// The constrained solve (`report.json`, `constraints`).
+#[derive(Clone, Debug, Serialize)]
+pub struct ConstraintReport {
+    pub route: Route,
+    pub status: QpStatus,
+    /// Unknowns of the reduced problem (groups, plus the shared field when free).
+    pub unknowns: usize,
+    /// clarabel's interior-point iterations (all rounds).
+    pub iterations: u32,
+    /// The squared relative error over the solve's modes at the answer.
+    pub objective: f64,
+    /// An upper bound on how far `objective` is above the optimum (0 for the closed forms).
+    pub optimality_gap: f64,
+    /// The largest violation of any constraint relative to its scale (0 when all hold).
+    pub max_violation: f64,
+    pub active: ActiveConstraints,
+    /// The active-set route's account.
+    pub active_set: Option<ActiveSetReport>,
+    /// The splitting route's account.
+    pub splitting: Option<crate::solvers::splitting::SplittingReport>,
+    pub solve_ms: f64,
+}
+
+/// The answer: unknowns per patch, the shared field fraction, the report.
+pub(crate) struct Constrained {
+    pub x: Vec<f64>,
+    pub e: f64,
+    pub report: ConstraintReport,
+}
+
+/// Settings shared by the routes.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct SolveOptions {
+    pub gap_rel: f64,
+    /// The active-set route (false: bounds go to clarabel whole).
+    pub active_set: bool,
+    /// Which family of routes may answer.
+    pub choice: RouteChoice,
+    /// Wall clock the splitting route may take.
+    pub time_budget: std::time::Duration,
+}
+
+/// Which family of routes a constrained design may take.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RouteChoice {
+    /// The dense routes at small sizes, the splitting route where it is faster or the only
+    /// one that fits.
+    #[default]
+    Auto,
+    /// The dense routes only (refused above 6400 unknowns).
+    Dense,
+    /// The splitting route wherever it takes the problem.
+    Splitting,
+}
+
+impl std::str::FromStr for RouteChoice {
+    type Err = Error;
+    /// `auto`, `dense` or `splitting`.
+    fn from_str(s: &str) -> Result<RouteChoice> {
+        match s {
+            "auto" => Ok(RouteChoice::Auto),
+            "dense" => Ok(RouteChoice::Dense),
+            "splitting" => Ok(RouteChoice::Splitting),
+            other => Err(crate::error::invalid(format!(
+                "unknown QP route {other:?}: auto, dense or splitting"
+            ))),
+        }
+    }
+}
+
+/// An objective $\tfrac12x^\top Px + q^\top x + 1$ the routes can solve: the spectral one,
+/// or a weighted one ([`crate::problem::weights`]).
+pub(crate) trait Quadratic {
+    fn len(&self) -> usize;
+    /// $q$.
+    fn linear(&self) -> Vec<f64>;
+    /// The dense $P$.
+    fn dense(&self) -> Mat<f64>;
+    fn objective(&self, x: &[f64]) -> f64;
+    /// The unconstrained minimiser (of least norm where $P$ is singular).
+    fn minimiser(&self) -> Result<Vec<f64>>;
+    /// The spectral operator, when the objective is one (the splitting route needs it).
+    fn spectral(&self) -> Option<&SpectralQuadratic> {
+        None
+    }
+}
+
+impl Quadratic for SpectralQuadratic {
+    fn len(&self) -> usize {
+        SpectralQuadratic::len(self)
+    }
+    fn linear(&self) -> Vec<f64> {
+        self.q.clone()
+    }
+    fn dense(&self) -> Mat<f64> {
+        SpectralQuadratic::dense(self)
+    }
+    fn objective(&self, x: &[f64]) -> f64 {
+        SpectralQuadratic::objective(self, x)
+    }
+    fn minimiser(&self) -> Result<Vec<f64>> {
+        Ok(SpectralQuadratic::minimiser(self))
+    }
+    fn spectral(&self) -> Option<&SpectralQuadratic> {
+        Some(self)
+    }
+}
+
+impl Quadratic for crate::problem::weights::WeightedObjective<'_, '_> {
+    fn len(&self) -> usize {
+        self.patches()
+    }
+    fn linear(&self) -> Vec<f64> {
+        let k = self.kappa;
+        self.linear_term().iter().map(|v| k * v).collect()
+    }
+    fn dense(&self) -> Mat<f64> {
+        let mut p = crate::problem::weights::WeightedObjective::dense(self);
+        p *= faer::Scale(self.kappa * self.kappa);
+        p
+    }
+    fn objective(&self, x: &[f64]) -> f64 {
+        let a: Vec<f64> = x.iter().map(|v| self.kappa * v).collect();
+        crate::problem::weights::WeightedObjective::objective(self, &a)
+    }
+    fn minimiser(&self) -> Result<Vec<f64>> {
+        let a = self.solve(None)?.x;
+        Ok(a.iter().map(|v| v / self.kappa).collect())
+    }
+}
+
+/// Solves the constrained design of `op` under `limits` (module docs).
+pub(crate) fn solve(
+    op: &dyn Quadratic,
+    limits: &Limits,
+    opts: SolveOptions,
+) -> Result<Constrained> {
+    let clock = Instant::now();
+    let red = limits.reduce()?;
+    let n = op.len();
+    let nothing_reduced = red.len() == n;
+    let unbounded = !(limits.lo.is_finite() || limits.hi.is_finite());
+    if unbounded && limits.box_only() && nothing_reduced {
+        let x = op.minimiser()?;
+        return spectral_finish(op, limits, &red, x, clock);
+    }
+    let nu = red.len();
+    let takes = splitting_refusal(op, limits).is_none();
+    let conic_like = !limits.box_only();
+    let auto = takes && (nu > SPLIT_BOX_MIN || (conic_like && nu >= SPLIT_CONIC_MIN));
+    let split = match opts.choice {
+        RouteChoice::Auto => auto || nu > DENSE_MAX,
+        RouteChoice::Splitting => takes || nu > DENSE_MAX,
+        RouteChoice::Dense => false,
+    };
+    if split {
+        // refuses, naming why, what it does not take above the dense routes' size
+        return splitting(op, limits, &red, opts, clock);
+    }
+    if nu > DENSE_MAX {
+        return Err(Error::TooLarge(format!(
+            "the constrained design has {nu} unknowns and its dense routes take at most {DENSE_MAX}: lower the resolution or let the splitting route answer"
+        )));
+    }
+    crate::resources::ensure_fits(
+        "resolution",
+        n,
+        &|m| 8.0 * 3.0 * (m as f64).powi(2),
+        "the constrained design",
+    )?;
+    // the unconstrained optimum bounds every constrained objective from below
+    let floor = op.objective(&op.minimiser()?).max(0.0);
+    let p = op.dense();
+    let sys = reduce(p, &op.linear(), &red, limits.homogeneous);
+    let simple_cone = !limits.homogeneous || red.constant.iter().all(|c| *c == 0.0);
+    if unbounded && limits.box_only() {
+        // stuck or tied only: the least-norm solution of the reduced normal equations
+        let minus_q: Vec<f64> = sys.q.iter().map(|v| -v).collect();
+        let u = crate::solvers::solve::solve_eig_threshold(&sys.p, &minus_q)?.x;
+        return spectral_finish(op, limits, &red, red.expand(&u, 1.0), clock);
+    }
+    if limits.box_only() && limits.bounded() && simple_cone && opts.active_set {
+        let bounds = if limits.homogeneous {
+            Bounds::Cone {
+                lo: limits.lo,
+                hi: limits.hi,
+            }
+        } else {
+            Bounds::Box {
+                lo: limits.lo,
+                hi: limits.hi,
+            }
+        };
+        let qp = Qp {
+            p: &sys.p,
+            q: &sys.q,
+            constant: sys.constant,
+            bounds,
+            gap_rel: opts.gap_rel,
+            floor,
+        };
+        let s = solve_bounded(&qp, true)?;
+        let status = QpStatus::from_clarabel(s.status)?;
+        let x = red.expand(&s.x, s.e);
+        let gap = s.active_set.optimality_gap;
+        return finish(
+            op,
+            limits,
+            &red,
+            x,
+            s.e,
+            Route::ActiveSet,
+            status,
+            s.iterations,
+            gap,
+            Some(s.active_set),
+            clock,
+        );
+    }
+    let tol_abs = (opts.gap_rel * floor).max(1e-15);
+    let (u, e, status, iterations, gap) = conic(&sys, limits, &red, tol_abs)?;
+    let x = red.expand(&u, e);
+    finish(
+        op,
+        limits,
+        &red,
+        x,
+        e,
+        Route::Conic,
+        status,
+        iterations,
+        gap,
+        None,
+        clock,
+    )
+}
+
+/// The splitting route ([`crate::solvers::splitting`]): what it takes, or one line saying why not.
+fn splitting(
+    op: &dyn Quadratic,
+    limits: &Limits,
+    red: &Reduction,
+    opts: SolveOptions,
+    clock: Instant,
+) -> Result<Constrained> {
+    let nu = red.len();
+    let spec = match (splitting_refusal(op, limits), op.spectral()) {
+        (None, Some(spec)) => spec,
+        (why, _) => {
+            let why = why.unwrap_or("does not take a weighted objective");
+            return Err(Error::TooLarge(format!(
+                "the constrained design has {nu} unknowns, more than the {DENSE_MAX} of its dense route, and the splitting route that takes larger ones {why}: lower the resolution"
+            )));
+        }
+    };
+    crate::resources::ensure_fits(
+        "resolution",
+        op.len(),
+        &|m| {
+            let side = (m as f64).sqrt().ceil() as usize;
+            SpectralQuadratic::table_bytes(&crate::model::patches::PatchGrid::square(side))
+                + 8.0 * (crate::solvers::splitting::POLISH_MAX as f64).powi(2) * 2.0
+                + 8.0 * 40.0 * m as f64
+        },
+        "the constrained design's splitting route",
+    )?;
+    let s = crate::solvers::splitting::solve(
+        spec,
+        limits,
+        red,
+        opts.gap_rel,
+        clock + opts.time_budget,
+    )?;
+    let iterations = u32::try_from(s.report.admm_iterations).unwrap_or(u32::MAX);
+    let mut c = finish(
+        op,
+        limits,
+        red,
+        s.x,
+        1.0,
+        Route::Splitting,
+        QpStatus::Solved,
+        iterations,
+        s.gap,
+        None,
+        clock,
+    )?;
+    c.report.splitting = Some(s.report);
+    Ok(c)
+}
+
+/// The reduced quadratic: $B^\top PB$, its linear term, and (homogeneous) the column of $e$.
+struct Reduced {
+    p: Mat<f64>,
+    q: Vec<f64>,
+    constant: f64,
+    /// Homogeneous: $B^\top Px_0$, $x_0^\top Px_0$ and $q^\top x_0$ (the $e$ row of the Hessian
+    /// and its linear term).
+    pe: Vec<f64>,
+    pee: f64,
+    qe: f64,
+}
+
+fn reduce(p: Mat<f64>, q: &[f64], red: &Reduction, homogeneous: bool) -> Reduced {
+    let n = q.len();
+    let nu = red.len();
+    let x0 = &red.constant;
+    let px0 = if x0.iter().all(|v| *v == 0.0) {
+        vec![0.0; n]
+    } else {
+        matvec(&p, x0)
+    };
+    let x0px0: f64 = x0.iter().zip(&px0).map(|(a, b)| a * b).sum();
+    let qx0: f64 = x0.iter().zip(q).map(|(a, b)| a * b).sum();
+    let pu = if nu == n && red.groups.iter().enumerate().all(|(k, g)| g == &[k]) {
+        p
+    } else {
+        // rows summed by group, then columns
+        let mut rows = Mat::<f64>::zeros(nu, n);
+        for (k, g) in red.groups.iter().enumerate() {
+            for &i in g {
+                for c in 0..n {
+                    rows[(k, c)] += p[(i, c)];
+                }
+            }
+        }
+        Mat::from_fn(nu, nu, |a, b| {
+            red.groups[b].iter().map(|&c| rows[(a, c)]).sum()
+        })
+    };
+    let gsum = |v: &[f64]| -> Vec<f64> {
+        red.groups
+            .iter()
+            .map(|g| g.iter().map(|&i| v[i]).sum())
+            .collect()
+    };
+    let mut qu = gsum(q);
+    let pe = gsum(&px0);
+    let mut constant = 1.0;
+    if !homogeneous {
+        for (a, b) in qu.iter_mut().zip(&pe) {
+            *a += b;
+        }
+        constant += 0.5 * x0px0 + qx0;
+    }
+    Reduced {
+        p: pu,
+        q: qu,
+        constant,
+        pe,
+        pee: x0px0,
+        qe: qx0,
+    }
+}
+
+/// clarabel on the reduced problem with every cone (module docs). Returns the unknowns,
+/// $e$, the status, iterations and clarabel's primal–dual gap (in the objective's units).
+fn conic(
+    sys: &Reduced,
+    limits: &Limits,
+    red: &Reduction,
+    tol_abs: f64,
+) -> Result<(Vec<f64>, f64, QpStatus, u32, f64)> {
+    let nu = red.len();
+    let hom = limits.homogeneous;
+    let ie = nu; // column of e (when homogeneous)
+    let it0 = nu + usize::from(hom); // first L1 auxiliary
+    let nv = it0 + if limits.l1.is_some() { nu } else { 0 };
+    // objective, upper triangle by columns
+    let mut colptr = vec![0usize];
+    let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
+    for b in 0..nu {
+        let col = sys.p.col_as_slice(b);
+        for (a, v) in col.iter().enumerate().take(b + 1) {
+            rowval.push(a);
+            nzval.push(*v);
+        }
+        colptr.push(rowval.len());
+    }
+    let mut qv = sys.q.clone();
+    if hom {
+        for (a, v) in sys.pe.iter().enumerate() {
+            rowval.push(a);
+            nzval.push(*v);
+        }
+        rowval.push(ie);
+        nzval.push(sys.pee);
+        colptr.push(rowval.len());
+        qv.push(sys.qe);
+    }
+    while colptr.len() < nv + 1 {
+        colptr.push(rowval.len());
+    }
+    qv.resize(nv, 0.0);
+    let pm = CscMatrix::new(nv, nv, colptr, rowval, nzval);
+
+    // A z + s = b, s in the cones
+    let (mut ti, mut tj, mut tv, mut bv) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut row = 0usize;
+    // one row sum_i c_i x_i <= bound (times e when homogeneous)
+    let mut lin = |coef: &[(usize, f64)], aux: &[(usize, f64)], bound: f64| {
+        let mut konst = 0.0;
+        for &(i, c) in coef {
+            match red.unknown[i] {
+                Some(k) => {
+                    ti.push(row);
+                    tj.push(k);
+                    tv.push(c);
+                }
+                None => konst += c * red.constant[i],
+            }
+        }
+        for &(j, c) in aux {
+            ti.push(row);
+            tj.push(j);
+            tv.push(c);
+        }
+        if hom {
+            ti.push(row);
+            tj.push(ie);
+            tv.push(konst - bound);
+            bv.push(0.0);
+        } else {
+            bv.push(bound - konst);
+        }
+        row += 1;
+    };
+    for g in &red.groups {
+        let i = g[0];
+        if limits.hi.is_finite() {
+            lin(&[(i, 1.0)], &[], limits.hi);
+        }
+        if limits.lo.is_finite() {
+            lin(&[(i, -1.0)], &[], -limits.lo);
+        }
+    }
+    if let Some(d) = limits.neighbour {
+        for (i, j) in limits.pairs() {
+            let same = matches!((red.unknown[i], red.unknown[j]), (Some(a), Some(b)) if a == b);
+            if same || (red.unknown[i].is_none() && red.unknown[j].is_none()) {
+                continue;
+            }
+            lin(&[(i, 1.0), (j, -1.0)], &[], d);
+            lin(&[(i, -1.0), (j, 1.0)], &[], d);
+        }
+    }
+    if let Some(p1) = limits.l1 {
+        for (k, g) in red.groups.iter().enumerate() {
+            lin(&[(g[0], 1.0)], &[(it0 + k, -1.0)], 0.0);
+            lin(&[(g[0], -1.0)], &[(it0 + k, -1.0)], 0.0);
+        }
+        let used: f64 = (0..red.unknown.len())
+            .filter(|i| red.unknown[*i].is_none())
+            .map(|i| red.constant[i].abs())
+            .sum();
+        let aux: Vec<(usize, f64)> = red
+            .groups
+            .iter()
+            .enumerate()
+            .map(|(k, g)| (it0 + k, g.len() as f64))
+            .collect();
+        lin(&[], &aux, p1 - used);
+    }
+    if hom {
+        for (c, b) in [(1.0, 1.0), (-1.0, 0.0)] {
+            ti.push(row);
+            tj.push(ie);
+            tv.push(c);
+            bv.push(b);
+            row += 1;
+        }
+    }
+    let n_lin = row;
+    let mut cones = vec![SupportedConeT::NonnegativeConeT(n_lin)];
+    if let Some(p2) = limits.l2 {
+        let r = p2.sqrt();
+        // s_0 = sqrt(P2) (e), s_k = sqrt|G_k| u_k, s_last = |x0| (e)
+        let stuck_norm = red
+            .constant
+            .iter()
+            .zip(&red.unknown)
+            .filter(|(_, k)| k.is_none())
+            .map(|(c, _)| c * c)
+            .sum::<f64>()
+            .sqrt();
+        let start = row;
+        if hom {
+            ti.push(row);
+            tj.push(ie);
+            tv.push(-r);
+            bv.push(0.0);
+        } else {
+            bv.push(r);
+        }
+        row += 1;
+        for (k, g) in red.groups.iter().enumerate() {
+            ti.push(row);
+            tj.push(k);
+            tv.push(-(g.len() as f64).sqrt());
+            bv.push(0.0);
+            row += 1;
+        }
+        if stuck_norm > 0.0 {
+            if hom {
+                ti.push(row);
+                tj.push(ie);
+                tv.push(-stuck_norm);
+                bv.push(0.0);
+            } else {
+                bv.push(stuck_norm);
+            }
+            row += 1;
+        }
+        cones.push(SupportedConeT::SecondOrderConeT(row - start));
+    }
+    let am = CscMatrix::new_from_triplets(row, nv, ti, tj, tv);
+    let sol = crate::solvers::qp::clarabel_solve(
+        &pm,
+        &qv,
+        &am,
+        &bv,
+        &cones,
+        crate::solvers::qp::Attempt {
+            gap_abs: tol_abs,
+            feas: Some(1e-10),
+            refine: true,
+            max_iter: 400,
+        },
+    )?;
+    let status = QpStatus::from_clarabel(sol.status)?;
+    let e = if hom { sol.x[ie].clamp(0.0, 1.0) } else { 1.0 };
+    let gap = (sol.obj_val - sol.obj_val_dual).abs();
+    Ok((sol.x[..nu].to_vec(), e, status, sol.iterations, gap))
+}
+
+/// [`finish`] for the closed forms (nothing binds but the reduction).
+fn spectral_finish(
+    op: &dyn Quadratic,
+    limits: &Limits,
+    red: &Reduction,
+    x: Vec<f64>,
+    clock: Instant,
+) -> Result<Constrained> {
+    let solved = QpStatus::Solved;
+    finish(
+        op,
+        limits,
+        red,
+        x,
+        1.0,
+        Route::Spectral,
+        solved,
+        0,
+        0.0,
+        None,
+        clock,
+    )
+}
+
+/// Projects onto the box, measures what binds and how far anything is violated, reports.
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    op: &dyn Quadratic,
+    limits: &Limits,
+    red: &Reduction,
+    mut x: Vec<f64>,
+    e: f64,
+    route: Route,
+    status: QpStatus,
+    iterations: u32,
+    gap: f64,
+    active_set: Option<ActiveSetReport>,
+    clock: Instant,
+) -> Result<Constrained> {
+    let s = if limits.homogeneous { e } else { 1.0 };
+    let (lo, hi) = (
+        (limits.lo * s).min(limits.hi * s),
+        (limits.lo * s).max(limits.hi * s),
+    );
+    for (v, k) in x.iter_mut().zip(&red.unknown) {
+        if k.is_some() {
+            *v = v.clamp(lo, hi);
+        }
+    }
+    if x.iter().any(|v| !v.is_finite()) {
+        return Err(Error::LinearAlgebra(
+            "the constrained design produced non-finite amplitudes".into(),
+        ));
+    }
+    let span = if limits.bounded() {
+        (hi - lo).abs()
+    } else {
+        0.0
+    };
+    let near = |a: f64, b: f64, scale: f64| (a - b).abs() <= 1e-7 * scale.max(f64::MIN_POSITIVE);
+    let mut active = ActiveConstraints {
+        stuck: red.stuck(),
+        tied_groups: red.groups.iter().filter(|g| g.len() > 1).count(),
+        ..ActiveConstraints::default()
+    };
+    let mut viol: f64 = 0.0;
+    for g in &red.groups {
+        let v = x[g[0]];
+        let scale = span.max(v.abs()).max(lo.abs()).max(hi.abs());
+        if lo.is_finite() && near(v, lo, scale) {
+            active.lower += 1;
+        } else if hi.is_finite() && near(v, hi, scale) {
+            active.upper += 1;
+        }
+    }
+    if let Some(d) = limits.neighbour {
+        let d = d * s;
+        for (i, j) in limits.pairs() {
+            let diff = (x[i] - x[j]).abs();
+            viol = viol.max((diff - d) / d.max(f64::MIN_POSITIVE));
+            let both_fixed = red.unknown[i].is_none() && red.unknown[j].is_none();
+            let same = red.unknown[i].is_some() && red.unknown[i] == red.unknown[j];
+            if !both_fixed && !same && near(diff, d, d) {
+                active.neighbour += 1;
+            }
+        }
+    }
+    if let Some(p) = limits.l1 {
+        let p = p * s;
+        let used: f64 = x.iter().map(|v| v.abs()).sum();
+        viol = viol.max((used - p) / p.max(f64::MIN_POSITIVE));
+        active.budget_l1 = near(used, p, p);
+    }
+    if let Some(p) = limits.l2 {
+        let p = p * s * s;
+        let used: f64 = x.iter().map(|v| v * v).sum();
+        viol = viol.max((used - p) / p.max(f64::MIN_POSITIVE));
+        active.budget_l2 = near(used, p, p);
+    }
+    let objective = op.objective(&x);
+    Ok(Constrained {
+        report: ConstraintReport {
+            route,
+            status,
+            unknowns: red.len() + usize::from(limits.homogeneous),
+            iterations,
+            objective,
+            optimality_gap: gap.max(0.0),
+            max_violation: viol.max(0.0),
+            active,
+            active_set,
+            splitting: None,
+            solve_ms: clock.elapsed().as_secs_f64() * 1e3,
+        },
+        x,
+        e,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::basis::{Membrane, ModalBasis};
+    use crate::model::patches::PatchGrid;
+    use crate::problem::constraints::Constraints;
+    use crate::problem::spectral::SpectralProblem;
+    use crate::target::{CoefficientTable, Target};
+    use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver};
+    use proptest::prelude::*;
+
+    /// The operator of the bump (or the smooth dimples image) on a D x D grid at 8D modes.
+    fn operator(d: usize, dimples: bool) -> SpectralQuadratic {
+        let grid = PatchGrid::square(d);
+        let membrane = Membrane::default();
+        let target = if dimples {
+            let p =
+                std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/smooth-dimples.png");
+            Target::from_image_path(&p, false).unwrap()
+        } else {
+            Target::Bump
+        };
+        let m = 8 * d;
+        let basis = ModalBasis::square(membrane, m, 0.0, None);
+        let table = CoefficientTable::new(&target, &membrane);
+        let p = SpectralProblem::new(&grid, &basis, table.reader(m, m));
+        SpectralQuadratic::new(
+            &grid,
+            &p.sums,
+            membrane.parseval(),
+            target.norm_sq(&membrane),
+            1.0,
+        )
+    }
+
+    /// The same problem handed to clarabel as plainly as it is stated: every patch an
+    /// unknown, P column by column from the operator (not its O(D^4) dense form), stuck and
+    /// tied patches as equality rows, |a_i| <= t_i for L1, the cone on a itself for L2.
+    fn plain(op: &SpectralQuadratic, c: &Constraints) -> (f64, Vec<f64>) {
+        let grid = op.grid;
+        let n = op.len();
+        let l1 = c.budget_l1.is_some();
+        let nv = n + if l1 { n } else { 0 };
+        let (mut colptr, mut rowval, mut nzval) = (vec![0usize], vec![], vec![]);
+        for j in 0..n {
+            let mut e = vec![0.0; n];
+            e[j] = 1.0;
+            let col = op.apply(&e);
+            for (i, v) in col.iter().enumerate().take(j + 1) {
+                rowval.push(i);
+                nzval.push(*v);
+            }
+            colptr.push(rowval.len());
+        }
+        while colptr.len() < nv + 1 {
+            colptr.push(rowval.len());
+        }
+        let pm = CscMatrix::new(nv, nv, colptr, rowval, nzval);
+        let mut q = op.q.clone();
+        q.resize(nv, 0.0);
+        let (mut ti, mut tj, mut tv, mut b) = (vec![], vec![], vec![], vec![]);
+        let mut row = 0;
+        let idx = |r: usize, col: usize| (grid.ny - 1 - r) * grid.nx + col;
+        // equalities first (zero cone)
+        for &(r, col, v) in &c.stuck {
+            ti.push(row);
+            tj.push(idx(r, col));
+            tv.push(1.0);
+            b.push(v);
+            row += 1;
+        }
+        for g in &c.tied {
+            for w in g.windows(2) {
+                ti.extend([row, row]);
+                tj.extend([idx(w[0][0], w[0][1]), idx(w[1][0], w[1][1])]);
+                tv.extend([1.0, -1.0]);
+                b.push(0.0);
+                row += 1;
+            }
+        }
+        let n_eq = row;
+        let (lo, hi) = c.bounds();
+        for i in 0..n {
+            if hi.is_finite() {
+                ti.push(row);
+                tj.push(i);
+                tv.push(1.0);
+                b.push(hi);
+                row += 1;
+            }
+            if lo.is_finite() {
+                ti.push(row);
+                tj.push(i);
+                tv.push(-1.0);
+                b.push(-lo);
+                row += 1;
+            }
+        }
+        if let Some(dl) = c.neighbour_max {
+            let (dx, dy) = (grid.nx, grid.ny);
+            for qq in 0..dy {
+                for p in 0..dx {
+                    let i = qq * dx + p;
+                    let mut js = vec![];
+                    if p + 1 < dx {
+                        js.push(i + 1);
+                    }
+                    if qq + 1 < dy {
+                        js.push(i + dx);
+                    }
+                    let mut pairs: Vec<(usize, usize)> = js.into_iter().map(|j| (i, j)).collect();
+                    if c.neighbour_diagonal && p + 1 < dx && qq + 1 < dy {
+                        pairs.extend([(i, i + dx + 1), (i + 1, i + dx)]);
+                    }
+                    for (i, j) in pairs {
+                        for s in [1.0, -1.0] {
+                            ti.extend([row, row]);
+                            tj.extend([i, j]);
+                            tv.extend([s, -s]);
+                            b.push(dl);
+                            row += 1;
+                        }
+                    }
+                }
+            }
+        }
+        if let Some(p1) = c.budget_l1 {
+            for i in 0..n {
+                for s in [1.0, -1.0] {
+                    ti.extend([row, row]);
+                    tj.extend([i, n + i]);
+                    tv.extend([s, -1.0]);
+                    b.push(0.0);
+                    row += 1;
+                }
+            }
+            for i in 0..n {
+                ti.push(row);
+                tj.push(n + i);
+                tv.push(1.0);
+            }
+            b.push(p1);
+            row += 1;
+        }
+        let n_lin = row - n_eq;
+        let mut cones = vec![
+            SupportedConeT::ZeroConeT(n_eq),
+            SupportedConeT::NonnegativeConeT(n_lin),
+        ];
+        if let Some(p2) = c.budget_l2 {
+            b.push(p2.sqrt());
+            row += 1;
+            for i in 0..n {
+                ti.push(row);
+                tj.push(i);
+                tv.push(-1.0);
+                b.push(0.0);
+                row += 1;
+            }
+            cones.push(SupportedConeT::SecondOrderConeT(n + 1));
+        }
+        let am = CscMatrix::new_from_triplets(row, nv, ti, tj, tv);
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .tol_gap_abs(1e-13)
+            .tol_gap_rel(1e-13)
+            .tol_feas(1e-11)
+            .max_iter(500)
+            .build()
+            .unwrap();
+        let mut s = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).unwrap();
+        s.solve();
+        assert!(
+            matches!(
+                s.solution.status,
+                SolverStatus::Solved | SolverStatus::AlmostSolved
+            ),
+            "{:?}",
+            s.solution.status
+        );
+        let x = s.solution.x[..n].to_vec();
+        (op.objective(&x), x)
+    }
+
+    fn opts() -> SolveOptions {
+        SolveOptions {
+            gap_rel: 1e-9,
+            active_set: true,
+            choice: RouteChoice::Auto,
+            time_budget: std::time::Duration::from_secs(600),
+        }
+    }
+
+    fn ours(op: &SpectralQuadratic, c: &Constraints) -> Constrained {
+        let (lo, hi) = c.bounds();
+        let l = Limits::new(&op.grid, c, 1.0, "", lo, hi, &[], false).unwrap();
+        solve(op, &l, opts()).unwrap()
+    }
+
+    /// Every constraint of `c` holds at `x` to 1e-9 of its scale.
+    fn holds(c: &Constraints, grid: &PatchGrid, x: &[f64]) {
+        let (lo, hi) = c.bounds();
+        let tol = |s: f64| 1e-9 * s.abs().max(1e-300);
+        for v in x {
+            assert!(
+                *v >= lo - tol(lo) && *v <= hi + tol(hi),
+                "{v} outside [{lo}, {hi}]"
+            );
+        }
+        let idx = |r: usize, col: usize| (grid.ny - 1 - r) * grid.nx + col;
+        for &(r, col, v) in &c.stuck {
+            assert_eq!(x[idx(r, col)], v, "stuck [{r}, {col}]");
+        }
+        for g in &c.tied {
+            let a = x[idx(g[0][0], g[0][1])];
+            for cell in g {
+                assert_eq!(x[idx(cell[0], cell[1])], a, "tied {cell:?}");
+            }
+        }
+        if let Some(d) = c.neighbour_max {
+            let l = Limits::new(grid, c, 1.0, "", lo, hi, &[], false).unwrap();
+            for (i, j) in l.pairs() {
+                assert!((x[i] - x[j]).abs() <= d + tol(d), "pair {i} {j}");
+            }
+        }
+        if let Some(p) = c.budget_l1 {
+            assert!(x.iter().map(|v| v.abs()).sum::<f64>() <= p + tol(p));
+        }
+        if let Some(p) = c.budget_l2 {
+            assert!(x.iter().map(|v| v * v).sum::<f64>() <= p + tol(p));
+        }
+    }
+
+    #[test]
+    fn each_constraint_matches_a_plain_clarabel_problem() {
+        let base = Constraints::default();
+        let cases: Vec<(usize, bool, Constraints, Route)> = vec![
+            (
+                6,
+                false,
+                Constraints {
+                    amplitude_max: Some(12.0),
+                    ..base.clone()
+                },
+                Route::ActiveSet,
+            ),
+            (
+                6,
+                false,
+                Constraints {
+                    amplitude_min: Some(-3.0),
+                    amplitude_max: Some(8.0),
+                    ..base.clone()
+                },
+                Route::ActiveSet,
+            ),
+            (
+                6,
+                false,
+                Constraints {
+                    neighbour_max: Some(4.0),
+                    ..base.clone()
+                },
+                Route::Conic,
+            ),
+            (
+                7,
+                true,
+                Constraints {
+                    neighbour_max: Some(0.5),
+                    amplitude_max: Some(2.0),
+                    ..base.clone()
+                },
+                Route::Conic,
+            ),
+            (
+                6,
+                false,
+                Constraints {
+                    budget_l1: Some(60.0),
+                    ..base.clone()
+                },
+                Route::Conic,
+            ),
+            (
+                6,
+                false,
+                Constraints {
+                    budget_l2: Some(400.0),
+                    ..base.clone()
+                },
+                Route::Conic,
+            ),
+            (
+                8,
+                true,
+                Constraints {
+                    budget_l2: Some(3.0),
+                    budget_l1: Some(9.0),
+                    ..base.clone()
+                },
+                Route::Conic,
+            ),
+            (
+                6,
+                false,
+                Constraints {
+                    stuck: vec![(0, 0, 1.5), (3, 2, -4.0)],
+                    tied: vec![vec![[1, 1], [1, 2], [2, 2]], vec![[5, 0], [0, 5]]],
+                    ..base.clone()
+                },
+                Route::Spectral,
+            ),
+            (
+                6,
+                false,
+                Constraints {
+                    amplitude_max: Some(10.0),
+                    stuck: vec![(0, 0, 1.5)],
+                    tied: vec![vec![[2, 2], [2, 3]]],
+                    ..base.clone()
+                },
+                Route::ActiveSet,
+            ),
+            (
+                8,
+                true,
+                Constraints {
+                    neighbour_max: Some(0.8),
+                    budget_l2: Some(5.0),
+                    stuck: vec![(4, 4, 0.3)],
+                    tied: vec![vec![[0, 0], [7, 7]]],
+                    ..base.clone()
+                },
+                Route::Conic,
+            ),
+        ];
+        for (d, dimples, c, route) in cases {
+            let op = operator(d, dimples);
+            let got = ours(&op, &c);
+            let (f_plain, _) = plain(&op, &c);
+            let f = got.report.objective;
+            eprintln!(
+                "{:?} {:?}: ours {f:.12e} plain {f_plain:.12e}",
+                got.report.route, got.report.active
+            );
+            assert_eq!(got.report.route, route, "{c:?}");
+            assert!(
+                ((f - f_plain) / f_plain).abs() < 1e-7,
+                "{c:?}: ours {f:.12e} vs plain {f_plain:.12e}"
+            );
+            holds(&c, &op.grid, &got.x);
+            assert!(got.report.max_violation <= 1e-9, "{:?}", got.report);
+            // something binds: each case is built so its constraints cost error
+            let free = op.objective(&op.minimiser());
+            assert!(
+                f > free * (1.0 + 1e-6),
+                "{c:?}: {f} vs unconstrained {free}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_splitting_route_answers_the_plain_problem_and_its_gap_bounds_the_excess() {
+        let base = Constraints::default();
+        let cases: Vec<(usize, bool, Constraints)> = vec![
+            (
+                6,
+                false,
+                Constraints {
+                    amplitude_max: Some(12.0),
+                    ..base.clone()
+                },
+            ),
+            (
+                7,
+                true,
+                Constraints {
+                    neighbour_max: Some(0.5),
+                    amplitude_max: Some(2.0),
+                    ..base.clone()
+                },
+            ),
+            (
+                8,
+                false,
+                Constraints {
+                    neighbour_max: Some(3.0),
+                    neighbour_diagonal: true,
+                    amplitude_min: Some(-4.0),
+                    amplitude_max: Some(9.0),
+                    ..base.clone()
+                },
+            ),
+            (
+                8,
+                true,
+                Constraints {
+                    neighbour_max: Some(0.8),
+                    amplitude_max: Some(3.0),
+                    stuck: vec![(4, 4, 0.3), (0, 7, -1.0)],
+                    tied: vec![vec![[0, 0], [7, 7]], vec![[2, 2], [2, 3], [5, 1]]],
+                    ..base.clone()
+                },
+            ),
+        ];
+        for (d, dimples, c) in cases {
+            let op = operator(d, dimples);
+            let (lo, hi) = c.bounds();
+            let l = Limits::new(&op.grid, &c, 1.0, "", lo, hi, &[], false).unwrap();
+            let got = solve(
+                &op,
+                &l,
+                SolveOptions {
+                    choice: RouteChoice::Splitting,
+                    ..opts()
+                },
+            )
+            .unwrap();
+            let (f_plain, _) = plain(&op, &c);
+            let f = got.report.objective;
+            assert_eq!(got.report.route, Route::Splitting, "{c:?}");
+            assert!(
+                ((f - f_plain) / f_plain).abs() < 1e-7,
+                "{c:?}: ours {f:.12e} vs plain {f_plain:.12e}"
+            );
+            holds(&c, &op.grid, &got.x);
+            assert!(got.report.max_violation <= 1e-9, "{:?}", got.report);
+            // the certificate: f - f* <= gap, and f* <= f_plain
+            let gap = got.report.optimality_gap;
+            assert!(gap <= 1e-9 * f, "{c:?}: gap {gap:e}");
+            assert!(
+                f - f_plain <= gap + 1e-10 * f,
+                "{c:?}: {f} - {f_plain} > {gap:e}"
+            );
+            let s = got.report.splitting.as_ref().unwrap();
+            assert!(s.admm_iterations > 0 && s.polish_rounds > 0, "{s:?}");
+        }
+    }
+
+    #[test]
+    fn the_splitting_route_refuses_what_it_does_not_take_above_the_dense_size() {
+        // 81 x 81 = 6561 unknowns: above the dense routes
+        let grid = PatchGrid::square(81);
+        let sums = crate::problem::spectral::Sums {
+            modes: 0,
+            numer: vec![1.0; grid.len()],
+            denom: vec![1.0; grid.len()],
+            kappa_sq: 0.0,
+            t_sq: 0.0,
+        };
+        let op = SpectralQuadratic::new(&grid, &sums, 1.0, 1.0, 1.0);
+        let cases = [
+            (
+                Constraints {
+                    amplitude_max: Some(1.0),
+                    budget_l1: Some(10.0),
+                    ..Constraints::default()
+                },
+                "budgets",
+            ),
+            (
+                Constraints {
+                    neighbour_max: Some(1.0),
+                    ..Constraints::default()
+                },
+                "finite bounds",
+            ),
+        ];
+        for (c, why) in cases {
+            let (lo, hi) = c.bounds();
+            let l = Limits::new(&grid, &c, 1.0, "", lo, hi, &[], false).unwrap();
+            let e = solve(&op, &l, opts()).err().expect("refused").to_string();
+            assert!(e.contains(why) && e.contains("6561"), "{e}");
+        }
+        let c = Constraints {
+            amplitude_max: Some(1.0),
+            ..Constraints::default()
+        };
+        let l = Limits::new(&grid, &c, 1.0, "", -1.0, 1.0, &[], true).unwrap();
+        let e = solve(&op, &l, opts()).err().expect("refused").to_string();
+        assert!(e.contains("shared field"), "{e}");
+    }
+
+    #[test]
+    fn the_full_qp_route_answers_the_active_set_route() {
+        let op = operator(8, false);
+        let c = Constraints {
+            amplitude_max: Some(9.0),
+            ..Constraints::default()
+        };
+        let (lo, hi) = c.bounds();
+        let l = Limits::new(&op.grid, &c, 1.0, "", lo, hi, &[], false).unwrap();
+        let a = solve(&op, &l, opts()).unwrap();
+        let b = solve(
+            &op,
+            &l,
+            SolveOptions {
+                active_set: false,
+                ..opts()
+            },
+        )
+        .unwrap();
+        assert_eq!(
+            (a.report.route, b.report.route),
+            (Route::ActiveSet, Route::Conic)
+        );
+        let (fa, fb) = (a.report.objective, b.report.objective);
+        assert!(((fa - fb) / fb).abs() < 1e-7, "{fa} vs {fb}");
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 24, rng_seed: proptest::test_runner::RngSeed::Fixed(5), ..ProptestConfig::default() })]
+        /// A looser limit never costs error, and no limit beats the unconstrained optimum.
+        #[test]
+        fn looser_limits_never_cost_error(bound in 1.0f64..30.0, delta in 0.5f64..10.0, kind in 0usize..3) {
+            let op = operator(5, false);
+            let make = |s: f64| match kind {
+                0 => Constraints { amplitude_max: Some(bound * s), ..Constraints::default() },
+                1 => Constraints { neighbour_max: Some(delta * s), ..Constraints::default() },
+                _ => Constraints { budget_l2: Some(100.0 * bound * s), ..Constraints::default() },
+            };
+            let tight = ours(&op, &make(1.0)).report.objective;
+            let loose = ours(&op, &make(1.5)).report.objective;
+            let free = op.objective(&op.minimiser());
+            prop_assert!(loose <= tight * (1.0 + 1e-7) + 1e-12, "{loose} > {tight}");
+            prop_assert!(free <= loose * (1.0 + 1e-7) + 1e-12, "{free} > {loose}");
+        }
+    }
+}

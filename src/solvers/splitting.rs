@@ -1,0 +1,1333 @@
+//! The constrained design at any size: ADMM on the spectral operator, an equality polish on
+//! the active set it finds, and a Lagrangian certificate on the full problem.
+//!
+//! With $U = \operatorname{diag}(c_js_l)^{-1/2}\Phi$ orthogonal ([`crate::problem::operator`]), the
+//! objective's matrix is $P = U^\top\operatorname{diag}(\mu)U$ with $\mu_{jl} = h_{jl}c_js_l$:
+//! diagonal in the eigenbasis $v = Ux$, one transform away. No Gram matrix is formed for the
+//! splitting.
+//!
+//! **Problem.** $\min_x f(x) = \tfrac12x^\top Px + q^\top x + 1$ over patches $x$ with
+//! $\ell_i\le x_i\le u_i$ (stuck patches $\ell_i = u_i$), $|(Dx)_k|\le\delta$ over neighbour
+//! pairs and $(Dx)_k = 0$ along tied groups, $D$ the pair-difference matrix.
+//!
+//! **ADMM** (the OSQP iteration, Stellato et al. 2020) on $Ax = z$, $A = [I; D]$,
+//! $z\in[\ell,u]\times[-\delta,\delta]$: the $x$-step solves
+//! $(\tilde P + \sigma I + \rho(I + D^\top D))\tilde x = \sigma x - \tilde q + A^\top(\rho z - y)$
+//! by conjugate gradients in the eigenbasis (two transforms per iteration, for $D^\top D$),
+//! preconditioned with the diagonal $\tilde\mu + \sigma + \rho + \rho m$ ($m$ the largest pair
+//! degree; the preconditioned
+//! spectrum lies in $[s/(s + \rho m),\ (s + 2\rho m)/(s + \rho m)]$, $s = \sigma + \rho$, a
+//! condition number at most $1 + 2m/(1 + \sigma/\rho)$), with $\tilde P = P/\max\mu$;
+//! $\rho$ adapts to the ratio of primal and dual residuals.
+//!
+//! **Polish.** The bounds and pairs ADMM finds active (slack below multiplier, as OSQP) form
+//! a working set: active pairs join patches into components with offsets, a held patch
+//! fixes its component. clarabel solves the problem in the free components $u$ alone
+//! ($x = x_0 + Bu$, the Hessian $B^\top PB$ from the entries of
+//! [`crate::problem::operator::GramTable`]) with every bound and pair that touches them as an
+//! inequality; the active set of its answer is then solved exactly,
+//! $B^\top PBu = -B^\top(Px_0 + q)$, an interior point being only near its face.
+//!
+//! **Certificate.** For any pair multipliers $y$ and feasible $x'$, by convexity and
+//! $y^\top Dx'\le\delta\|y\|_1$,
+//! $$f(x')\ge f(x) + g^\top(x' - x) + y^\top Dx' - \delta\|y\|_1,\qquad g = Px + q,$$
+//! and minimising the right side over the box (and the tied groups) alone gives
+//! $$f(x) - f^* \le G = \sum_k\big(C_ku_k - \min(C_k\ell, C_kh)\big) +
+//!   \sum_{\text{pairs}}\big(\delta|y_k| - y_k(Dx)_k\big),$$
+//! $C_k$ the sum of $c = g + D^\top y$ over group $k$: valid for every $y$. The multipliers
+//! are first clarabel's and the ADMM's, corrected by flows along a spanning forest of the
+//! active pairs that cancel $g$ on every patch off its bounds; where that $G$ is too large,
+//! the $y$ that makes $G$ smallest, a linear program ([`best_multipliers`]). While
+//! $G > \varepsilon f(x)$, the components of the items with the largest shares leave the
+//! working set and the polish repeats; after the rounds, a tighter ADMM predicts again;
+//! after the last, the solve fails, naming the gap.
+
+// the iterations index several arrays of one patch or pair at once
+#![allow(clippy::needless_range_loop)]
+
+use faer::Mat;
+use serde::Serialize;
+use std::time::Instant;
+
+use crate::error::{Error, Result};
+use crate::problem::constraints::{Limits, Reduction};
+use crate::problem::operator::SpectralQuadratic;
+
+/// ADMM iterations before the splitting gives up.
+const MAX_ADMM: usize = 20_000;
+/// Polish rounds per ADMM accuracy.
+const MAX_ROUNDS: usize = 150;
+/// ADMM tolerances tried in turn (relative, on the scaled problem): the polish tries after
+/// each, and a tighter ADMM predicts a better active set.
+const EPS: [f64; 4] = [1e-3, 1e-4, 1e-5, 1e-6];
+/// Free components the dense polish takes.
+pub(crate) const POLISH_MAX: usize = 6400;
+
+/// How the splitting route ran (`report.json`, `constraints.splitting`).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct SplittingReport {
+    /// ADMM iterations (all accuracies).
+    pub admm_iterations: usize,
+    /// Conjugate-gradient iterations inside them.
+    pub cg_iterations: usize,
+    /// The ADMM's last relative primal and dual residuals.
+    pub primal_residual: f64,
+    pub dual_residual: f64,
+    /// The final penalty $\rho$ (scaled problem).
+    pub rho: f64,
+    pub admm_ms: f64,
+    /// Polish rounds (all accuracies).
+    pub polish_rounds: usize,
+    /// Free components of the last polish (the dense solve's size).
+    pub polish_unknowns: usize,
+    pub polish_ms: f64,
+    /// Active pairs and held patches at the answer.
+    pub active_pairs: usize,
+    pub held_patches: usize,
+}
+
+/// The answer of [`solve`].
+pub(crate) struct Split {
+    pub x: Vec<f64>,
+    /// $G\ge f(x) - f^*$ (module docs).
+    pub gap: f64,
+    pub report: SplittingReport,
+}
+
+/// One difference row $x_i - x_j\in[-d, d]$ ($d = 0$: a tie).
+#[derive(Clone, Copy, Debug)]
+struct Pair {
+    i: usize,
+    j: usize,
+    d: f64,
+    tie: bool,
+}
+
+/// The problem in patch space.
+struct Problem<'a> {
+    op: &'a SpectralQuadratic,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    pairs: Vec<Pair>,
+    /// $1/\max\mu$.
+    scale: f64,
+    degree: f64,
+    /// The widest box, the scale of the feasibility and activity tolerances.
+    span: f64,
+    /// The unconstrained optimum, a lower bound on every constrained one.
+    floor: f64,
+    /// Entries of $P$ for the polish, built once.
+    table: std::cell::OnceCell<crate::problem::operator::GramTable>,
+}
+
+impl Problem<'_> {
+    fn n(&self) -> usize {
+        self.lo.len()
+    }
+
+    fn diff(&self, x: &[f64]) -> Vec<f64> {
+        self.pairs.iter().map(|p| x[p.i] - x[p.j]).collect()
+    }
+
+    /// $out \mathrel{+}= D^\top w$.
+    fn add_diff_t(&self, w: &[f64], out: &mut [f64]) {
+        for (p, v) in self.pairs.iter().zip(w) {
+            out[p.i] += v;
+            out[p.j] -= v;
+        }
+    }
+}
+
+/// The ADMM state.
+struct Admm {
+    x: Vec<f64>,
+    zb: Vec<f64>,
+    zp: Vec<f64>,
+    yb: Vec<f64>,
+    yp: Vec<f64>,
+    rho: f64,
+    iterations: usize,
+    cg: usize,
+    primal: f64,
+    dual: f64,
+}
+
+fn inf_norm(v: &[f64]) -> f64 {
+    v.iter().fold(0.0, |m, a| m.max(a.abs()))
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Solves the problem of `limits` on `op` (module docs); `red` is its reduction. The
+/// caller has checked that the box is finite, the field fixed and no budget set.
+pub(crate) fn solve(
+    op: &SpectralQuadratic,
+    limits: &Limits,
+    red: &Reduction,
+    gap_rel: f64,
+    deadline: Instant,
+) -> Result<Split> {
+    let n = op.len();
+    let mut lo = vec![limits.lo; n];
+    let mut hi = vec![limits.hi; n];
+    for (i, k) in red.unknown.iter().enumerate() {
+        if k.is_none() {
+            lo[i] = red.constant[i];
+            hi[i] = red.constant[i];
+        }
+    }
+    let mut pairs = Vec::new();
+    for g in &red.groups {
+        for w in g.windows(2) {
+            pairs.push(Pair {
+                i: w[0],
+                j: w[1],
+                d: 0.0,
+                tie: true,
+            });
+        }
+    }
+    if let Some(d) = limits.neighbour {
+        for (i, j) in limits.pairs() {
+            let same = red.unknown[i].is_some() && red.unknown[i] == red.unknown[j];
+            let fixed = red.unknown[i].is_none() && red.unknown[j].is_none();
+            if !same && !fixed {
+                pairs.push(Pair {
+                    i,
+                    j,
+                    d,
+                    tie: false,
+                });
+            }
+        }
+    }
+    let mu_max = op.eigenvalues().iter().fold(0.0, |m: f64, v| m.max(*v));
+    if !(mu_max.is_finite() && mu_max > 0.0) {
+        return Err(Error::LinearAlgebra(
+            "the constrained design's objective has no curvature (no mode responds)".into(),
+        ));
+    }
+    let mut deg = vec![0usize; n];
+    for p in &pairs {
+        deg[p.i] += 1;
+        deg[p.j] += 1;
+    }
+    let span = lo
+        .iter()
+        .zip(&hi)
+        .map(|(l, h)| h - l)
+        .fold(0.0, f64::max)
+        .max(f64::MIN_POSITIVE);
+    let prob = Problem {
+        op,
+        lo,
+        hi,
+        pairs,
+        scale: 1.0 / mu_max,
+        degree: deg.iter().copied().max().unwrap_or(0) as f64,
+        span,
+        table: std::cell::OnceCell::new(),
+        floor: op.objective(&op.minimiser()).max(0.0),
+    };
+    let mut admm = start(&prob);
+    let mut report = SplittingReport {
+        admm_iterations: 0,
+        cg_iterations: 0,
+        primal_residual: 0.0,
+        dual_residual: 0.0,
+        rho: 0.0,
+        admm_ms: 0.0,
+        polish_rounds: 0,
+        polish_unknowns: 0,
+        polish_ms: 0.0,
+        active_pairs: 0,
+        held_patches: 0,
+    };
+    let mut last_gap = f64::INFINITY;
+    for eps in EPS {
+        let t = Instant::now();
+        iterate(&prob, &mut admm, eps, deadline)?;
+        report.admm_ms += t.elapsed().as_secs_f64() * 1e3;
+        report.admm_iterations = admm.iterations;
+        report.cg_iterations = admm.cg;
+        report.primal_residual = admm.primal;
+        report.dual_residual = admm.dual;
+        report.rho = admm.rho;
+        let t = Instant::now();
+        let out = polish(&prob, &admm, red, gap_rel, &mut report, deadline);
+        report.polish_ms += t.elapsed().as_secs_f64() * 1e3;
+        match out? {
+            Polished::Certified(x, gap) => {
+                return Ok(Split { x, gap, report });
+            }
+            Polished::Short(gap) => last_gap = last_gap.min(gap),
+        }
+    }
+    Err(Error::StoppedShort(format!(
+        "the constrained design's splitting route could not certify its answer (optimality gap {last_gap:.2e} above {gap_rel:.0e} of the objective after {} ADMM iterations); nothing was written",
+        admm.iterations
+    )))
+}
+
+/// The error of a run past its time budget.
+fn out_of_time(iterations: usize, reached: f64) -> Error {
+    Error::StoppedShort(format!(
+        "the constrained design's splitting route ran past its time budget after {iterations} ADMM iterations (residual or gap {reached:.1e}); nothing was written"
+    ))
+}
+
+/// The starting point: the unconstrained minimiser projected, zero multipliers.
+fn start(prob: &Problem) -> Admm {
+    let x0 = prob.op.minimiser();
+    let x: Vec<f64> = x0
+        .iter()
+        .zip(prob.lo.iter().zip(&prob.hi))
+        .map(|(v, (l, h))| v.clamp(*l, *h))
+        .collect();
+    let zp: Vec<f64> = prob
+        .diff(&x)
+        .iter()
+        .zip(&prob.pairs)
+        .map(|(v, p)| v.clamp(-p.d, p.d))
+        .collect();
+    Admm {
+        zb: x.clone(),
+        yb: vec![0.0; x.len()],
+        yp: vec![0.0; zp.len()],
+        zp,
+        x,
+        rho: 0.1,
+        iterations: 0,
+        cg: 0,
+        primal: f64::INFINITY,
+        dual: f64::INFINITY,
+    }
+}
+
+const SIGMA: f64 = 1e-6;
+const ALPHA: f64 = 1.6;
+
+/// The $x$-step's matrix in the eigenbasis, $U(\tilde P + \sigma I + \rho(I + D^\top D))U^\top$,
+/// applied to `v`: the diagonal, and $D^\top D$ through one transform each way.
+fn system(prob: &Problem, rho: f64, v: &[f64]) -> Vec<f64> {
+    let x = prob.op.patches_of(v);
+    let dx: Vec<f64> = prob.diff(&x).iter().map(|a| rho * a).collect();
+    let mut ddx = vec![0.0; x.len()];
+    prob.add_diff_t(&dx, &mut ddx);
+    let mut out = prob.op.modes_of(&ddx);
+    for ((o, a), m) in out.iter_mut().zip(v).zip(prob.op.eigenvalues()) {
+        *o += (prob.scale * m + SIGMA + rho) * a;
+    }
+    out
+}
+
+/// Conjugate gradients on [`system`] in the eigenbasis, preconditioned by its diagonal
+/// with $D^\top D$ taken as $mI$ (module docs), from `v` to relative residual `tol`.
+fn pcg(prob: &Problem, rho: f64, b: &[f64], v: &mut [f64], tol: f64) -> usize {
+    let shift = SIGMA + rho + rho * prob.degree;
+    let diag: Vec<f64> = prob
+        .op
+        .eigenvalues()
+        .iter()
+        .map(|m| 1.0 / (prob.scale * m + shift))
+        .collect();
+    let precond = |r: &[f64]| -> Vec<f64> { r.iter().zip(&diag).map(|(a, d)| a * d).collect() };
+    let av = system(prob, rho, v);
+    let mut r: Vec<f64> = b.iter().zip(&av).map(|(a, c)| a - c).collect();
+    let bn = dot(b, b).sqrt().max(f64::MIN_POSITIVE);
+    let mut z = precond(&r);
+    let mut p = z.clone();
+    let mut rz = dot(&r, &z);
+    for it in 0..200 {
+        if dot(&r, &r).sqrt() <= tol * bn {
+            return it;
+        }
+        let ap = system(prob, rho, &p);
+        let pap = dot(&p, &ap);
+        if pap.is_nan() || pap <= 0.0 {
+            return it;
+        }
+        let a = rz / pap;
+        for ((xi, pi), (ri, api)) in v.iter_mut().zip(&p).zip(r.iter_mut().zip(&ap)) {
+            *xi += a * pi;
+            *ri -= a * api;
+        }
+        z = precond(&r);
+        let rz2 = dot(&r, &z);
+        let beta = rz2 / rz;
+        rz = rz2;
+        for (pi, zi) in p.iter_mut().zip(&z) {
+            *pi = zi + beta * *pi;
+        }
+    }
+    200
+}
+
+/// ADMM iterations until the relative residuals fall below `eps` (module docs).
+fn iterate(prob: &Problem, s: &mut Admm, eps: f64, deadline: Instant) -> Result<()> {
+    let n = prob.n();
+    let qs: Vec<f64> = prob.op.q.iter().map(|v| prob.scale * v).collect();
+    let qn = inf_norm(&qs);
+    let mut vt = prob.op.modes_of(&s.x);
+    let mut since_rho = 0;
+    loop {
+        // x-step
+        let mut rhs: Vec<f64> = (0..n)
+            .map(|i| SIGMA * s.x[i] - qs[i] + s.rho * s.zb[i] - s.yb[i])
+            .collect();
+        let w: Vec<f64> = s.zp.iter().zip(&s.yp).map(|(z, y)| s.rho * z - y).collect();
+        prob.add_diff_t(&w, &mut rhs);
+        let bm = prob.op.modes_of(&rhs);
+        if prob.pairs.is_empty() {
+            // the system is diagonal in the eigenbasis
+            for ((v, b), m) in vt.iter_mut().zip(&bm).zip(prob.op.eigenvalues()) {
+                *v = b / (prob.scale * m + SIGMA + s.rho);
+            }
+            s.cg += 1;
+        } else {
+            let tol = (0.1 * eps).clamp(1e-12, 1e-6);
+            s.cg += pcg(prob, s.rho, &bm, &mut vt, tol);
+        }
+        let xt = prob.op.patches_of(&vt);
+        let dxt = prob.diff(&xt);
+        // relaxed z- and y-steps
+        for i in 0..n {
+            let w = ALPHA * xt[i] + (1.0 - ALPHA) * s.zb[i];
+            let z = (w + s.yb[i] / s.rho).clamp(prob.lo[i], prob.hi[i]);
+            s.yb[i] += s.rho * (w - z);
+            s.zb[i] = z;
+            s.x[i] = ALPHA * xt[i] + (1.0 - ALPHA) * s.x[i];
+        }
+        for (k, p) in prob.pairs.iter().enumerate() {
+            let w = ALPHA * dxt[k] + (1.0 - ALPHA) * s.zp[k];
+            let z = (w + s.yp[k] / s.rho).clamp(-p.d, p.d);
+            s.yp[k] += s.rho * (w - z);
+            s.zp[k] = z;
+        }
+        s.iterations += 1;
+        since_rho += 1;
+        if s.iterations % 10 != 0 {
+            continue;
+        }
+        // residuals
+        let dx = prob.diff(&s.x);
+        let rp =
+            s.x.iter()
+                .zip(&s.zb)
+                .map(|(a, b)| (a - b).abs())
+                .chain(dx.iter().zip(&s.zp).map(|(a, b)| (a - b).abs()))
+                .fold(0.0, f64::max);
+        let px: Vec<f64> = prob.op.apply(&s.x).iter().map(|v| prob.scale * v).collect();
+        let mut aty = s.yb.clone();
+        prob.add_diff_t(&s.yp, &mut aty);
+        let rd = (0..n)
+            .map(|i| (px[i] + qs[i] + aty[i]).abs())
+            .fold(0.0, f64::max);
+        let pscale = inf_norm(&s.x)
+            .max(inf_norm(&dx))
+            .max(inf_norm(&s.zb))
+            .max(inf_norm(&s.zp))
+            .max(f64::MIN_POSITIVE);
+        let dscale = inf_norm(&px)
+            .max(inf_norm(&aty))
+            .max(qn)
+            .max(f64::MIN_POSITIVE);
+        s.primal = rp / pscale;
+        s.dual = rd / dscale;
+        if !(s.primal.is_finite() && s.dual.is_finite()) {
+            return Err(Error::LinearAlgebra(
+                "the constrained design's ADMM produced non-finite residuals".into(),
+            ));
+        }
+        if s.primal <= eps && s.dual <= eps {
+            return Ok(());
+        }
+        if Instant::now() > deadline {
+            return Err(out_of_time(s.iterations, s.primal.max(s.dual)));
+        }
+        if s.iterations >= MAX_ADMM {
+            // the polish may still certify an answer from here
+            return Ok(());
+        }
+        if since_rho >= 50 {
+            let ratio = (s.primal / s.dual.max(1e-300)).sqrt();
+            if !(0.2..=5.0).contains(&ratio) {
+                s.rho = (s.rho * ratio).clamp(1e-6, 1e6);
+                since_rho = 0;
+            }
+        }
+    }
+}
+
+/// What a polish gave.
+enum Polished {
+    Certified(Vec<f64>, f64),
+    /// Not certified: the smallest gap reached.
+    Short(f64),
+}
+
+/// Union-find with offsets: $x_i = x_{\text{root}} + o_i$, roots possibly fixed.
+struct Components {
+    parent: Vec<usize>,
+    off: Vec<f64>,
+    size: Vec<usize>,
+    fixed: Vec<Option<f64>>,
+}
+
+impl Components {
+    fn new(n: usize) -> Components {
+        Components {
+            parent: (0..n).collect(),
+            off: vec![0.0; n],
+            size: vec![1; n],
+            fixed: vec![None; n],
+        }
+    }
+
+    fn find(&mut self, i: usize) -> (usize, f64) {
+        let mut path = Vec::new();
+        let mut r = i;
+        while self.parent[r] != r {
+            path.push(r);
+            r = self.parent[r];
+        }
+        // compress from the top down: offsets accumulate towards the root
+        for &v in path.iter().rev() {
+            let p = self.parent[v];
+            if p != r {
+                self.off[v] += self.off[p];
+                self.parent[v] = r;
+            }
+        }
+        (r, if i == r { 0.0 } else { self.off[i] })
+    }
+
+    /// Asks $x_i - x_j = d$; false (and nothing changed) when it contradicts the set.
+    fn join(&mut self, i: usize, j: usize, d: f64, tol: f64) -> Option<bool> {
+        let (ri, oi) = self.find(i);
+        let (rj, oj) = self.find(j);
+        if ri == rj {
+            return if (oi - oj - d).abs() <= tol {
+                Some(false)
+            } else {
+                None
+            };
+        }
+        // x_rj = x_ri + (oi - oj - d)
+        let rel = oi - oj - d;
+        let (fi, fj) = (self.fixed[ri], self.fixed[rj]);
+        if let (Some(a), Some(b)) = (fi, fj) {
+            if (b - (a + rel)).abs() > tol {
+                return None;
+            }
+        }
+        let (root, child, off) = if self.size[ri] >= self.size[rj] {
+            (ri, rj, rel)
+        } else {
+            (rj, ri, -rel)
+        };
+        self.parent[child] = root;
+        self.off[child] = off;
+        self.size[root] += self.size[child];
+        if self.fixed[root].is_none() {
+            self.fixed[root] = self.fixed[child].map(|v| v - off);
+        }
+        Some(true)
+    }
+
+    /// Asks $x_i = v$.
+    fn fix(&mut self, i: usize, v: f64, tol: f64) -> bool {
+        let (r, o) = self.find(i);
+        match self.fixed[r] {
+            Some(w) => (w - (v - o)).abs() <= tol,
+            None => {
+                self.fixed[r] = Some(v - o);
+                true
+            }
+        }
+    }
+}
+
+/// Which bound holds a patch.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Hold {
+    Free,
+    Lower,
+    Upper,
+}
+
+/// Polish rounds from the ADMM state (module docs). The working set starts at the ADMM's
+/// active set: held patches fix their components, active pairs join patches into
+/// components. Each round hands clarabel the problem in the free components alone, every
+/// bound and pair that touches them an inequality; the certificate then either holds or
+/// names the held patches and active pairs that leave the working set.
+fn polish(
+    prob: &Problem,
+    s: &Admm,
+    red: &Reduction,
+    gap_rel: f64,
+    report: &mut SplittingReport,
+    deadline: Instant,
+) -> Result<Polished> {
+    let n = prob.n();
+    let span = prob.span;
+    let mut hold: Vec<Hold> = (0..n)
+        .map(|i| {
+            if prob.lo[i] == prob.hi[i] || s.zb[i] - prob.lo[i] < -s.yb[i] {
+                Hold::Lower
+            } else if prob.hi[i] - s.zb[i] < s.yb[i] {
+                Hold::Upper
+            } else {
+                Hold::Free
+            }
+        })
+        .collect();
+    // pair activity: 0 inactive, +1 at +d, -1 at -d (ties always +1 with d = 0)
+    let mut act: Vec<i8> = prob
+        .pairs
+        .iter()
+        .enumerate()
+        .map(|(k, p)| {
+            if p.tie {
+                1
+            } else if s.zp[k] + p.d < -s.yp[k] {
+                -1
+            } else if p.d - s.zp[k] < s.yp[k] {
+                1
+            } else {
+                0
+            }
+        })
+        .collect();
+    let mut incident: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for (k, p) in prob.pairs.iter().enumerate() {
+        incident[p.i].push(k);
+        incident[p.j].push(k);
+    }
+    let feas = 1e-9 * span;
+    let mut best = f64::INFINITY;
+    for _ in 0..MAX_ROUNDS {
+        if Instant::now() > deadline {
+            return Err(out_of_time(s.iterations, best));
+        }
+        report.polish_rounds += 1;
+        let (mut comp, edges) = working(prob, &mut hold, &mut act, 1e-12 * span);
+        let red_qp = match reduced(prob, &mut comp, feas) {
+            Ok(r) => r,
+            Err(bad) => {
+                // the working set forces these patches out of their limits: what holds
+                // them goes
+                for i in bad {
+                    if prob.lo[i] != prob.hi[i] {
+                        hold[i] = Hold::Free;
+                    }
+                    for &k in &incident[i] {
+                        if !prob.pairs[k].tie {
+                            act[k] = 0;
+                        }
+                    }
+                }
+                continue;
+            }
+        };
+        report.polish_unknowns = red_qp.columns;
+        let (x_ip, y_rows) = solve_reduced(prob, &red_qp)?;
+        // the active set clarabel found, solved exactly (an interior point is only near it)
+        let snap = 1e-8 * span;
+        let (mut hold2, mut act2) = (hold.clone(), act.clone());
+        for i in 0..n {
+            if hold2[i] == Hold::Free {
+                if x_ip[i] - prob.lo[i] <= snap {
+                    hold2[i] = Hold::Lower;
+                } else if prob.hi[i] - x_ip[i] <= snap {
+                    hold2[i] = Hold::Upper;
+                }
+            }
+        }
+        for (k, p) in prob.pairs.iter().enumerate() {
+            let dv = x_ip[p.i] - x_ip[p.j];
+            if act2[k] == 0 && p.d - dv.abs() <= snap {
+                act2[k] = if dv >= 0.0 { 1 } else { -1 };
+            }
+        }
+        let (mut comp2, edges2) = working(prob, &mut hold2, &mut act2, 1e-12 * span);
+        let exact = match reduced(prob, &mut comp2, feas) {
+            Ok(r2) => {
+                let xe = exact_solve(prob, &r2)?;
+                feasible(prob, &xe, feas).then_some(xe)
+            }
+            Err(_) => None,
+        };
+        let (x, edges, mut comp) = match exact {
+            Some(xe) => {
+                hold = hold2;
+                act = act2;
+                (xe, edges2, comp2)
+            }
+            None => (x_ip, edges, comp),
+        };
+        // multipliers: clarabel's on the inequality pairs, the ADMM's on the active ones
+        let mut y0 = y_rows;
+        for (k, a) in act.iter().enumerate() {
+            if *a != 0 {
+                y0[k] = s.yp[k] / prob.scale;
+            }
+        }
+        let x: Vec<f64> = x
+            .iter()
+            .zip(prob.lo.iter().zip(&prob.hi))
+            .map(|(v, (l, h))| v.clamp(*l, *h))
+            .collect();
+        let (gap, items, g) = certificate(prob, &x, &edges, red, &y0);
+        let f = prob.op.objective(&x).max(0.0);
+        let target = gap_rel * f;
+        let (gap, items) = if gap <= target {
+            (gap, items)
+        } else {
+            match best_multipliers(prob, &x, &g, red, target) {
+                Some(y) => {
+                    let (g2, i2) = shares(prob, &x, &g, red, &y);
+                    if g2 < gap {
+                        (g2, i2)
+                    } else {
+                        (gap, items)
+                    }
+                }
+                None => (gap, items),
+            }
+        };
+        best = best.min(gap);
+        report.active_pairs = prob
+            .pairs
+            .iter()
+            .filter(|p| !p.tie && ((x[p.i] - x[p.j]).abs() - p.d).abs() <= feas)
+            .count();
+        report.held_patches = (0..n)
+            .filter(|&i| prob.lo[i] != prob.hi[i] && prob.at_bound(i, &x))
+            .count();
+        if gap <= target {
+            return Ok(Polished::Certified(x, gap));
+        }
+        // the items with the largest shares leave the working set
+        let top = items.iter().map(|(c, _)| *c).fold(0.0, f64::max);
+        let mut released = false;
+        let mut blamed_roots: Vec<usize> = Vec::new();
+        for (c, item) in items {
+            if c < 0.1 * top || c <= 0.0 {
+                continue;
+            }
+            let members = match item {
+                Item::Patch(i) => vec![i],
+                Item::Group(m) => m,
+                Item::Pair(k) => {
+                    if act[k] != 0 {
+                        act[k] = 0;
+                        released = true;
+                    }
+                    continue;
+                }
+            };
+            // a blamed patch may only be pinned through its component (a chain of active
+            // pairs to a held patch elsewhere): the whole component goes free
+            for i in members {
+                let (r, _) = comp.find(i);
+                blamed_roots.push(r);
+            }
+        }
+        if !blamed_roots.is_empty() {
+            blamed_roots.sort_unstable();
+            blamed_roots.dedup();
+            for i in 0..n {
+                let (r, _) = comp.find(i);
+                if blamed_roots.binary_search(&r).is_err() {
+                    continue;
+                }
+                if hold[i] != Hold::Free && prob.lo[i] != prob.hi[i] {
+                    hold[i] = Hold::Free;
+                    released = true;
+                }
+                for &k in &incident[i] {
+                    if !prob.pairs[k].tie && act[k] != 0 {
+                        act[k] = 0;
+                        released = true;
+                    }
+                }
+            }
+        }
+        if !released {
+            break;
+        }
+    }
+    Ok(Polished::Short(best))
+}
+
+/// The components of the working set (`hold`, `act`), dropping what contradicts it; the
+/// pairs that joined components (a spanning forest).
+fn working(
+    prob: &Problem,
+    hold: &mut [Hold],
+    act: &mut [i8],
+    tol: f64,
+) -> (Components, Vec<usize>) {
+    let n = prob.n();
+    let mut comp = Components::new(n);
+    let mut edges: Vec<usize> = Vec::new();
+    // ties and stuck patches first: they always hold
+    for (k, p) in prob.pairs.iter().enumerate() {
+        if p.tie {
+            if let Some(true) = comp.join(p.i, p.j, 0.0, tol) {
+                edges.push(k);
+            }
+        }
+    }
+    for i in 0..n {
+        if prob.lo[i] == prob.hi[i] {
+            comp.fix(i, prob.lo[i], tol);
+        }
+    }
+    for i in 0..n {
+        let v = match hold[i] {
+            Hold::Free => continue,
+            Hold::Lower => prob.lo[i],
+            Hold::Upper => prob.hi[i],
+        };
+        if !comp.fix(i, v, tol) && prob.lo[i] != prob.hi[i] {
+            hold[i] = Hold::Free;
+        }
+    }
+    for (k, p) in prob.pairs.iter().enumerate() {
+        if !p.tie && act[k] != 0 {
+            match comp.join(p.i, p.j, f64::from(act[k]) * p.d, tol) {
+                Some(true) => edges.push(k),
+                Some(false) => {}
+                None => act[k] = 0,
+            }
+        }
+    }
+    (comp, edges)
+}
+
+/// Whether `x` meets every bound and pair to `feas`.
+fn feasible(prob: &Problem, x: &[f64], feas: f64) -> bool {
+    (0..prob.n()).all(|i| x[i] >= prob.lo[i] - feas && x[i] <= prob.hi[i] + feas)
+        && prob
+            .pairs
+            .iter()
+            .all(|p| (x[p.i] - x[p.j]).abs() <= p.d + feas)
+}
+
+/// $B^\top PB$, $B^\top(Px_0 + q)$ and the (patch, column) list of a [`ReducedQp`].
+type Hessian = (Mat<f64>, Vec<f64>, Vec<(usize, usize)>);
+
+/// [`Hessian`] of `r`; refused
+/// past [`POLISH_MAX`] columns.
+fn hessian(prob: &Problem, r: &ReducedQp) -> Result<Hessian> {
+    let n = prob.n();
+    let nc = r.columns;
+    if nc > POLISH_MAX {
+        return Err(Error::TooLarge(format!(
+            "the constrained design's polish has {nc} free unknowns, more than the {POLISH_MAX} its dense solve takes: tighten the bounds or lower the resolution"
+        )));
+    }
+    let table = prob.table.get_or_init(|| prob.op.table());
+    let free: Vec<(usize, usize)> = (0..n).filter_map(|i| r.col[i].map(|c| (i, c))).collect();
+    let mut h = Mat::<f64>::zeros(nc, nc);
+    for (a, &(i, ca)) in free.iter().enumerate() {
+        for &(j, cb) in &free[..a] {
+            let v = table.entry(i, j);
+            h[(ca, cb)] += v;
+            h[(cb, ca)] += v;
+        }
+        h[(ca, ca)] += table.entry(i, i);
+    }
+    let g0 = prob.op.gradient(&r.x0);
+    let mut lin = vec![0.0; nc];
+    for &(i, c) in &free {
+        lin[c] += g0[i];
+    }
+    Ok((h, lin, free))
+}
+
+/// The equality problem of [`ReducedQp`] without its inequalities: $B^\top PBu = -B^\top(Px_0 + q)$.
+fn exact_solve(prob: &Problem, r: &ReducedQp) -> Result<Vec<f64>> {
+    let nc = r.columns;
+    if nc == 0 {
+        return Ok(r.x0.clone());
+    }
+    let (h, lin, free) = hessian(prob, r)?;
+    let rhs: Vec<f64> = lin.iter().map(|v| -v).collect();
+    let u = match crate::solvers::solve::cholesky_solve(h.clone(), &rhs) {
+        Ok((u, cond)) if cond * f64::EPSILON < 1e-6 => u,
+        _ => crate::solvers::solve::solve_eig_threshold(&h, &rhs)?.x,
+    };
+    let mut x = r.x0.clone();
+    for &(i, c) in &free {
+        x[i] += u[c];
+    }
+    Ok(x)
+}
+
+/// The problem in the free components: $x = x_0 + Bu$.
+struct ReducedQp {
+    /// Free components.
+    columns: usize,
+    x0: Vec<f64>,
+    /// The column of each patch of a free component.
+    col: Vec<Option<usize>>,
+    /// Bounds on each column (the tightest over its patches).
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    /// Pairs between two free components (a pair from one to a fixed patch is in the
+    /// column's bounds).
+    rows: Vec<usize>,
+}
+
+/// Builds [`ReducedQp`]; the patches the working set forces out of their limits when it
+/// cannot.
+fn reduced(
+    prob: &Problem,
+    comp: &mut Components,
+    feas: f64,
+) -> std::result::Result<ReducedQp, Vec<usize>> {
+    let n = prob.n();
+    let mut x0 = vec![0.0; n];
+    let mut col: Vec<Option<usize>> = vec![None; n];
+    let mut col_of_root: Vec<Option<usize>> = vec![None; n];
+    let (mut lo, mut hi) = (Vec::new(), Vec::new());
+    let mut bad = Vec::new();
+    for i in 0..n {
+        let (r, o) = comp.find(i);
+        match comp.fixed[r] {
+            Some(v) => {
+                x0[i] = v + o;
+                if x0[i] < prob.lo[i] - feas || x0[i] > prob.hi[i] + feas {
+                    bad.push(i);
+                }
+            }
+            None => {
+                x0[i] = o;
+                let c = *col_of_root[r].get_or_insert_with(|| {
+                    lo.push(f64::NEG_INFINITY);
+                    hi.push(f64::INFINITY);
+                    lo.len() - 1
+                });
+                col[i] = Some(c);
+                lo[c] = lo[c].max(prob.lo[i] - o);
+                hi[c] = hi[c].min(prob.hi[i] - o);
+            }
+        }
+    }
+    // a pair from a free component to a fixed patch bounds the component's unknown: it
+    // tightens the column's box instead of adding a row
+    let mut fixed_ends: Vec<Vec<usize>> = vec![Vec::new(); lo.len()];
+    let mut rows = Vec::new();
+    for (k, p) in prob.pairs.iter().enumerate() {
+        match (col[p.i], col[p.j]) {
+            (Some(a), Some(b)) if a != b => rows.push(k),
+            (Some(a), None) => {
+                // u_a + x0_i - x0_j in [-d, d]
+                let c = x0[p.j] - x0[p.i];
+                lo[a] = lo[a].max(c - p.d);
+                hi[a] = hi[a].min(c + p.d);
+                fixed_ends[a].push(p.j);
+            }
+            (None, Some(b)) => {
+                // x0_i - u_b - x0_j in [-d, d]
+                let c = x0[p.i] - x0[p.j];
+                lo[b] = lo[b].max(c - p.d);
+                hi[b] = hi[b].min(c + p.d);
+                fixed_ends[b].push(p.i);
+            }
+            _ => {
+                if (x0[p.i] - x0[p.j]).abs() > p.d + feas {
+                    bad.extend([p.i, p.j]);
+                }
+            }
+        }
+    }
+    let mut empty = vec![false; lo.len()];
+    for c in 0..lo.len() {
+        if lo[c] > hi[c] + feas {
+            empty[c] = true;
+            bad.extend(&fixed_ends[c]);
+        }
+    }
+    for i in 0..n {
+        if col[i].is_some_and(|c| empty[c]) {
+            bad.push(i);
+        }
+    }
+    if !bad.is_empty() {
+        return Err(bad);
+    }
+    for c in 0..lo.len() {
+        if lo[c] > hi[c] {
+            let m = 0.5 * (lo[c] + hi[c]);
+            lo[c] = m;
+            hi[c] = m;
+        }
+    }
+    Ok(ReducedQp {
+        columns: lo.len(),
+        x0,
+        col,
+        lo,
+        hi,
+        rows,
+    })
+}
+
+/// clarabel on [`ReducedQp`]: the patches' values and, per pair, the multiplier of its
+/// difference rows (0 where it has none).
+fn solve_reduced(prob: &Problem, r: &ReducedQp) -> Result<(Vec<f64>, Vec<f64>)> {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::SupportedConeT;
+    let nc = r.columns;
+    let mut y = vec![0.0; prob.pairs.len()];
+    if nc == 0 {
+        return Ok((r.x0.clone(), y));
+    }
+    let (h, lin, free) = hessian(prob, r)?;
+    // the objective scaled to order one for clarabel
+    let hs = (0..nc).map(|c| h[(c, c)].abs()).fold(0.0, f64::max);
+    let sc = if hs > 0.0 { 1.0 / hs } else { 1.0 };
+    let (lo0, hi0) = (r.lo[0], r.hi[0]);
+    if r.rows.is_empty() && r.lo.iter().all(|v| *v == lo0) && r.hi.iter().all(|v| *v == hi0) {
+        // bounds alone: the active-set route of the dense design on the free patches
+        let mut hsc = h;
+        hsc *= faer::Scale(sc);
+        let q: Vec<f64> = lin.iter().map(|v| sc * v).collect();
+        let qp = crate::solvers::qp::Qp {
+            p: &hsc,
+            q: &q,
+            constant: sc * prob.op.objective(&r.x0),
+            bounds: crate::solvers::qp::Bounds::Box { lo: lo0, hi: hi0 },
+            gap_rel: 1e-12,
+            floor: sc * prob.floor,
+        };
+        let sol = crate::solvers::qp::solve_bounded(&qp, true)?;
+        crate::solvers::constrained::QpStatus::from_clarabel(sol.status)?;
+        let mut x = r.x0.clone();
+        for &(i, c) in &free {
+            x[i] += sol.x[c];
+        }
+        return Ok((x, y));
+    }
+    let (mut colptr, mut rowval, mut nzval) = (vec![0usize], Vec::new(), Vec::new());
+    for b in 0..nc {
+        for a in 0..=b {
+            rowval.push(a);
+            nzval.push(sc * h[(a, b)]);
+        }
+        colptr.push(rowval.len());
+    }
+    let pm = CscMatrix::new(nc, nc, colptr, rowval, nzval);
+    let q: Vec<f64> = lin.iter().map(|v| sc * v).collect();
+    let (mut ti, mut tj, mut tv, mut bv) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut row = 0usize;
+    for c in 0..nc {
+        for (sgn, bound) in [(1.0, r.hi[c]), (-1.0, -r.lo[c])] {
+            if bound.is_finite() {
+                ti.push(row);
+                tj.push(c);
+                tv.push(sgn);
+                bv.push(bound);
+                row += 1;
+            }
+        }
+    }
+    let mut pair_rows = Vec::with_capacity(r.rows.len());
+    for &k in &r.rows {
+        let p = prob.pairs[k];
+        let konst = r.x0[p.i] - r.x0[p.j];
+        let first = row;
+        for sgn in [1.0, -1.0] {
+            // sgn (x_i - x_j) <= d
+            if let Some(a) = r.col[p.i] {
+                ti.push(row);
+                tj.push(a);
+                tv.push(sgn);
+            }
+            if let Some(b) = r.col[p.j] {
+                ti.push(row);
+                tj.push(b);
+                tv.push(-sgn);
+            }
+            bv.push(p.d - sgn * konst);
+            row += 1;
+        }
+        pair_rows.push((k, first));
+    }
+    let am = CscMatrix::new_from_triplets(row, nc, ti, tj, tv);
+    let f0 = prob.op.objective(&r.x0).abs().max(1e-300);
+    let sol = crate::solvers::qp::clarabel_solve(
+        &pm,
+        &q,
+        &am,
+        &bv,
+        &[SupportedConeT::NonnegativeConeT(row)],
+        crate::solvers::qp::Attempt {
+            gap_abs: (1e-12 * sc * f0).max(1e-15),
+            feas: Some(1e-10),
+            refine: true,
+            max_iter: 400,
+        },
+    )?;
+    crate::solvers::constrained::QpStatus::from_clarabel(sol.status)?;
+    let mut x = r.x0.clone();
+    for &(i, c) in &free {
+        x[i] += sol.x[c].clamp(r.lo[c], r.hi[c]);
+    }
+    for (k, first) in pair_rows {
+        y[k] = (sol.z[first] - sol.z[first + 1]) / sc;
+    }
+    Ok((x, y))
+}
+
+/// One share of the certificate.
+enum Item {
+    Patch(usize),
+    Group(Vec<usize>),
+    Pair(usize),
+}
+
+/// The gap $G$ of the module docs at `x`, with multipliers from flows along `edges`, and
+/// each item's share.
+fn certificate(
+    prob: &Problem,
+    x: &[f64],
+    edges: &[usize],
+    red: &Reduction,
+    y0: &[f64],
+) -> (f64, Vec<(f64, Item)>, Vec<f64>) {
+    let n = prob.n();
+    let g = prob.op.gradient(x);
+    // the ADMM's multipliers on the active pairs, corrected by flows: in reverse
+    // breadth-first order from a root per component (a held patch where there is one),
+    // each free patch passes what is left of its stationarity residual to its parent;
+    // held patches keep theirs (their bound's multiplier)
+    let mut adj: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for &k in edges {
+        let p = prob.pairs[k];
+        adj[p.i].push(k);
+        adj[p.j].push(k);
+    }
+    let mut y = y0.to_vec();
+    let mut r = g.clone();
+    prob.add_diff_t(&y, &mut r);
+    let mut seen = vec![false; n];
+    let held: Vec<bool> = (0..n).map(|i| prob.at_bound(i, x)).collect();
+    let mut roots: Vec<usize> = (0..n).filter(|&i| held[i]).collect();
+    roots.extend(0..n);
+    for root in roots {
+        if seen[root] {
+            continue;
+        }
+        seen[root] = true;
+        let mut order = vec![(root, usize::MAX)];
+        let mut head = 0;
+        while head < order.len() {
+            let (v, _) = order[head];
+            head += 1;
+            for &k in &adj[v] {
+                let p = prob.pairs[k];
+                let w = if p.i == v { p.j } else { p.i };
+                if !seen[w] {
+                    seen[w] = true;
+                    order.push((w, k));
+                }
+            }
+        }
+        for &(v, k) in order.iter().skip(1).rev() {
+            if held[v] {
+                continue;
+            }
+            let p = prob.pairs[k];
+            let parent = if p.i == v { p.j } else { p.i };
+            y[k] += if p.i == v { -r[v] } else { r[v] };
+            r[parent] += r[v];
+            r[v] = 0.0;
+        }
+    }
+    let (gap, items) = shares(prob, x, &g, red, &y);
+    (gap, items, g)
+}
+
+/// $G$ and each item's share for the multipliers `y` at `x` ($g = Px + q$).
+fn shares(
+    prob: &Problem,
+    x: &[f64],
+    g: &[f64],
+    red: &Reduction,
+    y: &[f64],
+) -> (f64, Vec<(f64, Item)>) {
+    let mut c = g.to_vec();
+    for (k, p) in prob.pairs.iter().enumerate() {
+        if !p.tie {
+            c[p.i] += y[k];
+            c[p.j] -= y[k];
+        }
+    }
+    let mut items = Vec::new();
+    let mut gap = 0.0;
+    for grp in &red.groups {
+        let ck: f64 = grp.iter().map(|&i| c[i]).sum();
+        let u = x[grp[0]];
+        let (l, h) = (prob.lo[grp[0]], prob.hi[grp[0]]);
+        let share = (ck * u - (ck * l).min(ck * h)).max(0.0);
+        gap += share;
+        if grp.len() == 1 {
+            items.push((share, Item::Patch(grp[0])));
+        } else {
+            items.push((share, Item::Group(grp.clone())));
+        }
+    }
+    for (k, p) in prob.pairs.iter().enumerate() {
+        if !p.tie {
+            let share = (p.d * y[k].abs() - y[k] * (x[p.i] - x[p.j])).max(0.0);
+            gap += share;
+            items.push((share, Item::Pair(k)));
+        }
+    }
+    (gap, items)
+}
+
+/// The multipliers that make $G$ smallest at `x`, over the pairs at their limit: $G$ is
+/// convex and piecewise linear in $y$, so this is a linear program,
+/// $$\min_{y^\pm,t\ge0}\ \sum_k t_k + \sum_{\text{pairs}}\big((\delta - (Dx)_k)y^+_k +
+///   (\delta + (Dx)_k)y^-_k\big),\quad t_k\ge(u_k - \ell)C_k,\ t_k\ge-(h - u_k)C_k,$$
+/// over the groups $k$ the pairs touch ($C_k$ affine in $y = y^+ - y^-$). `None` when
+/// clarabel does not solve it (the flows' multipliers stand).
+fn best_multipliers(
+    prob: &Problem,
+    x: &[f64],
+    g: &[f64],
+    red: &Reduction,
+    tol: f64,
+) -> Option<Vec<f64>> {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{SolverStatus, SupportedConeT};
+    let near = 1e-7 * prob.span;
+    let vars: Vec<usize> = prob
+        .pairs
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| !p.tie && p.d - (x[p.i] - x[p.j]).abs() <= near)
+        .map(|(k, _)| k)
+        .collect();
+    if vars.is_empty() {
+        return None;
+    }
+    // the groups the pairs touch, numbered
+    let mut slot: Vec<Option<usize>> = vec![None; red.groups.len()];
+    let mut touched: Vec<usize> = Vec::new();
+    let mut ends: Vec<[Option<usize>; 2]> = Vec::with_capacity(vars.len());
+    for &k in &vars {
+        let p = prob.pairs[k];
+        let mut e = [None, None];
+        for (m, i) in [p.i, p.j].into_iter().enumerate() {
+            if let Some(grp) = red.unknown[i] {
+                e[m] = Some(*slot[grp].get_or_insert_with(|| {
+                    touched.push(grp);
+                    touched.len() - 1
+                }));
+            }
+        }
+        ends.push(e);
+    }
+    let (nv, nt) = (vars.len(), touched.len());
+    // columns: y+ (nv), y- (nv), t (nt)
+    let ncol = 2 * nv + nt;
+    let mut cost = vec![0.0; ncol];
+    for (m, &k) in vars.iter().enumerate() {
+        let p = prob.pairs[k];
+        let dx = x[p.i] - x[p.j];
+        cost[m] = (p.d - dx).max(0.0);
+        cost[nv + m] = (p.d + dx).max(0.0);
+    }
+    for c in cost[2 * nv..].iter_mut() {
+        *c = 1.0;
+    }
+    // C_k = G_k + sum over its pairs of +-(y+ - y-)
+    let gk: Vec<f64> = touched
+        .iter()
+        .map(|&grp| red.groups[grp].iter().map(|&i| g[i]).sum())
+        .collect();
+    // in units of the largest residual, for clarabel's tolerances
+    let unit = gk.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+    if unit == 0.0 {
+        return None;
+    }
+    let gk: Vec<f64> = gk.iter().map(|v| v / unit).collect();
+    let mut coef: Vec<Vec<(usize, f64)>> = vec![Vec::new(); nt];
+    for (m, e) in ends.iter().enumerate() {
+        for (side, sgn) in [(0usize, 1.0), (1, -1.0)] {
+            if let Some(t) = e[side] {
+                coef[t].push((m, sgn));
+            }
+        }
+    }
+    let (mut ti, mut tj, mut tv, mut bv) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut row = 0usize;
+    for (t, &grp) in touched.iter().enumerate() {
+        let i0 = red.groups[grp][0];
+        let u = x[i0];
+        let (wp, wm) = ((u - prob.lo[i0]).max(0.0), (prob.hi[i0] - u).max(0.0));
+        // w C - t <= 0, for (w, sign) in (wp, +1), (wm, -1)
+        for (w, sg) in [(wp, 1.0), (wm, -1.0)] {
+            for &(m, c) in &coef[t] {
+                ti.extend([row, row]);
+                tj.extend([m, nv + m]);
+                tv.extend([sg * w * c, -sg * w * c]);
+            }
+            ti.push(row);
+            tj.push(2 * nv + t);
+            tv.push(-1.0);
+            bv.push(-sg * w * gk[t]);
+            row += 1;
+        }
+    }
+    for col in 0..ncol {
+        ti.push(row);
+        tj.push(col);
+        tv.push(-1.0);
+        bv.push(0.0);
+        row += 1;
+    }
+    let am = CscMatrix::new_from_triplets(row, ncol, ti, tj, tv);
+    let pm = CscMatrix::zeros((ncol, ncol));
+    let sol = crate::solvers::qp::clarabel_solve(
+        &pm,
+        &cost,
+        &am,
+        &bv,
+        &[SupportedConeT::NonnegativeConeT(row)],
+        crate::solvers::qp::Attempt {
+            gap_abs: (0.01 * tol / unit).max(1e-14),
+            feas: Some(1e-12),
+            refine: true,
+            max_iter: 200,
+        },
+    )
+    .ok()?;
+    if !matches!(
+        sol.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    ) {
+        return None;
+    }
+    let mut y = vec![0.0; prob.pairs.len()];
+    for (m, &k) in vars.iter().enumerate() {
+        y[k] = unit * (sol.x[m] - sol.x[nv + m]);
+    }
+    Some(y)
+}
+
+impl Problem<'_> {
+    fn at_bound(&self, i: usize, x: &[f64]) -> bool {
+        let tol = 1e-12 * (self.hi[i] - self.lo[i]).abs().max(x[i].abs());
+        (x[i] - self.lo[i]).abs() <= tol || (x[i] - self.hi[i]).abs() <= tol
+    }
+}

@@ -1,0 +1,311 @@
+//! The stability study: every method against every $(D, \lambda)$, and where each fails.
+//!
+//! A method *fails* at a point when it breaks down (`normal`'s Cholesky), uses a rank below
+//! $D^2 - D$, leaves a normal-equation residual far above rounding, or returns an error
+//! more than 1 % above the reference at that point.
+//!
+//! The reference is the exact optimum of the dense methods' own truncated problem: the
+//! spectral solve ([`crate::problem::spectral`]) of the same modal block (same $M$, same target
+//! coefficients), so the excess error and the amplitude deviation
+//! $\|a - a_{\text{ref}}\|/\|a_{\text{ref}}\|$ measure the solver alone. The `spectral` row
+//! itself is the default design, with its own (larger) automatic mode count and its error
+//! evaluated over all of its modes; its excess against the reference is reported but not
+//! counted as a failure, since the dense route's far-block error leaves out the design's
+//! aliased deformation beyond the far block (for the smooth bump at $D \ge 24$ that makes
+//! the dense figure 2–9 % lower than the same amplitudes' error over the spectral modes).
+
+use rayon::prelude::*;
+use serde::Serialize;
+use std::time::Instant;
+
+use crate::design::{design, evaluate, setup, DesignSettings, Modes};
+use crate::error::{invalid, Result};
+use crate::model::patches::PatchGrid;
+use crate::solvers::methods::{residual_lost, solve_design};
+use crate::solvers::solve::Method;
+use crate::target::Target;
+
+/// What to study.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StabilitySettings {
+    pub resolutions: Vec<usize>,
+    pub lambdas: Vec<f64>,
+    pub methods: Vec<Method>,
+    /// Excess error over the best method that counts as a failure (0.01 = 1 %).
+    pub excess_threshold: f64,
+}
+
+impl Default for StabilitySettings {
+    fn default() -> Self {
+        StabilitySettings {
+            resolutions: (4..=48).step_by(4).collect(),
+            lambdas: vec![0.0, 1e-3, 1.0, 10.0],
+            methods: vec![
+                Method::Spectral,
+                Method::Normal,
+                Method::EigThreshold,
+                Method::Gauge,
+                Method::Orthogonal,
+                Method::Tikhonov,
+            ],
+            excess_threshold: 0.01,
+        }
+    }
+}
+
+impl StabilitySettings {
+    /// Checks the lists are non-empty and each value is usable.
+    pub fn validate(&self) -> Result<()> {
+        if self.resolutions.is_empty() || self.lambdas.is_empty() || self.methods.is_empty() {
+            return Err(invalid(
+                "the study needs at least one resolution, lambda and method",
+            ));
+        }
+        if self.methods.contains(&Method::Bounded) {
+            return Err(invalid(
+                "the bounded method needs a scene and is not part of the stability study",
+            ));
+        }
+        for &d in &self.resolutions {
+            PatchGrid::square(d).validate()?;
+        }
+        for &l in &self.lambdas {
+            crate::model::basis::validate_lambda_time(l, None)?;
+        }
+        Ok(())
+    }
+}
+
+/// One (method, lambda, D) point of the study.
+#[derive(Clone, Debug, Serialize)]
+pub struct StabilityRow {
+    pub method: &'static str,
+    pub lambda: f64,
+    pub resolution: usize,
+    pub modes: usize,
+    pub rank: usize,
+    pub gauge_free_dim: usize,
+    pub rel_l2_error: f64,
+    /// The reference error at this (D, lambda): the exact optimum of the dense route's
+    /// truncated problem, or the best of the methods when that could not be formed.
+    pub best_rel_l2_error: f64,
+    /// rel_l2_error / best - 1.
+    pub excess_error: f64,
+    /// $\|a - a_{\text{ref}}\|/\|a_{\text{ref}}\|$ against the reference amplitudes (NaN
+    /// without a reference or a design).
+    pub amplitude_deviation: f64,
+    pub amplitude_norm: f64,
+    pub condition_estimate: f64,
+    pub residual_check: f64,
+    pub time_ms: f64,
+    /// `ok`, `breakdown`, `rank loss`, `residual`, `excess error` or `error: ...`.
+    pub status: String,
+}
+
+impl StabilityRow {
+    /// True when the method failed at this point.
+    pub fn failed(&self) -> bool {
+        self.status != "ok"
+    }
+}
+
+/// The study's rows.
+#[derive(Clone, Debug, Serialize)]
+pub struct StabilityStudy {
+    pub target: String,
+    pub rows: Vec<StabilityRow>,
+}
+
+/// Runs every method at every (D, lambda); (D, lambda) pairs run in parallel, the methods
+/// of one pair one after another, so times include the other core's load.
+pub fn stability(target: &Target, settings: &StabilitySettings) -> Result<StabilityStudy> {
+    stability_with(target, settings, &|| {})
+}
+
+/// [`stability`], calling `tick` after each (D, lambda) (for a progress bar).
+pub fn stability_with(
+    target: &Target,
+    settings: &StabilitySettings,
+    tick: &(dyn Fn() + Sync),
+) -> Result<StabilityStudy> {
+    target.validate()?;
+    settings.validate()?;
+    // a blank target fails every row the same way: refuse it once, up front
+    crate::design::target_norm_sq(target, &crate::model::basis::Membrane::default())?;
+    let pairs: Vec<(usize, f64)> = settings
+        .resolutions
+        .iter()
+        .flat_map(|&d| settings.lambdas.iter().map(move |&l| (d, l)))
+        .collect();
+    let groups: Vec<Vec<StabilityRow>> = pairs
+        .par_iter()
+        .map(|&(d, lambda)| {
+            let reference = reference(target, d, lambda);
+            let (mut rows, amps): (Vec<StabilityRow>, Vec<Option<Vec<f64>>>) = settings
+                .methods
+                .iter()
+                .map(|&m| run_one(target, d, lambda, m))
+                .unzip();
+            let best = reference.as_ref().map_or_else(
+                || {
+                    rows.iter()
+                        .filter(|r| r.status != "breakdown" && r.rel_l2_error.is_finite())
+                        .map(|r| r.rel_l2_error)
+                        .fold(f64::INFINITY, f64::min)
+                },
+                |(e, _)| *e,
+            );
+            for (r, a) in rows.iter_mut().zip(&amps) {
+                r.best_rel_l2_error = best;
+                r.excess_error = r.rel_l2_error / best - 1.0;
+                r.amplitude_deviation = match (&reference, a) {
+                    (Some((_, ar)), Some(a)) => {
+                        let nr = ar.iter().map(|v| v * v).sum::<f64>().sqrt();
+                        let diff = a
+                            .iter()
+                            .zip(ar)
+                            .map(|(x, y)| (x - y).powi(2))
+                            .sum::<f64>()
+                            .sqrt();
+                        diff / nr
+                    }
+                    _ => f64::NAN,
+                };
+                // the spectral row has its own modes and evaluates its error over all of them;
+                // the reference is the dense route's far-block figure, which leaves out the
+                // design's aliased deformation (optimistic by up to ~9 % for the smooth bump),
+                // so the spectral row's excess is reported, not judged
+                if r.status == "ok"
+                    && r.method != Method::Spectral.name()
+                    && r.excess_error > settings.excess_threshold
+                {
+                    r.status = "excess error".into();
+                }
+            }
+            tick();
+            rows
+        })
+        .collect();
+    Ok(StabilityStudy {
+        target: target.describe(),
+        rows: groups.into_iter().flatten().collect(),
+    })
+}
+
+/// The exact optimum of the dense route's truncated problem at (D, lambda): its error and
+/// amplitudes.
+fn reference(target: &Target, d: usize, lambda: f64) -> Option<(f64, Vec<f64>)> {
+    let s = DesignSettings {
+        grid: PatchGrid::square(d),
+        modes: Modes::default(),
+        lambda,
+        method: Method::Gauge,
+        ..DesignSettings::default()
+    };
+    let su = setup(target, &s).ok()?;
+    let out = solve_design(&su, Method::Spectral, None).ok()?;
+    let ev = evaluate(&su, &out.amplitudes, 3);
+    Some((ev.rel_l2_error, out.amplitudes))
+}
+
+fn run_one(
+    target: &Target,
+    d: usize,
+    lambda: f64,
+    method: Method,
+) -> (StabilityRow, Option<Vec<f64>>) {
+    let s = DesignSettings {
+        grid: PatchGrid::square(d),
+        modes: Modes::default(),
+        lambda,
+        method,
+        ..DesignSettings::default()
+    };
+    let t = Instant::now();
+    let result = design(target, &s);
+    let time_ms = t.elapsed().as_secs_f64() * 1e3;
+    let dim = d * (d - 1);
+    match result {
+        Ok(des) => {
+            let amplitudes = (!des.report.failed).then(|| des.amplitudes.clone());
+            let r = des.report;
+            let status = if r.failed {
+                "breakdown"
+            } else if r.rank < dim {
+                "rank loss"
+            } else if r.residual_check.is_some_and(residual_lost) {
+                "residual"
+            } else {
+                "ok"
+            };
+            let row = StabilityRow {
+                method: method.name(),
+                lambda,
+                resolution: d,
+                modes: r.modes,
+                rank: r.rank,
+                gauge_free_dim: dim,
+                rel_l2_error: r.rel_l2_error,
+                best_rel_l2_error: f64::NAN,
+                excess_error: f64::NAN,
+                amplitude_deviation: f64::NAN,
+                amplitude_norm: r.amplitude_norm,
+                condition_estimate: r.condition_estimate.unwrap_or(f64::NAN),
+                residual_check: r.residual_check.unwrap_or(f64::NAN),
+                time_ms,
+                status: status.into(),
+            };
+            (row, amplitudes)
+        }
+        Err(e) => (
+            StabilityRow {
+                method: method.name(),
+                lambda,
+                resolution: d,
+                modes: 0,
+                rank: 0,
+                gauge_free_dim: dim,
+                rel_l2_error: f64::NAN,
+                best_rel_l2_error: f64::NAN,
+                excess_error: f64::NAN,
+                amplitude_deviation: f64::NAN,
+                amplitude_norm: f64::NAN,
+                condition_estimate: f64::NAN,
+                residual_check: f64::NAN,
+                time_ms,
+                status: format!("error: {e}"),
+            },
+            None,
+        ),
+    }
+}
+
+impl StabilityStudy {
+    /// `stability.csv`.
+    pub fn csv(&self) -> String {
+        let mut out = String::from(
+            "method,lambda,resolution,modes,rank,gauge_free_dim,rel_l2_error,best_rel_l2_error,excess_error,amplitude_deviation,amplitude_norm,condition_estimate,residual_check,time_ms,status\n",
+        );
+        for r in &self.rows {
+            out.push_str(&format!(
+                "{},{},{},{},{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:.3},{}\n",
+                r.method,
+                r.lambda,
+                r.resolution,
+                r.modes,
+                r.rank,
+                r.gauge_free_dim,
+                r.rel_l2_error,
+                r.best_rel_l2_error,
+                r.excess_error,
+                r.amplitude_deviation,
+                r.amplitude_norm,
+                r.condition_estimate,
+                r.residual_check,
+                r.time_ms,
+                r.status.replace(',', ";")
+            ));
+        }
+        out
+    }
+}

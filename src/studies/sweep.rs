@@ -1,0 +1,504 @@
+//! Resolution sweeps: every combination of D, modes, lambda and method, run in parallel,
+//! with the charts that tell a user which D is good enough and what each millisecond buys.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+use crate::design::{design, DesignSettings, Modes};
+use crate::error::{invalid, Result};
+use crate::model::basis::Membrane;
+use crate::model::patches::PatchGrid;
+use crate::solvers::solve::Method;
+use crate::target::Target;
+
+/// What to sweep.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepSettings {
+    pub resolutions: Vec<usize>,
+    pub modes: Vec<Modes>,
+    pub lambdas: Vec<f64>,
+    pub methods: Vec<Method>,
+    pub time: Option<f64>,
+    pub membrane: Membrane,
+}
+
+impl Default for SweepSettings {
+    fn default() -> Self {
+        SweepSettings {
+            resolutions: (2..=32).collect(),
+            modes: vec![Modes::default()],
+            lambdas: vec![0.0],
+            methods: vec![Method::Spectral],
+            time: None,
+            membrane: Membrane::default(),
+        }
+    }
+}
+
+impl SweepSettings {
+    /// Checks every list is non-empty and every combination is a valid design.
+    pub fn validate(&self) -> Result<()> {
+        if self.resolutions.is_empty()
+            || self.modes.is_empty()
+            || self.lambdas.is_empty()
+            || self.methods.is_empty()
+        {
+            return Err(invalid(
+                "the sweep needs at least one resolution, modes setting, lambda and method",
+            ));
+        }
+        for c in self.combinations() {
+            c.validate()?;
+        }
+        Ok(())
+    }
+
+    fn combinations(&self) -> Vec<DesignSettings> {
+        let mut out = Vec::new();
+        for &d in &self.resolutions {
+            for &modes in &self.modes {
+                for &lambda in &self.lambdas {
+                    for &method in &self.methods {
+                        out.push(DesignSettings {
+                            grid: PatchGrid::square(d),
+                            modes,
+                            lambda,
+                            time: self.time,
+                            method,
+                            membrane: self.membrane,
+                            ..DesignSettings::default()
+                        });
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+fn modes_name(m: &Modes) -> String {
+    match m {
+        Modes::Auto { .. } => "auto".into(),
+        Modes::Fixed(m) => m.to_string(),
+    }
+}
+
+/// One run of the sweep (a row of `sweep.csv`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepRow {
+    pub resolution: usize,
+    /// The modes setting (`auto` or M) and the M used.
+    pub modes_setting: String,
+    pub modes: usize,
+    pub lambda: f64,
+    pub method: String,
+    pub rel_l2_error: f64,
+    pub max: f64,
+    pub min: f64,
+    pub amplitude_min: f64,
+    pub amplitude_max: f64,
+    pub compute_ms: f64,
+}
+
+/// The sweep's rows and the error-against-modes study at one D.
+#[derive(Clone, Debug, Serialize)]
+pub struct Sweep {
+    pub rows: Vec<SweepRow>,
+    /// D of the modes study (the largest swept).
+    pub modes_study_resolution: usize,
+    /// (lambda, M, rel_l2_error) at that D with the first method.
+    pub modes_study: Vec<(f64, usize, f64)>,
+}
+
+/// One design of a sweep: a row of `sweep.csv`, or a point of the modes study.
+enum Job {
+    Row(DesignSettings),
+    Study(DesignSettings),
+}
+
+/// What one job produced.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+enum Outcome {
+    Row(SweepRow),
+    /// (lambda, M, rel_l2_error) of the modes study.
+    Study(f64, usize, f64),
+}
+
+impl SweepSettings {
+    /// D of the modes study (the largest swept).
+    fn study_resolution(&self) -> usize {
+        self.resolutions.iter().copied().max().unwrap_or(2)
+    }
+
+    /// Every design of the sweep in a fixed order: the rows, then the modes study at the
+    /// largest D with the first method.
+    fn jobs(&self) -> Vec<Job> {
+        let mut jobs: Vec<Job> = self.combinations().into_iter().map(Job::Row).collect();
+        let d = self.study_resolution();
+        let method = self.methods[0];
+        for &lambda in &self.lambdas {
+            for f in [1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0] {
+                jobs.push(Job::Study(DesignSettings {
+                    grid: PatchGrid::square(d),
+                    modes: Modes::Fixed(((d as f64) * f).round() as usize),
+                    lambda,
+                    time: self.time,
+                    method,
+                    membrane: self.membrane,
+                    ..DesignSettings::default()
+                }));
+            }
+        }
+        jobs
+    }
+
+    /// How many designs the sweep runs (its rows and its modes study).
+    pub fn job_count(&self) -> usize {
+        self.jobs().len()
+    }
+
+    /// The SHA-256 that names this sweep of `target`: parts of one sweep share it.
+    pub fn hash(&self, target: &Target) -> String {
+        use sha2::{Digest, Sha256};
+        let mut h = Sha256::new();
+        // Debug of f64 is the shortest text that reads back to the same double
+        h.update(format!("{self:?}").as_bytes());
+        match target {
+            Target::Bump => h.update(b"bump"),
+            Target::Image {
+                width,
+                height,
+                values,
+            } => {
+                h.update(format!("image {width}x{height}").as_bytes());
+                for v in values {
+                    h.update(v.to_le_bytes());
+                }
+            }
+        }
+        crate::provenance::hex(&h.finalize())
+    }
+}
+
+fn run_job(target: &Target, job: &Job) -> Result<Outcome> {
+    match job {
+        Job::Row(s) => {
+            let t = Instant::now();
+            let r = design(target, s)?.report;
+            Ok(Outcome::Row(SweepRow {
+                resolution: s.grid.nx,
+                modes_setting: modes_name(&s.modes),
+                modes: r.modes,
+                lambda: s.lambda,
+                method: s.method.name().to_string(),
+                rel_l2_error: r.rel_l2_error,
+                max: r.max,
+                min: r.min,
+                amplitude_min: r.amplitude_min,
+                amplitude_max: r.amplitude_max,
+                compute_ms: t.elapsed().as_secs_f64() * 1e3,
+            }))
+        }
+        Job::Study(s) => {
+            let m = match s.modes {
+                Modes::Fixed(m) => m,
+                Modes::Auto { .. } => 0,
+            };
+            let r = design(target, s)?.report;
+            Ok(Outcome::Study(s.lambda, m, r.rel_l2_error))
+        }
+    }
+}
+
+/// The `index`-th of `count` deterministic slices of a sweep (1-based: `1/4` … `4/4`):
+/// job $k$ of the sweep's fixed order belongs to slice $(k \bmod N) + 1$, so every slice
+/// gets a share of the large resolutions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl Shard {
+    /// A validated shard `index/count`.
+    pub fn new(index: usize, count: usize) -> Result<Shard> {
+        if count == 0 || index == 0 || index > count {
+            return Err(invalid(format!(
+                "shard {index}/{count} does not exist: give I/N with 1 <= I <= N"
+            )));
+        }
+        Ok(Shard { index, count })
+    }
+
+    /// The shard of a Slurm job-array task: `SLURM_ARRAY_TASK_ID` counted from
+    /// `SLURM_ARRAY_TASK_MIN` (default 0) among `SLURM_ARRAY_TASK_COUNT`; `None` outside one.
+    pub fn from_slurm(var: &dyn Fn(&str) -> Option<String>) -> Result<Option<Shard>> {
+        let (Some(id), Some(count)) = (var("SLURM_ARRAY_TASK_ID"), var("SLURM_ARRAY_TASK_COUNT"))
+        else {
+            return Ok(None);
+        };
+        let num = |name: &str, v: &str| {
+            v.trim()
+                .parse::<usize>()
+                .map_err(|_| invalid(format!("{name} = '{v}' is not a non-negative integer")))
+        };
+        let id = num("SLURM_ARRAY_TASK_ID", &id)?;
+        let count = num("SLURM_ARRAY_TASK_COUNT", &count)?;
+        let min = match var("SLURM_ARRAY_TASK_MIN") {
+            Some(m) => num("SLURM_ARRAY_TASK_MIN", &m)?,
+            None => 0,
+        };
+        let index = id.checked_sub(min).ok_or_else(|| {
+            invalid(format!(
+                "SLURM_ARRAY_TASK_ID {id} is below SLURM_ARRAY_TASK_MIN {min}"
+            ))
+        })?;
+        Shard::new(index + 1, count).map(Some)
+    }
+
+    /// How many of `jobs` designs this shard runs.
+    pub fn share(&self, jobs: usize) -> usize {
+        (jobs + self.count - self.index) / self.count
+    }
+
+    fn owns(&self, job: usize) -> bool {
+        job % self.count == self.index - 1
+    }
+}
+
+impl std::str::FromStr for Shard {
+    type Err = crate::Error;
+    fn from_str(s: &str) -> Result<Shard> {
+        let bad = || invalid(format!("a shard is I/N, e.g. 1/4 (got '{s}')"));
+        let (i, n) = s.split_once('/').ok_or_else(bad)?;
+        let i = i.trim().parse().map_err(|_| bad())?;
+        let n = n.trim().parse().map_err(|_| bad())?;
+        Shard::new(i, n)
+    }
+}
+
+/// One shard's results (`sweep-part.json`), merged by [`merge_parts`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepPart {
+    /// [`SweepSettings::hash`] of the sweep.
+    pub sweep_hash: String,
+    pub shard: Shard,
+    /// Jobs of the whole sweep.
+    pub jobs: usize,
+    /// D of the modes study.
+    pub modes_study_resolution: usize,
+    /// (job index, outcome) of this shard's jobs.
+    outcomes: Vec<(usize, Outcome)>,
+}
+
+fn run_jobs(
+    target: &Target,
+    jobs: &[(usize, &Job)],
+    tick: &(dyn Fn() + Sync),
+) -> Result<Vec<(usize, Outcome)>> {
+    // every design must fit before any starts: a sweep is refused whole, up front
+    for (_, job) in jobs {
+        let (Job::Row(s) | Job::Study(s)) = job;
+        crate::design::check_memory(target, s)?;
+    }
+    jobs.par_iter()
+        .map(|(k, job)| {
+            let out = run_job(target, job);
+            tick();
+            out.map(|o| (*k, o))
+        })
+        .collect()
+}
+
+fn assemble(settings_d: usize, mut outcomes: Vec<(usize, Outcome)>) -> Sweep {
+    outcomes.sort_by_key(|(k, _)| *k);
+    let mut rows = Vec::new();
+    let mut study = Vec::new();
+    for (_, o) in outcomes {
+        match o {
+            Outcome::Row(r) => rows.push(r),
+            Outcome::Study(l, m, e) => study.push((l, m, e)),
+        }
+    }
+    Sweep {
+        rows,
+        modes_study_resolution: settings_d,
+        modes_study: study,
+    }
+}
+
+/// Runs the sweep; `tick` is called after each run (for a progress bar).
+pub fn sweep(target: &Target, settings: &SweepSettings, tick: &(dyn Fn() + Sync)) -> Result<Sweep> {
+    target.validate()?;
+    settings.validate()?;
+    let jobs = settings.jobs();
+    let all: Vec<(usize, &Job)> = jobs.iter().enumerate().collect();
+    let outcomes = run_jobs(target, &all, tick)?;
+    Ok(assemble(settings.study_resolution(), outcomes))
+}
+
+/// Runs one shard of the sweep.
+pub fn sweep_shard(
+    target: &Target,
+    settings: &SweepSettings,
+    shard: Shard,
+    tick: &(dyn Fn() + Sync),
+) -> Result<SweepPart> {
+    target.validate()?;
+    settings.validate()?;
+    let shard = Shard::new(shard.index, shard.count)?;
+    let jobs = settings.jobs();
+    let mine: Vec<(usize, &Job)> = jobs
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| shard.owns(*k))
+        .collect();
+    Ok(SweepPart {
+        sweep_hash: settings.hash(target),
+        shard,
+        jobs: jobs.len(),
+        modes_study_resolution: settings.study_resolution(),
+        outcomes: run_jobs(target, &mine, tick)?,
+    })
+}
+
+impl SweepPart {
+    /// Reads `sweep-part.json`.
+    pub fn from_path(path: &std::path::Path) -> Result<SweepPart> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| crate::error::io_err(format!("cannot read {}", path.display()), e))?;
+        serde_json::from_str(&text).map_err(|e| crate::Error::Parse {
+            path: path.to_path_buf(),
+            reason: format!("not a sweep part: {e}"),
+        })
+    }
+
+    /// Jobs this part ran.
+    pub fn len(&self) -> usize {
+        self.outcomes.len()
+    }
+
+    /// Whether this part ran no job (a shard beyond the sweep's job count).
+    pub fn is_empty(&self) -> bool {
+        self.outcomes.is_empty()
+    }
+}
+
+/// Combines the parts of one sweep into the sweep: refuses parts of different sweeps, a
+/// shard given twice or missing, and jobs missing, repeated or outside a part's slice.
+pub fn merge_parts(parts: &[SweepPart]) -> Result<Sweep> {
+    let first = parts
+        .first()
+        .ok_or_else(|| invalid("merge needs at least one part"))?;
+    for p in parts {
+        if p.sweep_hash != first.sweep_hash
+            || p.jobs != first.jobs
+            || p.modes_study_resolution != first.modes_study_resolution
+        {
+            return Err(invalid(format!(
+                "shard {}/{} is of a different sweep (settings or target hash {} against {})",
+                p.shard.index,
+                p.shard.count,
+                &p.sweep_hash[..p.sweep_hash.len().min(12)],
+                &first.sweep_hash[..first.sweep_hash.len().min(12)]
+            )));
+        }
+        if p.shard.count != first.shard.count {
+            return Err(invalid(format!(
+                "parts split the sweep differently ({}/{} and {}/{})",
+                p.shard.index, p.shard.count, first.shard.index, first.shard.count
+            )));
+        }
+    }
+    let n = first.shard.count;
+    let mut seen_shard = vec![false; n];
+    for p in parts {
+        let i = p.shard.index;
+        if i == 0 || i > n {
+            return Err(invalid(format!("part with shard {i}/{n} does not exist")));
+        }
+        if std::mem::replace(&mut seen_shard[i - 1], true) {
+            return Err(invalid(format!("shard {i}/{n} is given twice")));
+        }
+    }
+    if let Some(i) = seen_shard.iter().position(|s| !s) {
+        return Err(invalid(format!(
+            "shard {}/{n} is missing: merge needs all {n} parts",
+            i + 1
+        )));
+    }
+    let mut seen_job = vec![false; first.jobs];
+    let mut outcomes = Vec::with_capacity(first.jobs);
+    for p in parts {
+        for (k, o) in &p.outcomes {
+            if *k >= first.jobs || !p.shard.owns(*k) {
+                return Err(invalid(format!(
+                    "shard {}/{n} holds job {k}, which is not in its slice",
+                    p.shard.index
+                )));
+            }
+            if std::mem::replace(&mut seen_job[*k], true) {
+                return Err(invalid(format!("job {k} appears twice")));
+            }
+            outcomes.push((*k, o.clone()));
+        }
+    }
+    if let Some(k) = seen_job.iter().position(|s| !s) {
+        return Err(invalid(format!("job {k} is missing from the parts")));
+    }
+    Ok(assemble(first.modes_study_resolution, outcomes))
+}
+
+impl Sweep {
+    /// `sweep.csv`.
+    pub fn csv(&self) -> String {
+        let mut out = String::from(
+            "resolution,modes,modes_setting,lambda,method,rel_l2_error,max,min,amplitude_min,amplitude_max,compute_ms\n",
+        );
+        for r in &self.rows {
+            out.push_str(&format!(
+                "{},{},{},{},{},{:e},{:e},{:e},{:e},{:e},{:.3}\n",
+                r.resolution,
+                r.modes,
+                r.modes_setting,
+                r.lambda,
+                r.method,
+                r.rel_l2_error,
+                r.max,
+                r.min,
+                r.amplitude_min,
+                r.amplitude_max,
+                r.compute_ms
+            ));
+        }
+        out
+    }
+
+    /// The coarsest D whose error is at most `max_error`, for each (lambda, method, modes).
+    pub fn coarsest(&self, max_error: f64) -> Vec<(f64, String, String, Option<usize>)> {
+        let mut keys: Vec<(f64, String, String)> = Vec::new();
+        for r in &self.rows {
+            let k = (r.lambda, r.method.clone(), r.modes_setting.clone());
+            if !keys.contains(&k) {
+                keys.push(k);
+            }
+        }
+        keys.into_iter()
+            .map(|(l, m, s)| {
+                let d = self
+                    .rows
+                    .iter()
+                    .filter(|r| {
+                        r.lambda == l
+                            && r.method == m
+                            && r.modes_setting == s
+                            && r.rel_l2_error <= max_error
+                    })
+                    .map(|r| r.resolution)
+                    .min();
+                (l, m, s, d)
+            })
+            .collect()
+    }
+}
