@@ -19,7 +19,7 @@
 //!   diagonal in a DCT-II × DST-II basis, so the design is $D_xD_y$ scalar problems;
 //! - dense solvers for comparison: exact gauge removal ([`Method::Gauge`]), QR, ridge and
 //!   the paper's eigenvalue threshold;
-//! - [`design`] and [`forward`], rendering and all-or-nothing output folders;
+//! - [`design()`] and [`forward()`], rendering and all-or-nothing output folders;
 //! - drives in time ([`Drive`]: steps, sinusoids, sums) with the exact modal response,
 //!   the forward model at many times ([`forward_series`], grid drives by the spectral
 //!   recursion) and the design of shape sequences ([`design_sequence`]);

@@ -51,9 +51,9 @@ fn for_rows(
 /// DST-I of every row, two rows per complex FFT.
 ///
 /// For a row $x$ of length $L$ let $y = (0, x_0, \dots, x_{L-1}, 0, -x_{L-1}, \dots, -x_0)$
-/// (length $2(L+1)$); then $\mathrm{FFT}(y)_{k+1} = -2i\,X_k$ with $X$ the DST-I of $x$,
-/// purely imaginary for real $x$. For two rows $a$, $b$ the FFT of $y_a + i\,y_b$ is
-/// $-2i\,A + 2B$: $A_k = -\tfrac12\operatorname{Im}$, $B_k = \tfrac12\operatorname{Re}$ of entry
+/// (length $2(L+1)$); then $\mathrm{FFT}(y)\_{k+1} = -2i\\,X_k$ with $X$ the DST-I of $x$,
+/// purely imaginary for real $x$. For two rows $a$, $b$ the FFT of $y_a + i\\,y_b$ is
+/// $-2i\\,A + 2B$: $A_k = -\tfrac12\operatorname{Im}$, $B_k = \tfrac12\operatorname{Re}$ of entry
 /// $k+1$. rustdct's DST-I spends one such FFT on every row; this spends one on two.
 fn dst1_paired(data: &mut [f64], len: usize) {
     use rustdct::rustfft::{num_complex::Complex, FftPlanner};

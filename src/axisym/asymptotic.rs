@@ -2,13 +2,13 @@
 //! $f_F = V_rJ_1(\chi_1 r/R_m)H(t)$, $\chi_1$ the first zero of $J_0$.
 //!
 //! Leading order (eq. 6.12), $\bar r = \chi r/R_m$, $\tau = 1 - e^{-\chi^4t/R_m^4}$:
-//! $$d^{(0)} = -\frac{V_rR_m^3}{\chi^3}J_0(\bar r)\,\tau,$$
+//! $$d^{(0)} = -\frac{V_rR_m^3}{\chi^3}J_0(\bar r)\\,\tau,$$
 //! first-order tension (eq. 6.13) and its maximum at $r = 0$ (eq. 6.14):
 //! $$T_r^{(1)} = \frac{V_r^2R_m^4}{4\chi^4}\Big[\frac{\nu J_1(\chi)^2}{1-\nu} + J_0(\bar r)^2 +
 //!   J_1(\bar r)^2 - \frac{J_0(\bar r)J_1(\bar r)}{\bar r}\Big]\tau^2,\qquad
-//!   T^{(1)}_{r,\max} = \frac{V_r^2R_m^4}{4\chi^4}\Big[\frac{\nu J_1(\chi)^2}{1-\nu}+\frac12\Big]\tau^2,$$
+//!   T^{(1)}\_{r,\max} = \frac{V_r^2R_m^4}{4\chi^4}\Big[\frac{\nu J_1(\chi)^2}{1-\nu}+\frac12\Big]\tau^2,$$
 //! and the steady first-order deflection (eq. 6.15),
-//! $d^{(1)}_s(r) = \int_r^{R_m}T^{(1)}_{r,s}\,\partial_\xi d^{(0)}_s\,d\xi$, by Gauss–Legendre
+//! $d^{(1)}\_s(r) = \int_r^{R_m}T^{(1)}\_{r,s}\\,\partial_\xi d^{(0)}\_s\\,d\xi$, by Gauss–Legendre
 //! quadrature. The large-$\alpha$ scaling (eq. 6.16) is $d\sim V_r^{1/3}\alpha^{-1/3}$,
 //! $T_r \sim V_r^{2/3}\alpha^{1/3}$.
 
@@ -46,13 +46,13 @@ impl Asymptotics {
         -self.vr * self.radius.powi(3) / CHI1.powi(3) * j0(rb) * self.growth(time)
     }
 
-    /// $\partial_r d^{(0)}_s$.
+    /// $\partial_r d^{(0)}\_s$.
     fn d0_slope(&self, r: f64) -> f64 {
         let rb = CHI1 * r / self.radius;
         self.vr * self.radius.powi(2) / CHI1.powi(2) * j1(rb)
     }
 
-    /// $T^{(1)}_r(r, t)$ (eq. 6.13).
+    /// $T^{(1)}\_r(r, t)$ (eq. 6.13).
     pub fn t1(&self, r: f64, time: Option<f64>) -> f64 {
         let rb = CHI1 * r / self.radius;
         let ratio = if rb.abs() < 1e-6 {
@@ -67,14 +67,14 @@ impl Asymptotics {
             * self.growth(time).powi(2)
     }
 
-    /// $T^{(1)}_{r,\max}$ (eq. 6.14).
+    /// $T^{(1)}\_{r,\max}$ (eq. 6.14).
     pub fn t1_max(&self, time: Option<f64>) -> f64 {
         self.vr.powi(2) * self.radius.powi(4) / (4.0 * CHI1.powi(4))
             * (self.nu * j1(CHI1).powi(2) / (1.0 - self.nu) + 0.5)
             * self.growth(time).powi(2)
     }
 
-    /// $d^{(1)}_s(r)$ (eq. 6.15).
+    /// $d^{(1)}\_s(r)$ (eq. 6.15).
     pub fn d1_steady(&self, r: f64) -> f64 {
         let (x, w) = gauss_legendre(48);
         let (a, b) = (r, self.radius);

@@ -5,7 +5,7 @@
 //! is held by its values at the $n = (N+1)/2$ points $r_j = R x_j > 0$ and its mirror
 //! values are the same (or opposite, for an odd field). The differentiation matrices of
 //! the full grid fold onto these points:
-//! $$D^{e}_{ij} = D_{ij} + D_{i,N-j}$$
+//! $$D^{e}\_{ij} = D_{ij} + D_{i,N-j}$$
 //! for an even function (the pressure, the tension and the flux $q = r(\dots)$ are even
 //! too). Regularity at $r = 0$ ($\partial_r d = \partial_r T_r = 0$)
 //! holds by construction, and $1/r$ is never evaluated at 0.

@@ -20,11 +20,11 @@
 //! refined ($n = 12, 16, 24, \dots$) until $d_{\max}$ and $T_{r,\max}$ move by less than the
 //! tolerance; the report gives the Newton residual and that change.
 //!
-//! **Transient.** The same collocation in flux form, $\partial_td_i = -(D^{e}q)_i/r_i$ at
+//! **Transient.** The same collocation in flux form, $\partial_td_i = -(D^{e}q)\_i/r_i$ at
 //! the interior points (but the one next to the edge, which carries $p(R_m) = 0$), with $p$, $T_r$ and the boundary rows algebraic, integrated from
 //! rest by a 3-stage Radau IIA ([`radau`]). At $\alpha = 0$ ($T_r = 1$, as the paper's
 //! transient) the tension rows are left out. The report gives the film volume balance
-//! $\int_0^{R_m}r\,d\,dr$ against $-\int_0^t q(R_m)\,dt$.
+//! $\int_0^{R_m}r\\,d\\,dr$ against $-\int_0^t q(R_m)\\,dt$.
 
 pub mod asymptotic;
 pub mod cheb;
@@ -67,7 +67,7 @@ impl Forcing {
 pub struct AxisymSettings {
     /// $\alpha = \tilde T_{in}/\tilde T$ (eq. 2.5).
     pub alpha: f64,
-    /// $\beta = \tilde d^*/\tilde h_0$.
+    /// $\beta = \tilde d^\*/\tilde h_0$.
     pub beta: f64,
     /// Poisson's ratio, in $(-1, 0.5]$.
     pub nu: f64,
@@ -296,7 +296,7 @@ impl Model<'_> {
         (res, jac)
     }
 
-    /// The flux $q_j = r_j(-h_j^3(D^ep)_j + h_jf_j)$ at every point.
+    /// The flux $q_j = r_j(-h_j^3(D^ep)\_j + h_jf_j)$ at every point.
     fn flux(&self, d: &[f64], p: &[f64]) -> Vec<f64> {
         let dp = apply(&self.g.de, p);
         (0..self.n())
@@ -366,7 +366,7 @@ impl Model<'_> {
     }
 
     /// $f(y)$ of $M y' = f(y)$ with $y = (d[, T_r])$: row 0 $d(R) = 0$, row 1 $p(R) = 0$,
-    /// rows $2..n$ $-(D^{e}q)_i/r_i$, then the tension rows.
+    /// rows $2..n$ $-(D^{e}q)\_i/r_i$, then the tension rows.
     fn rhs_jac(&self, y: &[f64], want_jac: bool) -> (Vec<f64>, Mat<f64>) {
         let n = self.n();
         let g = self.g;
@@ -647,9 +647,9 @@ pub struct AxisymReport {
     pub h_min: f64,
     /// Leading order $d^{(0)}(0)$ (eq. 6.12; Bessel actuation only).
     pub d0_max: Option<f64>,
-    /// First order $d^{(0)}(0) + \alpha d^{(1)}_s(0)$ (eq. 6.15; steady only).
+    /// First order $d^{(0)}(0) + \alpha d^{(1)}\_s(0)$ (eq. 6.15; steady only).
     pub d1_max: Option<f64>,
-    /// First order $1 + \alpha T^{(1)}_{r,\max}$ (eq. 6.14).
+    /// First order $1 + \alpha T^{(1)}\_{r,\max}$ (eq. 6.14).
     pub tension_first_order: Option<f64>,
     /// Largest residual of the discrete equations at the answer.
     pub residual: f64,
@@ -662,7 +662,7 @@ pub struct AxisymReport {
     /// Transient only: accepted and rejected Radau steps.
     pub time_steps: Option<usize>,
     pub rejected_steps: Option<usize>,
-    /// Transient only: $|V(t) + \int_0^t q(R_m)\,dt| / \max|V|$, $V = \int_0^{R_m}r\,d\,dr$.
+    /// Transient only: $|V(t) + \int_0^t q(R_m)\\,dt| / \max|V|$, $V = \int_0^{R_m}r\\,d\\,dr$.
     pub volume_balance: Option<f64>,
     pub warnings: Vec<String>,
     pub total_ms: f64,
@@ -923,7 +923,7 @@ pub fn sweep_alpha(settings: &AxisymSettings, alphas: &[f64]) -> Result<Vec<Axis
     Ok(out)
 }
 
-/// The volume $\int_0^{R_m} r\,d\,dr$ of a deflection on a grid.
+/// The volume $\int_0^{R_m} r\\,d\\,dr$ of a deflection on a grid.
 fn volume(g: &EvenGrid, d: &[f64]) -> f64 {
     let (x, w) = asymptotic::gauss_legendre(48);
     let half = 0.5 * g.radius;

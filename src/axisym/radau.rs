@@ -1,5 +1,5 @@
 //! A 3-stage Radau IIA integrator (order 5, L-stable, stiffly accurate) for
-//! $M\,y' = f(y)$ with a diagonal 0/1 mass matrix (an index-1 DAE: the pressure, the
+//! $M\\,y' = f(y)$ with a diagonal 0/1 mass matrix (an index-1 DAE: the pressure, the
 //! tension and the boundary rows are algebraic), on faer's dense LU.
 //!
 //! Why our own and not a crate's: the systems are $3m$ with $m \le 3n \approx 100$ dense

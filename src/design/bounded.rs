@@ -44,7 +44,7 @@ use crate::target::{CoefficientTable, Target};
 /// Validity of the linear model for this design (paper §2, eq. 2.1 and Fig. 3e).
 #[derive(Clone, Debug, Serialize)]
 pub struct Validity {
-    /// $\alpha = (\tilde d^*/l^*)^2 E_Y h_m/T$ with $(\tilde d^*/l^*)^2$ the largest squared slope.
+    /// $\alpha = (\tilde d^\*/l^\*)^2 E_Y h_m/T$ with $(\tilde d^\*/l^\*)^2$ the largest squared slope.
     pub alpha: f64,
     /// Largest $|\tilde\nabla\tilde d|^2$ on the render grid.
     pub slope_sq_max: f64,
@@ -52,7 +52,7 @@ pub struct Validity {
     pub slope_rms: f64,
     /// $\max|\tilde d|/h_0$.
     pub deflection_to_gap: f64,
-    /// $\epsilon = h_0/l^*$.
+    /// $\epsilon = h_0/l^\*$.
     pub epsilon: f64,
     /// When $\alpha$ or $\max|d|/h_0$ passes 0.1: the nonlinear correction predicted by
     /// the axisymmetric model of §6 (an estimate, see [`NonlinearEstimate`]).
@@ -66,7 +66,7 @@ pub struct Validity {
 /// $\tilde k = (\sum k^2d_{mn}^2/\sum d_{mn}^2)^{1/2}$ pose a circular membrane of radius
 /// $\tilde R = \chi_1/\tilde k$ (its first Bessel mode has that wavenumber) driven by the
 /// Bessel actuation (eq. 6.11) whose linear peak is $\tilde d_{\max}$; with
-/// $\tilde l^* = \tilde R/2$, $\alpha = (\tilde d_{\max}/\tilde l^*)^2E_Yh_m/T$ and
+/// $\tilde l^\* = \tilde R/2$, $\alpha = (\tilde d_{\max}/\tilde l^\*)^2E_Yh_m/T$ and
 /// $\beta = \tilde d_{\max}/h_0$, the steady nonlinear solution gives the ratios.
 #[derive(Clone, Debug, Serialize)]
 pub struct NonlinearEstimate {
@@ -94,7 +94,7 @@ pub struct SceneReport {
     pub modes: usize,
     pub evaluation_modes: usize,
     pub scaling: Scaling,
-    /// Dimensionless time $t/t^*$, null at steady state.
+    /// Dimensionless time $t/t^\*$, null at steady state.
     pub time: Option<f64>,
     /// s.
     pub time_s: Option<f64>,
@@ -133,14 +133,14 @@ pub struct SceneReport {
 /// part; a patch-sized feature follows fast but weakly.
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct SceneTimeScales {
-    /// $t^*/F(1,1)$: how long the broadest mode takes to settle (s).
+    /// $t^\*/F(1,1)$: how long the broadest mode takes to settle (s).
     pub slowest_s: f64,
-    /// $t^*/F(k_p)$ for a feature one patch wide (s).
+    /// $t^\*/F(k_p)$ for a feature one patch wide (s).
     pub patch_scale_s: f64,
     /// That feature's steady amplitude per unit slip over the broadest mode's.
     pub amplitude_ratio: f64,
     /// The drive frequency (rad/s) above which the broadest mode falls behind (gain
-    /// $1/\sqrt2$, lag 45°): $F(1,1)/t^*$.
+    /// $1/\sqrt2$, lag 45°): $F(1,1)/t^\*$.
     pub slowest_corner_rad_s: f64,
 }
 
@@ -181,8 +181,8 @@ impl SceneDesign {
 /// squares in Gram form (Stark & Parker 1995) proposes which patches sit at which bound;
 /// clarabel solves the QP over the other patches (and the shared field, when free) with
 /// those held; the Frank–Wolfe gap
-/// $G = g^\top x - \min_{y\ \text{admissible}} g^\top y \ge f(x) - f^*$, $g = Px + q$, of
-/// the full problem certifies the answer, and while $G >$ `gap_rel`$\,f$ the held patches
+/// $G = g^\top x - \min_{y\ \text{admissible}} g^\top y \ge f(x) - f^\*$, $g = Px + q$, of
+/// the full problem certifies the answer, and while $G >$ `gap_rel`$\\,f$ the held patches
 /// that contribute to $G$ are freed and clarabel solves again. When the predictor would
 /// free more than a quarter of the patches or spend more than half a dense factorisation
 /// of $P$ (loose bounds), when the rounds would free more than half, or after six rounds,

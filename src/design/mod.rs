@@ -1,14 +1,14 @@
 //! The least-squares inverse design of §5: patch amplitudes that best reproduce a target.
 //!
-//! Minimise $\|\sum_i a_i d_i - d\|^2 = a^\top A a - 2a^\top b + c$ (eqs. 5.1–5.2) over the
+//! Minimise $\\|\sum_i a_i d_i - d\\|^2 = a^\top A a - 2a^\top b + c$ (eqs. 5.1–5.2) over the
 //! $D_xD_y$ amplitudes; $A a = b$ (eq. 5.3) is assembled in modal space
 //! ([`crate::problem::gram`]) and solved with the gauge removed exactly ([`crate::solvers::solve`]).
 //!
 //! The reported error is exact up to the mode truncation: with $r_{mn}$ the modal
 //! residual of the design over the evaluation modes ($M_e \ge M$, the block the
 //! convergence bounds were taken on) and $t$ the target,
-//! $$\|\textstyle\sum_i a_i d_i - t\|^2 = \tfrac{l_xl_y}{4}\sum_{m,n\le M_e} r_{mn}^2 + \big(\|t\|^2 - \tfrac{l_xl_y}{4}\sum_{m,n\le M_e}t_{mn}^2\big),$$
-//! where $\|t\|^2$ is the target's own (pixel or closed-form) norm, so no quadrature and no
+//! $$\\|\textstyle\sum_i a_i d_i - t\\|^2 = \tfrac{l_xl_y}{4}\sum_{m,n\le M_e} r_{mn}^2 + \big(\\|t\\|^2 - \tfrac{l_xl_y}{4}\sum_{m,n\le M_e}t_{mn}^2\big),$$
+//! where $\\|t\\|^2$ is the target's own (pixel or closed-form) norm, so no quadrature and no
 //! cancellation between $a^\top A a$ and $c$.
 
 pub(crate) mod bounded;
@@ -212,7 +212,7 @@ pub struct DesignReport {
     pub membrane: Membrane,
     pub method: &'static str,
     pub target: String,
-    /// $\|\sum a_i d_i - d\| / \|d\|$.
+    /// $\\|\sum a_i d_i - d\\| / \\|d\\|$.
     pub rel_l2_error: f64,
     /// Max and min of the reconstructed deformation on the render grid (the keys
     /// `deformation_max`/`deformation_min`, as in the scene and forward reports).
@@ -221,7 +221,7 @@ pub struct DesignReport {
     #[serde(rename = "deformation_min")]
     pub min: f64,
     pub render_points: usize,
-    /// $\|d - d_M\|/\|t\|$: the part of the design's deformation in the evaluation modes
+    /// $\\|d - d_M\\|/\\|t\\|$: the part of the design's deformation in the evaluation modes
     /// beyond the $M$ the solve used (0 for fixed modes, where the two are the same).
     pub unseen_deformation: f64,
     pub amplitude_min: f64,
@@ -232,7 +232,7 @@ pub struct DesignReport {
     pub gauge_free_dim: usize,
     /// An estimate of the condition number of the system the method solved.
     pub condition_estimate: Option<f64>,
-    /// $\|Ax-b\|/(\|A\|\|x\|+\|b\|)$ of the solved system: rounding-sized when all is well.
+    /// $\\|Ax-b\\|/(\\|A\\|\\|x\\|+\\|b\\|)$ of the solved system: rounding-sized when all is well.
     pub residual_check: Option<f64>,
     /// The ridge weight $\mu$ (tikhonov).
     pub ridge: Option<f64>,
@@ -483,7 +483,7 @@ pub(crate) fn check_memory(target: &Target, settings: &DesignSettings) -> Result
     )
 }
 
-/// $\|t\|^2$, refusing a blank target.
+/// $\\|t\\|^2$, refusing a blank target.
 pub(crate) fn target_norm_sq(target: &Target, membrane: &Membrane) -> Result<f64> {
     let norm_sq = target.norm_sq(membrane);
     if norm_sq.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {

@@ -1,15 +1,15 @@
 //! Physical scenes: a device in SI units, its dimensionless scaling (paper §2.1, §4), and
 //! the conversion between patch amplitudes and zeta potentials / electric fields.
 //!
-//! With $l^* = l/\pi$ ($l$ the sheet's length along x), the scaling of §2.1 is
-//! $$\epsilon = \frac{h_0}{l^*},\quad B = \frac{E_Y h_m^3}{12(1-\nu^2)},\quad
-//!   \lambda = \frac{B}{T l^{*2}},\quad t^* = \frac{12\mu l^{*4}}{T h_0^3}.$$
+//! With $l^\* = l/\pi$ ($l$ the sheet's length along x), the scaling of §2.1 is
+//! $$\epsilon = \frac{h_0}{l^\*},\quad B = \frac{E_Y h_m^3}{12(1-\nu^2)},\quad
+//!   \lambda = \frac{B}{T l^{\*2}},\quad t^\* = \frac{12\mu l^{\*4}}{T h_0^3}.$$
 //! The Helmholtz–Smoluchowski slip $u = -\varepsilon_p\zeta E/\mu$ with $f_F = u/2$ turns
 //! eq. (2.14) into the dimensionless eq. (2.13) with the deformation, in metres,
-//! $$\tilde d(x, y) = -K\sum_i \zeta_i E_i\, d_i(x, y),\qquad K = \frac{6\varepsilon_p l^{*3}}{T h_0^2},$$
+//! $$\tilde d(x, y) = -K\sum_i \zeta_i E_i\\, d_i(x, y),\qquad K = \frac{6\varepsilon_p l^{\*3}}{T h_0^2},$$
 //! $d_i$ the dimensionless unit-patch response. A sine deformation
 //! $\tilde d_0 \sin(k_x\pi\tilde x/l)\sin(k_y\pi\tilde y/w)$ needs $\zeta = \zeta_0\cos(\cdot)\sin(\cdot)$ and
-//! has (eqs. 4.3, 4.5) $\tilde d_0 = -K\zeta_0 E\,k_x/F$ and $\tilde\tau_0 = t^*/F$ with
+//! has (eqs. 4.3, 4.5) $\tilde d_0 = -K\zeta_0 E\\,k_x/F$ and $\tilde\tau_0 = t^\*/F$ with
 //! $F = F(k_x, k_y l/w)$ the modal rate on the $\pi\times\pi w/l$ membrane.
 
 use serde::{Deserialize, Serialize};
@@ -361,17 +361,17 @@ impl Scene {
 /// The scaling of §2.1 and the factor from $\zeta E$ to metres.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Scaling {
-    /// m, $l^* = l/\pi$.
+    /// m, $l^\* = l/\pi$.
     pub l_star: f64,
-    /// $\epsilon = h_0/l^*$.
+    /// $\epsilon = h_0/l^\*$.
     pub epsilon: f64,
     /// N m, $B = E_Y h_m^3/12(1-\nu^2)$.
     pub bending_stiffness: f64,
-    /// $\lambda = B/(T l^{*2})$.
+    /// $\lambda = B/(T l^{\*2})$.
     pub lambda: f64,
-    /// s, $t^* = 12\mu l^{*4}/(T h_0^3)$.
+    /// s, $t^\* = 12\mu l^{\*4}/(T h_0^3)$.
     pub t_star: f64,
-    /// m per (V · V/m): $K = 6\varepsilon_p l^{*3}/(T h_0^2)$, so $\tilde d = -K\sum\zeta_iE_i d_i$.
+    /// m per (V · V/m): $K = 6\varepsilon_p l^{\*3}/(T h_0^2)$, so $\tilde d = -K\sum\zeta_iE_i d_i$.
     pub deformation_factor: f64,
     /// The dimensionless membrane $\pi \times \pi w/l$.
     #[serde(skip)]

@@ -4,18 +4,18 @@
 //! on $[t_{k-1}, t_k)$ with $t_0 = 0$ and the last value held — or, `periodic`, repeated
 //! with the period $P = t_K$ and read in its periodic steady state. With the aliasing of
 //! [`crate::problem::spectral`], mode $(m,n)$ at frame $f$ is
-//! $$d_{mn}(t_f) = \kappa_{mn}\sum_k G_{fk}(F_{mn})\,\hat a^{k}_{j(m)l(n)},\qquad
+//! $$d_{mn}(t_f) = \kappa_{mn}\sum_k G_{fk}(F_{mn})\\,\hat a^{k}\_{j(m)l(n)},\qquad
 //!   G_{fk} = g_k\prod_{i=k+1}^{f}q_i\ (k\le f),\quad 0\ (k > f),$$
 //! where $q_i = e^{-F\Delta_i}$, $g_k = 1 - q_k$, $\Delta_i = t_i - t_{i-1}$ and $\kappa$ is
 //! the steady response (the transient of [`crate::model::drive`] summed over the intervals). In
 //! the periodic steady state every earlier period adds a geometric series:
-//! $$H_{fk} = \frac{g_k}{1 - e^{-FP}}\begin{cases}\prod_{i=k+1}^{f}q_i & k\le f,\\
+//! $$H_{fk} = \frac{g_k}{1 - e^{-FP}}\begin{cases}\prod_{i=k+1}^{f}q_i & k\le f,\\\\
 //!   \prod_{i=k+1}^{K}q_i\prod_{i=1}^{f}q_i & k > f.\end{cases}$$
-//! The weighted objective $\sum_f w_f\|d(t_f) - t^{f}\|^2$ (Parseval) splits over the alias
+//! The weighted objective $\sum_f w_f\\|d(t_f) - t^{f}\\|^2$ (Parseval) splits over the alias
 //! classes, as the steady design does, into $D_xD_y$ least-squares problems of $K$ unknowns
 //! each,
 //! $$\Big(\sum_{\text{class}}\kappa^2 G^\top W G\Big)\hat a_{jl} =
-//!   \sum_{\text{class}}\kappa\,G^\top W t_{mn},$$
+//!   \sum_{\text{class}}\kappa\\,G^\top W t_{mn},$$
 //! solved by Cholesky (an eigen-decomposition with a threshold where a class is singular,
 //! e.g. behind a frame of weight 0). The gauge class $j = 0$ stays 0.
 //!
@@ -136,9 +136,9 @@ impl SequenceSettings {
 pub struct FrameReport {
     pub time: f64,
     pub weight: f64,
-    /// $\|d(t_f) - t^f\|$.
+    /// $\\|d(t_f) - t^f\\|$.
     pub l2_error: f64,
-    /// $\|d(t_f) - t^f\|/\|t^f\|$ (null for a blank frame).
+    /// $\\|d(t_f) - t^f\\|/\\|t^f\\|$ (null for a blank frame).
     pub rel_l2_error: Option<f64>,
     /// The same for the best steady design of this frame's shape (what a sheet that
     /// followed instantly would reach).
@@ -177,7 +177,7 @@ pub struct SequenceReport {
     pub mode_tolerance: Option<f64>,
     /// `auto`: relative change of `rel_l2_error` from $M/2$ to $M$.
     pub error_change: Option<f64>,
-    /// $\big(\sum_f w_f\|d(t_f) - t^f\|^2 / \sum_f w_f\|t^f\|^2\big)^{1/2}$.
+    /// $\big(\sum_f w_f\\|d(t_f) - t^f\\|^2 / \sum_f w_f\\|t^f\\|^2\big)^{1/2}$.
     pub rel_l2_error: f64,
     /// The same for per-frame steady designs (the floor a following sheet would reach).
     pub static_rel_l2_error: f64,
@@ -869,7 +869,7 @@ fn ms(t: Instant) -> f64 {
 }
 
 /// Targets of a shape moving at `velocity` (membrane units per unit time): frame $f$ is the
-/// image moved by the whole number of pixels nearest to $v\,t_f$.
+/// image moved by the whole number of pixels nearest to $v\\,t_f$.
 pub fn travelling_targets(
     target: &Target,
     membrane: &Membrane,

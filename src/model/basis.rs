@@ -2,7 +2,7 @@
 //!
 //! The sheet obeys the linearised thin-film equation (paper eq. 2.13)
 //! $$\partial_t d - \lambda \nabla^6 d + \nabla^4 d = -\nabla\cdot\boldsymbol f_F,$$
-//! on the membrane $[0,l_x]\times[0,l_y]$ (the paper sets $l_x = l_y = \pi$), with the
+//! on the membrane $[0, l_x]\times[0, l_y]$ (the paper sets $l_x = l_y = \pi$), with the
 //! simply-supported, zero-pressure edges of eqs. (2.15–2.16) and $d(t=0) = 0$.
 //! The eigenfunctions are $\sin(k_x x)\sin(k_y y)$ with $k_x = m\pi/l_x$, $k_y = n\pi/l_y$,
 //! $m, n = 1, 2, \dots$, and each mode relaxes with the rate (eq. 3.2b)
@@ -10,7 +10,7 @@
 //! so a forcing switched on at $t = 0$ gives a mode the growth factor $1 - e^{-F t}$
 //! ($1$ at steady state).
 //!
-//! Parseval on the membrane: $\int\!\!\int f g \,dx\,dy = \tfrac{l_x l_y}{4}\sum_{m,n} f_{mn} g_{mn}$.
+//! Parseval on the membrane: $\int\\!\\!\int f g \\,dx\\,dy = \tfrac{l_x l_y}{4}\sum_{m,n} f_{mn} g_{mn}$.
 
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -63,7 +63,7 @@ pub struct ModalBasis {
     pub membrane: Membrane,
     pub modes_x: usize,
     pub modes_y: usize,
-    /// Bending-to-stretching ratio $\lambda = B/(T l^{*2})$ (eq. 2.7).
+    /// Bending-to-stretching ratio $\lambda = B/(T l^{\*2})$ (eq. 2.7).
     pub lambda: f64,
     /// Dimensionless time since switch-on; `None` is the steady state.
     pub time: Option<f64>,
@@ -106,10 +106,10 @@ impl ModalBasis {
     }
 
     /// The non-separable part of a patch response,
-    /// $s(m,n) = \dfrac{16}{l_x l_y\,k_y\,F(m,n)}\,(1 - e^{-F t})$, as an $M_x\times M_y$ array.
+    /// $s(m,n) = \dfrac{16}{l_x l_y\\,k_y\\,F(m,n)}\\,(1 - e^{-F t})$, as an $M_x\times M_y$ array.
     ///
     /// A rectangle $|x-c_x|\le L_x$, $|y-c_y|\le L_y$ with $f_{Fx} = 1$ has the sine
-    /// coefficients $s(m,n)\,\cos(k_x c_x)\sin(k_x L_x)\,\sin(k_y c_y)\sin(k_y L_y)$: the paper's
+    /// coefficients $s(m,n)\\,\cos(k_x c_x)\sin(k_x L_x)\\,\sin(k_y c_y)\sin(k_y L_y)$: the paper's
     /// eq. (3.2) for $l_x = l_y = \pi$, where $16/(\pi^2 n F)$ appears.
     pub(crate) fn response_scale(&self) -> faer::Mat<f64> {
         let c = 16.0 / (self.membrane.length * self.membrane.width);
@@ -152,7 +152,7 @@ pub(crate) fn validate_lambda_time(lambda: f64, time: Option<f64>) -> Result<()>
     Ok(())
 }
 
-/// The table $\sin(\pi\, s_i\, j / p)$ for rows $i$ (row step $s_i$ = `step(i)`) and modes
+/// The table $\sin(\pi\\, s_i\\, j / p)$ for rows $i$ (row step $s_i$ = `step(i)`) and modes
 /// $j = 1..M$: exact, as look-ups into one period of $2p$ sines, with the integer angle
 /// advanced by $s_i$ per mode (no division in the loop).
 pub(crate) fn periodic_sine_table(

@@ -3,13 +3,13 @@
 //! Eq. (2.13) is linear with constant coefficients, so each sine mode of the deformation
 //! answers a drive $u(t)$ on its own: with $F$ its rate (eq. 3.2b) and $c^{s}$ its steady
 //! coefficient for a unit drive,
-//! $$\frac{dc}{dt} = -F\,\big(c - c^{s}u(t)\big),\qquad c(0) = 0,\qquad
-//!   c(t) = c^{s}\,r(F, t),\qquad r(F,t) = \int_0^t F e^{-F(t-s)}u(s)\,ds.$$
+//! $$\frac{dc}{dt} = -F\\,\big(c - c^{s}u(t)\big),\qquad c(0) = 0,\qquad
+//!   c(t) = c^{s}\\,r(F, t),\qquad r(F,t) = \int_0^t F e^{-F(t-s)}u(s)\\,ds.$$
 //! The switched-on step of §3 is $u = H(t)$, $r = 1 - e^{-Ft}$.
 //!
 //! **Piecewise constant** ($u = v_k$ on $[\tau_k, \tau_{k+1})$, the last value held, $0$
 //! before $\tau_0$): with $a_k = \min(\tau_k, t)$ and $b_k = \min(\tau_{k+1}, t)$,
-//! $$r(F,t) = \sum_k v_k\,e^{-F(t-b_k)}\big(1 - e^{-F(b_k - a_k)}\big),$$
+//! $$r(F,t) = \sum_k v_k\\,e^{-F(t-b_k)}\big(1 - e^{-F(b_k - a_k)}\big),$$
 //! a sum of $(1 - e^{-F\Delta t})$ terms, no time stepping. Its long-time limit is the last
 //! value.
 //!

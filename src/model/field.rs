@@ -2,7 +2,7 @@
 //!
 //! A field is its $M_x\times M_y$ sine-coefficient array $c_{mn}$;
 //! $f(x,y) = \sum_{m,n} c_{mn}\sin(k_x x)\sin(k_y y)$ is evaluated on a grid as the product
-//! $S_x\,C\,S_y^\top$ of two sine tables. The pressure of a deformation is
+//! $S_x\\,C\\,S_y^\top$ of two sine tables. The pressure of a deformation is
 //! $p = \lambda\nabla^4 d - \nabla^2 d$ (eq. 2.8), i.e. $p_{mn} = (\lambda k^4 + k^2)d_{mn}$.
 
 use faer::Mat;
@@ -73,11 +73,11 @@ fn alias(m: usize, n: usize) -> Option<(usize, f64)> {
 impl ModalField {
     /// Samples the field on `nx` x `ny` nodes.
     ///
-    /// On nodes $x_i = i\,l/(N-1)$ the mode $m$ takes the values of mode $m'$ (or minus
+    /// On nodes $x_i = i\\,l/(N-1)$ the mode $m$ takes the values of mode $m'$ (or minus
     /// them) with $m \equiv \pm m' \pmod{2(N-1)}$, and vanishes where $m \equiv 0$ or
     /// $N-1$; the coefficients are folded onto the $N-2$ modes a grid can tell apart and
     /// synthesised on the interior nodes by one DST-I per direction,
-    /// $f(x_i, y_{i'}) = \sum_{m',n'=1}^{N-2} c'_{m'n'}\sin\frac{\pi m'i}{N-1}\sin\frac{\pi n'i'}{N'-1}$,
+    /// $f(x_i, y_{i'}) = \sum_{m',n'=1}^{N-2} c'\_{m'n'}\sin\frac{\pi m'i}{N-1}\sin\frac{\pi n'i'}{N'-1}$,
     /// exact and $O(N^2\log N)$ however many modes the field has (edges are 0).
     pub fn evaluate(&self, nx: usize, ny: usize) -> GridField {
         if nx < 3 || ny < 3 {

@@ -2,7 +2,7 @@
 //!
 //! A rectangle patch $|x - c_x| \le L_x$, $|y - c_y| \le L_y$ with $f_{Fx} = a$ on it has the
 //! sine coefficients (paper eq. 3.2, generalised to a rectangle and a $l_x\times l_y$ membrane)
-//! $$d_{mn} = a\, s(m,n)\, X(m)\, Y(n),\quad X(m) = \cos(k_x c_x)\sin(k_x L_x),\quad
+//! $$d_{mn} = a\\, s(m,n)\\, X(m)\\, Y(n),\quad X(m) = \cos(k_x c_x)\sin(k_x L_x),\quad
 //!   Y(n) = \sin(k_y c_y)\sin(k_y L_y),$$
 //! with $s(m,n)$ from [`crate::model::basis`]. Everything but $s$ separates in $m$ and $n$, which is
 //! what makes the Gram matrix a product of small dense matrices.
@@ -163,7 +163,7 @@ pub(crate) fn y_factors(basis: &ModalBasis, patches: &[Patch]) -> Mat<f64> {
 
 /// The modal coefficients ($M_x\times M_y$) of the deformation driven by patches with the
 /// given amplitudes: $d_{mn} = s(m,n)\sum_i a_i X_i(m) Y_i(n)$, as one product
-/// $s \circ (X\,\mathrm{diag}(a)\,Y^\top)$.
+/// $s \circ (X\\,\mathrm{diag}(a)\\,Y^\top)$.
 pub fn patch_response(basis: &ModalBasis, patches: &[Patch], amplitudes: &[f64]) -> Mat<f64> {
     let x = x_factors(basis, patches);
     let y = y_factors(basis, patches);

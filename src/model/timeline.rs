@@ -1,15 +1,15 @@
 //! The forward model in time: the deformation of driven patches at any times, exactly.
 //!
-//! Every mode answers its drive on its own ([`crate::model::drive`]): with $d^{s}_{mn}$ the
+//! Every mode answers its drive on its own ([`crate::model::drive`]): with $d^{s}\_{mn}$ the
 //! steady coefficients of a unit drive on a patch (eq. 3.2 at $t\to\infty$),
-//! $$d_{mn}(t) = \sum_i d^{s,i}_{mn}\,r_i\big(F(m,n), t\big).$$
+//! $$d_{mn}(t) = \sum_i d^{s,i}\_{mn}\\,r_i\big(F(m,n), t\big).$$
 //! For any patch set the sum runs over patches, each with its drive's closed form.
 //!
 //! A uniform $D_x\times D_y$ grid driven piecewise constant with common breakpoints
 //! ([`DriveGrid`], `drive.csv`) has, by the aliasing of [`crate::problem::spectral`], the steady
-//! coefficients $\kappa_{mn}\hat a^{k}_{j(m)l(n)}$ of its $k$-th set of values, so one
+//! coefficients $\kappa_{mn}\hat a^{k}\_{j(m)l(n)}$ of its $k$-th set of values, so one
 //! transform per breakpoint and the exact per-mode recursion
-//! $$c_{mn} \leftarrow e^{-F\Delta}c_{mn} + \big(1 - e^{-F\Delta}\big)\kappa_{mn}\hat a^{k}_{j(m)l(n)}$$
+//! $$c_{mn} \leftarrow e^{-F\Delta}c_{mn} + \big(1 - e^{-F\Delta}\big)\kappa_{mn}\hat a^{k}\_{j(m)l(n)}$$
 //! between events give every output time at $O(M^2)$ per event, with no patch sum.
 //!
 //! **Time scales** (paper §4). A mode of wavenumber $k$ relaxes in $1/F = 1/(k^4(\lambda

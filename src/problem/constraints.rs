@@ -186,7 +186,7 @@ pub fn parse_tie(s: &str) -> Result<Vec<[usize; 2]>> {
 
 /// The constraints in the solver's unknowns $x = v/\alpha$ (module docs of
 /// [`crate::solvers::constrained`]). With `homogeneous` (a scene whose shared field is free) every
-/// constant is multiplied by the field fraction $e\in[0,1]$.
+/// constant is multiplied by the field fraction $e\in[0, 1]$.
 #[derive(Clone, Debug)]
 pub(crate) struct Limits {
     pub grid: PatchGrid,

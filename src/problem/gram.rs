@@ -5,24 +5,24 @@
 //! $$A_{ij} = \frac{l_x l_y}{4}\sum_{m,n} c_{i,mn}c_{j,mn}, \qquad
 //!   b_i = \frac{l_x l_y}{4}\sum_{m,n} c_{i,mn}t_{mn}.$$
 //! Writing $g(m,n) = \tfrac{l_x l_y}{4}s(m,n)^2$,
-//! $$A_{(p,q),(p',q')} = \sum_m X_p(m)X_{p'}(m)\,H_m(q,q'),\qquad
-//!   H_m(q,q') = \sum_n Y_q(n)Y_{q'}(n)\,g(m,n),$$
+//! $$A_{(p,q),(p',q')} = \sum_m X_p(m)X_{p'}(m)\\,H_m(q,q'),\qquad
+//!   H_m(q,q') = \sum_n Y_q(n)Y_{q'}(n)\\,g(m,n),$$
 //! two dense products: $H = Z g^\top$ with $Z_{(q,q'),n} = Y_q(n)Y_{q'}(n)$, then
 //! $R = P H^\top$ with $P_{(p,p'),m} = X_p(m)X_{p'}(m)$, over the unordered pairs only
-//! (both factors are symmetric). The right side is $B = X^\top (g_b \circ t)\, Y$ with
+//! (both factors are symmetric). The right side is $B = X^\top (g_b \circ t)\\, Y$ with
 //! $g_b = \tfrac{l_xl_y}{4}s$. Passing the gauge-reduced $\hat X = XQ$ instead of $X$
 //! assembles the reduced system directly.
 //!
 //! **Mode selection** (`--modes auto`). Every mode adds a positive semi-definite rank-one
 //! term to $A$, so the truncation error in trace (nuclear) norm is the trace of the tail,
 //! bounded with $|X|,|Y|\le 1$, $k^2\ge\pi^2(m^2+n^2)/\ell^2$ ($\ell = \max(l_x,l_y)$) by
-//! $$\operatorname{tr}(A_\infty - A_M) \le D_xD_y\frac{64\,l_y\ell^8}{l_x\pi^{10}}
+//! $$\operatorname{tr}(A_\infty - A_M) \le D_xD_y\frac{64\\,l_y\ell^8}{l_x\pi^{10}}
 //!   \frac{\pi^2/(42M^7) + 1/(9M^8)}{(1+\lambda\pi^2M^2/\ell^2)^2}.$$
 //! $M$ is the least with this below `tol`$\cdot\operatorname{tr}(A_M)$, and at least $2D$
 //! (the patch factors alias with period $2D$ in the mode index). For the right side,
-//! Cauchy–Schwarz gives $\|b_\infty - b_M\|_2 \le \sqrt{\operatorname{tr}(A_\infty-A_M)}\,
-//! \|t - t_M\|$, where the target's tail norm is exact (pixel norm minus Parseval sum);
-//! $M$ grows until this is below `tol`$\cdot\|b_M\|$.
+//! Cauchy–Schwarz gives $\\|b_\infty - b_M\\|\_2 \le \sqrt{\operatorname{tr}(A_\infty-A_M)}\\,
+//! \\|t - t_M\\|$, where the target's tail norm is exact (pixel norm minus Parseval sum);
+//! $M$ grows until this is below `tol`$\cdot\\|b_M\\|$.
 
 use faer::{Mat, MatRef};
 use std::f64::consts::PI;
@@ -38,9 +38,9 @@ pub(crate) const MAX_AUTO_MODES: usize = 4096;
 /// The Gram matrix for factor matrices `xf` ($M_x\times P$), `yf` ($M_y\times Q$) and modal
 /// weight `g` ($M_x\times M_y$). Unknown $(p, q)$ has index $qP + p$.
 ///
-/// $H^\top = g\,Z^\top$ first ($Z_{(q',q),n} = Y_{q'}(n)Y_q(n)$); then each block column
+/// $H^\top = g\\,Z^\top$ first ($Z_{(q',q),n} = Y_{q'}(n)Y_q(n)$); then each block column
 /// $q'$ of $A$ is one product written in place,
-/// $A_{(\cdot,\cdot),(q',\cdot)} = L_{q'}\,\hat X$ with $L_{q'}[(q,p), m] = X_p(m)\,H_m(q,q')$,
+/// $A_{(\cdot,\cdot),(q',\cdot)} = L_{q'}\\,\hat X$ with $L_{q'}[(q,p), m] = X_p(m)\\,H_m(q,q')$,
 /// so no intermediate of the size of $A$ is formed.
 pub(crate) fn gram(xf: &Mat<f64>, yf: &Mat<f64>, g: &Mat<f64>) -> Mat<f64> {
     let (np, nq) = (xf.ncols(), yf.ncols());
@@ -92,7 +92,7 @@ pub(crate) fn gram(xf: &Mat<f64>, yf: &Mat<f64>, g: &Mat<f64>) -> Mat<f64> {
 }
 
 /// $A x$ from the factors, without the assembled Gram matrix:
-/// $A x = X^\top\big(g\circ (X\,x\,Y^\top)\big)Y$ with $x$ laid out $P\times Q$ (index $qP+p$).
+/// $A x = X^\top\big(g\circ (X\\,x\\,Y^\top)\big)Y$ with $x$ laid out $P\times Q$ (index $qP+p$).
 pub(crate) fn gram_apply(xf: &Mat<f64>, yf: &Mat<f64>, g: &Mat<f64>, x: &[f64]) -> Vec<f64> {
     let (np, nq) = (xf.ncols(), yf.ncols());
     let xm = Mat::from_fn(np, nq, |p, q| x[q * np + p]);
@@ -105,7 +105,7 @@ pub(crate) fn gram_apply(xf: &Mat<f64>, yf: &Mat<f64>, g: &Mat<f64>, x: &[f64]) 
     rhs(xf.as_ref(), yf.as_ref(), d.as_ref())
 }
 
-/// The right side $b_{(p,q)} = \sum_{m,n} X_p(m)\,w(m,n)\,Y_q(n)$, as a vector indexed $qP+p$.
+/// The right side $b_{(p,q)} = \sum_{m,n} X_p(m)\\,w(m,n)\\,Y_q(n)$, as a vector indexed $qP+p$.
 pub(crate) fn rhs(xf: MatRef<'_, f64>, yf: MatRef<'_, f64>, w: MatRef<'_, f64>) -> Vec<f64> {
     let wy = w * yf; // Mx x Q
     let b = xf.transpose() * wy; // P x Q
@@ -125,7 +125,7 @@ pub(crate) struct ModeChoice {
     pub modes: usize,
     /// Bound on $\operatorname{tr}(A_\infty - A_M)/\operatorname{tr}(A_M)$.
     pub gram_tail: f64,
-    /// Bound on $\|b_\infty - b_M\|/\|b_M\|$.
+    /// Bound on $\\|b_\infty - b_M\\|/\\|b_M\\|$.
     pub rhs_tail: f64,
 }
 
@@ -254,7 +254,7 @@ impl ModalBlock {
         }
     }
 
-    /// $\tfrac{l_xl_y}{4}\,s\circ t$, the modal weight of the right side.
+    /// $\tfrac{l_xl_y}{4}\\,s\circ t$, the modal weight of the right side.
     pub fn rhs_weight(&self) -> Mat<f64> {
         let c = self.basis.membrane.parseval();
         Mat::from_fn(self.s.nrows(), self.s.ncols(), |i, j| {
@@ -262,7 +262,7 @@ impl ModalBlock {
         })
     }
 
-    /// $\tfrac{l_xl_y}{4}\,s^2$, the modal weight of the Gram matrix.
+    /// $\tfrac{l_xl_y}{4}\\,s^2$, the modal weight of the Gram matrix.
     pub fn gram_weight(&self) -> Mat<f64> {
         let c = self.basis.membrane.parseval();
         Mat::from_fn(self.s.nrows(), self.s.ncols(), |i, j| {
@@ -274,8 +274,8 @@ impl ModalBlock {
 /// Picks $M$ for both $A$ and $b$; returns it with the far block the bounds were taken at.
 ///
 /// The right-side error is bounded in two parts: for some $M' \ge M$,
-/// $\|b_\infty - b_M\| \le \|b_{M'} - b_M\| + \sqrt{\operatorname{tr}(A_\infty - A_{M'})}\,
-/// \|t - t_{M'}\|$; the first term is computed exactly, the second (Cauchy–Schwarz) is only
+/// $\\|b_\infty - b_M\\| \le \\|b_{M'} - b_M\\| + \sqrt{\operatorname{tr}(A_\infty - A_{M'})}\\,
+/// \\|t - t_{M'}\\|$; the first term is computed exactly, the second (Cauchy–Schwarz) is only
 /// needed far out. $M'$ is first guessed from the target's tail at the Gram's $M$ (taken to
 /// fall at least like $1/M$), then checked with the exact tail at $M'$ and grown by 25 %
 /// until the bound holds; $M$ is the least mode count (by bisection) whose total bound
@@ -395,7 +395,7 @@ pub(crate) struct Setup {
     pub far: ModalBlock,
     /// The solve's block ($M$ modes).
     pub block: ModalBlock,
-    /// $\|t\|^2$.
+    /// $\\|t\\|^2$.
     pub norm_sq: f64,
     pub mode_tol: Option<f64>,
     pub gram_tail: Option<f64>,

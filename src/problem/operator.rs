@@ -3,10 +3,10 @@
 //!
 //! With $\hat a = \Phi a = C^\top a S$ the DCT-II × DST-II of the amplitudes and $N$, $K$ the
 //! class sums of [`crate::problem::spectral`], the squared relative error over the solve's modes is
-//! (Parseval, eq. 5.1, with $w = l_xl_y/4$ and $c = \|t\|^2$)
+//! (Parseval, eq. 5.1, with $w = l_xl_y/4$ and $c = \\|t\\|^2$)
 //! $$E(a) = 1 + \frac{w}{c}\sum_{jl}\big(K_{jl}\hat a_{jl}^2 - 2N_{jl}\hat a_{jl}\big)
 //!   = \tfrac12 a^\top P a + q^\top a + 1,\qquad
-//!   P = \Phi^\top\operatorname{diag}(h)\,\Phi,\quad h = \frac{2w}{c}K,\quad
+//!   P = \Phi^\top\operatorname{diag}(h)\\,\Phi,\quad h = \frac{2w}{c}K,\quad
 //!   q = -\frac{2w}{c}\Phi^\top N.$$
 //! The rows of $\Phi$ are orthogonal, $\Phi\Phi^\top = \operatorname{diag}(c_js_l)$, so
 //! $\Phi^\top v = \Phi^{-1}[c_js_lv_{jl}]$ and every product with $P$ is two transforms.
@@ -31,7 +31,7 @@ pub(crate) struct SpectralQuadratic {
     pub grid: PatchGrid,
     /// $\kappa^2 h_{jl}$ at `(l-1) D_x + j` (0 on the gauge class).
     h: Vec<f64>,
-    /// $\kappa\,\tfrac{2w}{c}N_{jl}$.
+    /// $\kappa\\,\tfrac{2w}{c}N_{jl}$.
     g: Vec<f64>,
     /// $q = -\Phi^\top g$ in patch space.
     pub q: Vec<f64>,
@@ -43,7 +43,7 @@ pub(crate) struct SpectralQuadratic {
 }
 
 impl SpectralQuadratic {
-    /// The operator of the class sums `sums` with Parseval weight `w` and $c = \|t\|^2$, in
+    /// The operator of the class sums `sums` with Parseval weight `w` and $c = \\|t\\|^2$, in
     /// the unknowns $x = a/\kappa$.
     pub fn new(grid: &PatchGrid, sums: &Sums, w: f64, c: f64, kappa: f64) -> SpectralQuadratic {
         let (dx, dy) = (grid.nx, grid.ny);
@@ -87,7 +87,7 @@ impl SpectralQuadratic {
         self.q.len()
     }
 
-    /// $Px = \Phi^{-1}[\mu\,\Phi x]$: two transforms.
+    /// $Px = \Phi^{-1}[\mu\\,\Phi x]$: two transforms.
     pub fn apply(&self, x: &[f64]) -> Vec<f64> {
         let xh = analyse(&self.grid, x);
         let v: Vec<f64> = xh.iter().zip(&self.mu).map(|(a, m)| a * m).collect();
@@ -225,7 +225,7 @@ impl SpectralQuadratic {
 }
 
 /// $G_{qq'}(k)$ of the module docs for every $q\le q'$ and $k < 2D_x$: any entry of $P$ is
-/// $P_{qD_x+p,\,q'D_x+p'} = \tfrac12[G_{qq'}(|p-p'|) + G_{qq'}(p+p'+1)]$.
+/// $P_{qD_x+p,\\,q'D_x+p'} = \tfrac12[G_{qq'}(|p-p'|) + G_{qq'}(p+p'+1)]$.
 pub(crate) struct GramTable {
     dx: usize,
     dy: usize,

@@ -1,6 +1,6 @@
 //! The paper's route, kept as a reference and a benchmark baseline: every patch response
-//! $d_i$ evaluated on an $N\times N$ grid of nodes, and $A_{ij} = \int\!\!\int d_i d_j$,
-//! $b_i = \int\!\!\int d_i\, t$ by the 2-D trapezoid rule (the target sampled at the nodes).
+//! $d_i$ evaluated on an $N\times N$ grid of nodes, and $A_{ij} = \int\\!\\!\int d_i d_j$,
+//! $b_i = \int\\!\\!\int d_i\\, t$ by the 2-D trapezoid rule (the target sampled at the nodes).
 //!
 //! For fields truncated at $M < N - 1$ modes the trapezoid rule integrates every product
 //! $\sin(mx)\sin(m'x)$ exactly, so on such a case it must agree with the Parseval

@@ -1,27 +1,27 @@
 //! The spectral design: on a uniform patch grid the least squares of §5 decouples exactly.
 //!
 //! **Aliasing of the patch factors.** Patch $(p, q)$ of a $D_x\times D_y$ grid (1-based)
-//! has its centre at $c_p = (2p-1)\,l_x/(2D_x)$; with $\theta_p = (2p-1)\pi/(2D_x)$ and
+//! has its centre at $c_p = (2p-1)\\,l_x/(2D_x)$; with $\theta_p = (2p-1)\pi/(2D_x)$ and
 //! $\varphi_q = (2q-1)\pi/(2D_y)$ its factors (see [`crate::patch_response`]) are
-//! $$X_p(m) = \cos(m\theta_p)\,\sin\frac{m\pi}{2D_x},\qquad
-//!   Y_q(n) = \sin(n\varphi_q)\,\sin\frac{n\pi}{2D_y}.$$
+//! $$X_p(m) = \cos(m\theta_p)\\,\sin\frac{m\pi}{2D_x},\qquad
+//!   Y_q(n) = \sin(n\varphi_q)\\,\sin\frac{n\pi}{2D_y}.$$
 //! $\cos(m\theta_p)$ is even in $m$ and changes sign under $m \to m + 2D_x$, with
 //! $\cos((2D_x - j)\theta_p) = -\cos(j\theta_p)$ and $\cos(D_x\theta_p) = 0$: every mode
-//! $m$ maps to one DCT-II index $j(m)\in\{0,\dots,D_x-1\}$ with a sign $\sigma_x(m)$, or to
+//! $m$ maps to one DCT-II index $j(m)\in\\{0,\dots,D_x-1\\}$ with a sign $\sigma_x(m)$, or to
 //! nothing ($m \equiv D_x \bmod 2D_x$). Likewise $\sin(n\varphi_q)$ changes sign under
 //! $n\to n+2D_y$, $\sin((2D_y - l)\varphi_q) = \sin(l\varphi_q)$ and $\sin(2D_y\varphi_q) = 0$:
-//! every $n$ maps to one DST-II index $l(n)\in\{1,\dots,D_y\}$ with a sign $\sigma_y(n)$, or
+//! every $n$ maps to one DST-II index $l(n)\in\\{1,\dots,D_y\\}$ with a sign $\sigma_y(n)$, or
 //! to nothing ($n\equiv 0 \bmod 2D_y$). Hence the deformation of amplitudes $a_{pq}$ has the
 //! modal coefficients
-//! $$d_{mn} = \kappa_{mn}\,\hat a_{j(m)\,l(n)},\qquad
-//!   \kappa_{mn} = s(m,n)\,\sigma_x(m)\sin\frac{m\pi}{2D_x}\,\sigma_y(n)\sin\frac{n\pi}{2D_y},
-//!   \qquad \hat a = C^\top a\,S,$$
+//! $$d_{mn} = \kappa_{mn}\\,\hat a_{j(m)\\,l(n)},\qquad
+//!   \kappa_{mn} = s(m,n)\\,\sigma_x(m)\sin\frac{m\pi}{2D_x}\\,\sigma_y(n)\sin\frac{n\pi}{2D_y},
+//!   \qquad \hat a = C^\top a\\,S,$$
 //! with $C_{pj} = \cos(j\theta_p)$ (DCT-II) and $S_{ql} = \sin(l\varphi_q)$ (DST-II), both
 //! with orthogonal columns: $C^\top C = \operatorname{diag}(c_j)$, $c_0 = D_x$,
 //! $c_{j>0} = D_x/2$, and $S^\top S = \operatorname{diag}(s_l)$, $s_{D_y} = D_y$,
 //! $s_{l<D_y} = D_y/2$.
 //!
-//! **Decoupling.** The alias classes $\{(m,n): j(m) = j,\ l(n) = l\}$ are disjoint, so the
+//! **Decoupling.** The alias classes $\\{(m,n): j(m) = j,\ l(n) = l\\}$ are disjoint, so the
 //! Parseval objective (eq. 5.1) is a sum of $D_xD_y$ independent scalar problems,
 //! $$\hat a_{jl} = \frac{N_{jl}}{K_{jl}},\qquad N_{jl} = \sum_{\text{class}}\kappa_{mn}t_{mn},
 //!   \qquad K_{jl} = \sum_{\text{class}}\kappa_{mn}^2,$$
@@ -29,7 +29,7 @@
 //! $j = 0$ holds only $m\equiv 0 \bmod 2D_x$, where $\sin(m\pi/2D_x) = 0$: it drives
 //! nothing. That is the gauge of §5, exactly; $\hat a_{0l} = 0$ gives the minimum-norm
 //! design (every x-row sums to zero). The amplitudes are
-//! $a = C\operatorname{diag}(1/c)\,\hat a\,\operatorname{diag}(1/s)\,S^\top$, a DCT-III
+//! $a = C\operatorname{diag}(1/c)\\,\hat a\\,\operatorname{diag}(1/s)\\,S^\top$, a DCT-III
 //! and a DST-III. The eigenvalues of the gauge-reduced Gram matrix in the orthonormal
 //! amplitude basis are $\tfrac{l_xl_y}{4}K_{jl}c_js_l$, so its condition is known exactly.
 //!
@@ -38,8 +38,8 @@
 //! patch layouts.
 //!
 //! **Error.** With $r_{mn} = d_{mn} - t_{mn}$ over the $M\times M$ modes of the solve,
-//! $$\|d - t\|^2 = \tfrac{l_xl_y}{4}\Big(\sum_{jl}\big(T_{jl} - N_{jl}^2/K_{jl}\big) +
-//!   \sum_{\text{unreachable}}t_{mn}^2\Big) + \Big(\|t\|^2 - \tfrac{l_xl_y}{4}\sum_{m,n\le M}t_{mn}^2\Big),$$
+//! $$\\|d - t\\|^2 = \tfrac{l_xl_y}{4}\Big(\sum_{jl}\big(T_{jl} - N_{jl}^2/K_{jl}\big) +
+//!   \sum_{\text{unreachable}}t_{mn}^2\Big) + \Big(\\|t\\|^2 - \tfrac{l_xl_y}{4}\sum_{m,n\le M}t_{mn}^2\Big),$$
 //! $T_{jl}$ the class sums of $t^2$: the error is the sum of the per-class residuals plus
 //! what no patch can reach, and the code computes it directly as $\sum r^2$.
 //!
@@ -49,8 +49,8 @@
 //! $\tfrac{l_xl_y}{4}\sum\kappa^2$ beyond $M$ (bounded as the Gram trace tail of
 //! the dense route per patch, since $|\kappa|\le|s|$) relative to
 //! $\tfrac{l_xl_y}{4}\sum_{m,n\le M}\kappa^2$, and, by Cauchy–Schwarz per class,
-//! $\|N_\infty - N_M\|\tfrac{l_xl_y}{4} \le \sqrt{G(M)\,\|t - t_M\|^2}$ relative to
-//! $\tfrac{l_xl_y}{4}\|N_M\|$, with the target's tail norm exact.
+//! $\\|N_\infty - N_M\\|\tfrac{l_xl_y}{4} \le \sqrt{G(M)\\,\\|t - t_M\\|^2}$ relative to
+//! $\tfrac{l_xl_y}{4}\\|N_M\\|$, with the target's tail norm exact.
 
 use faer::reborrow::ReborrowMut;
 use faer::Mat;
@@ -92,7 +92,7 @@ pub(crate) fn sine_alias(n: usize, d: usize) -> Option<(usize, f64)> {
     }
 }
 
-/// $\hat a = C^\top a\,S$: a DCT-II along x and a DST-II along y. `a[q D_x + p]` in,
+/// $\hat a = C^\top a\\,S$: a DCT-II along x and a DST-II along y. `a[q D_x + p]` in,
 /// `â[(l-1) D_x + j]` out.
 pub(crate) fn analyse(grid: &PatchGrid, a: &[f64]) -> Vec<f64> {
     let (dx, dy) = (grid.nx, grid.ny);
@@ -103,7 +103,7 @@ pub(crate) fn analyse(grid: &PatchGrid, a: &[f64]) -> Vec<f64> {
     transposed(&t, dy, dx) // [l-1][j]
 }
 
-/// The column norms $c_j = \|C_{\cdot j}\|^2$ and $s_l = \|S_{\cdot l}\|^2$.
+/// The column norms $c_j = \\|C_{\cdot j}\\|^2$ and $s_l = \\|S_{\cdot l}\\|^2$.
 fn col_norm_x(j: usize, dx: usize) -> f64 {
     if j == 0 {
         dx as f64
@@ -125,7 +125,7 @@ pub(crate) fn col_norm(j: usize, dx: usize, l: usize, dy: usize) -> f64 {
     col_norm_x(j, dx) * col_norm_y(l, dy)
 }
 
-/// The inverse of [`analyse`]: $a = C\operatorname{diag}(1/c)\,\hat a\,\operatorname{diag}(1/s)\,S^\top$.
+/// The inverse of [`analyse`]: $a = C\operatorname{diag}(1/c)\\,\hat a\\,\operatorname{diag}(1/s)\\,S^\top$.
 pub(crate) fn synthesise(grid: &PatchGrid, ahat: &[f64]) -> Vec<f64> {
     let (dx, dy) = (grid.nx, grid.ny);
     let buf: Vec<f64> = ahat
@@ -501,7 +501,7 @@ impl<'a> SpectralProblem<'a> {
             .collect()
     }
 
-    /// The design of the leading block and its $\|d - t\|^2$, when there is one.
+    /// The design of the leading block and its $\\|d - t\\|^2$, when there is one.
     pub fn inner_design(&self, norm_sq: f64) -> Option<(Vec<f64>, f64)> {
         let p = self.inner.as_ref()?;
         let ahat = Self::solve_sums(p, self.grid.nx);
@@ -537,7 +537,7 @@ impl<'a> SpectralProblem<'a> {
         (hi > 0.0).then(|| hi / lo)
     }
 
-    /// $\|d - t\|^2$ of the design $\hat a$ over these modes, plus the target's exact tail.
+    /// $\\|d - t\\|^2$ of the design $\hat a$ over these modes, plus the target's exact tail.
     pub fn error_sq(&self, ahat: &[f64], norm_sq: f64) -> f64 {
         self.error_sq_over(ahat, norm_sq, self.kappa.nrows(), self.sums.t_sq)
     }
@@ -683,7 +683,7 @@ impl<'a> SpectralProblem<'a> {
         (per_class, unreachable)
     }
 
-    /// $\|K\hat a' - N\|/(\max K\,\|\hat a'\| + \|N\|)$ with $\hat a'$ the transform of the
+    /// $\\|K\hat a' - N\\|/(\max K\\,\\|\hat a'\\| + \\|N\\|)$ with $\hat a'$ the transform of the
     /// synthesised amplitudes: checks the round trip through the patch basis.
     pub fn residual_check(&self, amplitudes: &[f64]) -> f64 {
         let back = analyse(&self.grid, amplitudes);
@@ -799,7 +799,7 @@ pub(crate) struct AutoChoice<'a> {
     pub problem: SpectralProblem<'a>,
     /// The design $\hat a$ at the chosen modes.
     pub ahat: Vec<f64>,
-    /// $\|d - t\|^2$ of that design.
+    /// $\\|d - t\\|^2$ of that design.
     pub error_sq: f64,
     /// The two tail bounds at the chosen modes.
     pub gram_tail: f64,

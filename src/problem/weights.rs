@@ -2,15 +2,15 @@
 //!
 //! A weight image $w\ge0$ (read like a target: black = 1, white = 0 = don't care) turns the
 //! objective of §5 into
-//! $$E_w(a) = \frac{\int w\,(d - t)^2}{\int w\,t^2}
-//!   = 1 + \frac{1}{c_w}\Big(\underbrace{\int w\,d^2}_{a^\top Ha} - 2\underbrace{\int (wt)\,d}_{b^\top a}\Big),
-//!   \qquad c_w = \int w\,t^2,$$
+//! $$E_w(a) = \frac{\int w\\,(d - t)^2}{\int w\\,t^2}
+//!   = 1 + \frac{1}{c_w}\Big(\underbrace{\int w\\,d^2}\_{a^\top Ha} - 2\underbrace{\int (wt)\\,d}\_{b^\top a}\Big),
+//!   \qquad c_w = \int w\\,t^2,$$
 //! which is not diagonal in any basis. Its two parts are computed so that the weight is
 //! the only approximation:
-//! - $\int (wt)\,d = \tfrac{l_xl_y}{4}\sum_{mn}(wt)_{mn}d_{mn}$ with the exact sine
+//! - $\int (wt)\\,d = \tfrac{l_xl_y}{4}\sum_{mn}(wt)\_{mn}d_{mn}$ with the exact sine
 //!   coefficients of the pixel image $wt$ (the weight resampled onto the target's pixels):
 //!   what the target does where $w = 0$ does not enter at all;
-//! - $\int w\,d^2$ by the midpoint rule on a $G_x\times G_y$ grid whose cells are whole
+//! - $\int w\\,d^2$ by the midpoint rule on a $G_x\times G_y$ grid whose cells are whole
 //!   fractions of the weight's pixels ($G_x = k_xP_x$, [`aligned_nodes`]) and $G > M$. The
 //!   weight is then constant on every cell, so the only error is that of the rule on $d^2$
 //!   within a cell, $O(h^2)$; and for the $M$-mode deformation
@@ -24,7 +24,7 @@
 //! least 7-smooth $G > M$, 2160, put $\int wd^2$ off by $2\cdot10^{-4}$ of itself and the
 //! squared weighted error by 1 %; 2240 = 8·280 agrees with 4480 to $10^{-6}$ of $\int wd^2$.
 //! The reported `weighted_error_uncertainty` is this rule's error estimated from the next
-//! coarser aligned grid: $|E_G - E_{G'}|\,h_G^2/(h_{G'}^2 - h_G^2)$.
+//! coarser aligned grid: $|E_G - E_{G'}|\\,h_G^2/(h_{G'}^2 - h_G^2)$.
 //!
 //! **Folding.** Modes beyond $G$ are exact too, folded onto the grid: at the midpoints
 //! $\sin\frac{m\pi(i+\frac12)}{G} = \sigma\sin\frac{r\pi(i+\frac12)}{G}$ with $r\in[1, G]$,
@@ -170,7 +170,7 @@ pub struct WeightedReport {
     pub iterations: Option<usize>,
     /// Corrections of the solve's answer by the objective over all $M$ modes (module docs).
     pub refinements: Option<usize>,
-    /// $\|Ha - b\|/\|b\|$ of the objective over all $M$ modes at the answer.
+    /// $\\|Ha - b\\|/\\|b\\|$ of the objective over all $M$ modes at the answer.
     pub relative_residual: Option<f64>,
     /// The estimated optimality gap of the answer relative to the objective,
     /// $r^\top H_s^{-1}r/(c_wE)$ (the decrease one more correction would bring); the solve stops
@@ -474,7 +474,7 @@ fn eigenvalues(problem: &SpectralProblem, parseval: f64) -> Vec<f64> {
 /// When a conjugate-gradient solve stops.
 #[derive(Clone, Copy, Debug)]
 struct Stop {
-    /// $\|r\|/\|\text{rhs}\|$ reached.
+    /// $\\|r\\|/\\|\text{rhs}\\|$ reached.
     residual: f64,
     /// The objective's decrease moved by at most this share of itself over `window`
     /// iterations.
@@ -744,7 +744,7 @@ impl<'p, 'a> WeightedObjective<'p, 'a> {
     }
 
     /// The estimated quadrature error of $\sqrt{E_w}$ at `a` given $E_w(a)$ on this
-    /// objective's nodes: $|E_G - E_{G'}|\,h_G^2/(h_{G'}^2 - h_G^2)$, halved for the root.
+    /// objective's nodes: $|E_G - E_{G'}|\\,h_G^2/(h_{G'}^2 - h_G^2)$, halved for the root.
     pub fn error_uncertainty(&self, a: &[f64], error_sq: f64) -> Option<f64> {
         let (coarse, (cx, cy)) = self.weighted_error_sq_coarser(a)?;
         let (gx, gy) = self.nodes;
@@ -844,7 +844,7 @@ impl<'p, 'a> WeightedObjective<'p, 'a> {
     /// Conjugate gradients on $H\delta = \text{rhs}$ from zero, preconditioned by $H_1^+$:
     /// (δ, iterations, achieved relative residual).
     ///
-    /// CG lowers $\phi(\delta) = \delta^\top H\delta - 2\,\text{rhs}^\top\delta$ at every step,
+    /// CG lowers $\phi(\delta) = \delta^\top H\delta - 2\\,\text{rhs}^\top\delta$ at every step,
     /// $-\phi(\delta_k) = \text{rhs}^\top\delta_k + r_k^\top\delta_k$ with no extra product;
     /// `offset` + $\phi/c_w$ is the objective followed (1 for the first solve, where it is
     /// $E_w$; 0 for a correction, its decrease). The solve stops when the residual reaches

@@ -8,7 +8,7 @@
 //! as far as the bounds allow ($x_F \leftarrow x_F + \alpha d$, $\alpha \le 1$ the largest
 //! feasible step), and a free patch that meets a bound is held there; a full step ends the
 //! inner loop. $f$ falls at every step, and $g$ is kept by column updates
-//! $g \leftarrow g + P_{:i}\,\delta x_i$. The result is only a proposal: clarabel solves
+//! $g \leftarrow g + P_{:i}\\,\delta x_i$. The result is only a proposal: clarabel solves
 //! the QP over the proposed free set and a certificate on the full problem decides.
 
 use faer::linalg::solvers::Solve;

@@ -9,7 +9,7 @@
 //! - bounds $\ell\le u_k\le h$ (times $e$ when homogeneous): nonnegative-cone rows;
 //! - neighbour limits $\pm(x_i - x_j)\le\delta$: two linear rows per pair;
 //! - $\sum|x_i|\le P_1$: auxiliaries $t_k\ge|u_k|$ and $\sum_k|G_k|t_k\le P_1 - \sum_{\text{stuck}}|x_{0i}|$;
-//! - $\sum x_i^2\le P_2$: the second-order cone $\big\|(\sqrt{|G_k|}u_k,\ \|x_0\|)\big\|\le\sqrt{P_2}$;
+//! - $\sum x_i^2\le P_2$: the second-order cone $\big\\|(\sqrt{|G_k|}u_k,\ \\|x_0\\|)\big\\|\le\sqrt{P_2}$;
 //!
 //! with $B^\top PB$ assembled in $O(D^4)$ from the spectral operator
 //! ([`SpectralQuadratic::dense`]), never from a quadrature. Routes ([`Route`]):

@@ -10,18 +10,18 @@
 //! - `gauge`: exact gauge removal and Cholesky of $\hat A$ (condition $\kappa(C)^2$); when
 //!   the Cholesky breaks down it says so and solves by `orthogonal` instead.
 //! - `orthogonal`: exact gauge removal without forming $A$: the gauge-free responses
-//!   $\hat C_{(m,n),(k,q)} = \sqrt{l_xl_y/4}\; s(m,n)\hat X_k(m)Y_q(n)$ ($M^2$ rows for the
+//!   $\hat C_{(m,n),(k,q)} = \sqrt{l_xl_y/4}\\; s(m,n)\hat X_k(m)Y_q(n)$ ($M^2$ rows for the
 //!   $M$ modes of the solve, $(D_x-1)D_y$ columns) are factored by a column-pivoted QR and
-//!   $\min\|\hat C\hat a - \hat t\|$ solved from it, so only $\kappa(\hat C)$ enters.
-//! - `tikhonov`: $\min\|C a - t\|^2 + \mu\|a\|^2$, solved in the gauge-free space (the ridge
+//!   $\min\\|\hat C\hat a - \hat t\\|$ solved from it, so only $\kappa(\hat C)$ enters.
+//! - `tikhonov`: $\min\\|C a - t\\|^2 + \mu\\|a\\|^2$, solved in the gauge-free space (the ridge
 //!   kills the gauge components, so the two are the same problem). With no `--ridge`,
-//!   $\mu$ is the corner of the L-curve $(\log\|r(\mu)\|, \log\|a(\mu)\|)$, both known in
+//!   $\mu$ is the corner of the L-curve $(\log\\|r(\mu)\\|, \log\\|a(\mu)\\|)$, both known in
 //!   closed form from the eigen-decomposition $\hat A = V\Lambda V^\top$, $\beta = V^\top\hat b$:
-//!   $\|a\|^2 = \sum\beta_k^2/(\lambda_k+\mu)^2$,
-//!   $\|r\|^2 = \|t\|^2 - \sum\beta_k^2(\lambda_k+2\mu)/(\lambda_k+\mu)^2$.
+//!   $\\|a\\|^2 = \sum\beta_k^2/(\lambda_k+\mu)^2$,
+//!   $\\|r\\|^2 = \\|t\\|^2 - \sum\beta_k^2(\lambda_k+2\mu)/(\lambda_k+\mu)^2$.
 //!
 //! Every solve reports the rank it used, a condition estimate and the normal-equation
-//! residual $\|\hat A\hat a - \hat b\|/(\|\hat A\|_F\|\hat a\| + \|\hat b\|)$; a solve that
+//! residual $\\|\hat A\hat a - \hat b\\|/(\\|\hat A\\|\_F\\|\hat a\\| + \\|\hat b\\|)$; a solve that
 //! lost accuracy says so in its warnings.
 
 use faer::linalg::solvers::SolveLstsqCore;

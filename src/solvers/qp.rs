@@ -21,7 +21,7 @@
 //!    $$G(x) = g^\top x - \min_{y\ \text{admissible}} g^\top y
 //!    = \sum_i \big(g_ix_i - \min(g_i\ell, g_iu)\big)$$
 //!    (cone: $g^\top x - \min(0, \sum_i\min(g_i\ell, g_iu))$, as $f$ does not depend on $e$)
-//!    bounds $f(x) - f^*$ from above by convexity; with $f$ carrying its constant it is in
+//!    bounds $f(x) - f^\*$ from above by convexity; with $f$ carrying its constant it is in
 //!    the units of the squared relative error. A held patch whose multiplier has the wrong
 //!    sign adds $|g_j|(u-\ell)$ to $G$. While $G > \varepsilon f(x)$, the held patches that
 //!    add more than $\varepsilon f(x)/n$ join $F$ and clarabel solves again. After six
@@ -80,7 +80,7 @@ pub struct ActiveSetReport {
     pub held: usize,
     /// Whether the last clarabel problem was the full QP.
     pub full_qp: bool,
-    /// The Frank–Wolfe gap $G \ge f(x) - f^*$ at the answer, in units of the squared
+    /// The Frank–Wolfe gap $G \ge f(x) - f^\*$ at the answer, in units of the squared
     /// relative error.
     pub optimality_gap: f64,
     /// $f(x)$ at the answer (the squared relative error on the QP's modes).
@@ -211,7 +211,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// The Frank–Wolfe gap $G(x) \ge f(x) - f^*$ (module docs) and each patch's share
+/// The Frank–Wolfe gap $G(x) \ge f(x) - f^\*$ (module docs) and each patch's share
 /// $g_ix_i - \min(g_i\ell, g_iu) \ge 0$ of it.
 fn frank_wolfe_gap(g: &[f64], x: &[f64], bounds: Bounds) -> (f64, Vec<f64>) {
     let (lo, hi) = bounds.lo_hi();

@@ -3,13 +3,13 @@
 //! **Gauge** (default). $A$ has rank $(D_x-1)D_y$: adding a constant to every patch of an
 //! x-row changes no deformation, so $\mathbf 1_{D_x}\otimes e_q$ spans the null space. Let
 //! $Q\in\mathbb R^{D_x\times(D_x-1)}$ be the orthonormal Helmert basis of
-//! $\mathbf 1^\perp$; with $a = (I_{D_y}\otimes Q)\,\hat a$ the reduced Gram matrix
+//! $\mathbf 1^\perp$; with $a = (I_{D_y}\otimes Q)\\,\hat a$ the reduced Gram matrix
 //! $\hat A$ (assembled from $\hat X = XQ$, see [`crate::problem::gram`]) is positive definite and
 //! $\hat A\hat a = \hat b$ is solved by Cholesky ([`cholesky_solve`]). The result is the minimum-norm solution:
 //! it is orthogonal to the null space, i.e. it sums to zero along every x-row.
 //!
 //! **Eigenvalue threshold** (the paper's route). $A = V\Lambda V^\top$; eigenvalues at or
-//! below MATLAB `lsqminnorm`'s default tolerance $\max(\text{size}(A))\,\epsilon\,\|A\|_2$
+//! below MATLAB `lsqminnorm`'s default tolerance $\max(\text{size}(A))\\,\epsilon\\,\\|A\\|\_2$
 //! are dropped and $a = \sum_{\lambda_k>\text{tol}} v_k v_k^\top b/\lambda_k$.
 //!
 //! The other methods of [`Method`] (normal, orthogonal, Tikhonov) are in
@@ -113,7 +113,7 @@ pub(crate) struct Solution {
     pub condition: Option<f64>,
 }
 
-/// Hager's (Higham's LAPACK `xLACON`, two sweeps) estimate of $\|M^{-1}\|_1$ from solves with $M$ and
+/// Hager's (Higham's LAPACK `xLACON`, two sweeps) estimate of $\\|M^{-1}\\|\_1$ from solves with $M$ and
 /// $M^\top$: a lower bound, usually within a small factor.
 pub(crate) fn inverse_norm1_estimate(
     n: usize,
@@ -147,7 +147,7 @@ pub(crate) fn inverse_norm1_estimate(
     est
 }
 
-/// $\|A\|_1$, the largest column sum.
+/// $\\|A\\|\_1$, the largest column sum.
 pub(crate) fn norm1(a: &Mat<f64>) -> f64 {
     (0..a.ncols())
         .map(|j| a.col_as_slice(j).iter().map(|v| v.abs()).sum::<f64>())
@@ -155,7 +155,7 @@ pub(crate) fn norm1(a: &Mat<f64>) -> f64 {
 }
 
 /// Cholesky factorisation and solve in place; `Err(())` on breakdown. Returns the
-/// solution and the 1-norm condition estimate $\|A\|_1\,\mathrm{est}\|A^{-1}\|_1$.
+/// solution and the 1-norm condition estimate $\\|A\\|\_1\\,\mathrm{est}\\|A^{-1}\\|\_1$.
 pub(crate) fn cholesky_solve(
     mut a: Mat<f64>,
     b: &[f64],
@@ -183,7 +183,7 @@ pub(crate) fn cholesky_solve(
     Ok(((0..n).map(|i| x[(i, 0)]).collect(), cond))
 }
 
-/// $\|A\|_1$ of a symmetric matrix of which only the lower triangle is trusted.
+/// $\\|A\\|\_1$ of a symmetric matrix of which only the lower triangle is trusted.
 fn norm1_lower_symmetric(a: &Mat<f64>) -> f64 {
     let n = a.nrows();
     let mut sums = vec![0.0; n];
@@ -198,7 +198,7 @@ fn norm1_lower_symmetric(a: &Mat<f64>) -> f64 {
     sums.into_iter().fold(0.0, f64::max)
 }
 
-/// $\|Ax - b\| / (\|A\|_F\|x\| + \|b\|)$: of order $\epsilon$ for a backward-stable solve.
+/// $\\|Ax - b\\| / (\\|A\\|\_F\\|x\\| + \\|b\\|)$: of order $\epsilon$ for a backward-stable solve.
 pub(crate) fn residual_check(a: &Mat<f64>, x: &[f64], b: &[f64]) -> f64 {
     relative_residual(&matvec(a, x), x, b, frobenius(a))
 }
@@ -217,7 +217,7 @@ pub(crate) fn matvec(a: &Mat<f64>, x: &[f64]) -> Vec<f64> {
     y.iter().copied().collect()
 }
 
-/// $\|Ax - b\| / (\|A\|\,\|x\| + \|b\|)$ for a given $Ax$ and a norm of $A$.
+/// $\\|Ax - b\\| / (\\|A\\|\\,\\|x\\| + \\|b\\|)$ for a given $Ax$ and a norm of $A$.
 pub(crate) fn relative_residual(ax: &[f64], x: &[f64], b: &[f64], anorm: f64) -> f64 {
     let r = ax
         .iter()
@@ -230,7 +230,7 @@ pub(crate) fn relative_residual(ax: &[f64], x: &[f64], b: &[f64], anorm: f64) ->
     r / (anorm * nx + nb).max(f64::MIN_POSITIVE)
 }
 
-/// $\|A\|_F$, scaled by the largest entry against overflow (faster than faer's robust
+/// $\\|A\\|\_F$, scaled by the largest entry against overflow (faster than faer's robust
 /// norm, which dominated the residual check at D = 28).
 pub(crate) fn frobenius(a: &Mat<f64>) -> f64 {
     let cols = (0..a.ncols()).map(|j| a.col_as_slice(j));

@@ -7,8 +7,8 @@
 //! splitting.
 //!
 //! **Problem.** $\min_x f(x) = \tfrac12x^\top Px + q^\top x + 1$ over patches $x$ with
-//! $\ell_i\le x_i\le u_i$ (stuck patches $\ell_i = u_i$), $|(Dx)_k|\le\delta$ over neighbour
-//! pairs and $(Dx)_k = 0$ along tied groups, $D$ the pair-difference matrix.
+//! $\ell_i\le x_i\le u_i$ (stuck patches $\ell_i = u_i$), $|(Dx)\_k|\le\delta$ over neighbour
+//! pairs and $(Dx)\_k = 0$ along tied groups, $D$ the pair-difference matrix.
 //!
 //! **ADMM** (the OSQP iteration, Stellato et al. 2020) on $Ax = z$, $A = [I; D]$,
 //! $z\in[\ell,u]\times[-\delta,\delta]$: the $x$-step solves
@@ -29,11 +29,11 @@
 //! $B^\top PBu = -B^\top(Px_0 + q)$, an interior point being only near its face.
 //!
 //! **Certificate.** For any pair multipliers $y$ and feasible $x'$, by convexity and
-//! $y^\top Dx'\le\delta\|y\|_1$,
-//! $$f(x')\ge f(x) + g^\top(x' - x) + y^\top Dx' - \delta\|y\|_1,\qquad g = Px + q,$$
+//! $y^\top Dx'\le\delta\\|y\\|\_1$,
+//! $$f(x')\ge f(x) + g^\top(x' - x) + y^\top Dx' - \delta\\|y\\|\_1,\qquad g = Px + q,$$
 //! and minimising the right side over the box (and the tied groups) alone gives
-//! $$f(x) - f^* \le G = \sum_k\big(C_ku_k - \min(C_k\ell, C_kh)\big) +
-//!   \sum_{\text{pairs}}\big(\delta|y_k| - y_k(Dx)_k\big),$$
+//! $$f(x) - f^\* \le G = \sum_k\big(C_ku_k - \min(C_k\ell, C_kh)\big) +
+//!   \sum_{\text{pairs}}\big(\delta|y_k| - y_k(Dx)\_k\big),$$
 //! $C_k$ the sum of $c = g + D^\top y$ over group $k$: valid for every $y$. The multipliers
 //! are first clarabel's and the ADMM's, corrected by flows along a spanning forest of the
 //! active pairs that cancel $g$ on every patch off its bounds; where that $G$ is too large,
@@ -89,7 +89,7 @@ pub struct SplittingReport {
 /// The answer of [`solve`].
 pub(crate) struct Split {
     pub x: Vec<f64>,
-    /// $G\ge f(x) - f^*$ (module docs).
+    /// $G\ge f(x) - f^\*$ (module docs).
     pub gap: f64,
     pub report: SplittingReport,
 }
@@ -1196,8 +1196,8 @@ fn shares(
 
 /// The multipliers that make $G$ smallest at `x`, over the pairs at their limit: $G$ is
 /// convex and piecewise linear in $y$, so this is a linear program,
-/// $$\min_{y^\pm,t\ge0}\ \sum_k t_k + \sum_{\text{pairs}}\big((\delta - (Dx)_k)y^+_k +
-///   (\delta + (Dx)_k)y^-_k\big),\quad t_k\ge(u_k - \ell)C_k,\ t_k\ge-(h - u_k)C_k,$$
+/// $$\min_{y^\pm,t\ge0}\ \sum_k t_k + \sum_{\text{pairs}}\big((\delta - (Dx)\_k)y^+\_k +
+///   (\delta + (Dx)\_k)y^-\_k\big),\quad t_k\ge(u_k - \ell)C_k,\ t_k\ge-(h - u_k)C_k,$$
 /// over the groups $k$ the pairs touch ($C_k$ affine in $y = y^+ - y^-$). `None` when
 /// clarabel does not solve it (the flows' multipliers stand).
 fn best_multipliers(

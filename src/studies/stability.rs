@@ -7,7 +7,7 @@
 //! The reference is the exact optimum of the dense methods' own truncated problem: the
 //! spectral solve ([`crate::problem::spectral`]) of the same modal block (same $M$, same target
 //! coefficients), so the excess error and the amplitude deviation
-//! $\|a - a_{\text{ref}}\|/\|a_{\text{ref}}\|$ measure the solver alone. The `spectral` row
+//! $\\|a - a_{\text{ref}}\\|/\\|a_{\text{ref}}\\|$ measure the solver alone. The `spectral` row
 //! itself is the default design, with its own (larger) automatic mode count and its error
 //! evaluated over all of its modes; its excess against the reference is reported but not
 //! counted as a failure, since the dense route's far-block error leaves out the design's
@@ -91,7 +91,7 @@ pub struct StabilityRow {
     pub best_rel_l2_error: f64,
     /// rel_l2_error / best - 1.
     pub excess_error: f64,
-    /// $\|a - a_{\text{ref}}\|/\|a_{\text{ref}}\|$ against the reference amplitudes (NaN
+    /// $\\|a - a_{\text{ref}}\\|/\\|a_{\text{ref}}\\|$ against the reference amplitudes (NaN
     /// without a reference or a design).
     pub amplitude_deviation: f64,
     pub amplitude_norm: f64,

@@ -1,19 +1,19 @@
 //! Desired deformations and their exact sine coefficients.
 //!
 //! An image covers the whole membrane: pixel column $j$ spans
-//! $x\in[j\,\Delta x, (j+1)\Delta x]$ left to right and pixel row $r$ (from the top) spans
+//! $x\in[j\\,\Delta x, (j+1)\Delta x]$ left to right and pixel row $r$ (from the top) spans
 //! $y\in[l_y - (r+1)\Delta y, l_y - r\Delta y]$. A pixel's value is $1 - Y$ with $Y$ its
-//! luminance in $[0,1]$ (Rec. 709 weights, alpha composited onto white), so black is 1.
+//! luminance in $[0, 1]$ (Rec. 709 weights, alpha composited onto white), so black is 1.
 //! Taken as piecewise constant, the image has the exact coefficients
-//! $$t_{mn} = \frac{4}{l_x l_y}\sum_{r,j} v_{rj}\,S^x_j(m)\,S^y_r(n),\qquad
-//!   S^x_j(m) = \int_{x_j}^{x_{j+1}}\sin(k_x x)\,dx = \frac{\cos k_x x_j - \cos k_x x_{j+1}}{k_x},$$
+//! $$t_{mn} = \frac{4}{l_x l_y}\sum_{r,j} v_{rj}\\,S^x_j(m)\\,S^y_r(n),\qquad
+//!   S^x_j(m) = \int_{x_j}^{x_{j+1}}\sin(k_x x)\\,dx = \frac{\cos k_x x_j - \cos k_x x_{j+1}}{k_x},$$
 //! a product $S^{x\top} V S^y$ of three small matrices, and the exact norm
-//! $\|t\|^2 = \Delta x\,\Delta y \sum v_{rj}^2$.
+//! $\\|t\\|^2 = \Delta x\\,\Delta y \sum v_{rj}^2$.
 //!
 //! The paper's analytic bump (eq. 5.4), $t = (2/\pi)^{12} x^3(\pi-x)^3 y^3(\pi-y)^3$,
 //! generalised to $(2/l_x)^6(2/l_y)^6 x^3(l_x-x)^3 y^3(l_y-y)^3$, is separable; its 1-D sine
 //! integrals follow in closed form from repeated integration by parts,
-//! $\int_0^l P\sin(kx)\,dx = [P(0) - P(l)\cos kl]/k - k^{-2}\int_0^l P''\sin(kx)\,dx$.
+//! $\int_0^l P\sin(kx)\\,dx = [P(0) - P(l)\cos kl]/k - k^{-2}\int_0^l P''\sin(kx)\\,dx$.
 
 pub(crate) mod arrays;
 
@@ -300,14 +300,14 @@ impl Target {
 /// The exact sine coefficients of a target for *any* mode, each in $O(1)$ after one
 /// transform of the image.
 ///
-/// With $x_j = j\,l_x/W$ and $\cos a - \cos b = 2\sin\frac{a+b}{2}\sin\frac{b-a}{2}$,
-/// $$\sum_j v_j\int_{x_j}^{x_{j+1}}\sin(k_x x)\,dx = \frac{G(m)}{k_x},\qquad
+/// With $x_j = j\\,l_x/W$ and $\cos a - \cos b = 2\sin\frac{a+b}{2}\sin\frac{b-a}{2}$,
+/// $$\sum_j v_j\int_{x_j}^{x_{j+1}}\sin(k_x x)\\,dx = \frac{G(m)}{k_x},\qquad
 ///   G(m) = 2\sin\frac{\pi m}{2W}\sum_{j=0}^{W-1} v_j\sin\frac{\pi m(2j+1)}{2W},$$
 /// and $G$ is even and $2W$-periodic in $m$: $G(m) = G(\bar m)$ with
 /// $\bar m = m \bmod 2W$ folded onto $[0, W]$, $G(0) = 0$. The sums for $\bar m = 1..W$
 /// are one DST-II of each row. Doing the same along y (rows counted from the bottom) gives
 /// the table $T(\bar m, \bar n)$ from which
-/// $$t_{mn} = \frac{4}{l_xl_y}\,\frac{T(\bar m, \bar n)}{k_xk_y}$$
+/// $$t_{mn} = \frac{4}{l_xl_y}\\,\frac{T(\bar m, \bar n)}{k_xk_y}$$
 /// exactly, in $O(WH\log(WH))$ for the table and $O(1)$ per mode.
 pub(crate) struct CoefficientTable {
     membrane: Membrane,
@@ -339,7 +339,7 @@ enum ReaderKind<'a> {
         h: usize,
         /// $(\bar m, l_x/(m\pi))$ per $m$.
         xs: Vec<(usize, f64)>,
-        /// $\tfrac{4}{l_xl_y}\,l_y/\pi$.
+        /// $\tfrac{4}{l_xl_y}\\,l_y/\pi$.
         scale: f64,
     },
     Separable {
@@ -404,7 +404,7 @@ fn fold_even(m: usize, w: usize) -> usize {
 }
 
 /// $G(\bar m)$, $\bar m = 0..len$, of each row (`rows` rows of `len` values), into rows of
-/// `len + 1`: a DST-II per row scaled by $2\sin(\pi\bar m/2\,len)$.
+/// `len + 1`: a DST-II per row scaled by $2\sin(\pi\bar m/2\\,len)$.
 fn folded_sums(data: &[f64], len: usize, rows: usize) -> Vec<f64> {
     let mut buf = data.to_vec();
     crate::transform::rows(&mut buf, len, crate::transform::Kind::Dst2);
@@ -491,7 +491,7 @@ impl CoefficientTable {
     }
 }
 
-/// $\int_{\text{cell}}\sin(k x)\,dx$ for `cells` equal cells on $[0, l]$; with `top_first`
+/// $\int_{\text{cell}}\sin(k x)\\,dx$ for `cells` equal cells on $[0, l]$; with `top_first`
 /// the cell index runs from the top ($x = l$) down, as image rows do.
 ///
 /// $\cos k a - \cos k b = 2\sin(k\tfrac{a+b}{2})\sin(k\tfrac{h}{2})$, free of cancellation,
@@ -524,13 +524,13 @@ fn bump_1d(l: f64, x: f64) -> f64 {
     (2.0 / l).powi(6) * x.powi(3) * (l - x).powi(3)
 }
 
-/// $\int_0^l [(2/l)^6 x^3(l-x)^3]^2 dx = (2/l)^{12}\, l^{13}\,(6!)^2/13!$.
+/// $\int_0^l [(2/l)^6 x^3(l-x)^3]^2 dx = (2/l)^{12}\\, l^{13}\\,(6!)^2/13!$.
 fn bump_norm_sq_1d(l: f64) -> f64 {
     let beta = 518_400.0 / 6_227_020_800.0; // (6!)^2 / 13!
     (2.0 / l).powi(12) * l.powi(13) * beta
 }
 
-/// $\int_0^l (2/l)^6 x^3(l-x)^3 \sin(m\pi x/l)\,dx$ in closed form.
+/// $\int_0^l (2/l)^6 x^3(l-x)^3 \sin(m\pi x/l)\\,dx$ in closed form.
 fn bump_sine_integral(l: f64, m: usize) -> f64 {
     // P(x) = x^3 (l - x)^3 = l^3 x^3 - 3 l^2 x^4 + 3 l x^5 - x^6, as coefficients c[i] x^i.
     let mut p = vec![0.0, 0.0, 0.0, l.powi(3), -3.0 * l * l, 3.0 * l, -1.0];
