@@ -22,7 +22,7 @@ use faer::Mat;
 use std::f64::consts::PI;
 
 use crate::model::patches::PatchGrid;
-use crate::problem::spectral::{analyse, col_norm, synthesise, Sums};
+use crate::problem::spectral::{analyse, class_norms, synthesise, Sums};
 
 /// $E(a) = \tfrac12a^\top Pa + q^\top a + 1$ of the module docs, for amplitudes scaled by
 /// `scale` ($a = \kappa x$: the operator acts on $x$).
@@ -46,29 +46,16 @@ impl SpectralQuadratic {
     /// The operator of the class sums `sums` with Parseval weight `w` and $c = \\|t\\|^2$, in
     /// the unknowns $x = a/\kappa$.
     pub fn new(grid: &PatchGrid, sums: &Sums, w: f64, c: f64, kappa: f64) -> SpectralQuadratic {
-        let (dx, dy) = (grid.nx, grid.ny);
+        let dx = grid.nx;
         let f = 2.0 * w / c;
-        let h: Vec<f64> = sums
-            .denom
-            .iter()
-            .enumerate()
-            .map(|(i, k)| {
-                if i % dx == 0 {
-                    0.0
-                } else {
-                    f * k * kappa * kappa
-                }
-            })
-            .collect();
+        let h = sums.denom_scaled(dx, f * kappa * kappa);
         let g: Vec<f64> = sums
             .numer
             .iter()
             .enumerate()
             .map(|(i, n)| if i % dx == 0 { 0.0 } else { f * n * kappa })
             .collect();
-        let cs: Vec<f64> = (0..dx * dy)
-            .map(|i| col_norm(i % dx, dx, i / dx + 1, dy))
-            .collect();
+        let cs = class_norms(grid);
         let q: Vec<f64> = adjoint(grid, &g, &cs).iter().map(|v| -v).collect();
         let mu = h.iter().zip(&cs).map(|(a, b)| a * b).collect();
         let cs_sqrt = cs.iter().map(|v| v.sqrt()).collect();

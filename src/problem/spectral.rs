@@ -125,6 +125,14 @@ pub(crate) fn col_norm(j: usize, dx: usize, l: usize, dy: usize) -> f64 {
     col_norm_x(j, dx) * col_norm_y(l, dy)
 }
 
+/// $c_js_l$ of every class, at `(l - 1) D_x + j` ([`col_norm`]).
+pub(crate) fn class_norms(grid: &PatchGrid) -> Vec<f64> {
+    let (dx, dy) = (grid.nx, grid.ny);
+    (0..dx * dy)
+        .map(|i| col_norm(i % dx, dx, i / dx + 1, dy))
+        .collect()
+}
+
 /// The inverse of [`analyse`]: $a = C\operatorname{diag}(1/c)\\,\hat a\\,\operatorname{diag}(1/s)\\,S^\top$.
 pub(crate) fn synthesise(grid: &PatchGrid, ahat: &[f64]) -> Vec<f64> {
     let (dx, dy) = (grid.nx, grid.ny);
@@ -215,6 +223,15 @@ pub(crate) struct Sums {
 }
 
 impl Sums {
+    /// `scale` $K_{jl}$ of every class, 0 on the gauge classes ($j = 0$).
+    pub(crate) fn denom_scaled(&self, dx: usize, scale: f64) -> Vec<f64> {
+        self.denom
+            .iter()
+            .enumerate()
+            .map(|(i, k)| if i % dx == 0 { 0.0 } else { scale * k })
+            .collect()
+    }
+
     /// Adds another block's sums (same modes and classes).
     fn add(&mut self, other: &Sums) {
         for (a, b) in self.numer.iter_mut().zip(&other.numer) {

@@ -64,7 +64,7 @@ use serde::Serialize;
 use crate::error::{invalid, Error, Result};
 use crate::model::basis::Membrane;
 use crate::model::patches::PatchGrid;
-use crate::problem::spectral::{analyse, col_norm, synthesise, SpectralProblem};
+use crate::problem::spectral::{analyse, class_norms, col_norm, synthesise, SpectralProblem};
 use crate::target::{CoefficientTable, Target};
 use crate::transform::{rows, Kind};
 
@@ -455,20 +455,9 @@ impl NodeWeight {
 
 /// $\tfrac{l_xl_y}{4}K_{jl}c_js_l$ over the modes of `problem`, 0 in the gauge.
 fn eigenvalues(problem: &SpectralProblem, parseval: f64) -> Vec<f64> {
-    let (dx, dy) = (problem.grid.nx, problem.grid.ny);
-    problem
-        .sums
-        .denom
-        .iter()
-        .enumerate()
-        .map(|(i, k)| {
-            if i % dx == 0 {
-                0.0
-            } else {
-                parseval * k * col_norm(i % dx, dx, i / dx + 1, dy)
-            }
-        })
-        .collect()
+    let h = problem.sums.denom_scaled(problem.grid.nx, parseval);
+    let cs = class_norms(&problem.grid);
+    h.iter().zip(&cs).map(|(a, b)| a * b).collect()
 }
 
 /// When a conjugate-gradient solve stops.
@@ -567,10 +556,7 @@ impl<'p, 'a> WeightedObjective<'p, 'a> {
             problem.gather_column(n, &col, &mut gathered);
         }
         problem.gather_gauge(&mut gathered);
-        let (dx, dy) = (grid.nx, grid.ny);
-        let cs: Vec<f64> = (0..dx * dy)
-            .map(|i| col_norm(i % dx, dx, i / dx + 1, dy))
-            .collect();
+        let cs = class_norms(&grid);
         let bhat: Vec<f64> = gathered.iter().zip(&cs).map(|(v, s)| wp * v * s).collect();
         let b = synthesise(&grid, &bhat); // Phi^T v = synthesise(cs v)
         let h1 = eigenvalues(problem, wp);
