@@ -73,8 +73,8 @@ pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution
 pub use error::{tidy_numbers, Error, Result};
 pub use huge_pages::HugePages;
 pub use io::output::{
-    write_axisym, write_design, write_files, write_forward, write_scene_design, write_sequence,
-    write_series, write_stability, write_sweep, write_sweep_part,
+    report_json, write_axisym, write_design, write_files, write_forward, write_scene_design,
+    write_sequence, write_series, write_stability, write_sweep, write_sweep_part,
 };
 pub use io::readback::{read_amplitudes, SavedDesign};
 pub use model::basis::{Membrane, ModalBasis};

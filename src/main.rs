@@ -58,7 +58,7 @@ macro_rules! summary {
 /// The report on stdout with --json.
 fn emit_json(report: &impl serde::Serialize) -> Result<()> {
     if stdout_mode().json {
-        println!("{}", serde_json::to_string_pretty(report)?);
+        println!("{}", eoshape::report_json(report)?);
     }
     Ok(())
 }

@@ -65,7 +65,7 @@ fn err(e: eoshape::Error) -> PyErr {
 }
 
 fn report_json(r: &impl serde::Serialize) -> PyResult<String> {
-    serde_json::to_string(r).map_err(|e| EoshapeError::new_err(format!("report: {e}")))
+    eoshape::report_json(r).map_err(err)
 }
 
 /// Row-major values, row 0 at y = 0, as a (rows, cols) array.
