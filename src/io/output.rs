@@ -803,7 +803,7 @@ mod tests {
         let huge = format!("the field {} V/m is beyond the gap", 1e300);
         assert!(huge.len() > 300);
         let report = serde_json::json!({
-            "rel_l2_error": 0.1234567890123456789,
+            "rel_l2_error": 0.123_456_789_012_345_67,
             "title": huge,
             "warnings": [huge, "short 2.5"],
             "inner": {"warnings": [format!("{}", 5e-324)]},
