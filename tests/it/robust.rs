@@ -393,3 +393,87 @@ fn huge_and_tiny_numbers_print_short_in_errors() {
     assert!(err.len() < 200, "{err}");
     assert!(!out.exists());
 }
+
+/// Every file below `dir` with its bytes, by relative path.
+fn snapshot(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .expect("read dir")
+        .map(|e| {
+            let p = e.expect("entry").path();
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            (name, std::fs::read(&p).expect("read file"))
+        })
+        .collect();
+    files.sort();
+    files
+}
+
+/// A file-size limit mid-write (the shell's `ulimit -f`; a full quota fails the same way):
+/// one line and a non-zero exit, the earlier result in that place whole and unchanged, and
+/// nothing new beside it (no half folder, no staging directory).
+#[cfg(target_os = "linux")]
+#[test]
+fn a_write_cut_off_by_a_file_size_limit_leaves_the_old_result_and_nothing_new() {
+    use std::os::unix::process::CommandExt;
+    let parent = crate::cli::scratch("fsize");
+    std::fs::create_dir_all(&parent).expect("scratch");
+    let out = parent.join("result");
+    let out_s = out.to_str().unwrap();
+    let first = eoshape(&[
+        "design",
+        "bump",
+        "--resolution",
+        "8",
+        "--out",
+        out_s,
+        "--quiet",
+    ]);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let before = snapshot(&out);
+    assert!(
+        before.iter().any(|(_, b)| b.len() > 64 * 1024),
+        "a file must pass the limit"
+    );
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_eoshape"));
+    cmd.args([
+        "design",
+        "bump",
+        "--resolution",
+        "32",
+        "--out",
+        out_s,
+        "--quiet",
+    ]);
+    // SAFETY: between fork and exec only async-signal-safe calls (signal, setrlimit)
+    unsafe {
+        cmd.pre_exec(|| {
+            // past the limit write(2) fails with EFBIG instead of SIGXFSZ killing the run
+            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            let lim = libc::rlimit {
+                rlim_cur: 64 * 1024,
+                rlim_max: 64 * 1024,
+            };
+            if libc::setrlimit(libc::RLIMIT_FSIZE, &lim) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let o = cmd.output().expect("run eoshape");
+    one_line_error(&o, "File too large");
+    assert_eq!(snapshot(&out), before, "the earlier result changed");
+    let names: Vec<String> = std::fs::read_dir(&parent)
+        .expect("read parent")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(
+        names,
+        vec!["result".to_string()],
+        "left beside the result: {names:?}"
+    );
+    let _ = std::fs::remove_dir_all(&parent);
+}
