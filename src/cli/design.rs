@@ -1,0 +1,441 @@
+//! `eoshape design`.
+
+use crate::*;
+
+/// The flags of `eoshape design`.
+#[derive(clap::Args)]
+pub(crate) struct DesignArgs {
+    /// Image path, or `bump` for the paper's analytic target (eq. 5.4); overrides the
+    /// scene's target when `--scene` is given.
+    target: Option<String>,
+    /// A device description (TOML, SI units): design zeta potentials or fields within
+    /// the hardware's bounds.
+    #[arg(long)]
+    pub(crate) scene: Option<PathBuf>,
+    /// D: patches per side (D x D grid); 28 unless a scene says otherwise.
+    #[arg(long)]
+    resolution: Option<usize>,
+    /// Modes per direction, or `auto` to converge the Gram matrix and right side.
+    #[arg(long, default_value = "auto")]
+    modes: String,
+    /// Bending-to-stretching ratio lambda.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    lambda: f64,
+    /// Dimensionless time since switch-on (steady state when absent).
+    #[arg(long, allow_negative_numbers = true)]
+    time: Option<f64>,
+    /// spectral (exact decoupling on the uniform grid, the default), normal,
+    /// eig-threshold (the paper's route), gauge (exact gauge removal), orthogonal (QR of
+    /// the gauge-free responses) or tikhonov (ridge).
+    #[arg(long, default_value = "spectral")]
+    method: String,
+    /// Ridge weight for `--method tikhonov` (chosen from the L-curve when absent).
+    #[arg(long)]
+    ridge: Option<f64>,
+    #[command(flatten)]
+    read: ReadArgs,
+    /// Relative tolerance of `--modes auto`.
+    #[arg(long, default_value_t = 1e-6)]
+    tolerance: f64,
+    /// Output folder (for a scene, `out/<scene name>-scene` when absent).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// With `--scene`: hand clarabel the full QP (no active-set reduction, no splitting).
+    #[arg(long)]
+    full_qp: bool,
+    /// With `--scene`: which routes may answer the bounded design (`auto`: the dense ones
+    /// at small sizes, the splitting route where it is faster or the only one that fits).
+    #[arg(long, value_parser = ["auto", "dense", "splitting"], requires = "scene", conflicts_with = "full_qp")]
+    qp_route: Option<String>,
+    /// With `--scene`: wall-clock seconds the splitting route may take [default: 600].
+    #[arg(long, requires = "scene", allow_negative_numbers = true)]
+    time_budget: Option<f64>,
+    #[command(flatten)]
+    in_time: TimeDesign,
+    #[command(flatten)]
+    limits: Box<LimitArgs>,
+}
+
+pub(crate) fn scene(a: DesignArgs, scene_path: PathBuf) -> Result<ExitCode> {
+    let DesignArgs {
+        target,
+        resolution,
+        read,
+        out,
+        full_qp,
+        qp_route,
+        time_budget,
+        in_time,
+        limits,
+        ..
+    } = a;
+    if !limits.constraints()?.is_empty() || limits.weight.is_some() {
+        anyhow::bail!(
+            "--amplitude-*, --neighbour-*, --budget-*, --stuck, --tie and --weight belong to a dimensionless design; a scene's limits go in its [actuation] table and its weight in [target]"
+        );
+    }
+    if in_time.any() {
+        anyhow::bail!(
+            "a design in time (--frames, --velocity, --frame-*, --periodic) is dimensionless for now: drop --scene"
+        );
+    }
+    let mut scene = Scene::from_path(&scene_path)?;
+    if let Some(d) = resolution {
+        scene.actuation.resolution = ResolutionSpec::Square(d);
+    }
+    if let Some(t) = target {
+        scene.target.image = if t == "bump" {
+            t
+        } else {
+            std::path::absolute(&t)?.display().to_string()
+        };
+        scene.target.invert = read.invert;
+        scene.target.flip_y = read.flip_y;
+    }
+    scene.validate()?;
+    let target = scene.open_target()?;
+    let out = out.unwrap_or_else(|| {
+        let stem = scene_path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "scene".into());
+        PathBuf::from("out").join(format!("{stem}-scene"))
+    });
+    let qp = eoshape::BoundedSettings {
+        active_set: !full_qp,
+        route: match (full_qp, qp_route.as_deref()) {
+            (true, _) => eoshape::RouteChoice::Dense,
+            (false, Some(r)) => r.parse()?,
+            (false, None) => eoshape::RouteChoice::Auto,
+        },
+        time_budget_s: time_budget.unwrap_or(eoshape::BoundedSettings::default().time_budget_s),
+        ..Default::default()
+    };
+    let mut d = eoshape::design_scene_with(&scene, &target, &qp)?;
+    let (tp, wp) = (scene.target_path(), scene.weight_path());
+    let mut inputs: Vec<(&str, &std::path::Path)> = vec![("scene", &scene_path)];
+    inputs.extend(tp.as_deref().map(|p| ("target", p)));
+    inputs.extend(wp.as_deref().map(|p| ("weight", p)));
+    d.report.provenance = provenance(&inputs)?;
+    eoshape::write_scene_design(&out, &d)?;
+    emit_json(&d.report)?;
+    for w in &d.report.warnings {
+        eprintln!("warning: {}", eoshape::tidy_numbers(w));
+    }
+    let r = &d.report;
+    let unit = match d.hardware {
+        Hardware::Field => "V/m",
+        Hardware::Zeta => "V",
+    };
+    summary!(
+        "bounded rel_l2_error = {:.4e} (unbounded {:.4e}), {} of {} patches at a bound, {} in [{:.4e}, {:.4e}] {unit}, deformation in [{:.4e}, {:.4e}] m, {:?} route {:?} in {} iterations on {} unknowns -> {}",
+        r.rel_l2_error,
+        r.unbounded_rel_l2_error,
+        r.bounds_active,
+        r.patches,
+        d.per_patch_file(),
+        r.per_patch_min,
+        r.per_patch_max,
+        r.deformation_min,
+        r.deformation_max,
+        r.solver.route,
+        r.solver.status,
+        r.solver.iterations,
+        r.solver.unknowns,
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
+    let DesignArgs {
+        target,
+        resolution,
+        modes,
+        lambda,
+        time,
+        method,
+        ridge,
+        read,
+        tolerance,
+        out,
+        full_qp,
+        qp_route: _,
+        time_budget: _,
+        in_time,
+        limits,
+        ..
+    } = a;
+    let constraints = limits.constraints()?;
+    if in_time.starts() {
+        if !constraints.is_empty() || limits.weight.is_some() {
+            anyhow::bail!("a design in time takes no hardware limits or weight yet: drop --amplitude-*, --neighbour-*, --budget-*, --stuck, --tie and --weight");
+        }
+        let seq = SequenceArgs {
+            target,
+            resolution,
+            modes,
+            lambda,
+            time,
+            method,
+            ridge,
+            read,
+            tolerance,
+            out,
+            full_qp,
+            in_time,
+        };
+        return sequence(seq);
+    }
+    if in_time.any() {
+        anyhow::bail!(
+            "--frame-count, --frame-interval, --frame-times, --frame-weights and --periodic belong to a design in time: give --frames or --velocity"
+        );
+    }
+    if full_qp {
+        anyhow::bail!("--full-qp applies to a bounded design: give a --scene");
+    }
+    let target =
+        target.ok_or_else(|| anyhow::anyhow!("give a TARGET (an image or `bump`) or a --scene"))?;
+    let out = out.ok_or_else(|| anyhow::anyhow!("--out DIR is required"))?;
+    let resolution = resolution.unwrap_or(28);
+    let mut modes: Modes = modes.parse()?;
+    if let Modes::Auto { tolerance: t } = &mut modes {
+        *t = tolerance;
+    }
+    let settings = DesignSettings {
+        grid: PatchGrid::square(resolution),
+        modes,
+        lambda,
+        time,
+        method: method.parse::<Method>()?,
+        ridge,
+        constraints,
+        weight: limits
+            .weight
+            .as_deref()
+            .map(|p| eoshape::Weight::open(&p.to_string_lossy()))
+            .transpose()?,
+        ..DesignSettings::default()
+    };
+    settings.validate()?;
+    let target_path = PathBuf::from(&target);
+    let target = Target::open(&target, read.options())?;
+    let mut d = eoshape::design(&target, &settings)?;
+    let mut inputs: Vec<(&str, &std::path::Path)> = vec![("target", &target_path)];
+    inputs.extend(limits.weight.as_deref().map(|p| ("weight", p)));
+    d.report.provenance = provenance(&inputs)?;
+    eoshape::write_design(&out, &d, &target)?;
+    emit_json(&d.report)?;
+    for w in &d.report.warnings {
+        eprintln!("warning: {}", eoshape::tidy_numbers(w));
+    }
+    let r = &d.report;
+    summary!(
+        "D = {}, M = {}, rel_l2_error = {:.6e}, max = {:.6}, min = {:.6}, amplitudes in [{:.4e}, {:.4e}], {:.1} ms -> {}",
+        resolution,
+        r.modes,
+        r.rel_l2_error,
+        r.max,
+        r.min,
+        r.amplitude_min,
+        r.amplitude_max,
+        r.timings_ms.total,
+        out.display()
+    );
+    if let Some(w) = &r.weighted {
+        let how = match (w.iterations, w.relative_residual) {
+            (Some(i), Some(res)) => {
+                format!("{i} CG iterations to a relative residual of {res:.1e}")
+            }
+            _ => "by the constrained route".to_string(),
+        };
+        summary!(
+            "weighted: weighted_rel_l2_error = {:.6e} (the unweighted design's {:.6e}), {how}",
+            w.weighted_rel_l2_error,
+            w.unweighted_design_weighted_error,
+        );
+    }
+    if let Some(c) = &r.constraints {
+        let a = &c.active;
+        summary!(
+            "constrained ({:?} route, {:?}): unconstrained rel_l2_error = {:.6e}; at a bound {} lower / {} upper, {} neighbour pairs at the limit, budget_l1 {}, budget_l2 {}, {} stuck, {} tied groups; gap {:.1e}, max violation {:.1e}",
+            c.route,
+            c.status,
+            r.unconstrained_rel_l2_error.unwrap_or(f64::NAN),
+            a.lower,
+            a.upper,
+            a.neighbour,
+            if a.budget_l1 { "active" } else { "slack" },
+            if a.budget_l2 { "active" } else { "slack" },
+            a.stuck,
+            a.tied_groups,
+            c.optimality_gap,
+            c.max_violation
+        );
+    }
+    if r.failed {
+        return Ok(ExitCode::from(2));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The flags of a design in time.
+struct SequenceArgs {
+    target: Option<String>,
+    resolution: Option<usize>,
+    modes: String,
+    lambda: f64,
+    time: Option<f64>,
+    method: String,
+    ridge: Option<f64>,
+    read: ReadArgs,
+    tolerance: f64,
+    out: Option<PathBuf>,
+    full_qp: bool,
+    in_time: TimeDesign,
+}
+
+/// `design --frames` / `--velocity`: the drive of a sequence of shapes.
+fn sequence(a: SequenceArgs) -> Result<ExitCode> {
+    if a.time.is_some() {
+        anyhow::bail!(
+            "--time does not apply to a design in time: give --frame-times or --frame-interval"
+        );
+    }
+    if a.method != "spectral" || a.ridge.is_some() || a.full_qp {
+        anyhow::bail!("a design in time is spectral: --method, --ridge and --full-qp do not apply");
+    }
+    let out = a
+        .out
+        .ok_or_else(|| anyhow::anyhow!("--out DIR is required"))?;
+    let input_paths: Vec<PathBuf>;
+    let (targets_in, moving) = match (&a.in_time.frames, &a.in_time.velocity) {
+        (Some(_), Some(_)) => anyhow::bail!("give --frames or --velocity, not both"),
+        (Some(list), None) => {
+            if a.target.is_some() || a.in_time.frame_count.is_some() {
+                anyhow::bail!(
+                    "with --frames the targets are the frames: drop TARGET and --frame-count"
+                );
+            }
+            let p = std::path::Path::new(list);
+            let paths: Vec<PathBuf> = if p.is_dir() {
+                let mut v: Vec<PathBuf> = std::fs::read_dir(p)
+                    .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", p.display()))?
+                    .filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|x| {
+                        x.extension().is_some_and(|e| {
+                            e.eq_ignore_ascii_case("png") || e.eq_ignore_ascii_case("npy")
+                        })
+                    })
+                    .collect();
+                v.sort();
+                if v.is_empty() {
+                    anyhow::bail!("{} holds no PNG or NPY frames", p.display());
+                }
+                v
+            } else {
+                list.split(',').map(|s| PathBuf::from(s.trim())).collect()
+            };
+            let targets = paths
+                .iter()
+                .map(|p| Target::open(&p.to_string_lossy(), a.read.options()))
+                .collect::<eoshape::Result<Vec<_>>>()?;
+            input_paths = paths;
+            (targets, None)
+        }
+        (None, Some(v)) => {
+            let t = a
+                .target
+                .as_deref()
+                .ok_or_else(|| anyhow::anyhow!("--velocity moves TARGET: give one"))?;
+            let vel = eoshape::parse_numbers(v, "velocity")?;
+            let [vx, vy] = vel[..] else {
+                anyhow::bail!("--velocity takes two numbers vx,vy");
+            };
+            input_paths = vec![PathBuf::from(t)];
+            (vec![Target::open(t, a.read.options())?], Some((vx, vy)))
+        }
+        (None, None) => anyhow::bail!("give --frames or --velocity"),
+    };
+    let count = match (moving, a.in_time.frame_count) {
+        (Some(_), Some(k)) => k,
+        (Some(_), None) => a
+            .in_time
+            .frame_times
+            .as_deref()
+            .map(|s| s.split(',').count())
+            .ok_or_else(|| {
+                anyhow::anyhow!("a moving target needs --frame-count (or --frame-times)")
+            })?,
+        (None, _) => targets_in.len(),
+    };
+    let frame_times = match (a.in_time.frame_interval, &a.in_time.frame_times) {
+        (Some(_), Some(_)) => anyhow::bail!("give --frame-interval or --frame-times, not both"),
+        (Some(dt), None) => {
+            if !(dt.is_finite() && dt > 0.0) {
+                anyhow::bail!("--frame-interval must be finite and positive (got {dt})");
+            }
+            (1..=count).map(|k| k as f64 * dt).collect()
+        }
+        (None, Some(s)) => eoshape::parse_numbers(s, "frame times")?,
+        (None, None) => anyhow::bail!("give --frame-interval or --frame-times"),
+    };
+    if frame_times.len() != count {
+        anyhow::bail!("{} frame times for {count} frames", frame_times.len());
+    }
+    let mut modes: Modes = a.modes.parse()?;
+    if let Modes::Auto { tolerance: t } = &mut modes {
+        *t = a.tolerance;
+    }
+    let settings = eoshape::SequenceSettings {
+        grid: PatchGrid::square(a.resolution.unwrap_or(28)),
+        modes,
+        lambda: a.lambda,
+        frame_times,
+        weights: a
+            .in_time
+            .frame_weights
+            .as_deref()
+            .map(|w| eoshape::parse_numbers(w, "frame weights"))
+            .transpose()?,
+        periodic: a.in_time.periodic,
+        ..eoshape::SequenceSettings::default()
+    };
+    settings.validate()?;
+    let targets = match moving {
+        Some(v) => eoshape::travelling_targets(
+            &targets_in[0],
+            &settings.membrane,
+            v,
+            &settings.frame_times,
+        )?,
+        None => targets_in,
+    };
+    let mut d = eoshape::design_sequence(&targets, &settings)?;
+    let inputs: Vec<(&str, &std::path::Path)> = input_paths
+        .iter()
+        .map(|p| ("target", p.as_path()))
+        .collect();
+    d.report.provenance = provenance(&inputs)?;
+    eoshape::write_sequence(&out, &d, &targets)?;
+    emit_json(&d.report)?;
+    for w in &d.report.warnings {
+        eprintln!("warning: {}", eoshape::tidy_numbers(w));
+    }
+    let r = &d.report;
+    summary!(
+        "D = {}, K = {} frames{}, M = {}, rel_l2_error = {:.6e} (static floor {:.6e}), drive in [{:.4e}, {:.4e}], {:.1} ms -> {}",
+        settings.grid.nx,
+        r.frames,
+        if r.periodic { " (periodic)" } else { "" },
+        r.modes,
+        r.rel_l2_error,
+        r.static_rel_l2_error,
+        r.amplitude_min,
+        r.amplitude_max,
+        r.timings_ms.total,
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,180 @@
+//! `eoshape forward`.
+
+use crate::*;
+
+/// The flags of `eoshape forward`.
+#[derive(clap::Args)]
+pub(crate) struct ForwardArgs {
+    /// JSON: {"patches": [{"cx", "cy", "half_width", and "amplitude", "drive": {"times",
+    /// "values"} or "sine": {"amplitude", "omega", "phase"}}, ...]}.
+    patches: Option<PathBuf>,
+    /// A grid drive instead of PATCHES.json: drive.csv (time, then the patch values in
+    /// amplitudes.csv order, one row per breakpoint).
+    #[arg(long)]
+    drive: Option<PathBuf>,
+    /// A design's output folder: its amplitudes with the lambda, time, membrane, modes
+    /// and render grid of its report.json (a flag given overrides each).
+    #[arg(long)]
+    design: Option<PathBuf>,
+    /// Amplitudes of a uniform grid: amplitudes.npy (row 0 at y = 0) or amplitudes.csv
+    /// (its first line the top row).
+    #[arg(long)]
+    amplitudes: Option<PathBuf>,
+    /// D of the --drive or --amplitudes grid (taken from the file's shape when absent).
+    #[arg(long)]
+    resolution: Option<usize>,
+    /// Bending ratio (0 unless a --design says otherwise).
+    #[arg(long, allow_negative_numbers = true)]
+    lambda: Option<f64>,
+    #[arg(long, allow_negative_numbers = true)]
+    time: Option<f64>,
+    /// Output times `t1,t2,...` or `start..end:step`: extremes against time, frames,
+    /// an animation and cross-sections.
+    #[arg(long)]
+    times: Option<String>,
+    /// Modes per direction (default: grid - 1).
+    #[arg(long)]
+    modes: Option<usize>,
+    /// Grid nodes per side (257 unless a --design says otherwise).
+    #[arg(long)]
+    grid: Option<usize>,
+    #[arg(long)]
+    out: PathBuf,
+}
+
+pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
+    let ForwardArgs {
+        patches,
+        drive,
+        design: design_dir,
+        amplitudes,
+        resolution,
+        lambda,
+        time,
+        times,
+        modes,
+        grid,
+        out,
+        ..
+    } = a;
+    let report_file = design_dir.as_ref().map(|d| d.join("report.json"));
+    let amplitude_file = design_dir
+        .as_deref()
+        .map(eoshape::SavedDesign::amplitudes_file)
+        .or_else(|| amplitudes.clone());
+    let mut inputs: Vec<(&str, &std::path::Path)> = Vec::new();
+    inputs.extend(patches.as_deref().map(|p| ("patches", p)));
+    inputs.extend(drive.as_deref().map(|p| ("drive", p)));
+    inputs.extend(report_file.as_deref().map(|p| ("design_report", p)));
+    inputs.extend(amplitude_file.as_deref().map(|p| ("amplitudes", p)));
+    let saved = match (&design_dir, &amplitudes) {
+        (Some(_), Some(_)) => {
+            anyhow::bail!("give --design DIR or --amplitudes FILE, not both")
+        }
+        (Some(dir), None) => Some(eoshape::SavedDesign::from_folder(dir)?),
+        (None, Some(file)) => {
+            let g = resolution.map(PatchGrid::square);
+            let (grid, amplitudes) = eoshape::read_amplitudes(&file.to_string_lossy(), g)?;
+            Some(eoshape::SavedDesign {
+                grid,
+                amplitudes,
+                settings: ForwardSettings::default(),
+            })
+        }
+        (None, None) => None,
+    };
+    // a saved design's settings, each overridden by a flag given
+    let base = saved
+        .as_ref()
+        .map(|s| s.settings.clone())
+        .unwrap_or_default();
+    let settings = ForwardSettings {
+        lambda: lambda.unwrap_or(base.lambda),
+        time: time.or(base.time),
+        modes: modes.or(base.modes),
+        grid: grid.unwrap_or(base.grid),
+        ..base
+    };
+    settings.validate()?;
+    let (set, grid_drive) = match (patches.clone(), drive.clone(), saved) {
+        (Some(p), None, None) => {
+            if resolution.is_some() {
+                anyhow::bail!(
+                    "--resolution applies to a --drive grid or --amplitudes, not to PATCHES.json"
+                );
+            }
+            (Some(PatchSet::from_path(&p)?), None)
+        }
+        (None, Some(d), None) => {
+            let text = std::fs::read_to_string(&d)
+                .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", d.display()))?;
+            let g = resolution.map(PatchGrid::square);
+            (None, Some(eoshape::DriveGrid::from_csv(&text, &d, g)?))
+        }
+        (None, None, Some(saved)) => {
+            if design_dir.is_some() && resolution.is_some() {
+                anyhow::bail!("--resolution is read from the design's report: drop it");
+            }
+            (None, Some(saved.drive()?))
+        }
+        (None, None, None) => {
+            anyhow::bail!("give PATCHES.json, --drive drive.csv, --design DIR or --amplitudes FILE")
+        }
+        _ => anyhow::bail!("give one of PATCHES.json, --drive, --design and --amplitudes"),
+    };
+    let act = match (&set, &grid_drive) {
+        (Some(s), _) => eoshape::Actuators::Patches(s),
+        (None, Some(g)) => eoshape::Actuators::Grid(g),
+        (None, None) => anyhow::bail!("nothing to drive"),
+    };
+    if let Some(times) = times {
+        if time.is_some() {
+            anyhow::bail!("give --time or --times, not both");
+        }
+        let times = eoshape::parse_times(&times)?;
+        let mut run = eoshape::forward_series(act, &settings, &times)?;
+        run.report.provenance = provenance(&inputs)?;
+        eoshape::write_series(&out, &run)?;
+        emit_json(&run.report)?;
+        for n in &run.report.notes {
+            eprintln!("note: {n}");
+        }
+        let r = &run.report;
+        let dmax = r
+            .rows
+            .iter()
+            .map(|x| x.d_max)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let dmin = r.rows.iter().map(|x| x.d_min).fold(f64::INFINITY, f64::min);
+        summary!(
+            "{} times in [{}, {}]: d in [{:.6e}, {:.6e}] (M = {}, grid {}); slowest mode settles in {:.3e}, a patch-sized feature in {:.3e} -> {}",
+            r.rows.len(),
+            times[0],
+            times[times.len() - 1],
+            dmin,
+            dmax,
+            r.modes,
+            r.grid,
+            r.time_scales.slowest,
+            r.time_scales.patch_scale,
+            out.display()
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    let mut run = eoshape::forward_driven(act, &settings)?;
+    run.report.provenance = provenance(&inputs)?;
+    eoshape::write_forward(&out, &run)?;
+    emit_json(&run.report)?;
+    let r = &run.report;
+    summary!(
+        "d in [{:.6e}, {:.6e}], p in [{:.6e}, {:.6e}] (M = {}, grid {}) -> {}",
+        r.d_min,
+        r.d_max,
+        r.p_min,
+        r.p_max,
+        r.modes,
+        r.grid,
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,72 @@
+//! `eoshape stability`.
+
+use crate::*;
+
+/// The flags of `eoshape stability`.
+#[derive(clap::Args)]
+pub(crate) struct StabilityArgs {
+    /// Image path or `bump` (the default).
+    target: Option<String>,
+    /// Resolutions: `4,6,8`, `4..48` or `4..48:4`.
+    #[arg(long, default_value = "4..48:4")]
+    resolutions: String,
+    /// Bending ratios, comma separated.
+    #[arg(long, default_value = "0,1e-3,1,10")]
+    lambda: String,
+    /// Methods, comma separated.
+    #[arg(
+        long,
+        default_value = "spectral,normal,eig-threshold,gauge,orthogonal,tikhonov"
+    )]
+    methods: String,
+    #[command(flatten)]
+    read: ReadArgs,
+    #[arg(long)]
+    out: PathBuf,
+}
+
+pub(crate) fn run(a: StabilityArgs) -> Result<ExitCode> {
+    let StabilityArgs {
+        target,
+        resolutions,
+        lambda,
+        methods,
+        read,
+        out,
+        ..
+    } = a;
+    let settings = StabilitySettings {
+        resolutions: eoshape::parse_resolutions(&resolutions)?,
+        lambdas: eoshape::parse_numbers(&lambda, "lambda")?,
+        methods: methods
+            .split(',')
+            .map(|s| s.trim().parse::<Method>())
+            .collect::<eoshape::Result<_>>()?,
+        ..StabilitySettings::default()
+    };
+    settings.validate()?;
+    let target = Target::open(target.as_deref().unwrap_or("bump"), read.options())?;
+    let progress = Progress::new(settings.resolutions.len() * settings.lambdas.len());
+    let study = eoshape::stability_with(&target, &settings, &|| progress.tick())?;
+    progress.finish();
+    eoshape::write_stability(&out, &study)?;
+    emit_json(&study.rows)?;
+    let failures = study.rows.iter().filter(|r| r.failed()).count();
+    summary!(
+        "{} runs, {failures} failures (breakdown, rank loss, residual or >1% excess error) -> {}",
+        study.rows.len(),
+        out.display()
+    );
+    for m in &settings.methods {
+        let fails: Vec<String> = study
+            .rows
+            .iter()
+            .filter(|r| r.method == m.name() && r.failed())
+            .map(|r| format!("D={} lambda={} ({})", r.resolution, r.lambda, r.status))
+            .collect();
+        if !fails.is_empty() {
+            summary!("  {}: fails at {}", m.name(), fails.join(", "));
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,130 @@
+//! `eoshape sweep`.
+
+use crate::*;
+
+/// The flags of `eoshape sweep`.
+#[derive(clap::Args)]
+pub(crate) struct SweepArgs {
+    /// Image path or `bump`.
+    target: String,
+    /// Resolutions: `4,6,8`, `2..32` or `2..32:2`.
+    #[arg(long)]
+    resolutions: String,
+    /// `auto` or a comma list of mode counts (`auto,64,128` mixes both).
+    #[arg(long, default_value = "auto")]
+    modes: String,
+    /// Bending ratios, comma separated.
+    #[arg(long, default_value = "0")]
+    lambda: String,
+    /// Methods, comma separated.
+    #[arg(long, default_value = "spectral")]
+    method: String,
+    /// Dimensionless time (steady state when absent).
+    #[arg(long)]
+    time: Option<f64>,
+    /// A scene: its lambda, membrane and time replace --lambda and --time.
+    #[arg(long)]
+    scene: Option<PathBuf>,
+    /// Relative tolerance of every `auto` modes setting.
+    #[arg(long, default_value_t = 1e-6)]
+    tolerance: f64,
+    /// Name the coarsest D whose error is at most this.
+    #[arg(long)]
+    max_error: Option<f64>,
+    #[command(flatten)]
+    read: ReadArgs,
+    /// Run only the I-th of N deterministic slices (`1/4` ... `4/4`) and write
+    /// OUT/sweep-part.json for `eoshape merge`; taken from SLURM_ARRAY_TASK_ID and
+    /// SLURM_ARRAY_TASK_COUNT inside a Slurm job array.
+    #[arg(long)]
+    shard: Option<String>,
+    #[arg(long)]
+    out: PathBuf,
+}
+
+pub(crate) fn run(a: SweepArgs) -> Result<ExitCode> {
+    let SweepArgs {
+        target,
+        resolutions,
+        modes,
+        lambda,
+        method,
+        time,
+        scene,
+        tolerance,
+        max_error,
+        read,
+        shard,
+        out,
+        ..
+    } = a;
+    check_max_error(max_error)?;
+    let mut settings = SweepSettings {
+        resolutions: eoshape::parse_resolutions(&resolutions)?,
+        modes: modes
+            .split(',')
+            .map(|s| {
+                s.trim().parse::<Modes>().map(|m| match m {
+                    Modes::Auto { .. } => Modes::Auto { tolerance },
+                    fixed => fixed,
+                })
+            })
+            .collect::<eoshape::Result<_>>()?,
+        lambdas: eoshape::parse_numbers(&lambda, "lambda")?,
+        methods: method
+            .split(',')
+            .map(|s| s.trim().parse::<Method>())
+            .collect::<eoshape::Result<_>>()?,
+        time,
+        ..SweepSettings::default()
+    };
+    if let Some(path) = scene {
+        let scene = Scene::from_path(&path)?;
+        scene.validate()?;
+        let sc = scene.scaling();
+        settings.lambdas = vec![sc.lambda];
+        settings.membrane = sc.membrane;
+        settings.time = scene.target.time.map(|t| t / sc.t_star);
+    }
+    settings.validate()?;
+    let target = Target::open(&target, read.options())?;
+    let started = std::time::Instant::now();
+    let shard = match shard {
+        Some(s) => Some(s.parse::<eoshape::Shard>()?),
+        None => eoshape::Shard::from_slurm(&|k| std::env::var(k).ok())?,
+    };
+    let jobs = settings.job_count();
+    let progress = Progress::new(shard.map_or(jobs, |s| s.share(jobs)));
+    let tick = || progress.tick();
+    if let Some(shard) = shard {
+        if max_error.is_some() {
+            anyhow::bail!("--max-error applies to the whole sweep: give it to `eoshape merge`");
+        }
+        let part = eoshape::sweep_shard(&target, &settings, shard, &tick)?;
+        progress.finish();
+        eoshape::write_sweep_part(&out, &part)?;
+        emit_json(&part)?;
+        summary!(
+            "shard {}/{}: {} of the sweep's {} runs in {:.2} s -> {}",
+            shard.index,
+            shard.count,
+            part.len(),
+            part.jobs,
+            started.elapsed().as_secs_f64(),
+            out.join("sweep-part.json").display()
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    let result = eoshape::sweep(&target, &settings, &tick)?;
+    progress.finish();
+    eoshape::write_sweep(&out, &result)?;
+    emit_json(&result.rows)?;
+    summary!(
+        "{} runs in {:.2} s -> {}",
+        result.rows.len(),
+        started.elapsed().as_secs_f64(),
+        out.display()
+    );
+    print_coarsest(&result, max_error);
+    Ok(ExitCode::SUCCESS)
+}
