@@ -102,7 +102,7 @@ pub use solvers::solve::Method;
 pub use solvers::splitting::SplittingReport;
 pub use studies::spec::{parse_numbers, parse_resolutions};
 pub use studies::stability::{
-    stability, stability_with, StabilityRow, StabilitySettings, StabilityStudy,
+    stability, stability_with, StabilityRow, StabilitySettings, StabilityStatus, StabilityStudy,
 };
 pub use studies::sweep::{
     merge_parts, sweep, sweep_shard, Shard, Sweep, SweepPart, SweepRow, SweepSettings,

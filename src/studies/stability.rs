@@ -98,14 +98,44 @@ pub struct StabilityRow {
     pub condition_estimate: f64,
     pub residual_check: f64,
     pub time_ms: f64,
-    /// `ok`, `breakdown`, `rank loss`, `residual`, `excess error` or `error: ...`.
-    pub status: String,
+    pub status: StabilityStatus,
+}
+
+/// How a method fared at one point of the study.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StabilityStatus {
+    /// Within its error of the best method, full rank, residual sound.
+    Ok,
+    /// The method reported a breakdown (no usable answer).
+    Breakdown,
+    /// Fewer gauge-free directions than the grid has.
+    RankLoss,
+    /// The residual check says accuracy was lost.
+    Residual,
+    /// More error than the best method by more than the study's tolerance.
+    ExcessError,
+    /// The design failed with this error.
+    Error(String),
+}
+
+impl std::fmt::Display for StabilityStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StabilityStatus::Ok => f.write_str("ok"),
+            StabilityStatus::Breakdown => f.write_str("breakdown"),
+            StabilityStatus::RankLoss => f.write_str("rank loss"),
+            StabilityStatus::Residual => f.write_str("residual"),
+            StabilityStatus::ExcessError => f.write_str("excess error"),
+            StabilityStatus::Error(e) => write!(f, "error: {e}"),
+        }
+    }
 }
 
 impl StabilityRow {
     /// True when the method failed at this point.
     pub fn failed(&self) -> bool {
-        self.status != "ok"
+        self.status != StabilityStatus::Ok
     }
 }
 
@@ -149,7 +179,9 @@ pub fn stability_with(
             let best = reference.as_ref().map_or_else(
                 || {
                     rows.iter()
-                        .filter(|r| r.status != "breakdown" && r.rel_l2_error.is_finite())
+                        .filter(|r| {
+                            r.status != StabilityStatus::Breakdown && r.rel_l2_error.is_finite()
+                        })
                         .map(|r| r.rel_l2_error)
                         .fold(f64::INFINITY, f64::min)
                 },
@@ -175,11 +207,11 @@ pub fn stability_with(
                 // the reference is the dense route's far-block figure, which leaves out the
                 // design's aliased deformation (optimistic by up to ~9 % for the smooth bump),
                 // so the spectral row's excess is reported, not judged
-                if r.status == "ok"
+                if r.status == StabilityStatus::Ok
                     && r.method != Method::Spectral.name()
                     && r.excess_error > settings.excess_threshold
                 {
-                    r.status = "excess error".into();
+                    r.status = StabilityStatus::ExcessError;
                 }
             }
             tick();
@@ -230,13 +262,13 @@ fn run_one(
             let amplitudes = (!des.report.failed).then(|| des.amplitudes.clone());
             let r = des.report;
             let status = if r.failed {
-                "breakdown"
+                StabilityStatus::Breakdown
             } else if r.rank < dim {
-                "rank loss"
+                StabilityStatus::RankLoss
             } else if r.residual_check.is_some_and(residual_lost) {
-                "residual"
+                StabilityStatus::Residual
             } else {
-                "ok"
+                StabilityStatus::Ok
             };
             let row = StabilityRow {
                 method: method.name(),
@@ -253,7 +285,7 @@ fn run_one(
                 condition_estimate: r.condition_estimate.unwrap_or(f64::NAN),
                 residual_check: r.residual_check.unwrap_or(f64::NAN),
                 time_ms,
-                status: status.into(),
+                status,
             };
             (row, amplitudes)
         }
@@ -273,7 +305,7 @@ fn run_one(
                 condition_estimate: f64::NAN,
                 residual_check: f64::NAN,
                 time_ms,
-                status: format!("error: {e}"),
+                status: StabilityStatus::Error(e.to_string()),
             },
             None,
         ),
@@ -281,31 +313,87 @@ fn run_one(
 }
 
 impl StabilityStudy {
-    /// `stability.csv`.
+    /// `stability.csv` (RFC 4180: a field with a comma or quote is quoted).
     pub fn csv(&self) -> String {
-        let mut out = String::from(
-            "method,lambda,resolution,modes,rank,gauge_free_dim,rel_l2_error,best_rel_l2_error,excess_error,amplitude_deviation,amplitude_norm,condition_estimate,residual_check,time_ms,status\n",
-        );
+        let head = [
+            "method",
+            "lambda",
+            "resolution",
+            "modes",
+            "rank",
+            "gauge_free_dim",
+            "rel_l2_error",
+            "best_rel_l2_error",
+            "excess_error",
+            "amplitude_deviation",
+            "amplitude_norm",
+            "condition_estimate",
+            "residual_check",
+            "time_ms",
+            "status",
+        ];
+        let mut rows = vec![head.iter().map(|h| h.to_string()).collect::<Vec<_>>()];
         for r in &self.rows {
-            out.push_str(&format!(
-                "{},{},{},{},{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:.3},{}\n",
-                r.method,
-                r.lambda,
-                r.resolution,
-                r.modes,
-                r.rank,
-                r.gauge_free_dim,
-                r.rel_l2_error,
-                r.best_rel_l2_error,
-                r.excess_error,
-                r.amplitude_deviation,
-                r.amplitude_norm,
-                r.condition_estimate,
-                r.residual_check,
-                r.time_ms,
-                r.status.replace(',', ";")
-            ));
+            rows.push(vec![
+                r.method.to_string(),
+                r.lambda.to_string(),
+                r.resolution.to_string(),
+                r.modes.to_string(),
+                r.rank.to_string(),
+                r.gauge_free_dim.to_string(),
+                format!("{:e}", r.rel_l2_error),
+                format!("{:e}", r.best_rel_l2_error),
+                format!("{:e}", r.excess_error),
+                format!("{:e}", r.amplitude_deviation),
+                format!("{:e}", r.amplitude_norm),
+                format!("{:e}", r.condition_estimate),
+                format!("{:e}", r.residual_check),
+                format!("{:.3}", r.time_ms),
+                r.status.to_string(),
+            ]);
         }
-        out
+        crate::io::csv_text(&rows)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_error_with_commas_and_quotes_stays_one_field_of_the_csv() {
+        let e = "cannot read \"a,b.png\": no such file, or directory";
+        let row = StabilityRow {
+            method: "gauge",
+            lambda: 0.0,
+            resolution: 4,
+            modes: 0,
+            rank: 0,
+            gauge_free_dim: 12,
+            rel_l2_error: f64::NAN,
+            best_rel_l2_error: f64::NAN,
+            excess_error: f64::NAN,
+            amplitude_deviation: f64::NAN,
+            amplitude_norm: f64::NAN,
+            condition_estimate: f64::NAN,
+            residual_check: f64::NAN,
+            time_ms: 1.0,
+            status: StabilityStatus::Error(e.into()),
+        };
+        let study = StabilityStudy {
+            target: "bump".into(),
+            rows: vec![row],
+        };
+        let text = study.csv();
+        let mut r = csv::Reader::from_reader(text.as_bytes());
+        let head = r.headers().unwrap().clone();
+        let recs: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
+        assert_eq!(recs.len(), 1);
+        assert_eq!(recs[0].len(), head.len());
+        assert_eq!(&recs[0][head.len() - 1], format!("error: {e}"));
+        assert_eq!(&recs[0][0], "gauge");
+        // statuses serialise as snake_case names
+        let ok = serde_json::to_string(&StabilityStatus::RankLoss).unwrap();
+        assert_eq!(ok, "\"rank_loss\"");
     }
 }

@@ -451,28 +451,38 @@ pub fn merge_parts(parts: &[SweepPart]) -> Result<Sweep> {
 }
 
 impl Sweep {
-    /// `sweep.csv`.
+    /// `sweep.csv` (RFC 4180: a field with a comma or quote is quoted).
     pub fn csv(&self) -> String {
-        let mut out = String::from(
-            "resolution,modes,modes_setting,lambda,method,rel_l2_error,max,min,amplitude_min,amplitude_max,compute_ms\n",
-        );
+        let head = [
+            "resolution",
+            "modes",
+            "modes_setting",
+            "lambda",
+            "method",
+            "rel_l2_error",
+            "max",
+            "min",
+            "amplitude_min",
+            "amplitude_max",
+            "compute_ms",
+        ];
+        let mut rows = vec![head.iter().map(|h| h.to_string()).collect::<Vec<_>>()];
         for r in &self.rows {
-            out.push_str(&format!(
-                "{},{},{},{},{},{:e},{:e},{:e},{:e},{:e},{:.3}\n",
-                r.resolution,
-                r.modes,
-                r.modes_setting,
-                r.lambda,
-                r.method,
-                r.rel_l2_error,
-                r.max,
-                r.min,
-                r.amplitude_min,
-                r.amplitude_max,
-                r.compute_ms
-            ));
+            rows.push(vec![
+                r.resolution.to_string(),
+                r.modes.to_string(),
+                r.modes_setting.to_string(),
+                r.lambda.to_string(),
+                r.method.to_string(),
+                format!("{:e}", r.rel_l2_error),
+                format!("{:e}", r.max),
+                format!("{:e}", r.min),
+                format!("{:e}", r.amplitude_min),
+                format!("{:e}", r.amplitude_max),
+                format!("{:.3}", r.compute_ms),
+            ]);
         }
-        out
+        crate::io::csv_text(&rows)
     }
 
     /// The coarsest D whose error is at most `max_error`, for each (lambda, method, modes).

@@ -17,14 +17,14 @@ fn study_has_every_point_and_marks_failures() {
             assert!(r.amplitude_deviation < 1e-6, "{r:?}");
         }
         if r.method == "spectral" {
-            assert_eq!(r.status, "ok", "{r:?}");
+            assert_eq!(r.status, eoshape::StabilityStatus::Ok, "{r:?}");
             assert!(r.excess_error.abs() <= 1e-3, "{r:?}");
         }
         if r.method == "normal" {
-            assert_eq!(r.status, "breakdown");
+            assert_eq!(r.status, eoshape::StabilityStatus::Breakdown);
         }
         if r.method == "orthogonal" {
-            assert_eq!(r.status, "ok", "{r:?}");
+            assert_eq!(r.status, eoshape::StabilityStatus::Ok, "{r:?}");
             assert!(r.excess_error <= 0.01);
         }
         assert!(r.best_rel_l2_error.is_finite() && r.best_rel_l2_error > 0.0);
