@@ -285,6 +285,82 @@ pub(crate) fn eigen(a: &Mat<f64>) -> Result<(Vec<f64>, Mat<f64>)> {
 mod tests {
     use super::*;
 
+    /// A seeded stream of values in [-1, 1).
+    fn lcg(seed: u64) -> impl FnMut() -> f64 {
+        let mut x = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        move || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        }
+    }
+
+    #[test]
+    fn the_condition_estimate_is_a_lower_bound_within_a_small_factor_of_the_exact_one() {
+        // exact |R^-1|_1 from R X = I, against Hager's estimate, on seeded upper-triangular
+        // matrices graded to condition numbers up to ~1e12 (a constant scaling of the
+        // estimate, up or down, fails one of the two bounds); then the SPD route's
+        // |A|_1 est|A^-1|_1 against the exact kappa_1
+        let mut worst = f64::INFINITY;
+        for seed in 0..12u64 {
+            let n = [5usize, 20, 60][seed as usize % 3];
+            let mut r = lcg(seed);
+            let grade = (seed % 4) as f64 * 4.0;
+            // R = U D: U unit-diagonal-ish with small random entries, D graded to 10^-grade
+            let d = |j: usize| 10f64.powf(-grade * j as f64 / n as f64);
+            let rm = Mat::from_fn(n, n, |i, j| {
+                if i == j {
+                    (1.0 + 0.5 * r()) * d(j)
+                } else if i < j {
+                    r() * 2.0 / n as f64 * d(j)
+                } else {
+                    0.0
+                }
+            });
+            let mut inv = Mat::<f64>::identity(n, n);
+            solve_upper_triangular_in_place(rm.as_ref(), inv.as_mut(), faer::Par::Seq);
+            let exact = norm1(&inv);
+            let est = inverse_norm1_estimate(
+                n,
+                |v| solve_upper_triangular_in_place(rm.as_ref(), v.as_mut(), faer::Par::Seq),
+                |v| solve_lower_triangular_in_place(rm.transpose(), v.as_mut(), faer::Par::Seq),
+            );
+            assert!(est <= exact * (1.0 + 1e-9), "seed {seed}: {est} > {exact}");
+            eprintln!(
+                "n = {n}, grade {grade}: |R^-1|_1 = {exact:.3e}, estimate {:.4} of it",
+                est / exact
+            );
+            worst = worst.min(est / exact);
+        }
+        assert!(worst >= 0.3, "estimate fell to {worst} of the exact norm");
+        for seed in 0..6u64 {
+            let n = 30;
+            let mut r = lcg(100 + seed);
+            let b = Mat::from_fn(n, n, |_, _| r());
+            let scale = 10f64.powi(-(seed as i32));
+            let a = &b * b.transpose() + Mat::<f64>::identity(n, n) * faer::Scale(scale);
+            let rhs = vec![1.0; n];
+            let (_, cond) = cholesky_solve(a.clone(), &rhs).expect("positive definite");
+            let mut inv = Mat::<f64>::zeros(n, n);
+            for j in 0..n {
+                let mut e = vec![0.0; n];
+                e[j] = 1.0;
+                let (col, _) = cholesky_solve(a.clone(), &e).expect("positive definite");
+                for i in 0..n {
+                    inv[(i, j)] = col[i];
+                }
+            }
+            let exact = norm1(&a) * norm1(&inv);
+            assert!(
+                cond <= exact * (1.0 + 1e-6) && cond >= 0.3 * exact,
+                "seed {seed}: {cond:e} vs exact {exact:e}"
+            );
+        }
+    }
+
     #[test]
     fn helmert_is_an_orthonormal_basis_of_the_complement_of_ones() {
         for n in [2usize, 3, 7, 28] {
