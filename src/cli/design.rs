@@ -148,6 +148,12 @@ pub(crate) fn scene(a: DesignArgs, scene_path: PathBuf) -> Result<ExitCode> {
 }
 
 pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
+    if a.in_time.starts() {
+        if !a.limits.constraints()?.is_empty() || a.limits.weight.is_some() {
+            anyhow::bail!("a design in time takes no hardware limits or weight yet: drop --amplitude-*, --neighbour-*, --budget-*, --stuck, --tie and --weight");
+        }
+        return sequence(a);
+    }
     let DesignArgs {
         target,
         resolution,
@@ -167,26 +173,6 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
         ..
     } = a;
     let constraints = limits.constraints()?;
-    if in_time.starts() {
-        if !constraints.is_empty() || limits.weight.is_some() {
-            anyhow::bail!("a design in time takes no hardware limits or weight yet: drop --amplitude-*, --neighbour-*, --budget-*, --stuck, --tie and --weight");
-        }
-        let seq = SequenceArgs {
-            target,
-            resolution,
-            modes,
-            lambda,
-            time,
-            method,
-            ridge,
-            read,
-            tolerance,
-            out,
-            full_qp,
-            in_time,
-        };
-        return sequence(seq);
-    }
     if in_time.any() {
         anyhow::bail!(
             "--frame-count, --frame-interval, --frame-times, --frame-weights and --periodic belong to a design in time: give --frames or --velocity"
@@ -280,24 +266,8 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The flags of a design in time.
-struct SequenceArgs {
-    target: Option<String>,
-    resolution: Option<usize>,
-    modes: String,
-    lambda: f64,
-    time: Option<f64>,
-    method: String,
-    ridge: Option<f64>,
-    read: ReadArgs,
-    tolerance: f64,
-    out: Option<PathBuf>,
-    full_qp: bool,
-    in_time: TimeDesign,
-}
-
 /// `design --frames` / `--velocity`: the drive of a sequence of shapes.
-fn sequence(a: SequenceArgs) -> Result<ExitCode> {
+fn sequence(a: DesignArgs) -> Result<ExitCode> {
     if a.time.is_some() {
         anyhow::bail!(
             "--time does not apply to a design in time: give --frame-times or --frame-interval"
