@@ -290,24 +290,8 @@ impl Scene {
     ) -> PyResult<Solved> {
         let scene = &self.scene;
         let d = solve(py, || {
-            let route = match (full_qp, qp_route.as_deref()) {
-                (true, Some(_)) => {
-                    return Err(eoshape::Error::Invalid(
-                        "full_qp and qp_route both choose the route: give one".into(),
-                    ))
-                }
-                (true, None) => eoshape::RouteChoice::Dense,
-                (false, Some(r)) => r.parse()?,
-                (false, None) => eoshape::RouteChoice::Auto,
-            };
-            let qp = eoshape::BoundedSettings {
-                active_set: !full_qp,
-                route,
-                time_budget_s: time_budget
-                    .unwrap_or(eoshape::BoundedSettings::default().time_budget_s),
-                ..Default::default()
-            };
-            qp.validate()?;
+            let qp =
+                eoshape::BoundedSettings::from_choices(full_qp, qp_route.as_deref(), time_budget)?;
             let target = scene.open_target()?;
             eoshape::design_scene_with(scene, &target, &qp)
         })?

@@ -101,16 +101,7 @@ pub(crate) fn scene(a: DesignArgs, scene_path: PathBuf) -> Result<ExitCode> {
             .unwrap_or_else(|| "scene".into());
         PathBuf::from("out").join(format!("{stem}-scene"))
     });
-    let qp = eoshape::BoundedSettings {
-        active_set: !full_qp,
-        route: match (full_qp, qp_route.as_deref()) {
-            (true, _) => eoshape::RouteChoice::Dense,
-            (false, Some(r)) => r.parse()?,
-            (false, None) => eoshape::RouteChoice::Auto,
-        },
-        time_budget_s: time_budget.unwrap_or(eoshape::BoundedSettings::default().time_budget_s),
-        ..Default::default()
-    };
+    let qp = eoshape::BoundedSettings::from_choices(full_qp, qp_route.as_deref(), time_budget)?;
     let mut d = eoshape::design_scene_with(&scene, &target, &qp)?;
     let (tp, wp) = (scene.target_path(), scene.weight_path());
     let mut inputs: Vec<(&str, &std::path::Path)> = vec![("scene", &scene_path)];

@@ -216,6 +216,35 @@ impl Default for BoundedSettings {
 }
 
 impl BoundedSettings {
+    /// The settings of `--full-qp`, `--qp-route` and `--time-budget` (the CLI's and
+    /// Python's): `full_qp` hands clarabel the whole QP (the dense routes, no active-set
+    /// reduction); `route` is `auto`, `dense` or `splitting` (not with `full_qp`);
+    /// `time_budget_s` the splitting route's wall-clock seconds (600 when absent). Validated.
+    pub fn from_choices(
+        full_qp: bool,
+        route: Option<&str>,
+        time_budget_s: Option<f64>,
+    ) -> Result<BoundedSettings> {
+        let route = match (full_qp, route) {
+            (true, Some(_)) => {
+                return Err(invalid(
+                    "full_qp and qp_route both choose the route: give one",
+                ))
+            }
+            (true, None) => RouteChoice::Dense,
+            (false, Some(r)) => r.parse()?,
+            (false, None) => RouteChoice::Auto,
+        };
+        let s = BoundedSettings {
+            active_set: !full_qp,
+            route,
+            time_budget_s: time_budget_s.unwrap_or(BoundedSettings::default().time_budget_s),
+            ..BoundedSettings::default()
+        };
+        s.validate()?;
+        Ok(s)
+    }
+
     pub fn validate(&self) -> Result<()> {
         if !(self.gap_rel.is_finite() && (1e-14..=1e-2).contains(&self.gap_rel)) {
             return Err(invalid(format!(

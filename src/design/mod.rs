@@ -636,8 +636,8 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
                 };
                 let op = model.as_ref().unwrap_or(&full);
                 let (x, r, solved) = if settings.constraints.is_empty() {
-                    let s = full.solve(model.as_ref())?;
-                    (s.x.clone(), None, Some(s))
+                    let mut s = full.solve(model.as_ref())?;
+                    (std::mem::take(&mut s.x), None, Some(s))
                 } else {
                     // the constrained route on the solve's modes; errors over all M
                     let (x, r) = constrained_solve(op, settings)?;

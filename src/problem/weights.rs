@@ -798,7 +798,8 @@ impl<'p, 'a> WeightedObjective<'p, 'a> {
             });
         }
         let (mut x, mut iterations, _) = model.cg(&self.b, 1.0, FIRST)?;
-        for refinements in 0..=MAX_REFINEMENTS {
+        let mut refinements = 0;
+        loop {
             let (hx, error_sq) = self.apply_and_error(&x);
             let r: Vec<f64> = self.b.iter().zip(&hx).map(|(b, h)| b - h).collect();
             let e = 1.0 - (dot(&self.b, &x) + dot(&r, &x)) / self.c;
@@ -823,8 +824,8 @@ impl<'p, 'a> WeightedObjective<'p, 'a> {
             for (a, d) in x.iter_mut().zip(&delta) {
                 *a += d;
             }
+            refinements += 1;
         }
-        unreachable!("the loop returns")
     }
 
     /// Conjugate gradients on $H\delta = \text{rhs}$ from zero, preconditioned by $H_1^+$:

@@ -40,14 +40,11 @@ impl Default for StabilitySettings {
         StabilitySettings {
             resolutions: (4..=48).step_by(4).collect(),
             lambdas: vec![0.0, 1e-3, 1.0, 10.0],
-            methods: vec![
-                Method::Spectral,
-                Method::Normal,
-                Method::EigThreshold,
-                Method::Gauge,
-                Method::Orthogonal,
-                Method::Tikhonov,
-            ],
+            // every method but the bounded design (a scene's)
+            methods: Method::ALL
+                .into_iter()
+                .filter(|m| *m != Method::Bounded)
+                .collect(),
             excess_threshold: 0.01,
         }
     }

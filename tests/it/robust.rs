@@ -396,16 +396,13 @@ fn huge_and_tiny_numbers_print_short_in_errors() {
 
 /// Every file below `dir` with its bytes, by relative path.
 fn snapshot(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
-        .expect("read dir")
-        .map(|e| {
-            let p = e.expect("entry").path();
-            let name = p.file_name().unwrap().to_string_lossy().into_owned();
-            (name, std::fs::read(&p).expect("read file"))
+    names(dir)
+        .into_iter()
+        .map(|n| {
+            let bytes = std::fs::read(dir.join(&n)).expect("read file");
+            (n, bytes)
         })
-        .collect();
-    files.sort();
-    files
+        .collect()
 }
 
 /// A file-size limit mid-write (the shell's `ulimit -f`; a full quota fails the same way):
@@ -466,10 +463,7 @@ fn a_write_cut_off_by_a_file_size_limit_leaves_the_old_result_and_nothing_new() 
     let o = cmd.output().expect("run eoshape");
     one_line_error(&o, "File too large");
     assert_eq!(snapshot(&out), before, "the earlier result changed");
-    let names: Vec<String> = std::fs::read_dir(&parent)
-        .expect("read parent")
-        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
-        .collect();
+    let names = names(&parent);
     assert_eq!(
         names,
         vec!["result".to_string()],
