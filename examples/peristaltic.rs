@@ -16,15 +16,11 @@ use std::path::Path;
 use eoshape::{design_sequence, write_sequence, PatchGrid, SequenceSettings, Target};
 
 fn frames(walls: &Target, times: &[f64], period: f64) -> eoshape::Result<Vec<Target>> {
-    let Target::Image {
-        width,
-        height,
-        values,
-    } = walls
-    else {
+    let Target::Image(walls) = walls else {
         return Err(eoshape::Error::Invalid("the walls must be an image".into()));
     };
-    let (w, h) = (*width, *height);
+    let (w, h) = (walls.width(), walls.height());
+    let values = walls.values();
     let (x0, x1) = (0.35, PI - 0.35);
     let (hx, hy, height_of_bump) = (PI / 10.0, 0.5, 0.6);
     let b = |s: f64, half: f64| {

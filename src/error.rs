@@ -34,6 +34,9 @@ pub enum Error {
     /// A result came out infinite or NaN: the settings are beyond double precision.
     #[error("numerical range exceeded: {0}")]
     NonFinite(String),
+    /// A broken internal invariant: a bug of eoshape, not of the input.
+    #[error("internal error (please report): {0}")]
+    Internal(String),
     /// A linear-algebra routine failed.
     #[error("linear algebra failure: {0}")]
     LinearAlgebra(String),

@@ -108,4 +108,4 @@ pub use studies::sweep::{
     merge_parts, sweep, sweep_shard, Shard, Sweep, SweepPart, SweepRow, SweepSettings,
 };
 pub use target::arrays::{is_array_path, read_array, Array2};
-pub use target::{Target, TargetOptions};
+pub use target::{PixelImage, Target, TargetOptions};

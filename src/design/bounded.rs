@@ -294,7 +294,11 @@ pub fn design_scene_with(
     settings.validate()?;
     let membrane = scaling.membrane;
     let norm_sq = crate::design::target_norm_sq(target, &membrane)?;
-    let table = CoefficientTable::new(target, &membrane);
+    let table = CoefficientTable::new(
+        target,
+        &membrane,
+        crate::problem::spectral::max_auto_modes(&grid),
+    );
     let tolerance = match settings.modes {
         Modes::Auto { tolerance } => tolerance,
         Modes::Fixed(_) => 1e-6,

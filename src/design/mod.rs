@@ -425,7 +425,7 @@ pub(crate) fn design_bytes(target: &Target, settings: &DesignSettings, grid: Pat
         8.0 * 3.0 * n * n
     };
     let (w, h) = match target {
-        Target::Image { width, height, .. } => (*width as f64, *height as f64),
+        Target::Image(img) => (img.width() as f64, img.height() as f64),
         Target::Bump => (0.0, 0.0),
     };
     let n = grid.len() as f64;
@@ -435,7 +435,8 @@ pub(crate) fn design_bytes(target: &Target, settings: &DesignSettings, grid: Pat
     match settings.method {
         Method::Spectral => {
             let table = if w > 0.0 {
-                crate::target::CoefficientTable::bytes_for(w as usize, h as usize)
+                let cap = table_modes(&grid, settings.modes);
+                crate::target::CoefficientTable::bytes_for(w as usize, h as usize, cap)
             } else {
                 0.0
             };
@@ -451,6 +452,15 @@ pub(crate) fn design_bytes(target: &Target, settings: &DesignSettings, grid: Pat
             };
             modal + pixels + system + render
         }
+    }
+}
+
+/// The most modes a spectral design with this mode choice reads of its target: what its
+/// coefficient table is built for.
+pub(crate) fn table_modes(grid: &PatchGrid, modes: Modes) -> usize {
+    match modes {
+        Modes::Fixed(m) => m,
+        Modes::Auto { .. } => crate::problem::spectral::max_auto_modes(grid),
     }
 }
 
@@ -543,7 +553,8 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     let membrane = settings.membrane;
     let t0 = Instant::now();
     let norm_sq = target_norm_sq(target, &membrane)?;
-    let table = crate::target::CoefficientTable::new(target, &membrane);
+    let cap = table_modes(&grid, settings.modes);
+    let table = crate::target::CoefficientTable::new(target, &membrane, cap);
     let t_target = ms(t0);
     let basis_for = |m: usize| ModalBasis::square(membrane, m, settings.lambda, settings.time);
     let check = |m: usize| {
@@ -561,7 +572,7 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     {
         Modes::Fixed(m) => {
             check(m)?;
-            let p = SpectralProblem::new(&grid, &basis_for(m), table.reader(m, m));
+            let p = SpectralProblem::new(&grid, &basis_for(m), table.reader(m, m)?);
             let ahat = p.solve();
             let e = p.error_sq(&ahat, norm_sq);
             (p, ahat, e, None, None, None, None)
@@ -625,8 +636,14 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
                 let m_full = problem.kappa.nrows();
                 let m_w = m_full
                     .min(crate::problem::weights::WEIGHTED_MODES_PER_PATCH * grid.nx.max(grid.ny));
-                let small = (m_w < m_full)
-                    .then(|| SpectralProblem::new(&grid, &basis_for(m_w), table.reader(m_w, m_w)));
+                let small = match m_w < m_full {
+                    true => Some(SpectralProblem::new(
+                        &grid,
+                        &basis_for(m_w),
+                        table.reader(m_w, m_w)?,
+                    )),
+                    false => None,
+                };
                 let full = crate::problem::weights::WeightedObjective::new(
                     &problem, target, w, &membrane,
                 )?;

@@ -679,7 +679,10 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
     let t0 = Instant::now();
     let tables: Vec<CoefficientTable> = targets
         .par_iter()
-        .map(|t| CoefficientTable::new(t, &membrane))
+        .map(|t| {
+            let cap = crate::design::table_modes(&grid, settings.modes);
+            CoefficientTable::new(t, &membrane, cap)
+        })
         .collect();
     let t_targets = ms(t0);
     let t1 = Instant::now();
@@ -700,7 +703,10 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
             &|mm| bytes_for(settings, mm),
             "a sequence design",
         )?;
-        let readers: Vec<ColumnReader<'_>> = tables.iter().map(|t| t.reader(m, m)).collect();
+        let readers: Vec<ColumnReader<'_>> = tables
+            .iter()
+            .map(|t| t.reader(m, m))
+            .collect::<Result<_>>()?;
         solve_at(settings, &readers, m)
     };
     let (solved, error_change) = match settings.modes {
@@ -876,7 +882,7 @@ pub fn travelling_targets(
     velocity: (f64, f64),
     times: &[f64],
 ) -> Result<Vec<Target>> {
-    let Target::Image { width, height, .. } = target else {
+    let Target::Image(img) = target else {
         return Err(invalid(
             "a travelling target must be an image (the bump has no pixels to move)",
         ));
@@ -885,8 +891,8 @@ pub fn travelling_targets(
         return Err(invalid("the velocity must be finite"));
     }
     let (px, py) = (
-        *width as f64 / membrane.length,
-        *height as f64 / membrane.width,
+        img.width() as f64 / membrane.length,
+        img.height() as f64 / membrane.width,
     );
     times
         .iter()

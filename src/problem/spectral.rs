@@ -872,7 +872,7 @@ pub(crate) fn auto_problem<'a>(
             )));
         }
         check(m2)?;
-        let p = SpectralProblem::nested(grid, &with(m2), table.reader(m2, m2), Some(m));
+        let p = SpectralProblem::nested(grid, &with(m2), table.reader(m2, m2)?, Some(m));
         let Some(inner) = p.inner.as_ref() else {
             return Err(Error::NotConverged("no inner block".into()));
         };
@@ -1078,8 +1078,12 @@ mod tests {
             lambda: 0.0,
             time: None,
         };
-        let table = CoefficientTable::new(&target, &membrane);
-        let p = SpectralProblem::new(&settings.grid, &basis, table.reader(r.modes, r.modes));
+        let table = CoefficientTable::new(&target, &membrane, usize::MAX);
+        let p = SpectralProblem::new(
+            &settings.grid,
+            &basis,
+            table.reader(r.modes, r.modes).unwrap(),
+        );
         let (per_class, unreachable) = p.class_residuals();
         let w = membrane.parseval();
         let norm_sq = target.norm_sq(&membrane);
@@ -1122,9 +1126,9 @@ mod tests {
         .expect("spectral");
         let m = sp.report.modes;
         let membrane = crate::model::basis::Membrane::default();
-        let table = CoefficientTable::new(&Target::Bump, &membrane);
+        let table = CoefficientTable::new(&Target::Bump, &membrane, usize::MAX);
         let basis = ModalBasis::square(membrane, m, 0.0, None);
-        let p = SpectralProblem::new(&grid, &basis, table.reader(m, m));
+        let p = SpectralProblem::new(&grid, &basis, table.reader(m, m).unwrap());
         let norm = Target::Bump.norm_sq(&membrane);
         let at_m = |a: &[f64]| (p.error_sq(&analyse(&grid, a), norm) / norm).sqrt();
         let (eg, es) = (at_m(&g.amplitudes), at_m(&sp.amplitudes));

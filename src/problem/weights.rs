@@ -103,11 +103,7 @@ impl Weight {
     /// Reads an image like a target: black = weight 1, white = weight 0.
     pub fn from_image_path(path: &std::path::Path) -> Result<Weight> {
         match Target::from_image_path(path, false)? {
-            Target::Image {
-                width,
-                height,
-                values,
-            } => Weight::from_pixels(width, height, values),
+            Target::Image(img) => Weight::from_pixels(img.width(), img.height(), img.values()),
             Target::Bump => Err(invalid("a weight must be an image")),
         }
     }
@@ -149,7 +145,7 @@ impl Weight {
 
     /// The weight at a point of the membrane (the pixel containing it).
     pub fn value_at(&self, membrane: &Membrane, x: f64, y: f64) -> f64 {
-        crate::target::pixel_at(self.width, self.height, &self.values, membrane, x, y)
+        self.values[crate::target::pixel_index(self.width, self.height, membrane, x, y)]
     }
 }
 
@@ -519,11 +515,7 @@ impl<'p, 'a> WeightedObjective<'p, 'a> {
         weight.validate()?;
         // wt on the target's pixels (the bump sampled on the weight's)
         let (pw, ph, t_pixels) = match target {
-            Target::Image {
-                width,
-                height,
-                values,
-            } => (*width, *height, values.clone()),
+            Target::Image(img) => (img.width(), img.height(), img.values()),
             Target::Bump => {
                 let (ww, hh) = (weight.width, weight.height);
                 let t = pixel_centres(ww, hh, membrane, |x, y| target.value_at(membrane, x, y));
@@ -545,9 +537,9 @@ impl<'p, 'a> WeightedObjective<'p, 'a> {
             ));
         }
         let wt_target = Target::from_pixels(pw, ph, wt)?;
-        let table = CoefficientTable::new(&wt_target, membrane);
         let (mx, my) = (problem.kappa.nrows(), problem.kappa.ncols());
-        let reader = table.reader(mx, my);
+        let table = CoefficientTable::new(&wt_target, membrane, mx.max(my));
+        let reader = table.reader(mx, my)?;
         let wp = membrane.parseval();
         let mut gathered = vec![0.0; grid.len()];
         let mut col = vec![0.0; mx];
@@ -1041,8 +1033,8 @@ mod tests {
         let membrane = Membrane::default();
         let m = 40;
         let basis = ModalBasis::square(membrane, m, 0.0, None);
-        let table = CoefficientTable::new(&t, &membrane);
-        let p = SpectralProblem::new(&grid, &basis, table.reader(m, m));
+        let table = CoefficientTable::new(&t, &membrane, usize::MAX);
+        let p = SpectralProblem::new(&grid, &basis, table.reader(m, m).unwrap());
         let ones = Weight::from_pixels(3, 2, vec![1.0; 6]).unwrap();
         let wo = WeightedObjective::new(&p, &t, &ones, &membrane).unwrap();
         let op = crate::problem::operator::SpectralQuadratic::new(
@@ -1084,15 +1076,11 @@ mod tests {
         let wr = w1.report.weighted.as_ref().unwrap();
         assert!((wr.weighted_rel_l2_error - plain.report.rel_l2_error).abs() < 1e-8);
         // a zero region: what the target does there does not move the design
-        let Target::Image {
-            width,
-            height,
-            values,
-        } = &t
-        else {
+        let Target::Image(img) = &t else {
             unreachable!()
         };
-        let (w, h) = (*width, *height);
+        let (w, h) = (img.width(), img.height());
+        let values = img.values();
         let zero = (w / 2, w / 2 + w / 4, h / 4, h / 2);
         let masked = DesignSettings {
             weight: Some(mask(w, h, zero)),
@@ -1124,10 +1112,10 @@ mod tests {
     #[test]
     fn a_weighted_design_at_d64_agrees_with_a_dense_weighted_solve() {
         let t = step_channel();
-        let Target::Image { width, height, .. } = &t else {
+        let Target::Image(img) = &t else {
             unreachable!()
         };
-        let (w, h) = (*width, *height);
+        let (w, h) = (img.width(), img.height());
         let weight = mask(w, h, (w / 2, w / 2 + w / 5, h / 3, h / 2));
         let d = 64;
         let m = 2 * d;
@@ -1143,8 +1131,8 @@ mod tests {
         // (one constant per x-row) filled with the identity so Cholesky applies
         let membrane = Membrane::default();
         let basis = ModalBasis::square(membrane, m, 0.0, None);
-        let table = CoefficientTable::new(&t, &membrane);
-        let p = SpectralProblem::new(&s.grid, &basis, table.reader(m, m));
+        let table = CoefficientTable::new(&t, &membrane, usize::MAX);
+        let p = SpectralProblem::new(&s.grid, &basis, table.reader(m, m).unwrap());
         let wo = WeightedObjective::new(&p, &t, &weight, &membrane).unwrap();
         // P is numerically singular at D = 64 (the unweighted condition alone is ~1e15), so
         // the dense matrix is formed in the basis that whitens the unweighted Hessian:

@@ -797,8 +797,8 @@ mod tests {
         };
         let m = 8 * d;
         let basis = ModalBasis::square(membrane, m, 0.0, None);
-        let table = CoefficientTable::new(&target, &membrane);
-        let p = SpectralProblem::new(&grid, &basis, table.reader(m, m));
+        let table = CoefficientTable::new(&target, &membrane, usize::MAX);
+        let p = SpectralProblem::new(&grid, &basis, table.reader(m, m).unwrap());
         SpectralQuadratic::new(
             &grid,
             &p.sums,

@@ -166,13 +166,9 @@ impl SweepSettings {
         h.update(format!("{self:?}").as_bytes());
         match target {
             Target::Bump => h.update(b"bump"),
-            Target::Image {
-                width,
-                height,
-                values,
-            } => {
-                h.update(format!("image {width}x{height}").as_bytes());
-                for v in values {
+            Target::Image(img) => {
+                h.update(format!("image {}x{}", img.width(), img.height()).as_bytes());
+                for v in img.iter() {
                     h.update(v.to_le_bytes());
                 }
             }

@@ -16,6 +16,9 @@
 //! $\int_0^l P\sin(kx)\\,dx = [P(0) - P(l)\cos kl]/k - k^{-2}\int_0^l P''\sin(kx)\\,dx$.
 
 pub(crate) mod arrays;
+pub(crate) mod raster;
+
+pub use raster::PixelImage;
 
 use faer::Mat;
 use std::path::Path;
@@ -28,29 +31,116 @@ use std::f64::consts::PI;
 #[derive(Clone, Debug, PartialEq)]
 pub enum Target {
     /// A piecewise-constant image, row-major with the top row (largest y) first.
-    Image {
-        width: usize,
-        height: usize,
-        values: Vec<f64>,
-    },
+    Image(PixelImage),
     /// The paper's analytic bump (eq. 5.4), peak 1 at the centre.
     Bump,
 }
 
-/// The value of the pixel of a `width` x `height` image (row-major, top row first) that
-/// contains the membrane point `(x, y)`.
-pub(crate) fn pixel_at(
+/// The index (row-major, top row first) of the pixel of a `width` x `height` image that
+/// contains the membrane point `(x, y)`; both sizes at least 1.
+pub(crate) fn pixel_index(
     width: usize,
     height: usize,
-    values: &[f64],
     membrane: &Membrane,
     x: f64,
     y: f64,
-) -> f64 {
+) -> usize {
     let j = ((x / membrane.length * width as f64).floor().max(0.0) as usize).min(width - 1);
     let from_bottom =
         ((y / membrane.width * height as f64).floor().max(0.0) as usize).min(height - 1);
-    values[(height - 1 - from_bottom) * width + j]
+    (height - 1 - from_bottom) * width + j
+}
+
+/// The target value $1 - Y$ (or $Y$ when `invert`) of an RGBA pixel with channels in
+/// $[0, 1]$, alpha composited onto white.
+fn luminance_value(px: [f32; 4], invert: bool) -> f64 {
+    let [r, g, b, a] = px.map(|c| f64::from(c).clamp(0.0, 1.0));
+    let white = 1.0 - a;
+    let lum = 0.2126 * (a * r + white) + 0.7152 * (a * g + white) + 0.0722 * (a * b + white);
+    let lum = lum.clamp(0.0, 1.0);
+    if invert {
+        lum
+    } else {
+        1.0 - lum
+    }
+}
+
+/// The target value of every pixel of `img`, in order (through the image crate's own
+/// conversion to RGBA floats, as every image is read).
+fn converted(img: &image::DynamicImage, invert: bool) -> Vec<f64> {
+    img.to_rgba32f()
+        .pixels()
+        .map(|px| luminance_value(px.0, invert))
+        .collect()
+}
+
+/// Values converted or transformed at a time when an image is streamed in strips of rows.
+const STRIP_VALUES: usize = 1 << 18;
+
+/// An image other than 8/16-bit grey (with or without alpha), converted a strip of rows at
+/// a time and held by a table of its distinct values while there are at most 65 536 of
+/// them (one `f64` per pixel beyond that).
+fn by_palette(img: &image::DynamicImage, invert: bool) -> Result<PixelImage> {
+    use std::collections::HashMap;
+    let (w, h) = (img.width(), img.height());
+    let strip = u32::try_from((STRIP_VALUES / w as usize).max(1)).unwrap_or(u32::MAX);
+    let mut levels: Vec<f64> = vec![];
+    let mut lookup: HashMap<u64, u16> = HashMap::new();
+    let mut index: Vec<u16> = Vec::with_capacity(w as usize * h as usize);
+    let mut values: Option<Vec<f64>> = None;
+    let mut y0 = 0;
+    while y0 < h {
+        let rows = strip.min(h - y0);
+        let part = converted(&img.crop_imm(0, y0, w, rows), invert);
+        match &mut values {
+            Some(v) => v.extend_from_slice(&part),
+            None => {
+                let mut last: Option<(u64, u16)> = None;
+                for v in &part {
+                    let bits = v.to_bits();
+                    let k = match last {
+                        Some((b, k)) if b == bits => k,
+                        _ => match lookup.get(&bits) {
+                            Some(&k) => k,
+                            None if levels.len() < 65_536 => {
+                                let k = levels.len() as u16;
+                                levels.push(*v);
+                                lookup.insert(bits, k);
+                                k
+                            }
+                            None => break,
+                        },
+                    };
+                    last = Some((bits, k));
+                    index.push(k);
+                }
+                if index.len() < (y0 as usize + rows as usize) * w as usize {
+                    // more distinct values than a 16-bit index holds: one f64 each
+                    let mut v: Vec<f64> = index.iter().map(|&k| levels[usize::from(k)]).collect();
+                    index = vec![];
+                    v.extend_from_slice(&part[v.len() - y0 as usize * w as usize..]);
+                    values = Some(v);
+                }
+            }
+        }
+        y0 += rows;
+    }
+    let (w, h) = (w as usize, h as usize);
+    match values {
+        Some(v) => PixelImage::new(w, h, v),
+        None => PixelImage::from_levels16(w, h, levels, index),
+    }
+}
+
+/// Bytes per pixel that reading an image of this colour type holds beside the decoded
+/// pixels: 0 when the decoded grey levels are themselves the index, 2 for a built 16-bit
+/// index, 8 at worst (more distinct values than a 16-bit index holds).
+fn held_bytes_per_pixel(colour: image::ColorType) -> f64 {
+    match colour {
+        image::ColorType::L8 | image::ColorType::L16 => 0.0,
+        image::ColorType::La8 => 2.0,
+        _ => 10.0,
+    }
 }
 
 /// How to read a target named on the command line, in a scene or from Python.
@@ -101,10 +191,10 @@ impl Target {
 
     /// Reads an image file (any bit depth, grey or colour, with or without alpha).
     ///
-    /// The header is read first: an image whose decoded pixels and target values would
+    /// The header is read first: an image whose decoded pixels and held values would
     /// not fit in the memory available is refused before it is decoded, and the decoder's
     /// own allocation limit is set from the same budget (a decompression bomb cannot pass
-    /// it).
+    /// it). An 8- or 16-bit grey image is held as its decoded levels, nothing more.
     pub fn from_image_path(path: &Path, invert: bool) -> Result<Target> {
         use image::ImageDecoder;
         let fail = |reason: String| Error::Image {
@@ -120,8 +210,11 @@ impl Target {
         let (w, h) = decoder.dimensions();
         let pixels = u64::from(w) * u64::from(h);
         let decoded = decoder.total_bytes();
-        // decoded pixels, the target's values and one strip of conversion
-        let need = |px: usize| decoded as f64 / pixels.max(1) as f64 * px as f64 + 8.0 * px as f64;
+        let held = held_bytes_per_pixel(decoder.color_type());
+        // decoded pixels, what is held beside them and one strip of conversion
+        let need = |px: usize| {
+            (decoded as f64 / pixels.max(1) as f64 + held) * px as f64 + 8.0 * STRIP_VALUES as f64
+        };
         crate::resources::ensure_fits(
             "pixels",
             usize::try_from(pixels).unwrap_or(usize::MAX),
@@ -134,107 +227,77 @@ impl Target {
             .set_limits(limits)
             .map_err(|e| fail(e.to_string()))?;
         let img = image::DynamicImage::from_decoder(decoder).map_err(|e| fail(e.to_string()))?;
-        Target::from_image(&img, invert)
+        Target::from_decoded(img, invert)
     }
 
-    /// Converts a decoded image: value $= 1 - Y$ (or $Y$ when `invert`), converted in
-    /// strips of rows so no full-size float copy of the image is made.
+    /// Converts a decoded image: value $= 1 - Y$ (or $Y$ when `invert`). Grey images are
+    /// held as their levels (one byte or two per pixel), others by a table of their
+    /// distinct values while there are at most 65 536 of them; no full-size float copy of
+    /// the image is made on the way.
     pub fn from_image(img: &image::DynamicImage, invert: bool) -> Result<Target> {
-        let (w, h) = (img.width(), img.height());
-        let mut values = Vec::with_capacity(w as usize * h as usize);
-        const STRIP: u32 = 64;
-        let mut y0 = 0;
-        while y0 < h {
-            let rows = STRIP.min(h - y0);
-            let strip = img.crop_imm(0, y0, w, rows).to_rgba32f();
-            values.extend(strip.pixels().map(|px| {
-                let [r, g, b, a] = px.0.map(|c| f64::from(c).clamp(0.0, 1.0));
-                let white = 1.0 - a;
-                let lum =
-                    0.2126 * (a * r + white) + 0.7152 * (a * g + white) + 0.0722 * (a * b + white);
-                let lum = lum.clamp(0.0, 1.0);
-                if invert {
-                    lum
-                } else {
-                    1.0 - lum
-                }
-            }));
-            y0 += rows;
-        }
-        Target::from_pixels(w as usize, h as usize, values)
+        Target::from_decoded(img.clone(), invert)
+    }
+
+    /// [`from_image`](Self::from_image) taking the decoded image, whose grey levels then
+    /// become the index without a copy.
+    pub fn from_decoded(img: image::DynamicImage, invert: bool) -> Result<Target> {
+        use image::{DynamicImage as D, ImageBuffer, Luma, LumaA};
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        let image = match img {
+            D::ImageLuma8(buf) => {
+                let all = ImageBuffer::from_fn(256, 1, |x, _| Luma([x as u8]));
+                let levels = converted(&D::ImageLuma8(all), invert);
+                PixelImage::from_levels8(w, h, levels, buf.into_raw())?
+            }
+            D::ImageLuma16(buf) => {
+                let all = ImageBuffer::from_fn(65_536, 1, |x, _| Luma([x as u16]));
+                let levels = converted(&D::ImageLuma16(all), invert);
+                PixelImage::from_levels16(w, h, levels, buf.into_raw())?
+            }
+            D::ImageLumaA8(buf) => {
+                // index = grey + 256 * alpha
+                let all = ImageBuffer::from_fn(256, 256, |x, y| LumaA([x as u8, y as u8]));
+                let levels = converted(&D::ImageLumaA8(all), invert);
+                let index: Vec<u16> = buf
+                    .as_raw()
+                    .chunks_exact(2)
+                    .map(|p| u16::from(p[0]) | (u16::from(p[1]) << 8))
+                    .collect();
+                drop(buf);
+                PixelImage::from_levels16(w, h, levels, index)?
+            }
+            other => by_palette(&other, invert)?,
+        };
+        Ok(Target::Image(image))
     }
 
     /// A target from raw pixel values (row-major, top row first).
     pub fn from_pixels(width: usize, height: usize, values: Vec<f64>) -> Result<Target> {
-        let t = Target::Image {
-            width,
-            height,
-            values,
-        };
-        t.validate()?;
-        Ok(t)
+        Ok(Target::Image(PixelImage::new(width, height, values)?))
     }
 
     /// The image moved by whole pixels, `right` along x and `up` along y; what leaves the
     /// membrane is lost and what enters is 0. A travelling target (the bump has no pixels
     /// to move: an error).
     pub fn shifted(&self, right: i64, up: i64) -> Result<Target> {
-        let Target::Image {
-            width,
-            height,
-            values,
-        } = self
-        else {
-            return Err(invalid(
+        match self {
+            Target::Image(img) => Ok(Target::Image(img.shifted(right, up))),
+            Target::Bump => Err(invalid(
                 "only an image target can be moved (draw the bump as an image)",
-            ));
-        };
-        let (w, h) = (*width as i64, *height as i64);
-        let mut out = vec![0.0; values.len()];
-        for r in 0..h {
-            // rows run from the top: moving up lowers the row index
-            let src_r = r + up;
-            if !(0..h).contains(&src_r) {
-                continue;
-            }
-            for c in 0..w {
-                let src_c = c - right;
-                if (0..w).contains(&src_c) {
-                    out[(r * w + c) as usize] = values[(src_r * w + src_c) as usize];
-                }
-            }
+            )),
         }
-        Target::from_pixels(*width, *height, out)
     }
 
-    /// Checks an image's values match its size and are finite (a `Target::Image` built by
-    /// hand may not); every design entry point calls this first.
+    /// Kept for callers that check a target before a design: an image's size and values
+    /// are checked when it is built, so this always holds.
     pub fn validate(&self) -> Result<()> {
-        match self {
-            Target::Bump => Ok(()),
-            Target::Image {
-                width,
-                height,
-                values,
-            } => {
-                if *width == 0 || *height == 0 || width.checked_mul(*height) != Some(values.len()) {
-                    return Err(invalid(format!(
-                        "target image must be non-empty with width*height values (got {width} x {height}, {} values)",
-                        values.len()
-                    )));
-                }
-                if values.iter().any(|v| !v.is_finite()) {
-                    return Err(invalid("target image has non-finite pixel values"));
-                }
-                Ok(())
-            }
-        }
+        Ok(())
     }
 
     /// A short human-readable name.
     pub fn describe(&self) -> String {
         match self {
-            Target::Image { width, height, .. } => format!("image {width}x{height}"),
+            Target::Image(img) => format!("image {}x{}", img.width(), img.height()),
             Target::Bump => "bump".into(),
         }
     }
@@ -242,13 +305,10 @@ impl Target {
     /// The exact squared $L^2$ norm over the membrane.
     pub fn norm_sq(&self, membrane: &Membrane) -> f64 {
         match self {
-            Target::Image {
-                width,
-                height,
-                values,
-            } => {
-                let cell = membrane.length / *width as f64 * membrane.width / *height as f64;
-                cell * values.iter().map(|v| v * v).sum::<f64>()
+            Target::Image(img) => {
+                let cell =
+                    membrane.length / img.width() as f64 * membrane.width / img.height() as f64;
+                cell * img.sum_sq()
             }
             Target::Bump => bump_norm_sq_1d(membrane.length) * bump_norm_sq_1d(membrane.width),
         }
@@ -257,11 +317,7 @@ impl Target {
     /// The value at a point of the membrane.
     pub fn value_at(&self, membrane: &Membrane, x: f64, y: f64) -> f64 {
         match self {
-            Target::Image {
-                width,
-                height,
-                values,
-            } => pixel_at(*width, *height, values, membrane, x, y),
+            Target::Image(img) => img.value(pixel_index(img.width(), img.height(), membrane, x, y)),
             Target::Bump => bump_1d(membrane.length, x) * bump_1d(membrane.width, y),
         }
     }
@@ -270,16 +326,23 @@ impl Target {
     pub(crate) fn coefficients(&self, membrane: &Membrane, mx: usize, my: usize) -> Mat<f64> {
         let c = 4.0 / (membrane.length * membrane.width);
         match self {
-            Target::Image {
-                width,
-                height,
-                values,
-            } => {
+            Target::Image(img) => {
+                let (width, height) = (img.width(), img.height());
                 // S^x: width x Mx; S^y: height x My (rows ordered top to bottom).
-                let sx = cell_sine_integrals(*width, membrane.length, mx, false);
-                let sy = cell_sine_integrals(*height, membrane.width, my, true);
-                let v = Mat::from_fn(*height, *width, |r, j| values[r * width + j]);
-                let vsx = &v * &sx; // height x Mx
+                let sx = cell_sine_integrals(width, membrane.length, mx, false);
+                let sy = cell_sine_integrals(height, membrane.width, my, true);
+                // V S^x (height x Mx) a strip of rows at a time: no dense V
+                let mut vsx = Mat::<f64>::zeros(height, mx);
+                let strip = (STRIP_VALUES / width).clamp(1, height);
+                let mut buf = vec![0.0; strip * width];
+                for r0 in (0..height).step_by(strip) {
+                    let rows = strip.min(height - r0);
+                    for r in 0..rows {
+                        img.row_into(r0 + r, &mut buf[r * width..(r + 1) * width]);
+                    }
+                    let v = faer::MatRef::from_row_major_slice(&buf[..rows * width], rows, width);
+                    vsx.as_mut().subrows_mut(r0, rows).copy_from(v * &sx);
+                }
                 let mut t = vsx.transpose() * &sy; // Mx x My
                 t *= faer::Scale(c);
                 t
@@ -309,16 +372,24 @@ impl Target {
 /// the table $T(\bar m, \bar n)$ from which
 /// $$t_{mn} = \frac{4}{l_xl_y}\\,\frac{T(\bar m, \bar n)}{k_xk_y}$$
 /// exactly, in $O(WH\log(WH))$ for the table and $O(1)$ per mode.
+///
+/// A design reads no mode past a known count $M$: the table keeps
+/// $\bar m \le \min(W, M)$, $\bar n \le \min(H, M)$ only. It is built a strip of rows at
+/// a time from the image's own storage, so a large image never has a float copy: the
+/// row transforms keep $\min(W, M) + 1$ values of each row, and only those columns are
+/// transformed along y.
 pub(crate) struct CoefficientTable {
     membrane: Membrane,
     kind: TableKind,
 }
 
 enum TableKind {
-    /// `table[nbar * (w + 1) + mbar]`.
+    /// `table[nbar * (kx + 1) + mbar]`, `mbar <= kx`, `nbar <= ky`.
     Image {
         w: usize,
         h: usize,
+        kx: usize,
+        ky: usize,
         table: Vec<f64>,
     },
     Bump,
@@ -335,7 +406,8 @@ pub(crate) struct ColumnReader<'a> {
 enum ReaderKind<'a> {
     Image {
         table: &'a [f64],
-        w: usize,
+        /// Entries per row of `table`.
+        stride: usize,
         h: usize,
         /// $(\bar m, l_x/(m\pi))$ per $m$.
         xs: Vec<(usize, f64)>,
@@ -369,12 +441,12 @@ impl<'a> ColumnReader<'a> {
         match &self.kind {
             ReaderKind::Image {
                 table,
-                w,
+                stride,
                 h,
                 xs,
                 scale,
             } => {
-                let row = &table[fold_even(n + 1, *h) * (w + 1)..][..w + 1];
+                let row = &table[fold_even(n + 1, *h) * stride..][..*stride];
                 let cy = scale / (n + 1) as f64;
                 for (v, (mb, ix)) in out.iter_mut().zip(xs) {
                     *v = cy * ix * row[*mb];
@@ -403,47 +475,56 @@ fn fold_even(m: usize, w: usize) -> usize {
     }
 }
 
-/// $G(\bar m)$, $\bar m = 0..len$, of each row (`rows` rows of `len` values), into rows of
-/// `len + 1`: a DST-II per row scaled by $2\sin(\pi\bar m/2\\,len)$.
-fn folded_sums(data: &[f64], len: usize, rows: usize) -> Vec<f64> {
-    let mut buf = data.to_vec();
-    crate::transform::rows(&mut buf, len, crate::transform::Kind::Dst2);
-    let scale: Vec<f64> = (1..=len)
+/// $G(\bar m)$, $\bar m = 0..$`keep`, of each row of `data` (rows of `len` values), into
+/// `out` (rows of `keep + 1`): a DST-II per row scaled by $2\sin(\pi\bar m/2\\,len)$.
+fn folded_sums(data: &mut [f64], len: usize, keep: usize, out: &mut [f64]) {
+    crate::transform::rows(data, len, crate::transform::Kind::Dst2);
+    let scale: Vec<f64> = (1..=keep)
         .map(|m| 2.0 * (PI * m as f64 / (2.0 * len as f64)).sin())
         .collect();
-    let mut out = vec![0.0; rows * (len + 1)];
-    for (src, dst) in buf.chunks(len).zip(out.chunks_mut(len + 1)) {
+    for (src, dst) in data.chunks(len).zip(out.chunks_mut(keep + 1)) {
+        dst[0] = 0.0;
         for ((d, v), s) in dst[1..].iter_mut().zip(src).zip(&scale) {
             *d = v * s;
         }
     }
-    out
 }
 
 impl CoefficientTable {
-    /// Transforms the target once.
-    pub fn new(target: &Target, membrane: &Membrane) -> CoefficientTable {
+    /// Transforms the target once, for designs that read no mode past `modes`.
+    pub fn new(target: &Target, membrane: &Membrane, modes: usize) -> CoefficientTable {
         let kind = match target {
             Target::Bump => TableKind::Bump,
-            Target::Image {
-                width,
-                height,
-                values,
-            } => {
-                let (w, h) = (*width, *height);
-                // rows from the bottom (y = 0) up
-                let mut bottom_first = Vec::with_capacity(w * h);
-                for r in (0..h).rev() {
-                    bottom_first.extend_from_slice(&values[r * w..(r + 1) * w]);
+            Target::Image(img) => {
+                let (w, h) = (img.width(), img.height());
+                let (kx, ky) = (w.min(modes.max(1)), h.min(modes.max(1)));
+                // x: the rows from the bottom (y = 0) up, a strip at a time
+                let strip = (STRIP_VALUES / w).clamp(1, h);
+                let mut buf = vec![0.0; strip * w];
+                let mut gx = vec![0.0; h * (kx + 1)]; // h rows of kx + 1
+                for b0 in (0..h).step_by(strip) {
+                    let rows = strip.min(h - b0);
+                    for b in 0..rows {
+                        img.row_into(h - 1 - (b0 + b), &mut buf[b * w..(b + 1) * w]);
+                    }
+                    let out = &mut gx[b0 * (kx + 1)..(b0 + rows) * (kx + 1)];
+                    folded_sums(&mut buf[..rows * w], w, kx, out);
                 }
-                let gx = folded_sums(&bottom_first, w, h); // h rows of w + 1
-                drop(bottom_first);
-                let gt = crate::transform::transposed(&gx, w + 1, h); // w + 1 rows of h
+                drop(buf);
+                // y: the kept columns only
+                let mut gt = crate::transform::transposed(&gx, kx + 1, h); // kx + 1 rows of h
                 drop(gx);
-                let t = folded_sums(&gt, h, w + 1); // w + 1 rows of h + 1
+                let mut t = vec![0.0; (kx + 1) * (ky + 1)];
+                folded_sums(&mut gt, h, ky, &mut t); // kx + 1 rows of ky + 1
                 drop(gt);
-                let table = crate::transform::transposed(&t, h + 1, w + 1); // h + 1 rows of w + 1
-                TableKind::Image { w, h, table }
+                let table = crate::transform::transposed(&t, ky + 1, kx + 1); // ky + 1 rows of kx + 1
+                TableKind::Image {
+                    w,
+                    h,
+                    kx,
+                    ky,
+                    table,
+                }
             }
         };
         CoefficientTable {
@@ -455,7 +536,7 @@ impl CoefficientTable {
     /// The coefficients $t_{mn}$, $m = 1..M_x$, $n = 1..M_y$, as an $M_x\times M_y$ matrix.
     #[cfg(test)]
     pub fn block(&self, mx: usize, my: usize) -> Mat<f64> {
-        let r = self.reader(mx, my);
+        let r = self.reader(mx, my).expect("a test table holds every mode");
         let mut out = Mat::<f64>::zeros(mx, my);
         for n in 0..my {
             r.column(n, out.col_as_slice_mut(n));
@@ -463,8 +544,9 @@ impl CoefficientTable {
         out
     }
 
-    /// A reader of the columns $t_{\cdot n}$ ($m = 1..M_x$) for $n = 1..M_y$.
-    pub fn reader(&self, mx: usize, my: usize) -> ColumnReader<'_> {
+    /// A reader of the columns $t_{\cdot n}$ ($m = 1..M_x$) for $n = 1..M_y$; refused
+    /// past the modes the table was built for.
+    pub fn reader(&self, mx: usize, my: usize) -> Result<ColumnReader<'_>> {
         let (lx, ly) = (self.membrane.length, self.membrane.width);
         let c = 4.0 / (lx * ly);
         let kind = match &self.kind {
@@ -472,22 +554,37 @@ impl CoefficientTable {
                 cx: (1..=mx).map(|m| c * bump_sine_integral(lx, m)).collect(),
                 cy: (1..=my).map(|n| bump_sine_integral(ly, n)).collect(),
             },
-            TableKind::Image { w, h, table } => ReaderKind::Image {
+            TableKind::Image {
+                w,
+                h,
+                kx,
+                ky,
                 table,
-                w: *w,
-                h: *h,
-                xs: (1..=mx)
-                    .map(|m| (fold_even(m, *w), lx / (m as f64 * PI)))
-                    .collect(),
-                scale: c * ly / PI,
-            },
+            } => {
+                if mx.min(*w) > *kx || my.min(*h) > *ky {
+                    return Err(Error::Internal(format!(
+                        "the target's coefficient table holds {kx} x {ky} modes; {mx} x {my} were asked"
+                    )));
+                }
+                ReaderKind::Image {
+                    table,
+                    stride: kx + 1,
+                    h: *h,
+                    xs: (1..=mx)
+                        .map(|m| (fold_even(m, *w), lx / (m as f64 * PI)))
+                        .collect(),
+                    scale: c * ly / PI,
+                }
+            }
         };
-        ColumnReader { mx, my, kind }
+        Ok(ColumnReader { mx, my, kind })
     }
 
-    /// Bytes the table of an image of `pixels` pixels needs while it is built.
-    pub fn bytes_for(pixels_w: usize, pixels_h: usize) -> f64 {
-        3.0 * 8.0 * (pixels_w as f64 + 1.0) * (pixels_h as f64 + 1.0)
+    /// Bytes the table of a `pixels_w` x `pixels_h` image for `modes` modes needs while it
+    /// is built: one strip, the row sums kept and their transpose.
+    pub fn bytes_for(pixels_w: usize, pixels_h: usize, modes: usize) -> f64 {
+        let kx = pixels_w.min(modes.max(1)) as f64 + 1.0;
+        8.0 * (STRIP_VALUES.max(pixels_w) as f64 + 2.0 * kx * (pixels_h as f64 + 1.0))
     }
 }
 
@@ -624,7 +721,7 @@ mod tests {
             let t = Target::from_pixels(w, h, values).expect("image");
             let (mx, my) = (5 * w + 3, 4 * h + 1);
             let dense = t.coefficients(&m, mx, my);
-            let fast = CoefficientTable::new(&t, &m).block(mx, my);
+            let fast = CoefficientTable::new(&t, &m, usize::MAX).block(mx, my);
             let scale = dense.norm_max();
             for j in 0..my {
                 for i in 0..mx {
@@ -634,8 +731,90 @@ mod tests {
             }
         }
         let dense = Target::Bump.coefficients(&m, 9, 7);
-        let fast = CoefficientTable::new(&Target::Bump, &m).block(9, 7);
+        let fast = CoefficientTable::new(&Target::Bump, &m, usize::MAX).block(9, 7);
         assert!((&dense - &fast).norm_max() <= 1e-15 * dense.norm_max());
+    }
+
+    #[test]
+    fn a_table_for_fewer_modes_than_pixels_is_the_full_table_cut() {
+        let m = Membrane {
+            length: 2.0,
+            width: 1.5,
+        };
+        for (w, h, cap) in [
+            (40usize, 30usize, 7usize),
+            (33, 17, 16),
+            (16, 64, 16),
+            (9, 9, 100),
+        ] {
+            let values: Vec<f64> = (0..w * h)
+                .map(|i| ((i * 7919 + 13) % 101) as f64 / 50.0 - 1.0)
+                .collect();
+            let t = Target::from_pixels(w, h, values).expect("image");
+            let full = CoefficientTable::new(&t, &m, usize::MAX).block(cap, cap);
+            let cut = CoefficientTable::new(&t, &m, cap);
+            let got = cut.block(cap, cap);
+            assert!(
+                (&full - &got).norm_max() <= 1e-14 * full.norm_max(),
+                "{w}x{h} cap {cap}"
+            );
+            // past the cut the table refuses instead of reading wrong entries
+            if cap < w.max(h) {
+                assert!(cut.reader(cap + 1, cap + 1).is_err());
+            }
+        }
+    }
+
+    /// The old conversion: every pixel through the image crate's RGBA floats.
+    fn per_pixel(img: &image::DynamicImage, invert: bool) -> Vec<f64> {
+        converted(img, invert)
+    }
+
+    #[test]
+    fn every_colour_type_is_held_compactly_with_the_same_values() {
+        use image::{DynamicImage as D, ImageBuffer, Luma, LumaA, Rgb, Rgba};
+        let (w, h) = (37u32, 23u32);
+        let g = |x: u32, y: u32| ((x * 31 + y * 17) % 256) as u8;
+        let images = [
+            D::ImageLuma8(ImageBuffer::from_fn(w, h, |x, y| Luma([g(x, y)]))),
+            D::ImageLuma16(ImageBuffer::from_fn(w, h, |x, y| {
+                Luma([u16::from(g(x, y)) * 257 + 3])
+            })),
+            D::ImageLumaA8(ImageBuffer::from_fn(w, h, |x, y| LumaA([g(x, y), g(y, x)]))),
+            D::ImageRgb8(ImageBuffer::from_fn(w, h, |x, y| {
+                Rgb([g(x, y), g(y, x), 7])
+            })),
+            D::ImageRgba8(ImageBuffer::from_fn(w, h, |x, y| {
+                Rgba([g(x, y), 9, g(y, x), g(x + 1, y)])
+            })),
+        ];
+        for invert in [false, true] {
+            for img in &images {
+                let want = per_pixel(img, invert);
+                let Target::Image(got) = Target::from_image(img, invert).expect("image") else {
+                    unreachable!()
+                };
+                assert_eq!(got.values(), want, "{:?}", img.color());
+                assert!(
+                    got.bytes() <= 2 * got.len() + 8 * 65_536,
+                    "{:?}",
+                    img.color()
+                );
+            }
+        }
+        // more distinct values than a 16-bit index holds: held as values, still exact
+        let many = D::ImageRgb8(ImageBuffer::from_fn(300, 300, |x, y| {
+            Rgb([
+                (x % 256) as u8,
+                (y % 256) as u8,
+                ((x / 256) * 2 + y / 256) as u8,
+            ])
+        }));
+        let Target::Image(got) = Target::from_image(&many, false).expect("image") else {
+            unreachable!()
+        };
+        assert_eq!(got.values(), per_pixel(&many, false));
+        assert_eq!(got.bytes(), 8 * got.len());
     }
 
     #[test]

@@ -69,9 +69,10 @@ fn signed_npy_target_is_the_librarys_design_and_row_zero_is_y_zero() {
     let (_, csv) = eoshape::read_amplitudes(s(&out.join("amplitudes.csv")), None).unwrap();
     assert_eq!(csv, lib.amplitudes);
     // row 0 = y = 0: the array's first row is the image's last
-    let Target::Image { values, width, .. } = Target::from_array(&a).unwrap() else {
+    let Target::Image(img) = Target::from_array(&a).unwrap() else {
         panic!("an array is an image target")
     };
+    let (values, width) = (img.values(), img.width());
     assert_eq!(&values[values.len() - width..], &a.values[..width]);
     // --flip-y reads an array stored top row first
     let flipped = dir.path().join("f.npy");

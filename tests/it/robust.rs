@@ -192,20 +192,16 @@ fn hand_built_values_of_the_public_api_are_refused_not_panicked_on() {
         grid: eoshape::PatchGrid::square(4),
         ..Default::default()
     };
-    let bad = eoshape::Target::Image {
-        width: 3,
-        height: 3,
-        values: vec![1.0; 4],
-    };
-    let e = eoshape::design(&bad, &settings).unwrap_err().to_string();
+    // an image whose size does not match its values, or with a NaN, cannot be built
+    let e = eoshape::Target::from_pixels(3, 3, vec![1.0; 4])
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("width*height"), "{e}");
-    let nan = eoshape::Target::Image {
-        width: 1,
-        height: 1,
-        values: vec![f64::NAN],
-    };
-    assert!(eoshape::design(&nan, &settings).is_err());
-    assert!(eoshape::sweep(&bad, &eoshape::SweepSettings::default(), &|| {}).is_err());
+    assert!(eoshape::PixelImage::new(1, 1, vec![f64::NAN]).is_err());
+    // a blank one can, and every entry point refuses it
+    let blank = eoshape::Target::from_pixels(3, 3, vec![0.0; 9]).unwrap();
+    assert!(eoshape::design(&blank, &settings).is_err());
+    assert!(eoshape::sweep(&blank, &eoshape::SweepSettings::default(), &|| {}).is_err());
     let set = eoshape::PatchSet {
         patches: vec![eoshape::Patch::square(1.0, 1.0, 0.2); 2],
         drives: vec![eoshape::Drive::step(1.0).unwrap()],
@@ -249,14 +245,14 @@ fn fuzz_findings_stay_fixed() {
 fn a_huge_image_is_refused_from_its_header() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("big.png");
-    // 4000 x 4000 grey, a few kB compressed: 16 MB decoded and 128 MB of values
+    // 4000 x 4000 grey, a few kB compressed: 16 MB decoded (held as they are)
     image::GrayImage::from_pixel(4000, 4000, image::Luma([0u8]))
         .save(&path)
         .unwrap();
     assert!(std::fs::metadata(&path).unwrap().len() < 200_000);
     let out = dir.path().join("out");
     let o = Command::new(env!("CARGO_BIN_EXE_eoshape"))
-        .env("EOSHAPE_MEMORY_LIMIT", "100000000")
+        .env("EOSHAPE_MEMORY_LIMIT", "10000000")
         .args(["design", s(&path), "--resolution", "4", "--out", s(&out)])
         .output()
         .unwrap();

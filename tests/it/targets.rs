@@ -5,7 +5,7 @@ use image::{DynamicImage, ImageBuffer, Luma, Rgb, Rgba};
 
 fn value(img: DynamicImage) -> f64 {
     match Target::from_image(&img, false).expect("image") {
-        Target::Image { values, .. } => values[0],
+        Target::Image(img) => img.value(0),
         Target::Bump => unreachable!(),
     }
 }
