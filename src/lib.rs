@@ -96,6 +96,7 @@ pub use problem::quadrature::quadrature_gram;
 pub use problem::spectral;
 pub use problem::weights::{Weight, WeightedReport};
 pub use provenance::{InputFile, Provenance};
+pub use resources::{limits, set_limits, Estimate, Limits};
 pub use solvers::constrained::{ActiveConstraints, ConstraintReport, QpStatus, Route, RouteChoice};
 pub use solvers::qp::ActiveSetReport;
 pub use solvers::solve::Method;

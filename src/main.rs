@@ -29,8 +29,55 @@ struct Cli {
     /// Print nothing on success (warnings still go to stderr).
     #[arg(long, global = true, conflicts_with = "json")]
     quiet: bool,
+    /// Refuse, before it starts, a run estimated to need more memory than this (bytes, or
+    /// with a suffix K, M, G or T, powers of 1024); default: the memory available now.
+    #[arg(long, global = true, value_parser = parse_bytes)]
+    memory_limit: Option<f64>,
+    /// Refuse, before it starts, a run estimated to take longer than this many seconds
+    /// on this machine; default: no limit.
+    #[arg(long, global = true, value_parser = parse_seconds)]
+    time_limit: Option<f64>,
     #[command(subcommand)]
     command: Command,
+}
+
+/// `4096`, `1.5e9`, `512M`, `8G`: bytes, with an optional power-of-1024 suffix.
+fn parse_bytes(s: &str) -> std::result::Result<f64, String> {
+    let t = s.trim();
+    let (num, scale) = match t.char_indices().last() {
+        Some((i, c)) if c.is_ascii_alphabetic() => {
+            let power = match c.to_ascii_uppercase() {
+                'K' => 1,
+                'M' => 2,
+                'G' => 3,
+                'T' => 4,
+                _ => return Err(format!("unknown size suffix '{c}' (use K, M, G or T)")),
+            };
+            (&t[..i], 1024f64.powi(power))
+        }
+        _ => (t, 1.0),
+    };
+    let v: f64 = num
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}' is not a size in bytes (e.g. 4G)"))?;
+    let bytes = v * scale;
+    if bytes.is_finite() && bytes > 0.0 {
+        Ok(bytes)
+    } else {
+        Err(format!(
+            "the memory limit must be finite and positive (got {s})"
+        ))
+    }
+}
+
+fn parse_seconds(s: &str) -> std::result::Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!(
+            "the time limit must be a finite positive number of seconds (got {s})"
+        )),
+    }
 }
 
 /// What goes to stdout: the summary line, the report as JSON, or nothing.
@@ -314,6 +361,10 @@ fn run() -> Result<ExitCode> {
         json: cli.json,
         quiet: cli.quiet,
     });
+    eoshape::set_limits(eoshape::Limits {
+        memory_bytes: cli.memory_limit,
+        seconds: cli.time_limit,
+    })?;
     match cli.command {
         Command::Design(mut a) => match a.scene.take() {
             Some(scene_path) => cli::design::scene(a, scene_path),

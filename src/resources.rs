@@ -1,19 +1,87 @@
-//! What a request needs of the machine, checked before anything large is allocated.
+//! What a request needs of the machine, checked before anything large is allocated or
+//! any long computation starts.
 //!
-//! Each route estimates its peak memory from its settings; a request whose estimate passes
-//! the memory available now (`MemAvailable` of `/proc/meminfo`, or the
-//! `EOSHAPE_MEMORY_LIMIT` environment variable in bytes when set) is refused with one line
-//! naming the setting and the largest value that fits.
+//! Each route estimates its peak memory and its time from its settings. A request whose
+//! memory estimate passes the memory available (the limit set by [`set_limits`], e.g. the
+//! CLI's `--memory-limit`, else the `EOSHAPE_MEMORY_LIMIT` environment variable in bytes,
+//! else `MemAvailable` of `/proc/meminfo`), or whose time estimate passes a time limit
+//! (`--time-limit`, [`set_limits`] or `EOSHAPE_TIME_LIMIT` in seconds; none by default),
+//! is refused with one line naming the setting and the largest value that fits.
+//!
+//! The time model ([`cost`]) counts the floating-point work of each route's dominant
+//! kernels and divides by rates measured on the 2-core machine this project is built on;
+//! it is meant to be right within a factor of about two there, and it scales with neither
+//! more cores nor a faster machine.
 
-use crate::error::{Error, Result};
+use crate::error::{invalid, Error, Result};
+use serde::{Deserialize, Serialize};
 
-/// Bytes the process may use: `EOSHAPE_MEMORY_LIMIT`, else the kernel's estimate of the
-/// memory available without swapping; `None` when neither is known.
-pub(crate) fn available_bytes() -> Option<f64> {
-    if let Some(v) = std::env::var("EOSHAPE_MEMORY_LIMIT")
+/// Limits a caller sets for the whole process (the CLI's `--memory-limit` and
+/// `--time-limit`, Python's `eoshape.set_limits`); `None` leaves the environment
+/// variable or the machine to decide.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Limits {
+    /// Bytes a request may use at its peak.
+    pub memory_bytes: Option<f64>,
+    /// Seconds a request may be estimated to take.
+    pub seconds: Option<f64>,
+}
+
+impl Limits {
+    /// Each limit, when set, must be finite and positive.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("memory limit", self.memory_bytes),
+            ("time limit", self.seconds),
+        ] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(invalid(format!(
+                        "the {name} must be finite and positive (got {v})"
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+static LIMITS: std::sync::RwLock<Limits> = std::sync::RwLock::new(Limits {
+    memory_bytes: None,
+    seconds: None,
+});
+
+/// Sets the process-wide limits every later request is checked against.
+pub fn set_limits(limits: Limits) -> Result<()> {
+    limits.validate()?;
+    match LIMITS.write() {
+        Ok(mut l) => *l = limits,
+        Err(poisoned) => *poisoned.into_inner() = limits,
+    }
+    Ok(())
+}
+
+/// The limits set by [`set_limits`].
+pub fn limits() -> Limits {
+    match LIMITS.read() {
+        Ok(l) => *l,
+        Err(poisoned) => *poisoned.into_inner(),
+    }
+}
+
+fn env_limit(name: &str) -> Option<f64> {
+    std::env::var(name)
         .ok()
         .and_then(|s| s.trim().parse::<f64>().ok())
         .filter(|v| v.is_finite() && *v > 0.0)
+}
+
+/// Bytes the process may use: the limit set, else `EOSHAPE_MEMORY_LIMIT`, else the
+/// kernel's estimate of the memory available without swapping; `None` when none is known.
+pub(crate) fn available_bytes() -> Option<f64> {
+    if let Some(v) = limits()
+        .memory_bytes
+        .or_else(|| env_limit("EOSHAPE_MEMORY_LIMIT"))
     {
         return Some(v);
     }
@@ -28,6 +96,34 @@ pub(crate) fn available_bytes() -> Option<f64> {
                 .ok()
         })
         .map(|kb| kb * 1024.0)
+}
+
+/// Seconds a request may take: the limit set, else `EOSHAPE_TIME_LIMIT`; `None` (no
+/// limit) by default.
+pub(crate) fn available_seconds() -> Option<f64> {
+    limits().seconds.or_else(|| env_limit("EOSHAPE_TIME_LIMIT"))
+}
+
+/// What a request is estimated to need: its peak bytes and its seconds on this machine.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Estimate {
+    /// Peak bytes (an estimate that errs high).
+    pub bytes: f64,
+    /// Seconds of work (the [`cost`] model).
+    pub seconds: f64,
+}
+
+/// Human-readable seconds.
+pub(crate) fn format_seconds(s: f64) -> String {
+    if s < 1.0 {
+        format!("{:.0} ms", s * 1e3)
+    } else if s < 120.0 {
+        format!("{s:.1} s")
+    } else if s < 7200.0 {
+        format!("{:.1} min", s / 60.0)
+    } else {
+        format!("{:.1} h", s / 3600.0)
+    }
 }
 
 /// Human-readable bytes.
@@ -51,33 +147,138 @@ pub(crate) fn ensure_fits(
     need: &dyn Fn(usize) -> f64,
     route: &str,
 ) -> Result<()> {
-    let Some(avail) = available_bytes() else {
-        return Ok(());
-    };
-    let bytes = need(value);
-    if bytes <= avail {
-        return Ok(());
-    }
-    // largest value that fits, by bisection on the monotone estimate
+    ensure_within(
+        setting,
+        value,
+        &|v| Estimate {
+            bytes: need(v),
+            seconds: 0.0,
+        },
+        route,
+    )
+}
+
+/// The largest value in `0..value` for which `fits` holds (by bisection on a monotone
+/// estimate), as a clause for a message.
+fn largest_that_fits(setting: &str, value: usize, fits: &dyn Fn(usize) -> bool) -> String {
     let (mut lo, mut hi) = (0usize, value);
     while hi - lo > 1 {
         let mid = lo + (hi - lo) / 2;
-        if need(mid) <= avail {
+        if fits(mid) {
             lo = mid;
         } else {
             hi = mid;
         }
     }
-    let fits = if lo == 0 || need(lo) > avail {
+    if lo == 0 || !fits(lo) {
         "no value fits".to_string()
     } else {
         format!("the largest that fits is {setting} {lo}")
+    }
+}
+
+/// Refuses a request whose estimate at `value` of the named setting passes the memory
+/// available or the time limit; the message names the largest value that fits (`need`
+/// must grow with the value).
+pub(crate) fn ensure_within(
+    setting: &str,
+    value: usize,
+    need: &dyn Fn(usize) -> Estimate,
+    route: &str,
+) -> Result<()> {
+    let e = need(value);
+    if let Some(avail) = available_bytes() {
+        if e.bytes > avail {
+            let fits = largest_that_fits(setting, value, &|v| need(v).bytes <= avail);
+            return Err(Error::TooLarge(format!(
+                "{route} at {setting} {value} needs about {} but {} is available; {fits}",
+                format_bytes(e.bytes),
+                format_bytes(avail)
+            )));
+        }
+    }
+    if let Some(limit) = available_seconds() {
+        if e.seconds > limit {
+            let fits = largest_that_fits(setting, value, &|v| need(v).seconds <= limit);
+            return Err(Error::TooLarge(format!(
+                "{route} at {setting} {value} is estimated to take {} on this machine, past the time limit of {}; {fits}",
+                format_seconds(e.seconds),
+                format_seconds(limit)
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Refuses a study of many runs whose estimated seconds, summed and shared over the
+/// worker threads, pass the time limit.
+pub(crate) fn ensure_total_time(route: &str, seconds: &[f64]) -> Result<()> {
+    let Some(limit) = available_seconds() else {
+        return Ok(());
     };
-    Err(Error::TooLarge(format!(
-        "{route} at {setting} {value} needs about {} but {} is available; {fits}",
-        format_bytes(bytes),
-        format_bytes(avail)
-    )))
+    let threads = rayon::current_num_threads().max(1) as f64;
+    let longest = seconds.iter().copied().fold(0.0, f64::max);
+    let total = (seconds.iter().sum::<f64>() / threads).max(longest);
+    if total > limit {
+        return Err(Error::TooLarge(format!(
+            "{route} ({} runs) is estimated to take {} on this machine, past the time limit of {} (its longest run: {}); drop its largest runs",
+            seconds.len(),
+            format_seconds(total),
+            format_seconds(limit),
+            format_seconds(longest)
+        )));
+    }
+    Ok(())
+}
+
+/// The time model: seconds of each dominant kernel on this project's 2-core machine.
+///
+/// Rates are floating-point operations per second, read off release builds of eoshape's
+/// own routes at D = 16..80 (gauge, normal, eig-threshold, orthogonal and tikhonov
+/// designs of the bump, the spectral design of a 16 000² image, the step-channel scene's
+/// bounded routes); the blocked factorisations reach their rate only at a few thousand
+/// unknowns, hence the saturating factors.
+pub(crate) mod cost {
+    /// A Cholesky factorisation of order $n$: $n^3/3$ at up to 50 GFLOP/s.
+    pub fn cholesky(n: f64) -> f64 {
+        n.powi(3) / 3.0 / (50e9 * n / (n + 2000.0))
+    }
+
+    /// A symmetric eigendecomposition of order $n$ (vectors too): $n^3$ at up to
+    /// 6 GFLOP/s.
+    pub fn eigen(n: f64) -> f64 {
+        n.powi(3) / (6e9 * n / (n + 1000.0))
+    }
+
+    /// A column-pivoted QR of an $r\times c$ matrix: $2c^2(r - c/3)$ at 8.5 GFLOP/s.
+    pub fn qr(r: f64, c: f64) -> f64 {
+        (2.0 * c * c * (r - c / 3.0)).max(0.0) / 8.5e9
+    }
+
+    /// A Gram matrix of order $n$ over $m$ modes per direction: $n^2 m$ at 8 GFLOP/s.
+    pub fn gram(n: f64, m: f64) -> f64 {
+        n * n * m / 8e9
+    }
+
+    /// `count` real transforms of length `len`: $len\\,\log_2 len$ each at $10^9$ per
+    /// second.
+    pub fn transforms(len: f64, count: f64) -> f64 {
+        count * len * len.max(2.0).log2() / 1e9
+    }
+
+    /// A dense conic QP of $n$ unknowns (clarabel, about 20 interior-point steps on
+    /// dense data): $20\\,n^3/3$ at 5 GFLOP/s.
+    pub fn dense_qp(n: f64) -> f64 {
+        20.0 * n.powi(3) / 3.0 / 5e9
+    }
+
+    /// The splitting route on $n$ patches (ADMM with spectral steps, then the polish):
+    /// $1.6\cdot 10^{-5}\\,n\log_2 n$ seconds, as measured at D = 64 and 128 with
+    /// neighbour limits (tighter limits take longer; the route's own time budget bounds
+    /// it).
+    pub fn splitting(n: f64) -> f64 {
+        1.6e-5 * n * n.max(2.0).log2()
+    }
 }
 
 /// Parallelism for a dense factorisation of order `n`: on this class of machine the

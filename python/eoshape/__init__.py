@@ -34,8 +34,25 @@ __all__ = [
     "SceneDesign",
     "design",
     "forward",
+    "limits",
+    "set_limits",
     "sweep",
 ]
+
+
+def set_limits(
+    memory_bytes: Optional[float] = None, seconds: Optional[float] = None
+) -> None:
+    """Refuse, before they start, requests estimated to need more than `memory_bytes`
+    of memory or `seconds` of time on this machine (the CLI's `--memory-limit` and
+    `--time-limit`). `None` leaves memory to what the machine has and time unlimited."""
+    _core.set_limits(memory_bytes, seconds)
+
+
+def limits() -> dict:
+    """The limits set by :func:`set_limits`: `{"memory_bytes": ..., "seconds": ...}`."""
+    m, s = _core.limits()
+    return {"memory_bytes": m, "seconds": s}
 
 Target = Union[np.ndarray, str, "os.PathLike[str]"]
 

@@ -549,6 +549,26 @@ fn sweep(
     report_json(&result.rows)
 }
 
+/// Sets the process-wide memory (bytes) and time (seconds) limits every later request is
+/// checked against before it starts; `None` leaves each to the machine (memory) or
+/// unlimited (time).
+#[pyfunction]
+#[pyo3(signature = (memory_bytes=None, seconds=None))]
+fn set_limits(memory_bytes: Option<f64>, seconds: Option<f64>) -> PyResult<()> {
+    eoshape::set_limits(eoshape::Limits {
+        memory_bytes,
+        seconds,
+    })
+    .map_err(err)
+}
+
+/// The limits set: `(memory_bytes, seconds)`.
+#[pyfunction]
+fn limits() -> (Option<f64>, Option<f64>) {
+    let l = eoshape::limits();
+    (l.memory_bytes, l.seconds)
+}
+
 /// `eoshape._core`.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -561,5 +581,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(read_design, m)?)?;
     m.add_function(wrap_pyfunction!(sweep, m)?)?;
     m.add_function(wrap_pyfunction!(parse_resolutions, m)?)?;
+    m.add_function(wrap_pyfunction!(set_limits, m)?)?;
+    m.add_function(wrap_pyfunction!(limits, m)?)?;
     Ok(())
 }

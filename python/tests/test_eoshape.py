@@ -281,6 +281,24 @@ def test_errors_are_eoshape_errors(tmp_path):
         assert not (tmp_path / "o").exists()
 
 
+def test_limits_refuse_before_the_run_and_reset():
+    try:
+        eoshape.set_limits(seconds=1.0)
+        assert eoshape.limits() == {"memory_bytes": None, "seconds": 1.0}
+        with pytest.raises(eoshape.EoshapeError, match="time limit") as e:
+            eoshape.design("bump", resolution=96, method="orthogonal")
+        assert "largest that fits is resolution" in str(e.value)
+        eoshape.set_limits(memory_bytes=1e6)
+        with pytest.raises(eoshape.EoshapeError, match="available"):
+            eoshape.design("bump", resolution=64, method="gauge")
+        with pytest.raises(eoshape.EoshapeError, match="finite and positive"):
+            eoshape.set_limits(seconds=-1.0)
+    finally:
+        eoshape.set_limits()
+    assert eoshape.limits() == {"memory_bytes": None, "seconds": None}
+    assert eoshape.design("bump", resolution=8).report["rel_l2_error"] < 0.1
+
+
 def test_parallel_sweep_example_runs():
     run = subprocess.run([sys.executable, str(ROOT / "examples" / "python" / "parallel_sweep.py")],
                          capture_output=True, text=True, timeout=300)

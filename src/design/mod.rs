@@ -246,6 +246,10 @@ pub struct DesignReport {
     pub failed: bool,
     pub warnings: Vec<String>,
     pub timings_ms: Timings,
+    /// What the run was estimated to need before it started (peak bytes, seconds), to
+    /// set beside `timings_ms`.
+    #[serde(default)]
+    pub estimate: crate::resources::Estimate,
 }
 
 /// A finished design: amplitudes, deformation and report.
@@ -443,8 +447,8 @@ pub(crate) fn design_bytes(target: &Target, settings: &DesignSettings, grid: Pat
             crate::problem::spectral::bytes_for(&grid, m as usize) + table + render
         }
         method => {
-            // the dense image coefficients: V (h x w) and V S^x (h x M)
-            let pixels = 8.0 * (w * h + h * m + w * m);
+            // the dense image coefficients: V S^x (h x M) from strips of V
+            let pixels = 8.0 * ((w * h).min(f64::from(1u32 << 18)) + h * m + w * m);
             let system = match method {
                 Method::Gauge => 8.0 * (nr * nr + 2.0 * m * dy * dy + m * m * nr / dy.max(1.0)),
                 Method::Orthogonal => 8.0 * 2.0 * m * m * nr,
@@ -452,6 +456,87 @@ pub(crate) fn design_bytes(target: &Target, settings: &DesignSettings, grid: Pat
             };
             modal + pixels + system + render
         }
+    }
+}
+
+/// Seconds a design of `target` at grid `grid` is estimated to take
+/// ([`crate::resources::cost`]): the target's transforms, the route's assembly and
+/// factorisation, the weighted iterations and the constrained route.
+pub(crate) fn design_seconds(target: &Target, settings: &DesignSettings, grid: PatchGrid) -> f64 {
+    use crate::resources::cost;
+    let dmax = grid.nx.max(grid.ny) as f64;
+    let m = match settings.modes {
+        Modes::Fixed(m) => m as f64,
+        Modes::Auto { .. } => 2.0 * dmax,
+    };
+    let n = grid.len() as f64;
+    let nr = grid.gauge_free_dim() as f64;
+    let (w, h) = match target {
+        Target::Image(img) => (img.width() as f64, img.height() as f64),
+        Target::Bump => (0.0, 0.0),
+    };
+    let core = match settings.method {
+        Method::Spectral => {
+            let cap = table_modes(&grid, settings.modes) as f64;
+            let table = if w > 0.0 {
+                cost::transforms(w, h) + cost::transforms(h, w.min(cap) + 1.0)
+            } else {
+                0.0
+            };
+            // the mode choice's problems: a few passes over at most (32 D)^2 modes
+            let modes = match settings.modes {
+                Modes::Fixed(m) => m as f64,
+                Modes::Auto { .. } => (32.0 * dmax).min(cap),
+            };
+            let weighted = match &settings.weight {
+                None => 0.0,
+                Some(_) => {
+                    // CG on the 4 D-mode model, two products on all modes (about 16 D of
+                    // them for an image): four passes of row transforms on nodes about 1.1
+                    // times the modes, per product
+                    let gm = 1.1 * modes.min(4.0 * dmax);
+                    let gf = 1.1 * modes.min(16.0 * dmax);
+                    60.0 * cost::transforms(gm, 4.0 * gm) + 2.0 * cost::transforms(gf, 4.0 * gf)
+                }
+            };
+            table + 8e-9 * modes * modes + weighted
+        }
+        method => {
+            let coefficients = (h * w * m + h * m * m) / 8e9;
+            coefficients
+                + match method {
+                    Method::Gauge => cost::gram(nr, m) + cost::cholesky(nr),
+                    Method::Normal => cost::gram(n, m) + cost::cholesky(n),
+                    Method::Orthogonal => cost::qr(m * m, nr),
+                    _ => cost::gram(n, m) + cost::eigen(n),
+                }
+        }
+    };
+    let constrained = if settings.constraints.is_empty() {
+        0.0
+    } else {
+        crate::solvers::constrained::route_seconds(
+            grid.len(),
+            settings.constraints.neighbour_max.is_none()
+                && settings.constraints.budget_l1.is_none()
+                && settings.constraints.budget_l2.is_none(),
+            settings.weight.is_none()
+                && settings.constraints.budget_l1.is_none()
+                && settings.constraints.budget_l2.is_none(),
+        )
+    };
+    core + constrained
+}
+
+/// The estimate of a design: [`design_bytes`] and [`design_seconds`].
+pub(crate) fn design_estimate(
+    target: &Target,
+    settings: &DesignSettings,
+    grid: PatchGrid,
+) -> crate::resources::Estimate {
+    crate::resources::Estimate {
+        bytes: design_bytes(target, settings, grid),
+        seconds: design_seconds(target, settings, grid),
     }
 }
 
@@ -464,18 +549,22 @@ pub(crate) fn table_modes(grid: &PatchGrid, modes: Modes) -> usize {
     }
 }
 
-/// Refuses a design whose memory need passes what the machine has.
-pub(crate) fn check_memory(target: &Target, settings: &DesignSettings) -> Result<()> {
+/// Refuses a design whose memory or time estimate passes what the machine has or the
+/// time limit allows; returns the estimate.
+pub(crate) fn check_resources(
+    target: &Target,
+    settings: &DesignSettings,
+) -> Result<crate::resources::Estimate> {
     let route = format!("a {} design", settings.method.name());
     if let Modes::Fixed(m) = settings.modes {
         // the mode count alone may be what does not fit: name it
-        crate::resources::ensure_fits(
+        crate::resources::ensure_within(
             "modes",
             m,
             &|mm| {
                 let mut s = settings.clone();
                 s.modes = Modes::Fixed(mm);
-                design_bytes(target, &s, settings.grid)
+                design_estimate(target, &s, settings.grid)
             },
             &route,
         )?;
@@ -485,12 +574,13 @@ pub(crate) fn check_memory(target: &Target, settings: &DesignSettings) -> Result
         nx: d,
         ny: (d * ny).div_ceil(nx).max(1),
     };
-    crate::resources::ensure_fits(
+    crate::resources::ensure_within(
         "resolution",
         nx,
-        &|d| design_bytes(target, settings, scaled(d)),
+        &|d| design_estimate(target, settings, scaled(d)),
         &route,
-    )
+    )?;
+    Ok(design_estimate(target, settings, settings.grid))
 }
 
 /// $\\|t\\|^2$, refusing a blank target.
@@ -806,7 +896,7 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
     target.validate()?;
     let start = Instant::now();
     settings.validate()?;
-    check_memory(target, settings)?;
+    let estimate = check_resources(target, settings)?;
     let grid = settings.grid;
     let mut core = match settings.method {
         Method::Spectral => spectral_core(target, settings)?,
@@ -868,6 +958,7 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
         failed: core.failed,
         warnings: core.warnings,
         timings_ms: core.timings,
+        estimate,
     };
     Ok(Design {
         grid,
@@ -877,4 +968,49 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
         rendered: ev.rendered,
         report,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The refusals bisect on the estimates for the largest resolution that fits: each
+    /// must grow with the resolution, for every method and target kind.
+    #[test]
+    fn estimates_grow_with_the_resolution() {
+        let image = Target::from_pixels(
+            300,
+            200,
+            (0..60_000).map(|i| (i % 7) as f64 / 7.0).collect(),
+        )
+        .unwrap();
+        for target in [Target::Bump, image] {
+            for method in Method::ALL {
+                for weighted in [false, true] {
+                    let settings = DesignSettings {
+                        method,
+                        weight: weighted.then(|| {
+                            crate::problem::weights::Weight::from_pixels(4, 4, vec![1.0; 16])
+                                .unwrap()
+                        }),
+                        constraints: Constraints {
+                            neighbour_max: weighted.then_some(1.0),
+                            ..Constraints::default()
+                        },
+                        ..DesignSettings::default()
+                    };
+                    let mut last = crate::resources::Estimate::default();
+                    for d in 2..160 {
+                        let e = design_estimate(&target, &settings, PatchGrid::square(d));
+                        assert!(e.bytes.is_finite() && e.seconds.is_finite());
+                        assert!(
+                            e.bytes >= last.bytes && e.seconds >= last.seconds,
+                            "{method:?} weighted {weighted} at D = {d}: {e:?} after {last:?}"
+                        );
+                        last = e;
+                    }
+                }
+            }
+        }
+    }
 }

@@ -250,6 +250,25 @@ impl Quadratic for crate::problem::weights::WeightedObjective<'_, '_> {
     }
 }
 
+/// Seconds [`solve`]'s route is estimated to take on `nu` unknowns
+/// ([`crate::resources::cost`]): the splitting route where it answers, else the
+/// active-set route for bounds alone or clarabel's dense conic QP.
+pub(crate) fn route_seconds(nu: usize, box_only: bool, takes_splitting: bool) -> f64 {
+    use crate::resources::cost;
+    let n = nu as f64;
+    // (past DENSE_MAX a problem the splitting route does not take is refused; its
+    // estimate stays the dense route's, which keeps the estimate growing with nu)
+    let split = takes_splitting
+        && (nu > SPLIT_BOX_MIN || (!box_only && nu >= SPLIT_CONIC_MIN) || nu > DENSE_MAX);
+    if split {
+        cost::splitting(n)
+    } else if box_only {
+        cost::cholesky(n)
+    } else {
+        cost::dense_qp(n)
+    }
+}
+
 /// Solves the constrained design of `op` under `limits` (module docs).
 pub(crate) fn solve(
     op: &dyn Quadratic,
@@ -283,10 +302,14 @@ pub(crate) fn solve(
             "the constrained design has {nu} unknowns and its dense routes take at most {DENSE_MAX}: lower the resolution or let the splitting route answer"
         )));
     }
-    crate::resources::ensure_fits(
-        "resolution",
+    let box_only = limits.box_only();
+    crate::resources::ensure_within(
+        "unknowns",
         n,
-        &|m| 8.0 * 3.0 * (m as f64).powi(2),
+        &|m| crate::resources::Estimate {
+            bytes: 8.0 * 3.0 * (m as f64).powi(2),
+            seconds: route_seconds(m, box_only, false),
+        },
         "the constrained design",
     )?;
     // the unconstrained optimum bounds every constrained objective from below
@@ -374,14 +397,18 @@ fn splitting(
             )));
         }
     };
-    crate::resources::ensure_fits(
-        "resolution",
+    crate::resources::ensure_within(
+        "unknowns",
         op.len(),
         &|m| {
             let side = (m as f64).sqrt().ceil() as usize;
-            SpectralQuadratic::table_bytes(&crate::model::patches::PatchGrid::square(side))
-                + 8.0 * (crate::solvers::splitting::POLISH_MAX as f64).powi(2) * 2.0
-                + 8.0 * 40.0 * m as f64
+            crate::resources::Estimate {
+                bytes: SpectralQuadratic::table_bytes(&crate::model::patches::PatchGrid::square(
+                    side,
+                )) + 8.0 * (crate::solvers::splitting::POLISH_MAX as f64).powi(2) * 2.0
+                    + 8.0 * 40.0 * m as f64,
+                seconds: crate::resources::cost::splitting(m as f64),
+            }
         },
         "the constrained design's splitting route",
     )?;

@@ -164,6 +164,25 @@ pub fn stability_with(
         .iter()
         .flat_map(|&d| settings.lambdas.iter().map(move |&l| (d, l)))
         .collect();
+    let seconds: Vec<f64> = pairs
+        .iter()
+        .map(|&(d, lambda)| {
+            settings
+                .methods
+                .iter()
+                .map(|&method| {
+                    let s = DesignSettings {
+                        grid: PatchGrid::square(d),
+                        lambda,
+                        method,
+                        ..DesignSettings::default()
+                    };
+                    crate::design::design_seconds(target, &s, s.grid)
+                })
+                .sum()
+        })
+        .collect();
+    crate::resources::ensure_total_time("the stability study", &seconds)?;
     let groups: Vec<Vec<StabilityRow>> = pairs
         .par_iter()
         .map(|&(d, lambda)| {

@@ -294,10 +294,12 @@ fn run_jobs(
     tick: &(dyn Fn() + Sync),
 ) -> Result<Vec<(usize, Outcome)>> {
     // every design must fit before any starts: a sweep is refused whole, up front
+    let mut seconds = Vec::with_capacity(jobs.len());
     for (_, job) in jobs {
         let (Job::Row(s) | Job::Study(s)) = job;
-        crate::design::check_memory(target, s)?;
+        seconds.push(crate::design::check_resources(target, s)?.seconds);
     }
+    crate::resources::ensure_total_time("the sweep", &seconds)?;
     jobs.par_iter()
         .map(|(k, job)| {
             let out = run_job(target, job);

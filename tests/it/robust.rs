@@ -467,3 +467,94 @@ fn a_write_cut_off_by_a_file_size_limit_leaves_the_old_result_and_nothing_new() 
     );
     let _ = std::fs::remove_dir_all(&parent);
 }
+
+/// The time model refuses, before anything runs, what would pass `--time-limit`, naming
+/// the largest resolution that fits; the memory limit takes sizes with suffixes.
+#[test]
+fn time_and_memory_limits_refuse_up_front() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let run = |args: &[&str]| {
+        let start = std::time::Instant::now();
+        let o = Command::new(env!("CARGO_BIN_EXE_eoshape"))
+            .args(args)
+            .args(["--out", s(&out)])
+            .output()
+            .unwrap();
+        (o, start.elapsed().as_secs_f64())
+    };
+    // an orthogonal design at D = 96 is minutes of QR (11 min by the model)
+    let (o, secs) = run(&[
+        "--time-limit",
+        "5",
+        "design",
+        "bump",
+        "--resolution",
+        "96",
+        "--method",
+        "orthogonal",
+    ]);
+    one_line_error(&o, "past the time limit of 5.0 s");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("the largest that fits is resolution"), "{err}");
+    assert!(secs < 5.0, "refused after {secs} s");
+    assert!(!out.exists());
+    // the largest that fits does fit
+    let d: usize = err
+        .rsplit("resolution ")
+        .next()
+        .and_then(|t| t.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no resolution in {err}"));
+    assert!((20..96).contains(&d), "{err}");
+    // a sweep whose every run fits (about 0.9 s each) is refused whole, by its total
+    let (o, _) = run(&[
+        "--time-limit",
+        "2",
+        "sweep",
+        "bump",
+        "--resolutions",
+        "64",
+        "--method",
+        "gauge",
+        "--lambda",
+        "0,1,2,3,4,5",
+    ]);
+    one_line_error(&o, "the sweep");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("past the time limit"));
+    assert!(!out.exists());
+    // sizes with suffixes; a bad one is refused by the parser
+    let (o, _) = run(&[
+        "--memory-limit",
+        "1M",
+        "design",
+        "bump",
+        "--resolution",
+        "64",
+        "--method",
+        "gauge",
+    ]);
+    one_line_error(&o, "1.0 MB is available");
+    let (o, _) = run(&["--memory-limit", "4X", "design", "bump"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown size suffix"));
+    let (o, _) = run(&["--time-limit", "0", "design", "bump"]);
+    assert!(!o.status.success());
+    // within the limits the run goes ahead and reports its estimate
+    let (o, _) = run(&[
+        "--time-limit",
+        "60",
+        "--memory-limit",
+        "2G",
+        "design",
+        "bump",
+        "--resolution",
+        "16",
+        "--method",
+        "gauge",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = read_json(&out.join("report.json"));
+    let est = report["estimate"]["seconds"].as_f64().unwrap();
+    assert!(est > 0.0 && est < 60.0, "{est}");
+    assert!(report["estimate"]["bytes"].as_f64().unwrap() > 0.0);
+}
