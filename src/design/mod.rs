@@ -444,7 +444,21 @@ pub(crate) fn design_bytes(target: &Target, settings: &DesignSettings, grid: Pat
             } else {
                 0.0
             };
-            crate::problem::spectral::bytes_for(&grid, m as usize) + table + render
+            // a weighted design transforms w t once more, on the target's pixels (the
+            // weight's for the bump); its node buffers are checked where they are made
+            let weighted = match &settings.weight {
+                None => 0.0,
+                Some(wt) => {
+                    let (pw, ph) = if w > 0.0 {
+                        (w as usize, h as usize)
+                    } else {
+                        (wt.width, wt.height)
+                    };
+                    let cap = table_modes(&grid, settings.modes);
+                    crate::target::CoefficientTable::bytes_for(pw, ph, cap)
+                }
+            };
+            crate::problem::spectral::bytes_for(&grid, m as usize) + table + weighted + render
         }
         method => {
             // the dense image coefficients: V S^x (h x M) from strips of V

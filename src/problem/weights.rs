@@ -514,31 +514,50 @@ impl<'p, 'a> WeightedObjective<'p, 'a> {
         let grid = problem.grid;
         weight.validate()?;
         // wt on the target's pixels (the bump sampled on the weight's)
-        let (pw, ph, t_pixels) = match target {
-            Target::Image(img) => (img.width(), img.height(), img.values()),
+        // rows of the target's pixels (the bump sampled on the weight's) and of the weight
+        // at their centres: w t is transformed a strip of rows at a time, never held whole
+        let (pw, ph) = match target {
+            Target::Image(img) => (img.width(), img.height()),
+            Target::Bump => (weight.width, weight.height),
+        };
+        let x_of = |c: usize| membrane.length * (c as f64 + 0.5) / pw as f64;
+        let y_of = |r: usize| membrane.width * (ph as f64 - r as f64 - 0.5) / ph as f64;
+        let target_row = |r: usize, out: &mut [f64]| match target {
+            Target::Image(img) => img.row_into(r, out),
             Target::Bump => {
-                let (ww, hh) = (weight.width, weight.height);
-                let t = pixel_centres(ww, hh, membrane, |x, y| target.value_at(membrane, x, y));
-                (ww, hh, t)
+                for (c, v) in out.iter_mut().enumerate() {
+                    *v = target.value_at(membrane, x_of(c), y_of(r));
+                }
             }
         };
-        let wpix = pixel_centres(pw, ph, membrane, |x, y| weight.value_at(membrane, x, y));
-        let wt: Vec<f64> = wpix.iter().zip(&t_pixels).map(|(a, b)| a * b).collect();
+        let weight_row = |r: usize, out: &mut [f64]| {
+            for (c, v) in out.iter_mut().enumerate() {
+                *v = weight.value_at(membrane, x_of(c), y_of(r));
+            }
+        };
         let pcell = membrane.length * membrane.width / (pw * ph) as f64;
-        let c: f64 = pcell
-            * wpix
-                .iter()
-                .zip(&t_pixels)
-                .map(|(a, t)| a * t * t)
-                .sum::<f64>();
+        let (mut trow, mut wrow) = (vec![0.0; pw], vec![0.0; pw]);
+        let mut c = 0.0;
+        for r in 0..ph {
+            target_row(r, &mut trow);
+            weight_row(r, &mut wrow);
+            c += wrow.iter().zip(&trow).map(|(a, t)| a * t * t).sum::<f64>();
+        }
+        let c = pcell * c;
         if c.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
             return Err(invalid(
                 "the target is zero wherever the weight is not: nothing to design",
             ));
         }
-        let wt_target = Target::from_pixels(pw, ph, wt)?;
         let (mx, my) = (problem.kappa.nrows(), problem.kappa.ncols());
-        let table = CoefficientTable::new(&wt_target, membrane, mx.max(my));
+        let table = CoefficientTable::from_rows(pw, ph, membrane, mx.max(my), &|r, out| {
+            target_row(r, out);
+            let mut wr = vec![0.0; out.len()];
+            weight_row(r, &mut wr);
+            for (v, w) in out.iter_mut().zip(&wr) {
+                *v *= w;
+            }
+        });
         let reader = table.reader(mx, my)?;
         let wp = membrane.parseval();
         let mut gathered = vec![0.0; grid.len()];
@@ -879,17 +898,6 @@ impl<'p, 'a> WeightedObjective<'p, 'a> {
             stop.max_iter
         )))
     }
-}
-
-fn pixel_centres(w: usize, h: usize, membrane: &Membrane, f: impl Fn(f64, f64) -> f64) -> Vec<f64> {
-    (0..w * h)
-        .map(|idx| {
-            let (r, c) = (idx / w, idx % w);
-            let x = membrane.length * (c as f64 + 0.5) / w as f64;
-            let y = membrane.width * (h as f64 - r as f64 - 0.5) / h as f64;
-            f(x, y)
-        })
-        .collect()
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {

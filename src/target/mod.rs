@@ -493,39 +493,55 @@ fn folded_sums(data: &mut [f64], len: usize, keep: usize, out: &mut [f64]) {
 impl CoefficientTable {
     /// Transforms the target once, for designs that read no mode past `modes`.
     pub fn new(target: &Target, membrane: &Membrane, modes: usize) -> CoefficientTable {
-        let kind = match target {
-            Target::Bump => TableKind::Bump,
+        match target {
+            Target::Bump => CoefficientTable {
+                membrane: *membrane,
+                kind: TableKind::Bump,
+            },
             Target::Image(img) => {
-                let (w, h) = (img.width(), img.height());
-                let (kx, ky) = (w.min(modes.max(1)), h.min(modes.max(1)));
-                // x: the rows from the bottom (y = 0) up, a strip at a time
-                let strip = (STRIP_VALUES / w).clamp(1, h);
-                let mut buf = vec![0.0; strip * w];
-                let mut gx = vec![0.0; h * (kx + 1)]; // h rows of kx + 1
-                for b0 in (0..h).step_by(strip) {
-                    let rows = strip.min(h - b0);
-                    for b in 0..rows {
-                        img.row_into(h - 1 - (b0 + b), &mut buf[b * w..(b + 1) * w]);
-                    }
-                    let out = &mut gx[b0 * (kx + 1)..(b0 + rows) * (kx + 1)];
-                    folded_sums(&mut buf[..rows * w], w, kx, out);
-                }
-                drop(buf);
-                // y: the kept columns only
-                let mut gt = crate::transform::transposed(&gx, kx + 1, h); // kx + 1 rows of h
-                drop(gx);
-                let mut t = vec![0.0; (kx + 1) * (ky + 1)];
-                folded_sums(&mut gt, h, ky, &mut t); // kx + 1 rows of ky + 1
-                drop(gt);
-                let table = crate::transform::transposed(&t, ky + 1, kx + 1); // ky + 1 rows of kx + 1
-                TableKind::Image {
-                    w,
-                    h,
-                    kx,
-                    ky,
-                    table,
-                }
+                Self::from_rows(img.width(), img.height(), membrane, modes, &|r, out| {
+                    img.row_into(r, out)
+                })
             }
+        }
+    }
+
+    /// The table of a `w` x `h` image whose row `r` (from the top) `fill_row(r, out)`
+    /// writes: the image need never be held whole.
+    pub fn from_rows(
+        w: usize,
+        h: usize,
+        membrane: &Membrane,
+        modes: usize,
+        fill_row: &dyn Fn(usize, &mut [f64]),
+    ) -> CoefficientTable {
+        let (kx, ky) = (w.min(modes.max(1)), h.min(modes.max(1)));
+        // x: the rows from the bottom (y = 0) up, a strip at a time
+        let strip = (STRIP_VALUES / w).clamp(1, h);
+        let mut buf = vec![0.0; strip * w];
+        let mut gx = vec![0.0; h * (kx + 1)]; // h rows of kx + 1
+        for b0 in (0..h).step_by(strip) {
+            let rows = strip.min(h - b0);
+            for b in 0..rows {
+                fill_row(h - 1 - (b0 + b), &mut buf[b * w..(b + 1) * w]);
+            }
+            let out = &mut gx[b0 * (kx + 1)..(b0 + rows) * (kx + 1)];
+            folded_sums(&mut buf[..rows * w], w, kx, out);
+        }
+        drop(buf);
+        // y: the kept columns only
+        let mut gt = crate::transform::transposed(&gx, kx + 1, h); // kx + 1 rows of h
+        drop(gx);
+        let mut t = vec![0.0; (kx + 1) * (ky + 1)];
+        folded_sums(&mut gt, h, ky, &mut t); // kx + 1 rows of ky + 1
+        drop(gt);
+        let table = crate::transform::transposed(&t, ky + 1, kx + 1); // ky + 1 rows of kx + 1
+        let kind = TableKind::Image {
+            w,
+            h,
+            kx,
+            ky,
+            table,
         };
         CoefficientTable {
             membrane: *membrane,
