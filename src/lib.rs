@@ -50,6 +50,7 @@ mod problem;
 mod provenance;
 mod resources;
 mod solvers;
+mod stopwatch;
 mod studies;
 mod target;
 mod transform;

@@ -30,10 +30,10 @@ pub mod asymptotic;
 pub mod cheb;
 pub mod radau;
 
+use crate::stopwatch::Stopwatch;
 use faer::linalg::solvers::Solve;
 use faer::Mat;
 use serde::Serialize;
-use std::time::Instant;
 
 use crate::error::{invalid, Error, Result};
 use asymptotic::{Asymptotics, CHI1};
@@ -794,7 +794,7 @@ fn report_solution(
     change: f64,
     newton_iterations: usize,
     continuation_steps: usize,
-    start: Instant,
+    start: Stopwatch,
     transient: Option<(usize, usize, f64)>,
     history: Vec<(f64, f64)>,
 ) -> Result<AxisymSolution> {
@@ -862,7 +862,7 @@ fn report_solution(
         rejected_steps: transient.map(|t| t.1),
         volume_balance: transient.map(|t| t.2),
         warnings,
-        total_ms: start.elapsed().as_secs_f64() * 1e3,
+        total_ms: start.ms(),
     };
     Ok(AxisymSolution {
         report,
@@ -877,7 +877,7 @@ fn steady_solution(
     s: &AxisymSettings,
     seed: Option<(&EvenGrid, &[f64])>,
 ) -> Result<(AxisymSolution, EvenGrid, Vec<f64>)> {
-    let start = Instant::now();
+    let start = Stopwatch::start();
     let mut s = s.clone();
     s.time = None;
     s.validate()?;
@@ -948,7 +948,7 @@ pub fn solve_transient(
     outputs: &[f64],
 ) -> Result<(AxisymSolution, Vec<Profiles>)> {
     settings.validate()?;
-    let start = Instant::now();
+    let start = Stopwatch::start();
     let Some(t_end) = settings.time else {
         return Err(invalid("a transient needs a time (--time)"));
     };

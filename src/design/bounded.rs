@@ -24,9 +24,9 @@
 //! solution is finally projected onto the bounds (an interior-point iterate may sit a hair
 //! outside).
 
+use crate::stopwatch::Stopwatch;
 use serde::Serialize;
 use std::f64::consts::PI;
-use std::time::Instant;
 
 use crate::design::scene::{Hardware, Scaling, Scene};
 use crate::design::{DesignSettings, Modes, Resolution};
@@ -277,7 +277,7 @@ pub fn design_scene_with(
     scene.validate()?;
     target.validate()?;
     qp_settings.validate()?;
-    let start = Instant::now();
+    let start = Stopwatch::start();
     let scaling = scene.scaling();
     let grid = scene.actuation.resolution.grid();
     let time = scene.target.time.map(|t| t / scaling.t_star);
@@ -536,7 +536,7 @@ pub fn design_scene_with(
         weighted,
         validity,
         warnings,
-        total_ms: start.elapsed().as_secs_f64() * 1e3,
+        total_ms: start.ms(),
     };
     Ok(SceneDesign {
         grid,

@@ -15,9 +15,9 @@ pub(crate) mod bounded;
 pub(crate) mod scene;
 pub(crate) mod sequence;
 
+use crate::stopwatch::Stopwatch;
 use faer::Mat;
 use serde::{Serialize, Serializer};
-use std::time::Instant;
 
 use crate::error::{invalid, Result};
 use crate::model::basis::{validate_lambda_time, Membrane, ModalBasis};
@@ -277,10 +277,6 @@ impl Design {
     pub fn amplitudes_csv(&self) -> String {
         grid_csv(&self.grid, &self.amplitudes)
     }
-}
-
-fn ms(t: Instant) -> f64 {
-    t.elapsed().as_secs_f64() * 1e3
 }
 
 /// Picks the modes and computes the target's coefficients (stage 1 of a design).
@@ -610,16 +606,16 @@ pub(crate) fn target_norm_sq(target: &Target, membrane: &Membrane) -> Result<f64
 
 /// The dense route: modes, Gram matrix (or square-root factor), solve, far-block evaluation.
 fn dense_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
-    let t0 = Instant::now();
+    let t0 = Stopwatch::start();
     let su = setup(target, settings)?;
-    let t_target = ms(t0);
-    let t1 = Instant::now();
+    let t_target = t0.ms();
+    let t1 = Stopwatch::start();
     let out = solve_design(&su, settings.method, settings.ridge)?;
     let t_gram = out.assembly_ms;
-    let t_solve = ms(t1) - t_gram;
-    let t3 = Instant::now();
+    let t_solve = t1.ms() - t_gram;
+    let t3 = Stopwatch::start();
     let ev = evaluate(&su, &out.amplitudes, settings.render_nodes());
-    let t_eval = ms(t3);
+    let t_eval = t3.ms();
     Ok(Core {
         setup_modes: su.block.basis.modes_x,
         evaluation_modes: su.far.basis.modes_x,
@@ -655,11 +651,11 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     use crate::problem::spectral::{auto_problem, bytes_for, synthesise, SpectralProblem};
     let grid = settings.grid;
     let membrane = settings.membrane;
-    let t0 = Instant::now();
+    let t0 = Stopwatch::start();
     let norm_sq = target_norm_sq(target, &membrane)?;
     let cap = table_modes(&grid, settings.modes);
     let table = crate::target::CoefficientTable::new(target, &membrane, cap);
-    let t_target = ms(t0);
+    let t_target = t0.ms();
     let basis_for = |m: usize| ModalBasis::square(membrane, m, settings.lambda, settings.time);
     let check = |m: usize| {
         crate::resources::ensure_fits(
@@ -669,7 +665,7 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
             "the spectral design",
         )
     };
-    let t1 = Instant::now();
+    let t1 = Stopwatch::start();
     let mut early_warnings = vec![];
     let (problem, ahat, error_sq, mode_tol, gram_tail, rhs_tail, error_change) = match settings
         .modes
@@ -712,8 +708,8 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
         }
     };
     // the decoupled solve itself ran inside the mode choice; what remains is synthesis
-    let t_gram = ms(t1);
-    let t2 = Instant::now();
+    let t_gram = t1.ms();
+    let t2 = Stopwatch::start();
     let (amplitudes, ahat, error_sq, constraints, unconstrained, weighted) = if settings
         .constraints
         .is_empty()
@@ -793,8 +789,8 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
         let unconstrained = (error_sq / norm_sq).sqrt();
         (x, ahat_c, e, report, Some(unconstrained), weighted)
     };
-    let t_solve = ms(t2);
-    let t3 = Instant::now();
+    let t_solve = t2.ms();
+    let t3 = Stopwatch::start();
     let residual = if constraints.is_none() && weighted.is_none() {
         Some(problem.residual_check(&amplitudes))
     } else {
@@ -808,7 +804,7 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     let deformation = ModalField { membrane, coeffs };
     let n = settings.render_nodes();
     let rendered = deformation.evaluate(n, n);
-    let t_eval = ms(t3);
+    let t_eval = t3.ms();
     let mut warnings = early_warnings;
     let dim = grid.gauge_free_dim();
     if rank < dim {
@@ -908,7 +904,7 @@ fn constrained_solve(
 /// ```
 pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
     target.validate()?;
-    let start = Instant::now();
+    let start = Stopwatch::start();
     settings.validate()?;
     let estimate = check_resources(target, settings)?;
     let grid = settings.grid;
@@ -937,7 +933,7 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
             ("the deformation", worst_d),
         ],
     )?;
-    core.timings.total = ms(start);
+    core.timings.total = start.ms();
     let report = DesignReport {
         provenance: crate::provenance::Provenance::default(),
         resolution: Resolution(grid),

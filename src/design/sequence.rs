@@ -23,11 +23,11 @@
 //! design of the same shape, what an instantly following sheet would reach. A frame far
 //! above its static error is one the sheet cannot follow at that frame rate.
 
+use crate::stopwatch::Stopwatch;
 use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
 use rayon::prelude::*;
 use serde::Serialize;
-use std::time::Instant;
 
 use crate::design::{Modes, Resolution};
 use crate::error::{invalid, Error, Result};
@@ -642,7 +642,7 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
     for t in targets {
         t.validate()?;
     }
-    let start = Instant::now();
+    let start = Stopwatch::start();
     settings.validate()?;
     let kf = settings.frame_times.len();
     if targets.len() != kf {
@@ -676,7 +676,7 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
         },
         "a sequence design",
     )?;
-    let t0 = Instant::now();
+    let t0 = Stopwatch::start();
     let tables: Vec<CoefficientTable> = targets
         .par_iter()
         .map(|t| {
@@ -684,8 +684,8 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
             CoefficientTable::new(t, &membrane, cap)
         })
         .collect();
-    let t_targets = ms(t0);
-    let t1 = Instant::now();
+    let t_targets = t0.ms();
+    let t1 = Stopwatch::start();
     let error_of = |s: &Solved| {
         error_of_parts(
             &s.resid,
@@ -734,8 +734,8 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
             }
         }
     };
-    let t_solve = ms(t1);
-    let t2 = Instant::now();
+    let t_solve = t1.ms();
+    let t2 = Stopwatch::start();
     let amplitudes: Vec<Vec<f64>> = solved.ahat.iter().map(|a| synthesise(&grid, a)).collect();
     let mut drive_times = vec![0.0];
     drive_times.extend_from_slice(&settings.frame_times[..kf - 1]);
@@ -747,7 +747,7 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
         .map(|coeffs| ModalField { membrane, coeffs })
         .collect();
     let rendered: Vec<GridField> = frames.par_iter().map(|f| f.evaluate(n, n)).collect();
-    let t_eval = ms(t2);
+    let t_eval = t2.ms();
     let w = membrane.parseval();
     let mut frame_errors = vec![];
     let (mut static_total, mut held_total) = (0.0, 0.0);
@@ -845,7 +845,7 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
             targets: t_targets,
             solve: t_solve,
             evaluate: t_eval,
-            total: ms(start),
+            total: start.ms(),
         },
     };
     Ok(SequenceDesign {
@@ -868,10 +868,6 @@ fn error_of_parts(
         .map(|f| settings.weight(f) * (w * resid[f] + (norms[f] - w * t_sq[f]).max(0.0)))
         .sum();
     (e / total_norm).sqrt()
-}
-
-fn ms(t: Instant) -> f64 {
-    t.elapsed().as_secs_f64() * 1e3
 }
 
 /// Targets of a shape moving at `velocity` (membrane units per unit time): frame $f$ is the

@@ -1,8 +1,8 @@
 //! The forward model: the deformation and pressure of given patches (eq. 3.2 superposed).
 
+use crate::stopwatch::Stopwatch;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-use std::time::Instant;
 
 use crate::error::{invalid, io_err, Error, Result};
 use crate::model::basis::{validate_lambda_time, Membrane, ModalBasis};
@@ -216,7 +216,7 @@ pub fn forward(set: &PatchSet, settings: &ForwardSettings) -> Result<Forward> {
 /// `settings.time` (the steady state when `None`).
 pub fn forward_driven(act: Actuators<'_>, settings: &ForwardSettings) -> Result<Forward> {
     settings.validate()?;
-    let start = Instant::now();
+    let start = Stopwatch::start();
     let m = settings.modes_used();
     let basis = ModalBasis::square(settings.membrane, m, settings.lambda, settings.time);
     let steps = match act {
@@ -277,7 +277,7 @@ pub fn forward_driven(act: Actuators<'_>, settings: &ForwardSettings) -> Result<
         lambda: settings.lambda,
         time: settings.time,
         patches,
-        total_ms: start.elapsed().as_secs_f64() * 1e3,
+        total_ms: start.ms(),
     };
     Ok(Forward {
         deformation,

@@ -18,12 +18,12 @@
 //! $k^{-3}$ or $k^{-5}$. The broad part of a shape is the slow part; a patch-sized
 //! feature follows fast but weakly. [`TimeScales`] states both ends for a layout.
 
+use crate::stopwatch::Stopwatch;
 use faer::Mat;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::f64::consts::PI;
 use std::path::Path;
-use std::time::Instant;
 
 use crate::error::{invalid, Error, Result};
 use crate::model::basis::{Membrane, ModalBasis};
@@ -484,7 +484,7 @@ pub fn forward_series(
     settings: &ForwardSettings,
     times: &[f64],
 ) -> Result<TimeSeries> {
-    let start = Instant::now();
+    let start = Stopwatch::start();
     let n = settings.grid;
     let outputs = times.len();
     crate::resources::ensure_fits(
@@ -589,7 +589,7 @@ pub fn forward_series(
         highest_omega: omega,
         following_wavenumber: following,
         notes,
-        total_ms: start.elapsed().as_secs_f64() * 1e3,
+        total_ms: start.ms(),
     };
     Ok(TimeSeries {
         membrane,

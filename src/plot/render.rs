@@ -1,7 +1,8 @@
 //! Colour maps of grid fields, encoded as PNG with `image`.
 //!
 //! A field of one sign uses viridis (perceptual, sequential); a field that changes sign
-//! uses a diverging blue–white–red map symmetric about zero.
+//! uses ColorBrewer's diverging red–blue map (blue below zero, white at zero, red above),
+//! symmetric about zero. Both come from the `colorous` crate.
 
 use image::{ImageFormat, Rgb, RgbImage};
 use std::io::Cursor;
@@ -9,43 +10,16 @@ use std::io::Cursor;
 use crate::error::{Error, Result};
 use crate::model::field::GridField;
 
-const VIRIDIS: [[u8; 3]; 9] = [
-    [68, 1, 84],
-    [71, 44, 122],
-    [59, 81, 139],
-    [44, 113, 142],
-    [33, 144, 141],
-    [39, 173, 129],
-    [92, 200, 99],
-    [170, 220, 50],
-    [253, 231, 37],
-];
-
-const DIVERGING: [[u8; 3]; 11] = [
-    [5, 48, 97],
-    [33, 102, 172],
-    [67, 147, 195],
-    [146, 197, 222],
-    [209, 229, 240],
-    [247, 247, 247],
-    [253, 219, 199],
-    [244, 165, 130],
-    [214, 96, 77],
-    [178, 24, 43],
-    [103, 0, 31],
-];
-
-fn lerp(table: &[[u8; 3]], u: f64) -> Rgb<u8> {
+/// The colour of `u` in `[0, 1]` on `gradient` (colorous' tabulation of the matplotlib
+/// and ColorBrewer maps); a non-finite `u` takes the low end.
+fn lerp(gradient: colorous::Gradient, u: f64) -> Rgb<u8> {
     let u = if u.is_finite() {
         u.clamp(0.0, 1.0)
     } else {
         0.0
     };
-    let pos = u * (table.len() - 1) as f64;
-    let i = (pos.floor() as usize).min(table.len() - 2);
-    let f = pos - i as f64;
-    let c = |k: usize| (table[i][k] as f64 * (1.0 - f) + table[i + 1][k] as f64 * f).round() as u8;
-    Rgb([c(0), c(1), c(2)])
+    let c = gradient.eval_continuous(u);
+    Rgb([c.r, c.g, c.b])
 }
 
 /// A colour scale over `[lo, hi]`: viridis, or the diverging map (symmetric about zero)
@@ -82,11 +56,12 @@ impl ColourScale {
     pub fn colour(&self, v: f64) -> Rgb<u8> {
         let (lo, hi) = self.range();
         if self.diverging() {
-            lerp(&DIVERGING, (v - lo) / (hi - lo))
+            // ColorBrewer's RdBu runs red to blue: negative values blue, positive red
+            lerp(colorous::RED_BLUE, 1.0 - (v - lo) / (hi - lo))
         } else if hi > lo {
-            lerp(&VIRIDIS, (v - lo) / (hi - lo))
+            lerp(colorous::VIRIDIS, (v - lo) / (hi - lo))
         } else {
-            lerp(&VIRIDIS, 0.5)
+            lerp(colorous::VIRIDIS, 0.5)
         }
     }
 }
@@ -140,4 +115,39 @@ pub(crate) fn png_bytes(img: &RgbImage) -> Result<Vec<u8>> {
     img.write_to(&mut buf, ImageFormat::Png)
         .map_err(|e| Error::Invalid(format!("PNG encoding failed: {e}")))?;
     Ok(buf.into_inner())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn luminance(c: Rgb<u8>) -> f64 {
+        0.2126 * f64::from(c.0[0]) + 0.7152 * f64::from(c.0[1]) + 0.0722 * f64::from(c.0[2])
+    }
+
+    #[test]
+    fn one_sign_is_viridis_and_two_signs_diverge_about_white_at_zero() {
+        // one sign: viridis from its dark violet end to its yellow end, lighter throughout
+        let s = ColourScale { lo: 0.0, hi: 2.0 };
+        assert_eq!(s.colour(0.0), Rgb([68, 1, 84]));
+        assert_eq!(s.colour(2.0), Rgb([253, 231, 37]));
+        let lum: Vec<f64> = (0..=20).map(|k| luminance(s.colour(0.1 * k as f64))).collect();
+        assert!(lum.windows(2).all(|w| w[1] > w[0]), "{lum:?}");
+        // two signs: symmetric range, blue below zero, near white at zero, red above
+        let d = ColourScale { lo: -1.0, hi: 3.0 };
+        assert_eq!(d.range(), (-3.0, 3.0));
+        let (neg, zero, pos) = (d.colour(-3.0), d.colour(0.0), d.colour(3.0));
+        assert!(neg.0[2] > neg.0[0], "{neg:?}");
+        assert!(pos.0[0] > pos.0[2], "{pos:?}");
+        assert!(zero.0.iter().all(|&c| c >= 230), "{zero:?}");
+        // equal magnitudes are equally light on either side
+        for v in [0.5, 1.5, 2.5] {
+            let (a, b) = (luminance(d.colour(-v)), luminance(d.colour(v)));
+            assert!((a - b).abs() < 40.0, "{v}: {a} against {b}");
+        }
+        // a constant field and non-finite values still get a colour
+        let c = ColourScale { lo: 1.0, hi: 1.0 };
+        assert_eq!(c.colour(1.0), c.colour(1.0));
+        let _ = s.colour(f64::NAN);
+    }
 }

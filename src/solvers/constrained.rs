@@ -24,11 +24,11 @@
 //!   stuck and tied patches on the unweighted objective: [`crate::solvers::splitting`], certified by
 //!   its Lagrangian gap on the full problem.
 
+use crate::stopwatch::Stopwatch;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{SolverStatus, SupportedConeT};
 use faer::Mat;
 use serde::Serialize;
-use std::time::Instant;
 
 use crate::error::{invalid, Error, Result};
 use crate::problem::constraints::{Limits, Reduction};
@@ -275,7 +275,7 @@ pub(crate) fn solve(
     limits: &Limits,
     opts: SolveOptions,
 ) -> Result<Constrained> {
-    let clock = Instant::now();
+    let clock = Stopwatch::start();
     let red = limits.reduce()?;
     let n = op.len();
     let nothing_reduced = red.len() == n;
@@ -385,7 +385,7 @@ fn splitting(
     limits: &Limits,
     red: &Reduction,
     opts: SolveOptions,
-    clock: Instant,
+    clock: Stopwatch,
 ) -> Result<Constrained> {
     let nu = red.len();
     let spec = match (splitting_refusal(op, limits), op.spectral()) {
@@ -417,7 +417,7 @@ fn splitting(
         limits,
         red,
         opts.gap_rel,
-        clock + opts.time_budget,
+        clock.started() + opts.time_budget,
     )?;
     let iterations = u32::try_from(s.report.admm_iterations).unwrap_or(u32::MAX);
     let mut c = finish(
@@ -687,7 +687,7 @@ fn spectral_finish(
     limits: &Limits,
     red: &Reduction,
     x: Vec<f64>,
-    clock: Instant,
+    clock: Stopwatch,
 ) -> Result<Constrained> {
     let solved = QpStatus::Solved;
     finish(
@@ -718,7 +718,7 @@ fn finish(
     iterations: u32,
     gap: f64,
     active_set: Option<ActiveSetReport>,
-    clock: Instant,
+    clock: Stopwatch,
 ) -> Result<Constrained> {
     let s = if limits.homogeneous { e } else { 1.0 };
     let (lo, hi) = (
@@ -793,7 +793,7 @@ fn finish(
             active,
             active_set,
             splitting: None,
-            solve_ms: clock.elapsed().as_secs_f64() * 1e3,
+            solve_ms: clock.ms(),
         },
         x,
         e,

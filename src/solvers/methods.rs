@@ -111,8 +111,8 @@ pub(crate) fn full_system(su: &Setup) -> (Mat<f64>, Vec<f64>) {
 /// Solves the least-squares design of `su` by `method`.
 pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Result<Outcome> {
     let block = &su.block;
-    let clock = std::time::Instant::now();
-    let lap = || clock.elapsed().as_secs_f64() * 1e3;
+    let clock = crate::stopwatch::Stopwatch::start();
+    let lap = || clock.ms();
     let dim = su.grid.gauge_free_dim();
     let mut out = match method {
         Method::Gauge => {
@@ -244,7 +244,7 @@ pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Re
 
 /// Column-pivoted QR of the gauge-free responses.
 fn orthogonal(su: &Setup) -> Result<Outcome> {
-    let clock = std::time::Instant::now();
+    let clock = crate::stopwatch::Stopwatch::start();
     let block = &su.block;
     let q = helmert(su.grid.nx);
     let xf = &block.x * &q; // M x nk
@@ -265,7 +265,7 @@ fn orthogonal(su: &Setup) -> Result<Outcome> {
     }
     let mut t = Mat::from_fn(m * m, 1, |r, _| w * block.t[(r % m, r / m)]);
     let tvec: Vec<f64> = (0..m * m).map(|r| t[(r, 0)]).collect();
-    let assembly_ms = clock.elapsed().as_secs_f64() * 1e3;
+    let assembly_ms = clock.ms();
     let qr = c.col_piv_qr();
     let r = qr.R();
     let nd = r.nrows().min(r.ncols());
@@ -306,9 +306,9 @@ fn orthogonal(su: &Setup) -> Result<Outcome> {
 
 /// Ridge regression in the gauge-free space; $\mu$ from the L-curve unless given.
 fn tikhonov(su: &Setup, ridge: Option<f64>) -> Result<Outcome> {
-    let clock = std::time::Instant::now();
+    let clock = crate::stopwatch::Stopwatch::start();
     let Reduced { a, b, q, .. } = reduced_system(su);
-    let assembly_ms = clock.elapsed().as_secs_f64() * 1e3;
+    let assembly_ms = clock.ms();
     let n = a.nrows();
     if let Some(mu) = ridge {
         let mut am = a.clone();

@@ -30,13 +30,13 @@
 //!    (free patches add $|g_i|$ times their distance to a bound), so for the full QP it can
 //!    stand well above clarabel's own $10^{-8}$ duality gap.
 
+use crate::stopwatch::Stopwatch;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 use faer::Mat;
 use serde::Serialize;
-use std::time::Instant;
 
 use crate::error::{invalid, Error, Result};
 use crate::solvers::active_set::{predict, Hold};
@@ -121,13 +121,13 @@ pub(crate) fn solve_bounded(qp: &Qp, active_set: bool) -> Result<QpSolution> {
         return solve_from(qp, vec![Hold::Free; n], Predicted::default());
     }
     let (lo, hi) = qp.bounds.lo_hi();
-    let clock = Instant::now();
+    let clock = Stopwatch::start();
     let proposal = predict(qp.p, qp.q, lo, hi);
     let mut hold = proposal.hold;
     let predicted = Predicted {
         steps: proposal.steps,
         abandoned: proposal.abandoned,
-        ms: clock.elapsed().as_secs_f64() * 1e3,
+        ms: clock.ms(),
         free: hold.iter().filter(|h| **h == Hold::Free).count(),
     };
     if predicted.abandoned {

@@ -45,6 +45,7 @@
 // the iterations index several arrays of one patch or pair at once
 #![allow(clippy::needless_range_loop)]
 
+use crate::stopwatch::Stopwatch;
 use faer::Mat;
 use serde::Serialize;
 use std::time::Instant;
@@ -247,17 +248,17 @@ pub(crate) fn solve(
     };
     let mut last_gap = f64::INFINITY;
     for eps in EPS {
-        let t = Instant::now();
+        let t = Stopwatch::start();
         iterate(&prob, &mut admm, eps, deadline)?;
-        report.admm_ms += t.elapsed().as_secs_f64() * 1e3;
+        report.admm_ms += t.ms();
         report.admm_iterations = admm.iterations;
         report.cg_iterations = admm.cg;
         report.primal_residual = admm.primal;
         report.dual_residual = admm.dual;
         report.rho = admm.rho;
-        let t = Instant::now();
+        let t = Stopwatch::start();
         let out = polish(&prob, &admm, red, gap_rel, &mut report, deadline);
-        report.polish_ms += t.elapsed().as_secs_f64() * 1e3;
+        report.polish_ms += t.ms();
         match out? {
             Polished::Certified(x, gap) => {
                 return Ok(Split { x, gap, report });

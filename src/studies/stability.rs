@@ -14,9 +14,9 @@
 //! aliased deformation beyond the far block (for the smooth bump at $D \ge 24$ that makes
 //! the dense figure 2–9 % lower than the same amplitudes' error over the spectral modes).
 
+use crate::stopwatch::Stopwatch;
 use rayon::prelude::*;
 use serde::Serialize;
-use std::time::Instant;
 
 use crate::design::{design, evaluate, setup, DesignSettings, Modes};
 use crate::error::{invalid, Result};
@@ -269,9 +269,9 @@ fn run_one(
         method,
         ..DesignSettings::default()
     };
-    let t = Instant::now();
+    let t = Stopwatch::start();
     let result = design(target, &s);
-    let time_ms = t.elapsed().as_secs_f64() * 1e3;
+    let time_ms = t.ms();
     let dim = d * (d - 1);
     match result {
         Ok(des) => {

@@ -1,9 +1,9 @@
 //! Resolution sweeps: every combination of D, modes, lambda and method, run in parallel,
 //! with the charts that tell a user which D is good enough and what each millisecond buys.
 
+use crate::stopwatch::Stopwatch;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::time::Instant;
 
 use crate::design::{design, DesignSettings, Modes};
 use crate::error::{invalid, Result};
@@ -180,7 +180,7 @@ impl SweepSettings {
 fn run_job(target: &Target, job: &Job) -> Result<Outcome> {
     match job {
         Job::Row(s) => {
-            let t = Instant::now();
+            let t = Stopwatch::start();
             let r = design(target, s)?.report;
             Ok(Outcome::Row(SweepRow {
                 resolution: s.grid.nx,
@@ -193,7 +193,7 @@ fn run_job(target: &Target, job: &Job) -> Result<Outcome> {
                 min: r.min,
                 amplitude_min: r.amplitude_min,
                 amplitude_max: r.amplitude_max,
-                compute_ms: t.elapsed().as_secs_f64() * 1e3,
+                compute_ms: t.ms(),
             }))
         }
         Job::Study(s) => {
