@@ -9,11 +9,40 @@ pub enum Error {
     #[error("invalid input: {0}")]
     Invalid(String),
     /// An image could not be read or decoded.
-    #[error("cannot read image {path}: {reason}")]
-    Image { path: PathBuf, reason: String },
-    /// A JSON input is malformed.
-    #[error("cannot parse {path}: {reason}")]
-    Parse { path: PathBuf, reason: String },
+    #[error("cannot read image {path}: {source}")]
+    Image {
+        /// The file.
+        path: PathBuf,
+        /// What the image crate or the file system said.
+        #[source]
+        source: Cause,
+    },
+    /// An input file (JSON, TOML, CSV, NPY) is malformed.
+    #[error("cannot parse {path}: {source}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What the parser said, or what eoshape found wrong.
+        #[source]
+        source: Cause,
+    },
+    /// An output (a PNG, a GIF, an NPY array, a JSON report) could not be encoded.
+    #[error("cannot encode {what}: {source}")]
+    Encode {
+        /// What was being encoded.
+        what: String,
+        /// What the encoder said.
+        #[source]
+        source: Cause,
+    },
+    /// A chart could not be drawn.
+    #[error("cannot draw {what}: {reason}")]
+    Render {
+        /// The chart.
+        what: String,
+        /// What plotters said.
+        reason: String,
+    },
     /// File-system failure.
     #[error("{context}: {source}")]
     Io {
@@ -40,6 +69,25 @@ pub enum Error {
     /// A linear-algebra routine failed.
     #[error("linear algebra failure: {0}")]
     LinearAlgebra(String),
+}
+
+/// The underlying error of a variant that wraps another library's (or a message).
+pub type Cause = Box<dyn std::error::Error + Send + Sync>;
+
+/// A malformed input file.
+pub(crate) fn parse_error(path: &std::path::Path, cause: impl Into<Cause>) -> Error {
+    Error::Parse {
+        path: path.to_path_buf(),
+        source: cause.into(),
+    }
+}
+
+/// An output that could not be encoded.
+pub(crate) fn encode_error(what: impl Into<String>, cause: impl Into<Cause>) -> Error {
+    Error::Encode {
+        what: what.into(),
+        source: cause.into(),
+    }
 }
 
 /// Result alias used throughout the library.

@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
 
-use crate::error::{invalid, io_err, Error, Result};
+use crate::error::{invalid, io_err, Result};
 use crate::model::basis::{Membrane, ModalBasis};
 use crate::model::patches::PatchGrid;
 
@@ -183,9 +183,13 @@ fn finite(name: &str, v: f64) -> Result<()> {
 impl Scene {
     /// Parses a scene from TOML text; `origin` names it in errors and anchors relative paths.
     pub fn from_toml(text: &str, origin: &Path) -> Result<Scene> {
-        let mut scene: Scene = toml::from_str(text).map_err(|e| Error::Parse {
-            path: origin.to_path_buf(),
-            reason: e.message().to_string(),
+        let mut scene: Scene = toml::from_str(text).map_err(|e| {
+            // toml's own display quotes the line over several; one line names it instead
+            let at = e.span().map_or(String::new(), |s| {
+                let line = text[..s.start.min(text.len())].matches('\n').count() + 1;
+                format!("line {line}: ")
+            });
+            crate::error::parse_error(origin, format!("{at}{}", e.message()))
         })?;
         scene.base_dir = origin.parent().map(Path::to_path_buf).unwrap_or_default();
         Ok(scene)

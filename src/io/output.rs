@@ -231,7 +231,7 @@ fn json(value: &impl serde::Serialize) -> Result<Vec<u8>> {
 /// A report as pretty JSON, every `warnings` entry with its numbers tidied
 /// ([`crate::error::tidy_numbers`]): what `report.json`, `--json` and Python's `report` hold.
 pub fn report_json(value: &impl serde::Serialize) -> Result<String> {
-    let fail = |e: serde_json::Error| Error::Invalid(format!("cannot serialise report: {e}"));
+    let fail = |e: serde_json::Error| crate::error::encode_error("a report as JSON", e);
     let mut v = serde_json::to_value(value).map_err(fail)?;
     tidy_warnings(&mut v);
     serde_json::to_string_pretty(&v).map_err(fail)

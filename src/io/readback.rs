@@ -8,7 +8,7 @@
 
 use std::path::Path;
 
-use crate::error::{invalid, io_err, Error, Result};
+use crate::error::{invalid, io_err, Result};
 use crate::model::basis::Membrane;
 use crate::model::forward::ForwardSettings;
 use crate::model::patches::PatchGrid;
@@ -48,12 +48,9 @@ impl SavedDesign {
         let report_path = dir.join("report.json");
         let text = std::fs::read_to_string(&report_path)
             .map_err(|e| io_err(format!("cannot read {}", report_path.display()), e))?;
-        let parse_err = |reason: String| Error::Parse {
-            path: report_path.clone(),
-            reason,
-        };
+        let parse_err = |reason: String| crate::error::parse_error(&report_path, reason);
         let v: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| parse_err(e.to_string()))?;
+            serde_json::from_str(&text).map_err(|e| crate::error::parse_error(&report_path, e))?;
         let get = |key: &str| {
             v.get(key).ok_or_else(|| {
                 parse_err(format!(

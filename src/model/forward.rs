@@ -4,7 +4,7 @@ use crate::stopwatch::Stopwatch;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-use crate::error::{invalid, io_err, Error, Result};
+use crate::error::{invalid, io_err, Result};
 use crate::model::basis::{validate_lambda_time, Membrane, ModalBasis};
 use crate::model::drive::{drive_from_spec, Drive, OneOrMany, SineSpec, StepsSpec};
 use crate::model::field::{GridField, ModalField};
@@ -67,11 +67,9 @@ impl PatchSet {
     /// and "amplitude", "drive": {"times", "values"} or "sine": {"amplitude", "omega",
     /// "phase"} (a list of sines too; the parts given are summed)}]}`.
     pub fn from_json(text: &str, origin: &Path) -> Result<PatchSet> {
-        let parse_err = |reason: String| Error::Parse {
-            path: origin.to_path_buf(),
-            reason,
-        };
-        let file: PatchFile = serde_json::from_str(text).map_err(|e| parse_err(e.to_string()))?;
+        let parse_err = |reason: String| crate::error::parse_error(origin, reason);
+        let file: PatchFile =
+            serde_json::from_str(text).map_err(|e| crate::error::parse_error(origin, e))?;
         let mut set = PatchSet {
             patches: Vec::new(),
             drives: Vec::new(),

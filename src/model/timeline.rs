@@ -25,7 +25,7 @@ use serde::Serialize;
 use std::f64::consts::PI;
 use std::path::Path;
 
-use crate::error::{invalid, Error, Result};
+use crate::error::{invalid, Result};
 use crate::model::basis::{Membrane, ModalBasis};
 use crate::model::drive::{events, steps_responses, validate_times, Event, StepFactors};
 use crate::model::field::{GridField, ModalField};
@@ -124,10 +124,7 @@ impl DriveGrid {
     /// Reads `drive.csv` (the header line is optional). The grid is `grid` when given, else
     /// the square one the column count implies.
     pub fn from_csv(text: &str, origin: &Path, grid: Option<PatchGrid>) -> Result<DriveGrid> {
-        let parse_err = |reason: String| Error::Parse {
-            path: origin.to_path_buf(),
-            reason,
-        };
+        let parse_err = |reason: String| crate::error::parse_error(origin, reason);
         let mut rows: Vec<Vec<f64>> = vec![];
         for (i, line) in text.lines().enumerate() {
             let line = line.trim();

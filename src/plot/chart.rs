@@ -104,7 +104,10 @@ pub(crate) fn register_font() {
 }
 
 pub(crate) fn chart_err<E: std::fmt::Debug>(e: E) -> Error {
-    Error::Invalid(format!("chart drawing failed: {e:?}"))
+    Error::Render {
+        what: "a chart".into(),
+        reason: format!("{e:?}"),
+    }
 }
 
 fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) -> Result<()>

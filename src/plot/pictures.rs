@@ -186,7 +186,7 @@ pub(crate) fn side_by_side(pngs: &[Vec<u8>]) -> Result<Vec<u8>> {
         .map(|p| {
             image::load_from_memory(p)
                 .map(|i| i.to_rgb8())
-                .map_err(|e| Error::Invalid(format!("picture decoding failed: {e}")))
+                .map_err(|e| crate::error::encode_error("a side-by-side picture", e))
         })
         .collect::<Result<Vec<_>>>()?;
     let w: u32 = imgs.iter().map(|i| i.width()).sum();
@@ -213,7 +213,7 @@ pub(crate) fn animation_gif(
     {
         let mut enc = GifEncoder::new_with_speed(&mut bytes, 30);
         enc.set_repeat(Repeat::Infinite)
-            .map_err(|e| Error::Invalid(format!("GIF encoding failed: {e}")))?;
+            .map_err(|e| crate::error::encode_error("a GIF animation", e))?;
         for fields in frames {
             let side = |f: &GridField| (f.nx.min(400), f.ny.min(400));
             let gap = 8usize;
@@ -241,7 +241,7 @@ pub(crate) fn animation_gif(
             let frame =
                 image::Frame::from_parts(img, 0, 0, image::Delay::from_numer_denom_ms(delay_ms, 1));
             enc.encode_frame(frame)
-                .map_err(|e| Error::Invalid(format!("GIF encoding failed: {e}")))?;
+                .map_err(|e| crate::error::encode_error("a GIF animation", e))?;
         }
     }
     Ok(bytes)

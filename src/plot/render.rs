@@ -7,7 +7,7 @@
 use image::{ImageFormat, Rgb, RgbImage};
 use std::io::Cursor;
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::model::field::GridField;
 
 /// The colour of `u` in `[0, 1]` on `gradient` (colorous' tabulation of the matplotlib
@@ -113,7 +113,7 @@ pub fn colour_map(field: &GridField) -> RgbImage {
 pub(crate) fn png_bytes(img: &RgbImage) -> Result<Vec<u8>> {
     let mut buf = Cursor::new(Vec::new());
     img.write_to(&mut buf, ImageFormat::Png)
-        .map_err(|e| Error::Invalid(format!("PNG encoding failed: {e}")))?;
+        .map_err(|e| crate::error::encode_error("a PNG picture", e))?;
     Ok(buf.into_inner())
 }
 
@@ -131,7 +131,9 @@ mod tests {
         let s = ColourScale { lo: 0.0, hi: 2.0 };
         assert_eq!(s.colour(0.0), Rgb([68, 1, 84]));
         assert_eq!(s.colour(2.0), Rgb([253, 231, 37]));
-        let lum: Vec<f64> = (0..=20).map(|k| luminance(s.colour(0.1 * k as f64))).collect();
+        let lum: Vec<f64> = (0..=20)
+            .map(|k| luminance(s.colour(0.1 * k as f64)))
+            .collect();
         assert!(lum.windows(2).all(|w| w[1] > w[0]), "{lum:?}");
         // two signs: symmetric range, blue below zero, near white at zero, red above
         let d = ColourScale { lo: -1.0, hi: 3.0 };

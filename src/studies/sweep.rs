@@ -366,10 +366,8 @@ impl SweepPart {
     pub fn from_path(path: &std::path::Path) -> Result<SweepPart> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| crate::error::io_err(format!("cannot read {}", path.display()), e))?;
-        serde_json::from_str(&text).map_err(|e| crate::Error::Parse {
-            path: path.to_path_buf(),
-            reason: format!("not a sweep part: {e}"),
-        })
+        serde_json::from_str(&text)
+            .map_err(|e| crate::error::parse_error(path, format!("not a sweep part: {e}")))
     }
 
     /// Jobs this part ran.

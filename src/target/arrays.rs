@@ -102,10 +102,7 @@ pub fn read_array(spec: &str) -> Result<Array2> {
 }
 
 fn parse_err(path: &Path, reason: impl Into<String>) -> Error {
-    Error::Parse {
-        path: path.to_path_buf(),
-        reason: reason.into(),
-    }
+    crate::error::parse_error(path, reason.into())
 }
 
 /// Reads one NPY stream of at most `file_len` bytes (0 = unknown).
@@ -312,7 +309,7 @@ pub(crate) fn npy_rows<'a>(
         .shape(&[rows as u64, cols as u64])
         .writer(&mut out)
         .write_header_only()
-        .map_err(|e| Error::Invalid(format!("cannot encode an NPY array: {e}")))?;
+        .map_err(|e| crate::error::encode_error("an NPY array", e))?;
     let mut count = 0;
     for row in data {
         for v in row {

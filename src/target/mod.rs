@@ -197,16 +197,16 @@ impl Target {
     /// it). An 8- or 16-bit grey image is held as its decoded levels, nothing more.
     pub fn from_image_path(path: &Path, invert: bool) -> Result<Target> {
         use image::ImageDecoder;
-        let fail = |reason: String| Error::Image {
+        let fail = |source: crate::error::Cause| Error::Image {
             path: path.to_path_buf(),
-            reason,
+            source,
         };
         let mut decoder = image::ImageReader::open(path)
-            .map_err(|e| fail(e.to_string()))?
+            .map_err(|e| fail(e.into()))?
             .with_guessed_format()
-            .map_err(|e| fail(e.to_string()))?
+            .map_err(|e| fail(e.into()))?
             .into_decoder()
-            .map_err(|e| fail(e.to_string()))?;
+            .map_err(|e| fail(e.into()))?;
         let (w, h) = decoder.dimensions();
         let pixels = u64::from(w) * u64::from(h);
         let decoded = decoder.total_bytes();
@@ -223,10 +223,8 @@ impl Target {
         )?;
         let mut limits = image::Limits::default();
         limits.max_alloc = Some(decoded.saturating_add(decoded / 4).max(1 << 20));
-        decoder
-            .set_limits(limits)
-            .map_err(|e| fail(e.to_string()))?;
-        let img = image::DynamicImage::from_decoder(decoder).map_err(|e| fail(e.to_string()))?;
+        decoder.set_limits(limits).map_err(|e| fail(e.into()))?;
+        let img = image::DynamicImage::from_decoder(decoder).map_err(|e| fail(e.into()))?;
         Target::from_decoded(img, invert)
     }
 

@@ -558,3 +558,28 @@ fn time_and_memory_limits_refuse_up_front() {
     assert!(est > 0.0 && est < 60.0, "{est}");
     assert!(report["estimate"]["bytes"].as_f64().unwrap() > 0.0);
 }
+
+/// Errors of other libraries stay attached as sources, not flattened into "invalid input".
+#[test]
+fn errors_carry_their_causes() {
+    use std::error::Error as _;
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("x.png");
+    std::fs::write(&png, b"\x89PNG\r\n\x1a\nnot really").unwrap();
+    let e = eoshape::Target::open(s(&png), eoshape::TargetOptions::default()).unwrap_err();
+    assert!(matches!(e, eoshape::Error::Image { .. }), "{e:?}");
+    assert!(e.source().is_some(), "{e:?}");
+    let json = dir.path().join("p.json");
+    let e = eoshape::PatchSet::from_json("{", &json).unwrap_err();
+    assert!(matches!(e, eoshape::Error::Parse { .. }), "{e:?}");
+    assert!(
+        e.source()
+            .and_then(|c| c.downcast_ref::<serde_json::Error>())
+            .is_some(),
+        "{e:?}"
+    );
+    let toml = dir.path().join("s.toml");
+    let e = eoshape::Scene::from_toml("[sheet]\nthickness = \n", &toml).unwrap_err();
+    let msg = e.to_string();
+    assert!(msg.contains("line 2") && !msg.contains('\n'), "{msg}");
+}
