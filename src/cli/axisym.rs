@@ -1,6 +1,6 @@
 //! `eoshape axisym`.
 
-use crate::*;
+use crate::cli::prelude::*;
 
 /// The flags of `eoshape axisym`.
 #[derive(clap::Args)]

@@ -1,6 +1,6 @@
 //! `eoshape design`.
 
-use crate::*;
+use crate::cli::prelude::*;
 
 /// The flags of `eoshape design`.
 #[derive(clap::Args)]

@@ -1,6 +1,6 @@
 //! `eoshape forward`.
 
-use crate::*;
+use crate::cli::prelude::*;
 
 /// The flags of `eoshape forward`.
 #[derive(clap::Args)]

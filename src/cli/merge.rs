@@ -1,6 +1,6 @@
 //! `eoshape merge`.
 
-use crate::*;
+use crate::cli::prelude::*;
 
 /// The flags of `eoshape merge`.
 #[derive(clap::Args)]

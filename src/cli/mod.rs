@@ -1,4 +1,19 @@
-//! The subcommands, one file each; `main.rs` parses the command line and dispatches.
+//! The command line: the flag groups several subcommands share (`args`), the flag
+//! combinations it refuses (`checks`), what goes to stdout and stderr (`output`), and the
+//! subcommands, one file each. `main.rs` holds the top-level flags and dispatches.
+
+/// A summary line for a person at a terminal (not with --json or --quiet).
+macro_rules! summary {
+    ($($t:tt)*) => {
+        if !stdout_mode().json && !stdout_mode().quiet {
+            println!($($t)*);
+        }
+    };
+}
+
+pub(crate) mod args;
+pub(crate) mod checks;
+pub(crate) mod output;
 
 pub(crate) mod axisym;
 pub(crate) mod design;
@@ -6,3 +21,17 @@ pub(crate) mod forward;
 pub(crate) mod merge;
 pub(crate) mod stability;
 pub(crate) mod sweep;
+
+/// What every file of the command line uses.
+pub(crate) mod prelude {
+    pub(crate) use super::args::*;
+    pub(crate) use super::output::*;
+    pub(crate) use anyhow::Result;
+    pub(crate) use eoshape::{
+        DesignSettings, ForwardSettings, Hardware, Method, Modes, PatchGrid, PatchSet,
+        ResolutionSpec, Scene, StabilitySettings, SweepSettings, Target, TargetOptions,
+    };
+    pub(crate) use std::io::IsTerminal;
+    pub(crate) use std::path::PathBuf;
+    pub(crate) use std::process::ExitCode;
+}

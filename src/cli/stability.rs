@@ -1,6 +1,6 @@
 //! `eoshape stability`.
 
-use crate::*;
+use crate::cli::prelude::*;
 
 /// The flags of `eoshape stability`.
 #[derive(clap::Args)]

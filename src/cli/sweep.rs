@@ -1,6 +1,6 @@
 //! `eoshape sweep`.
 
-use crate::*;
+use crate::cli::prelude::*;
 
 /// The flags of `eoshape sweep`.
 #[derive(clap::Args)]
