@@ -32,7 +32,7 @@ use crate::problem::gram::Setup;
 use crate::problem::gram::{gram, gram_apply, rhs};
 use crate::problem::spectral::{synthesise, SpectralProblem};
 use crate::solvers::solve::{
-    cholesky_solve, eigen, frobenius, helmert, inverse_norm1_estimate, norm1, relative_residual,
+    cholesky_solve, eigen, helmert, inverse_norm1_estimate, norm1, relative_residual,
     residual_check, solve_eig_threshold, Method,
 };
 use faer::linalg::triangular_solve::{
@@ -41,6 +41,17 @@ use faer::linalg::triangular_solve::{
 
 /// A normal-equation residual above this is far above rounding.
 pub(crate) const RESIDUAL_WARNING: f64 = 1e-9;
+
+/// $\kappa\,\epsilon$ past which a solve's amplitudes may be wrong in their third digit:
+/// the condition estimate times the unit roundoff bounds the relative forward error of a
+/// backward-stable solve. The gauge route falls back to the orthogonal method past it;
+/// every other route warns.
+pub(crate) const CONDITION_LOST: f64 = 1e-3;
+
+/// True when a condition estimate says accuracy is lost ([`CONDITION_LOST`]).
+pub(crate) fn condition_lost(cond: f64) -> bool {
+    cond.is_nan() || cond * f64::EPSILON > CONDITION_LOST
+}
 
 /// True for a residual far above rounding (or not a number).
 pub(crate) fn residual_lost(r: f64) -> bool {
@@ -119,16 +130,22 @@ pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Re
             let Reduced { a, b, q, xf, gw } = reduced_system(su);
             let assembly_ms = lap();
             // the factorisation is in place: the residual check applies A from its factors
-            // (which also checks the assembly), normed by tr(A) >= |A|_2
-            let trace: f64 = (0..a.nrows()).map(|i| a[(i, i)]).sum();
+            // (which also checks the assembly)
+            let apply = |v: &[f64]| gram_apply(&xf, &block.y, &gw, v);
+            let norm = crate::solvers::solve::spd_norm2(a.nrows(), &apply);
             match cholesky_solve(a, &b) {
+                Ok((_, cond)) if condition_lost(cond) => {
+                    // Cholesky ran, but on a system too ill-conditioned for its answer
+                    let mut o = orthogonal(su)?;
+                    o.warnings.push(format!(
+                        "gauge: the gauge-reduced Gram matrix has condition estimate {cond:.1e} (kappa eps = {:.1e} > {CONDITION_LOST:e}: its amplitudes could be wrong in their leading digits); solved by the orthogonal method instead, on the responses themselves (condition {:.1e})",
+                        cond * f64::EPSILON,
+                        o.condition.unwrap_or(f64::NAN)
+                    ));
+                    o
+                }
                 Ok((x, cond)) => Outcome {
-                    residual: Some(relative_residual(
-                        &gram_apply(&xf, &block.y, &gw, &x),
-                        &x,
-                        &b,
-                        trace,
-                    )),
+                    residual: Some(relative_residual(&apply(&x), &x, &b, norm)),
                     amplitudes: expand(su, &q, &x),
                     rank: x.len(),
                     condition: Some(cond),
@@ -230,6 +247,15 @@ pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Re
                 out.rank
             ));
         }
+        if let Some(c) = out.condition {
+            if condition_lost(c) && !out.warnings.iter().any(|w| w.contains("kappa eps")) {
+                out.warnings.push(format!(
+                    "{}: condition estimate {c:.1e} (kappa eps = {:.1e} > {CONDITION_LOST:e}): the amplitudes may be wrong in their leading digits",
+                    method.name(),
+                    c * f64::EPSILON
+                ));
+            }
+        }
         if let Some(r) = out.residual {
             if residual_lost(r) {
                 out.warnings.push(format!(
@@ -289,16 +315,34 @@ fn orthogonal(su: &Setup) -> Result<Outcome> {
     let res = Mat::from_fn(m * m, 1, |i, _| cx[(i, 0)] - tvec[i]);
     let g = c.transpose() * &res;
     let ctt = c.transpose() * Mat::from_fn(m * m, 1, |i, _| tvec[i]);
-    let nx = x.iter().map(|v| v * v).sum::<f64>().sqrt();
-    let residual =
-        frobenius(&g) / (frobenius(&c).powi(2) * nx + frobenius(&ctt)).max(f64::MIN_POSITIVE);
+    // the backward error of the normal equations C^T C x = C^T t, as every route reports
+    let ctc = |v: &[f64]| {
+        let cv = &c * Mat::from_fn(v.len(), 1, |i, _| v[i]);
+        let back = c.transpose() * cv;
+        (0..v.len()).map(|i| back[(i, 0)]).collect::<Vec<f64>>()
+    };
+    let ax: Vec<f64> = (0..x.len()).map(|i| g[(i, 0)] + ctt[(i, 0)]).collect();
+    let rhs: Vec<f64> = (0..x.len()).map(|i| ctt[(i, 0)]).collect();
+    let residual = relative_residual(
+        &ax,
+        &x,
+        &rhs,
+        crate::solvers::solve::spd_norm2(x.len(), &ctc),
+    );
+    let mut warnings = vec![];
+    if rank < nd {
+        warnings.push(format!(
+            "orthogonal: R's diagonal falls below {tol:.1e} after {rank} of {nd} columns (numerical rank {rank}); the least-squares solve used all {nd}, so the directions below rounding carry noise"
+        ));
+    }
     Ok(Outcome {
         amplitudes: expand(su, &q, &x),
-        rank,
+        // the solve used every column of R: that is the rank it reports
+        rank: nd,
         condition: Some(condition),
         residual: Some(residual),
         ridge: None,
-        warnings: vec![],
+        warnings,
         failed: false,
         assembly_ms,
     })

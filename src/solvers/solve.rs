@@ -198,9 +198,36 @@ fn norm1_lower_symmetric(a: &Mat<f64>) -> f64 {
     sums.into_iter().fold(0.0, f64::max)
 }
 
-/// $\\|Ax - b\\| / (\\|A\\|\_F\\|x\\| + \\|b\\|)$: of order $\epsilon$ for a backward-stable solve.
+/// [`relative_residual`] of a dense symmetric positive semi-definite system.
 pub(crate) fn residual_check(a: &Mat<f64>, x: &[f64], b: &[f64]) -> f64 {
-    relative_residual(&matvec(a, x), x, b, frobenius(a))
+    let norm = spd_norm2(a.nrows(), &|v| matvec(a, v));
+    relative_residual(&matvec(a, x), x, b, norm)
+}
+
+/// $\\|A\\|\_2$ of a symmetric positive semi-definite operator of order `n`: 30 power
+/// steps from a fixed start, the last Rayleigh quotient. It converges from below (a
+/// lower estimate makes [`relative_residual`] err high, never low); the exact norm when
+/// the top eigenvalue is well separated, within a few per cent otherwise.
+pub(crate) fn spd_norm2(n: usize, apply: &dyn Fn(&[f64]) -> Vec<f64>) -> f64 {
+    if n == 0 {
+        return 0.0;
+    }
+    // a start no eigenvector of a patch problem is orthogonal to in practice
+    let mut v: Vec<f64> = (0..n)
+        .map(|i| 1.0 + 0.25 * (i as f64 * 0.7).sin())
+        .collect();
+    let mut lambda = 0.0;
+    for _ in 0..30 {
+        let nv = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if !(nv > 0.0 && nv.is_finite()) {
+            break;
+        }
+        v.iter_mut().for_each(|x| *x /= nv);
+        let w = apply(&v);
+        lambda = v.iter().zip(&w).map(|(a, b)| a * b).sum::<f64>();
+        v = w;
+    }
+    lambda.max(0.0)
 }
 
 /// $Ax$, sequentially.
@@ -217,7 +244,11 @@ pub(crate) fn matvec(a: &Mat<f64>, x: &[f64]) -> Vec<f64> {
     y.iter().copied().collect()
 }
 
-/// $\\|Ax - b\\| / (\\|A\\|\\,\\|x\\| + \\|b\\|)$ for a given $Ax$ and a norm of $A$.
+/// The one residual every dense route reports: the normwise backward error
+/// $$\eta = \frac{\\|Ax - b\\|\_2}{\\|A\\|\_2\\,\\|x\\|\_2 + \\|b\\|\_2}$$
+/// for a given $Ax$ and $\\|A\\|\_2$ ([`spd_norm2`]; the spectral route's diagonal system
+/// has it exactly). Of order $\epsilon$ for a backward-stable solve; a route warns above
+/// [`crate::solvers::methods::RESIDUAL_WARNING`].
 pub(crate) fn relative_residual(ax: &[f64], x: &[f64], b: &[f64], anorm: f64) -> f64 {
     let r = ax
         .iter()
@@ -228,21 +259,6 @@ pub(crate) fn relative_residual(ax: &[f64], x: &[f64], b: &[f64], anorm: f64) ->
     let nx = x.iter().map(|v| v * v).sum::<f64>().sqrt();
     let nb = b.iter().map(|v| v * v).sum::<f64>().sqrt();
     r / (anorm * nx + nb).max(f64::MIN_POSITIVE)
-}
-
-/// $\\|A\\|\_F$, scaled by the largest entry against overflow (faster than faer's robust
-/// norm, which dominated the residual check at D = 28).
-pub(crate) fn frobenius(a: &Mat<f64>) -> f64 {
-    let cols = (0..a.ncols()).map(|j| a.col_as_slice(j));
-    let big = cols.clone().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
-    if big == 0.0 || !big.is_finite() {
-        return big;
-    }
-    big * cols
-        .flatten()
-        .map(|v| (v / big).powi(2))
-        .sum::<f64>()
-        .sqrt()
 }
 
 /// The paper's minimum-norm solve by eigenvalue thresholding.
@@ -296,6 +312,30 @@ mod tests {
                 .wrapping_add(1442695040888963407);
             (x >> 11) as f64 / (1u64 << 52) as f64 - 1.0
         }
+    }
+
+    #[test]
+    fn the_power_estimate_of_the_2_norm_is_a_lower_bound_near_the_top_eigenvalue() {
+        // seeded SPD matrices B B^T + shift of several sizes and spreads, against the exact
+        // largest eigenvalue
+        for seed in 0..8u64 {
+            let n = [4usize, 17, 40, 90][seed as usize % 4];
+            let mut r = lcg(seed + 100);
+            let b = Mat::from_fn(n, n, |_, _| r());
+            let mut a = &b * b.transpose();
+            for i in 0..n {
+                a[(i, i)] += 1e-3 * seed as f64;
+            }
+            let exact = a
+                .self_adjoint_eigenvalues(faer::Side::Lower)
+                .expect("eigenvalues")
+                .into_iter()
+                .fold(0.0, f64::max);
+            let est = spd_norm2(n, &|v| matvec(&a, v));
+            assert!(est <= exact * (1.0 + 1e-12), "seed {seed}: {est} > {exact}");
+            assert!(est >= 0.95 * exact, "seed {seed}: {est} against {exact}");
+        }
+        assert_eq!(spd_norm2(0, &|v| v.to_vec()), 0.0);
     }
 
     #[test]

@@ -145,3 +145,29 @@ fn bounded_needs_a_scene() {
     let e = design(&Target::Bump, &s).unwrap_err();
     assert!(e.to_string().contains("scene"));
 }
+
+/// At D = 28, lambda = 10 the gauge-reduced Gram matrix's condition (7.6e15) passes
+/// 1e-3 / eps: the gauge route says so and answers by the orthogonal method, whose
+/// amplitudes it then reports exactly.
+#[test]
+fn gauge_falls_back_when_its_condition_says_accuracy_is_lost() {
+    let t = Target::Bump;
+    let g = run(&t, 28, 10.0, Method::Gauge);
+    let o = run(&t, 28, 10.0, Method::Orthogonal);
+    assert!(
+        g.report.warnings.iter().any(|w| w.contains("kappa eps")),
+        "{:?}",
+        g.report.warnings
+    );
+    assert_eq!(g.amplitudes, o.amplitudes);
+    let cond = g.report.condition_estimate.unwrap();
+    assert!(cond * f64::EPSILON < 1e-3, "{cond:e}");
+    // at lambda = 0 the Gram matrix is well enough conditioned: no fallback
+    let g0 = run(&t, 28, 0.0, Method::Gauge);
+    assert!(
+        !g0.report.warnings.iter().any(|w| w.contains("kappa eps")),
+        "{:?}",
+        g0.report.warnings
+    );
+    assert!(g0.report.residual_check.unwrap() < 1e-12);
+}
