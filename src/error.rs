@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 /// Everything that can go wrong in eoshape, each with a one-line message for the user.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
     /// A setting or input value is out of its domain.
     #[error("invalid input: {0}")]

@@ -625,6 +625,7 @@ pub struct Profiles {
 
 /// The numbers a user needs from an axisymmetric run (`report.json`).
 #[derive(Clone, Debug, Serialize)]
+#[non_exhaustive]
 pub struct AxisymReport {
     /// Version, command line and input files (SHA-256) of the run.
     #[serde(flatten)]

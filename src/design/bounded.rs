@@ -85,6 +85,7 @@ pub struct NonlinearEstimate {
 
 /// The numbers a user needs from a bounded design (`report.json`).
 #[derive(Clone, Debug, Serialize)]
+#[non_exhaustive]
 pub struct SceneReport {
     /// Version, command line and input files (SHA-256) of the run.
     #[serde(flatten)]

@@ -174,6 +174,7 @@ impl Serialize for Resolution {
 
 /// Wall-clock milliseconds per stage.
 #[derive(Clone, Debug, Default, Serialize)]
+#[non_exhaustive]
 pub struct Timings {
     /// Target coefficients and the choice of modes.
     pub target: f64,
@@ -187,6 +188,7 @@ pub struct Timings {
 
 /// The numbers a user needs from one design (written as `report.json`).
 #[derive(Clone, Debug, Serialize)]
+#[non_exhaustive]
 pub struct DesignReport {
     /// Version, command line and input files (SHA-256) of the run.
     #[serde(flatten)]

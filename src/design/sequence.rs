@@ -133,6 +133,7 @@ impl SequenceSettings {
 
 /// One frame's numbers.
 #[derive(Clone, Debug, Serialize)]
+#[non_exhaustive]
 pub struct FrameReport {
     pub time: f64,
     pub weight: f64,
@@ -152,6 +153,7 @@ pub struct FrameReport {
 
 /// Wall-clock milliseconds per stage.
 #[derive(Clone, Debug, Default, Serialize)]
+#[non_exhaustive]
 pub struct SequenceTimings {
     /// Target transforms.
     pub targets: f64,
@@ -164,6 +166,7 @@ pub struct SequenceTimings {
 
 /// The numbers a user needs from a sequence design (`report.json`).
 #[derive(Clone, Debug, Serialize)]
+#[non_exhaustive]
 pub struct SequenceReport {
     /// Version, command line and input files (SHA-256) of the run.
     #[serde(flatten)]

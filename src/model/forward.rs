@@ -175,6 +175,7 @@ impl ForwardSettings {
 
 /// Extremes of a forward run (written as `report.json`).
 #[derive(Clone, Debug, Serialize)]
+#[non_exhaustive]
 pub struct ForwardReport {
     /// Version, command line and input files (SHA-256) of the run.
     #[serde(flatten)]

@@ -427,6 +427,7 @@ pub struct SeriesRow {
 
 /// The report of a forward run at many times (`report.json`).
 #[derive(Clone, Debug, Serialize)]
+#[non_exhaustive]
 pub struct TimeSeriesReport {
     /// Version, command line and input files (SHA-256) of the run.
     #[serde(flatten)]

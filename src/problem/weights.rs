@@ -151,6 +151,7 @@ impl Weight {
 
 /// How the weighted solve went (`report.json`, `weighted`).
 #[derive(Clone, Debug, Serialize)]
+#[non_exhaustive]
 pub struct WeightedReport {
     /// $\big(\int w(d-t)^2/\int wt^2\big)^{1/2}$ at the answer.
     pub weighted_rel_l2_error: f64,

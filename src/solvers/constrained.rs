@@ -65,6 +65,7 @@ fn splitting_refusal(op: &dyn Quadratic, limits: &Limits) -> Option<&'static str
 /// Which solver answered.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum Route {
     /// The closed-form spectral solve (or the reduced normal equations): nothing binds.
     Spectral,
@@ -80,6 +81,7 @@ pub enum Route {
 /// How the solver ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum QpStatus {
     /// Solved to the asked tolerances.
     Solved,
@@ -120,6 +122,7 @@ pub struct ActiveConstraints {
 
 /// The constrained solve (`report.json`, `constraints`).
 #[derive(Clone, Debug, Serialize)]
+#[non_exhaustive]
 pub struct ConstraintReport {
     pub route: Route,
     pub status: QpStatus,

@@ -64,6 +64,7 @@ impl Bounds {
 
 /// How the QP was solved (`report.json`, `solver.active_set`).
 #[derive(Clone, Debug, Serialize)]
+#[non_exhaustive]
 pub struct ActiveSetReport {
     /// Newton steps of the predictor.
     pub predictor_steps: usize,

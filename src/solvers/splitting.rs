@@ -66,6 +66,7 @@ pub(crate) const POLISH_MAX: usize = 6400;
 
 /// How the splitting route ran (`report.json`, `constraints.splitting`).
 #[derive(Clone, Debug, Serialize, PartialEq)]
+#[non_exhaustive]
 pub struct SplittingReport {
     /// ADMM iterations (all accuracies).
     pub admm_iterations: usize,

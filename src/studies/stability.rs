@@ -101,6 +101,7 @@ pub struct StabilityRow {
 /// How a method fared at one point of the study.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum StabilityStatus {
     /// Within its error of the best method, full rank, residual sound.
     Ok,
