@@ -47,8 +47,10 @@ pub enum Error {
     /// File-system failure.
     #[error("{context}: {source}")]
     Io {
+        /// What was being done.
         context: String,
         #[source]
+        /// What the system said.
         source: std::io::Error,
     },
     /// The mode count needed to meet the convergence tolerance exceeds the cap.

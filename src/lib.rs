@@ -39,6 +39,7 @@
 //! `provenance`, `transform` (fast trigonometric transforms) and `huge_pages` serve every
 //! layer.
 
+#![warn(missing_docs)]
 pub mod axisym;
 mod design;
 mod error;

@@ -13,6 +13,7 @@ use crate::error::{io_err, Result};
 pub struct InputFile {
     /// What the file is to the run (`target`, `weight`, `scene`, `patches`, ...).
     pub role: String,
+    /// The path as given.
     pub path: String,
     /// Hex SHA-256 of the file's bytes.
     pub sha256: String,
@@ -51,9 +52,11 @@ pub(crate) fn hex(bytes: &[u8]) -> String {
 /// The provenance keys of a report.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
 pub struct Provenance {
+    /// The eoshape version that wrote the file.
     pub eoshape_version: &'static str,
     /// The command line (empty when the library was called directly).
     pub command: Vec<String>,
+    /// The input files, each with its SHA-256.
     pub inputs: Vec<InputFile>,
 }
 

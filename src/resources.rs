@@ -109,7 +109,8 @@ pub(crate) fn available_seconds() -> Option<f64> {
 pub struct Estimate {
     /// Peak bytes (an estimate that errs high).
     pub bytes: f64,
-    /// Seconds of work (the [`cost`] model).
+    /// Seconds of work (the time model of the flop counts of each route over the rates
+    /// measured on this project's 2-core machine).
     pub seconds: f64,
 }
 

@@ -27,8 +27,11 @@ pub(crate) fn j1(x: f64) -> f64 {
 /// The closed forms for one Bessel actuation.
 #[derive(Clone, Copy, Debug)]
 pub struct Asymptotics {
+    /// The Bessel amplitude $V_r$.
     pub vr: f64,
+    /// Poisson's ratio.
     pub nu: f64,
+    /// $R_m$.
     pub radius: f64,
 }
 

@@ -43,9 +43,17 @@ use cheb::EvenGrid;
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub enum Forcing {
     /// $V_rJ_1(\chi_1 r/R_m)$ (eq. 6.11).
-    Bessel { vr: f64 },
+    Bessel {
+        /// The amplitude $V_r$.
+        vr: f64,
+    },
     /// Samples $(r_k, f_k)$ on $[0, R_m]$, linearly interpolated ($f(0) = 0$).
-    Samples { r: Vec<f64>, slip: Vec<f64> },
+    Samples {
+        /// Radii $r_k$, increasing, on $[0, R_m]$.
+        r: Vec<f64>,
+        /// The slip $f_k$ at each radius.
+        slip: Vec<f64>,
+    },
 }
 
 impl Forcing {
@@ -73,6 +81,7 @@ pub struct AxisymSettings {
     pub nu: f64,
     /// $R_m$.
     pub radius: f64,
+    /// The slip forcing $f_F(r)$.
     pub forcing: Forcing,
     /// Time since switch-on; `None` is the steady state.
     pub time: Option<f64>,
@@ -613,11 +622,15 @@ fn fields_at(g: &EvenGrid, u: &[f64], tension: bool, r: f64) -> (f64, f64, f64) 
 /// The profiles on `points` evenly spaced radii.
 #[derive(Clone, Debug, Serialize)]
 pub struct Profiles {
+    /// Radii $r$ on $[0, R_m]$.
     pub r: Vec<f64>,
+    /// Deflection $d(r)$.
     pub d: Vec<f64>,
     /// $h = 1 + \beta d$.
     pub h: Vec<f64>,
+    /// Radial tension $T_r(r)$ (1 = the pre-tension).
     pub tension: Vec<f64>,
+    /// Pressure $p(r)$.
     pub p: Vec<f64>,
     /// $d^{(0)}$ (eq. 6.12) at the same time (Bessel actuation only).
     pub d0: Option<Vec<f64>>,
@@ -630,10 +643,15 @@ pub struct AxisymReport {
     /// Version, command line and input files (SHA-256) of the run.
     #[serde(flatten)]
     pub provenance: crate::provenance::Provenance,
+    /// $\alpha$ of the run (eq. 2.5).
     pub alpha: f64,
+    /// $\beta$ of the run.
     pub beta: f64,
+    /// Poisson's ratio.
     pub nu: f64,
+    /// $R_m$.
     pub radius: f64,
+    /// The slip forcing.
     pub forcing: Forcing,
     /// Null at steady state.
     pub time: Option<f64>,
@@ -645,6 +663,7 @@ pub struct AxisymReport {
     pub tension_max: f64,
     /// $T_r(R_m)$ (above 1 too).
     pub tension_edge: f64,
+    /// $\min h = \min(1 + \beta d)$: the thinnest film (must stay positive).
     pub h_min: f64,
     /// Leading order $d^{(0)}(0)$ (eq. 6.12; Bessel actuation only).
     pub d0_max: Option<f64>,
@@ -658,21 +677,28 @@ pub struct AxisymReport {
     pub refinement_change: f64,
     /// Points on $(0, R_m]$.
     pub nodes: usize,
+    /// Newton iterations, summed over the continuation.
     pub newton_iterations: usize,
+    /// Steps of the continuation in $\alpha$ and $\beta$ from the linear solution.
     pub continuation_steps: usize,
     /// Transient only: accepted and rejected Radau steps.
     pub time_steps: Option<usize>,
+    /// Transient only: Radau steps rejected by the error control.
     pub rejected_steps: Option<usize>,
     /// Transient only: $|V(t) + \int_0^t q(R_m)\\,dt| / \max|V|$, $V = \int_0^{R_m}r\\,d\\,dr$.
     pub volume_balance: Option<f64>,
+    /// What the run noticed: refinement not settled, thin film, continuation trouble.
     pub warnings: Vec<String>,
+    /// Wall time of the run (ms).
     pub total_ms: f64,
 }
 
 /// An axisymmetric solution: report, profiles and, for a transient, $d_{\max}(t)$.
 #[derive(Clone, Debug)]
 pub struct AxisymSolution {
+    /// The numbers of the run.
     pub report: AxisymReport,
+    /// The profiles at the final time (or steady state).
     pub profiles: Profiles,
     /// $(t, d_{\max})$ at every accepted step (transient).
     pub history: Vec<(f64, f64)>,

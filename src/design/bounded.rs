@@ -57,6 +57,7 @@ pub struct Validity {
     /// When $\alpha$ or $\max|d|/h_0$ passes 0.1: the nonlinear correction predicted by
     /// the axisymmetric model of §6 (an estimate, see [`NonlinearEstimate`]).
     pub nonlinear_estimate: Option<NonlinearEstimate>,
+    /// Where the linear model is in doubt, in words.
     pub warnings: Vec<String>,
 }
 
@@ -73,7 +74,9 @@ pub struct NonlinearEstimate {
     /// Always "axisymmetric estimate": one circular bump of the design's scale, not the
     /// design itself.
     pub kind: &'static str,
+    /// $\alpha$ of the estimate's circular membrane.
     pub alpha: f64,
+    /// $\beta$ of the estimate's circular membrane.
     pub beta: f64,
     /// $\tilde R$ (m).
     pub radius_m: f64,
@@ -90,10 +93,15 @@ pub struct SceneReport {
     /// Version, command line and input files (SHA-256) of the run.
     #[serde(flatten)]
     pub provenance: crate::provenance::Provenance,
+    /// The patch grid designed.
     pub resolution: Resolution,
+    /// What the hardware drives per patch (field or zeta).
     pub hardware: Hardware,
+    /// Modes of the problem.
     pub modes: usize,
+    /// Modes the error is evaluated over.
     pub evaluation_modes: usize,
+    /// The scene's scales ($\lambda$, $t^\*$, the deformation factor).
     pub scaling: Scaling,
     /// Dimensionless time $t/t^\*$, null at steady state.
     pub time: Option<f64>,
@@ -101,20 +109,25 @@ pub struct SceneReport {
     pub time_s: Option<f64>,
     /// m.
     pub target_height: f64,
+    /// $\\|d - t\\| / \\|t\\|$ of the bounded design.
     pub rel_l2_error: f64,
     /// The error of the unbounded (minimum-norm) design of the same scene.
     pub unbounded_rel_l2_error: f64,
     /// Patches at a bound.
     pub bounds_active: usize,
+    /// Patches in the grid.
     pub patches: usize,
+    /// Patches held at zero (`dead`).
     pub dead_patches: usize,
     /// m: extremes of the bounded design's deformation on the render grid.
     pub deformation_max: f64,
+    /// m: the smallest deformation on the render grid.
     pub deformation_min: f64,
     /// V/m: the shared field (zeta hardware).
     pub shared_field: Option<f64>,
     /// V/m (field hardware) or V (zeta hardware): per-patch extremes.
     pub per_patch_min: f64,
+    /// V/m (field hardware) or V (zeta hardware): the largest per-patch value.
     pub per_patch_max: f64,
     /// V/m (field hardware) or V (zeta hardware) the unbounded design would need at most.
     pub unbounded_per_patch_max_abs: f64,
@@ -123,10 +136,13 @@ pub struct SceneReport {
     /// With a weight (`[target] weight`): the weighted error of the bounded design and of
     /// the unbounded one.
     pub weighted: Option<WeightedReport>,
+    /// Where the linear model is in doubt (slopes, film thinning, the nonlinear estimate).
     pub validity: Validity,
     /// How fast the device can move (paper §4), in seconds.
     pub time_scales_s: SceneTimeScales,
+    /// What the design noticed.
     pub warnings: Vec<String>,
+    /// Wall time of the design (ms).
     pub total_ms: f64,
 }
 
@@ -148,7 +164,9 @@ pub struct SceneTimeScales {
 /// A bounded design of a scene.
 #[derive(Clone, Debug)]
 pub struct SceneDesign {
+    /// The patch grid.
     pub grid: PatchGrid,
+    /// What the hardware drives per patch.
     pub hardware: Hardware,
     /// Per patch $\zeta_iE_i$ (V²/m), index $qD_x + p$.
     pub slip_products: Vec<f64>,
@@ -158,6 +176,7 @@ pub struct SceneDesign {
     pub deformation: ModalField,
     /// The deformation in metres on the render grid.
     pub rendered: GridField,
+    /// The numbers of the design (`report.json`).
     pub report: SceneReport,
 }
 
@@ -246,6 +265,7 @@ impl BoundedSettings {
         Ok(s)
     }
 
+    /// Refuses a budget that is not finite and positive.
     pub fn validate(&self) -> Result<()> {
         if !(self.gap_rel.is_finite() && (1e-14..=1e-2).contains(&self.gap_rel)) {
             return Err(invalid(format!(

@@ -34,7 +34,10 @@ use crate::target::Target;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Modes {
     /// Converge the Gram matrix and right side to this relative tolerance.
-    Auto { tolerance: f64 },
+    Auto {
+        /// The relative tolerance.
+        tolerance: f64,
+    },
     /// Exactly $M$ modes in each direction.
     Fixed(usize),
 }
@@ -62,12 +65,17 @@ impl std::str::FromStr for Modes {
 /// Settings of one design.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DesignSettings {
+    /// The patch grid ($D_x \times D_y$).
     pub grid: PatchGrid,
+    /// How many modes the problem keeps.
     pub modes: Modes,
+    /// $\lambda$, the bending-to-tension ratio (eq. 2.5).
     pub lambda: f64,
     /// Dimensionless time since switch-on; `None` is the steady state.
     pub time: Option<f64>,
+    /// The solver (the spectral route by default).
     pub method: Method,
+    /// The membrane's sides.
     pub membrane: Membrane,
     /// Render-grid nodes per side; `None` picks $\max(257, 4D+1)$.
     pub render_points: Option<usize>,
@@ -180,9 +188,11 @@ pub struct Timings {
     pub target: f64,
     /// Gram matrix and right side.
     pub gram: f64,
+    /// The solve of the normal equations (ms).
     pub solve: f64,
     /// Deformation, error and render grid.
     pub evaluate: f64,
+    /// The whole design (ms).
     pub total: f64,
 }
 
@@ -193,11 +203,13 @@ pub struct DesignReport {
     /// Version, command line and input files (SHA-256) of the run.
     #[serde(flatten)]
     pub provenance: crate::provenance::Provenance,
+    /// The patch grid designed.
     pub resolution: Resolution,
     /// Modes of the Gram matrix and right side.
     pub modes: usize,
     /// Modes the deformation, error and extremes were evaluated with (>= `modes`).
     pub evaluation_modes: usize,
+    /// Whether the mode count was chosen automatically.
     pub modes_auto: bool,
     /// Relative tolerance of `auto` (null for fixed modes).
     pub mode_tolerance: Option<f64>,
@@ -208,11 +220,15 @@ pub struct DesignReport {
     /// Spectral `auto` only: the relative change of `rel_l2_error` from $M/2$ to $M$ modes
     /// (the a-posteriori check; above the tolerance only with a warning).
     pub error_change: Option<f64>,
+    /// $\lambda$ of the design.
     pub lambda: f64,
+    /// Dimensionless time of the design; null at steady state.
     pub time: Option<f64>,
     /// The membrane's side lengths (read back by `forward --design`).
     pub membrane: Membrane,
+    /// The solver that ran (its CLI name).
     pub method: &'static str,
+    /// What was designed for (`image WxH` or `bump`).
     pub target: String,
     /// $\\|\sum a_i d_i - d\\| / \\|d\\|$.
     pub rel_l2_error: f64,
@@ -221,16 +237,22 @@ pub struct DesignReport {
     #[serde(rename = "deformation_max")]
     pub max: f64,
     #[serde(rename = "deformation_min")]
+    /// Smallest deformation on the render grid.
     pub min: f64,
+    /// Render grid points per side.
     pub render_points: usize,
     /// $\\|d - d_M\\|/\\|t\\|$: the part of the design's deformation in the evaluation modes
     /// beyond the $M$ the solve used (0 for fixed modes, where the two are the same).
     pub unseen_deformation: f64,
+    /// Smallest patch amplitude.
     pub amplitude_min: f64,
+    /// Largest patch amplitude.
     pub amplitude_max: f64,
+    /// $\\|a\\|\_2$ over the patches.
     pub amplitude_norm: f64,
     /// Numerical rank the solver used; the exact rank is `gauge_free_dim`.
     pub rank: usize,
+    /// $D_xD_y - D_x$: the directions the design can use (one gauge direction per x-row).
     pub gauge_free_dim: usize,
     /// An estimate of the condition number of the system the method solved.
     pub condition_estimate: Option<f64>,
@@ -246,7 +268,9 @@ pub struct DesignReport {
     pub weighted: Option<crate::problem::weights::WeightedReport>,
     /// The method broke down and produced no design (the amplitudes are zero).
     pub failed: bool,
+    /// What the design noticed: fallbacks, lost accuracy, unsettled modes.
     pub warnings: Vec<String>,
+    /// Where the time went (ms).
     pub timings_ms: Timings,
     /// What the run was estimated to need before it started (peak bytes, seconds), to
     /// set beside `timings_ms`.
@@ -257,6 +281,7 @@ pub struct DesignReport {
 /// A finished design: amplitudes, deformation and report.
 #[derive(Clone, Debug)]
 pub struct Design {
+    /// The patch grid.
     pub grid: PatchGrid,
     /// Amplitude of patch $(p, q)$ at index $qD_x + p$ ($q = 0$ the bottom row).
     pub amplitudes: Vec<f64>,
@@ -266,6 +291,7 @@ pub struct Design {
     pub basis: ModalBasis,
     /// The deformation on the render grid.
     pub rendered: GridField,
+    /// The numbers of the design (`report.json`).
     pub report: DesignReport,
 }
 

@@ -32,6 +32,7 @@ pub struct Sheet {
     pub thickness: f64,
     /// Pa, $E_Y$.
     pub youngs_modulus: f64,
+    /// Poisson's ratio $\nu$, in $(-1, 0.5]$.
     pub poisson_ratio: f64,
     /// N/m, isotropic pre-tension $T$.
     pub tension: f64,
@@ -63,7 +64,9 @@ pub enum Hardware {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum ResolutionSpec {
+    /// $D \times D$ patches.
     Square(usize),
+    /// $D_x \times D_y$ patches.
     Grid([usize; 2]),
 }
 
@@ -81,7 +84,9 @@ impl ResolutionSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Actuation {
+    /// The patch grid.
     pub resolution: ResolutionSpec,
+    /// What the hardware drives per patch, and its limits.
     pub hardware: Hardware,
     /// V: the surface's zeta potential (field hardware).
     pub zeta: Option<f64>,
@@ -153,9 +158,13 @@ pub struct SceneTarget {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
+    /// The sheet (modulus, thickness, pre-tension).
     pub sheet: Sheet,
+    /// The liquid film (viscosity, permittivity, thickness).
     pub fluid: Fluid,
+    /// The patches and what drives them.
     pub actuation: Actuation,
+    /// The shape wanted and its height.
     pub target: SceneTarget,
     /// Folder the scene was read from (relative image paths resolve against it).
     #[serde(skip)]

@@ -42,9 +42,13 @@ use crate::target::{CoefficientTable, ColumnReader, Target};
 /// Settings of a sequence design.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SequenceSettings {
+    /// The patch grid.
     pub grid: PatchGrid,
+    /// How many modes the problem keeps.
     pub modes: Modes,
+    /// $\lambda$, the bending-to-tension ratio.
     pub lambda: f64,
+    /// The membrane's sides.
     pub membrane: Membrane,
     /// $t_1 < \dots < t_K$, all positive.
     pub frame_times: Vec<f64>,
@@ -135,7 +139,9 @@ impl SequenceSettings {
 #[derive(Clone, Debug, Serialize)]
 #[non_exhaustive]
 pub struct FrameReport {
+    /// The frame's time.
     pub time: f64,
+    /// The frame's weight in the objective.
     pub weight: f64,
     /// $\\|d(t_f) - t^f\\|$.
     pub l2_error: f64,
@@ -148,6 +154,7 @@ pub struct FrameReport {
     pub held_rel_l2_error: Option<f64>,
     /// Extremes of the achieved deformation on the render grid.
     pub max: f64,
+    /// Smallest deformation of the frame on the render grid.
     pub min: f64,
 }
 
@@ -161,6 +168,7 @@ pub struct SequenceTimings {
     pub solve: f64,
     /// Amplitudes (inverse transforms) and render grids.
     pub evaluate: f64,
+    /// The whole design (ms).
     pub total: f64,
 }
 
@@ -171,12 +179,19 @@ pub struct SequenceReport {
     /// Version, command line and input files (SHA-256) of the run.
     #[serde(flatten)]
     pub provenance: crate::provenance::Provenance,
+    /// The patch grid designed.
     pub resolution: Resolution,
+    /// Frames designed.
     pub frames: usize,
+    /// Whether the drive repeats (the last frame leads back to the first).
     pub periodic: bool,
+    /// $\lambda$ of the design.
     pub lambda: f64,
+    /// Modes of the problem.
     pub modes: usize,
+    /// Whether the mode count was chosen automatically.
     pub modes_auto: bool,
+    /// The tolerance of the automatic mode choice.
     pub mode_tolerance: Option<f64>,
     /// `auto`: relative change of `rel_l2_error` from $M/2$ to $M$.
     pub error_change: Option<f64>,
@@ -184,8 +199,11 @@ pub struct SequenceReport {
     pub rel_l2_error: f64,
     /// The same for per-frame steady designs (the floor a following sheet would reach).
     pub static_rel_l2_error: f64,
+    /// Per frame: its error and extremes.
     pub frame_errors: Vec<FrameReport>,
+    /// Smallest drive value over all frames.
     pub amplitude_min: f64,
+    /// Largest drive value over all frames.
     pub amplitude_max: f64,
     /// The error when each frame's steady design is simply held over its interval (the
     /// naive drive): how far the sheet lags a drive that does not anticipate.
@@ -199,24 +217,31 @@ pub struct SequenceReport {
     pub drive_overshoot: f64,
     /// Unknowns determined, of `unknowns` = $K(D_x - 1)D_y$.
     pub rank: usize,
+    /// Unknowns of the least-squares problem (patches times frames).
     pub unknowns: usize,
     /// Ratio of the largest to the smallest Cholesky pivot squared over all classes (in
     /// the orthonormal amplitude basis): an estimate of the condition.
     pub condition_estimate: Option<f64>,
+    /// How fast the sheet follows (paper §4), in model time.
     pub time_scales: TimeScales,
+    /// The shortest time between frames.
     pub shortest_interval: f64,
+    /// What the design noticed.
     pub warnings: Vec<String>,
+    /// Where the time went (ms).
     pub timings_ms: SequenceTimings,
 }
 
 /// A finished sequence design.
 #[derive(Clone, Debug)]
 pub struct SequenceDesign {
+    /// Each patch's drive over time (`drive.csv`).
     pub drive: DriveGrid,
     /// The achieved deformation at each frame.
     pub frames: Vec<ModalField>,
     /// The same on the render grid.
     pub rendered: Vec<GridField>,
+    /// The numbers of the design (`report.json`).
     pub report: SequenceReport,
 }
 

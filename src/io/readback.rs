@@ -18,6 +18,7 @@ use crate::target::arrays::{read_array, Array2};
 /// Amplitudes on a patch grid with the settings to simulate them.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SavedDesign {
+    /// The patch grid of the saved design.
     pub grid: PatchGrid,
     /// Index $qD_x + p$, $q = 0$ the bottom row.
     pub amplitudes: Vec<f64>,

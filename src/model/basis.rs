@@ -60,8 +60,11 @@ impl Membrane {
 /// A truncated modal basis: modes $m = 1..M_x$, $n = 1..M_y$, for one $\lambda$ and time.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ModalBasis {
+    /// The membrane's sides.
     pub membrane: Membrane,
+    /// Modes along x.
     pub modes_x: usize,
+    /// Modes along y.
     pub modes_y: usize,
     /// Bending-to-stretching ratio $\lambda = B/(T l^{\*2})$ (eq. 2.7).
     pub lambda: f64,

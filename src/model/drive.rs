@@ -137,14 +137,17 @@ impl Sine {
         })
     }
 
+    /// Its amplitude.
     pub fn amplitude(&self) -> f64 {
         self.amplitude
     }
 
+    /// Its angular frequency $\omega$.
     pub fn omega(&self) -> f64 {
         self.omega
     }
 
+    /// Its phase.
     pub fn phase(&self) -> f64 {
         self.phase
     }

@@ -13,6 +13,7 @@ use crate::transform::{rows, transposed, Kind};
 /// A field on the membrane held as sine coefficients.
 #[derive(Clone, Debug)]
 pub struct ModalField {
+    /// The membrane the modes live on.
     pub membrane: Membrane,
     /// $c_{mn}$ at row $m-1$, column $n-1$.
     pub coeffs: Mat<f64>,

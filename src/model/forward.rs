@@ -36,6 +36,7 @@ struct PatchFile {
 /// Patches with their drives, as read from `PATCHES.json`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PatchSet {
+    /// The patches.
     pub patches: Vec<Patch>,
     /// One drive per patch ([`PatchSet::validate`] checks the counts match).
     pub drives: Vec<Drive>,
@@ -132,12 +133,15 @@ impl PatchSet {
 /// Settings of a forward run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ForwardSettings {
+    /// $\lambda$, the bending-to-tension ratio.
     pub lambda: f64,
+    /// Dimensionless time; `None` is the steady state.
     pub time: Option<f64>,
     /// Modes per direction; `None` takes one per grid interval ($N - 1$).
     pub modes: Option<usize>,
     /// Grid nodes per side (edges included).
     pub grid: usize,
+    /// The membrane's sides.
     pub membrane: Membrane,
 }
 
@@ -181,28 +185,43 @@ pub struct ForwardReport {
     #[serde(flatten)]
     pub provenance: crate::provenance::Provenance,
     #[serde(rename = "deformation_max")]
+    /// Largest deformation on the grid.
     pub d_max: f64,
     #[serde(rename = "deformation_min")]
+    /// Smallest deformation on the grid.
     pub d_min: f64,
     #[serde(rename = "pressure_max")]
+    /// Largest pressure on the grid.
     pub p_max: f64,
     #[serde(rename = "pressure_min")]
+    /// Smallest pressure on the grid.
     pub p_min: f64,
+    /// Modes per direction.
     pub modes: usize,
+    /// Grid points per side.
     pub grid: usize,
+    /// $\lambda$ of the run.
     pub lambda: f64,
+    /// Dimensionless time of the run; null at steady state.
     pub time: Option<f64>,
+    /// Patches.
     pub patches: usize,
+    /// Wall time of the run (ms).
     pub total_ms: f64,
 }
 
 /// Deformation and pressure of a patch set.
 #[derive(Clone, Debug)]
 pub struct Forward {
+    /// The deformation, in modes.
     pub deformation: ModalField,
+    /// The pressure, in modes.
     pub pressure: ModalField,
+    /// The deformation on the grid.
     pub deformation_grid: GridField,
+    /// The pressure on the grid.
     pub pressure_grid: GridField,
+    /// The numbers of the run (`report.json`).
     pub report: ForwardReport,
 }
 

@@ -21,9 +21,13 @@ use crate::model::basis::{Membrane, ModalBasis};
 /// One rectangular patch of uniform slip forcing $f_{Fx}$.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Patch {
+    /// Centre, x.
     pub cx: f64,
+    /// Centre, y.
     pub cy: f64,
+    /// Half its width along x.
     pub half_width_x: f64,
+    /// Half its width along y.
     pub half_width_y: f64,
 }
 

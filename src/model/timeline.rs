@@ -78,10 +78,12 @@ impl DriveGrid {
         })
     }
 
+    /// The patch grid.
     pub fn grid(&self) -> PatchGrid {
         self.grid
     }
 
+    /// The times at which the drives change, increasing from 0.
     pub fn times(&self) -> &[f64] {
         &self.times
     }
@@ -207,7 +209,9 @@ impl DriveGrid {
 /// What drives the sheet: patches with their own drives, or a grid drive.
 #[derive(Clone, Copy, Debug)]
 pub enum Actuators<'a> {
+    /// Patches of their own shapes and drives.
     Patches(&'a PatchSet),
+    /// A patch grid with one drive per patch.
     Grid(&'a DriveGrid),
 }
 
@@ -219,6 +223,7 @@ pub struct TimeScales {
     /// $1/F(k_p)$ at the wavenumber $k_p = \pi/(2L)$ of a feature one patch wide ($L$ the
     /// smallest half-width).
     pub patch_scale: f64,
+    /// $\pi$ over the patch width: the wavenumber of a patch-sized feature.
     pub patch_wavenumber: f64,
     /// The steady amplitude per unit slip of that feature over that of the broadest
     /// mode, $(k_p/F(k_p)) / (k_1/F(k_1))$.
@@ -418,10 +423,15 @@ fn grid_coefficients(
 /// Extremes at one output time.
 #[derive(Clone, Debug, Serialize)]
 pub struct SeriesRow {
+    /// The time.
     pub time: f64,
+    /// Largest deformation at that time.
     pub d_max: f64,
+    /// Smallest deformation at that time.
     pub d_min: f64,
+    /// Largest pressure at that time.
     pub p_max: f64,
+    /// Smallest pressure at that time.
     pub p_min: f64,
 }
 
@@ -432,11 +442,17 @@ pub struct TimeSeriesReport {
     /// Version, command line and input files (SHA-256) of the run.
     #[serde(flatten)]
     pub provenance: crate::provenance::Provenance,
+    /// One row per time.
     pub rows: Vec<SeriesRow>,
+    /// Modes per direction.
     pub modes: usize,
+    /// Grid points per side.
     pub grid: usize,
+    /// $\lambda$ of the run.
     pub lambda: f64,
+    /// Patches.
     pub patches: usize,
+    /// How fast the sheet follows (paper §4).
     pub time_scales: TimeScales,
     /// Shortest interval between the drive's breakpoints (null without breakpoints).
     pub shortest_step: Option<f64>,
@@ -448,6 +464,7 @@ pub struct TimeSeriesReport {
     pub following_wavenumber: Option<f64>,
     /// What the time scales mean for this drive, in words.
     pub notes: Vec<String>,
+    /// Wall time of the run (ms).
     pub total_ms: f64,
 }
 
@@ -470,9 +487,11 @@ fn wavenumber_of_rate(rate: f64, lambda: f64) -> f64 {
 /// The deformation of a driven layout at many times, with its extremes.
 #[derive(Clone, Debug)]
 pub struct TimeSeries {
+    /// The membrane's sides.
     pub membrane: Membrane,
     /// The deformation on the render grid at each time.
     pub frames: Vec<GridField>,
+    /// The numbers of the run (`report.json`).
     pub report: TimeSeriesReport,
 }
 

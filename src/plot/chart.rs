@@ -9,8 +9,11 @@ use crate::error::{Error, Result};
 
 /// One series: a name, its points and which of them are failures (marked with a cross).
 pub struct Series {
+    /// The legend's name.
     pub name: String,
+    /// $(x, y)$ points in order.
     pub points: Vec<(f64, f64)>,
+    /// Per point: whether that run failed (drawn hollow).
     pub failed: Vec<bool>,
     /// Join the points with a line (else markers only).
     pub line: bool,
@@ -18,11 +21,17 @@ pub struct Series {
 
 /// A panel: title, axis labels and series; each axis linear or logarithmic.
 pub struct Panel {
+    /// The panel's title.
     pub title: String,
+    /// The x axis label.
     pub x_label: String,
+    /// The y axis label.
     pub y_label: String,
+    /// The curves.
     pub series: Vec<Series>,
+    /// A logarithmic x axis.
     pub log_x: bool,
+    /// A logarithmic y axis.
     pub log_y: bool,
 }
 

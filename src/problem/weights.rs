@@ -72,8 +72,11 @@ use crate::transform::{rows, Kind};
 /// care).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Weight {
+    /// Columns.
     pub width: usize,
+    /// Rows.
     pub height: usize,
+    /// Weights, row-major with the top row first (finite, non-negative).
     pub values: Vec<f64>,
     /// The least weight the deformation's own size gets, relative to the largest weight
     /// (module docs): $\int\max(w, \epsilon w_{\max})d^2$ in place of $\int wd^2$. Without it a

@@ -110,13 +110,17 @@ impl QpStatus {
 pub struct ActiveConstraints {
     /// Unknowns (patches or tied groups) at the lower and at the upper bound.
     pub lower: usize,
+    /// Patches at their upper bound.
     pub upper: usize,
     /// Neighbour pairs at $|a_i - a_j| = \delta$.
     pub neighbour: usize,
+    /// Whether $\sum|a_i| \le P$ binds.
     pub budget_l1: bool,
+    /// Whether $\sum a_i^2 \le P$ binds.
     pub budget_l2: bool,
     /// Patches stuck (dead patches included) and tied groups.
     pub stuck: usize,
+    /// Groups of tied patches.
     pub tied_groups: usize,
 }
 
@@ -124,7 +128,9 @@ pub struct ActiveConstraints {
 #[derive(Clone, Debug, Serialize)]
 #[non_exhaustive]
 pub struct ConstraintReport {
+    /// Which route answered.
     pub route: Route,
+    /// How the solver ended.
     pub status: QpStatus,
     /// Unknowns of the reduced problem (groups, plus the shared field when free).
     pub unknowns: usize,
@@ -136,11 +142,13 @@ pub struct ConstraintReport {
     pub optimality_gap: f64,
     /// The largest violation of any constraint relative to its scale (0 when all hold).
     pub max_violation: f64,
+    /// What binds at the answer, per kind.
     pub active: ActiveConstraints,
     /// The active-set route's account.
     pub active_set: Option<ActiveSetReport>,
     /// The splitting route's account.
     pub splitting: Option<crate::solvers::splitting::SplittingReport>,
+    /// Wall time of the constrained solve (ms).
     pub solve_ms: f64,
 }
 

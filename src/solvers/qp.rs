@@ -70,6 +70,7 @@ pub struct ActiveSetReport {
     pub predictor_steps: usize,
     /// Whether the predictor ran out of budget (loose bounds: the full QP is solved).
     pub predictor_abandoned: bool,
+    /// Time in the unconstrained predictor (ms).
     pub predictor_ms: f64,
     /// Patches the predictor left free.
     pub predicted_free: usize,

@@ -74,17 +74,21 @@ pub struct SplittingReport {
     pub cg_iterations: usize,
     /// The ADMM's last relative primal and dual residuals.
     pub primal_residual: f64,
+    /// The ADMM's final dual residual.
     pub dual_residual: f64,
     /// The final penalty $\rho$ (scaled problem).
     pub rho: f64,
+    /// Time in the ADMM (ms).
     pub admm_ms: f64,
     /// Polish rounds (all accuracies).
     pub polish_rounds: usize,
     /// Free components of the last polish (the dense solve's size).
     pub polish_unknowns: usize,
+    /// Time in the polish (ms).
     pub polish_ms: f64,
     /// Active pairs and held patches at the answer.
     pub active_pairs: usize,
+    /// Patches the polish held at a bound or a neighbour limit.
     pub held_patches: usize,
 }
 

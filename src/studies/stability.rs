@@ -28,8 +28,11 @@ use crate::target::Target;
 /// What to study.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StabilitySettings {
+    /// Resolutions D to run.
     pub resolutions: Vec<usize>,
+    /// $\lambda$ values to run.
     pub lambdas: Vec<f64>,
+    /// Methods to compare.
     pub methods: Vec<Method>,
     /// Excess error over the best method that counts as a failure (0.01 = 1 %).
     pub excess_threshold: f64,
@@ -76,12 +79,19 @@ impl StabilitySettings {
 /// One (method, lambda, D) point of the study.
 #[derive(Clone, Debug, Serialize)]
 pub struct StabilityRow {
+    /// The method (its CLI name).
     pub method: &'static str,
+    /// $\lambda$.
     pub lambda: f64,
+    /// D.
     pub resolution: usize,
+    /// Modes of the problem.
     pub modes: usize,
+    /// Rank the solve used.
     pub rank: usize,
+    /// $D^2 - D$: the directions a design can use.
     pub gauge_free_dim: usize,
+    /// $\\|d - t\\| / \\|t\\|$.
     pub rel_l2_error: f64,
     /// The reference error at this (D, lambda): the exact optimum of the dense route's
     /// truncated problem, or the best of the methods when that could not be formed.
@@ -91,10 +101,15 @@ pub struct StabilityRow {
     /// $\\|a - a_{\text{ref}}\\|/\\|a_{\text{ref}}\\|$ against the reference amplitudes (NaN
     /// without a reference or a design).
     pub amplitude_deviation: f64,
+    /// $\\|a\\|\_2$.
     pub amplitude_norm: f64,
+    /// The solve's condition estimate.
     pub condition_estimate: f64,
+    /// The solve's relative residual.
     pub residual_check: f64,
+    /// Wall time of the design (ms).
     pub time_ms: f64,
+    /// How the method fared.
     pub status: StabilityStatus,
 }
 
@@ -140,7 +155,9 @@ impl StabilityRow {
 /// The study's rows.
 #[derive(Clone, Debug, Serialize)]
 pub struct StabilityStudy {
+    /// What was designed for.
     pub target: String,
+    /// One row per method, D and $\lambda$.
     pub rows: Vec<StabilityRow>,
 }
 

@@ -15,11 +15,17 @@ use crate::target::Target;
 /// What to sweep.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SweepSettings {
+    /// Resolutions D to run.
     pub resolutions: Vec<usize>,
+    /// Mode settings to run.
     pub modes: Vec<Modes>,
+    /// $\lambda$ values to run.
     pub lambdas: Vec<f64>,
+    /// Methods to run.
     pub methods: Vec<Method>,
+    /// Dimensionless time; `None` is the steady state.
     pub time: Option<f64>,
+    /// The membrane's sides.
     pub membrane: Membrane,
 }
 
@@ -87,23 +93,34 @@ fn modes_name(m: &Modes) -> String {
 /// One run of the sweep (a row of `sweep.csv`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SweepRow {
+    /// D.
     pub resolution: usize,
     /// The modes setting (`auto` or M) and the M used.
     pub modes_setting: String,
+    /// Modes of the problem.
     pub modes: usize,
+    /// $\lambda$.
     pub lambda: f64,
+    /// The method (its CLI name).
     pub method: String,
+    /// $\\|d - t\\| / \\|t\\|$.
     pub rel_l2_error: f64,
+    /// Largest deformation on the render grid.
     pub max: f64,
+    /// Smallest deformation on the render grid.
     pub min: f64,
+    /// Smallest patch amplitude.
     pub amplitude_min: f64,
+    /// Largest patch amplitude.
     pub amplitude_max: f64,
+    /// Wall time of the design (ms).
     pub compute_ms: f64,
 }
 
 /// The sweep's rows and the error-against-modes study at one D.
 #[derive(Clone, Debug, Serialize)]
 pub struct Sweep {
+    /// One row per design.
     pub rows: Vec<SweepRow>,
     /// D of the modes study (the largest swept).
     pub modes_study_resolution: usize,
@@ -212,7 +229,9 @@ fn run_job(target: &Target, job: &Job) -> Result<Outcome> {
 /// gets a share of the large resolutions.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Shard {
+    /// This part, from 1.
     pub index: usize,
+    /// Parts in all.
     pub count: usize,
 }
 
@@ -279,6 +298,7 @@ impl std::str::FromStr for Shard {
 pub struct SweepPart {
     /// [`SweepSettings::hash`] of the sweep.
     pub sweep_hash: String,
+    /// Which part of the sweep this is.
     pub shard: Shard,
     /// Jobs of the whole sweep.
     pub jobs: usize,

@@ -17,8 +17,11 @@ use crate::error::{invalid, io_err, Error, Result};
 /// A dense 2-D array, row-major, row 0 first as stored.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Array2 {
+    /// Rows.
     pub rows: usize,
+    /// Columns.
     pub cols: usize,
+    /// Values, row-major.
     pub values: Vec<f64>,
 }
 
