@@ -2,6 +2,14 @@
 
 use crate::cli::prelude::*;
 
+/// The values of `--method`: every method by its name, listed in `--help` and in the
+/// one-line error for any other word.
+pub(crate) fn method_parser() -> impl clap::builder::TypedValueParser<Value = Method> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(Method::ALL.map(|m| m.name()))
+        .try_map(|s| s.parse::<Method>())
+}
+
 /// `4096`, `1.5e9`, `512M`, `8G`: bytes, with an optional power-of-1024 suffix.
 pub(crate) fn parse_bytes(s: &str) -> std::result::Result<f64, String> {
     let t = s.trim();

@@ -90,7 +90,9 @@ pub(crate) fn refuse_ignored(matches: &clap::ArgMatches) -> Result<()> {
         return Ok(());
     };
     let value = |id: &str| sub.get_one::<String>(id).map(String::as_str);
-    if !given(sub, &["ridge"]).is_empty() && value("method") != Some("tikhonov") {
+    if !given(sub, &["ridge"]).is_empty()
+        && sub.get_one::<Method>("method") != Some(&Method::Tikhonov)
+    {
         anyhow::bail!(
             "--ridge is the weight of --method tikhonov: give --method tikhonov, or drop --ridge"
         );

@@ -27,8 +27,8 @@ pub(crate) struct DesignArgs {
     /// spectral (exact decoupling on the uniform grid, the default), normal,
     /// eig-threshold (the paper's route), gauge (exact gauge removal), orthogonal (QR of
     /// the gauge-free responses) or tikhonov (ridge).
-    #[arg(long, default_value = "spectral")]
-    method: String,
+    #[arg(long, default_value = "spectral", value_parser = method_parser())]
+    method: Method,
     /// Ridge weight for `--method tikhonov` (chosen from the L-curve when absent).
     #[arg(long)]
     ridge: Option<f64>,
@@ -185,7 +185,7 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
         modes,
         lambda,
         time,
-        method: method.parse::<Method>()?,
+        method,
         ridge,
         constraints,
         weight: limits
@@ -264,7 +264,7 @@ fn sequence(a: DesignArgs) -> Result<ExitCode> {
             "--time does not apply to a design in time: give --frame-times or --frame-interval"
         );
     }
-    if a.method != "spectral" || a.ridge.is_some() || a.full_qp {
+    if a.method != Method::Spectral || a.ridge.is_some() || a.full_qp {
         anyhow::bail!("a design in time is spectral: --method, --ridge and --full-qp do not apply");
     }
     let out = a

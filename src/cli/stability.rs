@@ -16,9 +16,11 @@ pub(crate) struct StabilityArgs {
     /// Methods, comma separated.
     #[arg(
         long,
-        default_value = "spectral,normal,eig-threshold,gauge,orthogonal,tikhonov"
+        default_value = "spectral,normal,eig-threshold,gauge,orthogonal,tikhonov",
+        value_delimiter = ',',
+        value_parser = method_parser()
     )]
-    methods: String,
+    methods: Vec<Method>,
     #[command(flatten)]
     read: ReadArgs,
     #[arg(long)]
@@ -38,10 +40,7 @@ pub(crate) fn run(a: StabilityArgs) -> Result<ExitCode> {
     let settings = StabilitySettings {
         resolutions: eoshape::parse_resolutions(&resolutions)?,
         lambdas: eoshape::parse_numbers(&lambda, "lambda")?,
-        methods: methods
-            .split(',')
-            .map(|s| s.trim().parse::<Method>())
-            .collect::<eoshape::Result<_>>()?,
+        methods,
         ..StabilitySettings::default()
     };
     settings.validate()?;

@@ -17,8 +17,8 @@ pub(crate) struct SweepArgs {
     #[arg(long, default_value = "0")]
     lambda: String,
     /// Methods, comma separated.
-    #[arg(long, default_value = "spectral")]
-    method: String,
+    #[arg(long, default_value = "spectral", value_delimiter = ',', value_parser = method_parser())]
+    method: Vec<Method>,
     /// Dimensionless time (steady state when absent).
     #[arg(long)]
     time: Option<f64>,
@@ -71,10 +71,7 @@ pub(crate) fn run(a: SweepArgs) -> Result<ExitCode> {
             })
             .collect::<eoshape::Result<_>>()?,
         lambdas: eoshape::parse_numbers(&lambda, "lambda")?,
-        methods: method
-            .split(',')
-            .map(|s| s.trim().parse::<Method>())
-            .collect::<eoshape::Result<_>>()?,
+        methods: method,
         time,
         ..SweepSettings::default()
     };

@@ -502,3 +502,56 @@ fn a_design_too_large_for_the_memory_is_refused_in_one_line_before_it_allocates(
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--method` takes the methods by name, comma lists where a command runs several, and
+/// refuses any other word on one line that lists them.
+#[test]
+fn methods_are_clap_values_listed_in_help_and_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o");
+    let out = out.to_str().unwrap();
+    let o = eoshape(&["design", "bump", "--method", "magic", "--out", out]);
+    one_line_error(
+        &o,
+        "possible values: spectral, normal, eig-threshold, gauge",
+    );
+    let o = eoshape(&[
+        "sweep",
+        "bump",
+        "--resolutions",
+        "4",
+        "--method",
+        "gauge,foo",
+        "--out",
+        out,
+    ]);
+    one_line_error(&o, "invalid value 'foo'");
+    let o = eoshape(&[
+        "sweep",
+        "bump",
+        "--resolutions",
+        "4,6",
+        "--method",
+        "gauge,orthogonal",
+        "--quiet",
+        "--out",
+        out,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(dir.path().join("o/sweep.csv")).unwrap();
+    assert_eq!(
+        csv.lines().filter(|l| l.contains(",gauge,")).count(),
+        2,
+        "{csv}"
+    );
+    assert_eq!(
+        csv.lines().filter(|l| l.contains(",orthogonal,")).count(),
+        2,
+        "{csv}"
+    );
+    let help = String::from_utf8_lossy(&eoshape(&["design", "--help"]).stdout).into_owned();
+    assert!(
+        help.contains("[possible values: spectral, normal"),
+        "{help}"
+    );
+}
