@@ -926,6 +926,14 @@ fn steady_solution(
 }
 
 /// Solves the steady state, refining the grid until the peak values settle.
+///
+/// ```
+/// use eoshape::{solve_steady, AxisymSettings};
+/// // alpha = beta = 0: the linear membrane, whose peak is the closed form of eq. 6.12
+/// let sol = solve_steady(&AxisymSettings::default()).unwrap();
+/// let (d, d0) = (sol.report.d_max, sol.report.d0_max.unwrap());
+/// assert!((d - d0).abs() <= 1e-8 * d0.abs());
+/// ```
 pub fn solve_steady(settings: &AxisymSettings) -> Result<AxisymSolution> {
     settings.validate()?;
     Ok(steady_solution(settings, None)?.0)

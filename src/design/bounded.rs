@@ -285,6 +285,19 @@ impl BoundedSettings {
 
 /// Designs the bounded actuation of `scene` for `target` with the default
 /// [`BoundedSettings`].
+///
+/// ```
+/// use eoshape::{design_scene, ResolutionSpec, Scene, Target};
+/// let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel.toml");
+/// let mut scene = Scene::from_path(&path).unwrap();
+/// scene.actuation.resolution = ResolutionSpec::Square(8);
+/// let d = design_scene(&scene, &Target::Bump).unwrap();
+/// let r = &d.report;
+/// // every patch within the hardware's field bound, and no better than the unbounded design
+/// let bound = scene.actuation.field_max * (1.0 + 1e-9);
+/// assert!(r.per_patch_min >= -bound && r.per_patch_max <= bound);
+/// assert!(r.rel_l2_error >= r.unbounded_rel_l2_error * (1.0 - 1e-9));
+/// ```
 pub fn design_scene(scene: &Scene, target: &Target) -> Result<SceneDesign> {
     design_scene_with(scene, target, &BoundedSettings::default())
 }

@@ -666,6 +666,19 @@ fn bytes_for(settings: &SequenceSettings, m: usize) -> f64 {
 }
 
 /// Designs the drive of a sequence of targets, one per frame time.
+///
+/// ```
+/// use eoshape::{design_sequence, PatchGrid, SequenceSettings, Target};
+/// let settings = SequenceSettings {
+///     grid: PatchGrid::square(6),
+///     frame_times: vec![1.0, 2.0],
+///     ..SequenceSettings::default()
+/// };
+/// let d = design_sequence(&[Target::Bump, Target::Bump], &settings).unwrap();
+/// assert_eq!(d.report.frames, 2);
+/// assert_eq!(d.report.frame_errors.len(), 2);
+/// assert!(d.report.frame_errors.iter().all(|f| f.rel_l2_error.is_some_and(|e| e < 1.0)));
+/// ```
 pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Result<SequenceDesign> {
     for t in targets {
         t.validate()?;

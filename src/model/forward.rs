@@ -226,6 +226,25 @@ pub struct Forward {
 }
 
 /// Runs the forward model.
+///
+/// ```
+/// use eoshape::{forward, Drive, ForwardSettings, Patch, PatchSet};
+/// use std::f64::consts::FRAC_PI_2 as C;
+/// // one square patch at the centre of the default π x π membrane, a unit step
+/// let set = PatchSet {
+///     patches: vec![Patch::square(C, C, 0.3)],
+///     drives: vec![Drive::step(1.0).unwrap()],
+/// };
+/// let run = forward(&set, &ForwardSettings::default()).unwrap();
+/// // the slip runs along x: the film's pressure rises on one side of the patch and falls
+/// // on the other, so the sheet's response is odd in x about the patch and even in y
+/// let d = &run.deformation;
+/// let (a, b) = (d.value_at(C - 0.5, C), d.value_at(C + 0.5, C));
+/// assert!(a != 0.0 && (a + b).abs() <= 1e-9 * a.abs());
+/// let (u, v) = (d.value_at(C + 0.5, C - 0.4), d.value_at(C + 0.5, C + 0.4));
+/// assert!((u - v).abs() <= 1e-9 * u.abs());
+/// assert!((run.report.d_max + run.report.d_min).abs() <= 1e-9 * run.report.d_max);
+/// ```
 pub fn forward(set: &PatchSet, settings: &ForwardSettings) -> Result<Forward> {
     forward_driven(Actuators::Patches(set), settings)
 }

@@ -163,6 +163,21 @@ pub struct StabilityStudy {
 
 /// Runs every method at every (D, lambda); (D, lambda) pairs run in parallel, the methods
 /// of one pair one after another, so times include the other core's load.
+///
+/// ```
+/// use eoshape::{stability, Method, StabilitySettings, Target};
+/// let settings = StabilitySettings {
+///     resolutions: vec![6],
+///     lambdas: vec![0.0],
+///     methods: vec![Method::Gauge, Method::Orthogonal],
+///     ..StabilitySettings::default()
+/// };
+/// let study = stability(&Target::Bump, &settings).unwrap();
+/// assert_eq!(study.rows.len(), 2);
+/// // two exact routes to the same least-squares optimum
+/// let (g, o) = (study.rows[0].rel_l2_error, study.rows[1].rel_l2_error);
+/// assert!((g - o).abs() <= 1e-9 * o);
+/// ```
 pub fn stability(target: &Target, settings: &StabilitySettings) -> Result<StabilityStudy> {
     stability_with(target, settings, &|| {})
 }

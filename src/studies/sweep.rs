@@ -347,6 +347,15 @@ fn assemble(settings_d: usize, mut outcomes: Vec<(usize, Outcome)>) -> Sweep {
 }
 
 /// Runs the sweep; `tick` is called after each run (for a progress bar).
+///
+/// ```
+/// use eoshape::{sweep, SweepSettings, Target};
+/// let settings = SweepSettings { resolutions: vec![4, 8], ..SweepSettings::default() };
+/// let result = sweep(&Target::Bump, &settings, &|| {}).unwrap();
+/// assert_eq!(result.rows.len(), 2);
+/// // more patches fit the bump better
+/// assert!(result.rows[1].rel_l2_error < result.rows[0].rel_l2_error);
+/// ```
 pub fn sweep(target: &Target, settings: &SweepSettings, tick: &(dyn Fn() + Sync)) -> Result<Sweep> {
     target.validate()?;
     settings.validate()?;
