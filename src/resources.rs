@@ -273,6 +273,14 @@ pub(crate) mod cost {
         20.0 * n.powi(3) / 3.0 / 5e9
     }
 
+    /// A field of $m^2$ modes drawn on an $n\times n$ grid (by transforms), with $p$
+    /// patches' sine integrals: $1.5\cdot 10^{-7}\,n^2 + 10^{-9}\,m^2 p$ seconds (forward
+    /// runs of two patches: n = 1000 and 2000 at m = n - 1, 0.17 and 0.70 s; n = 500 and 2000
+    /// at m = 200 and 800, 26–33 ms and 0.45–0.55 s).
+    pub fn field_on_grid(m: f64, n: f64, p: f64) -> f64 {
+        1.5e-7 * n * n + 1e-9 * m * m * p
+    }
+
     /// The splitting route on $n$ patches (ADMM with spectral steps, then the polish):
     /// $1.6\cdot 10^{-5}\\,n\log_2 n$ seconds, as measured at D = 64 and 128 with
     /// neighbour limits (tighter limits take longer; the route's own time budget bounds

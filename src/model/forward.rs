@@ -271,10 +271,22 @@ pub fn forward_driven(act: Actuators<'_>, settings: &ForwardSettings) -> Result<
         // the step route's response (M x M), its sine integrals (M x patches, twice) and
         // the pressure, plus the two grids
         let (p, n) = (set.patches.len() as f64, settings.grid as f64);
-        crate::resources::ensure_fits(
+        crate::resources::ensure_within(
+            "grid",
+            settings.grid,
+            &|g| crate::resources::Estimate {
+                bytes: 16.0 * (g as f64).powi(2),
+                seconds: crate::resources::cost::field_on_grid(m as f64, g as f64, p),
+            },
+            "a forward run",
+        )?;
+        crate::resources::ensure_within(
             "modes",
             m,
-            &|mm| 8.0 * (3.0 * (mm as f64).powi(2) + 2.0 * mm as f64 * p) + 16.0 * n * n,
+            &|mm| crate::resources::Estimate {
+                bytes: 8.0 * (3.0 * (mm as f64).powi(2) + 2.0 * mm as f64 * p) + 16.0 * n * n,
+                seconds: crate::resources::cost::field_on_grid(mm as f64, n, p),
+            },
             "a forward run",
         )?;
     }

@@ -504,10 +504,20 @@ pub fn forward_series(
     let start = Stopwatch::start();
     let n = settings.grid;
     let outputs = times.len();
-    crate::resources::ensure_fits(
+    let npatch = match act {
+        Actuators::Patches(s) => s.patches.len(),
+        Actuators::Grid(g) => g.grid.len(),
+    } as f64;
+    let m = settings.modes_used() as f64;
+    crate::resources::ensure_within(
         "output times",
         outputs,
-        &|k| 8.0 * k as f64 * (n as f64).powi(2) + frames_bytes(settings.modes_used(), k, 0),
+        &|k| crate::resources::Estimate {
+            bytes: 8.0 * k as f64 * (n as f64).powi(2) + frames_bytes(settings.modes_used(), k, 0),
+            // every output time: the modal coefficients of every patch's drive, and its
+            // deformation and pressure on the grid
+            seconds: k as f64 * 2.0 * crate::resources::cost::field_on_grid(m, n as f64, npatch),
+        },
         "a forward run in time",
     )?;
     let coeffs = coefficients(act, settings, Some(times))?;

@@ -522,6 +522,24 @@ fn time_and_memory_limits_refuse_up_front() {
     one_line_error(&o, "the sweep");
     assert!(String::from_utf8_lossy(&o.stderr).contains("past the time limit"));
     assert!(!out.exists());
+    // a forward run is modelled by its grid
+    let patches = dir.path().join("p.json");
+    std::fs::write(
+        &patches,
+        r#"{"patches": [{"cx": 1.0, "cy": 1.2, "half_width": 0.2, "amplitude": 1.0}]}"#,
+    )
+    .unwrap();
+    let (o, secs) = run(&[
+        "--time-limit",
+        "1",
+        "forward",
+        s(&patches),
+        "--grid",
+        "20000",
+    ]);
+    one_line_error(&o, "a forward run at grid 20000");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("the largest that fits is grid"));
+    assert!(secs < 5.0, "refused after {secs} s");
     // sizes with suffixes; a bad one is refused by the parser
     let (o, _) = run(&[
         "--memory-limit",
