@@ -706,14 +706,25 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
         ));
     }
     let render_nodes = settings.render_nodes();
-    crate::resources::ensure_fits(
+    crate::resources::ensure_within(
         "frames",
         kf,
         &|k| {
             let mut s = settings.clone();
             s.frame_times = (1..=k).map(|v| v as f64).collect();
-            bytes_for(&s, 2 * grid.nx.max(grid.ny)) * 2.0
-                + 8.0 * 2.0 * k as f64 * (render_nodes as f64).powi(2)
+            let (kk, dmax) = (k as f64, grid.nx.max(grid.ny) as f64);
+            crate::resources::Estimate {
+                bytes: bytes_for(&s, 2 * grid.nx.max(grid.ny)) * 2.0
+                    + 8.0 * 2.0 * kk * (render_nodes as f64).powi(2),
+                // per frame: the mode choice's passes over about (32 D)^2 modes and the
+                // frame drawn twice; per patch class: a k x k system (24 frames of the
+                // travelling bump at D = 32, M = 1024: 1.08 s against 1.12 s measured)
+                seconds: kk
+                    * (3.0 * 8e-9 * (32.0 * dmax).powi(2)
+                        + 2.0
+                            * crate::resources::cost::field_on_grid(0.0, render_nodes as f64, 0.0))
+                    + grid.len() as f64 * kk.powi(3) / 1e9,
+            }
         },
         "a sequence design",
     )?;

@@ -55,6 +55,23 @@ fn check_finite(levels: &[f64]) -> Result<()> {
     Ok(())
 }
 
+/// The size matches the index, the levels are finite and every index has its level.
+fn check_levels<K: Copy + Into<usize>>(
+    width: usize,
+    height: usize,
+    levels: &[f64],
+    index: &[K],
+) -> Result<()> {
+    check_size(width, height, index.len())?;
+    check_finite(levels)?;
+    // an index type no wider than the levels cannot point past them: no scan
+    let cap = 1usize << (8 * std::mem::size_of::<K>());
+    if levels.len() < cap && index.iter().any(|&k| k.into() >= levels.len()) {
+        return Err(invalid("an image's level index points past its levels"));
+    }
+    Ok(())
+}
+
 impl PixelImage {
     /// An image of the given values (row-major, top row first); refuses a size that does
     /// not match or a non-finite value.
@@ -75,11 +92,7 @@ impl PixelImage {
         levels: Vec<f64>,
         index: Vec<u8>,
     ) -> Result<PixelImage> {
-        check_size(width, height, index.len())?;
-        check_finite(&levels)?;
-        if levels.len() < 256 && index.iter().any(|&k| usize::from(k) >= levels.len()) {
-            return Err(invalid("an image's level index points past its levels"));
-        }
+        check_levels(width, height, &levels, &index)?;
         Ok(PixelImage {
             width,
             height,
@@ -94,11 +107,7 @@ impl PixelImage {
         levels: Vec<f64>,
         index: Vec<u16>,
     ) -> Result<PixelImage> {
-        check_size(width, height, index.len())?;
-        check_finite(&levels)?;
-        if levels.len() < 65_536 && index.iter().any(|&k| usize::from(k) >= levels.len()) {
-            return Err(invalid("an image's level index points past its levels"));
-        }
+        check_levels(width, height, &levels, &index)?;
         Ok(PixelImage {
             width,
             height,
