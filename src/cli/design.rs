@@ -114,10 +114,7 @@ pub(crate) fn scene(a: DesignArgs, scene_path: PathBuf) -> Result<ExitCode> {
         eprintln!("warning: {}", eoshape::tidy_numbers(w));
     }
     let r = &d.report;
-    let unit = match d.hardware {
-        Hardware::Field => "V/m",
-        Hardware::Zeta => "V",
-    };
+    let unit = d.hardware.unit();
     summary!(
         "bounded rel_l2_error = {:.4e} (unbounded {:.4e}), {} of {} patches at a bound, {} in [{:.4e}, {:.4e}] {unit}, deformation in [{:.4e}, {:.4e}] m, {:?} route {:?} in {} iterations on {} unknowns -> {}",
         r.rel_l2_error,

@@ -28,7 +28,7 @@ pub(crate) mod prelude {
     pub(crate) use super::output::*;
     pub(crate) use anyhow::Result;
     pub(crate) use eoshape::{
-        DesignSettings, ForwardSettings, Hardware, Method, Modes, PatchGrid, PatchSet,
+        DesignSettings, ForwardSettings, Method, Modes, PatchGrid, PatchSet,
         ResolutionSpec, Scene, StabilitySettings, SweepSettings, Target, TargetOptions,
     };
     pub(crate) use std::io::IsTerminal;

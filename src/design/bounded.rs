@@ -95,7 +95,7 @@ pub struct SceneReport {
     pub provenance: crate::provenance::Provenance,
     /// The patch grid designed.
     pub resolution: Resolution,
-    /// What the hardware drives per patch (field or zeta).
+    /// What the hardware drives per patch (field or zeta) and its limits.
     pub hardware: Hardware,
     /// Modes of the problem.
     pub modes: usize,
@@ -183,10 +183,7 @@ pub struct SceneDesign {
 impl SceneDesign {
     /// `field.csv` or `zeta.csv`.
     pub fn per_patch_file(&self) -> &'static str {
-        match self.hardware {
-            Hardware::Field => "field.csv",
-            Hardware::Zeta => "zeta.csv",
-        }
+        self.hardware.per_patch_file()
     }
 
     /// The per-patch values in the amplitudes.csv layout (top row first).
@@ -294,7 +291,7 @@ impl BoundedSettings {
 /// let d = design_scene(&scene, &Target::Bump).unwrap();
 /// let r = &d.report;
 /// // every patch within the hardware's field bound, and no better than the unbounded design
-/// let bound = scene.actuation.field_max * (1.0 + 1e-9);
+/// let bound = scene.actuation.hardware.field_max() * (1.0 + 1e-9);
 /// assert!(r.per_patch_min >= -bound && r.per_patch_max <= bound);
 /// assert!(r.rel_l2_error >= r.unbounded_rel_l2_error * (1.0 - 1e-9));
 /// ```
@@ -370,31 +367,31 @@ pub fn design_scene_with(
     let h = scene.target.height;
     // sigma: the slip scale; (lo, hi): the box of x = s / sigma; alpha: per-patch value of x
     let (sigma, lo, hi, alpha, homogeneous) = match act.hardware {
-        Hardware::Field => {
-            let zeta = act.zeta.unwrap_or_default();
-            let sigma = zeta.abs() * act.field_max;
+        Hardware::Field { zeta, field_max } => {
+            let sigma = zeta.abs() * field_max;
             (sigma, -1.0, 1.0, sigma / zeta, false)
         }
-        Hardware::Zeta => {
-            let (zmin, zmax) = (
-                act.zeta_min.unwrap_or_default(),
-                act.zeta_max.unwrap_or_default(),
-            );
+        Hardware::Zeta {
+            zeta_min: zmin,
+            zeta_max: zmax,
+            field_max,
+            field,
+        } => {
             let zabs = zmin.abs().max(zmax.abs());
             if zabs == 0.0 {
                 return Err(invalid(
                     "zeta_min = zeta_max = 0: no patch can drive a slip",
                 ));
             }
-            match act.field {
+            match field {
                 Some(e) => (zabs * e, zmin / zabs, zmax / zabs, zabs, false),
-                None => (zabs * act.field_max, zmin / zabs, zmax / zabs, zabs, true),
+                None => (zabs * field_max, zmin / zabs, zmax / zabs, zabs, true),
             }
         }
     };
     let unit = match act.hardware {
-        Hardware::Field => " V/m",
-        Hardware::Zeta => " V",
+        Hardware::Field { .. } => " V/m",
+        Hardware::Zeta { .. } => " V",
     };
     let kappa = -k * sigma / h;
     // the design works in x = s / sigma with deformations kappa * (response): a ratio
@@ -478,9 +475,9 @@ pub fn design_scene_with(
     let coeffs = problem.into_deformation(&ahat);
 
     let shared_field = match act.hardware {
-        Hardware::Zeta if homogeneous => Some(e * act.field_max),
-        Hardware::Zeta => act.field,
-        Hardware::Field => None,
+        Hardware::Zeta { field_max, .. } if homogeneous => Some(e * field_max),
+        Hardware::Zeta { field, .. } => field,
+        Hardware::Field { .. } => None,
     };
     let scale_e = if homogeneous { e } else { 1.0 };
     let (lo_b, hi_b) = (lo * scale_e, hi * scale_e);
@@ -494,9 +491,9 @@ pub fn design_scene_with(
         })
         .count();
     let per_patch: Vec<f64> = match act.hardware {
-        Hardware::Field => slip.iter().map(|s| s / act.zeta.unwrap_or(1.0)).collect(),
-        Hardware::Zeta => {
-            let field = shared_field.unwrap_or(act.field_max);
+        Hardware::Field { zeta, .. } => slip.iter().map(|s| s / zeta).collect(),
+        Hardware::Zeta { field_max, .. } => {
+            let field = shared_field.unwrap_or(field_max);
             if field > 0.0 {
                 slip.iter().map(|s| s / field).collect()
             } else {
@@ -506,8 +503,8 @@ pub fn design_scene_with(
         }
     };
     let unbounded_divisor = match act.hardware {
-        Hardware::Field => act.zeta.unwrap_or(1.0),
-        Hardware::Zeta => shared_field.unwrap_or(act.field_max),
+        Hardware::Field { zeta, .. } => zeta,
+        Hardware::Zeta { field_max, .. } => shared_field.unwrap_or(field_max),
     };
     let unbounded_per_patch_max_abs = unbounded
         .iter()

@@ -50,13 +50,64 @@ pub struct Fluid {
     pub permittivity: f64,
 }
 
-/// What the electrodes can set per patch.
+/// What the electrodes can set per patch, with the limits that come with it.
+///
+/// In a scene file the kind is `actuation.hardware` (`"field"` or `"zeta"`) and its values
+/// sit beside it in `[actuation]`; a value that belongs to the other kind is refused, not
+/// ignored. In `report.json` it is an object tagged by `kind`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum Hardware {
+    /// A fixed zeta potential, a field per patch: $|E_i| \le E_{max}$.
+    Field {
+        /// V: the surface's zeta potential.
+        zeta: f64,
+        /// V/m: $E_{max}$, the bound on every patch's $|E_i|$.
+        field_max: f64,
+    },
+    /// One shared field, a zeta potential per patch: $\zeta_{min}\le\zeta_i\le\zeta_{max}$.
+    Zeta {
+        /// V: the lowest zeta potential a patch can take.
+        zeta_min: f64,
+        /// V: the highest.
+        zeta_max: f64,
+        /// V/m: the bound on the shared field.
+        field_max: f64,
+        /// V/m: the shared field; absent, the design chooses it in (0, field_max].
+        field: Option<f64>,
+    },
+}
+
+impl Hardware {
+    /// V/m: the field bound (per patch for field hardware, of the shared field for zeta).
+    pub fn field_max(&self) -> f64 {
+        match *self {
+            Hardware::Field { field_max, .. } | Hardware::Zeta { field_max, .. } => field_max,
+        }
+    }
+
+    /// The unit of the per-patch values: `V/m` (fields) or `V` (zeta potentials).
+    pub fn unit(&self) -> &'static str {
+        match self {
+            Hardware::Field { .. } => "V/m",
+            Hardware::Zeta { .. } => "V",
+        }
+    }
+
+    /// The file the per-patch values go to: `field.csv` or `zeta.csv`.
+    pub fn per_patch_file(&self) -> &'static str {
+        match self {
+            Hardware::Field { .. } => "field.csv",
+            Hardware::Zeta { .. } => "zeta.csv",
+        }
+    }
+}
+
+/// The two kinds as they are named in a scene file.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum Hardware {
-    /// Fixed zeta potential, a field per patch: $|E_i| \le E_{max}$.
+enum HardwareKind {
     Field,
-    /// One shared field, a zeta potential per patch: $\zeta_{min}\le\zeta_i\le\zeta_{max}$.
     Zeta,
 }
 
@@ -82,40 +133,164 @@ impl ResolutionSpec {
 
 /// The electrodes and their limits.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "ActuationFile", into = "ActuationFile")]
 pub struct Actuation {
     /// The patch grid.
     pub resolution: ResolutionSpec,
     /// What the hardware drives per patch, and its limits.
     pub hardware: Hardware,
-    /// V: the surface's zeta potential (field hardware).
-    pub zeta: Option<f64>,
-    /// V/m: $|E_i|$ bound (field hardware) or the shared field's bound (zeta hardware).
-    pub field_max: f64,
-    /// V (zeta hardware).
-    pub zeta_min: Option<f64>,
-    /// V (zeta hardware).
-    pub zeta_max: Option<f64>,
-    /// V/m: the shared field (zeta hardware); absent, the design chooses it in (0, field_max].
-    pub field: Option<f64>,
     /// `[row, col]` pairs in the amplitudes.csv layout (row 0 = top) held at zero.
-    #[serde(default)]
     pub dead: Vec<[usize; 2]>,
     /// V/m (field hardware) or V (zeta hardware): $|v_i - v_j|$ over edge-adjacent patches.
     pub neighbour_max: Option<f64>,
     /// The neighbour limit binds diagonal pairs too.
-    #[serde(default)]
     pub neighbour_diagonal: bool,
     /// $\sum_i|v_i|$ at most this (V/m or V).
     pub budget_l1: Option<f64>,
     /// $\sum_i v_i^2$ at most this ((V/m)² or V²).
     pub budget_l2: Option<f64>,
     /// `[row, col, value]`: patches stuck at a value (V/m or V).
-    #[serde(default)]
     pub stuck: Vec<(usize, usize, f64)>,
     /// Groups of `[row, col]` patches wired together.
-    #[serde(default)]
     pub tied: Vec<Vec<[usize; 2]>>,
+}
+
+/// `[actuation]` as it is written: the hardware's kind and the values of both kinds side by
+/// side, sorted into [`Hardware`] by `TryFrom`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ActuationFile {
+    resolution: ResolutionSpec,
+    hardware: HardwareKind,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    zeta: Option<f64>,
+    field_max: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    zeta_min: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    zeta_max: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    field: Option<f64>,
+    #[serde(default)]
+    dead: Vec<[usize; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    neighbour_max: Option<f64>,
+    #[serde(default)]
+    neighbour_diagonal: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    budget_l1: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    budget_l2: Option<f64>,
+    #[serde(default)]
+    stuck: Vec<(usize, usize, f64)>,
+    #[serde(default)]
+    tied: Vec<Vec<[usize; 2]>>,
+}
+
+impl TryFrom<ActuationFile> for Actuation {
+    type Error = String;
+
+    fn try_from(f: ActuationFile) -> std::result::Result<Actuation, String> {
+        let foreign = |kind: &str, takes: &str, given: &[(&str, bool)]| {
+            given.iter().find(|(_, g)| *g).map(|(name, _)| {
+                format!("actuation.{name} does not apply to {kind} hardware, which takes {takes}")
+            })
+        };
+        let hardware = match f.hardware {
+            HardwareKind::Field => {
+                if let Some(e) = foreign(
+                    "field",
+                    "zeta and field_max",
+                    &[
+                        ("zeta_min", f.zeta_min.is_some()),
+                        ("zeta_max", f.zeta_max.is_some()),
+                        ("field", f.field.is_some()),
+                    ],
+                ) {
+                    return Err(e);
+                }
+                Hardware::Field {
+                    zeta: f
+                        .zeta
+                        .ok_or("actuation.zeta is required for field hardware")?,
+                    field_max: f.field_max,
+                }
+            }
+            HardwareKind::Zeta => {
+                if let Some(e) = foreign(
+                    "zeta",
+                    "zeta_min, zeta_max, field_max and optionally field",
+                    &[("zeta", f.zeta.is_some())],
+                ) {
+                    return Err(e);
+                }
+                match (f.zeta_min, f.zeta_max) {
+                    (Some(zeta_min), Some(zeta_max)) => Hardware::Zeta {
+                        zeta_min,
+                        zeta_max,
+                        field_max: f.field_max,
+                        field: f.field,
+                    },
+                    _ => {
+                        return Err(
+                            "actuation.zeta_min and actuation.zeta_max are required for zeta hardware"
+                                .into(),
+                        )
+                    }
+                }
+            }
+        };
+        Ok(Actuation {
+            resolution: f.resolution,
+            hardware,
+            dead: f.dead,
+            neighbour_max: f.neighbour_max,
+            neighbour_diagonal: f.neighbour_diagonal,
+            budget_l1: f.budget_l1,
+            budget_l2: f.budget_l2,
+            stuck: f.stuck,
+            tied: f.tied,
+        })
+    }
+}
+
+impl From<Actuation> for ActuationFile {
+    fn from(a: Actuation) -> ActuationFile {
+        let (hardware, zeta, field_max, zeta_min, zeta_max, field) = match a.hardware {
+            Hardware::Field { zeta, field_max } => {
+                (HardwareKind::Field, Some(zeta), field_max, None, None, None)
+            }
+            Hardware::Zeta {
+                zeta_min,
+                zeta_max,
+                field_max,
+                field,
+            } => (
+                HardwareKind::Zeta,
+                None,
+                field_max,
+                Some(zeta_min),
+                Some(zeta_max),
+                field,
+            ),
+        };
+        ActuationFile {
+            resolution: a.resolution,
+            hardware,
+            zeta,
+            field_max,
+            zeta_min,
+            zeta_max,
+            field,
+            dead: a.dead,
+            neighbour_max: a.neighbour_max,
+            neighbour_diagonal: a.neighbour_diagonal,
+            budget_l1: a.budget_l1,
+            budget_l2: a.budget_l2,
+            stuck: a.stuck,
+            tied: a.tied,
+        }
+    }
 }
 
 impl Actuation {
@@ -231,26 +406,22 @@ impl Scene {
         positive("fluid.permittivity", f.permittivity)?;
         let a = &self.actuation;
         a.resolution.grid().validate()?;
-        positive("actuation.field_max", a.field_max)?;
+        positive("actuation.field_max", a.hardware.field_max())?;
         match a.hardware {
-            Hardware::Field => {
-                let z = a
-                    .zeta
-                    .ok_or_else(|| invalid("actuation.zeta is required for field hardware"))?;
-                finite("actuation.zeta", z)?;
-                if z == 0.0 {
+            Hardware::Field { zeta, .. } => {
+                finite("actuation.zeta", zeta)?;
+                if zeta == 0.0 {
                     return Err(invalid(
                         "actuation.zeta must be non-zero: a zero zeta potential drives no slip",
                     ));
                 }
             }
-            Hardware::Zeta => {
-                let (lo, hi) = match (a.zeta_min, a.zeta_max) {
-                    (Some(lo), Some(hi)) => (lo, hi),
-                    _ => return Err(invalid(
-                        "actuation.zeta_min and actuation.zeta_max are required for zeta hardware",
-                    )),
-                };
+            Hardware::Zeta {
+                zeta_min: lo,
+                zeta_max: hi,
+                field_max,
+                field,
+            } => {
                 finite("actuation.zeta_min", lo)?;
                 finite("actuation.zeta_max", hi)?;
                 if lo > hi {
@@ -258,12 +429,11 @@ impl Scene {
                         "actuation.zeta_min ({lo}) exceeds actuation.zeta_max ({hi}): no zeta potential fits"
                     )));
                 }
-                if let Some(e) = a.field {
+                if let Some(e) = field {
                     positive("actuation.field", e)?;
-                    if e > a.field_max {
+                    if e > field_max {
                         return Err(invalid(format!(
-                            "actuation.field ({e}) exceeds actuation.field_max ({})",
-                            a.field_max
+                            "actuation.field ({e}) exceeds actuation.field_max ({field_max})"
                         )));
                     }
                 }

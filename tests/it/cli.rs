@@ -347,6 +347,7 @@ fn an_infeasible_scene_is_one_line_and_leaves_nothing() {
     std::fs::create_dir_all(&dir).unwrap();
     let text = std::fs::read_to_string(repo_path("targets/step-channel.toml"))
         .unwrap()
+        .replace("\nzeta = -0.07", "\n# zeta = -0.07")
         .replace(
             "hardware = \"field\"",
             "hardware = \"zeta\"\nzeta_min = 0.1\nzeta_max = -0.1",
@@ -363,7 +364,7 @@ fn an_infeasible_scene_is_one_line_and_leaves_nothing() {
             out.to_str().unwrap(),
         ],
         &out,
-        "zeta_min",
+        "exceeds actuation.zeta_max",
     );
     let typo = dir.join("typo.toml");
     std::fs::write(&typo, "[sheet]\nlenght = 1.0\n").unwrap();

@@ -391,10 +391,47 @@ fn unphysical_or_infeasible_scenes_are_errors() {
         let e = design_scene(&s, &Target::Bump).expect_err(key);
         assert!(e.to_string().contains(key), "{key}: {e}");
     }
+    // a value of the other kind of hardware, or a missing one, is refused when parsed
+    for (act, key) in [
+        (format!("{ok_act}\nzeta_min = -0.1"), "zeta_min does not apply to field hardware"),
+        (format!("{ok_act}\nfield = 1e3"), "field does not apply to field hardware"),
+        (
+            "resolution = 4\nhardware = \"zeta\"\nzeta = -0.07\nzeta_min = -0.1\nzeta_max = 0.1\nfield_max = 1e4".into(),
+            "zeta does not apply to zeta hardware",
+        ),
+        (
+            "resolution = 4\nhardware = \"field\"\nfield_max = 1e4".into(),
+            "actuation.zeta is required",
+        ),
+        (
+            "resolution = 4\nhardware = \"zeta\"\nzeta_max = 0.1\nfield_max = 1e4".into(),
+            "zeta_min and actuation.zeta_max are required",
+        ),
+    ] {
+        let e = Scene::from_toml(&scene_text(&act, tgt), Path::new("bad.toml")).expect_err(key);
+        assert!(e.to_string().contains(key), "{key}: {e}");
+        assert!(e.to_string().contains("bad.toml"), "{e}");
+    }
+    // written back out, a scene reads back the same, for both kinds of hardware
+    for act in [
+        ok_act.to_string(),
+        "resolution = [4, 3]\nhardware = \"zeta\"\nzeta_min = -0.1\nzeta_max = 0.05\nfield_max = 1e4\nfield = 5e3\nbudget_l2 = 2.0\nstuck = [[0, 1, 0.01]]".into(),
+    ] {
+        let s = scene(&act, tgt);
+        let text = toml::to_string(&s).expect("a scene serialises");
+        let back = Scene::from_toml(&text, Path::new("back.toml")).expect("and parses back");
+        assert_eq!(back.actuation, s.actuation);
+    }
     let typo = scene_text(ok_act, tgt).replace("gap =", "gpa =");
     assert!(Scene::from_toml(&typo, Path::new("typo.toml")).is_err());
     let s = scene(ok_act, tgt);
-    assert_eq!(s.actuation.hardware, Hardware::Field);
+    assert_eq!(
+        s.actuation.hardware,
+        Hardware::Field {
+            zeta: -0.07,
+            field_max: 1e4
+        }
+    );
 }
 
 /// The shipped step channel (field hardware) and the same device with zeta hardware and a
@@ -407,10 +444,12 @@ fn the_active_set_reduction_gives_the_full_qp_optimum_on_the_shipped_device() {
     let target =
         Target::from_image_path(&shipped.target_path().expect("image"), false).expect("image");
     let mut zeta = shipped.clone();
-    zeta.actuation.hardware = Hardware::Zeta;
-    zeta.actuation.zeta = None;
-    zeta.actuation.zeta_min = Some(-0.1);
-    zeta.actuation.zeta_max = Some(0.05);
+    zeta.actuation.hardware = Hardware::Zeta {
+        zeta_min: -0.1,
+        zeta_max: 0.05,
+        field_max: shipped.actuation.hardware.field_max(),
+        field: None,
+    };
     for s in [&shipped, &zeta] {
         let fast = design_scene(s, &target).expect("active set").report;
         let full = design_scene_with(
