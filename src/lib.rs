@@ -38,6 +38,13 @@
 //! from `problem::spectral`. `error`, `resources` (the memory model, thread choices),
 //! `provenance`, `transform` (fast trigonometric transforms) and `huge_pages` serve every
 //! layer.
+//!
+//! Cargo features (all on by default through `cli`): `plot` — charts and pictures
+//! (plotters, an embedded font, colour maps); `io` — the all-or-nothing output folders
+//! (`write_*`), with `plot` for their pictures; `cli` — the `eoshape` binary (clap,
+//! indicatif, anyhow). With `default-features = false` the library designs, reads targets,
+//! arrays and design folders, and gives its reports as JSON ([`report_json`]); the Python
+//! package is built that way.
 
 #![warn(missing_docs)]
 pub mod axisym;
@@ -46,6 +53,7 @@ mod error;
 mod huge_pages;
 mod io;
 mod model;
+#[cfg(feature = "plot")]
 mod plot;
 mod problem;
 mod provenance;
@@ -74,8 +82,10 @@ pub use design::sequence::{
 pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};
 pub use error::{tidy_numbers, Error, Result};
 pub use huge_pages::HugePages;
+pub use io::report_json;
+#[cfg(feature = "io")]
 pub use io::output::{
-    report_json, write_axisym, write_design, write_files, write_forward, write_scene_design,
+    write_axisym, write_design, write_files, write_forward, write_scene_design,
     write_sequence, write_series, write_stability, write_sweep, write_sweep_part,
 };
 pub use io::readback::{read_amplitudes, SavedDesign};
@@ -90,8 +100,11 @@ pub use model::timeline::{
     forward_series, parse_times, Actuators, DriveGrid, SeriesRow, TimeScales, TimeSeries,
     TimeSeriesReport,
 };
+#[cfg(feature = "plot")]
 pub use plot::chart::{png as chart_png, svg as chart_svg, Panel, Series};
+#[cfg(feature = "plot")]
 pub use plot::pictures::{cross_sections_png, field_png};
+#[cfg(feature = "plot")]
 pub use plot::render::colour_map;
 pub use problem::constraints::{parse_stuck, parse_tie, Constraints};
 pub use problem::quadrature::quadrature_gram;

@@ -180,6 +180,7 @@ pub(crate) fn map_png_in(
 }
 
 /// PNG pictures side by side (decoded and laid out left to right on white).
+#[cfg(feature = "io")]
 pub(crate) fn side_by_side(pngs: &[Vec<u8>]) -> Result<Vec<u8>> {
     let imgs = pngs
         .iter()
@@ -202,6 +203,7 @@ pub(crate) fn side_by_side(pngs: &[Vec<u8>]) -> Result<Vec<u8>> {
 
 /// An animated GIF of grid fields on one colour scale, each frame the fields of one time
 /// laid out left to right (one pixel per node, at most 400 per side), `delay_ms` apart.
+#[cfg(feature = "io")]
 pub(crate) fn animation_gif(
     frames: &[Vec<&GridField>],
     scale: ColourScale,

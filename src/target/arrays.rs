@@ -330,6 +330,7 @@ pub(crate) fn npy_rows<'a>(
 
 /// A grid of `nx` x `ny` values indexed `[q * nx + p]` (q = 0 at y = 0) as an NPY array of
 /// shape (ny, nx), row 0 at y = 0.
+#[cfg(feature = "io")]
 pub(crate) fn grid_npy(nx: usize, ny: usize, values: &[f64]) -> Result<Vec<u8>> {
     npy_bytes(ny, nx, values)
 }
