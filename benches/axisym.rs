@@ -16,7 +16,7 @@ fn bench_axisym(c: &mut Criterion) {
         ..AxisymSettings::default()
     };
     g.bench_function("steady alpha=10 beta=0.5", |b| {
-        b.iter(|| solve_steady(black_box(&steady)).expect("steady"))
+        b.iter(|| solve_steady(black_box(&steady)).expect("steady"));
     });
     let transient = AxisymSettings {
         beta: 0.5,
@@ -24,7 +24,7 @@ fn bench_axisym(c: &mut Criterion) {
         ..AxisymSettings::default()
     };
     g.bench_function("transient to t=4, beta=0.5", |b| {
-        b.iter(|| solve_transient(black_box(&transient), &[]).expect("transient"))
+        b.iter(|| solve_transient(black_box(&transient), &[]).expect("transient"));
     });
     let alphas: Vec<f64> = (0..30)
         .map(|k| 10f64.powf(-2.0 + 7.0 * k as f64 / 29.0))
@@ -38,7 +38,7 @@ fn bench_axisym(c: &mut Criterion) {
                 };
                 black_box(sweep_alpha(&s, &alphas).expect("sweep"));
             }
-        })
+        });
     });
     g.finish();
 }

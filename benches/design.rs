@@ -16,7 +16,7 @@ static ALLOC: eoshape::HugePages = eoshape::HugePages;
 use eoshape::{design, quadrature_gram, DesignSettings, ModalBasis, PatchGrid, Target};
 
 fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
+    v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }
 
@@ -76,11 +76,11 @@ fn bench_spectral_scale(c: &mut Criterion) {
     let mut g = c.benchmark_group("spectral-scale");
     g.sample_size(10);
     g.bench_function("step channel D=128 (auto modes)", |b| {
-        b.iter(|| design(black_box(&step), black_box(&s128)).expect("design"))
+        b.iter(|| design(black_box(&step), black_box(&s128)).expect("design"));
     });
     g.measurement_time(Duration::from_secs(20));
     g.bench_function("1536x1536 image D=1024 (auto modes)", |b| {
-        b.iter(|| design(black_box(&big), black_box(&s1024)).expect("design"))
+        b.iter(|| design(black_box(&big), black_box(&s1024)).expect("design"));
     });
     g.finish();
 }
@@ -101,10 +101,10 @@ fn bench_design(c: &mut Criterion) {
     let modes = design(&target, &gauge).expect("design").report.modes;
     let mut g = c.benchmark_group("step-channel-D28");
     g.bench_function("design, spectral (default, auto modes)", |b| {
-        b.iter(|| design(black_box(&target), black_box(&settings)).expect("design"))
+        b.iter(|| design(black_box(&target), black_box(&settings)).expect("design"));
     });
     g.bench_function("design, gauge (dense Gram, auto modes)", |b| {
-        b.iter(|| design(black_box(&target), black_box(&gauge)).expect("design"))
+        b.iter(|| design(black_box(&target), black_box(&gauge)).expect("design"));
     });
     let basis = ModalBasis {
         membrane: settings.membrane,
@@ -116,7 +116,7 @@ fn bench_design(c: &mut Criterion) {
     g.sample_size(10);
     g.measurement_time(Duration::from_secs(30));
     g.bench_function("paper route: A and b by quadrature on 281x281", |b| {
-        b.iter(|| quadrature_gram(&settings.grid, black_box(&basis), &target, 281))
+        b.iter(|| quadrature_gram(&settings.grid, black_box(&basis), &target, 281));
     });
     g.finish();
 }
@@ -140,7 +140,7 @@ fn bench_bounded(c: &mut Criterion) {
         |b| {
             b.iter(|| {
                 eoshape::design_scene(black_box(&scene), black_box(&target)).expect("bounded")
-            })
+            });
         },
     );
     // baseline: clarabel on the full 784-unknown QP
@@ -152,14 +152,14 @@ fn bench_bounded(c: &mut Criterion) {
         b.iter(|| {
             eoshape::design_scene_with(black_box(&scene), black_box(&target), &full)
                 .expect("bounded")
-        })
+        });
     });
     // the same device with a neighbour limit of 4000 V/m: the splitting route, against
     // clarabel on the whole reduced problem (the conic route) as the baseline
     let mut limited = scene.clone();
     limited.actuation.neighbour_max = Some(4000.0);
     g.bench_function("design_scene with neighbour_max (splitting route)", |b| {
-        b.iter(|| eoshape::design_scene(black_box(&limited), black_box(&target)).expect("bounded"))
+        b.iter(|| eoshape::design_scene(black_box(&limited), black_box(&target)).expect("bounded"));
     });
     let dense = eoshape::BoundedSettings {
         route: eoshape::RouteChoice::Dense,
@@ -171,7 +171,7 @@ fn bench_bounded(c: &mut Criterion) {
             b.iter(|| {
                 eoshape::design_scene_with(black_box(&limited), black_box(&target), &dense)
                     .expect("bounded")
-            })
+            });
         },
     );
     g.bench_function("unbounded design of the same scene", |b| {
@@ -182,7 +182,7 @@ fn bench_bounded(c: &mut Criterion) {
             membrane: sc.membrane,
             ..DesignSettings::default()
         };
-        b.iter(|| design(black_box(&target), black_box(&s)).expect("design"))
+        b.iter(|| design(black_box(&target), black_box(&s)).expect("design"));
     });
     g.finish();
     // 16 384 patches, the field bounds binding on most, and the neighbour limit
@@ -203,7 +203,7 @@ fn bench_bounded(c: &mut Criterion) {
     g.sample_size(10);
     g.measurement_time(Duration::from_secs(40));
     g.bench_function("design_scene with neighbour_max (splitting route)", |b| {
-        b.iter(|| eoshape::design_scene(black_box(&big), black_box(&target)).expect("bounded"))
+        b.iter(|| eoshape::design_scene(black_box(&big), black_box(&target)).expect("bounded"));
     });
     g.finish();
 }
@@ -222,7 +222,7 @@ fn bench_methods(c: &mut Criterion) {
                 ..DesignSettings::default()
             };
             g.bench_function(format!("{} lambda={lambda}", method.name()), |b| {
-                b.iter(|| design(black_box(&target), black_box(&s)).expect("design"))
+                b.iter(|| design(black_box(&target), black_box(&s)).expect("design"));
             });
         }
     }
@@ -242,7 +242,7 @@ fn bench_sweep(c: &mut Criterion) {
         b.iter(|| {
             let s = eoshape::sweep(black_box(&target), &settings, &|| {}).expect("sweep");
             black_box(s.charts().expect("charts"))
-        })
+        });
     });
     g.finish();
 }
@@ -279,10 +279,10 @@ fn bench_weighted(c: &mut Criterion) {
     let mut g = c.benchmark_group("weighted");
     g.sample_size(10);
     g.bench_function("step channel D=128, masked (auto modes)", |b| {
-        b.iter(|| design(black_box(&step), black_box(&weighted)).expect("design"))
+        b.iter(|| design(black_box(&step), black_box(&weighted)).expect("design"));
     });
     g.bench_function("step channel D=128, unweighted (baseline)", |b| {
-        b.iter(|| design(black_box(&step), black_box(&plain)).expect("design"))
+        b.iter(|| design(black_box(&step), black_box(&plain)).expect("design"));
     });
     g.finish();
 }

@@ -58,7 +58,7 @@ fn bench_time(c: &mut Criterion) {
     g.bench_function("forward, 1000-step drive, 20 frames on 257x257", |b| {
         b.iter(|| {
             forward_series(Actuators::Grid(black_box(&drive)), &fs, &frames).expect("forward")
-        })
+        });
     });
     let bump = bump_image();
     let times: Vec<f64> = (1..=16).map(|f| f as f64 * 0.025).collect();
@@ -74,10 +74,10 @@ fn bench_time(c: &mut Criterion) {
         ..auto.clone()
     };
     g.bench_function("sequence design, travelling bump K=16 (auto modes)", |b| {
-        b.iter(|| design_sequence(black_box(&targets), &auto).expect("sequence"))
+        b.iter(|| design_sequence(black_box(&targets), &auto).expect("sequence"));
     });
     g.bench_function("sequence design, travelling bump K=16 (M = 56)", |b| {
-        b.iter(|| design_sequence(black_box(&targets), &fixed).expect("sequence"))
+        b.iter(|| design_sequence(black_box(&targets), &fixed).expect("sequence"));
     });
     g.finish();
 }

@@ -1,5 +1,6 @@
 //! The library's one error type.
 
+use std::fmt::Write as _;
 use std::path::PathBuf;
 
 /// Everything that can go wrong in eoshape, each with a one-line message for the user.
@@ -150,7 +151,7 @@ pub fn tidy_numbers(s: &str) -> String {
             let digits = token.bytes().filter(u8::is_ascii_digit).count();
             match token.parse::<f64>() {
                 Ok(v) if digits > 21 && !word_after && v.is_finite() => {
-                    out.push_str(&format!("{v:e}"));
+                    let _ = write!(out, "{v:e}");
                 }
                 _ => out.push_str(token),
             }
@@ -168,6 +169,10 @@ mod tests {
     use super::*;
 
     #[test]
+    #[expect(
+        clippy::float_cmp,
+        reason = "the tidied number must parse back to the very same double"
+    )]
     fn long_numbers_are_shortened_and_the_rest_kept() {
         let big = format!("amplitude_min ({}) exceeds ({})", 2e300, -1.5e200);
         assert_eq!(

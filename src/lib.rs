@@ -82,13 +82,13 @@ pub use design::sequence::{
 pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};
 pub use error::{tidy_numbers, Error, Result};
 pub use huge_pages::HugePages;
-pub use io::report_json;
 #[cfg(feature = "io")]
 pub use io::output::{
-    write_axisym, write_design, write_files, write_forward, write_scene_design,
-    write_sequence, write_series, write_stability, write_sweep, write_sweep_part,
+    write_axisym, write_design, write_files, write_forward, write_scene_design, write_sequence,
+    write_series, write_stability, write_sweep, write_sweep_part,
 };
 pub use io::readback::{read_amplitudes, SavedDesign};
+pub use io::report_json;
 pub use model::basis::{Membrane, ModalBasis};
 pub use model::drive::{Drive, Sine, Steps};
 pub use model::field::{GridField, ModalField};

@@ -74,7 +74,7 @@ fn run() -> Result<ExitCode> {
     })?;
     match cli.command {
         Command::Design(mut a) => match a.scene.take() {
-            Some(scene_path) => cli::design::scene(a, scene_path),
+            Some(scene_path) => cli::design::scene(a, &scene_path),
             None => cli::design::plain(a),
         },
         Command::Sweep(a) => cli::sweep::run(a),
@@ -84,9 +84,9 @@ fn run() -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Man => {
+            use std::io::Write;
             let mut page = Vec::new();
             clap_mangen::Man::new(Cli::command()).render(&mut page)?;
-            use std::io::Write;
             std::io::stdout().write_all(&page)?;
             Ok(ExitCode::SUCCESS)
         }
@@ -98,5 +98,5 @@ fn run() -> Result<ExitCode> {
 }
 
 fn main() -> ExitCode {
-    run().unwrap_or_else(cli::output::fail)
+    run().unwrap_or_else(|e| cli::output::fail(&e))
 }

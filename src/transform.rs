@@ -111,6 +111,7 @@ fn dst1_paired(data: &mut [f64], len: usize) {
 /// DST-II of $x$ is DCT-II of $(-1)^ix_i$ read backwards; DST-III of $x$ is $(-1)^k$ times
 /// DCT-III of $x$ reversed.
 fn type23_paired(data: &mut [f64], len: usize, kind: Kind) {
+    type State = (Vec<Complex<f64>>, Vec<Complex<f64>>, Vec<f64>);
     use rustdct::rustfft::{num_complex::Complex, FftPlanner};
     let n = len;
     let fft = FftPlanner::<f64>::new().plan_fft_forward(n);
@@ -143,7 +144,6 @@ fn type23_paired(data: &mut [f64], len: usize, kind: Kind) {
             (false, true) => type3_pair::<true>(a, b, buf, scratch, &*fft, &tw),
         }
     };
-    type State = (Vec<Complex<f64>>, Vec<Complex<f64>>, Vec<f64>);
     let init = || -> State {
         (
             Vec::with_capacity(n),
@@ -378,6 +378,10 @@ mod tests {
     }
 
     #[test]
+    #[expect(
+        clippy::float_cmp,
+        reason = "a transpose moves values, it computes nothing"
+    )]
     fn transpose_is_the_transpose() {
         let (w, h) = (5usize, 3usize);
         let a: Vec<f64> = (0..w * h).map(|i| i as f64).collect();

@@ -5,6 +5,11 @@
 //! `eoshape.EoshapeError` (a `ValueError`). Every solve runs with the GIL released. The
 //! Python package in `python/eoshape` normalises arguments; the work is the library's.
 
+#![allow(
+    clippy::needless_pass_by_value,
+    reason = "pyo3 hands the arguments of a Python call over by value"
+)]
+
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
@@ -69,12 +74,12 @@ fn report_json(r: &impl serde::Serialize) -> PyResult<String> {
 }
 
 /// Row-major values, row 0 at y = 0, as a (rows, cols) array.
-fn to_array<'py>(
-    py: Python<'py>,
+fn to_array(
+    py: Python<'_>,
     rows: usize,
     cols: usize,
     values: Vec<f64>,
-) -> PyResult<Bound<'py, PyArray2<f64>>> {
+) -> PyResult<Bound<'_, PyArray2<f64>>> {
     Array2::from_shape_vec((rows, cols), values)
         .map(|a| a.into_pyarray(py))
         .map_err(|e| EoshapeError::new_err(format!("array shape: {e}")))
@@ -245,6 +250,7 @@ impl Solved {
 
 /// A device read from its TOML description.
 #[pyclass(module = "eoshape._core", frozen)]
+#[expect(clippy::struct_field_names, reason = "the wrapped library scene")]
 struct Scene {
     scene: eoshape::Scene,
     text: String,
@@ -527,7 +533,7 @@ fn sweep(
             .map(|s| {
                 s.parse::<Modes>().map(|m| match m {
                     Modes::Auto { .. } => Modes::Auto { tolerance },
-                    fixed => fixed,
+                    fixed @ Modes::Fixed(_) => fixed,
                 })
             })
             .collect::<eoshape::Result<_>>()

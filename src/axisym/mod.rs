@@ -174,7 +174,7 @@ impl AxisymSettings {
                     )));
                 }
             }
-            _ => {}
+            Forcing::Bessel { .. } => {}
         }
         Ok(())
     }

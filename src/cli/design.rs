@@ -56,7 +56,7 @@ pub(crate) struct DesignArgs {
     limits: Box<LimitArgs>,
 }
 
-pub(crate) fn scene(a: DesignArgs, scene_path: PathBuf) -> Result<ExitCode> {
+pub(crate) fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
     let DesignArgs {
         target,
         resolution,
@@ -79,7 +79,7 @@ pub(crate) fn scene(a: DesignArgs, scene_path: PathBuf) -> Result<ExitCode> {
             "a design in time (--frames, --velocity, --frame-*, --periodic) is dimensionless for now: drop --scene"
         );
     }
-    let mut scene = Scene::from_path(&scene_path)?;
+    let mut scene = Scene::from_path(scene_path)?;
     if let Some(d) = resolution {
         scene.actuation.resolution = ResolutionSpec::Square(d);
     }
@@ -97,14 +97,13 @@ pub(crate) fn scene(a: DesignArgs, scene_path: PathBuf) -> Result<ExitCode> {
     let out = out.unwrap_or_else(|| {
         let stem = scene_path
             .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "scene".into());
+            .map_or_else(|| "scene".into(), |s| s.to_string_lossy().into_owned());
         PathBuf::from("out").join(format!("{stem}-scene"))
     });
     let qp = eoshape::BoundedSettings::from_choices(full_qp, qp_route.as_deref(), time_budget)?;
     let mut d = eoshape::design_scene_with(&scene, &target, &qp)?;
     let (tp, wp) = (scene.target_path(), scene.weight_path());
-    let mut inputs: Vec<(&str, &std::path::Path)> = vec![("scene", &scene_path)];
+    let mut inputs: Vec<(&str, &std::path::Path)> = vec![("scene", scene_path)];
     inputs.extend(tp.as_deref().map(|p| ("target", p)));
     inputs.extend(wp.as_deref().map(|p| ("weight", p)));
     d.report.provenance = provenance(&inputs)?;

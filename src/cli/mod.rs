@@ -28,10 +28,10 @@ pub(crate) mod prelude {
     pub(crate) use super::output::*;
     pub(crate) use anyhow::Result;
     pub(crate) use eoshape::{
-        DesignSettings, ForwardSettings, Method, Modes, PatchGrid, PatchSet,
-        ResolutionSpec, Scene, StabilitySettings, SweepSettings, Target, TargetOptions,
+        DesignSettings, ForwardSettings, Method, Modes, PatchGrid, PatchSet, ResolutionSpec, Scene,
+        StabilitySettings, SweepSettings, Target, TargetOptions,
     };
     pub(crate) use std::io::IsTerminal;
-    pub(crate) use std::path::PathBuf;
+    pub(crate) use std::path::{Path, PathBuf};
     pub(crate) use std::process::ExitCode;
 }

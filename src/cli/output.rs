@@ -89,10 +89,10 @@ pub(crate) fn print_coarsest(result: &eoshape::Sweep, max_error: Option<f64>) {
     for (l, m, s, d) in result.coarsest(e) {
         match d {
             Some(d) => {
-                summary!("  {m} lambda={l} modes={s}: coarsest D with rel_l2_error <= {e}: {d}")
+                summary!("  {m} lambda={l} modes={s}: coarsest D with rel_l2_error <= {e}: {d}");
             }
             None => {
-                summary!("  {m} lambda={l} modes={s}: no swept D reaches rel_l2_error <= {e}")
+                summary!("  {m} lambda={l} modes={s}: no swept D reaches rel_l2_error <= {e}");
             }
         }
     }
@@ -100,7 +100,7 @@ pub(crate) fn print_coarsest(result: &eoshape::Sweep, max_error: Option<f64>) {
 
 /// Prints a failed run's error on one line (control characters escaped, numbers tidied)
 /// and gives the exit code 1.
-pub(crate) fn fail(e: anyhow::Error) -> ExitCode {
+pub(crate) fn fail(e: &anyhow::Error) -> ExitCode {
     {
         {
             // one line, whatever a file name or a parser quoted into the message

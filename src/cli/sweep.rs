@@ -66,7 +66,7 @@ pub(crate) fn run(a: SweepArgs) -> Result<ExitCode> {
             .map(|s| {
                 s.trim().parse::<Modes>().map(|m| match m {
                     Modes::Auto { .. } => Modes::Auto { tolerance },
-                    fixed => fixed,
+                    fixed @ Modes::Fixed(_) => fixed,
                 })
             })
             .collect::<eoshape::Result<_>>()?,

@@ -526,16 +526,15 @@ pub(crate) fn design_seconds(target: &Target, settings: &DesignSettings, grid: P
                 Modes::Fixed(m) => m as f64,
                 Modes::Auto { .. } => (32.0 * dmax).min(cap),
             };
-            let weighted = match &settings.weight {
-                None => 0.0,
-                Some(_) => {
-                    // CG on the 4 D-mode model, two products on all modes (about 16 D of
-                    // them for an image): four passes of row transforms on nodes about 1.1
-                    // times the modes, per product
-                    let gm = 1.1 * modes.min(4.0 * dmax);
-                    let gf = 1.1 * modes.min(16.0 * dmax);
-                    60.0 * cost::transforms(gm, 4.0 * gm) + 2.0 * cost::transforms(gf, 4.0 * gf)
-                }
+            let weighted = if settings.weight.is_none() {
+                0.0
+            } else {
+                // CG on the 4 D-mode model, two products on all modes (about 16 D of
+                // them for an image): four passes of row transforms on nodes about 1.1
+                // times the modes, per product
+                let gm = 1.1 * modes.min(4.0 * dmax);
+                let gf = 1.1 * modes.min(16.0 * dmax);
+                60.0 * cost::transforms(gm, 4.0 * gm) + 2.0 * cost::transforms(gf, 4.0 * gf)
             };
             table + 8e-9 * modes * modes + weighted
         }
@@ -764,13 +763,14 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
                 let m_full = problem.kappa.nrows();
                 let m_w = m_full
                     .min(crate::problem::weights::WEIGHTED_MODES_PER_PATCH * grid.nx.max(grid.ny));
-                let small = match m_w < m_full {
-                    true => Some(SpectralProblem::new(
+                let small = if m_w < m_full {
+                    Some(SpectralProblem::new(
                         &grid,
                         &basis_for(m_w),
                         table.reader(m_w, m_w)?,
-                    )),
-                    false => None,
+                    ))
+                } else {
+                    None
                 };
                 let full = crate::problem::weights::WeightedObjective::new(
                     &problem, target, w, &membrane,

@@ -231,12 +231,10 @@ impl TryFrom<ActuationFile> for Actuation {
                         field_max: f.field_max,
                         field: f.field,
                     },
-                    _ => {
-                        return Err(
-                            "actuation.zeta_min and actuation.zeta_max are required for zeta hardware"
-                                .into(),
-                        )
-                    }
+                    _ => return Err(
+                        "actuation.zeta_min and actuation.zeta_max are required for zeta hardware"
+                            .into(),
+                    ),
                 }
             }
         };

@@ -311,7 +311,7 @@ struct RowOut {
     overshoot: Vec<(f64, f64)>,
 }
 
-fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize) -> Result<Solved> {
+fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize) -> Solved {
     let grid = settings.grid;
     let (dx, dy) = (grid.nx, grid.ny);
     let kf = settings.frame_times.len();
@@ -335,15 +335,14 @@ fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize)
     let which: Vec<usize> = deltas
         .iter()
         .map(|d| {
-            match distinct
+            if let Some(i) = distinct
                 .iter()
                 .position(|e| (e - d).abs() <= 8.0 * f64::EPSILON * tmax)
             {
-                Some(i) => i,
-                None => {
-                    distinct.push(*d);
-                    distinct.len() - 1
-                }
+                i
+            } else {
+                distinct.push(*d);
+                distinct.len() - 1
             }
         })
         .collect();
@@ -596,7 +595,7 @@ fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize)
         pivots.0 = pivots.0.min(ro.pivots.0);
         pivots.1 = pivots.1.max(ro.pivots.1);
     }
-    Ok(Solved {
+    Solved {
         modes: m,
         ahat,
         resid,
@@ -616,7 +615,7 @@ fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize)
                 .map(|o| o.1)
                 .fold(0.0, f64::max)
         },
-    })
+    }
 }
 
 /// One class: Cholesky, or (singular or nearly) the eigen-decomposition with the
@@ -759,7 +758,7 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
             .iter()
             .map(|t| t.reader(m, m))
             .collect::<Result<_>>()?;
-        solve_at(settings, &readers, m)
+        Ok(solve_at(settings, &readers, m))
     };
     let (solved, error_change) = match settings.modes {
         Modes::Fixed(m) => (run(m)?, None),

@@ -153,7 +153,7 @@ fn publish(staging: &Path, dir: &Path) -> Result<()> {
             Err(e) if dir.is_dir() => match exchange(staging, dir) {
                 Ok(()) => return Ok(()),
                 // it vanished between the two calls: try the plain rename again
-                Err(x) if x.kind() == std::io::ErrorKind::NotFound => continue,
+                Err(x) if x.kind() == std::io::ErrorKind::NotFound => {}
                 // no renameat2 (ENOSYS, which std reports as Unsupported) or a file
                 // system without the exchange
                 Err(x) if x.kind() == std::io::ErrorKind::Unsupported => {
@@ -228,7 +228,6 @@ fn json(value: &impl serde::Serialize) -> Result<Vec<u8>> {
     v.push(b'\n');
     Ok(v)
 }
-
 
 /// `amplitudes.csv`, `report.json`, `deformation.png` (colour bar, axes, title),
 /// `cross-sections.png` (target and achieved through the target's peak) and
@@ -764,4 +763,3 @@ pub fn write_axisym(dir: &Path, sol: &crate::axisym::AxisymSolution) -> Result<(
     }
     write_files(dir, &files)
 }
-

@@ -194,6 +194,7 @@ impl Drive {
     }
 
     /// This drive plus another.
+    #[must_use]
     pub fn plus(mut self, other: Drive) -> Drive {
         self.steps.extend(other.steps);
         self.sines.extend(other.sines);

@@ -268,6 +268,7 @@ impl ModalField {
     }
 
     /// The pressure $p = \lambda\nabla^4 d - \nabla^2 d$ of this deformation.
+    #[must_use]
     pub fn pressure(&self, basis: &ModalBasis) -> ModalField {
         let coeffs = Mat::from_fn(self.coeffs.nrows(), self.coeffs.ncols(), |i, j| {
             basis.pressure_factor(i + 1, j + 1) * self.coeffs[(i, j)]

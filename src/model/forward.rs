@@ -290,13 +290,12 @@ pub fn forward_driven(act: Actuators<'_>, settings: &ForwardSettings) -> Result<
             "a forward run",
         )?;
     }
-    let coeffs = match steps {
-        Some((set, a)) => patch_response(&basis, &set.patches, &a),
-        None => {
-            let times = settings.time.map(|t| vec![t]);
-            let mut frames = crate::model::timeline::coefficients(act, settings, times.as_deref())?;
-            frames.pop().ok_or_else(|| invalid("no output time"))?
-        }
+    let coeffs = if let Some((set, a)) = steps {
+        patch_response(&basis, &set.patches, &a)
+    } else {
+        let times = settings.time.map(|t| vec![t]);
+        let mut frames = crate::model::timeline::coefficients(act, settings, times.as_deref())?;
+        frames.pop().ok_or_else(|| invalid("no output time"))?
     };
     let deformation = ModalField {
         membrane: settings.membrane,

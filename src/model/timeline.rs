@@ -23,6 +23,7 @@ use faer::Mat;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::f64::consts::PI;
+use std::fmt::Write as _;
 use std::path::Path;
 
 use crate::error::{invalid, Result};
@@ -105,7 +106,7 @@ impl DriveGrid {
         let mut out = String::from("time");
         for r in 0..ny {
             for c in 0..nx {
-                out.push_str(&format!(",r{r}c{c}"));
+                let _ = write!(out, ",r{r}c{c}");
             }
         }
         out.push('\n');
@@ -155,17 +156,16 @@ impl DriveGrid {
             )));
         }
         let patches = width.saturating_sub(1);
-        let grid = match grid {
-            Some(g) => g,
-            None => {
-                let d = (patches as f64).sqrt().round() as usize;
-                if d * d != patches || d == 0 {
-                    return Err(parse_err(format!(
-                        "{patches} patch columns are not a square grid; give --resolution"
-                    )));
-                }
-                PatchGrid::square(d)
+        let grid = if let Some(g) = grid {
+            g
+        } else {
+            let d = (patches as f64).sqrt().round() as usize;
+            if d * d != patches || d == 0 {
+                return Err(parse_err(format!(
+                    "{patches} patch columns are not a square grid; give --resolution"
+                )));
             }
+            PatchGrid::square(d)
         };
         if grid.len() != patches {
             return Err(parse_err(format!(
@@ -295,7 +295,7 @@ pub(crate) fn coefficients(
             set.validate(&settings.membrane)?;
             patches_coefficients(set, &basis, times)
         }
-        Actuators::Grid(g) => grid_coefficients(g, &basis, times),
+        Actuators::Grid(g) => Ok(grid_coefficients(g, &basis, times)),
     }
 }
 
@@ -349,11 +349,7 @@ fn patches_coefficients(
     Ok(frames)
 }
 
-fn grid_coefficients(
-    g: &DriveGrid,
-    basis: &ModalBasis,
-    times: Option<&[f64]>,
-) -> Result<Vec<Mat<f64>>> {
+fn grid_coefficients(g: &DriveGrid, basis: &ModalBasis, times: Option<&[f64]>) -> Vec<Mat<f64>> {
     let grid = g.grid;
     let (mx, my) = (basis.modes_x, basis.modes_y);
     let dx = grid.nx;
@@ -417,7 +413,7 @@ fn grid_coefficients(
                 .copy_from_slice(&col[f * mx..(f + 1) * mx]);
         }
     }
-    Ok(frames)
+    frames
 }
 
 /// Extremes at one output time.

@@ -36,7 +36,7 @@ pub struct Panel {
 }
 
 /// Tick labels: plain for moderate values, scientific otherwise.
-fn tick(v: &f64) -> String {
+fn tick(v: f64) -> String {
     let a = v.abs();
     if a == 0.0 {
         "0".into()
@@ -224,7 +224,7 @@ where
             if v.abs() <= 1e-9 * span {
                 "0".to_string()
             } else {
-                tick(v)
+                tick(*v)
             }
         }
     };
@@ -327,7 +327,7 @@ where
 }
 
 fn draw_all<DB: DrawingBackend>(
-    root: DrawingArea<DB, Shift>,
+    root: &DrawingArea<DB, Shift>,
     panels: &[Panel],
     cols: usize,
 ) -> Result<()>
@@ -350,7 +350,7 @@ pub fn png(panels: &[Panel], cols: usize, width: u32, height: u32) -> Result<Vec
     let mut buf = vec![255u8; (width * height * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
-        draw_all(root, panels, cols)?;
+        draw_all(&root, panels, cols)?;
     }
     let img = image::RgbImage::from_raw(width, height, buf)
         .ok_or_else(|| Error::Invalid("chart buffer has the wrong size".into()))?;
@@ -363,7 +363,7 @@ pub fn svg(panels: &[Panel], cols: usize, width: u32, height: u32) -> Result<Str
     let mut out = String::new();
     {
         let root = SVGBackend::with_string(&mut out, (width, height)).into_drawing_area();
-        draw_all(root, panels, cols)?;
+        draw_all(&root, panels, cols)?;
     }
     Ok(out)
 }

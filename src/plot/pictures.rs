@@ -190,8 +190,12 @@ pub(crate) fn side_by_side(pngs: &[Vec<u8>]) -> Result<Vec<u8>> {
                 .map_err(|e| crate::error::encode_error("a side-by-side picture", e))
         })
         .collect::<Result<Vec<_>>>()?;
-    let w: u32 = imgs.iter().map(|i| i.width()).sum();
-    let h = imgs.iter().map(|i| i.height()).max().unwrap_or(1);
+    let w: u32 = imgs.iter().map(image::ImageBuffer::width).sum();
+    let h = imgs
+        .iter()
+        .map(image::ImageBuffer::height)
+        .max()
+        .unwrap_or(1);
     let mut out = image::RgbImage::from_pixel(w.max(1), h, image::Rgb([255, 255, 255]));
     let mut x0 = 0;
     for i in &imgs {
@@ -323,7 +327,7 @@ pub fn cross_sections_png(
                 .fold(f64::NEG_INFINITY, f64::max);
             let (lo, hi, f, e) = tickable(lo, hi);
             let pad = 0.05 * (hi - lo);
-            let x1 = pts.last().map(|p| p.0).unwrap_or(1.0);
+            let x1 = pts.last().map_or(1.0, |p| p.0);
             // non-finite samples are left out of the lines
             let pts: Vec<(f64, f64, f64)> = pts.iter().map(|p| (p.0, p.1 / f, p.2 / f)).collect();
             let y_desc = format!("d{}", scale_note(e));

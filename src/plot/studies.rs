@@ -117,7 +117,7 @@ impl Sweep {
                     let pts: Vec<(f64, f64)> = self
                         .modes_study
                         .iter()
-                        .filter(|s| s.0 == l)
+                        .filter(|s| s.0.to_bits() == l.to_bits())
                         .map(|s| (s.1 as f64, s.2))
                         .collect();
                     Series {
@@ -176,7 +176,7 @@ impl StabilityStudy {
                         let mut rows: Vec<&StabilityRow> = self
                             .rows
                             .iter()
-                            .filter(|r| r.method == m && r.lambda == l)
+                            .filter(|r| r.method == m && r.lambda.to_bits() == l.to_bits())
                             .collect();
                         rows.sort_by_key(|r| r.resolution);
                         Series {

@@ -221,6 +221,10 @@ impl Limits {
     /// The limits of `c` for values $v = \alpha x$, with `dead` patches (indices) stuck at 0
     /// and the box `(lo, hi)` in the unknowns $x$.
     #[allow(clippy::too_many_arguments)]
+    #[expect(
+        clippy::float_cmp,
+        reason = "two stuck values of one patch conflict unless they are the same number"
+    )]
     pub fn new(
         grid: &PatchGrid,
         c: &Constraints,
@@ -318,11 +322,11 @@ impl Limits {
     }
 
     /// Takes stuck and tied patches out (module docs), refusing an empty set.
+    #[expect(
+        clippy::float_cmp,
+        reason = "tied patches stuck at two values conflict unless they are the same number"
+    )]
     pub fn reduce(&self) -> Result<Reduction> {
-        let grid = &self.grid;
-        let n = grid.len();
-        // union-find over the tied groups
-        let mut parent: Vec<usize> = (0..n).collect();
         fn find(parent: &mut [usize], mut i: usize) -> usize {
             while parent[i] != i {
                 parent[i] = parent[parent[i]];
@@ -330,6 +334,10 @@ impl Limits {
             }
             i
         }
+        let grid = &self.grid;
+        let n = grid.len();
+        // union-find over the tied groups
+        let mut parent: Vec<usize> = (0..n).collect();
         for g in &self.tied {
             for w in g.windows(2) {
                 let (a, b) = (find(&mut parent, w[0]), find(&mut parent, w[1]));
@@ -475,6 +483,10 @@ mod tests {
     }
 
     #[test]
+    #[expect(
+        clippy::float_cmp,
+        reason = "stuck values are copied into the reduction, not computed"
+    )]
     fn ties_merge_and_stuck_values_spread_over_their_group() {
         let c = Constraints {
             tied: vec![

@@ -362,7 +362,7 @@ pub(crate) fn auto_modes(
                 hi_rel = lo_rel;
             }
             while hi - lo > 1 {
-                let mid = (lo + hi) / 2;
+                let mid = usize::midpoint(lo, hi);
                 let r = bound_at(mid);
                 if r <= tol {
                     hi = mid;

@@ -272,6 +272,10 @@ mod tests {
     }
 
     #[test]
+    #[expect(
+        clippy::float_cmp,
+        reason = "the table and the matrix are filled by the same arithmetic"
+    )]
     fn the_eigenbasis_is_orthonormal_and_diagonalises_the_operator() {
         for (dx, dy) in [(1usize, 1usize), (3, 2), (5, 4), (6, 9)] {
             let op = operator(dx, dy);

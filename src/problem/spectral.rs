@@ -948,6 +948,10 @@ mod tests {
     }
 
     #[test]
+    #[expect(
+        clippy::float_cmp,
+        reason = "the runs copy values, they compute nothing"
+    )]
     fn runs_cover_exactly_the_modes_with_a_class() {
         for d in [1usize, 2, 3, 5, 8] {
             for modes in [1usize, d, 2 * d, 2 * d + 1, 7 * d + 3] {
@@ -1002,6 +1006,10 @@ mod tests {
     }
 
     #[test]
+    #[expect(
+        clippy::float_cmp,
+        reason = "the gauge class must be exactly zero, not small"
+    )]
     fn the_gauge_class_drives_nothing_exactly() {
         use crate::model::basis::Membrane;
         for (dx, dy) in [(2usize, 3usize), (5, 4), (8, 8)] {

@@ -230,9 +230,11 @@ pub(crate) fn aligned_nodes(modes: usize, pixels: usize) -> usize {
     if pixels > modes {
         return pixels;
     }
-    let k = (modes / pixels + 1..)
+    // a power of two lies in [lo, 2 lo], so the search ends there
+    let lo = modes / pixels + 1;
+    let k = (lo..=2 * lo)
         .find(|&k| smooth(k))
-        .unwrap_or(modes / pixels + 1);
+        .unwrap_or_else(|| lo.next_power_of_two());
     k * pixels
 }
 
@@ -380,7 +382,7 @@ fn adjoint_nodes(v: &[f64], gx: usize, gy: usize, mx: usize, my: usize) -> Mat<f
     };
     let mut out = Mat::<f64>::zeros(mx, my);
     adjoint_from((mx, my), (gx, gy), &mut s, |n, col| {
-        out.col_as_slice_mut(n).copy_from_slice(col)
+        out.col_as_slice_mut(n).copy_from_slice(col);
     });
     out
 }
@@ -675,7 +677,7 @@ impl<'p, 'a> WeightedObjective<'p, 'a> {
         let modes = (self.problem.kappa.nrows(), self.problem.kappa.ncols());
         let mut ghat = vec![0.0; self.grid.len()];
         adjoint_from(modes, self.nodes, s, |n, col| {
-            self.problem.gather_column(n, col, &mut ghat)
+            self.problem.gather_column(n, col, &mut ghat);
         });
         self.problem.gather_gauge(&mut ghat);
         let (dx, dy) = (self.grid.nx, self.grid.ny);
@@ -994,6 +996,10 @@ mod tests {
     }
 
     #[test]
+    #[expect(
+        clippy::float_cmp,
+        reason = "the node values are copies of the pixel values times one cell"
+    )]
     fn nodes_are_whole_multiples_of_the_pixels_and_exceed_the_modes() {
         for (m, p, want) in [
             (2108, 280, 2240),
@@ -1123,6 +1129,7 @@ mod tests {
 
     #[test]
     fn a_weighted_design_at_d64_agrees_with_a_dense_weighted_solve() {
+        use faer::linalg::solvers::Solve;
         let t = step_channel();
         let Target::Image(img) = &t else {
             unreachable!()
@@ -1182,7 +1189,6 @@ mod tests {
         let bt = to_y(&wo.b);
         let rhs = Mat::from_fn(nk, 1, |i, _| bt[i]);
         let llt = dense.llt(faer::Side::Lower).expect("positive definite");
-        use faer::linalg::solvers::Solve;
         let y = llt.solve(&rhs);
         let mut xs = vec![0.0; n];
         for k in 0..nk {

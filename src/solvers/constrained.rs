@@ -1011,6 +1011,10 @@ mod tests {
     }
 
     /// Every constraint of `c` holds at `x` to 1e-9 of its scale.
+    #[expect(
+        clippy::float_cmp,
+        reason = "stuck and tied patches are set from one value, not solved for"
+    )]
     fn holds(c: &Constraints, grid: &PatchGrid, x: &[f64]) {
         let (lo, hi) = c.bounds();
         let tol = |s: f64| 1e-9 * s.abs().max(1e-300);

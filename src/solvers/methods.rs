@@ -136,7 +136,7 @@ pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Re
             match cholesky_solve(a, &b) {
                 Ok((_, cond)) if condition_lost(cond) => {
                     // Cholesky ran, but on a system too ill-conditioned for its answer
-                    let mut o = orthogonal(su)?;
+                    let mut o = orthogonal(su);
                     o.warnings.push(format!(
                         "gauge: the gauge-reduced Gram matrix has condition estimate {cond:.1e} (kappa eps = {:.1e} > {CONDITION_LOST:e}: its amplitudes could be wrong in their leading digits); solved by the orthogonal method instead, on the responses themselves (condition {:.1e})",
                         cond * f64::EPSILON,
@@ -156,7 +156,7 @@ pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Re
                 },
                 Err(()) => {
                     // the squared conditioning defeated Cholesky: use the square-root factor
-                    let mut o = orthogonal(su)?;
+                    let mut o = orthogonal(su);
                     o.warnings.push(format!(
                         "gauge: Cholesky of the gauge-reduced Gram matrix broke down (its condition is the square of the responses', here ~{:.0e}); solved by the orthogonal method instead",
                         o.condition.unwrap_or(f64::NAN).powi(2)
@@ -231,7 +231,7 @@ pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Re
                 assembly_ms,
             }
         }
-        Method::Orthogonal => orthogonal(su)?,
+        Method::Orthogonal => orthogonal(su),
         Method::Tikhonov => tikhonov(su, ridge)?,
         Method::Bounded => {
             return Err(invalid(
@@ -269,7 +269,7 @@ pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Re
 }
 
 /// Column-pivoted QR of the gauge-free responses.
-fn orthogonal(su: &Setup) -> Result<Outcome> {
+fn orthogonal(su: &Setup) -> Outcome {
     let clock = crate::stopwatch::Stopwatch::start();
     let block = &su.block;
     let q = helmert(su.grid.nx);
@@ -335,7 +335,7 @@ fn orthogonal(su: &Setup) -> Result<Outcome> {
             "orthogonal: R's diagonal falls below {tol:.1e} after {rank} of {nd} columns (numerical rank {rank}); the least-squares solve used all {nd}, so the directions below rounding carry noise"
         ));
     }
-    Ok(Outcome {
+    Outcome {
         amplitudes: expand(su, &q, &x),
         // the solve used every column of R: that is the rank it reports
         rank: nd,
@@ -345,7 +345,7 @@ fn orthogonal(su: &Setup) -> Result<Outcome> {
         warnings,
         failed: false,
         assembly_ms,
-    })
+    }
 }
 
 /// Ridge regression in the gauge-free space; $\mu$ from the L-curve unless given.
@@ -360,7 +360,7 @@ fn tikhonov(su: &Setup, ridge: Option<f64>) -> Result<Outcome> {
             am[(i, i)] += mu;
         }
         let (x, cond) = cholesky_solve(am.clone(), &b)
-            .map_err(|_| invalid(format!("tikhonov: A + {mu:e} I is not positive definite")))?;
+            .map_err(|()| invalid(format!("tikhonov: A + {mu:e} I is not positive definite")))?;
         return Ok(Outcome {
             amplitudes: expand(su, &q, &x),
             rank: n,

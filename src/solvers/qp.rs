@@ -120,7 +120,7 @@ pub(crate) struct Qp<'a> {
 pub(crate) fn solve_bounded(qp: &Qp, active_set: bool) -> Result<QpSolution> {
     let n = qp.q.len();
     if !active_set {
-        return solve_from(qp, vec![Hold::Free; n], Predicted::default());
+        return solve_from(qp, vec![Hold::Free; n], &Predicted::default());
     }
     let (lo, hi) = qp.bounds.lo_hi();
     let clock = Stopwatch::start();
@@ -133,9 +133,9 @@ pub(crate) fn solve_bounded(qp: &Qp, active_set: bool) -> Result<QpSolution> {
         free: hold.iter().filter(|h| **h == Hold::Free).count(),
     };
     if predicted.abandoned {
-        hold.iter_mut().for_each(|h| *h = Hold::Free);
+        hold.fill(Hold::Free);
     }
-    solve_from(qp, hold, predicted)
+    solve_from(qp, hold, &predicted)
 }
 
 /// What the predictor did, for the report.
@@ -148,7 +148,7 @@ struct Predicted {
 }
 
 /// Steps 2 and 3 of the module docs from the proposal `hold`.
-fn solve_from(qp: &Qp, mut hold: Vec<Hold>, predicted: Predicted) -> Result<QpSolution> {
+fn solve_from(qp: &Qp, mut hold: Vec<Hold>, predicted: &Predicted) -> Result<QpSolution> {
     let n = qp.q.len();
     let cone = matches!(qp.bounds, Bounds::Cone { .. });
     let mut iterations = 0;
@@ -157,7 +157,7 @@ fn solve_from(qp: &Qp, mut hold: Vec<Hold>, predicted: Predicted) -> Result<QpSo
         let free = hold.iter().filter(|h| **h == Hold::Free).count();
         let full = rounds >= MAX_ROUNDS || 2 * free > n;
         if full {
-            hold.iter_mut().for_each(|h| *h = Hold::Free);
+            hold.fill(Hold::Free);
         }
         rounds += 1;
         let (x, e, status, it) = solve_reduced(qp.p, qp.q, qp.bounds, &hold, gap_tolerance(qp))?;
@@ -544,7 +544,7 @@ mod tests {
             }
         }
         assert_eq!(flipped, 3);
-        let wrong = solve_from(&qp, hold, Predicted::default()).unwrap();
+        let wrong = solve_from(&qp, hold, &Predicted::default()).unwrap();
         let a = &wrong.active_set;
         assert!(a.rounds > 1 && !a.full_qp, "{a:?}");
         check_feasible(&qp, &wrong);
@@ -573,6 +573,10 @@ mod tests {
     }
 
     #[test]
+    #[expect(
+        clippy::float_cmp,
+        reason = "a box of zero width pins every patch to its one value"
+    )]
     fn a_degenerate_box_holds_every_patch() {
         let (p, q, c) = least_squares(20, 15, 5, 10.0);
         let qp = with_bounds(&p, &q, c, Bounds::Box { lo: 0.5, hi: 0.5 });

@@ -16,11 +16,13 @@
 //! [`crate::solvers::methods`].
 
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
+use faer::linalg::cholesky::llt::factor::{
+    cholesky_in_place, cholesky_in_place_scratch, LltRegularization,
+};
 use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
-use faer::{Mat, Par, Side};
+use faer::{Mat, Par, Side, Spec};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
@@ -163,13 +165,13 @@ pub(crate) fn cholesky_solve(
     let n = a.nrows();
     let anorm = norm1_lower_symmetric(&a);
     let par = crate::resources::par_for(n);
-    let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
+    let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Spec::default()));
     cholesky_in_place(
         a.as_mut(),
-        Default::default(),
+        LltRegularization::default(),
         par,
         MemStack::new(&mut mem),
-        Default::default(),
+        Spec::default(),
     )
     .map_err(|_| ())?;
     let l = a.as_ref();
@@ -222,7 +224,9 @@ pub(crate) fn spd_norm2(n: usize, apply: &dyn Fn(&[f64]) -> Vec<f64>) -> f64 {
         if !(nv > 0.0 && nv.is_finite()) {
             break;
         }
-        v.iter_mut().for_each(|x| *x /= nv);
+        for x in &mut v {
+            *x /= nv;
+        }
         let w = apply(&v);
         lambda = v.iter().zip(&w).map(|(a, b)| a * b).sum::<f64>();
         v = w;
@@ -315,6 +319,10 @@ mod tests {
     }
 
     #[test]
+    #[expect(
+        clippy::float_cmp,
+        reason = "the 2-norm of an empty matrix is exactly zero"
+    )]
     fn the_power_estimate_of_the_2_norm_is_a_lower_bound_near_the_top_eigenvalue() {
         // seeded SPD matrices B B^T + shift of several sizes and spreads, against the exact
         // largest eigenvalue
@@ -351,14 +359,10 @@ mod tests {
             let grade = (seed % 4) as f64 * 4.0;
             // R = U D: U unit-diagonal-ish with small random entries, D graded to 10^-grade
             let d = |j: usize| 10f64.powf(-grade * j as f64 / n as f64);
-            let rm = Mat::from_fn(n, n, |i, j| {
-                if i == j {
-                    (1.0 + 0.5 * r()) * d(j)
-                } else if i < j {
-                    r() * 2.0 / n as f64 * d(j)
-                } else {
-                    0.0
-                }
+            let rm = Mat::from_fn(n, n, |i, j| match i.cmp(&j) {
+                std::cmp::Ordering::Equal => (1.0 + 0.5 * r()) * d(j),
+                std::cmp::Ordering::Less => r() * 2.0 / n as f64 * d(j),
+                std::cmp::Ordering::Greater => 0.0,
             });
             let mut inv = Mat::<f64>::identity(n, n);
             solve_upper_triangular_in_place(rm.as_ref(), inv.as_mut(), faer::Par::Seq);

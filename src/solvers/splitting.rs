@@ -546,12 +546,11 @@ impl Components {
     /// Asks $x_i = v$.
     fn fix(&mut self, i: usize, v: f64, tol: f64) -> bool {
         let (r, o) = self.find(i);
-        match self.fixed[r] {
-            Some(w) => (w - (v - o)).abs() <= tol,
-            None => {
-                self.fixed[r] = Some(v - o);
-                true
-            }
+        if let Some(w) = self.fixed[r] {
+            (w - (v - o)).abs() <= tol
+        } else {
+            self.fixed[r] = Some(v - o);
+            true
         }
     }
 }
@@ -581,7 +580,7 @@ fn polish(
     let span = prob.span;
     let mut hold: Vec<Hold> = (0..n)
         .map(|i| {
-            if prob.lo[i] == prob.hi[i] || s.zb[i] - prob.lo[i] < -s.yb[i] {
+            if prob.is_fixed(i) || s.zb[i] - prob.lo[i] < -s.yb[i] {
                 Hold::Lower
             } else if prob.hi[i] - s.zb[i] < s.yb[i] {
                 Hold::Upper
@@ -600,10 +599,8 @@ fn polish(
                 1
             } else if s.zp[k] + p.d < -s.yp[k] {
                 -1
-            } else if p.d - s.zp[k] < s.yp[k] {
-                1
             } else {
-                0
+                i8::from(p.d - s.zp[k] < s.yp[k])
             }
         })
         .collect();
@@ -626,7 +623,7 @@ fn polish(
                 // the working set forces these patches out of their limits: what holds
                 // them goes
                 for i in bad {
-                    if prob.lo[i] != prob.hi[i] {
+                    if !prob.is_fixed(i) {
                         hold[i] = Hold::Free;
                     }
                     for &k in &incident[i] {
@@ -711,7 +708,7 @@ fn polish(
             .filter(|p| !p.tie && ((x[p.i] - x[p.j]).abs() - p.d).abs() <= feas)
             .count();
         report.held_patches = (0..n)
-            .filter(|&i| prob.lo[i] != prob.hi[i] && prob.at_bound(i, &x))
+            .filter(|&i| !prob.is_fixed(i) && prob.at_bound(i, &x))
             .count();
         if gap <= target {
             return Ok(Polished::Certified(x, gap));
@@ -750,7 +747,7 @@ fn polish(
                 if blamed_roots.binary_search(&r).is_err() {
                     continue;
                 }
-                if hold[i] != Hold::Free && prob.lo[i] != prob.hi[i] {
+                if hold[i] != Hold::Free && !prob.is_fixed(i) {
                     hold[i] = Hold::Free;
                     released = true;
                 }
@@ -789,7 +786,7 @@ fn working(
         }
     }
     for i in 0..n {
-        if prob.lo[i] == prob.hi[i] {
+        if prob.is_fixed(i) {
             comp.fix(i, prob.lo[i], tol);
         }
     }
@@ -799,7 +796,7 @@ fn working(
             Hold::Lower => prob.lo[i],
             Hold::Upper => prob.hi[i],
         };
-        if !comp.fix(i, v, tol) && prob.lo[i] != prob.hi[i] {
+        if !comp.fix(i, v, tol) && !prob.is_fixed(i) {
             hold[i] = Hold::Free;
         }
     }
@@ -905,24 +902,21 @@ fn reduced(
     let mut bad = Vec::new();
     for i in 0..n {
         let (r, o) = comp.find(i);
-        match comp.fixed[r] {
-            Some(v) => {
-                x0[i] = v + o;
-                if x0[i] < prob.lo[i] - feas || x0[i] > prob.hi[i] + feas {
-                    bad.push(i);
-                }
+        if let Some(v) = comp.fixed[r] {
+            x0[i] = v + o;
+            if x0[i] < prob.lo[i] - feas || x0[i] > prob.hi[i] + feas {
+                bad.push(i);
             }
-            None => {
-                x0[i] = o;
-                let c = *col_of_root[r].get_or_insert_with(|| {
-                    lo.push(f64::NEG_INFINITY);
-                    hi.push(f64::INFINITY);
-                    lo.len() - 1
-                });
-                col[i] = Some(c);
-                lo[c] = lo[c].max(prob.lo[i] - o);
-                hi[c] = hi[c].min(prob.hi[i] - o);
-            }
+        } else {
+            x0[i] = o;
+            let c = *col_of_root[r].get_or_insert_with(|| {
+                lo.push(f64::NEG_INFINITY);
+                hi.push(f64::INFINITY);
+                lo.len() - 1
+            });
+            col[i] = Some(c);
+            lo[c] = lo[c].max(prob.lo[i] - o);
+            hi[c] = hi[c].min(prob.hi[i] - o);
         }
     }
     // a pair from a free component to a fixed patch bounds the component's unknown: it
@@ -1000,7 +994,9 @@ fn solve_reduced(prob: &Problem, r: &ReducedQp) -> Result<(Vec<f64>, Vec<f64>)> 
     let hs = (0..nc).map(|c| h[(c, c)].abs()).fold(0.0, f64::max);
     let sc = if hs > 0.0 { 1.0 / hs } else { 1.0 };
     let (lo0, hi0) = (r.lo[0], r.hi[0]);
-    if r.rows.is_empty() && r.lo.iter().all(|v| *v == lo0) && r.hi.iter().all(|v| *v == hi0) {
+    // one box for every patch (the bounds are copies of one pair of values)
+    let uniform = |v: &[f64], first: f64| v.iter().all(|x| x.to_bits() == first.to_bits());
+    if r.rows.is_empty() && uniform(&r.lo, lo0) && uniform(&r.hi, hi0) {
         // bounds alone: the active-set route of the dense design on the free patches
         let mut hsc = h;
         hsc *= faer::Scale(sc);
@@ -1253,7 +1249,7 @@ fn best_multipliers(
         cost[m] = (p.d - dx).max(0.0);
         cost[nv + m] = (p.d + dx).max(0.0);
     }
-    for c in cost[2 * nv..].iter_mut() {
+    for c in &mut cost[2 * nv..] {
         *c = 1.0;
     }
     // C_k = G_k + sum over its pairs of +-(y+ - y-)
@@ -1332,6 +1328,16 @@ fn best_multipliers(
 }
 
 impl Problem<'_> {
+    /// A patch whose box has zero width (stuck, dead, or tied to one): its bounds were set
+    /// to one value, so they compare exactly.
+    #[expect(
+        clippy::float_cmp,
+        reason = "lo and hi are set from one value for a fixed patch"
+    )]
+    fn is_fixed(&self, i: usize) -> bool {
+        self.lo[i] == self.hi[i]
+    }
+
     fn at_bound(&self, i: usize, x: &[f64]) -> bool {
         let tol = 1e-12 * (self.hi[i] - self.lo[i]).abs().max(x[i].abs());
         (x[i] - self.lo[i]).abs() <= tol || (x[i] - self.hi[i]).abs() <= tol

@@ -381,7 +381,10 @@ impl StabilityStudy {
             "time_ms",
             "status",
         ];
-        let mut rows = vec![head.iter().map(|h| h.to_string()).collect::<Vec<_>>()];
+        let mut rows = vec![head
+            .iter()
+            .map(std::string::ToString::to_string)
+            .collect::<Vec<_>>()];
         for r in &self.rows {
             rows.push(vec![
                 r.method.to_string(),

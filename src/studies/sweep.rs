@@ -491,14 +491,17 @@ impl Sweep {
             "amplitude_max",
             "compute_ms",
         ];
-        let mut rows = vec![head.iter().map(|h| h.to_string()).collect::<Vec<_>>()];
+        let mut rows = vec![head
+            .iter()
+            .map(std::string::ToString::to_string)
+            .collect::<Vec<_>>()];
         for r in &self.rows {
             rows.push(vec![
                 r.resolution.to_string(),
                 r.modes.to_string(),
-                r.modes_setting.to_string(),
+                r.modes_setting.clone(),
                 r.lambda.to_string(),
-                r.method.to_string(),
+                r.method.clone(),
                 format!("{:e}", r.rel_l2_error),
                 format!("{:e}", r.max),
                 format!("{:e}", r.min),
@@ -525,7 +528,7 @@ impl Sweep {
                     .rows
                     .iter()
                     .filter(|r| {
-                        r.lambda == l
+                        r.lambda.to_bits() == l.to_bits()
                             && r.method == m
                             && r.modes_setting == s
                             && r.rel_l2_error <= max_error

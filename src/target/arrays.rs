@@ -47,6 +47,7 @@ impl Array2 {
     }
 
     /// The rows in the opposite order.
+    #[must_use]
     pub fn flipped_rows(&self) -> Array2 {
         let values = self
             .values
@@ -70,6 +71,10 @@ impl Array2 {
 
 /// Whether `path` names an array file (by its extension: `.npy`, `.npz`, `.csv`), with an
 /// optional `:name` after `.npz` for one member.
+#[expect(
+    clippy::case_sensitive_file_extension_comparisons,
+    reason = "the name is lower-cased first"
+)]
 pub fn is_array_path(spec: &str) -> bool {
     let lower = spec.to_ascii_lowercase();
     lower.ends_with(".npy")
@@ -80,6 +85,10 @@ pub fn is_array_path(spec: &str) -> bool {
 
 /// Reads a 2-D array: `file.npy`, `file.npz` (its only array) or `file.npz:name`, or a CSV
 /// of numbers (no header; commas, optional spaces).
+#[expect(
+    clippy::case_sensitive_file_extension_comparisons,
+    reason = "the name is lower-cased first"
+)]
 pub fn read_array(spec: &str) -> Result<Array2> {
     let lower = spec.to_ascii_lowercase();
     if let Some(at) = lower.rfind(".npz:") {
@@ -92,7 +101,7 @@ pub fn read_array(spec: &str) -> Result<Array2> {
     } else if lower.ends_with(".npy") {
         let file = std::fs::File::open(path)
             .map_err(|e| io_err(format!("cannot open {}", path.display()), e))?;
-        let len = file.metadata().map(|m| m.len()).unwrap_or(0);
+        let len = file.metadata().map_or(0, |m| m.len());
         read_npy(std::io::BufReader::new(file), len, path)
     } else if lower.ends_with(".csv") {
         read_csv(path)

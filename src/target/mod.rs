@@ -92,35 +92,34 @@ fn by_palette(img: &image::DynamicImage, invert: bool) -> Result<PixelImage> {
     while y0 < h {
         let rows = strip.min(h - y0);
         let part = converted(&img.crop_imm(0, y0, w, rows), invert);
-        match &mut values {
-            Some(v) => v.extend_from_slice(&part),
-            None => {
-                let mut last: Option<(u64, u16)> = None;
-                for v in &part {
-                    let bits = v.to_bits();
-                    let k = match last {
-                        Some((b, k)) if b == bits => k,
-                        _ => match lookup.get(&bits) {
-                            Some(&k) => k,
-                            None if levels.len() < 65_536 => {
-                                let k = levels.len() as u16;
-                                levels.push(*v);
-                                lookup.insert(bits, k);
-                                k
-                            }
-                            None => break,
-                        },
-                    };
-                    last = Some((bits, k));
-                    index.push(k);
-                }
-                if index.len() < (y0 as usize + rows as usize) * w as usize {
-                    // more distinct values than a 16-bit index holds: one f64 each
-                    let mut v: Vec<f64> = index.iter().map(|&k| levels[usize::from(k)]).collect();
-                    index = vec![];
-                    v.extend_from_slice(&part[v.len() - y0 as usize * w as usize..]);
-                    values = Some(v);
-                }
+        if let Some(v) = &mut values {
+            v.extend_from_slice(&part)
+        } else {
+            let mut last: Option<(u64, u16)> = None;
+            for v in &part {
+                let bits = v.to_bits();
+                let k = match last {
+                    Some((b, k)) if b == bits => k,
+                    _ => match lookup.get(&bits) {
+                        Some(&k) => k,
+                        None if levels.len() < 65_536 => {
+                            let k = levels.len() as u16;
+                            levels.push(*v);
+                            lookup.insert(bits, k);
+                            k
+                        }
+                        None => break,
+                    },
+                };
+                last = Some((bits, k));
+                index.push(k);
+            }
+            if index.len() < (y0 as usize + rows as usize) * w as usize {
+                // more distinct values than a 16-bit index holds: one f64 each
+                let mut v: Vec<f64> = index.iter().map(|&k| levels[usize::from(k)]).collect();
+                index = vec![];
+                v.extend_from_slice(&part[v.len() - y0 as usize * w as usize..]);
+                values = Some(v);
             }
         }
         y0 += rows;
@@ -498,7 +497,7 @@ impl CoefficientTable {
             },
             Target::Image(img) => {
                 Self::from_rows(img.width(), img.height(), membrane, modes, &|r, out| {
-                    img.row_into(r, out)
+                    img.row_into(r, out);
                 })
             }
         }
@@ -687,6 +686,10 @@ mod tests {
     }
 
     #[test]
+    #[expect(
+        clippy::float_cmp,
+        reason = "a pixel's value is read back, not computed"
+    )]
     fn image_coefficients_are_the_exact_integrals_over_pixels() {
         // A 3 x 2 image (width 3, height 2) on a 2.0 x 1.5 membrane; the top row is y in
         // [0.75, 1.5]. t_mn = 4/(lx ly) * sum_pixels v * int sin(kx x) dx * int sin(ky y) dy.

@@ -211,6 +211,7 @@ impl PixelImage {
     /// The image moved by whole pixels, `right` along x and `up` along y; what leaves is
     /// lost and what enters is 0. Held by levels as the original is when a level 0 is
     /// there or can be added.
+    #[must_use]
     pub fn shifted(&self, right: i64, up: i64) -> PixelImage {
         fn shift<T: Copy>(src: &[T], w: usize, h: usize, right: i64, up: i64, fill: T) -> Vec<T> {
             let mut out = vec![fill; src.len()];
@@ -242,12 +243,13 @@ impl PixelImage {
         }
         let (w, h) = (self.width, self.height);
         let store = match &self.store {
-            Store::Levels8 { levels, index } => match zero_level(levels, 256) {
-                Some((levels, z)) => Store::Levels8 {
-                    levels,
-                    index: shift(index, w, h, right, up, z as u8),
-                },
-                None => {
+            Store::Levels8 { levels, index } => {
+                if let Some((levels, z)) = zero_level(levels, 256) {
+                    Store::Levels8 {
+                        levels,
+                        index: shift(index, w, h, right, up, z as u8),
+                    }
+                } else {
                     // all 256 levels taken and none is 0: widen the index
                     let wide: Vec<u16> = index.iter().map(|&k| u16::from(k)).collect();
                     let mut levels = levels.clone();
@@ -257,7 +259,7 @@ impl PixelImage {
                         levels,
                     }
                 }
-            },
+            }
             Store::Levels16 { levels, index } => match zero_level(levels, 65_536) {
                 Some((levels, z)) => Store::Levels16 {
                     levels,

@@ -144,7 +144,7 @@ fn fig8d_the_leading_order_is_within_12_percent_at_beta_0_1_only_without_induced
 #[test]
 fn fig9_local_slopes_approach_minus_and_plus_one_third() {
     let alphas: Vec<f64> = (0..=8).map(|k| 10f64.powf(1.0 + 0.5 * k as f64)).collect();
-    for beta in [0.1, 0.5, 1.0] {
+    for (b, beta) in [0.1, 0.5, 1.0].into_iter().enumerate() {
         let rows = sweep_alpha(
             &AxisymSettings {
                 beta,
@@ -162,7 +162,7 @@ fn fig9_local_slopes_approach_minus_and_plus_one_third() {
         for w in d.windows(2) {
             assert!(w[1] < w[0] && w[1] > -1.0 / 3.0, "beta {beta}: {d:?}");
         }
-        if beta == 0.1 {
+        if b == 0 {
             assert!((d[7] + 1.0 / 3.0).abs() < 0.01, "{d:?}");
             assert!((t[7] - 1.0 / 3.0).abs() < 0.01, "{t:?}");
             for w in t.windows(2) {

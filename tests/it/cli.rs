@@ -86,7 +86,7 @@ fn design_writes_amplitudes_report_and_map() {
     for f in ["deformation.png", "cross-sections.png", "amplitudes.png"] {
         let png = image::open(out.join(f)).expect("png");
         let mut colours: Vec<[u8; 3]> = png.to_rgb8().pixels().map(|p| p.0).collect();
-        colours.sort();
+        colours.sort_unstable();
         colours.dedup();
         assert!(colours.len() > 8, "{f} looks blank");
     }
@@ -168,7 +168,7 @@ fn must_fail(args: &[&str], out: &Path, expect: &str) {
     assert!(!o.status.success(), "{args:?} succeeded");
     assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
     assert!(stderr.to_lowercase().contains(expect), "{args:?}: {stderr}");
-    let left = std::fs::read_dir(out).map(|d| d.count()).unwrap_or(0);
+    let left = std::fs::read_dir(out).map_or(0, std::iter::Iterator::count);
     assert_eq!(left, 0, "{args:?} left files in {}", out.display());
 }
 

@@ -13,6 +13,10 @@ fn grid_file(path: &std::path::Path) -> Vec<Vec<f64>> {
 }
 
 #[test]
+#[expect(
+    clippy::float_cmp,
+    reason = "stuck and tied values are written as the numbers given"
+)]
 fn cli_limits_hold_in_the_written_amplitudes() {
     let out = scratch("limits");
     let o = eoshape(&[
@@ -327,6 +331,10 @@ fn limited_step_channel(d: usize) -> (eoshape::Scene, eoshape::Target) {
 }
 
 /// Every limit of [`limited_step_channel`] holds to 1e-9 of its scale.
+#[expect(
+    clippy::float_cmp,
+    reason = "tied patches share one number, not two close ones"
+)]
 fn limits_hold(d: &eoshape::SceneDesign) {
     let grid = d.grid;
     let e = &d.per_patch;

@@ -83,7 +83,7 @@ fn check_run(args: &[String]) -> Result<(), TestCaseError> {
     prop_assert!(status.code() != Some(101), "panicked: eoshape {cmd}\n{err}");
     let leftovers: Vec<String> = std::fs::read_dir(dir.path())
         .map(|r| {
-            r.filter_map(|e| e.ok())
+            r.filter_map(std::result::Result::ok)
                 .map(|e| e.file_name().to_string_lossy().into_owned())
                 .filter(|n| n != "out")
                 .collect()
@@ -98,7 +98,7 @@ fn check_run(args: &[String]) -> Result<(), TestCaseError> {
         if out.exists() {
             let files: Vec<String> = std::fs::read_dir(&out)
                 .map_err(|e| TestCaseError::fail(e.to_string()))?
-                .filter_map(|e| e.ok())
+                .filter_map(std::result::Result::ok)
                 .map(|e| e.file_name().to_string_lossy().into_owned())
                 .collect();
             let complete = files.iter().any(|f| {
@@ -145,7 +145,7 @@ fn number() -> impl Strategy<Value = String> {
         Just("-inf".to_string()),
         Just("18446744073709551615".to_string()),
         Just("x".to_string()),
-        Just("".to_string()),
+        Just(String::new()),
         (-3.0f64..3.0).prop_map(|v| format!("{v}")),
         (0.0f64..1.0).prop_map(|v| format!("{:e}", v * 1e-3)),
         (1u32..12).prop_map(|v| v.to_string()),

@@ -40,6 +40,10 @@ fn signed_array() -> Array2 {
 }
 
 #[test]
+#[expect(
+    clippy::float_cmp,
+    reason = "the CLI and the library run the same arithmetic; JSON round-trips doubles"
+)]
 fn signed_npy_target_is_the_librarys_design_and_row_zero_is_y_zero() {
     let dir = tempfile::tempdir().unwrap();
     let a = signed_array();
@@ -276,7 +280,10 @@ fn four_shards_merge_to_the_unsharded_sweep() {
         .collect();
     // every slice has a share, and the slices are disjoint and complete
     assert!(parts.iter().all(|p| !p.is_empty()));
-    assert_eq!(parts.iter().map(|p| p.len()).sum::<usize>(), parts[0].jobs);
+    assert_eq!(
+        parts.iter().map(eoshape::SweepPart::len).sum::<usize>(),
+        parts[0].jobs
+    );
     let merged = merge_parts(&parts).unwrap();
     assert_eq!(
         without_timing(merged.rows),

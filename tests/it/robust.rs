@@ -450,7 +450,7 @@ fn a_write_cut_off_by_a_file_size_limit_leaves_the_old_result_and_nothing_new() 
                 rlim_cur: 64 * 1024,
                 rlim_max: 64 * 1024,
             };
-            if libc::setrlimit(libc::RLIMIT_FSIZE, &lim) != 0 {
+            if libc::setrlimit(libc::RLIMIT_FSIZE, &raw const lim) != 0 {
                 return Err(std::io::Error::last_os_error());
             }
             Ok(())

@@ -96,7 +96,7 @@ fn fig4_scaling_laws_in_the_tension_and_bending_regimes() {
 
 fn scene_text(extra_actuation: &str, target: &str) -> String {
     format!(
-        r#"
+        r"
 [sheet]
 length = 0.04
 width = 0.04
@@ -112,7 +112,7 @@ permittivity = 7.08e-10
 {extra_actuation}
 [target]
 {target}
-"#
+"
     )
 }
 
@@ -311,6 +311,7 @@ fn zeta_hardware_with_free_field_keeps_both_bounds() {
 }
 
 #[test]
+#[expect(clippy::float_cmp, reason = "a dead patch is exactly zero, not small")]
 fn dead_patches_stay_at_zero() {
     let s = scene(
         "resolution = 4\nhardware = \"field\"\nzeta = -0.07\nfield_max = 1e8\ndead = [[0, 0], [2, 3]]",

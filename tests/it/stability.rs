@@ -35,7 +35,7 @@ fn study_has_every_point_and_marks_failures() {
     assert_eq!((png.width(), png.height()), (1200, 900));
     let rgb = png.to_rgb8();
     let mut colours: Vec<[u8; 3]> = rgb.pixels().map(|p| p.0).collect();
-    colours.sort();
+    colours.sort_unstable();
     colours.dedup();
     assert!(colours.len() > 8, "chart looks blank");
     let svg = study.chart_svg().expect("svg");

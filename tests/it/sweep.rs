@@ -25,11 +25,13 @@ fn one_finite_row_per_combination_and_error_falls_for_the_bump() {
             assert!(v.is_finite(), "{r:?}");
         }
     }
-    for (l, m, setting) in [(0.0, "gauge", "auto"), (1.0, "orthogonal", "40")] {
+    for (l, m, setting) in [(0.0_f64, "gauge", "auto"), (1.0, "orthogonal", "40")] {
         let mut errs: Vec<(usize, f64)> = out
             .rows
             .iter()
-            .filter(|r| r.lambda == l && r.method == m && r.modes_setting == setting)
+            .filter(|r| {
+                r.lambda.to_bits() == l.to_bits() && r.method == m && r.modes_setting == setting
+            })
             .map(|r| (r.resolution, r.rel_l2_error))
             .collect();
         errs.sort_by_key(|e| e.0);
@@ -61,7 +63,7 @@ fn every_chart_is_a_valid_png_and_svg_with_content() {
         );
     }
     for (name, bytes) in &charts {
-        if name.ends_with(".png") {
+        if std::path::Path::new(name).extension() == Some("png".as_ref()) {
             let img = image::load_from_memory(bytes).expect("png decodes");
             let size = match name.as_str() {
                 "error.png" => (1400, 600),
@@ -69,7 +71,7 @@ fn every_chart_is_a_valid_png_and_svg_with_content() {
             };
             assert_eq!((img.width(), img.height()), size, "{name}");
             let mut colours: Vec<[u8; 3]> = img.to_rgb8().pixels().map(|p| p.0).collect();
-            colours.sort();
+            colours.sort_unstable();
             colours.dedup();
             assert!(colours.len() > 8, "{name} looks blank");
         } else {

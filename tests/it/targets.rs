@@ -3,27 +3,28 @@
 use eoshape::{design, DesignSettings, Membrane, Modes, PatchGrid, Target};
 use image::{DynamicImage, ImageBuffer, Luma, Rgb, Rgba};
 
-fn value(img: DynamicImage) -> f64 {
-    match Target::from_image(&img, false).expect("image") {
+fn value(img: &DynamicImage) -> f64 {
+    match Target::from_image(img, false).expect("image") {
         Target::Image(img) => img.value(0),
         Target::Bump => unreachable!(),
     }
 }
 
 #[test]
+#[expect(clippy::float_cmp, reason = "black and white are exactly 1 and 0")]
 fn pixel_value_is_one_minus_luminance() {
     let grey16 = ImageBuffer::from_pixel(1, 1, Luma([32768u16]));
-    assert!((value(DynamicImage::ImageLuma16(grey16)) - (1.0 - 32768.0 / 65535.0)).abs() < 1e-6);
+    assert!((value(&DynamicImage::ImageLuma16(grey16)) - (1.0 - 32768.0 / 65535.0)).abs() < 1e-6);
     let black = ImageBuffer::from_pixel(1, 1, Rgb([0u8, 0, 0]));
-    assert_eq!(value(DynamicImage::ImageRgb8(black)), 1.0);
+    assert_eq!(value(&DynamicImage::ImageRgb8(black)), 1.0);
     let red = ImageBuffer::from_pixel(1, 1, Rgb([255u8, 0, 0]));
-    assert!((value(DynamicImage::ImageRgb8(red)) - (1.0 - 0.2126)).abs() < 1e-6);
+    assert!((value(&DynamicImage::ImageRgb8(red)) - (1.0 - 0.2126)).abs() < 1e-6);
     // fully transparent black is white: nothing raised
     let clear = ImageBuffer::from_pixel(1, 1, Rgba([0u8, 0, 0, 0]));
-    assert!(value(DynamicImage::ImageRgba8(clear)).abs() < 1e-6);
+    assert!(value(&DynamicImage::ImageRgba8(clear)).abs() < 1e-6);
     // half-transparent black over white is mid grey
     let half = ImageBuffer::from_pixel(1, 1, Rgba([0u8, 0, 0, 128]));
-    assert!((value(DynamicImage::ImageRgba8(half)) - 128.0 / 255.0).abs() < 1e-6);
+    assert!((value(&DynamicImage::ImageRgba8(half)) - 128.0 / 255.0).abs() < 1e-6);
     let inv = Target::from_image(
         &DynamicImage::ImageRgb8(ImageBuffer::from_pixel(1, 1, Rgb([0u8, 0, 0]))),
         true,
@@ -33,6 +34,7 @@ fn pixel_value_is_one_minus_luminance() {
 }
 
 #[test]
+#[expect(clippy::float_cmp, reason = "black and white are exactly 1 and 0")]
 fn image_top_left_is_small_x_and_large_y() {
     // black square in the top-left quadrant of a non-square (64 x 32) image
     let img = ImageBuffer::from_fn(64, 32, |x, y| {

@@ -371,6 +371,10 @@ fn a_periodic_design_is_the_periodic_steady_state_of_its_drive() {
 }
 
 #[test]
+#[expect(
+    clippy::float_cmp,
+    reason = "a zero-weight frame must change nothing, not a little"
+)]
 fn a_zero_weight_frame_does_not_steer_the_design() {
     let (mut targets, times) = moving_bumps(4, 0.05);
     let mut s = sequence_settings(6, times, 24);
