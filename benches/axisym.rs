@@ -10,19 +10,11 @@ use eoshape::{solve_steady, solve_transient, sweep_alpha, AxisymSettings};
 fn bench_axisym(c: &mut Criterion) {
     let mut g = c.benchmark_group("axisym");
     g.sample_size(20);
-    let steady = AxisymSettings {
-        alpha: 10.0,
-        beta: 0.5,
-        ..AxisymSettings::default()
-    };
+    let steady = AxisymSettings::default().alpha(10.0).beta(0.5);
     g.bench_function("steady alpha=10 beta=0.5", |b| {
         b.iter(|| solve_steady(black_box(&steady)).expect("steady"));
     });
-    let transient = AxisymSettings {
-        beta: 0.5,
-        time: Some(4.0),
-        ..AxisymSettings::default()
-    };
+    let transient = AxisymSettings::default().beta(0.5).time(Some(4.0));
     g.bench_function("transient to t=4, beta=0.5", |b| {
         b.iter(|| solve_transient(black_box(&transient), &[]).expect("transient"));
     });
@@ -32,10 +24,7 @@ fn bench_axisym(c: &mut Criterion) {
     g.bench_function("Fig. 9 sweep, 3 beta x 30 alpha", |b| {
         b.iter(|| {
             for beta in [0.1, 0.5, 1.0] {
-                let s = AxisymSettings {
-                    beta,
-                    ..AxisymSettings::default()
-                };
+                let s = AxisymSettings::default().beta(beta);
                 black_box(sweep_alpha(&s, &alphas).expect("sweep"));
             }
         });

@@ -62,16 +62,10 @@ fn stage_line(name: &str, target: &Target, settings: &DesignSettings, runs: usiz
 
 fn bench_spectral_scale(c: &mut Criterion) {
     let step = step_channel();
-    let s128 = DesignSettings {
-        grid: PatchGrid::square(128),
-        ..DesignSettings::default()
-    };
+    let s128 = DesignSettings::default().grid(PatchGrid::square(128));
     stage_line("spectral step channel D=128", &step, &s128, 10);
     let big = generated(1536);
-    let s1024 = DesignSettings {
-        grid: PatchGrid::square(1024),
-        ..DesignSettings::default()
-    };
+    let s1024 = DesignSettings::default().grid(PatchGrid::square(1024));
     stage_line("spectral 1536^2 image D=1024", &big, &s1024, 3);
     let mut g = c.benchmark_group("spectral-scale");
     g.sample_size(10);
@@ -87,14 +81,8 @@ fn bench_spectral_scale(c: &mut Criterion) {
 
 fn bench_design(c: &mut Criterion) {
     let target = step_channel();
-    let settings = DesignSettings {
-        grid: PatchGrid::square(28),
-        ..DesignSettings::default()
-    };
-    let gauge = DesignSettings {
-        method: eoshape::Method::Gauge,
-        ..settings.clone()
-    };
+    let settings = DesignSettings::default().grid(PatchGrid::square(28));
+    let gauge = settings.clone().method(eoshape::Method::Gauge);
     // per-stage medians from the library's own stage timers
     stage_line("step channel D=28", &target, &settings, 60);
     // the paper's route at the dense route's mode count (as in earlier sessions' runs)
@@ -144,10 +132,7 @@ fn bench_bounded(c: &mut Criterion) {
         },
     );
     // baseline: clarabel on the full 784-unknown QP
-    let full = eoshape::BoundedSettings {
-        active_set: false,
-        ..Default::default()
-    };
+    let full = eoshape::BoundedSettings::default().active_set(false);
     g.bench_function("design_scene, full QP to clarabel (baseline)", |b| {
         b.iter(|| {
             eoshape::design_scene_with(black_box(&scene), black_box(&target), &full)
@@ -161,10 +146,7 @@ fn bench_bounded(c: &mut Criterion) {
     g.bench_function("design_scene with neighbour_max (splitting route)", |b| {
         b.iter(|| eoshape::design_scene(black_box(&limited), black_box(&target)).expect("bounded"));
     });
-    let dense = eoshape::BoundedSettings {
-        route: eoshape::RouteChoice::Dense,
-        ..Default::default()
-    };
+    let dense = eoshape::BoundedSettings::default().route(eoshape::RouteChoice::Dense);
     g.bench_function(
         "design_scene with neighbour_max (conic route, baseline)",
         |b| {
@@ -176,12 +158,10 @@ fn bench_bounded(c: &mut Criterion) {
     );
     g.bench_function("unbounded design of the same scene", |b| {
         let sc = scene.scaling();
-        let s = DesignSettings {
-            grid: PatchGrid::square(28),
-            lambda: sc.lambda,
-            membrane: sc.membrane,
-            ..DesignSettings::default()
-        };
+        let s = DesignSettings::default()
+            .grid(PatchGrid::square(28))
+            .lambda(sc.lambda)
+            .membrane(sc.membrane);
         b.iter(|| design(black_box(&target), black_box(&s)).expect("design"));
     });
     g.finish();
@@ -215,12 +195,10 @@ fn bench_methods(c: &mut Criterion) {
     g.measurement_time(Duration::from_secs(10));
     for lambda in [0.0, 10.0] {
         for method in [eoshape::Method::Gauge, eoshape::Method::Orthogonal] {
-            let s = DesignSettings {
-                grid: PatchGrid::square(28),
-                lambda,
-                method,
-                ..DesignSettings::default()
-            };
+            let s = DesignSettings::default()
+                .grid(PatchGrid::square(28))
+                .lambda(lambda)
+                .method(method);
             g.bench_function(format!("{} lambda={lambda}", method.name()), |b| {
                 b.iter(|| design(black_box(&target), black_box(&s)).expect("design"));
             });
@@ -231,10 +209,7 @@ fn bench_methods(c: &mut Criterion) {
 
 fn bench_sweep(c: &mut Criterion) {
     let target = step_channel();
-    let settings = eoshape::SweepSettings {
-        resolutions: (2..=32).collect(),
-        ..eoshape::SweepSettings::default()
-    };
+    let settings = eoshape::SweepSettings::default().resolutions((2..=32).collect());
     let mut g = c.benchmark_group("step-channel-sweep");
     g.sample_size(10);
     g.measurement_time(Duration::from_secs(15));
@@ -254,14 +229,8 @@ fn bench_weighted(c: &mut Criterion) {
     let step = step_channel();
     let weight_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel-weight.pgm");
     let weight = eoshape::Weight::open(&weight_path.to_string_lossy()).expect("shipped weight");
-    let plain = DesignSettings {
-        grid: PatchGrid::square(128),
-        ..DesignSettings::default()
-    };
-    let weighted = DesignSettings {
-        weight: Some(weight),
-        ..plain.clone()
-    };
+    let plain = DesignSettings::default().grid(PatchGrid::square(128));
+    let weighted = plain.clone().weight(Some(weight));
     let r = design(&step, &weighted).expect("weighted design").report;
     if let Some(w) = &r.weighted {
         eprintln!(

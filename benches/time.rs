@@ -64,15 +64,10 @@ fn bench_time(c: &mut Criterion) {
     let times: Vec<f64> = (1..=16).map(|f| f as f64 * 0.025).collect();
     let targets =
         travelling_targets(&bump, &Membrane::default(), (4.0, 0.0), &times).expect("frames");
-    let auto = SequenceSettings {
-        grid,
-        frame_times: times.clone(),
-        ..SequenceSettings::default()
-    };
-    let fixed = SequenceSettings {
-        modes: Modes::Fixed(56),
-        ..auto.clone()
-    };
+    let auto = SequenceSettings::default()
+        .grid(grid)
+        .frame_times(times.clone());
+    let fixed = auto.clone().modes(Modes::Fixed(56));
     g.bench_function("sequence design, travelling bump K=16 (auto modes)", |b| {
         b.iter(|| design_sequence(black_box(&targets), &auto).expect("sequence"));
     });

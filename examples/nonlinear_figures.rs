@@ -97,10 +97,7 @@ fn main() -> Res<()> {
     let mut prof_d = vec![];
     let mut prof_t = vec![];
     for alpha in [0.0, 0.5, 1.0] {
-        let s = solve_steady(&AxisymSettings {
-            alpha,
-            ..base.clone()
-        })?;
+        let s = solve_steady(&base.clone().alpha(alpha))?;
         let p = &s.profiles;
         prof_d.push(line(
             &format!("numerical, alpha = {alpha}"),
@@ -148,11 +145,7 @@ fn main() -> Res<()> {
     let times = [0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 4.0];
     let mut fig8 = vec![];
     for beta in [0.0, 0.1] {
-        let s = AxisymSettings {
-            beta,
-            time: Some(4.0),
-            ..base.clone()
-        };
+        let s = base.clone().beta(beta).time(Some(4.0));
         let (_, profiles) = solve_transient(&s, &times)?;
         let mut series = vec![];
         for (t, p) in times.iter().zip(&profiles) {
@@ -182,14 +175,7 @@ fn main() -> Res<()> {
     }
     let mut hist = vec![];
     for beta in [0.0, 0.1, 0.2, 0.5] {
-        let (sol, _) = solve_transient(
-            &AxisymSettings {
-                beta,
-                time: Some(4.0),
-                ..base.clone()
-            },
-            &[],
-        )?;
+        let (sol, _) = solve_transient(&base.clone().beta(beta).time(Some(4.0)), &[])?;
         println!(
             "Fig. 8c: beta {beta}: d_max(4) = {:.5} ({} steps, volume balance {:.1e})",
             sol.report.d_max,
@@ -220,12 +206,7 @@ fn main() -> Res<()> {
     for alpha in [0.0, 2.0, 8.0] {
         let mut pts = vec![];
         for &beta in &betas {
-            let r = solve_steady(&AxisymSettings {
-                alpha,
-                beta,
-                ..base.clone()
-            })?
-            .report;
+            let r = solve_steady(&base.clone().alpha(alpha).beta(beta))?.report;
             pts.push((beta, r.beta_d_max));
             if (beta - 0.1).abs() < 1e-12 {
                 println!(
@@ -260,13 +241,7 @@ fn main() -> Res<()> {
     let (mut fd, mut ft) = (vec![], vec![]);
     for beta in [0.1, 0.5, 1.0] {
         let t0 = std::time::Instant::now();
-        let rows = sweep_alpha(
-            &AxisymSettings {
-                beta,
-                ..base.clone()
-            },
-            &alphas,
-        )?;
+        let rows = sweep_alpha(&base.clone().beta(beta), &alphas)?;
         println!(
             "Fig. 9 sweep, beta {beta}: {} alphas in {:.1} ms",
             rows.len(),

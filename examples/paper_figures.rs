@@ -48,13 +48,11 @@ fn fig3_pair() -> PatchSet {
 }
 
 fn run(lambda: f64, time: Option<f64>, modes: usize, grid: usize) -> Res<eoshape::Forward> {
-    let s = ForwardSettings {
-        lambda,
-        time,
-        modes: Some(modes),
-        grid,
-        ..ForwardSettings::default()
-    };
+    let s = ForwardSettings::default()
+        .lambda(lambda)
+        .time(time)
+        .modes(Some(modes))
+        .grid(grid);
     Ok(forward(&fig3_pair(), &s)?)
 }
 
@@ -255,10 +253,7 @@ fn fig5(dir: &Path) -> Res<()> {
     for d in [4, 6, 8] {
         let des = design(
             &target,
-            &DesignSettings {
-                grid: PatchGrid::square(d),
-                ..DesignSettings::default()
-            },
+            &DesignSettings::default().grid(PatchGrid::square(d)),
         )?;
         if d == 4 {
             save(

@@ -58,12 +58,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let design_for = |period: f64| -> eoshape::Result<(Vec<Target>, eoshape::SequenceDesign)> {
         let times: Vec<f64> = (1..=k).map(|f| f as f64 * period / k as f64).collect();
         let targets = frames(&walls, &times, period)?;
-        let s = SequenceSettings {
-            grid: PatchGrid::square(28),
-            frame_times: times,
-            periodic: true,
-            ..SequenceSettings::default()
-        };
+        let s = SequenceSettings::default()
+            .grid(PatchGrid::square(28))
+            .frame_times(times)
+            .periodic(true);
         let d = design_sequence(&targets, &s)?;
         Ok((targets, d))
     };

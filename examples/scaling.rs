@@ -34,11 +34,9 @@ fn child(method: &str, d: usize) -> Result<(), Box<dyn std::error::Error>> {
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel.png"),
         false,
     )?;
-    let s = DesignSettings {
-        grid: PatchGrid::square(d),
-        method: method.parse()?,
-        ..DesignSettings::default()
-    };
+    let s = DesignSettings::default()
+        .grid(PatchGrid::square(d))
+        .method(method.parse()?);
     let t = Instant::now();
     let r = design(&target, &s)?.report;
     let ms = t.elapsed().as_secs_f64() * 1e3;

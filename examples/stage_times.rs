@@ -15,11 +15,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .get(3)
         .map_or(Ok(eoshape::Method::Spectral), |s| s.parse())?;
     let runs: usize = args.get(4).map_or(Ok(50), |s| s.parse())?;
-    let settings = DesignSettings {
-        grid: PatchGrid::square(d),
-        method,
-        ..DesignSettings::default()
-    };
+    let settings = DesignSettings::default()
+        .grid(PatchGrid::square(d))
+        .method(method);
     let reports: Vec<_> = (0..runs)
         .map(|_| design(&target, &settings).map(|d| d.report))
         .collect::<Result<_, _>>()?;

@@ -58,6 +58,7 @@ mod plot;
 mod problem;
 mod provenance;
 mod resources;
+mod settings;
 mod solvers;
 mod stopwatch;
 mod studies;

@@ -68,10 +68,11 @@ fn run() -> Result<ExitCode> {
         Err(code) => return Ok(code),
     };
     cli::output::set_stdout(cli.json, cli.quiet);
-    eoshape::set_limits(eoshape::Limits {
-        memory_bytes: cli.memory_limit,
-        seconds: cli.time_limit,
-    })?;
+    eoshape::set_limits(
+        eoshape::Limits::default()
+            .memory_bytes(cli.memory_limit)
+            .seconds(cli.time_limit),
+    )?;
     match cli.command {
         Command::Design(mut a) => match a.scene.take() {
             Some(scene_path) => cli::design::scene(a, &scene_path),

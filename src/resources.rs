@@ -20,6 +20,7 @@ use serde::{Deserialize, Serialize};
 /// `--time-limit`, Python's `eoshape.set_limits`); `None` leaves the environment
 /// variable or the machine to decide.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct Limits {
     /// Bytes a request may use at its peak.
     pub memory_bytes: Option<f64>,

@@ -360,7 +360,7 @@ fn design(
     let target = target_from(
         target_array,
         target_spec.as_deref(),
-        TargetOptions { invert, flip_y },
+        TargetOptions::default().invert(invert).flip_y(flip_y),
     )?;
     let weight = match (weight_array, weight_spec) {
         (Some(w), None) => {
@@ -374,36 +374,37 @@ fn design(
     if let Modes::Auto { tolerance: t } = &mut modes {
         *t = tolerance;
     }
-    let settings = DesignSettings {
-        grid: PatchGrid {
+    let settings = DesignSettings::default()
+        .grid(PatchGrid {
             nx: resolution.0,
             ny: resolution.1,
-        },
-        modes,
-        lambda: lam,
-        time,
-        method: method.parse::<Method>().map_err(err)?,
-        membrane: Membrane {
+        })
+        .modes(modes)
+        .lambda(lam)
+        .time(time)
+        .method(method.parse::<Method>().map_err(err)?)
+        .membrane(Membrane {
             length: membrane.0,
             width: membrane.1,
-        },
-        render_points,
-        ridge,
-        constraints: Constraints {
-            amplitude_min,
-            amplitude_max,
-            neighbour_max,
-            neighbour_diagonal,
-            budget_l1,
-            budget_l2,
-            stuck,
-            tied: tied
-                .into_iter()
-                .map(|g| g.into_iter().map(|(r, c)| [r, c]).collect())
-                .collect(),
-        },
-        weight,
-    };
+        })
+        .render_points(render_points)
+        .ridge(ridge)
+        .constraints(
+            Constraints::default()
+                .amplitude_min(amplitude_min)
+                .amplitude_max(amplitude_max)
+                .neighbour_max(neighbour_max)
+                .neighbour_diagonal(neighbour_diagonal)
+                .budget_l1(budget_l1)
+                .budget_l2(budget_l2)
+                .stuck(stuck)
+                .tied(
+                    tied.into_iter()
+                        .map(|g| g.into_iter().map(|(r, c)| [r, c]).collect())
+                        .collect(),
+                ),
+        )
+        .weight(weight);
     let d = solve(py, || {
         settings.validate()?;
         eoshape::design(&target, &settings)
@@ -433,16 +434,15 @@ fn forward<'py>(
     grid: usize,
     membrane: (f64, f64),
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, String)> {
-    let settings = ForwardSettings {
-        lambda: lam,
-        time,
-        modes,
-        grid,
-        membrane: Membrane {
+    let settings = ForwardSettings::default()
+        .lambda(lam)
+        .time(time)
+        .modes(modes)
+        .grid(grid)
+        .membrane(Membrane {
             length: membrane.0,
             width: membrane.1,
-        },
-    };
+        });
     let run = match (amplitudes, patches_json) {
         (Some(a), None) => {
             let a = from_array(&a)?;
@@ -524,29 +524,31 @@ fn sweep(
     let target = target_from(
         target_array,
         target_spec.as_deref(),
-        TargetOptions { invert, flip_y },
+        TargetOptions::default().invert(invert).flip_y(flip_y),
     )?;
-    let settings = eoshape::SweepSettings {
-        resolutions,
-        modes: modes
-            .iter()
-            .map(|s| {
-                s.parse::<Modes>().map(|m| match m {
-                    Modes::Auto { .. } => Modes::Auto { tolerance },
-                    fixed @ Modes::Fixed(_) => fixed,
+    let settings = eoshape::SweepSettings::default()
+        .resolutions(resolutions)
+        .modes(
+            modes
+                .iter()
+                .map(|s| {
+                    s.parse::<Modes>().map(|m| match m {
+                        Modes::Auto { .. } => Modes::Auto { tolerance },
+                        fixed @ Modes::Fixed(_) => fixed,
+                    })
                 })
-            })
-            .collect::<eoshape::Result<_>>()
-            .map_err(err)?,
-        lambdas: lams,
-        methods: methods
-            .iter()
-            .map(|s| s.parse::<Method>())
-            .collect::<eoshape::Result<_>>()
-            .map_err(err)?,
-        time,
-        ..Default::default()
-    };
+                .collect::<eoshape::Result<_>>()
+                .map_err(err)?,
+        )
+        .lambdas(lams)
+        .methods(
+            methods
+                .iter()
+                .map(|s| s.parse::<Method>())
+                .collect::<eoshape::Result<_>>()
+                .map_err(err)?,
+        )
+        .time(time);
     let result = solve(py, || {
         settings.validate()?;
         eoshape::sweep(&target, &settings, &|| {})
@@ -561,10 +563,11 @@ fn sweep(
 #[pyfunction]
 #[pyo3(signature = (memory_bytes=None, seconds=None))]
 fn set_limits(memory_bytes: Option<f64>, seconds: Option<f64>) -> PyResult<()> {
-    eoshape::set_limits(eoshape::Limits {
-        memory_bytes,
-        seconds,
-    })
+    eoshape::set_limits(
+        eoshape::Limits::default()
+            .memory_bytes(memory_bytes)
+            .seconds(seconds),
+    )
     .map_err(err)
 }
 

@@ -72,6 +72,7 @@ impl Forcing {
 
 /// Settings of an axisymmetric run.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct AxisymSettings {
     /// $\alpha = \tilde T_{in}/\tilde T$ (eq. 2.5).
     pub alpha: f64,

@@ -63,10 +63,9 @@ pub(crate) struct ReadArgs {
 
 impl ReadArgs {
     pub(crate) fn options(self) -> TargetOptions {
-        TargetOptions {
-            invert: self.invert,
-            flip_y: self.flip_y,
-        }
+        TargetOptions::default()
+            .invert(self.invert)
+            .flip_y(self.flip_y)
     }
 }
 
@@ -105,24 +104,25 @@ pub(crate) struct LimitArgs {
 
 impl LimitArgs {
     pub(crate) fn constraints(&self) -> eoshape::Result<eoshape::Constraints> {
-        Ok(eoshape::Constraints {
-            amplitude_min: self.amplitude_min,
-            amplitude_max: self.amplitude_max,
-            neighbour_max: self.neighbour_max,
-            neighbour_diagonal: self.neighbour_diagonal,
-            budget_l1: self.budget_l1,
-            budget_l2: self.budget_l2,
-            stuck: self
-                .stuck
-                .iter()
-                .map(|s| eoshape::parse_stuck(s))
-                .collect::<eoshape::Result<_>>()?,
-            tied: self
-                .tie
-                .iter()
-                .map(|s| eoshape::parse_tie(s))
-                .collect::<eoshape::Result<_>>()?,
-        })
+        Ok(eoshape::Constraints::default()
+            .amplitude_min(self.amplitude_min)
+            .amplitude_max(self.amplitude_max)
+            .neighbour_max(self.neighbour_max)
+            .neighbour_diagonal(self.neighbour_diagonal)
+            .budget_l1(self.budget_l1)
+            .budget_l2(self.budget_l2)
+            .stuck(
+                self.stuck
+                    .iter()
+                    .map(|s| eoshape::parse_stuck(s))
+                    .collect::<eoshape::Result<_>>()?,
+            )
+            .tied(
+                self.tie
+                    .iter()
+                    .map(|s| eoshape::parse_tie(s))
+                    .collect::<eoshape::Result<_>>()?,
+            ))
     }
 }
 

@@ -77,15 +77,14 @@ pub(crate) fn run(a: AxisymArgs) -> Result<ExitCode> {
             eoshape::Forcing::Samples { r, slip: f }
         }
     };
-    let settings = eoshape::AxisymSettings {
-        alpha,
-        beta,
-        nu,
-        radius,
-        forcing,
-        time,
-        tolerance,
-    };
+    let settings = eoshape::AxisymSettings::default()
+        .alpha(alpha)
+        .beta(beta)
+        .nu(nu)
+        .radius(radius)
+        .forcing(forcing)
+        .time(time)
+        .tolerance(tolerance);
     settings.validate()?;
     let mut sol = match time {
         None => eoshape::solve_steady(&settings)?,

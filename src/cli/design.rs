@@ -176,21 +176,21 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
     if let Modes::Auto { tolerance: t } = &mut modes {
         *t = tolerance;
     }
-    let settings = DesignSettings {
-        grid: PatchGrid::square(resolution),
-        modes,
-        lambda,
-        time,
-        method,
-        ridge,
-        constraints,
-        weight: limits
-            .weight
-            .as_deref()
-            .map(|p| eoshape::Weight::open(&p.to_string_lossy()))
-            .transpose()?,
-        ..DesignSettings::default()
-    };
+    let settings = DesignSettings::default()
+        .grid(PatchGrid::square(resolution))
+        .modes(modes)
+        .lambda(lambda)
+        .time(time)
+        .method(method)
+        .ridge(ridge)
+        .constraints(constraints)
+        .weight(
+            limits
+                .weight
+                .as_deref()
+                .map(|p| eoshape::Weight::open(&p.to_string_lossy()))
+                .transpose()?,
+        );
     settings.validate()?;
     let target_path = PathBuf::from(&target);
     let target = Target::open(&target, read.options())?;
@@ -345,20 +345,19 @@ fn sequence(a: DesignArgs) -> Result<ExitCode> {
     if let Modes::Auto { tolerance: t } = &mut modes {
         *t = a.tolerance;
     }
-    let settings = eoshape::SequenceSettings {
-        grid: PatchGrid::square(a.resolution.unwrap_or(28)),
-        modes,
-        lambda: a.lambda,
-        frame_times,
-        weights: a
-            .in_time
-            .frame_weights
-            .as_deref()
-            .map(|w| eoshape::parse_numbers(w, "frame weights"))
-            .transpose()?,
-        periodic: a.in_time.periodic,
-        ..eoshape::SequenceSettings::default()
-    };
+    let settings = eoshape::SequenceSettings::default()
+        .grid(PatchGrid::square(a.resolution.unwrap_or(28)))
+        .modes(modes)
+        .lambda(a.lambda)
+        .frame_times(frame_times)
+        .weights(
+            a.in_time
+                .frame_weights
+                .as_deref()
+                .map(|w| eoshape::parse_numbers(w, "frame weights"))
+                .transpose()?,
+        )
+        .periodic(a.in_time.periodic);
     settings.validate()?;
     let targets = match moving {
         Some(v) => eoshape::travelling_targets(

@@ -88,13 +88,12 @@ pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
         .as_ref()
         .map(|s| s.settings.clone())
         .unwrap_or_default();
-    let settings = ForwardSettings {
-        lambda: lambda.unwrap_or(base.lambda),
-        time: time.or(base.time),
-        modes: modes.or(base.modes),
-        grid: grid.unwrap_or(base.grid),
-        ..base
-    };
+    let settings = base
+        .clone()
+        .lambda(lambda.unwrap_or(base.lambda))
+        .time(time.or(base.time))
+        .modes(modes.or(base.modes))
+        .grid(grid.unwrap_or(base.grid));
     settings.validate()?;
     let (set, grid_drive) = match (patches.clone(), drive.clone(), saved) {
         (Some(p), None, None) => {

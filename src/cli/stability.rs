@@ -37,12 +37,10 @@ pub(crate) fn run(a: StabilityArgs) -> Result<ExitCode> {
         out,
         ..
     } = a;
-    let settings = StabilitySettings {
-        resolutions: eoshape::parse_resolutions(&resolutions)?,
-        lambdas: eoshape::parse_numbers(&lambda, "lambda")?,
-        methods,
-        ..StabilitySettings::default()
-    };
+    let settings = StabilitySettings::default()
+        .resolutions(eoshape::parse_resolutions(&resolutions)?)
+        .lambdas(eoshape::parse_numbers(&lambda, "lambda")?)
+        .methods(methods);
     settings.validate()?;
     let target = Target::open(target.as_deref().unwrap_or("bump"), read.options())?;
     let progress = Progress::new(settings.resolutions.len() * settings.lambdas.len());

@@ -59,22 +59,22 @@ pub(crate) fn run(a: SweepArgs) -> Result<ExitCode> {
         ..
     } = a;
     check_max_error(max_error)?;
-    let mut settings = SweepSettings {
-        resolutions: eoshape::parse_resolutions(&resolutions)?,
-        modes: modes
-            .split(',')
-            .map(|s| {
-                s.trim().parse::<Modes>().map(|m| match m {
-                    Modes::Auto { .. } => Modes::Auto { tolerance },
-                    fixed @ Modes::Fixed(_) => fixed,
+    let mut settings = SweepSettings::default()
+        .resolutions(eoshape::parse_resolutions(&resolutions)?)
+        .modes(
+            modes
+                .split(',')
+                .map(|s| {
+                    s.trim().parse::<Modes>().map(|m| match m {
+                        Modes::Auto { .. } => Modes::Auto { tolerance },
+                        fixed @ Modes::Fixed(_) => fixed,
+                    })
                 })
-            })
-            .collect::<eoshape::Result<_>>()?,
-        lambdas: eoshape::parse_numbers(&lambda, "lambda")?,
-        methods: method,
-        time,
-        ..SweepSettings::default()
-    };
+                .collect::<eoshape::Result<_>>()?,
+        )
+        .lambdas(eoshape::parse_numbers(&lambda, "lambda")?)
+        .methods(method)
+        .time(time);
     if let Some(path) = scene {
         let scene = Scene::from_path(&path)?;
         scene.validate()?;

@@ -206,6 +206,7 @@ impl SceneDesign {
 /// clarabel gets the full QP. The answer is the same optimum either way; the report's
 /// `solver.active_set` says which route ran.
 #[derive(Clone, Debug, Serialize)]
+#[non_exhaustive]
 pub struct BoundedSettings {
     /// Reduce the QP to the patches an active-set predictor leaves free and certify the
     /// answer on the full problem (the default); `false` hands clarabel the full QP.

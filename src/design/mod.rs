@@ -64,6 +64,7 @@ impl std::str::FromStr for Modes {
 
 /// Settings of one design.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct DesignSettings {
     /// The patch grid ($D_x \times D_y$).
     pub grid: PatchGrid,
@@ -926,7 +927,7 @@ fn constrained_solve(
 ///
 /// ```
 /// use eoshape::{design, DesignSettings, PatchGrid, Target};
-/// let settings = DesignSettings { grid: PatchGrid::square(8), ..DesignSettings::default() };
+/// let settings = DesignSettings::default().grid(PatchGrid::square(8));
 /// let d = design(&Target::Bump, &settings).unwrap();
 /// assert!(d.report.rel_l2_error < 0.1);
 /// ```

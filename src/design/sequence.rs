@@ -41,6 +41,7 @@ use crate::target::{CoefficientTable, ColumnReader, Target};
 
 /// Settings of a sequence design.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct SequenceSettings {
     /// The patch grid.
     pub grid: PatchGrid,
@@ -668,11 +669,9 @@ fn bytes_for(settings: &SequenceSettings, m: usize) -> f64 {
 ///
 /// ```
 /// use eoshape::{design_sequence, PatchGrid, SequenceSettings, Target};
-/// let settings = SequenceSettings {
-///     grid: PatchGrid::square(6),
-///     frame_times: vec![1.0, 2.0],
-///     ..SequenceSettings::default()
-/// };
+/// let settings = SequenceSettings::default()
+///     .grid(PatchGrid::square(6))
+///     .frame_times(vec![1.0, 2.0]);
 /// let d = design_sequence(&[Target::Bump, Target::Bump], &settings).unwrap();
 /// assert_eq!(d.report.frames, 2);
 /// assert_eq!(d.report.frame_errors.len(), 2);

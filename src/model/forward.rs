@@ -132,6 +132,7 @@ impl PatchSet {
 
 /// Settings of a forward run.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct ForwardSettings {
     /// $\lambda$, the bending-to-tension ratio.
     pub lambda: f64,

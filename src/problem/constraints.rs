@@ -22,6 +22,7 @@ use crate::model::patches::PatchGrid;
 /// The hardware's limits on a design (module docs); the default constrains nothing.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[non_exhaustive]
 pub struct Constraints {
     /// Lower bound on every amplitude.
     pub amplitude_min: Option<f64>,
@@ -282,6 +283,39 @@ impl Limits {
             homogeneous,
             alpha,
             unit,
+        })
+    }
+
+    /// These limits with the shared field fixed at its bound, when that loses nothing: a
+    /// free field whose limits admit a uniform value $x = c\mathbf 1$ (in the box, equal to
+    /// every stuck value, within both budgets; neighbour limits and ties always admit it).
+    /// A uniform value moves nothing (every x-row constant: the gauge), so with the feasible
+    /// set $eC$ at field fraction $e$, $ey + (1 - e)c\mathbf 1\in C$ deforms the sheet as
+    /// $ey$ does, and $e = 1$ is optimal ([`crate::solvers::constrained`]).
+    #[expect(
+        clippy::float_cmp,
+        reason = "a uniform value must equal every stuck value, which are copies of the user's"
+    )]
+    pub fn at_full_field(&self) -> Option<Limits> {
+        if !self.homogeneous {
+            return None;
+        }
+        // the uniform value of least magnitude the box allows, or the stuck patches' one
+        let c = match self.stuck.first() {
+            Some(&(_, v)) => v,
+            None if self.lo > 0.0 => self.lo,
+            None if self.hi < 0.0 => self.hi,
+            None => 0.0,
+        };
+        let n = self.grid.len() as f64;
+        let admits = c >= self.lo
+            && c <= self.hi
+            && self.stuck.iter().all(|(_, v)| *v == c)
+            && self.l1.is_none_or(|p| n * c.abs() <= p)
+            && self.l2.is_none_or(|p| n * c * c <= p);
+        admits.then(|| Limits {
+            homogeneous: false,
+            ..self.clone()
         })
     }
 

@@ -23,6 +23,16 @@
 //! - `splitting`: above [`DENSE_MAX`] unknowns (or when asked), bounds, neighbour limits,
 //!   stuck and tied patches on the unweighted objective: [`crate::solvers::splitting`], certified by
 //!   its Lagrangian gap on the full problem.
+//!
+//! **A free shared field.** At field fraction $e\in[0, 1]$ every limit scales with it: the
+//! feasible set is $eC$, $C$ the set at the full field. A uniform amplitude $c\mathbf 1$
+//! moves nothing (it is constant along every x-row, the gauge). When $c\mathbf 1\in C$ for
+//! some $c$ (in the box, equal to every stuck value, within the budgets; neighbour limits
+//! and ties always admit it), convexity puts $ey + (1 - e)c\mathbf 1$ in $C$ for every
+//! $y\in C$, and it deforms the sheet exactly as $ey$ does: the full field reaches every
+//! shape a weaker one does, so the problem is solved with $e = 1$ fixed, by any route, the
+//! splitting route included. Only patches stuck at two different values (or a uniform value
+//! the budgets cannot pay for) keep $e$ an unknown, on the dense routes.
 
 use crate::stopwatch::Stopwatch;
 use clarabel::algebra::CscMatrix;
@@ -51,8 +61,8 @@ const SPLIT_BOX_MIN: usize = 4096;
 fn splitting_refusal(op: &dyn Quadratic, limits: &Limits) -> Option<&'static str> {
     if op.spectral().is_none() {
         Some("does not take a weighted objective")
-    } else if limits.homogeneous {
-        Some("needs a fixed field (the shared field is free here)")
+    } else if limits.at_full_field().is_none() && limits.homogeneous {
+        Some("needs a fixed field, or a free one whose limits admit a uniform value (here stuck patches hold two different values, or the budgets cannot pay for one)")
     } else if !limits.bounded() {
         Some("needs finite bounds on every patch (amplitude_min and amplitude_max, or amplitude_max alone)")
     } else if limits.l1.is_some() || limits.l2.is_some() {
@@ -280,12 +290,21 @@ pub(crate) fn route_seconds(nu: usize, box_only: bool, takes_splitting: bool) ->
     }
 }
 
-/// Solves the constrained design of `op` under `limits` (module docs).
+/// Solves the constrained design of `op` under `limits` (module docs): a free shared field
+/// whose limits admit zero is fixed at its bound first ([`Limits::at_full_field`]).
 pub(crate) fn solve(
     op: &dyn Quadratic,
     limits: &Limits,
     opts: SolveOptions,
 ) -> Result<Constrained> {
+    match limits.at_full_field() {
+        Some(full) => solve_as_given(op, &full, opts),
+        None => solve_as_given(op, limits, opts),
+    }
+}
+
+/// [`solve`] with the shared field left as `limits` has it.
+fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Result<Constrained> {
     let clock = Stopwatch::start();
     let red = limits.reduce()?;
     let n = op.len();
@@ -1048,6 +1067,96 @@ mod tests {
         }
     }
 
+    /// A free shared field whose limits admit a uniform value: the e-route (e an unknown of
+    /// the dense QP) and the full field (e = 1 fixed) reach the same optimum, for boxes (one
+    /// sign too), neighbour limits, both budgets and dead patches. With patches stuck at two
+    /// values no uniform value fits and the full field is not optimal: the e-route does
+    /// strictly better, so that case keeps e free.
+    #[test]
+    fn a_free_field_whose_limits_admit_a_uniform_value_is_optimal_at_full_strength() {
+        let op = operator(6, true);
+        let base = Constraints::default();
+        let cases = [
+            (-0.4, 1.0, base.clone(), vec![]),
+            (
+                -1.0,
+                0.5,
+                Constraints {
+                    neighbour_max: Some(0.3),
+                    ..base.clone()
+                },
+                vec![0, 7],
+            ),
+            (
+                -1.0,
+                1.0,
+                Constraints {
+                    budget_l2: Some(2.0),
+                    ..base.clone()
+                },
+                vec![],
+            ),
+            (
+                -0.6,
+                0.6,
+                Constraints {
+                    budget_l1: Some(5.0),
+                    neighbour_max: Some(0.5),
+                    ..base.clone()
+                },
+                vec![3],
+            ),
+            // one sign: the uniform value 0.2 (every patch at its lower bound) moves nothing
+            (
+                0.2,
+                1.0,
+                Constraints {
+                    neighbour_max: Some(0.1),
+                    ..base.clone()
+                },
+                vec![],
+            ),
+        ];
+        for (lo, hi, c, dead) in cases {
+            let l = Limits::new(&op.grid, &c, 1.0, "", lo, hi, &dead, true).unwrap();
+            assert!(l.at_full_field().is_some());
+            let free = solve_as_given(&op, &l, opts()).unwrap();
+            let full = solve(&op, &l, opts()).unwrap();
+            assert_eq!(full.e.to_bits(), 1f64.to_bits(), "{c:?}");
+            let (fo, fr) = (free.report.objective, full.report.objective);
+            assert!(
+                (fo - fr).abs() <= 1e-7 * fo.max(fr),
+                "{c:?}: e free {fo} (e = {}), e = 1 {fr}",
+                free.e
+            );
+        }
+        // two patches stuck at opposite values ten times what the design needs, and an L1
+        // budget that leaves the rest too little to cancel them: no uniform value fits,
+        // full strength overshoots and a weaker field does better
+        let need = op.minimiser().iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let s = 10.0 * need;
+        let stuck = Constraints {
+            stuck: vec![(2, 2, s), (3, 3, -s)],
+            budget_l1: Some(2.0 * s + need),
+            ..base.clone()
+        };
+        let l = Limits::new(&op.grid, &stuck, 1.0, "", -s, s, &[], true).unwrap();
+        assert!(l.at_full_field().is_none());
+        let free = solve(&op, &l, opts()).unwrap();
+        let fixed = Limits {
+            homogeneous: false,
+            ..l.clone()
+        };
+        let full = solve(&op, &fixed, opts()).unwrap();
+        assert!(free.e < 1.0, "e = {}", free.e);
+        assert!(
+            free.report.objective < full.report.objective * (1.0 - 1e-6),
+            "{} against {}",
+            free.report.objective,
+            full.report.objective
+        );
+    }
+
     #[test]
     fn each_constraint_matches_a_plain_clarabel_problem() {
         let base = Constraints::default();
@@ -1290,13 +1399,16 @@ mod tests {
             let e = solve(&op, &l, opts()).err().expect("refused").to_string();
             assert!(e.contains(why) && e.contains("6561"), "{e}");
         }
+        // a free shared field is fixed at its bound where that loses nothing; with patches
+        // stuck at two values it cannot be, and the splitting route refuses it
         let c = Constraints {
             amplitude_max: Some(1.0),
+            stuck: vec![(0, 0, 0.5), (1, 1, -0.5)],
             ..Constraints::default()
         };
         let l = Limits::new(&grid, &c, 1.0, "", -1.0, 1.0, &[], true).unwrap();
         let e = solve(&op, &l, opts()).err().expect("refused").to_string();
-        assert!(e.contains("shared field"), "{e}");
+        assert!(e.contains("fixed field") && e.contains("6559"), "{e}");
     }
 
     #[test]

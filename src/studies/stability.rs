@@ -27,6 +27,7 @@ use crate::target::Target;
 
 /// What to study.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct StabilitySettings {
     /// Resolutions D to run.
     pub resolutions: Vec<usize>,
@@ -166,12 +167,10 @@ pub struct StabilityStudy {
 ///
 /// ```
 /// use eoshape::{stability, Method, StabilitySettings, Target};
-/// let settings = StabilitySettings {
-///     resolutions: vec![6],
-///     lambdas: vec![0.0],
-///     methods: vec![Method::Gauge, Method::Orthogonal],
-///     ..StabilitySettings::default()
-/// };
+/// let settings = StabilitySettings::default()
+///     .resolutions(vec![6])
+///     .lambdas(vec![0.0])
+///     .methods(vec![Method::Gauge, Method::Orthogonal]);
 /// let study = stability(&Target::Bump, &settings).unwrap();
 /// assert_eq!(study.rows.len(), 2);
 /// // two exact routes to the same least-squares optimum

@@ -14,6 +14,7 @@ use crate::target::Target;
 
 /// What to sweep.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct SweepSettings {
     /// Resolutions D to run.
     pub resolutions: Vec<usize>,
@@ -350,7 +351,7 @@ fn assemble(settings_d: usize, mut outcomes: Vec<(usize, Outcome)>) -> Sweep {
 ///
 /// ```
 /// use eoshape::{sweep, SweepSettings, Target};
-/// let settings = SweepSettings { resolutions: vec![4, 8], ..SweepSettings::default() };
+/// let settings = SweepSettings::default().resolutions(vec![4, 8]);
 /// let result = sweep(&Target::Bump, &settings, &|| {}).unwrap();
 /// assert_eq!(result.rows.len(), 2);
 /// // more patches fit the bump better

@@ -93,7 +93,7 @@ fn by_palette(img: &image::DynamicImage, invert: bool) -> Result<PixelImage> {
         let rows = strip.min(h - y0);
         let part = converted(&img.crop_imm(0, y0, w, rows), invert);
         if let Some(v) = &mut values {
-            v.extend_from_slice(&part)
+            v.extend_from_slice(&part);
         } else {
             let mut last: Option<(u64, u16)> = None;
             for v in &part {
@@ -144,6 +144,7 @@ fn held_bytes_per_pixel(colour: image::ColorType) -> f64 {
 
 /// How to read a target named on the command line, in a scene or from Python.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[non_exhaustive]
 pub struct TargetOptions {
     /// Images only: target = luminance instead of $1 - Y$.
     pub invert: bool,

@@ -21,10 +21,7 @@ fn without_nonlinearity_steady_and_transient_are_the_closed_form() {
     }
     assert!(steady.report.residual < 1e-10);
     for t in [0.05, 0.5, 2.0] {
-        let s = AxisymSettings {
-            time: Some(t),
-            ..AxisymSettings::default()
-        };
+        let s = AxisymSettings::default().time(Some(t));
         let (tr, _) = solve_transient(&s, &[]).expect("transient");
         let exact = a.d0(0.0, Some(t));
         assert!(
@@ -50,12 +47,9 @@ fn small_alpha_departs_from_first_order_like_alpha_squared() {
     let mut dd = vec![];
     let mut dt = vec![];
     for &alpha in &alphas {
-        let r = solve_steady(&AxisymSettings {
-            alpha,
-            ..AxisymSettings::default()
-        })
-        .expect("steady")
-        .report;
+        let r = solve_steady(&AxisymSettings::default().alpha(alpha))
+            .expect("steady")
+            .report;
         let d1 = a.d0(0.0, None) + alpha * a.d1_steady(0.0);
         let t1 = 1.0 + alpha * a.t1_max(None);
         assert_eq!(r.d1_max, Some(d1));
@@ -79,21 +73,11 @@ fn small_alpha_departs_from_first_order_like_alpha_squared() {
 #[test]
 fn the_transient_settles_on_the_steady_state() {
     for beta in [0.1, 0.5] {
-        let steady = solve_steady(&AxisymSettings {
-            beta,
-            ..AxisymSettings::default()
-        })
-        .expect("steady")
-        .report;
-        let (tr, _) = solve_transient(
-            &AxisymSettings {
-                beta,
-                time: Some(25.0),
-                ..AxisymSettings::default()
-            },
-            &[],
-        )
-        .expect("transient");
+        let steady = solve_steady(&AxisymSettings::default().beta(beta))
+            .expect("steady")
+            .report;
+        let (tr, _) = solve_transient(&AxisymSettings::default().beta(beta).time(Some(25.0)), &[])
+            .expect("transient");
         let rel = (tr.report.d_max - steady.d_max).abs() / steady.d_max;
         assert!(
             rel < 1e-8,
@@ -104,20 +88,9 @@ fn the_transient_settles_on_the_steady_state() {
         assert!(tr.report.refinement_change < 1e-6);
     }
     // finite alpha too: the DAE with the tension rows
-    let s = AxisymSettings {
-        alpha: 2.0,
-        beta: 0.1,
-        ..AxisymSettings::default()
-    };
+    let s = AxisymSettings::default().alpha(2.0).beta(0.1);
     let steady = solve_steady(&s).expect("steady").report;
-    let (tr, _) = solve_transient(
-        &AxisymSettings {
-            time: Some(25.0),
-            ..s
-        },
-        &[],
-    )
-    .expect("transient");
+    let (tr, _) = solve_transient(&s.time(Some(25.0)), &[]).expect("transient");
     assert!((tr.report.d_max - steady.d_max).abs() < 1e-8 * steady.d_max);
     assert!((tr.report.tension_max - steady.tension_max).abs() < 1e-8 * steady.tension_max);
 }
@@ -126,13 +99,9 @@ fn the_transient_settles_on_the_steady_state() {
 fn fig8d_the_leading_order_is_within_12_percent_at_beta_0_1_only_without_induced_tension() {
     let a = asym();
     let gap = |alpha: f64| {
-        let r = solve_steady(&AxisymSettings {
-            alpha,
-            beta: 0.1,
-            ..AxisymSettings::default()
-        })
-        .expect("steady")
-        .report;
+        let r = solve_steady(&AxisymSettings::default().alpha(alpha).beta(0.1))
+            .expect("steady")
+            .report;
         (r.d_max - a.d0(0.0, None)).abs() / r.d_max
     };
     // measured: 0.0831, 0.407, 0.844 (the paper's "<~ 12 % up to beta = 0.1" holds for alpha = 0)
@@ -145,14 +114,7 @@ fn fig8d_the_leading_order_is_within_12_percent_at_beta_0_1_only_without_induced
 fn fig9_local_slopes_approach_minus_and_plus_one_third() {
     let alphas: Vec<f64> = (0..=8).map(|k| 10f64.powf(1.0 + 0.5 * k as f64)).collect();
     for (b, beta) in [0.1, 0.5, 1.0].into_iter().enumerate() {
-        let rows = sweep_alpha(
-            &AxisymSettings {
-                beta,
-                ..AxisymSettings::default()
-            },
-            &alphas,
-        )
-        .expect("sweep");
+        let rows = sweep_alpha(&AxisymSettings::default().beta(beta), &alphas).expect("sweep");
         let slope = |f: &dyn Fn(&eoshape::AxisymReport) -> f64, k: usize| {
             (f(&rows[k + 1]) / f(&rows[k])).ln() / (rows[k + 1].alpha / rows[k].alpha).ln()
         };
@@ -175,37 +137,16 @@ fn fig9_local_slopes_approach_minus_and_plus_one_third() {
 #[test]
 fn bad_parameters_get_one_clear_error() {
     let cases = [
-        AxisymSettings {
-            beta: -0.1,
-            ..AxisymSettings::default()
-        },
-        AxisymSettings {
-            alpha: f64::NAN,
-            ..AxisymSettings::default()
-        },
-        AxisymSettings {
-            nu: 0.6,
-            ..AxisymSettings::default()
-        },
-        AxisymSettings {
-            nu: -1.0,
-            ..AxisymSettings::default()
-        },
-        AxisymSettings {
-            radius: 0.0,
-            ..AxisymSettings::default()
-        },
-        AxisymSettings {
-            time: Some(-1.0),
-            ..AxisymSettings::default()
-        },
-        AxisymSettings {
-            forcing: Forcing::Samples {
-                r: vec![0.0, 1.0, 2.0],
-                slip: vec![0.5, 1.0, 0.0],
-            },
-            ..AxisymSettings::default()
-        },
+        AxisymSettings::default().beta(-0.1),
+        AxisymSettings::default().alpha(f64::NAN),
+        AxisymSettings::default().nu(0.6),
+        AxisymSettings::default().nu(-1.0),
+        AxisymSettings::default().radius(0.0),
+        AxisymSettings::default().time(Some(-1.0)),
+        AxisymSettings::default().forcing(Forcing::Samples {
+            r: vec![0.0, 1.0, 2.0],
+            slip: vec![0.5, 1.0, 0.0],
+        }),
     ];
     for s in cases {
         let e = solve_steady(&s).unwrap_err().to_string();
@@ -213,11 +154,11 @@ fn bad_parameters_get_one_clear_error() {
     }
     // a negative deflection that thins the film until no steady state is found: a clear
     // error, never an unconverged answer
-    let e = solve_steady(&AxisymSettings {
-        beta: 2.0,
-        forcing: Forcing::Bessel { vr: 2.0 },
-        ..AxisymSettings::default()
-    })
+    let e = solve_steady(
+        &AxisymSettings::default()
+            .beta(2.0)
+            .forcing(Forcing::Bessel { vr: 2.0 }),
+    )
     .unwrap_err()
     .to_string();
     assert!(e.contains("did not converge") && !e.contains('\n'), "{e}");
@@ -232,11 +173,9 @@ fn a_sampled_bessel_profile_converges_to_the_closed_form_forcing() {
         .iter()
         .map(|x| -2.0 * libm_j1(eoshape::axisym::asymptotic::CHI1 * x / 2.0))
         .collect();
-    let s = AxisymSettings {
-        forcing: Forcing::Samples { r, slip },
-        tolerance: 1e-6,
-        ..AxisymSettings::default()
-    };
+    let s = AxisymSettings::default()
+        .forcing(Forcing::Samples { r, slip })
+        .tolerance(1e-6);
     let d = solve_steady(&s).expect("sampled").report.d_max;
     assert!((d - a.d0(0.0, None)).abs() < 1e-5 * d, "{d}");
 }

@@ -110,11 +110,9 @@ fn amplitudes_csv_is_laid_out_like_the_image() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let t = eoshape::Target::from_image_path(&target, false).expect("target");
-    let s = eoshape::DesignSettings {
-        grid: eoshape::PatchGrid::square(6),
-        modes: eoshape::Modes::Fixed(40),
-        ..Default::default()
-    };
+    let s = eoshape::DesignSettings::default()
+        .grid(eoshape::PatchGrid::square(6))
+        .modes(eoshape::Modes::Fixed(40));
     let d = eoshape::design(&t, &s).expect("design");
     let csv = std::fs::read_to_string(out.join("amplitudes.csv")).expect("csv");
     let first: Vec<f64> = csv

@@ -362,10 +362,7 @@ fn the_splitting_route_agrees_with_clarabel_where_both_run() {
     let dense = eoshape::design_scene_with(
         &scene,
         &target,
-        &eoshape::BoundedSettings {
-            route: eoshape::RouteChoice::Dense,
-            ..Default::default()
-        },
+        &eoshape::BoundedSettings::default().route(eoshape::RouteChoice::Dense),
     );
     // 400 unknowns with neighbour limits: the splitting route by default
     let split = eoshape::design_scene(&scene, &target).expect("splitting");
@@ -407,20 +404,14 @@ fn above_the_dense_size_the_splitting_route_designs_and_certifies() {
 #[test]
 fn the_splitting_route_stops_at_its_time_budget_and_says_so() {
     let (scene, target) = limited_step_channel(40);
-    let tight = eoshape::BoundedSettings {
-        time_budget_s: 1e-6,
-        ..Default::default()
-    };
+    let tight = eoshape::BoundedSettings::default().time_budget_s(1e-6);
     let Err(e) = eoshape::design_scene_with(&scene, &target, &tight) else {
         panic!("out of time, yet solved");
     };
     let e = e.to_string();
     assert!(e.contains("time budget"), "{e}");
     for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
-        let s = eoshape::BoundedSettings {
-            time_budget_s: bad,
-            ..Default::default()
-        };
+        let s = eoshape::BoundedSettings::default().time_budget_s(bad);
         let Err(e) = eoshape::design_scene_with(&scene, &target, &s) else {
             panic!("time_budget_s = {bad} accepted");
         };

@@ -99,10 +99,7 @@ fn minimum_norm_amplitudes_sum_to_zero_along_every_x_row() {
     )
     .expect("shipped target");
     for (target, d) in [(Target::Bump, 7), (step, 14)] {
-        let s = DesignSettings {
-            grid: PatchGrid::square(d),
-            ..DesignSettings::default()
-        };
+        let s = DesignSettings::default().grid(PatchGrid::square(d));
         let g = design(&target, &s).expect("design");
         let scale = g.amplitudes.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         for q in 0..d {
@@ -118,14 +115,12 @@ fn minimum_norm_amplitudes_sum_to_zero_along_every_x_row() {
 #[test]
 fn rectangular_grids_and_membranes_are_supported() {
     // A 2:1 membrane with a 6 x 3 grid: the gauge is one constant per x-row of 6 patches.
-    let s = DesignSettings {
-        grid: PatchGrid { nx: 6, ny: 3 },
-        membrane: Membrane {
+    let s = DesignSettings::default()
+        .grid(PatchGrid { nx: 6, ny: 3 })
+        .membrane(Membrane {
             length: 2.0 * std::f64::consts::PI,
             width: std::f64::consts::PI,
-        },
-        ..DesignSettings::default()
-    };
+        });
     let g = design(&Target::Bump, &s).expect("design");
     assert_eq!(g.report.rank, 15);
     assert!(g.report.rel_l2_error < 0.2, "{}", g.report.rel_l2_error);

@@ -58,10 +58,7 @@ fn signed_npy_target_is_the_librarys_design_and_row_zero_is_y_zero() {
         "--out",
         s(&out),
     ]));
-    let settings = DesignSettings {
-        grid: PatchGrid::square(6),
-        ..DesignSettings::default()
-    };
+    let settings = DesignSettings::default().grid(PatchGrid::square(6));
     let lib = eoshape::design(&Target::from_array(&a).unwrap(), &settings).unwrap();
     let r = read_json(&out.join("report.json"));
     assert_eq!(r["rel_l2_error"].as_f64().unwrap(), lib.report.rel_l2_error);
@@ -81,14 +78,7 @@ fn signed_npy_target_is_the_librarys_design_and_row_zero_is_y_zero() {
     // --flip-y reads an array stored top row first
     let flipped = dir.path().join("f.npy");
     std::fs::write(&flipped, a.flipped_rows().npy().unwrap()).unwrap();
-    let t = Target::open(
-        s(&flipped),
-        TargetOptions {
-            flip_y: true,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let t = Target::open(s(&flipped), TargetOptions::default().flip_y(true)).unwrap();
     assert_eq!(t, Target::from_array(&a).unwrap());
 }
 
@@ -255,12 +245,10 @@ fn provenance_json_and_quiet() {
 }
 
 fn small_sweep() -> SweepSettings {
-    SweepSettings {
-        resolutions: (2..=9).collect(),
-        modes: vec![Modes::default(), Modes::Fixed(40)],
-        lambdas: vec![0.0, 0.01],
-        ..SweepSettings::default()
-    }
+    SweepSettings::default()
+        .resolutions((2..=9).collect())
+        .modes(vec![Modes::default(), Modes::Fixed(40)])
+        .lambdas(vec![0.0, 0.01])
 }
 
 fn without_timing(mut rows: Vec<eoshape::SweepRow>) -> Vec<eoshape::SweepRow> {
@@ -352,10 +340,7 @@ fn bad_shards_and_mismatched_parts_are_refused() {
     let err = |v: &[eoshape::SweepPart]| merge_parts(v).unwrap_err().to_string();
     assert!(err(&ps[..2]).contains("shard 3/3 is missing"));
     assert!(err(&[ps[0].clone(), ps[0].clone(), ps[2].clone()]).contains("given twice"));
-    let other = SweepSettings {
-        lambdas: vec![0.0, 0.02],
-        ..small_sweep()
-    };
+    let other = small_sweep().lambdas(vec![0.0, 0.02]);
     let foreign = part(3, &other, &t);
     assert!(err(&[ps[0].clone(), ps[1].clone(), foreign]).contains("different sweep"));
     let other_target = crate::common::bump_image(16, 16, 1.5, 1.5, 1.0);

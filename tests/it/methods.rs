@@ -8,12 +8,10 @@ fn step() -> Target {
 }
 
 fn run(t: &Target, d: usize, lambda: f64, method: Method) -> Design {
-    let s = DesignSettings {
-        grid: PatchGrid::square(d),
-        lambda,
-        method,
-        ..DesignSettings::default()
-    };
+    let s = DesignSettings::default()
+        .grid(PatchGrid::square(d))
+        .lambda(lambda)
+        .method(method);
     design(t, &s).expect("design")
 }
 
@@ -98,12 +96,10 @@ fn tikhonov_reports_its_weight_and_trades_error_for_amplitude() {
     assert!(auto.ridge.is_some_and(|mu| mu > 0.0));
     let mut last = (f64::INFINITY, 0.0);
     for mu in [1e-14, 1e-11, 1e-8] {
-        let s = DesignSettings {
-            grid: PatchGrid::square(8),
-            method: Method::Tikhonov,
-            ridge: Some(mu),
-            ..DesignSettings::default()
-        };
+        let s = DesignSettings::default()
+            .grid(PatchGrid::square(8))
+            .method(Method::Tikhonov)
+            .ridge(Some(mu));
         let r = design(&t, &s).expect("design").report;
         assert_eq!(r.ridge, Some(mu));
         assert!(
@@ -116,17 +112,12 @@ fn tikhonov_reports_its_weight_and_trades_error_for_amplitude() {
         );
         last = (r.amplitude_norm, r.rel_l2_error);
     }
-    let bad = DesignSettings {
-        method: Method::Tikhonov,
-        ridge: Some(-1.0),
-        ..DesignSettings::default()
-    };
+    let bad = DesignSettings::default()
+        .method(Method::Tikhonov)
+        .ridge(Some(-1.0));
     assert!(design(&t, &bad).is_err());
     // a ridge another method would ignore is refused, naming the method
-    let ignored = DesignSettings {
-        ridge: Some(1e-8),
-        ..DesignSettings::default()
-    };
+    let ignored = DesignSettings::default().ridge(Some(1e-8));
     let e = design(&t, &ignored).err().map(|e| e.to_string());
     assert!(
         e.as_deref()
@@ -137,11 +128,9 @@ fn tikhonov_reports_its_weight_and_trades_error_for_amplitude() {
 
 #[test]
 fn bounded_needs_a_scene() {
-    let s = DesignSettings {
-        grid: PatchGrid::square(4),
-        method: Method::Bounded,
-        ..DesignSettings::default()
-    };
+    let s = DesignSettings::default()
+        .grid(PatchGrid::square(4))
+        .method(Method::Bounded);
     let e = design(&Target::Bump, &s).unwrap_err();
     assert!(e.to_string().contains("scene"));
 }

@@ -11,12 +11,10 @@ fn two_digits(v: f64) -> f64 {
 }
 
 fn steady(lambda: f64, modes: usize, grid: usize) -> eoshape::ForwardReport {
-    let s = ForwardSettings {
-        lambda,
-        modes: Some(modes),
-        grid,
-        ..ForwardSettings::default()
-    };
+    let s = ForwardSettings::default()
+        .lambda(lambda)
+        .modes(Some(modes))
+        .grid(grid);
     forward(&fig3_pair(), &s).expect("forward").report
 }
 
@@ -64,13 +62,11 @@ fn half_time(f: impl Fn(Option<f64>) -> f64) -> f64 {
 #[test]
 fn pressure_rises_two_orders_of_magnitude_faster_than_the_deformation() {
     let run = |time: Option<f64>, modes: usize| {
-        let s = ForwardSettings {
-            lambda: 1e-3,
-            time,
-            modes: Some(modes),
-            grid: 129,
-            ..ForwardSettings::default()
-        };
+        let s = ForwardSettings::default()
+            .lambda(1e-3)
+            .time(time)
+            .modes(Some(modes))
+            .grid(129);
         forward(&fig3_pair(), &s).expect("forward").report
     };
     let t_p = half_time(|t| run(t, 128).p_max);

@@ -3,11 +3,9 @@
 use eoshape::{design, Design, DesignSettings, Method, PatchGrid, Target};
 
 fn bump(d: usize, method: Method) -> Design {
-    let s = DesignSettings {
-        grid: PatchGrid::square(d),
-        method,
-        ..DesignSettings::default()
-    };
+    let s = DesignSettings::default()
+        .grid(PatchGrid::square(d))
+        .method(method);
     design(&Target::Bump, &s).expect("design")
 }
 

@@ -91,13 +91,11 @@ fn run(target: &str, d: usize, lambda: f64, time: Option<f64>, method: Method) -
             .join(target);
         Target::from_image_path(&p, false).expect("shipped target")
     };
-    let s = DesignSettings {
-        grid: PatchGrid::square(d),
-        lambda,
-        time,
-        method,
-        ..DesignSettings::default()
-    };
+    let s = DesignSettings::default()
+        .grid(PatchGrid::square(d))
+        .lambda(lambda)
+        .time(time)
+        .method(method);
     let r = design(&t, &s).expect("design").report;
     Case {
         target: target.into(),
@@ -292,12 +290,10 @@ fn sequence_cases() -> Vec<SequenceCase> {
         let times: Vec<f64> = (1..=k).map(|f| f as f64 * dt).collect();
         let targets =
             travelling_targets(&bump, &Membrane::default(), (4.0, 0.0), &times).expect("frames");
-        let s = SequenceSettings {
-            grid: PatchGrid::square(d),
-            frame_times: times,
-            periodic,
-            ..SequenceSettings::default()
-        };
+        let s = SequenceSettings::default()
+            .grid(PatchGrid::square(d))
+            .frame_times(times)
+            .periodic(periodic);
         let r = design_sequence(&targets, &s).expect("sequence").report;
         SequenceCase {
             name: name.into(),
@@ -420,35 +416,29 @@ fn constrained_cases() -> Vec<ConstrainedCase> {
             "step channel D=16, |a| <= 2, neighbour 1",
             "step-channel.png",
             16,
-            eoshape::Constraints {
-                amplitude_max: Some(2.0),
-                neighbour_max: Some(1.0),
-                ..Default::default()
-            },
+            eoshape::Constraints::default()
+                .amplitude_max(Some(2.0))
+                .neighbour_max(Some(1.0)),
             None,
         ),
         (
             "step channel D=20, a in [-1, 3] (bounds only)",
             "step-channel.png",
             20,
-            eoshape::Constraints {
-                amplitude_min: Some(-1.0),
-                amplitude_max: Some(3.0),
-                ..Default::default()
-            },
+            eoshape::Constraints::default()
+                .amplitude_min(Some(-1.0))
+                .amplitude_max(Some(3.0)),
             None,
         ),
         (
             "smooth dimples D=12, L1 40 and L2 30, stuck and tied",
             "smooth-dimples.png",
             12,
-            eoshape::Constraints {
-                budget_l1: Some(40.0),
-                budget_l2: Some(30.0),
-                stuck: vec![(0, 0, 0.5), (11, 3, -0.25)],
-                tied: vec![vec![[5, 5], [5, 6], [6, 6]]],
-                ..Default::default()
-            },
+            eoshape::Constraints::default()
+                .budget_l1(Some(40.0))
+                .budget_l2(Some(30.0))
+                .stuck(vec![(0, 0, 0.5), (11, 3, -0.25)])
+                .tied(vec![vec![[5, 5], [5, 6], [6, 6]]]),
             None,
         ),
     ];
@@ -462,12 +452,10 @@ fn constrained_cases() -> Vec<ConstrainedCase> {
     cases
         .into_iter()
         .map(|(name, file, d, constraints, weight)| {
-            let s = DesignSettings {
-                grid: PatchGrid::square(d),
-                constraints,
-                weight,
-                ..DesignSettings::default()
-            };
+            let s = DesignSettings::default()
+                .grid(PatchGrid::square(d))
+                .constraints(constraints)
+                .weight(weight);
             let r = design(&image(file), &s).expect("constrained design").report;
             let route = r
                 .constraints

@@ -188,10 +188,7 @@ fn numbers_beyond_double_precision_are_refused() {
 
 #[test]
 fn hand_built_values_of_the_public_api_are_refused_not_panicked_on() {
-    let settings = eoshape::DesignSettings {
-        grid: eoshape::PatchGrid::square(4),
-        ..Default::default()
-    };
+    let settings = eoshape::DesignSettings::default().grid(eoshape::PatchGrid::square(4));
     // an image whose size does not match its values, or with a NaN, cannot be built
     let e = eoshape::Target::from_pixels(3, 3, vec![1.0; 4])
         .unwrap_err()
@@ -349,12 +346,9 @@ fn a_blank_study_and_an_all_dead_device_are_refused_up_front() {
 #[test]
 fn a_sweep_stops_at_its_first_error() {
     use std::sync::atomic::{AtomicUsize, Ordering};
-    let settings = eoshape::SweepSettings {
-        resolutions: (2..=60).collect(),
-        // lambda = 1e300 cannot converge (the first job of every D), lambda = 0 can
-        lambdas: vec![1e300, 0.0],
-        ..eoshape::SweepSettings::default()
-    };
+    let settings = eoshape::SweepSettings::default()
+        .resolutions((2..=60).collect())
+        .lambdas(vec![1e300, 0.0]);
     let ran = AtomicUsize::new(0);
     let e = eoshape::sweep(&eoshape::Target::Bump, &settings, &|| {
         ran.fetch_add(1, Ordering::Relaxed);

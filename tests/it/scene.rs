@@ -147,12 +147,10 @@ fn a_row_wise_gauge_shift_brings_the_min_norm_design_into_the_bounds() {
     // the unbounded min-norm design, in V/m
     let unb = design(
         &target,
-        &DesignSettings {
-            grid: PatchGrid::square(6),
-            lambda: sc.lambda,
-            membrane: sc.membrane,
-            ..DesignSettings::default()
-        },
+        &DesignSettings::default()
+            .grid(PatchGrid::square(6))
+            .lambda(sc.lambda)
+            .membrane(sc.membrane),
     )
     .expect("design");
     let field = |a: f64| -height * a / sc.deformation_factor / -0.07;
@@ -310,6 +308,39 @@ fn zeta_hardware_with_free_field_keeps_both_bounds() {
     assert!(d.report.rel_l2_error >= d.report.unbounded_rel_l2_error * (1.0 - 1e-6));
 }
 
+/// Zeta hardware with a free shared field and limits that admit a uniform zeta (here 0):
+/// the splitting route takes it (the field is fixed at its bound, which loses nothing) and
+/// agrees with the dense route, whose QP keeps the field as an unknown only when it must.
+#[test]
+fn a_free_field_takes_the_splitting_route_and_agrees_with_the_dense_one() {
+    let target = Target::from_image_path(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel.png"),
+        false,
+    )
+    .expect("image");
+    let s = scene(
+        "resolution = 16\nhardware = \"zeta\"\nzeta_min = -0.1\nzeta_max = 0.05\nfield_max = 1e4\nneighbour_max = 0.02",
+        "image = \"bump\"\nheight = 1e-6",
+    );
+    let run = |route: eoshape::RouteChoice| {
+        design_scene_with(&s, &target, &BoundedSettings::default().route(route))
+            .expect("design")
+            .report
+    };
+    let (split, dense) = (
+        run(eoshape::RouteChoice::Splitting),
+        run(eoshape::RouteChoice::Dense),
+    );
+    assert_eq!(split.solver.route, eoshape::Route::Splitting);
+    assert_ne!(dense.solver.route, eoshape::Route::Splitting);
+    let (a, b) = (split.solver.objective, dense.solver.objective);
+    assert!((a - b).abs() <= 1e-6 * a, "splitting {a}, dense {b}");
+    assert!(split.solver.optimality_gap <= 1e-6 * a);
+    // the full field, reported as the shared field
+    let e = split.shared_field.expect("a shared field");
+    assert!((e - 1e4).abs() <= 1e-9 * 1e4, "{e}");
+}
+
 #[test]
 #[expect(clippy::float_cmp, reason = "a dead patch is exactly zero, not small")]
 fn dead_patches_stay_at_zero() {
@@ -453,16 +484,9 @@ fn the_active_set_reduction_gives_the_full_qp_optimum_on_the_shipped_device() {
     };
     for s in [&shipped, &zeta] {
         let fast = design_scene(s, &target).expect("active set").report;
-        let full = design_scene_with(
-            s,
-            &target,
-            &BoundedSettings {
-                active_set: false,
-                ..BoundedSettings::default()
-            },
-        )
-        .expect("full QP")
-        .report;
+        let full = design_scene_with(s, &target, &BoundedSettings::default().active_set(false))
+            .expect("full QP")
+            .report;
         let a = fast
             .solver
             .active_set

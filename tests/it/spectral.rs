@@ -105,15 +105,13 @@ fn the_gram_matrix_is_diagonal_in_the_dct_dst_basis_and_spectral_equals_orthogon
 
                 let target = image(9, 7, dx + dy);
                 let run = |method| {
-                    let s = DesignSettings {
-                        grid,
-                        modes: Modes::Fixed(m),
-                        lambda,
-                        time,
-                        method,
-                        membrane: rect(),
-                        ..DesignSettings::default()
-                    };
+                    let s = DesignSettings::default()
+                        .grid(grid)
+                        .modes(Modes::Fixed(m))
+                        .lambda(lambda)
+                        .time(time)
+                        .method(method)
+                        .membrane(rect());
                     design(&target, &s).expect("design")
                 };
                 let sp = run(Method::Spectral);
@@ -188,13 +186,11 @@ fn the_spectral_condition_is_the_exact_condition_of_the_reduced_gram() {
     let top = ev[19];
     assert!(ev[..4].iter().all(|v| v.abs() < 1e-12 * top));
     let exact = top / ev[4];
-    let s = DesignSettings {
-        grid,
-        modes: Modes::Fixed(15),
-        lambda: 1e-3,
-        membrane: rect(),
-        ..DesignSettings::default()
-    };
+    let s = DesignSettings::default()
+        .grid(grid)
+        .modes(Modes::Fixed(15))
+        .lambda(1e-3)
+        .membrane(rect());
     let d = design(&image(6, 6, 3), &s).expect("design");
     let reported = d.report.condition_estimate.expect("condition");
     assert!(
@@ -226,14 +222,7 @@ proptest! {
         prop_assume!(target.norm_sq(&membrane) > 0.0);
         let m = 2 * dx.max(dy) + 3;
         let run = |method| {
-            let s = DesignSettings {
-                grid,
-                modes: Modes::Fixed(m),
-                lambda,
-                method,
-                membrane,
-                ..DesignSettings::default()
-            };
+            let s = DesignSettings::default().grid(grid).modes(Modes::Fixed(m)).lambda(lambda).method(method).membrane(membrane);
             design(&target, &s).expect("design")
         };
         let sp = run(Method::Spectral);
@@ -276,25 +265,16 @@ fn auto_modes_meet_their_bounds_and_approach_the_converged_error() {
         Target::from_image_path(&crate::common::repo_path("targets/step-channel.png"), false)
             .expect("target");
     for lambda in [0.0, 10.0] {
-        let s = DesignSettings {
-            grid: PatchGrid::square(28),
-            lambda,
-            ..DesignSettings::default()
-        };
+        let s = DesignSettings::default()
+            .grid(PatchGrid::square(28))
+            .lambda(lambda);
         let d = design(&target, &s).expect("design");
         let r = &d.report;
         assert_eq!(r.method, "spectral");
         assert_eq!(r.modes, r.evaluation_modes);
         assert!(r.gram_tail.expect("bound") <= 1e-6 && r.rhs_tail.expect("bound") <= 1e-6);
         // four times the modes: the error moves by far less than the tolerance
-        let fine = design(
-            &target,
-            &DesignSettings {
-                modes: Modes::Fixed(4 * r.modes),
-                ..s.clone()
-            },
-        )
-        .expect("design");
+        let fine = design(&target, &s.clone().modes(Modes::Fixed(4 * r.modes))).expect("design");
         let moved = (fine.report.rel_l2_error - r.rel_l2_error).abs() / r.rel_l2_error;
         assert!(moved < 1e-6, "lambda={lambda}: moved {moved:e}");
     }
@@ -302,11 +282,9 @@ fn auto_modes_meet_their_bounds_and_approach_the_converged_error() {
 
 #[test]
 fn a_million_patch_grid_is_refused_by_dense_methods_before_it_allocates() {
-    let s = DesignSettings {
-        grid: PatchGrid::square(256),
-        method: Method::Gauge,
-        ..DesignSettings::default()
-    };
+    let s = DesignSettings::default()
+        .grid(PatchGrid::square(256))
+        .method(Method::Gauge);
     let t0 = std::time::Instant::now();
     // the gauge-reduced Gram matrix at D = 256 alone is (255 * 256)^2 doubles = 34 GB
     let err = design(&Target::Bump, &s).expect_err("too large");

@@ -4,11 +4,9 @@ use eoshape::{stability, Method, StabilitySettings, Target};
 
 #[test]
 fn study_has_every_point_and_marks_failures() {
-    let s = StabilitySettings {
-        resolutions: vec![4, 8],
-        lambdas: vec![0.0, 10.0],
-        ..StabilitySettings::default()
-    };
+    let s = StabilitySettings::default()
+        .resolutions(vec![4, 8])
+        .lambdas(vec![0.0, 10.0]);
     let study = stability(&Target::Bump, &s).expect("study");
     assert_eq!(study.rows.len(), 2 * 2 * 6);
     for r in &study.rows {
@@ -44,15 +42,9 @@ fn study_has_every_point_and_marks_failures() {
 
 #[test]
 fn bad_study_settings_are_errors() {
-    let s = StabilitySettings {
-        methods: vec![Method::Bounded],
-        ..StabilitySettings::default()
-    };
+    let s = StabilitySettings::default().methods(vec![Method::Bounded]);
     assert!(stability(&Target::Bump, &s).is_err());
-    let s = StabilitySettings {
-        resolutions: vec![1],
-        ..StabilitySettings::default()
-    };
+    let s = StabilitySettings::default().resolutions(vec![1]);
     assert!(stability(&Target::Bump, &s).is_err());
     for bad in ["0..4", "8..2", "a"] {
         assert!(eoshape::parse_resolutions(bad).is_err(), "{bad}");

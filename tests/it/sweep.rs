@@ -4,13 +4,11 @@ use eoshape::{sweep, Method, Modes, SweepSettings, Target};
 
 #[test]
 fn one_finite_row_per_combination_and_error_falls_for_the_bump() {
-    let s = SweepSettings {
-        resolutions: vec![2, 4, 6, 8],
-        modes: vec![Modes::default(), Modes::Fixed(40)],
-        lambdas: vec![0.0, 1.0],
-        methods: vec![Method::Gauge, Method::Orthogonal],
-        ..SweepSettings::default()
-    };
+    let s = SweepSettings::default()
+        .resolutions(vec![2, 4, 6, 8])
+        .modes(vec![Modes::default(), Modes::Fixed(40)])
+        .lambdas(vec![0.0, 1.0])
+        .methods(vec![Method::Gauge, Method::Orthogonal]);
     let out = sweep(&Target::Bump, &s, &|| {}).expect("sweep");
     assert_eq!(out.rows.len(), 4 * 2 * 2 * 2);
     for r in &out.rows {
@@ -49,10 +47,7 @@ fn one_finite_row_per_combination_and_error_falls_for_the_bump() {
 
 #[test]
 fn every_chart_is_a_valid_png_and_svg_with_content() {
-    let s = SweepSettings {
-        resolutions: vec![2, 4, 6],
-        ..SweepSettings::default()
-    };
+    let s = SweepSettings::default().resolutions(vec![2, 4, 6]);
     let out = sweep(&Target::Bump, &s, &|| {}).expect("sweep");
     let charts = out.charts().expect("charts");
     let names: Vec<&str> = charts.iter().map(|c| c.0.as_str()).collect();

@@ -49,11 +49,9 @@ fn image_top_left_is_small_x_and_large_y() {
     let pi = std::f64::consts::PI;
     assert_eq!(t.value_at(&m, 0.25 * pi, 0.75 * pi), 1.0);
     assert_eq!(t.value_at(&m, 0.75 * pi, 0.25 * pi), 0.0);
-    let s = DesignSettings {
-        grid: PatchGrid::square(8),
-        modes: Modes::Fixed(48),
-        ..DesignSettings::default()
-    };
+    let s = DesignSettings::default()
+        .grid(PatchGrid::square(8))
+        .modes(Modes::Fixed(48));
     let d = design(&t, &s).expect("design");
     let hi = d.deformation.value_at(0.25 * pi, 0.75 * pi);
     let lo = d.deformation.value_at(0.75 * pi, 0.25 * pi);

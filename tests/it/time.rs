@@ -11,12 +11,10 @@ use eoshape::{
 use crate::common::{bump_image, fig3_pair, repo_path};
 
 fn settings(time: Option<f64>, modes: usize, grid: usize) -> ForwardSettings {
-    ForwardSettings {
-        time,
-        modes: Some(modes),
-        grid,
-        ..ForwardSettings::default()
-    }
+    ForwardSettings::default()
+        .time(time)
+        .modes(Some(modes))
+        .grid(grid)
 }
 
 fn with_drives(drives: Vec<Drive>) -> PatchSet {
@@ -267,12 +265,10 @@ fn drive_csv_round_trips() {
 }
 
 fn sequence_settings(grid: usize, times: Vec<f64>, modes: usize) -> SequenceSettings {
-    SequenceSettings {
-        grid: PatchGrid::square(grid),
-        modes: Modes::Fixed(modes),
-        frame_times: times,
-        ..SequenceSettings::default()
-    }
+    SequenceSettings::default()
+        .grid(PatchGrid::square(grid))
+        .modes(Modes::Fixed(modes))
+        .frame_times(times)
 }
 
 #[test]
@@ -285,13 +281,11 @@ fn a_one_frame_sequence_is_the_design_at_that_time() {
         let seq = design_sequence(std::slice::from_ref(&target), &s).expect("sequence");
         let one = design(
             &target,
-            &DesignSettings {
-                grid: PatchGrid::square(14),
-                modes: Modes::Fixed(56),
-                lambda,
-                time: Some(t),
-                ..DesignSettings::default()
-            },
+            &DesignSettings::default()
+                .grid(PatchGrid::square(14))
+                .modes(Modes::Fixed(56))
+                .lambda(lambda)
+                .time(Some(t)),
         )
         .expect("design");
         let e = seq.report.frame_errors[0].rel_l2_error.expect("error");
@@ -403,17 +397,11 @@ fn bad_sequences_get_one_clear_error() {
         (sequence_settings(6, vec![0.1, f64::NAN, 0.3], 24), 3),
         (sequence_settings(6, times.clone(), 24), 2),
         (
-            SequenceSettings {
-                weights: Some(vec![1.0, 1.0]),
-                ..sequence_settings(6, times.clone(), 24)
-            },
+            (sequence_settings(6, times.clone(), 24)).weights(Some(vec![1.0, 1.0])),
             3,
         ),
         (
-            SequenceSettings {
-                weights: Some(vec![0.0, 0.0, 0.0]),
-                ..sequence_settings(6, times.clone(), 24)
-            },
+            (sequence_settings(6, times.clone(), 24)).weights(Some(vec![0.0, 0.0, 0.0])),
             3,
         ),
         (sequence_settings(6, times.clone(), 4), 3),
