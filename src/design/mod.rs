@@ -558,9 +558,8 @@ pub(crate) fn design_seconds(target: &Target, settings: &DesignSettings, grid: P
             settings.constraints.neighbour_max.is_none()
                 && settings.constraints.budget_l1.is_none()
                 && settings.constraints.budget_l2.is_none(),
-            settings.weight.is_none()
-                && settings.constraints.budget_l1.is_none()
-                && settings.constraints.budget_l2.is_none(),
+            settings.weight.is_none() && settings.constraints.budget_l1.is_none(),
+            settings.constraints.budget_l2.is_some(),
         )
     };
     core + constrained
@@ -1025,7 +1024,7 @@ mod tests {
         .unwrap();
         for target in [Target::Bump, image] {
             for method in Method::ALL {
-                for weighted in [false, true] {
+                for (weighted, budget) in [(false, false), (true, false), (false, true)] {
                     let settings = DesignSettings {
                         method,
                         weight: weighted.then(|| {
@@ -1034,6 +1033,7 @@ mod tests {
                         }),
                         constraints: Constraints {
                             neighbour_max: weighted.then_some(1.0),
+                            budget_l2: budget.then_some(10.0),
                             ..Constraints::default()
                         },
                         ..DesignSettings::default()

@@ -69,6 +69,39 @@ impl SpectralQuadratic {
         }
     }
 
+    /// The operator of $E(x) + \nu\\|x\\|^2$: $P + 2\nu I$, the same eigenbasis, every
+    /// eigenvalue raised by $2\nu$ (in the transform $\\|x\\|^2 = \sum_{jl}\hat x_{jl}^2/(c_js_l)$,
+    /// so $h_{jl}$ gains $2\nu/(c_js_l)$, the gauge class too).
+    pub fn shifted(&self, nu: f64) -> SpectralQuadratic {
+        let cs = class_norms(&self.grid);
+        SpectralQuadratic {
+            h: self
+                .h
+                .iter()
+                .zip(&cs)
+                .map(|(h, c)| h + 2.0 * nu / c)
+                .collect(),
+            mu: self.mu.iter().map(|m| m + 2.0 * nu).collect(),
+            ..self.clone()
+        }
+    }
+
+    /// The diagonal of $P^{-1}$ (every eigenvalue positive: a shifted operator):
+    /// $P^{-1} = \Phi^\top\operatorname{diag}(1/(h_{jl}c_j^2s_l^2))\Phi$, read off the table
+    /// of that operator. Zeros where an eigenvalue is not positive.
+    pub fn inverse_diagonal(&self) -> Vec<f64> {
+        let cs = class_norms(&self.grid);
+        let h: Vec<f64> = self
+            .h
+            .iter()
+            .zip(&cs)
+            .map(|(h, c)| if *h > 0.0 { 1.0 / (h * c * c) } else { 0.0 })
+            .collect();
+        let inverse = SpectralQuadratic { h, ..self.clone() };
+        let t = inverse.table();
+        (0..self.len()).map(|i| t.entry(i, i)).collect()
+    }
+
     /// Number of unknowns.
     pub fn len(&self) -> usize {
         self.q.len()
@@ -269,6 +302,58 @@ mod tests {
             t_sq: 0.0,
         };
         SpectralQuadratic::new(&grid, &sums, 0.7, 3.0, 1.3)
+    }
+
+    /// The shifted operator is $E(x) + \nu\|x\|^2$ exactly: its objective, its product
+    /// ($Px + 2\nu x$), its eigenvalues and its table's entries ($P_{ij} + 2\nu\delta_{ij}$).
+    #[test]
+    fn the_shifted_operator_adds_nu_times_the_squared_norm() {
+        for (dx, dy) in [(4, 4), (5, 3), (6, 7)] {
+            let op = operator(dx, dy);
+            let nu = 0.37;
+            let sh = op.shifted(nu);
+            let n = dx * dy;
+            let x: Vec<f64> = (0..n)
+                .map(|i| ((i * 13 + 5) % 17) as f64 / 8.0 - 1.0)
+                .collect();
+            let norm_sq: f64 = x.iter().map(|v| v * v).sum();
+            let want = op.objective(&x) + nu * norm_sq;
+            assert!((sh.objective(&x) - want).abs() <= 1e-12 * want.abs().max(1.0));
+            let (px, sx) = (op.apply(&x), sh.apply(&x));
+            for i in 0..n {
+                assert!((sx[i] - px[i] - 2.0 * nu * x[i]).abs() <= 1e-12 * (1.0 + px[i].abs()));
+            }
+            for (a, b) in sh.eigenvalues().iter().zip(op.eigenvalues()) {
+                assert!((a - b - 2.0 * nu).abs() <= 1e-14 * (1.0 + b));
+            }
+            let (t, ts) = (op.table(), sh.table());
+            for i in 0..n {
+                for j in 0..n {
+                    let d = if i == j { 2.0 * nu } else { 0.0 };
+                    assert!((ts.entry(i, j) - t.entry(i, j) - d).abs() <= 1e-12);
+                }
+            }
+            // the diagonal of its inverse, against the dense inverse
+            let dense = sh.dense();
+            let inv = {
+                use faer::linalg::solvers::DenseSolveCore;
+                dense
+                    .llt(faer::Side::Lower)
+                    .expect("positive definite")
+                    .inverse()
+            };
+            let diag = sh.inverse_diagonal();
+            for i in 0..n {
+                assert!(
+                    (diag[i] - inv[(i, i)]).abs() <= 1e-10 * inv[(i, i)].abs(),
+                    "{i}"
+                );
+            }
+            // its minimiser solves (P + 2 nu I) x = -q, the gauge class included
+            let m = sh.minimiser();
+            let r = sh.gradient(&m);
+            assert!(r.iter().all(|v| v.abs() <= 1e-10), "{r:?}");
+        }
     }
 
     #[test]

@@ -55,6 +55,19 @@ const SPLIT_CONIC_MIN: usize = 256;
 /// Unknowns above which it answers bounds alone (0.22 s against the active-set route's
 /// 0.28 s at D = 64, 0.12 s against 0.10 s at D = 48).
 const SPLIT_BOX_MIN: usize = 4096;
+/// Whether an L2 budget's multiplier search on `nu` unknowns is reckoned faster than the
+/// dense conic route.
+fn budget_search_faster(nu: usize) -> bool {
+    let n = nu as f64;
+    BUDGET_SOLVES * crate::resources::cost::splitting(n) < crate::resources::cost::dense_qp(n)
+}
+
+/// Splitting solves an L2 budget's multiplier search is reckoned to take (the time model;
+/// 10 to 12 in the tests and at D = 40 and 64; the search itself stops at
+/// [`BUDGET_SOLVES_MAX`]).
+const BUDGET_SOLVES: f64 = 20.0;
+/// Splitting solves the multiplier search may take.
+const BUDGET_SOLVES_MAX: usize = 80;
 
 /// Why the splitting route does not take the problem, or `None` when it does (the
 /// unweighted objective, a fixed field, finite bounds, no budget).
@@ -63,10 +76,10 @@ fn splitting_refusal(op: &dyn Quadratic, limits: &Limits) -> Option<&'static str
         Some("does not take a weighted objective")
     } else if limits.at_full_field().is_none() && limits.homogeneous {
         Some("needs a fixed field, or a free one whose limits admit a uniform value (here stuck patches hold two different values, or the budgets cannot pay for one)")
-    } else if !limits.bounded() {
-        Some("needs finite bounds on every patch (amplitude_min and amplitude_max, or amplitude_max alone)")
-    } else if limits.l1.is_some() || limits.l2.is_some() {
-        Some("does not take budgets yet")
+    } else if !limits.bounded() && limits.l2.is_none() {
+        Some("needs finite bounds on every patch (amplitude_min and amplitude_max, or amplitude_max alone, or an L2 budget)")
+    } else if limits.l1.is_some() {
+        Some("does not take an L1 budget yet")
     } else {
         None
     }
@@ -274,9 +287,23 @@ impl Quadratic for crate::problem::weights::WeightedObjective<'_, '_> {
 /// Seconds [`solve`]'s route is estimated to take on `nu` unknowns
 /// ([`crate::resources::cost`]): the splitting route where it answers, else the
 /// active-set route for bounds alone or clarabel's dense conic QP.
-pub(crate) fn route_seconds(nu: usize, box_only: bool, takes_splitting: bool) -> f64 {
+pub(crate) fn route_seconds(
+    nu: usize,
+    box_only: bool,
+    takes_splitting: bool,
+    l2_budget: bool,
+) -> f64 {
     use crate::resources::cost;
     let n = nu as f64;
+    if l2_budget {
+        // the dense conic route or the multiplier search, whichever is the faster: the
+        // smaller of two growing costs, so the estimate grows too
+        return if takes_splitting {
+            cost::dense_qp(n).min(BUDGET_SOLVES * cost::splitting(n))
+        } else {
+            cost::dense_qp(n)
+        };
+    }
     // (past DENSE_MAX a problem the splitting route does not take is refused; its
     // estimate stays the dense route's, which keeps the estimate growing with nu)
     let split = takes_splitting
@@ -317,7 +344,15 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
     let nu = red.len();
     let takes = splitting_refusal(op, limits).is_none();
     let conic_like = !limits.box_only();
-    let auto = takes && (nu > SPLIT_BOX_MIN || (conic_like && nu >= SPLIT_CONIC_MIN));
+    let auto = takes
+        && if limits.l2.is_some() {
+            // an L2 budget's multiplier search where the time model puts it ahead of the
+            // dense conic route (from about D = 37; measured on the step-channel scene with
+            // a binding budget: 2.3 s against 9.4 s at D = 40, 4.2 s against 82 s at D = 64)
+            budget_search_faster(nu)
+        } else {
+            nu > SPLIT_BOX_MIN || (conic_like && nu >= SPLIT_CONIC_MIN)
+        };
     let split = match opts.choice {
         RouteChoice::Auto => auto || nu > DENSE_MAX,
         RouteChoice::Splitting => takes || nu > DENSE_MAX,
@@ -338,7 +373,7 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
         n,
         &|m| crate::resources::Estimate {
             bytes: 8.0 * 3.0 * (m as f64).powi(2),
-            seconds: route_seconds(m, box_only, false),
+            seconds: route_seconds(m, box_only, false, false),
         },
         "the constrained design",
     )?;
@@ -437,18 +472,21 @@ fn splitting(
                     side,
                 )) + 8.0 * (crate::solvers::splitting::POLISH_MAX as f64).powi(2) * 2.0
                     + 8.0 * 40.0 * m as f64,
-                seconds: crate::resources::cost::splitting(m as f64),
+                seconds: crate::resources::cost::splitting(m as f64)
+                    * if limits.l2.is_some() {
+                        BUDGET_SOLVES
+                    } else {
+                        1.0
+                    },
             }
         },
         "the constrained design's splitting route",
     )?;
-    let s = crate::solvers::splitting::solve(
-        spec,
-        limits,
-        red,
-        opts.gap_rel,
-        clock.started() + opts.time_budget,
-    )?;
+    let deadline = clock.started() + opts.time_budget;
+    let s = match limits.l2 {
+        Some(p) => budget_search(spec, limits, red, p, opts.gap_rel, deadline)?,
+        None => crate::solvers::splitting::solve(spec, limits, red, opts.gap_rel, deadline)?,
+    };
     let iterations = u32::try_from(s.report.admm_iterations).unwrap_or(u32::MAX);
     let mut c = finish(
         op,
@@ -465,6 +503,121 @@ fn splitting(
     )?;
     c.report.splitting = Some(s.report);
     Ok(c)
+}
+
+/// The L2 budget by its multiplier: for $\nu\ge0$ the splitting route solves
+/// $\min_{x\in S}E(x) + \nu\\|x\\|^2$ ($S$ the box, neighbour limits, stuck and tied
+/// patches; the operator shifted by $2\nu$, still diagonal in the eigenbasis) to a
+/// certified gap $G_\nu$. Weak duality, $f^\*\ge\min_{S}E + \nu(\\|x\\|^2 - P)$, bounds
+/// the answer's gap by $G_\nu + \nu(P - \\|x_\nu\\|^2)$ once $\\|x_\nu\\|^2\le P$; the
+/// squared norm falls as $\nu$ grows, so a bracketed search (regula falsi, Illinois) on
+/// $\nu$ drives that below the tolerance. The box is kept within $|x_i|\le\sqrt P$ (what the
+/// budget implies), so a budget alone takes the route too.
+fn budget_search(
+    spec: &SpectralQuadratic,
+    limits: &Limits,
+    red: &Reduction,
+    p: f64,
+    gap_rel: f64,
+    deadline: std::time::Instant,
+) -> Result<crate::solvers::splitting::Split> {
+    let r = p.sqrt();
+    let inner = Limits {
+        l2: None,
+        lo: limits.lo.max(-r),
+        hi: limits.hi.min(r),
+        ..limits.clone()
+    };
+    let solves = std::cell::Cell::new(0usize);
+    // the inner tolerance is relative to E + nu |x|^2; half the outer one relative to E
+    // (the ratio of the two from the latest solve)
+    let ratio = std::cell::Cell::new(1.0_f64);
+    let at = |nu: f64| -> Result<(crate::solvers::splitting::Split, f64)> {
+        solves.set(solves.get() + 1);
+        let op = if nu > 0.0 {
+            spec.shifted(nu)
+        } else {
+            spec.clone()
+        };
+        let inner_gap = if nu > 0.0 {
+            0.5 * gap_rel * ratio.get()
+        } else {
+            gap_rel
+        };
+        let s = crate::solvers::splitting::solve(&op, &inner, red, inner_gap, deadline)?;
+        let (e, f) = (spec.objective(&s.x), op.objective(&s.x));
+        if e > 0.0 && f > 0.0 {
+            ratio.set((e / f).min(1.0));
+        }
+        let norm_sq = s.x.iter().map(|v| v * v).sum::<f64>();
+        Ok((s, norm_sq))
+    };
+    let done = |mut s: crate::solvers::splitting::Split, nu: f64, slack: f64| {
+        s.gap += slack;
+        s.report.budget_multiplier = Some(nu);
+        s.report.solves = solves.get();
+        s
+    };
+    let (s0, n0) = at(0.0)?;
+    if n0 <= p {
+        return Ok(done(s0, 0.0, 0.0));
+    }
+    // a bracket: the norm's excess f > 0 at lo, f <= 0 at hi
+    let mu_max = spec.eigenvalues().iter().fold(0.0_f64, |m, v| m.max(*v));
+    let (mut lo, mut f_lo) = (0.0, n0 - p);
+    let mut nu = 1e-3 * mu_max.max(f64::MIN_POSITIVE);
+    // (f_hi, the secant's value at hi, may be halved; excess_hi is the true one)
+    let (mut hi, mut f_hi, mut s_hi) = loop {
+        let (s, n) = at(nu)?;
+        if n <= p {
+            break (nu, n - p, s);
+        }
+        (lo, f_lo) = (nu, n - p);
+        nu *= 10.0;
+        if !(nu.is_finite() && nu <= 1e12 * mu_max.max(1.0)) || solves.get() >= BUDGET_SOLVES_MAX {
+            return Err(Error::StoppedShort(format!(
+                "the L2 budget's multiplier search found no multiplier that meets the budget {p:.3e} (in the solver's units); nothing was written"
+            )));
+        }
+    };
+    let objective = |s: &crate::solvers::splitting::Split| spec.objective(&s.x).max(0.0);
+    // which end the last step replaced (+1 hi, -1 lo): a second in a row halves the other's
+    // excess (Illinois), so a stale end cannot stall the search
+    let mut last = 0i8;
+    let mut excess_hi = f_hi;
+    loop {
+        // the answer at hi is feasible; its gap is the inner one plus nu (P - |x|^2)
+        let slack = hi * (-excess_hi);
+        if s_hi.gap + slack <= gap_rel * objective(&s_hi) {
+            return Ok(done(s_hi, hi, slack));
+        }
+        if solves.get() >= BUDGET_SOLVES_MAX || std::time::Instant::now() >= deadline {
+            return Err(Error::StoppedShort(format!(
+                "the L2 budget's multiplier search stopped after {} splitting solves with the gap at {:.2e} of the objective, above {gap_rel:.0e}; nothing was written",
+                solves.get(),
+                (s_hi.gap + slack) / objective(&s_hi).max(f64::MIN_POSITIVE)
+            )));
+        }
+        let mut nu = lo + (hi - lo) * f_lo / (f_lo - f_hi);
+        if !(nu > lo && nu < hi) {
+            nu = 0.5 * (lo + hi);
+        }
+        let (s, n) = at(nu)?;
+        if n <= p {
+            (hi, f_hi, s_hi) = (nu, n - p, s);
+            excess_hi = f_hi;
+            if last == 1 {
+                f_lo *= 0.5;
+            }
+            last = 1;
+        } else {
+            (lo, f_lo) = (nu, n - p);
+            if last == -1 {
+                f_hi *= 0.5;
+            }
+            last = -1;
+        }
+    }
 }
 
 /// The reduced quadratic: $B^\top PB$, its linear term, and (homogeneous) the column of $e$.
@@ -1364,6 +1517,101 @@ mod tests {
         }
     }
 
+    /// An L2 budget by the multiplier search: a budget alone (the box it implies), with a
+    /// box and neighbour limits, with stuck and tied patches, and slack (no search): each
+    /// against the plain clarabel problem with the cone, to 1e-7, every constraint met.
+    #[test]
+    fn the_splitting_route_takes_an_l2_budget_by_its_multiplier() {
+        let base = Constraints::default();
+        let cases: Vec<(usize, bool, Constraints, f64)> = vec![
+            (6, false, base.clone(), 0.5),
+            (
+                7,
+                true,
+                Constraints {
+                    neighbour_max: Some(0.5),
+                    amplitude_max: Some(2.0),
+                    ..base.clone()
+                },
+                0.5,
+            ),
+            (
+                8,
+                true,
+                Constraints {
+                    neighbour_max: Some(0.8),
+                    amplitude_max: Some(3.0),
+                    stuck: vec![(4, 4, 0.3), (0, 7, -1.0)],
+                    tied: vec![vec![[0, 0], [7, 7]], vec![[2, 2], [2, 3], [5, 1]]],
+                    ..base.clone()
+                },
+                0.6,
+            ),
+            (
+                6,
+                true,
+                Constraints {
+                    amplitude_max: Some(2.0),
+                    ..base.clone()
+                },
+                10.0,
+            ),
+        ];
+        for (d, dimples, c, share) in cases {
+            let op = operator(d, dimples);
+            // the budget a share of what the design spends without it
+            let free = if c.is_empty() {
+                op.minimiser()
+            } else {
+                plain(&op, &c).1
+            };
+            let spent: f64 = free.iter().map(|v| v * v).sum();
+            let c = Constraints {
+                budget_l2: Some(share * spent),
+                ..c
+            };
+            let (lo, hi) = c.bounds();
+            let l = Limits::new(&op.grid, &c, 1.0, "", lo, hi, &[], false).unwrap();
+            let got = solve(
+                &op,
+                &l,
+                SolveOptions {
+                    choice: RouteChoice::Splitting,
+                    ..opts()
+                },
+            )
+            .unwrap();
+            let (f_plain, _) = plain(&op, &c);
+            let f = got.report.objective;
+            assert_eq!(got.report.route, Route::Splitting, "{c:?}");
+            // never worse than clarabel's; within 1e-6 of it (clarabel stops just inside the
+            // cone of the budget alone, whose P is singular along the gauge: 2e-7 above ours
+            // there, with our gap certified at 2e-11; the other cases agree to 3e-10)
+            assert!(
+                f <= f_plain * (1.0 + 1e-9),
+                "{c:?}: ours {f:.12e} vs plain {f_plain:.12e}"
+            );
+            assert!(
+                ((f - f_plain) / f_plain).abs() < 1e-6,
+                "{c:?}: ours {f:.12e} vs plain {f_plain:.12e}"
+            );
+            holds(&c, &op.grid, &got.x);
+            let gap = got.report.optimality_gap;
+            assert!(
+                f - f_plain <= gap + 1e-10 * f,
+                "{c:?}: {f} - {f_plain} > {gap:e}"
+            );
+            let s = got.report.splitting.as_ref().unwrap();
+            let nu = s.budget_multiplier.expect("a multiplier");
+            if share < 1.0 {
+                assert!(got.report.active.budget_l2 && nu > 0.0, "{:?}", got.report);
+                assert!(s.solves > 1);
+            } else {
+                assert!(nu == 0.0 && s.solves == 1, "{s:?}");
+            }
+        }
+    }
+
     #[test]
     fn the_splitting_route_refuses_what_it_does_not_take_above_the_dense_size() {
         // 81 x 81 = 6561 unknowns: above the dense routes
@@ -1383,7 +1631,7 @@ mod tests {
                     budget_l1: Some(10.0),
                     ..Constraints::default()
                 },
-                "budgets",
+                "L1 budget",
             ),
             (
                 Constraints {

@@ -90,6 +90,11 @@ pub struct SplittingReport {
     pub active_pairs: usize,
     /// Patches the polish held at a bound or a neighbour limit.
     pub held_patches: usize,
+    /// With an L2 budget: the multiplier $\nu$ of the answer (scaled unknowns; 0 when the
+    /// budget is slack) and the splitting solves its search took.
+    pub budget_multiplier: Option<f64>,
+    /// The splitting solves of the multiplier search (1 without a budget).
+    pub solves: usize,
 }
 
 /// The answer of [`solve`].
@@ -250,6 +255,8 @@ pub(crate) fn solve(
         polish_ms: 0.0,
         active_pairs: 0,
         held_patches: 0,
+        budget_multiplier: None,
+        solves: 1,
     };
     let mut last_gap = f64::INFINITY;
     for eps in EPS {
@@ -262,7 +269,11 @@ pub(crate) fn solve(
         report.dual_residual = admm.dual;
         report.rho = admm.rho;
         let t = Stopwatch::start();
-        let out = polish(&prob, &admm, red, gap_rel, &mut report, deadline);
+        let out = if schur_polishes(&prob, &admm) {
+            schur_polish(&prob, &admm, red, gap_rel, &mut report, deadline)
+        } else {
+            polish(&prob, &admm, red, gap_rel, &mut report, deadline)
+        };
         report.polish_ms += t.ms();
         match out? {
             Polished::Certified(x, gap) => {
@@ -760,6 +771,167 @@ fn polish(
             }
         }
         if !released {
+            break;
+        }
+    }
+    Ok(Polished::Short(best))
+}
+
+/// Whether the Schur polish takes the problem: no pairs (bounds, stuck patches), a
+/// positive-definite objective (an L2 budget's shifted operator), and more of the patches
+/// free than held at the ADMM's answer (the dense polish is the cheaper the other way).
+fn schur_polishes(prob: &Problem, s: &Admm) -> bool {
+    let definite = prob.op.eigenvalues().iter().all(|m| *m > 0.0);
+    let held = (0..prob.n())
+        .filter(|&i| prob.is_fixed(i) || prob.at_bound(i, &s.zb))
+        .count();
+    prob.pairs.is_empty() && definite && 2 * held < prob.n()
+}
+
+/// The polish of a bound-constrained problem with a positive-definite $P$ and few patches
+/// held, with no dense matrix: for the held set $H$ (values $v_H$) the optimum on its face
+/// is $x = -P^{-1}(q + E_H\lambda)$ with $S\lambda = -(v_H + (P^{-1}q)_H)$,
+/// $S = E_H^\top P^{-1}E_H$ (symmetric positive definite; $P^{-1}$ is diagonal in the
+/// eigenbasis, so each product with $S$ is two transforms), solved by conjugate gradients
+/// preconditioned with $\operatorname{diag}(P^{-1})$; $\lambda$ are the bounds' multipliers.
+/// Free patches past a bound join $H$, held ones whose multiplier has the wrong sign leave
+/// it, until the certificate of the module docs holds.
+fn schur_polish(
+    prob: &Problem,
+    s: &Admm,
+    red: &Reduction,
+    gap_rel: f64,
+    report: &mut SplittingReport,
+    deadline: Instant,
+) -> Result<Polished> {
+    let n = prob.n();
+    let op = prob.op;
+    let inv = |v: &[f64]| -> Vec<f64> {
+        let mut w = op.modes_of(v);
+        for (a, m) in w.iter_mut().zip(op.eigenvalues()) {
+            *a /= m;
+        }
+        op.patches_of(&w)
+    };
+    let diag = op.inverse_diagonal();
+    let pq = inv(&op.q);
+    let mut hold: Vec<Hold> = (0..n)
+        .map(|i| {
+            if prob.is_fixed(i) || s.zb[i] - prob.lo[i] < -s.yb[i] {
+                Hold::Lower
+            } else if prob.hi[i] - s.zb[i] < s.yb[i] {
+                Hold::Upper
+            } else {
+                Hold::Free
+            }
+        })
+        .collect();
+    let mut best = f64::INFINITY;
+    let mut lambda_prev: Vec<f64> = vec![0.0; n];
+    for _ in 0..MAX_ROUNDS {
+        if Instant::now() > deadline {
+            return Err(out_of_time(s.iterations, best));
+        }
+        report.polish_rounds += 1;
+        let held: Vec<usize> = (0..n).filter(|&i| hold[i] != Hold::Free).collect();
+        let value = |i: usize| match hold[i] {
+            Hold::Upper => prob.hi[i],
+            _ => prob.lo[i],
+        };
+        report.polish_unknowns = n - held.len();
+        // S lambda = rhs by preconditioned conjugate gradients, from the last multipliers
+        let rhs: Vec<f64> = held.iter().map(|&i| -(value(i) + pq[i])).collect();
+        let apply_s = |l: &[f64]| -> Vec<f64> {
+            let mut e = vec![0.0; n];
+            for (k, &i) in held.iter().enumerate() {
+                e[i] = l[k];
+            }
+            let w = inv(&e);
+            held.iter().map(|&i| w[i]).collect()
+        };
+        let mut lam: Vec<f64> = held.iter().map(|&i| lambda_prev[i]).collect();
+        if !held.is_empty() {
+            let sl = apply_s(&lam);
+            let mut r: Vec<f64> = rhs.iter().zip(&sl).map(|(b, a)| b - a).collect();
+            let mut z: Vec<f64> = r.iter().zip(&held).map(|(a, &i)| a / diag[i]).collect();
+            let mut d = z.clone();
+            let mut rz = dot(&r, &z);
+            let b_norm = rhs
+                .iter()
+                .map(|v| v * v)
+                .sum::<f64>()
+                .sqrt()
+                .max(f64::MIN_POSITIVE);
+            for _ in 0..(10 * held.len()).max(100) {
+                if r.iter().map(|v| v * v).sum::<f64>().sqrt() <= 1e-13 * b_norm {
+                    break;
+                }
+                let sd = apply_s(&d);
+                let alpha = rz / dot(&d, &sd);
+                if !alpha.is_finite() {
+                    break;
+                }
+                for k in 0..lam.len() {
+                    lam[k] += alpha * d[k];
+                    r[k] -= alpha * sd[k];
+                }
+                z = r.iter().zip(&held).map(|(a, &i)| a / diag[i]).collect();
+                let rz2 = dot(&r, &z);
+                let beta = rz2 / rz;
+                rz = rz2;
+                for k in 0..d.len() {
+                    d[k] = z[k] + beta * d[k];
+                }
+            }
+        }
+        let mut full = op.q.clone();
+        for (k, &i) in held.iter().enumerate() {
+            full[i] += lam[k];
+            lambda_prev[i] = lam[k];
+        }
+        let mut x: Vec<f64> = inv(&full).iter().map(|v| -v).collect();
+        for &i in &held {
+            x[i] = value(i);
+        }
+        let x: Vec<f64> = x
+            .iter()
+            .zip(prob.lo.iter().zip(&prob.hi))
+            .map(|(v, (l, h))| v.clamp(*l, *h))
+            .collect();
+        let (gap, _, g) = certificate(prob, &x, &[], red, &[]);
+        let f = op.objective(&x).max(0.0);
+        best = best.min(gap);
+        report.held_patches = (0..n)
+            .filter(|&i| !prob.is_fixed(i) && prob.at_bound(i, &x))
+            .count();
+        if gap <= gap_rel * f {
+            return Ok(Polished::Certified(x, gap));
+        }
+        // free patches that reached a bound join the held set; held ones pulled inward
+        // (the gradient points into the box) leave it
+        let mut changed = false;
+        for i in 0..n {
+            if prob.is_fixed(i) {
+                continue;
+            }
+            let next = match hold[i] {
+                Hold::Free if prob.at_bound(i, &x) => {
+                    if (x[i] - prob.lo[i]).abs() <= (x[i] - prob.hi[i]).abs() {
+                        Hold::Lower
+                    } else {
+                        Hold::Upper
+                    }
+                }
+                Hold::Lower if g[i] < 0.0 => Hold::Free,
+                Hold::Upper if g[i] > 0.0 => Hold::Free,
+                h => h,
+            };
+            if next != hold[i] {
+                hold[i] = next;
+                changed = true;
+            }
+        }
+        if !changed {
             break;
         }
     }

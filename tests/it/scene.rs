@@ -341,6 +341,55 @@ fn a_free_field_takes_the_splitting_route_and_agrees_with_the_dense_one() {
     assert!((e - 1e4).abs() <= 1e-9 * 1e4, "{e}");
 }
 
+/// An L2 budget (the Joule heating) on a field-limited device: the splitting route's
+/// multiplier search and the dense conic route reach the same optimum, the budget binds
+/// and holds in the per-patch fields.
+#[test]
+fn an_l2_budget_by_its_multiplier_agrees_with_the_dense_cone() {
+    let target = Target::from_image_path(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel.png"),
+        false,
+    )
+    .expect("image");
+    let p = 2e10;
+    let s = scene(
+        &format!(
+            "resolution = 20\nhardware = \"field\"\nzeta = -0.07\nfield_max = 1e4\nbudget_l2 = {p}"
+        ),
+        "image = \"bump\"\nheight = 1e-6",
+    );
+    let run = |route: eoshape::RouteChoice| {
+        design_scene_with(&s, &target, &BoundedSettings::default().route(route)).expect("design")
+    };
+    let (split, dense) = (
+        run(eoshape::RouteChoice::Splitting),
+        run(eoshape::RouteChoice::Dense),
+    );
+    assert_eq!(split.report.solver.route, eoshape::Route::Splitting);
+    assert_eq!(dense.report.solver.route, eoshape::Route::Conic);
+    let (a, b) = (split.report.solver.objective, dense.report.solver.objective);
+    assert!((a - b).abs() <= 1e-7 * a, "splitting {a}, dense {b}");
+    let spent: f64 = split.per_patch.iter().map(|e| e * e).sum();
+    assert!(
+        split.report.solver.active.budget_l2,
+        "{:?}",
+        split.report.solver
+    );
+    assert!(
+        spent <= p * (1.0 + 1e-9) && spent >= p * (1.0 - 1e-6),
+        "{spent} against {p}"
+    );
+    assert!(split
+        .per_patch
+        .iter()
+        .all(|e| e.abs() <= 1e4 * (1.0 + 1e-9)));
+    let sp = split.report.solver.splitting.as_ref().expect("its account");
+    assert!(
+        sp.solves > 1 && sp.budget_multiplier.is_some_and(|nu| nu > 0.0),
+        "{sp:?}"
+    );
+}
+
 #[test]
 #[expect(clippy::float_cmp, reason = "a dead patch is exactly zero, not small")]
 fn dead_patches_stay_at_zero() {
