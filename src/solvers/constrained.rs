@@ -1439,6 +1439,24 @@ mod tests {
         }
     }
 
+    /// The splitting route's answer to `c` (asked for by name, and it must be the one that
+    /// answers) and the plain clarabel problem's objective.
+    fn split_and_plain(op: &SpectralQuadratic, c: &Constraints) -> (Constrained, f64) {
+        let (lo, hi) = c.bounds();
+        let l = Limits::new(&op.grid, c, 1.0, "", lo, hi, &[], false).unwrap();
+        let got = solve(
+            op,
+            &l,
+            SolveOptions {
+                choice: RouteChoice::Splitting,
+                ..opts()
+            },
+        )
+        .unwrap();
+        assert_eq!(got.report.route, Route::Splitting, "{c:?}");
+        (got, plain(op, c).0)
+    }
+
     #[test]
     fn the_splitting_route_answers_the_plain_problem_and_its_gap_bounds_the_excess() {
         let base = Constraints::default();
@@ -1485,20 +1503,8 @@ mod tests {
         ];
         for (d, dimples, c) in cases {
             let op = operator(d, dimples);
-            let (lo, hi) = c.bounds();
-            let l = Limits::new(&op.grid, &c, 1.0, "", lo, hi, &[], false).unwrap();
-            let got = solve(
-                &op,
-                &l,
-                SolveOptions {
-                    choice: RouteChoice::Splitting,
-                    ..opts()
-                },
-            )
-            .unwrap();
-            let (f_plain, _) = plain(&op, &c);
+            let (got, f_plain) = split_and_plain(&op, &c);
             let f = got.report.objective;
-            assert_eq!(got.report.route, Route::Splitting, "{c:?}");
             assert!(
                 ((f - f_plain) / f_plain).abs() < 1e-7,
                 "{c:?}: ours {f:.12e} vs plain {f_plain:.12e}"
@@ -1570,20 +1576,8 @@ mod tests {
                 budget_l2: Some(share * spent),
                 ..c
             };
-            let (lo, hi) = c.bounds();
-            let l = Limits::new(&op.grid, &c, 1.0, "", lo, hi, &[], false).unwrap();
-            let got = solve(
-                &op,
-                &l,
-                SolveOptions {
-                    choice: RouteChoice::Splitting,
-                    ..opts()
-                },
-            )
-            .unwrap();
-            let (f_plain, _) = plain(&op, &c);
+            let (got, f_plain) = split_and_plain(&op, &c);
             let f = got.report.objective;
-            assert_eq!(got.report.route, Route::Splitting, "{c:?}");
             // never worse than clarabel's; within 1e-6 of it (clarabel stops just inside the
             // cone of the budget alone, whose P is singular along the gauge: 2e-7 above ours
             // there, with our gap certified at 2e-11; the other cases agree to 3e-10)

@@ -574,6 +574,22 @@ enum Hold {
     Upper,
 }
 
+/// The bounds the ADMM finds active (slack below multiplier, as OSQP); fixed patches at
+/// their one value.
+fn predicted_hold(prob: &Problem, s: &Admm) -> Vec<Hold> {
+    (0..prob.n())
+        .map(|i| {
+            if prob.is_fixed(i) || s.zb[i] - prob.lo[i] < -s.yb[i] {
+                Hold::Lower
+            } else if prob.hi[i] - s.zb[i] < s.yb[i] {
+                Hold::Upper
+            } else {
+                Hold::Free
+            }
+        })
+        .collect()
+}
+
 /// Polish rounds from the ADMM state (module docs). The working set starts at the ADMM's
 /// active set: held patches fix their components, active pairs join patches into
 /// components. Each round hands clarabel the problem in the free components alone, every
@@ -589,17 +605,7 @@ fn polish(
 ) -> Result<Polished> {
     let n = prob.n();
     let span = prob.span;
-    let mut hold: Vec<Hold> = (0..n)
-        .map(|i| {
-            if prob.is_fixed(i) || s.zb[i] - prob.lo[i] < -s.yb[i] {
-                Hold::Lower
-            } else if prob.hi[i] - s.zb[i] < s.yb[i] {
-                Hold::Upper
-            } else {
-                Hold::Free
-            }
-        })
-        .collect();
+    let mut hold = predicted_hold(prob, s);
     // pair activity: 0 inactive, +1 at +d, -1 at -d (ties always +1 with d = 0)
     let mut act: Vec<i8> = prob
         .pairs
@@ -815,17 +821,7 @@ fn schur_polish(
     };
     let diag = op.inverse_diagonal();
     let pq = inv(&op.q);
-    let mut hold: Vec<Hold> = (0..n)
-        .map(|i| {
-            if prob.is_fixed(i) || s.zb[i] - prob.lo[i] < -s.yb[i] {
-                Hold::Lower
-            } else if prob.hi[i] - s.zb[i] < s.yb[i] {
-                Hold::Upper
-            } else {
-                Hold::Free
-            }
-        })
-        .collect();
+    let mut hold = predicted_hold(prob, s);
     let mut best = f64::INFINITY;
     let mut lambda_prev: Vec<f64> = vec![0.0; n];
     for _ in 0..MAX_ROUNDS {
