@@ -114,6 +114,17 @@ impl SpectralQuadratic {
         synthesise(&self.grid, &v)
     }
 
+    /// $P^{-1}x$ in the eigenbasis, $U^\top\operatorname{diag}(1/\mu)Ux$: two transforms.
+    /// Every eigenvalue must be positive (a shifted operator); the gauge class of an
+    /// unshifted one gives infinities.
+    pub fn apply_inverse(&self, x: &[f64]) -> Vec<f64> {
+        let mut w = self.modes_of(x);
+        for (a, m) in w.iter_mut().zip(&self.mu) {
+            *a /= m;
+        }
+        self.patches_of(&w)
+    }
+
     /// $g = Px + q$, the gradient of $E$ at $x$.
     pub fn gradient(&self, x: &[f64]) -> Vec<f64> {
         let mut g = self.apply(x);
@@ -332,6 +343,11 @@ mod tests {
                     let d = if i == j { 2.0 * nu } else { 0.0 };
                     assert!((ts.entry(i, j) - t.entry(i, j) - d).abs() <= 1e-12);
                 }
+            }
+            // its inverse undoes its product
+            let back = sh.apply_inverse(&sx);
+            for i in 0..n {
+                assert!((back[i] - x[i]).abs() <= 1e-10 * (1.0 + x[i].abs()), "{i}");
             }
             // the diagonal of its inverse, against the dense inverse
             let dense = sh.dense();

@@ -269,10 +269,11 @@ pub(crate) fn solve(
         report.dual_residual = admm.dual;
         report.rho = admm.rho;
         let t = Stopwatch::start();
-        let out = if schur_polishes(&prob, &admm) {
-            schur_polish(&prob, &admm, red, gap_rel, &mut report, deadline)
+        let hold = predicted_hold(&prob, &admm);
+        let out = if schur_polishes(&prob, &hold) {
+            schur_polish(&prob, &admm, hold, red, gap_rel, &mut report, deadline)
         } else {
-            polish(&prob, &admm, red, gap_rel, &mut report, deadline)
+            polish(&prob, &admm, hold, red, gap_rel, &mut report, deadline)
         };
         report.polish_ms += t.ms();
         match out? {
@@ -598,6 +599,7 @@ fn predicted_hold(prob: &Problem, s: &Admm) -> Vec<Hold> {
 fn polish(
     prob: &Problem,
     s: &Admm,
+    mut hold: Vec<Hold>,
     red: &Reduction,
     gap_rel: f64,
     report: &mut SplittingReport,
@@ -605,7 +607,6 @@ fn polish(
 ) -> Result<Polished> {
     let n = prob.n();
     let span = prob.span;
-    let mut hold = predicted_hold(prob, s);
     // pair activity: 0 inactive, +1 at +d, -1 at -d (ties always +1 with d = 0)
     let mut act: Vec<i8> = prob
         .pairs
@@ -785,12 +786,11 @@ fn polish(
 
 /// Whether the Schur polish takes the problem: no pairs (bounds, stuck patches), a
 /// positive-definite objective (an L2 budget's shifted operator), and more of the patches
-/// free than held at the ADMM's answer (the dense polish is the cheaper the other way).
-fn schur_polishes(prob: &Problem, s: &Admm) -> bool {
+/// free than held in the ADMM's prediction `hold` (the dense polish is the cheaper the
+/// other way).
+fn schur_polishes(prob: &Problem, hold: &[Hold]) -> bool {
     let definite = prob.op.eigenvalues().iter().all(|m| *m > 0.0);
-    let held = (0..prob.n())
-        .filter(|&i| prob.is_fixed(i) || prob.at_bound(i, &s.zb))
-        .count();
+    let held = hold.iter().filter(|h| **h != Hold::Free).count();
     prob.pairs.is_empty() && definite && 2 * held < prob.n()
 }
 
@@ -805,6 +805,7 @@ fn schur_polishes(prob: &Problem, s: &Admm) -> bool {
 fn schur_polish(
     prob: &Problem,
     s: &Admm,
+    mut hold: Vec<Hold>,
     red: &Reduction,
     gap_rel: f64,
     report: &mut SplittingReport,
@@ -812,16 +813,8 @@ fn schur_polish(
 ) -> Result<Polished> {
     let n = prob.n();
     let op = prob.op;
-    let inv = |v: &[f64]| -> Vec<f64> {
-        let mut w = op.modes_of(v);
-        for (a, m) in w.iter_mut().zip(op.eigenvalues()) {
-            *a /= m;
-        }
-        op.patches_of(&w)
-    };
     let diag = op.inverse_diagonal();
-    let pq = inv(&op.q);
-    let mut hold = predicted_hold(prob, s);
+    let pq = op.apply_inverse(&op.q);
     let mut best = f64::INFINITY;
     let mut lambda_prev: Vec<f64> = vec![0.0; n];
     for _ in 0..MAX_ROUNDS {
@@ -842,7 +835,7 @@ fn schur_polish(
             for (k, &i) in held.iter().enumerate() {
                 e[i] = l[k];
             }
-            let w = inv(&e);
+            let w = op.apply_inverse(&e);
             held.iter().map(|&i| w[i]).collect()
         };
         let mut lam: Vec<f64> = held.iter().map(|&i| lambda_prev[i]).collect();
@@ -885,7 +878,7 @@ fn schur_polish(
             full[i] += lam[k];
             lambda_prev[i] = lam[k];
         }
-        let mut x: Vec<f64> = inv(&full).iter().map(|v| -v).collect();
+        let mut x: Vec<f64> = op.apply_inverse(&full).iter().map(|v| -v).collect();
         for &i in &held {
             x[i] = value(i);
         }
