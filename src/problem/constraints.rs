@@ -500,6 +500,15 @@ impl Reduction {
             .collect()
     }
 
+    /// The unknowns nearest to patch values `x` in least squares: each group's mean (the
+    /// inverse of [`Reduction::expand`] on values it can give).
+    pub fn restrict(&self, x: &[f64]) -> Vec<f64> {
+        self.groups
+            .iter()
+            .map(|g| g.iter().map(|&i| x[i]).sum::<f64>() / g.len().max(1) as f64)
+            .collect()
+    }
+
     /// Number of stuck patches.
     pub fn stuck(&self) -> usize {
         self.unknown.iter().filter(|k| k.is_none()).count()

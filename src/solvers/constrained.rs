@@ -378,7 +378,8 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
         "the constrained design",
     )?;
     // the unconstrained optimum bounds every constrained objective from below
-    let floor = op.objective(&op.minimiser()?).max(0.0);
+    let minimiser = op.minimiser()?;
+    let floor = op.objective(&minimiser).max(0.0);
     let p = op.dense();
     let sys = reduce(p, &op.linear(), &red, limits.homogeneous);
     let simple_cone = !limits.homogeneous || red.constant.iter().all(|c| *c == 0.0);
@@ -400,6 +401,7 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
                 hi: limits.hi,
             }
         };
+        let start = red.restrict(&minimiser);
         let qp = Qp {
             p: &sys.p,
             q: &sys.q,
@@ -407,6 +409,7 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
             bounds,
             gap_rel: opts.gap_rel,
             floor,
+            start: Some(&start),
         };
         let s = solve_bounded(&qp, true)?;
         let status = QpStatus::from_clarabel(s.status)?;

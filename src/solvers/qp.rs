@@ -113,6 +113,9 @@ pub(crate) struct Qp<'a> {
     /// A lower bound on the optimum (the unconstrained objective): clarabel's absolute
     /// gap tolerance is $\varepsilon$ times it, as its objective omits the constant.
     pub floor: f64,
+    /// Where the predictor starts (projected onto the bounds), e.g. the unconstrained
+    /// minimiser; `None` starts every patch at the bound $-q$ points to.
+    pub start: Option<&'a [f64]>,
 }
 
 /// Solves `qp`: by the active-set reduction (module docs) or, with `active_set` false, as
@@ -124,7 +127,7 @@ pub(crate) fn solve_bounded(qp: &Qp, active_set: bool) -> Result<QpSolution> {
     }
     let (lo, hi) = qp.bounds.lo_hi();
     let clock = Stopwatch::start();
-    let proposal = predict(qp.p, qp.q, lo, hi);
+    let proposal = predict(qp.p, qp.q, lo, hi, qp.start);
     let mut hold = proposal.hold;
     let predicted = Predicted {
         steps: proposal.steps,
@@ -462,6 +465,7 @@ mod tests {
             bounds,
             gap_rel: 1e-8,
             floor: 0.0,
+            start: None,
         }
     }
 
@@ -518,6 +522,52 @@ mod tests {
         let qp = with_bounds(&p, &q, c, Bounds::Box { lo: -1.0, hi: 1.0 });
         let (fast, _) = agrees_with_full_qp(&qp);
         assert!(!fast.active_set.full_qp, "{:?}", fast.active_set);
+    }
+
+    #[test]
+    fn a_started_predictor_reaches_the_same_optimum() {
+        let (p, q, c) = least_squares(60, 50, 3, 40.0);
+        let minus_q: Vec<f64> = q.iter().map(|v| -v).collect();
+        let minimiser = crate::solvers::solve::solve_eig_threshold(&p, &minus_q)
+            .unwrap()
+            .x;
+        // seeded starts: inside, outside and at the bounds
+        let mut s = 0x2545_f491_4f6c_dd1d_u64;
+        let random: Vec<f64> = (0..q.len())
+            .map(|_| {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                4.0 * ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5)
+            })
+            .collect();
+        let plain = solve_bounded(
+            &with_bounds(&p, &q, c, Bounds::Box { lo: -1.0, hi: 1.0 }),
+            true,
+        )
+        .unwrap();
+        for start in [
+            &minimiser,
+            &random,
+            &vec![0.0; q.len()],
+            &vec![-1.0; q.len()],
+        ] {
+            for bounds in [
+                Bounds::Box { lo: -1.0, hi: 1.0 },
+                Bounds::Box { lo: -0.2, hi: 1.5 },
+                Bounds::Cone { lo: -1.0, hi: 0.5 },
+            ] {
+                let mut qp = with_bounds(&p, &q, c, bounds);
+                qp.start = Some(start);
+                agrees_with_full_qp(&qp);
+            }
+        }
+        // and the same optimum as the predictor started from the signs of q
+        let mut qp = with_bounds(&p, &q, c, Bounds::Box { lo: -1.0, hi: 1.0 });
+        qp.start = Some(&minimiser);
+        let started = solve_bounded(&qp, true).unwrap();
+        let (a, b) = (objective(&qp, &started.x), objective(&qp, &plain.x));
+        assert!(((a - b) / b).abs() < 1e-7, "{a} vs {b}");
     }
 
     #[test]

@@ -1169,6 +1169,7 @@ fn solve_reduced(prob: &Problem, r: &ReducedQp) -> Result<(Vec<f64>, Vec<f64>)> 
             bounds: crate::solvers::qp::Bounds::Box { lo: lo0, hi: hi0 },
             gap_rel: 1e-12,
             floor: sc * prob.floor,
+            start: None,
         };
         let sol = crate::solvers::qp::solve_bounded(&qp, true)?;
         crate::solvers::constrained::QpStatus::from_clarabel(sol.status)?;
