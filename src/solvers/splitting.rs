@@ -26,7 +26,11 @@
 //! ($x = x_0 + Bu$, the Hessian $B^\top PB$ from the entries of
 //! [`crate::problem::operator::GramTable`]) with every bound and pair that touches them as an
 //! inequality; the active set of its answer is then solved exactly,
-//! $B^\top PBu = -B^\top(Px_0 + q)$, an interior point being only near its face.
+//! $B^\top PBu = -B^\top(Px_0 + q)$, an interior point being only near its face. Where
+//! clarabel's solve is estimated to cost more than the ADMM has so far (both by the cost
+//! model of [`crate::resources::cost`], not by clocks), the polish waits
+//! for the next, tighter ADMM, whose working set is nearer the answer (the last accuracy
+//! always polishes): a ski-rental rule, losing at most that time either way.
 //!
 //! **Certificate.** For any pair multipliers $y$ and feasible $x'$, by convexity and
 //! $y^\top Dx'\le\delta\\|y\\|\_1$,
@@ -82,6 +86,9 @@ pub struct SplittingReport {
     pub admm_ms: f64,
     /// Polish rounds (all accuracies).
     pub polish_rounds: usize,
+    /// ADMM accuracies whose dense polish was left to a tighter ADMM: its clarabel solve
+    /// was estimated to cost more than the ADMM had so far (module docs, **Polish**).
+    pub polish_deferred: usize,
     /// Free components of the last polish (the dense solve's size).
     pub polish_unknowns: usize,
     /// Time in the polish (ms).
@@ -251,6 +258,7 @@ pub(crate) fn solve(
         rho: 0.0,
         admm_ms: 0.0,
         polish_rounds: 0,
+        polish_deferred: 0,
         polish_unknowns: 0,
         polish_ms: 0.0,
         active_pairs: 0,
@@ -270,10 +278,27 @@ pub(crate) fn solve(
         report.rho = admm.rho;
         let t = Stopwatch::start();
         let hold = predicted_hold(&prob, &admm);
+        // a dense polish from a rough prediction may cost more than a tighter ADMM: past
+        // what the ADMM has cost so far, it waits for the next accuracy (the last always
+        // polishes), which bounds the time lost either way by that cost. Both are the
+        // cost model's (two transforms per ADMM and CG iteration), not clocks, so that
+        // the route taken does not depend on the machine's load
+        let allowance = (eps > EPS[EPS.len() - 1]).then(|| {
+            crate::resources::cost::transforms(n as f64, 2.0 * (admm.iterations + admm.cg) as f64)
+        });
         let out = if schur_polishes(&prob, &hold) {
             schur_polish(&prob, &admm, hold, red, gap_rel, &mut report, deadline)
         } else {
-            polish(&prob, &admm, hold, red, gap_rel, &mut report, deadline)
+            polish(
+                &prob,
+                &admm,
+                hold,
+                red,
+                gap_rel,
+                allowance,
+                &mut report,
+                deadline,
+            )
         };
         report.polish_ms += t.ms();
         match out? {
@@ -281,6 +306,7 @@ pub(crate) fn solve(
                 return Ok(Split { x, gap, report });
             }
             Polished::Short(gap) => last_gap = last_gap.min(gap),
+            Polished::Deferred => report.polish_deferred += 1,
         }
     }
     Err(Error::StoppedShort(format!(
@@ -484,6 +510,8 @@ enum Polished {
     Certified(Vec<f64>, f64),
     /// Not certified: the smallest gap reached.
     Short(f64),
+    /// Not tried: the dense solve would cost more than the allowance.
+    Deferred,
 }
 
 /// Union-find with offsets: $x_i = x_{\text{root}} + o_i$, roots possibly fixed.
@@ -596,12 +624,14 @@ fn predicted_hold(prob: &Problem, s: &Admm) -> Vec<Hold> {
 /// components. Each round hands clarabel the problem in the free components alone, every
 /// bound and pair that touches them an inequality; the certificate then either holds or
 /// names the held patches and active pairs that leave the working set.
+#[allow(clippy::too_many_arguments)]
 fn polish(
     prob: &Problem,
     s: &Admm,
     mut hold: Vec<Hold>,
     red: &Reduction,
     gap_rel: f64,
+    allowance: Option<f64>,
     report: &mut SplittingReport,
     deadline: Instant,
 ) -> Result<Polished> {
@@ -629,15 +659,15 @@ fn polish(
     }
     let feas = 1e-9 * span;
     let mut best = f64::INFINITY;
-    for _ in 0..MAX_ROUNDS {
+    for round in 0..MAX_ROUNDS {
         if Instant::now() > deadline {
             return Err(out_of_time(s.iterations, best));
         }
-        report.polish_rounds += 1;
         let (mut comp, edges) = working(prob, &mut hold, &mut act, 1e-12 * span);
         let red_qp = match reduced(prob, &mut comp, feas) {
             Ok(r) => r,
             Err(bad) => {
+                report.polish_rounds += 1;
                 // the working set forces these patches out of their limits: what holds
                 // them goes
                 for i in bad {
@@ -653,6 +683,13 @@ fn polish(
                 continue;
             }
         };
+        if round == 0
+            && allowance
+                .is_some_and(|a| crate::resources::cost::dense_qp(red_qp.columns as f64) > a)
+        {
+            return Ok(Polished::Deferred);
+        }
+        report.polish_rounds += 1;
         report.polish_unknowns = red_qp.columns;
         let (x_ip, y_rows) = solve_reduced(prob, &red_qp)?;
         // the active set clarabel found, solved exactly (an interior point is only near it)
