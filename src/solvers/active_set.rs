@@ -13,8 +13,7 @@
 //! $g \leftarrow g + P_{:i}\\,\delta x_i$. The result is only a proposal: clarabel solves
 //! the QP over the proposed free set and a certificate on the full problem decides.
 
-use faer::linalg::solvers::Solve;
-use faer::{Mat, Side};
+use faer::{Mat, Par};
 
 use crate::solvers::solve::matvec;
 
@@ -39,7 +38,8 @@ pub(crate) struct Proposal {
 
 /// The predictor (module docs). The free set is capped at a quarter of the patches and the
 /// work at half a dense factorisation of $P$ ($n^3/6$ flops; one interior-point iteration
-/// of the full QP costs more than a factorisation).
+/// of the full QP costs more than a factorisation). $P_{FF} = LL^\top$ is kept as the
+/// free set changes ([`Factor`]): $O(|F|^2)$ per step, not a factorisation.
 pub(crate) fn predict(
     p: &Mat<f64>,
     q: &[f64],
@@ -107,6 +107,7 @@ pub(crate) fn predict(
     let mut j = usize::MAX;
     // x moved since g was last brought up to date, by patch
     let mut moved: Vec<(usize, f64)> = Vec::new();
+    let mut factor = Factor::new(nf_cap + 1);
     loop {
         // Newton steps on the free set until one lands inside the bounds. Only g_F is
         // needed here, and it is known: after a step of alpha d with P_FF d = -g_F it is
@@ -115,7 +116,7 @@ pub(crate) fn predict(
         while !free.is_empty() {
             let nf = free.len();
             steps += 1;
-            work += (nf * nf * nf) as f64 / 3.0 + (2 * n * nf) as f64;
+            work += (nf * nf) as f64 + (2 * n * nf) as f64;
             if work > budget {
                 return Proposal {
                     hold,
@@ -123,19 +124,21 @@ pub(crate) fn predict(
                     abandoned: true,
                 };
             }
-            let pff = Mat::from_fn(nf, nf, |a, b| p[(free[a], free[b])]);
-            let rhs = Mat::from_fn(nf, 1, |a, _| -gf[a]);
-            let Ok(llt) = pff.llt(Side::Lower) else {
-                return Proposal {
-                    hold,
-                    steps,
-                    abandoned: false,
-                };
-            };
-            let d = llt.solve(&rhs);
+            // P_FF, factored as the free set grew and shrank
+            while factor.size < nf {
+                if !factor.push(p, &free) {
+                    return Proposal {
+                        hold,
+                        steps,
+                        abandoned: false,
+                    };
+                }
+            }
+            let mut d: Vec<f64> = gf.iter().map(|v| -v).collect();
+            factor.solve(&mut d);
             let (mut alpha, mut block) = (1.0, None);
             for (a, &i) in free.iter().enumerate() {
-                let di = d[(a, 0)];
+                let di = d[a];
                 let room = if di > 0.0 {
                     (hi - x[i]) / di
                 } else if di < 0.0 {
@@ -157,7 +160,7 @@ pub(crate) fn predict(
                 };
             }
             for (a, &i) in free.iter().enumerate() {
-                let v = x[i] + alpha * d[(a, 0)];
+                let v = x[i] + alpha * d[a];
                 moved.push((i, v - x[i]));
                 x[i] = v;
             }
@@ -165,13 +168,14 @@ pub(crate) fn predict(
                 *v *= 1.0 - alpha;
             }
             let Some(a) = block else { break };
-            let (h, v) = if d[(a, 0)] > 0.0 {
+            let (h, v) = if d[a] > 0.0 {
                 (Hold::Hi, hi)
             } else {
                 (Hold::Lo, lo)
             };
-            let i = free.swap_remove(a);
-            gf.swap_remove(a);
+            let i = free.remove(a);
+            gf.remove(a);
+            factor.remove(a);
             moved.push((i, v - x[i]));
             x[i] = v;
             hold[i] = h;
@@ -234,4 +238,179 @@ fn update_gradient(p: &Mat<f64>, g: &mut [f64], moved: &mut Vec<(usize, f64)>) {
         }
     }
     moved.clear();
+}
+
+/// The Cholesky factor $L$ of $P_{FF}$ in the order of the free list, kept through
+/// appends (a new last row, $L y = P_{Fj}$, $l_{jj} = (P_{jj} - y^\top y)^{1/2}$) and
+/// removals (the rows below the removed one move up and their trailing block takes the
+/// rank-one update $L_{33}L_{33}^\top + l_{32}l_{32}^\top$), each $O(|F|^2)$.
+struct Factor {
+    l: Mat<f64>,
+    size: usize,
+}
+
+impl Factor {
+    fn new(capacity: usize) -> Factor {
+        Factor {
+            l: Mat::zeros(capacity, capacity),
+            size: 0,
+        }
+    }
+
+    /// Appends `free[size]` (the free list's next patch); false when $P_{FF}$ would not be
+    /// positive definite.
+    fn push(&mut self, p: &Mat<f64>, free: &[usize]) -> bool {
+        let k = self.size;
+        if k >= self.l.nrows() {
+            return false;
+        }
+        let j = free[k];
+        let mut y: Vec<f64> = free[..k].iter().map(|&i| p[(i, j)]).collect();
+        if k > 0 {
+            faer::linalg::triangular_solve::solve_lower_triangular_in_place(
+                self.l.as_ref().submatrix(0, 0, k, k),
+                faer::MatMut::from_column_major_slice_mut(&mut y, k, 1),
+                Par::Seq,
+            );
+        }
+        let pjj = p[(j, j)];
+        let d2 = pjj - y.iter().map(|v| v * v).sum::<f64>();
+        if d2.is_nan() || d2 <= 1e-14 * pjj.abs() {
+            return false;
+        }
+        for (a, v) in y.iter().enumerate() {
+            self.l[(k, a)] = *v;
+        }
+        self.l[(k, k)] = d2.sqrt();
+        self.size += 1;
+        true
+    }
+
+    /// Removes the factor's row and column `a`.
+    fn remove(&mut self, a: usize) {
+        let k = self.size;
+        let mut w: Vec<f64> = (a + 1..k).map(|r| self.l[(r, a)]).collect();
+        for r in a + 1..k {
+            for c in 0..a {
+                self.l[(r - 1, c)] = self.l[(r, c)];
+            }
+            for c in a + 1..=r {
+                self.l[(r - 1, c - 1)] = self.l[(r, c)];
+            }
+        }
+        for c in 0..k {
+            self.l[(k - 1, c)] = 0.0;
+        }
+        let t = k - 1 - a;
+        if t > 0 {
+            let mut alpha = faer::Col::<f64>::ones(1);
+            let updated = faer::linalg::cholesky::llt::update::rank_r_update_clobber(
+                self.l.as_mut().submatrix_mut(a, a, t, t),
+                faer::MatMut::from_column_major_slice_mut(&mut w, t, 1),
+                alpha.as_diagonal_mut(),
+            );
+            // a positive update of a positive-definite factor cannot fail; if it did, the
+            // factor is rebuilt from the next push on
+            if updated.is_err() {
+                self.size = 0;
+                return;
+            }
+        }
+        self.size = k - 1;
+    }
+
+    /// $x \leftarrow (LL^\top)^{-1}x$.
+    fn solve(&self, x: &mut [f64]) {
+        let k = self.size;
+        let l = self.l.as_ref().submatrix(0, 0, k, k);
+        faer::linalg::triangular_solve::solve_lower_triangular_in_place(
+            l,
+            faer::MatMut::from_column_major_slice_mut(x, k, 1),
+            Par::Seq,
+        );
+        faer::linalg::triangular_solve::solve_upper_triangular_in_place(
+            l.transpose(),
+            faer::MatMut::from_column_major_slice_mut(x, k, 1),
+            Par::Seq,
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Appends and removals in any order keep $LL^\top = P_{FF}$ (to rounding), against
+    /// the product of the kept factor on a seeded positive-definite matrix.
+    #[test]
+    fn the_factor_follows_the_free_set_through_appends_and_removals() {
+        let n = 12;
+        let mut s = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut rnd = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let r = Mat::from_fn(n + 3, n, |_, _| rnd());
+        let p = r.transpose() * &r;
+        let mut free: Vec<usize> = Vec::new();
+        let mut f = Factor::new(n);
+        // (patch to append) or (position to remove)
+        let script: [(bool, usize); 14] = [
+            (true, 3),
+            (true, 7),
+            (true, 0),
+            (false, 1),
+            (true, 11),
+            (true, 5),
+            (false, 0),
+            (true, 2),
+            (true, 9),
+            (false, 3),
+            (false, 3),
+            (true, 4),
+            (true, 8),
+            (false, 0),
+        ];
+        for (append, v) in script {
+            if append {
+                free.push(v);
+                assert!(f.push(&p, &free));
+            } else {
+                free.remove(v);
+                f.remove(v);
+            }
+            assert_eq!(f.size, free.len());
+            let k = free.len();
+            for a in 0..k {
+                for b in 0..k {
+                    let llt: f64 = (0..k).map(|c| f.l[(a, c)] * f.l[(b, c)]).sum();
+                    let want = p[(free[a], free[b])];
+                    assert!(
+                        (llt - want).abs() <= 1e-12 * (1.0 + want.abs()),
+                        "{free:?} ({a},{b})"
+                    );
+                }
+            }
+            // and it solves P_FF x = b
+            let b: Vec<f64> = (0..k).map(|a| a as f64 - 1.5).collect();
+            let mut x = b.clone();
+            f.solve(&mut x);
+            for a in 0..k {
+                let px: f64 = (0..k).map(|c| p[(free[a], free[c])] * x[c]).sum();
+                assert!((px - b[a]).abs() <= 1e-9 * (1.0 + b[a].abs()));
+            }
+        }
+        // a patch whose column repeats another's is refused, not factored
+        let mut q = p.clone();
+        for i in 0..n {
+            q[(i, 1)] = q[(i, 0)];
+            q[(1, i)] = q[(0, i)];
+        }
+        q[(1, 1)] = q[(0, 0)];
+        let mut g = Factor::new(n);
+        assert!(g.push(&q, &[0]));
+        assert!(!g.push(&q, &[0, 1]));
+    }
 }
