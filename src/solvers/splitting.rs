@@ -62,6 +62,10 @@ use crate::problem::operator::SpectralQuadratic;
 const MAX_ADMM: usize = 20_000;
 /// Polish rounds per ADMM accuracy.
 const MAX_ROUNDS: usize = 150;
+/// Polish rounds without the best gap halving after which the dense polish leaves this
+/// ADMM accuracy for the next, where there is one (its working sets cycle rather than
+/// converge).
+const STALL_ROUNDS: usize = 10;
 /// ADMM tolerances tried in turn (relative, on the scaled problem): the polish tries after
 /// each, and a tighter ADMM predicts a better active set.
 const EPS: [f64; 4] = [1e-3, 1e-4, 1e-5, 1e-6];
@@ -659,6 +663,7 @@ fn polish(
     }
     let feas = 1e-9 * span;
     let mut best = f64::INFINITY;
+    let mut last_halving = 0;
     for round in 0..MAX_ROUNDS {
         if Instant::now() > deadline {
             return Err(out_of_time(s.iterations, best));
@@ -756,7 +761,14 @@ fn polish(
                 None => (gap, items),
             }
         };
+        if gap <= 0.5 * best {
+            last_halving = round;
+        }
         best = best.min(gap);
+        // (a tighter ADMM follows where there is an allowance)
+        if allowance.is_some() && round >= last_halving + STALL_ROUNDS && gap > gap_rel * f {
+            return Ok(Polished::Short(best));
+        }
         report.active_pairs = prob
             .pairs
             .iter()
