@@ -289,6 +289,11 @@ impl Factor {
     /// Removes the factor's row and column `a`.
     fn remove(&mut self, a: usize) {
         let k = self.size;
+        if a >= k {
+            // not in the factor (one being rebuilt): the next pushes rebuild it
+            self.size = 0;
+            return;
+        }
         let mut w: Vec<f64> = (a + 1..k).map(|r| self.l[(r, a)]).collect();
         for r in a + 1..k {
             for c in 0..a {

@@ -30,7 +30,9 @@
 //! clarabel's solve is estimated to cost more than the ADMM has so far (both by the cost
 //! model of [`crate::resources::cost`], not by clocks), the polish waits
 //! for the next, tighter ADMM, whose working set is nearer the answer (the last accuracy
-//! always polishes): a ski-rental rule, losing at most that time either way.
+//! always polishes): a ski-rental rule, losing at most that time either way. Likewise,
+//! after ten rounds without the gap halving (working sets that cycle) the polish leaves
+//! for the next ADMM where one follows.
 //!
 //! **Certificate.** For any pair multipliers $y$ and feasible $x'$, by convexity and
 //! $y^\top Dx'\le\delta\\|y\\|\_1$,
