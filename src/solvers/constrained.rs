@@ -1492,17 +1492,7 @@ mod tests {
                     ..base.clone()
                 },
             ),
-            (
-                8,
-                true,
-                Constraints {
-                    neighbour_max: Some(0.8),
-                    amplitude_max: Some(3.0),
-                    stuck: vec![(4, 4, 0.3), (0, 7, -1.0)],
-                    tied: vec![vec![[0, 0], [7, 7]], vec![[2, 2], [2, 3], [5, 1]]],
-                    ..base.clone()
-                },
-            ),
+            (8, true, stuck_and_tied(&base)),
         ];
         for (d, dimples, c) in cases {
             let op = operator(d, dimples);
@@ -1526,6 +1516,18 @@ mod tests {
         }
     }
 
+    /// The D = 8 case the splitting tests share: a neighbour limit and a box with stuck
+    /// patches and two tied groups.
+    fn stuck_and_tied(base: &Constraints) -> Constraints {
+        Constraints {
+            neighbour_max: Some(0.8),
+            amplitude_max: Some(3.0),
+            stuck: vec![(4, 4, 0.3), (0, 7, -1.0)],
+            tied: vec![vec![[0, 0], [7, 7]], vec![[2, 2], [2, 3], [5, 1]]],
+            ..base.clone()
+        }
+    }
+
     /// An L2 budget by the multiplier search: a budget alone (the box it implies), with a
     /// box and neighbour limits, with stuck and tied patches, and slack (no search): each
     /// against the plain clarabel problem with the cone, to 1e-7, every constraint met.
@@ -1544,18 +1546,7 @@ mod tests {
                 },
                 0.5,
             ),
-            (
-                8,
-                true,
-                Constraints {
-                    neighbour_max: Some(0.8),
-                    amplitude_max: Some(3.0),
-                    stuck: vec![(4, 4, 0.3), (0, 7, -1.0)],
-                    tied: vec![vec![[0, 0], [7, 7]], vec![[2, 2], [2, 3], [5, 1]]],
-                    ..base.clone()
-                },
-                0.6,
-            ),
+            (8, true, stuck_and_tied(&base), 0.6),
             (
                 6,
                 true,

@@ -21,6 +21,12 @@ pub fn repo_path(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(rel)
 }
 
+/// The shipped step-channel target image.
+pub fn step_channel() -> eoshape::Target {
+    eoshape::Target::from_image_path(&repo_path("targets/step-channel.png"), false)
+        .expect("shipped target")
+}
+
 /// Relative difference |a - b| / |b|.
 pub fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()

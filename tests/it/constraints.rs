@@ -165,8 +165,7 @@ fn a_scene_takes_neighbour_limits_budgets_and_stuck_patches_in_its_units() {
         .replace("resolution_note = 0\n", "")
         .replace("resolution = 28", "resolution = 12");
     let scene = eoshape::Scene::from_toml(&text, &path).expect("scene with limits");
-    let target = eoshape::Target::from_image_path(&repo_path("targets/step-channel.png"), false)
-        .expect("image");
+    let target = crate::common::step_channel();
     let d = eoshape::design_scene(&scene, &target).expect("design");
     let r = &d.report;
     assert_eq!(r.solver.route, eoshape::Route::Conic);
@@ -294,8 +293,7 @@ fn a_scene_weight_of_ones_is_the_unweighted_scene_and_a_mask_is_reported() {
         .expect("scene")
         .replace("resolution = 28", "resolution = 10");
     let with = |w: &str| text.replace("height = 1e-6", &format!("height = 1e-6\nweight = \"{w}\""));
-    let target = eoshape::Target::from_image_path(&repo_path("targets/step-channel.png"), false)
-        .expect("image");
+    let target = crate::common::step_channel();
     let path = dir.join("scene.toml");
     let plain = eoshape::Scene::from_toml(&text, &path).expect("scene");
     let ones = eoshape::Scene::from_toml(&with("ones.pgm"), &path).expect("scene");

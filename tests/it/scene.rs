@@ -313,11 +313,7 @@ fn zeta_hardware_with_free_field_keeps_both_bounds() {
 /// agrees with the dense route, whose QP keeps the field as an unknown only when it must.
 #[test]
 fn a_free_field_takes_the_splitting_route_and_agrees_with_the_dense_one() {
-    let target = Target::from_image_path(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel.png"),
-        false,
-    )
-    .expect("image");
+    let target = crate::common::step_channel();
     let s = scene(
         "resolution = 16\nhardware = \"zeta\"\nzeta_min = -0.1\nzeta_max = 0.05\nfield_max = 1e4\nneighbour_max = 0.02",
         "image = \"bump\"\nheight = 1e-6",
@@ -346,11 +342,7 @@ fn a_free_field_takes_the_splitting_route_and_agrees_with_the_dense_one() {
 /// and holds in the per-patch fields.
 #[test]
 fn an_l2_budget_by_its_multiplier_agrees_with_the_dense_cone() {
-    let target = Target::from_image_path(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel.png"),
-        false,
-    )
-    .expect("image");
+    let target = crate::common::step_channel();
     let p = 2e10;
     let s = scene(
         &format!(
