@@ -200,9 +200,10 @@ impl SceneDesign {
 /// those held; the Frank–Wolfe gap
 /// $G = g^\top x - \min_{y\ \text{admissible}} g^\top y \ge f(x) - f^\*$, $g = Px + q$, of
 /// the full problem certifies the answer, and while $G >$ `gap_rel`$\\,f$ the held patches
-/// that contribute to $G$ are freed and clarabel solves again. When the predictor would
-/// free more than a quarter of the patches or spend more than half a dense factorisation
-/// of $P$ (loose bounds), when the rounds would free more than half, or after six rounds,
+/// that contribute to $G$ are freed and clarabel solves again; a predictor that ends with
+/// every multiplier of the right sign and a certified point needs no clarabel solve at
+/// all. When the predictor would spend more than the full QP's work (very loose bounds),
+/// when the rounds would free more than half, or after six rounds,
 /// clarabel gets the full QP. The answer is the same optimum either way; the report's
 /// `solver.active_set` says which route ran.
 #[derive(Clone, Debug, Serialize)]
@@ -458,6 +459,11 @@ pub fn design_scene_with(
     };
     if sol.report.status == QpStatus::AlmostSolved {
         warnings.push("the QP was solved only to clarabel's reduced tolerances".into());
+    }
+    if let Some(why) = &sol.report.splitting_fallback {
+        warnings.push(format!(
+            "the splitting route did not answer ({why}); the dense active-set route did"
+        ));
     }
     if let Some(a) = &sol.report.active_set {
         let certified = qp_settings.gap_rel * a.objective;

@@ -812,6 +812,20 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
             early_warnings
                 .push("the constrained QP was solved only to clarabel's reduced tolerances".into());
         }
+        if let Some(r) = report.as_ref() {
+            let asked = PLAIN_GAP_REL * r.objective;
+            if r.optimality_gap > asked {
+                early_warnings.push(format!(
+                    "the constrained design is certified optimal only to {:.1e} in the squared relative error (asked {asked:.1e})",
+                    r.optimality_gap
+                ));
+            }
+        }
+        if let Some(why) = report.as_ref().and_then(|r| r.splitting_fallback.as_ref()) {
+            early_warnings.push(format!(
+                "the splitting route did not answer ({why}); the dense active-set route did"
+            ));
+        }
         let ahat_c = crate::problem::spectral::analyse(&grid, &x);
         let e = problem.error_sq(&ahat_c, norm_sq);
         let unconstrained = (error_sq / norm_sq).sqrt();
@@ -892,6 +906,10 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     })
 }
 
+/// The certificate a plain (dimensionless) constrained design asks: its optimality gap
+/// at most this fraction of its squared relative error (a warning says when it is not).
+const PLAIN_GAP_REL: f64 = 1e-9;
+
 /// The constrained solve of a plain design (unknowns = amplitudes).
 fn constrained_solve(
     op: &dyn crate::solvers::constrained::Quadratic,
@@ -913,7 +931,7 @@ fn constrained_solve(
         op,
         &limits,
         crate::solvers::constrained::SolveOptions {
-            gap_rel: 1e-9,
+            gap_rel: PLAIN_GAP_REL,
             active_set: true,
             choice: crate::solvers::constrained::RouteChoice::Auto,
             time_budget: std::time::Duration::from_secs(600),

@@ -86,10 +86,12 @@ impl SpectralQuadratic {
         }
     }
 
-    /// The diagonal of $P^{-1}$ (every eigenvalue positive: a shifted operator):
-    /// $P^{-1} = \Phi^\top\operatorname{diag}(1/(h_{jl}c_j^2s_l^2))\Phi$, read off the table
-    /// of that operator. Zeros where an eigenvalue is not positive.
-    pub fn inverse_diagonal(&self) -> Vec<f64> {
+    /// The operator whose matrix is the pseudo-inverse $P^+ = U^\top\operatorname{diag}(\mu^+)U$
+    /// ($\mu^+ = 1/\mu$ where $\mu > 0$, else 0): in the transform
+    /// $P^+ = \Phi^\top\operatorname{diag}(1/(h_{jl}c_j^2s_l^2))\\,\Phi$, so its
+    /// [`SpectralQuadratic::table`] gives every entry of $P^+$. Its linear term is not
+    /// meaningful.
+    pub fn pseudo_inverse(&self) -> SpectralQuadratic {
         let cs = class_norms(&self.grid);
         let h: Vec<f64> = self
             .h
@@ -97,8 +99,22 @@ impl SpectralQuadratic {
             .zip(&cs)
             .map(|(h, c)| if *h > 0.0 { 1.0 / (h * c * c) } else { 0.0 })
             .collect();
-        let inverse = SpectralQuadratic { h, ..self.clone() };
-        let t = inverse.table();
+        let mu = self
+            .mu
+            .iter()
+            .map(|m| if *m > 0.0 { 1.0 / m } else { 0.0 })
+            .collect();
+        SpectralQuadratic {
+            h,
+            mu,
+            ..self.clone()
+        }
+    }
+
+    /// The diagonal of $P^+$ ($P^{-1}$ when every eigenvalue is positive, a shifted
+    /// operator), read off the table of [`SpectralQuadratic::pseudo_inverse`].
+    pub fn inverse_diagonal(&self) -> Vec<f64> {
+        let t = self.pseudo_inverse().table();
         (0..self.len()).map(|i| t.entry(i, i)).collect()
     }
 
@@ -114,13 +130,13 @@ impl SpectralQuadratic {
         synthesise(&self.grid, &v)
     }
 
-    /// $P^{-1}x$ in the eigenbasis, $U^\top\operatorname{diag}(1/\mu)Ux$: two transforms.
-    /// Every eigenvalue must be positive (a shifted operator); the gauge class of an
-    /// unshifted one gives infinities.
+    /// $P^+x$ in the eigenbasis, $U^\top\operatorname{diag}(\mu^+)Ux$: two transforms
+    /// ($P^{-1}x$ when every eigenvalue is positive; the null space of an unshifted
+    /// operator, its gauge, is sent to zero).
     pub fn apply_inverse(&self, x: &[f64]) -> Vec<f64> {
         let mut w = self.modes_of(x);
         for (a, m) in w.iter_mut().zip(&self.mu) {
-            *a /= m;
+            *a = if *m > 0.0 { *a / m } else { 0.0 };
         }
         self.patches_of(&w)
     }
@@ -292,6 +308,25 @@ pub(crate) fn adjoint(grid: &PatchGrid, v: &[f64], cs: &[f64]) -> Vec<f64> {
 mod tests {
     use super::*;
 
+    fn dot(a: &[f64], b: &[f64]) -> f64 {
+        a.iter().zip(b).map(|(x, y)| x * y).sum()
+    }
+
+    /// An orthonormal basis of the null space of $P$: $U^\top e_k$ for every class $k$
+    /// whose eigenvalue is not positive (the gauge classes $j = 0$ of an unshifted
+    /// operator, each constant along $x$).
+    fn null_space(op: &SpectralQuadratic) -> Vec<Vec<f64>> {
+        let n = op.len();
+        (0..n)
+            .filter(|&k| op.eigenvalues()[k] <= 0.0)
+            .map(|k| {
+                let mut e = vec![0.0; n];
+                e[k] = 1.0;
+                op.patches_of(&e)
+            })
+            .collect()
+    }
+
     fn operator(dx: usize, dy: usize) -> SpectralQuadratic {
         let grid = PatchGrid { nx: dx, ny: dy };
         let classes = dx * dy;
@@ -369,6 +404,63 @@ mod tests {
             let m = sh.minimiser();
             let r = sh.gradient(&m);
             assert!(r.iter().all(|v| v.abs() <= 1e-10), "{r:?}");
+        }
+    }
+
+    /// The unshifted operator is singular along its gauge: the null space is one vector per
+    /// row of patches, constant along it; $P$ sends it to zero and $q$ is orthogonal to it;
+    /// $PP^+ = I - NN^\top$, and the pseudo-inverse's table is $(P + NN^\top)^{-1} - NN^\top$.
+    #[test]
+    fn the_null_space_is_the_gauge_and_the_pseudo_inverse_inverts_the_rest() {
+        use faer::linalg::solvers::DenseSolveCore;
+        for (dx, dy) in [(4, 4), (5, 3), (6, 7)] {
+            let op = operator(dx, dy);
+            let n = dx * dy;
+            let null = null_space(&op);
+            assert_eq!(null.len(), dy, "{dx}x{dy}");
+            for (a, u) in null.iter().enumerate() {
+                for (b, v) in null.iter().enumerate() {
+                    let want = if a == b { 1.0 } else { 0.0 };
+                    assert!((dot(u, v) - want).abs() <= 1e-12);
+                }
+                for row in u.chunks(dx) {
+                    assert!(row.iter().all(|v| (v - row[0]).abs() <= 1e-12), "{row:?}");
+                }
+                let pu = op.apply(u);
+                assert!(pu.iter().all(|v| v.abs() <= 1e-12), "{pu:?}");
+                assert!(dot(u, &op.q).abs() <= 1e-12 * dot(&op.q, &op.q).sqrt());
+            }
+            let x: Vec<f64> = (0..n)
+                .map(|i| ((i * 11 + 2) % 13) as f64 / 6.0 - 1.0)
+                .collect();
+            let back = op.apply(&op.apply_inverse(&x));
+            let mut want = x.clone();
+            for u in &null {
+                let c = dot(u, &x);
+                for (w, v) in want.iter_mut().zip(u) {
+                    *w -= c * v;
+                }
+            }
+            for (a, b) in back.iter().zip(&want) {
+                assert!((a - b).abs() <= 1e-10, "{a} {b}");
+            }
+            let nnt = Mat::from_fn(n, n, |i, j| null.iter().map(|u| u[i] * u[j]).sum::<f64>());
+            let lifted = op.dense() + &nnt;
+            let inv = lifted.llt(faer::Side::Lower).expect("definite").inverse() - &nnt;
+            let t = op.pseudo_inverse().table();
+            let scale = (0..n).map(|i| inv[(i, i)].abs()).fold(0.0, f64::max);
+            for i in 0..n {
+                for j in 0..n {
+                    assert!(
+                        (t.entry(i, j) - inv[(i, j)]).abs() <= 1e-10 * scale,
+                        "({i},{j})"
+                    );
+                }
+            }
+            let diag = op.inverse_diagonal();
+            for i in 0..n {
+                assert!((diag[i] - inv[(i, i)]).abs() <= 1e-10 * scale);
+            }
         }
     }
 

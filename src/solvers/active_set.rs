@@ -10,8 +10,13 @@
 //! as far as the bounds allow ($x_F \leftarrow x_F + \alpha d$, $\alpha \le 1$ the largest
 //! feasible step), and a free patch that meets a bound is held there; a full step ends the
 //! inner loop. $f$ falls at every step, and $g$ is kept by column updates
-//! $g \leftarrow g + P_{:i}\\,\delta x_i$. The result is only a proposal: clarabel solves
-//! the QP over the proposed free set and a certificate on the full problem decides.
+//! $g \leftarrow g + P_{:i}\\,\delta x_i$. A patch whose column would make $P_{FF}$
+//! singular to rounding (in the span of the free ones: the gauge, or an ill-conditioned
+//! $P$) stays where it is, free for the reduced solve. When the predictor ends with every
+//! multiplier of the right sign, its point is certified on the full problem
+//! ([`crate::solvers::qp`]); otherwise, or when the certificate fails, its active set is
+//! only a proposal: clarabel solves the QP over the proposed free set and the certificate
+//! decides.
 
 use faer::{Mat, Par};
 
@@ -30,16 +35,19 @@ pub(crate) struct Proposal {
     pub hold: Vec<Hold>,
     /// Newton steps taken.
     pub steps: usize,
-    /// Over the free-set cap or the work budget: the bounds are loose, solve the full QP.
-    /// Otherwise no held patch has a wrong-signed multiplier, or the predictor stalled
-    /// ($P_{FF}$ singular, a freed patch that cannot move): either way worth a reduced solve.
+    /// Over the work budget: the bounds are too loose for it, solve the full QP.
+    /// Otherwise no held patch has a wrong-signed multiplier, or the predictor stalled (a
+    /// freed patch that cannot move): either way worth a reduced solve.
     pub abandoned: bool,
+    /// The predictor's point when it ended with every multiplier of the right sign (the
+    /// optimum up to rounding, for the certificate to judge).
+    pub x: Option<Vec<f64>>,
 }
 
-/// The predictor (module docs). The free set is capped at a quarter of the patches and the
-/// work at half a dense factorisation of $P$ ($n^3/6$ flops; one interior-point iteration
-/// of the full QP costs more than a factorisation). $P_{FF} = LL^\top$ is kept as the
-/// free set changes ([`Factor`]): $O(|F|^2)$ per step, not a factorisation.
+/// The predictor (module docs). Its work is capped at what the full QP would cost
+/// clarabel by the time model ($20n^3/3$ flops, [`crate::resources::cost::dense_qp`]), so
+/// that loose bounds lose at most that before the full QP runs. $P_{FF} = LL^\top$ is kept
+/// as the free set changes ([`Factor`]): $O(|F|^2)$ per step, not a factorisation.
 pub(crate) fn predict(
     p: &Mat<f64>,
     q: &[f64],
@@ -57,6 +65,7 @@ pub(crate) fn predict(
             hold,
             steps: 0,
             abandoned: false,
+            x: None,
         };
     }
     // a start: held where it is at or beyond a bound, free inside
@@ -92,22 +101,16 @@ pub(crate) fn predict(
             .zip(&scale)
             .map(|(v, s)| (v * s).abs())
             .fold(0.0, f64::max);
-    let nf_cap = n / 4;
-    let budget = (n as f64).powi(3) / 6.0 + 100.0 * (n * n) as f64;
+    // the work of the full QP it would hand clarabel ([`crate::resources::cost::dense_qp`]):
+    // a ski-rental bound, at most that lost when the bounds are too loose for it
+    let budget = 20.0 * (n as f64).powi(3) / 3.0 + 100.0 * (n * n) as f64;
     let mut work = 0.0;
     let mut steps = 0;
-    if free.len() > nf_cap {
-        return Proposal {
-            hold,
-            steps,
-            abandoned: true,
-        };
-    }
     // the patch freed last (none before the first scan)
     let mut j = usize::MAX;
     // x moved since g was last brought up to date, by patch
     let mut moved: Vec<(usize, f64)> = Vec::new();
-    let mut factor = Factor::new(nf_cap + 1);
+    let mut factor = Factor::new(n);
     loop {
         // Newton steps on the free set until one lands inside the bounds. Only g_F is
         // needed here, and it is known: after a step of alpha d with P_FF d = -g_F it is
@@ -122,16 +125,17 @@ pub(crate) fn predict(
                     hold,
                     steps,
                     abandoned: true,
+                    x: None,
                 };
             }
-            // P_FF, factored as the free set grew and shrank
-            while factor.size < nf {
+            // P_FF, factored as the free set grew and shrank. A patch whose column would
+            // make it singular to rounding is in the span of the free ones: held where it
+            // is (still free for clarabel and the certificate), it costs nothing they
+            // cannot make up
+            while factor.size < free.len() {
                 if !factor.push(p, &free) {
-                    return Proposal {
-                        hold,
-                        steps,
-                        abandoned: false,
-                    };
+                    free.remove(factor.size);
+                    gf.remove(factor.size);
                 }
             }
             let mut d: Vec<f64> = gf.iter().map(|v| -v).collect();
@@ -157,6 +161,7 @@ pub(crate) fn predict(
                     hold,
                     steps,
                     abandoned: false,
+                    x: None,
                 };
             }
             for (a, &i) in free.iter().enumerate() {
@@ -198,13 +203,7 @@ pub(crate) fn predict(
                 hold,
                 steps,
                 abandoned: false,
-            };
-        }
-        if free.len() >= nf_cap {
-            return Proposal {
-                hold,
-                steps,
-                abandoned: true,
+                x: Some(x),
             };
         }
         hold[j] = Hold::Free;
@@ -245,15 +244,18 @@ fn update_gradient(p: &Mat<f64>, g: &mut [f64], moved: &mut Vec<(usize, f64)>) {
 /// removals (the rows below the removed one move up and their trailing block takes the
 /// rank-one update $L_{33}L_{33}^\top + l_{32}l_{32}^\top$), each $O(|F|^2)$.
 struct Factor {
+    /// Grown by doubling up to `capacity`.
     l: Mat<f64>,
     size: usize,
+    capacity: usize,
 }
 
 impl Factor {
     fn new(capacity: usize) -> Factor {
         Factor {
-            l: Mat::zeros(capacity, capacity),
+            l: Mat::zeros(capacity.min(64), capacity.min(64)),
             size: 0,
+            capacity,
         }
     }
 
@@ -261,8 +263,12 @@ impl Factor {
     /// positive definite.
     fn push(&mut self, p: &Mat<f64>, free: &[usize]) -> bool {
         let k = self.size;
-        if k >= self.l.nrows() {
+        if k >= self.capacity {
             return false;
+        }
+        if k >= self.l.nrows() {
+            let m = (2 * k).clamp(64, self.capacity);
+            self.l.resize_with(m, m, |_, _| 0.0);
         }
         let j = free[k];
         let mut y: Vec<f64> = free[..k].iter().map(|&i| p[(i, j)]).collect();

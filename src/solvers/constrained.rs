@@ -171,6 +171,10 @@ pub struct ConstraintReport {
     pub active_set: Option<ActiveSetReport>,
     /// The splitting route's account.
     pub splitting: Option<crate::solvers::splitting::SplittingReport>,
+    /// Why the splitting route, tried first, did not answer a problem of bounds alone
+    /// that the dense active-set route then answered (`None` when it was not tried or
+    /// answered).
+    pub splitting_fallback: Option<String>,
     /// Wall time of the constrained solve (ms).
     pub solve_ms: f64,
 }
@@ -358,10 +362,40 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
         RouteChoice::Splitting => takes || nu > DENSE_MAX,
         RouteChoice::Dense => false,
     };
+    let mut fallback = None;
     if split {
         // refuses, naming why, what it does not take above the dense routes' size
-        return splitting(op, limits, &red, opts, clock);
+        let answer = splitting(op, limits, &red, opts, clock);
+        // bounds alone, chosen for speed and within the dense routes' size: where the
+        // splitting stops short (loose bounds whose polish is too large or does not
+        // certify), the dense active-set route answers instead
+        let chosen = opts.choice == RouteChoice::Auto && nu <= DENSE_MAX;
+        match answer {
+            Err(Error::StoppedShort(why) | Error::TooLarge(why))
+                if chosen && limits.box_only() && opts.active_set =>
+            {
+                fallback = Some(why);
+            }
+            other => return other,
+        }
     }
+    let mut c = dense_routes(op, limits, &red, opts, clock)?;
+    c.report.splitting_fallback = fallback;
+    Ok(c)
+}
+
+/// The dense routes of [`solve_as_given`]: the active-set reduction for bounds alone,
+/// clarabel's conic QP otherwise.
+fn dense_routes(
+    op: &dyn Quadratic,
+    limits: &Limits,
+    red: &Reduction,
+    opts: SolveOptions,
+    clock: Stopwatch,
+) -> Result<Constrained> {
+    let n = op.len();
+    let nu = red.len();
+    let unbounded = !(limits.lo.is_finite() || limits.hi.is_finite());
     if nu > DENSE_MAX {
         return Err(Error::TooLarge(format!(
             "the constrained design has {nu} unknowns and its dense routes take at most {DENSE_MAX}: lower the resolution or let the splitting route answer"
@@ -381,13 +415,13 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
     let minimiser = op.minimiser()?;
     let floor = op.objective(&minimiser).max(0.0);
     let p = op.dense();
-    let sys = reduce(p, &op.linear(), &red, limits.homogeneous);
+    let sys = reduce(p, &op.linear(), red, limits.homogeneous);
     let simple_cone = !limits.homogeneous || red.constant.iter().all(|c| *c == 0.0);
     if unbounded && limits.box_only() {
         // stuck or tied only: the least-norm solution of the reduced normal equations
         let minus_q: Vec<f64> = sys.q.iter().map(|v| -v).collect();
         let u = crate::solvers::solve::solve_eig_threshold(&sys.p, &minus_q)?.x;
-        return spectral_finish(op, limits, &red, red.expand(&u, 1.0), clock);
+        return spectral_finish(op, limits, red, red.expand(&u, 1.0), clock);
     }
     if limits.box_only() && limits.bounded() && simple_cone && opts.active_set {
         let bounds = if limits.homogeneous {
@@ -418,7 +452,7 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
         return finish(
             op,
             limits,
-            &red,
+            red,
             x,
             s.e,
             Route::ActiveSet,
@@ -430,12 +464,12 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
         );
     }
     let tol_abs = (opts.gap_rel * floor).max(1e-15);
-    let (u, e, status, iterations, gap) = conic(&sys, limits, &red, tol_abs)?;
+    let (u, e, status, iterations, gap) = conic(&sys, limits, red, tol_abs)?;
     let x = red.expand(&u, e);
     finish(
         op,
         limits,
-        &red,
+        red,
         x,
         e,
         Route::Conic,
@@ -979,6 +1013,7 @@ fn finish(
             active,
             active_set,
             splitting: None,
+            splitting_fallback: None,
             solve_ms: clock.ms(),
         },
         x,

@@ -12,8 +12,11 @@
 //! 1. **Predictor** ([`crate::solvers::active_set`]): the primal active-set method for
 //!    bounded-variable least squares (Stark & Parker 1995) in Gram form proposes which
 //!    patches are held at which bound and which are free ($F$). It stops when no held
-//!    patch has a wrong-signed multiplier, when $P_{FF}$ is singular (a whole gauge row
-//!    free), or over its budget (loose bounds: the full QP goes to clarabel).
+//!    patch has a wrong-signed multiplier (a patch whose column would make $P_{FF}$
+//!    singular to rounding, such as a whole gauge row, stays where it is), or over its
+//!    budget, the work the full QP would cost (loose bounds: the full QP goes to
+//!    clarabel). Stopped with every multiplier right, its point is certified on the full
+//!    problem (step 3) and, when that holds, is the answer with no clarabel solve.
 //! 2. **clarabel** solves the QP over $F$ (and $e$) with every other patch held at its
 //!    bound: $x_j = \ell$ or $u$ (box), $x_j = \ell e$ or $u e$ (shared field free), which
 //!    keeps the reduced problem a convex QP in the remaining unknowns.
@@ -74,7 +77,8 @@ pub struct ActiveSetReport {
     pub predictor_ms: f64,
     /// Patches the predictor left free.
     pub predicted_free: usize,
-    /// clarabel solves (the last is the answer).
+    /// clarabel solves (the last is the answer; 0 when the predictor's own point was
+    /// certified).
     pub rounds: usize,
     /// Unknowns of the last clarabel problem.
     pub reduced_unknowns: usize,
@@ -138,7 +142,43 @@ pub(crate) fn solve_bounded(qp: &Qp, active_set: bool) -> Result<QpSolution> {
     if predicted.abandoned {
         hold.fill(Hold::Free);
     }
+    if let Some(x) = proposal.x {
+        // every multiplier of the right sign: the predictor's point is the optimum up to
+        // rounding, and when the certificate says so no clarabel solve is needed
+        let (f, gap) = gap_at(qp, &x);
+        if gap <= qp.gap_rel * f.max(qp.gap_rel) {
+            return Ok(QpSolution {
+                x,
+                e: 1.0,
+                status: SolverStatus::Solved,
+                iterations: 0,
+                active_set: ActiveSetReport {
+                    predictor_steps: predicted.steps,
+                    predictor_abandoned: false,
+                    predictor_ms: predicted.ms,
+                    predicted_free: predicted.free,
+                    rounds: 0,
+                    reduced_unknowns: 0,
+                    held: n - predicted.free,
+                    full_qp: false,
+                    optimality_gap: gap.max(0.0),
+                    objective: f,
+                },
+            });
+        }
+    }
     solve_from(qp, hold, &predicted)
+}
+
+/// $f(x)$ and the Frank–Wolfe gap $G(x)$ of `qp` at `x`.
+fn gap_at(qp: &Qp, x: &[f64]) -> (f64, f64) {
+    let g: Vec<f64> = matvec(qp.p, x)
+        .iter()
+        .zip(qp.q)
+        .map(|(a, b)| a + b)
+        .collect();
+    let f = 0.5 * dot(x, &g) + 0.5 * dot(x, qp.q) + qp.constant;
+    (f, frank_wolfe_gap(&g, x, qp.bounds).0)
 }
 
 /// What the predictor did, for the report.
@@ -602,16 +642,21 @@ mod tests {
         assert!(((fw - fu) / fu).abs() < 1e-7, "{fw} vs {fu}");
     }
 
+    /// Loose bounds (from a third to two thirds of the patches free, past the quarter at
+    /// which the predictor used to give up, with a singular $P$): the predictor's own point
+    /// is certified, agrees with the full QP, and no clarabel solve runs.
     #[test]
-    fn loose_bounds_hand_the_full_qp_to_clarabel() {
-        let (p, q, c) = least_squares(80, 70, 3, 1e-3);
-        let qp = with_bounds(&p, &q, c, Bounds::Box { lo: -1.0, hi: 1.0 });
-        let (fast, _) = agrees_with_full_qp(&qp);
-        assert!(
-            fast.active_set.predictor_abandoned && fast.active_set.full_qp,
-            "{:?}",
-            fast.active_set
-        );
+    fn loose_bounds_are_certified_at_the_predictors_point() {
+        for (scale, hi) in [(0.2, 1.0), (0.3, 1.0), (0.5, 1.0), (0.5, 0.6)] {
+            let (p, q, c) = least_squares(80, 70, 3, scale);
+            let qp = with_bounds(&p, &q, c, Bounds::Box { lo: -1.0, hi });
+            let (fast, _) = agrees_with_full_qp(&qp);
+            let a = &fast.active_set;
+            assert!(
+                !a.predictor_abandoned && a.rounds == 0 && 4 * a.predicted_free > 80,
+                "{a:?}"
+            );
+        }
     }
 
     #[test]

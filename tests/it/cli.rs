@@ -312,7 +312,10 @@ fn scene_design_writes_fields_in_volts_per_metre() {
     ] {
         assert!(r["scaling"].get(key).is_some(), "scaling lacks {key}");
     }
-    assert!(r["solver"]["iterations"].as_u64().unwrap() > 0);
+    // clarabel's iterations are counted where it ran: unless the predictor's own point
+    // was certified (no clarabel round)
+    let rounds = r["solver"]["active_set"]["rounds"].as_u64().unwrap();
+    assert!(rounds == 0 || r["solver"]["iterations"].as_u64().unwrap() > 0);
     assert_eq!(r["solver"]["route"], "active_set");
     assert_eq!(r["solver"]["status"], "solved");
     for key in ["rounds", "reduced_unknowns", "full_qp", "optimality_gap"] {
