@@ -374,7 +374,9 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
             Err(Error::StoppedShort(why) | Error::TooLarge(why))
                 if chosen && limits.box_only() && opts.active_set =>
             {
-                fallback = Some(why);
+                // (the dense route writes what the splitting did not)
+                let why = why.trim_end_matches("; nothing was written");
+                fallback = Some(why.to_string());
             }
             other => return other,
         }
