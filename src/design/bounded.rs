@@ -460,11 +460,7 @@ pub fn design_scene_with(
     if sol.report.status == QpStatus::AlmostSolved {
         warnings.push("the QP was solved only to clarabel's reduced tolerances".into());
     }
-    if let Some(why) = &sol.report.splitting_fallback {
-        warnings.push(format!(
-            "the splitting route did not answer ({why}); the dense active-set route did"
-        ));
-    }
+    warnings.extend(sol.report.fallback_warning());
     if let Some(a) = &sol.report.active_set {
         let certified = qp_settings.gap_rel * a.objective;
         if !a.full_qp && a.optimality_gap > certified {

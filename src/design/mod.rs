@@ -821,11 +821,7 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
                 ));
             }
         }
-        if let Some(why) = report.as_ref().and_then(|r| r.splitting_fallback.as_ref()) {
-            early_warnings.push(format!(
-                "the splitting route did not answer ({why}); the dense active-set route did"
-            ));
-        }
+        early_warnings.extend(report.as_ref().and_then(ConstraintReport::fallback_warning));
         let ahat_c = crate::problem::spectral::analyse(&grid, &x);
         let e = problem.error_sq(&ahat_c, norm_sq);
         let unconstrained = (error_sq / norm_sq).sqrt();

@@ -179,6 +179,15 @@ pub struct ConstraintReport {
     pub solve_ms: f64,
 }
 
+impl ConstraintReport {
+    /// The warning that the dense route answered for the splitting one, when it did.
+    pub(crate) fn fallback_warning(&self) -> Option<String> {
+        self.splitting_fallback.as_ref().map(|why| {
+            format!("the splitting route did not answer ({why}); the dense active-set route did")
+        })
+    }
+}
+
 /// The answer: unknowns per patch, the shared field fraction, the report.
 pub(crate) struct Constrained {
     pub x: Vec<f64>,

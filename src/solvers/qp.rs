@@ -145,7 +145,7 @@ pub(crate) fn solve_bounded(qp: &Qp, active_set: bool) -> Result<QpSolution> {
     if let Some(x) = proposal.x {
         // every multiplier of the right sign: the predictor's point is the optimum up to
         // rounding, and when the certificate says so no clarabel solve is needed
-        let (f, gap) = gap_at(qp, &x);
+        let (f, gap, _) = gap_at(qp, &x);
         if gap <= qp.gap_rel * f.max(qp.gap_rel) {
             return Ok(QpSolution {
                 x,
@@ -170,15 +170,16 @@ pub(crate) fn solve_bounded(qp: &Qp, active_set: bool) -> Result<QpSolution> {
     solve_from(qp, hold, &predicted)
 }
 
-/// $f(x)$ and the Frank–Wolfe gap $G(x)$ of `qp` at `x`.
-fn gap_at(qp: &Qp, x: &[f64]) -> (f64, f64) {
+/// $f(x)$, the Frank–Wolfe gap $G(x)$ of `qp` at `x` and each patch's share of it.
+fn gap_at(qp: &Qp, x: &[f64]) -> (f64, f64, Vec<f64>) {
     let g: Vec<f64> = matvec(qp.p, x)
         .iter()
         .zip(qp.q)
         .map(|(a, b)| a + b)
         .collect();
     let f = 0.5 * dot(x, &g) + 0.5 * dot(x, qp.q) + qp.constant;
-    (f, frank_wolfe_gap(&g, x, qp.bounds).0)
+    let (gap, share) = frank_wolfe_gap(&g, x, qp.bounds);
+    (f, gap, share)
 }
 
 /// What the predictor did, for the report.
@@ -205,13 +206,7 @@ fn solve_from(qp: &Qp, mut hold: Vec<Hold>, predicted: &Predicted) -> Result<QpS
         rounds += 1;
         let (x, e, status, it) = solve_reduced(qp.p, qp.q, qp.bounds, &hold, gap_tolerance(qp))?;
         iterations += it;
-        let g: Vec<f64> = matvec(qp.p, &x)
-            .iter()
-            .zip(qp.q)
-            .map(|(a, b)| a + b)
-            .collect();
-        let f = 0.5 * dot(&x, &g) + 0.5 * dot(&x, qp.q) + qp.constant;
-        let (gap, share) = frank_wolfe_gap(&g, &x, qp.bounds);
+        let (f, gap, share) = gap_at(qp, &x);
         let target = qp.gap_rel * f.max(qp.gap_rel);
         let mut joined = 0;
         if gap > target && !full {
