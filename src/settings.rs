@@ -33,6 +33,7 @@ setters!(DesignSettings {
     ridge: Option<f64>,
     constraints: crate::Constraints,
     weight: Option<Weight>,
+    qp: crate::BoundedSettings,
 });
 
 setters!(ForwardSettings {

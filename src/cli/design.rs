@@ -40,15 +40,17 @@ pub(crate) struct DesignArgs {
     /// Output folder (for a scene, `out/<scene name>-scene` when absent).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// With `--scene`: hand clarabel the full QP (no active-set reduction, no splitting).
+    /// A bounded (`--scene`) or constrained design: hand clarabel the full QP (no
+    /// active-set reduction, no splitting).
     #[arg(long)]
     full_qp: bool,
-    /// With `--scene`: which routes may answer the bounded design (`auto`: the dense ones
-    /// at small sizes, the splitting route where it is faster or the only one that fits).
-    #[arg(long, value_parser = ["auto", "dense", "splitting"], requires = "scene", conflicts_with = "full_qp")]
+    /// A bounded or constrained design: which routes may answer (`auto`: the dense ones at
+    /// small sizes, the splitting route where it is faster or the only one that fits).
+    #[arg(long, value_parser = ["auto", "dense", "splitting"], conflicts_with = "full_qp")]
     qp_route: Option<String>,
-    /// With `--scene`: wall-clock seconds the splitting route may take [default: 600].
-    #[arg(long, requires = "scene", allow_negative_numbers = true)]
+    /// A bounded or constrained design: wall-clock seconds the splitting route may take
+    /// [default: 600].
+    #[arg(long, allow_negative_numbers = true)]
     time_budget: Option<f64>,
     #[command(flatten)]
     in_time: TimeDesign,
@@ -153,8 +155,8 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
         tolerance,
         out,
         full_qp,
-        qp_route: _,
-        time_budget: _,
+        qp_route,
+        time_budget,
         in_time,
         limits,
         ..
@@ -165,9 +167,15 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
             "--frame-count, --frame-interval, --frame-times, --frame-weights and --periodic belong to a design in time: give --frames or --velocity"
         );
     }
-    if full_qp {
-        anyhow::bail!("--full-qp applies to a bounded design: give a --scene");
+    let routed = full_qp || qp_route.is_some() || time_budget.is_some();
+    if routed && constraints.is_empty() {
+        anyhow::bail!(
+            "--full-qp, --qp-route and --time-budget apply to a constrained design: give limits (--amplitude-max, --neighbour-max, ...) or a --scene"
+        );
     }
+    // the plain design's own certificate (gap_rel), the route as asked
+    let qp = eoshape::BoundedSettings::from_choices(full_qp, qp_route.as_deref(), time_budget)?
+        .gap_rel(DesignSettings::default().qp.gap_rel);
     let target =
         target.ok_or_else(|| anyhow::anyhow!("give a TARGET (an image or `bump`) or a --scene"))?;
     let out = out.ok_or_else(|| anyhow::anyhow!("--out DIR is required"))?;
@@ -184,6 +192,7 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
         .method(method)
         .ridge(ridge)
         .constraints(constraints)
+        .qp(qp)
         .weight(
             limits
                 .weight
@@ -260,8 +269,13 @@ fn sequence(a: DesignArgs) -> Result<ExitCode> {
             "--time does not apply to a design in time: give --frame-times or --frame-interval"
         );
     }
-    if a.method != Method::Spectral || a.ridge.is_some() || a.full_qp {
-        anyhow::bail!("a design in time is spectral: --method, --ridge and --full-qp do not apply");
+    if a.method != Method::Spectral
+        || a.ridge.is_some()
+        || a.full_qp
+        || a.qp_route.is_some()
+        || a.time_budget.is_some()
+    {
+        anyhow::bail!("a design in time is spectral: --method, --ridge, --full-qp, --qp-route and --time-budget do not apply");
     }
     let out = a
         .out

@@ -206,7 +206,7 @@ impl SceneDesign {
 /// when the rounds would free more than half, or after six rounds,
 /// clarabel gets the full QP. The answer is the same optimum either way; the report's
 /// `solver.active_set` says which route ran.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 #[non_exhaustive]
 pub struct BoundedSettings {
     /// Reduce the QP to the patches an active-set predictor leaves free and certify the

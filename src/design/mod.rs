@@ -19,6 +19,7 @@ use crate::stopwatch::Stopwatch;
 use faer::Mat;
 use serde::{Serialize, Serializer};
 
+use crate::design::bounded::BoundedSettings;
 use crate::error::{invalid, Result};
 use crate::model::basis::{validate_lambda_time, Membrane, ModalBasis};
 use crate::model::field::{GridField, ModalField};
@@ -86,6 +87,11 @@ pub struct DesignSettings {
     pub constraints: Constraints,
     /// Where the target matters (spectral method only); `None` weighs it evenly.
     pub weight: Option<crate::problem::weights::Weight>,
+    /// How a constrained design is solved: which routes may answer, the active-set
+    /// reduction, the splitting route's time budget and the certificate asked (here its
+    /// `gap_rel` is $10^{-9}$ by default: the gap at most that share of the squared relative
+    /// error; a warning says when it is not met).
+    pub qp: BoundedSettings,
 }
 
 impl Default for DesignSettings {
@@ -101,6 +107,7 @@ impl Default for DesignSettings {
             ridge: None,
             constraints: Constraints::default(),
             weight: None,
+            qp: BoundedSettings::default().gap_rel(PLAIN_GAP_REL),
         }
     }
 }
@@ -110,6 +117,7 @@ impl DesignSettings {
     pub fn validate(&self) -> Result<()> {
         self.grid.validate()?;
         self.membrane.validate()?;
+        self.qp.validate()?;
         validate_lambda_time(self.lambda, self.time)?;
         if self.time == Some(0.0) {
             return Err(invalid(
@@ -813,7 +821,7 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
                 .push("the constrained QP was solved only to clarabel's reduced tolerances".into());
         }
         if let Some(r) = report.as_ref() {
-            let asked = PLAIN_GAP_REL * r.objective;
+            let asked = settings.qp.gap_rel * r.objective;
             if r.optimality_gap > asked {
                 early_warnings.push(format!(
                     "the constrained design is certified optimal only to {:.1e} in the squared relative error (asked {asked:.1e})",
@@ -902,8 +910,9 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     })
 }
 
-/// The certificate a plain (dimensionless) constrained design asks: its optimality gap
-/// at most this fraction of its squared relative error (a warning says when it is not).
+/// The certificate a plain (dimensionless) constrained design asks by default
+/// ([`DesignSettings::qp`]): its optimality gap at most this fraction of its squared
+/// relative error (a warning says when it is not).
 const PLAIN_GAP_REL: f64 = 1e-9;
 
 /// The constrained solve of a plain design (unknowns = amplitudes).
@@ -927,10 +936,10 @@ fn constrained_solve(
         op,
         &limits,
         crate::solvers::constrained::SolveOptions {
-            gap_rel: PLAIN_GAP_REL,
-            active_set: true,
-            choice: crate::solvers::constrained::RouteChoice::Auto,
-            time_budget: std::time::Duration::from_secs(600),
+            gap_rel: settings.qp.gap_rel,
+            active_set: settings.qp.active_set,
+            choice: settings.qp.route,
+            time_budget: std::time::Duration::from_secs_f64(settings.qp.time_budget_s),
         },
     )?;
     Ok((sol.x, Some(sol.report)))

@@ -12,7 +12,17 @@
 //! inner loop. $f$ falls at every step, and $g$ is kept by column updates
 //! $g \leftarrow g + P_{:i}\\,\delta x_i$. A patch whose column would make $P_{FF}$
 //! singular to rounding (in the span of the free ones: the gauge, or an ill-conditioned
-//! $P$) stays where it is, free for the reduced solve. When the predictor ends with every
+//! $P$) is *parked*: free, but out of the factor. When no held multiplier is wrong, $g$ is
+//! recomputed exactly and a parked patch $j$ whose $|g_j|$ is above
+//! $8\varepsilon(|P_{j:}||x| + |q_j|)$ (its rounding) is followed: along
+//! $\pm(d_F, 1)$, $d_F = -P_{FF}^{-1}P_{Fj}$, the curvature $P_{jj} + P_{jF}d_F$ is zero to
+//! rounding and $f$ falls at the rate $|g_j + g_F^\top d_F|$, so $x$ moves downhill until a
+//! bound stops it and the patch there is held; $j$ then rejoins the free list (factored,
+//! or parked again). A parked patch with no gradient (a whole gauge row) stays where it
+//! is, free for the reduced solve. On the step channel at D = 72 with $|a_i|\le1000$ three
+//! such steps took the predictor's point from $f = 0.301746105$ (gap $1.6\cdot10^{-6}$,
+//! all of it from parked patches) to 0.301744984 (gap $1.2\cdot10^{-11}$).
+//! When the predictor ends with every
 //! multiplier of the right sign, its point is certified on the full problem
 //! ([`crate::solvers::qp`]); otherwise, or when the certificate fails, its active set is
 //! only a proposal: clarabel solves the QP over the proposed free set and the certificate
@@ -111,6 +121,8 @@ pub(crate) fn predict(
     // x moved since g was last brought up to date, by patch
     let mut moved: Vec<(usize, f64)> = Vec::new();
     let mut factor = Factor::new(n);
+    // patches left free but out of the factor (their columns would make it singular)
+    let mut parked: Vec<usize> = Vec::new();
     loop {
         // Newton steps on the free set until one lands inside the bounds. Only g_F is
         // needed here, and it is known: after a step of alpha d with P_FF d = -g_F it is
@@ -134,7 +146,7 @@ pub(crate) fn predict(
             // cannot make up
             while factor.size < free.len() {
                 if !factor.push(p, &free) {
-                    free.remove(factor.size);
+                    parked.push(free.remove(factor.size));
                     gf.remove(factor.size);
                 }
             }
@@ -199,6 +211,54 @@ pub(crate) fn predict(
         }
         j = best.1;
         if j == usize::MAX {
+            // converged. A parked patch with a gradient (judged on the exact g, not the
+            // kept one): along its direction of no curvature, d_F = -P_FF^{-1} P_Fj and
+            // d_j = 1, f falls linearly, so x moves along it until a bound stops it, and
+            // the patch there is held
+            g = matvec(p, &x).iter().zip(q).map(|(a, b)| a + b).collect();
+            work += (2 * n * n) as f64;
+            let worst = parked
+                .iter()
+                .enumerate()
+                .filter(|(_, &k)| hold[k] == Hold::Free)
+                .map(|(a, &k)| {
+                    (
+                        a,
+                        k,
+                        g[k].abs() / rounding(p, &x, q, k).max(f64::MIN_POSITIVE),
+                    )
+                })
+                .filter(|t| t.2 > ROUNDINGS)
+                .max_by(|a, b| a.2.total_cmp(&b.2));
+            if let Some((a, jd, _)) = worst {
+                parked.swap_remove(a);
+                let nf = free.len();
+                work += (nf * nf) as f64 + (2 * n * n) as f64;
+                if work > budget {
+                    return Proposal {
+                        hold,
+                        steps,
+                        abandoned: true,
+                        x: None,
+                    };
+                }
+                steps += 1;
+                let step = Step { p, g: &g, lo, hi };
+                step.along_no_curvature(
+                    jd,
+                    &mut x,
+                    &mut hold,
+                    &mut free,
+                    &mut factor,
+                    &mut parked,
+                    &mut moved,
+                );
+                update_gradient(p, &mut g, &mut moved);
+                j = usize::MAX;
+                continue;
+            }
+        }
+        if j == usize::MAX {
             return Proposal {
                 hold,
                 steps,
@@ -210,6 +270,107 @@ pub(crate) fn predict(
         free.push(j);
     }
 }
+
+/// What a step along a parked patch's direction reads.
+struct Step<'a> {
+    p: &'a Mat<f64>,
+    g: &'a [f64],
+    lo: f64,
+    hi: f64,
+}
+
+impl Step<'_> {
+    /// From a converged point, the parked patch `jd` and the free set move along
+    /// $\pm(d_F, 1)$, $d_F = -P_{FF}^{-1}P_{Fj}$, downhill, as far as the curvature
+    /// $P_{jj} + P_{jF}d_F$ (zero to rounding) or a bound allows; the patch that meets the
+    /// bound is held there and, if it was free, `jd` rejoins the free list (to be factored
+    /// again, or parked again).
+    #[allow(clippy::too_many_arguments)]
+    fn along_no_curvature(
+        &self,
+        jd: usize,
+        x: &mut [f64],
+        hold: &mut [Hold],
+        free: &mut Vec<usize>,
+        factor: &mut Factor,
+        parked: &mut Vec<usize>,
+        moved: &mut Vec<(usize, f64)>,
+    ) {
+        let Step { p, g, lo, hi } = *self;
+        let nf = free.len();
+        let mut d: Vec<f64> = free.iter().map(|&i| -p[(i, jd)]).collect();
+        factor.solve(&mut d);
+        d.push(1.0);
+        let mut cols = free.clone();
+        cols.push(jd);
+        let slope: f64 = cols.iter().zip(&d).map(|(&i, di)| g[i] * di).sum();
+        let curv: f64 = {
+            let pd: f64 = cols.iter().zip(&d).map(|(&i, di)| p[(jd, i)] * di).sum();
+            pd.max(0.0)
+        };
+        let sgn = -slope.signum();
+        let mut alpha = if curv > 0.0 {
+            slope.abs() / curv
+        } else {
+            f64::INFINITY
+        };
+        let mut block = None;
+        for (b, &i) in cols.iter().enumerate() {
+            let di = sgn * d[b];
+            let room = if di > 0.0 {
+                (hi - x[i]) / di
+            } else if di < 0.0 {
+                (lo - x[i]) / di
+            } else {
+                f64::INFINITY
+            };
+            if room < alpha {
+                alpha = room.max(0.0);
+                block = Some(b);
+            }
+        }
+        if !alpha.is_finite() {
+            alpha = 0.0;
+        }
+        for (b, &i) in cols.iter().enumerate() {
+            let v = x[i] + alpha * sgn * d[b];
+            moved.push((i, v - x[i]));
+            x[i] = v;
+        }
+        if let Some(b) = block {
+            let i = cols[b];
+            let (h, v) = if sgn * d[b] > 0.0 {
+                (Hold::Hi, hi)
+            } else {
+                (Hold::Lo, lo)
+            };
+            moved.push((i, v - x[i]));
+            x[i] = v;
+            hold[i] = h;
+            if b < nf {
+                free.remove(b);
+                factor.remove(b);
+                free.push(jd);
+            }
+        } else {
+            parked.push(jd);
+        }
+    }
+}
+
+/// The rounding of $g_i = (Px + q)_i$: $\varepsilon(|P_{i:}||x| + |q_i|)$.
+fn rounding(p: &Mat<f64>, x: &[f64], q: &[f64], i: usize) -> f64 {
+    let s: f64 = p
+        .col_as_slice(i)
+        .iter()
+        .zip(x)
+        .map(|(a, b)| (a * b).abs())
+        .sum();
+    f64::EPSILON * (s + q[i].abs())
+}
+
+/// Roundings of its gradient above which a parked patch is followed (module docs).
+const ROUNDINGS: f64 = 8.0;
 
 /// $g \leftarrow g + \sum_i P_{:i}\,\delta x_i$ over the moves `moved` (emptied), merged by
 /// patch and four columns at a time (one pass over $g$ per four columns).

@@ -373,16 +373,18 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
     };
     let mut fallback = None;
     if split {
-        // refuses, naming why, what it does not take above the dense routes' size
-        let answer = splitting(op, limits, &red, opts, clock);
-        // bounds alone, chosen for speed and within the dense routes' size: where the
-        // splitting stops short (loose bounds whose polish is too large or does not
-        // certify), the dense active-set route answers instead
-        let chosen = opts.choice == RouteChoice::Auto && nu <= DENSE_MAX;
+        // refuses, naming why, what it does not take above the dense routes' size.
+        // Bounds alone, chosen for speed and within the dense routes' size: where the
+        // splitting stops short (loose bounds whose polish is too large, would free more
+        // than a quarter of the unknowns, or does not certify), the dense active-set
+        // route answers instead
+        let handover = opts.choice == RouteChoice::Auto
+            && nu <= DENSE_MAX
+            && limits.box_only()
+            && opts.active_set;
+        let answer = splitting(op, limits, &red, opts, clock, handover);
         match answer {
-            Err(Error::StoppedShort(why) | Error::TooLarge(why))
-                if chosen && limits.box_only() && opts.active_set =>
-            {
+            Err(Error::StoppedShort(why) | Error::TooLarge(why)) if handover => {
                 // (the dense route writes what the splitting did not)
                 let why = why.trim_end_matches("; nothing was written");
                 fallback = Some(why.to_string());
@@ -492,13 +494,16 @@ fn dense_routes(
     )
 }
 
-/// The splitting route ([`crate::solvers::splitting`]): what it takes, or one line saying why not.
+/// The splitting route ([`crate::solvers::splitting`]): what it takes, or one line saying why not;
+/// with `handover`, a polish too large for it is left to the dense route (an error the caller
+/// takes up).
 fn splitting(
     op: &dyn Quadratic,
     limits: &Limits,
     red: &Reduction,
     opts: SolveOptions,
     clock: Stopwatch,
+    handover: bool,
 ) -> Result<Constrained> {
     let nu = red.len();
     let spec = match (splitting_refusal(op, limits), op.spectral()) {
@@ -533,7 +538,9 @@ fn splitting(
     let deadline = clock.started() + opts.time_budget;
     let s = match limits.l2 {
         Some(p) => budget_search(spec, limits, red, p, opts.gap_rel, deadline)?,
-        None => crate::solvers::splitting::solve(spec, limits, red, opts.gap_rel, deadline)?,
+        None => {
+            crate::solvers::splitting::solve(spec, limits, red, opts.gap_rel, deadline, handover)?
+        }
     };
     let iterations = u32::try_from(s.report.admm_iterations).unwrap_or(u32::MAX);
     let mut c = finish(
@@ -592,7 +599,7 @@ fn budget_search(
         } else {
             gap_rel
         };
-        let s = crate::solvers::splitting::solve(&op, &inner, red, inner_gap, deadline)?;
+        let s = crate::solvers::splitting::solve(&op, &inner, red, inner_gap, deadline, false)?;
         let (e, f) = (spec.objective(&s.x), op.objective(&s.x));
         if e > 0.0 && f > 0.0 {
             ratio.set((e / f).min(1.0));

@@ -13,7 +13,9 @@
 //!    bounded-variable least squares (Stark & Parker 1995) in Gram form proposes which
 //!    patches are held at which bound and which are free ($F$). It stops when no held
 //!    patch has a wrong-signed multiplier (a patch whose column would make $P_{FF}$
-//!    singular to rounding, such as a whole gauge row, stays where it is), or over its
+//!    singular to rounding is followed along its direction of no curvature to a bound
+//!    while $f$ falls along it, and otherwise, such as a whole gauge row, stays where it
+//!    is), or over its
 //!    budget, the work the full QP would cost (loose bounds: the full QP goes to
 //!    clarabel). Stopped with every multiplier right, its point is certified on the full
 //!    problem (step 3) and, when that holds, is the answer with no clarabel solve.
@@ -29,7 +31,9 @@
 //!    sign adds $|g_j|(u-\ell)$ to $G$. While $G > \varepsilon f(x)$, the held patches that
 //!    add more than $\varepsilon f(x)/n$ join $F$ and clarabel solves again. After six
 //!    rounds, or when $F$ would hold more than half the patches, clarabel solves the full
-//!    QP, the plain route. $G$ is reported either way; with many patches free it is loose
+//!    QP, the plain route. No gap is asked below 8 times its own rounding $R$
+//!    ([`gap_rounding`]: the gradient's rounding times the box over the patches inside
+//!    it), which the report gives. $G$ is reported either way; with many patches free it is loose
 //!    (free patches add $|g_i|$ times their distance to a bound), so for the full QP it can
 //!    stand well above clarabel's own $10^{-8}$ duality gap.
 
@@ -89,6 +93,10 @@ pub struct ActiveSetReport {
     /// The Frank–Wolfe gap $G \ge f(x) - f^\*$ at the answer, in units of the squared
     /// relative error.
     pub optimality_gap: f64,
+    /// The rounding of that gap at the answer (the gradient's rounding times the box
+    /// width, over the patches inside their bounds): the gap is asked to be at most the
+    /// larger of its tolerance and 8 times this, as no solve can certify a point below it.
+    pub gap_rounding: f64,
     /// $f(x)$ at the answer (the squared relative error on the QP's modes).
     pub objective: f64,
 }
@@ -146,7 +154,8 @@ pub(crate) fn solve_bounded(qp: &Qp, active_set: bool) -> Result<QpSolution> {
         // every multiplier of the right sign: the predictor's point is the optimum up to
         // rounding, and when the certificate says so no clarabel solve is needed
         let (f, gap, _) = gap_at(qp, &x);
-        if gap <= qp.gap_rel * f.max(qp.gap_rel) {
+        let rounding = gap_rounding(qp, &x);
+        if gap <= target(qp, f, rounding) {
             return Ok(QpSolution {
                 x,
                 e: 1.0,
@@ -162,6 +171,7 @@ pub(crate) fn solve_bounded(qp: &Qp, active_set: bool) -> Result<QpSolution> {
                     held: n - predicted.free,
                     full_qp: false,
                     optimality_gap: gap.max(0.0),
+                    gap_rounding: rounding,
                     objective: f,
                 },
             });
@@ -207,7 +217,8 @@ fn solve_from(qp: &Qp, mut hold: Vec<Hold>, predicted: &Predicted) -> Result<QpS
         let (x, e, status, it) = solve_reduced(qp.p, qp.q, qp.bounds, &hold, gap_tolerance(qp))?;
         iterations += it;
         let (f, gap, share) = gap_at(qp, &x);
-        let target = qp.gap_rel * f.max(qp.gap_rel);
+        let rounding = gap_rounding(qp, &x);
+        let target = target(qp, f, rounding);
         let mut joined = 0;
         if gap > target && !full {
             for (h, s) in hold.iter_mut().zip(&share) {
@@ -234,11 +245,52 @@ fn solve_from(qp: &Qp, mut hold: Vec<Hold>, predicted: &Predicted) -> Result<QpS
                     held: n - free,
                     full_qp: full,
                     optimality_gap: gap.max(0.0),
+                    gap_rounding: rounding,
                     objective: f,
                 },
             });
         }
     }
+}
+
+/// Roundings of the gap ([`gap_rounding`]) within which a certificate is taken as met:
+/// another solve cannot bring a point's gap below its own rounding.
+const ROUNDINGS: f64 = 8.0;
+
+/// The gap a point of objective `f` must reach: $\varepsilon f$, or [`ROUNDINGS`] times
+/// the rounding of its gap where that is larger.
+fn target(qp: &Qp, f: f64, rounding: f64) -> f64 {
+    (qp.gap_rel * f.max(qp.gap_rel)).max(ROUNDINGS * rounding)
+}
+
+/// The rounding of the Frank–Wolfe gap at `x`: $R = \sum_i\delta_i(u - \ell)$ over the
+/// patches inside their bounds or with $|g_i|\le\delta_i$, with
+/// $\delta_i = \varepsilon\big(\sum_j|P_{ij}x_j| + |q_i|\big)$ the rounding of
+/// $g_i = (Px + q)_i$. A held patch with $|g_i| > \delta_i$ adds nothing to $G$ whatever
+/// its rounding; any other adds up to $|g_i|(u - \ell)$, and $g_i$ is known only to
+/// $\delta_i$. At large amplitudes on an ill-conditioned $P$ ($|P||x|\gg|Px|$) it can stand
+/// above what is asked: on the step channel at D = 72 with $|x_i|\le1000$,
+/// $R = 9\cdot10^{-11}$ at the optimum, below the $3\cdot10^{-10}$ a plain design asks of
+/// an objective of 0.30 but far above the $10^{-12}$ the splitting route's polish asks of
+/// its reduced problems.
+fn gap_rounding(qp: &Qp, x: &[f64]) -> f64 {
+    let (lo, hi) = qp.bounds.lo_hi();
+    let width = hi - lo;
+    let mut r = 0.0;
+    for (i, xi) in x.iter().enumerate() {
+        let col = qp.p.col_as_slice(i);
+        let (mut gi, mut abs) = (qp.q[i], qp.q[i].abs());
+        for (a, b) in col.iter().zip(x) {
+            gi += a * b;
+            abs += (a * b).abs();
+        }
+        let delta = f64::EPSILON * abs;
+        let inside = *xi > lo && *xi < hi;
+        if inside || gi.abs() <= delta {
+            r += delta * width;
+        }
+    }
+    r
 }
 
 /// clarabel's absolute gap tolerance for `qp` (see [`Qp::floor`]); rounding of an objective
@@ -652,6 +704,46 @@ mod tests {
                 "{a:?}"
             );
         }
+    }
+
+    /// Columns that nearly repeat others (a patch whose response is another's to
+    /// $5\cdot10^{-9}$): pushed into the factor after their twins they would make $P_{FF}$
+    /// singular to rounding, so they are parked, yet $f$ falls along their direction of
+    /// (almost) no curvature. The predictor follows it to a bound and its point is then
+    /// certified with no clarabel solve; before, the parked patches kept their gradient
+    /// and the certificate failed.
+    #[test]
+    fn a_direction_of_no_curvature_is_followed_to_a_bound() {
+        let (n, m) = (80, 70);
+        let mut s = 7u64;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut r = Mat::from_fn(m, n, |i, j| {
+            rnd() / (1.0 + i as f64) + 0.3 * ((i * j) as f64).cos() / (1.0 + i as f64)
+        });
+        for k in 0..6 {
+            for i in 0..m {
+                r[(i, 40 + k)] = r[(i, k)] + 5e-9 * rnd();
+            }
+        }
+        let t: Vec<f64> = (0..m).map(|_| 0.5 * rnd()).collect();
+        let p = r.transpose() * &r;
+        let q: Vec<f64> = (0..n)
+            .map(|j| -(0..m).map(|i| r[(i, j)] * t[i]).sum::<f64>())
+            .collect();
+        let mut qp = with_bounds(&p, &q, 0.5 * dot(&t, &t), Bounds::Box { lo: -1.0, hi: 1.0 });
+        // as the splitting route's polish asks: the parked patch's 1e-10 tells here
+        qp.gap_rel = 1e-12;
+        let (fast, _) = agrees_with_full_qp(&qp);
+        let a = &fast.active_set;
+        assert!(
+            !a.predictor_abandoned && a.rounds == 0 && 4 * a.predicted_free > 80,
+            "{a:?}"
+        );
     }
 
     #[test]

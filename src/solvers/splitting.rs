@@ -32,7 +32,11 @@
 //! for the next, tighter ADMM, whose working set is nearer the answer (the last accuracy
 //! always polishes): a ski-rental rule, losing at most that time either way. Likewise,
 //! after ten rounds without the gap halving (working sets that cycle) the polish leaves
-//! for the next ADMM where one follows.
+//! for the next ADMM where one follows. For bounds alone within the dense routes' size
+//! (the route chosen for speed), a polish that would leave more than a quarter of the
+//! unknowns free hands the problem to the dense active-set route: its one predictor run
+//! costs about what one such round does (loose boxes; on the step channel at D = 72 with
+//! $|a_i|\le1000$, 26 s against 152 s for the eleven rounds).
 //!
 //! **Certificate.** For any pair multipliers $y$ and feasible $x'$, by convexity and
 //! $y^\top Dx'\le\delta\\|y\\|\_1$,
@@ -142,6 +146,11 @@ struct Problem<'a> {
     floor: f64,
     /// Entries of $P$ for the polish, built once.
     table: std::cell::OnceCell<crate::problem::operator::GramTable>,
+    /// Bounds alone within the dense routes' size, chosen for speed: a polish that would
+    /// leave more than a quarter of the unknowns free hands the problem to the dense
+    /// active-set route instead (an error its caller takes up), whose one predictor run
+    /// costs about what one such polish round does, and the polish may take several.
+    handover: bool,
 }
 
 impl Problem<'_> {
@@ -192,6 +201,7 @@ pub(crate) fn solve(
     red: &Reduction,
     gap_rel: f64,
     deadline: Instant,
+    handover: bool,
 ) -> Result<Split> {
     let n = op.len();
     let mut lo = vec![limits.lo; n];
@@ -254,6 +264,7 @@ pub(crate) fn solve(
         span,
         table: std::cell::OnceCell::new(),
         floor: op.objective(&op.minimiser()).max(0.0),
+        handover,
     };
     let mut admm = start(&prob);
     let mut report = SplittingReport {
@@ -696,9 +707,15 @@ fn polish(
         {
             return Ok(Polished::Deferred);
         }
+        if prob.handover && prob.pairs.is_empty() && 4 * red_qp.columns > n {
+            return Err(Error::StoppedShort(format!(
+                "its polish would leave {} of the {n} unknowns free, more than a quarter: one dense active-set solve of the whole problem costs about what one such round does",
+                red_qp.columns
+            )));
+        }
         report.polish_rounds += 1;
         report.polish_unknowns = red_qp.columns;
-        let (x_ip, y_rows) = solve_reduced(prob, &red_qp)?;
+        let (x_ip, y_rows) = solve_reduced(prob, &red_qp, &s.x)?;
         // the active set clarabel found, solved exactly (an interior point is only near it)
         let snap = 1e-8 * span;
         let (mut hold2, mut act2) = (hold.clone(), act.clone());
@@ -1193,7 +1210,7 @@ fn reduced(
 
 /// clarabel on [`ReducedQp`]: the patches' values and, per pair, the multiplier of its
 /// difference rows (0 where it has none).
-fn solve_reduced(prob: &Problem, r: &ReducedQp) -> Result<(Vec<f64>, Vec<f64>)> {
+fn solve_reduced(prob: &Problem, r: &ReducedQp, near: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
     use clarabel::algebra::CscMatrix;
     use clarabel::solver::SupportedConeT;
     let nc = r.columns;
@@ -1213,6 +1230,11 @@ fn solve_reduced(prob: &Problem, r: &ReducedQp) -> Result<(Vec<f64>, Vec<f64>)> 
         let mut hsc = h;
         hsc *= faer::Scale(sc);
         let q: Vec<f64> = lin.iter().map(|v| sc * v).collect();
+        // the predictor starts from the ADMM's point (each column's last patch)
+        let mut start = vec![0.0; nc];
+        for &(i, c) in &free {
+            start[c] = near[i] - r.x0[i];
+        }
         let qp = crate::solvers::qp::Qp {
             p: &hsc,
             q: &q,
@@ -1220,7 +1242,7 @@ fn solve_reduced(prob: &Problem, r: &ReducedQp) -> Result<(Vec<f64>, Vec<f64>)> 
             bounds: crate::solvers::qp::Bounds::Box { lo: lo0, hi: hi0 },
             gap_rel: 1e-12,
             floor: sc * prob.floor,
-            start: None,
+            start: Some(&start),
         };
         let sol = crate::solvers::qp::solve_bounded(&qp, true)?;
         crate::solvers::constrained::QpStatus::from_clarabel(sol.status)?;

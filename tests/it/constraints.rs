@@ -419,14 +419,32 @@ fn the_splitting_route_stops_at_its_time_budget_and_says_so() {
 }
 
 #[test]
-fn the_cli_picks_the_qp_route_and_its_budget_for_a_scene_only() {
+fn the_cli_picks_the_qp_route_and_its_budget_for_constrained_designs_only() {
     let scene = repo_path("targets/step-channel.toml");
     let scene = scene.to_str().unwrap();
     let out = scratch("qp-route");
     let o_str = out.to_str().unwrap().to_string();
     for (args, want) in [
-        (vec!["design", "bump", "--qp-route", "dense"], "--scene"),
-        (vec!["design", "bump", "--time-budget", "5"], "--scene"),
+        (
+            vec!["design", "bump", "--qp-route", "dense"],
+            "constrained design",
+        ),
+        (
+            vec!["design", "bump", "--time-budget", "5"],
+            "constrained design",
+        ),
+        (vec!["design", "bump", "--full-qp"], "constrained design"),
+        (
+            vec![
+                "design",
+                "bump",
+                "--amplitude-max",
+                "5",
+                "--time-budget",
+                "0",
+            ],
+            "time_budget_s",
+        ),
         (
             vec![
                 "design",
@@ -461,4 +479,36 @@ fn the_cli_picks_the_qp_route_and_its_budget_for_a_scene_only() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r = read_json(&out.join("report.json"));
     assert_eq!(r["solver"]["route"], "splitting");
+    // a plain constrained design by each route it can be asked for (26 patches at each
+    // bound, 12 free): one optimum
+    let mut objectives = Vec::new();
+    for (flags, route) in [
+        (vec!["--qp-route", "auto"], "active_set"),
+        (vec!["--qp-route", "splitting"], "splitting"),
+        (vec!["--full-qp"], "conic"),
+    ] {
+        let o_dir = scratch(&format!("qp-route-plain-{route}"));
+        let mut a = vec![
+            "design",
+            "bump",
+            "--resolution",
+            "8",
+            "--amplitude-max",
+            "5",
+            "--out",
+            o_dir.to_str().unwrap(),
+        ];
+        a.extend(flags);
+        let o = eoshape(&a);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let r = read_json(&o_dir.join("report.json"));
+        assert_eq!(r["constraints"]["route"], route, "{a:?}");
+        objectives.push(r["constraints"]["objective"].as_f64().unwrap());
+    }
+    for f in &objectives[1..] {
+        assert!(
+            (f - objectives[0]).abs() <= 1e-9 * objectives[0],
+            "{objectives:?}"
+        );
+    }
 }

@@ -207,6 +207,23 @@ fn hand_built_values_of_the_public_api_are_refused_not_panicked_on() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("2 patches but 1 drives"), "{e}");
+    // a constrained design's solver settings, assigned by hand, are checked before use
+    let bump = eoshape::Target::Bump;
+    for (qp, want) in [
+        (
+            eoshape::BoundedSettings::default().gap_rel(f64::NAN),
+            "gap_rel",
+        ),
+        (
+            eoshape::BoundedSettings::default().time_budget_s(-1.0),
+            "time_budget_s",
+        ),
+    ] {
+        let e = eoshape::design(&bump, &settings.clone().qp(qp))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(want), "{e}");
+    }
 }
 
 /// Two findings of the long fuzz run, kept: a forward run of patches at a mode count past
