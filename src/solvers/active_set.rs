@@ -152,21 +152,7 @@ pub(crate) fn predict(
             }
             let mut d: Vec<f64> = gf.iter().map(|v| -v).collect();
             factor.solve(&mut d);
-            let (mut alpha, mut block) = (1.0, None);
-            for (a, &i) in free.iter().enumerate() {
-                let di = d[a];
-                let room = if di > 0.0 {
-                    (hi - x[i]) / di
-                } else if di < 0.0 {
-                    (lo - x[i]) / di
-                } else {
-                    f64::INFINITY
-                };
-                if room < alpha {
-                    alpha = room.max(0.0);
-                    block = Some(a);
-                }
-            }
+            let (alpha, block) = ratio_test(&free, &d, 1.0, &x, lo, hi);
             if alpha == 0.0 && block.map(|a| free[a]) == Some(j) {
                 // the freed patch cannot move (rounding): leave it to clarabel
                 return Proposal {
@@ -309,37 +295,26 @@ impl Step<'_> {
             pd.max(0.0)
         };
         let sgn = -slope.signum();
-        let mut alpha = if curv > 0.0 {
+        for v in &mut d {
+            *v *= sgn;
+        }
+        let longest = if curv > 0.0 {
             slope.abs() / curv
         } else {
             f64::INFINITY
         };
-        let mut block = None;
-        for (b, &i) in cols.iter().enumerate() {
-            let di = sgn * d[b];
-            let room = if di > 0.0 {
-                (hi - x[i]) / di
-            } else if di < 0.0 {
-                (lo - x[i]) / di
-            } else {
-                f64::INFINITY
-            };
-            if room < alpha {
-                alpha = room.max(0.0);
-                block = Some(b);
-            }
-        }
+        let (mut alpha, block) = ratio_test(&cols, &d, longest, x, lo, hi);
         if !alpha.is_finite() {
             alpha = 0.0;
         }
         for (b, &i) in cols.iter().enumerate() {
-            let v = x[i] + alpha * sgn * d[b];
+            let v = x[i] + alpha * d[b];
             moved.push((i, v - x[i]));
             x[i] = v;
         }
         if let Some(b) = block {
             let i = cols[b];
-            let (h, v) = if sgn * d[b] > 0.0 {
+            let (h, v) = if d[b] > 0.0 {
                 (Hold::Hi, hi)
             } else {
                 (Hold::Lo, lo)
@@ -356,6 +331,35 @@ impl Step<'_> {
             parked.push(jd);
         }
     }
+}
+
+/// The largest step $\alpha\le$ `longest` along `d` (over the patches `cols`) that keeps
+/// $x$ within $[\ell, u]$, and the position in `cols` of the patch that meets its bound
+/// there (`None` when none does before `longest`).
+fn ratio_test(
+    cols: &[usize],
+    d: &[f64],
+    longest: f64,
+    x: &[f64],
+    lo: f64,
+    hi: f64,
+) -> (f64, Option<usize>) {
+    let (mut alpha, mut block) = (longest, None);
+    for (a, &i) in cols.iter().enumerate() {
+        let di = d[a];
+        let room = if di > 0.0 {
+            (hi - x[i]) / di
+        } else if di < 0.0 {
+            (lo - x[i]) / di
+        } else {
+            f64::INFINITY
+        };
+        if room < alpha {
+            alpha = room.max(0.0);
+            block = Some(a);
+        }
+    }
+    (alpha, block)
 }
 
 /// The rounding of $g_i = (Px + q)_i$: $\varepsilon(|P_{i:}||x| + |q_i|)$.
