@@ -150,6 +150,9 @@ def design(
     stuck: Iterable[Sequence] = (),
     tied: Iterable[Iterable[Sequence[int]]] = (),
     weight: Optional[Target] = None,
+    full_qp: bool = False,
+    qp_route: Optional[str] = None,
+    time_budget: Optional[float] = None,
 ) -> Design:
     """Design patch amplitudes for ``target``.
 
@@ -159,7 +162,9 @@ def design(
     dimensionless time since switch-on (steady state when None), ``modes`` "auto" or M.
     Hardware limits as in the CLI; ``stuck`` holds (row, col, value) and ``tied`` groups of
     (row, col), rows in the amplitudes.csv layout (row 0 at the top); ``weight`` an array
-    (row 0 at y = 0) or a path.
+    (row 0 at y = 0) or a path. With limits, ``full_qp``, ``qp_route`` ("auto", "dense" or
+    "splitting") and ``time_budget`` (the splitting route's seconds) choose how the
+    constrained QP is solved, as ``--full-qp``, ``--qp-route`` and ``--time-budget``.
     """
     if tolerance is not None and str(modes) != "auto":
         raise ValueError(
@@ -191,6 +196,9 @@ def design(
         [[(int(r), int(c)) for r, c in group] for group in tied],
         w_arr,
         w_spec,
+        bool(full_qp),
+        None if qp_route is None else str(qp_route),
+        None if time_budget is None else float(time_budget),
     )
     return Design(inner)
 

@@ -328,7 +328,8 @@ fn parse_resolutions(spec: &str) -> PyResult<Vec<usize>> {
 #[pyo3(signature = (
     target_array, target_spec, resolution, lam, time, method, modes, tolerance, ridge,
     membrane, render_points, invert, flip_y, amplitude_min, amplitude_max, neighbour_max,
-    neighbour_diagonal, budget_l1, budget_l2, stuck, tied, weight_array, weight_spec
+    neighbour_diagonal, budget_l1, budget_l2, stuck, tied, weight_array, weight_spec,
+    full_qp=false, qp_route=None, time_budget=None
 ))]
 #[allow(clippy::too_many_arguments)]
 fn design(
@@ -356,7 +357,18 @@ fn design(
     tied: Vec<Vec<(usize, usize)>>,
     weight_array: Option<PyReadonlyArray2<'_, f64>>,
     weight_spec: Option<String>,
+    full_qp: bool,
+    qp_route: Option<String>,
+    time_budget: Option<f64>,
 ) -> PyResult<Solved> {
+    // the route as asked, with the plain design's own certificate
+    let qp = if full_qp || qp_route.is_some() || time_budget.is_some() {
+        eoshape::BoundedSettings::from_choices(full_qp, qp_route.as_deref(), time_budget)
+            .map_err(err)?
+            .gap_rel(DesignSettings::default().qp.gap_rel)
+    } else {
+        DesignSettings::default().qp
+    };
     let target = target_from(
         target_array,
         target_spec.as_deref(),
@@ -404,7 +416,8 @@ fn design(
                         .collect(),
                 ),
         )
-        .weight(weight);
+        .weight(weight)
+        .qp(qp);
     let d = solve(py, || {
         settings.validate()?;
         eoshape::design(&target, &settings)

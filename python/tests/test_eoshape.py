@@ -304,3 +304,21 @@ def test_parallel_sweep_example_runs():
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     assert "agree with eoshape.sweep" in run.stdout
+
+
+def test_a_constrained_design_takes_its_route():
+    # D = 8, |a| <= 5: 26 patches at each bound, 12 free; three routes, one optimum
+    objectives = {}
+    for kw, route in [({}, "active_set"), ({"qp_route": "splitting"}, "splitting"), ({"full_qp": True}, "conic")]:
+        d = eoshape.design("bump", resolution=8, amplitude_max=5.0, **kw)
+        assert d.report["constraints"]["route"] == route
+        objectives[route] = d.report["constraints"]["objective"]
+    f0 = objectives["active_set"]
+    assert all(abs(f - f0) <= 1e-9 * f0 for f in objectives.values()), objectives
+    # the QP settings are refused where nothing is constrained, or when they are wrong
+    with pytest.raises(eoshape.EoshapeError, match="constrained design"):
+        eoshape.design("bump", resolution=8, qp_route="dense")
+    with pytest.raises(eoshape.EoshapeError, match="time_budget_s"):
+        eoshape.design("bump", resolution=8, amplitude_max=5.0, time_budget=-1.0)
+    with pytest.raises(eoshape.EoshapeError, match="full_qp and qp_route"):
+        eoshape.design("bump", resolution=8, amplitude_max=5.0, full_qp=True, qp_route="dense")

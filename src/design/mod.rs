@@ -118,6 +118,11 @@ impl DesignSettings {
         self.grid.validate()?;
         self.membrane.validate()?;
         self.qp.validate()?;
+        if self.constraints.is_empty() && self.qp != DesignSettings::default().qp {
+            return Err(invalid(
+                "the QP settings (full_qp, qp_route, time_budget) apply to a constrained design: give a limit (amplitude_max, neighbour_max, ...)",
+            ));
+        }
         validate_lambda_time(self.lambda, self.time)?;
         if self.time == Some(0.0) {
             return Err(invalid(

@@ -54,6 +54,18 @@ pub(crate) struct Proposal {
     pub x: Option<Vec<f64>>,
 }
 
+impl Proposal {
+    /// Over the work budget: the full QP.
+    fn abandoned(hold: Vec<Hold>, steps: usize) -> Proposal {
+        Proposal {
+            hold,
+            steps,
+            abandoned: true,
+            x: None,
+        }
+    }
+}
+
 /// The predictor (module docs). Its work is capped at what the full QP would cost
 /// clarabel by the time model ($20n^3/3$ flops, [`crate::resources::cost::dense_qp`]), so
 /// that loose bounds lose at most that before the full QP runs. $P_{FF} = LL^\top$ is kept
@@ -133,12 +145,7 @@ pub(crate) fn predict(
             steps += 1;
             work += (nf * nf) as f64 + (2 * n * nf) as f64;
             if work > budget {
-                return Proposal {
-                    hold,
-                    steps,
-                    abandoned: true,
-                    x: None,
-                };
+                return Proposal::abandoned(hold, steps);
             }
             // P_FF, factored as the free set grew and shrank. A patch whose column would
             // make it singular to rounding is in the span of the free ones: held where it
@@ -221,12 +228,7 @@ pub(crate) fn predict(
                 let nf = free.len();
                 work += (nf * nf) as f64 + (2 * n * n) as f64;
                 if work > budget {
-                    return Proposal {
-                        hold,
-                        steps,
-                        abandoned: true,
-                        x: None,
-                    };
+                    return Proposal::abandoned(hold, steps);
                 }
                 steps += 1;
                 let step = Step { p, g: &g, lo, hi };
