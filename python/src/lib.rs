@@ -331,7 +331,7 @@ fn parse_resolutions(spec: &str) -> PyResult<Vec<usize>> {
     neighbour_diagonal, budget_l1, budget_l2, stuck, tied, weight_array, weight_spec,
     full_qp=false, qp_route=None, time_budget=None
 ))]
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, clippy::fn_params_excessive_bools)]
 fn design(
     py: Python<'_>,
     target_array: Option<PyReadonlyArray2<'_, f64>>,
