@@ -148,9 +148,9 @@ pub(crate) fn predict(
                 return Proposal::abandoned(hold, steps);
             }
             // P_FF, factored as the free set grew and shrank. A patch whose column would
-            // make it singular to rounding is in the span of the free ones: held where it
-            // is (still free for clarabel and the certificate), it costs nothing they
-            // cannot make up
+            // make it singular to rounding is in the span of the free ones: parked where
+            // it is (still free for clarabel and the certificate), and followed along its
+            // direction of no curvature at convergence if f falls along it
             while factor.size < free.len() {
                 if !factor.push(p, &free) {
                     parked.push(free.remove(factor.size));
