@@ -365,7 +365,7 @@ fn ratio_test(
 }
 
 /// The rounding of $g_i = (Px + q)_i$: $\varepsilon(|P_{i:}||x| + |q_i|)$.
-fn rounding(p: &Mat<f64>, x: &[f64], q: &[f64], i: usize) -> f64 {
+pub(crate) fn rounding(p: &Mat<f64>, x: &[f64], q: &[f64], i: usize) -> f64 {
     let s: f64 = p
         .col_as_slice(i)
         .iter()

@@ -46,7 +46,7 @@ use faer::Mat;
 use serde::Serialize;
 
 use crate::error::{invalid, Error, Result};
-use crate::solvers::active_set::{predict, Hold};
+use crate::solvers::active_set::{predict, rounding, Hold};
 use crate::solvers::solve::matvec;
 
 /// Reduced solves before the full QP is solved instead.
@@ -153,8 +153,7 @@ pub(crate) fn solve_bounded(qp: &Qp, active_set: bool) -> Result<QpSolution> {
     if let Some(x) = proposal.x {
         // every multiplier of the right sign: the predictor's point is the optimum up to
         // rounding, and when the certificate says so no clarabel solve is needed
-        let (f, gap, _) = gap_at(qp, &x);
-        let rounding = gap_rounding(qp, &x);
+        let (f, gap, _, rounding) = gap_at(qp, &x);
         if gap <= target(qp, f, rounding) {
             return Ok(QpSolution {
                 x,
@@ -180,8 +179,9 @@ pub(crate) fn solve_bounded(qp: &Qp, active_set: bool) -> Result<QpSolution> {
     solve_from(qp, hold, &predicted)
 }
 
-/// $f(x)$, the Frank–Wolfe gap $G(x)$ of `qp` at `x` and each patch's share of it.
-fn gap_at(qp: &Qp, x: &[f64]) -> (f64, f64, Vec<f64>) {
+/// $f(x)$, the Frank–Wolfe gap $G(x)$ of `qp` at `x`, each patch's share of it and the
+/// gap's rounding ([`gap_rounding`]), all from one product $Px$.
+fn gap_at(qp: &Qp, x: &[f64]) -> (f64, f64, Vec<f64>, f64) {
     let g: Vec<f64> = matvec(qp.p, x)
         .iter()
         .zip(qp.q)
@@ -189,7 +189,7 @@ fn gap_at(qp: &Qp, x: &[f64]) -> (f64, f64, Vec<f64>) {
         .collect();
     let f = 0.5 * dot(x, &g) + 0.5 * dot(x, qp.q) + qp.constant;
     let (gap, share) = frank_wolfe_gap(&g, x, qp.bounds);
-    (f, gap, share)
+    (f, gap, share, gap_rounding(qp, x, &g))
 }
 
 /// What the predictor did, for the report.
@@ -216,8 +216,7 @@ fn solve_from(qp: &Qp, mut hold: Vec<Hold>, predicted: &Predicted) -> Result<QpS
         rounds += 1;
         let (x, e, status, it) = solve_reduced(qp.p, qp.q, qp.bounds, &hold, gap_tolerance(qp))?;
         iterations += it;
-        let (f, gap, share) = gap_at(qp, &x);
-        let rounding = gap_rounding(qp, &x);
+        let (f, gap, share, rounding) = gap_at(qp, &x);
         let target = target(qp, f, rounding);
         let mut joined = 0;
         if gap > target && !full {
@@ -273,20 +272,13 @@ fn target(qp: &Qp, f: f64, rounding: f64) -> f64 {
 /// $R = 9\cdot10^{-11}$ at the optimum, below the $3\cdot10^{-10}$ a plain design asks of
 /// an objective of 0.30 but far above the $10^{-12}$ the splitting route's polish asks of
 /// its reduced problems.
-fn gap_rounding(qp: &Qp, x: &[f64]) -> f64 {
+fn gap_rounding(qp: &Qp, x: &[f64], g: &[f64]) -> f64 {
     let (lo, hi) = qp.bounds.lo_hi();
     let width = hi - lo;
     let mut r = 0.0;
-    for (i, xi) in x.iter().enumerate() {
-        let col = qp.p.col_as_slice(i);
-        let (mut gi, mut abs) = (qp.q[i], qp.q[i].abs());
-        for (a, b) in col.iter().zip(x) {
-            gi += a * b;
-            abs += (a * b).abs();
-        }
-        let delta = f64::EPSILON * abs;
-        let inside = *xi > lo && *xi < hi;
-        if inside || gi.abs() <= delta {
+    for (i, (xi, gi)) in x.iter().zip(g).enumerate() {
+        let delta = rounding(qp.p, x, qp.q, i);
+        if (*xi > lo && *xi < hi) || gi.abs() <= delta {
             r += delta * width;
         }
     }
@@ -521,27 +513,41 @@ mod tests {
 
     /// $P = R^\top R$ with $R$ of rank `rank` < n (a null space like the gauge's), $q = -R^\top t$,
     /// $c_0 = \tfrac12|t|^2$: the objective is $\tfrac12|Rx - t|^2 \ge 0$.
-    fn least_squares(n: usize, rank: usize, seed: u64, scale: f64) -> (Mat<f64>, Vec<f64>, f64) {
-        let mut s = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        let mut rnd = move || {
+    /// A xorshift stream from `state` (uniform in $[-\tfrac12, \tfrac12)$).
+    fn stream(mut s: u64) -> impl FnMut() -> f64 {
+        move || {
             s ^= s << 13;
             s ^= s >> 7;
             s ^= s << 17;
             (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        let m = rank;
-        // smooth-ish columns with decaying singular values, like patch responses
-        let r = Mat::from_fn(m, n, |i, j| {
+        }
+    }
+
+    /// $m$ smooth-ish responses of $n$ patches with decaying singular values, like patch
+    /// responses.
+    fn responses(m: usize, n: usize, rnd: &mut impl FnMut() -> f64) -> Mat<f64> {
+        Mat::from_fn(m, n, |i, j| {
             rnd() / (1.0 + i as f64) + 0.3 * ((i * j) as f64).cos() / (1.0 + i as f64)
-        });
-        let t: Vec<f64> = (0..m).map(|_| scale * rnd()).collect();
-        let p = r.transpose() * &r;
-        let q: Vec<f64> = (0..n)
-            .map(|j| -(0..m).map(|i| r[(i, j)] * t[i]).sum::<f64>())
+        })
+    }
+
+    /// $\tfrac12\\|Ra - t\\|^2$ as $(P, q, c)$.
+    fn normal_equations(r: &Mat<f64>, t: &[f64]) -> (Mat<f64>, Vec<f64>, f64) {
+        let p = r.transpose() * r;
+        let q: Vec<f64> = (0..r.ncols())
+            .map(|j| -(0..r.nrows()).map(|i| r[(i, j)] * t[i]).sum::<f64>())
             .collect();
-        (p, q, 0.5 * dot(&t, &t))
+        (p, q, 0.5 * dot(t, t))
+    }
+
+    fn least_squares(n: usize, rank: usize, seed: u64, scale: f64) -> (Mat<f64>, Vec<f64>, f64) {
+        let mut rnd = stream(
+            seed.wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407),
+        );
+        let r = responses(rank, n, &mut rnd);
+        let t: Vec<f64> = (0..rank).map(|_| scale * rnd()).collect();
+        normal_equations(&r, &t)
     }
 
     fn with_bounds<'a>(p: &'a Mat<f64>, q: &'a [f64], constant: f64, bounds: Bounds) -> Qp<'a> {
@@ -715,27 +721,16 @@ mod tests {
     #[test]
     fn a_direction_of_no_curvature_is_followed_to_a_bound() {
         let (n, m) = (80, 70);
-        let mut s = 7u64;
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        let mut r = Mat::from_fn(m, n, |i, j| {
-            rnd() / (1.0 + i as f64) + 0.3 * ((i * j) as f64).cos() / (1.0 + i as f64)
-        });
+        let mut rnd = stream(7);
+        let mut r = responses(m, n, &mut rnd);
         for k in 0..6 {
             for i in 0..m {
                 r[(i, 40 + k)] = r[(i, k)] + 5e-9 * rnd();
             }
         }
         let t: Vec<f64> = (0..m).map(|_| 0.5 * rnd()).collect();
-        let p = r.transpose() * &r;
-        let q: Vec<f64> = (0..n)
-            .map(|j| -(0..m).map(|i| r[(i, j)] * t[i]).sum::<f64>())
-            .collect();
-        let mut qp = with_bounds(&p, &q, 0.5 * dot(&t, &t), Bounds::Box { lo: -1.0, hi: 1.0 });
+        let (p, q, c) = normal_equations(&r, &t);
+        let mut qp = with_bounds(&p, &q, c, Bounds::Box { lo: -1.0, hi: 1.0 });
         // as the splitting route's polish asks: the parked patch's 1e-10 tells here
         qp.gap_rel = 1e-12;
         let (fast, _) = agrees_with_full_qp(&qp);
