@@ -256,10 +256,59 @@ fn bench_weighted(c: &mut Criterion) {
     g.finish();
 }
 
+/// Bounds on the weighted design (|a| <= 30, the shipped weight): the weighted active-set
+/// route at D = 64 against the dense route in the same run, and at D = 128, where the
+/// dense route does not fit.
+fn bench_weighted_bounded(c: &mut Criterion) {
+    let step = step_channel();
+    let weight_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel-weight.pgm");
+    let weight = eoshape::Weight::open(&weight_path.to_string_lossy()).expect("shipped weight");
+    let at = |d: usize, route: eoshape::RouteChoice| {
+        let s = DesignSettings::default();
+        let qp = s.qp.clone().route(route);
+        s.grid(PatchGrid::square(d))
+            .weight(Some(weight.clone()))
+            .constraints(eoshape::Constraints::default().amplitude_max(Some(30.0)))
+            .qp(qp)
+    };
+    let cases = [
+        (
+            "D=64, weighted active set",
+            at(64, eoshape::RouteChoice::Auto),
+        ),
+        (
+            "D=64, dense (baseline)",
+            at(64, eoshape::RouteChoice::Dense),
+        ),
+        (
+            "D=128, weighted active set",
+            at(128, eoshape::RouteChoice::Auto),
+        ),
+    ];
+    for (name, s) in &cases {
+        let r = design(&step, s).expect("weighted bounded design").report;
+        if let Some(c) = &r.constraints {
+            eprintln!(
+                "{name}: route {:?}, objective {:.12}, gap {:.1e}, {:?}",
+                c.route, c.objective, c.optimality_gap, c.weighted_active_set
+            );
+        }
+    }
+    let mut g = c.benchmark_group("weighted-bounded");
+    g.sample_size(10);
+    for (name, s) in &cases {
+        g.bench_function(*name, |b| {
+            b.iter(|| design(black_box(&step), black_box(s)).expect("design"));
+        });
+    }
+    g.finish();
+}
+
 criterion_group!(
     benches,
     bench_design,
     bench_weighted,
+    bench_weighted_bounded,
     bench_spectral_scale,
     bench_bounded,
     bench_methods,

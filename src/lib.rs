@@ -114,6 +114,7 @@ pub use problem::weights::{Weight, WeightedReport};
 pub use provenance::{InputFile, Provenance};
 pub use resources::{limits, set_limits, Estimate, Limits};
 pub use solvers::constrained::{ActiveConstraints, ConstraintReport, QpStatus, Route, RouteChoice};
+pub use solvers::face::FaceReport;
 pub use solvers::qp::ActiveSetReport;
 pub use solvers::solve::Method;
 pub use solvers::splitting::SplittingReport;

@@ -305,7 +305,7 @@ class Scene:
     ) -> SceneDesign:
         """The bounded design within the hardware's limits. ``qp_route``: "auto", "dense"
         or "splitting" (the routes that may answer, as ``--qp-route``); ``time_budget``: the
-        splitting route's wall-clock seconds (``--time-budget``, 600 by default)."""
+        matrix-free routes' wall-clock seconds (``--time-budget``, 600 by default)."""
         return SceneDesign(
             self._inner.design(
                 bool(full_qp),

@@ -285,7 +285,7 @@ impl Scene {
 
     /// The bounded design of this device: `full_qp` hands clarabel the whole QP; `qp_route`
     /// (`auto`, `dense` or `splitting`) picks the routes that may answer; `time_budget` the
-    /// splitting route's wall-clock seconds.
+    /// matrix-free routes' wall-clock seconds.
     #[pyo3(signature = (full_qp=false, qp_route=None, time_budget=None))]
     fn design(
         &self,

@@ -315,6 +315,19 @@ def test_a_constrained_design_takes_its_route():
         objectives[route] = d.report["constraints"]["objective"]
     f0 = objectives["active_set"]
     assert all(abs(f - f0) <= 1e-9 * f0 for f in objectives.values()), objectives
+    # a weighted objective with bounds: the matrix-free route asked for answers the dense one
+    weight = np.ones((12, 12))
+    weight[:, 8:] = 0.0
+    weighted = {}
+    for route, want in [("dense", "active_set"), ("splitting", "weighted_active_set")]:
+        d = eoshape.design("bump", resolution=12, amplitude_max=3.0, weight=weight, qp_route=route)
+        c = d.report["constraints"]
+        assert c["route"] == want
+        assert (want == "weighted_active_set") == (c["weighted_active_set"] is not None)
+        assert np.abs(d.amplitudes).max() <= 3.0 * (1 + 1e-9)
+        weighted[want] = c["objective"]
+    fw = weighted["active_set"]
+    assert abs(weighted["weighted_active_set"] - fw) <= 1e-9 * fw, weighted
     # the QP settings are refused where nothing is constrained, or when they are wrong
     with pytest.raises(eoshape.EoshapeError, match="constrained design"):
         eoshape.design("bump", resolution=8, qp_route="dense")

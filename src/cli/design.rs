@@ -45,10 +45,11 @@ pub(crate) struct DesignArgs {
     #[arg(long)]
     full_qp: bool,
     /// A bounded or constrained design: which routes may answer (`auto`: the dense ones at
-    /// small sizes, the splitting route where it is faster or the only one that fits).
+    /// small sizes, the matrix-free ones (splitting; weighted active set) where they are
+    /// faster or the only ones that fit).
     #[arg(long, value_parser = ["auto", "dense", "splitting"], conflicts_with = "full_qp")]
     qp_route: Option<String>,
-    /// A bounded or constrained design: wall-clock seconds the splitting route may take
+    /// A bounded or constrained design: wall-clock seconds the matrix-free routes may take
     /// [default: 600].
     #[arg(long, allow_negative_numbers = true)]
     time_budget: Option<f64>,

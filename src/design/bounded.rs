@@ -36,7 +36,7 @@ use crate::model::field::{GridField, ModalField};
 use crate::model::patches::PatchGrid;
 use crate::problem::constraints::Limits;
 use crate::problem::operator::SpectralQuadratic;
-use crate::problem::spectral::{analyse, auto_problem, synthesise};
+use crate::problem::spectral::{analyse, auto_problem, synthesise, SpectralProblem};
 use crate::problem::weights::{Weight, WeightedObjective, WeightedReport};
 use crate::solvers::constrained::{ConstraintReport, QpStatus, RouteChoice, SolveOptions};
 use crate::target::{CoefficientTable, Target};
@@ -436,11 +436,38 @@ pub fn design_scene_with(
             )
         }
         Some(path) => {
-            // the weighted objective over the scene's modes, in the scaled slips
+            // the weighted objective in the scaled slips, solved over at most 4 D modes as
+            // the plain design's (each product is two G x G transforms, G > M: at D = 64
+            // 36 ms over all the scene's modes, 2.5 ms over 4 D); the errors over all
             let weight = Weight::open(&path.to_string_lossy())?;
             let mut op = WeightedObjective::new(&problem, target, &weight, &membrane)?;
             op.kappa = kappa;
-            let sol = crate::solvers::constrained::solve(&op, &limits, opts)?;
+            let m_w =
+                m.min(crate::problem::weights::WEIGHTED_MODES_PER_PATCH * grid.nx.max(grid.ny));
+            let small_basis = ModalBasis {
+                modes_x: m_w,
+                modes_y: m_w,
+                ..problem.basis
+            };
+            let small = if m_w < m {
+                Some(SpectralProblem::new(
+                    &grid,
+                    &small_basis,
+                    table.reader(m_w, m_w)?,
+                ))
+            } else {
+                None
+            };
+            let model = match &small {
+                Some(sp) => {
+                    let mut md = op.model(sp)?;
+                    md.kappa = kappa;
+                    Some(md)
+                }
+                None => None,
+            };
+            let sol =
+                crate::solvers::constrained::solve(model.as_ref().unwrap_or(&op), &limits, opts)?;
             let amp: Vec<f64> = sol.x.iter().map(|v| kappa * v).collect();
             let error_sq = op.weighted_error_sq(&amp);
             let report = WeightedReport {
@@ -451,7 +478,7 @@ pub fn design_scene_with(
                 refinements: None,
                 relative_residual: None,
                 gap_estimate: None,
-                solve_modes: m,
+                solve_modes: m_w,
                 quadrature_nodes: [op.nodes.0, op.nodes.1],
             };
             (sol, Some(report))

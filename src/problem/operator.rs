@@ -69,6 +69,26 @@ impl SpectralQuadratic {
         }
     }
 
+    /// The operator $U^\top\operatorname{diag}(\mu)U$ of the eigenvalues `mu` alone (layout of
+    /// [`SpectralQuadratic::eigenvalues`]), with no linear term: the unweighted part of a
+    /// weighted objective, whose shifted inverse preconditions it.
+    pub fn from_eigenvalues(grid: &PatchGrid, mu: &[f64]) -> SpectralQuadratic {
+        let cs = class_norms(grid);
+        let h = mu
+            .iter()
+            .zip(&cs)
+            .map(|(m, c)| if *c > 0.0 { m / c } else { 0.0 })
+            .collect();
+        SpectralQuadratic {
+            grid: *grid,
+            h,
+            g: vec![0.0; mu.len()],
+            q: vec![0.0; mu.len()],
+            mu: mu.to_vec(),
+            cs_sqrt: cs.iter().map(|v| v.sqrt()).collect(),
+        }
+    }
+
     /// The operator of $E(x) + \nu\\|x\\|^2$: $P + 2\nu I$, the same eigenbasis, every
     /// eigenvalue raised by $2\nu$ (in the transform $\\|x\\|^2 = \sum_{jl}\hat x_{jl}^2/(c_js_l)$,
     /// so $h_{jl}$ gains $2\nu/(c_js_l)$, the gauge class too).

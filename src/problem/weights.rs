@@ -650,6 +650,17 @@ impl<'p, 'a> WeightedObjective<'p, 'a> {
         })
     }
 
+    /// The patch grid.
+    pub fn grid(&self) -> &PatchGrid {
+        &self.grid
+    }
+
+    /// The eigenvalues of the unweighted Hessian $H_1$ over all modes (the
+    /// [`crate::problem::operator`] layout).
+    pub fn unweighted_eigenvalues(&self) -> &[f64] {
+        &self.h1
+    }
+
     /// Number of patches.
     pub fn patches(&self) -> usize {
         self.grid.len()

@@ -55,6 +55,11 @@ const SPLIT_CONIC_MIN: usize = 256;
 /// Unknowns above which it answers bounds alone (0.22 s against the active-set route's
 /// 0.28 s at D = 64, 0.12 s against 0.10 s at D = 48).
 const SPLIT_BOX_MIN: usize = 4096;
+/// Unknowns from which the weighted active-set route answers a weighted objective with
+/// bounds (the step channel with the shipped weight and |a| <= 30: 0.70 s against the
+/// dense route's 0.23 s at D = 16, 0.82 s against 0.98 s at D = 32, 0.97 s against 2.6 s
+/// at D = 48).
+const FACE_MIN: usize = 1024;
 /// Whether an L2 budget's multiplier search on `nu` unknowns is reckoned faster than the
 /// dense conic route.
 fn budget_search_faster(nu: usize) -> bool {
@@ -99,6 +104,10 @@ pub enum Route {
     /// Bounds and neighbour limits above the dense routes' size: ADMM on the spectral
     /// operator, an equality polish and a Lagrangian certificate ([`SplittingReport`](crate::SplittingReport) says how it ran).
     Splitting,
+    /// Bounds on a weighted objective with no dense matrix: a primal–dual active set whose
+    /// face solves are conjugate gradients preconditioned by the unweighted face
+    /// ([`FaceReport`](crate::FaceReport) says how it ran).
+    WeightedActiveSet,
 }
 
 /// How the solver ended.
@@ -171,9 +180,11 @@ pub struct ConstraintReport {
     pub active_set: Option<ActiveSetReport>,
     /// The splitting route's account.
     pub splitting: Option<crate::solvers::splitting::SplittingReport>,
-    /// Why the splitting route, tried first, did not answer a problem of bounds alone
-    /// that the dense active-set route then answered (`None` when it was not tried or
-    /// answered).
+    /// The weighted active-set route's account.
+    pub weighted_active_set: Option<crate::solvers::face::FaceReport>,
+    /// Why the matrix-free route tried first (the splitting route on bounds alone, the
+    /// weighted active-set route on a weighted objective) did not answer a problem the
+    /// dense route then answered (`None` when it was not tried or answered).
     pub splitting_fallback: Option<String>,
     /// Wall time of the constrained solve (ms).
     pub solve_ms: f64,
@@ -182,9 +193,9 @@ pub struct ConstraintReport {
 impl ConstraintReport {
     /// The warning that the dense route answered for the splitting one, when it did.
     pub(crate) fn fallback_warning(&self) -> Option<String> {
-        self.splitting_fallback.as_ref().map(|why| {
-            format!("the splitting route did not answer ({why}); the dense active-set route did")
-        })
+        self.splitting_fallback
+            .as_ref()
+            .map(|why| format!("the matrix-free route did not answer ({why}); the dense route did"))
     }
 }
 
@@ -203,7 +214,7 @@ pub(crate) struct SolveOptions {
     pub active_set: bool,
     /// Which family of routes may answer.
     pub choice: RouteChoice,
-    /// Wall clock the splitting route may take.
+    /// Wall clock the matrix-free routes may take.
     pub time_budget: std::time::Duration,
 }
 
@@ -217,7 +228,8 @@ pub enum RouteChoice {
     Auto,
     /// The dense routes only (refused above 6400 unknowns).
     Dense,
-    /// The splitting route wherever it takes the problem.
+    /// The matrix-free routes wherever they take the problem: the splitting route, and for a
+    /// weighted objective the weighted active-set route.
     Splitting,
 }
 
@@ -249,6 +261,11 @@ pub(crate) trait Quadratic {
     fn minimiser(&self) -> Result<Vec<f64>>;
     /// The spectral operator, when the objective is one (the splitting route needs it).
     fn spectral(&self) -> Option<&SpectralQuadratic> {
+        None
+    }
+    /// The weighted objective, when the objective is one (the weighted active-set route
+    /// needs it).
+    fn weighted(&self) -> Option<&crate::problem::weights::WeightedObjective<'_, '_>> {
         None
     }
 }
@@ -294,6 +311,9 @@ impl Quadratic for crate::problem::weights::WeightedObjective<'_, '_> {
     fn minimiser(&self) -> Result<Vec<f64>> {
         let a = self.solve(None)?.x;
         Ok(a.iter().map(|v| v / self.kappa).collect())
+    }
+    fn weighted(&self) -> Option<&crate::problem::weights::WeightedObjective<'_, '_>> {
+        Some(self)
     }
 }
 
@@ -355,6 +375,27 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
         return spectral_finish(op, limits, &red, x, clock);
     }
     let nu = red.len();
+    let mut fallback = None;
+    if let Some(w) = op.weighted() {
+        let takes = crate::solvers::face::refusal(limits, &red).is_none();
+        let face = match opts.choice {
+            RouteChoice::Auto => (takes && nu >= FACE_MIN) || nu > DENSE_MAX,
+            RouteChoice::Splitting => takes || nu > DENSE_MAX,
+            RouteChoice::Dense => false,
+        };
+        if face {
+            // within the dense routes' size, chosen for speed: where it stops short (bounds
+            // too loose for its polish, or no certificate), the dense route answers
+            let handover = opts.choice == RouteChoice::Auto && nu <= DENSE_MAX;
+            match weighted_active_set(w, op, limits, &red, opts, clock) {
+                Err(Error::StoppedShort(why) | Error::TooLarge(why)) if handover => {
+                    let why = why.trim_end_matches("; nothing was written");
+                    fallback = Some(why.to_string());
+                }
+                other => return other,
+            }
+        }
+    }
     let takes = splitting_refusal(op, limits).is_none();
     let conic_like = !limits.box_only();
     let auto = takes
@@ -371,7 +412,6 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
         RouteChoice::Splitting => takes || nu > DENSE_MAX,
         RouteChoice::Dense => false,
     };
-    let mut fallback = None;
     if split {
         // refuses, naming why, what it does not take above the dense routes' size.
         // Bounds alone, chosen for speed and within the dense routes' size: where the
@@ -557,6 +597,59 @@ fn splitting(
         clock,
     )?;
     c.report.splitting = Some(s.report);
+    Ok(c)
+}
+
+/// The weighted active-set route ([`crate::solvers::face`]): what it takes, or one line
+/// saying why not.
+fn weighted_active_set(
+    w: &crate::problem::weights::WeightedObjective,
+    op: &dyn Quadratic,
+    limits: &Limits,
+    red: &Reduction,
+    opts: SolveOptions,
+    clock: Stopwatch,
+) -> Result<Constrained> {
+    if let Some(why) = crate::solvers::face::refusal(limits, red) {
+        return Err(Error::TooLarge(format!(
+            "the weighted constrained design has {} unknowns, more than the {DENSE_MAX} of its dense route, and the weighted active-set route that takes larger ones {why}: lower the resolution",
+            red.len()
+        )));
+    }
+    let n = op.len();
+    let nodes = (w.nodes.0 * w.nodes.1) as f64;
+    crate::resources::ensure_within(
+        "unknowns",
+        n,
+        &|m| {
+            // the polish's columns and dense solve, the ADMM's vectors; about 1500 products
+            // of two transforms on the nodes (the step channel at D = 64 and 128: 870 and
+            // 1213)
+            let cols = crate::solvers::splitting::POLISH_MAX as f64;
+            crate::resources::Estimate {
+                bytes: 8.0 * cols * (m as f64 + 3.0 * cols) + 8.0 * 20.0 * m as f64,
+                seconds: crate::resources::cost::transforms(nodes, 3000.0),
+            }
+        },
+        "the weighted constrained design",
+    )?;
+    let deadline = clock.started() + opts.time_budget;
+    let s = crate::solvers::face::solve(w, limits, red, opts.gap_rel, deadline)?;
+    let iterations = u32::try_from(s.report.rounds).unwrap_or(u32::MAX);
+    let mut c = finish(
+        op,
+        limits,
+        red,
+        s.x,
+        1.0,
+        Route::WeightedActiveSet,
+        QpStatus::Solved,
+        iterations,
+        s.gap,
+        None,
+        clock,
+    )?;
+    c.report.weighted_active_set = Some(s.report);
     Ok(c)
 }
 
@@ -1031,6 +1124,7 @@ fn finish(
             active,
             active_set,
             splitting: None,
+            weighted_active_set: None,
             splitting_fallback: None,
             solve_ms: clock.ms(),
         },

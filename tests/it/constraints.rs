@@ -512,3 +512,90 @@ fn the_cli_picks_the_qp_route_and_its_budget_for_constrained_designs_only() {
         );
     }
 }
+
+/// The shipped scene at `d` patches a side with the shipped weight and `extra` limits (TOML
+/// lines of `[actuation]`), in a folder of its own.
+fn weighted_step_channel(d: usize, extra: &str, tag: &str) -> (eoshape::Scene, eoshape::Target) {
+    let dir = std::env::temp_dir().join(format!("eoshape-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    for f in ["step-channel.png", "step-channel-weight.pgm"] {
+        std::fs::copy(repo_path(&format!("targets/{f}")), dir.join(f)).expect("copy");
+    }
+    let text = std::fs::read_to_string(repo_path("targets/step-channel.toml"))
+        .expect("scene")
+        .replace("resolution = 28", &format!("resolution = {d}"))
+        .replace(
+            "field_max = 1.0e4        # V/m\n",
+            &format!("field_max = 1.0e4\n{extra}"),
+        )
+        .replace(
+            "height = 1e-6",
+            "height = 1e-6\nweight = \"step-channel-weight.pgm\"",
+        );
+    let scene = eoshape::Scene::from_toml(&text, &dir.join("scene.toml")).expect("scene");
+    let target = scene.open_target().expect("image");
+    (scene, target)
+}
+
+#[test]
+fn the_weighted_active_set_route_answers_the_dense_weighted_route() {
+    // 256 unknowns, one stuck: small enough for the dense route to build the weighted
+    // Hessian from 256 products; the matrix-free route asked for
+    let (scene, target) = weighted_step_channel(16, "stuck = [[0, 0, 2500.0]]\n", "wface");
+    let with = |r| {
+        eoshape::design_scene_with(
+            &scene,
+            &target,
+            &eoshape::BoundedSettings::default().route(r),
+        )
+        .expect("weighted bounded design")
+    };
+    let dense = with(eoshape::RouteChoice::Dense);
+    let face = with(eoshape::RouteChoice::Splitting);
+    let (sd, sf) = (&dense.report.solver, &face.report.solver);
+    assert_eq!(sd.route, eoshape::Route::ActiveSet);
+    assert_eq!(sf.route, eoshape::Route::WeightedActiveSet);
+    let (fd, ff) = (sd.objective, sf.objective);
+    assert!(crate::common::rel(ff, fd) < 1e-9, "{ff:.12e} vs {fd:.12e}");
+    // each certificate bounds the other's excess: f_face >= f* >= f_dense - G_dense
+    let slack = 1e-12 * fd;
+    assert!(ff >= fd - sd.optimality_gap - slack, "{ff:e} {fd:e} {sd:?}");
+    assert!(fd >= ff - sf.optimality_gap - slack, "{ff:e} {fd:e} {sf:?}");
+    let asked = eoshape::BoundedSettings::default().gap_rel;
+    assert!(sf.optimality_gap <= asked * ff, "{sf:?}");
+    let acc = sf.weighted_active_set.as_ref().expect("its account");
+    assert!(
+        acc.admm_iterations > 0 && acc.rounds > 0 && acc.columns > 0,
+        "{acc:?}"
+    );
+    assert!(acc.free < 256 && acc.products > acc.columns, "{acc:?}");
+    // the same weighted error, the limits held
+    let (wd, wf) = (
+        dense.report.weighted.as_ref().expect("weighted"),
+        face.report.weighted.as_ref().expect("weighted"),
+    );
+    assert!(crate::common::rel(wf.weighted_rel_l2_error, wd.weighted_rel_l2_error) < 1e-8);
+    let grid = face.grid;
+    let e = &face.per_patch;
+    assert!((e[(grid.ny - 1) * grid.nx] - 2500.0).abs() <= 1e-9 * 2500.0);
+    assert!(e.iter().all(|v| v.abs() <= 1e4 * (1.0 + 1e-9)));
+    assert!(
+        sf.active.lower + sf.active.upper > 0 && sf.active.stuck == 1,
+        "{sf:?}"
+    );
+}
+
+#[test]
+fn above_the_dense_size_a_weighted_design_takes_bounds_and_refuses_what_else_binds() {
+    // 81 x 81 = 6561 unknowns: a neighbour limit on a weighted objective is refused, naming
+    // why and the count, before any solve
+    let (scene, target) = weighted_step_channel(81, "neighbour_max = 4000.0\n", "wrefuse");
+    let Err(e) = eoshape::design_scene(&scene, &target) else {
+        panic!("a weighted neighbour limit above the dense size was designed");
+    };
+    let e = e.to_string();
+    assert!(
+        e.contains("bounds and stuck patches only") && e.contains("6561"),
+        "{e}"
+    );
+}

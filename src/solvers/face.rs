@@ -1,0 +1,579 @@
+//! Bounds on a weighted objective at any size: ADMM whose $x$-step is conjugate gradients
+//! preconditioned by the exact unweighted solve, a polish on the free patches from columns
+//! of the Hessian, and a Frank–Wolfe certificate on the whole problem.
+//!
+//! **Problem.** $\min_x f(x) = \tfrac12x^\top Px + q^\top x + 1$ over $\ell_i\le x_i\le u_i$
+//! (stuck patches $\ell_i = u_i$), $P = 2\kappa^2H/c_w$ the weighted Hessian of
+//! [`crate::problem::weights`] (its quadrature over the solve's modes): not diagonal in any
+//! basis, but each product $Px$ is two transforms on the quadrature's nodes, and
+//! $\epsilon P_1\preceq P\preceq w_{\max}P_1$ for the unweighted $P_1$, diagonal in the
+//! eigenbasis ($\epsilon$ the weight's floor). No dense $P$ is formed: the dense route
+//! builds one from $n$ products, which at D = 64 is 8 of its 9 seconds.
+//!
+//! **ADMM** (the OSQP iteration, as [`crate::solvers::splitting`]) on $x = z$, $z$ in the
+//! box, with $\tilde P = P/\max\mu_1$. The $x$-step
+//! $(\tilde P + (\sigma + \rho)I)\tilde x = \sigma x - \tilde q + \rho z - y$ is solved by
+//! conjugate gradients from the last step's answer, preconditioned by
+//! $(\tilde P_1 + (\sigma + \rho)I)^{-1}$ (two transforms): on the modes stiffer than
+//! $\sigma + \rho$ the preconditioned spectrum lies in $[\epsilon, w_{\max}]$, on the rest
+//! near 1, so a few iterations suffice (on the step channel with the shipped weight, 2.8
+//! per ADMM iteration).
+//!
+//! **Polish.** A patch is predicted free where the ADMM's $z$ lies inside its box by more
+//! than [`MARGIN`] of it (OSQP's slack-below-multiplier test keeps thirty times the final
+//! free count free at the first tolerance on the step channel; a patch held wrongly only
+//! costs a round). With the held values $v_H$, the problem in the free patches $F$,
+//! $$\min_{\ell\le x_F\le u}\ \tfrac12x_F^\top P_{FF}x_F + (q + Pv_H)\_F^\top x_F + c_H,\qquad
+//!   c_H = 1 + \tfrac12v_H^\top(Pv_H)\_H + q_H^\top v_H,$$
+//! is solved exactly by the dense active-set route ([`crate::solvers::qp`]), $P_{FF}$ from the
+//! columns $Pe_i$ ($i\in F$, one product each, kept across rounds). The certificate then
+//! either holds or names the held patches with the largest shares of the gap, which join
+//! $F$; each round lowers $f$, as the last answer is feasible for the next. After
+//! [`POLISH_ROUNDS`] a tighter ADMM predicts again; after the last, the solve fails, naming
+//! the gap. The free set is limited to [`POLISH_MAX`] patches; looser bounds are refused,
+//! naming the count.
+//!
+//! **Certificate.** By convexity, for every feasible $x'$, $f(x')\ge f(x) + g^\top(x' - x)$
+//! with $g = Px + q$, and minimising over the box,
+//! $$f(x) - f^\* \le G = \sum_i\big(g_ix_i - \min(g_i\ell_i, g_iu_i)\big),$$
+//! the Frank–Wolfe gap of the route's own objective (the same quadrature the dense route
+//! solves). The route stops when $G\le\varepsilon f(x)$, or at $8R$, the gap's rounding
+//! floor, where that is larger: $R = \sum_i r_i(u_i - \ell_i)$ over the patches inside
+//! their bounds, with
+//! $r_i = \varepsilon_{\text{mach}}\big(|q_i| + |(Px)\_i| + \sqrt{\log_2 N/n}\\,\\|Px\\|\_2\big)$
+//! the rounding of a transform-based gradient ($N$ nodes), as
+//! [`crate::solvers::active_set`]'s floor is of a dense one.
+//!
+//! On the step channel with the shipped weight and $|a_i|\le30$ (release build, this 2-core
+//! machine): at D = 64 the route takes 1.5 s against the dense route's 8.4 s, with the same
+//! objective to $4\cdot10^{-15}$; at D = 128, 7.7 s with a gap of $2\cdot10^{-17}$ (the dense
+//! route does not take 16 384 unknowns).
+
+use faer::Mat;
+use serde::Serialize;
+use std::time::Instant;
+
+use crate::error::{Error, Result};
+use crate::problem::constraints::{Limits, Reduction};
+use crate::problem::operator::SpectralQuadratic;
+use crate::problem::weights::WeightedObjective;
+use crate::solvers::qp::{solve_bounded, Bounds, Qp};
+use crate::solvers::splitting::POLISH_MAX;
+use crate::stopwatch::Stopwatch;
+
+/// Roundings of the gap below which no gap is asked (module docs).
+const ROUNDINGS: f64 = 8.0;
+
+/// How the weighted active-set route ran (`report.json`, `constraints.weighted_active_set`).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+#[non_exhaustive]
+pub struct FaceReport {
+    /// Polish rounds (all ADMM tolerances).
+    pub rounds: usize,
+    /// Conjugate-gradient iterations of the ADMM's $x$-steps (one product each).
+    pub cg_iterations: usize,
+    /// Products with the weighted Hessian in all (CG, residuals, columns, gradients).
+    pub products: usize,
+    /// Free patches of the last polish.
+    pub free: usize,
+    /// The most free patches of any polish.
+    pub largest_polish: usize,
+    /// Columns $Pe_i$ computed for the polish (one product each).
+    pub columns: usize,
+    /// Time computing them (ms).
+    pub columns_ms: f64,
+    /// Time in the polish's dense solves (ms).
+    pub subproblem_ms: f64,
+    /// The gap's rounding floor $R$ (module docs).
+    pub gap_rounding: f64,
+    /// ADMM iterations (all tolerances).
+    pub admm_iterations: usize,
+    /// The ADMM's last relative primal and dual residuals.
+    pub primal_residual: f64,
+    /// See `primal_residual`.
+    pub dual_residual: f64,
+    /// Time in the ADMM (ms).
+    pub admm_ms: f64,
+}
+
+/// The answer of [`solve`].
+pub(crate) struct Faced {
+    pub x: Vec<f64>,
+    /// $G\ge f(x) - f^\*$.
+    pub gap: f64,
+    pub report: FaceReport,
+}
+
+/// Why [`solve`] does not take a problem, or `None`.
+pub(crate) fn refusal(limits: &Limits, red: &Reduction) -> Option<&'static str> {
+    if limits.homogeneous {
+        Some("does not take a free field")
+    } else if !limits.box_only() {
+        Some("takes bounds and stuck patches only")
+    } else if !(limits.lo.is_finite() && limits.hi.is_finite()) {
+        Some("needs finite bounds")
+    } else if red.groups.iter().any(|g| g.len() > 1) {
+        Some("does not take tied patches")
+    } else {
+        None
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// $Px$ in the unknowns $x$ ($P = 2\kappa^2H/c_w$).
+fn product(op: &WeightedObjective, x: &[f64]) -> Vec<f64> {
+    let s = 2.0 * op.kappa * op.kappa / op.c;
+    op.apply(x).iter().map(|v| s * v).collect()
+}
+
+/// Solves the weighted problem of `limits` (which [`refusal`] takes; `red` its reduction)
+/// to the relative gap `gap_rel` (module docs).
+pub(crate) fn solve(
+    op: &WeightedObjective,
+    limits: &Limits,
+    red: &Reduction,
+    gap_rel: f64,
+    deadline: Instant,
+) -> Result<Faced> {
+    let n = op.patches();
+    let q: Vec<f64> = op.linear_term().iter().map(|v| op.kappa * v).collect();
+    let mut lo = vec![limits.lo; n];
+    let mut hi = vec![limits.hi; n];
+    for (i, k) in red.unknown.iter().enumerate() {
+        if k.is_none() {
+            lo[i] = red.constant[i];
+            hi[i] = red.constant[i];
+        }
+    }
+    let s = 2.0 * op.kappa * op.kappa / op.c;
+    let unweighted = SpectralQuadratic::from_eigenvalues(
+        op.grid(),
+        &op.unweighted_eigenvalues()
+            .iter()
+            .map(|v| s * v)
+            .collect::<Vec<_>>(),
+    );
+    let nodes = (op.nodes.0 * op.nodes.1) as f64;
+    let transform_rounding = nodes.log2().max(1.0).sqrt() / (n as f64).sqrt();
+    let mut report = FaceReport {
+        rounds: 0,
+        cg_iterations: 0,
+        products: 0,
+        free: 0,
+        largest_polish: 0,
+        columns: 0,
+        columns_ms: 0.0,
+        subproblem_ms: 0.0,
+        gap_rounding: 0.0,
+        admm_iterations: 0,
+        primal_residual: 0.0,
+        dual_residual: 0.0,
+        admm_ms: 0.0,
+    };
+    let mu_max = unweighted
+        .eigenvalues()
+        .iter()
+        .fold(0.0f64, |m, v| m.max(*v));
+    if !(mu_max.is_finite() && mu_max > 0.0) {
+        return Err(Error::LinearAlgebra(
+            "the weighted constrained design's objective has no curvature".into(),
+        ));
+    }
+    let prob = Face {
+        op,
+        q,
+        lo,
+        hi,
+        stuck: red.unknown.iter().map(Option::is_none).collect(),
+        unweighted,
+        box_lo: limits.lo,
+        box_hi: limits.hi,
+        scale: 1.0 / mu_max,
+        transform_rounding,
+    };
+    let mut admm = Admm::start(&prob);
+    let mut columns = std::collections::HashMap::new();
+    let mut best = f64::INFINITY;
+    for eps in EPS {
+        let t = Stopwatch::start();
+        admm.iterate(&prob, eps, deadline, &mut report)?;
+        report.admm_ms += t.ms();
+        match polish(&prob, &admm, gap_rel, deadline, &mut columns, &mut report)? {
+            Ok(f) => return Ok(f),
+            Err(gap) => best = best.min(gap),
+        }
+    }
+    Err(Error::StoppedShort(format!(
+        "the weighted constrained design could not certify its answer (optimality gap {best:.2e} above {gap_rel:.0e} of the objective after {} ADMM iterations and {} active-set rounds); nothing was written",
+        report.admm_iterations, report.rounds
+    )))
+}
+
+/// The problem and what its solves share.
+struct Face<'o, 'p, 'a> {
+    op: &'o WeightedObjective<'p, 'a>,
+    q: Vec<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    /// Patches at one value ($\ell_i = u_i$).
+    stuck: Vec<bool>,
+    /// $P_1$ (no linear term).
+    unweighted: SpectralQuadratic,
+    /// The box of every patch not stuck.
+    box_lo: f64,
+    box_hi: f64,
+    /// $1/\max\mu_1$, the ADMM's scaling.
+    scale: f64,
+    /// $\sqrt{\log_2 N/n}$ of the rounding floor.
+    transform_rounding: f64,
+}
+
+impl Face<'_, '_, '_> {
+    fn n(&self) -> usize {
+        self.q.len()
+    }
+
+    fn fixed(&self, i: usize) -> bool {
+        self.stuck[i]
+    }
+
+    fn gradient(&self, x: &[f64]) -> Vec<f64> {
+        let mut g = product(self.op, x);
+        for (gi, qi) in g.iter_mut().zip(&self.q) {
+            *gi += qi;
+        }
+        g
+    }
+
+    fn value(&self, x: &[f64], g: &[f64]) -> f64 {
+        1.0 + 0.5 * (dot(x, g) + dot(x, &self.q))
+    }
+
+    /// The certificate $G$ at `x` (gradient `g`) and its rounding floor $R$.
+    fn gap(&self, x: &[f64], g: &[f64]) -> (f64, f64) {
+        let gn = g
+            .iter()
+            .zip(&self.q)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+            .sqrt();
+        let (mut gap, mut rounding) = (0.0, 0.0);
+        for i in 0..self.n() {
+            if self.fixed(i) {
+                continue;
+            }
+            let (l, h) = (self.lo[i], self.hi[i]);
+            gap += (g[i] * x[i] - (g[i] * l).min(g[i] * h)).max(0.0);
+            if x[i] > l && x[i] < h {
+                let ri = f64::EPSILON
+                    * ((g[i] - self.q[i]).abs() + self.q[i].abs() + self.transform_rounding * gn);
+                rounding += ri * (h - l);
+            }
+        }
+        (gap, rounding)
+    }
+}
+
+/// ADMM tolerances tried in turn (relative, on the scaled problem); the polish tries after
+/// each.
+const EPS: [f64; 4] = [1e-3, 1e-4, 1e-5, 1e-6];
+/// ADMM iterations at most (all tolerances).
+const MAX_ADMM: usize = 20_000;
+/// Polish rounds per ADMM tolerance.
+const POLISH_ROUNDS: usize = 30;
+const SIGMA: f64 = 1e-6;
+const ALPHA: f64 = 1.6;
+/// The share of its box inside which the ADMM's $z$ predicts a patch free (module docs).
+pub(crate) const MARGIN: f64 = 0.05;
+
+/// The ADMM state (scaled problem $\tilde P = P/\max\mu_1$, as [`crate::solvers::splitting`]).
+struct Admm {
+    x: Vec<f64>,
+    /// The last $x$-step's solution, the next one's start.
+    xt: Vec<f64>,
+    z: Vec<f64>,
+    y: Vec<f64>,
+    rho: f64,
+}
+
+impl Admm {
+    fn start(prob: &Face) -> Admm {
+        let n = prob.n();
+        let x: Vec<f64> = (0..n)
+            .map(|i| 0.0f64.clamp(prob.lo[i], prob.hi[i]))
+            .collect();
+        Admm {
+            xt: x.clone(),
+            z: x.clone(),
+            y: vec![0.0; n],
+            x,
+            rho: 0.1,
+        }
+    }
+
+    /// Iterations until the relative residuals fall below `eps`. The $x$-step
+    /// $(\tilde P + (\sigma + \rho)I)\tilde x = \sigma x - \tilde q + \rho z - y$ is solved by
+    /// conjugate gradients preconditioned by $(\tilde P_1 + (\sigma + \rho)I)^{-1}$, exact in the
+    /// eigenbasis: its preconditioned spectrum lies in $[\epsilon, w_{\max}]$ on the modes
+    /// stiffer than $\sigma + \rho$ and near 1 on the rest.
+    fn iterate(
+        &mut self,
+        prob: &Face,
+        eps: f64,
+        deadline: Instant,
+        report: &mut FaceReport,
+    ) -> Result<()> {
+        let n = prob.n();
+        let sc = prob.scale;
+        let qs: Vec<f64> = prob.q.iter().map(|v| sc * v).collect();
+        let qn = qs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let mut pre = prob.unweighted.shifted(0.5 * (SIGMA + self.rho) / sc);
+        let mut since_rho = 0;
+        loop {
+            let rhs: Vec<f64> = (0..n)
+                .map(|i| SIGMA * self.x[i] - qs[i] + self.rho * self.z[i] - self.y[i])
+                .collect();
+            let shift = SIGMA + self.rho;
+            let tol = (0.1 * eps).clamp(1e-10, 1e-4);
+            let its = shifted_cg(prob, &pre, shift, &rhs, &mut self.xt, tol);
+            report.cg_iterations += its;
+            report.products += its + 1;
+            for i in 0..n {
+                let w = ALPHA * self.xt[i] + (1.0 - ALPHA) * self.z[i];
+                let z = (w + self.y[i] / self.rho).clamp(prob.lo[i], prob.hi[i]);
+                self.y[i] += self.rho * (w - z);
+                self.z[i] = z;
+                self.x[i] = ALPHA * self.xt[i] + (1.0 - ALPHA) * self.x[i];
+            }
+            report.admm_iterations += 1;
+            since_rho += 1;
+            if report.admm_iterations % 10 != 0 {
+                continue;
+            }
+            let px: Vec<f64> = product(prob.op, &self.x).iter().map(|v| sc * v).collect();
+            report.products += 1;
+            let inf = |v: &mut dyn Iterator<Item = f64>| v.fold(0.0f64, |m, a| m.max(a.abs()));
+            let rp = inf(&mut self.x.iter().zip(&self.z).map(|(a, b)| a - b));
+            let rd = inf(&mut (0..n).map(|i| px[i] + qs[i] + self.y[i]));
+            let pscale = inf(&mut self.x.iter().copied())
+                .max(inf(&mut self.z.iter().copied()))
+                .max(f64::MIN_POSITIVE);
+            let dscale = inf(&mut px.iter().copied())
+                .max(inf(&mut self.y.iter().copied()))
+                .max(qn)
+                .max(f64::MIN_POSITIVE);
+            let (primal, dual) = (rp / pscale, rd / dscale);
+            report.primal_residual = primal;
+            report.dual_residual = dual;
+            if !(primal.is_finite() && dual.is_finite()) {
+                return Err(Error::LinearAlgebra(
+                    "the weighted constrained design's ADMM produced non-finite residuals".into(),
+                ));
+            }
+            if (primal <= eps && dual <= eps) || report.admm_iterations >= MAX_ADMM {
+                return Ok(());
+            }
+            if Instant::now() > deadline {
+                return Err(Error::StoppedShort(format!(
+                    "the weighted constrained design ran past its time budget after {} ADMM iterations (residual {:.1e}); nothing was written",
+                    report.admm_iterations,
+                    primal.max(dual)
+                )));
+            }
+            if since_rho >= 50 {
+                let ratio = (primal / dual.max(1e-300)).sqrt();
+                if !(0.2..=5.0).contains(&ratio) {
+                    self.rho = (self.rho * ratio).clamp(1e-6, 1e6);
+                    pre = prob.unweighted.shifted(0.5 * (SIGMA + self.rho) / sc);
+                    since_rho = 0;
+                }
+            }
+        }
+    }
+}
+
+/// Conjugate gradients on $(\tilde P + sI)v = b$ from `v`, preconditioned by `pre`
+/// ($P_1 + (s/\text{scale})I$, so $\text{scale}^{-1}$ times its inverse is the preconditioner);
+/// the iterations taken.
+fn shifted_cg(
+    prob: &Face,
+    pre: &SpectralQuadratic,
+    shift: f64,
+    b: &[f64],
+    v: &mut [f64],
+    tol: f64,
+) -> usize {
+    let sc = prob.scale;
+    let apply = |p: &[f64]| -> Vec<f64> {
+        product(prob.op, p)
+            .iter()
+            .zip(p)
+            .map(|(a, x)| sc * a + shift * x)
+            .collect()
+    };
+    let precond = |r: &[f64]| -> Vec<f64> { pre.apply_inverse(r).iter().map(|a| a / sc).collect() };
+    let av = apply(v);
+    let mut r: Vec<f64> = b.iter().zip(&av).map(|(a, c)| a - c).collect();
+    let bn = dot(b, b).sqrt().max(f64::MIN_POSITIVE);
+    let mut z = precond(&r);
+    let mut p = z.clone();
+    let mut rz = dot(&r, &z);
+    for it in 0..200 {
+        if dot(&r, &r).sqrt() <= tol * bn {
+            return it;
+        }
+        let ap = apply(&p);
+        let pap = dot(&p, &ap);
+        if !(pap > 0.0 && pap.is_finite()) {
+            return it;
+        }
+        let a = rz / pap;
+        for ((xi, pi), (ri, api)) in v.iter_mut().zip(&p).zip(r.iter_mut().zip(&ap)) {
+            *xi += a * pi;
+            *ri -= a * api;
+        }
+        z = precond(&r);
+        let rz2 = dot(&r, &z);
+        let beta = rz2 / rz;
+        rz = rz2;
+        for (pi, zi) in p.iter_mut().zip(&z) {
+            *pi = zi + beta * *pi;
+        }
+    }
+    200
+}
+
+/// Polish rounds from the ADMM state (module docs): `Ok(Ok)` certified, `Ok(Err(gap))` not
+/// within [`POLISH_ROUNDS`]. `columns` keeps the products $Pe_i$ across rounds and
+/// tolerances.
+fn polish(
+    prob: &Face,
+    s: &Admm,
+    gap_rel: f64,
+    deadline: Instant,
+    columns: &mut std::collections::HashMap<usize, Vec<f64>>,
+    report: &mut FaceReport,
+) -> Result<std::result::Result<Faced, f64>> {
+    let n = prob.n();
+    let (lo, hi) = (&prob.lo, &prob.hi);
+    let mut free: Vec<bool> = (0..n)
+        .map(|i| {
+            !prob.fixed(i)
+                && s.z[i] > lo[i] + MARGIN * (hi[i] - lo[i])
+                && s.z[i] < hi[i] - MARGIN * (hi[i] - lo[i])
+        })
+        .collect();
+    let mut x: Vec<f64> = (0..n)
+        .map(|i| {
+            if free[i] {
+                s.z[i].clamp(lo[i], hi[i])
+            } else if prob.fixed(i) || s.z[i] - lo[i] < hi[i] - s.z[i] {
+                lo[i]
+            } else {
+                hi[i]
+            }
+        })
+        .collect();
+    // f - G at the ADMM's point bounds the optimum from below (the sub-problems' floor)
+    let g0 = prob.gradient(&x);
+    report.products += 1;
+    let mut floor = (prob.value(&x, &g0) - prob.gap(&x, &g0).0).max(0.0);
+    let mut best = f64::INFINITY;
+    for _ in 0..POLISH_ROUNDS {
+        if Instant::now() > deadline {
+            return Err(Error::StoppedShort(format!(
+                "the weighted constrained design ran past its time budget after {} polish rounds (gap {best:.1e}); nothing was written",
+                report.rounds
+            )));
+        }
+        report.rounds += 1;
+        let idx: Vec<usize> = (0..n).filter(|&i| free[i]).collect();
+        let nf = idx.len();
+        report.free = nf;
+        if nf > POLISH_MAX {
+            return Err(Error::TooLarge(format!(
+                "the weighted constrained design's polish has {nf} free patches, more than the {POLISH_MAX} its dense solve takes: tighten the bounds or lower the resolution"
+            )));
+        }
+        report.largest_polish = report.largest_polish.max(nf);
+        // the held patches' part: P v_H, and the constant 1 + v_H' P v_H / 2 + q_H' v_H
+        let held: Vec<f64> = (0..n).map(|i| if free[i] { 0.0 } else { x[i] }).collect();
+        let ph = product(prob.op, &held);
+        report.products += 1;
+        if nf > 0 {
+            let t = Stopwatch::start();
+            let mut e = vec![0.0; n];
+            for &i in &idx {
+                if let std::collections::hash_map::Entry::Vacant(v) = columns.entry(i) {
+                    e[i] = 1.0;
+                    v.insert(product(prob.op, &e));
+                    e[i] = 0.0;
+                    report.products += 1;
+                    report.columns += 1;
+                }
+            }
+            let mut p = Mat::from_fn(nf, nf, |a, b| columns[&idx[b]][idx[a]]);
+            for b in 0..nf {
+                for a in 0..b {
+                    let v = 0.5 * (p[(a, b)] + p[(b, a)]);
+                    p[(a, b)] = v;
+                    p[(b, a)] = v;
+                }
+            }
+            report.columns_ms += t.ms();
+            let qf: Vec<f64> = idx.iter().map(|&i| prob.q[i] + ph[i]).collect();
+            let constant = 1.0 + 0.5 * dot(&held, &ph) + dot(&held, &prob.q);
+            let start: Vec<f64> = idx.iter().map(|&i| x[i]).collect();
+            let qp = Qp {
+                p: &p,
+                q: &qf,
+                constant,
+                bounds: Bounds::Box {
+                    lo: prob.box_lo,
+                    hi: prob.box_hi,
+                },
+                gap_rel: 1e-3 * gap_rel,
+                floor,
+                start: Some(&start),
+            };
+            let t = Stopwatch::start();
+            let sol = solve_bounded(&qp, true)?;
+            report.subproblem_ms += t.ms();
+            for (k, &i) in idx.iter().enumerate() {
+                x[i] = sol.x[k].clamp(lo[i], hi[i]);
+            }
+        }
+        let g = prob.gradient(&x);
+        report.products += 1;
+        let f = prob.value(&x, &g);
+        let (gap, rounding) = prob.gap(&x, &g);
+        report.gap_rounding = rounding;
+        best = best.min(gap);
+        floor = floor.max(f - gap);
+        if gap <= (gap_rel * f.max(0.0)).max(ROUNDINGS * rounding) {
+            return Ok(Ok(Faced {
+                x,
+                gap,
+                report: report.clone(),
+            }));
+        }
+        // the held patches with the largest shares of the gap join the free ones
+        let share = |i: usize| (g[i] * x[i] - (g[i] * lo[i]).min(g[i] * hi[i])).max(0.0);
+        let top = (0..n)
+            .filter(|&i| !free[i] && !prob.fixed(i))
+            .map(share)
+            .fold(0.0, f64::max);
+        if top <= 0.0 {
+            break;
+        }
+        for (i, f) in free.iter_mut().enumerate() {
+            if !*f && !prob.fixed(i) && share(i) >= 0.1 * top {
+                *f = true;
+            }
+        }
+    }
+    Ok(Err(best))
+}
