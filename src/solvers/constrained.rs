@@ -387,7 +387,7 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
             // within the dense routes' size, chosen for speed: where it stops short (bounds
             // too loose for its polish, or no certificate), the dense route answers
             let handover = opts.choice == RouteChoice::Auto && nu <= DENSE_MAX;
-            match weighted_active_set(w, op, limits, &red, opts, clock) {
+            match weighted_active_set(w, op, limits, &red, opts, clock, handover) {
                 Err(Error::StoppedShort(why) | Error::TooLarge(why)) if handover => {
                     let why = why.trim_end_matches("; nothing was written");
                     fallback = Some(why.to_string());
@@ -601,7 +601,8 @@ fn splitting(
 }
 
 /// The weighted active-set route ([`crate::solvers::face`]): what it takes, or one line
-/// saying why not.
+/// saying why not; with `handover`, a polish too large for it is left to the dense route
+/// (an error the caller takes up).
 fn weighted_active_set(
     w: &crate::problem::weights::WeightedObjective,
     op: &dyn Quadratic,
@@ -609,6 +610,7 @@ fn weighted_active_set(
     red: &Reduction,
     opts: SolveOptions,
     clock: Stopwatch,
+    handover: bool,
 ) -> Result<Constrained> {
     if let Some(why) = crate::solvers::face::refusal(limits, red) {
         return Err(Error::TooLarge(format!(
@@ -634,7 +636,7 @@ fn weighted_active_set(
         "the weighted constrained design",
     )?;
     let deadline = clock.started() + opts.time_budget;
-    let s = crate::solvers::face::solve(w, limits, red, opts.gap_rel, deadline)?;
+    let s = crate::solvers::face::solve(w, limits, red, opts.gap_rel, deadline, handover)?;
     let iterations = u32::try_from(s.report.rounds).unwrap_or(u32::MAX);
     let mut c = finish(
         op,

@@ -31,7 +31,11 @@
 //! $F$; each round lowers $f$, as the last answer is feasible for the next. After
 //! [`POLISH_ROUNDS`] a tighter ADMM predicts again; after the last, the solve fails, naming
 //! the gap. The free set is limited to [`POLISH_MAX`] patches; looser bounds are refused,
-//! naming the count.
+//! naming the count. Within the dense route's size (the route chosen for speed), a polish
+//! that would free more than a quarter of the patches hands the problem to the dense route
+//! instead, which builds $P$ from $n$ products but solves loose bounds faster: on the step
+//! channel at D = 64 with $|a_i|\le1000$, 10.2 s against this route's 27 s (3119 patches
+//! free, its sub-problem 21 s of it).
 //!
 //! **Certificate.** By convexity, for every feasible $x'$, $f(x')\ge f(x) + g^\top(x' - x)$
 //! with $g = Px + q$, and minimising over the box,
@@ -45,9 +49,9 @@
 //! [`crate::solvers::active_set`]'s floor is of a dense one.
 //!
 //! On the step channel with the shipped weight and $|a_i|\le30$ (release build, this 2-core
-//! machine): at D = 64 the route takes 1.5 s against the dense route's 8.4 s, with the same
-//! objective to $4\cdot10^{-15}$; at D = 128, 7.7 s with a gap of $2\cdot10^{-17}$ (the dense
-//! route does not take 16 384 unknowns).
+//! machine, criterion in one run): at D = 64 the route takes 1.7 s against the dense
+//! route's 7.2 s, with the same objective to $4\cdot10^{-15}$; at D = 128, 7.2 s with a gap
+//! of $2\cdot10^{-17}$ (the dense route does not take 16 384 unknowns).
 
 use faer::Mat;
 use serde::Serialize;
@@ -130,13 +134,15 @@ fn product(op: &WeightedObjective, x: &[f64]) -> Vec<f64> {
 }
 
 /// Solves the weighted problem of `limits` (which [`refusal`] takes; `red` its reduction)
-/// to the relative gap `gap_rel` (module docs).
+/// to the relative gap `gap_rel` (module docs); with `handover`, a polish of more than a
+/// quarter of the patches is left to the dense route.
 pub(crate) fn solve(
     op: &WeightedObjective,
     limits: &Limits,
     red: &Reduction,
     gap_rel: f64,
     deadline: Instant,
+    handover: bool,
 ) -> Result<Faced> {
     let n = op.patches();
     let q: Vec<f64> = op.linear_term().iter().map(|v| op.kappa * v).collect();
@@ -193,6 +199,7 @@ pub(crate) fn solve(
         box_hi: limits.hi,
         scale: 1.0 / mu_max,
         transform_rounding,
+        handover,
     };
     let mut admm = Admm::start(&prob);
     let mut columns = std::collections::HashMap::new();
@@ -229,6 +236,10 @@ struct Face<'o, 'p, 'a> {
     scale: f64,
     /// $\sqrt{\log_2 N/n}$ of the rounding floor.
     transform_rounding: f64,
+    /// Within the dense route's size, chosen for speed: a polish that would leave more than
+    /// a quarter of the patches free hands the problem to the dense route (an error its
+    /// caller takes up).
+    handover: bool,
 }
 
 impl Face<'_, '_, '_> {
@@ -493,6 +504,11 @@ fn polish(
         let idx: Vec<usize> = (0..n).filter(|&i| free[i]).collect();
         let nf = idx.len();
         report.free = nf;
+        if prob.handover && 4 * nf > n {
+            return Err(Error::StoppedShort(format!(
+                "its polish would leave {nf} of the {n} unknowns free, more than a quarter: the dense route's {n} columns cost about what these do, and its solve is the faster"
+            )));
+        }
         if nf > POLISH_MAX {
             return Err(Error::TooLarge(format!(
                 "the weighted constrained design's polish has {nf} free patches, more than the {POLISH_MAX} its dense solve takes: tighten the bounds or lower the resolution"

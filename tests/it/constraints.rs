@@ -599,3 +599,47 @@ fn above_the_dense_size_a_weighted_design_takes_bounds_and_refuses_what_else_bin
         "{e}"
     );
 }
+
+#[test]
+fn a_weighted_design_takes_the_matrix_free_route_and_hands_loose_bounds_to_the_dense_one() {
+    // D = 32 (1024 unknowns, where the weighted active-set route is the faster) with the
+    // shipped weight: tight bounds by the matrix-free route; bounds so loose that its polish
+    // would free most patches go to the dense route, which says why
+    let target = crate::common::step_channel();
+    let weight =
+        eoshape::Weight::open(&repo_path("targets/step-channel-weight.pgm").to_string_lossy())
+            .expect("weight");
+    let at = |a: f64| {
+        let s = eoshape::DesignSettings::default()
+            .grid(eoshape::PatchGrid::square(32))
+            .weight(Some(weight.clone()))
+            .constraints(eoshape::Constraints::default().amplitude_max(Some(a)));
+        eoshape::design(&target, &s).expect("weighted bounded design")
+    };
+    let tight = at(30.0);
+    let c = tight.report.constraints.as_ref().expect("constraints");
+    assert_eq!(c.route, eoshape::Route::WeightedActiveSet);
+    assert!(c.splitting_fallback.is_none() && tight.report.warnings.is_empty());
+    assert!(c.optimality_gap <= 1e-9 * c.objective, "{c:?}");
+    let loose = at(1000.0);
+    let c = loose.report.constraints.as_ref().expect("constraints");
+    assert_eq!(c.route, eoshape::Route::ActiveSet);
+    let why = c
+        .splitting_fallback
+        .as_deref()
+        .expect("why the dense route answered");
+    assert!(why.contains("more than a quarter"), "{why}");
+    assert!(
+        loose
+            .report
+            .warnings
+            .iter()
+            .any(|w| w.contains("matrix-free route did not answer")),
+        "{:?}",
+        loose.report.warnings
+    );
+    assert!(loose
+        .amplitudes
+        .iter()
+        .all(|v| v.abs() <= 1000.0 * (1.0 + 1e-9)));
+}
