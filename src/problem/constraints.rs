@@ -483,6 +483,15 @@ fn sq_unit(unit: &str) -> String {
 }
 
 impl Reduction {
+    /// Each patch's bounds: `[lo, hi]`, or its one value where it is fixed (stuck or dead).
+    pub fn patch_bounds(&self, lo: f64, hi: f64) -> (Vec<f64>, Vec<f64>) {
+        self.unknown
+            .iter()
+            .zip(&self.constant)
+            .map(|(k, c)| if k.is_none() { (*c, *c) } else { (lo, hi) })
+            .unzip()
+    }
+
     /// Number of unknowns.
     pub fn len(&self) -> usize {
         self.groups.len()

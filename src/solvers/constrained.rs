@@ -582,18 +582,13 @@ fn splitting(
             crate::solvers::splitting::solve(spec, limits, red, opts.gap_rel, deadline, handover)?
         }
     };
-    let iterations = u32::try_from(s.report.admm_iterations).unwrap_or(u32::MAX);
-    let mut c = finish(
+    let mut c = certified(
         op,
         limits,
         red,
         s.x,
-        1.0,
-        Route::Splitting,
-        QpStatus::Solved,
-        iterations,
+        (Route::Splitting, s.report.admm_iterations),
         s.gap,
-        None,
         clock,
     )?;
     c.report.splitting = Some(s.report);
@@ -637,22 +632,44 @@ fn weighted_active_set(
     )?;
     let deadline = clock.started() + opts.time_budget;
     let s = crate::solvers::face::solve(w, limits, red, opts.gap_rel, deadline, handover)?;
-    let iterations = u32::try_from(s.report.rounds).unwrap_or(u32::MAX);
-    let mut c = finish(
+    let mut c = certified(
         op,
         limits,
         red,
         s.x,
-        1.0,
-        Route::WeightedActiveSet,
-        QpStatus::Solved,
-        iterations,
+        (Route::WeightedActiveSet, s.report.rounds),
         s.gap,
-        None,
         clock,
     )?;
     c.report.weighted_active_set = Some(s.report);
     Ok(c)
+}
+
+/// [`finish`] for a matrix-free route's certified answer `x` at a fixed field: the route
+/// and its iteration count, the gap.
+fn certified(
+    op: &dyn Quadratic,
+    limits: &Limits,
+    red: &Reduction,
+    x: Vec<f64>,
+    (route, iterations): (Route, usize),
+    gap: f64,
+    clock: Stopwatch,
+) -> Result<Constrained> {
+    let iterations = u32::try_from(iterations).unwrap_or(u32::MAX);
+    finish(
+        op,
+        limits,
+        red,
+        x,
+        1.0,
+        route,
+        QpStatus::Solved,
+        iterations,
+        gap,
+        None,
+        clock,
+    )
 }
 
 /// The L2 budget by its multiplier: for $\nu\ge0$ the splitting route solves

@@ -146,14 +146,7 @@ pub(crate) fn solve(
 ) -> Result<Faced> {
     let n = op.patches();
     let q: Vec<f64> = op.linear_term().iter().map(|v| op.kappa * v).collect();
-    let mut lo = vec![limits.lo; n];
-    let mut hi = vec![limits.hi; n];
-    for (i, k) in red.unknown.iter().enumerate() {
-        if k.is_none() {
-            lo[i] = red.constant[i];
-            hi[i] = red.constant[i];
-        }
-    }
+    let (lo, hi) = red.patch_bounds(limits.lo, limits.hi);
     let s = 2.0 * op.kappa * op.kappa / op.c;
     let unweighted = SpectralQuadratic::from_eigenvalues(
         op.grid(),
@@ -426,35 +419,7 @@ fn shifted_cg(
             .collect()
     };
     let precond = |r: &[f64]| -> Vec<f64> { pre.apply_inverse(r).iter().map(|a| a / sc).collect() };
-    let av = apply(v);
-    let mut r: Vec<f64> = b.iter().zip(&av).map(|(a, c)| a - c).collect();
-    let bn = dot(b, b).sqrt().max(f64::MIN_POSITIVE);
-    let mut z = precond(&r);
-    let mut p = z.clone();
-    let mut rz = dot(&r, &z);
-    for it in 0..200 {
-        if dot(&r, &r).sqrt() <= tol * bn {
-            return it;
-        }
-        let ap = apply(&p);
-        let pap = dot(&p, &ap);
-        if !(pap > 0.0 && pap.is_finite()) {
-            return it;
-        }
-        let a = rz / pap;
-        for ((xi, pi), (ri, api)) in v.iter_mut().zip(&p).zip(r.iter_mut().zip(&ap)) {
-            *xi += a * pi;
-            *ri -= a * api;
-        }
-        z = precond(&r);
-        let rz2 = dot(&r, &z);
-        let beta = rz2 / rz;
-        rz = rz2;
-        for (pi, zi) in p.iter_mut().zip(&z) {
-            *pi = zi + beta * *pi;
-        }
-    }
-    200
+    crate::solvers::splitting::preconditioned_cg(apply, precond, b, v, tol)
 }
 
 /// Polish rounds from the ADMM state (module docs): `Ok(Ok)` certified, `Ok(Err(gap))` not

@@ -204,14 +204,7 @@ pub(crate) fn solve(
     handover: bool,
 ) -> Result<Split> {
     let n = op.len();
-    let mut lo = vec![limits.lo; n];
-    let mut hi = vec![limits.hi; n];
-    for (i, k) in red.unknown.iter().enumerate() {
-        if k.is_none() {
-            lo[i] = red.constant[i];
-            hi[i] = red.constant[i];
-        }
-    }
+    let (lo, hi) = red.patch_bounds(limits.lo, limits.hi);
     let mut pairs = Vec::new();
     for g in &red.groups {
         for w in g.windows(2) {
@@ -395,7 +388,21 @@ fn pcg(prob: &Problem, rho: f64, b: &[f64], v: &mut [f64], tol: f64) -> usize {
         .map(|m| 1.0 / (prob.scale * m + shift))
         .collect();
     let precond = |r: &[f64]| -> Vec<f64> { r.iter().zip(&diag).map(|(a, d)| a * d).collect() };
-    let av = system(prob, rho, v);
+    preconditioned_cg(|p| system(prob, rho, p), precond, b, v, tol)
+}
+
+/// Conjugate gradients on $Av = b$ from `v` (`apply` the product with the symmetric
+/// positive-definite $A$, `precond` with the preconditioner), to relative residual `tol` or
+/// 200 iterations, stopping early where the curvature is not positive: the iterations
+/// taken.
+pub(crate) fn preconditioned_cg(
+    apply: impl Fn(&[f64]) -> Vec<f64>,
+    precond: impl Fn(&[f64]) -> Vec<f64>,
+    b: &[f64],
+    v: &mut [f64],
+    tol: f64,
+) -> usize {
+    let av = apply(v);
     let mut r: Vec<f64> = b.iter().zip(&av).map(|(a, c)| a - c).collect();
     let bn = dot(b, b).sqrt().max(f64::MIN_POSITIVE);
     let mut z = precond(&r);
@@ -405,9 +412,9 @@ fn pcg(prob: &Problem, rho: f64, b: &[f64], v: &mut [f64], tol: f64) -> usize {
         if dot(&r, &r).sqrt() <= tol * bn {
             return it;
         }
-        let ap = system(prob, rho, &p);
+        let ap = apply(&p);
         let pap = dot(&p, &ap);
-        if pap.is_nan() || pap <= 0.0 {
+        if !(pap > 0.0 && pap.is_finite()) {
             return it;
         }
         let a = rz / pap;
