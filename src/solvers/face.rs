@@ -35,7 +35,10 @@
 //! that would free more than a quarter of the patches hands the problem to the dense route
 //! instead, which builds $P$ from $n$ products but solves loose bounds faster: on the step
 //! channel at D = 64 with $|a_i|\le1000$, 10.2 s against this route's 27 s (3119 patches
-//! free, its sub-problem 21 s of it).
+//! free, its sub-problem 21 s of it). So does an ADMM that has taken more products than the
+//! dense route's $n$ columns, which bounds what the attempt wastes by that cost (the
+//! thin-lines target at D = 40 under the shipped weight and $|a_i|\le3$: 1300 ADMM
+//! iterations, 4.5 s, against the dense route's 2.2 s).
 //!
 //! **Certificate.** By convexity, for every feasible $x'$, $f(x')\ge f(x) + g^\top(x' - x)$
 //! with $g = Px + q$, and minimising over the box,
@@ -229,9 +232,9 @@ struct Face<'o, 'p, 'a> {
     scale: f64,
     /// $\sqrt{\log_2 N/n}$ of the rounding floor.
     transform_rounding: f64,
-    /// Within the dense route's size, chosen for speed: a polish that would leave more than
-    /// a quarter of the patches free hands the problem to the dense route (an error its
-    /// caller takes up).
+    /// Within the dense route's size, chosen for speed: an ADMM past n products, or a polish
+    /// that would leave more than a quarter of the patches free, hands the problem to the
+    /// dense route (an error its caller takes up).
     handover: bool,
 }
 
@@ -379,6 +382,12 @@ impl Admm {
             }
             if (primal <= eps && dual <= eps) || report.admm_iterations >= MAX_ADMM {
                 return Ok(());
+            }
+            if prob.handover && report.products > n {
+                return Err(Error::StoppedShort(format!(
+                    "its ADMM took {} products without reaching {eps:.0e}, more than the dense route's {n} columns",
+                    report.products
+                )));
             }
             if Instant::now() > deadline {
                 return Err(Error::StoppedShort(format!(
