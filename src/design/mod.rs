@@ -563,15 +563,25 @@ pub(crate) fn design_seconds(target: &Target, settings: &DesignSettings, grid: P
                 }
         }
     };
+    let box_only = settings.constraints.neighbour_max.is_none()
+        && settings.constraints.budget_l1.is_none()
+        && settings.constraints.budget_l2.is_none();
     let constrained = if settings.constraints.is_empty() {
         0.0
+    } else if settings.weight.is_some() {
+        // one product on the model: four passes of row transforms on its nodes, as above
+        let modes = match settings.modes {
+            Modes::Fixed(m) => m as f64,
+            Modes::Auto { .. } => (32.0 * dmax).min(table_modes(&grid, settings.modes) as f64),
+        };
+        let gm = 1.1 * modes.min(4.0 * dmax);
+        let product = cost::transforms(gm, 4.0 * gm);
+        crate::solvers::constrained::weighted_route_seconds(grid.len(), box_only, product)
     } else {
         crate::solvers::constrained::route_seconds(
             grid.len(),
-            settings.constraints.neighbour_max.is_none()
-                && settings.constraints.budget_l1.is_none()
-                && settings.constraints.budget_l2.is_none(),
-            settings.weight.is_none() && settings.constraints.budget_l1.is_none(),
+            box_only,
+            settings.constraints.budget_l1.is_none(),
             settings.constraints.budget_l2.is_some(),
         )
     };

@@ -317,6 +317,21 @@ impl Quadratic for crate::problem::weights::WeightedObjective<'_, '_> {
     }
 }
 
+/// Products the weighted active-set route takes, about (the step channel with the shipped
+/// weight: 871 at D = 64, 1214 at D = 128; smooth dimples at D = 64, 1303).
+const FACE_PRODUCTS: f64 = 1500.0;
+
+/// Seconds [`solve`] is estimated to take on a weighted objective of `nu` unknowns whose
+/// product costs `product` seconds: the weighted active-set route for bounds alone from
+/// [`FACE_MIN`], else the dense routes, which first build $P$ from `nu` products.
+pub(crate) fn weighted_route_seconds(nu: usize, box_only: bool, product: f64) -> f64 {
+    if box_only && nu >= FACE_MIN {
+        FACE_PRODUCTS * product
+    } else {
+        nu as f64 * product + route_seconds(nu, box_only, false, false)
+    }
+}
+
 /// Seconds [`solve`]'s route is estimated to take on `nu` unknowns
 /// ([`crate::resources::cost`]): the splitting route where it answers, else the
 /// active-set route for bounds alone or clarabel's dense conic QP.
