@@ -36,7 +36,7 @@ use crate::model::field::{GridField, ModalField};
 use crate::model::patches::PatchGrid;
 use crate::problem::constraints::Limits;
 use crate::problem::operator::SpectralQuadratic;
-use crate::problem::spectral::{analyse, auto_problem, synthesise, SpectralProblem};
+use crate::problem::spectral::{analyse, auto_problem, synthesise};
 use crate::problem::weights::{Weight, WeightedObjective, WeightedReport};
 use crate::solvers::constrained::{ConstraintReport, QpStatus, RouteChoice, SolveOptions};
 use crate::target::{CoefficientTable, Target};
@@ -442,22 +442,7 @@ pub fn design_scene_with(
             let weight = Weight::open(&path.to_string_lossy())?;
             let mut op = WeightedObjective::new(&problem, target, &weight, &membrane)?;
             op.kappa = kappa;
-            let m_w =
-                m.min(crate::problem::weights::WEIGHTED_MODES_PER_PATCH * grid.nx.max(grid.ny));
-            let small_basis = ModalBasis {
-                modes_x: m_w,
-                modes_y: m_w,
-                ..problem.basis
-            };
-            let small = if m_w < m {
-                Some(SpectralProblem::new(
-                    &grid,
-                    &small_basis,
-                    table.reader(m_w, m_w)?,
-                ))
-            } else {
-                None
-            };
+            let (m_w, small) = crate::problem::weights::model_problem(&problem, &table)?;
             let model = match &small {
                 Some(sp) => {
                     let mut md = op.model(sp)?;

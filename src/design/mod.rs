@@ -783,18 +783,7 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
             Some(w) => {
                 // the solve over at most 4 D modes (each CG step is two G x G transforms,
                 // G > M); the errors over all M
-                let m_full = problem.kappa.nrows();
-                let m_w = m_full
-                    .min(crate::problem::weights::WEIGHTED_MODES_PER_PATCH * grid.nx.max(grid.ny));
-                let small = if m_w < m_full {
-                    Some(SpectralProblem::new(
-                        &grid,
-                        &basis_for(m_w),
-                        table.reader(m_w, m_w)?,
-                    ))
-                } else {
-                    None
-                };
+                let (m_w, small) = crate::problem::weights::model_problem(&problem, &table)?;
                 let full = crate::problem::weights::WeightedObjective::new(
                     &problem, target, w, &membrane,
                 )?;

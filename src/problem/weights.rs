@@ -89,6 +89,30 @@ pub struct Weight {
 /// errors use all the design's modes).
 pub const WEIGHTED_MODES_PER_PATCH: usize = 4;
 
+/// The problem of the weighted solve's model ([`WeightedObjective::model`]): the modes of
+/// `problem` cut to [`WEIGHTED_MODES_PER_PATCH`] per patch and direction, with their count;
+/// `None` where that keeps them all (the solve is then on `problem` itself).
+pub(crate) fn model_problem<'a>(
+    problem: &SpectralProblem<'_>,
+    table: &'a CoefficientTable,
+) -> Result<(usize, Option<SpectralProblem<'a>>)> {
+    let grid = problem.grid;
+    let m = problem.kappa.nrows();
+    let m_w = m.min(WEIGHTED_MODES_PER_PATCH * grid.nx.max(grid.ny));
+    if m_w >= m {
+        return Ok((m, None));
+    }
+    let basis = crate::model::basis::ModalBasis {
+        modes_x: m_w,
+        modes_y: m_w,
+        ..problem.basis
+    };
+    Ok((
+        m_w,
+        Some(SpectralProblem::new(&grid, &basis, table.reader(m_w, m_w)?)),
+    ))
+}
+
 /// The default [`Weight::floor`].
 pub const WEIGHT_FLOOR: f64 = 1e-3;
 

@@ -104,8 +104,9 @@ pub enum Route {
     /// Bounds and neighbour limits above the dense routes' size: ADMM on the spectral
     /// operator, an equality polish and a Lagrangian certificate ([`SplittingReport`](crate::SplittingReport) says how it ran).
     Splitting,
-    /// Bounds on a weighted objective with no dense matrix: a primal–dual active set whose
-    /// face solves are conjugate gradients preconditioned by the unweighted face
+    /// Bounds on a weighted objective with no dense matrix: ADMM whose $x$-step is
+    /// conjugate gradients preconditioned by the unweighted solve, a polish on the free
+    /// patches from columns of the Hessian and a Frank–Wolfe certificate
     /// ([`FaceReport`](crate::FaceReport) says how it ran).
     WeightedActiveSet,
 }
@@ -400,9 +401,10 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
         };
         if face {
             // within the dense routes' size, chosen for speed: where it stops short (bounds
-            // too loose for its polish, or no certificate), the dense route answers
+            // too loose for its polish, an ADMM past the dense route's cost, or no
+            // certificate), the dense route answers
             let handover = opts.choice == RouteChoice::Auto && nu <= DENSE_MAX;
-            match weighted_active_set(w, op, limits, &red, opts, clock, handover) {
+            match weighted_active_set(w, limits, &red, opts, clock, handover) {
                 Err(Error::StoppedShort(why) | Error::TooLarge(why)) if handover => {
                     let why = why.trim_end_matches("; nothing was written");
                     fallback = Some(why.to_string());
@@ -615,7 +617,6 @@ fn splitting(
 /// (an error the caller takes up).
 fn weighted_active_set(
     w: &crate::problem::weights::WeightedObjective,
-    op: &dyn Quadratic,
     limits: &Limits,
     red: &Reduction,
     opts: SolveOptions,
@@ -628,19 +629,18 @@ fn weighted_active_set(
             red.len()
         )));
     }
-    let n = op.len();
+    let n = w.patches();
     let nodes = (w.nodes.0 * w.nodes.1) as f64;
     crate::resources::ensure_within(
         "unknowns",
         n,
         &|m| {
-            // the polish's columns and dense solve, the ADMM's vectors; about 1500 products
-            // of two transforms on the nodes (the step channel at D = 64 and 128: 870 and
-            // 1213)
+            // the polish's columns and dense solve, the ADMM's vectors; its products, two
+            // transforms on the nodes each
             let cols = crate::solvers::splitting::POLISH_MAX as f64;
             crate::resources::Estimate {
                 bytes: 8.0 * cols * (m as f64 + 3.0 * cols) + 8.0 * 20.0 * m as f64,
-                seconds: crate::resources::cost::transforms(nodes, 3000.0),
+                seconds: crate::resources::cost::transforms(nodes, 2.0 * FACE_PRODUCTS),
             }
         },
         "the weighted constrained design",
@@ -648,7 +648,7 @@ fn weighted_active_set(
     let deadline = clock.started() + opts.time_budget;
     let s = crate::solvers::face::solve(w, limits, red, opts.gap_rel, deadline, handover)?;
     let mut c = certified(
-        op,
+        w,
         limits,
         red,
         s.x,
