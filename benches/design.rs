@@ -304,11 +304,58 @@ fn bench_weighted_bounded(c: &mut Criterion) {
     g.finish();
 }
 
+/// A weighted design with a neighbour limit: the splitting route on the weighted
+/// objective at D = 48 against the dense conic route in the same run, and at D = 128,
+/// where the dense routes do not fit.
+fn bench_weighted_limited(c: &mut Criterion) {
+    let step = step_channel();
+    let weight_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel-weight.pgm");
+    let weight = eoshape::Weight::open(&weight_path.to_string_lossy()).expect("shipped weight");
+    let at = |d: usize, route: eoshape::RouteChoice| {
+        let s = DesignSettings::default();
+        let qp = s.qp.clone().route(route);
+        s.grid(PatchGrid::square(d))
+            .weight(Some(weight.clone()))
+            .constraints(
+                eoshape::Constraints::default()
+                    .amplitude_max(Some(30.0))
+                    .neighbour_max(Some(5.0)),
+            )
+            .qp(qp)
+    };
+    let cases = [
+        ("D=48, splitting", at(48, eoshape::RouteChoice::Auto)),
+        (
+            "D=48, dense conic (baseline)",
+            at(48, eoshape::RouteChoice::Dense),
+        ),
+        ("D=128, splitting", at(128, eoshape::RouteChoice::Auto)),
+    ];
+    for (name, s) in &cases {
+        let r = design(&step, s).expect("weighted limited design").report;
+        if let Some(c) = &r.constraints {
+            eprintln!(
+                "{name}: route {:?}, objective {:.12}, gap {:.1e}, {:?}",
+                c.route, c.objective, c.optimality_gap, c.splitting
+            );
+        }
+    }
+    let mut g = c.benchmark_group("weighted-limited");
+    g.sample_size(10);
+    for (name, s) in &cases {
+        g.bench_function(*name, |b| {
+            b.iter(|| design(black_box(&step), black_box(s)).expect("design"));
+        });
+    }
+    g.finish();
+}
+
 criterion_group!(
     benches,
     bench_design,
     bench_weighted,
     bench_weighted_bounded,
+    bench_weighted_limited,
     bench_spectral_scale,
     bench_bounded,
     bench_methods,

@@ -576,7 +576,12 @@ pub(crate) fn design_seconds(target: &Target, settings: &DesignSettings, grid: P
         };
         let gm = 1.1 * modes.min(4.0 * dmax);
         let product = cost::transforms(gm, 4.0 * gm);
-        crate::solvers::constrained::weighted_route_seconds(grid.len(), box_only, product)
+        crate::solvers::constrained::weighted_route_seconds(
+            grid.len(),
+            box_only,
+            settings.constraints.budget_l2.is_some(),
+            product,
+        )
     } else {
         crate::solvers::constrained::route_seconds(
             grid.len(),

@@ -21,8 +21,11 @@
 //! - `conic`: anything else: clarabel on the reduced problem with every cone above; its
 //!   certificate is clarabel's primal–dual gap;
 //! - `splitting`: above [`DENSE_MAX`] unknowns (or when asked), bounds, neighbour limits,
-//!   stuck and tied patches on the unweighted objective: [`crate::solvers::splitting`], certified by
-//!   its Lagrangian gap on the full problem.
+//!   stuck and tied patches and an L2 budget: [`crate::solvers::splitting`], certified by
+//!   its Lagrangian gap on the full problem; on a weighted objective by its products,
+//!   preconditioned by the unweighted operator (from [`WEIGHTED_SPLIT_MIN`] unknowns);
+//! - `weighted_active_set`: bounds and stuck patches on a weighted objective from
+//!   [`FACE_MIN`] unknowns: [`crate::solvers::face`].
 //!
 //! **A free shared field.** At field fraction $e\in[0, 1]$ every limit scales with it: the
 //! feasible set is $eC$, $C$ the set at the full field. A uniform amplitude $c\mathbf 1$
@@ -75,11 +78,9 @@ const BUDGET_SOLVES: f64 = 20.0;
 const BUDGET_SOLVES_MAX: usize = 80;
 
 /// Why the splitting route does not take the problem, or `None` when it does (the
-/// unweighted objective, a fixed field, finite bounds, no budget).
-fn splitting_refusal(op: &dyn Quadratic, limits: &Limits) -> Option<&'static str> {
-    if op.spectral().is_none() {
-        Some("does not take a weighted objective")
-    } else if limits.at_full_field().is_none() && limits.homogeneous {
+/// unweighted or weighted objective, a fixed field, finite bounds, no L1 budget).
+fn splitting_refusal(limits: &Limits) -> Option<&'static str> {
+    if limits.at_full_field().is_none() && limits.homogeneous {
         Some("needs a fixed field, or a free one whose limits admit a uniform value (here stuck patches hold two different values, or the budgets cannot pay for one)")
     } else if !limits.bounded() && limits.l2.is_none() {
         Some("needs finite bounds on every patch (amplitude_min and amplitude_max, or amplitude_max alone, or an L2 budget)")
@@ -318,18 +319,42 @@ impl Quadratic for crate::problem::weights::WeightedObjective<'_, '_> {
     }
 }
 
+/// Unknowns from which the splitting route answers a weighted objective with neighbour
+/// limits, ties or an L2 budget (the dense routes first build the weighted Hessian from
+/// one product per unknown; the step channel with the shipped weight, $|a_i|\le30$ and
+/// $\delta = 5$: 15 s against the dense conic route's 6.5 s at D = 40, 5.0 s against
+/// 14 s at D = 48, 3.8 s against 26 s at D = 56, 7.6 s against 55 s at D = 64).
+const WEIGHTED_SPLIT_MIN: usize = 2048;
+/// Products the splitting route takes on a weighted objective, about.
+const SPLIT_PRODUCTS: f64 = 3000.0;
+
 /// Products the weighted active-set route takes, about (the step channel with the shipped
 /// weight: 871 at D = 64, 1214 at D = 128; smooth dimples at D = 64, 1303).
 const FACE_PRODUCTS: f64 = 1500.0;
 
 /// Seconds [`solve`] is estimated to take on a weighted objective of `nu` unknowns whose
 /// product costs `product` seconds: the weighted active-set route for bounds alone from
-/// [`FACE_MIN`], else the dense routes, which first build $P$ from `nu` products.
-pub(crate) fn weighted_route_seconds(nu: usize, box_only: bool, product: f64) -> f64 {
+/// [`FACE_MIN`]; for other limits the smaller of the splitting route's (an L2 budget's
+/// search a multiple of it; chosen from [`WEIGHTED_SPLIT_MIN`]) and the dense routes',
+/// which first build $P$ from `nu` products.
+pub(crate) fn weighted_route_seconds(
+    nu: usize,
+    box_only: bool,
+    l2_budget: bool,
+    product: f64,
+) -> f64 {
     if box_only && nu >= FACE_MIN {
         FACE_PRODUCTS * product
     } else {
-        nu as f64 * product + route_seconds(nu, box_only, false, false)
+        let dense = nu as f64 * product + route_seconds(nu, box_only, false, false);
+        if box_only {
+            dense
+        } else {
+            // the smaller of two growing costs, so the estimate grows too (the route
+            // switches near where they cross)
+            let split = SPLIT_PRODUCTS * product * if l2_budget { BUDGET_SOLVES } else { 1.0 };
+            dense.min(split)
+        }
     }
 }
 
@@ -395,8 +420,8 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
     if let Some(w) = op.weighted() {
         let takes = crate::solvers::face::refusal(limits, &red).is_none();
         let face = match opts.choice {
-            RouteChoice::Auto => (takes && nu >= FACE_MIN) || nu > DENSE_MAX,
-            RouteChoice::Splitting => takes || nu > DENSE_MAX,
+            RouteChoice::Auto => takes && (nu >= FACE_MIN || nu > DENSE_MAX),
+            RouteChoice::Splitting => takes,
             RouteChoice::Dense => false,
         };
         if face {
@@ -411,9 +436,26 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
                 }
                 other => return other,
             }
+        } else if !takes {
+            // neighbour limits, ties or an L2 budget: the splitting route on the weighted
+            // objective (refusing, naming why, what it does not take above the dense size)
+            let split = match opts.choice {
+                RouteChoice::Auto => {
+                    (splitting_refusal(limits).is_none() && nu >= WEIGHTED_SPLIT_MIN)
+                        || nu > DENSE_MAX
+                }
+                RouteChoice::Splitting => splitting_refusal(limits).is_none() || nu > DENSE_MAX,
+                RouteChoice::Dense => false,
+            };
+            if split {
+                return splitting(op, limits, &red, opts, clock, false);
+            }
         }
+        let mut c = dense_routes(op, limits, &red, opts, clock)?;
+        c.report.splitting_fallback = fallback;
+        return Ok(c);
     }
-    let takes = splitting_refusal(op, limits).is_none();
+    let takes = splitting_refusal(limits).is_none();
     let conic_like = !limits.box_only();
     let auto = takes
         && if limits.l2.is_some() {
@@ -563,40 +605,98 @@ fn splitting(
     handover: bool,
 ) -> Result<Constrained> {
     let nu = red.len();
-    let spec = match (splitting_refusal(op, limits), op.spectral()) {
-        (None, Some(spec)) => spec,
-        (why, _) => {
-            let why = why.unwrap_or("does not take a weighted objective");
-            return Err(Error::TooLarge(format!(
-                "the constrained design has {nu} unknowns, more than the {DENSE_MAX} of its dense route, and the splitting route that takes larger ones {why}: lower the resolution"
-            )));
-        }
+    if let Some(why) = splitting_refusal(limits) {
+        return Err(Error::TooLarge(format!(
+            "the constrained design has {nu} unknowns, more than the {DENSE_MAX} of its dense route, and the splitting route that takes larger ones {why}: lower the resolution"
+        )));
+    }
+    let solves = if limits.l2.is_some() {
+        BUDGET_SOLVES
+    } else {
+        1.0
     };
-    crate::resources::ensure_within(
-        "unknowns",
-        op.len(),
-        &|m| {
-            let side = (m as f64).sqrt().ceil() as usize;
-            crate::resources::Estimate {
-                bytes: SpectralQuadratic::table_bytes(&crate::model::patches::PatchGrid::square(
-                    side,
-                )) + 8.0 * (crate::solvers::splitting::POLISH_MAX as f64).powi(2) * 2.0
-                    + 8.0 * 40.0 * m as f64,
-                seconds: crate::resources::cost::splitting(m as f64)
-                    * if limits.l2.is_some() {
-                        BUDGET_SOLVES
-                    } else {
-                        1.0
-                    },
-            }
-        },
-        "the constrained design's splitting route",
-    )?;
     let deadline = clock.started() + opts.time_budget;
-    let s = match limits.l2 {
-        Some(p) => budget_search(spec, limits, red, p, opts.gap_rel, deadline)?,
-        None => {
-            crate::solvers::splitting::solve(spec, limits, red, opts.gap_rel, deadline, handover)?
+    let s = if let Some(w) = op.weighted() {
+        let nodes = (w.nodes.0 * w.nodes.1) as f64;
+        crate::resources::ensure_within(
+            "unknowns",
+            op.len(),
+            &|m| {
+                // the polish's columns and dense solve, the ADMM's vectors; its products,
+                // two transforms on the nodes each
+                let cols = crate::solvers::splitting::POLISH_MAX as f64;
+                crate::resources::Estimate {
+                    bytes: 8.0 * cols * (m as f64 + 3.0 * cols) + 8.0 * 40.0 * m as f64,
+                    seconds: solves
+                        * crate::resources::cost::transforms(nodes, 2.0 * SPLIT_PRODUCTS),
+                }
+            },
+            "the weighted constrained design's splitting route",
+        )?;
+        let parts = crate::solvers::face::parts(w);
+        let product = |x: &[f64]| crate::solvers::face::product(w, x);
+        let columns = std::cell::RefCell::new(std::collections::HashMap::new());
+        let products = std::cell::Cell::new(0);
+        let weighted = crate::solvers::splitting::Weighted {
+            product: &product,
+            q: &parts.q,
+            shift: 0.0,
+            transform_rounding: parts.transform_rounding,
+            columns: &columns,
+            products: &products,
+        };
+        match limits.l2 {
+            Some(p) => budget_search(
+                &parts.unweighted,
+                Some(weighted),
+                limits,
+                red,
+                p,
+                opts.gap_rel,
+                deadline,
+            )?,
+            None => crate::solvers::splitting::solve(
+                &parts.unweighted,
+                Some(weighted),
+                limits,
+                red,
+                opts.gap_rel,
+                deadline,
+                handover,
+            )?,
+        }
+    } else {
+        let Some(spec) = op.spectral() else {
+            return Err(Error::LinearAlgebra(
+                "the splitting route was handed an objective with no spectral operator".into(),
+            ));
+        };
+        crate::resources::ensure_within(
+            "unknowns",
+            op.len(),
+            &|m| {
+                let side = (m as f64).sqrt().ceil() as usize;
+                crate::resources::Estimate {
+                    bytes: SpectralQuadratic::table_bytes(
+                        &crate::model::patches::PatchGrid::square(side),
+                    ) + 8.0 * (crate::solvers::splitting::POLISH_MAX as f64).powi(2) * 2.0
+                        + 8.0 * 40.0 * m as f64,
+                    seconds: crate::resources::cost::splitting(m as f64) * solves,
+                }
+            },
+            "the constrained design's splitting route",
+        )?;
+        match limits.l2 {
+            Some(p) => budget_search(spec, None, limits, red, p, opts.gap_rel, deadline)?,
+            None => crate::solvers::splitting::solve(
+                spec,
+                None,
+                limits,
+                red,
+                opts.gap_rel,
+                deadline,
+                handover,
+            )?,
         }
     };
     let mut c = certified(
@@ -697,6 +797,7 @@ fn certified(
 /// budget implies), so a budget alone takes the route too.
 fn budget_search(
     spec: &SpectralQuadratic,
+    weighted: Option<crate::solvers::splitting::Weighted>,
     limits: &Limits,
     red: &Reduction,
     p: f64,
@@ -711,6 +812,21 @@ fn budget_search(
         ..limits.clone()
     };
     let solves = std::cell::Cell::new(0usize);
+    // E(x), the objective without the multiplier's term
+    let energy = |x: &[f64]| -> f64 {
+        match weighted {
+            Some(w) => {
+                let px = (w.product)(x);
+                w.products.set(w.products.get() + 1);
+                1.0 + x
+                    .iter()
+                    .zip(px.iter().zip(w.q))
+                    .map(|(xi, (pi, qi))| xi * (0.5 * pi + qi))
+                    .sum::<f64>()
+            }
+            None => spec.objective(x),
+        }
+    };
     // the inner tolerance is relative to E + nu |x|^2; half the outer one relative to E
     // (the ratio of the two from the latest solve)
     let ratio = std::cell::Cell::new(1.0_f64);
@@ -721,21 +837,29 @@ fn budget_search(
         } else {
             spec.clone()
         };
+        let w = weighted.map(|w| crate::solvers::splitting::Weighted {
+            shift: 2.0 * nu,
+            ..w
+        });
         let inner_gap = if nu > 0.0 {
             0.5 * gap_rel * ratio.get()
         } else {
             gap_rel
         };
-        let s = crate::solvers::splitting::solve(&op, &inner, red, inner_gap, deadline, false)?;
-        let (e, f) = (spec.objective(&s.x), op.objective(&s.x));
+        let s = crate::solvers::splitting::solve(&op, w, &inner, red, inner_gap, deadline, false)?;
+        let norm_sq = s.x.iter().map(|v| v * v).sum::<f64>();
+        let e = energy(&s.x);
+        let f = e + nu * norm_sq;
         if e > 0.0 && f > 0.0 {
             ratio.set((e / f).min(1.0));
         }
-        let norm_sq = s.x.iter().map(|v| v * v).sum::<f64>();
         Ok((s, norm_sq))
     };
     let done = |mut s: crate::solvers::splitting::Split, nu: f64, slack: f64| {
         s.gap += slack;
+        if let Some(w) = weighted {
+            s.report.weighted_products = w.products.get();
+        }
         s.report.budget_multiplier = Some(nu);
         s.report.solves = solves.get();
         s
@@ -762,7 +886,7 @@ fn budget_search(
             )));
         }
     };
-    let objective = |s: &crate::solvers::splitting::Split| spec.objective(&s.x).max(0.0);
+    let objective = |s: &crate::solvers::splitting::Split| energy(&s.x).max(0.0);
     // which end the last step replaced (+1 hi, -1 lo): a second in a row halves the other's
     // excess (Illinois), so a stale end cannot stall the search
     let mut last = 0i8;

@@ -131,9 +131,43 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// $Px$ in the unknowns $x$ ($P = 2\kappa^2H/c_w$).
-fn product(op: &WeightedObjective, x: &[f64]) -> Vec<f64> {
+pub(crate) fn product(op: &WeightedObjective, x: &[f64]) -> Vec<f64> {
     let s = 2.0 * op.kappa * op.kappa / op.c;
     op.apply(x).iter().map(|v| s * v).collect()
+}
+
+/// What the matrix-free routes take from a weighted objective.
+pub(crate) struct Parts {
+    /// $q$ in the unknowns.
+    pub q: Vec<f64>,
+    /// $P_1$, the unweighted Hessian over the same modes (no linear term).
+    pub unweighted: SpectralQuadratic,
+    /// $\sqrt{\log_2 N/n}$ of the gap's rounding floor (module docs).
+    pub transform_rounding: f64,
+}
+
+/// [`Parts`] of `op`.
+pub(crate) fn parts(op: &WeightedObjective) -> Parts {
+    let n = op.patches();
+    let s = 2.0 * op.kappa * op.kappa / op.c;
+    let nodes = (op.nodes.0 * op.nodes.1) as f64;
+    Parts {
+        q: op.linear_term().iter().map(|v| op.kappa * v).collect(),
+        unweighted: SpectralQuadratic::from_eigenvalues(
+            op.grid(),
+            &op.unweighted_eigenvalues()
+                .iter()
+                .map(|v| s * v)
+                .collect::<Vec<_>>(),
+        ),
+        transform_rounding: nodes.log2().max(1.0).sqrt() / (n as f64).sqrt(),
+    }
+}
+
+/// The rounding $r_i$ of a transform-based gradient $g_i$ (module docs, **Certificate**),
+/// `gn` $= \|Px\|_2$.
+pub(crate) fn gradient_rounding(g: f64, q: f64, gn: f64, transform_rounding: f64) -> f64 {
+    f64::EPSILON * ((g - q).abs() + q.abs() + transform_rounding * gn)
 }
 
 /// Solves the weighted problem of `limits` (which [`refusal`] takes; `red` its reduction)
@@ -147,19 +181,12 @@ pub(crate) fn solve(
     deadline: Instant,
     handover: bool,
 ) -> Result<Faced> {
-    let n = op.patches();
-    let q: Vec<f64> = op.linear_term().iter().map(|v| op.kappa * v).collect();
     let (lo, hi) = red.patch_bounds(limits.lo, limits.hi);
-    let s = 2.0 * op.kappa * op.kappa / op.c;
-    let unweighted = SpectralQuadratic::from_eigenvalues(
-        op.grid(),
-        &op.unweighted_eigenvalues()
-            .iter()
-            .map(|v| s * v)
-            .collect::<Vec<_>>(),
-    );
-    let nodes = (op.nodes.0 * op.nodes.1) as f64;
-    let transform_rounding = nodes.log2().max(1.0).sqrt() / (n as f64).sqrt();
+    let Parts {
+        q,
+        unweighted,
+        transform_rounding,
+    } = parts(op);
     let mut report = FaceReport {
         rounds: 0,
         cg_iterations: 0,
@@ -275,8 +302,7 @@ impl Face<'_, '_, '_> {
             let (l, h) = (self.lo[i], self.hi[i]);
             gap += (g[i] * x[i] - (g[i] * l).min(g[i] * h)).max(0.0);
             if x[i] > l && x[i] < h {
-                let ri = f64::EPSILON
-                    * ((g[i] - self.q[i]).abs() + self.q[i].abs() + self.transform_rounding * gn);
+                let ri = gradient_rounding(g[i], self.q[i], gn, self.transform_rounding);
                 rounding += ri * (h - l);
             }
         }

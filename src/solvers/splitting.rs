@@ -26,7 +26,16 @@
 //! ($x = x_0 + Bu$, the Hessian $B^\top PB$ from the entries of
 //! [`crate::problem::operator::GramTable`]) with every bound and pair that touches them as an
 //! inequality; the active set of its answer is then solved exactly,
-//! $B^\top PBu = -B^\top(Px_0 + q)$, an interior point being only near its face. Where
+//! $B^\top PBu = -B^\top(Px_0 + q)$, an interior point being only near its face (its
+//! stationarity residual would stand in the certificate). Where that face's optimum
+//! breaks a limit, primal active-set steps follow ([`repair`]): from the interior point
+//! towards the face's optimum as far as the limits allow, the limits that stop the step
+//! joining the face, and again; the objective falls at every step. Where a round leaves
+//! the objective unchanged, the pairs it blames free their components as well (releasing a
+//! pair whose two ends are pinned elsewhere moves nothing). Before these two, the step
+//! channel at D = 40 with $|a_i|\le30$ and $\delta = 5$ stopped at a gap of $3\cdot10^{-8}$
+//! after four ADMM accuracies and 8 s (the dense route certifies $10^{-11}$); now 2.8 s,
+//! certified to $6\cdot10^{-12}$ after six rounds. Where
 //! clarabel's solve is estimated to cost more than the ADMM has so far (both by the cost
 //! model of [`crate::resources::cost`], not by clocks), the polish waits
 //! for the next, tighter ADMM, whose working set is nearer the answer (the last accuracy
@@ -51,6 +60,24 @@
 //! $G > \varepsilon f(x)$, the components of the items with the largest shares leave the
 //! working set and the polish repeats; after the rounds, a tighter ADMM predicts again;
 //! after the last, the solve fails, naming the gap.
+//!
+//! **Weighted.** A weighted objective ([`crate::problem::weights`]) has no eigenbasis, but
+//! its products $Px$ are two transforms on its quadrature's nodes, and
+//! $\epsilon P_1\preceq P\preceq w_{\max}P_1$ for the unweighted $P_1$ over the same modes.
+//! The route then runs on $P$ by products ([`Weighted`]) and keeps $P_1$ as `op`: the
+//! $x$-step is conjugate gradients in patch space preconditioned by
+//! $U^\top(\tilde\mu_1 + \sigma + \rho + \rho m)^{-1}U$ (as above, with $P_1$'s eigenvalues),
+//! the ADMM starts from zero (as [`crate::solvers::face`]'s), the polish's $B^\top PB$ comes
+//! from one product $Pb_c$ per free component (its patches' indicator, kept while the
+//! component is unchanged), and the certificate is asked no lower than 8 times its
+//! rounding, that of a transform-based gradient ([`crate::solvers::face`]). The rest,
+//! neighbour limits, ties, stuck patches and an L2 budget's multiplier search
+//! ($P + 2\nu I$ by products), is as above. On the step channel with the shipped weight,
+//! $|a_i|\le30$ and $\delta = 5$: D = 64 in 7.6 s against the dense conic route's 55 s
+//! (which first builds $P$ from 4096 products), the same objective to $6\cdot10^{-13}$;
+//! D = 128 in 15 s (the dense routes do not take 16 384 unknowns), 450 ADMM iterations
+//! and 1157 conjugate-gradient ones (11 s, nearly all in the products' transforms), a
+//! polish of 71 components (3.5 s), gap $2\cdot10^{-13}$.
 
 // the iterations index several arrays of one patch or pair at once
 #![allow(clippy::needless_range_loop)]
@@ -77,6 +104,9 @@ const STALL_ROUNDS: usize = 10;
 const EPS: [f64; 4] = [1e-3, 1e-4, 1e-5, 1e-6];
 /// Free components the dense polish takes.
 pub(crate) const POLISH_MAX: usize = 6400;
+/// Roundings of the gap below which no gap is asked on a weighted objective
+/// ([`Problem::rounding`]).
+const ROUNDINGS: f64 = 8.0;
 
 /// How the splitting route ran (`report.json`, `constraints.splitting`).
 #[derive(Clone, Debug, Serialize, PartialEq)]
@@ -112,6 +142,29 @@ pub struct SplittingReport {
     pub budget_multiplier: Option<f64>,
     /// The splitting solves of the multiplier search (1 without a budget).
     pub solves: usize,
+    /// Products with the weighted Hessian (ADMM, residuals, columns, gradients; module
+    /// docs, **Weighted**); 0 on the unweighted objective, whose products are transforms
+    /// in its eigenbasis.
+    pub weighted_products: usize,
+}
+
+/// A weighted objective (module docs, **Weighted**): $P$ by its products, with `op` of
+/// [`solve`] the unweighted $P_1$ over the same modes (its eigenbasis the preconditioner's).
+#[derive(Clone, Copy)]
+pub(crate) struct Weighted<'w> {
+    /// $x\mapsto Px$.
+    pub product: &'w dyn Fn(&[f64]) -> Vec<f64>,
+    /// $q$.
+    pub q: &'w [f64],
+    /// $2\nu$ added to $P$ (an L2 budget's multiplier), as `op` is shifted by $\nu$.
+    pub shift: f64,
+    /// $\sqrt{\log_2 N/n}$ of the gap's rounding floor ([`crate::solvers::face`]).
+    pub transform_rounding: f64,
+    /// The columns $Pb_c$ computed for the polish (unshifted), by the patches of the
+    /// component $c$, kept across rounds and solves.
+    pub columns: &'w std::cell::RefCell<std::collections::HashMap<Vec<usize>, Vec<f64>>>,
+    /// Products taken.
+    pub products: &'w std::cell::Cell<usize>,
 }
 
 /// The answer of [`solve`].
@@ -133,7 +186,10 @@ struct Pair {
 
 /// The problem in patch space.
 struct Problem<'a> {
+    /// The objective's operator, or with `weighted` the unweighted $P_1$ (module docs,
+    /// **Weighted**).
     op: &'a SpectralQuadratic,
+    weighted: Option<Weighted<'a>>,
     lo: Vec<f64>,
     hi: Vec<f64>,
     pairs: Vec<Pair>,
@@ -156,6 +212,83 @@ struct Problem<'a> {
 impl Problem<'_> {
     fn n(&self) -> usize {
         self.lo.len()
+    }
+
+    fn q(&self) -> &[f64] {
+        match &self.weighted {
+            Some(w) => w.q,
+            None => &self.op.q,
+        }
+    }
+
+    /// $Px$.
+    fn apply(&self, x: &[f64]) -> Vec<f64> {
+        match &self.weighted {
+            Some(w) => {
+                w.products.set(w.products.get() + 1);
+                let mut p = (w.product)(x);
+                if w.shift != 0.0 {
+                    for (pi, xi) in p.iter_mut().zip(x) {
+                        *pi += w.shift * xi;
+                    }
+                }
+                p
+            }
+            None => self.op.apply(x),
+        }
+    }
+
+    /// $g = Px + q$.
+    fn gradient(&self, x: &[f64]) -> Vec<f64> {
+        match &self.weighted {
+            Some(_) => {
+                let mut g = self.apply(x);
+                for (gi, qi) in g.iter_mut().zip(self.q()) {
+                    *gi += qi;
+                }
+                g
+            }
+            None => self.op.gradient(x),
+        }
+    }
+
+    /// $f(x)$, given its gradient `g`.
+    fn value(&self, x: &[f64], g: &[f64]) -> f64 {
+        match &self.weighted {
+            Some(_) => 1.0 + 0.5 * (dot(x, g) + dot(x, self.q())),
+            None => self.op.objective(x),
+        }
+    }
+
+    fn objective(&self, x: &[f64]) -> f64 {
+        match &self.weighted {
+            Some(_) => self.value(x, &self.gradient(x)),
+            None => self.op.objective(x),
+        }
+    }
+
+    /// The certificate's rounding floor at `x` (gradient `g`): none on the unweighted
+    /// objective, whose gradient is exact in its eigenbasis; on a weighted one
+    /// $R = \sum_i r_i(u_i - \ell_i)$ over the patches inside their bounds, as
+    /// [`crate::solvers::face`]'s.
+    fn rounding(&self, x: &[f64], g: &[f64]) -> f64 {
+        let Some(w) = &self.weighted else {
+            return 0.0;
+        };
+        let q = w.q;
+        let gn = g
+            .iter()
+            .zip(q)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+            .sqrt();
+        (0..self.n())
+            .filter(|&i| x[i] > self.lo[i] && x[i] < self.hi[i])
+            .map(|i| {
+                crate::solvers::face::gradient_rounding(g[i], q[i], gn, w.transform_rounding)
+                    * (self.hi[i] - self.lo[i])
+            })
+            .sum()
     }
 
     fn diff(&self, x: &[f64]) -> Vec<f64> {
@@ -197,6 +330,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// caller has checked that the box is finite, the field fixed and no budget set.
 pub(crate) fn solve(
     op: &SpectralQuadratic,
+    weighted: Option<Weighted>,
     limits: &Limits,
     red: &Reduction,
     gap_rel: f64,
@@ -247,8 +381,10 @@ pub(crate) fn solve(
         .map(|(l, h)| h - l)
         .fold(0.0, f64::max)
         .max(f64::MIN_POSITIVE);
+    let products0 = weighted.map_or(0, |w| w.products.get());
     let prob = Problem {
         op,
+        weighted,
         lo,
         hi,
         pairs,
@@ -256,7 +392,12 @@ pub(crate) fn solve(
         degree: deg.iter().copied().max().unwrap_or(0) as f64,
         span,
         table: std::cell::OnceCell::new(),
-        floor: op.objective(&op.minimiser()).max(0.0),
+        // (a weighted objective is a relative squared error, not below zero)
+        floor: if weighted.is_some() {
+            0.0
+        } else {
+            op.objective(&op.minimiser()).max(0.0)
+        },
         handover,
     };
     let mut admm = start(&prob);
@@ -275,6 +416,7 @@ pub(crate) fn solve(
         held_patches: 0,
         budget_multiplier: None,
         solves: 1,
+        weighted_products: 0,
     };
     let mut last_gap = f64::INFINITY;
     for eps in EPS {
@@ -311,6 +453,9 @@ pub(crate) fn solve(
             )
         };
         report.polish_ms += t.ms();
+        if let Some(w) = &prob.weighted {
+            report.weighted_products = w.products.get() - products0;
+        }
         match out? {
             Polished::Certified(x, gap) => {
                 return Ok(Split { x, gap, report });
@@ -334,7 +479,12 @@ fn out_of_time(iterations: usize, reached: f64) -> Error {
 
 /// The starting point: the unconstrained minimiser projected, zero multipliers.
 fn start(prob: &Problem) -> Admm {
-    let x0 = prob.op.minimiser();
+    // (on a weighted objective from zero: its unweighted minimiser clipped, tried, took
+    // the weighted active-set route's ADMM on the step channel from 210 iterations to 3970)
+    let x0 = match prob.weighted {
+        Some(_) => vec![0.0; prob.n()],
+        None => prob.op.minimiser(),
+    };
     let x: Vec<f64> = x0
         .iter()
         .zip(prob.lo.iter().zip(&prob.hi))
@@ -391,6 +541,36 @@ fn pcg(prob: &Problem, rho: f64, b: &[f64], v: &mut [f64], tol: f64) -> usize {
     preconditioned_cg(|p| system(prob, rho, p), precond, b, v, tol)
 }
 
+/// On a weighted objective: conjugate gradients in patch space on
+/// $(\tilde P + \sigma I + \rho(I + D^\top D))x = b$ from `x`, preconditioned by
+/// $U^\top(\tilde\mu_1 + \sigma + \rho + \rho m)^{-1}U$ (module docs, **Weighted**).
+fn weighted_pcg(prob: &Problem, rho: f64, b: &[f64], x: &mut [f64], tol: f64) -> usize {
+    let shift = SIGMA + rho + rho * prob.degree;
+    let diag: Vec<f64> = prob
+        .op
+        .eigenvalues()
+        .iter()
+        .map(|m| 1.0 / (prob.scale * m + shift))
+        .collect();
+    let precond = |r: &[f64]| -> Vec<f64> {
+        let mut v = prob.op.modes_of(r);
+        for (a, d) in v.iter_mut().zip(&diag) {
+            *a *= d;
+        }
+        prob.op.patches_of(&v)
+    };
+    let apply = |p: &[f64]| -> Vec<f64> {
+        let dx: Vec<f64> = prob.diff(p).iter().map(|a| rho * a).collect();
+        let mut out = prob.apply(p);
+        for (o, a) in out.iter_mut().zip(p) {
+            *o = prob.scale * *o + (SIGMA + rho) * a;
+        }
+        prob.add_diff_t(&dx, &mut out);
+        out
+    };
+    preconditioned_cg(apply, precond, b, x, tol)
+}
+
 /// Conjugate gradients on $Av = b$ from `v` (`apply` the product with the symmetric
 /// positive-definite $A$, `precond` with the preconditioner), to relative residual `tol` or
 /// 200 iterations, stopping early where the curvature is not positive: the iterations
@@ -436,9 +616,16 @@ pub(crate) fn preconditioned_cg(
 /// ADMM iterations until the relative residuals fall below `eps` (module docs).
 fn iterate(prob: &Problem, s: &mut Admm, eps: f64, deadline: Instant) -> Result<()> {
     let n = prob.n();
-    let qs: Vec<f64> = prob.op.q.iter().map(|v| prob.scale * v).collect();
+    let qs: Vec<f64> = prob.q().iter().map(|v| prob.scale * v).collect();
     let qn = inf_norm(&qs);
-    let mut vt = prob.op.modes_of(&s.x);
+    let weighted = prob.weighted.is_some();
+    // the last x-step's answer, the next one's start: in the eigenbasis, or on a weighted
+    // objective in patch space
+    let mut vt = if weighted {
+        s.x.clone()
+    } else {
+        prob.op.modes_of(&s.x)
+    };
     let mut since_rho = 0;
     loop {
         // x-step
@@ -447,18 +634,24 @@ fn iterate(prob: &Problem, s: &mut Admm, eps: f64, deadline: Instant) -> Result<
             .collect();
         let w: Vec<f64> = s.zp.iter().zip(&s.yp).map(|(z, y)| s.rho * z - y).collect();
         prob.add_diff_t(&w, &mut rhs);
-        let bm = prob.op.modes_of(&rhs);
-        if prob.pairs.is_empty() {
-            // the system is diagonal in the eigenbasis
-            for ((v, b), m) in vt.iter_mut().zip(&bm).zip(prob.op.eigenvalues()) {
-                *v = b / (prob.scale * m + SIGMA + s.rho);
-            }
-            s.cg += 1;
+        let xt = if weighted {
+            let tol = (0.1 * eps).clamp(1e-10, 1e-4);
+            s.cg += weighted_pcg(prob, s.rho, &rhs, &mut vt, tol);
+            vt.clone()
         } else {
-            let tol = (0.1 * eps).clamp(1e-12, 1e-6);
-            s.cg += pcg(prob, s.rho, &bm, &mut vt, tol);
-        }
-        let xt = prob.op.patches_of(&vt);
+            let bm = prob.op.modes_of(&rhs);
+            if prob.pairs.is_empty() {
+                // the system is diagonal in the eigenbasis
+                for ((v, b), m) in vt.iter_mut().zip(&bm).zip(prob.op.eigenvalues()) {
+                    *v = b / (prob.scale * m + SIGMA + s.rho);
+                }
+                s.cg += 1;
+            } else {
+                let tol = (0.1 * eps).clamp(1e-12, 1e-6);
+                s.cg += pcg(prob, s.rho, &bm, &mut vt, tol);
+            }
+            prob.op.patches_of(&vt)
+        };
         let dxt = prob.diff(&xt);
         // relaxed z- and y-steps
         for i in 0..n {
@@ -487,7 +680,7 @@ fn iterate(prob: &Problem, s: &mut Admm, eps: f64, deadline: Instant) -> Result<
                 .map(|(a, b)| (a - b).abs())
                 .chain(dx.iter().zip(&s.zp).map(|(a, b)| (a - b).abs()))
                 .fold(0.0, f64::max);
-        let px: Vec<f64> = prob.op.apply(&s.x).iter().map(|v| prob.scale * v).collect();
+        let px: Vec<f64> = prob.apply(&s.x).iter().map(|v| prob.scale * v).collect();
         let mut aty = s.yb.clone();
         prob.add_diff_t(&s.yp, &mut aty);
         let rd = (0..n)
@@ -684,6 +877,10 @@ fn polish(
     let feas = 1e-9 * span;
     let mut best = f64::INFINITY;
     let mut last_halving = 0;
+    // the objective of the last round: where a round leaves it unchanged, releasing the
+    // blamed pairs alone moved nothing (both ends pinned through their components), so
+    // their components go free too
+    let mut last_f = f64::INFINITY;
     for round in 0..MAX_ROUNDS {
         if Instant::now() > deadline {
             return Err(out_of_time(s.iterations, best));
@@ -741,16 +938,8 @@ fn polish(
                 act2[k] = if dv >= 0.0 { 1 } else { -1 };
             }
         }
-        let (mut comp2, edges2) = working(prob, &mut hold2, &mut act2, 1e-12 * span);
-        let exact = match reduced(prob, &mut comp2, feas) {
-            Ok(r2) => {
-                let xe = exact_solve(prob, &r2)?;
-                feasible(prob, &xe, feas).then_some(xe)
-            }
-            Err(_) => None,
-        };
-        let (x, edges, mut comp) = match exact {
-            Some(xe) => {
+        let (x, edges, mut comp) = match repair(prob, &x_ip, &mut hold2, &mut act2, feas)? {
+            Some((xe, edges2, comp2)) => {
                 hold = hold2;
                 act = act2;
                 (xe, edges2, comp2)
@@ -758,9 +947,15 @@ fn polish(
             None => (x_ip, edges, comp),
         };
         // multipliers: clarabel's on the inequality pairs, the ADMM's on the active ones
+        // (a pair clarabel had as a row keeps its multiplier where the face's steps made
+        // it active: the ADMM's, from a looser accuracy, may have the wrong sign)
         let mut y0 = y_rows;
+        let mut row = vec![false; prob.pairs.len()];
+        for &k in &red_qp.rows {
+            row[k] = true;
+        }
         for (k, a) in act.iter().enumerate() {
-            if *a != 0 {
+            if *a != 0 && !row[k] {
                 y0[k] = s.yp[k] / prob.scale;
             }
         }
@@ -770,8 +965,8 @@ fn polish(
             .map(|(v, (l, h))| v.clamp(*l, *h))
             .collect();
         let (gap, items, g) = certificate(prob, &x, &edges, red, &y0);
-        let f = prob.op.objective(&x).max(0.0);
-        let target = gap_rel * f;
+        let f = prob.value(&x, &g).max(0.0);
+        let target = (gap_rel * f).max(ROUNDINGS * prob.rounding(&x, &g));
         let (gap, items) = if gap <= target {
             (gap, items)
         } else {
@@ -792,7 +987,7 @@ fn polish(
         }
         best = best.min(gap);
         // (a tighter ADMM follows where there is an allowance)
-        if allowance.is_some() && round >= last_halving + STALL_ROUNDS && gap > gap_rel * f {
+        if allowance.is_some() && round >= last_halving + STALL_ROUNDS && gap > target {
             return Ok(Polished::Short(best));
         }
         report.active_pairs = prob
@@ -807,6 +1002,8 @@ fn polish(
             return Ok(Polished::Certified(x, gap));
         }
         // the items with the largest shares leave the working set
+        let unmoved = (f - last_f).abs() <= 1e-14 * f;
+        last_f = f;
         let top = items.iter().map(|(c, _)| *c).fold(0.0, f64::max);
         let mut released = false;
         let mut blamed_roots: Vec<usize> = Vec::new();
@@ -822,7 +1019,11 @@ fn polish(
                         act[k] = 0;
                         released = true;
                     }
-                    continue;
+                    if !unmoved {
+                        continue;
+                    }
+                    let p = prob.pairs[k];
+                    vec![p.i, p.j]
                 }
             };
             // a blamed patch may only be pinned through its component (a chain of active
@@ -864,6 +1065,10 @@ fn polish(
 /// free than held in the ADMM's prediction `hold` (the dense polish is the cheaper the
 /// other way).
 fn schur_polishes(prob: &Problem, hold: &[Hold]) -> bool {
+    if prob.weighted.is_some() {
+        // (its face solves are by the unweighted operator's inverse)
+        return false;
+    }
     let definite = prob.op.eigenvalues().iter().all(|m| *m > 0.0);
     let held = hold.iter().filter(|h| **h != Hold::Free).count();
     prob.pairs.is_empty() && definite && 2 * held < prob.n()
@@ -1049,6 +1254,125 @@ fn working(
 }
 
 /// Whether `x` meets every bound and pair to `feas`.
+/// A point of [`repair`], the pairs joining its working set's components, and the
+/// components.
+type Face = (Vec<f64>, Vec<usize>, Components);
+
+/// A limit that stops a step of [`repair`]: a patch at one of its bounds, or a pair at
+/// $\pm\delta$.
+#[derive(Clone, Copy)]
+enum Blocking {
+    Patch(usize, Hold),
+    Pair(usize, i8),
+}
+
+/// Steps of [`repair`] at most.
+const REPAIR_STEPS: usize = 30;
+
+/// The face of the working set (`hold`, `act`) from clarabel's interior point `x_ip`, by
+/// primal active-set steps: the face's exact optimum, where it is feasible; else the step
+/// from the current point towards it as far as the limits allow, the limits that stop it
+/// joining the working set, and again (the objective falls at every step, by convexity,
+/// as the face's optimum is below its current point). `None` where no step leaves `x_ip`
+/// (the working set contradicts itself); else the point, the pairs joining its components
+/// and the components. An interior point is only near its face, and its stationarity
+/// residual on the free patches, of the order of clarabel's tolerance, would stand in
+/// the certificate (the step channel at D = 40 with $|a_i|\le30$ and $\delta = 5$: a gap
+/// of $3\cdot10^{-8}$ that no round lowered, the face's optimum being a step outside).
+fn repair(
+    prob: &Problem,
+    x_ip: &[f64],
+    hold: &mut [Hold],
+    act: &mut [i8],
+    feas: f64,
+) -> Result<Option<Face>> {
+    let span = prob.span;
+    let mut xc: Vec<f64> = x_ip
+        .iter()
+        .zip(prob.lo.iter().zip(&prob.hi))
+        .map(|(v, (l, h))| v.clamp(*l, *h))
+        .collect();
+    let mut stepped = false;
+    for _ in 0..REPAIR_STEPS {
+        let (mut comp, edges) = working(prob, hold, act, 1e-12 * span);
+        let Ok(r) = reduced(prob, &mut comp, feas) else {
+            break;
+        };
+        let xe = exact_solve(prob, &r)?;
+        if feasible(prob, &xe, feas) {
+            return Ok(Some((xe, edges, comp)));
+        }
+        // the ratio test along xe - xc, over the limits outside the working set
+        let mut t = 1.0f64;
+        let mut blocking: Vec<(f64, Blocking)> = Vec::new();
+        for i in 0..prob.n() {
+            if hold[i] != Hold::Free || prob.is_fixed(i) {
+                continue;
+            }
+            let step = xe[i] - xc[i];
+            let ti = if xe[i] < prob.lo[i] - feas && step < 0.0 {
+                Some(((prob.lo[i] - xc[i]) / step, Hold::Lower))
+            } else if xe[i] > prob.hi[i] + feas && step > 0.0 {
+                Some(((prob.hi[i] - xc[i]) / step, Hold::Upper))
+            } else {
+                None
+            };
+            if let Some((ti, side)) = ti {
+                let ti = ti.clamp(0.0, 1.0);
+                t = t.min(ti);
+                blocking.push((ti, Blocking::Patch(i, side)));
+            }
+        }
+        for (k, p) in prob.pairs.iter().enumerate() {
+            if p.tie || act[k] != 0 {
+                continue;
+            }
+            let (dc, de) = (xc[p.i] - xc[p.j], xe[p.i] - xe[p.j]);
+            let step = de - dc;
+            let tk = if de > p.d + feas && step > 0.0 {
+                Some(((p.d - dc) / step, 1))
+            } else if de < -p.d - feas && step < 0.0 {
+                Some(((-p.d - dc) / step, -1))
+            } else {
+                None
+            };
+            if let Some((tk, side)) = tk {
+                let tk = tk.clamp(0.0, 1.0);
+                t = t.min(tk);
+                blocking.push((tk, Blocking::Pair(k, side)));
+            }
+        }
+        if blocking.is_empty() {
+            break;
+        }
+        for (v, e) in xc.iter_mut().zip(&xe) {
+            *v += t * (e - *v);
+        }
+        for (tb, b) in blocking {
+            if tb > t + 1e-12 {
+                continue;
+            }
+            match b {
+                Blocking::Patch(i, side) => {
+                    hold[i] = side;
+                    xc[i] = if side == Hold::Lower {
+                        prob.lo[i]
+                    } else {
+                        prob.hi[i]
+                    };
+                }
+                Blocking::Pair(k, side) => act[k] = side,
+            }
+        }
+        stepped = true;
+    }
+    // the last point of the steps, with its working set's components
+    Ok(stepped.then(|| {
+        let (comp, edges) = working(prob, hold, act, 1e-12 * span);
+        (xc, edges, comp)
+    }))
+}
+
 fn feasible(prob: &Problem, x: &[f64], feas: f64) -> bool {
     (0..prob.n()).all(|i| x[i] >= prob.lo[i] - feas && x[i] <= prob.hi[i] + feas)
         && prob
@@ -1070,23 +1394,86 @@ fn hessian(prob: &Problem, r: &ReducedQp) -> Result<Hessian> {
             "the constrained design's polish has {nc} free unknowns, more than the {POLISH_MAX} its dense solve takes: tighten the bounds or lower the resolution"
         )));
     }
-    let table = prob.table.get_or_init(|| prob.op.table());
     let free: Vec<(usize, usize)> = (0..n).filter_map(|i| r.col[i].map(|c| (i, c))).collect();
     let mut h = Mat::<f64>::zeros(nc, nc);
-    for (a, &(i, ca)) in free.iter().enumerate() {
-        for &(j, cb) in &free[..a] {
-            let v = table.entry(i, j);
-            h[(ca, cb)] += v;
-            h[(cb, ca)] += v;
+    if let Some(w) = &prob.weighted {
+        weighted_columns(prob, w, &free, &mut h)?;
+    } else {
+        let table = prob.table.get_or_init(|| prob.op.table());
+        for (a, &(i, ca)) in free.iter().enumerate() {
+            for &(j, cb) in &free[..a] {
+                let v = table.entry(i, j);
+                h[(ca, cb)] += v;
+                h[(cb, ca)] += v;
+            }
+            h[(ca, ca)] += table.entry(i, i);
         }
-        h[(ca, ca)] += table.entry(i, i);
     }
-    let g0 = prob.op.gradient(&r.x0);
+    let g0 = prob.gradient(&r.x0);
     let mut lin = vec![0.0; nc];
     for &(i, c) in &free {
         lin[c] += g0[i];
     }
     Ok((h, lin, free))
+}
+
+/// $B^\top PB$ of a weighted objective into `h`: the column $Pb_c$ of each free component
+/// $c$ (its patches' indicator $b_c$; `free` lists (patch, column)) by one product, kept
+/// across rounds while the component is unchanged (the face steps of [`repair`] rebuild
+/// this for nearly the same components); refused past [`POLISH_MAX`] free patches.
+fn weighted_columns(
+    prob: &Problem,
+    w: &Weighted,
+    free: &[(usize, usize)],
+    h: &mut Mat<f64>,
+) -> Result<()> {
+    let n = prob.n();
+    let nc = h.nrows();
+    if free.len() > POLISH_MAX {
+        return Err(Error::TooLarge(format!(
+            "the weighted constrained design's polish has {} free patches, more than the {POLISH_MAX} it takes: tighten the limits or lower the resolution",
+            free.len()
+        )));
+    }
+    let mut members: Vec<Vec<usize>> = vec![Vec::new(); nc];
+    for &(i, c) in free {
+        members[c].push(i);
+    }
+    let mut cache = w.columns.borrow_mut();
+    if cache.len() + nc > 2 * POLISH_MAX {
+        // (each column is a vector over all patches)
+        cache.clear();
+    }
+    let mut b = vec![0.0; n];
+    for m in &members {
+        if !cache.contains_key(m) {
+            for &i in m {
+                b[i] = 1.0;
+            }
+            let col = (w.product)(&b);
+            for &i in m {
+                b[i] = 0.0;
+            }
+            w.products.set(w.products.get() + 1);
+            cache.insert(m.clone(), col);
+        }
+    }
+    for (cb, m) in members.iter().enumerate() {
+        let col = &cache[m];
+        for &(i, ca) in free {
+            h[(ca, cb)] += col[i];
+        }
+        h[(cb, cb)] += w.shift * m.len() as f64;
+    }
+    // the columns' rounding makes the sum slightly unsymmetric
+    for b in 0..nc {
+        for a in 0..b {
+            let v = 0.5 * (h[(a, b)] + h[(b, a)]);
+            h[(a, b)] = v;
+            h[(b, a)] = v;
+        }
+    }
+    Ok(())
 }
 
 /// The equality problem of [`ReducedQp`] without its inequalities: $B^\top PBu = -B^\top(Px_0 + q)$.
@@ -1245,7 +1632,7 @@ fn solve_reduced(prob: &Problem, r: &ReducedQp, near: &[f64]) -> Result<(Vec<f64
         let qp = crate::solvers::qp::Qp {
             p: &hsc,
             q: &q,
-            constant: sc * prob.op.objective(&r.x0),
+            constant: sc * prob.objective(&r.x0),
             bounds: crate::solvers::qp::Bounds::Box { lo: lo0, hi: hi0 },
             gap_rel: 1e-12,
             floor: sc * prob.floor,
@@ -1305,7 +1692,7 @@ fn solve_reduced(prob: &Problem, r: &ReducedQp, near: &[f64]) -> Result<(Vec<f64
         pair_rows.push((k, first));
     }
     let am = CscMatrix::new_from_triplets(row, nc, ti, tj, tv);
-    let f0 = prob.op.objective(&r.x0).abs().max(1e-300);
+    let f0 = prob.objective(&r.x0).abs().max(1e-300);
     let sol = crate::solvers::qp::clarabel_solve(
         &pm,
         &q,
@@ -1347,7 +1734,7 @@ fn certificate(
     y0: &[f64],
 ) -> (f64, Vec<(f64, Item)>, Vec<f64>) {
     let n = prob.n();
-    let g = prob.op.gradient(x);
+    let g = prob.gradient(x);
     // the ADMM's multipliers on the active pairs, corrected by flows: in reverse
     // breadth-first order from a root per component (a held patch where there is one),
     // each free patch passes what is left of its stationarity residual to its parent;

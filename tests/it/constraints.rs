@@ -586,17 +586,96 @@ fn the_weighted_active_set_route_answers_the_dense_weighted_route() {
 }
 
 #[test]
-fn above_the_dense_size_a_weighted_design_takes_bounds_and_refuses_what_else_binds() {
-    // 81 x 81 = 6561 unknowns: a neighbour limit on a weighted objective is refused, naming
-    // why and the count, before any solve
-    let (scene, target) = weighted_step_channel(81, "neighbour_max = 4000.0\n", "wrefuse");
+fn above_the_dense_size_a_weighted_design_refuses_what_no_route_takes() {
+    // 81 x 81 = 6561 unknowns: an L1 budget on a weighted objective is refused, naming why
+    // and the count, before any solve
+    let (scene, target) = weighted_step_channel(81, "budget_l1 = 1.0e7\n", "wrefuse");
     let Err(e) = eoshape::design_scene(&scene, &target) else {
-        panic!("a weighted neighbour limit above the dense size was designed");
+        panic!("a weighted L1 budget above the dense size was designed");
     };
     let e = e.to_string();
+    assert!(e.contains("L1 budget") && e.contains("6561"), "{e}");
+}
+
+/// The dense and splitting routes' answers to one weighted scene agree: objectives to
+/// 1e-7, each certificate bounding the other's excess, the same weighted error.
+fn weighted_routes_agree(dense: &eoshape::SceneDesign, split: &eoshape::SceneDesign) {
+    let (sd, ss) = (&dense.report.solver, &split.report.solver);
+    assert_eq!(ss.route, eoshape::Route::Splitting);
+    assert_ne!(sd.route, eoshape::Route::Splitting);
+    let (fd, fs) = (sd.objective, ss.objective);
+    assert!(crate::common::rel(fs, fd) < 1e-7, "{fs:.12e} vs {fd:.12e}");
+    let slack = 1e-12 * fd;
+    assert!(fs >= fd - sd.optimality_gap - slack, "{fs:e} {fd:e} {sd:?}");
+    assert!(fd >= fs - ss.optimality_gap - slack, "{fs:e} {fd:e} {ss:?}");
+    let asked = eoshape::BoundedSettings::default().gap_rel;
+    assert!(ss.optimality_gap <= asked * fs, "{ss:?}");
+    let acc = ss.splitting.as_ref().expect("its account");
     assert!(
-        e.contains("bounds and stuck patches only") && e.contains("6561"),
-        "{e}"
+        acc.admm_iterations > 0 && acc.weighted_products > acc.admm_iterations,
+        "{acc:?}"
+    );
+    let (wd, ws) = (
+        dense.report.weighted.as_ref().expect("weighted"),
+        split.report.weighted.as_ref().expect("weighted"),
+    );
+    assert!(crate::common::rel(ws.weighted_rel_l2_error, wd.weighted_rel_l2_error) < 1e-6);
+}
+
+#[test]
+fn a_weighted_design_with_neighbour_limits_and_ties_takes_the_splitting_route() {
+    // 256 unknowns with the shipped weight, a neighbour limit, a stuck and a tied pair: the
+    // dense route builds the weighted Hessian from 256 products and hands clarabel the
+    // whole problem; the splitting route, asked for, answers with products alone
+    let extra = "neighbour_max = 4000.0\nstuck = [[0, 0, 2500.0]]\ntied = [[[10, 10], [10, 11]]]\n";
+    let (scene, target) = weighted_step_channel(16, extra, "wsplit");
+    let with = |r| {
+        eoshape::design_scene_with(
+            &scene,
+            &target,
+            &eoshape::BoundedSettings::default().route(r),
+        )
+        .expect("weighted limited design")
+    };
+    let dense = with(eoshape::RouteChoice::Dense);
+    let split = with(eoshape::RouteChoice::Splitting);
+    weighted_routes_agree(&dense, &split);
+    limits_hold(&split);
+    let ss = &split.report.solver;
+    assert!(
+        ss.active.neighbour > 0 && ss.active.stuck == 1 && ss.active.tied_groups == 1,
+        "{ss:?}"
+    );
+}
+
+#[test]
+fn a_weighted_design_with_an_l2_budget_takes_the_splitting_route() {
+    // a binding budget (about a third of what the bounded design spends) on the weighted
+    // objective: the multiplier search over weighted splitting solves against clarabel's
+    // second-order cone
+    let (scene, target) = weighted_step_channel(16, "budget_l2 = 4.0e9\n", "wbudget");
+    let with = |r| {
+        eoshape::design_scene_with(
+            &scene,
+            &target,
+            &eoshape::BoundedSettings::default().route(r),
+        )
+        .expect("weighted budget design")
+    };
+    let dense = with(eoshape::RouteChoice::Dense);
+    let split = with(eoshape::RouteChoice::Splitting);
+    weighted_routes_agree(&dense, &split);
+    let used: f64 = split.per_patch.iter().map(|v| v * v).sum();
+    assert!(used <= 4.0e9 * (1.0 + 1e-9), "{used:e}");
+    assert!(
+        split.report.solver.active.budget_l2,
+        "{:?}",
+        split.report.solver
+    );
+    let acc = split.report.solver.splitting.as_ref().expect("its account");
+    assert!(
+        acc.budget_multiplier.is_some_and(|nu| nu > 0.0) && acc.solves > 2,
+        "{acc:?}"
     );
 }
 
@@ -642,4 +721,48 @@ fn a_weighted_design_takes_the_matrix_free_route_and_hands_loose_bounds_to_the_d
         .amplitudes
         .iter()
         .all(|v| v.abs() <= 1000.0 * (1.0 + 1e-9)));
+}
+
+#[test]
+fn the_splitting_polish_steps_to_its_face_where_the_interior_point_stops_short() {
+    // the step channel at D = 40 with |a| <= 30 and a neighbour limit of 5: the face of
+    // clarabel's interior point has its optimum outside a limit, and the polish used to
+    // stop at a gap of 3e-8 (above the 1e-9 asked, so the design failed) after four ADMM
+    // accuracies; the face steps certify it, at the dense route's objective
+    let target = crate::common::step_channel();
+    let at = |r| {
+        let s = eoshape::DesignSettings::default()
+            .grid(eoshape::PatchGrid::square(40))
+            .constraints(
+                eoshape::Constraints::default()
+                    .amplitude_max(Some(30.0))
+                    .neighbour_max(Some(5.0)),
+            )
+            .qp(eoshape::BoundedSettings::default().gap_rel(1e-9).route(r));
+        eoshape::design(&target, &s).expect("limited design")
+    };
+    let split = at(eoshape::RouteChoice::Auto);
+    let dense = at(eoshape::RouteChoice::Dense);
+    let (cs, cd) = (
+        split.report.constraints.as_ref().expect("constraints"),
+        dense.report.constraints.as_ref().expect("constraints"),
+    );
+    assert_eq!(cs.route, eoshape::Route::Splitting);
+    assert!(cs.optimality_gap <= 1e-9 * cs.objective, "{cs:?}");
+    let slack = 1e-12 * cd.objective;
+    assert!(cs.objective <= cd.objective + slack, "{cs:?} {cd:?}");
+    assert!(cd.objective >= cs.objective - cs.optimality_gap - slack);
+    let a = &split.amplitudes;
+    assert!(a.iter().all(|v| v.abs() <= 30.0 * (1.0 + 1e-9)));
+    for q in 0..40 {
+        for p in 0..40 {
+            let i = q * 40 + p;
+            if p + 1 < 40 {
+                assert!((a[i] - a[i + 1]).abs() <= 5.0 * (1.0 + 1e-9));
+            }
+            if q + 1 < 40 {
+                assert!((a[i] - a[i + 40]).abs() <= 5.0 * (1.0 + 1e-9));
+            }
+        }
+    }
 }
