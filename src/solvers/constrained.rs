@@ -429,12 +429,9 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
             // too loose for its polish, an ADMM past the dense route's cost, or no
             // certificate), the dense route answers
             let handover = opts.choice == RouteChoice::Auto && nu <= DENSE_MAX;
-            match weighted_active_set(w, limits, &red, opts, clock, handover) {
-                Err(Error::StoppedShort(why) | Error::TooLarge(why)) if handover => {
-                    let why = why.trim_end_matches("; nothing was written");
-                    fallback = Some(why.to_string());
-                }
-                other => return other,
+            let answer = weighted_active_set(w, limits, &red, opts, clock, handover);
+            if let Some(answer) = handed_over(answer, handover, clock, opts, &mut fallback) {
+                return answer;
             }
         } else if !takes {
             // neighbour limits, ties or an L2 budget: the splitting route on the weighted
@@ -448,7 +445,11 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
                 RouteChoice::Dense => false,
             };
             if split {
-                return splitting(op, limits, &red, opts, clock, false);
+                let handover = opts.choice == RouteChoice::Auto && nu <= DENSE_MAX;
+                let answer = splitting(op, limits, &red, opts, clock, handover);
+                if let Some(answer) = handed_over(answer, handover, clock, opts, &mut fallback) {
+                    return answer;
+                }
             }
         }
         let mut c = dense_routes(op, limits, &red, opts, clock)?;
@@ -473,27 +474,42 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
     };
     if split {
         // refuses, naming why, what it does not take above the dense routes' size.
-        // Bounds alone, chosen for speed and within the dense routes' size: where the
-        // splitting stops short (loose bounds whose polish is too large, would free more
-        // than a quarter of the unknowns, or does not certify), the dense active-set
-        // route answers instead
+        // Chosen for speed and within the dense routes' size: where the splitting stops
+        // short (bounds alone: loose bounds whose polish is too large or would free more
+        // than a quarter of the unknowns; or no certificate), the dense route answers
+        // instead, unless the time budget is spent
         let handover = opts.choice == RouteChoice::Auto
             && nu <= DENSE_MAX
-            && limits.box_only()
-            && opts.active_set;
+            && (opts.active_set || !limits.box_only());
         let answer = splitting(op, limits, &red, opts, clock, handover);
-        match answer {
-            Err(Error::StoppedShort(why) | Error::TooLarge(why)) if handover => {
-                // (the dense route writes what the splitting did not)
-                let why = why.trim_end_matches("; nothing was written");
-                fallback = Some(why.to_string());
-            }
-            other => return other,
+        if let Some(answer) = handed_over(answer, handover, clock, opts, &mut fallback) {
+            return answer;
         }
     }
     let mut c = dense_routes(op, limits, &red, opts, clock)?;
     c.report.splitting_fallback = fallback;
     Ok(c)
+}
+
+/// Whether a matrix-free route's `answer` goes to the dense route (with `handover`, where
+/// it stopped short or found its polish too large and the time budget is not spent):
+/// `None`, the reason in `fallback`; else the answer to return.
+fn handed_over(
+    answer: Result<Constrained>,
+    handover: bool,
+    clock: Stopwatch,
+    opts: SolveOptions,
+    fallback: &mut Option<String>,
+) -> Option<Result<Constrained>> {
+    let in_time = std::time::Instant::now() < clock.started() + opts.time_budget;
+    match answer {
+        Err(Error::StoppedShort(why) | Error::TooLarge(why)) if handover && in_time => {
+            // (the dense route writes what the matrix-free one did not)
+            *fallback = Some(why.trim_end_matches("; nothing was written").to_string());
+            None
+        }
+        other => Some(other),
+    }
 }
 
 /// The dense routes of [`solve_as_given`]: the active-set reduction for bounds alone,
