@@ -579,15 +579,15 @@ pub(crate) fn design_seconds(target: &Target, settings: &DesignSettings, grid: P
         crate::solvers::constrained::weighted_route_seconds(
             grid.len(),
             box_only,
-            settings.constraints.budget_l2.is_some(),
+            settings.constraints.budget_l1.is_some() || settings.constraints.budget_l2.is_some(),
             product,
         )
     } else {
         crate::solvers::constrained::route_seconds(
             grid.len(),
             box_only,
-            settings.constraints.budget_l1.is_none(),
-            settings.constraints.budget_l2.is_some(),
+            settings.constraints.budget_l1.is_none() || settings.constraints.budget_l2.is_none(),
+            settings.constraints.budget_l1.is_some() || settings.constraints.budget_l2.is_some(),
         )
     };
     core + constrained

@@ -78,14 +78,15 @@ const BUDGET_SOLVES: f64 = 20.0;
 const BUDGET_SOLVES_MAX: usize = 80;
 
 /// Why the splitting route does not take the problem, or `None` when it does (the
-/// unweighted or weighted objective, a fixed field, finite bounds, no L1 budget).
+/// unweighted or weighted objective, a fixed field, finite bounds or an L2 budget, at most
+/// one budget).
 fn splitting_refusal(limits: &Limits) -> Option<&'static str> {
     if limits.at_full_field().is_none() && limits.homogeneous {
         Some("needs a fixed field, or a free one whose limits admit a uniform value (here stuck patches hold two different values, or the budgets cannot pay for one)")
     } else if !limits.bounded() && limits.l2.is_none() {
         Some("needs finite bounds on every patch (amplitude_min and amplitude_max, or amplitude_max alone, or an L2 budget)")
-    } else if limits.l1.is_some() {
-        Some("does not take an L1 budget yet")
+    } else if limits.l1.is_some() && limits.l2.is_some() {
+        Some("takes one budget at a time (here an L1 and an L2 budget)")
     } else {
         None
     }
@@ -334,15 +335,10 @@ const FACE_PRODUCTS: f64 = 1500.0;
 
 /// Seconds [`solve`] is estimated to take on a weighted objective of `nu` unknowns whose
 /// product costs `product` seconds: the weighted active-set route for bounds alone from
-/// [`FACE_MIN`]; for other limits the smaller of the splitting route's (an L2 budget's
+/// [`FACE_MIN`]; for other limits the smaller of the splitting route's (a budget's
 /// search a multiple of it; chosen from [`WEIGHTED_SPLIT_MIN`]) and the dense routes',
 /// which first build $P$ from `nu` products.
-pub(crate) fn weighted_route_seconds(
-    nu: usize,
-    box_only: bool,
-    l2_budget: bool,
-    product: f64,
-) -> f64 {
+pub(crate) fn weighted_route_seconds(nu: usize, box_only: bool, budget: bool, product: f64) -> f64 {
     if box_only && nu >= FACE_MIN {
         FACE_PRODUCTS * product
     } else {
@@ -352,7 +348,7 @@ pub(crate) fn weighted_route_seconds(
         } else {
             // the smaller of two growing costs, so the estimate grows too (the route
             // switches near where they cross)
-            let split = SPLIT_PRODUCTS * product * if l2_budget { BUDGET_SOLVES } else { 1.0 };
+            let split = SPLIT_PRODUCTS * product * if budget { BUDGET_SOLVES } else { 1.0 };
             dense.min(split)
         }
     }
@@ -361,15 +357,10 @@ pub(crate) fn weighted_route_seconds(
 /// Seconds [`solve`]'s route is estimated to take on `nu` unknowns
 /// ([`crate::resources::cost`]): the splitting route where it answers, else the
 /// active-set route for bounds alone or clarabel's dense conic QP.
-pub(crate) fn route_seconds(
-    nu: usize,
-    box_only: bool,
-    takes_splitting: bool,
-    l2_budget: bool,
-) -> f64 {
+pub(crate) fn route_seconds(nu: usize, box_only: bool, takes_splitting: bool, budget: bool) -> f64 {
     use crate::resources::cost;
     let n = nu as f64;
-    if l2_budget {
+    if budget {
         // the dense conic route or the multiplier search, whichever is the faster: the
         // smaller of two growing costs, so the estimate grows too
         return if takes_splitting {
@@ -459,10 +450,10 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
     let takes = splitting_refusal(limits).is_none();
     let conic_like = !limits.box_only();
     let auto = takes
-        && if limits.l2.is_some() {
-            // an L2 budget's multiplier search where the time model puts it ahead of the
-            // dense conic route (from about D = 37; measured on the step-channel scene with
-            // a binding budget: 2.3 s against 9.4 s at D = 40, 4.2 s against 82 s at D = 64)
+        && if limits.l1.is_some() || limits.l2.is_some() {
+            // a budget's multiplier search where the time model puts it ahead of the dense
+            // conic route (from about D = 37; measured on the step-channel scene with a
+            // binding L2 budget: 2.3 s against 9.4 s at D = 40, 4.2 s against 82 s at D = 64)
             budget_search_faster(nu)
         } else {
             nu > SPLIT_BOX_MIN || (conic_like && nu >= SPLIT_CONIC_MIN)
@@ -626,12 +617,29 @@ fn splitting(
             "the constrained design has {nu} unknowns, more than the {DENSE_MAX} of its dense route, and the splitting route that takes larger ones {why}: lower the resolution"
         )));
     }
-    let solves = if limits.l2.is_some() {
+    let solves = if limits.l1.is_some() || limits.l2.is_some() {
         BUDGET_SOLVES
     } else {
         1.0
     };
     let deadline = clock.started() + opts.time_budget;
+    let run = |base: &SpectralQuadratic,
+               weighted: Option<crate::solvers::splitting::Weighted>|
+     -> Result<crate::solvers::splitting::Split> {
+        match Budget::of(limits) {
+            Some(b) => budget_search(base, weighted, limits, red, b, opts.gap_rel, deadline),
+            None => crate::solvers::splitting::solve(
+                base,
+                weighted,
+                0.0,
+                limits,
+                red,
+                opts.gap_rel,
+                deadline,
+                handover,
+            ),
+        }
+    };
     let s = if let Some(w) = op.weighted() {
         let nodes = (w.nodes.0 * w.nodes.1) as f64;
         crate::resources::ensure_within(
@@ -661,26 +669,7 @@ fn splitting(
             columns: &columns,
             products: &products,
         };
-        match limits.l2 {
-            Some(p) => budget_search(
-                &parts.unweighted,
-                Some(weighted),
-                limits,
-                red,
-                p,
-                opts.gap_rel,
-                deadline,
-            )?,
-            None => crate::solvers::splitting::solve(
-                &parts.unweighted,
-                Some(weighted),
-                limits,
-                red,
-                opts.gap_rel,
-                deadline,
-                handover,
-            )?,
-        }
+        run(&parts.unweighted, Some(weighted))?
     } else {
         let Some(spec) = op.spectral() else {
             return Err(Error::LinearAlgebra(
@@ -702,18 +691,7 @@ fn splitting(
             },
             "the constrained design's splitting route",
         )?;
-        match limits.l2 {
-            Some(p) => budget_search(spec, None, limits, red, p, opts.gap_rel, deadline)?,
-            None => crate::solvers::splitting::solve(
-                spec,
-                None,
-                limits,
-                red,
-                opts.gap_rel,
-                deadline,
-                handover,
-            )?,
-        }
+        run(spec, None)?
     };
     let mut c = certified(
         op,
@@ -803,25 +781,58 @@ fn certified(
     )
 }
 
-/// The L2 budget by its multiplier: for $\nu\ge0$ the splitting route solves
-/// $\min_{x\in S}E(x) + \nu\\|x\\|^2$ ($S$ the box, neighbour limits, stuck and tied
-/// patches; the operator shifted by $2\nu$, still diagonal in the eigenbasis) to a
-/// certified gap $G_\nu$. Weak duality, $f^\*\ge\min_{S}E + \nu(\\|x\\|^2 - P)$, bounds
-/// the answer's gap by $G_\nu + \nu(P - \\|x_\nu\\|^2)$ once $\\|x_\nu\\|^2\le P$; the
-/// squared norm falls as $\nu$ grows, so a bracketed search (regula falsi, Illinois) on
-/// $\nu$ drives that below the tolerance. The box is kept within $|x_i|\le\sqrt P$ (what the
-/// budget implies), so a budget alone takes the route too.
+/// A budget the splitting route takes by its multiplier: $\sum x_i^2\le P$ or
+/// $\sum|x_i|\le P$.
+#[derive(Clone, Copy, Debug)]
+enum Budget {
+    L1(f64),
+    L2(f64),
+}
+
+impl Budget {
+    /// The budget of `limits` (the splitting route takes one at a time).
+    fn of(limits: &Limits) -> Option<Budget> {
+        match (limits.l1, limits.l2) {
+            (_, Some(p)) => Some(Budget::L2(p)),
+            (Some(p), None) => Some(Budget::L1(p)),
+            (None, None) => None,
+        }
+    }
+
+    /// What it counts of `x`: $\\|x\\|^2$ or $\\|x\\|_1$.
+    fn norm(self, x: &[f64]) -> f64 {
+        match self {
+            Budget::L1(_) => x.iter().map(|v| v.abs()).sum(),
+            Budget::L2(_) => x.iter().map(|v| v * v).sum(),
+        }
+    }
+}
+
+/// A budget by its multiplier: for $\nu\ge0$ the splitting route solves
+/// $\min_{x\in S}E(x) + \nu N(x)$ ($S$ the box, neighbour limits, stuck and tied patches)
+/// to a certified gap $G_\nu$, with $N(x) = \\|x\\|^2$ (an L2 budget: the operator shifted
+/// by $2\nu$, still diagonal in the eigenbasis) or $N(x) = \\|x\\|\_1$ (an L1 budget: the
+/// route's penalty, [`crate::solvers::splitting`], **L1**). Weak duality,
+/// $f^\*\ge\min_{S}E + \nu(N(x) - P)$, bounds the answer's gap by
+/// $G_\nu + \nu(P - N(x_\nu))$ once $N(x_\nu)\le P$; $N(x_\nu)$ falls as $\nu$ grows, so
+/// a bracketed search (regula falsi, Illinois) on $\nu$ drives that below the tolerance.
+/// The box is kept within what the budget implies ($|x_i|\le\sqrt P$ or $|x_i|\le P$), so
+/// a budget alone takes the route too.
 fn budget_search(
     spec: &SpectralQuadratic,
     weighted: Option<crate::solvers::splitting::Weighted>,
     limits: &Limits,
     red: &Reduction,
-    p: f64,
+    budget: Budget,
     gap_rel: f64,
     deadline: std::time::Instant,
 ) -> Result<crate::solvers::splitting::Split> {
-    let r = p.sqrt();
+    let (p, r) = match budget {
+        Budget::L1(p) => (p, p),
+        Budget::L2(p) => (p, p.sqrt()),
+    };
     let inner = Limits {
+        l1: None,
         l2: None,
         lo: limits.lo.max(-r),
         hi: limits.hi.min(r),
@@ -848,28 +859,32 @@ fn budget_search(
     let ratio = std::cell::Cell::new(1.0_f64);
     let at = |nu: f64| -> Result<(crate::solvers::splitting::Split, f64)> {
         solves.set(solves.get() + 1);
-        let op = if nu > 0.0 {
-            spec.shifted(nu)
-        } else {
-            spec.clone()
+        let (op, w, l1) = match budget {
+            Budget::L2(_) if nu > 0.0 => (
+                spec.shifted(nu),
+                weighted.map(|w| crate::solvers::splitting::Weighted {
+                    shift: 2.0 * nu,
+                    ..w
+                }),
+                0.0,
+            ),
+            Budget::L2(_) => (spec.clone(), weighted, 0.0),
+            Budget::L1(_) => (spec.clone(), weighted, nu),
         };
-        let w = weighted.map(|w| crate::solvers::splitting::Weighted {
-            shift: 2.0 * nu,
-            ..w
-        });
         let inner_gap = if nu > 0.0 {
             0.5 * gap_rel * ratio.get()
         } else {
             gap_rel
         };
-        let s = crate::solvers::splitting::solve(&op, w, &inner, red, inner_gap, deadline, false)?;
-        let norm_sq = s.x.iter().map(|v| v * v).sum::<f64>();
+        let s =
+            crate::solvers::splitting::solve(&op, w, l1, &inner, red, inner_gap, deadline, false)?;
+        let norm = budget.norm(&s.x);
         let e = energy(&s.x);
-        let f = e + nu * norm_sq;
+        let f = e + nu * norm;
         if e > 0.0 && f > 0.0 {
             ratio.set((e / f).min(1.0));
         }
-        Ok((s, norm_sq))
+        Ok((s, norm))
     };
     let done = |mut s: crate::solvers::splitting::Split, nu: f64, slack: f64| {
         s.gap += slack;
@@ -885,9 +900,17 @@ fn budget_search(
         return Ok(done(s0, 0.0, 0.0));
     }
     // a bracket: the norm's excess f > 0 at lo, f <= 0 at hi
-    let mu_max = spec.eigenvalues().iter().fold(0.0_f64, |m, v| m.max(*v));
+    // the multiplier's scale: the curvature for an L2 budget; for an L1 budget the
+    // gradient at zero, past which zero is optimal wherever the box holds it
+    let scale = match budget {
+        Budget::L2(_) => spec.eigenvalues().iter().fold(0.0_f64, |m, v| m.max(*v)),
+        Budget::L1(_) => weighted
+            .map_or(&spec.q[..], |w| w.q)
+            .iter()
+            .fold(0.0_f64, |m, v| m.max(v.abs())),
+    };
     let (mut lo, mut f_lo) = (0.0, n0 - p);
-    let mut nu = 1e-3 * mu_max.max(f64::MIN_POSITIVE);
+    let mut nu = 1e-3 * scale.max(f64::MIN_POSITIVE);
     // (f_hi, the secant's value at hi, may be halved; excess_hi is the true one)
     let (mut hi, mut f_hi, mut s_hi) = loop {
         let (s, n) = at(nu)?;
@@ -896,7 +919,7 @@ fn budget_search(
         }
         (lo, f_lo) = (nu, n - p);
         nu *= 10.0;
-        if !(nu.is_finite() && nu <= 1e12 * mu_max.max(1.0)) || solves.get() >= BUDGET_SOLVES_MAX {
+        if !(nu.is_finite() && nu <= 1e12 * scale.max(1.0)) || solves.get() >= BUDGET_SOLVES_MAX {
             return Err(Error::StoppedShort(format!(
                 "the L2 budget's multiplier search found no multiplier that meets the budget {p:.3e} (in the solver's units); nothing was written"
             )));
@@ -1921,6 +1944,78 @@ mod tests {
         }
     }
 
+    /// An L1 budget by the multiplier search on the route's penalty: with a box, with a box
+    /// and neighbour limits, with stuck and tied patches, and slack (no search): each against
+    /// the plain clarabel problem with the budget's auxiliaries, to 1e-7, every constraint
+    /// met.
+    #[test]
+    fn the_splitting_route_takes_an_l1_budget_by_its_multiplier() {
+        let base = Constraints::default();
+        let cases: Vec<(usize, bool, Constraints, f64)> = vec![
+            (
+                6,
+                false,
+                Constraints {
+                    amplitude_max: Some(2.0),
+                    ..base.clone()
+                },
+                0.4,
+            ),
+            (
+                7,
+                true,
+                Constraints {
+                    neighbour_max: Some(0.5),
+                    amplitude_max: Some(2.0),
+                    ..base.clone()
+                },
+                0.5,
+            ),
+            (8, true, stuck_and_tied(&base), 0.6),
+            (
+                6,
+                true,
+                Constraints {
+                    amplitude_max: Some(2.0),
+                    ..base.clone()
+                },
+                10.0,
+            ),
+        ];
+        for (d, dimples, c, share) in cases {
+            let op = operator(d, dimples);
+            let spent: f64 = plain(&op, &c).1.iter().map(|v| v.abs()).sum();
+            let c = Constraints {
+                budget_l1: Some(share * spent),
+                ..c
+            };
+            let (got, f_plain) = split_and_plain(&op, &c);
+            let f = got.report.objective;
+            assert!(
+                f <= f_plain * (1.0 + 1e-9),
+                "{c:?}: ours {f:.12e} vs plain {f_plain:.12e}"
+            );
+            assert!(
+                ((f - f_plain) / f_plain).abs() < 1e-7,
+                "{c:?}: ours {f:.12e} vs plain {f_plain:.12e}"
+            );
+            holds(&c, &op.grid, &got.x);
+            let gap = got.report.optimality_gap;
+            assert!(
+                f - f_plain <= gap + 1e-10 * f,
+                "{c:?}: {f} - {f_plain} > {gap:e}"
+            );
+            let s = got.report.splitting.as_ref().unwrap();
+            let nu = s.budget_multiplier.expect("a multiplier");
+            if share < 1.0 {
+                assert!(got.report.active.budget_l1 && nu > 0.0, "{:?}", got.report);
+                assert!(s.solves > 1);
+            } else {
+                assert!(nu == 0.0 && s.solves == 1, "{s:?}");
+            }
+        }
+    }
+
     #[test]
     fn the_splitting_route_refuses_what_it_does_not_take_above_the_dense_size() {
         // 81 x 81 = 6561 unknowns: above the dense routes
@@ -1938,9 +2033,10 @@ mod tests {
                 Constraints {
                     amplitude_max: Some(1.0),
                     budget_l1: Some(10.0),
+                    budget_l2: Some(10.0),
                     ..Constraints::default()
                 },
-                "L1 budget",
+                "one budget at a time",
             ),
             (
                 Constraints {

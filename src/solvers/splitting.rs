@@ -61,6 +61,23 @@
 //! working set and the polish repeats; after the rounds, a tighter ADMM predicts again;
 //! after the last, the solve fails, naming the gap.
 //!
+//! **L1.** An L1 budget goes by its multiplier ([`crate::solvers::constrained`]): the route
+//! then minimises $f(x) + \nu\\|x\\|\_1$. The ADMM's $z$-step becomes the penalty's prox
+//! within the box, the soft threshold by $\nu/\rho$ clipped to it (exact for a convex
+//! function of one variable); a patch the threshold leaves at zero, where zero is inside
+//! its box, is held there (`Zero`, the penalty's kink) as one at a bound is. On a face the
+//! penalty is linear, $\nu s^\top x$ with the free patches' signs $s$, so the face's optimum
+//! gains $\nu s$ in its linear term and [`repair`]'s steps stop where a patch would change
+//! sign; clarabel's reduced problem takes it with one auxiliary $t_j\ge|x_j|$ per free patch.
+//! The certificate is the same bound for $F = f + \nu\\|\cdot\\|\_1$: by convexity
+//! $F(x')\ge f(x) + g^\top(x' - x) + \nu\\|x'\\|\_1 + y^\top Dx' - \delta\\|y\\|\_1$, and
+//! minimising over the box and the ties,
+//! $$F(x) - F^\* \le \sum_k\Big(C_ku_k + \nu m_k|u_k| - \min_{w\in\\{\ell, h, 0\\}}(C_kw +
+//!   \nu m_k|w|)\Big) + \sum_{\text{pairs}}\big(\delta|y_k| - y_k(Dx)\_k\big),$$
+//! ($m_k$ the patches of group $k$, $w = 0$ where the box holds it); the flows leave each
+//! free patch the residual $-\nu s_i$ its stationarity asks, and the multipliers' linear
+//! program takes the three pieces per group.
+//!
 //! **Weighted.** A weighted objective ([`crate::problem::weights`]) has no eigenbasis, but
 //! its products $Px$ are two transforms on its quadrature's nodes, and
 //! $\epsilon P_1\preceq P\preceq w_{\max}P_1$ for the unweighted $P_1$ over the same modes.
@@ -190,6 +207,9 @@ struct Problem<'a> {
     /// **Weighted**).
     op: &'a SpectralQuadratic,
     weighted: Option<Weighted<'a>>,
+    /// $\nu$ of the penalty $\nu\\|x\\|\_1$ (an L1 budget's multiplier; 0 for none: module
+    /// docs, **L1**).
+    l1: f64,
     lo: Vec<f64>,
     hi: Vec<f64>,
     pairs: Vec<Pair>,
@@ -328,9 +348,11 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 /// Solves the problem of `limits` on `op` (module docs); `red` is its reduction. The
 /// caller has checked that the box is finite, the field fixed and no budget set.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn solve(
     op: &SpectralQuadratic,
     weighted: Option<Weighted>,
+    l1: f64,
     limits: &Limits,
     red: &Reduction,
     gap_rel: f64,
@@ -385,6 +407,7 @@ pub(crate) fn solve(
     let prob = Problem {
         op,
         weighted,
+        l1,
         lo,
         hi,
         pairs,
@@ -654,9 +677,13 @@ fn iterate(prob: &Problem, s: &mut Admm, eps: f64, deadline: Instant) -> Result<
         };
         let dxt = prob.diff(&xt);
         // relaxed z- and y-steps
+        // the prox of the L1 penalty within the box: the soft threshold, clipped
+        let kink = prob.scale * prob.l1 / s.rho;
         for i in 0..n {
             let w = ALPHA * xt[i] + (1.0 - ALPHA) * s.zb[i];
-            let z = (w + s.yb[i] / s.rho).clamp(prob.lo[i], prob.hi[i]);
+            let v = w + s.yb[i] / s.rho;
+            let v = v.signum() * (v.abs() - kink).max(0.0);
+            let z = v.clamp(prob.lo[i], prob.hi[i]);
             s.yb[i] += s.rho * (w - z);
             s.zb[i] = z;
             s.x[i] = ALPHA * xt[i] + (1.0 - ALPHA) * s.x[i];
@@ -818,6 +845,8 @@ enum Hold {
     Free,
     Lower,
     Upper,
+    /// At zero, the kink of the L1 penalty.
+    Zero,
 }
 
 /// The bounds the ADMM finds active (slack below multiplier, as OSQP); fixed patches at
@@ -829,6 +858,9 @@ fn predicted_hold(prob: &Problem, s: &Admm) -> Vec<Hold> {
                 Hold::Lower
             } else if prob.hi[i] - s.zb[i] < s.yb[i] {
                 Hold::Upper
+            } else if prob.kinked(i) && s.zb[i].abs() < f64::MIN_POSITIVE {
+                // (the z-step's soft threshold puts a patch at its kink exactly)
+                Hold::Zero
             } else {
                 Hold::Free
             }
@@ -929,6 +961,8 @@ fn polish(
                     hold2[i] = Hold::Lower;
                 } else if prob.hi[i] - x_ip[i] <= snap {
                     hold2[i] = Hold::Upper;
+                } else if prob.kinked(i) && x_ip[i].abs() <= snap {
+                    hold2[i] = Hold::Zero;
                 }
             }
         }
@@ -965,7 +999,7 @@ fn polish(
             .map(|(v, (l, h))| v.clamp(*l, *h))
             .collect();
         let (gap, items, g) = certificate(prob, &x, &edges, red, &y0);
-        let f = prob.value(&x, &g).max(0.0);
+        let f = (prob.value(&x, &g) + prob.penalty(&x)).max(0.0);
         let target = (gap_rel * f).max(ROUNDINGS * prob.rounding(&x, &g));
         let (gap, items) = if gap <= target {
             (gap, items)
@@ -1065,8 +1099,9 @@ fn polish(
 /// free than held in the ADMM's prediction `hold` (the dense polish is the cheaper the
 /// other way).
 fn schur_polishes(prob: &Problem, hold: &[Hold]) -> bool {
-    if prob.weighted.is_some() {
-        // (its face solves are by the unweighted operator's inverse)
+    if prob.weighted.is_some() || prob.l1 > 0.0 {
+        // (its face solves are by the unweighted operator's inverse, and hold patches at
+        // their bounds only)
         return false;
     }
     let definite = prob.op.eigenvalues().iter().all(|m| *m > 0.0);
@@ -1236,6 +1271,7 @@ fn working(
             Hold::Free => continue,
             Hold::Lower => prob.lo[i],
             Hold::Upper => prob.hi[i],
+            Hold::Zero => 0.0,
         };
         if !comp.fix(i, v, tol) && !prob.is_fixed(i) {
             hold[i] = Hold::Free;
@@ -1253,7 +1289,6 @@ fn working(
     (comp, edges)
 }
 
-/// Whether `x` meets every bound and pair to `feas`.
 /// A point of [`repair`], the pairs joining its working set's components, and the
 /// components.
 type Face = (Vec<f64>, Vec<usize>, Components);
@@ -1298,7 +1333,7 @@ fn repair(
         let Ok(r) = reduced(prob, &mut comp, feas) else {
             break;
         };
-        let xe = exact_solve(prob, &r)?;
+        let xe = exact_solve(prob, &r, &xc)?;
         if feasible(prob, &xe, feas) {
             return Ok(Some((xe, edges, comp)));
         }
@@ -1314,6 +1349,9 @@ fn repair(
                 Some(((prob.lo[i] - xc[i]) / step, Hold::Lower))
             } else if xe[i] > prob.hi[i] + feas && step > 0.0 {
                 Some(((prob.hi[i] - xc[i]) / step, Hold::Upper))
+            } else if prob.l1 > 0.0 && xe[i] * xc[i].signum() < -feas {
+                // (the face's penalty is linear within the patches' signs)
+                Some((xc[i] / (xc[i] - xe[i]), Hold::Zero))
             } else {
                 None
             };
@@ -1355,10 +1393,10 @@ fn repair(
             match b {
                 Blocking::Patch(i, side) => {
                     hold[i] = side;
-                    xc[i] = if side == Hold::Lower {
-                        prob.lo[i]
-                    } else {
-                        prob.hi[i]
+                    xc[i] = match side {
+                        Hold::Lower => prob.lo[i],
+                        Hold::Upper => prob.hi[i],
+                        _ => 0.0,
                     };
                 }
                 Blocking::Pair(k, side) => act[k] = side,
@@ -1373,6 +1411,7 @@ fn repair(
     }))
 }
 
+/// Whether `x` meets every bound and pair to `feas`.
 fn feasible(prob: &Problem, x: &[f64], feas: f64) -> bool {
     (0..prob.n()).all(|i| x[i] >= prob.lo[i] - feas && x[i] <= prob.hi[i] + feas)
         && prob
@@ -1476,13 +1515,20 @@ fn weighted_columns(
     Ok(())
 }
 
-/// The equality problem of [`ReducedQp`] without its inequalities: $B^\top PBu = -B^\top(Px_0 + q)$.
-fn exact_solve(prob: &Problem, r: &ReducedQp) -> Result<Vec<f64>> {
+/// The equality problem of [`ReducedQp`] without its inequalities:
+/// $B^\top PBu = -B^\top(Px_0 + q + \nu s)$, $s$ the signs of the free patches at `near`
+/// (the L1 penalty, linear within them).
+fn exact_solve(prob: &Problem, r: &ReducedQp, near: &[f64]) -> Result<Vec<f64>> {
     let nc = r.columns;
     if nc == 0 {
         return Ok(r.x0.clone());
     }
-    let (h, lin, free) = hessian(prob, r)?;
+    let (h, mut lin, free) = hessian(prob, r)?;
+    if prob.l1 > 0.0 {
+        for &(i, c) in &free {
+            lin[c] += prob.l1 * near[i].signum();
+        }
+    }
     let rhs: Vec<f64> = lin.iter().map(|v| -v).collect();
     let u = match crate::solvers::solve::cholesky_solve(h.clone(), &rhs) {
         Ok((u, cond)) if cond * f64::EPSILON < 1e-6 => u,
@@ -1619,7 +1665,7 @@ fn solve_reduced(prob: &Problem, r: &ReducedQp, near: &[f64]) -> Result<(Vec<f64
     let (lo0, hi0) = (r.lo[0], r.hi[0]);
     // one box for every patch (the bounds are copies of one pair of values)
     let uniform = |v: &[f64], first: f64| v.iter().all(|x| x.to_bits() == first.to_bits());
-    if r.rows.is_empty() && uniform(&r.lo, lo0) && uniform(&r.hi, hi0) {
+    if r.rows.is_empty() && uniform(&r.lo, lo0) && uniform(&r.hi, hi0) && prob.l1 <= 0.0 {
         // bounds alone: the active-set route of the dense design on the free patches
         let mut hsc = h;
         hsc *= faer::Scale(sc);
@@ -1654,8 +1700,15 @@ fn solve_reduced(prob: &Problem, r: &ReducedQp, near: &[f64]) -> Result<(Vec<f64
         }
         colptr.push(rowval.len());
     }
-    let pm = CscMatrix::new(nc, nc, colptr, rowval, nzval);
-    let q: Vec<f64> = lin.iter().map(|v| sc * v).collect();
+    // with the L1 penalty, an auxiliary t_j >= |x_j| per free patch, nu t_j in the objective
+    let nt = if prob.l1 > 0.0 { free.len() } else { 0 };
+    for _ in 0..nt {
+        colptr.push(rowval.len());
+    }
+    let nv = nc + nt;
+    let pm = CscMatrix::new(nv, nv, colptr, rowval, nzval);
+    let mut q: Vec<f64> = lin.iter().map(|v| sc * v).collect();
+    q.extend(std::iter::repeat_n(sc * prob.l1, nt));
     let (mut ti, mut tj, mut tv, mut bv) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut row = 0usize;
     for c in 0..nc {
@@ -1691,7 +1744,19 @@ fn solve_reduced(prob: &Problem, r: &ReducedQp, near: &[f64]) -> Result<(Vec<f64
         }
         pair_rows.push((k, first));
     }
-    let am = CscMatrix::new_from_triplets(row, nc, ti, tj, tv);
+    if nt > 0 {
+        // +-(x0_j + u_c) - t_j <= 0
+        for (a, &(i, c)) in free.iter().enumerate() {
+            for sgn in [1.0, -1.0] {
+                ti.extend([row, row]);
+                tj.extend([c, nc + a]);
+                tv.extend([sgn, -1.0]);
+                bv.push(-sgn * r.x0[i]);
+                row += 1;
+            }
+        }
+    }
+    let am = CscMatrix::new_from_triplets(row, nv, ti, tj, tv);
     let f0 = prob.objective(&r.x0).abs().max(1e-300);
     let sol = crate::solvers::qp::clarabel_solve(
         &pm,
@@ -1749,7 +1814,11 @@ fn certificate(
     let mut r = g.clone();
     prob.add_diff_t(&y, &mut r);
     let mut seen = vec![false; n];
-    let held: Vec<bool> = (0..n).map(|i| prob.at_bound(i, x)).collect();
+    // (a patch at the L1 penalty's kink keeps its residual, as one at a bound does; a free
+    // one passes on what is left beyond its penalty's slope)
+    let held: Vec<bool> = (0..n)
+        .map(|i| prob.at_bound(i, x) || (prob.kinked(i) && x[i].abs() < f64::MIN_POSITIVE))
+        .collect();
     let mut roots: Vec<usize> = (0..n).filter(|&i| held[i]).collect();
     roots.extend(0..n);
     for root in roots {
@@ -1777,9 +1846,10 @@ fn certificate(
             }
             let p = prob.pairs[k];
             let parent = if p.i == v { p.j } else { p.i };
-            y[k] += if p.i == v { -r[v] } else { r[v] };
-            r[parent] += r[v];
-            r[v] = 0.0;
+            let pass = r[v] + prob.l1 * x[v].signum();
+            y[k] += if p.i == v { -pass } else { pass };
+            r[parent] += pass;
+            r[v] -= pass;
         }
     }
     let (gap, items) = shares(prob, x, &g, red, &y);
@@ -1807,7 +1877,15 @@ fn shares(
         let ck: f64 = grp.iter().map(|&i| c[i]).sum();
         let u = x[grp[0]];
         let (l, h) = (prob.lo[grp[0]], prob.hi[grp[0]]);
-        let share = (ck * u - (ck * l).min(ck * h)).max(0.0);
+        // with the L1 penalty, the group's part c u + nu m |u| against its least over the
+        // box: at an end, or at the kink
+        let nm = prob.l1 * grp.len() as f64;
+        let part = |w: f64| ck * w + nm * w.abs();
+        let mut least = part(l).min(part(h));
+        if prob.kinked(grp[0]) {
+            least = least.min(0.0);
+        }
+        let share = (part(u) - least).max(0.0);
         gap += share;
         if grp.len() == 1 {
             items.push((share, Item::Patch(grp[0])));
@@ -1905,18 +1983,26 @@ fn best_multipliers(
     for (t, &grp) in touched.iter().enumerate() {
         let i0 = red.groups[grp][0];
         let u = x[i0];
-        let (wp, wm) = ((u - prob.lo[i0]).max(0.0), (prob.hi[i0] - u).max(0.0));
-        // w C - t <= 0, for (w, sign) in (wp, +1), (wm, -1)
-        for (w, sg) in [(wp, 1.0), (wm, -1.0)] {
+        // t >= (u - e) C + nu m (|u| - |e|) for each end e of the box, and the L1 kink
+        // e = 0 where it is inside (module docs, **L1**)
+        let nm = prob.l1 * red.groups[grp].len() as f64 / unit;
+        let mut ends = vec![
+            ((u - prob.lo[i0]).max(0.0), prob.lo[i0]),
+            (-(prob.hi[i0] - u).max(0.0), prob.hi[i0]),
+        ];
+        if prob.kinked(i0) {
+            ends.push((u, 0.0));
+        }
+        for (a, e) in ends {
             for &(m, c) in &coef[t] {
                 ti.extend([row, row]);
                 tj.extend([m, nv + m]);
-                tv.extend([sg * w * c, -sg * w * c]);
+                tv.extend([a * c, -a * c]);
             }
             ti.push(row);
             tj.push(2 * nv + t);
             tv.push(-1.0);
-            bv.push(-sg * w * gk[t]);
+            bv.push(-a * gk[t] - nm * (u.abs() - e.abs()));
             row += 1;
         }
     }
@@ -1965,6 +2051,20 @@ impl Problem<'_> {
     )]
     fn is_fixed(&self, i: usize) -> bool {
         self.lo[i] == self.hi[i]
+    }
+
+    /// Whether patch `i` has the L1 penalty's kink inside its box.
+    fn kinked(&self, i: usize) -> bool {
+        self.l1 > 0.0 && self.lo[i] < 0.0 && self.hi[i] > 0.0
+    }
+
+    /// $\nu\\|x\\|_1$.
+    fn penalty(&self, x: &[f64]) -> f64 {
+        if self.l1 > 0.0 {
+            self.l1 * x.iter().map(|v| v.abs()).sum::<f64>()
+        } else {
+            0.0
+        }
     }
 
     fn at_bound(&self, i: usize, x: &[f64]) -> bool {

@@ -587,14 +587,18 @@ fn the_weighted_active_set_route_answers_the_dense_weighted_route() {
 
 #[test]
 fn above_the_dense_size_a_weighted_design_refuses_what_no_route_takes() {
-    // 81 x 81 = 6561 unknowns: an L1 budget on a weighted objective is refused, naming why
-    // and the count, before any solve
-    let (scene, target) = weighted_step_channel(81, "budget_l1 = 1.0e7\n", "wrefuse");
+    // 81 x 81 = 6561 unknowns: an L1 and an L2 budget together on a weighted objective are
+    // refused, naming why and the count, before any solve
+    let (scene, target) =
+        weighted_step_channel(81, "budget_l1 = 1.0e7\nbudget_l2 = 1.0e11\n", "wrefuse");
     let Err(e) = eoshape::design_scene(&scene, &target) else {
-        panic!("a weighted L1 budget above the dense size was designed");
+        panic!("two budgets above the dense size were designed");
     };
     let e = e.to_string();
-    assert!(e.contains("L1 budget") && e.contains("6561"), "{e}");
+    assert!(
+        e.contains("one budget at a time") && e.contains("6561"),
+        "{e}"
+    );
 }
 
 /// The dense and splitting routes' answers to one weighted scene agree: objectives to
@@ -765,4 +769,33 @@ fn the_splitting_polish_steps_to_its_face_where_the_interior_point_stops_short()
             }
         }
     }
+}
+
+#[test]
+fn above_the_dense_size_an_l1_budget_takes_the_splitting_route() {
+    // 81 x 81 = 6561 unknowns with a binding L1 budget: the multiplier search on the
+    // splitting route's penalty, certified, the budget and the bounds met in the output
+    let target = crate::common::step_channel();
+    let s = eoshape::DesignSettings::default()
+        .grid(eoshape::PatchGrid::square(81))
+        .constraints(
+            eoshape::Constraints::default()
+                .amplitude_max(Some(3.0))
+                .budget_l1(Some(3000.0)),
+        );
+    let d = eoshape::design(&target, &s).expect("L1 budget above the dense size");
+    let c = d.report.constraints.as_ref().expect("constraints");
+    assert_eq!(c.route, eoshape::Route::Splitting);
+    assert!(c.optimality_gap <= 1e-9 * c.objective, "{c:?}");
+    assert!(c.active.budget_l1, "{c:?}");
+    let acc = c.splitting.as_ref().expect("its account");
+    assert!(
+        acc.budget_multiplier.is_some_and(|nu| nu > 0.0) && acc.solves > 2,
+        "{acc:?}"
+    );
+    let used: f64 = d.amplitudes.iter().map(|v| v.abs()).sum();
+    assert!(used <= 3000.0 * (1.0 + 1e-9), "{used}");
+    // binding: the budget is spent to its rounding
+    assert!(used >= 3000.0 * (1.0 - 1e-6), "{used}");
+    assert!(d.amplitudes.iter().all(|v| v.abs() <= 3.0 * (1.0 + 1e-9)));
 }
