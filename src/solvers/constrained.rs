@@ -63,14 +63,14 @@ const SPLIT_BOX_MIN: usize = 4096;
 /// dense route's 0.23 s at D = 16, 0.82 s against 0.98 s at D = 32, 0.97 s against 2.6 s
 /// at D = 48).
 const FACE_MIN: usize = 1024;
-/// Whether an L2 budget's multiplier search on `nu` unknowns is reckoned faster than the
+/// Whether a budget's multiplier search on `nu` unknowns is reckoned faster than the
 /// dense conic route.
 fn budget_search_faster(nu: usize) -> bool {
     let n = nu as f64;
     BUDGET_SOLVES * crate::resources::cost::splitting(n) < crate::resources::cost::dense_qp(n)
 }
 
-/// Splitting solves an L2 budget's multiplier search is reckoned to take (the time model;
+/// Splitting solves a budget's multiplier search is reckoned to take (the time model;
 /// 10 to 12 in the tests and at D = 40 and 64; the search itself stops at
 /// [`BUDGET_SOLVES_MAX`]).
 const BUDGET_SOLVES: f64 = 20.0;
@@ -799,6 +799,13 @@ impl Budget {
         }
     }
 
+    fn name(self) -> &'static str {
+        match self {
+            Budget::L1(_) => "L1",
+            Budget::L2(_) => "L2",
+        }
+    }
+
     /// What it counts of `x`: $\\|x\\|^2$ or $\\|x\\|_1$.
     fn norm(self, x: &[f64]) -> f64 {
         match self {
@@ -895,10 +902,15 @@ fn budget_search(
         s.report.solves = solves.get();
         s
     };
-    let (s0, n0) = at(0.0)?;
-    if n0 <= p {
-        return Ok(done(s0, 0.0, 0.0));
-    }
+    // without the multiplier the problem may be the harder one (a loose box with no
+    // penalty to steady it): where that solve stops short, the search goes on as if the
+    // budget binds, its excess at zero unknown (bisection until the secant has two ends)
+    let f_lo0 = match at(0.0) {
+        Ok((s0, n0)) if n0 <= p => return Ok(done(s0, 0.0, 0.0)),
+        Ok((_, n0)) => n0 - p,
+        Err(Error::StoppedShort(_)) => f64::INFINITY,
+        Err(e) => return Err(e),
+    };
     // a bracket: the norm's excess f > 0 at lo, f <= 0 at hi
     // the multiplier's scale: the curvature for an L2 budget; for an L1 budget the
     // gradient at zero, past which zero is optimal wherever the box holds it
@@ -909,7 +921,7 @@ fn budget_search(
             .iter()
             .fold(0.0_f64, |m, v| m.max(v.abs())),
     };
-    let (mut lo, mut f_lo) = (0.0, n0 - p);
+    let (mut lo, mut f_lo) = (0.0, f_lo0);
     let mut nu = 1e-3 * scale.max(f64::MIN_POSITIVE);
     // (f_hi, the secant's value at hi, may be halved; excess_hi is the true one)
     let (mut hi, mut f_hi, mut s_hi) = loop {
@@ -921,7 +933,8 @@ fn budget_search(
         nu *= 10.0;
         if !(nu.is_finite() && nu <= 1e12 * scale.max(1.0)) || solves.get() >= BUDGET_SOLVES_MAX {
             return Err(Error::StoppedShort(format!(
-                "the L2 budget's multiplier search found no multiplier that meets the budget {p:.3e} (in the solver's units); nothing was written"
+                "the {} budget's multiplier search found no multiplier that meets the budget {p:.3e} (in the solver's units); nothing was written",
+                budget.name()
             )));
         }
     };
@@ -938,7 +951,8 @@ fn budget_search(
         }
         if solves.get() >= BUDGET_SOLVES_MAX || std::time::Instant::now() >= deadline {
             return Err(Error::StoppedShort(format!(
-                "the L2 budget's multiplier search stopped after {} splitting solves with the gap at {:.2e} of the objective, above {gap_rel:.0e}; nothing was written",
+                "the {} budget's multiplier search stopped after {} splitting solves with the gap at {:.2e} of the objective, above {gap_rel:.0e}; nothing was written",
+                budget.name(),
                 solves.get(),
                 (s_hi.gap + slack) / objective(&s_hi).max(f64::MIN_POSITIVE)
             )));

@@ -1334,7 +1334,10 @@ fn repair(
             break;
         };
         let xe = exact_solve(prob, &r, &xc)?;
-        if feasible(prob, &xe, feas) {
+        // (with the L1 penalty the face's optimum holds only within the free patches' signs)
+        let signs_kept = prob.l1 <= 0.0
+            || (0..prob.n()).all(|i| hold[i] != Hold::Free || xe[i] * xc[i].signum() >= -feas);
+        if signs_kept && feasible(prob, &xe, feas) {
             return Ok(Some((xe, edges, comp)));
         }
         // the ratio test along xe - xc, over the limits outside the working set

@@ -799,3 +799,46 @@ fn above_the_dense_size_an_l1_budget_takes_the_splitting_route() {
     assert!(used >= 3000.0 * (1.0 - 1e-6), "{used}");
     assert!(d.amplitudes.iter().all(|v| v.abs() <= 3.0 * (1.0 + 1e-9)));
 }
+
+#[test]
+fn an_l1_budget_by_the_splitting_route_answers_the_dense_cone() {
+    // the step channel at D = 36 with |a| <= 30 and a binding L1 budget: the splitting
+    // route's multiplier search (asked for) against clarabel's cone with the budget's
+    // auxiliaries. Before the face's optimum was held to its patches' signs, a solve of
+    // the search stopped at a gap of 1e-4 (a patch's penalty on the wrong side of zero)
+    let target = crate::common::step_channel();
+    let at = |r| {
+        let s = eoshape::DesignSettings::default()
+            .grid(eoshape::PatchGrid::square(36))
+            .constraints(
+                eoshape::Constraints::default()
+                    .amplitude_max(Some(30.0))
+                    .budget_l1(Some(648.0)),
+            )
+            .qp(eoshape::BoundedSettings::default().gap_rel(1e-9).route(r));
+        eoshape::design(&target, &s).expect("L1 budget design")
+    };
+    let split = at(eoshape::RouteChoice::Splitting);
+    let dense = at(eoshape::RouteChoice::Dense);
+    let (cs, cd) = (
+        split.report.constraints.as_ref().expect("constraints"),
+        dense.report.constraints.as_ref().expect("constraints"),
+    );
+    assert_eq!(
+        (cs.route, cd.route),
+        (eoshape::Route::Splitting, eoshape::Route::Conic)
+    );
+    assert!(
+        crate::common::rel(cs.objective, cd.objective) < 1e-7,
+        "{cs:?} {cd:?}"
+    );
+    let slack = 1e-12 * cd.objective;
+    assert!(cs.objective >= cd.objective - cd.optimality_gap - slack);
+    assert!(cd.objective >= cs.objective - cs.optimality_gap - slack);
+    assert!(cs.optimality_gap <= 1e-9 * cs.objective, "{cs:?}");
+    let used: f64 = split.amplitudes.iter().map(|v| v.abs()).sum();
+    assert!(
+        used <= 648.0 * (1.0 + 1e-9) && cs.active.budget_l1,
+        "{used}"
+    );
+}
