@@ -637,6 +637,7 @@ fn splitting(
                 opts.gap_rel,
                 deadline,
                 handover,
+                None,
             ),
         }
     };
@@ -846,6 +847,9 @@ fn budget_search(
         ..limits.clone()
     };
     let solves = std::cell::Cell::new(0usize);
+    // each solve starts from the last one's ADMM state, at a nearby multiplier
+    let warm: std::cell::RefCell<Option<crate::solvers::splitting::Warm>> =
+        std::cell::RefCell::new(None);
     // E(x), the objective without the multiplier's term
     let energy = |x: &[f64]| -> f64 {
         match weighted {
@@ -883,8 +887,19 @@ fn budget_search(
         } else {
             gap_rel
         };
-        let s =
-            crate::solvers::splitting::solve(&op, w, l1, &inner, red, inner_gap, deadline, false)?;
+        let last = warm.take();
+        let s = crate::solvers::splitting::solve(
+            &op,
+            w,
+            l1,
+            &inner,
+            red,
+            inner_gap,
+            deadline,
+            false,
+            last.as_ref(),
+        )?;
+        warm.replace(Some(s.warm.clone()));
         let norm = budget.norm(&s.x);
         let e = energy(&s.x);
         let f = e + nu * norm;

@@ -190,6 +190,16 @@ pub(crate) struct Split {
     /// $G\ge f(x) - f^\*$ (module docs).
     pub gap: f64,
     pub report: SplittingReport,
+    /// The ADMM's last state, a start for a nearby problem.
+    pub warm: Warm,
+}
+
+/// An ADMM state to start from (a budget's multiplier search: the last solve's, at a
+/// nearby multiplier), with the scaling its multipliers are in.
+#[derive(Clone)]
+pub(crate) struct Warm {
+    admm: Admm,
+    scale: f64,
 }
 
 /// One difference row $x_i - x_j\in[-d, d]$ ($d = 0$: a tie).
@@ -325,6 +335,7 @@ impl Problem<'_> {
 }
 
 /// The ADMM state.
+#[derive(Clone)]
 struct Admm {
     x: Vec<f64>,
     zb: Vec<f64>,
@@ -358,6 +369,7 @@ pub(crate) fn solve(
     gap_rel: f64,
     deadline: Instant,
     handover: bool,
+    warm: Option<&Warm>,
 ) -> Result<Split> {
     let n = op.len();
     let (lo, hi) = red.patch_bounds(limits.lo, limits.hi);
@@ -423,7 +435,20 @@ pub(crate) fn solve(
         },
         handover,
     };
-    let mut admm = start(&prob);
+    let mut admm = match warm {
+        // the same patches and pairs; the multipliers rescaled to this problem's scaling
+        Some(w) if w.admm.x.len() == n && w.admm.zp.len() == prob.pairs.len() => {
+            let mut a = w.admm.clone();
+            let r = prob.scale / w.scale;
+            for y in a.yb.iter_mut().chain(a.yp.iter_mut()) {
+                *y *= r;
+            }
+            a.iterations = 0;
+            a.cg = 0;
+            a
+        }
+        _ => start(&prob),
+    };
     let mut report = SplittingReport {
         admm_iterations: 0,
         cg_iterations: 0,
@@ -481,7 +506,16 @@ pub(crate) fn solve(
         }
         match out? {
             Polished::Certified(x, gap) => {
-                return Ok(Split { x, gap, report });
+                let warm = Warm {
+                    admm,
+                    scale: prob.scale,
+                };
+                return Ok(Split {
+                    x,
+                    gap,
+                    report,
+                    warm,
+                });
             }
             Polished::Short(gap) => last_gap = last_gap.min(gap),
             Polished::Deferred => report.polish_deferred += 1,
