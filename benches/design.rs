@@ -256,47 +256,45 @@ fn bench_weighted(c: &mut Criterion) {
     g.finish();
 }
 
-/// Bounds on the weighted design (|a| <= 30, the shipped weight): the weighted active-set
-/// route at D = 64 against the dense route in the same run, and at D = 128, where the
-/// dense route does not fit.
-fn bench_weighted_bounded(c: &mut Criterion) {
+/// One group of weighted step-channel designs (the shipped weight) under `limits`: each
+/// case a name, a resolution and a route; the route, objective, gap and account of each
+/// printed from one run first.
+fn weighted_group(
+    c: &mut Criterion,
+    group: &str,
+    limits: &eoshape::Constraints,
+    cases: &[(&str, usize, eoshape::RouteChoice)],
+) {
     let step = step_channel();
     let weight_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel-weight.pgm");
     let weight = eoshape::Weight::open(&weight_path.to_string_lossy()).expect("shipped weight");
-    let at = |d: usize, route: eoshape::RouteChoice| {
-        let s = DesignSettings::default();
-        let qp = s.qp.clone().route(route);
-        s.grid(PatchGrid::square(d))
-            .weight(Some(weight.clone()))
-            .constraints(eoshape::Constraints::default().amplitude_max(Some(30.0)))
-            .qp(qp)
-    };
-    let cases = [
-        (
-            "D=64, weighted active set",
-            at(64, eoshape::RouteChoice::Auto),
-        ),
-        (
-            "D=64, dense (baseline)",
-            at(64, eoshape::RouteChoice::Dense),
-        ),
-        (
-            "D=128, weighted active set",
-            at(128, eoshape::RouteChoice::Auto),
-        ),
-    ];
-    for (name, s) in &cases {
-        let r = design(&step, s).expect("weighted bounded design").report;
+    let settings: Vec<(&str, DesignSettings)> = cases
+        .iter()
+        .map(|(name, d, route)| {
+            let s = DesignSettings::default();
+            let qp = s.qp.clone().route(*route);
+            let s = s
+                .grid(PatchGrid::square(*d))
+                .weight(Some(weight.clone()))
+                .constraints(limits.clone())
+                .qp(qp);
+            (*name, s)
+        })
+        .collect();
+    for (name, s) in &settings {
+        let r = design(&step, s)
+            .expect("weighted constrained design")
+            .report;
         if let Some(c) = &r.constraints {
             eprintln!(
-                "{name}: route {:?}, objective {:.12}, gap {:.1e}, {:?}",
-                c.route, c.objective, c.optimality_gap, c.weighted_active_set
+                "{name}: route {:?}, objective {:.12}, gap {:.1e}, {:?} {:?}",
+                c.route, c.objective, c.optimality_gap, c.weighted_active_set, c.splitting
             );
         }
     }
-    let mut g = c.benchmark_group("weighted-bounded");
+    let mut g = c.benchmark_group(group);
     g.sample_size(10);
-    for (name, s) in &cases {
+    for (name, s) in &settings {
         g.bench_function(*name, |b| {
             b.iter(|| design(black_box(&step), black_box(s)).expect("design"));
         });
@@ -304,50 +302,40 @@ fn bench_weighted_bounded(c: &mut Criterion) {
     g.finish();
 }
 
-/// A weighted design with a neighbour limit: the splitting route on the weighted
-/// objective at D = 48 against the dense conic route in the same run, and at D = 128,
-/// where the dense routes do not fit.
+/// Bounds on the weighted design (|a| <= 30): the weighted active-set route at D = 64
+/// against the dense route in the same run, and at D = 128, where the dense route does not
+/// fit.
+fn bench_weighted_bounded(c: &mut Criterion) {
+    use eoshape::RouteChoice::{Auto, Dense};
+    weighted_group(
+        c,
+        "weighted-bounded",
+        &eoshape::Constraints::default().amplitude_max(Some(30.0)),
+        &[
+            ("D=64, weighted active set", 64, Auto),
+            ("D=64, dense (baseline)", 64, Dense),
+            ("D=128, weighted active set", 128, Auto),
+        ],
+    );
+}
+
+/// A weighted design with a neighbour limit (|a| <= 30, 5 between neighbours): the
+/// splitting route on the weighted objective at D = 48 against the dense conic route in the
+/// same run, and at D = 128, where the dense routes do not fit.
 fn bench_weighted_limited(c: &mut Criterion) {
-    let step = step_channel();
-    let weight_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("targets/step-channel-weight.pgm");
-    let weight = eoshape::Weight::open(&weight_path.to_string_lossy()).expect("shipped weight");
-    let at = |d: usize, route: eoshape::RouteChoice| {
-        let s = DesignSettings::default();
-        let qp = s.qp.clone().route(route);
-        s.grid(PatchGrid::square(d))
-            .weight(Some(weight.clone()))
-            .constraints(
-                eoshape::Constraints::default()
-                    .amplitude_max(Some(30.0))
-                    .neighbour_max(Some(5.0)),
-            )
-            .qp(qp)
-    };
-    let cases = [
-        ("D=48, splitting", at(48, eoshape::RouteChoice::Auto)),
-        (
-            "D=48, dense conic (baseline)",
-            at(48, eoshape::RouteChoice::Dense),
-        ),
-        ("D=128, splitting", at(128, eoshape::RouteChoice::Auto)),
-    ];
-    for (name, s) in &cases {
-        let r = design(&step, s).expect("weighted limited design").report;
-        if let Some(c) = &r.constraints {
-            eprintln!(
-                "{name}: route {:?}, objective {:.12}, gap {:.1e}, {:?}",
-                c.route, c.objective, c.optimality_gap, c.splitting
-            );
-        }
-    }
-    let mut g = c.benchmark_group("weighted-limited");
-    g.sample_size(10);
-    for (name, s) in &cases {
-        g.bench_function(*name, |b| {
-            b.iter(|| design(black_box(&step), black_box(s)).expect("design"));
-        });
-    }
-    g.finish();
+    use eoshape::RouteChoice::{Auto, Dense};
+    weighted_group(
+        c,
+        "weighted-limited",
+        &eoshape::Constraints::default()
+            .amplitude_max(Some(30.0))
+            .neighbour_max(Some(5.0)),
+        &[
+            ("D=48, splitting", 48, Auto),
+            ("D=48, dense conic (baseline)", 48, Dense),
+            ("D=128, splitting", 128, Auto),
+        ],
+    );
 }
 
 criterion_group!(

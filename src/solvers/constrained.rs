@@ -1907,29 +1907,8 @@ mod tests {
     #[test]
     fn the_splitting_route_takes_an_l2_budget_by_its_multiplier() {
         let base = Constraints::default();
-        let cases: Vec<(usize, bool, Constraints, f64)> = vec![
-            (6, false, base.clone(), 0.5),
-            (
-                7,
-                true,
-                Constraints {
-                    neighbour_max: Some(0.5),
-                    amplitude_max: Some(2.0),
-                    ..base.clone()
-                },
-                0.5,
-            ),
-            (8, true, stuck_and_tied(&base), 0.6),
-            (
-                6,
-                true,
-                Constraints {
-                    amplitude_max: Some(2.0),
-                    ..base.clone()
-                },
-                10.0,
-            ),
-        ];
+        let mut cases = vec![(6, false, base.clone(), 0.5)];
+        cases.extend(budget_cases(&base));
         for (d, dimples, c, share) in cases {
             let op = operator(d, dimples);
             // the budget a share of what the design spends without it
@@ -1943,53 +1922,18 @@ mod tests {
                 budget_l2: Some(share * spent),
                 ..c
             };
-            let (got, f_plain) = split_and_plain(&op, &c);
-            let f = got.report.objective;
-            // never worse than clarabel's; within 1e-6 of it (clarabel stops just inside the
-            // cone of the budget alone, whose P is singular along the gauge: 2e-7 above ours
-            // there, with our gap certified at 2e-11; the other cases agree to 3e-10)
-            assert!(
-                f <= f_plain * (1.0 + 1e-9),
-                "{c:?}: ours {f:.12e} vs plain {f_plain:.12e}"
-            );
-            assert!(
-                ((f - f_plain) / f_plain).abs() < 1e-6,
-                "{c:?}: ours {f:.12e} vs plain {f_plain:.12e}"
-            );
-            holds(&c, &op.grid, &got.x);
-            let gap = got.report.optimality_gap;
-            assert!(
-                f - f_plain <= gap + 1e-10 * f,
-                "{c:?}: {f} - {f_plain} > {gap:e}"
-            );
-            let s = got.report.splitting.as_ref().unwrap();
-            let nu = s.budget_multiplier.expect("a multiplier");
-            if share < 1.0 {
-                assert!(got.report.active.budget_l2 && nu > 0.0, "{:?}", got.report);
-                assert!(s.solves > 1);
-            } else {
-                assert!(nu == 0.0 && s.solves == 1, "{s:?}");
-            }
+            // within 1e-6 of clarabel's (it stops just inside the cone of the budget alone,
+            // whose P is singular along the gauge: 2e-7 above ours there, with our gap
+            // certified at 2e-11; the other cases agree to 3e-10)
+            budget_answers_the_plain_problem(&op, &c, share < 1.0, 1e-6);
         }
     }
 
-    /// An L1 budget by the multiplier search on the route's penalty: with a box, with a box
-    /// and neighbour limits, with stuck and tied patches, and slack (no search): each against
-    /// the plain clarabel problem with the budget's auxiliaries, to 1e-7, every constraint
-    /// met.
-    #[test]
-    fn the_splitting_route_takes_an_l1_budget_by_its_multiplier() {
-        let base = Constraints::default();
-        let cases: Vec<(usize, bool, Constraints, f64)> = vec![
-            (
-                6,
-                false,
-                Constraints {
-                    amplitude_max: Some(2.0),
-                    ..base.clone()
-                },
-                0.4,
-            ),
+    /// Budget cases both budgets' tests run (resolution, the dimples target or the bump,
+    /// the other limits, the budget's share of what the design spends without it): with a
+    /// box and neighbour limits, with stuck and tied patches, and slack.
+    fn budget_cases(base: &Constraints) -> Vec<(usize, bool, Constraints, f64)> {
+        vec![
             (
                 7,
                 true,
@@ -2000,7 +1944,7 @@ mod tests {
                 },
                 0.5,
             ),
-            (8, true, stuck_and_tied(&base), 0.6),
+            (8, true, stuck_and_tied(base), 0.6),
             (
                 6,
                 true,
@@ -2010,7 +1954,66 @@ mod tests {
                 },
                 10.0,
             ),
-        ];
+        ]
+    }
+
+    /// The splitting route's answer to the budget of `c` against the plain clarabel
+    /// problem: never worse, within `tol` (relative), every constraint met, the plain
+    /// optimum within its gap; with `binding`, a positive multiplier found by a search.
+    fn budget_answers_the_plain_problem(
+        op: &SpectralQuadratic,
+        c: &Constraints,
+        binding: bool,
+        tol: f64,
+    ) {
+        let (got, f_plain) = split_and_plain(op, c);
+        let f = got.report.objective;
+        assert!(
+            f <= f_plain * (1.0 + 1e-9),
+            "{c:?}: ours {f:.12e} vs plain {f_plain:.12e}"
+        );
+        assert!(
+            ((f - f_plain) / f_plain).abs() < tol,
+            "{c:?}: ours {f:.12e} vs plain {f_plain:.12e}"
+        );
+        holds(c, &op.grid, &got.x);
+        let gap = got.report.optimality_gap;
+        assert!(
+            f - f_plain <= gap + 1e-10 * f,
+            "{c:?}: {f} - {f_plain} > {gap:e}"
+        );
+        let s = got.report.splitting.as_ref().unwrap();
+        let nu = s.budget_multiplier.expect("a multiplier");
+        let active = &got.report.active;
+        if binding {
+            assert!(
+                (active.budget_l1 || active.budget_l2) && nu > 0.0,
+                "{:?}",
+                got.report
+            );
+            assert!(s.solves > 1);
+        } else {
+            assert!(nu == 0.0 && s.solves == 1, "{s:?}");
+        }
+    }
+
+    /// An L1 budget by the multiplier search on the route's penalty: with a box, with a box
+    /// and neighbour limits, with stuck and tied patches, and slack (no search): each against
+    /// the plain clarabel problem with the budget's auxiliaries, to 1e-7, every constraint
+    /// met.
+    #[test]
+    fn the_splitting_route_takes_an_l1_budget_by_its_multiplier() {
+        let base = Constraints::default();
+        let mut cases = vec![(
+            6,
+            false,
+            Constraints {
+                amplitude_max: Some(2.0),
+                ..base.clone()
+            },
+            0.4,
+        )];
+        cases.extend(budget_cases(&base));
         for (d, dimples, c, share) in cases {
             let op = operator(d, dimples);
             let spent: f64 = plain(&op, &c).1.iter().map(|v| v.abs()).sum();
@@ -2018,30 +2021,7 @@ mod tests {
                 budget_l1: Some(share * spent),
                 ..c
             };
-            let (got, f_plain) = split_and_plain(&op, &c);
-            let f = got.report.objective;
-            assert!(
-                f <= f_plain * (1.0 + 1e-9),
-                "{c:?}: ours {f:.12e} vs plain {f_plain:.12e}"
-            );
-            assert!(
-                ((f - f_plain) / f_plain).abs() < 1e-7,
-                "{c:?}: ours {f:.12e} vs plain {f_plain:.12e}"
-            );
-            holds(&c, &op.grid, &got.x);
-            let gap = got.report.optimality_gap;
-            assert!(
-                f - f_plain <= gap + 1e-10 * f,
-                "{c:?}: {f} - {f_plain} > {gap:e}"
-            );
-            let s = got.report.splitting.as_ref().unwrap();
-            let nu = s.budget_multiplier.expect("a multiplier");
-            if share < 1.0 {
-                assert!(got.report.active.budget_l1 && nu > 0.0, "{:?}", got.report);
-                assert!(s.solves > 1);
-            } else {
-                assert!(nu == 0.0 && s.solves == 1, "{s:?}");
-            }
+            budget_answers_the_plain_problem(&op, &c, share < 1.0, 1e-7);
         }
     }
 

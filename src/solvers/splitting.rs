@@ -584,16 +584,21 @@ fn system(prob: &Problem, rho: f64, v: &[f64]) -> Vec<f64> {
     out
 }
 
-/// Conjugate gradients on [`system`] in the eigenbasis, preconditioned by its diagonal
-/// with $D^\top D$ taken as $mI$ (module docs), from `v` to relative residual `tol`.
-fn pcg(prob: &Problem, rho: f64, b: &[f64], v: &mut [f64], tol: f64) -> usize {
+/// The $x$-step's preconditioner in the eigenbasis, $(\tilde\mu + \sigma + \rho + \rho m)^{-1}$
+/// (module docs).
+fn preconditioner(prob: &Problem, rho: f64) -> Vec<f64> {
     let shift = SIGMA + rho + rho * prob.degree;
-    let diag: Vec<f64> = prob
-        .op
+    prob.op
         .eigenvalues()
         .iter()
         .map(|m| 1.0 / (prob.scale * m + shift))
-        .collect();
+        .collect()
+}
+
+/// Conjugate gradients on [`system`] in the eigenbasis, preconditioned by its diagonal
+/// with $D^\top D$ taken as $mI$ (module docs), from `v` to relative residual `tol`.
+fn pcg(prob: &Problem, rho: f64, b: &[f64], v: &mut [f64], tol: f64) -> usize {
+    let diag = preconditioner(prob, rho);
     let precond = |r: &[f64]| -> Vec<f64> { r.iter().zip(&diag).map(|(a, d)| a * d).collect() };
     preconditioned_cg(|p| system(prob, rho, p), precond, b, v, tol)
 }
@@ -602,13 +607,7 @@ fn pcg(prob: &Problem, rho: f64, b: &[f64], v: &mut [f64], tol: f64) -> usize {
 /// $(\tilde P + \sigma I + \rho(I + D^\top D))x = b$ from `x`, preconditioned by
 /// $U^\top(\tilde\mu_1 + \sigma + \rho + \rho m)^{-1}U$ (module docs, **Weighted**).
 fn weighted_pcg(prob: &Problem, rho: f64, b: &[f64], x: &mut [f64], tol: f64) -> usize {
-    let shift = SIGMA + rho + rho * prob.degree;
-    let diag: Vec<f64> = prob
-        .op
-        .eigenvalues()
-        .iter()
-        .map(|m| 1.0 / (prob.scale * m + shift))
-        .collect();
+    let diag = preconditioner(prob, rho);
     let precond = |r: &[f64]| -> Vec<f64> {
         let mut v = prob.op.modes_of(r);
         for (a, d) in v.iter_mut().zip(&diag) {
