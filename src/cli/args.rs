@@ -100,6 +100,10 @@ pub(crate) struct LimitArgs {
     /// A weight image read like targets: black = weight 1, white = weight 0 (don't care).
     #[arg(long)]
     pub(crate) weight: Option<PathBuf>,
+    /// The weight of the weight image's zero (white) region instead of 0: a scalar weight
+    /// outside a mask.
+    #[arg(long, requires = "weight", allow_hyphen_values = true)]
+    pub(crate) weight_outside: Option<f64>,
 }
 
 impl LimitArgs {

@@ -198,7 +198,13 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
             limits
                 .weight
                 .as_deref()
-                .map(|p| eoshape::Weight::open(&p.to_string_lossy()))
+                .map(|p| {
+                    let w = eoshape::Weight::open(&p.to_string_lossy())?;
+                    match limits.weight_outside {
+                        Some(v) => w.outside(v),
+                        None => Ok(w),
+                    }
+                })
                 .transpose()?,
         );
     settings.validate()?;

@@ -440,6 +440,10 @@ pub fn design_scene_with(
             // the plain design's (each product is two G x G transforms, G > M: at D = 64
             // 36 ms over all the scene's modes, 2.5 ms over 4 D); the errors over all
             let weight = Weight::open(&path.to_string_lossy())?;
+            let weight = match scene.target.weight_outside {
+                Some(v) => weight.outside(v)?,
+                None => weight,
+            };
             let mut op = WeightedObjective::new(&problem, target, &weight, &membrane)?;
             op.kappa = kappa;
             let (m_w, small) = crate::problem::weights::model_problem(&problem, &table)?;

@@ -325,6 +325,9 @@ pub struct SceneTarget {
     pub flip_y: bool,
     /// A weight image relative to the scene file (black = 1, white = 0 = don't care).
     pub weight: Option<String>,
+    /// The weight of the weight image's zero (white) region instead of 0: a scalar weight
+    /// outside a mask.
+    pub weight_outside: Option<f64>,
 }
 
 /// A device: sheet, film, electrodes and target (`SCENE.toml`).
@@ -386,6 +389,18 @@ impl Scene {
 
     /// Checks every value is physical and the bounds are feasible.
     pub fn validate(&self) -> Result<()> {
+        if self.target.weight_outside.is_some() && self.target.weight.is_none() {
+            return Err(invalid(
+                "target.weight_outside needs target.weight (the mask it is the weight outside of)",
+            ));
+        }
+        if let Some(v) = self.target.weight_outside {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(invalid(format!(
+                    "target.weight_outside must be finite and non-negative (got {v})"
+                )));
+            }
+        }
         let s = &self.sheet;
         positive("sheet.length", s.length)?;
         positive("sheet.width", s.width)?;

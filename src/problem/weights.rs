@@ -135,6 +135,23 @@ impl Weight {
         }
     }
 
+    /// The weight with `value` outside its mask: every pixel of weight 0 (white in an
+    /// image, the don't-care region) weighs `value` instead, the rest keep theirs (a scalar
+    /// weight outside a mask image).
+    pub fn outside(self, value: f64) -> Result<Weight> {
+        if !(value.is_finite() && value >= 0.0) {
+            return Err(invalid(format!(
+                "the weight outside the mask must be finite and non-negative, got {value}"
+            )));
+        }
+        let values = self
+            .values
+            .iter()
+            .map(|v| if *v > 0.0 { *v } else { value })
+            .collect();
+        Ok(Weight { values, ..self })
+    }
+
     /// A weight from raw values (row-major, top row first).
     pub fn from_pixels(width: usize, height: usize, values: Vec<f64>) -> Result<Weight> {
         if width == 0 || height == 0 || values.len() != width * height {

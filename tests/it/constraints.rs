@@ -842,3 +842,93 @@ fn an_l1_budget_by_the_splitting_route_answers_the_dense_cone() {
         "{used}"
     );
 }
+
+#[test]
+fn a_scalar_weight_outside_a_mask_fills_its_zero_region() {
+    // a 0/1 mask with weight 1 outside it is the all-ones weight: the unweighted design; a
+    // smaller weight outside lies between the masked and the unweighted designs' errors
+    let target = crate::common::step_channel();
+    let (w, h) = (40, 40);
+    let values: Vec<f64> = (0..w * h)
+        .map(|k| if k % w < 2 * w / 3 { 1.0 } else { 0.0 })
+        .collect();
+    let mask = eoshape::Weight::from_pixels(w, h, values).expect("mask");
+    let at = |weight: Option<eoshape::Weight>| {
+        let s = eoshape::DesignSettings::default()
+            .grid(eoshape::PatchGrid::square(12))
+            .weight(weight);
+        eoshape::design(&target, &s).expect("design")
+    };
+    let plain = at(None);
+    let ones = at(Some(mask.clone().outside(1.0).expect("outside")));
+    let wr = ones.report.weighted.as_ref().expect("weighted");
+    assert!(
+        crate::common::rel(wr.weighted_rel_l2_error, plain.report.rel_l2_error) < 1e-9,
+        "{} vs {}",
+        wr.weighted_rel_l2_error,
+        plain.report.rel_l2_error
+    );
+    let masked = at(Some(mask.clone()));
+    let part = at(Some(mask.clone().outside(0.25).expect("outside")));
+    // the plain error over the whole target: least for the unweighted design, most for
+    // the masked one, which ignores a third of it
+    let (e_plain, e_part, e_mask) = (
+        plain.report.rel_l2_error,
+        part.report.rel_l2_error,
+        masked.report.rel_l2_error,
+    );
+    assert!(
+        e_plain < e_part && e_part < e_mask,
+        "{e_plain} {e_part} {e_mask}"
+    );
+    for bad in [-1.0, f64::NAN] {
+        let e = mask.clone().outside(bad).unwrap_err().to_string();
+        assert!(e.contains("outside the mask"), "{e}");
+    }
+}
+
+#[test]
+fn a_scene_takes_a_weight_outside_its_mask() {
+    // target.weight_outside fills the weight image's zero region; without a weight it is
+    // refused, naming the key
+    let text = std::fs::read_to_string(repo_path("targets/step-channel.toml"))
+        .expect("scene")
+        .replace("resolution = 28", "resolution = 12");
+    let path = repo_path("targets/step-channel.toml");
+    let lone = text.replace("height = 1e-6", "height = 1e-6\nweight_outside = 0.5");
+    let scene = eoshape::Scene::from_toml(&lone, &path).expect("it parses");
+    let target = scene.open_target().expect("image");
+    let e = eoshape::design_scene(&scene, &target)
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("weight_outside"), "{e}");
+    let design = |extra: &str| {
+        let t = text.replace(
+            "height = 1e-6",
+            &format!("height = 1e-6\nweight = \"step-channel-weight.pgm\"\n{extra}"),
+        );
+        let scene = eoshape::Scene::from_toml(&t, &path).expect("scene");
+        let target = scene.open_target().expect("image");
+        eoshape::design_scene(&scene, &target).expect("weighted scene")
+    };
+    let masked = design("");
+    let filled = design("weight_outside = 0.5");
+    let (wm, wf) = (
+        masked.report.weighted.as_ref().expect("weighted"),
+        filled.report.weighted.as_ref().expect("weighted"),
+    );
+    // the region that did not count now does: the plain error falls
+    assert!(
+        filled.report.rel_l2_error < masked.report.rel_l2_error,
+        "{} vs {}",
+        filled.report.rel_l2_error,
+        masked.report.rel_l2_error
+    );
+    assert!(
+        crate::common::rel(wf.weighted_rel_l2_error, wm.weighted_rel_l2_error) > 1e-6,
+        "{} vs {}",
+        wf.weighted_rel_l2_error,
+        wm.weighted_rel_l2_error
+    );
+}
