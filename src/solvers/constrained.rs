@@ -410,12 +410,8 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
     let mut fallback = None;
     if let Some(w) = op.weighted() {
         let takes = crate::solvers::face::refusal(limits, &red).is_none();
-        let face = match opts.choice {
-            RouteChoice::Auto => takes && (nu >= FACE_MIN || nu > DENSE_MAX),
-            RouteChoice::Splitting => takes,
-            RouteChoice::Dense => false,
-        };
-        if face {
+        // (a problem it does not take goes to the splitting route, which names why)
+        if takes && matrix_free(opts.choice, takes, nu >= FACE_MIN, nu) {
             // within the dense routes' size, chosen for speed: where it stops short (bounds
             // too loose for its polish, an ADMM past the dense route's cost, or no
             // certificate), the dense route answers
@@ -427,15 +423,8 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
         } else if !takes {
             // neighbour limits, ties or an L2 budget: the splitting route on the weighted
             // objective (refusing, naming why, what it does not take above the dense size)
-            let split = match opts.choice {
-                RouteChoice::Auto => {
-                    (splitting_refusal(limits).is_none() && nu >= WEIGHTED_SPLIT_MIN)
-                        || nu > DENSE_MAX
-                }
-                RouteChoice::Splitting => splitting_refusal(limits).is_none() || nu > DENSE_MAX,
-                RouteChoice::Dense => false,
-            };
-            if split {
+            let takes = splitting_refusal(limits).is_none();
+            if matrix_free(opts.choice, takes, nu >= WEIGHTED_SPLIT_MIN, nu) {
                 let handover = opts.choice == RouteChoice::Auto && nu <= DENSE_MAX;
                 let answer = splitting(op, limits, &red, opts, clock, handover);
                 if let Some(answer) = handed_over(answer, handover, clock, opts, &mut fallback) {
@@ -449,21 +438,15 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
     }
     let takes = splitting_refusal(limits).is_none();
     let conic_like = !limits.box_only();
-    let auto = takes
-        && if limits.l1.is_some() || limits.l2.is_some() {
-            // a budget's multiplier search where the time model puts it ahead of the dense
-            // conic route (from about D = 37; measured on the step-channel scene with a
-            // binding L2 budget: 2.3 s against 9.4 s at D = 40, 4.2 s against 82 s at D = 64)
-            budget_search_faster(nu)
-        } else {
-            nu > SPLIT_BOX_MIN || (conic_like && nu >= SPLIT_CONIC_MIN)
-        };
-    let split = match opts.choice {
-        RouteChoice::Auto => auto || nu > DENSE_MAX,
-        RouteChoice::Splitting => takes || nu > DENSE_MAX,
-        RouteChoice::Dense => false,
+    let faster = if limits.l1.is_some() || limits.l2.is_some() {
+        // a budget's multiplier search where the time model puts it ahead of the dense
+        // conic route (from about D = 37; measured on the step-channel scene with a
+        // binding L2 budget: 2.3 s against 9.4 s at D = 40, 4.2 s against 82 s at D = 64)
+        budget_search_faster(nu)
+    } else {
+        nu > SPLIT_BOX_MIN || (conic_like && nu >= SPLIT_CONIC_MIN)
     };
-    if split {
+    if matrix_free(opts.choice, takes, faster, nu) {
         // refuses, naming why, what it does not take above the dense routes' size.
         // Chosen for speed and within the dense routes' size: where the splitting stops
         // short (bounds alone: loose bounds whose polish is too large or would free more
@@ -480,6 +463,17 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
     let mut c = dense_routes(op, limits, &red, opts, clock)?;
     c.report.splitting_fallback = fallback;
     Ok(c)
+}
+
+/// Whether a matrix-free route is tried, by `choice`: under auto where it `takes` the
+/// problem and is reckoned `faster`, as asked, and always above [`DENSE_MAX`] unknowns
+/// (where it refuses, naming why, what it does not take).
+fn matrix_free(choice: RouteChoice, takes: bool, faster: bool, nu: usize) -> bool {
+    match choice {
+        RouteChoice::Auto => (takes && faster) || nu > DENSE_MAX,
+        RouteChoice::Splitting => takes || nu > DENSE_MAX,
+        RouteChoice::Dense => false,
+    }
 }
 
 /// Whether a matrix-free route's `answer` goes to the dense route (with `handover`, where
@@ -707,9 +701,10 @@ fn splitting(
     Ok(c)
 }
 
-/// The weighted active-set route ([`crate::solvers::face`]): what it takes, or one line
-/// saying why not; with `handover`, a polish too large for it is left to the dense route
-/// (an error the caller takes up).
+/// The weighted active-set route ([`crate::solvers::face`]) on a problem its
+/// [`crate::solvers::face::refusal`] takes (the caller checks; what it does not take goes to
+/// the splitting route, which names why); with `handover`, a polish too large for it is left
+/// to the dense route (an error the caller takes up).
 fn weighted_active_set(
     w: &crate::problem::weights::WeightedObjective,
     limits: &Limits,
@@ -718,12 +713,6 @@ fn weighted_active_set(
     clock: Stopwatch,
     handover: bool,
 ) -> Result<Constrained> {
-    if let Some(why) = crate::solvers::face::refusal(limits, red) {
-        return Err(Error::TooLarge(format!(
-            "the weighted constrained design has {} unknowns, more than the {DENSE_MAX} of its dense route, and the weighted active-set route that takes larger ones {why}: lower the resolution",
-            red.len()
-        )));
-    }
     let n = w.patches();
     let nodes = (w.nodes.0 * w.nodes.1) as f64;
     crate::resources::ensure_within(
