@@ -73,6 +73,7 @@ pub use design::bounded::{
     design_scene, design_scene_with, BoundedSettings, NonlinearEstimate, SceneDesign, SceneReport,
     SceneTimeScales, Validity,
 };
+pub use design::electrodes::{electrodes, electrodes_csv, Electrode, Potentials};
 pub use design::scene::{
     Actuation, Fluid, Hardware, ResolutionSpec, Scaling, Scene, SceneTarget, Sheet,
 };
@@ -107,7 +108,7 @@ pub use plot::chart::{png as chart_png, svg as chart_svg, Panel, Series};
 pub use plot::pictures::{cross_sections_png, field_png};
 #[cfg(feature = "plot")]
 pub use plot::render::colour_map;
-pub use problem::constraints::{parse_stuck, parse_tie, Constraints};
+pub use problem::constraints::{parse_stuck, parse_tie, Constraints, PatchStatus};
 pub use problem::quadrature::quadrature_gram;
 pub use problem::spectral;
 pub use problem::weights::{Weight, WeightedReport};

@@ -16,7 +16,10 @@
 //! - dead patches fixed at zero (removed from the problem).
 //!
 //! The gauge is not removed: $A$ is singular along one constant per x-row, and the solver
-//! is free to shift a min-norm design row by row into the bounds at no cost. The QP is
+//! is free to shift a min-norm design row by row into the bounds at no cost. Where the
+//! minimum-norm design fits the box once its rows are shifted, that is the answer (gap 0);
+//! every other route's answer is moved to the least-norm member of its gauge family
+//! ([`crate::solvers::gauge`]), so no row carries an offset the sheet does not feel. The QP is
 //! solved by `crate::solvers::qp` ([`BoundedSettings`]): a primal active-set predictor proposes
 //! which patches sit at a bound, clarabel solves the QP over the others, and a Frank–Wolfe
 //! certificate on the full problem accepts the answer or frees more patches (clarabel gets
@@ -131,6 +134,11 @@ pub struct SceneReport {
     pub per_patch_max: f64,
     /// V/m (field hardware) or V (zeta hardware) the unbounded design would need at most.
     pub unbounded_per_patch_max_abs: f64,
+    /// V: the largest |V| against ground over the x-row chains' nodes, each row's ground
+    /// offset chosen to make it least (field hardware; `potentials.csv`).
+    pub voltage_peak_v: Option<f64>,
+    /// V: the largest max − min of the node potentials within one x-row chain.
+    pub voltage_span_v: Option<f64>,
     /// The constrained solve: route, status, iterations, what binds, the certificate.
     pub solver: ConstraintReport,
     /// With a weight (`[target] weight`): the weighted error of the bounded design and of
@@ -176,6 +184,10 @@ pub struct SceneDesign {
     pub deformation: ModalField,
     /// The deformation in metres on the render grid.
     pub rendered: GridField,
+    /// The node potentials of every x-row chain (field hardware).
+    pub potentials: Option<crate::design::electrodes::Potentials>,
+    /// The sheet's length and width (m).
+    pub extent: (f64, f64),
     /// The numbers of the design (`report.json`).
     pub report: SceneReport,
 }
@@ -189,6 +201,18 @@ impl SceneDesign {
     /// The per-patch values in the amplitudes.csv layout (top row first).
     pub fn per_patch_csv(&self) -> String {
         crate::design::grid_csv(&self.grid, &self.per_patch)
+    }
+
+    /// Every electrode (`electrodes.csv`): centres in metres, the field (V/m) or zeta
+    /// potential (V), and the limit that holds each.
+    pub fn electrodes(&self) -> Vec<crate::design::electrodes::Electrode> {
+        crate::design::electrodes::electrodes(
+            &self.grid,
+            self.extent,
+            &self.per_patch,
+            self.hardware.unit(),
+            &self.report.solver.patch_status,
+        )
     }
 }
 
@@ -560,8 +584,19 @@ pub fn design_scene_with(
         amplitude_ratio: ts.amplitude_ratio,
         slowest_corner_rad_s: 1.0 / (ts.slowest * scaling.t_star),
     };
+    let extent = (scene.sheet.length, scene.sheet.width);
+    let potentials = match act.hardware {
+        Hardware::Field { .. } => Some(crate::design::electrodes::Potentials::new(
+            &grid,
+            extent.0 / grid.nx as f64,
+            &per_patch,
+        )),
+        Hardware::Zeta { .. } => None,
+    };
     let report = SceneReport {
         provenance: crate::provenance::Provenance::default(),
+        voltage_peak_v: potentials.as_ref().map(|p| p.peak),
+        voltage_span_v: potentials.as_ref().map(|p| p.span),
         time_scales_s,
         resolution: Resolution(grid),
         hardware: act.hardware,
@@ -595,6 +630,8 @@ pub fn design_scene_with(
         per_patch,
         deformation,
         rendered,
+        potentials,
+        extent,
         report,
     })
 }

@@ -12,6 +12,7 @@
 //! cancellation between $a^\top A a$ and $c$.
 
 pub(crate) mod bounded;
+pub(crate) mod electrodes;
 pub(crate) mod scene;
 pub(crate) mod sequence;
 
@@ -318,6 +319,24 @@ impl Design {
     /// `amplitudes.csv`: one line per patch row, top row first, smallest x first.
     pub fn amplitudes_csv(&self) -> String {
         grid_csv(&self.grid, &self.amplitudes)
+    }
+
+    /// Every electrode (`electrodes.csv`): centres in membrane units, amplitudes (unit `1`)
+    /// and the limit that holds each.
+    pub fn electrodes(&self) -> Vec<electrodes::Electrode> {
+        let m = self.deformation.membrane;
+        let status = self
+            .report
+            .constraints
+            .as_ref()
+            .map_or(&[][..], |c| &c.patch_status[..]);
+        electrodes::electrodes(
+            &self.grid,
+            (m.length, m.width),
+            &self.amplitudes,
+            "1",
+            status,
+        )
     }
 }
 

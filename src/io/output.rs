@@ -258,6 +258,10 @@ pub fn write_design(dir: &Path, design: &Design, target: &Target) -> Result<()> 
         ("deformation.npy".to_string(), field_npy(&design.rendered)?),
         ("report.json".to_string(), json(&design.report)?),
         (
+            "electrodes.csv".to_string(),
+            crate::design::electrodes::electrodes_csv(&design.electrodes()).into_bytes(),
+        ),
+        (
             "deformation.png".to_string(),
             field_png(&design.rendered, extent, &title, "d")?,
         ),
@@ -310,10 +314,14 @@ pub fn write_scene_design(dir: &Path, design: &SceneDesign) -> Result<()> {
         "bounded design, rel. L2 error {:.3e}",
         design.report.rel_l2_error
     );
-    let files = vec![
+    let mut files = vec![
         (
             design.per_patch_file().to_string(),
             design.per_patch_csv().into_bytes(),
+        ),
+        (
+            "electrodes.csv".to_string(),
+            crate::design::electrodes::electrodes_csv(&design.electrodes()).into_bytes(),
         ),
         (
             design.per_patch_file().replace(".csv", ".npy"),
@@ -326,6 +334,9 @@ pub fn write_scene_design(dir: &Path, design: &SceneDesign) -> Result<()> {
             field_png(&design.rendered, (m.length, m.width), &title, "d [m]")?,
         ),
     ];
+    if let Some(p) = &design.potentials {
+        files.push(("potentials.csv".to_string(), p.csv().into_bytes()));
+    }
     write_files(dir, &files)
 }
 

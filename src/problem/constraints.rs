@@ -144,6 +144,46 @@ fn on_grid(grid: &PatchGrid, row: usize, col: usize, what: &str) -> Result<()> {
     Ok(())
 }
 
+/// Which limit holds a patch at the answer (`electrodes.csv`, `status`): the first that
+/// applies of dead, stuck, at a bound, at a neighbour limit, tied, under a binding budget.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PatchStatus {
+    /// Nothing holds it.
+    #[default]
+    Free,
+    /// At its lower bound.
+    Lower,
+    /// At its upper bound.
+    Upper,
+    /// A dead patch, held at zero.
+    Dead,
+    /// Stuck at a value.
+    Stuck,
+    /// Wired to other patches (one value for the group), at no bound.
+    Tied,
+    /// In a neighbour pair at $|a_i - a_j| = \delta$.
+    Neighbour,
+    /// Free of the above while a budget binds.
+    Budget,
+}
+
+impl PatchStatus {
+    /// The name in `electrodes.csv`.
+    pub fn name(self) -> &'static str {
+        match self {
+            PatchStatus::Free => "free",
+            PatchStatus::Lower => "lower",
+            PatchStatus::Upper => "upper",
+            PatchStatus::Dead => "dead",
+            PatchStatus::Stuck => "stuck",
+            PatchStatus::Tied => "tied",
+            PatchStatus::Neighbour => "neighbour",
+            PatchStatus::Budget => "budget",
+        }
+    }
+}
+
 /// Patch index $qD_x + p$ of a `[row, col]` in the amplitudes.csv layout.
 pub(crate) fn index_of(grid: &PatchGrid, row: usize, col: usize) -> usize {
     (grid.ny - 1 - row) * grid.nx + col
@@ -205,6 +245,8 @@ pub(crate) struct Limits {
     pub alpha: f64,
     /// The user's unit ("" for amplitudes).
     pub unit: &'static str,
+    /// Dead patches (indices, sorted): stuck at zero, told apart from the user's stuck ones.
+    pub dead: Vec<usize>,
 }
 
 /// The unknowns left once stuck and tied patches are taken out.
@@ -283,6 +325,12 @@ impl Limits {
             homogeneous,
             alpha,
             unit,
+            dead: {
+                let mut d = dead.to_vec();
+                d.sort_unstable();
+                d.dedup();
+                d
+            },
         })
     }
 
@@ -361,13 +409,7 @@ impl Limits {
         reason = "tied patches stuck at two values conflict unless they are the same number"
     )]
     pub fn reduce(&self) -> Result<Reduction> {
-        fn find(parent: &mut [usize], mut i: usize) -> usize {
-            while parent[i] != i {
-                parent[i] = parent[parent[i]];
-                i = parent[i];
-            }
-            i
-        }
+        let find = find_root;
         let grid = &self.grid;
         let n = grid.len();
         // union-find over the tied groups
@@ -472,6 +514,15 @@ impl Limits {
             groups,
         })
     }
+}
+
+/// The root of `i` in a union-find forest (`parent[r] == r` at a root), halving the path.
+pub(crate) fn find_root(parent: &mut [usize], mut i: usize) -> usize {
+    while parent[i] != i {
+        parent[i] = parent[parent[i]];
+        i = parent[i];
+    }
+    i
 }
 
 fn sq_unit(unit: &str) -> String {

@@ -44,7 +44,7 @@ use faer::Mat;
 use serde::Serialize;
 
 use crate::error::{invalid, Error, Result};
-use crate::problem::constraints::{Limits, Reduction};
+use crate::problem::constraints::{Limits, PatchStatus, Reduction};
 use crate::problem::operator::SpectralQuadratic;
 use crate::solvers::qp::{solve_bounded, ActiveSetReport, Bounds, Qp};
 use crate::solvers::solve::matvec;
@@ -143,9 +143,10 @@ impl QpStatus {
 /// What binds at the answer (`report.json`, `constraints.active`).
 #[derive(Clone, Debug, Default, Serialize, PartialEq)]
 pub struct ActiveConstraints {
-    /// Unknowns (patches or tied groups) at the lower and at the upper bound.
+    /// Unknowns (patches or tied groups) at the lower bound of their value (V/m or V in a
+    /// scene: a negative zeta puts the largest slip at the lowest field).
     pub lower: usize,
-    /// Patches at their upper bound.
+    /// Unknowns at their upper bound.
     pub upper: usize,
     /// Neighbour pairs at $|a_i - a_j| = \delta$.
     pub neighbour: usize,
@@ -189,8 +190,14 @@ pub struct ConstraintReport {
     /// weighted active-set route on a weighted objective) did not answer a problem the
     /// dense route then answered (`None` when it was not tried or answered).
     pub splitting_fallback: Option<String>,
+    /// The least-norm representative among the designs of equal deformation (the gauge,
+    /// [`crate::solvers::gauge`]): how the rows were shifted.
+    pub gauge: Option<crate::solvers::gauge::GaugeReport>,
     /// Wall time of the constrained solve (ms).
     pub solve_ms: f64,
+    /// Which limit holds each patch (index $qD_x + p$): `electrodes.csv`, not the report.
+    #[serde(skip)]
+    pub patch_status: Vec<crate::problem::constraints::PatchStatus>,
 }
 
 impl ConstraintReport {
@@ -405,6 +412,13 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
     if unbounded && limits.box_only() && nothing_reduced {
         let x = op.minimiser()?;
         return spectral_finish(op, limits, &red, x, clock);
+    }
+    if op.spectral().is_some() && limits.box_only() && nothing_reduced && !limits.homogeneous {
+        // bounds the minimum-norm design fits within once its rows are shifted: that is
+        // the optimum, exactly (the closed form costs one pass over the spectral sums)
+        if let Some(x) = crate::solvers::gauge::shift_into_box(op.minimiser()?, limits) {
+            return spectral_finish(op, limits, &red, x, clock);
+        }
     }
     let nu = red.len();
     let mut fallback = None;
@@ -1281,6 +1295,7 @@ fn finish(
             "the constrained design produced non-finite amplitudes".into(),
         ));
     }
+    let gauge = crate::solvers::gauge::least_norm(&mut x, e, limits, red);
     let span = if limits.bounded() {
         (hi - lo).abs()
     } else {
@@ -1293,13 +1308,44 @@ fn finish(
         ..ActiveConstraints::default()
     };
     let mut viol: f64 = 0.0;
+    let mut patch_status = vec![PatchStatus::Free; x.len()];
+    // lower and upper in the user's values v = alpha x (a negative zeta flips them)
+    let flip = limits.alpha < 0.0;
     for g in &red.groups {
         let v = x[g[0]];
         let scale = span.max(v.abs()).max(lo.abs()).max(hi.abs());
-        if lo.is_finite() && near(v, lo, scale) {
-            active.lower += 1;
+        let at = if lo.is_finite() && near(v, lo, scale) {
+            if flip {
+                active.upper += 1;
+                PatchStatus::Upper
+            } else {
+                active.lower += 1;
+                PatchStatus::Lower
+            }
         } else if hi.is_finite() && near(v, hi, scale) {
-            active.upper += 1;
+            if flip {
+                active.lower += 1;
+                PatchStatus::Lower
+            } else {
+                active.upper += 1;
+                PatchStatus::Upper
+            }
+        } else if g.len() > 1 {
+            PatchStatus::Tied
+        } else {
+            PatchStatus::Free
+        };
+        for &i in g {
+            patch_status[i] = at;
+        }
+    }
+    for (i, k) in red.unknown.iter().enumerate() {
+        if k.is_none() {
+            patch_status[i] = if limits.dead.binary_search(&i).is_ok() {
+                PatchStatus::Dead
+            } else {
+                PatchStatus::Stuck
+            };
         }
     }
     if let Some(d) = limits.neighbour {
@@ -1311,6 +1357,11 @@ fn finish(
             let same = red.unknown[i].is_some() && red.unknown[i] == red.unknown[j];
             if !both_fixed && !same && near(diff, d, d) {
                 active.neighbour += 1;
+                for k in [i, j] {
+                    if matches!(patch_status[k], PatchStatus::Free | PatchStatus::Tied) {
+                        patch_status[k] = PatchStatus::Neighbour;
+                    }
+                }
             }
         }
     }
@@ -1325,6 +1376,13 @@ fn finish(
         let used: f64 = x.iter().map(|v| v * v).sum();
         viol = viol.max((used - p) / p.max(f64::MIN_POSITIVE));
         active.budget_l2 = near(used, p, p);
+    }
+    if active.budget_l1 || active.budget_l2 {
+        for st in &mut patch_status {
+            if *st == PatchStatus::Free {
+                *st = PatchStatus::Budget;
+            }
+        }
     }
     let objective = op.objective(&x);
     Ok(Constrained {
@@ -1341,7 +1399,9 @@ fn finish(
             splitting: None,
             weighted_active_set: None,
             splitting_fallback: None,
+            gauge: Some(gauge),
             solve_ms: clock.ms(),
+            patch_status,
         },
         x,
         e,

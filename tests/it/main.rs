@@ -6,6 +6,7 @@ mod cli;
 mod common;
 mod constraints;
 mod fuzz;
+mod hardware;
 mod invariants;
 mod io;
 mod methods;

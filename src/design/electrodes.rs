@@ -1,0 +1,241 @@
+//! From a design to what a controller loads: one line per electrode (`electrodes.csv`) and,
+//! for field hardware, the node potentials along each x-row chain (`potentials.csv`).
+//!
+//! **Electrodes.** Electrode $(c, r)$, column $c = p + 1$ and row $r = q + 1$ from 1 with
+//! row 1 at $y = 0$, has its centre at $x = (c - \tfrac12)l_x/D_x$, $y = (r - \tfrac12)l_y/D_y$
+//! (metres in a scene, membrane units otherwise), its value in the design's unit and the
+//! limit that holds it ([`PatchStatus`]).
+//!
+//! **Potentials.** The electrodes of one x-row are a chain of $D_x + 1$ nodes at
+//! $x_k = k\\,\ell$ ($\ell = l/D_x$ the pitch, $k = 0..D_x$); the field of patch $k$ (from 1)
+//! is the drop across it, $E_k = (V_{k-1} - V_k)/\ell$, so
+//! $$V_k = V_0 - S_k,\qquad S_k = \ell\sum_{p=1}^{k}E_p .$$
+//! The ground offset $V_0$ of each row is free; the one that makes the largest $|V|$ least is
+//! $V_0 = (\max_k S_k + \min_k S_k)/2$, and then $\max_k|V_k| = (\max S - \min S)/2$, half
+//! the row's span. The report gives the largest $|V|$ over the rows (`voltage_peak_v`) and
+//! the largest span (`voltage_span_v`): what the supply must deliver against ground, and
+//! across one chain.
+
+use serde::Serialize;
+use std::fmt::Write;
+
+use crate::model::patches::PatchGrid;
+use crate::problem::constraints::PatchStatus;
+
+/// One electrode of the array (a line of `electrodes.csv`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Electrode {
+    /// From 1, row by row from row 1: $(r - 1)D_x + c$.
+    pub id: usize,
+    /// The x index, from 1.
+    pub col: usize,
+    /// The y index, from 1, row 1 at $y = 0$.
+    pub row: usize,
+    /// The centre, x (m in a scene, membrane units otherwise).
+    pub x: f64,
+    /// The centre, y.
+    pub y: f64,
+    /// What the electrode drives, in `unit`.
+    pub value: f64,
+    /// `1` (dimensionless amplitude), `V/m` (field) or `V` (zeta or gate volts).
+    pub unit: &'static str,
+    /// The limit that holds it.
+    pub status: PatchStatus,
+}
+
+/// The electrodes of `grid` on a sheet of `extent` = (length, width), with `values` at
+/// index $qD_x + p$ and their `status` (free where `status` is empty: nothing constrained).
+pub fn electrodes(
+    grid: &PatchGrid,
+    extent: (f64, f64),
+    values: &[f64],
+    unit: &'static str,
+    status: &[PatchStatus],
+) -> Vec<Electrode> {
+    let (dx, dy) = (extent.0 / grid.nx as f64, extent.1 / grid.ny as f64);
+    (0..grid.ny)
+        .flat_map(|q| (0..grid.nx).map(move |p| (p, q)))
+        .map(|(p, q)| {
+            let i = q * grid.nx + p;
+            Electrode {
+                id: i + 1,
+                col: p + 1,
+                row: q + 1,
+                x: (p as f64 + 0.5) * dx,
+                y: (q as f64 + 0.5) * dy,
+                value: values[i],
+                unit,
+                status: status.get(i).copied().unwrap_or_default(),
+            }
+        })
+        .collect()
+}
+
+/// `electrodes.csv`: the header `id,col,row,x,y,value,unit,status` and one line per
+/// electrode, row 1 (y = 0) first; numbers in their shortest form that reads back exactly.
+pub fn electrodes_csv(list: &[Electrode]) -> String {
+    let mut out = String::with_capacity(64 * list.len() + 40);
+    out.push_str("id,col,row,x,y,value,unit,status\n");
+    let mut buf = ryu::Buffer::new();
+    for e in list {
+        let _ = write!(out, "{},{},{},", e.id, e.col, e.row);
+        for v in [e.x, e.y, e.value] {
+            out.push_str(number(&mut buf, v));
+            out.push(',');
+        }
+        out.push_str(e.unit);
+        out.push(',');
+        out.push_str(e.status.name());
+        out.push('\n');
+    }
+    out
+}
+
+fn number(buf: &mut ryu::Buffer, v: f64) -> &str {
+    if v.is_finite() {
+        buf.format_finite(v)
+    } else {
+        "NaN"
+    }
+}
+
+/// The node potentials of every x-row chain of a field design (module docs).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Potentials {
+    /// The patch grid.
+    pub grid: PatchGrid,
+    /// m: the chain's pitch $\ell$ (the node spacing along x).
+    pub pitch: f64,
+    /// V: node $k$ of row $q$ (from 0, y = 0 first) at index $q(D_x + 1) + k$.
+    pub volts: Vec<f64>,
+    /// V: the largest $|V|$ over every node.
+    pub peak: f64,
+    /// V: the largest $\max - \min$ within one row.
+    pub span: f64,
+}
+
+impl Potentials {
+    /// The chains of `field` (V/m at index $qD_x + p$) with node spacing `pitch` (m), each
+    /// row's ground offset chosen to make its largest $|V|$ least.
+    pub fn new(grid: &PatchGrid, pitch: f64, field: &[f64]) -> Potentials {
+        let nodes = grid.nx + 1;
+        let mut volts = vec![0.0; grid.ny * nodes];
+        let (mut peak, mut span) = (0.0_f64, 0.0_f64);
+        for (row, chain) in field.chunks(grid.nx).zip(volts.chunks_mut(nodes)) {
+            // S_k, the running drop from node 0
+            let mut s = 0.0;
+            chain[0] = 0.0;
+            for (k, e) in row.iter().enumerate() {
+                s += e * pitch;
+                chain[k + 1] = s;
+            }
+            let (min, max) = chain
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                    (a.min(v), b.max(v))
+                });
+            let v0 = 0.5 * (max + min);
+            for v in chain.iter_mut() {
+                *v = v0 - *v;
+            }
+            span = span.max(max - min);
+            peak = peak.max(chain.iter().fold(0.0_f64, |a, v| a.max(v.abs())));
+        }
+        Potentials {
+            grid: *grid,
+            pitch,
+            volts,
+            peak,
+            span,
+        }
+    }
+
+    /// V/m: the field of each patch from the potentials, $(V_{k-1} - V_k)/\ell$.
+    pub fn field(&self) -> Vec<f64> {
+        let nodes = self.grid.nx + 1;
+        self.volts
+            .chunks(nodes)
+            .flat_map(|c| c.windows(2).map(|w| (w[0] - w[1]) / self.pitch))
+            .collect()
+    }
+
+    /// `potentials.csv`: the header `row,node,x,volts` and the $D_x + 1$ nodes of each row,
+    /// row 1 (y = 0) first, node 0 at x = 0, x in metres.
+    pub fn csv(&self) -> String {
+        let nodes = self.grid.nx + 1;
+        let mut out = String::with_capacity(40 * self.volts.len() + 24);
+        out.push_str("row,node,x,volts\n");
+        let mut buf = ryu::Buffer::new();
+        for (q, chain) in self.volts.chunks(nodes).enumerate() {
+            for (k, v) in chain.iter().enumerate() {
+                let _ = write!(out, "{},{k},", q + 1);
+                out.push_str(number(&mut buf, k as f64 * self.pitch));
+                out.push(',');
+                out.push_str(number(&mut buf, *v));
+                out.push('\n');
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_chain_reproduces_its_field_and_centres_its_row() {
+        let grid = PatchGrid { nx: 5, ny: 3 };
+        let mut s = 7u64;
+        let field: Vec<f64> = (0..grid.len())
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (s >> 11) as f64 / (1u64 << 53) as f64 * 2e4 - 1e4
+            })
+            .collect();
+        let pitch = 1e-3;
+        let p = Potentials::new(&grid, pitch, &field);
+        let back = p.field();
+        let top = field.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+        for (a, b) in back.iter().zip(&field) {
+            assert!((a - b).abs() <= 1e-12 * top, "{a} against {b}");
+        }
+        for chain in p.volts.chunks(grid.nx + 1) {
+            // the least peak: the largest and smallest node equally far from ground
+            let max = chain.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let min = chain.iter().copied().fold(f64::INFINITY, f64::min);
+            assert!((max + min).abs() <= 1e-12 * (max - min));
+        }
+        let spans = p
+            .volts
+            .chunks(grid.nx + 1)
+            .map(|c| {
+                c.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+                    - c.iter().copied().fold(f64::INFINITY, f64::min)
+            })
+            .fold(0.0, f64::max);
+        assert!((p.span - spans).abs() <= 1e-12 * spans);
+        // every row centred: the peak is half the widest row's span
+        assert!((p.peak - 0.5 * p.span).abs() <= 1e-12 * p.span);
+    }
+
+    #[test]
+    fn electrodes_run_from_row_one_at_y_zero() {
+        let grid = PatchGrid { nx: 3, ny: 2 };
+        let values: Vec<f64> = (0..6).map(f64::from).collect();
+        let status = [PatchStatus::Lower; 6];
+        let list = electrodes(&grid, (3.0, 2.0), &values, "V/m", &status);
+        assert_eq!(list[0].row, 1);
+        assert_eq!(list[0].col, 1);
+        assert!((list[0].y - 0.5).abs() < 1e-15 && (list[4].x - 1.5).abs() < 1e-15);
+        assert_eq!(list[4].id, 5);
+        assert_eq!((list[4].col, list[4].row), (2, 2));
+        let csv = electrodes_csv(&list);
+        let mut lines = csv.lines();
+        assert_eq!(lines.next(), Some("id,col,row,x,y,value,unit,status"));
+        assert_eq!(lines.next(), Some("1,1,1,0.5,0.5,0.0,V/m,lower"));
+        assert_eq!(csv.lines().count(), 7);
+    }
+}

@@ -1,0 +1,293 @@
+//! From a design to the hardware: the gauge's least-norm representative on every route,
+//! `electrodes.csv`, and the node potentials of field hardware (`potentials.csv`).
+
+use std::path::Path;
+
+use eoshape::{
+    design, design_scene, design_scene_with, BoundedSettings, DesignSettings, PatchGrid, Scene,
+    SceneDesign,
+};
+
+use crate::cli::{eoshape, scratch};
+use crate::common::{repo_path, step_channel};
+
+/// The shipped scene with `replace` applied to its text (the image path made absolute).
+fn shipped_scene(replace: &[(&str, &str)]) -> Scene {
+    let path = repo_path("targets/step-channel.toml");
+    let mut text = std::fs::read_to_string(&path).expect("shipped scene");
+    for (a, b) in replace {
+        assert!(text.contains(a), "the shipped scene has no {a:?}");
+        text = text.replace(a, b);
+    }
+    Scene::from_toml(&text, &path).expect("scene")
+}
+
+/// The thin-film device of the hardware issue: a 4 um film, fields up to 1e7 V/m.
+fn thin_film(resolution: usize) -> Scene {
+    shipped_scene(&[
+        ("gap = 100e-6", "gap = 4e-6"),
+        ("field_max = 1.0e4", "field_max = 1e7"),
+        ("resolution = 28", &format!("resolution = {resolution}")),
+    ])
+}
+
+fn rows(d: &SceneDesign) -> Vec<&[f64]> {
+    d.per_patch.chunks(d.grid.nx).collect()
+}
+
+#[test]
+fn bounds_that_do_not_bind_return_the_unbounded_minimum_norm_design() {
+    let scene = thin_film(28);
+    let target = step_channel();
+    let d = design_scene(&scene, &target).expect("design");
+    let r = &d.report;
+    assert_eq!(r.bounds_active, 0);
+    let sc = scene.scaling();
+    let unb = design(
+        &target,
+        &DesignSettings::default()
+            .grid(PatchGrid::square(28))
+            .lambda(sc.lambda)
+            .membrane(sc.membrane),
+    )
+    .expect("unbounded design");
+    // a = -K zeta E / h: the unbounded fields
+    let (k, h, zeta) = (sc.deformation_factor, scene.target.height, -0.07);
+    let top = d.per_patch.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+    for (e, a) in d.per_patch.iter().zip(&unb.amplitudes) {
+        let want = -h * a / (k * zeta);
+        assert!(
+            (e - want).abs() <= 1e-9 * top,
+            "{e} V/m against the unbounded {want}"
+        );
+    }
+    // no row carries an offset: every x-row sums to zero
+    for row in rows(&d) {
+        let s: f64 = row.iter().sum();
+        assert!(s.abs() <= 1e-10 * top * row.len() as f64, "row sum {s}");
+    }
+    // the issue's figure: the returned bottom row carried 2.77e5 V/m, 7.9 times the rest
+    assert!(top < 3e4, "largest field {top} V/m");
+    assert!(
+        r.solver.optimality_gap == 0.0,
+        "{}",
+        r.solver.optimality_gap
+    );
+    assert!(r.warnings.iter().all(|w| !w.contains("certified")));
+}
+
+/// A bound-binding design on each route: every x-row is the least-norm member of its
+/// gauge family, so a row whose sum is not zero leans on the bound that stops it.
+#[test]
+fn binding_bounds_give_least_norm_rows_on_every_route() {
+    let scene = shipped_scene(&[
+        ("resolution = 28", "resolution = 12"),
+        ("field_max = 1.0e4", "field_max = 4.0e4"),
+    ]);
+    let target = step_channel();
+    let routes = [
+        ("active set", BoundedSettings::default()),
+        (
+            "full qp",
+            BoundedSettings::from_choices(true, None, None).unwrap(),
+        ),
+        (
+            "splitting",
+            BoundedSettings::from_choices(false, Some("splitting"), None).unwrap(),
+        ),
+    ];
+    let mut errors = Vec::new();
+    for (name, settings) in routes {
+        let d = design_scene_with(&scene, &target, &settings).expect(name);
+        let r = &d.report;
+        assert!(
+            r.bounds_active > 0 && r.bounds_active < r.patches,
+            "{name}: {} of {} at a bound",
+            r.bounds_active,
+            r.patches
+        );
+        let fmax = 4.0e4;
+        let near = |a: f64, b: f64| (a - b).abs() <= 1e-6 * fmax;
+        let mut leaning = 0;
+        for row in rows(&d) {
+            let s: f64 = row.iter().sum();
+            let max = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let min = row.iter().copied().fold(f64::INFINITY, f64::min);
+            if s > 1e-6 * fmax {
+                assert!(near(min, -fmax), "{name}: row sum {s} with min {min}");
+                leaning += 1;
+            } else if s < -1e-6 * fmax {
+                assert!(near(max, fmax), "{name}: row sum {s} with max {max}");
+                leaning += 1;
+            }
+        }
+        let g = r.solver.gauge.as_ref().expect("gauge report");
+        assert!(g.norm_after <= g.norm_before * (1.0 + 1e-12), "{name}");
+        errors.push((name, r.rel_l2_error, leaning));
+    }
+    let (_, e0, _) = errors[0];
+    for (name, e, _) in &errors {
+        assert!(
+            (e - e0).abs() <= 1e-6 * e0,
+            "{name}: error {e} against {e0}"
+        );
+    }
+}
+
+#[test]
+fn the_potentials_reproduce_the_field_with_the_least_peak() {
+    for scene in [
+        thin_film(16),
+        shipped_scene(&[("resolution = 28", "resolution = 16")]),
+    ] {
+        let d = design_scene(&scene, &step_channel()).expect("design");
+        let p = d
+            .potentials
+            .as_ref()
+            .expect("field hardware has potentials");
+        let top = d.per_patch.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+        for (a, b) in p.field().iter().zip(&d.per_patch) {
+            assert!((a - b).abs() <= 1e-12 * top, "{a} against {b}");
+        }
+        let pitch = scene.sheet.length / 16.0;
+        assert!((p.pitch - pitch).abs() <= 1e-15 * pitch);
+        // the zero-mean chain of each row: V_k = -pitch sum E, less its mean
+        let mut zero_mean_peak = 0.0_f64;
+        for row in rows(&d) {
+            let mut v = vec![0.0];
+            for e in row {
+                v.push(v[v.len() - 1] - e * pitch);
+            }
+            let mean = v.iter().sum::<f64>() / v.len() as f64;
+            zero_mean_peak = v
+                .iter()
+                .fold(zero_mean_peak, |a, x| a.max((x - mean).abs()));
+        }
+        let r = &d.report;
+        let peak = r.voltage_peak_v.expect("peak");
+        assert!(peak <= zero_mean_peak * (1.0 + 1e-12));
+        assert!((peak - p.peak).abs() <= 1e-12 * peak);
+        assert!(r.voltage_span_v.expect("span") >= peak * (2.0 - 1e-12));
+    }
+}
+
+fn read_csv(path: &Path) -> (String, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(path).expect("csv");
+    let mut lines = text.lines();
+    let header = lines.next().unwrap_or_default().to_string();
+    let rows = lines
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    (header, rows)
+}
+
+#[test]
+fn a_scene_folder_holds_electrodes_and_potentials_that_match_its_field() {
+    let dir = scratch("electrodes");
+    let scene = dir.join("scene.toml");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(repo_path("targets/step-channel.toml"))
+        .unwrap()
+        .replace("resolution = 28", "resolution = 10")
+        .replace(
+            "image = \"step-channel.png\"",
+            &format!(
+                "image = \"{}\"",
+                repo_path("targets/step-channel.png").display()
+            ),
+        );
+    std::fs::write(&scene, text).unwrap();
+    let out = dir.join("out");
+    let o = eoshape(&[
+        "design",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    // field.csv: the image layout, first line the top row (y = l_y)
+    let field: Vec<Vec<f64>> = std::fs::read_to_string(out.join("field.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    let (header, electrodes) = read_csv(&out.join("electrodes.csv"));
+    assert_eq!(header, "id,col,row,x,y,value,unit,status");
+    assert_eq!(electrodes.len(), 100);
+    let mut at_bound = 0;
+    for e in &electrodes {
+        let (col, row): (usize, usize) = (e[1].parse().unwrap(), e[2].parse().unwrap());
+        let value: f64 = e[5].parse().unwrap();
+        // row 1 at y = 0: the last line of field.csv
+        assert_eq!(value.to_bits(), field[10 - row][col - 1].to_bits());
+        let (x, y): (f64, f64) = (e[3].parse().unwrap(), e[4].parse().unwrap());
+        assert!((x - (col as f64 - 0.5) * 0.004).abs() < 1e-15);
+        assert!((y - (row as f64 - 0.5) * 0.004).abs() < 1e-15);
+        assert_eq!(e[6], "V/m");
+        match e[7].as_str() {
+            "lower" => {
+                assert!((value + 1e4).abs() < 1e-6);
+                at_bound += 1;
+            }
+            "upper" => {
+                assert!((value - 1e4).abs() < 1e-6);
+                at_bound += 1;
+            }
+            "free" => assert!(value.abs() < 1e4),
+            other => panic!("status {other} in a bounds-only design"),
+        }
+    }
+    assert_eq!(at_bound, report["bounds_active"].as_u64().unwrap());
+    let (header, nodes) = read_csv(&out.join("potentials.csv"));
+    assert_eq!(header, "row,node,x,volts");
+    assert_eq!(nodes.len(), 10 * 11);
+    let volts = |r: usize, k: usize| -> f64 { nodes[(r - 1) * 11 + k][3].parse().unwrap() };
+    let mut peak = 0.0_f64;
+    for row in 1..=10 {
+        for k in 1..=10 {
+            let e = (volts(row, k - 1) - volts(row, k)) / 0.004;
+            let want = field[10 - row][k - 1];
+            assert!((e - want).abs() <= 1e-12 * 1e4, "{e} against {want}");
+        }
+        for k in 0..=10 {
+            peak = peak.max(volts(row, k).abs());
+        }
+    }
+    let reported = report["voltage_peak_v"].as_f64().unwrap();
+    assert!((peak - reported).abs() <= 1e-12 * reported);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_plain_design_folder_lists_its_electrodes_with_their_limits() {
+    let dir = scratch("plain-electrodes");
+    let out = dir.join("out");
+    let o = eoshape(&[
+        "design",
+        "bump",
+        "--resolution",
+        "6",
+        "--amplitude-max",
+        "3",
+        "--stuck",
+        "0,0,1.5",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (header, electrodes) = read_csv(&out.join("electrodes.csv"));
+    assert_eq!(header, "id,col,row,x,y,value,unit,status");
+    assert_eq!(electrodes.len(), 36);
+    // --stuck 0,0 is the top-left patch: column 1, row 6 (y from 0 at row 1)
+    let stuck: Vec<_> = electrodes.iter().filter(|e| e[7] == "stuck").collect();
+    assert_eq!(stuck.len(), 1);
+    assert_eq!((stuck[0][1].as_str(), stuck[0][2].as_str()), ("1", "6"));
+    assert_eq!(stuck[0][5], "1.5");
+    assert!(electrodes.iter().all(|e| e[6] == "1"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
