@@ -77,6 +77,7 @@ pub use design::electrodes::{electrodes, electrodes_csv, Electrode, Potentials};
 pub use design::scene::{
     Actuation, Fluid, Hardware, ResolutionSpec, Scaling, Scene, SceneTarget, Sheet,
 };
+pub use design::sensitivity::{Change, Parameter, ParameterSensitivity, Sensitivity};
 pub use design::sequence::{
     design_sequence, travelling_targets, FrameReport, SequenceDesign, SequenceReport,
     SequenceSettings, SequenceTimings,
@@ -95,7 +96,7 @@ pub use model::basis::{Membrane, ModalBasis};
 pub use model::drive::{Drive, Sine, Steps};
 pub use model::field::{GridField, ModalField};
 pub use model::forward::{
-    forward, forward_driven, Forward, ForwardReport, ForwardSettings, PatchSet,
+    forward, forward_driven, Forward, ForwardReport, ForwardSettings, PatchSet, Units,
 };
 pub use model::patches::{patch_response, Patch, PatchGrid};
 pub use model::timeline::{

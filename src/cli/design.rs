@@ -12,9 +12,10 @@ pub(crate) struct DesignArgs {
     /// the hardware's bounds.
     #[arg(long)]
     pub(crate) scene: Option<PathBuf>,
-    /// D: patches per side (D x D grid); 28 unless a scene says otherwise.
+    /// D (a D x D grid) or DXxDY (e.g. 32x16: along x, then y); 28 unless a scene says
+    /// otherwise.
     #[arg(long)]
-    resolution: Option<usize>,
+    resolution: Option<PatchGrid>,
     /// Modes per direction, or `auto` to converge the Gram matrix and right side.
     #[arg(long, default_value = "auto")]
     modes: String,
@@ -83,8 +84,12 @@ pub(crate) fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
         );
     }
     let mut scene = Scene::from_path(scene_path)?;
-    if let Some(d) = resolution {
-        scene.actuation.resolution = ResolutionSpec::Square(d);
+    if let Some(g) = resolution {
+        scene.actuation.resolution = if g.nx == g.ny {
+            ResolutionSpec::Square(g.nx)
+        } else {
+            ResolutionSpec::Grid([g.nx, g.ny])
+        };
     }
     if let Some(t) = target {
         scene.target.image = if t == "bump" {
@@ -180,13 +185,13 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
     let target =
         target.ok_or_else(|| anyhow::anyhow!("give a TARGET (an image or `bump`) or a --scene"))?;
     let out = out.ok_or_else(|| anyhow::anyhow!("--out DIR is required"))?;
-    let resolution = resolution.unwrap_or(28);
+    let resolution = resolution.unwrap_or(PatchGrid::square(28));
     let mut modes: Modes = modes.parse()?;
     if let Modes::Auto { tolerance: t } = &mut modes {
         *t = tolerance;
     }
     let settings = DesignSettings::default()
-        .grid(PatchGrid::square(resolution))
+        .grid(resolution)
         .modes(modes)
         .lambda(lambda)
         .time(time)
@@ -367,7 +372,7 @@ fn sequence(a: DesignArgs) -> Result<ExitCode> {
         *t = a.tolerance;
     }
     let settings = eoshape::SequenceSettings::default()
-        .grid(PatchGrid::square(a.resolution.unwrap_or(28)))
+        .grid(a.resolution.unwrap_or(PatchGrid::square(28)))
         .modes(modes)
         .lambda(a.lambda)
         .frame_times(frame_times)

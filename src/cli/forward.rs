@@ -20,9 +20,10 @@ pub(crate) struct ForwardArgs {
     /// (its first line the top row).
     #[arg(long)]
     amplitudes: Option<PathBuf>,
-    /// D of the --drive or --amplitudes grid (taken from the file's shape when absent).
+    /// D or DXxDY of the --drive or --amplitudes grid (taken from the file's shape when
+    /// absent).
     #[arg(long)]
-    resolution: Option<usize>,
+    resolution: Option<PatchGrid>,
     /// Bending ratio (0 unless a --design says otherwise).
     #[arg(long, allow_negative_numbers = true)]
     lambda: Option<f64>,
@@ -73,16 +74,23 @@ pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
         }
         (Some(dir), None) => Some(eoshape::SavedDesign::from_folder(dir)?),
         (None, Some(file)) => {
-            let g = resolution.map(PatchGrid::square);
+            let g = resolution;
             let (grid, amplitudes) = eoshape::read_amplitudes(&file.to_string_lossy(), g)?;
             Some(eoshape::SavedDesign {
                 grid,
                 amplitudes,
                 settings: ForwardSettings::default(),
+                pressure_pa: None,
             })
         }
         (None, None) => None,
     };
+    let pressure_pa = saved.as_ref().and_then(|s| s.pressure_pa);
+    if pressure_pa.is_some() && times.is_some() {
+        anyhow::bail!(
+            "a scene's folder replays in SI at its own time: drop --times (or replay it with --time)"
+        );
+    }
     // a saved design's settings, each overridden by a flag given
     let base = saved
         .as_ref()
@@ -107,7 +115,7 @@ pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
         (None, Some(d), None) => {
             let text = std::fs::read_to_string(&d)
                 .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", d.display()))?;
-            let g = resolution.map(PatchGrid::square);
+            let g = resolution;
             (None, Some(eoshape::DriveGrid::from_csv(&text, &d, g)?))
         }
         (None, None, Some(saved)) => {
@@ -161,6 +169,9 @@ pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let mut run = eoshape::forward_driven(act, &settings)?;
+    if let Some(pa) = pressure_pa {
+        run = run.in_si(pa);
+    }
     run.report.provenance = provenance(&inputs)?;
     eoshape::write_forward(&out, &run)?;
     emit_json(&run.report)?;

@@ -106,6 +106,10 @@ pub struct SceneReport {
     pub evaluation_modes: usize,
     /// The scene's scales ($\lambda$, $t^\*$, the deformation factor).
     pub scaling: Scaling,
+    /// The dimensionless membrane $\pi\times\pi w/l$ (read back by `forward --design`).
+    pub membrane: crate::model::basis::Membrane,
+    /// Render grid points per side.
+    pub render_points: usize,
     /// Dimensionless time $t/t^\*$, null at steady state.
     pub time: Option<f64>,
     /// s.
@@ -139,6 +143,9 @@ pub struct SceneReport {
     pub voltage_peak_v: Option<f64>,
     /// V: the largest max − min of the node potentials within one x-row chain.
     pub voltage_span_v: Option<f64>,
+    /// How the peak and the shape move for ±10 % in what the user knows only roughly
+    /// ([`crate::design::sensitivity`]).
+    pub sensitivity: crate::design::sensitivity::Sensitivity,
     /// The constrained solve: route, status, iterations, what binds, the certificate.
     pub solver: ConstraintReport,
     /// With a weight (`[target] weight`): the weighted error of the bounded design and of
@@ -387,6 +394,7 @@ pub fn design_scene_with(
     let unbounded_rel_l2_error = (choice.error_sq / norm_sq).sqrt();
     let problem = choice.problem;
     let m = problem.basis.modes_x;
+    let problem_basis = problem.basis;
 
     let act = &scene.actuation;
     let k = scaling.deformation_factor;
@@ -503,7 +511,8 @@ pub fn design_scene_with(
     warnings.extend(sol.report.fallback_warning());
     if let Some(a) = &sol.report.active_set {
         let certified = qp_settings.gap_rel * a.objective;
-        if !a.full_qp && a.optimality_gap > certified {
+        let worth = crate::solvers::constrained::GAP_WORTH_A_LINE * a.objective;
+        if !a.full_qp && a.optimality_gap > certified.max(worth) {
             warnings.push(format!(
                 "the bounded design is certified optimal only to {:.1e} in the squared relative error (asked {certified:.1e})",
                 a.optimality_gap
@@ -577,6 +586,19 @@ pub fn design_scene_with(
     )?;
     let validity = validity(&scaling, &deformation, &rendered, n_render);
     warnings.extend(validity.warnings.iter().cloned());
+    let thin = scene.sheet.thickness / scene.sheet.length.min(scene.sheet.width);
+    if thin > 0.1 {
+        warnings.push(format!(
+            "the sheet is {thin:.2} of its length thick, not thin: plate theory (2.2) does not hold"
+        ));
+    }
+    warnings.extend(target.stretch_warning(&membrane));
+    let rel_l2_error = (error_sq / norm_sq).sqrt();
+    if rel_l2_error >= 0.9 {
+        warnings.push(format!(
+            "rel_l2_error = {rel_l2_error:.3}: the target is essentially out of reach of this device within its bounds (the sheet barely follows it)"
+        ));
+    }
     let ts = crate::model::timeline::TimeScales::of_grid(&scaling.membrane, scaling.lambda, &grid);
     let time_scales_s = SceneTimeScales {
         slowest_s: ts.slowest * scaling.t_star,
@@ -584,6 +606,14 @@ pub fn design_scene_with(
         amplitude_ratio: ts.amplitude_ratio,
         slowest_corner_rad_s: 1.0 / (ts.slowest * scaling.t_star),
     };
+    let sensitivity = crate::design::sensitivity::sensitivity(
+        scene,
+        &scaling,
+        &problem_basis,
+        &deformation.coeffs,
+        (rendered.max(), rendered.min()),
+        n_render,
+    );
     let extent = (scene.sheet.length, scene.sheet.width);
     let potentials = match act.hardware {
         Hardware::Field { .. } => Some(crate::design::electrodes::Potentials::new(
@@ -597,11 +627,14 @@ pub fn design_scene_with(
         provenance: crate::provenance::Provenance::default(),
         voltage_peak_v: potentials.as_ref().map(|p| p.peak),
         voltage_span_v: potentials.as_ref().map(|p| p.span),
+        sensitivity,
         time_scales_s,
         resolution: Resolution(grid),
         hardware: act.hardware,
         modes: m,
         evaluation_modes: m,
+        membrane,
+        render_points: n_render,
         scaling,
         time,
         time_s: scene.target.time,

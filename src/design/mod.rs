@@ -14,6 +14,7 @@
 pub(crate) mod bounded;
 pub(crate) mod electrodes;
 pub(crate) mod scene;
+pub(crate) mod sensitivity;
 pub(crate) mod sequence;
 
 use crate::stopwatch::Stopwatch;
@@ -850,7 +851,9 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
         }
         if let Some(r) = report.as_ref() {
             let asked = settings.qp.gap_rel * r.objective;
-            if r.optimality_gap > asked {
+            if r.optimality_gap
+                > asked.max(crate::solvers::constrained::GAP_WORTH_A_LINE * r.objective)
+            {
                 early_warnings.push(format!(
                     "the constrained design is certified optimal only to {:.1e} in the squared relative error (asked {asked:.1e})",
                     r.optimality_gap
@@ -938,6 +941,53 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     })
 }
 
+/// The slip of the broadest actuation, $f_{Fx} = a\cos(k_xx)\sin(k_yy)$ with $(k_x, k_y)$ the
+/// (1, 1) mode, that raises the sheet to the target's peak: $a = \max|t|\,F(1,1)/k_x$ at
+/// steady state (eq. 4.3 in the dimensionless form), divided by the mode's switch-on
+/// fraction $1 - e^{-F t}$ in time. The natural scale of a design's amplitudes.
+pub(crate) fn natural_amplitude(
+    peak: f64,
+    membrane: &Membrane,
+    lambda: f64,
+    time: Option<f64>,
+) -> f64 {
+    let kx = std::f64::consts::PI / membrane.length;
+    let ky = std::f64::consts::PI / membrane.width;
+    let k2 = kx * kx + ky * ky;
+    let rate = k2 * k2 * (lambda * k2 + 1.0);
+    let on = time.map_or(1.0, |t| -(-rate * t).exp_m1());
+    peak * rate / kx / on.max(f64::MIN_POSITIVE)
+}
+
+/// The warnings a careful user wants whatever the route: a target out of reach, and an
+/// unconstrained design whose amplitudes dwarf the target's natural scale.
+fn plausibility(target: &Target, settings: &DesignSettings, report: &DesignReport) -> Vec<String> {
+    let mut w = Vec::new();
+    if report.rel_l2_error >= 0.9 {
+        w.push(format!(
+            "rel_l2_error = {:.3}: the target is essentially out of reach of this design (the sheet barely follows it)",
+            report.rel_l2_error
+        ));
+    }
+    let natural = natural_amplitude(
+        target.peak_abs(),
+        &settings.membrane,
+        settings.lambda,
+        settings.time,
+    );
+    let largest = report.amplitude_min.abs().max(report.amplitude_max.abs());
+    if settings.constraints.is_empty() && natural > 0.0 && largest >= 1e3 * natural {
+        w.push(format!(
+            "the design asks amplitudes in [{:.3e}, {:.3e}], {:.1e} times the {natural:.3} that the broadest mode needs for the target's peak: a large, nearly cancelling pattern; --amplitude-max bounds it (the report's error then says what the bound costs)",
+            report.amplitude_min,
+            report.amplitude_max,
+            largest / natural
+        ));
+    }
+    w.extend(target.stretch_warning(&settings.membrane));
+    w
+}
+
 /// The certificate a plain (dimensionless) constrained design asks by default
 /// ([`DesignSettings::qp`]): its optimality gap at most this fraction of its squared
 /// relative error (a warning says when it is not).
@@ -1013,7 +1063,7 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
         ],
     )?;
     core.timings.total = start.ms();
-    let report = DesignReport {
+    let mut report = DesignReport {
         provenance: crate::provenance::Provenance::default(),
         resolution: Resolution(grid),
         modes: core.setup_modes,
@@ -1049,6 +1099,10 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
         timings_ms: core.timings,
         estimate,
     };
+    if !report.failed {
+        let more = plausibility(target, settings, &report);
+        report.warnings.extend(more);
+    }
     Ok(Design {
         grid,
         amplitudes: amp,

@@ -24,6 +24,10 @@ pub struct SavedDesign {
     pub amplitudes: Vec<f64>,
     /// λ, t, membrane, modes and grid of the design (defaults when read from a bare file).
     pub settings: ForwardSettings,
+    /// A scene's folder: the amplitudes carry its deformation factor ($a_i = -K\zeta_iE_i$,
+    /// the deformation in metres) and this is $T/l^{\*2}$, the pascals of a unit of
+    /// pressure ([`crate::model::forward::Forward::in_si`]); `None` for a dimensionless design.
+    pub pressure_pa: Option<f64>,
 }
 
 impl SavedDesign {
@@ -55,10 +59,11 @@ impl SavedDesign {
         let get = |key: &str| {
             v.get(key).ok_or_else(|| {
                 parse_err(format!(
-                    "no '{key}': forward --design reads the folder of a dimensionless design (eoshape design TARGET --out DIR)"
+                    "no '{key}': forward --design reads the folder of a design (eoshape design TARGET|--scene S --out DIR)"
                 ))
             })
         };
+        let scene = v.get("scaling").is_some() && v.get("hardware").is_some();
         let count = |key: &str| -> Result<usize> {
             get(key)?
                 .as_u64()
@@ -77,9 +82,19 @@ impl SavedDesign {
         };
         let membrane: Membrane = serde_json::from_value(get("membrane")?.clone())
             .map_err(|e| parse_err(format!("'membrane': {e}")))?;
-        let lambda = get("lambda")?
-            .as_f64()
-            .ok_or_else(|| parse_err("'lambda' is not a number".into()))?;
+        let number = |value: &serde_json::Value, key: &str| {
+            value
+                .get(key)
+                .and_then(serde_json::Value::as_f64)
+                .ok_or_else(|| parse_err(format!("'{key}' is missing or not a number")))
+        };
+        let lambda = if scene {
+            number(get("scaling")?, "lambda")?
+        } else {
+            get("lambda")?
+                .as_f64()
+                .ok_or_else(|| parse_err("'lambda' is not a number".into()))?
+        };
         let time = match get("time")? {
             serde_json::Value::Null => None,
             t => Some(
@@ -98,18 +113,56 @@ impl SavedDesign {
             grid: count("render_points")?,
             membrane,
         };
-        let amplitudes = read_amplitudes(
-            &SavedDesign::amplitudes_file(dir).to_string_lossy(),
-            Some(grid),
-        )?
-        .1;
+        let (amplitudes, pressure_pa) = if scene {
+            scene_amplitudes(dir, &v, grid, &number, &parse_err)?
+        } else {
+            let a = read_amplitudes(
+                &SavedDesign::amplitudes_file(dir).to_string_lossy(),
+                Some(grid),
+            )?
+            .1;
+            (a, None)
+        };
         settings.validate()?;
         Ok(SavedDesign {
             grid,
             amplitudes,
             settings,
+            pressure_pa,
         })
     }
+}
+
+/// The amplitudes $a_i = -K\zeta_iE_i$ of a scene's folder (its `field.npy` or `zeta.npy`,
+/// with the fixed zeta or the shared field of its report) and $T/l^{\*2}$.
+fn scene_amplitudes(
+    dir: &Path,
+    v: &serde_json::Value,
+    grid: PatchGrid,
+    number: &dyn Fn(&serde_json::Value, &str) -> Result<f64>,
+    parse_err: &dyn Fn(String) -> crate::error::Error,
+) -> Result<(Vec<f64>, Option<f64>)> {
+    let scaling = v
+        .get("scaling")
+        .ok_or_else(|| parse_err("no 'scaling'".into()))?;
+    let hardware = v
+        .get("hardware")
+        .ok_or_else(|| parse_err("no 'hardware'".into()))?;
+    let k = number(scaling, "deformation_factor")?;
+    let (tension, l_star) = (number(scaling, "tension")?, number(scaling, "l_star")?);
+    let (file, factor) = match hardware.get("kind").and_then(serde_json::Value::as_str) {
+        Some("field") => ("field.npy", number(hardware, "zeta")?),
+        Some("zeta") => ("zeta.npy", number(v, "shared_field")?),
+        other => {
+            return Err(parse_err(format!(
+                "'hardware.kind' is {other:?}, not \"field\" or \"zeta\""
+            )))
+        }
+    };
+    let path = dir.join(file);
+    let values = read_amplitudes(&path.to_string_lossy(), Some(grid))?.1;
+    let amplitudes = values.iter().map(|x| -k * factor * x).collect();
+    Ok((amplitudes, Some(tension / (l_star * l_star))))
 }
 
 /// Reads amplitudes from `amplitudes.npy` (shape $(D_y, D_x)$, row 0 at $y = 0$) or

@@ -207,8 +207,40 @@ pub struct ForwardReport {
     pub time: Option<f64>,
     /// Patches.
     pub patches: usize,
+    /// What the deformation and pressure are measured in.
+    pub units: Units,
     /// Wall time of the run (ms).
     pub total_ms: f64,
+}
+
+/// The units of a forward run's fields.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+#[non_exhaustive]
+pub enum Units {
+    /// The paper's scaling (§2.1).
+    #[default]
+    Dimensionless,
+    /// A scene's replay: the deformation in metres, the pressure in pascals.
+    Si,
+}
+
+impl Forward {
+    /// The run of amplitudes that carry a scene's deformation factor (the deformation
+    /// already in metres, [`crate::io::readback::SavedDesign::pressure_pa`]) with its
+    /// pressure scaled by `pressure_pa` $= T/l^{\*2}$ into pascals:
+    /// $\tilde p = (T/l^{\*2})(\lambda\nabla^4 - \nabla^2)\tilde d$ (eq. 2.8).
+    #[must_use]
+    pub fn in_si(mut self, pressure_pa: f64) -> Forward {
+        self.pressure.coeffs *= faer::Scale(pressure_pa);
+        for v in &mut self.pressure_grid.values {
+            *v *= pressure_pa;
+        }
+        self.report.p_max = self.pressure_grid.max();
+        self.report.p_min = self.pressure_grid.min();
+        self.report.units = Units::Si;
+        self
+    }
 }
 
 /// Deformation and pressure of a patch set.
@@ -326,6 +358,7 @@ pub fn forward_driven(act: Actuators<'_>, settings: &ForwardSettings) -> Result<
         lambda: settings.lambda,
         time: settings.time,
         patches,
+        units: Units::Dimensionless,
         total_ms: start.ms(),
     };
     Ok(Forward {

@@ -149,6 +149,41 @@ impl PatchGrid {
     }
 }
 
+/// `D` for a square grid, `DXxDY` otherwise (what [`std::str::FromStr`] reads back).
+impl std::fmt::Display for PatchGrid {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.nx == self.ny {
+            write!(f, "{}", self.nx)
+        } else {
+            write!(f, "{}x{}", self.nx, self.ny)
+        }
+    }
+}
+
+/// `D` (a D x D grid) or `DXxDY` (e.g. `32x16`: 32 patches along x, 16 along y), as the
+/// CLI's `--resolution` takes it; the grid is validated ([`PatchGrid::validate`]).
+impl std::str::FromStr for PatchGrid {
+    type Err = crate::error::Error;
+
+    fn from_str(s: &str) -> Result<PatchGrid> {
+        let bad = || {
+            invalid(format!(
+                "a resolution is D or DXxDY with whole numbers (e.g. 28 or 32x16), got '{s}'"
+            ))
+        };
+        let t = s.trim();
+        let grid = match t.split_once(['x', 'X']) {
+            Some((a, b)) => PatchGrid {
+                nx: a.trim().parse().map_err(|_| bad())?,
+                ny: b.trim().parse().map_err(|_| bad())?,
+            },
+            None => PatchGrid::square(t.parse().map_err(|_| bad())?),
+        };
+        grid.validate()?;
+        Ok(grid)
+    }
+}
+
 /// $X(m, i) = \cos(k_x c_{x,i})\sin(k_x L_{x,i})$ for each patch `i`.
 pub(crate) fn x_factors(basis: &ModalBasis, patches: &[Patch]) -> Mat<f64> {
     Mat::from_fn(basis.modes_x, patches.len(), |i, j| {

@@ -1071,9 +1071,12 @@ mod tests {
         let d = design(&target, &settings).expect("design");
         let r = &d.report;
         assert_eq!(r.rank, 512 * 511);
-        // the only warning a pixel image may get here says how far the error is settled
+        // the only warnings a pixel image may get here say how far the error is settled and
+        // that its amplitudes dwarf the target's natural scale (a sharp image at D = 512)
         assert!(
-            r.warnings.iter().all(|w| w.contains("settled")),
+            r.warnings
+                .iter()
+                .all(|w| w.contains("settled") || w.contains("nearly cancelling")),
             "{:?}",
             r.warnings
         );

@@ -209,6 +209,10 @@ impl ConstraintReport {
     }
 }
 
+/// A certificate's gap (relative to the objective) below which no warning is worth a line,
+/// whatever was asked: the report still gives it.
+pub(crate) const GAP_WORTH_A_LINE: f64 = 1e-8;
+
 /// The answer: unknowns per patch, the shared field fraction, the report.
 pub(crate) struct Constrained {
     pub x: Vec<f64>,

@@ -300,6 +300,35 @@ impl Target {
         }
     }
 
+    /// The largest |value| of the target (the bump's peak is 1).
+    pub fn peak_abs(&self) -> f64 {
+        match self {
+            Target::Image(img) => img.iter().fold(0.0, |a, v| a.max(v.abs())),
+            Target::Bump => 1.0,
+        }
+    }
+
+    /// Width over height of an image target (`None` for the bump, drawn on any membrane).
+    pub fn aspect(&self) -> Option<f64> {
+        match self {
+            Target::Image(img) => Some(img.width() as f64 / img.height() as f64),
+            Target::Bump => None,
+        }
+    }
+
+    /// A warning when an image's aspect differs from the membrane's by more than 1 %: it is
+    /// stretched to cover the sheet.
+    pub fn stretch_warning(&self, membrane: &Membrane) -> Option<String> {
+        let a = self.aspect()?;
+        let m = membrane.length / membrane.width;
+        ((a / m - 1.0).abs() > 0.01).then(|| {
+            format!(
+                "the target's aspect (width / height {a:.4}) differs from the sheet's ({m:.4}) by {:.1} %: it is stretched to cover the sheet",
+                100.0 * (a / m - 1.0).abs()
+            )
+        })
+    }
+
     /// The exact squared $L^2$ norm over the membrane.
     pub fn norm_sq(&self, membrane: &Membrane) -> f64 {
         match self {

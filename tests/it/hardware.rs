@@ -291,3 +291,224 @@ fn a_plain_design_folder_lists_its_electrodes_with_their_limits() {
     assert!(electrodes.iter().all(|e| e[6] == "1"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+fn plain(target: &eoshape::Target, d: usize) -> eoshape::Design {
+    design(
+        target,
+        &DesignSettings::default().grid(PatchGrid::square(d)),
+    )
+    .expect("design")
+}
+
+#[test]
+fn a_design_says_when_it_is_implausible_and_only_then() {
+    // the shipped step channel at D = 28 asks amplitudes of 6.5e4 for a target of height 1
+    let d = plain(&step_channel(), 28);
+    let big = |d: &eoshape::Design| {
+        d.report
+            .warnings
+            .iter()
+            .any(|w| w.contains("nearly cancelling"))
+    };
+    assert!(big(&d), "{:?}", d.report.warnings);
+    assert!(d.report.amplitude_min < -6e4);
+    // the paper's bump at D = 4 needs 17, about 4 times the broadest mode's 4: no warning
+    let b = plain(&eoshape::Target::Bump, 4);
+    assert!(
+        !big(&b) && b.report.warnings.is_empty(),
+        "{:?}",
+        b.report.warnings
+    );
+    // bounded, the warning gives way to the bound
+    let mut limits = eoshape::Constraints::default();
+    limits.amplitude_max = Some(1e3);
+    let bounded = design(
+        &step_channel(),
+        &DesignSettings::default()
+            .grid(PatchGrid::square(12))
+            .constraints(limits),
+    )
+    .expect("bounded");
+    assert!(!big(&bounded));
+    // an image twice as wide as the square sheet is stretched
+    let wide = crate::common::bump_image(64, 32, 1.5, 1.5, 1.0);
+    let w = plain(&wide, 8);
+    assert!(
+        w.report.warnings.iter().any(|s| s.contains("stretched")),
+        "{:?}",
+        w.report.warnings
+    );
+    let square = plain(&crate::common::bump_image(64, 64, 1.5, 1.5, 1.0), 8);
+    assert!(square
+        .report
+        .warnings
+        .iter()
+        .all(|s| !s.contains("stretched")));
+    // a fine ripple, sin 12x sin 12y, is out of reach of 8 x 8 patches
+    let n = 96;
+    let ripple = eoshape::Target::from_pixels(
+        n,
+        n,
+        (0..n * n)
+            .map(|k| {
+                let (r, c) = ((k / n) as f64 + 0.5, (k % n) as f64 + 0.5);
+                let s = std::f64::consts::PI / n as f64;
+                (12.0 * c * s).sin() * (12.0 * r * s).sin()
+            })
+            .collect(),
+    )
+    .unwrap();
+    let c = plain(&ripple, 8);
+    assert!(c.report.rel_l2_error >= 0.9);
+    assert!(c.report.warnings.iter().any(|s| s.contains("out of reach")));
+}
+
+#[test]
+fn a_rectangular_resolution_on_the_command_line() {
+    let dir = scratch("rect");
+    let out = dir.join("out");
+    let o = eoshape(&[
+        "design",
+        "bump",
+        "--resolution",
+        "12x6",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(out.join("amplitudes.csv")).unwrap();
+    assert_eq!(text.lines().count(), 6);
+    assert!(text.lines().all(|l| l.split(',').count() == 12));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["resolution"], serde_json::json!([12, 6]));
+    for bad in ["12y6", "1x6", "0", "x6", "12x"] {
+        let o = eoshape(&[
+            "design",
+            "bump",
+            "--resolution",
+            bad,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(!o.status.success(), "{bad} was taken");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("--resolution"), "{bad}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_sensitivity_block_matches_closed_forms_and_a_forward_run() {
+    let scene = shipped_scene(&[("resolution = 28", "resolution = 12")]);
+    let d = design_scene(&scene, &step_channel()).expect("design");
+    let s = &d.report.sensitivity;
+    let find = |p: eoshape::Parameter| {
+        s.parameters
+            .iter()
+            .find(|x| x.parameter == p)
+            .expect("every parameter")
+    };
+    // steady: h0 only through K ~ h0^-2, zeta linearly, the viscosity not at all
+    let gap = find(eoshape::Parameter::Gap);
+    assert!((gap.plus.peak - (1.1f64.powi(-2) - 1.0)).abs() < 1e-12);
+    assert!((gap.minus.peak - (0.9f64.powi(-2) - 1.0)).abs() < 1e-12);
+    assert!((gap.minus.rel_l2 - (0.9f64.powi(-2) - 1.0)).abs() < 1e-12);
+    let zeta = find(eoshape::Parameter::Zeta);
+    assert!((zeta.plus.peak - 0.1).abs() < 1e-12 && (zeta.minus.peak + 0.1).abs() < 1e-12);
+    let mu = find(eoshape::Parameter::Viscosity);
+    assert!(mu.plus.peak.abs() < 1e-15 && mu.minus.rel_l2.abs() < 1e-15);
+    assert!(
+        s.summary[0].contains("+23.5 % / -17.4 %"),
+        "{}",
+        s.summary[0]
+    );
+    // the tension moves K and lambda: replay the same slips through the forward model of
+    // the perturbed sheet, its amplitudes -K' s / h
+    let r = &d.report;
+    let mut moved = scene.clone();
+    moved.sheet.tension *= 1.1;
+    let sc = moved.scaling();
+    let h = scene.target.height;
+    let grid = d.grid;
+    let patches: Vec<eoshape::Patch> = (0..grid.ny)
+        .flat_map(|q| (0..grid.nx).map(move |p| (p, q)))
+        .map(|(p, q)| grid.patch(&sc.membrane, p, q))
+        .collect();
+    let amps: Vec<f64> = d
+        .slip_products
+        .iter()
+        .map(|s| -sc.deformation_factor * s / h)
+        .collect();
+    let set = eoshape::PatchSet::steps(patches, &amps).unwrap();
+    let mut fs = eoshape::ForwardSettings::default();
+    fs.lambda = sc.lambda;
+    fs.modes = Some(r.modes);
+    fs.grid = d.rendered.nx;
+    fs.membrane = sc.membrane;
+    let f = eoshape::forward(&set, &fs).expect("forward");
+    let want = h * f.report.d_max / r.deformation_max - 1.0;
+    let got = find(eoshape::Parameter::Tension).plus.peak;
+    assert!(
+        (got - want).abs() < 1e-9,
+        "{got} against the forward run's {want}"
+    );
+    assert!(got < -0.05, "a stiffer sheet rises less: {got}");
+}
+
+#[test]
+fn forward_replays_a_scene_folder_in_metres() {
+    let dir = scratch("replay");
+    std::fs::create_dir_all(&dir).unwrap();
+    let image = format!(
+        "image = \"{}\"",
+        repo_path("targets/step-channel.png").display()
+    );
+    let field = std::fs::read_to_string(repo_path("targets/step-channel.toml"))
+        .unwrap()
+        .replace("resolution = 28", "resolution = 10")
+        .replace("image = \"step-channel.png\"", &image);
+    let zeta = field
+        .replace("hardware = \"field\"", "hardware = \"zeta\"")
+        .replace("zeta = -0.07", "zeta_min = -0.1\nzeta_max = 0.05");
+    for (name, text) in [("field", field), ("zeta", zeta)] {
+        let scene = dir.join(format!("{name}.toml"));
+        std::fs::write(&scene, text).unwrap();
+        let (out, replay) = (dir.join(name), dir.join(format!("{name}-replay")));
+        let o = eoshape(&[
+            "design",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let o = eoshape(&[
+            "forward",
+            "--design",
+            out.to_str().unwrap(),
+            "--out",
+            replay.to_str().unwrap(),
+            "--quiet",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let read = |p: &Path| -> serde_json::Value {
+            serde_json::from_str(&std::fs::read_to_string(p.join("report.json")).unwrap()).unwrap()
+        };
+        let (a, b) = (read(&out), read(&replay));
+        assert_eq!(b["units"], "si", "{name}");
+        for key in ["deformation_max", "deformation_min"] {
+            let (x, y) = (a[key].as_f64().unwrap(), b[key].as_f64().unwrap());
+            assert!(
+                (x - y).abs() <= 1e-9 * x.abs(),
+                "{name} {key}: {x} against {y}"
+            );
+        }
+        // metres, not the dimensionless units: the shipped device rises a fraction of a micron
+        let top = b["deformation_max"].as_f64().unwrap();
+        assert!(top > 1e-8 && top < 1e-5, "{name}: {top} m");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
