@@ -20,6 +20,13 @@ pub(crate) struct ForwardArgs {
     /// (its first line the top row).
     #[arg(long)]
     amplitudes: Option<PathBuf>,
+    /// A scene (TOML) whose electrodes.csv (`--electrodes`) to replay in SI.
+    #[arg(long, requires = "electrodes")]
+    scene: Option<PathBuf>,
+    /// electrodes.csv of the `--scene`'s grid (as a design writes it, perhaps edited): the
+    /// field (V/m) or zeta potential (V) of every electrode.
+    #[arg(long, requires = "scene", conflicts_with_all = ["design", "amplitudes", "drive", "patches"])]
+    electrodes: Option<PathBuf>,
     /// D or DXxDY of the --drive or --amplitudes grid (taken from the file's shape when
     /// absent).
     #[arg(long)]
@@ -49,6 +56,8 @@ pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
         drive,
         design: design_dir,
         amplitudes,
+        scene,
+        electrodes,
         resolution,
         lambda,
         time,
@@ -68,7 +77,19 @@ pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
     inputs.extend(drive.as_deref().map(|p| ("drive", p)));
     inputs.extend(report_file.as_deref().map(|p| ("design_report", p)));
     inputs.extend(amplitude_file.as_deref().map(|p| ("amplitudes", p)));
+    inputs.extend(scene.as_deref().map(|p| ("scene", p)));
+    inputs.extend(electrodes.as_deref().map(|p| ("electrodes", p)));
     let saved = match (&design_dir, &amplitudes) {
+        _ if electrodes.is_some() && resolution.is_some() => {
+            anyhow::bail!("--resolution is the scene's: drop it")
+        }
+        _ if electrodes.is_some() => match (&scene, &electrodes) {
+            (Some(s), Some(e)) => Some(eoshape::SavedDesign::from_electrodes(
+                &eoshape::Scene::from_path(s)?,
+                e,
+            )?),
+            _ => anyhow::bail!("--electrodes and --scene go together"),
+        },
         (Some(_), Some(_)) => {
             anyhow::bail!("give --design DIR or --amplitudes FILE, not both")
         }

@@ -133,6 +133,126 @@ impl SavedDesign {
     }
 }
 
+impl SavedDesign {
+    /// A voltage table a user may have edited by hand (`electrodes.csv`: the header
+    /// `id,col,row,x,y,value,unit,status`, one line per electrode of the scene's grid, the
+    /// value in the hardware's unit) replayed on `scene` in SI: $a_i = -K\zeta E_i$ for field
+    /// hardware, $-K\zeta_iE$ for zeta hardware with its `field` given. Every electrode must
+    /// appear once; `x`, `y` and `status` are not read (the grid places the electrodes).
+    pub fn from_electrodes(
+        scene: &crate::design::scene::Scene,
+        path: &Path,
+    ) -> Result<SavedDesign> {
+        use crate::design::scene::Hardware;
+        scene.validate()?;
+        let grid = scene.actuation.resolution.grid();
+        grid.validate()?;
+        let bad = |reason: String| crate::error::parse_error(path, reason);
+        let hardware = scene.actuation.hardware;
+        let factor = match hardware {
+            Hardware::Field { zeta, .. } => zeta,
+            Hardware::Zeta { field: Some(e), .. } => e,
+            Hardware::Zeta { field: None, .. } => {
+                return Err(invalid(
+                    "a zeta scene's electrodes.csv holds zeta potentials; the shared field is the design's choice: give actuation.field in the scene to replay it",
+                ))
+            }
+        };
+        let file = std::fs::File::open(path)
+            .map_err(|e| io_err(format!("cannot read {}", path.display()), e))?;
+        let mut reader = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .comment(Some(b'#'))
+            .from_reader(file);
+        let header = reader.headers().map_err(|e| bad(e.to_string()))?.clone();
+        let column = |name: &str| {
+            header.iter().position(|h| h == name).ok_or_else(|| {
+                bad(format!(
+                    "no '{name}' column: the header is id,col,row,x,y,value,unit,status"
+                ))
+            })
+        };
+        let (ic, ir, iv, iu) = (
+            column("col")?,
+            column("row")?,
+            column("value")?,
+            column("unit")?,
+        );
+        let mut values: Vec<Option<f64>> = vec![None; grid.len()];
+        for (line, record) in reader.records().enumerate() {
+            let record = record.map_err(|e| bad(e.to_string()))?;
+            let at = |i: usize| record.get(i).unwrap_or("");
+            let line = line + 2;
+            let index = |i: usize, n: usize, what: &str| -> Result<usize> {
+                at(i)
+                    .parse::<usize>()
+                    .ok()
+                    .filter(|v| (1..=n).contains(v))
+                    .ok_or_else(|| {
+                        bad(format!(
+                            "line {line}: {what} '{}' is not in 1..={n} (the scene's grid is {} x {})",
+                            at(i),
+                            grid.nx,
+                            grid.ny
+                        ))
+                    })
+            };
+            let (col, row) = (index(ic, grid.nx, "col")?, index(ir, grid.ny, "row")?);
+            let value: f64 = at(iv)
+                .parse()
+                .ok()
+                .filter(|v: &f64| v.is_finite())
+                .ok_or_else(|| {
+                    bad(format!(
+                        "line {line}: value '{}' is not a finite number",
+                        at(iv)
+                    ))
+                })?;
+            if at(iu) != hardware.unit() {
+                return Err(bad(format!(
+                    "line {line}: unit '{}' where the scene's hardware drives {}",
+                    at(iu),
+                    hardware.unit()
+                )));
+            }
+            let slot = &mut values[(row - 1) * grid.nx + col - 1];
+            if slot.is_some() {
+                return Err(bad(format!(
+                    "line {line}: electrode col {col}, row {row} is given twice"
+                )));
+            }
+            *slot = Some(value);
+        }
+        let missing = values.iter().filter(|v| v.is_none()).count();
+        if missing > 0 {
+            return Err(bad(format!(
+                "{missing} of the {} electrodes of the scene's grid are missing",
+                grid.len()
+            )));
+        }
+        let scaling = scene.scaling();
+        let k = scaling.deformation_factor;
+        let amplitudes = values
+            .iter()
+            .map(|v| -k * factor * v.unwrap_or(0.0))
+            .collect();
+        let settings = ForwardSettings {
+            lambda: scaling.lambda,
+            time: scene.target.time.map(|t| t / scaling.t_star),
+            modes: None,
+            grid: (4 * grid.nx.max(grid.ny) + 1).max(257),
+            membrane: scaling.membrane,
+        };
+        settings.validate()?;
+        Ok(SavedDesign {
+            grid,
+            amplitudes,
+            settings,
+            pressure_pa: Some(scaling.tension / (scaling.l_star * scaling.l_star)),
+        })
+    }
+}
+
 /// The amplitudes $a_i = -K\zeta_iE_i$ of a scene's folder (its `field.npy` or `zeta.npy`,
 /// with the fixed zeta or the shared field of its report) and $T/l^{\*2}$.
 fn scene_amplitudes(

@@ -512,3 +512,98 @@ fn forward_replays_a_scene_folder_in_metres() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_hand_edited_electrode_table_replays_and_bad_tables_are_one_line() {
+    let dir = scratch("electrode-replay");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(repo_path("targets/step-channel.toml"))
+        .unwrap()
+        .replace("resolution = 28", "resolution = 8")
+        .replace(
+            "image = \"step-channel.png\"",
+            &format!(
+                "image = \"{}\"",
+                repo_path("targets/step-channel.png").display()
+            ),
+        );
+    let scene = dir.join("scene.toml");
+    std::fs::write(&scene, text).unwrap();
+    let out = dir.join("design");
+    let o = eoshape(&[
+        "design",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = std::fs::read_to_string(out.join("electrodes.csv")).unwrap();
+    let replay = |csv: &str, tag: &str| {
+        let path = dir.join(format!("{tag}.csv"));
+        std::fs::write(&path, csv).unwrap();
+        let to = dir.join(tag);
+        let o = eoshape(&[
+            "forward",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--electrodes",
+            path.to_str().unwrap(),
+            "--out",
+            to.to_str().unwrap(),
+            "--quiet",
+        ]);
+        (o, to)
+    };
+    let read = |p: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p.join("report.json")).unwrap()).unwrap()
+    };
+    // the table as written: the design's own deformation
+    let (o, to) = replay(&table, "same");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (a, b) = (read(&out), read(&to));
+    assert_eq!(b["units"], "si");
+    let (x, y) = (
+        a["deformation_max"].as_f64().unwrap(),
+        b["deformation_max"].as_f64().unwrap(),
+    );
+    // the replay takes the forward model's own modes: agreement to the modal truncation
+    assert!((x - y).abs() <= 1e-3 * x, "{x} against {y}");
+    // by hand: every electrode off but one; the replay is linear in the table
+    let single = |v: &str| -> String {
+        let mut lines: Vec<String> = table.lines().map(str::to_string).collect();
+        for l in lines.iter_mut().skip(1) {
+            let mut f: Vec<String> = l.split(',').map(str::to_string).collect();
+            f[5] = if f[0] == "28" { v.into() } else { "0".into() };
+            *l = f.join(",");
+        }
+        lines.join("\n") + "\n"
+    };
+    let (o1, t1) = replay(&single("5000"), "edited1");
+    let (o2, t2) = replay(&single("10000"), "edited2");
+    assert!(o1.status.success() && o2.status.success());
+    let (e1, e2) = (read(&t1), read(&t2));
+    for key in ["deformation_max", "deformation_min"] {
+        let (u, v) = (e1[key].as_f64().unwrap(), e2[key].as_f64().unwrap());
+        assert!((2.0 * u - v).abs() <= 1e-12 * v.abs(), "{key}: {u} and {v}");
+    }
+    assert!((e2["deformation_max"].as_f64().unwrap() - x).abs() > 1e-2 * x);
+    // bad tables: one line each
+    let body: Vec<&str> = table.lines().collect();
+    let cases = [
+        (body[..body.len() - 1].join("\n"), "missing"),
+        (format!("{}\n{}", table.trim_end(), body[1]), "twice"),
+        (table.replace(",V/m,", ",V,"), "unit"),
+        (table.replacen("\n1,1,1,", "\n1,9,1,", 1), "not in 1..=8"),
+        (
+            table.replacen("id,col,row", "id,column,row", 1),
+            "no 'col' column",
+        ),
+    ];
+    for (csv, needle) in cases {
+        let (o, _) = replay(&csv, "bad");
+        crate::cli::one_line_error(&o, needle);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
