@@ -74,6 +74,7 @@ pub use design::bounded::{
     SceneTimeScales, Validity,
 };
 pub use design::electrodes::{electrodes, electrodes_csv, Electrode, Potentials};
+pub use design::gate::{Calibration, GateSpec};
 pub use design::scene::{
     Actuation, Fluid, Hardware, ResolutionSpec, Scaling, Scene, SceneTarget, Sheet,
 };

@@ -143,6 +143,10 @@ pub struct SceneReport {
     pub voltage_peak_v: Option<f64>,
     /// V: the largest max − min of the node potentials within one x-row chain.
     pub voltage_span_v: Option<f64>,
+    /// Zeta hardware with a gate calibration: the calibration used.
+    pub gate: Option<crate::design::gate::Calibration>,
+    /// V: the largest |gate voltage| the design needs (zeta hardware with a calibration).
+    pub gate_peak_v: Option<f64>,
     /// How the peak and the shape move for ±10 % in what the user knows only roughly
     /// ([`crate::design::sensitivity`]).
     pub sensitivity: crate::design::sensitivity::Sensitivity,
@@ -193,6 +197,9 @@ pub struct SceneDesign {
     pub rendered: GridField,
     /// The node potentials of every x-row chain (field hardware).
     pub potentials: Option<crate::design::electrodes::Potentials>,
+    /// The gate voltage of every patch (V, index $qD_x + p$; zeta hardware with a gate
+    /// calibration): what `electrodes.csv` holds then.
+    pub gate_voltages: Option<Vec<f64>>,
     /// The sheet's length and width (m).
     pub extent: (f64, f64),
     /// The numbers of the design (`report.json`).
@@ -210,13 +217,14 @@ impl SceneDesign {
         crate::design::grid_csv(&self.grid, &self.per_patch)
     }
 
-    /// Every electrode (`electrodes.csv`): centres in metres, the field (V/m) or zeta
-    /// potential (V), and the limit that holds each.
+    /// Every electrode (`electrodes.csv`): centres in metres, the field (V/m), the zeta
+    /// potential (V) or, with a gate calibration, the gate voltage (V), and the limit that
+    /// holds each.
     pub fn electrodes(&self) -> Vec<crate::design::electrodes::Electrode> {
         crate::design::electrodes::electrodes(
             &self.grid,
             self.extent,
-            &self.per_patch,
+            self.gate_voltages.as_deref().unwrap_or(&self.per_patch),
             self.hardware.unit(),
             &self.report.solver.patch_status,
         )
@@ -614,6 +622,16 @@ pub fn design_scene_with(
         (rendered.max(), rendered.min()),
         n_render,
     );
+    let gate = scene.gate_calibration()?;
+    let gate_voltages = match &gate {
+        Some(cal) => Some(
+            per_patch
+                .iter()
+                .map(|z| cal.gate(*z))
+                .collect::<Result<Vec<f64>>>()?,
+        ),
+        None => None,
+    };
     let extent = (scene.sheet.length, scene.sheet.width);
     let potentials = match act.hardware {
         Hardware::Field { .. } => Some(crate::design::electrodes::Potentials::new(
@@ -628,6 +646,10 @@ pub fn design_scene_with(
         voltage_peak_v: potentials.as_ref().map(|p| p.peak),
         voltage_span_v: potentials.as_ref().map(|p| p.span),
         sensitivity,
+        gate_peak_v: gate_voltages
+            .as_ref()
+            .map(|g| g.iter().fold(0.0, |a: f64, v| a.max(v.abs()))),
+        gate,
         time_scales_s,
         resolution: Resolution(grid),
         hardware: act.hardware,
@@ -664,6 +686,7 @@ pub fn design_scene_with(
         deformation,
         rendered,
         potentials,
+        gate_voltages,
         extent,
         report,
     })

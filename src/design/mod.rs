@@ -13,6 +13,7 @@
 
 pub(crate) mod bounded;
 pub(crate) mod electrodes;
+pub(crate) mod gate;
 pub(crate) mod scene;
 pub(crate) mod sensitivity;
 pub(crate) mod sequence;
@@ -969,14 +970,15 @@ fn plausibility(target: &Target, settings: &DesignSettings, report: &DesignRepor
             report.rel_l2_error
         ));
     }
-    let natural = natural_amplitude(
-        target.peak_abs(),
-        &settings.membrane,
-        settings.lambda,
-        settings.time,
-    );
+    // the slip per unit of target height, and the peak below which the amplitudes pass 10^3
+    // times the natural scale (a scan that stops at the first pixel above it)
+    let per_height = natural_amplitude(1.0, &settings.membrane, settings.lambda, settings.time);
     let largest = report.amplitude_min.abs().max(report.amplitude_max.abs());
-    if settings.constraints.is_empty() && natural > 0.0 && largest >= 1e3 * natural {
+    let level = largest / (1e3 * per_height);
+    let natural = (settings.constraints.is_empty() && level.is_finite() && !target.exceeds(level))
+        .then(|| target.peak_abs() * per_height)
+        .filter(|n| *n > 0.0);
+    if let Some(natural) = natural {
         w.push(format!(
             "the design asks amplitudes in [{:.3e}, {:.3e}], {:.1e} times the {natural:.3} that the broadest mode needs for the target's peak: a large, nearly cancelling pattern; --amplitude-max bounds it (the report's error then says what the bound costs)",
             report.amplitude_min,

@@ -153,6 +153,9 @@ pub struct Actuation {
     pub stuck: Vec<(usize, usize, f64)>,
     /// Groups of `[row, col]` patches wired together.
     pub tied: Vec<Vec<[usize; 2]>>,
+    /// Zeta hardware: the gate calibration $\zeta(V_g)$ (`[actuation.gate]`), so that
+    /// `electrodes.csv` holds gate voltages ([`crate::design::gate`]).
+    pub gate: Option<crate::design::gate::GateSpec>,
 }
 
 /// `[actuation]` as it is written: the hardware's kind and the values of both kinds side by
@@ -185,6 +188,8 @@ struct ActuationFile {
     stuck: Vec<(usize, usize, f64)>,
     #[serde(default)]
     tied: Vec<Vec<[usize; 2]>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    gate: Option<crate::design::gate::GateSpec>,
 }
 
 impl TryFrom<ActuationFile> for Actuation {
@@ -205,6 +210,7 @@ impl TryFrom<ActuationFile> for Actuation {
                         ("zeta_min", f.zeta_min.is_some()),
                         ("zeta_max", f.zeta_max.is_some()),
                         ("field", f.field.is_some()),
+                        ("gate", f.gate.is_some()),
                     ],
                 ) {
                     return Err(e);
@@ -248,6 +254,7 @@ impl TryFrom<ActuationFile> for Actuation {
             budget_l2: f.budget_l2,
             stuck: f.stuck,
             tied: f.tied,
+            gate: f.gate,
         })
     }
 }
@@ -287,6 +294,7 @@ impl From<Actuation> for ActuationFile {
             budget_l2: a.budget_l2,
             stuck: a.stuck,
             tied: a.tied,
+            gate: a.gate,
         }
     }
 }
@@ -509,6 +517,16 @@ impl Scene {
             }
         }
         Ok(())
+    }
+
+    /// The gate calibration of zeta hardware (its table read against the scene's folder),
+    /// if the scene gives one.
+    pub fn gate_calibration(&self) -> Result<Option<crate::design::gate::Calibration>> {
+        self.actuation
+            .gate
+            .as_ref()
+            .map(|g| crate::design::gate::Calibration::from_spec(g, &self.base_dir))
+            .transpose()
     }
 
     /// The weight image's path (resolved against the scene's folder), if any.

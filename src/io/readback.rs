@@ -230,12 +230,18 @@ impl SavedDesign {
                 grid.len()
             )));
         }
+        // gate volts through the calibration, where the scene has one
+        let gate = scene.gate_calibration()?;
+        let values: Vec<f64> = match &gate {
+            Some(cal) => values
+                .iter()
+                .map(|v| cal.zeta(v.unwrap_or(0.0)))
+                .collect::<Result<_>>()?,
+            None => values.iter().map(|v| v.unwrap_or(0.0)).collect(),
+        };
         let scaling = scene.scaling();
         let k = scaling.deformation_factor;
-        let amplitudes = values
-            .iter()
-            .map(|v| -k * factor * v.unwrap_or(0.0))
-            .collect();
+        let amplitudes = values.iter().map(|v| -k * factor * v).collect();
         let settings = ForwardSettings {
             lambda: scaling.lambda,
             time: scene.target.time.map(|t| t / scaling.t_star),

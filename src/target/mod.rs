@@ -308,6 +308,14 @@ impl Target {
         }
     }
 
+    /// Whether some |value| passes `level` (a scan that stops at the first such pixel).
+    pub fn exceeds(&self, level: f64) -> bool {
+        match self {
+            Target::Image(img) => img.iter().any(|v| v.abs() > level),
+            Target::Bump => 1.0 > level,
+        }
+    }
+
     /// Width over height of an image target (`None` for the bump, drawn on any membrane).
     pub fn aspect(&self) -> Option<f64> {
         match self {

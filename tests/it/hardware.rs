@@ -171,6 +171,37 @@ fn the_potentials_reproduce_the_field_with_the_least_peak() {
     }
 }
 
+/// The shipped scene's text at `resolution`, its image path made absolute, with `edits`.
+fn scene_text(resolution: usize, edits: &[(&str, &str)]) -> String {
+    let mut text = std::fs::read_to_string(repo_path("targets/step-channel.toml"))
+        .unwrap()
+        .replace("resolution = 28", &format!("resolution = {resolution}"))
+        .replace(
+            "image = \"step-channel.png\"",
+            &format!(
+                "image = \"{}\"",
+                repo_path("targets/step-channel.png").display()
+            ),
+        );
+    for (a, b) in edits {
+        text = text.replace(a, b);
+    }
+    text
+}
+
+/// Runs eoshape with `args` and `--quiet`, which must succeed.
+fn run_ok(args: &[&str]) {
+    let mut all = args.to_vec();
+    all.push("--quiet");
+    let o = eoshape(&all);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// `report.json` of a folder.
+fn report_of(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
+}
+
 fn read_csv(path: &Path) -> (String, Vec<Vec<String>>) {
     let text = std::fs::read_to_string(path).expect("csv");
     let mut lines = text.lines();
@@ -186,29 +217,16 @@ fn a_scene_folder_holds_electrodes_and_potentials_that_match_its_field() {
     let dir = scratch("electrodes");
     let scene = dir.join("scene.toml");
     std::fs::create_dir_all(&dir).unwrap();
-    let text = std::fs::read_to_string(repo_path("targets/step-channel.toml"))
-        .unwrap()
-        .replace("resolution = 28", "resolution = 10")
-        .replace(
-            "image = \"step-channel.png\"",
-            &format!(
-                "image = \"{}\"",
-                repo_path("targets/step-channel.png").display()
-            ),
-        );
-    std::fs::write(&scene, text).unwrap();
+    std::fs::write(&scene, scene_text(10, &[])).unwrap();
     let out = dir.join("out");
-    let o = eoshape(&[
+    run_ok(&[
         "design",
         "--scene",
         scene.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
-        "--quiet",
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report = report_of(&out);
     // field.csv: the image layout, first line the top row (y = l_y)
     let field: Vec<Vec<f64>> = std::fs::read_to_string(out.join("field.csv"))
         .unwrap()
@@ -461,43 +479,33 @@ fn the_sensitivity_block_matches_closed_forms_and_a_forward_run() {
 fn forward_replays_a_scene_folder_in_metres() {
     let dir = scratch("replay");
     std::fs::create_dir_all(&dir).unwrap();
-    let image = format!(
-        "image = \"{}\"",
-        repo_path("targets/step-channel.png").display()
+    let field = scene_text(10, &[]);
+    let zeta = scene_text(
+        10,
+        &[
+            ("hardware = \"field\"", "hardware = \"zeta\""),
+            ("zeta = -0.07", "zeta_min = -0.1\nzeta_max = 0.05"),
+        ],
     );
-    let field = std::fs::read_to_string(repo_path("targets/step-channel.toml"))
-        .unwrap()
-        .replace("resolution = 28", "resolution = 10")
-        .replace("image = \"step-channel.png\"", &image);
-    let zeta = field
-        .replace("hardware = \"field\"", "hardware = \"zeta\"")
-        .replace("zeta = -0.07", "zeta_min = -0.1\nzeta_max = 0.05");
     for (name, text) in [("field", field), ("zeta", zeta)] {
         let scene = dir.join(format!("{name}.toml"));
         std::fs::write(&scene, text).unwrap();
         let (out, replay) = (dir.join(name), dir.join(format!("{name}-replay")));
-        let o = eoshape(&[
+        run_ok(&[
             "design",
             "--scene",
             scene.to_str().unwrap(),
             "--out",
             out.to_str().unwrap(),
-            "--quiet",
         ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let o = eoshape(&[
+        run_ok(&[
             "forward",
             "--design",
             out.to_str().unwrap(),
             "--out",
             replay.to_str().unwrap(),
-            "--quiet",
         ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let read = |p: &Path| -> serde_json::Value {
-            serde_json::from_str(&std::fs::read_to_string(p.join("report.json")).unwrap()).unwrap()
-        };
-        let (a, b) = (read(&out), read(&replay));
+        let (a, b) = (report_of(&out), report_of(&replay));
         assert_eq!(b["units"], "si", "{name}");
         for key in ["deformation_max", "deformation_min"] {
             let (x, y) = (a[key].as_f64().unwrap(), b[key].as_f64().unwrap());
@@ -517,28 +525,16 @@ fn forward_replays_a_scene_folder_in_metres() {
 fn a_hand_edited_electrode_table_replays_and_bad_tables_are_one_line() {
     let dir = scratch("electrode-replay");
     std::fs::create_dir_all(&dir).unwrap();
-    let text = std::fs::read_to_string(repo_path("targets/step-channel.toml"))
-        .unwrap()
-        .replace("resolution = 28", "resolution = 8")
-        .replace(
-            "image = \"step-channel.png\"",
-            &format!(
-                "image = \"{}\"",
-                repo_path("targets/step-channel.png").display()
-            ),
-        );
     let scene = dir.join("scene.toml");
-    std::fs::write(&scene, text).unwrap();
+    std::fs::write(&scene, scene_text(8, &[])).unwrap();
     let out = dir.join("design");
-    let o = eoshape(&[
+    run_ok(&[
         "design",
         "--scene",
         scene.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
-        "--quiet",
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let table = std::fs::read_to_string(out.join("electrodes.csv")).unwrap();
     let replay = |csv: &str, tag: &str| {
         let path = dir.join(format!("{tag}.csv"));
@@ -556,9 +552,7 @@ fn a_hand_edited_electrode_table_replays_and_bad_tables_are_one_line() {
         ]);
         (o, to)
     };
-    let read = |p: &Path| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(p.join("report.json")).unwrap()).unwrap()
-    };
+    let read = report_of;
     // the table as written: the design's own deformation
     let (o, to) = replay(&table, "same");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -604,6 +598,127 @@ fn a_hand_edited_electrode_table_replays_and_bad_tables_are_one_line() {
     for (csv, needle) in cases {
         let (o, _) = replay(&csv, "bad");
         crate::cli::one_line_error(&o, needle);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn zeta_hardware_with_a_gate_calibration_writes_gate_voltages() {
+    let dir = scratch("gate");
+    std::fs::create_dir_all(&dir).unwrap();
+    // (a sub-table may follow [target] in TOML: appended, it leaves [actuation] whole)
+    let zeta = |gate: &str| {
+        scene_text(
+            8,
+            &[
+                ("hardware = \"field\"", "hardware = \"zeta\""),
+                (
+                    "zeta = -0.07",
+                    "zeta_min = -0.1\nzeta_max = 0.05\nfield = 8e3",
+                ),
+            ],
+        ) + gate
+            + "\n"
+    };
+    // the line zeta = -0.02 - 0.004 V_g, and the same line as a measured table
+    std::fs::write(
+        dir.join("gate.csv"),
+        "gate_v,zeta_v\n-20,0.06\n0,-0.02\n25,-0.12\n",
+    )
+    .unwrap();
+    for (name, gate) in [
+        (
+            "line",
+            "[actuation.gate]\nzeta_at_zero = -0.02\nzeta_per_volt = -0.004",
+        ),
+        ("table", "[actuation.gate]\ntable = \"gate.csv\""),
+    ] {
+        let scene = dir.join(format!("{name}.toml"));
+        std::fs::write(&scene, zeta(gate)).unwrap();
+        let out = dir.join(name);
+        run_ok(&[
+            "design",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let zetas: Vec<Vec<f64>> = std::fs::read_to_string(out.join("zeta.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        let (_, electrodes) = read_csv(&out.join("electrodes.csv"));
+        let mut peak = 0.0_f64;
+        for e in &electrodes {
+            let (col, row): (usize, usize) = (e[1].parse().unwrap(), e[2].parse().unwrap());
+            let v: f64 = e[5].parse().unwrap();
+            let z = zetas[8 - row][col - 1];
+            assert!(
+                (-0.02 - 0.004 * v - z).abs() < 1e-12,
+                "{name}: {v} V sets {z}"
+            );
+            assert_eq!(e[6], "V");
+            peak = peak.max(v.abs());
+        }
+        let report = report_of(&out);
+        let reported = report["gate_peak_v"].as_f64().unwrap();
+        assert!((reported - peak).abs() <= 1e-12 * peak, "{name}");
+        // the gate table replays through the same calibration
+        let replay = dir.join(format!("{name}-replay"));
+        run_ok(&[
+            "forward",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--electrodes",
+            out.join("electrodes.csv").to_str().unwrap(),
+            "--out",
+            replay.to_str().unwrap(),
+        ]);
+        let (x, y) = (
+            report["deformation_max"].as_f64().unwrap(),
+            report_of(&replay)["deformation_max"].as_f64().unwrap(),
+        );
+        assert!((x - y).abs() <= 1e-3 * x.abs(), "{name}: {x} against {y}");
+    }
+    // bad calibrations: one line each
+    std::fs::write(
+        dir.join("bent.csv"),
+        "gate_v,zeta_v\n0,0.1\n1,0.2\n2,0.15\n",
+    )
+    .unwrap();
+    std::fs::write(dir.join("short.csv"), "gate_v,zeta_v\n0,0.1\n1,0.0\n").unwrap();
+    let field_gate =
+        scene_text(8, &[]) + "[actuation.gate]\nzeta_at_zero = 0.0\nzeta_per_volt = 0.01\n";
+    let cases = [
+        (zeta("[actuation.gate]\ntable = \"bent.csv\""), "monotone"),
+        (
+            zeta("[actuation.gate]\ntable = \"short.csv\""),
+            "outside the gate table's range",
+        ),
+        (
+            zeta("[actuation.gate]\nzeta_at_zero = 0.0\nzeta_per_volt = 0.0"),
+            "not zero",
+        ),
+        (
+            zeta("[actuation.gate]\nzeta_at_zero = nan\nzeta_per_volt = 0.01"),
+            "finite",
+        ),
+        (field_gate, "does not apply to field hardware"),
+    ];
+    for (text, needle) in cases {
+        let scene = dir.join("bad.toml");
+        std::fs::write(&scene, text).unwrap();
+        let out = dir.join("bad");
+        let o = eoshape(&[
+            "design",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        crate::cli::one_line_error(&o, needle);
+        assert!(!out.exists(), "{needle}: a refused design wrote its folder");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

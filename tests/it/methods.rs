@@ -47,7 +47,13 @@ fn eig_threshold_loses_rank_at_lambda_10_and_says_so() {
     );
     let g = run(&Target::Bump, 28, 10.0, Method::Orthogonal).report;
     assert_eq!(g.rank, 756);
-    assert!(g.warnings.is_empty(), "{:?}", g.warnings);
+    // at lambda = 10 the bump's D = 28 design asks 1.1e3 times the broadest mode's slip,
+    // and says so; nothing else
+    assert!(
+        g.warnings.iter().all(|w| w.contains("nearly cancelling")),
+        "{:?}",
+        g.warnings
+    );
 }
 
 #[test]

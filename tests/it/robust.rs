@@ -44,8 +44,10 @@ fn a_new_run_replaces_the_folder_whole() {
         [
             "deformation.npy",
             "deformation.png",
+            "electrodes.csv",
             "field.csv",
             "field.npy",
+            "potentials.csv",
             "report.json"
         ]
     );
@@ -101,6 +103,7 @@ fn concurrent_writers_leave_one_complete_set() {
         "cross-sections.png",
         "deformation.npy",
         "deformation.png",
+        "electrodes.csv",
         "report.json",
     ];
     for round in 0..20 {
