@@ -118,6 +118,7 @@ pub use provenance::{InputFile, Provenance};
 pub use resources::{limits, set_limits, Estimate, Limits};
 pub use solvers::constrained::{ActiveConstraints, ConstraintReport, QpStatus, Route, RouteChoice};
 pub use solvers::face::FaceReport;
+pub use solvers::gauge::{GaugeReport, GaugeRoute};
 pub use solvers::qp::ActiveSetReport;
 pub use solvers::solve::Method;
 pub use solvers::splitting::SplittingReport;

@@ -148,7 +148,7 @@ pub struct SceneReport {
     /// V: the largest |gate voltage| the design needs (zeta hardware with a calibration).
     pub gate_peak_v: Option<f64>,
     /// How the peak and the shape move for ±10 % in what the user knows only roughly
-    /// ([`crate::design::sensitivity`]).
+    /// (the module docs of `design::sensitivity`).
     pub sensitivity: crate::design::sensitivity::Sensitivity,
     /// The constrained solve: route, status, iterations, what binds, the certificate.
     pub solver: ConstraintReport,

@@ -154,7 +154,7 @@ pub struct Actuation {
     /// Groups of `[row, col]` patches wired together.
     pub tied: Vec<Vec<[usize; 2]>>,
     /// Zeta hardware: the gate calibration $\zeta(V_g)$ (`[actuation.gate]`), so that
-    /// `electrodes.csv` holds gate voltages ([`crate::design::gate`]).
+    /// `electrodes.csv` holds gate voltages ([`crate::Calibration`]).
     pub gate: Option<crate::design::gate::GateSpec>,
 }
 

@@ -191,7 +191,7 @@ pub struct ConstraintReport {
     /// dense route then answered (`None` when it was not tried or answered).
     pub splitting_fallback: Option<String>,
     /// The least-norm representative among the designs of equal deformation (the gauge,
-    /// [`crate::solvers::gauge`]): how the rows were shifted.
+    /// module docs of `solvers::gauge`): how the rows were shifted.
     pub gauge: Option<crate::solvers::gauge::GaugeReport>,
     /// Wall time of the constrained solve (ms).
     pub solve_ms: f64,

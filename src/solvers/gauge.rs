@@ -321,7 +321,7 @@ fn l1_of(x: &[f64], class_of: &dyn Fn(usize) -> usize, c: &[f64]) -> f64 {
         .sum()
 }
 
-/// The largest $\theta\in[0,1]$ with $\theta c$ admissible ($c = 0$ is): exact for the
+/// The largest $\theta\in[0, 1]$ with $\theta c$ admissible ($c = 0$ is): exact for the
 /// linear limits (the box's intervals and the pairs), by bisection for L1.
 fn step_back(
     x: &[f64],
