@@ -197,6 +197,17 @@ fn run_ok(args: &[&str]) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
+/// `eoshape design --scene SCENE --out OUT`, which must succeed.
+fn design_folder(scene: &Path, out: &Path) {
+    run_ok(&[
+        "design",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+}
+
 /// `report.json` of a folder.
 fn report_of(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
@@ -219,13 +230,7 @@ fn a_scene_folder_holds_electrodes_and_potentials_that_match_its_field() {
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(&scene, scene_text(10, &[])).unwrap();
     let out = dir.join("out");
-    run_ok(&[
-        "design",
-        "--scene",
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    design_folder(&scene, &out);
     let report = report_of(&out);
     // field.csv: the image layout, first line the top row (y = l_y)
     let field: Vec<Vec<f64>> = std::fs::read_to_string(out.join("field.csv"))
@@ -284,7 +289,7 @@ fn a_scene_folder_holds_electrodes_and_potentials_that_match_its_field() {
 fn a_plain_design_folder_lists_its_electrodes_with_their_limits() {
     let dir = scratch("plain-electrodes");
     let out = dir.join("out");
-    let o = eoshape(&[
+    run_ok(&[
         "design",
         "bump",
         "--resolution",
@@ -295,9 +300,7 @@ fn a_plain_design_folder_lists_its_electrodes_with_their_limits() {
         "0,0,1.5",
         "--out",
         out.to_str().unwrap(),
-        "--quiet",
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let (header, electrodes) = read_csv(&out.join("electrodes.csv"));
     assert_eq!(header, "id,col,row,x,y,value,unit,status");
     assert_eq!(electrodes.len(), 36);
@@ -385,16 +388,14 @@ fn a_design_says_when_it_is_implausible_and_only_then() {
 fn a_rectangular_resolution_on_the_command_line() {
     let dir = scratch("rect");
     let out = dir.join("out");
-    let o = eoshape(&[
+    run_ok(&[
         "design",
         "bump",
         "--resolution",
         "12x6",
         "--out",
         out.to_str().unwrap(),
-        "--quiet",
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = std::fs::read_to_string(out.join("amplitudes.csv")).unwrap();
     assert_eq!(text.lines().count(), 6);
     assert!(text.lines().all(|l| l.split(',').count() == 12));
@@ -491,13 +492,7 @@ fn forward_replays_a_scene_folder_in_metres() {
         let scene = dir.join(format!("{name}.toml"));
         std::fs::write(&scene, text).unwrap();
         let (out, replay) = (dir.join(name), dir.join(format!("{name}-replay")));
-        run_ok(&[
-            "design",
-            "--scene",
-            scene.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        design_folder(&scene, &out);
         run_ok(&[
             "forward",
             "--design",
@@ -528,13 +523,7 @@ fn a_hand_edited_electrode_table_replays_and_bad_tables_are_one_line() {
     let scene = dir.join("scene.toml");
     std::fs::write(&scene, scene_text(8, &[])).unwrap();
     let out = dir.join("design");
-    run_ok(&[
-        "design",
-        "--scene",
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    design_folder(&scene, &out);
     let table = std::fs::read_to_string(out.join("electrodes.csv")).unwrap();
     let replay = |csv: &str, tag: &str| {
         let path = dir.join(format!("{tag}.csv"));
@@ -636,13 +625,7 @@ fn zeta_hardware_with_a_gate_calibration_writes_gate_voltages() {
         let scene = dir.join(format!("{name}.toml"));
         std::fs::write(&scene, zeta(gate)).unwrap();
         let out = dir.join(name);
-        run_ok(&[
-            "design",
-            "--scene",
-            scene.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        design_folder(&scene, &out);
         let zetas: Vec<Vec<f64>> = std::fs::read_to_string(out.join("zeta.csv"))
             .unwrap()
             .lines()
