@@ -583,11 +583,12 @@ pub fn design_scene_with(
     let n_render = settings.render_nodes();
     let rendered = deformation.evaluate(n_render, n_render);
     let first_bad = |v: &[f64]| v.iter().copied().find(|x| !x.is_finite()).unwrap_or(0.0);
+    let rel_l2_error = (error_sq / norm_sq).sqrt();
     ensure_finite(
         "the scene design",
         "the device's scales are beyond double precision",
         &[
-            ("rel_l2_error", (error_sq / norm_sq).sqrt()),
+            ("rel_l2_error", rel_l2_error),
             ("a per-patch value", first_bad(&per_patch)),
             ("the deformation", first_bad(&rendered.values)),
         ],
@@ -601,7 +602,6 @@ pub fn design_scene_with(
         ));
     }
     warnings.extend(target.stretch_warning(&membrane));
-    let rel_l2_error = (error_sq / norm_sq).sqrt();
     if rel_l2_error >= 0.9 {
         warnings.push(format!(
             "rel_l2_error = {rel_l2_error:.3}: the target is essentially out of reach of this device within its bounds (the sheet barely follows it)"
@@ -661,7 +661,7 @@ pub fn design_scene_with(
         time,
         time_s: scene.target.time,
         target_height: h,
-        rel_l2_error: (error_sq / norm_sq).sqrt(),
+        rel_l2_error,
         unbounded_rel_l2_error,
         bounds_active,
         patches: grid.len(),

@@ -91,7 +91,8 @@ pub fn electrodes_csv(list: &[Electrode]) -> String {
     out
 }
 
-fn number(buf: &mut ryu::Buffer, v: f64) -> &str {
+/// `v` in its shortest form that reads back exactly (ryu), `NaN` where it is not finite.
+pub(crate) fn number(buf: &mut ryu::Buffer, v: f64) -> &str {
     if v.is_finite() {
         buf.format_finite(v)
     } else {

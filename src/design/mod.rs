@@ -438,12 +438,7 @@ pub(crate) fn grid_csv(grid: &PatchGrid, values: &[f64]) -> String {
             if p > 0 {
                 out.push(',');
             }
-            let v = values[q * grid.nx + p];
-            out.push_str(if v.is_finite() {
-                buf.format_finite(v)
-            } else {
-                "NaN"
-            });
+            out.push_str(electrodes::number(&mut buf, values[q * grid.nx + p]));
         }
         out.push('\n');
     }
