@@ -61,6 +61,10 @@ pub enum Error {
     /// certified; nothing was written.
     #[error("solver stopped short: {0}")]
     StoppedShort(String),
+    /// A folder eoshape would replace or read holds what it cannot prove it wrote, or
+    /// holds the run's own input; nothing was changed.
+    #[error("{0}")]
+    NotOwned(String),
     /// The request needs more memory than the machine has; nothing was allocated.
     #[error("request too large for this machine: {0}")]
     TooLarge(String),

@@ -81,11 +81,12 @@ pub use design::scene::{
 pub use design::sensitivity::{Change, Parameter, ParameterSensitivity, Sensitivity};
 pub use design::sequence::{
     design_sequence, travelling_targets, FrameReport, SequenceDesign, SequenceReport,
-    SequenceSettings, SequenceTimings,
+    SequenceSettings, SequenceTimings, MAX_FRAMES,
 };
 pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};
 pub use error::{tidy_numbers, Error, Result};
 pub use huge_pages::HugePages;
+pub use io::folder::{refuse_inputs_inside, MANIFEST};
 #[cfg(feature = "io")]
 pub use io::output::{
     write_axisym, write_design, write_files, write_forward, write_scene_design, write_sequence,
@@ -115,7 +116,7 @@ pub use problem::quadrature::quadrature_gram;
 pub use problem::spectral;
 pub use problem::weights::{Weight, WeightedReport};
 pub use provenance::{InputFile, Provenance};
-pub use resources::{limits, set_limits, Estimate, Limits};
+pub use resources::{limits, parse_bytes, parse_seconds, set_limits, Estimate, Limits};
 pub use solvers::constrained::{ActiveConstraints, ConstraintReport, QpStatus, Route, RouteChoice};
 pub use solvers::face::FaceReport;
 pub use solvers::gauge::{GaugeReport, GaugeRoute};

@@ -68,6 +68,8 @@ fn run() -> Result<ExitCode> {
         Err(code) => return Ok(code),
     };
     cli::output::set_stdout(cli.json, cli.quiet);
+    // a bad EOSHAPE_MEMORY_LIMIT or EOSHAPE_TIME_LIMIT is refused, never ignored
+    eoshape::Limits::from_env()?;
     eoshape::set_limits(
         eoshape::Limits::default()
             .memory_bytes(cli.memory_limit)
@@ -80,8 +82,11 @@ fn run() -> Result<ExitCode> {
         },
         Command::Sweep(a) => cli::sweep::run(a),
         Command::Completions { shell } => {
+            use std::io::Write;
             let mut cmd = Cli::command();
-            clap_complete::generate(shell, &mut cmd, "eoshape", &mut std::io::stdout());
+            let mut script = Vec::new();
+            clap_complete::generate(shell, &mut cmd, "eoshape", &mut script);
+            std::io::stdout().write_all(&script)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Man => {
@@ -99,5 +104,21 @@ fn run() -> Result<ExitCode> {
 }
 
 fn main() -> ExitCode {
-    run().unwrap_or_else(|e| cli::output::fail(&e))
+    // a file-size limit (RLIMIT_FSIZE) makes a write fail with EFBIG, which ends the run in
+    // one line and removes its staging folder, instead of killing it by SIGXFSZ
+    #[cfg(target_os = "linux")]
+    // SAFETY: setting a signal's disposition to "ignore" before any thread starts
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
+    let code = run().unwrap_or_else(|e| cli::output::fail(&e));
+    match cli::output::stream_failure() {
+        Some(failure) => {
+            use std::io::Write;
+            // stderr may be what failed: then the exit code alone tells
+            let _ = writeln!(std::io::stderr(), "error: {failure}");
+            ExitCode::from(1)
+        }
+        None => code,
+    }
 }

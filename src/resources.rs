@@ -2,11 +2,12 @@
 //! any long computation starts.
 //!
 //! Each route estimates its peak memory and its time from its settings. A request whose
-//! memory estimate passes the memory available (the limit set by [`set_limits`], e.g. the
-//! CLI's `--memory-limit`, else the `EOSHAPE_MEMORY_LIMIT` environment variable in bytes,
-//! else `MemAvailable` of `/proc/meminfo`), or whose time estimate passes a time limit
-//! (`--time-limit`, [`set_limits`] or `EOSHAPE_TIME_LIMIT` in seconds; none by default),
-//! is refused with one line naming the setting and the largest value that fits.
+//! memory estimate passes the memory available (the smallest of the limit set by
+//! [`set_limits`], e.g. the CLI's `--memory-limit`, else the `EOSHAPE_MEMORY_LIMIT`
+//! environment variable; `MemAvailable` of `/proc/meminfo`; what `RLIMIT_AS` leaves; what
+//! the cgroup's `memory.max` leaves), or whose time estimate passes a time limit
+//! (`--time-limit`, [`set_limits`] or `EOSHAPE_TIME_LIMIT`; none by default), is refused
+//! with one line naming the setting and the largest value that fits.
 //!
 //! The time model ([`cost`]) counts the floating-point work of each route's dominant
 //! kernels and divides by rates measured on the 2-core machine this project is built on;
@@ -70,25 +71,113 @@ pub fn limits() -> Limits {
     }
 }
 
-fn env_limit(name: &str) -> Option<f64> {
-    std::env::var(name)
-        .ok()
-        .and_then(|s| s.trim().parse::<f64>().ok())
-        .filter(|v| v.is_finite() && *v > 0.0)
+/// A size in bytes: a positive number, optionally with a suffix K, M, G or T (powers of
+/// 1024), e.g. `4G`, `512M`, `1e9`.
+pub fn parse_bytes(s: &str) -> Result<f64> {
+    let t = s.trim();
+    let (num, scale) = match t.char_indices().last() {
+        Some((i, c)) if c.is_ascii_alphabetic() => {
+            let power = match c.to_ascii_uppercase() {
+                'K' => 1,
+                'M' => 2,
+                'G' => 3,
+                'T' => 4,
+                _ => {
+                    return Err(invalid(format!(
+                        "'{s}': unknown size suffix '{c}' (use K, M, G or T)"
+                    )))
+                }
+            };
+            (&t[..i], 1024f64.powi(power))
+        }
+        _ => (t, 1.0),
+    };
+    let v: f64 = num
+        .trim()
+        .parse()
+        .map_err(|_| invalid(format!("'{s}' is not a size in bytes (e.g. 4G)")))?;
+    let bytes = v * scale;
+    if bytes.is_finite() && bytes > 0.0 {
+        Ok(bytes)
+    } else {
+        Err(invalid(format!(
+            "the memory limit must be finite and positive (got {s})"
+        )))
+    }
 }
 
-/// Bytes the process may use: the limit set, else `EOSHAPE_MEMORY_LIMIT`, else the
-/// kernel's estimate of the memory available without swapping; `None` when none is known.
-pub(crate) fn available_bytes() -> Option<f64> {
-    if let Some(v) = limits()
-        .memory_bytes
-        .or_else(|| env_limit("EOSHAPE_MEMORY_LIMIT"))
-    {
-        return Some(v);
+/// A duration in seconds: a positive number, optionally with a suffix `s`, `min` or `h`
+/// (e.g. `90`, `5s`, `2min`, `1.5h`).
+pub fn parse_seconds(s: &str) -> Result<f64> {
+    let t = s.trim();
+    let (num, scale) = if let Some(n) = t.strip_suffix("min") {
+        (n, 60.0)
+    } else if let Some(n) = t.strip_suffix('h') {
+        (n, 3600.0)
+    } else if let Some(n) = t.strip_suffix('s') {
+        (n, 1.0)
+    } else {
+        (t, 1.0)
+    };
+    match num.trim().parse::<f64>() {
+        Ok(v) if (v * scale).is_finite() && v > 0.0 => Ok(v * scale),
+        _ => Err(invalid(format!(
+            "the time limit must be a finite positive number of seconds, e.g. 90, 5s, 2min or 1.5h (got {s})"
+        ))),
     }
-    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
-    info.lines()
-        .find_map(|l| l.strip_prefix("MemAvailable:"))
+}
+
+impl Limits {
+    /// The limits of the environment: `EOSHAPE_MEMORY_LIMIT` ([`parse_bytes`]) and
+    /// `EOSHAPE_TIME_LIMIT` ([`parse_seconds`]); a value that does not parse is an error
+    /// naming the variable (an unset or empty one is no limit).
+    pub fn from_env() -> Result<Limits> {
+        let read = |name: &str, parse: fn(&str) -> Result<f64>| -> Result<Option<f64>> {
+            match std::env::var(name) {
+                Ok(v) if v.trim().is_empty() => Ok(None),
+                Ok(v) => parse(&v)
+                    .map(Some)
+                    .map_err(|e| invalid(format!("{name}={v}: {}", strip_invalid(&e)))),
+                Err(std::env::VarError::NotPresent) => Ok(None),
+                Err(std::env::VarError::NotUnicode(_)) => {
+                    Err(invalid(format!("{name} is not valid UTF-8")))
+                }
+            }
+        };
+        Ok(Limits {
+            memory_bytes: read("EOSHAPE_MEMORY_LIMIT", parse_bytes)?,
+            seconds: read("EOSHAPE_TIME_LIMIT", parse_seconds)?,
+        })
+    }
+}
+
+/// An `Invalid` error's message without its "invalid input: " head.
+fn strip_invalid(e: &Error) -> String {
+    match e {
+        Error::Invalid(m) => m.clone(),
+        other => other.to_string(),
+    }
+}
+
+/// Bytes the process may use: the smallest of the limit set ([`set_limits`], else
+/// `EOSHAPE_MEMORY_LIMIT`), the kernel's estimate of the memory available without swapping
+/// (`MemAvailable`), what the address-space limit (`RLIMIT_AS`) leaves beyond what the
+/// process maps already, and what its cgroup's `memory.max` leaves beyond its
+/// `memory.current`; `None` when none is known.
+pub(crate) fn available_bytes() -> Option<f64> {
+    let user = limits()
+        .memory_bytes
+        .or_else(|| Limits::from_env().ok().and_then(|l| l.memory_bytes));
+    [user, mem_available(), address_space_left(), cgroup_left()]
+        .into_iter()
+        .flatten()
+        .reduce(f64::min)
+}
+
+/// A `/proc` line's value in kB, in bytes.
+fn kb_field(text: &str, key: &str) -> Option<f64> {
+    text.lines()
+        .find_map(|l| l.strip_prefix(key))
         .and_then(|rest| {
             rest.trim()
                 .trim_end_matches("kB")
@@ -99,10 +188,72 @@ pub(crate) fn available_bytes() -> Option<f64> {
         .map(|kb| kb * 1024.0)
 }
 
+fn mem_available() -> Option<f64> {
+    kb_field(
+        &std::fs::read_to_string("/proc/meminfo").ok()?,
+        "MemAvailable:",
+    )
+}
+
+/// `RLIMIT_AS` less the process's mapped size (`VmSize`), when there is such a limit.
+fn address_space_left() -> Option<f64> {
+    #[cfg(target_os = "linux")]
+    {
+        let mut lim = libc::rlimit {
+            rlim_cur: 0,
+            rlim_max: 0,
+        };
+        // SAFETY: getrlimit writes the struct it is given
+        if unsafe { libc::getrlimit(libc::RLIMIT_AS, &raw mut lim) } != 0
+            || lim.rlim_cur == libc::RLIM_INFINITY
+        {
+            return None;
+        }
+        let mapped = std::fs::read_to_string("/proc/self/status")
+            .ok()
+            .and_then(|s| kb_field(&s, "VmSize:"))
+            .unwrap_or(0.0);
+        Some((lim.rlim_cur as f64 - mapped).max(0.0))
+    }
+    #[cfg(not(target_os = "linux"))]
+    None
+}
+
+/// The cgroup (v2) `memory.max` less `memory.current`, when the group has a limit.
+fn cgroup_left() -> Option<f64> {
+    let groups = std::fs::read_to_string("/proc/self/cgroup").ok()?;
+    let path = groups.lines().find_map(|l| l.strip_prefix("0::"))?;
+    let dir = std::path::Path::new("/sys/fs/cgroup").join(path.trim_start_matches('/'));
+    let max = std::fs::read_to_string(dir.join("memory.max")).ok()?;
+    let max: f64 = max.trim().parse().ok()?; // "max" is no limit
+    let current: f64 = std::fs::read_to_string(dir.join("memory.current"))
+        .ok()
+        .and_then(|s| s.trim().parse().ok())
+        .unwrap_or(0.0);
+    Some((max - current).max(0.0))
+}
+
 /// Seconds a request may take: the limit set, else `EOSHAPE_TIME_LIMIT`; `None` (no
 /// limit) by default.
 pub(crate) fn available_seconds() -> Option<f64> {
-    limits().seconds.or_else(|| env_limit("EOSHAPE_TIME_LIMIT"))
+    limits()
+        .seconds
+        .or_else(|| Limits::from_env().ok().and_then(|l| l.seconds))
+}
+
+/// Refuses, before it is allocated, a buffer of `bytes` for `what` that passes the memory
+/// available.
+pub(crate) fn ensure_bytes(what: &str, bytes: f64) -> Result<()> {
+    if let Some(avail) = available_bytes() {
+        if bytes > avail {
+            return Err(Error::TooLarge(format!(
+                "{what} needs about {} but {} is available",
+                format_bytes(bytes),
+                format_bytes(avail)
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// What a request is estimated to need: its peak bytes and its seconds on this machine.

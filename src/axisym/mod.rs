@@ -137,6 +137,11 @@ impl AxisymSettings {
                     "time must be finite and non-negative (got {t})"
                 )));
             }
+            if t > 0.0 && t < MIN_TIME {
+                return Err(invalid(format!(
+                    "time {t} is below the smallest the transient resolves ({MIN_TIME:e}); from rest d grows as t there (d = t times its initial rate, the linear answer), so scale a run at {MIN_TIME:e}"
+                )));
+            }
         }
         if !(self.tolerance > 0.0 && self.tolerance < 1e-2) {
             return Err(invalid(format!(
@@ -758,6 +763,15 @@ fn resample(from: &EvenGrid, u: &[f64], to: &EvenGrid) -> Vec<f64> {
     out
 }
 
+/// The smallest time a transient is run to: its Radau steps resolve $d \sim t$ down to
+/// here (measured: $d_{\max}$ within $10^{-12}$ of the leading order at $10^{-100}$; the
+/// Newton iteration fails at $10^{-150}$).
+pub const MIN_TIME: f64 = 1e-100;
+
+/// A transient whose refinement check changes $d_{\max}$ or $T_{r,\max}$ by more than
+/// this is refused, not reported.
+const TRANSIENT_CHANGE_MAX: f64 = 1e-3;
+
 /// The steady solution refined: grid, unknowns, residual, refinement change, Newton
 /// iterations and continuation steps. `start` seeds the first grid.
 type Refined = (EvenGrid, Vec<f64>, f64, f64, usize, usize);
@@ -1016,18 +1030,22 @@ pub fn solve_transient(
                 *v = 1.0;
             }
         }
+        // from rest d grows as t (the slip's flux at d = 0): an absolute tolerance on the
+        // scale of d at t_end, so that a run to a tiny time is resolved, not accepted on
+        // its first guess (at t = 1e-20 a fixed 1e-12 gave d 2.5 times too small)
         let control = radau::Control {
             rtol: 1e-10,
-            atol: 1e-12,
+            atol: 1e-12 * t_end.min(1.0),
             max_steps: 20_000,
         };
         let mut hist = vec![];
         let mut outflow = 0.0;
-        let mut prev_q = 0.0;
         let edge_flux = |y: &[f64]| {
             let u = model.full_fields(y);
             model.flux(&u[..n], &u[n..2 * n])[0]
         };
+        // the slip drives a flux through the edge from the first instant
+        let mut prev_q = edge_flux(&y0);
         let mut on_step = |t: f64, y: &[f64], h: f64, mid: &[f64]| {
             let q = edge_flux(y);
             // Simpson on each accepted step with its half-step state (a check, not part
@@ -1055,6 +1073,23 @@ pub fn solve_transient(
     let (dc, _, tc) = fields_at(&gc, &yc[0], true, 0.0);
     let change = ((dm - dc).abs() / dm.abs().max(f64::MIN_POSITIVE))
         .max((tm - tc).abs() / tm.abs().max(f64::MIN_POSITIVE));
+    if change.is_nan() || change > TRANSIENT_CHANGE_MAX || !balance.is_finite() {
+        return Err(Error::NotConverged(format!(
+            "the transient to t = {t_end} changes by {change:.1e} (relative) between {coarse} and {n} points (volume balance {balance:.1e}): it is not resolved"
+        )));
+    }
+    let mut warnings = vec![];
+    if change > 100.0 * settings.tolerance {
+        warnings.push(format!(
+            "the transient changes by {change:.1e} (relative) between {coarse} and {n} points, more than 100 times the tolerance {:e}",
+            settings.tolerance
+        ));
+    }
+    if balance > 1e-6 {
+        warnings.push(format!(
+            "the volume balance is off by {balance:.1e} (relative): the edge flux and the volume disagree"
+        ));
+    }
     let model = Model {
         g: &g,
         alpha: settings.alpha,
@@ -1094,6 +1129,8 @@ pub fn solve_transient(
         Some((stats.steps, stats.rejected, balance)),
         hist,
     )?;
+    let mut sol = sol;
+    sol.report.warnings.extend(warnings);
     Ok((sol, profiles))
 }
 

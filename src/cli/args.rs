@@ -12,41 +12,11 @@ pub(crate) fn method_parser() -> impl clap::builder::TypedValueParser<Value = Me
 
 /// `4096`, `1.5e9`, `512M`, `8G`: bytes, with an optional power-of-1024 suffix.
 pub(crate) fn parse_bytes(s: &str) -> std::result::Result<f64, String> {
-    let t = s.trim();
-    let (num, scale) = match t.char_indices().last() {
-        Some((i, c)) if c.is_ascii_alphabetic() => {
-            let power = match c.to_ascii_uppercase() {
-                'K' => 1,
-                'M' => 2,
-                'G' => 3,
-                'T' => 4,
-                _ => return Err(format!("unknown size suffix '{c}' (use K, M, G or T)")),
-            };
-            (&t[..i], 1024f64.powi(power))
-        }
-        _ => (t, 1.0),
-    };
-    let v: f64 = num
-        .trim()
-        .parse()
-        .map_err(|_| format!("'{s}' is not a size in bytes (e.g. 4G)"))?;
-    let bytes = v * scale;
-    if bytes.is_finite() && bytes > 0.0 {
-        Ok(bytes)
-    } else {
-        Err(format!(
-            "the memory limit must be finite and positive (got {s})"
-        ))
-    }
+    eoshape::parse_bytes(s).map_err(|e| e.to_string())
 }
 
 pub(crate) fn parse_seconds(s: &str) -> std::result::Result<f64, String> {
-    match s.trim().parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        _ => Err(format!(
-            "the time limit must be a finite positive number of seconds (got {s})"
-        )),
-    }
+    eoshape::parse_seconds(s).map_err(|e| e.to_string())
 }
 
 /// How a target file is read.

@@ -47,6 +47,9 @@ pub(crate) fn run(a: AxisymArgs) -> Result<ExitCode> {
         ..
     } = a;
     let slip_path = slip.clone();
+    if let Some(p) = &slip_path {
+        check_out(&out, &[("slip", p.as_path())])?;
+    }
     let forcing = match slip {
         None => eoshape::Forcing::Bessel {
             vr: vr.unwrap_or(-2.0),
@@ -96,7 +99,7 @@ pub(crate) fn run(a: AxisymArgs) -> Result<ExitCode> {
     eoshape::write_axisym(&out, &sol)?;
     emit_json(&sol.report)?;
     for w in &sol.report.warnings {
-        eprintln!("warning: {}", eoshape::tidy_numbers(w));
+        tell(format_args!("warning: {}", eoshape::tidy_numbers(w)));
     }
     let r = &sol.report;
     summary!(

@@ -27,13 +27,13 @@ pub(crate) fn parse<C: clap::Parser>() -> Result<std::result::Result<C, ExitCode
                 let items: Vec<&str> = lines
                     .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more"))
                     .collect();
-                eprintln!("{first} {}", items.join(", "));
+                tell(format_args!("{first} {}", items.join(", ")));
                 return Ok(Err(ExitCode::from(2)));
             }
             let values = lines.find(|l| l.starts_with("[possible values"));
             match values {
-                Some(v) => eprintln!("{first} {v}"),
-                None => eprintln!("{first}"),
+                Some(v) => tell(format_args!("{first} {v}")),
+                None => tell(format_args!("{first}")),
             }
             return Ok(Err(ExitCode::from(2)));
         }

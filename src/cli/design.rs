@@ -83,6 +83,11 @@ pub(crate) fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
             "a design in time (--frames, --velocity, --frame-*, --periodic) is dimensionless for now: drop --scene"
         );
     }
+    if target.is_none() && (read.invert || read.flip_y) {
+        anyhow::bail!(
+            "--invert and --flip-y apply to a TARGET given on the command line; the scene's own target takes invert and flip_y in its [target] table"
+        );
+    }
     let mut scene = Scene::from_path(scene_path)?;
     if let Some(g) = resolution {
         scene.actuation.resolution = if g.nx == g.ny {
@@ -109,16 +114,17 @@ pub(crate) fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
         PathBuf::from("out").join(format!("{stem}-scene"))
     });
     let qp = eoshape::BoundedSettings::from_choices(full_qp, qp_route.as_deref(), time_budget)?;
-    let mut d = eoshape::design_scene_with(&scene, &target, &qp)?;
     let (tp, wp) = (scene.target_path(), scene.weight_path());
     let mut inputs: Vec<(&str, &std::path::Path)> = vec![("scene", scene_path)];
     inputs.extend(tp.as_deref().map(|p| ("target", p)));
     inputs.extend(wp.as_deref().map(|p| ("weight", p)));
+    check_out(&out, &inputs)?;
+    let mut d = eoshape::design_scene_with(&scene, &target, &qp)?;
     d.report.provenance = provenance(&inputs)?;
     eoshape::write_scene_design(&out, &d)?;
     emit_json(&d.report)?;
     for w in &d.report.warnings {
-        eprintln!("warning: {}", eoshape::tidy_numbers(w));
+        tell(format_args!("warning: {}", eoshape::tidy_numbers(w)));
     }
     let r = &d.report;
     let unit = d.hardware.unit();
@@ -214,15 +220,16 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
         );
     settings.validate()?;
     let target_path = PathBuf::from(&target);
-    let target = Target::open(&target, read.options())?;
-    let mut d = eoshape::design(&target, &settings)?;
     let mut inputs: Vec<(&str, &std::path::Path)> = vec![("target", &target_path)];
     inputs.extend(limits.weight.as_deref().map(|p| ("weight", p)));
+    check_out(&out, &inputs)?;
+    let target = Target::open(&target, read.options())?;
+    let mut d = eoshape::design(&target, &settings)?;
     d.report.provenance = provenance(&inputs)?;
     eoshape::write_design(&out, &d, &target)?;
     emit_json(&d.report)?;
     for w in &d.report.warnings {
-        eprintln!("warning: {}", eoshape::tidy_numbers(w));
+        tell(format_args!("warning: {}", eoshape::tidy_numbers(w)));
     }
     let r = &d.report;
     summary!(
@@ -353,6 +360,12 @@ fn sequence(a: DesignArgs) -> Result<ExitCode> {
             })?,
         (None, _) => targets_in.len(),
     };
+    if count > eoshape::MAX_FRAMES {
+        anyhow::bail!(
+            "--frame-count {count}: at most {} frames",
+            eoshape::MAX_FRAMES
+        );
+    }
     let frame_times = match (a.in_time.frame_interval, &a.in_time.frame_times) {
         (Some(_), Some(_)) => anyhow::bail!("give --frame-interval or --frame-times, not both"),
         (Some(dt), None) => {
@@ -385,6 +398,11 @@ fn sequence(a: DesignArgs) -> Result<ExitCode> {
         )
         .periodic(a.in_time.periodic);
     settings.validate()?;
+    let inputs: Vec<(&str, &std::path::Path)> = input_paths
+        .iter()
+        .map(|p| ("target", p.as_path()))
+        .collect();
+    check_out(&out, &inputs)?;
     let targets = match moving {
         Some(v) => eoshape::travelling_targets(
             &targets_in[0],
@@ -395,15 +413,11 @@ fn sequence(a: DesignArgs) -> Result<ExitCode> {
         None => targets_in,
     };
     let mut d = eoshape::design_sequence(&targets, &settings)?;
-    let inputs: Vec<(&str, &std::path::Path)> = input_paths
-        .iter()
-        .map(|p| ("target", p.as_path()))
-        .collect();
     d.report.provenance = provenance(&inputs)?;
     eoshape::write_sequence(&out, &d, &targets)?;
     emit_json(&d.report)?;
     for w in &d.report.warnings {
-        eprintln!("warning: {}", eoshape::tidy_numbers(w));
+        tell(format_args!("warning: {}", eoshape::tidy_numbers(w)));
     }
     let r = &d.report;
     summary!(

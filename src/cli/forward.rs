@@ -79,6 +79,11 @@ pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
     inputs.extend(amplitude_file.as_deref().map(|p| ("amplitudes", p)));
     inputs.extend(scene.as_deref().map(|p| ("scene", p)));
     inputs.extend(electrodes.as_deref().map(|p| ("electrodes", p)));
+    {
+        let mut all = inputs.clone();
+        all.extend(design_dir.as_deref().map(|p| ("design", p)));
+        check_out(&out, &all)?;
+    }
     let saved = match (&design_dir, &amplitudes) {
         _ if electrodes.is_some() && resolution.is_some() => {
             anyhow::bail!("--resolution is the scene's: drop it")
@@ -165,7 +170,7 @@ pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
         eoshape::write_series(&out, &run)?;
         emit_json(&run.report)?;
         for n in &run.report.notes {
-            eprintln!("note: {n}");
+            tell(format_args!("note: {n}"));
         }
         let r = &run.report;
         let dmax = r

@@ -23,6 +23,9 @@ pub(crate) fn run(a: MergeArgs) -> Result<ExitCode> {
         ..
     } = a;
     check_max_error(max_error)?;
+    let inputs: Vec<(&str, &std::path::Path)> =
+        parts.iter().map(|p| ("part", p.as_path())).collect();
+    check_out(&out, &inputs)?;
     let parts = parts
         .iter()
         .map(|p| {

@@ -6,7 +6,7 @@
 macro_rules! summary {
     ($($t:tt)*) => {
         if !stdout_mode().json && !stdout_mode().quiet {
-            println!($($t)*);
+            $crate::cli::output::say(format_args!($($t)*));
         }
     };
 }

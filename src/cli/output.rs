@@ -19,16 +19,58 @@ pub(crate) fn stdout_mode() -> Stdout {
 /// The report on stdout with --json.
 pub(crate) fn emit_json(report: &impl serde::Serialize) -> Result<()> {
     if stdout_mode().json {
-        println!("{}", eoshape::report_json(report)?);
+        say(format_args!("{}", eoshape::report_json(report)?));
     }
     Ok(())
+}
+
+/// The first failure to write to stdout or stderr (a closed pipe, a full device): the run
+/// ends in an error instead of a panic, after its folder is complete.
+static STREAM_FAILURE: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
+/// One line on stdout.
+pub(crate) fn say(line: std::fmt::Arguments<'_>) {
+    write_line(&mut std::io::stdout().lock(), "stdout", line);
+}
+
+/// One line on stderr.
+pub(crate) fn tell(line: std::fmt::Arguments<'_>) {
+    write_line(&mut std::io::stderr().lock(), "stderr", line);
+}
+
+fn write_line(w: &mut dyn std::io::Write, name: &str, line: std::fmt::Arguments<'_>) {
+    if let Err(e) = w.write_fmt(line).and_then(|()| w.write_all(b"\n")) {
+        let _ = STREAM_FAILURE.set(format!("cannot write to {name}: {e}"));
+    }
+}
+
+/// Flushes stdout and gives the first failure to write to stdout or stderr, if any.
+pub(crate) fn stream_failure() -> Option<&'static str> {
+    use std::io::Write;
+    if let Err(e) = std::io::stdout().flush() {
+        let _ = STREAM_FAILURE.set(format!("cannot write to stdout: {e}"));
+    }
+    STREAM_FAILURE.get().map(String::as_str)
 }
 
 /// The provenance of this run: the command line and the input files given.
 pub(crate) fn provenance(
     inputs: &[(&str, &std::path::Path)],
 ) -> eoshape::Result<eoshape::Provenance> {
-    eoshape::Provenance::new(std::env::args().collect(), inputs)
+    // a path that is not UTF-8 is recorded with its bad bytes replaced
+    eoshape::Provenance::new(
+        std::env::args_os()
+            .map(|a| a.to_string_lossy().into_owned())
+            .collect(),
+        inputs,
+    )
+}
+
+/// Refuses, before the run starts, an `--out` that holds one of the run's inputs.
+pub(crate) fn check_out(out: &std::path::Path, inputs: &[(&str, &std::path::Path)]) -> Result<()> {
+    let paths: Vec<&std::path::Path> = inputs.iter().map(|(_, p)| *p).collect();
+    eoshape::refuse_inputs_inside(out, &paths)?;
+    Ok(())
 }
 
 /// Sets what goes to stdout for the rest of the run.
@@ -115,7 +157,7 @@ pub(crate) fn fail(e: &anyhow::Error) -> ExitCode {
                     esc
                 })
                 .collect();
-            eprintln!("error: {line}");
+            tell(format_args!("error: {line}"));
             ExitCode::from(1)
         }
     }

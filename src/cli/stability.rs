@@ -11,7 +11,7 @@ pub(crate) struct StabilityArgs {
     #[arg(long, default_value = "4..48:4")]
     resolutions: String,
     /// Bending ratios, comma separated.
-    #[arg(long, default_value = "0,1e-3,1,10")]
+    #[arg(long, default_value = "0,1e-3,1,10", allow_hyphen_values = true)]
     lambda: String,
     /// Methods, comma separated.
     #[arg(
@@ -42,7 +42,9 @@ pub(crate) fn run(a: StabilityArgs) -> Result<ExitCode> {
         .lambdas(eoshape::parse_numbers(&lambda, "lambda")?)
         .methods(methods);
     settings.validate()?;
-    let target = Target::open(target.as_deref().unwrap_or("bump"), read.options())?;
+    let target_name = target.as_deref().unwrap_or("bump");
+    check_out(&out, &[("target", std::path::Path::new(target_name))])?;
+    let target = Target::open(target_name, read.options())?;
     let progress = Progress::new(settings.resolutions.len() * settings.lambdas.len());
     let study = eoshape::stability_with(&target, &settings, &|| progress.tick())?;
     progress.finish();

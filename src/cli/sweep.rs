@@ -14,13 +14,13 @@ pub(crate) struct SweepArgs {
     #[arg(long, default_value = "auto")]
     modes: String,
     /// Bending ratios, comma separated.
-    #[arg(long, default_value = "0")]
+    #[arg(long, default_value = "0", allow_hyphen_values = true)]
     lambda: String,
     /// Methods, comma separated.
     #[arg(long, default_value = "spectral", value_delimiter = ',', value_parser = method_parser())]
     method: Vec<Method>,
     /// Dimensionless time (steady state when absent).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     time: Option<f64>,
     /// A scene: its lambda, membrane and time replace --lambda and --time.
     #[arg(long)]
@@ -29,7 +29,7 @@ pub(crate) struct SweepArgs {
     #[arg(long, default_value_t = 1e-6)]
     tolerance: f64,
     /// Name the coarsest D whose error is at most this.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     max_error: Option<f64>,
     #[command(flatten)]
     read: ReadArgs,
@@ -59,6 +59,12 @@ pub(crate) fn run(a: SweepArgs) -> Result<ExitCode> {
         ..
     } = a;
     check_max_error(max_error)?;
+    {
+        let target_path = PathBuf::from(&target);
+        let mut inputs: Vec<(&str, &std::path::Path)> = vec![("target", &target_path)];
+        inputs.extend(scene.as_deref().map(|p| ("scene", p)));
+        check_out(&out, &inputs)?;
+    }
     let mut settings = SweepSettings::default()
         .resolutions(eoshape::parse_resolutions(&resolutions)?)
         .modes(

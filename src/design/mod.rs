@@ -35,7 +35,8 @@ use crate::solvers::solve::Method;
 use crate::target::Target;
 
 /// How many modes to keep.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Modes {
     /// Converge the Gram matrix and right side to this relative tolerance.
     Auto {

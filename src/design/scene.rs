@@ -174,7 +174,7 @@ struct ActuationFile {
     zeta_max: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     field: Option<f64>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "exact::pairs")]
     dead: Vec<[usize; 2]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     neighbour_max: Option<f64>,
@@ -184,12 +184,70 @@ struct ActuationFile {
     budget_l1: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     budget_l2: Option<f64>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "exact::triples")]
     stuck: Vec<(usize, usize, f64)>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "exact::groups")]
     tied: Vec<Vec<[usize; 2]>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     gate: Option<crate::design::gate::GateSpec>,
+}
+
+/// `[row, col]` and `[row, col, value]` lists read with exactly their length: an entry of
+/// another length (`dead = [[0, 1, 2, 3]]`) is an error, not cut to its first items.
+mod exact {
+    use serde::de::Error as _;
+    use serde::{Deserialize, Deserializer};
+
+    fn index<E: serde::de::Error>(v: f64) -> Result<usize, E> {
+        if v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v < 9.007_199_254_740_992e15 {
+            Ok(v as usize)
+        } else {
+            Err(E::custom(format!(
+                "{v} is not a row or column index (a whole number from 0)"
+            )))
+        }
+    }
+
+    fn pair<E: serde::de::Error>(v: &[f64]) -> Result<[usize; 2], E> {
+        match v {
+            [r, c] => Ok([index(*r)?, index(*c)?]),
+            _ => Err(E::custom(format!(
+                "{v:?} is not a [row, col] pair ({} numbers)",
+                v.len()
+            ))),
+        }
+    }
+
+    pub(super) fn pairs<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<[usize; 2]>, D::Error> {
+        Vec::<Vec<f64>>::deserialize(d)?
+            .iter()
+            .map(|v| pair(v))
+            .collect()
+    }
+
+    pub(super) fn groups<'de, D: Deserializer<'de>>(
+        d: D,
+    ) -> Result<Vec<Vec<[usize; 2]>>, D::Error> {
+        Vec::<Vec<Vec<f64>>>::deserialize(d)?
+            .iter()
+            .map(|g| g.iter().map(|v| pair(v)).collect())
+            .collect()
+    }
+
+    pub(super) fn triples<'de, D: Deserializer<'de>>(
+        d: D,
+    ) -> Result<Vec<(usize, usize, f64)>, D::Error> {
+        Vec::<Vec<f64>>::deserialize(d)?
+            .iter()
+            .map(|v| match v[..] {
+                [r, c, value] => Ok((index(r)?, index(c)?, value)),
+                _ => Err(D::Error::custom(format!(
+                    "{v:?} is not a [row, col, value] triple ({} numbers)",
+                    v.len()
+                ))),
+            })
+            .collect()
+    }
 }
 
 impl TryFrom<ActuationFile> for Actuation {

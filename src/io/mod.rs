@@ -1,6 +1,7 @@
 //! Files: all-or-nothing output folders (feature `io`), reading a design folder back, the
 //! JSON of a report.
 
+pub(crate) mod folder;
 #[cfg(feature = "io")]
 pub(crate) mod output;
 pub(crate) mod readback;

@@ -8,6 +8,9 @@ use crate::design::bounded::SceneDesign;
 use crate::design::sequence::SequenceDesign;
 use crate::design::Design;
 use crate::error::{io_err, Error, Result};
+use crate::io::folder::{
+    check_owned, plain_name, remove_leftovers, staging_prefix, Manifest, Owned, MANIFEST,
+};
 use crate::io::report_json;
 use crate::model::basis::Membrane;
 use crate::model::field::GridField;
@@ -24,24 +27,24 @@ use crate::target::arrays::{grid_npy, npy_rows};
 use crate::target::Target;
 use rayon::prelude::*;
 
-/// The extensions of the files eoshape writes: a folder holding only such files (and no
-/// sub-folders) is one eoshape may replace.
-const OUTPUT_EXTENSIONS: [&str; 6] = ["csv", "npy", "json", "png", "svg", "gif"];
-
-/// Writes `files` (name, bytes) as the whole content of the folder `dir`, all or nothing.
+/// Writes `files` (name, bytes) as the whole content of the folder `dir`, all or nothing,
+/// with their manifest ([`MANIFEST`]).
 ///
-/// Everything goes into a fresh folder beside `dir` with an unpredictable name (tempfile,
-/// mode 0700 until it is complete; files created with `O_EXCL`, so no planted link is
-/// followed), which is then published by one rename. An earlier result at `dir` is swapped
-/// out in the same step (`renameat2(RENAME_EXCHANGE)` on Linux) and removed, so `dir` is
-/// always the old folder or the new one, never a mix, and no stale file of an earlier run
-/// stays; of concurrent writers, the last to publish wins with its complete set. A failed
-/// run leaves nothing new. `dir` must be absent, empty or a folder of eoshape outputs
-/// (files with the extensions eoshape writes); a symbolic link or a folder of other files
-/// is refused.
+/// `dir` must be absent, empty or a folder eoshape wrote and nobody changed since
+/// ([`check_owned`]); anything else is refused before anything is written, naming the
+/// first foreign entry. Everything goes into a fresh staging folder beside `dir` (named
+/// after `dir` and this process, mode 0700 until complete; files created with `O_EXCL`, so
+/// no planted link is followed), which is then published by one rename. An earlier result
+/// at `dir` is swapped out in the same step (`renameat2(RENAME_EXCHANGE)` on Linux) and
+/// checked once more: if a file appeared in it while this run wrote, the swap is undone
+/// and the run refused; otherwise its files, and only those, are removed. So `dir` is
+/// always the old folder or the new one, never a mix, and no file eoshape did not write is
+/// ever removed. The new folder takes the old one's mode. A failed run removes its staging
+/// folder; one killed outright leaves it, and the next run of the same `dir` removes it
+/// ([`remove_leftovers`]).
 pub fn write_files(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
     for (name, _) in files {
-        if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
+        if !plain_name(name) {
             return Err(Error::Invalid(format!("bad output file name '{name}'")));
         }
     }
@@ -55,109 +58,134 @@ pub fn write_files(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
                 dir.display()
             ))
         })?;
+    let name = name.to_string_lossy().into_owned();
     let parent = match dir.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => std::path::PathBuf::from("."),
     };
-    check_replaceable(dir)?;
+    let before = check_owned(dir)?;
     std::fs::create_dir_all(&parent)
         .map_err(fail(format!("cannot create {}", parent.display())))?;
+    remove_leftovers(&parent, &name);
+    let manifest = Manifest::of(files);
     let staging = tempfile::Builder::new()
-        .prefix(&format!(".{}.eoshape-", name.to_string_lossy()))
+        .prefix(&staging_prefix(&name, std::process::id()))
         .tempdir_in(&parent)
         .map_err(fail(format!(
             "cannot create a folder in {}",
             parent.display()
-        )))?;
-    for (file, bytes) in files {
+        )))?
+        .keep();
+    // removes, on every way out, the files named and then the folder (never recursively)
+    let mut guard = Staging {
+        path: staging,
+        names: files.iter().map(|(n, _)| n.clone()).collect(),
+    };
+    // the manifest first: a killed run's staging folder is recognised by it
+    let written =
+        std::iter::once((MANIFEST.to_string(), manifest.to_bytes()?)).chain(files.iter().cloned());
+    for (file, bytes) in written {
         use std::io::Write;
-        let path = staging.path().join(file);
+        let path = guard.path.join(&file);
         let mut f = std::fs::OpenOptions::new()
             .write(true)
             .create_new(true)
             .open(&path)
             .map_err(fail(format!("cannot write {file} for {}", dir.display())))?;
-        f.write_all(bytes)
+        f.write_all(&bytes)
             .map_err(fail(format!("cannot write {file} for {}", dir.display())))?;
     }
-    set_folder_mode(staging.path());
-    publish(staging.path(), dir)?;
-    // after a swap the staging path holds the earlier result: dropping removes it
-    drop(staging);
-    Ok(())
-}
-
-/// Refuses a `dir` that eoshape must not replace.
-fn check_replaceable(dir: &Path) -> Result<()> {
-    let meta = match std::fs::symlink_metadata(dir) {
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
-        Err(e) => return Err(io_err(format!("cannot inspect {}", dir.display()), e)),
-        Ok(m) => m,
-    };
-    if meta.file_type().is_symlink() {
-        return Err(Error::Invalid(format!(
-            "--out {} is a symbolic link: give the folder itself",
-            dir.display()
-        )));
-    }
-    if !meta.is_dir() {
-        return Err(Error::Invalid(format!(
-            "--out {} exists and is not a folder",
-            dir.display()
-        )));
-    }
-    let entries =
-        std::fs::read_dir(dir).map_err(|e| io_err(format!("cannot read {}", dir.display()), e))?;
-    for entry in entries {
-        let entry = entry.map_err(|e| io_err(format!("cannot read {}", dir.display()), e))?;
-        let ours = entry.file_type().is_ok_and(|t| t.is_file())
-            && Path::new(&entry.file_name())
-                .extension()
-                .and_then(|e| e.to_str())
-                .is_some_and(|e| OUTPUT_EXTENSIONS.contains(&e));
-        if !ours {
-            return Err(Error::Invalid(format!(
-                "--out {} holds {}, which eoshape did not write: give a new or empty folder (eoshape replaces its output folders whole)",
-                dir.display(),
-                entry.file_name().to_string_lossy()
-            )));
+    set_folder_mode(&guard.path, before.mode());
+    let swapped = publish(&guard.path, dir)?;
+    if swapped {
+        // the staging path now holds the earlier result: it must still be only ours
+        match check_owned(&guard.path) {
+            Ok(Owned::Result { manifest, .. }) => {
+                guard.names = manifest.files.into_iter().map(|e| e.name).collect();
+            }
+            Ok(Owned::Absent | Owned::Empty { .. }) => guard.names.clear(),
+            Err(e) => {
+                // a file appeared in the old folder while this run wrote: put it back
+                if let Err(x) =
+                    exchange(&guard.path, dir).or_else(|_| swap_by_renames(&guard.path, dir))
+                {
+                    let kept = guard.path.clone();
+                    // the old folder stays where it is, untouched
+                    std::mem::forget(guard);
+                    return Err(io_err(
+                        format!(
+                            "--out {} changed during the run and could not be put back: the earlier folder, with what appeared in it, is at {}",
+                            dir.display(),
+                            kept.display()
+                        ),
+                        x,
+                    ));
+                }
+                return Err(Error::NotOwned(format!(
+                    "--out {} changed while this run was writing ({e}); it was left as it was",
+                    dir.display()
+                )));
+            }
         }
     }
     Ok(())
 }
 
-/// The staging folder gets the mode a new folder would (0777 less the umask).
-fn set_folder_mode(path: &Path) {
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        let umask = std::fs::read_to_string("/proc/self/status")
-            .ok()
-            .and_then(|s| {
-                s.lines()
-                    .find_map(|l| l.strip_prefix("Umask:"))
-                    .and_then(|v| u32::from_str_radix(v.trim(), 8).ok())
-            })
-            .unwrap_or(0o022);
-        let _ = std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o777 & !umask));
+/// A staging folder: on drop, its files named and the manifest are removed, then the
+/// folder if that left it empty. A file anyone else put there stays, and so does the folder.
+struct Staging {
+    path: std::path::PathBuf,
+    names: Vec<String>,
+}
+
+impl Drop for Staging {
+    fn drop(&mut self) {
+        for n in self.names.iter().map(String::as_str).chain([MANIFEST]) {
+            let _ = std::fs::remove_file(self.path.join(n));
+        }
+        let _ = std::fs::remove_dir(&self.path);
     }
 }
 
-/// Moves the complete `staging` folder to `dir`, swapping out what is there.
-fn publish(staging: &Path, dir: &Path) -> Result<()> {
+/// The staging folder gets the mode of the folder it replaces, or the one a new folder
+/// would have (0777 less the umask).
+fn set_folder_mode(path: &Path, mode: Option<u32>) {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = mode.unwrap_or_else(|| {
+            let umask = std::fs::read_to_string("/proc/self/status")
+                .ok()
+                .and_then(|s| {
+                    s.lines()
+                        .find_map(|l| l.strip_prefix("Umask:"))
+                        .and_then(|v| u32::from_str_radix(v.trim(), 8).ok())
+                })
+                .unwrap_or(0o022);
+            0o777 & !umask
+        });
+        let _ = std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode));
+    }
+    #[cfg(not(unix))]
+    let _ = (path, mode);
+}
+
+/// Moves the complete `staging` folder to `dir`, swapping out what is there; whether it
+/// swapped (the staging path then holds what was at `dir`).
+fn publish(staging: &Path, dir: &Path) -> Result<bool> {
     let fail = |e: std::io::Error| io_err(format!("cannot publish {}", dir.display()), e);
     loop {
         match std::fs::rename(staging, dir) {
-            Ok(()) => return Ok(()),
+            Ok(()) => return Ok(false),
             // an earlier result (or a concurrent writer's) is there: swap it out
             Err(e) if dir.is_dir() => match exchange(staging, dir) {
-                Ok(()) => return Ok(()),
+                Ok(()) => return Ok(true),
                 // it vanished between the two calls: try the plain rename again
                 Err(x) if x.kind() == std::io::ErrorKind::NotFound => {}
                 // no renameat2 (ENOSYS, which std reports as Unsupported) or a file
                 // system without the exchange
                 Err(x) if x.kind() == std::io::ErrorKind::Unsupported => {
-                    return swap_by_renames(staging, dir).map_err(fail)
+                    return swap_by_renames(staging, dir).map(|()| true).map_err(fail)
                 }
                 Err(_) => return Err(fail(e)),
             },
@@ -211,7 +239,9 @@ fn exchange(_: &Path, _: &Path) -> std::io::Result<()> {
 /// to the staging path (removed by the caller). Between the first two renames `dir` is
 /// briefly absent, never mixed.
 fn swap_by_renames(staging: &Path, dir: &Path) -> std::io::Result<()> {
-    let aside = staging.with_extension("old");
+    let mut aside = staging.as_os_str().to_owned();
+    aside.push("-aside");
+    let aside = std::path::PathBuf::from(aside);
     std::fs::rename(dir, &aside)?;
     std::fs::rename(staging, dir)?;
     std::fs::rename(&aside, staging)

@@ -48,8 +48,24 @@ impl SavedDesign {
     }
 
     /// Reads a design's output folder: `report.json` and `amplitudes.npy` (or
-    /// `amplitudes.csv` when there is no NPY).
+    /// `amplitudes.csv` when there is no NPY; a scene's `field.npy` or `zeta.npy`), all of
+    /// one version: when another run republishes the folder meanwhile, the files are
+    /// checked against the folder's manifest and read again.
     pub fn from_folder(dir: &Path) -> Result<SavedDesign> {
+        crate::io::folder::read_consistent(
+            dir,
+            &[
+                "report.json",
+                "amplitudes.npy",
+                "amplitudes.csv",
+                "field.npy",
+                "zeta.npy",
+            ],
+            || SavedDesign::from_folder_once(dir),
+        )
+    }
+
+    fn from_folder_once(dir: &Path) -> Result<SavedDesign> {
         let report_path = dir.join("report.json");
         let text = std::fs::read_to_string(&report_path)
             .map_err(|e| io_err(format!("cannot read {}", report_path.display()), e))?;

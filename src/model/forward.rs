@@ -300,19 +300,22 @@ pub fn forward_driven(act: Actuators<'_>, settings: &ForwardSettings) -> Result<
         Actuators::Patches(set) => set.patches.len(),
         Actuators::Grid(g) => g.grid().len(),
     };
+    // every route ends in the deformation and the pressure on the grid (8 bytes a point
+    // each) and the evaluation's sine tables
+    let p = patches as f64;
+    crate::resources::ensure_within(
+        "grid",
+        settings.grid,
+        &|g| crate::resources::Estimate {
+            bytes: 16.0 * (g as f64).powi(2) + 16.0 * (m as f64) * g as f64,
+            seconds: crate::resources::cost::field_on_grid(m as f64, g as f64, p),
+        },
+        "a forward run",
+    )?;
     if let Some((set, _)) = &steps {
         // the step route's response (M x M), its sine integrals (M x patches, twice) and
         // the pressure, plus the two grids
         let (p, n) = (set.patches.len() as f64, settings.grid as f64);
-        crate::resources::ensure_within(
-            "grid",
-            settings.grid,
-            &|g| crate::resources::Estimate {
-                bytes: 16.0 * (g as f64).powi(2),
-                seconds: crate::resources::cost::field_on_grid(m as f64, g as f64, p),
-            },
-            "a forward run",
-        )?;
         crate::resources::ensure_within(
             "modes",
             m,

@@ -639,12 +639,15 @@ pub fn parse_times(s: &str) -> Result<Vec<f64>> {
         if !(a.is_finite() && b.is_finite() && h.is_finite() && h > 0.0 && b >= a) {
             return Err(bad());
         }
-        let count = ((b - a) / h * (1.0 + 1e-12)).floor() as usize + 1;
-        if count > 100_000 {
+        // counted in floating point first: a tiny step must not overflow the count
+        let steps = ((b - a) / h * (1.0 + 1e-12)).floor();
+        if steps.is_nan() || steps >= 100_000.0 {
             return Err(invalid(format!(
-                "{count} output times asked for; at most 100000"
+                "'{s}' asks for {:e} output times; at most 100000 (give a larger step)",
+                steps + 1.0
             )));
         }
+        let count = steps as usize + 1;
         (0..count).map(|i| a + h * i as f64).collect()
     } else {
         s.split(',')

@@ -449,11 +449,14 @@ impl Limits {
             if let Some((v, j)) = value[r] {
                 if !(lo <= v && v <= hi) {
                     let [row, col] = cell_of(grid, j);
+                    // in the user's units, low to high (a negative scale flips them)
+                    let (a, b) = (lo * self.alpha, hi * self.alpha);
                     return Err(invalid(format!(
-                        "patch [{row}, {col}] is stuck at {}, outside the bounds [{}, {}]",
+                        "patch [{row}, {col}] is stuck at {}, outside the bounds [{}{u}, {}{u}]",
                         self.user(v),
-                        self.user(lo.min(hi)),
-                        self.user(hi.max(lo))
+                        a.min(b),
+                        a.max(b),
+                        u = self.unit
                     )));
                 }
                 constant[i] = v;

@@ -187,6 +187,21 @@ impl Weight {
         Ok(())
     }
 
+    /// The weight over its largest value (the same objective, every value in $[0, 1]$);
+    /// no copy when the largest is 1 already (a mask image).
+    pub fn normalised(&self) -> std::borrow::Cow<'_, Weight> {
+        let max = self.values.iter().copied().fold(0.0, f64::max);
+        if !(max.is_finite() && max > 0.0) || max.to_bits() == 1f64.to_bits() {
+            return std::borrow::Cow::Borrowed(self);
+        }
+        std::borrow::Cow::Owned(Weight {
+            values: self.values.iter().map(|v| v / max).collect(),
+            width: self.width,
+            height: self.height,
+            floor: self.floor,
+        })
+    }
+
     /// The weight at a point of the membrane (the pixel containing it).
     pub fn value_at(&self, membrane: &Membrane, x: f64, y: f64) -> f64 {
         self.values[crate::target::pixel_index(self.width, self.height, membrane, x, y)]
@@ -560,6 +575,9 @@ impl<'p, 'a> WeightedObjective<'p, 'a> {
     ) -> Result<WeightedObjective<'p, 'a>> {
         let grid = problem.grid;
         weight.validate()?;
+        // the objective is the same for every multiple of the weight: it is solved for the
+        // weight over its largest value, so that no absolute tolerance sees the scale
+        let weight = &*weight.normalised();
         // wt on the target's pixels (the bump sampled on the weight's)
         // rows of the target's pixels (the bump sampled on the weight's) and of the weight
         // at their centres: w t is transformed a strip of rows at a time, never held whole

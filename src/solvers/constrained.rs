@@ -1269,6 +1269,52 @@ fn spectral_finish(
     )
 }
 
+/// A limit of exactly zero has one feasible answer, which an interior-point solve only
+/// approaches: a zero budget makes every free patch 0, a zero neighbour limit makes the
+/// patches its pairs join equal (the value of a fixed patch among them, else their mean).
+/// The answer is put there exactly, so that its violation is 0, not a residue over a zero
+/// scale.
+fn project_zero_limits(x: &mut [f64], limits: &Limits, red: &Reduction) {
+    let zero = |v: Option<f64>| v.is_some_and(|v| v == 0.0);
+    if zero(limits.l1) || zero(limits.l2) {
+        for (v, k) in x.iter_mut().zip(&red.unknown) {
+            if k.is_some() {
+                *v = 0.0;
+            }
+        }
+    }
+    if zero(limits.neighbour) {
+        let mut parent: Vec<usize> = (0..x.len()).collect();
+        for (i, j) in limits.pairs() {
+            let (a, b) = (
+                crate::problem::constraints::find_root(&mut parent, i),
+                crate::problem::constraints::find_root(&mut parent, j),
+            );
+            if a != b {
+                parent[a.max(b)] = a.min(b);
+            }
+        }
+        // per component: (sum, count) of the free patches, and a fixed patch's value
+        let mut sums = vec![(0.0, 0usize, None::<f64>); x.len()];
+        for (i, (v, k)) in x.iter().zip(&red.unknown).enumerate() {
+            let r = crate::problem::constraints::find_root(&mut parent, i);
+            if k.is_some() {
+                sums[r].0 += v;
+                sums[r].1 += 1;
+            } else {
+                sums[r].2.get_or_insert(*v);
+            }
+        }
+        for (i, (v, k)) in x.iter_mut().zip(&red.unknown).enumerate() {
+            if k.is_some() {
+                let r = crate::problem::constraints::find_root(&mut parent, i);
+                let (sum, n, fixed) = sums[r];
+                *v = fixed.unwrap_or(sum / n.max(1) as f64);
+            }
+        }
+    }
+}
+
 /// Projects onto the box, measures what binds and how far anything is violated, reports.
 #[allow(clippy::too_many_arguments)]
 fn finish(
@@ -1299,6 +1345,7 @@ fn finish(
             "the constrained design produced non-finite amplitudes".into(),
         ));
     }
+    project_zero_limits(&mut x, limits, red);
     let gauge = crate::solvers::gauge::least_norm(&mut x, e, limits, red);
     let span = if limits.bounded() {
         (hi - lo).abs()
@@ -1387,6 +1434,11 @@ fn finish(
                 *st = PatchStatus::Budget;
             }
         }
+    }
+    if !viol.is_finite() {
+        return Err(Error::NonFinite(format!(
+            "the constrained design's largest violation is {viol}: its limits are beyond double precision"
+        )));
     }
     let objective = op.objective(&x);
     Ok(Constrained {

@@ -3,8 +3,13 @@
 
 use crate::error::{invalid, Result};
 
+/// The most entries a list on the command line may expand to (a range is counted before
+/// it is expanded).
+pub const MAX_LIST: usize = 100_000;
+
 /// Parses a resolution SPEC: a comma list, or an inclusive range `a..b` with an optional
-/// step `a..b:s`. Every resolution must be at least 2.
+/// step `a..b:s`. Every resolution must be at least 2; a list of more than [`MAX_LIST`]
+/// is refused before it is built.
 pub fn parse_resolutions(spec: &str) -> Result<Vec<usize>> {
     let bad = |why: &str| invalid(format!("bad resolution SPEC '{spec}': {why}"));
     let num = |s: &str| -> Result<usize> {
@@ -23,6 +28,12 @@ pub fn parse_resolutions(spec: &str) -> Result<Vec<usize>> {
         }
         if hi < lo {
             return Err(bad("the range is empty (end below start)"));
+        }
+        let count = (hi - lo) / step + 1;
+        if count > MAX_LIST {
+            return Err(bad(&format!(
+                "{count} resolutions; at most {MAX_LIST} (give a coarser step)"
+            )));
         }
         (lo..=hi).step_by(step).collect()
     } else {

@@ -196,24 +196,22 @@ pub fn stability_with(
         .iter()
         .flat_map(|&d| settings.lambdas.iter().map(move |&l| (d, l)))
         .collect();
-    let seconds: Vec<f64> = pairs
-        .iter()
-        .map(|&(d, lambda)| {
-            settings
-                .methods
-                .iter()
-                .map(|&method| {
-                    let s = DesignSettings {
-                        grid: PatchGrid::square(d),
-                        lambda,
-                        method,
-                        ..DesignSettings::default()
-                    };
-                    crate::design::design_seconds(target, &s, s.grid)
-                })
-                .sum()
-        })
-        .collect();
+    // every run must fit the memory before any starts: a study whose runs cannot even
+    // allocate is refused whole, not reported as a table of failures
+    let mut seconds = Vec::with_capacity(pairs.len());
+    for &(d, lambda) in &pairs {
+        let mut total = 0.0;
+        for &method in &settings.methods {
+            let s = DesignSettings {
+                grid: PatchGrid::square(d),
+                lambda,
+                method,
+                ..DesignSettings::default()
+            };
+            total += crate::design::check_resources(target, &s)?.seconds;
+        }
+        seconds.push(total);
+    }
     crate::resources::ensure_total_time("the stability study", &seconds)?;
     let groups: Vec<Vec<StabilityRow>> = pairs
         .par_iter()

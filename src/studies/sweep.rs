@@ -13,7 +13,7 @@ use crate::solvers::solve::Method;
 use crate::target::Target;
 
 /// What to sweep.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[non_exhaustive]
 pub struct SweepSettings {
     /// Resolutions D to run.
@@ -156,7 +156,7 @@ impl SweepSettings {
         let d = self.study_resolution();
         let method = self.methods[0];
         for &lambda in &self.lambdas {
-            for f in [1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0] {
+            for f in STUDY_FACTORS {
                 jobs.push(Job::Study(DesignSettings {
                     grid: PatchGrid::square(d),
                     modes: Modes::Fixed(((d as f64) * f).round() as usize),
@@ -178,22 +178,53 @@ impl SweepSettings {
 
     /// The SHA-256 that names this sweep of `target`: parts of one sweep share it.
     pub fn hash(&self, target: &Target) -> String {
+        self.hash_with(&target_sha256(target))
+    }
+
+    /// The sweep's hash from the target's own ([`target_sha256`]): what `merge` checks a
+    /// part's settings against.
+    fn hash_with(&self, target_sha256: &str) -> String {
         use sha2::{Digest, Sha256};
         let mut h = Sha256::new();
         // Debug of f64 is the shortest text that reads back to the same double
         h.update(format!("{self:?}").as_bytes());
-        match target {
-            Target::Bump => h.update(b"bump"),
-            Target::Image(img) => {
-                h.update(format!("image {}x{}", img.width(), img.height()).as_bytes());
-                for v in img.iter() {
-                    h.update(v.to_le_bytes());
-                }
-            }
-        }
+        h.update(b" target ");
+        h.update(target_sha256.as_bytes());
         crate::provenance::hex(&h.finalize())
     }
+
+    /// How many jobs [`SweepSettings::jobs`] makes, counted without making them (`None`
+    /// past `usize`).
+    fn counted_jobs(&self) -> Option<usize> {
+        self.resolutions
+            .len()
+            .checked_mul(self.modes.len())?
+            .checked_mul(self.lambdas.len())?
+            .checked_mul(self.methods.len())?
+            .checked_add(self.lambdas.len().checked_mul(STUDY_FACTORS.len())?)
+    }
 }
+
+/// The SHA-256 of a target's values (the bump by its name).
+fn target_sha256(target: &Target) -> String {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    match target {
+        Target::Bump => h.update(b"bump"),
+        Target::Image(img) => {
+            h.update(format!("image {}x{}", img.width(), img.height()).as_bytes());
+            for v in img.iter() {
+                h.update(v.to_le_bytes());
+            }
+        }
+    }
+    crate::provenance::hex(&h.finalize())
+}
+
+/// The modes study's M as multiples of D.
+const STUDY_FACTORS: [f64; 7] = [1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0];
+
+impl SweepSettings {}
 
 fn run_job(target: &Target, job: &Job) -> Result<Outcome> {
     match job {
@@ -299,6 +330,11 @@ impl std::str::FromStr for Shard {
 pub struct SweepPart {
     /// [`SweepSettings::hash`] of the sweep.
     pub sweep_hash: String,
+    /// The sweep's settings (hashed into `sweep_hash` with `target_sha256`): what every
+    /// row is checked against when the parts are merged.
+    pub settings: SweepSettings,
+    /// SHA-256 of the target's values.
+    pub target_sha256: String,
     /// Which part of the sweep this is.
     pub shard: Shard,
     /// Jobs of the whole sweep.
@@ -382,8 +418,11 @@ pub fn sweep_shard(
         .enumerate()
         .filter(|(k, _)| shard.owns(*k))
         .collect();
+    let target_sha256 = target_sha256(target);
     Ok(SweepPart {
-        sweep_hash: settings.hash(target),
+        sweep_hash: settings.hash_with(&target_sha256),
+        settings: settings.clone(),
+        target_sha256,
         shard,
         jobs: jobs.len(),
         modes_study_resolution: settings.study_resolution(),
@@ -392,8 +431,14 @@ pub fn sweep_shard(
 }
 
 impl SweepPart {
-    /// Reads `sweep-part.json`.
+    /// Reads `sweep-part.json` (refused before it is read when parsing it would pass the
+    /// memory available).
     pub fn from_path(path: &std::path::Path) -> Result<SweepPart> {
+        let len = std::fs::metadata(path)
+            .map_err(|e| crate::error::io_err(format!("cannot read {}", path.display()), e))?
+            .len();
+        // the parsed rows take a few times the text
+        crate::resources::ensure_bytes(&format!("reading {}", path.display()), 4.0 * len as f64)?;
         let text = std::fs::read_to_string(path)
             .map_err(|e| crate::error::io_err(format!("cannot read {}", path.display()), e))?;
         serde_json::from_str(&text)
@@ -411,23 +456,44 @@ impl SweepPart {
     }
 }
 
-/// Combines the parts of one sweep into the sweep: refuses parts of different sweeps, a
-/// shard given twice or missing, and jobs missing, repeated or outside a part's slice.
+/// The first characters of a hash, for a message.
+fn short_hash(h: &str) -> String {
+    h.chars().take(12).collect()
+}
+
+/// Combines the parts of one sweep into the sweep: refuses parts of different sweeps,
+/// a part whose settings are not the ones its hash names, a shard given twice or missing,
+/// jobs missing, repeated or outside a part's slice, and every row that is not the design
+/// its job names or whose numbers are out of their ranges. Nothing is allocated by a count
+/// a part declares before that count is checked against what the parts hold.
 pub fn merge_parts(parts: &[SweepPart]) -> Result<Sweep> {
     let first = parts
         .first()
         .ok_or_else(|| invalid("merge needs at least one part"))?;
     for p in parts {
-        if p.sweep_hash != first.sweep_hash
-            || p.jobs != first.jobs
-            || p.modes_study_resolution != first.modes_study_resolution
-        {
+        let name = format!("shard {}/{}", p.shard.index, p.shard.count);
+        if p.settings.hash_with(&p.target_sha256) != p.sweep_hash {
             return Err(invalid(format!(
-                "shard {}/{} is of a different sweep (settings or target hash {} against {})",
-                p.shard.index,
-                p.shard.count,
-                &p.sweep_hash[..p.sweep_hash.len().min(12)],
-                &first.sweep_hash[..first.sweep_hash.len().min(12)]
+                "{name}: its settings are not the ones its sweep_hash {} names (edited by hand?): rerun that shard",
+                short_hash(&p.sweep_hash)
+            )));
+        }
+        if p.sweep_hash != first.sweep_hash {
+            return Err(invalid(format!(
+                "{name} is of a different sweep (settings or target hash {} against {})",
+                short_hash(&p.sweep_hash),
+                short_hash(&first.sweep_hash)
+            )));
+        }
+        if p.jobs != first.jobs || p.modes_study_resolution != first.modes_study_resolution {
+            return Err(invalid(format!(
+                "{name} counts {} jobs (modes study at D = {}) where shard {}/{} counts {} (D = {})",
+                p.jobs,
+                p.modes_study_resolution,
+                first.shard.index,
+                first.shard.count,
+                first.jobs,
+                first.modes_study_resolution
             )));
         }
         if p.shard.count != first.shard.count {
@@ -436,14 +502,26 @@ pub fn merge_parts(parts: &[SweepPart]) -> Result<Sweep> {
                 p.shard.index, p.shard.count, first.shard.index, first.shard.count
             )));
         }
+        Shard::new(p.shard.index, p.shard.count)?;
     }
     let n = first.shard.count;
+    if n > parts.len() {
+        // a shard is missing: name the first, without a table of all n
+        let mut given: Vec<usize> = parts.iter().map(|p| p.shard.index).collect();
+        given.sort_unstable();
+        given.dedup();
+        let missing = given
+            .iter()
+            .enumerate()
+            .find(|(k, i)| **i != k + 1)
+            .map_or(given.len() + 1, |(k, _)| k + 1);
+        return Err(invalid(format!(
+            "shard {missing}/{n} is missing: merge needs all {n} parts"
+        )));
+    }
     let mut seen_shard = vec![false; n];
     for p in parts {
         let i = p.shard.index;
-        if i == 0 || i > n {
-            return Err(invalid(format!("part with shard {i}/{n} does not exist")));
-        }
         if std::mem::replace(&mut seen_shard[i - 1], true) {
             return Err(invalid(format!("shard {i}/{n} is given twice")));
         }
@@ -454,6 +532,26 @@ pub fn merge_parts(parts: &[SweepPart]) -> Result<Sweep> {
             i + 1
         )));
     }
+    let held: usize = parts.iter().map(SweepPart::len).sum();
+    let settings = &first.settings;
+    if held != first.jobs || settings.counted_jobs() != Some(first.jobs) {
+        return Err(invalid(format!(
+            "the parts hold {held} jobs; the sweep has {} by its settings and {} by its parts' count",
+            settings
+                .counted_jobs()
+                .map_or_else(|| "too many".to_string(), |c| c.to_string()),
+            first.jobs
+        )));
+    }
+    settings.validate()?;
+    if settings.study_resolution() != first.modes_study_resolution {
+        return Err(invalid(format!(
+            "the parts' modes study is at D = {}, their settings' at D = {}",
+            first.modes_study_resolution,
+            settings.study_resolution()
+        )));
+    }
+    let jobs = settings.jobs();
     let mut seen_job = vec![false; first.jobs];
     let mut outcomes = Vec::with_capacity(first.jobs);
     for p in parts {
@@ -467,6 +565,12 @@ pub fn merge_parts(parts: &[SweepPart]) -> Result<Sweep> {
             if std::mem::replace(&mut seen_job[*k], true) {
                 return Err(invalid(format!("job {k} appears twice")));
             }
+            check_outcome(&jobs[*k], o).map_err(|why| {
+                invalid(format!(
+                    "shard {}/{n}, job {k}: {why}: the part was edited or damaged; rerun that shard",
+                    p.shard.index
+                ))
+            })?;
             outcomes.push((*k, o.clone()));
         }
     }
@@ -474,6 +578,62 @@ pub fn merge_parts(parts: &[SweepPart]) -> Result<Sweep> {
         return Err(invalid(format!("job {k} is missing from the parts")));
     }
     Ok(assemble(first.modes_study_resolution, outcomes))
+}
+
+/// Whether `outcome` is the design `job` names, with its numbers in their ranges.
+fn check_outcome(job: &Job, outcome: &Outcome) -> std::result::Result<(), String> {
+    let error_ok = |e: f64| e.is_finite() && e >= 0.0;
+    match (job, outcome) {
+        (Job::Row(s), Outcome::Row(r)) => {
+            let want = (
+                s.grid.nx,
+                modes_name(&s.modes),
+                s.lambda.to_bits(),
+                s.method.name(),
+            );
+            let got = (
+                r.resolution,
+                r.modes_setting.clone(),
+                r.lambda.to_bits(),
+                r.method.as_str(),
+            );
+            if want != got {
+                return Err(format!(
+                    "the row is D = {}, modes {:?}, lambda = {}, method {:?}, but the job is D = {}, modes {}, lambda = {}, {}",
+                    r.resolution, r.modes_setting, r.lambda, r.method, s.grid.nx, want.1, s.lambda, want.3
+                ));
+            }
+            if !error_ok(r.rel_l2_error) || !error_ok(r.compute_ms) || r.modes == 0 {
+                return Err(format!(
+                    "rel_l2_error {}, compute_ms {} and modes {} must be finite, non-negative and modes positive",
+                    r.rel_l2_error, r.compute_ms, r.modes
+                ));
+            }
+            if ![r.max, r.min, r.amplitude_min, r.amplitude_max]
+                .iter()
+                .all(|v| v.is_finite())
+                || r.min > r.max
+                || r.amplitude_min > r.amplitude_max
+            {
+                return Err("its extremes are not finite or are out of order".into());
+            }
+            Ok(())
+        }
+        (Job::Study(s), Outcome::Study(lambda, m, e)) => {
+            let want_m = match s.modes {
+                Modes::Fixed(m) => m,
+                Modes::Auto { .. } => 0,
+            };
+            if lambda.to_bits() != s.lambda.to_bits() || *m != want_m || !error_ok(*e) {
+                return Err(format!(
+                    "the modes-study entry (lambda = {lambda}, M = {m}, error {e}) is not the job's (lambda = {}, M = {want_m}) with a finite error",
+                    s.lambda
+                ));
+            }
+            Ok(())
+        }
+        _ => Err("a row where the job is of the modes study, or the reverse".into()),
+    }
 }
 
 impl Sweep {

@@ -91,7 +91,9 @@ pub fn is_array_path(spec: &str) -> bool {
 )]
 pub fn read_array(spec: &str) -> Result<Array2> {
     let lower = spec.to_ascii_lowercase();
-    if let Some(at) = lower.rfind(".npz:") {
+    // `file.npz:name` names a member, unless the whole spec is a file (a folder or file
+    // name may hold ".npz:" itself)
+    if let Some(at) = lower.rfind(".npz:").filter(|_| !Path::new(spec).exists()) {
         let (path, name) = (&spec[..at + 4], &spec[at + 5..]);
         return read_npz(Path::new(path), Some(name));
     }
@@ -117,9 +119,54 @@ fn parse_err(path: &Path, reason: impl Into<String>) -> Error {
     crate::error::parse_error(path, reason.into())
 }
 
+/// The largest NPY header read (numpy writes a few hundred bytes; a header declaring more
+/// is refused before it is read).
+const NPY_HEADER_MAX: u64 = 1 << 20;
+
+/// Checks the NPY preamble (magic, version, header length) in `reader` against `file_len`
+/// and [`NPY_HEADER_MAX`] before the header is read, and gives the stream back whole.
+fn checked_npy_stream(mut reader: impl Read, file_len: u64, path: &Path) -> Result<impl Read> {
+    let mut head = [0u8; 12];
+    let mut got = 0;
+    while got < head.len() {
+        match reader.read(&mut head[got..]) {
+            Ok(0) => break,
+            Ok(n) => got += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(parse_err(path, e.to_string())),
+        }
+    }
+    if got < 10 || &head[..6] != b"\x93NUMPY" {
+        return Err(parse_err(path, "not an NPY file (no \\x93NUMPY magic)"));
+    }
+    let (header_len, preamble) = match head[6] {
+        1 => (u64::from(u16::from_le_bytes([head[8], head[9]])), 10),
+        2 | 3 if got == 12 => (
+            u64::from(u32::from_le_bytes([head[8], head[9], head[10], head[11]])),
+            12,
+        ),
+        v => {
+            return Err(parse_err(
+                path,
+                format!("NPY version {v} is not read (1, 2 or 3)"),
+            ))
+        }
+    };
+    if header_len > NPY_HEADER_MAX || (file_len > 0 && header_len + preamble > file_len) {
+        return Err(parse_err(
+            path,
+            format!(
+                "its NPY header declares {header_len} bytes, more than the file or a header holds"
+            ),
+        ));
+    }
+    Ok(std::io::Cursor::new(head[..got].to_vec()).chain(reader))
+}
+
 /// Reads one NPY stream of at most `file_len` bytes (0 = unknown).
 fn read_npy(reader: impl Read, file_len: u64, path: &Path) -> Result<Array2> {
     use npyz::TypeChar;
+    let reader = checked_npy_stream(reader, file_len, path)?;
     let npy = npyz::NpyFile::new(reader).map_err(|e| parse_err(path, e.to_string()))?;
     let shape = npy.shape().to_vec();
     let [rows, cols] = shape[..] else {

@@ -201,15 +201,25 @@ impl Target {
             path: path.to_path_buf(),
             source,
         };
-        let mut decoder = image::ImageReader::open(path)
+        let reader = image::ImageReader::open(path)
             .map_err(|e| fail(e.into()))?
             .with_guessed_format()
-            .map_err(|e| fail(e.into()))?
-            .into_decoder()
             .map_err(|e| fail(e.into()))?;
+        let format = reader.format();
+        let mut decoder = reader.into_decoder().map_err(|e| fail(e.into()))?;
         let (w, h) = decoder.dimensions();
         let pixels = u64::from(w) * u64::from(h);
         let decoded = decoder.total_bytes();
+        // a header cannot declare more pixels than its file can hold: raw formats at most
+        // 8 pixels a byte (1-bit PBM), compressed ones well under 8192 bytes a byte
+        let file_len = std::fs::metadata(path).map_or(0, |m| m.len());
+        let raw = matches!(format, Some(image::ImageFormat::Pnm));
+        let ratio: u64 = if raw { 8 } else { 8192 };
+        if decoded > file_len.saturating_mul(ratio).saturating_add(1 << 20) {
+            return Err(fail(crate::error::Cause::from(format!(
+                "its header declares {w} x {h} pixels, more than its {file_len} bytes can hold"
+            ))));
+        }
         let held = held_bytes_per_pixel(decoder.color_type());
         // decoded pixels, what is held beside them and one strip of conversion
         let need = |px: usize| {

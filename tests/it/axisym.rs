@@ -228,3 +228,38 @@ fn a_scene_outside_the_linear_regime_gets_an_axisymmetric_estimate() {
         .iter()
         .any(|w| w.contains("axisymmetric estimate")));
 }
+
+#[test]
+fn the_transient_resolves_tiny_times_and_refuses_below_them() {
+    // from rest d grows as t: at tiny times the nonlinear sheet is the linear one to many
+    // digits, d_max = d0(0, t) (eq. 6.12); issue 31 found 9.65e-21 against 2.40e-20 at
+    // t = 1e-20, and 30 orders off at 1e-50, reported quietly
+    for t in [1e-6, 1e-20, 1e-50, eoshape::axisym::MIN_TIME] {
+        let s = AxisymSettings::default().alpha(1.0).beta(0.1).time(Some(t));
+        let (tr, _) = solve_transient(&s, &[]).expect("transient");
+        let lin = tr.report.d0_max.expect("Bessel actuation");
+        assert!(
+            (tr.report.d_max - lin).abs() <= 1e-6 * lin.abs(),
+            "t = {t}: {} against {lin}",
+            tr.report.d_max
+        );
+        let balance = tr.report.volume_balance.expect("balance");
+        assert!(balance < 1e-6, "t = {t}: volume balance {balance}");
+        assert!(tr.report.refinement_change < 1e-8, "t = {t}");
+        assert!(
+            tr.report.warnings.is_empty(),
+            "t = {t}: {:?}",
+            tr.report.warnings
+        );
+    }
+    // the volume balance holds at ordinary times too (it was 0.17 from a missing first
+    // flux in its quadrature)
+    for t in [1e-3, 0.1, 1.0] {
+        let s = AxisymSettings::default().alpha(1.0).beta(0.1).time(Some(t));
+        let (tr, _) = solve_transient(&s, &[]).expect("transient");
+        assert!(tr.report.volume_balance.expect("balance") < 1e-6, "t = {t}");
+    }
+    let below = AxisymSettings::default().time(Some(1e-150));
+    let e = solve_transient(&below, &[]).unwrap_err().to_string();
+    assert!(e.contains("smallest the transient resolves"), "{e}");
+}

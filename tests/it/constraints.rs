@@ -932,3 +932,56 @@ fn a_scene_takes_a_weight_outside_its_mask() {
         wm.weighted_rel_l2_error
     );
 }
+
+#[test]
+fn a_weighted_design_does_not_depend_on_the_weights_scale() {
+    // the objective of c w is c times that of w: the same design for every c, from 1e-300
+    // to 1e300 (issue 31: all-zero designs, "did not settle" and NaN residuals before)
+    let target = crate::common::step_channel();
+    let (w, h) = (40, 40);
+    let shape: Vec<f64> = (0..w * h)
+        .map(|k| if k % w < 2 * w / 3 { 1.0 } else { 0.2 })
+        .collect();
+    let at = |c: f64| {
+        let values = shape.iter().map(|v| v * c).collect();
+        let weight = eoshape::Weight::from_pixels(w, h, values).expect("weight");
+        let s = eoshape::DesignSettings::default()
+            .grid(eoshape::PatchGrid::square(10))
+            .weight(Some(weight));
+        eoshape::design(&target, &s).expect("design")
+    };
+    let base = at(1.0);
+    let norm = base.amplitudes.iter().map(|a| a * a).sum::<f64>().sqrt();
+    assert!(norm > 0.0 && base.report.rel_l2_error < 1.0);
+    for c in [1e-300, 1e-100, 1e-10, 1e-7, 1e-5, 1e5, 1e150, 1e300] {
+        let d = at(c);
+        let diff = d
+            .amplitudes
+            .iter()
+            .zip(&base.amplitudes)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(diff <= 1e-9 * norm, "c = {c}: {diff} of {norm}");
+        let r = d.report.weighted.as_ref().expect("weighted");
+        assert!(r.relative_residual.is_none_or(f64::is_finite), "c = {c}");
+    }
+    // a huge weight outside a mask: the mask's region counts for (next to) nothing, the
+    // rest fully; never a zero design
+    let mask: Vec<f64> = shape
+        .iter()
+        .map(|v| if *v > 0.5 { 1.0 } else { 0.0 })
+        .collect();
+    for outside in [1.0, 1e150, 1e300] {
+        let weight = eoshape::Weight::from_pixels(w, h, mask.clone())
+            .expect("mask")
+            .outside(outside)
+            .expect("outside");
+        let s = eoshape::DesignSettings::default()
+            .grid(eoshape::PatchGrid::square(10))
+            .weight(Some(weight));
+        let d = eoshape::design(&target, &s).expect("design");
+        assert!(d.amplitudes.iter().any(|a| *a != 0.0), "outside {outside}");
+        assert!(d.report.rel_l2_error.is_finite());
+    }
+}

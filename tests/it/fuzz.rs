@@ -458,3 +458,302 @@ fn fuzz_image_bytes() {
     .unwrap_or_else(|e| panic!("{e}"));
     report("image bytes", cases());
 }
+
+/// The bytes of a file header that declares `w` x `h` (or a header of `len` bytes): NPY v1,
+/// v2 and v3, PGM (binary and text), PNG (a valid IHDR chunk, no data) and TIFF (the
+/// width and length tags, no strips), each followed by `tail` bytes.
+fn header_bytes(kind: u8, w: u32, h: u32, len: u32, tail: &[u8]) -> (String, Vec<u8>) {
+    let mut b = Vec::new();
+    let name = match kind % 6 {
+        0 | 1 => {
+            let version = if kind % 6 == 0 {
+                1u8
+            } else {
+                2 + (len % 2) as u8
+            };
+            b.extend(b"\x93NUMPY");
+            b.extend([version, 0]);
+            let dict = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({w}, {h}), }}");
+            if version == 1 {
+                b.extend(((len % 65_536) as u16).to_le_bytes());
+            } else {
+                b.extend(len.to_le_bytes());
+            }
+            b.extend(dict.as_bytes());
+            "h.npy"
+        }
+        2 => {
+            b.extend(format!("P5\n{w} {h}\n255\n").as_bytes());
+            "h.pgm"
+        }
+        3 => {
+            b.extend(format!("P2\n{w} {h}\n255\n").as_bytes());
+            "h.pgm"
+        }
+        4 => {
+            let mut ihdr = b"IHDR".to_vec();
+            ihdr.extend(w.max(1).to_be_bytes());
+            ihdr.extend(h.max(1).to_be_bytes());
+            ihdr.extend([8, 0, 0, 0, 0]);
+            b.extend(b"\x89PNG\r\n\x1a\n");
+            b.extend(13u32.to_be_bytes());
+            b.extend(&ihdr);
+            let mut c = 0xffff_ffffu32;
+            for &x in &ihdr {
+                c ^= u32::from(x);
+                for _ in 0..8 {
+                    c = if c & 1 == 1 {
+                        0xedb8_8320 ^ (c >> 1)
+                    } else {
+                        c >> 1
+                    };
+                }
+            }
+            b.extend((!c).to_be_bytes());
+            "h.png"
+        }
+        _ => {
+            // little-endian TIFF, one IFD: width, length, 8 bits, one sample
+            b.extend(b"II*\0");
+            b.extend(8u32.to_le_bytes());
+            let tags: [(u16, u16, u32); 4] = [(256, 4, w), (257, 4, h), (258, 3, 8), (277, 3, 1)];
+            b.extend((tags.len() as u16).to_le_bytes());
+            for (tag, kind, value) in tags {
+                b.extend(tag.to_le_bytes());
+                b.extend(kind.to_le_bytes());
+                b.extend(1u32.to_le_bytes());
+                b.extend(value.to_le_bytes());
+            }
+            b.extend(0u32.to_le_bytes());
+            "h.tif"
+        }
+    };
+    b.extend(tail);
+    (name.to_string(), b)
+}
+
+/// Headers declaring any size (up to 4 G x 4 G pixels, headers of up to 4 GB) in files of a
+/// few hundred bytes: each refused (or read, when it is what it says) within the budget,
+/// under a 2 GB address-space limit, so an allocation sized by the header alone would end
+/// the run by a signal and fail the case.
+#[cfg(target_os = "linux")]
+#[test]
+fn fuzz_file_headers() {
+    use std::os::unix::process::CommandExt;
+    let cases = (cases() / 2).max(1);
+    let strategy = (
+        any::<u8>(),
+        prop_oneof![1u32..64, any::<u32>()],
+        prop_oneof![1u32..64, any::<u32>()],
+        prop_oneof![0u32..256, any::<u32>()],
+        prop::collection::vec(any::<u8>(), 0..256),
+    );
+    let dir = tempfile::tempdir().unwrap_or_else(|e| panic!("{e}"));
+    let mut r = TestRunner::new_with_rng(
+        Config {
+            cases,
+            failure_persistence: None,
+            max_shrink_iters: 16,
+            ..Config::default()
+        },
+        TestRng::from_seed(RngAlgorithm::ChaCha, &[7; 32]),
+    );
+    r.run(&strategy, |(kind, w, h, len, tail)| {
+        let (name, bytes) = header_bytes(kind, w, h, len, &tail);
+        let p = write_in(dir.path(), &name, &bytes);
+        let out = dir.path().join("out");
+        let _ = std::fs::remove_dir_all(&out);
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_eoshape"));
+        cmd.args(["design", &p.display().to_string(), "--resolution", "4"])
+            .args(["--out", &out.display().to_string()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped());
+        // SAFETY: only setrlimit between fork and exec
+        unsafe {
+            cmd.pre_exec(|| {
+                let lim = libc::rlimit {
+                    rlim_cur: 2 << 30,
+                    rlim_max: 2 << 30,
+                };
+                if libc::setrlimit(libc::RLIMIT_AS, &raw const lim) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        let start = Instant::now();
+        let o = cmd
+            .output()
+            .map_err(|e| TestCaseError::fail(e.to_string()))?;
+        let err = String::from_utf8_lossy(&o.stderr);
+        prop_assert!(
+            o.status.code().is_some(),
+            "killed by a signal: {name} {w} x {h}, header {len}\n{err}"
+        );
+        prop_assert!(
+            o.status.code() != Some(101),
+            "panicked: {name} {w} x {h}\n{err}"
+        );
+        prop_assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "{name} {w} x {h}: too slow"
+        );
+        if !o.status.success() {
+            prop_assert_eq!(err.trim().lines().count(), 1, "{}", err);
+            prop_assert!(!out.exists());
+        }
+        Ok(())
+    })
+    .unwrap_or_else(|e| panic!("{e}"));
+    report("file headers", cases);
+}
+
+/// What an `--out` folder may hold before a run: nothing, an empty folder, an earlier
+/// result, and that result with a file of the user's added (a plain, hidden or nested one),
+/// one of its files edited or removed, or its mode changed. A run replaces only what
+/// eoshape provably wrote: with anything of the user's there it fails in one line and the
+/// folder is byte for byte as it was; otherwise it succeeds, keeps the folder's mode, and
+/// leaves nothing beside it.
+#[cfg(unix)]
+#[test]
+fn fuzz_folder_states() {
+    use std::os::unix::fs::PermissionsExt;
+    let cases = (cases() / 4).max(1);
+    let strategy = (
+        0u8..3,
+        prop::collection::vec((0u8..5, "[a-z.]{1,8}", any::<u8>()), 0..3),
+        prop_oneof![Just(0o755u32), Just(0o700), Just(0o750)],
+    );
+    let bin = env!("CARGO_BIN_EXE_eoshape");
+    let mut r = TestRunner::new_with_rng(
+        Config {
+            cases,
+            failure_persistence: None,
+            max_shrink_iters: 8,
+            ..Config::default()
+        },
+        TestRng::from_seed(RngAlgorithm::ChaCha, &[9; 32]),
+    );
+    r.run(&strategy, |(start, edits, mode)| {
+        let dir = tempfile::tempdir().map_err(|e| TestCaseError::fail(e.to_string()))?;
+        let out = dir.path().join("out");
+        let design = |d: &str| {
+            Command::new(bin)
+                .args(["--quiet", "design", "bump", "--resolution", d])
+                .args(["--out", &out.display().to_string()])
+                .output()
+                .map_err(|e| TestCaseError::fail(e.to_string()))
+        };
+        match start {
+            0 => {}
+            1 => std::fs::create_dir(&out).map_err(|e| TestCaseError::fail(e.to_string()))?,
+            _ => {
+                prop_assert!(design("4")?.status.success());
+            }
+        }
+        let mut foreign = false;
+        if out.exists() {
+            for (kind, name, byte) in &edits {
+                let name = name.trim_matches('.');
+                let name = if name.is_empty() { "x" } else { name };
+                match kind {
+                    // a file of the user's, plain or hidden
+                    0 | 1 => {
+                        let n = if *kind == 1 {
+                            format!(".{name}")
+                        } else {
+                            name.to_string()
+                        };
+                        if n != eoshape::MANIFEST && std::fs::write(out.join(&n), [*byte]).is_ok() {
+                            foreign = true;
+                        }
+                    }
+                    // a sub-folder with a file in it
+                    2 => {
+                        let sub = out.join(format!("{name}.d"));
+                        if std::fs::create_dir_all(&sub).is_ok()
+                            && std::fs::write(sub.join("keep"), [*byte]).is_ok()
+                        {
+                            foreign = true;
+                        }
+                    }
+                    // an eoshape file edited, or removed
+                    3 | 4 if start == 2 => {
+                        let f = out.join("electrodes.csv");
+                        if f.exists() {
+                            if *kind == 3 {
+                                let mut b = std::fs::read(&f).unwrap_or_default();
+                                b.push(*byte);
+                                let _ = std::fs::write(&f, b);
+                                foreign = true;
+                            } else {
+                                let _ = std::fs::remove_file(&f);
+                            }
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            let _ = std::fs::set_permissions(&out, std::fs::Permissions::from_mode(mode));
+        }
+        let before = snapshot_tree(&out);
+        let o = design("5")?;
+        let err = String::from_utf8_lossy(&o.stderr);
+        if foreign {
+            prop_assert!(
+                !o.status.success(),
+                "replaced a folder holding the user's files"
+            );
+            prop_assert_eq!(err.trim().lines().count(), 1, "{}", err);
+            prop_assert!(snapshot_tree(&out) == before, "the user's folder changed");
+        } else {
+            prop_assert!(o.status.success(), "{}", err);
+            prop_assert!(out.join(eoshape::MANIFEST).exists());
+            if start > 0 {
+                let m = std::fs::metadata(&out)
+                    .map_err(|e| TestCaseError::fail(e.to_string()))?
+                    .permissions()
+                    .mode()
+                    & 0o777;
+                prop_assert_eq!(m, mode, "the folder's mode changed");
+            }
+        }
+        let beside: Vec<String> = std::fs::read_dir(dir.path())
+            .map_err(|e| TestCaseError::fail(e.to_string()))?
+            .filter_map(std::result::Result::ok)
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n != "out")
+            .collect();
+        prop_assert!(beside.is_empty(), "left beside: {:?}", beside);
+        Ok(())
+    })
+    .unwrap_or_else(|e| panic!("{e}"));
+    report("folder states", cases);
+}
+
+/// Every file below `dir` (relative path, bytes), sorted; empty when there is no folder.
+fn snapshot_tree(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    fn walk(root: &Path, dir: &Path, out: &mut Vec<(String, Vec<u8>)>) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(root, &p, out);
+            } else {
+                let rel = p
+                    .strip_prefix(root)
+                    .map_or_else(|_| p.clone(), Path::to_path_buf);
+                out.push((
+                    rel.display().to_string(),
+                    std::fs::read(&p).unwrap_or_default(),
+                ));
+            }
+        }
+    }
+    let mut v = Vec::new();
+    walk(dir, dir, &mut v);
+    v.sort();
+    v
+}

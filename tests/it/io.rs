@@ -347,6 +347,79 @@ fn bad_shards_and_mismatched_parts_are_refused() {
     let foreign = part(3, &settings, &other_target);
     assert!(err(&[ps[0].clone(), ps[1].clone(), foreign]).contains("different sweep"));
     assert!(merge_parts(&[]).is_err());
+    // parts edited by hand: every count checked before it sizes anything, every row
+    // against the job its settings name, no panic on any of them
+    let json: Vec<serde_json::Value> = ps
+        .iter()
+        .map(|p| serde_json::to_value(p).unwrap())
+        .collect();
+    let tampered = |k: usize, edit: &dyn Fn(&mut serde_json::Value)| {
+        let mut v = json.clone();
+        edit(&mut v[k]);
+        let parts: Vec<eoshape::SweepPart> = v
+            .into_iter()
+            .map(|x| serde_json::from_value(x).unwrap())
+            .collect();
+        merge_parts(&parts).unwrap_err().to_string()
+    };
+    let huge = serde_json::json!(1_000_000_000_000_000u64);
+    let max = serde_json::json!(u64::MAX);
+    for (what, e) in [
+        (
+            "shard count 1e15",
+            tampered(0, &|p| p["shard"]["count"] = huge.clone()),
+        ),
+        (
+            "shard count max",
+            tampered(0, &|p| p["shard"]["count"] = max.clone()),
+        ),
+        ("jobs 1e15", tampered(1, &|p| p["jobs"] = huge.clone())),
+        ("jobs max", tampered(1, &|p| p["jobs"] = max.clone())),
+        ("all jobs 1e15", {
+            let mut v = json.clone();
+            for p in &mut v {
+                p["jobs"] = huge.clone();
+            }
+            let parts: Vec<eoshape::SweepPart> = v
+                .into_iter()
+                .map(|x| serde_json::from_value(x).unwrap())
+                .collect();
+            merge_parts(&parts).unwrap_err().to_string()
+        }),
+        (
+            "non-ASCII hash",
+            tampered(2, &|p| p["sweep_hash"] = "ééééééééééééé".into()),
+        ),
+        (
+            "settings",
+            tampered(0, &|p| p["settings"]["lambdas"][0] = 0.5.into()),
+        ),
+    ] {
+        assert!(!e.is_empty(), "{what}");
+    }
+    // a row: the first outcome of shard 1 is job 0, a row of the sweep
+    let row = |edit: &dyn Fn(&mut serde_json::Value)| {
+        tampered(0, &|p| edit(&mut p["outcomes"][0][1]["Row"]))
+    };
+    for (what, e) in [
+        ("resolution 0", row(&|r| r["resolution"] = 0.into())),
+        (
+            "resolution 1e18",
+            row(&|r| r["resolution"] = serde_json::json!(1_000_000_000_000_000_000u64)),
+        ),
+        ("lambda -1", row(&|r| r["lambda"] = (-1.0).into())),
+        (
+            "negative error",
+            row(&|r| r["rel_l2_error"] = (-0.5).into()),
+        ),
+        ("negative time", row(&|r| r["compute_ms"] = (-3.0).into())),
+        ("method", row(&|r| r["method"] = "spectral,\nnormal".into())),
+    ] {
+        assert!(
+            e.contains("job 0") || e.contains("is the design"),
+            "{what}: {e}"
+        );
+    }
     // Slurm's job-array variables, counted from their minimum
     let env = |id: &'static str, min: Option<&'static str>| {
         move |k: &str| match k {

@@ -45,6 +45,7 @@ fn a_new_run_replaces_the_folder_whole() {
             "deformation.npy",
             "deformation.png",
             "electrodes.csv",
+            "eoshape-manifest.json",
             "field.csv",
             "field.npy",
             "potentials.csv",
@@ -66,7 +67,7 @@ fn folders_and_links_eoshape_did_not_write_are_refused() {
     std::os::unix::fs::symlink(&outside, out.join("report.json")).unwrap();
     one_line_error(
         &eoshape(&["design", "bump", "--resolution", "4", "--out", s(&out)]),
-        "which eoshape did not write",
+        "did not write",
     );
     // the output folder itself a link
     let link = dir.path().join("link");
@@ -104,6 +105,7 @@ fn concurrent_writers_leave_one_complete_set() {
         "deformation.npy",
         "deformation.png",
         "electrodes.csv",
+        "eoshape-manifest.json",
         "report.json",
     ];
     for round in 0..20 {
@@ -458,8 +460,7 @@ fn a_write_cut_off_by_a_file_size_limit_leaves_the_old_result_and_nothing_new() 
     // SAFETY: between fork and exec only async-signal-safe calls (signal, setrlimit)
     unsafe {
         cmd.pre_exec(|| {
-            // past the limit write(2) fails with EFBIG instead of SIGXFSZ killing the run
-            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            // no SIG_IGN here: eoshape itself turns SIGXFSZ into a failed write (EFBIG)
             let lim = libc::rlimit {
                 rlim_cur: 64 * 1024,
                 rlim_max: 64 * 1024,
@@ -614,4 +615,49 @@ fn errors_carry_their_causes() {
     let e = eoshape::Scene::from_toml("[sheet]\nthickness = \n", &toml).unwrap_err();
     let msg = e.to_string();
     assert!(msg.contains("line 2") && !msg.contains('\n'), "{msg}");
+}
+
+/// A zero limit has one feasible answer: the report shows it exactly (issue 31 found
+/// violations of 2.6e294 and 7.0e294 over a zero scale).
+#[test]
+fn zero_limits_give_their_one_feasible_design_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    for (flag, all_zero) in [
+        ("--neighbour-max", false),
+        ("--budget-l1", true),
+        ("--budget-l2", true),
+    ] {
+        let out = dir.path().join(flag.trim_start_matches('-'));
+        let o = eoshape(&[
+            "--quiet",
+            "design",
+            "bump",
+            "--resolution",
+            "8",
+            flag,
+            "0",
+            "--out",
+            s(&out),
+        ]);
+        assert!(
+            o.status.success(),
+            "{flag}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let r = read_json(&out.join("report.json"));
+        let c = &r["constraints"];
+        assert_eq!(c["max_violation"].as_f64(), Some(0.0), "{flag}: {c}");
+        let arr = eoshape::read_array(s(&out.join("amplitudes.npy"))).unwrap();
+        let first = arr.values[0];
+        for v in &arr.values {
+            if all_zero {
+                assert_eq!(v.abs().to_bits(), 0, "{flag}: {v}");
+            } else {
+                assert_eq!(v.to_bits(), first.to_bits(), "{flag}: {v} against {first}");
+            }
+        }
+        // a uniform slip deforms nothing
+        let e = r["rel_l2_error"].as_f64().unwrap();
+        assert!((e - 1.0).abs() < 1e-9, "{flag}: {e}");
+    }
 }
