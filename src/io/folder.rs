@@ -9,6 +9,9 @@
 //! hidden file, a sub-folder, a file edited since, a folder without a manifest) is refused
 //! with a line naming the first such entry, and nothing is touched.
 
+// without the `io` feature only the reading side (the manifest, consistent reads) is used
+#![cfg_attr(not(feature = "io"), allow(dead_code))]
+
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
