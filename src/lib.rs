@@ -123,7 +123,7 @@ pub use solvers::gauge::{GaugeReport, GaugeRoute};
 pub use solvers::qp::ActiveSetReport;
 pub use solvers::solve::Method;
 pub use solvers::splitting::SplittingReport;
-pub use studies::spec::{parse_numbers, parse_resolutions};
+pub use studies::spec::{parse_numbers, parse_resolutions, MAX_LIST};
 pub use studies::stability::{
     stability, stability_with, StabilityRow, StabilitySettings, StabilityStatus, StabilityStudy,
 };

@@ -241,6 +241,22 @@ pub(crate) fn available_seconds() -> Option<f64> {
         .or_else(|| Limits::from_env().ok().and_then(|l| l.seconds))
 }
 
+/// Refuses a run of `route` whose estimate `e` passes the memory available or the time
+/// limit (a route with no setting to name a largest value of).
+pub(crate) fn ensure_estimate(route: &str, e: Estimate) -> Result<()> {
+    ensure_bytes(route, e.bytes)?;
+    if let Some(limit) = available_seconds() {
+        if e.seconds > limit {
+            return Err(Error::TooLarge(format!(
+                "{route} is estimated to take {} on this machine, past the time limit of {}",
+                format_seconds(e.seconds),
+                format_seconds(limit)
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Refuses, before it is allocated, a buffer of `bytes` for `what` that passes the memory
 /// available.
 pub(crate) fn ensure_bytes(what: &str, bytes: f64) -> Result<()> {

@@ -763,6 +763,19 @@ fn resample(from: &EvenGrid, u: &[f64], to: &EvenGrid) -> Vec<f64> {
     out
 }
 
+impl AxisymSettings {
+    /// What a run needs: its dense Jacobians on the finest grid tried (96 points) stay
+    /// within a few MB (measured peaks 12.7–13.4 MB for the whole process), a steady state
+    /// takes milliseconds (3.4–3.5 ms measured) and a transient a few hundred (150–374 ms at
+    /// t = 1..25, 47–77 Radau steps); the estimate is those measurements with a margin.
+    pub fn estimate(&self) -> crate::resources::Estimate {
+        crate::resources::Estimate {
+            bytes: 24.0 * 1024.0 * 1024.0,
+            seconds: if self.time.is_some() { 0.5 } else { 0.01 },
+        }
+    }
+}
+
 /// The smallest time a transient is run to: its Radau steps resolve $d \sim t$ down to
 /// here (measured: $d_{\max}$ within $10^{-12}$ of the leading order at $10^{-100}$; the
 /// Newton iteration fails at $10^{-150}$).
@@ -951,6 +964,7 @@ fn steady_solution(
 /// ```
 pub fn solve_steady(settings: &AxisymSettings) -> Result<AxisymSolution> {
     settings.validate()?;
+    crate::resources::ensure_estimate("an axisymmetric steady state", settings.estimate())?;
     Ok(steady_solution(settings, None)?.0)
 }
 
@@ -958,6 +972,14 @@ pub fn solve_steady(settings: &AxisymSettings) -> Result<AxisymSolution> {
 /// (the sweep of Fig. 9).
 pub fn sweep_alpha(settings: &AxisymSettings, alphas: &[f64]) -> Result<Vec<AxisymReport>> {
     settings.validate()?;
+    let one = settings.estimate();
+    crate::resources::ensure_estimate(
+        "an axisymmetric sweep in alpha",
+        crate::resources::Estimate {
+            bytes: one.bytes,
+            seconds: one.seconds * alphas.len() as f64,
+        },
+    )?;
     let mut out = vec![];
     let mut last: Option<(EvenGrid, Vec<f64>)> = None;
     for &a in alphas {
@@ -998,6 +1020,7 @@ pub fn solve_transient(
     outputs: &[f64],
 ) -> Result<(AxisymSolution, Vec<Profiles>)> {
     settings.validate()?;
+    crate::resources::ensure_estimate("an axisymmetric transient", settings.estimate())?;
     let start = Stopwatch::start();
     let Some(t_end) = settings.time else {
         return Err(invalid("a transient needs a time (--time)"));

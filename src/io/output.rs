@@ -31,7 +31,7 @@ use rayon::prelude::*;
 /// with their manifest ([`MANIFEST`]).
 ///
 /// `dir` must be absent, empty or a folder eoshape wrote and nobody changed since
-/// ([`check_owned`]); anything else is refused before anything is written, naming the
+/// (its manifest's files, unchanged); anything else is refused before anything is written, naming the
 /// first foreign entry. Everything goes into a fresh staging folder beside `dir` (named
 /// after `dir` and this process, mode 0700 until complete; files created with `O_EXCL`, so
 /// no planted link is followed), which is then published by one rename. An earlier result
@@ -41,7 +41,7 @@ use rayon::prelude::*;
 /// always the old folder or the new one, never a mix, and no file eoshape did not write is
 /// ever removed. The new folder takes the old one's mode. A failed run removes its staging
 /// folder; one killed outright leaves it, and the next run of the same `dir` removes it
-/// ([`remove_leftovers`]).
+/// once its writer is gone and it holds only what its manifest lists.
 pub fn write_files(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
     for (name, _) in files {
         if !plain_name(name) {

@@ -303,12 +303,17 @@ pub fn forward_driven(act: Actuators<'_>, settings: &ForwardSettings) -> Result<
     // every route ends in the deformation and the pressure on the grid (8 bytes a point
     // each) and the evaluation's sine tables
     let p = patches as f64;
+    // a grid drive's coefficients step every mode through every breakpoint
+    let drive_seconds = match act {
+        Actuators::Grid(g) => g.seconds(m),
+        Actuators::Patches(_) => 0.0,
+    };
     crate::resources::ensure_within(
         "grid",
         settings.grid,
         &|g| crate::resources::Estimate {
             bytes: 16.0 * (g as f64).powi(2) + 16.0 * (m as f64) * g as f64,
-            seconds: crate::resources::cost::field_on_grid(m as f64, g as f64, p),
+            seconds: crate::resources::cost::field_on_grid(m as f64, g as f64, p) + drive_seconds,
         },
         "a forward run",
     )?;

@@ -44,6 +44,16 @@ pub struct DriveGrid {
 }
 
 impl DriveGrid {
+    /// Seconds the drive's modal coefficients take on this machine with $M$ modes a
+    /// direction: every breakpoint's values transformed, then every mode stepped through
+    /// every breakpoint (an exponential and a multiply-add, about 5 ns, measured at 20 000
+    /// breakpoints on an 8 x 8 grid, M = 64: 0.4 s of a 0.72 s run).
+    pub(crate) fn seconds(&self, modes: usize) -> f64 {
+        let breaks = self.times.len() as f64;
+        let m = modes as f64;
+        crate::resources::cost::transforms(self.grid.len() as f64, breaks) + 5e-9 * breaks * m * m
+    }
+
     /// A validated grid drive.
     pub fn new(grid: PatchGrid, times: Vec<f64>, values: Vec<Vec<f64>>) -> Result<DriveGrid> {
         grid.validate()?;
@@ -505,6 +515,10 @@ pub fn forward_series(
         Actuators::Grid(g) => g.grid.len(),
     } as f64;
     let m = settings.modes_used() as f64;
+    let drive_seconds = match act {
+        Actuators::Grid(g) => g.seconds(settings.modes_used()),
+        Actuators::Patches(_) => 0.0,
+    };
     crate::resources::ensure_within(
         "output times",
         outputs,
@@ -512,7 +526,8 @@ pub fn forward_series(
             bytes: 8.0 * k as f64 * (n as f64).powi(2) + frames_bytes(settings.modes_used(), k, 0),
             // every output time: the modal coefficients of every patch's drive, and its
             // deformation and pressure on the grid
-            seconds: k as f64 * 2.0 * crate::resources::cost::field_on_grid(m, n as f64, npatch),
+            seconds: k as f64 * 2.0 * crate::resources::cost::field_on_grid(m, n as f64, npatch)
+                + drive_seconds,
         },
         "a forward run in time",
     )?;

@@ -32,6 +32,45 @@ pub(crate) fn one_line_error(o: &Output, needle: &str) {
     assert!(err.contains(needle), "wanted {needle:?}: {err}");
 }
 
+/// A path as the `&str` a command line takes.
+pub(crate) fn s(p: &Path) -> &str {
+    p.to_str().expect("a UTF-8 path")
+}
+
+/// The names in `dir`, sorted.
+pub(crate) fn names(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .expect("read dir")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+/// `dir/a.npy`: a 4 x 4 array of ones (amplitudes for a forward run).
+pub(crate) fn ones_npy(dir: &Path) -> PathBuf {
+    let amps = dir.join("a.npy");
+    let bytes = eoshape::Array2::new(4, 4, vec![1.0; 16])
+        .and_then(|a| a.npy())
+        .expect("npy");
+    std::fs::write(&amps, bytes).expect("write a.npy");
+    amps
+}
+
+/// A `design bump` at resolution `d` into `out`, which must succeed.
+pub(crate) fn design_bump(out: &Path, d: &str) {
+    let o = eoshape(&[
+        "--quiet",
+        "design",
+        "bump",
+        "--resolution",
+        d,
+        "--out",
+        s(out),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
 pub(crate) fn read_json(p: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(p).expect("read")).expect("json")
 }

@@ -462,7 +462,7 @@ fn fuzz_image_bytes() {
 /// The bytes of a file header that declares `w` x `h` (or a header of `len` bytes): NPY v1,
 /// v2 and v3, PGM (binary and text), PNG (a valid IHDR chunk, no data) and TIFF (the
 /// width and length tags, no strips), each followed by `tail` bytes.
-fn header_bytes(kind: u8, w: u32, h: u32, len: u32, tail: &[u8]) -> (String, Vec<u8>) {
+pub(crate) fn header_bytes(kind: u8, w: u32, h: u32, len: u32, tail: &[u8]) -> (String, Vec<u8>) {
     let mut b = Vec::new();
     let name = match kind % 6 {
         0 | 1 => {

@@ -2,14 +2,9 @@
 //! before it sizes an allocation, every limit is honoured (the environment's too, and the
 //! address-space limit), and the unclear messages name the input and the fix.
 
-use std::path::Path;
 use std::process::{Command, Output};
 
-use crate::cli::{eoshape, one_line_error, read_json};
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
+use crate::cli::{eoshape, one_line_error, read_json, s};
 
 /// The run failed cleanly: one line with `needle`, exit 1 or 2, no panic, no abort.
 fn refused(o: &Output, needle: &str) {
@@ -22,15 +17,7 @@ fn counts_past_their_limits_are_refused_before_they_allocate() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let o = s(&out);
-    let amps = dir.path().join("a.npy");
-    std::fs::write(
-        &amps,
-        eoshape::Array2::new(4, 4, vec![1.0; 16])
-            .unwrap()
-            .npy()
-            .unwrap(),
-    )
-    .unwrap();
+    let amps = crate::cli::ones_npy(dir.path());
     for (args, needle) in [
         (
             vec![
@@ -98,28 +85,17 @@ fn counts_past_their_limits_are_refused_before_they_allocate() {
 fn file_headers_declaring_huge_sizes_are_refused_from_the_header() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    // NPY v2 declaring a 4 GB header, in 28 bytes
-    let npy = dir.path().join("v2.npy");
-    let mut b = b"\x93NUMPY\x02\x00".to_vec();
-    b.extend(4_000_000_000u32.to_le_bytes());
-    b.extend([0u8; 16]);
-    std::fs::write(&npy, &b).unwrap();
-    // a 120-byte PGM declaring 100000 x 100000
-    let pgm = dir.path().join("big.pgm");
-    let mut b = b"P5\n100000 100000\n255\n".to_vec();
-    b.resize(120, 0);
-    std::fs::write(&pgm, &b).unwrap();
-    // a PNG of a header and nothing else, declaring 100000 x 100000
-    let png = dir.path().join("big.png");
-    let mut p = b"\x89PNG\r\n\x1a\n".to_vec();
-    let mut ihdr = b"IHDR".to_vec();
-    ihdr.extend(100_000u32.to_be_bytes());
-    ihdr.extend(100_000u32.to_be_bytes());
-    ihdr.extend([8, 0, 0, 0, 0]);
-    p.extend(13u32.to_be_bytes());
-    p.extend(&ihdr);
-    p.extend(crc32(&ihdr).to_be_bytes());
-    std::fs::write(&png, &p).unwrap();
+    let file = |kind: u8, w: u32, h: u32, len: u32, tail: usize| {
+        let (name, bytes) = crate::fuzz::header_bytes(kind, w, h, len, &vec![0u8; tail]);
+        let p = dir.path().join(format!("big-{name}"));
+        std::fs::write(&p, bytes).unwrap();
+        p
+    };
+    // NPY v2 declaring a 4 GB header; a 120-byte PGM and a bare PNG header declaring
+    // 100000 x 100000
+    let npy = file(1, 4, 4, 4_000_000_000, 16);
+    let pgm = file(2, 100_000, 100_000, 0, 99);
+    let png = file(4, 100_000, 100_000, 0, 0);
     for (file, needle) in [
         (&npy, "NPY header declares"),
         (&pgm, "more than its 120 bytes can hold"),
@@ -142,48 +118,15 @@ fn file_headers_declaring_huge_sizes_are_refused_from_the_header() {
     }
 }
 
-/// CRC-32 (IEEE) of a PNG chunk's type and data.
-fn crc32(bytes: &[u8]) -> u32 {
-    let mut c = 0xffff_ffffu32;
-    for &b in bytes {
-        c ^= u32::from(b);
-        for _ in 0..8 {
-            c = if c & 1 == 1 {
-                0xedb8_8320 ^ (c >> 1)
-            } else {
-                c >> 1
-            };
-        }
-    }
-    !c
-}
-
 #[test]
 fn every_forward_path_checks_its_grid() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let amps = dir.path().join("a.npy");
-    std::fs::write(
-        &amps,
-        eoshape::Array2::new(4, 4, vec![1.0; 16])
-            .unwrap()
-            .npy()
-            .unwrap(),
-    )
-    .unwrap();
+    let amps = crate::cli::ones_npy(dir.path());
     let drive = dir.path().join("d.csv");
     std::fs::write(&drive, "t,a\n0,1\n").unwrap();
     let design = dir.path().join("design");
-    let o = eoshape(&[
-        "--quiet",
-        "design",
-        "bump",
-        "--resolution",
-        "4",
-        "--out",
-        s(&design),
-    ]);
-    assert!(o.status.success());
+    crate::cli::design_bump(&design, "4");
     // a report claiming a huge render grid
     let report = design.join("report.json");
     let mut r = read_json(&report);
@@ -343,4 +286,72 @@ fn unclear_inputs_get_a_line_that_names_them() {
         "{}",
         String::from_utf8_lossy(&st.stderr)
     );
+}
+
+/// A grid drive's breakpoints count in the time estimate (issue 31: a 20 000-breakpoint
+/// drive ran past `--time-limit 0.001`; its coefficients took 0.4 s of a 0.72 s run here).
+#[test]
+fn a_long_drive_counts_in_the_time_estimate() {
+    use std::fmt::Write as _;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let drive = dir.path().join("drive.csv");
+    let mut text = String::from("t");
+    for i in 0..16 {
+        let _ = write!(text, ",a{i}");
+    }
+    text.push('\n');
+    for k in 0..20_000 {
+        let _ = write!(text, "{}", f64::from(k) * 1e-4);
+        for i in 0..16 {
+            text.push_str(if (i + k) % 3 == 0 { ",1" } else { ",-0.5" });
+        }
+        text.push('\n');
+    }
+    std::fs::write(&drive, text).unwrap();
+    let run = |limit: &str| {
+        eoshape(&[
+            "--time-limit",
+            limit,
+            "forward",
+            "--drive",
+            s(&drive),
+            "--time",
+            "2",
+            "--modes",
+            "64",
+            "--out",
+            s(&out),
+        ])
+    };
+    refused(&run("0.1"), "past the time limit");
+    assert!(!out.exists());
+    let o = run("60");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// `axisym` takes the limits every subcommand takes.
+#[test]
+fn axisym_honours_the_limits() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    refused(
+        &eoshape(&["--memory-limit", "1M", "axisym", "--out", s(&out)]),
+        "request too large",
+    );
+    refused(
+        &eoshape(&[
+            "--time-limit",
+            "0.001",
+            "axisym",
+            "--time",
+            "1",
+            "--out",
+            s(&out),
+        ]),
+        "past the time limit",
+    );
+    assert!(!out.exists());
+    let o = eoshape(&["--time-limit", "5", "axisym", "--out", s(&out)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }

@@ -4,21 +4,8 @@
 use std::path::Path;
 use std::process::Command;
 
-use crate::cli::{eoshape, one_line_error, read_json};
+use crate::cli::{eoshape, names, one_line_error, read_json, s};
 use crate::common::repo_path;
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-fn names(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    v.sort();
-    v
-}
 
 #[test]
 fn a_new_run_replaces_the_folder_whole() {
@@ -287,15 +274,7 @@ fn a_huge_image_is_refused_from_its_header() {
 fn size_reproducers_end_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let amps = dir.path().join("a.npy");
-    std::fs::write(
-        &amps,
-        eoshape::Array2::new(4, 4, vec![1.0; 16])
-            .unwrap()
-            .npy()
-            .unwrap(),
-    )
-    .unwrap();
+    let amps = crate::cli::ones_npy(dir.path());
     for args in [
         vec!["design", "bump", "--resolution", "4", "--modes", "100000"],
         vec!["design", "bump", "--modes", "18446744073709551615"],
