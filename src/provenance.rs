@@ -23,25 +23,27 @@ pub struct InputFile {
 impl InputFile {
     /// Hashes the file at `path` (streamed, never held whole).
     pub fn new(role: &str, path: &Path) -> Result<InputFile> {
-        let mut file = std::fs::File::open(path)
-            .map_err(|e| io_err(format!("cannot read {}", path.display()), e))?;
-        let mut hasher = Sha256::new();
-        let mut buf = vec![0u8; 1 << 16];
-        loop {
-            let n = file
-                .read(&mut buf)
-                .map_err(|e| io_err(format!("cannot read {}", path.display()), e))?;
-            if n == 0 {
-                break;
-            }
-            hasher.update(&buf[..n]);
-        }
-        let sha256 = hex(&hasher.finalize());
+        let sha256 =
+            file_sha256(path).map_err(|e| io_err(format!("cannot read {}", path.display()), e))?;
         Ok(InputFile {
             role: role.to_string(),
             path: path.display().to_string(),
             sha256,
         })
+    }
+}
+
+/// Hex SHA-256 of the file at `path`, streamed (never held whole).
+pub(crate) fn file_sha256(path: &Path) -> std::io::Result<String> {
+    let mut file = std::fs::File::open(path)?;
+    let mut hasher = Sha256::new();
+    let mut buf = vec![0u8; 1 << 16];
+    loop {
+        let n = file.read(&mut buf)?;
+        if n == 0 {
+            return Ok(hex(&hasher.finalize()));
+        }
+        hasher.update(&buf[..n]);
     }
 }
 

@@ -14,6 +14,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::provenance::file_sha256;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
@@ -110,21 +111,6 @@ pub(crate) fn plain_name(name: &str) -> bool {
 /// Lower-case hex SHA-256 of `bytes`.
 pub(crate) fn sha256_hex(bytes: &[u8]) -> String {
     crate::provenance::hex(&Sha256::digest(bytes))
-}
-
-/// Hex SHA-256 of the file at `path`, streamed.
-fn file_sha256(path: &Path) -> std::io::Result<String> {
-    use std::io::Read;
-    let mut file = std::fs::File::open(path)?;
-    let mut hasher = Sha256::new();
-    let mut buf = vec![0u8; 1 << 16];
-    loop {
-        let n = file.read(&mut buf)?;
-        if n == 0 {
-            return Ok(crate::provenance::hex(&hasher.finalize()));
-        }
-        hasher.update(&buf[..n]);
-    }
 }
 
 /// What a folder eoshape may replace holds.
