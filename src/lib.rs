@@ -12,7 +12,7 @@
 //! in modal-coefficient space:
 //!
 //! - [`basis`](ModalBasis): modes, rates $F(m,n)$, Parseval;
-//! - patches: [`PatchGrid`], [`Patch`], [`patch_response`];
+//! - patches: [`PatchGrid`], [`Fill`], [`Patch`], [`patch_response`];
 //! - [`Target`]: images and the paper's bump with exact sine coefficients;
 //! - Gram assembly by dense products, with the mode count chosen to a tolerance;
 //! - [`spectral`]: the default solver — on a uniform patch grid the Gram matrix is exactly
@@ -100,7 +100,7 @@ pub use model::field::{GridField, ModalField};
 pub use model::forward::{
     forward, forward_driven, Forward, ForwardReport, ForwardSettings, PatchSet, Units,
 };
-pub use model::patches::{patch_response, Patch, PatchGrid};
+pub use model::patches::{patch_response, Fill, Patch, PatchGrid};
 pub use model::timeline::{
     forward_series, parse_times, Actuators, DriveGrid, SeriesRow, TimeScales, TimeSeries,
     TimeSeriesReport,

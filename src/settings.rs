@@ -74,6 +74,7 @@ setters!(SweepSettings {
     methods: Vec<Method>,
     time: Option<f64>,
     membrane: Membrane,
+    fill: crate::Fill,
 });
 
 setters!(StabilitySettings {

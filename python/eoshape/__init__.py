@@ -153,6 +153,7 @@ def design(
     full_qp: bool = False,
     qp_route: Optional[str] = None,
     time_budget: Optional[float] = None,
+    fill: Union[None, float, Sequence[float]] = None,
 ) -> Design:
     """Design patch amplitudes for ``target``.
 
@@ -165,6 +166,8 @@ def design(
     (row 0 at y = 0) or a path. With limits, ``full_qp``, ``qp_route`` ("auto", "dense" or
     "splitting") and ``time_budget`` (the splitting route's seconds) choose how the
     constrained QP is solved, as ``--full-qp``, ``--qp-route`` and ``--time-budget``.
+    ``fill``: the electrodes' width over their pitch, F or (FX, FY) in (0, 1], as ``--fill``
+    (edge to edge when None).
     """
     if tolerance is not None and str(modes) != "auto":
         raise ValueError(
@@ -199,8 +202,18 @@ def design(
         bool(full_qp),
         None if qp_route is None else str(qp_route),
         None if time_budget is None else float(time_budget),
+        _fill(fill),
     )
     return Design(inner)
+
+
+def _fill(fill):
+    if fill is None:
+        return None
+    if isinstance(fill, (int, float)):
+        return (float(fill), float(fill))
+    fx, fy = fill
+    return (float(fx), float(fy))
 
 
 class Forward:

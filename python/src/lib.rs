@@ -17,8 +17,8 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyTuple};
 
 use eoshape::{
-    Constraints, DesignSettings, ForwardSettings, Membrane, Method, ModalField, Modes, PatchGrid,
-    Target, TargetOptions,
+    Constraints, DesignSettings, Fill, ForwardSettings, Membrane, Method, ModalField, Modes,
+    PatchGrid, Target, TargetOptions,
 };
 
 pyo3::create_exception!(
@@ -236,7 +236,7 @@ impl Solved {
             return Err(EoshapeError::new_err("corrupt pickled state"));
         }
         Ok(Solved {
-            grid: PatchGrid { nx, ny },
+            grid: PatchGrid::new(nx, ny),
             values,
             field: ModalField {
                 membrane: Membrane { length, width },
@@ -329,7 +329,7 @@ fn parse_resolutions(spec: &str) -> PyResult<Vec<usize>> {
     target_array, target_spec, resolution, lam, time, method, modes, tolerance, ridge,
     membrane, render_points, invert, flip_y, amplitude_min, amplitude_max, neighbour_max,
     neighbour_diagonal, budget_l1, budget_l2, stuck, tied, weight_array, weight_spec,
-    full_qp=false, qp_route=None, time_budget=None
+    full_qp=false, qp_route=None, time_budget=None, fill=None
 ))]
 #[allow(clippy::too_many_arguments, clippy::fn_params_excessive_bools)]
 fn design(
@@ -360,6 +360,7 @@ fn design(
     full_qp: bool,
     qp_route: Option<String>,
     time_budget: Option<f64>,
+    fill: Option<(f64, f64)>,
 ) -> PyResult<Solved> {
     // the route as asked, with the plain design's own certificate
     let qp = if full_qp || qp_route.is_some() || time_budget.is_some() {
@@ -387,10 +388,10 @@ fn design(
         *t = tolerance;
     }
     let settings = DesignSettings::default()
-        .grid(PatchGrid {
-            nx: resolution.0,
-            ny: resolution.1,
-        })
+        .grid(
+            PatchGrid::new(resolution.0, resolution.1)
+                .with_fill(fill.map_or(Fill::FULL, |(x, y)| Fill { x, y })),
+        )
         .modes(modes)
         .lambda(lam)
         .time(time)
@@ -459,10 +460,7 @@ fn forward<'py>(
     let run = match (amplitudes, patches_json) {
         (Some(a), None) => {
             let a = from_array(&a)?;
-            let g = PatchGrid {
-                nx: a.cols,
-                ny: a.rows,
-            };
+            let g = PatchGrid::new(a.cols, a.rows);
             solve(py, || {
                 let drive = eoshape::DriveGrid::new(g, vec![0.0], vec![a.values])?;
                 eoshape::forward_driven(eoshape::Actuators::Grid(&drive), &settings)

@@ -63,6 +63,17 @@ def test_design_matches_cli_on_shipped_targets(tmp_path, name):
     assert np.abs(d.deformation() - cli_d).max() <= 1e-12 * np.abs(cli_d).max()
 
 
+def test_fill_matches_cli(tmp_path):
+    cli("design", "bump", "--resolution", 8, "--fill", "0.8,0.6", "--out", tmp_path / "out")
+    d = eoshape.design("bump", resolution=8, fill=(0.8, 0.6))
+    assert_same_design(d.report, d.amplitudes, tmp_path / "out")
+    assert d.report["fill"] == {"x": 0.8, "y": 0.6}
+    assert eoshape.design("bump", resolution=8, fill=0.8).report["fill"]["y"] == 0.8
+    assert "fill" not in eoshape.design("bump", resolution=8).report
+    with pytest.raises(eoshape.EoshapeError, match="fill"):
+        eoshape.design("bump", resolution=8, fill=1.5)
+
+
 def test_signed_array_target_matches_cli_and_orientation(tmp_path):
     rng = np.random.default_rng(7)
     y, x = np.mgrid[0:40, 0:50]

@@ -16,6 +16,10 @@ pub(crate) struct DesignArgs {
     /// otherwise.
     #[arg(long)]
     resolution: Option<PatchGrid>,
+    /// Electrode width over pitch, F or FX,FY in (0, 1] [default: 1, edge to edge]; a
+    /// scene takes [actuation] fill or electrode_gap instead.
+    #[arg(long, allow_negative_numbers = true)]
+    fill: Option<eoshape::Fill>,
     /// Modes per direction, or `auto` to converge the Gram matrix and right side.
     #[arg(long, default_value = "auto")]
     modes: String,
@@ -64,6 +68,7 @@ pub(crate) fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
     let DesignArgs {
         target,
         resolution,
+        fill,
         read,
         out,
         full_qp,
@@ -86,6 +91,11 @@ pub(crate) fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
     if target.is_none() && (read.invert || read.flip_y) {
         anyhow::bail!(
             "--invert and --flip-y apply to a TARGET given on the command line; the scene's own target takes invert and flip_y in its [target] table"
+        );
+    }
+    if fill.is_some() {
+        anyhow::bail!(
+            "--fill belongs to a dimensionless design; a scene takes [actuation] fill or electrode_gap"
         );
     }
     let mut scene = Scene::from_path(scene_path)?;
@@ -158,6 +168,7 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
     let DesignArgs {
         target,
         resolution,
+        fill,
         modes,
         lambda,
         time,
@@ -191,7 +202,9 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
     let target =
         target.ok_or_else(|| anyhow::anyhow!("give a TARGET (an image or `bump`) or a --scene"))?;
     let out = out.ok_or_else(|| anyhow::anyhow!("--out DIR is required"))?;
-    let resolution = resolution.unwrap_or(PatchGrid::square(28));
+    let resolution = resolution
+        .unwrap_or(PatchGrid::square(28))
+        .with_fill(fill.unwrap_or_default());
     let mut modes: Modes = modes.parse()?;
     if let Modes::Auto { tolerance: t } = &mut modes {
         *t = tolerance;
@@ -385,7 +398,11 @@ fn sequence(a: DesignArgs) -> Result<ExitCode> {
         *t = a.tolerance;
     }
     let settings = eoshape::SequenceSettings::default()
-        .grid(a.resolution.unwrap_or(PatchGrid::square(28)))
+        .grid(
+            a.resolution
+                .unwrap_or(PatchGrid::square(28))
+                .with_fill(a.fill.unwrap_or_default()),
+        )
         .modes(modes)
         .lambda(a.lambda)
         .frame_times(frame_times)

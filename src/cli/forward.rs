@@ -31,6 +31,10 @@ pub(crate) struct ForwardArgs {
     /// absent).
     #[arg(long)]
     resolution: Option<PatchGrid>,
+    /// Electrode width over pitch of the --drive or --amplitudes grid, F or FX,FY in
+    /// (0, 1] [default: 1] (a --design's is read from its report).
+    #[arg(long, allow_negative_numbers = true)]
+    fill: Option<eoshape::Fill>,
     /// Bending ratio (0 unless a --design says otherwise).
     #[arg(long, allow_negative_numbers = true)]
     lambda: Option<f64>,
@@ -59,6 +63,7 @@ pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
         scene,
         electrodes,
         resolution,
+        fill,
         lambda,
         time,
         times,
@@ -103,7 +108,7 @@ pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
             let g = resolution;
             let (grid, amplitudes) = eoshape::read_amplitudes(&file.to_string_lossy(), g)?;
             Some(eoshape::SavedDesign {
-                grid,
+                grid: grid.with_fill(fill.unwrap_or_default()),
                 amplitudes,
                 settings: ForwardSettings::default(),
                 pressure_pa: None,
@@ -131,9 +136,9 @@ pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
     settings.validate()?;
     let (set, grid_drive) = match (patches.clone(), drive.clone(), saved) {
         (Some(p), None, None) => {
-            if resolution.is_some() {
+            if resolution.is_some() || fill.is_some() {
                 anyhow::bail!(
-                    "--resolution applies to a --drive grid or --amplitudes, not to PATCHES.json"
+                    "--resolution and --fill apply to a --drive grid or --amplitudes, not to PATCHES.json (whose patches give their half-widths)"
                 );
             }
             (Some(PatchSet::from_path(&p)?), None)
@@ -142,11 +147,14 @@ pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
             let text = std::fs::read_to_string(&d)
                 .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", d.display()))?;
             let g = resolution;
-            (None, Some(eoshape::DriveGrid::from_csv(&text, &d, g)?))
+            let drive = eoshape::DriveGrid::from_csv(&text, &d, g)?;
+            (None, Some(drive.with_fill(fill.unwrap_or_default())?))
         }
         (None, None, Some(saved)) => {
-            if design_dir.is_some() && resolution.is_some() {
-                anyhow::bail!("--resolution is read from the design's report: drop it");
+            if design_dir.is_some() && (resolution.is_some() || fill.is_some()) {
+                anyhow::bail!(
+                    "--resolution and --fill are read from the design's report: drop them"
+                );
             }
             (None, Some(saved.drive()?))
         }

@@ -10,6 +10,9 @@ pub(crate) struct SweepArgs {
     /// Resolutions: `4,6,8`, `2..32` or `2..32:2`.
     #[arg(long)]
     resolutions: String,
+    /// Electrode width over pitch at every resolution, F or FX,FY in (0, 1] [default: 1].
+    #[arg(long, allow_negative_numbers = true)]
+    fill: Option<eoshape::Fill>,
     /// `auto` or a comma list of mode counts (`auto,64,128` mixes both).
     #[arg(long, default_value = "auto")]
     modes: String,
@@ -46,6 +49,7 @@ pub(crate) fn run(a: SweepArgs) -> Result<ExitCode> {
     let SweepArgs {
         target,
         resolutions,
+        fill,
         modes,
         lambda,
         method,
@@ -80,7 +84,8 @@ pub(crate) fn run(a: SweepArgs) -> Result<ExitCode> {
         )
         .lambdas(eoshape::parse_numbers(&lambda, "lambda")?)
         .methods(method)
-        .time(time);
+        .time(time)
+        .fill(fill.unwrap_or_default());
     if let Some(path) = scene {
         let scene = Scene::from_path(&path)?;
         scene.validate()?;

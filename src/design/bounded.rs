@@ -98,6 +98,9 @@ pub struct SceneReport {
     pub provenance: crate::provenance::Provenance,
     /// The patch grid designed.
     pub resolution: Resolution,
+    /// The electrodes' width over their pitch, when they do not tile edge to edge.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fill: Option<crate::model::patches::Fill>,
     /// What the hardware drives per patch (field or zeta) and its limits.
     pub hardware: Hardware,
     /// Modes of the problem.
@@ -351,7 +354,7 @@ pub fn design_scene_with(
     qp_settings.validate()?;
     let start = Stopwatch::start();
     let scaling = scene.scaling();
-    let grid = scene.actuation.resolution.grid();
+    let grid = scene.grid()?;
     let time = scene.target.time.map(|t| t / scaling.t_star);
     let settings = DesignSettings {
         grid,
@@ -642,6 +645,7 @@ pub fn design_scene_with(
         Hardware::Zeta { .. } => None,
     };
     let report = SceneReport {
+        fill: (!grid.fill.is_full()).then_some(grid.fill),
         provenance: crate::provenance::Provenance::default(),
         voltage_peak_v: potentials.as_ref().map(|p| p.peak),
         voltage_span_v: potentials.as_ref().map(|p| p.span),

@@ -186,7 +186,7 @@ mod tests {
 
     #[test]
     fn the_chain_reproduces_its_field_and_centres_its_row() {
-        let grid = PatchGrid { nx: 5, ny: 3 };
+        let grid = PatchGrid::new(5, 3);
         let mut s = 7u64;
         let field: Vec<f64> = (0..grid.len())
             .map(|_| {
@@ -224,7 +224,7 @@ mod tests {
 
     #[test]
     fn electrodes_run_from_row_one_at_y_zero() {
-        let grid = PatchGrid { nx: 3, ny: 2 };
+        let grid = PatchGrid::new(3, 2);
         let values: Vec<f64> = (0..6).map(f64::from).collect();
         let status = [PatchStatus::Lower; 6];
         let list = electrodes(&grid, (3.0, 2.0), &values, "V/m", &status);

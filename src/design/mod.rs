@@ -223,6 +223,13 @@ pub struct DesignReport {
     pub provenance: crate::provenance::Provenance,
     /// The patch grid designed.
     pub resolution: Resolution,
+    /// The electrodes' width over the pitch, per axis (absent at full fill).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fill: Option<crate::model::patches::Fill>,
+    /// With gaps along x: the row-constant classes the design holds at zero, their
+    /// relative eigenvalue and what fitting them would gain (spectral route).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub near_gauge: Option<crate::problem::spectral::NearGauge>,
     /// Modes of the Gram matrix and right side.
     pub modes: usize,
     /// Modes the deformation, error and extremes were evaluated with (>= `modes`).
@@ -464,6 +471,7 @@ struct Core {
     constraints: Option<ConstraintReport>,
     unconstrained_rel_l2_error: Option<f64>,
     weighted: Option<crate::problem::weights::WeightedReport>,
+    near_gauge: Option<crate::problem::spectral::NearGauge>,
     failed: bool,
     warnings: Vec<String>,
     timings: Timings,
@@ -652,10 +660,8 @@ pub(crate) fn check_resources(
         )?;
     }
     let (nx, ny) = (settings.grid.nx, settings.grid.ny);
-    let scaled = |d: usize| PatchGrid {
-        nx: d,
-        ny: (d * ny).div_ceil(nx).max(1),
-    };
+    let scaled =
+        |d: usize| PatchGrid::new(d, (d * ny).div_ceil(nx).max(1)).with_fill(settings.grid.fill);
     crate::resources::ensure_within(
         "resolution",
         nx,
@@ -705,6 +711,7 @@ fn dense_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
         constraints: None,
         unconstrained_rel_l2_error: None,
         weighted: None,
+        near_gauge: None,
         failed: out.failed,
         warnings: out.warnings,
         timings: Timings {
@@ -872,6 +879,8 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     };
     let condition = problem.condition();
     let rank = problem.rank();
+    let near_gauge = problem
+        .near_gauge((constraints.is_none() && weighted.is_none()).then_some((error_sq, norm_sq)));
     let m = problem.basis.modes_x;
     let basis = problem.basis;
     let coeffs = problem.into_deformation(&ahat);
@@ -896,6 +905,15 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
             warnings.push(format!(
                 "spectral: {} of the {dim} gauge-free directions are driven by none of the {m} modes; raise --modes",
                 dim - reachable
+            ));
+        }
+    }
+    if let Some(ng) = &near_gauge {
+        let held = (error_sq / norm_sq).sqrt();
+        if let Some(fitted) = ng.fitted_rel_l2_error.filter(|f| held > f * (1.0 + 1e-3)) {
+            warnings.push(format!(
+                "gaps: the {} row-constant field classes are held at zero (they cost the hardware a field along the whole row and barely move the sheet); fitting them would lower the error from {held:.4} to {fitted:.4} and move amplitudes by up to {:.3e}: --method normal fits them",
+                ng.classes, ng.fitted_amplitude
             ));
         }
     }
@@ -926,6 +944,7 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
         constraints,
         unconstrained_rel_l2_error: unconstrained,
         weighted,
+        near_gauge,
         failed: false,
         warnings,
         timings: Timings {
@@ -1064,6 +1083,8 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
     let mut report = DesignReport {
         provenance: crate::provenance::Provenance::default(),
         resolution: Resolution(grid),
+        fill: (!grid.fill.is_full()).then_some(grid.fill),
+        near_gauge: core.near_gauge,
         modes: core.setup_modes,
         evaluation_modes: core.evaluation_modes,
         modes_auto: matches!(settings.modes, Modes::Auto { .. }),

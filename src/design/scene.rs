@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{invalid, io_err, Result};
 use crate::model::basis::{Membrane, ModalBasis};
-use crate::model::patches::PatchGrid;
+use crate::model::patches::{Fill, PatchGrid};
 
 /// The elastic sheet.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -126,7 +126,7 @@ impl ResolutionSpec {
     pub fn grid(&self) -> PatchGrid {
         match *self {
             ResolutionSpec::Square(d) => PatchGrid::square(d),
-            ResolutionSpec::Grid([nx, ny]) => PatchGrid { nx, ny },
+            ResolutionSpec::Grid([nx, ny]) => PatchGrid::new(nx, ny),
         }
     }
 }
@@ -156,6 +156,29 @@ pub struct Actuation {
     /// Zeta hardware: the gate calibration $\zeta(V_g)$ (`[actuation.gate]`), so that
     /// `electrodes.csv` holds gate voltages ([`crate::Calibration`]).
     pub gate: Option<crate::design::gate::GateSpec>,
+    /// The electrodes' width over their pitch (`fill = F` or `[FX, FY]`), or the clear gap
+    /// between neighbours in metres (`electrode_gap`); edge to edge when neither is given.
+    pub electrodes: ElectrodeWidth,
+}
+
+/// How wide the electrodes are within their pitch: see [`crate::Fill`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub enum ElectrodeWidth {
+    /// Edge to edge, the paper's tiling.
+    #[default]
+    Full,
+    /// Width over pitch per axis.
+    Fill(Fill),
+    /// The clear gap between neighbouring electrodes (m), along both axes.
+    Gap(f64),
+}
+
+/// `fill = F` or `fill = [FX, FY]` as written.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+#[serde(untagged)]
+enum FillFile {
+    Uniform(f64),
+    Axes([f64; 2]),
 }
 
 /// `[actuation]` as it is written: the hardware's kind and the values of both kinds side by
@@ -190,6 +213,10 @@ struct ActuationFile {
     tied: Vec<Vec<[usize; 2]>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     gate: Option<crate::design::gate::GateSpec>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    fill: Option<FillFile>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    electrode_gap: Option<f64>,
 }
 
 /// `[row, col]` and `[row, col, value]` lists read with exactly their length: an entry of
@@ -302,7 +329,18 @@ impl TryFrom<ActuationFile> for Actuation {
                 }
             }
         };
+        let electrodes = match (f.fill, f.electrode_gap) {
+            (Some(_), Some(_)) => return Err(
+                "give actuation.fill or actuation.electrode_gap, not both: they say the same thing"
+                    .into(),
+            ),
+            (Some(FillFile::Uniform(v)), None) => ElectrodeWidth::Fill(Fill::uniform(v)),
+            (Some(FillFile::Axes([x, y])), None) => ElectrodeWidth::Fill(Fill { x, y }),
+            (None, Some(g)) => ElectrodeWidth::Gap(g),
+            (None, None) => ElectrodeWidth::Full,
+        };
         Ok(Actuation {
+            electrodes,
             resolution: f.resolution,
             hardware,
             dead: f.dead,
@@ -337,7 +375,14 @@ impl From<Actuation> for ActuationFile {
                 field,
             ),
         };
+        let (fill, electrode_gap) = match a.electrodes {
+            ElectrodeWidth::Full => (None, None),
+            ElectrodeWidth::Fill(f) => (Some(FillFile::Axes([f.x, f.y])), None),
+            ElectrodeWidth::Gap(g) => (None, Some(g)),
+        };
         ActuationFile {
+            fill,
+            electrode_gap,
             resolution: a.resolution,
             hardware,
             zeta,
@@ -484,7 +529,8 @@ impl Scene {
         positive("fluid.viscosity", f.viscosity)?;
         positive("fluid.permittivity", f.permittivity)?;
         let a = &self.actuation;
-        a.resolution.grid().validate()?;
+        let grid = self.grid()?;
+        grid.validate()?;
         positive("actuation.field_max", a.hardware.field_max())?;
         match a.hardware {
             Hardware::Field { zeta, .. } => {
@@ -518,7 +564,6 @@ impl Scene {
                 }
             }
         }
-        let grid = a.resolution.grid();
         for [row, col] in &a.dead {
             if *row >= grid.ny || *col >= grid.nx {
                 return Err(invalid(format!(
@@ -617,6 +662,26 @@ impl Scene {
     /// The dimensionless scaling of this device.
     pub fn scaling(&self) -> Scaling {
         Scaling::new(&self.sheet, &self.fluid)
+    }
+
+    /// The patch grid with its electrodes' fill: `electrode_gap` over the pitch
+    /// (sheet length over the columns, width over the rows).
+    pub fn grid(&self) -> Result<PatchGrid> {
+        let grid = self.actuation.resolution.grid();
+        grid.validate()?;
+        let fill = match self.actuation.electrodes {
+            ElectrodeWidth::Full => Fill::FULL,
+            ElectrodeWidth::Fill(f) => f,
+            ElectrodeWidth::Gap(g) => Fill::from_gap(
+                g,
+                (
+                    self.sheet.length / grid.nx as f64,
+                    self.sheet.width / grid.ny as f64,
+                ),
+            )?,
+        };
+        fill.validate()?;
+        Ok(grid.with_fill(fill))
     }
 
     /// Dead patches as (p, q) grid indices (q = 0 the bottom row).

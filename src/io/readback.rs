@@ -118,10 +118,12 @@ impl SavedDesign {
                     .ok_or_else(|| parse_err("'time' is not a number".into()))?,
             ),
         };
-        let grid = PatchGrid {
-            nx: resolution[0],
-            ny: resolution[1],
-        };
+        let grid = PatchGrid::new(resolution[0], resolution[1]).with_fill(match v.get("fill") {
+            None | Some(serde_json::Value::Null) => crate::model::patches::Fill::FULL,
+            Some(f) => serde_json::from_value(f.clone())
+                .map_err(|e| parse_err(format!("'fill' is not a fill factor: {e}")))?,
+        });
+        grid.validate()?;
         let settings = ForwardSettings {
             lambda,
             time,
@@ -161,8 +163,7 @@ impl SavedDesign {
     ) -> Result<SavedDesign> {
         use crate::design::scene::Hardware;
         scene.validate()?;
-        let grid = scene.actuation.resolution.grid();
-        grid.validate()?;
+        let grid = scene.grid()?;
         let bad = |reason: String| crate::error::parse_error(path, reason);
         let hardware = scene.actuation.hardware;
         let factor = match hardware {
@@ -318,12 +319,10 @@ pub fn read_amplitudes(spec: &str, grid: Option<PatchGrid>) -> Result<(PatchGrid
     } else {
         a
     };
-    let found = PatchGrid {
-        nx: a.cols,
-        ny: a.rows,
-    };
+    let mut found = PatchGrid::new(a.cols, a.rows);
     if let Some(g) = grid {
-        if g != found {
+        found.fill = g.fill;
+        if (g.nx, g.ny) != (found.nx, found.ny) {
             return Err(invalid(format!(
                 "{spec} holds a {} x {} grid of amplitudes but the design is {} x {}",
                 found.nx, found.ny, g.nx, g.ny

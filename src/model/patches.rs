@@ -7,10 +7,14 @@
 //! with $s(m,n)$ from [`crate::model::basis`]. Everything but $s$ separates in $m$ and $n$, which is
 //! what makes the Gram matrix a product of small dense matrices.
 //!
-//! The $D_x\times D_y$ grid tiles the membrane: half-widths $L_x = l_x/(2D_x)$,
-//! $L_y = l_y/(2D_y)$, centres $(2p-1)L_x$ and $(2q-1)L_y$. Because the $X$ factors of one
-//! x-row telescope, $\sum_p X_p(m) = \tfrac12[\sin(k_x l_x) - \sin 0] = 0$: adding one
-//! constant to every patch of an x-row changes no deformation (the gauge of §5).
+//! The $D_x\times D_y$ grid tiles the membrane with pitches $w_x = l_x/D_x$, $w_y = l_y/D_y$:
+//! centres $(2p-1)w_x/2$ and $(2q-1)w_y/2$. With the fill factors $F_x, F_y \in (0, 1]$ (the
+//! electrode width over the pitch, [`Fill`]) the half-widths are $L_x = F_xw_x/2$,
+//! $L_y = F_yw_y/2$, and the gaps $(1-F)w$ between neighbours carry no slip. At full fill
+//! the $X$ factors of one x-row telescope, $\sum_p X_p(m) = \tfrac12[\sin(k_x l_x) - \sin 0]
+//! = 0$: adding one constant to every patch of an x-row changes no deformation (the gauge
+//! of §5). With gaps ($F_x < 1$) it does, but only through the modes $m \equiv 0 \pmod{2D_x}$,
+//! pitch-scale ripples ([`crate::problem::spectral`] says how the design treats them).
 
 use faer::Mat;
 use serde::{Deserialize, Serialize};
@@ -74,19 +78,142 @@ impl Patch {
     }
 }
 
-/// The $D_x\times D_y$ grid of patches tiling the membrane.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// The fill factors: each electrode's width over the pitch, per axis, in $(0, 1]$ (1: the
+/// patches tile the floor edge to edge, as in the paper).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Fill {
+    /// $F_x$.
+    pub x: f64,
+    /// $F_y$.
+    pub y: f64,
+}
+
+impl Default for Fill {
+    fn default() -> Fill {
+        Fill::FULL
+    }
+}
+
+impl Fill {
+    /// Edge-to-edge patches.
+    pub const FULL: Fill = Fill { x: 1.0, y: 1.0 };
+
+    /// The same fill along both axes.
+    pub fn uniform(f: f64) -> Fill {
+        Fill { x: f, y: f }
+    }
+
+    /// The fill of electrodes with a clear gap `gap` between neighbours, at the pitches
+    /// `pitch` (x, y), all in one unit.
+    pub fn from_gap(gap: f64, pitch: (f64, f64)) -> Result<Fill> {
+        if !(gap.is_finite() && gap >= 0.0) {
+            return Err(invalid(format!(
+                "the electrode gap must be finite and non-negative (got {gap})"
+            )));
+        }
+        let fill = Fill {
+            x: 1.0 - gap / pitch.0,
+            y: 1.0 - gap / pitch.1,
+        };
+        if fill.x <= 0.0 || fill.y <= 0.0 {
+            return Err(invalid(format!(
+                "an electrode gap of {gap} leaves no electrode at the pitch {} x {}",
+                pitch.0, pitch.1
+            )));
+        }
+        fill.validate()?;
+        Ok(fill)
+    }
+
+    /// True at full fill along both axes (the paper's tiling).
+    pub fn is_full(&self) -> bool {
+        self.x >= 1.0 && self.y >= 1.0
+    }
+
+    /// Checks both factors lie in $(0, 1]$.
+    pub fn validate(&self) -> Result<()> {
+        for (name, f) in [("x", self.x), ("y", self.y)] {
+            if !(f.is_finite() && f > 0.0 && f <= 1.0) {
+                return Err(invalid(format!(
+                    "the fill factor along {name} (electrode width over pitch) must lie in (0, 1], got {f}"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `F` when both axes agree, `FX,FY` otherwise (what [`std::str::FromStr`] reads back).
+impl std::fmt::Display for Fill {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.x.to_bits() == self.y.to_bits() {
+            write!(f, "{}", self.x)
+        } else {
+            write!(f, "{},{}", self.x, self.y)
+        }
+    }
+}
+
+/// `F` or `FX,FY` (the CLI's `--fill`), validated.
+impl std::str::FromStr for Fill {
+    type Err = crate::error::Error;
+
+    fn from_str(s: &str) -> Result<Fill> {
+        let bad = || {
+            invalid(format!(
+                "a fill factor is F or FX,FY with numbers in (0, 1] (e.g. 0.8 or 0.9,0.7), got '{s}'"
+            ))
+        };
+        let num = |t: &str| t.trim().parse::<f64>().map_err(|_| bad());
+        let fill = match s.split_once(',') {
+            Some((a, b)) => Fill {
+                x: num(a)?,
+                y: num(b)?,
+            },
+            None => Fill::uniform(num(s)?),
+        };
+        fill.validate()?;
+        Ok(fill)
+    }
+}
+
+/// The $D_x\times D_y$ grid of patches on the membrane, at uniform pitch.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PatchGrid {
     /// $D_x$: patches along x (image columns).
     pub nx: usize,
     /// $D_y$: patches along y (image rows).
     pub ny: usize,
+    /// Electrode width over pitch per axis (full fill when absent).
+    #[serde(default, skip_serializing_if = "Fill::is_full")]
+    pub fill: Fill,
 }
 
 impl PatchGrid {
+    /// A $D_x\times D_y$ grid at full fill.
+    pub fn new(nx: usize, ny: usize) -> PatchGrid {
+        PatchGrid {
+            nx,
+            ny,
+            fill: Fill::FULL,
+        }
+    }
+
     /// The paper's square $D\times D$ grid.
     pub fn square(d: usize) -> PatchGrid {
-        PatchGrid { nx: d, ny: d }
+        PatchGrid::new(d, d)
+    }
+
+    /// The same grid with electrodes of fill `fill`.
+    #[must_use]
+    pub fn with_fill(self, fill: Fill) -> PatchGrid {
+        PatchGrid { fill, ..self }
+    }
+
+    /// True when row constants drive nothing at all (full fill along x): the gauge of §5 is
+    /// exact. Otherwise it is held (see [`crate::problem::spectral`]).
+    pub fn gauge_exact(&self) -> bool {
+        self.fill.x >= 1.0
     }
 
     /// Number of patches $D_x D_y$.
@@ -104,20 +231,22 @@ impl PatchGrid {
         self.nx.saturating_sub(1) * self.ny
     }
 
-    /// The patch in column `p` (x, from 0) and row `q` (y, from 0 at the bottom).
+    /// The patch in column `p` (x, from 0) and row `q` (y, from 0 at the bottom): centred
+    /// in its cell of the pitch, its half-widths the fill's share of half the pitch.
     pub fn patch(&self, membrane: &Membrane, p: usize, q: usize) -> Patch {
         let lx = membrane.length / (2.0 * self.nx as f64);
         let ly = membrane.width / (2.0 * self.ny as f64);
         Patch {
             cx: (2 * p + 1) as f64 * lx,
             cy: (2 * q + 1) as f64 * ly,
-            half_width_x: lx,
-            half_width_y: ly,
+            half_width_x: self.fill.x * lx,
+            half_width_y: self.fill.y * ly,
         }
     }
 
-    /// Checks the grid has at least two columns and one row.
+    /// Checks the grid has at least two columns and one row, and its fill.
     pub fn validate(&self) -> Result<()> {
+        self.fill.validate()?;
         if self.nx == 0 || self.ny == 0 {
             return Err(invalid(format!(
                 "resolution must be at least 1 (got {} x {})",
@@ -173,10 +302,10 @@ impl std::str::FromStr for PatchGrid {
         };
         let t = s.trim();
         let grid = match t.split_once(['x', 'X']) {
-            Some((a, b)) => PatchGrid {
-                nx: a.trim().parse().map_err(|_| bad())?,
-                ny: b.trim().parse().map_err(|_| bad())?,
-            },
+            Some((a, b)) => PatchGrid::new(
+                a.trim().parse().map_err(|_| bad())?,
+                b.trim().parse().map_err(|_| bad())?,
+            ),
             None => PatchGrid::square(t.parse().map_err(|_| bad())?),
         };
         grid.validate()?;

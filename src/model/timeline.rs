@@ -94,6 +94,13 @@ impl DriveGrid {
         self.grid
     }
 
+    /// The same drives on electrodes of fill `fill` (validated).
+    pub fn with_fill(mut self, fill: crate::model::patches::Fill) -> Result<DriveGrid> {
+        fill.validate()?;
+        self.grid.fill = fill;
+        Ok(self)
+    }
+
     /// The times at which the drives change, increasing from 0.
     pub fn times(&self) -> &[f64] {
         &self.times
@@ -405,6 +412,7 @@ fn grid_coefficients(g: &DriveGrid, basis: &ModalBasis, times: Option<&[f64]>) -
                     Event::Break(k) => {
                         let row = &ahat[*k][(l - 1) * dx..l * dx];
                         crate::problem::spectral::spread_row(row, &kap.runs, &mut target);
+                        crate::problem::spectral::spread_held(row[0], dx, &mut target);
                         for (v, k) in target.iter_mut().zip(&kcol) {
                             *v *= k;
                         }

@@ -711,7 +711,7 @@ mod tests {
 
     #[test]
     fn pairs_count_edges_and_diagonals() {
-        let grid = PatchGrid { nx: 3, ny: 2 };
+        let grid = PatchGrid::new(3, 2);
         let c = Constraints {
             neighbour_max: Some(1.0),
             ..Constraints::default()

@@ -433,7 +433,7 @@ mod tests {
         // Fields truncated at M = 8 modes: the trapezoid rule on 33 nodes integrates every
         // product sin(mx) sin(m'x) with m, m' <= 8 exactly, so the two must agree to rounding.
         for (lambda, time) in [(0.0, None), (0.3, Some(0.05))] {
-            let grid = PatchGrid { nx: 3, ny: 2 };
+            let grid = PatchGrid::new(3, 2);
             let b = basis(8, lambda, time);
             let parseval = full_gram(&grid, &b);
             let (quad, _) = quadrature_gram(&grid, &b, &Target::Bump, 33);

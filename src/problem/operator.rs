@@ -348,7 +348,7 @@ mod tests {
     }
 
     fn operator(dx: usize, dy: usize) -> SpectralQuadratic {
-        let grid = PatchGrid { nx: dx, ny: dy };
+        let grid = PatchGrid::new(dx, dy);
         let classes = dx * dy;
         let sums = Sums {
             modes: 0,
@@ -366,6 +366,8 @@ mod tests {
                 .collect(),
             kappa_sq: 0.0,
             t_sq: 0.0,
+            held_numer: vec![],
+            held_denom: vec![],
         };
         SpectralQuadratic::new(&grid, &sums, 0.7, 3.0, 1.3)
     }

@@ -3,8 +3,11 @@
 //! **Aliasing of the patch factors.** Patch $(p, q)$ of a $D_x\times D_y$ grid (1-based)
 //! has its centre at $c_p = (2p-1)\\,l_x/(2D_x)$; with $\theta_p = (2p-1)\pi/(2D_x)$ and
 //! $\varphi_q = (2q-1)\pi/(2D_y)$ its factors (see [`crate::patch_response`]) are
-//! $$X_p(m) = \cos(m\theta_p)\\,\sin\frac{m\pi}{2D_x},\qquad
-//!   Y_q(n) = \sin(n\varphi_q)\\,\sin\frac{n\pi}{2D_y}.$$
+//! $$X_p(m) = \cos(m\theta_p)\\,\sin\frac{mF_x\pi}{2D_x},\qquad
+//!   Y_q(n) = \sin(n\varphi_q)\\,\sin\frac{nF_y\pi}{2D_y},$$
+//! with $F_x, F_y\in(0,1]$ the fill factors (electrode width over pitch; 1 in the paper).
+//! The fill enters only the half-sines, never the $\theta_p$, $\varphi_q$ that alias: all
+//! that follows holds at every fill.
 //! $\cos(m\theta_p)$ is even in $m$ and changes sign under $m \to m + 2D_x$, with
 //! $\cos((2D_x - j)\theta_p) = -\cos(j\theta_p)$ and $\cos(D_x\theta_p) = 0$: every mode
 //! $m$ maps to one DCT-II index $j(m)\in\\{0,\dots,D_x-1\\}$ with a sign $\sigma_x(m)$, or to
@@ -26,9 +29,11 @@
 //! $$\hat a_{jl} = \frac{N_{jl}}{K_{jl}},\qquad N_{jl} = \sum_{\text{class}}\kappa_{mn}t_{mn},
 //!   \qquad K_{jl} = \sum_{\text{class}}\kappa_{mn}^2,$$
 //! and in this basis the Gram matrix is the diagonal $\tfrac{l_xl_y}{4}K$. The class
-//! $j = 0$ holds only $m\equiv 0 \bmod 2D_x$, where $\sin(m\pi/2D_x) = 0$: it drives
-//! nothing. That is the gauge of §5, exactly; $\hat a_{0l} = 0$ gives the minimum-norm
-//! design (every x-row sums to zero). The amplitudes are
+//! $j = 0$ holds only $m\equiv 0 \bmod 2D_x$, where at full fill $\sin(m\pi/2D_x) = 0$: it
+//! drives nothing. That is the gauge of §5, exactly; $\hat a_{0l} = 0$ gives the
+//! minimum-norm design (every x-row sums to zero). With gaps ($F_x < 1$) the class drives
+//! pitch-scale ripples with tiny eigenvalues; the design holds it at zero all the same and
+//! reports what that costs ([`NearGauge`]). The amplitudes are
 //! $a = C\operatorname{diag}(1/c)\\,\hat a\\,\operatorname{diag}(1/s)\\,S^\top$, a DCT-III
 //! and a DST-III. The eigenvalues of the gauge-reduced Gram matrix in the orthonormal
 //! amplitude basis are $\tfrac{l_xl_y}{4}K_{jl}c_js_l$, so its condition is known exactly.
@@ -55,6 +60,7 @@
 use faer::reborrow::ReborrowMut;
 use faer::Mat;
 use rayon::prelude::*;
+use serde::Serialize;
 use std::f64::consts::PI;
 
 use crate::error::{Error, Result};
@@ -220,6 +226,10 @@ pub(crate) struct Sums {
     /// $\sum_{m,n\le M}\kappa^2$ and $\sum_{m,n\le M} t^2$.
     pub kappa_sq: f64,
     pub t_sq: f64,
+    /// $N_{0l}$ and $K_{0l}$ of the held row-constant classes (index $l - 1$): zero at full
+    /// fill, where the class is the exact gauge.
+    pub held_numer: Vec<f64>,
+    pub held_denom: Vec<f64>,
 }
 
 impl Sums {
@@ -251,6 +261,8 @@ impl Sums {
             denom: vec![0.0; classes],
             kappa_sq: 0.0,
             t_sq: 0.0,
+            held_numer: vec![],
+            held_denom: vec![],
         }
     }
 }
@@ -274,19 +286,25 @@ impl Kappa {
         let (dx, dy) = (grid.nx, grid.ny);
         let class_x: Vec<_> = (1..=mx).map(|m| cosine_alias(m, dx)).collect();
         let class_y: Vec<_> = (1..=my).map(|n| sine_alias(n, dy)).collect();
-        // sin(m pi / 2D) from one exact period of 4D values
-        let half_sine = |m: usize, d: usize| (PI * (m % (4 * d)) as f64 / (2.0 * d as f64)).sin();
+        // sin(m F pi / 2D): at full fill from one exact period of 4D values
+        let half_sine = |m: usize, d: usize, fill: f64| {
+            if fill >= 1.0 {
+                (PI * (m % (4 * d)) as f64 / (2.0 * d as f64)).sin()
+            } else {
+                (PI * fill * m as f64 / (2.0 * d as f64)).sin()
+            }
+        };
         let fx: Vec<f64> = (1..=mx)
             .zip(&class_x)
             .map(|(m, c)| match c {
-                Some((j, s)) if *j > 0 => s * half_sine(m, dx),
+                Some((j, s)) if *j > 0 || !grid.gauge_exact() => s * half_sine(m, dx, grid.fill.x),
                 _ => 0.0,
             })
             .collect();
         let fy: Vec<f64> = (1..=my)
             .zip(&class_y)
             .map(|(n, c)| match c {
-                Some((_, s)) => s * half_sine(n, dy),
+                Some((_, s)) => s * half_sine(n, dy, grid.fill.y),
                 None => 0.0,
             })
             .collect();
@@ -385,6 +403,7 @@ impl<'a> SpectralProblem<'a> {
         debug_assert_eq!(t.shape(), (mx, my));
         let (dx, dy) = (grid.nx, grid.ny);
         let kap = Kappa::new(grid, basis);
+        let gauge_exact = grid.gauge_exact();
         let xruns = kap.runs.clone();
         let class_x = kap.class_x.clone();
         let class_y = kap.class_y.clone();
@@ -428,6 +447,13 @@ impl<'a> SpectralProblem<'a> {
                             *n += k * t;
                             *d += k * k;
                         }
+                    }
+                }
+                if !gauge_exact {
+                    // the row-constant class: m = 2D_x, 4D_x, ... (0-based 2D_x - 1, ...)
+                    for m in (2 * dx - 1..upto).step_by(2 * dx) {
+                        num[0] += kcol[m] * tcol[m];
+                        den[0] += kcol[m] * kcol[m];
                     }
                 }
                 sums.kappa_sq += sum_sq(&kcol[..upto]);
@@ -475,8 +501,11 @@ impl<'a> SpectralProblem<'a> {
                 acc.add(p);
             }
         }
-        // the gauge class j = 0 gathers nothing but exact zeros; keep it exactly zero
+        // the class j = 0 is the gauge at full fill (exact zeros) and held at zero with
+        // gaps: its sums go aside, for the report of what holding it costs
         for sums in std::iter::once(&mut full).chain(part.as_mut()) {
+            sums.held_numer = (0..dy).map(|l| sums.numer[l * dx]).collect();
+            sums.held_denom = (0..dy).map(|l| sums.denom[l * dx]).collect();
             for l in 0..dy {
                 sums.numer[l * dx] = 0.0;
                 sums.denom[l * dx] = 0.0;
@@ -554,6 +583,45 @@ impl<'a> SpectralProblem<'a> {
         (hi > 0.0).then(|| hi / lo)
     }
 
+    /// What holding the row-constant classes at zero costs, with gaps along x (`None` at
+    /// full fill, where they are the exact gauge): see [`NearGauge`]. `fitted` is the
+    /// unconstrained design's $(\\|d - t\\|^2, \\|t\\|^2)$, from which the error with the
+    /// classes fitted follows exactly.
+    pub fn near_gauge(&self, fitted: Option<(f64, f64)>) -> Option<NearGauge> {
+        if self.grid.gauge_exact() {
+            return None;
+        }
+        let (dx, dy) = (self.grid.nx, self.grid.ny);
+        let w = self.basis.membrane.parseval();
+        let mut top = 0.0f64;
+        for (i, k) in self.sums.denom.iter().enumerate() {
+            if i % dx != 0 {
+                top = top.max(k * col_norm(i % dx, dx, i / dx + 1, dy));
+            }
+        }
+        let (mut held, mut gain, mut amp) = (0.0f64, 0.0, 0.0f64);
+        for (l, (n, k)) in self
+            .sums
+            .held_numer
+            .iter()
+            .zip(&self.sums.held_denom)
+            .enumerate()
+        {
+            if *k > 0.0 {
+                held = held.max(k * col_norm(0, dx, l + 1, dy));
+                gain += n * n / k;
+                // the class's amplitudes, â C_{p0} S_{ql} / (c_0 s_l) with |C|, |S| <= 1
+                amp += (n / k / col_norm(0, dx, l + 1, dy)).abs();
+            }
+        }
+        Some(NearGauge {
+            classes: dy,
+            relative_eigenvalue: if top > 0.0 { held / top } else { 0.0 },
+            fitted_rel_l2_error: fitted.map(|(e, n)| ((e - w * gain).max(0.0) / n).sqrt()),
+            fitted_amplitude: amp,
+        })
+    }
+
     /// $\\|d - t\\|^2$ of the design $\hat a$ over these modes, plus the target's exact tail.
     pub fn error_sq(&self, ahat: &[f64], norm_sq: f64) -> f64 {
         self.error_sq_over(ahat, norm_sq, self.kappa.nrows(), self.sums.t_sq)
@@ -581,6 +649,7 @@ impl<'a> SpectralProblem<'a> {
                         // d = kappa a-hat, with kappa = 0 off the runs (residual t there)
                         if l != last_l {
                             spread_row(&ahat[(l - 1) * dx..l * dx], &self.runs, &mut arow);
+                            spread_held(ahat[(l - 1) * dx], dx, &mut arow);
                             last_l = l;
                         }
                         resid += sum_sq_diff(&self.kappa.col_as_slice(n)[..upto], &arow, &buf);
@@ -609,6 +678,7 @@ impl<'a> SpectralProblem<'a> {
                 continue;
             };
             spread_row(&ahat[(l - 1) * dx..l * dx], &self.runs, &mut arow);
+            spread_held(ahat[(l - 1) * dx], dx, &mut arow);
             for (v, a) in col.iter_mut().zip(&arow) {
                 *v *= a;
             }
@@ -773,6 +843,46 @@ pub(crate) fn spread_row(row: &[f64], runs: &[Run], out: &mut [f64]) {
                 *d = *a;
             }
         }
+    }
+}
+
+/// How a design with gaps along x treats the row-constant classes $j = 0$.
+///
+/// With fill $F_x < 1$ a constant slip along an x-row is no longer a gauge: through the modes
+/// $m \equiv 0 \pmod{2D_x}$, where $\sin(m F_x\pi/2D_x) \ne 0$, it drives ripples of the
+/// pitch's wavelength. The Gram matrix keeps its diagonal form (the factors still alias
+/// exactly, their half-sines only change) and its rank is $D_xD_y$, but these $D_y$
+/// eigenvalues are tiny against the rest (about $10^{-7}$ of the largest): fitting them
+/// means row constants of huge amplitude to shave pitch-scale ripple off the residual. The
+/// design holds them at zero, as the gauge at full fill: every x-row of an unconstrained
+/// design sums to zero, the same choice at every fill, and the error is exact for the
+/// amplitudes returned (the held modes are in the residual). Since the classes decouple,
+/// the full least-squares optimum (the classes fitted) is exactly the held design's
+/// $\\|d - t\\|^2$ less $\tfrac{l_xl_y}{4}\sum_l N_{0l}^2/K_{0l}$.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct NearGauge {
+    /// The classes held at zero: one per x-row, $D_y$.
+    pub classes: usize,
+    /// Their largest eigenvalue over the largest of the design's classes (the condition
+    /// fitting them would add is its inverse).
+    pub relative_eigenvalue: f64,
+    /// The relative L2 error of the full least-squares optimum, the classes fitted
+    /// (unconstrained designs).
+    pub fitted_rel_l2_error: Option<f64>,
+    /// A bound on the row constant fitting them would put on a patch.
+    pub fitted_amplitude: f64,
+}
+
+/// The row-constant class $\hat a_{0l}$ spread over its modes $m = 2D_x, 4D_x, \dots$
+/// (`out[2iD_x - 1] = a0`). Where $\kappa$ is 0 there (full fill) this changes nothing; with
+/// gaps it makes a deformation exact for amplitudes whose x-rows do not sum to zero.
+pub(crate) fn spread_held(a0: f64, dx: usize, out: &mut [f64]) {
+    let upto = out.len();
+    if dx == 0 {
+        return;
+    }
+    for m in (2 * dx - 1..upto).step_by(2 * dx) {
+        out[m] = a0;
     }
 }
 
@@ -980,7 +1090,7 @@ mod tests {
     #[test]
     fn synthesise_inverts_analyse_and_analyse_is_the_matrix_product() {
         for (dx, dy) in [(2usize, 1usize), (4, 4), (7, 5), (12, 3)] {
-            let grid = PatchGrid { nx: dx, ny: dy };
+            let grid = PatchGrid::new(dx, dy);
             let a: Vec<f64> = (0..dx * dy)
                 .map(|i| ((i * 31 + 7) % 19) as f64 / 9.0 - 1.0)
                 .collect();
@@ -1013,7 +1123,7 @@ mod tests {
     fn the_gauge_class_drives_nothing_exactly() {
         use crate::model::basis::Membrane;
         for (dx, dy) in [(2usize, 3usize), (5, 4), (8, 8)] {
-            let grid = PatchGrid { nx: dx, ny: dy };
+            let grid = PatchGrid::new(dx, dy);
             let basis = ModalBasis {
                 membrane: Membrane::default(),
                 modes_x: 7 * dx,

@@ -2140,6 +2140,8 @@ mod tests {
             denom: vec![1.0; grid.len()],
             kappa_sq: 0.0,
             t_sq: 0.0,
+            held_numer: vec![],
+            held_denom: vec![],
         };
         let op = SpectralQuadratic::new(&grid, &sums, 1.0, 1.0, 1.0);
         let cases = [

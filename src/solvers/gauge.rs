@@ -528,7 +528,7 @@ mod tests {
     fn bounds_alone_give_the_least_norm_rows_exactly() {
         let mut rnd = stream(3);
         for case in 0..50 {
-            let grid = PatchGrid { nx: 6, ny: 5 };
+            let grid = PatchGrid::new(6, 5);
             let (lo, hi) = (-1.0, 1.0);
             // rows of spread below the box, placed anywhere inside it
             let x: Vec<f64> = (0..grid.ny)
@@ -573,7 +573,7 @@ mod tests {
 
     #[test]
     fn a_row_with_a_stuck_patch_keeps_its_place_and_ties_join_rows() {
-        let grid = PatchGrid { nx: 4, ny: 3 };
+        let grid = PatchGrid::new(4, 3);
         let x: Vec<f64> = (0..12).map(|i| 0.1 * i as f64).collect();
         let c = Constraints {
             amplitude_max: Some(5.0),
@@ -663,7 +663,7 @@ mod tests {
         let mut rnd = stream(11);
         for diagonal in [false, true] {
             for _ in 0..20 {
-                let grid = PatchGrid { nx: 5, ny: 6 };
+                let grid = PatchGrid::new(5, 6);
                 let x: Vec<f64> = (0..grid.len()).map(|_| rnd() - 0.5 + 0.3).collect();
                 let mut c = Constraints {
                     amplitude_min: Some(-1.0),
@@ -699,7 +699,7 @@ mod tests {
     fn an_l1_budget_is_kept_while_the_norm_falls() {
         let mut rnd = stream(5);
         for _ in 0..20 {
-            let grid = PatchGrid { nx: 4, ny: 5 };
+            let grid = PatchGrid::new(4, 5);
             let x: Vec<f64> = (0..grid.len()).map(|_| rnd() + 0.2).collect();
             let used: f64 = x.iter().map(|v| v.abs()).sum();
             let c = Constraints {
@@ -721,7 +721,7 @@ mod tests {
 
     #[test]
     fn a_row_that_fits_is_shifted_into_the_box_and_one_that_does_not_is_refused() {
-        let grid = PatchGrid { nx: 3, ny: 2 };
+        let grid = PatchGrid::new(3, 2);
         let c = Constraints {
             amplitude_min: Some(0.0),
             amplitude_max: Some(1.0),

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::design::{design, DesignSettings, Modes};
 use crate::error::{invalid, Result};
 use crate::model::basis::Membrane;
-use crate::model::patches::PatchGrid;
+use crate::model::patches::{Fill, PatchGrid};
 use crate::solvers::solve::Method;
 use crate::target::Target;
 
@@ -28,6 +28,9 @@ pub struct SweepSettings {
     pub time: Option<f64>,
     /// The membrane's sides.
     pub membrane: Membrane,
+    /// The electrodes' width over the pitch at every resolution.
+    #[serde(default)]
+    pub fill: Fill,
 }
 
 impl Default for SweepSettings {
@@ -39,6 +42,7 @@ impl Default for SweepSettings {
             methods: vec![Method::Spectral],
             time: None,
             membrane: Membrane::default(),
+            fill: Fill::FULL,
         }
     }
 }
@@ -68,7 +72,7 @@ impl SweepSettings {
                 for &lambda in &self.lambdas {
                     for &method in &self.methods {
                         out.push(DesignSettings {
-                            grid: PatchGrid::square(d),
+                            grid: PatchGrid::square(d).with_fill(self.fill),
                             modes,
                             lambda,
                             time: self.time,
@@ -158,7 +162,7 @@ impl SweepSettings {
         for &lambda in &self.lambdas {
             for f in STUDY_FACTORS {
                 jobs.push(Job::Study(DesignSettings {
-                    grid: PatchGrid::square(d),
+                    grid: PatchGrid::square(d).with_fill(self.fill),
                     modes: Modes::Fixed(((d as f64) * f).round() as usize),
                     lambda,
                     time: self.time,

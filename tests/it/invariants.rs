@@ -42,7 +42,7 @@ proptest! {
         alpha in -3.0f64..3.0,
         lambda in 0.0f64..10.0,
     ) {
-        let grid = PatchGrid { nx: 4, ny: 3 };
+        let grid = PatchGrid::new(4, 3);
         let patches = grid_patches(&grid);
         let bs = basis(20, lambda, None);
         let combo: Vec<f64> = a.iter().zip(&b).map(|(x, y)| alpha * x + y).collect();
@@ -62,7 +62,7 @@ proptest! {
         lambda in 0.0f64..10.0,
         time in proptest::option::of(0.001f64..2.0),
     ) {
-        let grid = PatchGrid { nx: 5, ny: 3 };
+        let grid = PatchGrid::new(5, 3);
         let patches = grid_patches(&grid);
         let bs = basis(30, lambda, time);
         let shifted: Vec<f64> = a.iter().enumerate().map(|(i, v)| v + shift[i / 5]).collect();
@@ -116,7 +116,7 @@ fn minimum_norm_amplitudes_sum_to_zero_along_every_x_row() {
 fn rectangular_grids_and_membranes_are_supported() {
     // A 2:1 membrane with a 6 x 3 grid: the gauge is one constant per x-row of 6 patches.
     let s = DesignSettings::default()
-        .grid(PatchGrid { nx: 6, ny: 3 })
+        .grid(PatchGrid::new(6, 3))
         .membrane(Membrane {
             length: 2.0 * std::f64::consts::PI,
             width: std::f64::consts::PI,

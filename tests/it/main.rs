@@ -5,6 +5,7 @@ mod axisym;
 mod cli;
 mod common;
 mod constraints;
+mod fill;
 mod folders;
 mod fuzz;
 mod hardware;

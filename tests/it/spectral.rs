@@ -7,7 +7,7 @@ use eoshape::{
 use proptest::prelude::*;
 use std::f64::consts::PI;
 
-fn rect() -> Membrane {
+pub(crate) fn rect() -> Membrane {
     Membrane {
         length: 2.0,
         width: 1.3,
@@ -15,7 +15,7 @@ fn rect() -> Membrane {
 }
 
 /// A deterministic, signed, non-separable test image.
-fn image(w: usize, h: usize, seed: usize) -> Target {
+pub(crate) fn image(w: usize, h: usize, seed: usize) -> Target {
     let values = (0..w * h)
         .map(|i| (((i + seed) * 7919 + 17 * seed) % 211) as f64 / 105.0 - 0.6)
         .collect();
@@ -28,7 +28,7 @@ fn max_abs(v: &[f64]) -> f64 {
 
 /// $V^\top A V$ for the dense Gram matrix $A$ (from the public forward model) and the
 /// columns $v_{jl}(p, q) = \cos(j\theta_p)\sin(l\varphi_q)$.
-fn transformed_gram(grid: &PatchGrid, basis: &ModalBasis) -> Vec<Vec<f64>> {
+pub(crate) fn transformed_gram(grid: &PatchGrid, basis: &ModalBasis) -> Vec<Vec<f64>> {
     let (dx, dy) = (grid.nx, grid.ny);
     let patches: Vec<_> = (0..dy)
         .flat_map(|q| (0..dx).map(move |p| (p, q)))
@@ -68,7 +68,7 @@ fn transformed_gram(grid: &PatchGrid, basis: &ModalBasis) -> Vec<Vec<f64>> {
 #[test]
 fn the_gram_matrix_is_diagonal_in_the_dct_dst_basis_and_spectral_equals_orthogonal() {
     for (dx, dy) in [(4usize, 4usize), (7, 5), (12, 12)] {
-        let grid = PatchGrid { nx: dx, ny: dy };
+        let grid = PatchGrid::new(dx, dy);
         let m = 3 * dx.max(dy);
         for lambda in [0.0, 1e-3, 10.0] {
             for time in [None, Some(0.05)] {
@@ -154,7 +154,7 @@ fn the_gram_matrix_is_diagonal_in_the_dct_dst_basis_and_spectral_equals_orthogon
 fn the_spectral_condition_is_the_exact_condition_of_the_reduced_gram() {
     // The eigenvalues of the gauge-reduced Gram matrix, from the dense matrix, against the
     // closed form the spectral solve reports.
-    let grid = PatchGrid { nx: 5, ny: 4 };
+    let grid = PatchGrid::new(5, 4);
     let basis = ModalBasis {
         membrane: rect(),
         modes_x: 15,
@@ -227,7 +227,7 @@ proptest! {
         ly in 0.5f64..4.0,
     ) {
         let membrane = Membrane { length: lx, width: ly };
-        let grid = PatchGrid { nx: dx, ny: dy };
+        let grid = PatchGrid::new(dx, dy);
         let target = image(w, h, seed);
         prop_assume!(target.norm_sq(&membrane) > 0.0);
         let m = 2 * dx.max(dy) + 3;

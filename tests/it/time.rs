@@ -10,7 +10,7 @@ use eoshape::{
 
 use crate::common::{bump_image, fig3_pair, repo_path};
 
-fn settings(time: Option<f64>, modes: usize, grid: usize) -> ForwardSettings {
+pub(crate) fn settings(time: Option<f64>, modes: usize, grid: usize) -> ForwardSettings {
     ForwardSettings::default()
         .time(time)
         .modes(Some(modes))
@@ -25,7 +25,7 @@ fn with_drives(drives: Vec<Drive>) -> PatchSet {
 }
 
 /// max |a - b| over max |b|.
-fn mat_rel(a: &faer::Mat<f64>, b: &faer::Mat<f64>) -> f64 {
+pub(crate) fn mat_rel(a: &faer::Mat<f64>, b: &faer::Mat<f64>) -> f64 {
     let mut d = 0.0f64;
     let mut s = 0.0f64;
     for j in 0..b.ncols() {
@@ -191,7 +191,7 @@ fn a_square_wave_on_the_fig3_pair_matches_fine_time_stepping() {
 }
 
 /// A seeded random grid drive.
-fn random_drive(grid: PatchGrid, times: &[f64], seed: u64) -> DriveGrid {
+pub(crate) fn random_drive(grid: PatchGrid, times: &[f64], seed: u64) -> DriveGrid {
     let mut x = seed;
     let mut next = || {
         x = x
@@ -208,7 +208,7 @@ fn random_drive(grid: PatchGrid, times: &[f64], seed: u64) -> DriveGrid {
 
 #[test]
 fn the_spectral_grid_recursion_equals_the_sum_over_patches() {
-    let grid = PatchGrid { nx: 5, ny: 4 };
+    let grid = PatchGrid::new(5, 4);
     let drive = random_drive(grid, &[0.0, 0.013, 0.05, 0.051, 0.2], 7);
     let set = drive
         .patch_set(&eoshape::Membrane::default())
@@ -238,7 +238,7 @@ fn the_spectral_grid_recursion_equals_the_sum_over_patches() {
 
 #[test]
 fn drive_csv_round_trips() {
-    let grid = PatchGrid { nx: 3, ny: 2 };
+    let grid = PatchGrid::new(3, 2);
     let drive = random_drive(grid, &[0.0, 0.5, 1.25], 3);
     let text = drive.to_csv();
     let back = DriveGrid::from_csv(&text, std::path::Path::new("d.csv"), Some(grid)).expect("read");
