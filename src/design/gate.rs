@@ -25,6 +25,32 @@ pub struct GateSpec {
     /// A measured curve, `gate_v,zeta_v` (CSV, relative to the scene file).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub table: Option<String>,
+    /// V: the lowest gate voltage the supply gives (with `gate_max`: the zeta bounds are the
+    /// calibration's image of the range, within `zeta_min`/`zeta_max` if those are given).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gate_min: Option<f64>,
+    /// V: the highest gate voltage the supply gives.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gate_max: Option<f64>,
+}
+
+impl GateSpec {
+    /// V: `(gate_min, gate_max)` when the supply's range is given, checked: both or
+    /// neither, finite, the lower below the upper.
+    pub fn range(&self) -> Result<Option<(f64, f64)>> {
+        match (self.gate_min, self.gate_max) {
+            (None, None) => Ok(None),
+            (Some(lo), Some(hi)) if lo.is_finite() && hi.is_finite() && lo < hi => {
+                Ok(Some((lo, hi)))
+            }
+            (Some(lo), Some(hi)) => Err(invalid(format!(
+                "actuation.gate: gate_min ({lo}) must be finite and below a finite gate_max ({hi})"
+            ))),
+            _ => Err(invalid(
+                "actuation.gate: give gate_min and gate_max together (the supply's range, V)",
+            )),
+        }
+    }
 }
 
 /// A calibration ready to use (module docs).
@@ -127,6 +153,14 @@ impl Calibration {
         Ok(Calibration::Table { gate_v, zeta_v })
     }
 
+    /// V: the zeta potentials a gate range `[lo, hi]` sets, lower first (the calibration is
+    /// monotone, so its image is the interval between the ends' images; refused where the
+    /// range leaves a table's).
+    pub fn zeta_range(&self, lo: f64, hi: f64) -> Result<(f64, f64)> {
+        let (a, b) = (self.zeta(lo)?, self.zeta(hi)?);
+        Ok((a.min(b), a.max(b)))
+    }
+
     /// V: the zeta potential gate voltage `v` sets (refused off a table's range).
     pub fn zeta(&self, v: f64) -> Result<f64> {
         match self {
@@ -218,7 +252,7 @@ mod tests {
         let spec = GateSpec {
             zeta_at_zero: Some(0.0),
             zeta_per_volt: Some(0.0),
-            table: None,
+            ..GateSpec::default()
         };
         assert!(Calibration::from_spec(&spec, Path::new(".")).is_err());
         let both = GateSpec {
@@ -226,5 +260,43 @@ mod tests {
             ..spec
         };
         assert!(Calibration::from_spec(&both, Path::new(".")).is_err());
+        for (lo, hi) in [
+            (Some(1.0), None),
+            (Some(2.0), Some(1.0)),
+            (Some(f64::NAN), Some(1.0)),
+        ] {
+            let g = GateSpec {
+                gate_min: lo,
+                gate_max: hi,
+                ..GateSpec::default()
+            };
+            let e = g.range().unwrap_err().to_string();
+            assert!(e.contains("gate_m") && !e.contains('\n'), "{e}");
+        }
+    }
+
+    #[test]
+    fn a_gate_range_maps_to_the_zeta_interval_either_way_round() {
+        // a falling line: the lower gate voltage gives the upper zeta
+        let line = Calibration::Linear {
+            zeta_at_zero: -0.02,
+            zeta_per_volt: -0.004,
+        };
+        let (lo, hi) = line.zeta_range(-5.0, 10.0).unwrap();
+        assert!(
+            (lo + 0.06).abs() < 1e-15 && (hi - 0.0).abs() < 1e-15,
+            "{lo} {hi}"
+        );
+        let table = Calibration::from_table_csv(
+            "gate_v,zeta_v\n-10,0.01\n0,-0.02\n5,-0.03\n20,-0.09\n",
+            Path::new("gate.csv"),
+        )
+        .unwrap();
+        let (lo, hi) = table.zeta_range(0.0, 5.0).unwrap();
+        assert!(
+            (lo + 0.03).abs() < 1e-15 && (hi + 0.02).abs() < 1e-15,
+            "{lo} {hi}"
+        );
+        assert!(table.zeta_range(-11.0, 5.0).is_err());
     }
 }

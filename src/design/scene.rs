@@ -315,6 +315,9 @@ impl TryFrom<ActuationFile> for Actuation {
                 ) {
                     return Err(e);
                 }
+                // a gate range gives the bounds instead ([`Scene::from_toml`] narrows these
+                // open ends to the calibration's image of it)
+                let gate_range = f.gate.as_ref().is_some_and(|g| g.gate_min.is_some());
                 match (f.zeta_min, f.zeta_max) {
                     (Some(zeta_min), Some(zeta_max)) => Hardware::Zeta {
                         zeta_min,
@@ -322,8 +325,14 @@ impl TryFrom<ActuationFile> for Actuation {
                         field_max: f.field_max,
                         field: f.field,
                     },
+                    (None, None) if gate_range => Hardware::Zeta {
+                        zeta_min: f64::NEG_INFINITY,
+                        zeta_max: f64::INFINITY,
+                        field_max: f.field_max,
+                        field: f.field,
+                    },
                     _ => return Err(
-                        "actuation.zeta_min and actuation.zeta_max are required for zeta hardware"
+                        "actuation.zeta_min and actuation.zeta_max (or actuation.gate's gate_min and gate_max) are required for zeta hardware"
                             .into(),
                     ),
                 }
@@ -488,7 +497,37 @@ impl Scene {
             crate::error::parse_error(origin, format!("{at}{}", e.message()))
         })?;
         scene.base_dir = origin.parent().map(Path::to_path_buf).unwrap_or_default();
+        scene.bound_by_the_gate()?;
         Ok(scene)
+    }
+
+    /// Zeta hardware whose gate gives the supply's range: the zeta bounds become the
+    /// calibration's image of `[gate_min, gate_max]`, within `zeta_min`/`zeta_max` where
+    /// those are given too (an empty intersection is refused).
+    fn bound_by_the_gate(&mut self) -> Result<()> {
+        let Some(spec) = &self.actuation.gate else {
+            return Ok(());
+        };
+        let Some((g_lo, g_hi)) = spec.range()? else {
+            return Ok(());
+        };
+        let Some(cal) = self.gate_calibration()? else {
+            return Ok(());
+        };
+        let (z_lo, z_hi) = cal.zeta_range(g_lo, g_hi)?;
+        if let Hardware::Zeta {
+            zeta_min, zeta_max, ..
+        } = &mut self.actuation.hardware
+        {
+            let (lo, hi) = (zeta_min.max(z_lo), zeta_max.min(z_hi));
+            if lo > hi {
+                return Err(invalid(format!(
+                    "the gate range [{g_lo}, {g_hi}] V sets zeta in [{z_lo}, {z_hi}] V, which misses actuation.zeta_min..zeta_max [{zeta_min}, {zeta_max}] V"
+                )));
+            }
+            (*zeta_min, *zeta_max) = (lo, hi);
+        }
+        Ok(())
     }
 
     /// Reads and parses a scene file.

@@ -705,3 +705,91 @@ fn zeta_hardware_with_a_gate_calibration_writes_gate_voltages() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn bounds_in_gate_volts_are_the_calibrations_image_of_the_supply() {
+    let dir = scratch("gate-range");
+    std::fs::create_dir_all(&dir).unwrap();
+    // zeta = -0.02 - 0.004 V_g: gates in [-5, 10] V set zeta in [-0.06, 0.0] V
+    let scene = |bounds: &str, gate: &str| {
+        scene_text(
+            8,
+            &[
+                ("hardware = \"field\"", "hardware = \"zeta\""),
+                ("zeta = -0.07", &format!("{bounds}field = 8e3")),
+            ],
+        ) + "[actuation.gate]\nzeta_at_zero = -0.02\nzeta_per_volt = -0.004\n"
+            + gate
+            + "\n"
+    };
+    let by_gate = dir.join("gate.toml");
+    std::fs::write(&by_gate, scene("", "gate_min = -5.0\ngate_max = 10.0")).unwrap();
+    let by_zeta = dir.join("zeta.toml");
+    std::fs::write(&by_zeta, scene("zeta_min = -0.06\nzeta_max = 0.0\n", "")).unwrap();
+    // both, the zeta bounds tighter on one side: the intersection
+    let both = dir.join("both.toml");
+    std::fs::write(
+        &both,
+        scene(
+            "zeta_min = -0.04\nzeta_max = 0.05\n",
+            "gate_min = -5.0\ngate_max = 10.0",
+        ),
+    )
+    .unwrap();
+    let mut reports = vec![];
+    for (name, path) in [("gate", &by_gate), ("zeta", &by_zeta), ("both", &both)] {
+        let out = dir.join(name);
+        design_folder(path, &out);
+        let (_, electrodes) = read_csv(&out.join("electrodes.csv"));
+        let (lo, hi) = if name == "both" {
+            (-5.0, 5.0)
+        } else {
+            (-5.0, 10.0)
+        };
+        for e in &electrodes {
+            let v: f64 = e[5].parse().unwrap();
+            assert!(
+                v >= lo - 1e-9 && v <= hi + 1e-9,
+                "{name}: gate {v} V outside [{lo}, {hi}]"
+            );
+        }
+        let r = report_of(&out);
+        assert!(
+            r["bounds_active"].as_u64().unwrap() > 0,
+            "{name}: nothing binds"
+        );
+        reports.push(r);
+    }
+    // the gate range is the zeta range said in volts of the gate: the same design
+    let (a, b) = (
+        reports[0]["rel_l2_error"].as_f64().unwrap(),
+        reports[1]["rel_l2_error"].as_f64().unwrap(),
+    );
+    assert!((a - b).abs() <= 1e-12 * a, "{a} against {b}");
+    assert!(reports[2]["rel_l2_error"].as_f64().unwrap() >= a * (1.0 - 1e-12));
+    for (text, needle) in [
+        (scene("", "gate_min = -5.0"), "together"),
+        (scene("", "gate_min = 5.0\ngate_max = -5.0"), "below"),
+        (
+            scene(
+                "zeta_min = 0.01\nzeta_max = 0.05\n",
+                "gate_min = -5.0\ngate_max = 10.0",
+            ),
+            "misses",
+        ),
+    ] {
+        let bad = dir.join("bad.toml");
+        std::fs::write(&bad, text).unwrap();
+        let out = dir.join("bad");
+        let o = eoshape(&[
+            "design",
+            "--scene",
+            bad.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        crate::cli::one_line_error(&o, needle);
+        assert!(!out.exists(), "{needle}: a refused design wrote its folder");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
