@@ -76,7 +76,8 @@ pub use design::bounded::{
 pub use design::electrodes::{electrodes, electrodes_csv, Electrode, Potentials};
 pub use design::gate::{Calibration, GateSpec};
 pub use design::scene::{
-    Actuation, Fluid, Hardware, ResolutionSpec, Scaling, Scene, SceneTarget, Sheet,
+    Actuation, ChainChoice, ElectrodeWidth, Fluid, Hardware, ResolutionSpec, Scaling, Scene,
+    SceneTarget, Sheet,
 };
 pub use design::sensitivity::{Change, Parameter, ParameterSensitivity, Sensitivity};
 pub use design::sequence::{

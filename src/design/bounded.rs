@@ -530,6 +530,18 @@ pub fn design_scene_with(
             ));
         }
     }
+    let mut sol = sol;
+    if act.potentials == crate::design::scene::ChainChoice::LeastPeak
+        && matches!(act.hardware, Hardware::Field { .. })
+    {
+        let kept = least_peak_rows(scene, &grid, &mut sol, (lo, hi));
+        if kept > 0 {
+            warnings.push(format!(
+                "potentials = \"least-peak\": {kept} of the {} rows keep their least-norm chain (a dead, stuck or cross-row tied patch, a neighbour limit or a budget holds them, or the electrodes do not tile x)",
+                grid.ny
+            ));
+        }
+    }
     let (x, e) = (&sol.x, sol.e);
     let slip: Vec<f64> = x.iter().map(|v| sigma * v).collect();
     let amp: Vec<f64> = x.iter().map(|v| kappa * v).collect();
@@ -794,4 +806,76 @@ fn nonlinear_estimate(scaling: &Scaling, d: &ModalField, dmax: f64) -> Result<No
         deflection_ratio: sol.report.d_max / sol.report.d0_max.unwrap_or(1.0),
         tension_ratio: sol.report.tension_max,
     })
+}
+
+/// `potentials = "least-peak"` on field hardware: each x-row that only the field bounds
+/// hold is shifted by the constant (in $x$, the field over `field_max`) that makes its
+/// chain's largest |V| least ([`crate::design::electrodes`]); at full fill along x that
+/// constant is the gauge, so the deformation, the error and the objective stay. The
+/// statuses of shifted rows are read again at the bounds. Returns how many rows keep
+/// their least-norm chain.
+fn least_peak_rows(
+    scene: &Scene,
+    grid: &PatchGrid,
+    sol: &mut crate::solvers::constrained::Constrained,
+    (lo, hi): (f64, f64),
+) -> usize {
+    use crate::problem::constraints::PatchStatus;
+    let act = &scene.actuation;
+    let (dx, dy) = (grid.nx, grid.ny);
+    if !grid.gauge_exact()
+        || act.neighbour_max.is_some()
+        || act.budget_l1.is_some()
+        || act.budget_l2.is_some()
+    {
+        return dy;
+    }
+    // rows (q = 0 at y = 0) a patch of their own pins
+    let mut held = vec![false; dy];
+    for [row, _] in &act.dead {
+        held[dy - 1 - row] = true;
+    }
+    for (row, _, _) in &act.stuck {
+        held[dy - 1 - row] = true;
+    }
+    for group in &act.tied {
+        let first = group.first().map(|[row, _]| *row);
+        if group.iter().any(|[row, _]| Some(*row) != first) {
+            for [row, _] in group {
+                held[dy - 1 - row] = true;
+            }
+        }
+    }
+    let tol = 1e-9 * (hi - lo).abs();
+    for (q, row) in sol.x.chunks_mut(dx).enumerate() {
+        if held[q] {
+            continue;
+        }
+        let (min, max) = row
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        let c = crate::design::electrodes::least_span_shift(row, lo - min, hi - max);
+        if c == 0.0 {
+            continue;
+        }
+        for (p, v) in row.iter_mut().enumerate() {
+            *v = (*v + c).clamp(lo, hi);
+            let status = &mut sol.report.patch_status[q * dx + p];
+            if matches!(
+                status,
+                PatchStatus::Free | PatchStatus::Lower | PatchStatus::Upper
+            ) {
+                *status = if *v <= lo + tol {
+                    PatchStatus::Lower
+                } else if *v >= hi - tol {
+                    PatchStatus::Upper
+                } else {
+                    PatchStatus::Free
+                };
+            }
+        }
+    }
+    held.iter().filter(|h| **h).count()
 }

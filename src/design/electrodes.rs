@@ -180,8 +180,93 @@ impl Potentials {
     }
 }
 
+/// The row constant $c$ within $[c_-, c_+]$ that makes a chain's span least: with
+/// $P_k = \sum_{i<k}x_i$ the chain of `row` ($k = 0..D$, up to its scale $\ell$ and its
+/// ground offset), $c$ minimises $\max_k(P_k + ck) - \min_k(P_k + ck)$, twice the largest
+/// $|V|$ once the offset centres the chain (a Chebyshev fit of the nodes by a line).
+/// That span is convex and piecewise linear in $c$; golden-section search over the
+/// interval finds its minimum to rounding (the interval shrinks by $0.618^{120}$).
+pub(crate) fn least_span_shift(row: &[f64], c_lo: f64, c_hi: f64) -> f64 {
+    let span = |c: f64| {
+        let (mut p, mut lo, mut hi) = (0.0_f64, 0.0_f64, 0.0_f64);
+        for (k, x) in row.iter().enumerate() {
+            p += x;
+            let v = p + c * (k + 1) as f64;
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        hi - lo
+    };
+    if c_lo.is_nan() || c_hi.is_nan() || c_lo > c_hi {
+        return 0.0;
+    }
+    let g = 0.5 * (5.0_f64.sqrt() - 1.0);
+    let (mut a, mut b) = (c_lo, c_hi);
+    let (mut c1, mut c2) = (b - g * (b - a), a + g * (b - a));
+    let (mut f1, mut f2) = (span(c1), span(c2));
+    for _ in 0..120 {
+        if f1 <= f2 {
+            b = c2;
+            (c2, f2) = (c1, f1);
+            c1 = b - g * (b - a);
+            f1 = span(c1);
+        } else {
+            a = c1;
+            (c1, f1) = (c2, f2);
+            c2 = a + g * (b - a);
+            f2 = span(c2);
+        }
+    }
+    let c = 0.5 * (a + b);
+    // never worse than no shift (the least-norm chain), which lies in the interval
+    if (c_lo..=c_hi).contains(&0.0) && span(0.0) <= span(c) {
+        0.0
+    } else {
+        c
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_least_span_shift_is_the_best_of_a_fine_scan_and_no_worse_than_none() {
+        let mut seed = 11u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let span = |row: &[f64], c: f64| {
+            let (mut p, mut lo, mut hi) = (0.0_f64, 0.0_f64, 0.0_f64);
+            for (k, x) in row.iter().enumerate() {
+                p += x;
+                lo = lo.min(p + c * (k + 1) as f64);
+                hi = hi.max(p + c * (k + 1) as f64);
+            }
+            hi - lo
+        };
+        for n in [1usize, 2, 5, 17, 64] {
+            for _ in 0..20 {
+                // a drifting row (the case a shift helps) or a zero-sum one
+                let drift = next();
+                let row: Vec<f64> = (0..n).map(|_| 0.5 * next() + 0.4 * drift).collect();
+                let lo = -1.0 - row.iter().copied().fold(f64::INFINITY, f64::min);
+                let hi = 1.0 - row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let c = super::least_span_shift(&row, lo, hi);
+                assert!((lo..=hi).contains(&c), "{c} off [{lo}, {hi}]");
+                let best = (0..=4000)
+                    .map(|i| span(&row, lo + (hi - lo) * f64::from(i) / 4000.0))
+                    .fold(f64::INFINITY, f64::min);
+                let got = span(&row, c);
+                assert!(
+                    got <= best + 1e-12 * (1.0 + best),
+                    "n = {n}: {got} against a scan's {best}"
+                );
+                assert!(got <= span(&row, 0.0) + 1e-15, "worse than no shift");
+            }
+        }
+    }
     use super::*;
 
     #[test]

@@ -159,6 +159,25 @@ pub struct Actuation {
     /// The electrodes' width over their pitch (`fill = F` or `[FX, FY]`), or the clear gap
     /// between neighbours in metres (`electrode_gap`); edge to edge when neither is given.
     pub electrodes: ElectrodeWidth,
+    /// Field hardware: which of the designs of the same deformation `field.csv` and
+    /// `potentials.csv` hold (`potentials = "least-norm"` or `"least-peak"`).
+    pub potentials: ChainChoice,
+}
+
+/// Among the field designs that deform the sheet identically (at full fill a field
+/// constant along an x-row is the gauge), the one written.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ChainChoice {
+    /// Every x-row's fields sum to zero (the least-norm design): each chain ends at the
+    /// potential it starts from.
+    #[default]
+    LeastNorm,
+    /// Each row's constant chosen, within the field bounds, to make the chain's largest
+    /// |V| against ground least: a two-unknown Chebyshev fit per row. Rows a dead, stuck
+    /// or cross-row tied patch holds, and every row under a neighbour limit or a budget
+    /// (which the shift would change), stay least-norm.
+    LeastPeak,
 }
 
 /// How wide the electrodes are within their pitch: see [`crate::Fill`].
@@ -217,6 +236,13 @@ struct ActuationFile {
     fill: Option<FillFile>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     electrode_gap: Option<f64>,
+    #[serde(default, skip_serializing_if = "is_least_norm")]
+    potentials: ChainChoice,
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref)] // serde's skip_serializing_if passes a reference
+fn is_least_norm(c: &ChainChoice) -> bool {
+    *c == ChainChoice::LeastNorm
 }
 
 /// `[row, col]` and `[row, col, value]` lists read with exactly their length: an entry of
@@ -332,7 +358,7 @@ impl TryFrom<ActuationFile> for Actuation {
                         field: f.field,
                     },
                     _ => return Err(
-                        "actuation.zeta_min and actuation.zeta_max (or actuation.gate's gate_min and gate_max) are required for zeta hardware"
+                        "actuation.zeta_min and actuation.zeta_max are required for zeta hardware (or the supply's range, actuation.gate's gate_min and gate_max)"
                             .into(),
                     ),
                 }
@@ -348,7 +374,14 @@ impl TryFrom<ActuationFile> for Actuation {
             (None, Some(g)) => ElectrodeWidth::Gap(g),
             (None, None) => ElectrodeWidth::Full,
         };
+        if f.potentials == ChainChoice::LeastPeak && f.hardware == HardwareKind::Zeta {
+            return Err(
+                "actuation.potentials chooses among field designs; zeta hardware has no chains"
+                    .into(),
+            );
+        }
         Ok(Actuation {
+            potentials: f.potentials,
             electrodes,
             resolution: f.resolution,
             hardware,
@@ -390,6 +423,7 @@ impl From<Actuation> for ActuationFile {
             ElectrodeWidth::Gap(g) => (None, Some(g)),
         };
         ActuationFile {
+            potentials: a.potentials,
             fill,
             electrode_gap,
             resolution: a.resolution,

@@ -793,3 +793,135 @@ fn bounds_in_gate_volts_are_the_calibrations_image_of_the_supply() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// field.csv's rows (first line the top row) and potentials.csv's chains (row 1 first),
+/// checked against each other: the drops reproduce the fields to 1e-12 of `field_max`,
+/// no field passes it, and the statuses say which sit at it. The largest |V|.
+fn chains_match_fields(out: &Path, d: usize, pitch: f64, field_max: f64) -> f64 {
+    let field: Vec<Vec<f64>> = std::fs::read_to_string(out.join("field.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    let (_, nodes) = read_csv(&out.join("potentials.csv"));
+    let volts = |r: usize, k: usize| -> f64 { nodes[(r - 1) * (d + 1) + k][3].parse().unwrap() };
+    let mut peak = 0.0_f64;
+    for row in 1..=d {
+        for k in 1..=d {
+            let e = (volts(row, k - 1) - volts(row, k)) / pitch;
+            let want = field[d - row][k - 1];
+            assert!((e - want).abs() <= 1e-12 * field_max, "{e} against {want}");
+            assert!(
+                want.abs() <= field_max * (1.0 + 1e-12),
+                "{want} past the bound"
+            );
+        }
+        for k in 0..=d {
+            peak = peak.max(volts(row, k).abs());
+        }
+    }
+    let (_, electrodes) = read_csv(&out.join("electrodes.csv"));
+    for e in &electrodes {
+        let value: f64 = e[5].parse().unwrap();
+        match e[7].as_str() {
+            "lower" => assert!((value + field_max).abs() <= 1e-6 * field_max),
+            "upper" => assert!((value - field_max).abs() <= 1e-6 * field_max),
+            "free" => assert!(value.abs() < field_max),
+            other => panic!("status {other} in a bounds-only design"),
+        }
+    }
+    let reported = report_of(out)["voltage_peak_v"].as_f64().unwrap();
+    assert!((peak - reported).abs() <= 1e-12 * reported);
+    peak
+}
+
+#[test]
+fn least_peak_chains_lower_the_supply_and_leave_the_sheet_alone() {
+    let dir = scratch("least-peak");
+    std::fs::create_dir_all(&dir).unwrap();
+    // the field bound binding (1e4 V/m) and loose (1e6 V/m, a few patches at it)
+    for field_max in ["1.0e4", "1.0e6"] {
+        let fm: f64 = field_max.parse().unwrap();
+        let mut peaks = vec![];
+        let mut reports = vec![];
+        for choice in ["least-norm", "least-peak"] {
+            let scene = dir.join(format!("{choice}.toml"));
+            std::fs::write(
+                &scene,
+                scene_text(
+                    12,
+                    &[(
+                        "field_max = 1.0e4",
+                        &format!("field_max = {field_max}\npotentials = \"{choice}\""),
+                    )],
+                ),
+            )
+            .unwrap();
+            let out = dir.join(format!("{choice}-{field_max}"));
+            design_folder(&scene, &out);
+            peaks.push(chains_match_fields(&out, 12, 0.04 / 12.0, fm));
+            let r = report_of(&out);
+            // the replay of the shifted fields deforms the sheet as designed
+            let replay = dir.join(format!("{choice}-{field_max}-replay"));
+            run_ok(&[
+                "forward",
+                "--design",
+                out.to_str().unwrap(),
+                "--out",
+                replay.to_str().unwrap(),
+            ]);
+            let fr = report_of(&replay);
+            for key in ["deformation_max", "deformation_min"] {
+                let (x, y) = (r[key].as_f64().unwrap(), fr[key].as_f64().unwrap());
+                assert!(
+                    (x - y).abs() <= 1e-9 * x.abs().max(y.abs()),
+                    "{key}: {x} vs {y}"
+                );
+            }
+            reports.push(r);
+        }
+        let (norm, peak) = (peaks[0], peaks[1]);
+        eprintln!("field_max {field_max}: peak {norm:.3} V least-norm, {peak:.3} V least-peak");
+        assert!(
+            peak <= norm * (1.0 + 1e-12),
+            "{field_max}: {peak} above {norm}"
+        );
+        for key in ["rel_l2_error", "deformation_max", "deformation_min"] {
+            let (a, b) = (
+                reports[0][key].as_f64().unwrap(),
+                reports[1][key].as_f64().unwrap(),
+            );
+            assert!(
+                (a - b).abs() <= 1e-9 * a.abs(),
+                "{field_max} {key}: {a} against {b}"
+            );
+        }
+    }
+    // on zeta hardware there is no chain to choose
+    let zeta = dir.join("zeta.toml");
+    std::fs::write(
+        &zeta,
+        scene_text(
+            8,
+            &[
+                (
+                    "hardware = \"field\"",
+                    "hardware = \"zeta\"\npotentials = \"least-peak\"",
+                ),
+                ("zeta = -0.07", "zeta_min = -0.1\nzeta_max = 0.05"),
+            ],
+        ),
+    )
+    .unwrap();
+    let out = dir.join("nothing");
+    let o = eoshape(&[
+        "design",
+        "--scene",
+        zeta.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    crate::cli::one_line_error(&o, "no chains");
+    assert!(!out.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
