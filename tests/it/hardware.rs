@@ -690,20 +690,26 @@ fn zeta_hardware_with_a_gate_calibration_writes_gate_voltages() {
         (field_gate, "does not apply to field hardware"),
     ];
     for (text, needle) in cases {
-        let scene = dir.join("bad.toml");
-        std::fs::write(&scene, text).unwrap();
-        let out = dir.join("bad");
-        let o = eoshape(&[
-            "design",
-            "--scene",
-            scene.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        crate::cli::one_line_error(&o, needle);
-        assert!(!out.exists(), "{needle}: a refused design wrote its folder");
+        refuses_scene(&dir, &text, needle);
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `design --scene` of `text` (written in `dir`) fails in one line naming `needle` and
+/// writes nothing.
+fn refuses_scene(dir: &Path, text: &str, needle: &str) {
+    let scene = dir.join("bad.toml");
+    std::fs::write(&scene, text).unwrap();
+    let out = dir.join("bad");
+    let o = eoshape(&[
+        "design",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    crate::cli::one_line_error(&o, needle);
+    assert!(!out.exists(), "{needle}: a refused design wrote its folder");
 }
 
 #[test]
@@ -778,18 +784,7 @@ fn bounds_in_gate_volts_are_the_calibrations_image_of_the_supply() {
             "misses",
         ),
     ] {
-        let bad = dir.join("bad.toml");
-        std::fs::write(&bad, text).unwrap();
-        let out = dir.join("bad");
-        let o = eoshape(&[
-            "design",
-            "--scene",
-            bad.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        crate::cli::one_line_error(&o, needle);
-        assert!(!out.exists(), "{needle}: a refused design wrote its folder");
+        refuses_scene(&dir, &text, needle);
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -898,30 +893,16 @@ fn least_peak_chains_lower_the_supply_and_leave_the_sheet_alone() {
         }
     }
     // on zeta hardware there is no chain to choose
-    let zeta = dir.join("zeta.toml");
-    std::fs::write(
-        &zeta,
-        scene_text(
-            8,
-            &[
-                (
-                    "hardware = \"field\"",
-                    "hardware = \"zeta\"\npotentials = \"least-peak\"",
-                ),
-                ("zeta = -0.07", "zeta_min = -0.1\nzeta_max = 0.05"),
-            ],
-        ),
-    )
-    .unwrap();
-    let out = dir.join("nothing");
-    let o = eoshape(&[
-        "design",
-        "--scene",
-        zeta.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    crate::cli::one_line_error(&o, "no chains");
-    assert!(!out.exists());
+    let zeta = scene_text(
+        8,
+        &[
+            (
+                "hardware = \"field\"",
+                "hardware = \"zeta\"\npotentials = \"least-peak\"",
+            ),
+            ("zeta = -0.07", "zeta_min = -0.1\nzeta_max = 0.05"),
+        ],
+    );
+    refuses_scene(&dir, &zeta, "no chains");
     let _ = std::fs::remove_dir_all(&dir);
 }
