@@ -33,6 +33,10 @@ struct Cli {
     /// on this machine; default: no limit.
     #[arg(long, global = true, value_parser = cli::args::parse_seconds)]
     time_limit: Option<f64>,
+    /// Exit with status 3 when the run gave any warning (its results are still written):
+    /// for scripts, where a warning on stderr would go unread.
+    #[arg(long, global = true)]
+    strict: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -75,7 +79,8 @@ fn run() -> Result<ExitCode> {
             .memory_bytes(cli.memory_limit)
             .seconds(cli.time_limit),
     )?;
-    match cli.command {
+    let strict = cli.strict;
+    let code = match cli.command {
         Command::Design(mut a) => match a.scene.take() {
             Some(scene_path) => cli::design::scene(a, &scene_path),
             None => cli::design::plain(a),
@@ -100,7 +105,16 @@ fn run() -> Result<ExitCode> {
         Command::Stability(a) => cli::stability::run(a),
         Command::Axisym(a) => cli::axisym::run(a),
         Command::Forward(a) => cli::forward::run(a),
+    }?;
+    let warned = cli::output::warnings_given();
+    if strict && warned > 0 && code == ExitCode::SUCCESS {
+        cli::output::tell(format_args!(
+            "error: --strict: the run gave {warned} warning{} (its results are written)",
+            if warned == 1 { "" } else { "s" }
+        ));
+        return Ok(ExitCode::from(3));
     }
+    Ok(code)
 }
 
 fn main() -> ExitCode {

@@ -99,7 +99,7 @@ pub(crate) fn run(a: AxisymArgs) -> Result<ExitCode> {
     eoshape::write_axisym(&out, &sol)?;
     emit_json(&sol.report)?;
     for w in &sol.report.warnings {
-        tell(format_args!("warning: {}", eoshape::tidy_numbers(w)));
+        warn(w);
     }
     let r = &sol.report;
     summary!(

@@ -134,7 +134,7 @@ pub(crate) fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
     eoshape::write_scene_design(&out, &d)?;
     emit_json(&d.report)?;
     for w in &d.report.warnings {
-        tell(format_args!("warning: {}", eoshape::tidy_numbers(w)));
+        warn(w);
     }
     let r = &d.report;
     let unit = d.hardware.unit();
@@ -242,7 +242,7 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
     eoshape::write_design(&out, &d, &target)?;
     emit_json(&d.report)?;
     for w in &d.report.warnings {
-        tell(format_args!("warning: {}", eoshape::tidy_numbers(w)));
+        warn(w);
     }
     let r = &d.report;
     summary!(
@@ -434,7 +434,7 @@ fn sequence(a: DesignArgs) -> Result<ExitCode> {
     eoshape::write_sequence(&out, &d, &targets)?;
     emit_json(&d.report)?;
     for w in &d.report.warnings {
-        tell(format_args!("warning: {}", eoshape::tidy_numbers(w)));
+        warn(w);
     }
     let r = &d.report;
     summary!(

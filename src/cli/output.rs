@@ -28,6 +28,20 @@ pub(crate) fn emit_json(report: &impl serde::Serialize) -> Result<()> {
 /// ends in an error instead of a panic, after its folder is complete.
 static STREAM_FAILURE: std::sync::OnceLock<String> = std::sync::OnceLock::new();
 
+/// How many warnings the run gave (`--strict` makes any of them a non-zero exit).
+static WARNINGS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// A warning of the run's report, one line on stderr.
+pub(crate) fn warn(w: &str) {
+    WARNINGS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    tell(format_args!("warning: {}", eoshape::tidy_numbers(w)));
+}
+
+/// How many warnings [`warn`] gave.
+pub(crate) fn warnings_given() -> usize {
+    WARNINGS.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// One line on stdout.
 pub(crate) fn say(line: std::fmt::Arguments<'_>) {
     write_line(&mut std::io::stdout().lock(), "stdout", line);

@@ -596,3 +596,65 @@ fn methods_are_clap_values_listed_in_help_and_errors() {
         "{help}"
     );
 }
+
+#[test]
+fn strict_turns_a_warning_into_exit_status_three_and_keeps_the_results() {
+    let out = scratch("strict");
+    let target = repo_path("targets/step-channel.png");
+    // the unbounded step channel at D = 28 warns of its large, nearly cancelling amplitudes
+    let args = |strict: bool| {
+        let mut a = vec![];
+        if strict {
+            a.push("--strict");
+        }
+        a.extend([
+            "--quiet",
+            "design",
+            s(&target),
+            "--resolution",
+            "28",
+            "--out",
+            s(&out),
+        ]);
+        a
+    };
+    let o = eoshape(&args(false));
+    assert_eq!(o.status.code(), Some(0));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.starts_with("warning: "), "{stderr}");
+    let o = eoshape(&args(true));
+    assert_eq!(
+        o.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let last = stderr.lines().last().unwrap_or("");
+    assert!(
+        last.starts_with("error: --strict: the run gave 1 warning"),
+        "{stderr}"
+    );
+    assert!(out.join("report.json").exists() && out.join("amplitudes.npy").exists());
+    // a run without a warning passes
+    let quiet = scratch("strict-clean");
+    let o = eoshape(&[
+        "--strict",
+        "--quiet",
+        "design",
+        "bump",
+        "--resolution",
+        "8",
+        "--out",
+        s(&quiet),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(o.stderr.is_empty());
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&quiet);
+}
