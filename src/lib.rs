@@ -103,8 +103,8 @@ pub use model::forward::{
 };
 pub use model::patches::{patch_response, Fill, Patch, PatchGrid};
 pub use model::timeline::{
-    forward_series, parse_times, Actuators, DriveGrid, SeriesRow, TimeScales, TimeSeries,
-    TimeSeriesReport,
+    forward_series, forward_series_with, parse_times, series_estimate, Actuators, DriveGrid,
+    SeriesRow, TimeScales, TimeSeries, TimeSeriesReport,
 };
 #[cfg(feature = "plot")]
 pub use plot::chart::{png as chart_png, svg as chart_svg, Panel, Series};

@@ -173,7 +173,19 @@ pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
             anyhow::bail!("give --time or --times, not both");
         }
         let times = eoshape::parse_times(&times)?;
-        let mut run = eoshape::forward_series(act, &settings, &times)?;
+        // a long run says up front what it will take, and shows a bar on a terminal
+        let estimate = eoshape::series_estimate(act, &settings, times.len());
+        let progress = Progress::new(times.len());
+        if progress.tty && estimate.seconds > 2.0 {
+            tell(format_args!(
+                "{} output times: about {:.0} s to compute by the time model, then a frame each to write",
+                times.len(),
+                estimate.seconds
+            ));
+        }
+        let run = eoshape::forward_series_with(act, &settings, &times, &|| progress.tick());
+        progress.finish();
+        let mut run = run?;
         run.report.provenance = provenance(&inputs)?;
         eoshape::write_series(&out, &run)?;
         emit_json(&run.report)?;

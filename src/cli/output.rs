@@ -117,7 +117,13 @@ impl Progress {
         let n = self.done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         if self.tty && self.started.elapsed().as_secs_f64() > 1.0 {
             self.bar
-                .get_or_init(|| indicatif::ProgressBar::new(self.total as u64))
+                .get_or_init(|| {
+                    let style = indicatif::ProgressStyle::with_template(
+                        "{bar:40} {pos}/{len}, {elapsed} so far, about {eta} left",
+                    )
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar());
+                    indicatif::ProgressBar::new(self.total as u64).with_style(style)
+                })
                 .set_position(n as u64);
         }
     }

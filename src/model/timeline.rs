@@ -509,15 +509,14 @@ pub struct TimeSeries {
     pub report: TimeSeriesReport,
 }
 
-/// Runs the forward model at sorted, strictly increasing `times`.
-pub fn forward_series(
+/// What [`forward_series`] at `outputs` output times needs: peak bytes and seconds by the
+/// time model (for a time estimate before the run).
+pub fn series_estimate(
     act: Actuators<'_>,
     settings: &ForwardSettings,
-    times: &[f64],
-) -> Result<TimeSeries> {
-    let start = Stopwatch::start();
-    let n = settings.grid;
-    let outputs = times.len();
+    outputs: usize,
+) -> crate::resources::Estimate {
+    let n = settings.grid as f64;
     let npatch = match act {
         Actuators::Patches(s) => s.patches.len(),
         Actuators::Grid(g) => g.grid.len(),
@@ -527,16 +526,38 @@ pub fn forward_series(
         Actuators::Grid(g) => g.seconds(settings.modes_used()),
         Actuators::Patches(_) => 0.0,
     };
+    crate::resources::Estimate {
+        bytes: 8.0 * outputs as f64 * n.powi(2) + frames_bytes(settings.modes_used(), outputs, 0),
+        // every output time: the modal coefficients of every patch's drive, and its
+        // deformation and pressure on the grid
+        seconds: outputs as f64 * 2.0 * crate::resources::cost::field_on_grid(m, n, npatch)
+            + drive_seconds,
+    }
+}
+
+/// Runs the forward model at sorted, strictly increasing `times`.
+pub fn forward_series(
+    act: Actuators<'_>,
+    settings: &ForwardSettings,
+    times: &[f64],
+) -> Result<TimeSeries> {
+    forward_series_with(act, settings, times, &|| {})
+}
+
+/// As [`forward_series`], calling `tick` once per output time as it is rendered (from
+/// any thread: a progress bar's step).
+pub fn forward_series_with(
+    act: Actuators<'_>,
+    settings: &ForwardSettings,
+    times: &[f64],
+    tick: &(dyn Fn() + Sync),
+) -> Result<TimeSeries> {
+    let start = Stopwatch::start();
+    let n = settings.grid;
     crate::resources::ensure_within(
         "output times",
-        outputs,
-        &|k| crate::resources::Estimate {
-            bytes: 8.0 * k as f64 * (n as f64).powi(2) + frames_bytes(settings.modes_used(), k, 0),
-            // every output time: the modal coefficients of every patch's drive, and its
-            // deformation and pressure on the grid
-            seconds: k as f64 * 2.0 * crate::resources::cost::field_on_grid(m, n as f64, npatch)
-                + drive_seconds,
-        },
+        times.len(),
+        &|k| series_estimate(act, settings, k),
         "a forward run in time",
     )?;
     let coeffs = coefficients(act, settings, Some(times))?;
@@ -559,6 +580,7 @@ pub fn forward_series(
                 p_max: p.max(),
                 p_min: p.min(),
             };
+            tick();
             (dg, row)
         })
         .collect();

@@ -616,3 +616,24 @@ fn a_scene_reports_its_time_scales_in_seconds() {
     );
     assert!(ts.amplitude_ratio < 1e-2 && ts.amplitude_ratio > 0.0);
 }
+
+#[test]
+fn a_series_ticks_once_per_output_time_and_its_estimate_grows_with_them() {
+    let grid = PatchGrid::new(4, 3);
+    let drive = random_drive(grid, &[0.0, 0.02, 0.1], 5);
+    let s = settings(None, 29, 21);
+    let times: Vec<f64> = (1..=37).map(|k| 0.005 * f64::from(k)).collect();
+    let ticks = std::sync::atomic::AtomicUsize::new(0);
+    let with = eoshape::forward_series_with(Actuators::Grid(&drive), &s, &times, &|| {
+        ticks.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    })
+    .expect("series");
+    assert_eq!(ticks.into_inner(), times.len());
+    let plain = forward_series(Actuators::Grid(&drive), &s, &times).expect("series");
+    for (a, b) in with.report.rows.iter().zip(&plain.report.rows) {
+        assert_eq!(a.d_max.to_bits(), b.d_max.to_bits());
+    }
+    let e1 = eoshape::series_estimate(Actuators::Grid(&drive), &s, 1000);
+    let e2 = eoshape::series_estimate(Actuators::Grid(&drive), &s, 100_000);
+    assert!(e2.seconds > 50.0 * e1.seconds && e2.bytes > 50.0 * e1.bytes);
+}
