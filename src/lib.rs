@@ -70,14 +70,14 @@ pub use axisym::{
     Forcing, Profiles,
 };
 pub use design::bounded::{
-    design_scene, design_scene_with, BoundedSettings, NonlinearEstimate, SceneDesign, SceneReport,
-    SceneTimeScales, Validity,
+    design_scene, design_scene_with, ArrayInGrid, BoundedSettings, NonlinearEstimate, SceneDesign,
+    SceneReport, SceneTimeScales, Validity,
 };
 pub use design::electrodes::{electrodes, electrodes_csv, Electrode, Potentials};
 pub use design::gate::{Calibration, GateSpec};
 pub use design::scene::{
-    Actuation, ChainChoice, ElectrodeWidth, Fluid, Hardware, ResolutionSpec, Scaling, Scene,
-    SceneTarget, Sheet,
+    Actuation, ArrayPlacement, ChainChoice, ElectrodeWidth, Fluid, Hardware, Layout,
+    ResolutionSpec, Scaling, Scene, SceneTarget, Sheet,
 };
 pub use design::sensitivity::{Change, Parameter, ParameterSensitivity, Sensitivity};
 pub use design::sequence::{

@@ -101,6 +101,10 @@ pub struct SceneReport {
     /// The electrodes' width over their pitch, when they do not tile edge to edge.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fill: Option<crate::model::patches::Fill>,
+    /// An array smaller than the sheet: where it sits in the designed tiling (`resolution`,
+    /// whose files list every tile, the floor outside the array `dead`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub array: Option<ArrayInGrid>,
     /// What the hardware drives per patch (field or zeta) and its limits.
     pub hardware: Hardware,
     /// Modes of the problem.
@@ -449,20 +453,12 @@ pub fn design_scene_with(
         )));
     }
     let dead: Vec<usize> = scene
-        .dead_patches()
+        .dead_patches()?
         .iter()
         .map(|(p, q)| q * grid.nx + p)
         .collect();
-    let limits = Limits::new(
-        &grid,
-        &act.constraints(),
-        alpha,
-        unit,
-        lo,
-        hi,
-        &dead,
-        homogeneous,
-    )?;
+    let constraints = scene.constraints()?;
+    let limits = Limits::new(&grid, &constraints, alpha, unit, lo, hi, &dead, homogeneous)?;
     let opts = SolveOptions {
         gap_rel: qp_settings.gap_rel,
         active_set: qp_settings.active_set,
@@ -534,7 +530,7 @@ pub fn design_scene_with(
     if act.potentials == crate::design::scene::ChainChoice::LeastPeak
         && matches!(act.hardware, Hardware::Field { .. })
     {
-        let kept = least_peak_rows(scene, &grid, &mut sol, (lo, hi));
+        let kept = least_peak_rows(scene, &grid, &dead, &constraints, &mut sol, (lo, hi));
         if kept > 0 {
             warnings.push(format!(
                 "potentials = \"least-peak\": {kept} of the {} rows keep their least-norm chain (a dead, stuck or cross-row tied patch, a neighbour limit or a budget holds them, or the electrodes do not tile x)",
@@ -656,7 +652,13 @@ pub fn design_scene_with(
         )),
         Hardware::Zeta { .. } => None,
     };
+    let layout = scene.layout()?;
     let report = SceneReport {
+        array: scene.actuation.array.map(|placed| ArrayInGrid {
+            pitch_m: placed.pitch,
+            offset: layout.offset,
+            size: layout.array,
+        }),
         fill: (!grid.fill.is_full()).then_some(grid.fill),
         provenance: crate::provenance::Provenance::default(),
         voltage_peak_v: potentials.as_ref().map(|p| p.peak),
@@ -808,6 +810,17 @@ fn nonlinear_estimate(scaling: &Scaling, d: &ModalField, dmax: f64) -> Result<No
     })
 }
 
+/// Where a placed array sits in the sheet's tiling (`report.json`'s `array`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ArrayInGrid {
+    /// m: the pitch along x and y.
+    pub pitch_m: [f64; 2],
+    /// The array's first column and first row (row 0 at y = 0) in the tiling.
+    pub offset: [usize; 2],
+    /// The array's columns and rows.
+    pub size: [usize; 2],
+}
+
 /// `potentials = "least-peak"` on field hardware: each x-row that only the field bounds
 /// hold is shifted by the constant (in $x$, the field over `field_max`) that makes its
 /// chain's largest |V| least ([`crate::design::electrodes`]); at full fill along x that
@@ -817,6 +830,8 @@ fn nonlinear_estimate(scaling: &Scaling, d: &ModalField, dmax: f64) -> Result<No
 fn least_peak_rows(
     scene: &Scene,
     grid: &PatchGrid,
+    dead: &[usize],
+    constraints: &crate::problem::constraints::Constraints,
     sol: &mut crate::solvers::constrained::Constrained,
     (lo, hi): (f64, f64),
 ) -> usize {
@@ -830,15 +845,16 @@ fn least_peak_rows(
     {
         return dy;
     }
-    // rows (q = 0 at y = 0) a patch of their own pins
+    // rows (q = 0 at y = 0) a patch of their own pins (dead includes the floor outside an
+    // array smaller than the sheet)
     let mut held = vec![false; dy];
-    for [row, _] in &act.dead {
+    for i in dead {
+        held[i / dx] = true;
+    }
+    for (row, _, _) in &constraints.stuck {
         held[dy - 1 - row] = true;
     }
-    for (row, _, _) in &act.stuck {
-        held[dy - 1 - row] = true;
-    }
-    for group in &act.tied {
+    for group in &constraints.tied {
         let first = group.first().map(|[row, _]| *row);
         if group.iter().any(|[row, _]| Some(*row) != first) {
             for [row, _] in group {

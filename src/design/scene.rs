@@ -162,6 +162,54 @@ pub struct Actuation {
     /// Field hardware: which of the designs of the same deformation `field.csv` and
     /// `potentials.csv` hold (`potentials = "least-norm"` or `"least-peak"`).
     pub potentials: ChainChoice,
+    /// An array smaller than the sheet or offset in it (`pitch`, `origin`): the
+    /// `resolution` electrodes at this pitch from this corner; the sheet edge to edge
+    /// when absent.
+    pub array: Option<ArrayPlacement>,
+}
+
+/// Where an electrode array sits on the floor: its pitch and its lower-left corner (m,
+/// from the sheet's corner at x = y = 0). The sheet must span a whole number of pitches and
+/// the corner sit on one: the design is then the sheet's full tiling at this pitch, with
+/// the floor outside the array dead.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ArrayPlacement {
+    /// m: the electrode pitch along x and y.
+    pub pitch: [f64; 2],
+    /// m: the array's lower-left corner.
+    pub origin: [f64; 2],
+}
+
+/// The tiling a scene designs on: the full grid, where the array sits in it, and its size.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Layout {
+    /// The sheet's tiling at the array's pitch (with the electrodes' fill).
+    pub grid: PatchGrid,
+    /// The array's first column and first row (row 0 at y = 0) in `grid`.
+    pub offset: [usize; 2],
+    /// The array's columns and rows.
+    pub array: [usize; 2],
+}
+
+impl Layout {
+    /// `[row, col]` of the array (row 0 its top row, as in amplitudes.csv) in `grid`'s
+    /// layout (row 0 the sheet's top row).
+    pub fn to_grid(&self, [row, col]: [usize; 2]) -> [usize; 2] {
+        let q = self.offset[1] + (self.array[1] - 1 - row);
+        [self.grid.ny - 1 - q, self.offset[0] + col]
+    }
+
+    /// Indices $qD_x + p$ of the patches of `grid` outside the array.
+    pub fn outside(&self) -> Vec<usize> {
+        let [ox, oy] = self.offset;
+        let [ax, ay] = self.array;
+        (0..self.grid.len())
+            .filter(|i| {
+                let (p, q) = (i % self.grid.nx, i / self.grid.nx);
+                !(ox..ox + ax).contains(&p) || !(oy..oy + ay).contains(&q)
+            })
+            .collect()
+    }
 }
 
 /// Among the field designs that deform the sheet identically (at full fill a field
@@ -192,7 +240,7 @@ pub enum ElectrodeWidth {
     Gap(f64),
 }
 
-/// `fill = F` or `fill = [FX, FY]` as written.
+/// `fill = F` or `fill = [FX, FY]` (and `pitch` likewise) as written.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 #[serde(untagged)]
 enum FillFile {
@@ -238,6 +286,10 @@ struct ActuationFile {
     electrode_gap: Option<f64>,
     #[serde(default, skip_serializing_if = "is_least_norm")]
     potentials: ChainChoice,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pitch: Option<FillFile>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    origin: Option<[f64; 2]>,
 }
 
 #[allow(clippy::trivially_copy_pass_by_ref)] // serde's skip_serializing_if passes a reference
@@ -380,7 +432,23 @@ impl TryFrom<ActuationFile> for Actuation {
                     .into(),
             );
         }
+        let array =
+            match (f.pitch, f.origin) {
+                (None, Some(_)) => return Err(
+                    "actuation.origin places an array of a given pitch: give actuation.pitch too"
+                        .into(),
+                ),
+                (None, None) => None,
+                (Some(p), origin) => Some(ArrayPlacement {
+                    pitch: match p {
+                        FillFile::Uniform(v) => [v, v],
+                        FillFile::Axes(a) => a,
+                    },
+                    origin: origin.unwrap_or([0.0, 0.0]),
+                }),
+            };
         Ok(Actuation {
+            array,
             potentials: f.potentials,
             electrodes,
             resolution: f.resolution,
@@ -423,6 +491,8 @@ impl From<Actuation> for ActuationFile {
             ElectrodeWidth::Gap(g) => (None, Some(g)),
         };
         ActuationFile {
+            pitch: a.array.map(|p| FillFile::Axes(p.pitch)),
+            origin: a.array.map(|p| p.origin),
             potentials: a.potentials,
             fill,
             electrode_gap,
@@ -602,8 +672,14 @@ impl Scene {
         positive("fluid.viscosity", f.viscosity)?;
         positive("fluid.permittivity", f.permittivity)?;
         let a = &self.actuation;
-        let grid = self.grid()?;
-        grid.validate()?;
+        let layout = self.layout()?;
+        if layout.grid.len() != layout.array[0] * layout.array[1] && a.neighbour_max.is_some() {
+            return Err(invalid(
+                "actuation.neighbour_max with an array smaller than the sheet would bind the array's edge to the bare floor around it; it is not supported yet",
+            ));
+        }
+        // dead, stuck and tied patches are the array's, in its own layout
+        let grid = a.resolution.grid();
         positive("actuation.field_max", a.hardware.field_max())?;
         match a.hardware {
             Hardware::Field { zeta, .. } => {
@@ -740,8 +816,52 @@ impl Scene {
     /// The patch grid with its electrodes' fill: `electrode_gap` over the pitch
     /// (sheet length over the columns, width over the rows).
     pub fn grid(&self) -> Result<PatchGrid> {
-        let grid = self.actuation.resolution.grid();
-        grid.validate()?;
+        Ok(self.layout()?.grid)
+    }
+
+    /// The tiling designed: the array's own grid, or with `pitch` the sheet's tiling at that
+    /// pitch with the array placed in it (refused, in one line, where the sheet is not a
+    /// whole number of pitches, the corner not on one, or the array off the sheet).
+    pub fn layout(&self) -> Result<Layout> {
+        let array = self.actuation.resolution.grid();
+        array.validate()?;
+        let (full, offset) = match self.actuation.array {
+            None => (array, [0, 0]),
+            Some(ArrayPlacement { pitch, origin }) => {
+                let sides = [("x", self.sheet.length), ("y", self.sheet.width)];
+                let counts = [array.nx, array.ny];
+                let mut n = [0usize; 2];
+                let mut o = [0usize; 2];
+                for k in 0..2 {
+                    let (axis, side) = sides[k];
+                    positive(&format!("actuation.pitch along {axis}"), pitch[k])?;
+                    finite(&format!("actuation.origin along {axis}"), origin[k])?;
+                    let whole = |v: f64, what: &str| -> Result<usize> {
+                        let r = v.round();
+                        if (v - r).abs() <= 1e-9 * v.abs().max(1.0) && (0.0..1e9).contains(&r) {
+                            Ok(r as usize)
+                        } else {
+                            Err(invalid(format!(
+                                "{what} is {v:.6} pitches of {} m along {axis}, not a whole number: the array does not fall on a uniform tiling of the sheet, which the spectral design needs (choose a pitch that divides the sheet, or an origin on the pitch)",
+                                pitch[k]
+                            )))
+                        }
+                    };
+                    n[k] = whole(side / pitch[k], &format!("the sheet's {side} m"))?;
+                    o[k] = whole(origin[k] / pitch[k], &format!("the origin {} m", origin[k]))?;
+                    if o[k] + counts[k] > n[k] {
+                        return Err(invalid(format!(
+                            "the array's {} electrodes from {} m at a pitch of {} m run past the sheet's {side} m along {axis}",
+                            counts[k], origin[k], pitch[k]
+                        )));
+                    }
+                }
+                let full = PatchGrid::new(n[0], n[1]);
+                full.validate()?;
+                (full, o)
+            }
+        };
+        let grid = full;
         let fill = match self.actuation.electrodes {
             ElectrodeWidth::Full => Fill::FULL,
             ElectrodeWidth::Fill(f) => f,
@@ -754,17 +874,45 @@ impl Scene {
             )?,
         };
         fill.validate()?;
-        Ok(grid.with_fill(fill))
+        Ok(Layout {
+            grid: grid.with_fill(fill),
+            offset,
+            array: [array.nx, array.ny],
+        })
+    }
+
+    /// The constraints in the designed grid's layout (the array's stuck and tied patches
+    /// placed in the sheet's tiling).
+    pub fn constraints(&self) -> Result<crate::problem::constraints::Constraints> {
+        let layout = self.layout()?;
+        let mut c = self.actuation.constraints();
+        for (row, col, _) in &mut c.stuck {
+            [*row, *col] = layout.to_grid([*row, *col]);
+        }
+        for group in &mut c.tied {
+            for rc in group.iter_mut() {
+                *rc = layout.to_grid(*rc);
+            }
+        }
+        Ok(c)
     }
 
     /// Dead patches as (p, q) grid indices (q = 0 the bottom row).
-    pub fn dead_patches(&self) -> Vec<(usize, usize)> {
-        let grid = self.actuation.resolution.grid();
-        self.actuation
+    /// With an array smaller than the sheet, the floor outside it too.
+    pub fn dead_patches(&self) -> Result<Vec<(usize, usize)>> {
+        let layout = self.layout()?;
+        let nx = layout.grid.nx;
+        let mut dead: Vec<(usize, usize)> = self
+            .actuation
             .dead
             .iter()
-            .map(|[row, col]| (*col, grid.ny - 1 - row))
-            .collect()
+            .map(|rc| {
+                let [row, col] = layout.to_grid(*rc);
+                (col, layout.grid.ny - 1 - row)
+            })
+            .collect();
+        dead.extend(layout.outside().into_iter().map(|i| (i % nx, i / nx)));
+        Ok(dead)
     }
 }
 

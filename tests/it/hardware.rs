@@ -906,3 +906,99 @@ fn least_peak_chains_lower_the_supply_and_leave_the_sheet_alone() {
     refuses_scene(&dir, &zeta, "no chains");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_array_smaller_than_the_sheet_is_the_full_tiling_with_the_floor_around_it_dead() {
+    let dir = scratch("array");
+    std::fs::create_dir_all(&dir).unwrap();
+    // 6 x 4 electrodes at a 4 mm pitch from (8 mm, 12 mm) on the 4 cm sheet: columns 2..8
+    // and rows 3..7 (from y = 0) of its 10 x 10 tiling
+    let placed = scene_text(
+        10,
+        &[(
+            "resolution = 10",
+            "resolution = [6, 4]\npitch = 4e-3\norigin = [8e-3, 12e-3]\ndead = [[1, 2]]\nstuck = [[0, 0, 5000.0]]",
+        )],
+    );
+    let mut dead = vec![];
+    for q in 0..10usize {
+        for p in 0..10usize {
+            if !(2..8).contains(&p) || !(3..7).contains(&q) {
+                dead.push(format!("[{}, {p}]", 9 - q));
+            }
+        }
+    }
+    // the array's [1, 2] is its second row from the top, q = 3 + 2; [0, 0] its top left
+    dead.push("[4, 4]".into());
+    let explicit = scene_text(
+        10,
+        &[(
+            "resolution = 10",
+            &format!(
+                "resolution = 10\ndead = [{}]\nstuck = [[3, 2, 5000.0]]",
+                dead.join(", ")
+            ),
+        )],
+    );
+    let mut fields = vec![];
+    let mut reports = vec![];
+    for (name, text) in [("placed", &placed), ("explicit", &explicit)] {
+        let scene = dir.join(format!("{name}.toml"));
+        std::fs::write(&scene, text).unwrap();
+        let out = dir.join(name);
+        design_folder(&scene, &out);
+        fields.push(std::fs::read_to_string(out.join("field.csv")).unwrap());
+        reports.push(report_of(&out));
+    }
+    let parse = |t: &str| -> Vec<f64> {
+        t.split([',', '\n'])
+            .filter(|v| !v.is_empty())
+            .map(|v| v.parse().unwrap())
+            .collect()
+    };
+    let (a, b) = (parse(&fields[0]), parse(&fields[1]));
+    assert_eq!(a.len(), 100);
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x - y).abs() <= 1e-9 * 1e4, "{x} against {y}");
+    }
+    let (ea, eb) = (
+        reports[0]["rel_l2_error"].as_f64().unwrap(),
+        reports[1]["rel_l2_error"].as_f64().unwrap(),
+    );
+    assert!((ea - eb).abs() <= 1e-12 * ea, "{ea} against {eb}");
+    // the stuck electrode and the floor outside the array as the report counts them
+    assert_eq!(reports[0]["dead_patches"], reports[1]["dead_patches"]);
+    assert_eq!(reports[0]["array"]["offset"], serde_json::json!([2, 3]));
+    assert_eq!(reports[0]["array"]["size"], serde_json::json!([6, 4]));
+    assert!(reports[1].get("array").is_none());
+    // the placed array's folder replays in SI on its tiling
+    let replay = dir.join("replay");
+    run_ok(&[
+        "forward",
+        "--design",
+        dir.join("placed").to_str().unwrap(),
+        "--out",
+        replay.to_str().unwrap(),
+    ]);
+    let (x, y) = (
+        reports[0]["deformation_max"].as_f64().unwrap(),
+        report_of(&replay)["deformation_max"].as_f64().unwrap(),
+    );
+    assert!((x - y).abs() <= 1e-9 * x.abs(), "{x} against {y}");
+    assert!((a[3 * 10 + 2] - 5000.0).abs() < 1e-9);
+    for (extra, needle) in [
+        ("pitch = 3e-3", "not a whole number"),
+        ("pitch = 4e-3\norigin = [1e-3, 0.0]", "not a whole number"),
+        ("pitch = 4e-3\norigin = [20e-3, 0.0]", "run past"),
+        ("origin = [8e-3, 0.0]", "give actuation.pitch"),
+        ("pitch = 4e-3\nneighbour_max = 100.0", "not supported yet"),
+        ("pitch = -4e-3", "pitch"),
+    ] {
+        let text = scene_text(
+            10,
+            &[("resolution = 10", &format!("resolution = [6, 4]\n{extra}"))],
+        );
+        refuses_scene(&dir, &text, needle);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
