@@ -1002,3 +1002,57 @@ fn an_array_smaller_than_the_sheet_is_the_full_tiling_with_the_floor_around_it_d
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_readme_device_example_runs_as_written() {
+    let readme = std::fs::read_to_string(repo_path("README.md")).unwrap();
+    let block = readme
+        .split("<!-- device-example -->\n```sh\n")
+        .nth(1)
+        .and_then(|rest| rest.split("\n```").next())
+        .expect("the README's device example");
+    let dir = scratch("readme-device");
+    let lines: Vec<&str> = block.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 3, "{block}");
+    for line in &lines {
+        let words: Vec<String> = line
+            .split_whitespace()
+            .skip(1)
+            .map(|w| {
+                if let Some(rest) = w.strip_prefix("out/") {
+                    dir.join(rest).display().to_string()
+                } else if w.starts_with("targets/") {
+                    repo_path(w).display().to_string()
+                } else {
+                    w.to_string()
+                }
+            })
+            .collect();
+        assert!(line.starts_with("eoshape "), "{line}");
+        let args: Vec<&str> = words.iter().map(String::as_str).collect();
+        run_ok(&args);
+    }
+    let device = dir.join("device");
+    let (header, electrodes) = read_csv(&device.join("electrodes.csv"));
+    assert_eq!(header, "id,col,row,x,y,value,unit,status");
+    assert_eq!(electrodes.len(), 28 * 28);
+    let (header, _) = read_csv(&device.join("potentials.csv"));
+    assert_eq!(header, "row,node,x,volts");
+    let r = report_of(&device);
+    assert!(r["voltage_peak_v"].as_f64().unwrap() > 0.0);
+    for replay in ["device-replay", "device-edited"] {
+        let fr = report_of(&dir.join(replay));
+        let (x, y) = (
+            r["deformation_max"].as_f64().unwrap(),
+            fr["deformation_max"].as_f64().unwrap(),
+        );
+        // the hand-edited table is the CSV's printed digits: 1e-6 there
+        let tol = if replay == "device-replay" {
+            1e-9
+        } else {
+            1e-6
+        };
+        assert!((x - y).abs() <= tol * x.abs(), "{replay}: {x} against {y}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
