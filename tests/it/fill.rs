@@ -376,3 +376,82 @@ fn a_scene_takes_the_electrode_gap_in_metres_and_replays_it() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn sweep_and_forward_take_the_fill_too() {
+    let dir = scratch("fill-sweep");
+    let sweep = dir.join("sweep");
+    let o = eoshape(&[
+        "--quiet",
+        "sweep",
+        "bump",
+        "--resolutions",
+        "4,6",
+        "--fill",
+        "0.8",
+        "--out",
+        s(&sweep),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(sweep.join("sweep.csv")).expect("sweep.csv");
+    let row6: Vec<&str> = text
+        .lines()
+        .find(|l| l.starts_with("6,"))
+        .expect("the D = 6 row")
+        .split(',')
+        .collect();
+    let swept: f64 = row6[5].parse().expect("rel_l2_error");
+    let one = dir.join("one");
+    let o = eoshape(&[
+        "--quiet",
+        "design",
+        "bump",
+        "--resolution",
+        "6",
+        "--fill",
+        "0.8",
+        "--out",
+        s(&one),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = read_json(&one.join("report.json"));
+    let designed = r["rel_l2_error"].as_f64().expect("error");
+    assert!(
+        (swept - designed).abs() <= 1e-12 * designed,
+        "{swept} against {designed}"
+    );
+    // the amplitudes replayed with their fill give the design's extremes; without, not
+    let amps = one.join("amplitudes.npy");
+    let replay = |fill: Option<&str>, name: &str| {
+        let out = dir.join(name);
+        let (m, n) = (
+            r["evaluation_modes"].to_string(),
+            r["render_points"].to_string(),
+        );
+        let mut args = vec!["--quiet", "forward", "--amplitudes", s(&amps)];
+        args.extend(["--modes", m.as_str(), "--grid", n.as_str()]);
+        if let Some(f) = fill {
+            args.extend(["--fill", f]);
+        }
+        args.extend(["--out", s(&out)]);
+        let args: Vec<String> = args.iter().map(|a| (*a).to_string()).collect();
+        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = eoshape(&refs);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        read_json(&out.join("report.json"))["deformation_max"]
+            .as_f64()
+            .expect("extreme")
+    };
+    let want = r["deformation_max"].as_f64().expect("extreme");
+    let with = replay(Some("0.8"), "with");
+    assert!(
+        (with - want).abs() <= 1e-9 * want.abs(),
+        "{with} against {want}"
+    );
+    let without = replay(None, "without");
+    assert!(
+        (without - want).abs() > 1e-4 * want.abs(),
+        "{without} against {want}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
