@@ -91,7 +91,7 @@ pub use io::folder::{refuse_inputs_inside, MANIFEST};
 #[cfg(feature = "io")]
 pub use io::output::{
     write_axisym, write_design, write_files, write_forward, write_scene_design, write_sequence,
-    write_series, write_stability, write_sweep, write_sweep_part,
+    write_series, write_series_with, write_stability, write_sweep, write_sweep_part,
 };
 pub use io::readback::{read_amplitudes, SavedDesign};
 pub use io::report_json;

@@ -178,7 +178,7 @@ pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
         let progress = Progress::new(times.len());
         if progress.tty && estimate.seconds > 2.0 {
             tell(format_args!(
-                "{} output times: about {:.0} s to compute by the time model, then a frame each to write",
+                "{} output times: about {:.0} s to compute by the time model, then a frame each to draw",
                 times.len(),
                 estimate.seconds
             ));
@@ -187,7 +187,11 @@ pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
         progress.finish();
         let mut run = run?;
         run.report.provenance = provenance(&inputs)?;
-        eoshape::write_series(&out, &run)?;
+        // drawing a frame per time is most of a long run: its own bar
+        let drawing = Progress::new(run.frames.len());
+        let written = eoshape::write_series_with(&out, &run, &|| drawing.tick());
+        drawing.finish();
+        written?;
         emit_json(&run.report)?;
         for n in &run.report.notes {
             tell(format_args!("note: {n}"));

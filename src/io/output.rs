@@ -481,6 +481,12 @@ fn peak_row(frames: &[&GridField]) -> usize {
 /// against time), `frame-NNNN.png` (the deformation at each time on one colour scale),
 /// `animation.gif` and `cross-sections.png` (along x through the peak, against time).
 pub fn write_series(dir: &Path, run: &TimeSeries) -> Result<()> {
+    write_series_with(dir, run, &|| {})
+}
+
+/// As [`write_series`], calling `tick` once per frame drawn (from any thread: a progress
+/// bar's step).
+pub fn write_series_with(dir: &Path, run: &TimeSeries, tick: &(dyn Fn() + Sync)) -> Result<()> {
     let m = run.membrane;
     let extent = (m.length, m.width);
     let rows = &run.report.rows;
@@ -547,7 +553,10 @@ pub fn write_series(dir: &Path, run: &TimeSeries) -> Result<()> {
                 "d",
                 scale,
             )
-            .map(|png| (format!("frame-{f:0digits$}.png"), png))
+            .map(|png| {
+                tick();
+                (format!("frame-{f:0digits$}.png"), png)
+            })
         })
         .collect::<Result<_>>()?;
     files.extend(pictures);

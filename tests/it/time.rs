@@ -633,6 +633,18 @@ fn a_series_ticks_once_per_output_time_and_its_estimate_grows_with_them() {
     for (a, b) in with.report.rows.iter().zip(&plain.report.rows) {
         assert_eq!(a.d_max.to_bits(), b.d_max.to_bits());
     }
+    // and writing it ticks once per frame drawn
+    let dir = crate::cli::scratch("series-ticks");
+    let drawn = std::sync::atomic::AtomicUsize::new(0);
+    eoshape::write_series_with(&dir, &with, &|| {
+        drawn.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    })
+    .expect("write");
+    assert_eq!(drawn.into_inner(), times.len());
+    assert!(dir
+        .join(format!("frame-{:04}.png", times.len() - 1))
+        .exists());
+    std::fs::remove_dir_all(&dir).ok();
     let e1 = eoshape::series_estimate(Actuators::Grid(&drive), &s, 1000);
     let e2 = eoshape::series_estimate(Actuators::Grid(&drive), &s, 100_000);
     assert!(e2.seconds > 50.0 * e1.seconds && e2.bytes > 50.0 * e1.bytes);
