@@ -358,7 +358,8 @@ pub fn design_scene_with(
     qp_settings.validate()?;
     let start = Stopwatch::start();
     let scaling = scene.scaling();
-    let grid = scene.grid()?;
+    let layout = scene.layout()?;
+    let grid = layout.grid;
     let time = scene.target.time.map(|t| t / scaling.t_star);
     let settings = DesignSettings {
         grid,
@@ -652,7 +653,6 @@ pub fn design_scene_with(
         )),
         Hardware::Zeta { .. } => None,
     };
-    let layout = scene.layout()?;
     let report = SceneReport {
         array: scene.actuation.array.map(|placed| ArrayInGrid {
             pitch_m: placed.pitch,

@@ -240,10 +240,10 @@ pub enum ElectrodeWidth {
     Gap(f64),
 }
 
-/// `fill = F` or `fill = [FX, FY]` (and `pitch` likewise) as written.
+/// One number for both axes or `[X, Y]`, as `fill` and `pitch` are written.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 #[serde(untagged)]
-enum FillFile {
+enum PerAxis {
     Uniform(f64),
     Axes([f64; 2]),
 }
@@ -281,13 +281,13 @@ struct ActuationFile {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     gate: Option<crate::design::gate::GateSpec>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    fill: Option<FillFile>,
+    fill: Option<PerAxis>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     electrode_gap: Option<f64>,
     #[serde(default, skip_serializing_if = "is_least_norm")]
     potentials: ChainChoice,
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pitch: Option<FillFile>,
+    pitch: Option<PerAxis>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     origin: Option<[f64; 2]>,
 }
@@ -421,8 +421,8 @@ impl TryFrom<ActuationFile> for Actuation {
                 "give actuation.fill or actuation.electrode_gap, not both: they say the same thing"
                     .into(),
             ),
-            (Some(FillFile::Uniform(v)), None) => ElectrodeWidth::Fill(Fill::uniform(v)),
-            (Some(FillFile::Axes([x, y])), None) => ElectrodeWidth::Fill(Fill { x, y }),
+            (Some(PerAxis::Uniform(v)), None) => ElectrodeWidth::Fill(Fill::uniform(v)),
+            (Some(PerAxis::Axes([x, y])), None) => ElectrodeWidth::Fill(Fill { x, y }),
             (None, Some(g)) => ElectrodeWidth::Gap(g),
             (None, None) => ElectrodeWidth::Full,
         };
@@ -441,8 +441,8 @@ impl TryFrom<ActuationFile> for Actuation {
                 (None, None) => None,
                 (Some(p), origin) => Some(ArrayPlacement {
                     pitch: match p {
-                        FillFile::Uniform(v) => [v, v],
-                        FillFile::Axes(a) => a,
+                        PerAxis::Uniform(v) => [v, v],
+                        PerAxis::Axes(a) => a,
                     },
                     origin: origin.unwrap_or([0.0, 0.0]),
                 }),
@@ -487,11 +487,11 @@ impl From<Actuation> for ActuationFile {
         };
         let (fill, electrode_gap) = match a.electrodes {
             ElectrodeWidth::Full => (None, None),
-            ElectrodeWidth::Fill(f) => (Some(FillFile::Axes([f.x, f.y])), None),
+            ElectrodeWidth::Fill(f) => (Some(PerAxis::Axes([f.x, f.y])), None),
             ElectrodeWidth::Gap(g) => (None, Some(g)),
         };
         ActuationFile {
-            pitch: a.array.map(|p| FillFile::Axes(p.pitch)),
+            pitch: a.array.map(|p| PerAxis::Axes(p.pitch)),
             origin: a.array.map(|p| p.origin),
             potentials: a.potentials,
             fill,

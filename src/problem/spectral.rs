@@ -852,7 +852,9 @@ pub(crate) fn spread_row(row: &[f64], runs: &[Run], out: &mut [f64]) {
 /// $m \equiv 0 \pmod{2D_x}$, where $\sin(m F_x\pi/2D_x) \ne 0$, it drives ripples of the
 /// pitch's wavelength. The Gram matrix keeps its diagonal form (the factors still alias
 /// exactly, their half-sines only change) and its rank is $D_xD_y$, but these $D_y$
-/// eigenvalues are tiny against the rest (about $10^{-7}$ of the largest): fitting them
+/// eigenvalues are tiny against the rest (measured: $3.5\cdot10^{-4}$ of the largest at
+/// $4\times4$ and $F_x = 0.5$, $10^{-8}$ on the step channel at $D = 12$, falling as the
+/// grid refines and the gaps narrow): fitting them
 /// means row constants of huge amplitude to shave pitch-scale ripple off the residual. The
 /// design holds them at zero, as the gauge at full fill: every x-row of an unconstrained
 /// design sums to zero, the same choice at every fill, and the error is exact for the

@@ -21,6 +21,23 @@ pub fn repo_path(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(rel)
 }
 
+/// The largest |a_i - b_i|.
+pub fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// A plain CSV matrix (`field.csv`, `zeta.csv`, `amplitudes.csv`), its lines as written.
+pub fn read_matrix(path: &std::path::Path) -> Vec<Vec<f64>> {
+    std::fs::read_to_string(path)
+        .expect("matrix file")
+        .lines()
+        .map(|l| l.split(',').map(|v| v.parse().expect("number")).collect())
+        .collect()
+}
+
 /// The shipped step-channel target image.
 pub fn step_channel() -> eoshape::Target {
     eoshape::Target::from_image_path(&repo_path("targets/step-channel.png"), false)

@@ -116,12 +116,7 @@ fn with_gaps_the_spectral_design_is_the_dense_one_with_the_row_constants_held() 
             // the orthogonal route removes the row constants exactly (Helmert basis)
             let or = run(Method::Orthogonal);
             let scale = or.amplitudes.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            let dev = sp
-                .amplitudes
-                .iter()
-                .zip(&or.amplitudes)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
+            let dev = crate::common::max_abs_diff(&sp.amplitudes, &or.amplitudes);
             assert!(
                 dev <= 1e-8 * scale,
                 "F = {f}, {dx}x{dy}: amplitudes differ by {:e} of max",
@@ -190,12 +185,7 @@ fn holding_the_row_constants_is_priced_exactly_and_warned_when_it_costs() {
             "{name} F = {f}: the closed-form fitted error {fitted} against the dense {ef}"
         );
         // the held classes are exactly the difference, within the reported bound
-        let dmax = held
-            .amplitudes
-            .iter()
-            .zip(&full.amplitudes)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0f64, f64::max);
+        let dmax = crate::common::max_abs_diff(&held.amplitudes, &full.amplitudes);
         assert!(
             dmax > 0.0 && dmax <= ng.fitted_amplitude * (1.0 + 1e-9),
             "{name} F = {f}: the fitted classes moved the amplitudes by {dmax:e}, the report bounds it by {:e}",

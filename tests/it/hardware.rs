@@ -233,11 +233,7 @@ fn a_scene_folder_holds_electrodes_and_potentials_that_match_its_field() {
     design_folder(&scene, &out);
     let report = report_of(&out);
     // field.csv: the image layout, first line the top row (y = l_y)
-    let field: Vec<Vec<f64>> = std::fs::read_to_string(out.join("field.csv"))
-        .unwrap()
-        .lines()
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-        .collect();
+    let field: Vec<Vec<f64>> = crate::common::read_matrix(&out.join("field.csv"));
     let (header, electrodes) = read_csv(&out.join("electrodes.csv"));
     assert_eq!(header, "id,col,row,x,y,value,unit,status");
     assert_eq!(electrodes.len(), 100);
@@ -626,11 +622,7 @@ fn zeta_hardware_with_a_gate_calibration_writes_gate_voltages() {
         std::fs::write(&scene, zeta(gate)).unwrap();
         let out = dir.join(name);
         design_folder(&scene, &out);
-        let zetas: Vec<Vec<f64>> = std::fs::read_to_string(out.join("zeta.csv"))
-            .unwrap()
-            .lines()
-            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-            .collect();
+        let zetas: Vec<Vec<f64>> = crate::common::read_matrix(&out.join("zeta.csv"));
         let (_, electrodes) = read_csv(&out.join("electrodes.csv"));
         let mut peak = 0.0_f64;
         for e in &electrodes {
@@ -793,11 +785,7 @@ fn bounds_in_gate_volts_are_the_calibrations_image_of_the_supply() {
 /// checked against each other: the drops reproduce the fields to 1e-12 of `field_max`,
 /// no field passes it, and the statuses say which sit at it. The largest |V|.
 fn chains_match_fields(out: &Path, d: usize, pitch: f64, field_max: f64) -> f64 {
-    let field: Vec<Vec<f64>> = std::fs::read_to_string(out.join("field.csv"))
-        .unwrap()
-        .lines()
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-        .collect();
+    let field: Vec<Vec<f64>> = crate::common::read_matrix(&out.join("field.csv"));
     let (_, nodes) = read_csv(&out.join("potentials.csv"));
     let volts = |r: usize, k: usize| -> f64 { nodes[(r - 1) * (d + 1) + k][3].parse().unwrap() };
     let mut peak = 0.0_f64;

@@ -117,12 +117,7 @@ fn the_gram_matrix_is_diagonal_in_the_dct_dst_basis_and_spectral_equals_orthogon
                 let sp = run(Method::Spectral);
                 let or = run(Method::Orthogonal);
                 let scale = max_abs(&or.amplitudes);
-                let dev = sp
-                    .amplitudes
-                    .iter()
-                    .zip(&or.amplitudes)
-                    .map(|(a, b)| (a - b).abs())
-                    .fold(0.0, f64::max);
+                let dev = crate::common::max_abs_diff(&sp.amplitudes, &or.amplitudes);
                 assert!(
                     dev <= 1e-8 * scale,
                     "{dx}x{dy} lambda={lambda} t={time:?}: amplitudes differ by {:e} of max",
@@ -257,12 +252,7 @@ proptest! {
         let dscale = d0.norm_max().max(f64::MIN_POSITIVE);
         prop_assert!((&d0 - &d1).norm_max() <= 1e-9 * dscale * (dy as f64 + 1.0));
         let or = run(Method::Orthogonal);
-        let dev = sp
-            .amplitudes
-            .iter()
-            .zip(&or.amplitudes)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+        let dev = crate::common::max_abs_diff(&sp.amplitudes, &or.amplitudes);
         prop_assert!(dev <= 1e-7 * scale, "amplitudes differ by {:e} of max", dev / scale);
         let (es, eo) = (sp.report.rel_l2_error, or.report.rel_l2_error);
         prop_assert!((es - eo).abs() <= 1e-9 * eo.max(1e-12), "{es} vs {eo}");
