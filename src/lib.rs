@@ -79,6 +79,10 @@ pub use design::scene::{
     Actuation, ArrayPlacement, ChainChoice, ElectrodeWidth, Fluid, Hardware, Layout,
     ResolutionSpec, Scaling, Scene, SceneTarget, Sheet,
 };
+pub use design::scene_sequence::{
+    design_scene_sequence, scene_frame_times, scene_velocity, SceneFrame, SceneSequenceDesign,
+    SceneSequenceReport, SceneSequenceSettings, SequenceBounds, SequenceQpReport,
+};
 pub use design::sensitivity::{Change, Parameter, ParameterSensitivity, Sensitivity};
 pub use design::sequence::{
     design_sequence, travelling_targets, FrameReport, SequenceDesign, SequenceReport,
@@ -90,8 +94,9 @@ pub use huge_pages::HugePages;
 pub use io::folder::{refuse_inputs_inside, MANIFEST};
 #[cfg(feature = "io")]
 pub use io::output::{
-    write_axisym, write_design, write_files, write_forward, write_scene_design, write_sequence,
-    write_series, write_series_with, write_stability, write_sweep, write_sweep_part,
+    write_axisym, write_design, write_files, write_forward, write_scene_design,
+    write_scene_sequence, write_sequence, write_series, write_series_with, write_stability,
+    write_sweep, write_sweep_part,
 };
 pub use io::readback::{read_amplitudes, SavedDesign};
 pub use io::report_json;

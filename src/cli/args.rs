@@ -107,17 +107,17 @@ pub(crate) struct TimeDesign {
     /// whose PNG or NPY files are taken in name order); writes drive.csv.
     #[arg(long)]
     pub(crate) frames: Option<String>,
-    /// Design in time of TARGET moving at `vx,vy` (membrane units per unit time), with
-    /// --frame-count frames.
+    /// Design in time of TARGET moving at `vx,vy` (membrane units per unit time; m/s with
+    /// --scene, whose own target moves when TARGET is absent), with --frame-count frames.
     #[arg(long, allow_hyphen_values = true)]
     pub(crate) velocity: Option<String>,
     /// Number of frames of a moving target.
     #[arg(long)]
     pub(crate) frame_count: Option<usize>,
-    /// Frames at dt, 2 dt, ... (or give --frame-times).
+    /// Frames at dt, 2 dt, ... (or give --frame-times); seconds with --scene.
     #[arg(long)]
     pub(crate) frame_interval: Option<f64>,
-    /// Frame times `t1,t2,...` (increasing, positive).
+    /// Frame times `t1,t2,...` (increasing, positive); seconds with --scene.
     #[arg(long)]
     pub(crate) frame_times: Option<String>,
     /// One weight per frame, comma separated.

@@ -65,6 +65,9 @@ pub(crate) struct DesignArgs {
 }
 
 pub(crate) fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
+    if a.in_time.any() {
+        return scene_sequence(&a, scene_path);
+    }
     let DesignArgs {
         target,
         resolution,
@@ -74,18 +77,12 @@ pub(crate) fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
         full_qp,
         qp_route,
         time_budget,
-        in_time,
         limits,
         ..
     } = a;
     if !limits.constraints()?.is_empty() || limits.weight.is_some() {
         anyhow::bail!(
             "--amplitude-*, --neighbour-*, --budget-*, --stuck, --tie and --weight belong to a dimensionless design; a scene's limits go in its [actuation] table and its weight in [target]"
-        );
-    }
-    if in_time.any() {
-        anyhow::bail!(
-            "a design in time (--frames, --velocity, --frame-*, --periodic) is dimensionless for now: drop --scene"
         );
     }
     if target.is_none() && (read.invert || read.flip_y) {
@@ -163,7 +160,7 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
         if !a.limits.constraints()?.is_empty() || a.limits.weight.is_some() {
             anyhow::bail!("a design in time takes no hardware limits or weight yet: drop --amplitude-*, --neighbour-*, --budget-*, --stuck, --tie and --weight");
         }
-        return sequence(a);
+        return sequence(&a);
     }
     let DesignArgs {
         target,
@@ -295,23 +292,123 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
 }
 
 /// `design --frames` / `--velocity`: the drive of a sequence of shapes.
-fn sequence(a: DesignArgs) -> Result<ExitCode> {
-    if a.time.is_some() {
+/// `design --scene S --frames …` or `--velocity …`: a device's design in time, frame times
+/// in seconds and velocities in m/s.
+fn scene_sequence(a: &DesignArgs, scene_path: &Path) -> Result<ExitCode> {
+    if !a.in_time.starts() {
         anyhow::bail!(
-            "--time does not apply to a design in time: give --frame-times or --frame-interval"
+            "--frame-count, --frame-interval, --frame-times, --frame-weights and --periodic belong to a design in time: give --frames or --velocity"
         );
     }
-    if a.method != Method::Spectral
-        || a.ridge.is_some()
-        || a.full_qp
-        || a.qp_route.is_some()
-        || a.time_budget.is_some()
-    {
-        anyhow::bail!("a design in time is spectral: --method, --ridge, --full-qp, --qp-route and --time-budget do not apply");
+    if !a.limits.constraints()?.is_empty() || a.limits.weight.is_some() {
+        anyhow::bail!(
+            "--amplitude-*, --neighbour-*, --budget-*, --stuck, --tie and --weight belong to a dimensionless design; a scene's limits go in its [actuation] table"
+        );
     }
-    let out = a
-        .out
-        .ok_or_else(|| anyhow::anyhow!("--out DIR is required"))?;
+    if a.time.is_some() {
+        anyhow::bail!(
+            "--time does not apply to a design in time: give --frame-times or --frame-interval (seconds with --scene)"
+        );
+    }
+    if a.fill.is_some() {
+        anyhow::bail!(
+            "--fill belongs to a dimensionless design; a scene takes [actuation] fill or electrode_gap"
+        );
+    }
+    if a.method != Method::Spectral || a.ridge.is_some() {
+        anyhow::bail!("a design in time is spectral: --method and --ridge do not apply");
+    }
+    if a.qp_route.is_some() || a.time_budget.is_some() {
+        anyhow::bail!(
+            "a device's design in time solves its bounded QP densely: --qp-route and --time-budget do not apply"
+        );
+    }
+    let mut scene = Scene::from_path(scene_path)?;
+    if let Some(g) = a.resolution {
+        scene.actuation.resolution = if g.nx == g.ny {
+            ResolutionSpec::Square(g.nx)
+        } else {
+            ResolutionSpec::Grid([g.nx, g.ny])
+        };
+    }
+    scene.validate()?;
+    let own = if a.target.is_none() && a.in_time.velocity.is_some() {
+        Some((scene.open_target()?, scene.target_path()))
+    } else {
+        None
+    };
+    let req = time_request(a, own)?;
+    let settings = eoshape::SceneSequenceSettings::default()
+        .frame_times_s(req.frame_times)
+        .weights(
+            a.in_time
+                .frame_weights
+                .as_deref()
+                .map(|w| eoshape::parse_numbers(w, "frame weights"))
+                .transpose()?,
+        )
+        .periodic(a.in_time.periodic);
+    let times = eoshape::scene_frame_times(&scene, &settings)?;
+    let targets = match req.moving {
+        Some(v) => eoshape::travelling_targets(
+            &req.targets[0],
+            &scene.scaling().membrane,
+            eoshape::scene_velocity(&scene, v),
+            &times,
+        )?,
+        None => req.targets,
+    };
+    let out = a.out.clone().unwrap_or_else(|| {
+        let stem = scene_path
+            .file_stem()
+            .map_or_else(|| "scene".into(), |s| s.to_string_lossy().into_owned());
+        PathBuf::from("out").join(format!("{stem}-sequence"))
+    });
+    let mut inputs: Vec<(&str, &std::path::Path)> = vec![("scene", scene_path)];
+    inputs.extend(req.input_paths.iter().map(|p| ("target", p.as_path())));
+    check_out(&out, &inputs)?;
+    let qp = eoshape::BoundedSettings::from_choices(a.full_qp, None, None)?;
+    let mut d = eoshape::design_scene_sequence(&scene, &targets, &settings, &qp)?;
+    d.report.provenance = provenance(&inputs)?;
+    eoshape::write_scene_sequence(&out, &d, &targets)?;
+    emit_json(&d.report)?;
+    for w in &d.report.warnings {
+        warn(w);
+    }
+    let r = &d.report;
+    let unit = r.unit;
+    summary!(
+        "K = {} frames{} over {:.4e} s, rel_l2_error = {:.4e} (unbounded {:.4e}, static floor {:.4e}), bounds {:?}: {} of {} patch-intervals at a bound, drive in [{:.4e}, {:.4e}] {unit}{} -> {}",
+        r.frames,
+        if r.periodic { " (periodic)" } else { "" },
+        r.frame_times_s.last().copied().unwrap_or(0.0),
+        r.rel_l2_error,
+        r.unbounded_rel_l2_error,
+        r.static_rel_l2_error,
+        r.bounds,
+        r.bounds_active,
+        r.patch_intervals,
+        r.per_patch_min,
+        r.per_patch_max,
+        r.voltage_peak_v
+            .map_or(String::new(), |v| format!(", peak {v:.4e} V")),
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The frames of a design in time as asked: the targets (or the one that moves and its
+/// velocity, in the caller's units), the files read and the frame times.
+struct TimeRequest {
+    targets: Vec<Target>,
+    moving: Option<(f64, f64)>,
+    input_paths: Vec<PathBuf>,
+    frame_times: Vec<f64>,
+}
+
+/// Reads `--frames`/`--velocity` and the frame times; `own` is the target that moves when
+/// no TARGET is given (a scene's).
+fn time_request(a: &DesignArgs, own: Option<(Target, Option<PathBuf>)>) -> Result<TimeRequest> {
     let input_paths: Vec<PathBuf>;
     let (targets_in, moving) = match (&a.in_time.frames, &a.in_time.velocity) {
         (Some(_), Some(_)) => anyhow::bail!("give --frames or --velocity, not both"),
@@ -348,16 +445,21 @@ fn sequence(a: DesignArgs) -> Result<ExitCode> {
             (targets, None)
         }
         (None, Some(v)) => {
-            let t = a
-                .target
-                .as_deref()
-                .ok_or_else(|| anyhow::anyhow!("--velocity moves TARGET: give one"))?;
             let vel = eoshape::parse_numbers(v, "velocity")?;
             let [vx, vy] = vel[..] else {
                 anyhow::bail!("--velocity takes two numbers vx,vy");
             };
-            input_paths = vec![PathBuf::from(t)];
-            (vec![Target::open(t, a.read.options())?], Some((vx, vy)))
+            match (a.target.as_deref(), own) {
+                (Some(t), _) => {
+                    input_paths = vec![PathBuf::from(t)];
+                    (vec![Target::open(t, a.read.options())?], Some((vx, vy)))
+                }
+                (None, Some((t, path))) => {
+                    input_paths = path.into_iter().collect();
+                    (vec![t], Some((vx, vy)))
+                }
+                (None, None) => anyhow::bail!("--velocity moves TARGET: give one"),
+            }
         }
         (None, None) => anyhow::bail!("give --frames or --velocity"),
     };
@@ -393,6 +495,38 @@ fn sequence(a: DesignArgs) -> Result<ExitCode> {
     if frame_times.len() != count {
         anyhow::bail!("{} frame times for {count} frames", frame_times.len());
     }
+    Ok(TimeRequest {
+        targets: targets_in,
+        moving,
+        input_paths,
+        frame_times,
+    })
+}
+
+fn sequence(a: &DesignArgs) -> Result<ExitCode> {
+    if a.time.is_some() {
+        anyhow::bail!(
+            "--time does not apply to a design in time: give --frame-times or --frame-interval"
+        );
+    }
+    if a.method != Method::Spectral
+        || a.ridge.is_some()
+        || a.full_qp
+        || a.qp_route.is_some()
+        || a.time_budget.is_some()
+    {
+        anyhow::bail!("a design in time is spectral: --method, --ridge, --full-qp, --qp-route and --time-budget do not apply");
+    }
+    let out = a
+        .out
+        .clone()
+        .ok_or_else(|| anyhow::anyhow!("--out DIR is required"))?;
+    let TimeRequest {
+        targets: targets_in,
+        moving,
+        input_paths,
+        frame_times,
+    } = time_request(a, None)?;
     let mut modes: Modes = a.modes.parse()?;
     if let Modes::Auto { tolerance: t } = &mut modes {
         *t = a.tolerance;

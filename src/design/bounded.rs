@@ -187,6 +187,20 @@ pub struct SceneTimeScales {
     pub slowest_corner_rad_s: f64,
 }
 
+impl SceneTimeScales {
+    /// The time scales of a device's tiling, in seconds.
+    pub(crate) fn of(scaling: &Scaling, grid: &PatchGrid) -> SceneTimeScales {
+        let ts =
+            crate::model::timeline::TimeScales::of_grid(&scaling.membrane, scaling.lambda, grid);
+        SceneTimeScales {
+            slowest_s: ts.slowest * scaling.t_star,
+            patch_scale_s: ts.patch_scale * scaling.t_star,
+            amplitude_ratio: ts.amplitude_ratio,
+            slowest_corner_rad_s: 1.0 / (ts.slowest * scaling.t_star),
+        }
+    }
+}
+
 /// A bounded design of a scene.
 #[derive(Clone, Debug)]
 pub struct SceneDesign {
@@ -415,30 +429,13 @@ pub fn design_scene_with(
     let act = &scene.actuation;
     let k = scaling.deformation_factor;
     let h = scene.target.height;
-    // sigma: the slip scale; (lo, hi): the box of x = s / sigma; alpha: per-patch value of x
-    let (sigma, lo, hi, alpha, homogeneous) = match act.hardware {
-        Hardware::Field { zeta, field_max } => {
-            let sigma = zeta.abs() * field_max;
-            (sigma, -1.0, 1.0, sigma / zeta, false)
-        }
-        Hardware::Zeta {
-            zeta_min: zmin,
-            zeta_max: zmax,
-            field_max,
-            field,
-        } => {
-            let zabs = zmin.abs().max(zmax.abs());
-            if zabs == 0.0 {
-                return Err(invalid(
-                    "zeta_min = zeta_max = 0: no patch can drive a slip",
-                ));
-            }
-            match field {
-                Some(e) => (zabs * e, zmin / zabs, zmax / zabs, zabs, false),
-                None => (zabs * field_max, zmin / zabs, zmax / zabs, zabs, true),
-            }
-        }
-    };
+    let SlipBox {
+        sigma,
+        lo,
+        hi,
+        alpha,
+        homogeneous,
+    } = SlipBox::of(&act.hardware)?;
     let unit = match act.hardware {
         Hardware::Field { .. } => " V/m",
         Hardware::Zeta { .. } => " V",
@@ -619,13 +616,7 @@ pub fn design_scene_with(
             "rel_l2_error = {rel_l2_error:.3}: the target is essentially out of reach of this device within its bounds (the sheet barely follows it)"
         ));
     }
-    let ts = crate::model::timeline::TimeScales::of_grid(&scaling.membrane, scaling.lambda, &grid);
-    let time_scales_s = SceneTimeScales {
-        slowest_s: ts.slowest * scaling.t_star,
-        patch_scale_s: ts.patch_scale * scaling.t_star,
-        amplitude_ratio: ts.amplitude_ratio,
-        slowest_corner_rad_s: 1.0 / (ts.slowest * scaling.t_star),
-    };
+    let time_scales_s = SceneTimeScales::of(&scaling, &grid);
     let sensitivity = crate::design::sensitivity::sensitivity(
         scene,
         &scaling,
@@ -710,8 +701,65 @@ pub fn design_scene_with(
     })
 }
 
+/// The hardware's slips in the scaled unknowns $x = s/\sigma$ of a scene's QP.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct SlipBox {
+    /// V²/m: the slip scale $\sigma$ (the largest $|\zeta|$ times the field).
+    pub sigma: f64,
+    /// The box $[\ell, u]$ of $x$.
+    pub lo: f64,
+    /// The box's upper end.
+    pub hi: f64,
+    /// V/m or V per unit of $x$: the per-patch value.
+    pub alpha: f64,
+    /// Zeta hardware with the shared field free: the box scales with it (a cone).
+    pub homogeneous: bool,
+}
+
+impl SlipBox {
+    pub(crate) fn of(hardware: &Hardware) -> Result<SlipBox> {
+        Ok(match *hardware {
+            Hardware::Field { zeta, field_max } => {
+                let sigma = zeta.abs() * field_max;
+                SlipBox {
+                    sigma,
+                    lo: -1.0,
+                    hi: 1.0,
+                    alpha: sigma / zeta,
+                    homogeneous: false,
+                }
+            }
+            Hardware::Zeta {
+                zeta_min: zmin,
+                zeta_max: zmax,
+                field_max,
+                field,
+            } => {
+                let zabs = zmin.abs().max(zmax.abs());
+                if zabs == 0.0 {
+                    return Err(invalid(
+                        "zeta_min = zeta_max = 0: no patch can drive a slip",
+                    ));
+                }
+                SlipBox {
+                    sigma: zabs * field.unwrap_or(field_max),
+                    lo: zmin / zabs,
+                    hi: zmax / zabs,
+                    alpha: zabs,
+                    homogeneous: field.is_none(),
+                }
+            }
+        })
+    }
+}
+
 /// $\alpha$, slopes, deflection and $\epsilon$ of a deformation in metres.
-fn validity(scaling: &Scaling, d: &ModalField, rendered: &GridField, n: usize) -> Validity {
+pub(crate) fn validity(
+    scaling: &Scaling,
+    d: &ModalField,
+    rendered: &GridField,
+    n: usize,
+) -> Validity {
     // |grad d~|^2 = |grad_x d~|^2 / l*^2 in the dimensionless coordinates
     let g2 = d.gradient_sq(n, n);
     let inv = 1.0 / (scaling.l_star * scaling.l_star);

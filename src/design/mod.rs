@@ -15,6 +15,7 @@ pub(crate) mod bounded;
 pub(crate) mod electrodes;
 pub(crate) mod gate;
 pub(crate) mod scene;
+pub(crate) mod scene_sequence;
 pub(crate) mod sensitivity;
 pub(crate) mod sequence;
 

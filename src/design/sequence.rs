@@ -294,6 +294,24 @@ struct Solved {
     held_resid: Vec<f64>,
     /// The largest per-class overshoot (report docs).
     overshoot: f64,
+    /// The class systems, when asked for ([`ClassSystems`]).
+    systems: Option<ClassSystems>,
+}
+
+/// The normal equations of every alias class, $N_{jl} = \sum_{\text{class}}\kappa^2
+/// G^\top WG$ ($K\times K$, both triangles, row-major) and $r_{jl} = \sum_{\text{class}}
+/// \kappa\,G^\top Wt$, at class index $(l-1)D_x + j$, over the $M$ modes of the solve:
+/// the weighted squared error over those modes is
+/// $\sum_{jl}(\hat a^\top N\hat a - 2r^\top\hat a) + \sum_f w_f\sum t_f^2$. The class
+/// $j = 0$ holds zeros (it is held at zero: the gauge at full fill).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct ClassSystems {
+    /// Frames $K$.
+    pub frames: usize,
+    /// $N$ of every class, `n[c * K * K + a * K + b]`.
+    pub n: Vec<f64>,
+    /// $r$ of every class, `r[c * K + a]`.
+    pub r: Vec<f64>,
 }
 
 /// Per alias row $l$ of classes: the sums, the solves and the errors.
@@ -310,9 +328,24 @@ struct RowOut {
     held_resid: Vec<f64>,
     /// Per class: $c_js_l\max_f|\hat a_s^f|^2$ and $\max_k|\hat a^k| / \max_f|\hat a_s^f|$.
     overshoot: Vec<(f64, f64)>,
+    /// With `keep_systems`: this row's $N$ (`dx * K * K`) and $r$ (`dx * K`).
+    systems: Option<(Vec<f64>, Vec<f64>)>,
 }
 
-fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize) -> Solved {
+/// How [`solve_at`] is run: the least-squares drive, or a given one evaluated (`fixed`:
+/// $\hat a^k$ per frame, at `(l - 1) D_x + j`); `keep_systems` keeps the class systems.
+#[derive(Clone, Copy, Default)]
+struct SolveMode<'a> {
+    fixed: Option<&'a [Vec<f64>]>,
+    keep_systems: bool,
+}
+
+fn solve_at(
+    settings: &SequenceSettings,
+    readers: &[ColumnReader<'_>],
+    m: usize,
+    how: SolveMode<'_>,
+) -> Solved {
     let grid = settings.grid;
     let (dx, dy) = (grid.nx, grid.ny);
     let kf = settings.frame_times.len();
@@ -373,6 +406,7 @@ fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize)
                 static_ahat: vec![0.0; dx * kf],
                 held_resid: vec![0.0; kf],
                 overshoot: vec![],
+                systems: None,
             };
             // the targets of these columns, frame by frame: [c][f][m]
             let mut tcols = vec![0.0; cols.len() * kf * m];
@@ -504,6 +538,10 @@ fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize)
                 let b = Mat::from_fn(kf, 1, |r, _| rhs[j * kf + r]);
                 let scale = crate::problem::spectral::col_norm(j, dx, l, dy);
                 let (x, rank, piv) = class_solve(&a, &b);
+                let x = match how.fixed {
+                    Some(given) if l > 0 => (0..kf).map(|k| given[k][(l - 1) * dx + j]).collect(),
+                    _ => x,
+                };
                 ro.rank += rank;
                 if let Some((lo, hi)) = piv {
                     ro.pivots.0 = ro.pivots.0.min(lo * scale);
@@ -520,6 +558,17 @@ fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize)
             }
             for (s, u) in ro.static_resid.iter_mut().zip(&unreachable) {
                 *s += u;
+            }
+            if how.keep_systems && l > 0 {
+                // both triangles of each class's N
+                for nj in nmat.chunks_mut(kf * kf) {
+                    for a in 0..kf {
+                        for b in 0..a {
+                            nj[b * kf + a] = nj[a * kf + b];
+                        }
+                    }
+                }
+                ro.systems = Some((nmat, rhs));
             }
             // pass 2: the deformation at every frame and its residual
             for (ci, &n) in cols.iter().enumerate() {
@@ -567,8 +616,18 @@ fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize)
     let (mut rank, mut pivots) = (0, (f64::INFINITY, 0.0f64));
     let mut held_resid = vec![0.0; kf];
     let mut overshoot: Vec<(f64, f64)> = vec![];
+    let mut systems = how.keep_systems.then(|| ClassSystems {
+        frames: kf,
+        n: vec![0.0; dx * dy * kf * kf],
+        r: vec![0.0; dx * dy * kf],
+    });
     for ro in out {
         overshoot.extend_from_slice(&ro.overshoot);
+        if let (Some(sys), Some((n, r))) = (systems.as_mut(), &ro.systems) {
+            let c0 = (ro.l - 1) * dx;
+            sys.n[c0 * kf * kf..(c0 + dx) * kf * kf].copy_from_slice(n);
+            sys.r[c0 * kf..(c0 + dx) * kf].copy_from_slice(r);
+        }
         for f in 0..kf {
             held_resid[f] += ro.held_resid[f];
             resid[f] += ro.resid[f];
@@ -616,6 +675,7 @@ fn solve_at(settings: &SequenceSettings, readers: &[ColumnReader<'_>], m: usize)
                 .map(|o| o.1)
                 .fold(0.0, f64::max)
         },
+        systems,
     }
 }
 
@@ -678,6 +738,56 @@ fn bytes_for(settings: &SequenceSettings, m: usize) -> f64 {
 /// assert!(d.report.frame_errors.iter().all(|f| f.rel_l2_error.is_some_and(|e| e < 1.0)));
 /// ```
 pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Result<SequenceDesign> {
+    Ok(sequence_parts(targets, settings, SolveMode::default())?.design)
+}
+
+/// A sequence design with what a bounded design in time builds on.
+pub(crate) struct SequenceParts {
+    pub design: SequenceDesign,
+    /// The class systems at the final mode count (with `keep_systems`).
+    pub systems: Option<ClassSystems>,
+    /// $\sum_f w_f\|t^f\|^2$.
+    pub total_norm: f64,
+}
+
+/// The least-squares drive of a sequence with its class systems (for a bounded design).
+pub(crate) fn sequence_with_systems(
+    targets: &[Target],
+    settings: &SequenceSettings,
+) -> Result<SequenceParts> {
+    sequence_parts(
+        targets,
+        settings,
+        SolveMode {
+            fixed: None,
+            keep_systems: true,
+        },
+    )
+}
+
+/// The sequence design of a given drive ($\hat a^k$ per frame, [`analyse`d](crate::problem::spectral::analyse)):
+/// its frames, errors and report, evaluated as [`design_sequence`] evaluates its own.
+pub(crate) fn sequence_of_drive(
+    targets: &[Target],
+    settings: &SequenceSettings,
+    ahat: &[Vec<f64>],
+) -> Result<SequenceDesign> {
+    Ok(sequence_parts(
+        targets,
+        settings,
+        SolveMode {
+            fixed: Some(ahat),
+            keep_systems: false,
+        },
+    )?
+    .design)
+}
+
+fn sequence_parts(
+    targets: &[Target],
+    settings: &SequenceSettings,
+    how: SolveMode<'_>,
+) -> Result<SequenceParts> {
     for t in targets {
         t.validate()?;
     }
@@ -757,7 +867,7 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
             .iter()
             .map(|t| t.reader(m, m))
             .collect::<Result<_>>()?;
-        Ok(solve_at(settings, &readers, m))
+        Ok(solve_at(settings, &readers, m, how))
     };
     let (solved, error_change) = match settings.modes {
         Modes::Fixed(m) => (run(m)?, None),
@@ -898,11 +1008,15 @@ pub fn design_sequence(targets: &[Target], settings: &SequenceSettings) -> Resul
             total: start.ms(),
         },
     };
-    Ok(SequenceDesign {
-        drive,
-        frames,
-        rendered,
-        report,
+    Ok(SequenceParts {
+        design: SequenceDesign {
+            drive,
+            frames,
+            rendered,
+            report,
+        },
+        systems: solved.systems,
+        total_norm,
     })
 }
 

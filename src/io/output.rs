@@ -592,7 +592,49 @@ pub fn write_sequence(dir: &Path, design: &SequenceDesign, targets: &[Target]) -
         .frames
         .first()
         .map_or_else(Membrane::default, |f| f.membrane);
-    let extent = (m.length, m.width);
+    let mut files = vec![
+        ("drive.csv".to_string(), design.drive.to_csv().into_bytes()),
+        ("report.json".to_string(), json(&design.report)?),
+    ];
+    files.extend(sequence_pictures(
+        design,
+        targets,
+        &SequenceUnits {
+            extent: (m.length, m.width),
+            time_factor: 1.0,
+            time_unit: "",
+            value_factor: 1.0,
+            value_label: "d",
+        },
+    )?);
+    write_files(dir, &files)
+}
+
+/// How a sequence's pictures are labelled: membrane units, or a device's metres and seconds.
+struct SequenceUnits {
+    /// The sheet's sides as drawn.
+    extent: (f64, f64),
+    /// Times drawn are the design's times times this.
+    time_factor: f64,
+    /// `""` or `" s"`.
+    time_unit: &'static str,
+    /// Deformations drawn are the design's times this.
+    value_factor: f64,
+    /// The colour bar's label.
+    value_label: &'static str,
+}
+
+/// `frame-NN.png`, `errors.png` and `animation.gif` of a sequence design.
+fn sequence_pictures(
+    design: &SequenceDesign,
+    targets: &[Target],
+    units: &SequenceUnits,
+) -> Result<Vec<(String, Vec<u8>)>> {
+    let m = design
+        .frames
+        .first()
+        .map_or_else(Membrane::default, |f| f.membrane);
+    let extent = units.extent;
     let r = &design.report;
     if targets.len() != r.frames {
         return Err(Error::Invalid(format!(
@@ -601,6 +643,7 @@ pub fn write_sequence(dir: &Path, design: &SequenceDesign, targets: &[Target]) -
             r.frames
         )));
     }
+    let vf = units.value_factor;
     // the targets on the render grid, for the pictures
     let target_grids: Vec<GridField> = targets
         .par_iter()
@@ -615,30 +658,36 @@ pub fn write_sequence(dir: &Path, design: &SequenceDesign, targets: &[Target]) -
                 values: (0..ny)
                     .rev()
                     .flat_map(|iy| xs.iter().map(move |x| (*x, iy)))
-                    .map(|(x, iy)| t.value_at(&m, x, ys[iy]))
+                    .map(|(x, iy)| vf * t.value_at(&m, x, ys[iy]))
                     .collect(),
             }
         })
         .collect();
-    let all: Vec<&GridField> = target_grids.iter().chain(&design.rendered).collect();
+    let achieved: Vec<GridField> = design
+        .rendered
+        .iter()
+        .map(|a| GridField {
+            nx: a.nx,
+            ny: a.ny,
+            values: a.values.iter().map(|v| vf * v).collect(),
+        })
+        .collect();
+    let all: Vec<&GridField> = target_grids.iter().chain(&achieved).collect();
     let scale = common_scale(&all);
     let digits = r.frames.to_string().len().max(2);
-    let mut files = vec![
-        ("drive.csv".to_string(), design.drive.to_csv().into_bytes()),
-        ("report.json".to_string(), json(r)?),
-    ];
-    let pictures: Vec<(String, Vec<u8>)> = (0..r.frames)
+    let tu = units.time_unit;
+    let mut files: Vec<(String, Vec<u8>)> = (0..r.frames)
         .into_par_iter()
         .map(|f| {
             let fr = &r.frame_errors[f];
-            let (t, a) = (&target_grids[f], &design.rendered[f]);
+            let (t, a) = (&target_grids[f], &achieved[f]);
             let left = map_png_in(
                 &t.values,
                 t.nx,
                 t.ny,
                 extent,
-                &format!("target, t = {}", short(fr.time)),
-                "d",
+                &format!("target, t = {}{tu}", short(fr.time * units.time_factor)),
+                units.value_label,
                 scale,
             )?;
             let right = map_png_in(
@@ -650,7 +699,7 @@ pub fn write_sequence(dir: &Path, design: &SequenceDesign, targets: &[Target]) -
                     "achieved, rel. L2 error {}",
                     fr.rel_l2_error.map_or("-".into(), short)
                 ),
-                "d",
+                units.value_label,
                 scale,
             )?;
             Ok((
@@ -659,12 +708,11 @@ pub fn write_sequence(dir: &Path, design: &SequenceDesign, targets: &[Target]) -
             ))
         })
         .collect::<Result<_>>()?;
-    files.extend(pictures);
     let pts =
         |pick: &dyn Fn(&crate::design::sequence::FrameReport) -> Option<f64>| -> Vec<(f64, f64)> {
             r.frame_errors
                 .iter()
-                .filter_map(|fr| pick(fr).map(|e| (fr.time, e)))
+                .filter_map(|fr| pick(fr).map(|e| (fr.time * units.time_factor, e)))
                 .collect()
         };
     let panel = Panel {
@@ -673,7 +721,11 @@ pub fn write_sequence(dir: &Path, design: &SequenceDesign, targets: &[Target]) -
             short(r.rel_l2_error),
             short(r.static_rel_l2_error)
         ),
-        x_label: "t".into(),
+        x_label: if tu.is_empty() {
+            "t".into()
+        } else {
+            format!("t [{}]", tu.trim())
+        },
         y_label: "rel. L2 error".into(),
         series: vec![
             Series {
@@ -698,13 +750,48 @@ pub fn write_sequence(dir: &Path, design: &SequenceDesign, targets: &[Target]) -
     ));
     let gif_frames: Vec<Vec<&GridField>> = target_grids
         .iter()
-        .zip(&design.rendered)
+        .zip(&achieved)
         .map(|(t, a)| vec![t, a])
         .collect();
     files.push((
         "animation.gif".to_string(),
         animation_gif(&gif_frames, scale, 150)?,
     ));
+    Ok(files)
+}
+
+/// A device's design in time: `drive.csv` (a header with the unit, times in seconds, the
+/// amplitudes.csv layout per line), `electrodes.csv` (long format with the frame and its
+/// time), for field hardware `potentials.csv` (every interval's node potentials),
+/// `report.json` and the pictures of [`write_sequence`] in metres and seconds.
+pub fn write_scene_sequence(
+    dir: &Path,
+    design: &crate::design::scene_sequence::SceneSequenceDesign,
+    targets: &[Target],
+) -> Result<()> {
+    let r = &design.report;
+    let mut files = vec![
+        ("drive.csv".to_string(), design.drive_csv().into_bytes()),
+        (
+            "electrodes.csv".to_string(),
+            design.electrodes_csv().into_bytes(),
+        ),
+        ("report.json".to_string(), json(r)?),
+    ];
+    if let Some(p) = design.potentials_csv() {
+        files.push(("potentials.csv".to_string(), p.into_bytes()));
+    }
+    files.extend(sequence_pictures(
+        &design.sequence,
+        targets,
+        &SequenceUnits {
+            extent: design.extent,
+            time_factor: r.scaling.t_star,
+            time_unit: " s",
+            value_factor: r.target_height,
+            value_label: "d [m]",
+        },
+    )?);
     write_files(dir, &files)
 }
 

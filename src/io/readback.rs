@@ -79,6 +79,11 @@ impl SavedDesign {
                 ))
             })
         };
+        if v.get("frame_times_s").is_some() || v.get("frame_errors").is_some() {
+            return Err(parse_err(
+                "a design in time: forward --design replays a steady design; replay a dimensionless drive.csv with forward --drive (a device's drive in seconds and V/m cannot be replayed yet)".into(),
+            ));
+        }
         let scene = v.get("scaling").is_some() && v.get("hardware").is_some();
         let count = |key: &str| -> Result<usize> {
             get(key)?

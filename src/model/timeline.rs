@@ -152,6 +152,13 @@ impl DriveGrid {
                 continue;
             }
             if i == 0 && line.starts_with(|c: char| c.is_ascii_alphabetic()) {
+                if line.contains('[') {
+                    // a device's drive.csv: seconds and V/m (or V), not model units
+                    return Err(parse_err(format!(
+                        "its header gives units ({}): a device's drive in time, not a dimensionless drive; it cannot be replayed yet",
+                        line.split(',').take(2).collect::<Vec<_>>().join(", ")
+                    )));
+                }
                 continue; // the header
             }
             let row = line

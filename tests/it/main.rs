@@ -18,6 +18,7 @@ mod paper_fig5;
 mod regression;
 mod robust;
 mod scene;
+mod scene_time;
 mod spectral;
 mod stability;
 mod sweep;
