@@ -96,13 +96,7 @@ pub(crate) fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
         );
     }
     let mut scene = Scene::from_path(scene_path)?;
-    if let Some(g) = resolution {
-        scene.actuation.resolution = if g.nx == g.ny {
-            ResolutionSpec::Square(g.nx)
-        } else {
-            ResolutionSpec::Grid([g.nx, g.ny])
-        };
-    }
+    at_resolution(&mut scene, resolution);
     if let Some(t) = target {
         scene.target.image = if t == "bump" {
             t
@@ -292,6 +286,17 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
 }
 
 /// `design --frames` / `--velocity`: the drive of a sequence of shapes.
+/// `--resolution` over the scene's own.
+fn at_resolution(scene: &mut Scene, resolution: Option<PatchGrid>) {
+    if let Some(g) = resolution {
+        scene.actuation.resolution = if g.nx == g.ny {
+            ResolutionSpec::Square(g.nx)
+        } else {
+            ResolutionSpec::Grid([g.nx, g.ny])
+        };
+    }
+}
+
 /// `design --scene S --frames …` or `--velocity …`: a device's design in time, frame times
 /// in seconds and velocities in m/s.
 fn scene_sequence(a: &DesignArgs, scene_path: &Path) -> Result<ExitCode> {
@@ -324,13 +329,7 @@ fn scene_sequence(a: &DesignArgs, scene_path: &Path) -> Result<ExitCode> {
         );
     }
     let mut scene = Scene::from_path(scene_path)?;
-    if let Some(g) = a.resolution {
-        scene.actuation.resolution = if g.nx == g.ny {
-            ResolutionSpec::Square(g.nx)
-        } else {
-            ResolutionSpec::Grid([g.nx, g.ny])
-        };
-    }
+    at_resolution(&mut scene, a.resolution);
     scene.validate()?;
     let own = if a.target.is_none() && a.in_time.velocity.is_some() {
         Some((scene.open_target()?, scene.target_path()))
@@ -340,13 +339,7 @@ fn scene_sequence(a: &DesignArgs, scene_path: &Path) -> Result<ExitCode> {
     let req = time_request(a, own)?;
     let settings = eoshape::SceneSequenceSettings::default()
         .frame_times_s(req.frame_times)
-        .weights(
-            a.in_time
-                .frame_weights
-                .as_deref()
-                .map(|w| eoshape::parse_numbers(w, "frame weights"))
-                .transpose()?,
-        )
+        .weights(req.weights)
         .periodic(a.in_time.periodic);
     let times = eoshape::scene_frame_times(&scene, &settings)?;
     let targets = match req.moving {
@@ -404,6 +397,7 @@ struct TimeRequest {
     moving: Option<(f64, f64)>,
     input_paths: Vec<PathBuf>,
     frame_times: Vec<f64>,
+    weights: Option<Vec<f64>>,
 }
 
 /// Reads `--frames`/`--velocity` and the frame times; `own` is the target that moves when
@@ -500,6 +494,12 @@ fn time_request(a: &DesignArgs, own: Option<(Target, Option<PathBuf>)>) -> Resul
         moving,
         input_paths,
         frame_times,
+        weights: a
+            .in_time
+            .frame_weights
+            .as_deref()
+            .map(|w| eoshape::parse_numbers(w, "frame weights"))
+            .transpose()?,
     })
 }
 
@@ -526,6 +526,7 @@ fn sequence(a: &DesignArgs) -> Result<ExitCode> {
         moving,
         input_paths,
         frame_times,
+        weights,
     } = time_request(a, None)?;
     let mut modes: Modes = a.modes.parse()?;
     if let Modes::Auto { tolerance: t } = &mut modes {
@@ -540,13 +541,7 @@ fn sequence(a: &DesignArgs) -> Result<ExitCode> {
         .modes(modes)
         .lambda(a.lambda)
         .frame_times(frame_times)
-        .weights(
-            a.in_time
-                .frame_weights
-                .as_deref()
-                .map(|w| eoshape::parse_numbers(w, "frame weights"))
-                .transpose()?,
-        )
+        .weights(weights)
         .periodic(a.in_time.periodic);
     settings.validate()?;
     let inputs: Vec<(&str, &std::path::Path)> = input_paths

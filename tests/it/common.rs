@@ -70,3 +70,14 @@ pub fn bump_image(w: usize, h: usize, cx: f64, cy: f64, half: f64) -> eoshape::T
     }
     eoshape::Target::from_pixels(w, h, v).expect("a bump image")
 }
+
+/// A CSV file's header line and its other lines split at commas.
+pub fn read_csv(path: &std::path::Path) -> (String, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(path).expect("csv");
+    let mut lines = text.lines();
+    let header = lines.next().unwrap_or_default().to_string();
+    let rows = lines
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    (header, rows)
+}

@@ -9,7 +9,7 @@ use eoshape::{
 };
 
 use crate::cli::{eoshape, scratch};
-use crate::common::{repo_path, step_channel};
+use crate::common::{read_csv, repo_path, step_channel};
 
 /// The shipped scene with `replace` applied to its text (the image path made absolute).
 fn shipped_scene(replace: &[(&str, &str)]) -> Scene {
@@ -211,16 +211,6 @@ fn design_folder(scene: &Path, out: &Path) {
 /// `report.json` of a folder.
 fn report_of(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
-}
-
-fn read_csv(path: &Path) -> (String, Vec<Vec<String>>) {
-    let text = std::fs::read_to_string(path).expect("csv");
-    let mut lines = text.lines();
-    let header = lines.next().unwrap_or_default().to_string();
-    let rows = lines
-        .map(|l| l.split(',').map(str::to_string).collect())
-        .collect();
-    (header, rows)
 }
 
 #[test]

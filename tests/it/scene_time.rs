@@ -1,8 +1,6 @@
 //! A device's design in time (`design --scene … --frames/--velocity`): frame times in
 //! seconds, the drive in V/m within the hardware's bounds, and its files.
 
-use std::path::Path;
-
 use eoshape::{
     design_scene_sequence, design_sequence, scene_frame_times, scene_velocity, travelling_targets,
     BoundedSettings, PatchGrid, Scene, SceneSequenceDesign, SceneSequenceSettings, SequenceBounds,
@@ -10,7 +8,7 @@ use eoshape::{
 };
 
 use crate::cli::{eoshape, scratch};
-use crate::common::{bump_image, repo_path};
+use crate::common::{bump_image, read_csv, repo_path};
 
 /// The shipped scene at `resolution` with `edits` applied to its text.
 fn scene(resolution: usize, edits: &[(&str, &str)]) -> Scene {
@@ -215,23 +213,13 @@ fn what_a_sequence_cannot_honour_is_refused_in_one_line() {
     }
 }
 
-fn csv(path: &Path) -> (String, Vec<Vec<String>>) {
-    let text = std::fs::read_to_string(path).expect("csv");
-    let mut lines = text.lines();
-    let header = lines.next().unwrap_or_default().to_string();
-    let rows = lines
-        .map(|l| l.split(',').map(str::to_string).collect())
-        .collect();
-    (header, rows)
-}
-
 #[test]
 fn the_cli_designs_a_moving_shape_for_a_device_in_seconds_and_volts() {
     let dir = scratch("scene-time");
     let out = dir.join("out");
     let scene = repo_path("targets/step-channel.toml");
     let bump = repo_path("targets/travelling-bump.png");
-    let o = eoshape(&[
+    let moving = [
         "design",
         "--scene",
         scene.to_str().unwrap(),
@@ -242,19 +230,23 @@ fn the_cli_designs_a_moving_shape_for_a_device_in_seconds_and_volts() {
         "3",
         "--frame-interval",
         "1.5",
+    ];
+    let mut args = moving.to_vec();
+    args.extend([
         "--resolution",
         "6",
         "--out",
         out.to_str().unwrap(),
         "--quiet",
     ]);
+    let o = eoshape(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["frames"], 3);
     assert_eq!(report["frame_times_s"], serde_json::json!([1.5, 3.0, 4.5]));
     assert_eq!(report["unit"], "V/m");
-    let (header, drive) = csv(&out.join("drive.csv"));
+    let (header, drive) = read_csv(&out.join("drive.csv"));
     assert!(
         header.starts_with("time [s],r0c0 [V/m],r0c1 [V/m]"),
         "{header}"
@@ -262,7 +254,7 @@ fn the_cli_designs_a_moving_shape_for_a_device_in_seconds_and_volts() {
     assert_eq!(drive.len(), 3);
     let times: Vec<f64> = drive.iter().map(|r| r[0].parse().unwrap()).collect();
     assert_eq!(times, vec![0.0, 1.5, 3.0]);
-    let (eh, electrodes) = csv(&out.join("electrodes.csv"));
+    let (eh, electrodes) = read_csv(&out.join("electrodes.csv"));
     assert_eq!(eh, "frame,t_start,t_end,id,col,row,x,y,value,unit,status");
     assert_eq!(electrodes.len(), 3 * 36);
     // drive.csv runs top row first (r0 = electrode row 6), electrodes.csv from row 1
@@ -276,7 +268,7 @@ fn the_cli_designs_a_moving_shape_for_a_device_in_seconds_and_volts() {
         assert_eq!(v.to_bits(), in_drive.to_bits());
         assert_eq!(e[9], "V/m");
     }
-    let (ph, pots) = csv(&out.join("potentials.csv"));
+    let (ph, pots) = read_csv(&out.join("potentials.csv"));
     assert_eq!(ph, "frame,t_start,t_end,row,node,x,volts");
     assert_eq!(pots.len(), 3 * 6 * 7);
     for f in [
@@ -315,22 +307,14 @@ fn the_cli_designs_a_moving_shape_for_a_device_in_seconds_and_volts() {
     }
     // what the sequence does not take with a scene is refused before anything is written
     let refused = dir.join("refused");
-    let o = eoshape(&[
-        "design",
-        "--scene",
-        scene.to_str().unwrap(),
-        bump.to_str().unwrap(),
-        "--velocity",
-        "2e-3,0",
-        "--frame-count",
-        "3",
-        "--frame-interval",
-        "1.5",
+    let mut args = moving.to_vec();
+    args.extend([
         "--qp-route",
         "splitting",
         "--out",
         refused.to_str().unwrap(),
     ]);
+    let o = eoshape(&args);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
