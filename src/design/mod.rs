@@ -227,8 +227,9 @@ pub struct DesignReport {
     /// The electrodes' width over the pitch, per axis (absent at full fill).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fill: Option<crate::model::patches::Fill>,
-    /// With gaps along x: the row-constant classes the design holds at zero, their
-    /// relative eigenvalue and what fitting them would gain (spectral route).
+    /// With gaps along x: the row-constant classes, held at zero or shrunk to the least
+    /// within $10^{-3}$ of the optimum, their relative eigenvalue and what fitting them
+    /// fully would gain (spectral route).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub near_gauge: Option<crate::problem::spectral::NearGauge>,
     /// Modes of the Gram matrix and right side.
@@ -790,11 +791,24 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     // the decoupled solve itself ran inside the mode choice; what remains is synthesis
     let t_gram = t1.ms();
     let t2 = Stopwatch::start();
+    // the error with the row constants held (gaps: what the near-gauge report prices)
+    let held_error_sq = error_sq;
+    let mut fitted_rows = false;
     let (amplitudes, ahat, error_sq, constraints, unconstrained, weighted) = if settings
         .constraints
         .is_empty()
         && settings.weight.is_none()
     {
+        let mut ahat = ahat;
+        let mut error_sq = error_sq;
+        if problem.fit_row_constants(
+            &mut ahat,
+            error_sq,
+            crate::problem::spectral::ROW_CONSTANT_TOLERANCE,
+        ) {
+            fitted_rows = true;
+            error_sq = problem.error_sq(&ahat, norm_sq);
+        }
         (synthesise(&grid, &ahat), ahat, error_sq, None, None, None)
     } else {
         let free = synthesise(&grid, &ahat);
@@ -874,14 +888,26 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     let t_solve = t2.ms();
     let t3 = Stopwatch::start();
     let residual = if constraints.is_none() && weighted.is_none() {
-        Some(problem.residual_check(&amplitudes))
+        Some(problem.residual_check_with(&amplitudes, Some(&ahat)))
     } else {
         None
     };
     let condition = problem.condition();
     let rank = problem.rank();
     let near_gauge = problem
-        .near_gauge((constraints.is_none() && weighted.is_none()).then_some((error_sq, norm_sq)));
+        .near_gauge(
+            (constraints.is_none() && weighted.is_none()).then_some((held_error_sq, norm_sq)),
+        )
+        .map(|mut ng| {
+            if fitted_rows {
+                ng.row_constants = crate::problem::spectral::RowConstants::Least;
+            }
+            ng.row_constant_max = amplitudes
+                .chunks(grid.nx)
+                .map(|row| (row.iter().sum::<f64>() / grid.nx as f64).abs())
+                .fold(0.0, f64::max);
+            ng
+        });
     let m = problem.basis.modes_x;
     let basis = problem.basis;
     let coeffs = problem.into_deformation(&ahat);
@@ -909,15 +935,8 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
             ));
         }
     }
-    if let Some(ng) = &near_gauge {
-        let held = (error_sq / norm_sq).sqrt();
-        if let Some(fitted) = ng.fitted_rel_l2_error.filter(|f| held > f * (1.0 + 1e-3)) {
-            warnings.push(format!(
-                "gaps: the {} row-constant field classes are held at zero (they cost the hardware a field along the whole row and barely move the sheet); fitting them would lower the error from {held:.4} to {fitted:.4} and move amplitudes by up to {:.3e}: --method normal fits them",
-                ng.classes, ng.fitted_amplitude
-            ));
-        }
-    }
+    // with gaps the row constants held or shrunk stay within ROW_CONSTANT_TOLERANCE of the
+    // optimum: no warning, the near-gauge report says what was done
     if let Some(residual) = residual.filter(|r| crate::solvers::methods::residual_lost(*r)) {
         warnings.push(format!(
             "spectral: the round trip through the patch basis misses by {residual:.1e}: the amplitudes do not reproduce the design"

@@ -619,7 +619,34 @@ impl<'a> SpectralProblem<'a> {
             relative_eigenvalue: if top > 0.0 { held / top } else { 0.0 },
             fitted_rel_l2_error: fitted.map(|(e, n)| ((e - w * gain).max(0.0) / n).sqrt()),
             fitted_amplitude: amp,
+            held_rel_l2_error: fitted.map(|(e, n)| (e.max(0.0) / n).sqrt()),
+            row_constants: RowConstants::Held,
+            row_constant_max: 0.0,
         })
+    }
+
+    /// With gaps along x: puts on the row-constant classes of `ahat` the least row
+    /// constants that bring $\\|d - t\\|$ within `tol` (relative) of the full optimum, when
+    /// holding them at zero (as `ahat` does, with $\\|d - t\\|^2$ = `error_sq`) misses by
+    /// more ([`NearGauge`]). Returns whether it did.
+    pub(crate) fn fit_row_constants(&self, ahat: &mut [f64], error_sq: f64, tol: f64) -> bool {
+        if self.grid.gauge_exact() {
+            return false;
+        }
+        let (dx, dy) = (self.grid.nx, self.grid.ny);
+        let w = self.basis.membrane.parseval();
+        let g: Vec<f64> = self.sums.held_denom.iter().map(|k| w * k).collect();
+        let b: Vec<f64> = self.sums.held_numer.iter().map(|n| w * n).collect();
+        let norms: Vec<f64> = (0..dy).map(|l| 1.0 / col_norm(0, dx, l + 1, dy)).collect();
+        match least_row_constants(&g, &b, &norms, error_sq, tol) {
+            Some(alpha) => {
+                for (l, a) in alpha.into_iter().enumerate() {
+                    ahat[l * dx] = a;
+                }
+                true
+            }
+            None => false,
+        }
     }
 
     /// $\\|d - t\\|^2$ of the design $\hat a$ over these modes, plus the target's exact tail.
@@ -773,14 +800,25 @@ impl<'a> SpectralProblem<'a> {
     /// $\\|K\hat a' - N\\|/(\max K\\,\\|\hat a'\\| + \\|N\\|)$ with $\hat a'$ the transform of the
     /// synthesised amplitudes: checks the round trip through the patch basis.
     pub fn residual_check(&self, amplitudes: &[f64]) -> f64 {
+        self.residual_check_with(amplitudes, None)
+    }
+
+    /// As [`SpectralProblem::residual_check`], with the row-constant classes $\hat a_{0l}$
+    /// as `ahat` holds them (fitted with gaps: [`SpectralProblem::fit_row_constants`]).
+    pub(crate) fn residual_check_with(&self, amplitudes: &[f64], ahat: Option<&[f64]>) -> f64 {
         let back = analyse(&self.grid, amplitudes);
         let dx = self.grid.nx;
         let (numer, denom) = (&self.sums.numer, &self.sums.denom);
         let kmax = denom.iter().copied().fold(0.0, f64::max);
         let (mut r, mut xn, mut nn) = (0.0, 0.0, 0.0);
         for (i, ((b, n), k)) in back.iter().zip(numer).zip(denom).enumerate() {
-            // the gauge class must come back as zero: weigh it like the largest class
-            let kk = if i % dx == 0 { kmax } else { *k };
+            // the gauge class must come back as what was put there (zero unless fitted):
+            // weigh it like the largest class
+            let (kk, n) = if i % dx == 0 {
+                (kmax, kmax * ahat.map_or(0.0, |a| a[i]))
+            } else {
+                (*k, *n)
+            };
             r += (kk * b - n).powi(2);
             xn += b * b;
             nn += n * n;
@@ -856,11 +894,15 @@ pub(crate) fn spread_row(row: &[f64], runs: &[Run], out: &mut [f64]) {
 /// $4\times4$ and $F_x = 0.5$, $10^{-8}$ on the step channel at $D = 12$, falling as the
 /// grid refines and the gaps narrow): fitting them
 /// means row constants of huge amplitude to shave pitch-scale ripple off the residual. The
-/// design holds them at zero, as the gauge at full fill: every x-row of an unconstrained
-/// design sums to zero, the same choice at every fill, and the error is exact for the
-/// amplitudes returned (the held modes are in the residual). Since the classes decouple,
-/// the full least-squares optimum (the classes fitted) is exactly the held design's
-/// $\\|d - t\\|^2$ less $\tfrac{l_xl_y}{4}\sum_l N_{0l}^2/K_{0l}$.
+/// design holds them at zero, as the gauge at full fill (every x-row sums to zero), unless
+/// that leaves the error more than [`ROW_CONSTANT_TOLERANCE`] (relative) above the full
+/// optimum: then the unconstrained spectral design puts on them the least row constants
+/// that come within it ([`RowConstants::Least`]). The error is exact for the amplitudes
+/// returned either way (the row-constant modes are in the residual). Since the classes
+/// decouple, the full least-squares optimum (the classes fitted) is exactly the held
+/// design's $\\|d - t\\|^2$ less $\tfrac{l_xl_y}{4}\sum_l N_{0l}^2/K_{0l}$. Constrained,
+/// weighted and scene designs, and the dense routes but `normal` (which fits them), hold
+/// them.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct NearGauge {
     /// The classes held at zero: one per x-row, $D_y$.
@@ -873,6 +915,93 @@ pub struct NearGauge {
     pub fitted_rel_l2_error: Option<f64>,
     /// A bound on the row constant fitting them would put on a patch.
     pub fitted_amplitude: f64,
+    /// The relative L2 error with the classes held at zero (unconstrained designs).
+    pub held_rel_l2_error: Option<f64>,
+    /// What the design did with them.
+    pub row_constants: RowConstants,
+    /// The largest |x-row mean| of the amplitudes returned: the row constant the hardware
+    /// pays for.
+    pub row_constant_max: f64,
+}
+
+/// What a design does with the near-gauge row constants ([`NearGauge`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RowConstants {
+    /// Held at zero: every x-row sums to zero.
+    #[default]
+    Held,
+    /// The least row constants (in $\\|a\\|$) that bring the error within $10^{-3}$
+    /// (relative) of the full least-squares optimum: holding them missed by more.
+    Least,
+}
+
+/// How far above the full least-squares optimum (relative, in the L2 error) a design with
+/// gaps may stay by holding or shrinking its row constants.
+pub const ROW_CONSTANT_TOLERANCE: f64 = 1e-3;
+
+/// The least row constants within `tol` of the optimum: classes $l$ that decouple, each
+/// lowering $\\|d - t\\|^2$ from the held `e_held` by $2\alpha_lb_l - g_l\alpha_l^2$ and
+/// costing the hardware $n_l\alpha_l^2$ in $\\|a\\|^2$. The full optimum
+/// $E^\* = E_h - \sum_l b_l^2/g_l$ is at $\alpha_l^\* = b_l/g_l$; the least
+/// $\sum_l n_l\alpha_l^2$ subject to $E \le (1 + \text{tol})^2E^\*$ is, by its Lagrange
+/// condition, $\alpha_l = b_l/(g_l + n_l/\nu)$ with the one $\nu > 0$ at which the
+/// constraint holds with equality ($E$ falls as $\nu$ grows; bisection in $\log\nu$).
+/// `None` when holding ($\alpha = 0$) is already within `tol`.
+pub(crate) fn least_row_constants(
+    g: &[f64],
+    b: &[f64],
+    n: &[f64],
+    e_held: f64,
+    tol: f64,
+) -> Option<Vec<f64>> {
+    let live = |l: usize| g[l] > 0.0 && n[l] > 0.0;
+    let gain: f64 = (0..g.len())
+        .filter(|&l| live(l))
+        .map(|l| b[l] * b[l] / g[l])
+        .sum();
+    let e_opt = (e_held - gain).max(0.0);
+    let e_tol = (1.0 + tol).powi(2) * e_opt;
+    if !(e_held > e_tol && gain > 0.0) {
+        return None;
+    }
+    let alpha = |nu: f64| -> Vec<f64> {
+        (0..g.len())
+            .map(|l| {
+                if live(l) {
+                    b[l] / (g[l] + n[l] / nu)
+                } else {
+                    0.0
+                }
+            })
+            .collect()
+    };
+    let excess = |a: &[f64]| -> f64 {
+        // E - E*: sum of g (alpha - alpha*)^2, written so that no large numbers cancel
+        (0..g.len())
+            .filter(|&l| live(l))
+            .map(|l| {
+                let d = a[l] - b[l] / g[l];
+                g[l] * d * d
+            })
+            .sum()
+    };
+    let room = e_tol - e_opt;
+    // nu in [lo, hi]: at lo the constants are too small, at hi small enough in error
+    let (mut lo, mut hi) = (f64::MIN_POSITIVE.ln(), f64::MAX.ln());
+    if excess(&alpha(hi.exp())) > room {
+        // the full fit itself (rounding) misses: fit fully
+        return Some(alpha(f64::INFINITY));
+    }
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if excess(&alpha(mid.exp())) > room {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Some(alpha(hi.exp()))
 }
 
 /// The row-constant class $\hat a_{0l}$ spread over its modes $m = 2D_x, 4D_x, \dots$
@@ -1035,6 +1164,50 @@ pub(crate) fn auto_problem<'a>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The least row constants: on the tolerance, and no admissible choice sampled around
+    /// them (random directions, scaled onto the tolerance's ellipsoid) has a smaller norm.
+    #[test]
+    fn the_least_row_constants_sit_on_the_tolerance_with_the_least_norm() {
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut rand = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..20 {
+            let k = 2 + (rand() * 6.0) as usize;
+            let g: Vec<f64> = (0..k).map(|_| 10f64.powf(-6.0 + 4.0 * rand())).collect();
+            let b: Vec<f64> = (0..k).map(|_| rand() - 0.5).collect();
+            let n: Vec<f64> = (0..k).map(|_| 0.5 + rand()).collect();
+            let gain: f64 = (0..k).map(|l| b[l] * b[l] / g[l]).sum();
+            let e_opt = gain * (0.5 + rand());
+            let e_held = e_opt + gain;
+            let tol = 1e-3;
+            let a = least_row_constants(&g, &b, &n, e_held, tol).expect("holding misses");
+            let excess =
+                |a: &[f64]| -> f64 { (0..k).map(|l| g[l] * (a[l] - b[l] / g[l]).powi(2)).sum() };
+            let room = ((1.0 + tol).powi(2) - 1.0) * e_opt;
+            assert!(
+                (excess(&a) - room).abs() <= 1e-9 * room,
+                "{} vs {room}",
+                excess(&a)
+            );
+            let norm = |a: &[f64]| -> f64 { (0..k).map(|l| n[l] * a[l] * a[l]).sum() };
+            let best = norm(&a);
+            for _ in 0..200 {
+                // a point of the ellipsoid excess = room: alpha* + t u, t from the quadratic
+                let u: Vec<f64> = (0..k).map(|_| rand() - 0.5).collect();
+                let q: f64 = (0..k).map(|l| g[l] * u[l] * u[l]).sum();
+                let t = (room / q).sqrt();
+                let p: Vec<f64> = (0..k).map(|l| b[l] / g[l] + t * u[l]).collect();
+                assert!(norm(&p) >= best * (1.0 - 1e-9), "{} below {best}", norm(&p));
+            }
+        }
+        // holding within the tolerance: nothing to fit
+        assert!(least_row_constants(&[1.0], &[1e-3], &[1.0], 1.0, 1e-3).is_none());
+    }
 
     #[test]
     fn aliases_reproduce_the_patch_factors() {

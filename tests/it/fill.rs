@@ -1,10 +1,12 @@
 //! Electrodes with gaps (fill factor F < 1): the Gram matrix stays diagonal in the DCT-II x
-//! DST-II basis, the row constants wake as tiny nearly-gauge classes that every route holds
-//! at zero, and the forward model stays exact for any amplitudes.
+//! DST-II basis, the row constants wake as tiny nearly-gauge classes that the routes hold
+//! at zero or, where holding costs more than 1e-3 of the optimum, shrink to the least that
+//! come within it, and the forward model stays exact for any amplitudes.
 
 use crate::cli::{eoshape, one_line_error, read_json, s, scratch};
 use crate::spectral::{image, rect, transformed_gram};
 use crate::time::{mat_rel, random_drive, settings};
+use eoshape::spectral::RowConstants;
 use eoshape::{
     design, forward_driven, Actuators, DesignSettings, Fill, Method, ModalBasis, Modes, PatchGrid,
 };
@@ -97,8 +99,25 @@ fn with_gaps_the_gram_matrix_stays_diagonal_and_the_row_constants_barely_drive()
     }
 }
 
+/// Each x-row's mean: the row-constant classes of a design.
+fn row_means(a: &[f64], dx: usize) -> Vec<f64> {
+    a.chunks(dx)
+        .map(|r| r.iter().sum::<f64>() / dx as f64)
+        .collect()
+}
+
+/// The amplitudes with each x-row's mean taken out (the row-constant classes removed).
+fn centred(a: &[f64], dx: usize) -> Vec<f64> {
+    a.chunks(dx)
+        .flat_map(|r| {
+            let m = r.iter().sum::<f64>() / dx as f64;
+            r.iter().map(move |v| v - m)
+        })
+        .collect()
+}
+
 #[test]
-fn with_gaps_the_spectral_design_is_the_dense_one_with_the_row_constants_held() {
+fn with_gaps_the_spectral_design_is_the_dense_one_on_every_class_but_the_row_constants() {
     for f in [0.8, 0.5] {
         for (dx, dy) in [(6usize, 6usize), (7, 5), (12, 12)] {
             let grid = PatchGrid::new(dx, dy).with_fill(Fill { x: f, y: f });
@@ -113,39 +132,57 @@ fn with_gaps_the_spectral_design_is_the_dense_one_with_the_row_constants_held() 
                 design(&target, &s).expect("design")
             };
             let sp = run(Method::Spectral);
-            // the orthogonal route removes the row constants exactly (Helmert basis)
+            // the orthogonal route removes the row constants exactly (Helmert basis): it is
+            // the spectral design with its row-constant classes taken out
             let or = run(Method::Orthogonal);
             let scale = or.amplitudes.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            let dev = crate::common::max_abs_diff(&sp.amplitudes, &or.amplitudes);
+            let dev = crate::common::max_abs_diff(&centred(&sp.amplitudes, dx), &or.amplitudes);
             assert!(
                 dev <= 1e-8 * scale,
                 "F = {f}, {dx}x{dy}: amplitudes differ by {:e} of max",
                 dev / scale
             );
-            let (es, eo) = (sp.report.rel_l2_error, or.report.rel_l2_error);
-            assert!(
-                (es - eo).abs() <= 1e-8 * eo,
-                "F = {f}, {dx}x{dy}: error {es} vs {eo}"
-            );
-            // every x-row sums to zero, as at full fill
-            for q in 0..dy {
-                let row: f64 = (0..dx).map(|p| sp.amplitude(p, q)).sum();
-                assert!(row.abs() <= 1e-12 * scale * dx as f64, "row {q}: {row:e}");
-            }
             let ng = sp.report.near_gauge.expect("a near-gauge report with gaps");
             assert_eq!(ng.classes, dy);
             assert_eq!(sp.report.fill, Some(Fill::uniform(f)));
+            let (es, eo) = (sp.report.rel_l2_error, or.report.rel_l2_error);
+            let held = ng.held_rel_l2_error.expect("unconstrained");
+            assert!(
+                (held - eo).abs() <= 1e-8 * eo,
+                "F = {f}, {dx}x{dy}: held error {held} vs orthogonal {eo}"
+            );
+            let means = row_means(&sp.amplitudes, dx);
+            let top = means.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            assert!((top - ng.row_constant_max).abs() <= 1e-12 * scale.max(top));
+            match ng.row_constants {
+                RowConstants::Held => {
+                    // every x-row sums to zero, as at full fill
+                    assert!(top <= 1e-12 * scale, "F = {f}, {dx}x{dy}: row mean {top:e}");
+                    assert!(
+                        (es - eo).abs() <= 1e-8 * eo,
+                        "F = {f}, {dx}x{dy}: {es} vs {eo}"
+                    );
+                }
+                RowConstants::Least => {
+                    assert!(
+                        top > 0.0 && es < eo,
+                        "F = {f}, {dx}x{dy}: {es} vs held {eo}"
+                    );
+                }
+            }
         }
     }
 }
 
 #[test]
-fn holding_the_row_constants_is_priced_exactly_and_warned_when_it_costs() {
+fn with_gaps_the_design_comes_within_1e_3_of_the_optimum_with_the_least_row_constants() {
     // the full least squares (every class fitted) by Cholesky of the full Gram matrix,
-    // which gaps make regular; against it the held design and the report's closed form
+    // which gaps make regular; against it the spectral design and the report's closed forms
+    let mut least_seen = 0;
     for (name, target, f, d) in [
         ("pixels 9x7", image(9, 7, 3), 0.8, 8),
         ("pixels 9x7", image(9, 7, 3), 0.5, 8),
+        ("pixels 9x7", image(9, 7, 3), 0.5, 4),
         ("step channel", crate::common::step_channel(), 0.8, 12),
         ("step channel", crate::common::step_channel(), 0.5, 12),
     ] {
@@ -157,34 +194,56 @@ fn holding_the_row_constants_is_priced_exactly_and_warned_when_it_costs() {
                 .method(method);
             design(&target, &s).expect("design")
         };
-        let held = run(Method::Spectral);
+        let sp = run(Method::Spectral);
         let full = run(Method::Normal);
-        let (eh, ef) = (held.report.rel_l2_error, full.report.rel_l2_error);
-        // holding costs error (it is the full optimum with classes removed), and the report
-        // warns exactly when the cost passes 1e-3 relative; measured: 7e-4 on the pixels,
-        // 3e-3 on the step channel at D = 12
-        assert!(
-            ef <= eh * (1.0 + 1e-12),
-            "{name} F = {f}: held {eh} below the optimum {ef}"
+        let held = run(Method::Orthogonal);
+        let (es, ef, eh) = (
+            sp.report.rel_l2_error,
+            full.report.rel_l2_error,
+            held.report.rel_l2_error,
         );
-        let warned = held
-            .report
-            .warnings
-            .iter()
-            .any(|w| w.contains("row-constant"));
-        assert_eq!(
-            warned,
-            eh > ef * (1.0 + 1e-3),
-            "{name} F = {f}: held {eh}, full {ef}, warnings {:?}",
-            held.report.warnings
-        );
-        let ng = held.report.near_gauge.expect("near gauge");
+        let ng = sp.report.near_gauge.expect("near gauge");
         let fitted = ng.fitted_rel_l2_error.expect("unconstrained");
         assert!(
             (fitted - ef).abs() <= 1e-8 * ef,
-            "{name} F = {f}: the closed-form fitted error {fitted} against the dense {ef}"
+            "{name} F = {f}: the closed-form optimum {fitted} against the dense {ef}"
         );
-        // the held classes are exactly the difference, within the reported bound
+        assert!(
+            (ng.held_rel_l2_error.expect("held") - eh).abs() <= 1e-8 * eh,
+            "{name} F = {f}: the held error against the orthogonal route's"
+        );
+        // never more than 1e-3 above the optimum, never below it
+        assert!(
+            es <= ef * (1.0 + 1e-3) * (1.0 + 1e-9) && es >= ef * (1.0 - 1e-9),
+            "{name} F = {f}: {es} against the optimum {ef}"
+        );
+        // the row constants are fitted exactly when holding them misses by more than 1e-3,
+        // and then only as far as the tolerance: the error sits on it
+        let needs = eh > ef * (1.0 + 1e-3);
+        assert_eq!(
+            ng.row_constants == RowConstants::Least,
+            needs,
+            "{name} F = {f}: held {eh}, optimum {ef}"
+        );
+        if needs {
+            least_seen += 1;
+            assert!(
+                (es / ef - (1.0 + 1e-3)).abs() <= 1e-6,
+                "{name} F = {f}: {es} is not at the tolerance above {ef}"
+            );
+            // least: smaller row constants (in the L2 norm over rows) than the full fit's
+            let norm = |a: &[f64]| row_means(a, d).iter().map(|v| v * v).sum::<f64>().sqrt();
+            let (ns, nf) = (norm(&sp.amplitudes), norm(&full.amplitudes));
+            assert!(
+                ns < nf,
+                "{name} F = {f}: row constants {ns:e} against the full fit's {nf:e}"
+            );
+            // (that no smaller row constants reach the tolerance is the unit test of
+            // least_row_constants)
+        } else {
+            assert!(ng.row_constant_max <= 1e-12 * sp.report.amplitude_max.abs().max(1.0));
+        }
+        // the full fit moves the amplitudes from the held design within the reported bound
         let dmax = crate::common::max_abs_diff(&held.amplitudes, &full.amplitudes);
         assert!(
             dmax > 0.0 && dmax <= ng.fitted_amplitude * (1.0 + 1e-9),
@@ -192,6 +251,7 @@ fn holding_the_row_constants_is_priced_exactly_and_warned_when_it_costs() {
             ng.fitted_amplitude
         );
     }
+    assert!(least_seen >= 2, "the cases exercise the fit");
 }
 
 #[test]
