@@ -122,7 +122,10 @@ pub use problem::quadrature::quadrature_gram;
 pub use problem::spectral;
 pub use problem::weights::{Weight, WeightedReport};
 pub use provenance::{InputFile, Provenance};
-pub use resources::{limits, parse_bytes, parse_seconds, set_limits, Estimate, Limits};
+pub use resources::{
+    largest_estimate_bytes, limits, parse_bytes, parse_seconds, peak_resident_bytes, set_limits,
+    Estimate, Limits,
+};
 pub use solvers::constrained::{ActiveConstraints, ConstraintReport, QpStatus, Route, RouteChoice};
 pub use solvers::face::FaceReport;
 pub use solvers::gauge::{GaugeReport, GaugeRoute};

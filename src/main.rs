@@ -17,6 +17,10 @@ static ALLOC: eoshape::HugePages = eoshape::HugePages;
     version,
     about = "Inverse design of electro-osmotic actuation of a pre-stretched elastic sheet"
 )]
+#[expect(
+    clippy::struct_excessive_bools,
+    reason = "the global flags of a command line"
+)]
 struct Cli {
     /// Print the run's report (JSON, the keys of report.json) on stdout instead of the
     /// summary line.
@@ -37,6 +41,10 @@ struct Cli {
     /// for scripts, where a warning on stderr would go unread.
     #[arg(long, global = true)]
     strict: bool,
+    /// On exit, print to stderr the run's memory estimate (the largest any stage checked
+    /// before allocating) beside the peak resident memory it reached.
+    #[arg(long, global = true)]
+    resources: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -80,6 +88,7 @@ fn run() -> Result<ExitCode> {
             .seconds(cli.time_limit),
     )?;
     let strict = cli.strict;
+    let resources = cli.resources;
     let code = match cli.command {
         Command::Design(mut a) => match a.scene.take() {
             Some(scene_path) => cli::design::scene(a, &scene_path),
@@ -106,6 +115,13 @@ fn run() -> Result<ExitCode> {
         Command::Axisym(a) => cli::axisym::run(a),
         Command::Forward(a) => cli::forward::run(a),
     }?;
+    if resources {
+        cli::output::tell(format_args!(
+            "resources: estimated peak {:.0} bytes, measured peak {} bytes",
+            eoshape::largest_estimate_bytes(),
+            eoshape::peak_resident_bytes().map_or("unknown".to_string(), |b| format!("{b:.0}"))
+        ));
+    }
     let warned = cli::output::warnings_given();
     if strict && warned > 0 && code == ExitCode::SUCCESS {
         cli::output::tell(format_args!(

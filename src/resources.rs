@@ -257,9 +257,50 @@ pub(crate) fn ensure_estimate(route: &str, e: Estimate) -> Result<()> {
     Ok(())
 }
 
+/// Bytes the process itself takes before any request: its code, the threads' stacks, the
+/// allocator's arenas and the embedded font (a trivial design peaks at 13 MB here). Every
+/// estimate is checked with it added.
+pub(crate) const BASE_BYTES: f64 = 16.0 * 1024.0 * 1024.0;
+
+/// The largest memory estimate checked so far (f64 bits).
+static LARGEST: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+fn record(bytes: f64) {
+    use std::sync::atomic::Ordering;
+    if bytes.is_finite() && bytes > 0.0 {
+        // nonnegative f64 order as their bits do
+        LARGEST.fetch_max(bytes.to_bits(), Ordering::Relaxed);
+    }
+}
+
+/// The largest memory estimate (bytes) any stage of this process checked before it
+/// allocated: what the process was estimated to need at its peak.
+pub fn largest_estimate_bytes() -> f64 {
+    f64::from_bits(LARGEST.load(std::sync::atomic::Ordering::Relaxed))
+}
+
+/// The peak resident memory of this process so far (bytes), where the platform tells: on
+/// Linux the high-water mark of its address space (`VmHWM` of `/proc/self/status`), which
+/// starts afresh at `exec`. (`getrusage`'s `ru_maxrss` does not: it carries over the
+/// resident set of the process that forked it, so a run started from a large process
+/// would report that one's.)
+pub fn peak_resident_bytes() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line
+        .trim_start_matches("VmHWM:")
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kib * 1024.0)
+}
+
 /// Refuses, before it is allocated, a buffer of `bytes` for `what` that passes the memory
 /// available.
 pub(crate) fn ensure_bytes(what: &str, bytes: f64) -> Result<()> {
+    let bytes = bytes + BASE_BYTES;
     if let Some(avail) = available_bytes() {
         if bytes > avail {
             return Err(Error::TooLarge(format!(
@@ -269,6 +310,9 @@ pub(crate) fn ensure_bytes(what: &str, bytes: f64) -> Result<()> {
             )));
         }
     }
+    // what went ahead (a refused check, which a caller may answer with a smaller
+    // request, does not count)
+    record(bytes);
     Ok(())
 }
 
@@ -355,10 +399,17 @@ pub(crate) fn ensure_within(
     need: &dyn Fn(usize) -> Estimate,
     route: &str,
 ) -> Result<()> {
-    let e = need(value);
+    let with_base = |v: usize| {
+        let e = need(v);
+        Estimate {
+            bytes: e.bytes + BASE_BYTES,
+            seconds: e.seconds,
+        }
+    };
+    let e = with_base(value);
     if let Some(avail) = available_bytes() {
         if e.bytes > avail {
-            let fits = largest_that_fits(setting, value, &|v| need(v).bytes <= avail);
+            let fits = largest_that_fits(setting, value, &|v| with_base(v).bytes <= avail);
             return Err(Error::TooLarge(format!(
                 "{route} at {setting} {value} needs about {} but {} is available; {fits}",
                 format_bytes(e.bytes),
@@ -376,6 +427,7 @@ pub(crate) fn ensure_within(
             )));
         }
     }
+    record(e.bytes);
     Ok(())
 }
 

@@ -250,6 +250,21 @@ impl SceneDesign {
             &self.report.solver.patch_status,
         )
     }
+
+    /// `electrodes.csv` of [`SceneDesign::electrodes`], built without the list.
+    pub fn electrodes_csv(&self) -> String {
+        use crate::design::electrodes::{each_electrode, electrodes_csv_of};
+        electrodes_csv_of(
+            each_electrode(
+                &self.grid,
+                self.extent,
+                self.gate_voltages.as_deref().unwrap_or(&self.per_patch),
+                self.hardware.unit(),
+                &self.report.solver.patch_status,
+            ),
+            self.grid.len(),
+        )
+    }
 }
 
 /// How the QP of a scene is solved.

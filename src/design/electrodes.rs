@@ -52,10 +52,21 @@ pub fn electrodes(
     unit: &'static str,
     status: &[PatchStatus],
 ) -> Vec<Electrode> {
+    each_electrode(grid, extent, values, unit, status).collect()
+}
+
+/// [`electrodes`] one at a time (no list in memory).
+pub(crate) fn each_electrode<'a>(
+    grid: &'a PatchGrid,
+    extent: (f64, f64),
+    values: &'a [f64],
+    unit: &'static str,
+    status: &'a [PatchStatus],
+) -> impl Iterator<Item = Electrode> + 'a {
     let (dx, dy) = (extent.0 / grid.nx as f64, extent.1 / grid.ny as f64);
     (0..grid.ny)
-        .flat_map(|q| (0..grid.nx).map(move |p| (p, q)))
-        .map(|(p, q)| {
+        .flat_map(move |q| (0..grid.nx).map(move |p| (p, q)))
+        .map(move |(p, q)| {
             let i = q * grid.nx + p;
             Electrode {
                 id: i + 1,
@@ -68,13 +79,21 @@ pub fn electrodes(
                 status: status.get(i).copied().unwrap_or_default(),
             }
         })
-        .collect()
 }
+
+/// Bytes one line of `electrodes.csv` takes at most: three counts of up to 10 digits,
+/// three numbers of up to 24 characters, the unit, the status and the commas.
+pub(crate) const ELECTRODE_LINE_MAX: usize = 3 * 10 + 3 * 24 + 3 + 9 + 8;
 
 /// `electrodes.csv`: the header `id,col,row,x,y,value,unit,status` and one line per
 /// electrode, row 1 (y = 0) first; numbers in their shortest form that reads back exactly.
 pub fn electrodes_csv(list: &[Electrode]) -> String {
-    let mut out = String::with_capacity(64 * list.len() + 40);
+    electrodes_csv_of(list.iter().copied(), list.len())
+}
+
+/// [`electrodes_csv`] of `count` electrodes from an iterator, in one allocation.
+pub(crate) fn electrodes_csv_of(list: impl Iterator<Item = Electrode>, count: usize) -> String {
+    let mut out = String::with_capacity(ELECTRODE_LINE_MAX * count + 40);
     out.push_str("id,col,row,x,y,value,unit,status\n");
     let mut buf = ryu::Buffer::new();
     for e in list {
@@ -164,7 +183,8 @@ impl Potentials {
     /// row 1 (y = 0) first, node 0 at x = 0, x in metres.
     pub fn csv(&self) -> String {
         let nodes = self.grid.nx + 1;
-        let mut out = String::with_capacity(40 * self.volts.len() + 24);
+        // two counts of up to 10 digits, two numbers of up to 24 characters, the commas
+        let mut out = String::with_capacity(72 * self.volts.len() + 24);
         out.push_str("row,node,x,volts\n");
         let mut buf = ryu::Buffer::new();
         for (q, chain) in self.volts.chunks(nodes).enumerate() {

@@ -337,18 +337,35 @@ impl Design {
     /// and the limit that holds each.
     pub fn electrodes(&self) -> Vec<electrodes::Electrode> {
         let m = self.deformation.membrane;
-        let status = self
-            .report
-            .constraints
-            .as_ref()
-            .map_or(&[][..], |c| &c.patch_status[..]);
         electrodes::electrodes(
             &self.grid,
             (m.length, m.width),
             &self.amplitudes,
             "1",
-            status,
+            self.patch_status(),
         )
+    }
+
+    /// `electrodes.csv` of [`Design::electrodes`], built without the list.
+    pub fn electrodes_csv(&self) -> String {
+        let m = self.deformation.membrane;
+        electrodes::electrodes_csv_of(
+            electrodes::each_electrode(
+                &self.grid,
+                (m.length, m.width),
+                &self.amplitudes,
+                "1",
+                self.patch_status(),
+            ),
+            self.grid.len(),
+        )
+    }
+
+    fn patch_status(&self) -> &[crate::problem::constraints::PatchStatus] {
+        self.report
+            .constraints
+            .as_ref()
+            .map_or(&[][..], |c| &c.patch_status[..])
     }
 }
 
@@ -441,7 +458,8 @@ pub(crate) fn evaluate(setup: &Setup, amp: &[f64], n: usize) -> Evaluation {
 /// Values per patch (index $qD_x+p$) as CSV laid out like the image: top row first.
 pub(crate) fn grid_csv(grid: &PatchGrid, values: &[f64]) -> String {
     // shortest representation that reads back to the same double (ryu)
-    let mut out = String::with_capacity(grid.len() * 24);
+    // up to 24 characters a number, and its comma or newline
+    let mut out = String::with_capacity(grid.len() * 25);
     let mut buf = ryu::Buffer::new();
     for q in (0..grid.ny).rev() {
         for p in 0..grid.nx {
@@ -528,9 +546,14 @@ pub(crate) fn design_bytes(target: &Target, settings: &DesignSettings, grid: Pat
         method => {
             // the dense image coefficients: V S^x (h x M) from strips of V
             let pixels = 8.0 * ((w * h).min(f64::from(1u32 << 18)) + h * m + w * m);
+            // measured peaks (getrusage, D = 32 and 48): the eigen-decomposition of the
+            // threshold and ridge routes holds about seven n x n arrays at once (A, its
+            // eigenvectors and faer's workspace), the QR of the orthogonal route 2.3 times
+            // its M^2 x n responses (2.7 taken: two of them side by side in a study)
             let system = match method {
                 Method::Gauge => 8.0 * (nr * nr + 2.0 * m * dy * dy + m * m * nr / dy.max(1.0)),
-                Method::Orthogonal => 8.0 * 2.0 * m * m * nr,
+                Method::Orthogonal => 8.0 * 2.7 * m * m * nr,
+                Method::EigThreshold | Method::Tikhonov => 8.0 * 7.0 * n * n,
                 _ => 8.0 * 3.0 * n * n,
             };
             modal + pixels + system + render

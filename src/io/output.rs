@@ -82,17 +82,19 @@ pub fn write_files(dir: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
         names: files.iter().map(|(n, _)| n.clone()).collect(),
     };
     // the manifest first: a killed run's staging folder is recognised by it
-    let written =
-        std::iter::once((MANIFEST.to_string(), manifest.to_bytes()?)).chain(files.iter().cloned());
+    let manifest_bytes = manifest.to_bytes()?;
+    // by reference: no file is copied on its way to the disk
+    let written = std::iter::once((MANIFEST, &manifest_bytes[..]))
+        .chain(files.iter().map(|(n, b)| (n.as_str(), &b[..])));
     for (file, bytes) in written {
         use std::io::Write;
-        let path = guard.path.join(&file);
+        let path = guard.path.join(file);
         let mut f = std::fs::OpenOptions::new()
             .write(true)
             .create_new(true)
             .open(&path)
             .map_err(fail(format!("cannot write {file} for {}", dir.display())))?;
-        f.write_all(&bytes)
+        f.write_all(bytes)
             .map_err(fail(format!("cannot write {file} for {}", dir.display())))?;
     }
     set_folder_mode(&guard.path, before.mode());
@@ -259,10 +261,60 @@ fn json(value: &impl serde::Serialize) -> Result<Vec<u8>> {
     Ok(v)
 }
 
+/// Bytes the picture being drawn takes (a 760 x 640 RGB buffer, the chart's own buffers and
+/// the encoder's), with room; pictures are drawn one at a time.
+const PICTURE_WORK_BYTES: f64 = 8.0 * 1024.0 * 1024.0;
+
+/// Bytes a finished picture holds until the folder is written (an encoded PNG of at most
+/// two 760 x 640 panels, uncompressed at worst).
+const PICTURE_BYTES: f64 = 3.0 * 1024.0 * 1024.0;
+
+/// Bytes the pictures of `frames` frames of `panels` panels each take: the frames drawn side
+/// by side on the worker threads, each finished one held (encoded, at worst as large as its
+/// pixels), and the GIF animation's frames (RGBA, at most 400 x 400 a panel) and its bytes.
+fn frame_pictures_bytes(frames: usize, panels: usize) -> f64 {
+    let (k, p) = (frames as f64, panels as f64);
+    let panel_png = 760.0 * 640.0 * 3.0;
+    let gif_frame = (400.0 * p + 8.0) * 400.0 * 4.0;
+    rayon::current_num_threads() as f64 * PICTURE_WORK_BYTES + k * (p * panel_png + 2.0 * gif_frame)
+}
+
+/// Bytes writing a design's folder holds at once: the design alive (its modal coefficients,
+/// its render grid, its per-patch values) and every file built before any is written
+/// (`deformation.npy`, the per-patch `.npy` and `.csv` files, `electrodes.csv`,
+/// `per_patch_files` of them, and `pictures` pictures).
+fn design_files_bytes(
+    coeffs: &faer::Mat<f64>,
+    rendered: &GridField,
+    patches: usize,
+    per_patch_files: usize,
+    pictures: usize,
+) -> f64 {
+    let n = patches as f64;
+    let grid = (rendered.nx * rendered.ny) as f64;
+    let alive = 8.0 * (coeffs.nrows() * coeffs.ncols()) as f64 + 8.0 * grid + 8.0 * n;
+    let per_patch = (8.0 + 25.0) * n * per_patch_files as f64;
+    let files = 8.0 * grid
+        + per_patch
+        + crate::design::electrodes::ELECTRODE_LINE_MAX as f64 * n
+        + 64.0 * 1024.0;
+    alive + files + PICTURE_WORK_BYTES + pictures as f64 * PICTURE_BYTES
+}
+
 /// `amplitudes.csv`, `report.json`, `deformation.png` (colour bar, axes, title),
 /// `cross-sections.png` (target and achieved through the target's peak) and
 /// `amplitudes.png` of a design of `target`.
 pub fn write_design(dir: &Path, design: &Design, target: &Target) -> Result<()> {
+    crate::resources::ensure_bytes(
+        "writing the design's files",
+        design_files_bytes(
+            &design.deformation.coeffs,
+            &design.rendered,
+            design.grid.len(),
+            1,
+            3,
+        ),
+    )?;
     let m = design.deformation.membrane;
     let extent = (m.length, m.width);
     let r = &design.report;
@@ -289,7 +341,7 @@ pub fn write_design(dir: &Path, design: &Design, target: &Target) -> Result<()> 
         ("report.json".to_string(), json(&design.report)?),
         (
             "electrodes.csv".to_string(),
-            crate::design::electrodes::electrodes_csv(&design.electrodes()).into_bytes(),
+            design.electrodes_csv().into_bytes(),
         ),
         (
             "deformation.png".to_string(),
@@ -339,6 +391,18 @@ pub fn write_forward(dir: &Path, run: &Forward) -> Result<()> {
 
 /// `report.json`, `field.csv` or `zeta.csv`, and `deformation.png` (metres) of a scene.
 pub fn write_scene_design(dir: &Path, design: &SceneDesign) -> Result<()> {
+    // potentials.csv: D_x + 1 nodes a row, two counts and two numbers a line
+    let nodes = ((design.grid.nx + 1) * design.grid.ny) as f64;
+    crate::resources::ensure_bytes(
+        "writing the scene design's files",
+        design_files_bytes(
+            &design.deformation.coeffs,
+            &design.rendered,
+            design.grid.len(),
+            2,
+            1,
+        ) + 80.0 * nodes,
+    )?;
     let m = design.deformation.membrane;
     let title = format!(
         "bounded design, rel. L2 error {:.3e}",
@@ -351,7 +415,7 @@ pub fn write_scene_design(dir: &Path, design: &SceneDesign) -> Result<()> {
         ),
         (
             "electrodes.csv".to_string(),
-            crate::design::electrodes::electrodes_csv(&design.electrodes()).into_bytes(),
+            design.electrodes_csv().into_bytes(),
         ),
         (
             design.per_patch_file().replace(".csv", ".npy"),
@@ -487,6 +551,11 @@ pub fn write_series(dir: &Path, run: &TimeSeries) -> Result<()> {
 /// As [`write_series`], calling `tick` once per frame drawn (from any thread: a progress
 /// bar's step).
 pub fn write_series_with(dir: &Path, run: &TimeSeries, tick: &(dyn Fn() + Sync)) -> Result<()> {
+    let grid_bytes: f64 = run.frames.iter().map(|g| 8.0 * (g.nx * g.ny) as f64).sum();
+    crate::resources::ensure_bytes(
+        "drawing the series' frames",
+        grid_bytes + frame_pictures_bytes(run.frames.len(), 1),
+    )?;
     let m = run.membrane;
     let extent = (m.length, m.width);
     let rows = &run.report.rows;
@@ -643,6 +712,22 @@ fn sequence_pictures(
             r.frames
         )));
     }
+    // the design alive (frames and render grids), the targets' and the drawn grids, and
+    // the pictures
+    let grid_bytes: f64 = design
+        .rendered
+        .iter()
+        .map(|g| 8.0 * (g.nx * g.ny) as f64)
+        .sum();
+    let coeff_bytes: f64 = design
+        .frames
+        .iter()
+        .map(|f| 8.0 * (f.coeffs.nrows() * f.coeffs.ncols()) as f64)
+        .sum();
+    crate::resources::ensure_bytes(
+        "drawing the sequence's frames",
+        coeff_bytes + 3.0 * grid_bytes + frame_pictures_bytes(r.frames, 2),
+    )?;
     let vf = units.value_factor;
     // the targets on the render grid, for the pictures
     let target_grids: Vec<GridField> = targets

@@ -199,8 +199,17 @@ pub fn stability_with(
     // every run must fit the memory before any starts: a study whose runs cannot even
     // allocate is refused whole, not reported as a table of failures
     let mut seconds = Vec::with_capacity(pairs.len());
+    let mut bytes = Vec::with_capacity(pairs.len());
     for &(d, lambda) in &pairs {
         let mut total = 0.0;
+        // a pair's peak: its reference (a gauge setup), then its methods one at a time
+        let reference = DesignSettings {
+            grid: PatchGrid::square(d),
+            lambda,
+            method: Method::Gauge,
+            ..DesignSettings::default()
+        };
+        let mut most = crate::design::check_resources(target, &reference)?.bytes;
         for &method in &settings.methods {
             let s = DesignSettings {
                 grid: PatchGrid::square(d),
@@ -208,11 +217,18 @@ pub fn stability_with(
                 method,
                 ..DesignSettings::default()
             };
-            total += crate::design::check_resources(target, &s)?.seconds;
+            let e = crate::design::check_resources(target, &s)?;
+            total += e.seconds;
+            most = most.max(e.bytes);
         }
         seconds.push(total);
+        bytes.push(most);
     }
     crate::resources::ensure_total_time("the stability study", &seconds)?;
+    // the pairs run side by side, one per worker thread: the largest of them at once
+    bytes.sort_by(|a, b| b.total_cmp(a));
+    let together: f64 = bytes.iter().take(rayon::current_num_threads()).sum();
+    crate::resources::ensure_bytes("the stability study's pairs running side by side", together)?;
     let groups: Vec<Vec<StabilityRow>> = pairs
         .par_iter()
         .map(|&(d, lambda)| {

@@ -214,10 +214,12 @@ fn read_npy(reader: impl Read, file_len: u64, path: &Path) -> Result<Array2> {
             format!("the file is shorter than its {rows} x {cols} array"),
         ));
     }
+    // the values read, the copy that puts the top row first and the target's own pixels
+    // (measured: 26 bytes a value at its peak for a 3000 x 3000 float64 array)
     crate::resources::ensure_fits(
         "array values",
         count,
-        &|n| 16.0 * n as f64,
+        &|n| 32.0 * n as f64,
         "reading the array",
     )?;
     let fortran = npy.order() == npyz::Order::Fortran;

@@ -12,6 +12,7 @@ mod hardware;
 mod invariants;
 mod io;
 mod limits;
+mod memory;
 mod methods;
 mod paper_fig3;
 mod paper_fig5;

@@ -257,8 +257,10 @@ fn a_huge_image_is_refused_from_its_header() {
         .unwrap();
     assert!(std::fs::metadata(&path).unwrap().len() < 200_000);
     let out = dir.path().join("out");
+    // 30 MB: the process itself takes 16 MiB of it (resources::BASE_BYTES), the image
+    // would take its 16 MB and more
     let o = Command::new(env!("CARGO_BIN_EXE_eoshape"))
-        .env("EOSHAPE_MEMORY_LIMIT", "10000000")
+        .env("EOSHAPE_MEMORY_LIMIT", "30000000")
         .args(["design", s(&path), "--resolution", "4", "--out", s(&out)])
         .output()
         .unwrap();
