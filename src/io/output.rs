@@ -269,6 +269,11 @@ const PICTURE_WORK_BYTES: f64 = 8.0 * 1024.0 * 1024.0;
 /// two 760 x 640 panels, uncompressed at worst).
 const PICTURE_BYTES: f64 = 3.0 * 1024.0 * 1024.0;
 
+/// Bytes of these grids' values.
+fn grids_bytes(grids: &[GridField]) -> f64 {
+    grids.iter().map(|g| 8.0 * (g.nx * g.ny) as f64).sum()
+}
+
 /// Bytes the pictures of `frames` frames of `panels` panels each take: the frames drawn side
 /// by side on the worker threads, each finished one held (encoded, at worst as large as its
 /// pixels), and the GIF animation's frames (RGBA, at most 400 x 400 a panel) and its bytes.
@@ -551,7 +556,7 @@ pub fn write_series(dir: &Path, run: &TimeSeries) -> Result<()> {
 /// As [`write_series`], calling `tick` once per frame drawn (from any thread: a progress
 /// bar's step).
 pub fn write_series_with(dir: &Path, run: &TimeSeries, tick: &(dyn Fn() + Sync)) -> Result<()> {
-    let grid_bytes: f64 = run.frames.iter().map(|g| 8.0 * (g.nx * g.ny) as f64).sum();
+    let grid_bytes = grids_bytes(&run.frames);
     crate::resources::ensure_bytes(
         "drawing the series' frames",
         grid_bytes + frame_pictures_bytes(run.frames.len(), 1),
@@ -714,11 +719,7 @@ fn sequence_pictures(
     }
     // the design alive (frames and render grids), the targets' and the drawn grids, and
     // the pictures
-    let grid_bytes: f64 = design
-        .rendered
-        .iter()
-        .map(|g| 8.0 * (g.nx * g.ny) as f64)
-        .sum();
+    let grid_bytes = grids_bytes(&design.rendered);
     let coeff_bytes: f64 = design
         .frames
         .iter()

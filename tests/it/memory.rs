@@ -102,21 +102,12 @@ fn npy_bytes(n: usize) -> Vec<u8> {
 fn the_memory_estimate_bounds_the_measured_peak_over_routes_and_sizes() {
     let dir = tempfile::tempdir().expect("tempdir");
     let d = |name: &str| dir.path().join(name).to_string_lossy().into_owned();
-    let step = repo_path("targets/step-channel.png")
-        .to_string_lossy()
-        .into_owned();
-    let bump_png = repo_path("targets/travelling-bump.png")
-        .to_string_lossy()
-        .into_owned();
-    let weight = repo_path("targets/step-channel-weight.pgm")
-        .to_string_lossy()
-        .into_owned();
-    let scene = repo_path("targets/step-channel.toml")
-        .to_string_lossy()
-        .into_owned();
-    let fig3 = repo_path("tests/data/fig3-two-squares.json")
-        .to_string_lossy()
-        .into_owned();
+    let repo = |rel: &str| repo_path(rel).to_string_lossy().into_owned();
+    let step = repo("targets/step-channel.png");
+    let bump_png = repo("targets/travelling-bump.png");
+    let weight = repo("targets/step-channel-weight.pgm");
+    let scene = repo("targets/step-channel.toml");
+    let fig3 = repo("tests/data/fig3-two-squares.json");
     big_png(&dir.path().join("big.png"), 2500);
     let npy = npy_bytes(2000);
     std::fs::write(dir.path().join("big.npy"), &npy).expect("npy");
