@@ -515,6 +515,8 @@ pub(crate) fn design_bytes(target: &Target, settings: &DesignSettings, grid: Pat
         Target::Image(img) => (img.width() as f64, img.height() as f64),
         Target::Bump => (0.0, 0.0),
     };
+    // the target's pixels stay held the whole design (and while its folder is written)
+    let held = target_bytes(target);
     let n = grid.len() as f64;
     let nr = grid.gauge_free_dim() as f64;
     let (dx, dy) = (grid.nx as f64, grid.ny as f64);
@@ -541,7 +543,11 @@ pub(crate) fn design_bytes(target: &Target, settings: &DesignSettings, grid: Pat
                     crate::target::CoefficientTable::bytes_for(pw, ph, cap)
                 }
             };
-            crate::problem::spectral::bytes_for(&grid, m as usize) + table + weighted + render
+            crate::problem::spectral::bytes_for(&grid, m as usize)
+                + table
+                + weighted
+                + render
+                + held
         }
         method => {
             // the dense image coefficients: V S^x (h x M) from strips of V
@@ -556,8 +562,16 @@ pub(crate) fn design_bytes(target: &Target, settings: &DesignSettings, grid: Pat
                 Method::EigThreshold | Method::Tikhonov => 8.0 * 7.0 * n * n,
                 _ => 8.0 * 3.0 * n * n,
             };
-            modal + pixels + system + render
+            modal + pixels + system + render + held
         }
+    }
+}
+
+/// Bytes the target's pixels are held in (0 for the bump).
+pub(crate) fn target_bytes(target: &Target) -> f64 {
+    match target {
+        Target::Image(img) => img.bytes() as f64,
+        Target::Bump => 0.0,
     }
 }
 

@@ -318,7 +318,7 @@ pub fn write_design(dir: &Path, design: &Design, target: &Target) -> Result<()> 
             design.grid.len(),
             1,
             3,
-        ),
+        ) + crate::design::target_bytes(target),
     )?;
     let m = design.deformation.membrane;
     let extent = (m.length, m.width);
