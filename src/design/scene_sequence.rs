@@ -341,39 +341,38 @@ impl SceneSequenceDesign {
     }
 }
 
-/// What a scene asks that a design in time does not honour yet, in one line.
-fn refusal(scene: &Scene) -> Result<Option<String>> {
+/// Refuses, in one line, what a scene asks that a design in time does not honour yet.
+fn refuse_unsupported(scene: &Scene) -> Result<()> {
     let act = &scene.actuation;
     if scene.target.time.is_some() {
-        return Ok(Some(
-            "[target] time is a steady design's; a design in time takes --frame-times or --frame-interval (seconds)".into(),
+        return Err(invalid(
+            "[target] time is a steady design's; a design in time takes --frame-times or --frame-interval (seconds)",
         ));
     }
     if scene.weight_path().is_some() {
-        return Ok(Some("a design in time takes no [target] weight yet".into()));
+        return Err(invalid("a design in time takes no [target] weight yet"));
     }
     if !scene.constraints()?.is_empty() {
-        return Ok(Some(
-            "a design in time honours the hardware's bounds only: drop the scene's neighbour_max, budgets, stuck and tied patches".into(),
+        return Err(invalid(
+            "a design in time honours the hardware's bounds only: drop the scene's neighbour_max, budgets, stuck and tied patches",
         ));
     }
     if !scene.dead_patches()?.is_empty() {
-        return Ok(Some(
-            "a design in time takes no dead patches yet (nor an array smaller than the sheet, whose floor outside is dead)".into(),
+        return Err(invalid(
+            "a design in time takes no dead patches yet (nor an array smaller than the sheet, whose floor outside is dead)",
         ));
     }
     if let Hardware::Zeta { field: None, .. } = act.hardware {
-        return Ok(Some(
-            "a design in time on zeta hardware needs the field fixed: give [actuation] field"
-                .into(),
+        return Err(invalid(
+            "a design in time on zeta hardware needs the field fixed: give [actuation] field",
         ));
     }
     if act.potentials == crate::design::scene::ChainChoice::LeastPeak {
-        return Ok(Some(
-            "potentials = \"least-peak\" applies to a steady design; a design in time writes the least-norm chains".into(),
+        return Err(invalid(
+            "potentials = \"least-peak\" applies to a steady design; a design in time writes the least-norm chains",
         ));
     }
-    Ok(None)
+    Ok(())
 }
 
 /// Dimensionless velocity (membrane units per $t^\*$) of `v` m/s on `scene`.
@@ -423,9 +422,7 @@ pub fn design_scene_sequence(
     let start = Stopwatch::start();
     scene.validate()?;
     qp_settings.validate()?;
-    if let Some(why) = refusal(scene)? {
-        return Err(invalid(why));
-    }
+    refuse_unsupported(scene)?;
     let scaling = scene.scaling();
     let seq = sequence_settings(scene, settings)?;
     let grid = seq.grid;
@@ -652,9 +649,14 @@ pub fn design_scene_sequence(
             c
         },
     };
-    let n_render = sequence.rendered[widest].nx;
-    let rendered = metres.evaluate(n_render, n_render);
-    let validity = validity(&scaling, &metres, &rendered, n_render);
+    // the frame's render grid, already evaluated, in metres
+    let drawn = &sequence.rendered[widest];
+    let rendered = crate::model::field::GridField {
+        nx: drawn.nx,
+        ny: drawn.ny,
+        values: drawn.values.iter().map(|v| h * v).collect(),
+    };
+    let validity = validity(&scaling, &metres, &rendered, drawn.nx);
     warnings.extend(validity.warnings.iter().map(|w| {
         format!(
             "at t = {:.4e} s (the frame that moves most): {w}",
