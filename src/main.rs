@@ -24,26 +24,31 @@ static ALLOC: eoshape::HugePages = eoshape::HugePages;
 struct Cli {
     /// Print the run's report (JSON, the keys of report.json) on stdout instead of the
     /// summary line.
-    #[arg(long, global = true)]
+    #[arg(long, global = true, help_heading = "Global options")]
     json: bool,
     /// Print nothing on success (warnings still go to stderr).
-    #[arg(long, global = true, conflicts_with = "json")]
+    #[arg(
+        long,
+        global = true,
+        help_heading = "Global options",
+        conflicts_with = "json"
+    )]
     quiet: bool,
     /// Refuse, before it starts, a run estimated to need more memory than this (bytes, or
     /// with a suffix K, M, G or T, powers of 1024); default: the memory available now.
-    #[arg(long, global = true, value_parser = cli::args::parse_bytes)]
+    #[arg(long, global = true, help_heading = "Global options", value_parser = cli::args::parse_bytes)]
     memory_limit: Option<f64>,
     /// Refuse, before it starts, a run estimated to take longer than this many seconds
     /// on this machine; default: no limit.
-    #[arg(long, global = true, value_parser = cli::args::parse_seconds)]
+    #[arg(long, global = true, help_heading = "Global options", value_parser = cli::args::parse_seconds)]
     time_limit: Option<f64>,
     /// Exit with status 3 when the run gave any warning (its results are still written):
     /// for scripts, where a warning on stderr would go unread.
-    #[arg(long, global = true)]
+    #[arg(long, global = true, help_heading = "Global options")]
     strict: bool,
     /// On exit, print to stderr the run's memory estimate (the largest any stage checked
     /// before allocating) beside the peak resident memory it reached.
-    #[arg(long, global = true)]
+    #[arg(long, global = true, help_heading = "Global options")]
     resources: bool,
     #[command(subcommand)]
     command: Command,
@@ -51,7 +56,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Design patch amplitudes for a target image (black = raised) or `bump`; with
+    /// Design patch amplitudes for a target (an image, an array or `bump`); with
     /// `--scene`, the bounded design of a physical device in SI units.
     Design(cli::design::DesignArgs),
     /// Compare D x D resolutions: every combination in parallel, `sweep.csv` and charts.
@@ -60,7 +65,10 @@ enum Command {
     /// and its charts.
     Merge(cli::merge::MergeArgs),
     /// Print a shell completion script (bash, zsh, fish, elvish, powershell).
-    Completions { shell: clap_complete::Shell },
+    Completions {
+        /// The shell to complete for.
+        shell: clap_complete::Shell,
+    },
     /// Print the manual page (roff) on stdout.
     Man,
     /// Every method against every (D, lambda): where each breaks down, loses rank or falls

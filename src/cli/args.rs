@@ -67,10 +67,11 @@ pub(crate) struct LimitArgs {
     /// Patches wired together: `row,col:row,col:...`; repeatable.
     #[arg(long)]
     pub(crate) tie: Vec<String>,
-    /// A weight image read like targets: black = weight 1, white = weight 0 (don't care).
+    /// Where the error counts: an image read like targets (black = weight 1, white =
+    /// weight 0, don't care) or an array (.npy, .npz, .csv) of non-negative weights.
     #[arg(long)]
     pub(crate) weight: Option<PathBuf>,
-    /// The weight of the weight image's zero (white) region instead of 0: a scalar weight
+    /// The weight where --weight is zero (an image's white) instead of 0: a scalar weight
     /// outside a mask.
     #[arg(long, requires = "weight", allow_hyphen_values = true)]
     pub(crate) weight_outside: Option<f64>,

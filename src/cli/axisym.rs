@@ -29,6 +29,8 @@ pub(crate) struct AxisymArgs {
     /// Relative change of d_max and T_max under grid refinement to stop at.
     #[arg(long, default_value_t = 1e-10)]
     tolerance: f64,
+    /// Output folder: report.json, profiles.csv and profiles.png (a transient adds
+    /// history.csv and history.png).
     #[arg(long)]
     out: PathBuf,
 }

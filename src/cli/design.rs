@@ -5,8 +5,9 @@ use crate::cli::prelude::*;
 /// The flags of `eoshape design`.
 #[derive(clap::Args)]
 pub(crate) struct DesignArgs {
-    /// Image path, or `bump` for the paper's analytic target (eq. 5.4); overrides the
-    /// scene's target when `--scene` is given.
+    /// An image (black = raised), an array (.npy, .npz or .csv of heights, row 0 at
+    /// y = 0 unless --flip-y), or `bump` for the paper's analytic target (eq. 5.4);
+    /// overrides the scene's target when `--scene` is given.
     target: Option<String>,
     /// A device description (TOML, SI units): design zeta potentials or fields within
     /// the hardware's bounds.

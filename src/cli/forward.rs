@@ -38,6 +38,8 @@ pub(crate) struct ForwardArgs {
     /// Bending ratio (0 unless a --design says otherwise).
     #[arg(long, allow_negative_numbers = true)]
     lambda: Option<f64>,
+    /// Dimensionless time since switch-on, t/t* (the steady state when absent, or a
+    /// --design's own time).
     #[arg(long, allow_negative_numbers = true)]
     time: Option<f64>,
     /// Output times `t1,t2,...` or `start..end:step`: extremes against time, frames,
@@ -50,6 +52,8 @@ pub(crate) struct ForwardArgs {
     /// Grid nodes per side (257 unless a --design says otherwise).
     #[arg(long)]
     grid: Option<usize>,
+    /// Output folder: report.json, deformation.npy and pressure.npy with their pictures
+    /// (with --times: timeseries.csv, frames, animation.gif and cross-sections).
     #[arg(long)]
     out: PathBuf,
 }

@@ -11,6 +11,7 @@ pub(crate) struct MergeArgs {
     /// Name the coarsest D whose error is at most this.
     #[arg(long)]
     max_error: Option<f64>,
+    /// Output folder: the merged sweep.csv and its charts.
     #[arg(long)]
     out: PathBuf,
 }

@@ -5,7 +5,7 @@ use crate::cli::prelude::*;
 /// The flags of `eoshape stability`.
 #[derive(clap::Args)]
 pub(crate) struct StabilityArgs {
-    /// Image path or `bump` (the default).
+    /// An image (black = raised), an array (.npy, .npz, .csv) or `bump` (the default).
     target: Option<String>,
     /// Resolutions: `4,6,8`, `4..48` or `4..48:4`.
     #[arg(long, default_value = "4..48:4")]
@@ -23,6 +23,7 @@ pub(crate) struct StabilityArgs {
     methods: Vec<Method>,
     #[command(flatten)]
     read: ReadArgs,
+    /// Output folder: stability.csv and stability.png/.svg.
     #[arg(long)]
     out: PathBuf,
 }

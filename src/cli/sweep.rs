@@ -5,7 +5,7 @@ use crate::cli::prelude::*;
 /// The flags of `eoshape sweep`.
 #[derive(clap::Args)]
 pub(crate) struct SweepArgs {
-    /// Image path or `bump`.
+    /// An image (black = raised), an array (.npy, .npz, .csv) or `bump`.
     target: String,
     /// Resolutions: `4,6,8`, `2..32` or `2..32:2`.
     #[arg(long)]
@@ -41,6 +41,8 @@ pub(crate) struct SweepArgs {
     /// SLURM_ARRAY_TASK_COUNT inside a Slurm job array.
     #[arg(long)]
     shard: Option<String>,
+    /// Output folder: sweep.csv and its charts as PNG and SVG (or sweep-part.json with
+    /// --shard).
     #[arg(long)]
     out: PathBuf,
 }

@@ -658,3 +658,68 @@ fn strict_turns_a_warning_into_exit_status_three_and_keeps_the_results() {
     let _ = std::fs::remove_dir_all(&out);
     let _ = std::fs::remove_dir_all(&quiet);
 }
+
+/// The flags and arguments of `help`'s text (`-h`) that carry no description.
+fn undescribed(help: &str) -> Vec<String> {
+    let lines: Vec<&str> = help.lines().collect();
+    let mut empty = Vec::new();
+    for (i, line) in lines.iter().enumerate() {
+        let t = line.trim_start();
+        let indent = line.len() - t.len();
+        if indent == 0 || !(t.starts_with('-') || t.starts_with('[') || t.starts_with('<')) {
+            continue;
+        }
+        // the flag and its value name end at the first run of two spaces
+        let rest = t.split_once("  ").map_or("", |(_, r)| r.trim());
+        let next = lines.get(i + 1).copied().unwrap_or("");
+        let next_t = next.trim_start();
+        let below = next.len() - next_t.len() > indent + 2 && !next_t.is_empty();
+        if rest.is_empty() && !below {
+            empty.push(t.to_string());
+        }
+    }
+    empty
+}
+
+/// Every subcommand's help describes every flag and argument, and the global flags stand
+/// under their own heading instead of among each subcommand's own.
+#[test]
+fn every_flag_of_every_subcommand_is_described() {
+    let top = String::from_utf8_lossy(&eoshape(&["--help"]).stdout).into_owned();
+    let commands: Vec<String> = top
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+        .filter(|c| c != "help")
+        .collect();
+    assert!(commands.len() >= 8, "{top}");
+    assert!(undescribed(&top).is_empty(), "{top}");
+    // the parser finds an undescribed flag where there is one
+    assert_eq!(
+        undescribed("Options:\n      --out <OUT>\n  -h, --help  Print help\n"),
+        ["--out <OUT>"]
+    );
+    for c in &commands {
+        for flag in ["-h", "--help"] {
+            let o = eoshape(&[c, flag]);
+            assert!(o.status.success(), "{c} {flag}");
+            let help = String::from_utf8_lossy(&o.stdout).into_owned();
+            assert_eq!(
+                undescribed(&help),
+                Vec::<String>::new(),
+                "{c} {flag}:\n{help}"
+            );
+            let own = help
+                .split("Global options:")
+                .next()
+                .unwrap_or_default()
+                .to_string();
+            for global in ["--memory-limit", "--time-limit", "--strict", "--resources"] {
+                assert!(help.contains(global), "{c}: {global}");
+                assert!(!own.contains(global), "{c}: {global} among its own flags");
+            }
+        }
+    }
+}
