@@ -152,7 +152,7 @@ fn fig4(dir: &Path) -> Res<()> {
             tension: 15.0,
         };
         let fluid = eoshape::Fluid {
-            gap: 100e-6,
+            film_thickness: 100e-6,
             viscosity: 1e-3,
             permittivity: 7.08e-10,
         };

@@ -428,7 +428,7 @@ pub fn design_scene_with(
         )
     };
     let choice = auto_problem(&grid, &basis, &table, norm_sq, tolerance, &check)?;
-    let mut warnings = Vec::new();
+    let mut warnings = scene.deprecations.clone();
     if choice.error_change > tolerance {
         warnings.push(format!(
             "spectral: the error moved by {:.1e} (relative) over the last doubling of the modes, more than the tolerance {tolerance:.0e}",
@@ -460,7 +460,7 @@ pub fn design_scene_with(
     // beyond double precision's range cannot be designed, only refused
     if !(kappa.is_finite() && (1e-150..=1e150).contains(&kappa.abs())) {
         return Err(Error::NonFinite(format!(
-            "the hardware's largest slip moves the sheet by {:.3e} m per unit of response against target.height = {h:.3e} m, a ratio of {:.3e} outside [1e-150, 1e150] that double precision cannot design; check fluid.permittivity, fluid.gap, sheet.tension, the field or zeta bounds and target.height",
+            "the hardware's largest slip moves the sheet by {:.3e} m per unit of response against target.height = {h:.3e} m, a ratio of {:.3e} outside [1e-150, 1e150] that double precision cannot design; check fluid.permittivity, fluid.film_thickness, sheet.tension, the field or zeta bounds and target.height",
             (k * sigma).abs(),
             kappa.abs()
         )));

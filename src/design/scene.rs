@@ -42,8 +42,10 @@ pub struct Sheet {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Fluid {
-    /// m, initial film thickness $h_0$.
-    pub gap: f64,
+    /// m, the liquid film's initial thickness $h_0$ (`film_thickness`; the older name
+    /// `gap` is read too, with a deprecation warning).
+    #[serde(alias = "gap")]
+    pub film_thickness: f64,
     /// Pa s, $\mu$.
     pub viscosity: f64,
     /// F/m, $\varepsilon_p$.
@@ -569,6 +571,9 @@ pub struct Scene {
     /// Folder the scene was read from (relative image paths resolve against it).
     #[serde(skip)]
     pub base_dir: PathBuf,
+    /// A line for each deprecated key the file used (a design adds them to its warnings).
+    #[serde(skip)]
+    pub deprecations: Vec<String>,
 }
 
 fn positive(name: &str, v: f64) -> Result<()> {
@@ -601,6 +606,16 @@ impl Scene {
             crate::error::parse_error(origin, format!("{at}{}", e.message()))
         })?;
         scene.base_dir = origin.parent().map(Path::to_path_buf).unwrap_or_default();
+        let table: toml::Table = toml::from_str(text).unwrap_or_default();
+        if table
+            .get("fluid")
+            .and_then(toml::Value::as_table)
+            .is_some_and(|f| f.contains_key("gap"))
+        {
+            scene.deprecations.push(
+                "fluid.gap is deprecated: call the film's thickness fluid.film_thickness".into(),
+            );
+        }
         scene.bound_by_the_gate()?;
         Ok(scene)
     }
@@ -668,7 +683,7 @@ impl Scene {
             )));
         }
         let f = &self.fluid;
-        positive("fluid.gap", f.gap)?;
+        positive("fluid.film_thickness", f.film_thickness)?;
         positive("fluid.viscosity", f.viscosity)?;
         positive("fluid.permittivity", f.permittivity)?;
         let a = &self.actuation;
@@ -745,12 +760,12 @@ impl Scene {
             (
                 "t* = 12 mu l*^4/(T h0^3)",
                 sc.t_star,
-                "fluid.viscosity, fluid.gap, sheet.tension and sheet.length",
+                "fluid.viscosity, fluid.film_thickness, sheet.tension and sheet.length",
             ),
             (
                 "K = 6 eps l*^3/(T h0^2)",
                 sc.deformation_factor,
-                "fluid.permittivity, fluid.gap, sheet.tension and sheet.length",
+                "fluid.permittivity, fluid.film_thickness, sheet.tension and sheet.length",
             ),
         ] {
             if !(v.is_finite() && v >= 0.0 && (v == 0.0 || (1e-250..=1e250).contains(&v))) {
@@ -950,19 +965,20 @@ impl Scaling {
             / (12.0 * (1.0 - sheet.poisson_ratio.powi(2)));
         Scaling {
             l_star,
-            epsilon: fluid.gap / l_star,
+            epsilon: fluid.film_thickness / l_star,
             bending_stiffness: b,
             lambda: b / (sheet.tension * l_star * l_star),
-            t_star: 12.0 * fluid.viscosity * l_star.powi(4) / (sheet.tension * fluid.gap.powi(3)),
+            t_star: 12.0 * fluid.viscosity * l_star.powi(4)
+                / (sheet.tension * fluid.film_thickness.powi(3)),
             deformation_factor: 6.0 * fluid.permittivity * l_star.powi(3)
-                / (sheet.tension * fluid.gap.powi(2)),
+                / (sheet.tension * fluid.film_thickness.powi(2)),
             membrane: Membrane {
                 length: PI,
                 width: PI * sheet.width / sheet.length,
             },
             stretching_modulus: sheet.youngs_modulus * sheet.thickness,
             tension: sheet.tension,
-            gap: fluid.gap,
+            gap: fluid.film_thickness,
         }
     }
 

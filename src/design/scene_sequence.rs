@@ -461,7 +461,7 @@ pub fn design_scene_sequence(
         .flatten()
         .fold(0.0_f64, |m, v| m.max((hw.alpha * v).abs()));
     let unit = scene.actuation.hardware.unit();
-    let mut warnings: Vec<String> = vec![];
+    let mut warnings: Vec<String> = scene.deprecations.clone();
     let (x, qp, sequence) = if inside {
         (x_unb, None, unbounded)
     } else {

@@ -26,7 +26,7 @@ use crate::model::field::ModalField;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Parameter {
-    /// `fluid.gap`, the film thickness $h_0$.
+    /// `fluid.film_thickness`, the film thickness $h_0$.
     Gap,
     /// `sheet.tension`, $T$.
     Tension,
@@ -123,7 +123,7 @@ pub(crate) fn sensitivity(
     let change = |p: Parameter, f: f64| -> Change {
         let mut s = scene.clone();
         match p {
-            Parameter::Gap => s.fluid.gap *= f,
+            Parameter::Gap => s.fluid.film_thickness *= f,
             Parameter::Tension => s.sheet.tension *= f,
             Parameter::YoungsModulus => s.sheet.youngs_modulus *= f,
             Parameter::Thickness => s.sheet.thickness *= f,

@@ -206,7 +206,7 @@ fn a_scene_outside_the_linear_regime_gets_an_axisymmetric_estimate() {
     assert!(d.report.validity.nonlinear_estimate.is_none());
     // a 4 um film and fields to 10^7 V/m: the 1 um target is a quarter of the film
     let thin = text
-        .replace("gap = 100e-6", "gap = 4e-6")
+        .replace("film_thickness = 100e-6", "film_thickness = 4e-6")
         .replace("field_max = 1.0e4", "field_max = 1.0e7");
     let scene = eoshape::Scene::from_toml(&thin, &path).expect("scene");
     let d = eoshape::design_scene(&scene, &target).expect("design");

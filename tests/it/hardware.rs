@@ -25,7 +25,7 @@ fn shipped_scene(replace: &[(&str, &str)]) -> Scene {
 /// The thin-film device of the hardware issue: a 4 um film, fields up to 1e7 V/m.
 fn thin_film(resolution: usize) -> Scene {
     shipped_scene(&[
-        ("gap = 100e-6", "gap = 4e-6"),
+        ("film_thickness = 100e-6", "film_thickness = 4e-6"),
         ("field_max = 1.0e4", "field_max = 1e7"),
         ("resolution = 28", &format!("resolution = {resolution}")),
     ])

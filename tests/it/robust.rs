@@ -149,7 +149,7 @@ fn numbers_beyond_double_precision_are_refused() {
     for (from, to) in [
         ("permittivity = 7.08e-10", "permittivity = 1e300"),
         ("height = 1e-6 ", "height = 5e-324 "),
-        ("gap = 100e-6 ", "gap = 1e-200 "),
+        ("film_thickness = 100e-6 ", "film_thickness = 1e-200 "),
         ("field_max = 1.0e4 ", "field_max = 1e300 "),
         ("tension = 15.0 ", "tension = 1e-300 "),
     ] {

@@ -21,7 +21,7 @@ fn fig4(thickness: f64) -> (Sheet, Fluid) {
             tension: 15.0,
         },
         Fluid {
-            gap: 100e-6,
+            film_thickness: 100e-6,
             viscosity: 1e-3,
             permittivity: 7.08e-10,
         },
@@ -40,9 +40,10 @@ pub(crate) fn closed_form(
     let b = s.youngs_modulus * s.thickness.powi(3) / (12.0 * (1.0 - s.poisson_ratio.powi(2)));
     let q = (kx / s.length).powi(2) + (ky / s.width).powi(2);
     let den = q * q * (PI * PI * b * q + s.tension);
-    let d0 =
-        -6.0 * f.permittivity * zeta0 * e / (PI.powi(3) * f.gap.powi(2)) * (kx / s.length) / den;
-    let tau0 = 12.0 * f.viscosity / (PI.powi(4) * f.gap.powi(3)) / den;
+    let d0 = -6.0 * f.permittivity * zeta0 * e / (PI.powi(3) * f.film_thickness.powi(2))
+        * (kx / s.length)
+        / den;
+    let tau0 = 12.0 * f.viscosity / (PI.powi(4) * f.film_thickness.powi(3)) / den;
     (d0, tau0)
 }
 
@@ -105,7 +106,7 @@ youngs_modulus = 0.3e9
 poisson_ratio = 0.5
 tension = 15.0
 [fluid]
-gap = 100e-6
+film_thickness = 100e-6
 viscosity = 1e-3
 permittivity = 7.08e-10
 [actuation]
@@ -451,7 +452,7 @@ fn unphysical_or_infeasible_scenes_are_errors() {
         (scene_text("resolution = 4\nhardware = \"field\"\nzeta = -0.07\nfield_max = 0.0", tgt), "field_max"),
         (scene_text("resolution = 4\nhardware = \"field\"\nzeta = -0.07\nfield_max = -5.0", tgt), "field_max"),
         (scene_text(ok_act, tgt).replace("tension = 15.0", "tension = -1.0"), "tension"),
-        (scene_text(ok_act, tgt).replace("gap = 100e-6", "gap = nan"), "gap"),
+        (scene_text(ok_act, tgt).replace("film_thickness = 100e-6", "film_thickness = nan"), "film_thickness"),
         (scene_text(ok_act, tgt).replace("poisson_ratio = 0.5", "poisson_ratio = 0.6"), "poisson"),
         (scene_text(ok_act, tgt).replace("poisson_ratio = 0.5", "poisson_ratio = -1.0"), "poisson"),
         (scene_text(&format!("{ok_act}\ndead = [[4, 0]]"), tgt), "dead"),
@@ -546,4 +547,98 @@ fn the_active_set_reduction_gives_the_full_qp_optimum_on_the_shipped_device() {
         assert!(crate::common::rel(ff, fu) < 1e-8, "{ff} vs {fu}");
         assert!(fast.bounds_active >= full.bounds_active);
     }
+}
+
+/// The keys a table of the scene parser takes, read from its refusal of an unknown key
+/// (`expected one of `a`, `b`, ...`), so that the list is the parser's own.
+fn parser_keys(shipped: &str, table: &str) -> Vec<String> {
+    let text = if table.is_empty() {
+        format!("{shipped}\n[zz_unknown]\nx = 1\n")
+    } else if table == "actuation.gate" {
+        format!("{shipped}\n[actuation.gate]\nzz_unknown = 1\n")
+    } else {
+        shipped.replacen(
+            &format!("[{table}]\n"),
+            &format!("[{table}]\nzz_unknown = 1\n"),
+            1,
+        )
+    };
+    let err = Scene::from_toml(&text, Path::new("scene.toml"))
+        .expect_err("an unknown key is refused")
+        .to_string();
+    let expected = err
+        .split_once("expected")
+        .unwrap_or_else(|| panic!("{table}: {err}"))
+        .1;
+    expected
+        .split('`')
+        .skip(1)
+        .step_by(2)
+        .map(|k| {
+            if table.is_empty() {
+                k.to_string()
+            } else {
+                format!("{table}.{k}")
+            }
+        })
+        .collect()
+}
+
+/// `docs/scene.md` lists every key the scene parser takes, and nothing it does not read
+/// except the deprecated alias `fluid.gap`, which parses to the same scene with a
+/// deprecation line.
+#[test]
+fn the_scene_reference_lists_every_key_the_parser_takes() {
+    let page = std::fs::read_to_string(crate::common::repo_path("docs/scene.md")).unwrap();
+    let documented: std::collections::BTreeSet<String> = page
+        .lines()
+        .filter_map(|l| l.strip_prefix("| `"))
+        .filter_map(|l| l.split_once('`').map(|(k, _)| k.to_string()))
+        .collect();
+    let shipped =
+        std::fs::read_to_string(crate::common::repo_path("targets/step-channel.toml")).unwrap();
+    let tables = parser_keys(&shipped, "");
+    assert_eq!(tables, ["sheet", "fluid", "actuation", "target"]);
+    let mut accepted = std::collections::BTreeSet::new();
+    for table in tables.iter().map(String::as_str).chain(["actuation.gate"]) {
+        let keys = parser_keys(&shipped, table);
+        assert!(keys.len() >= 3, "{table}: {keys:?}");
+        accepted.extend(keys);
+    }
+    let missing: Vec<_> = accepted.difference(&documented).collect();
+    assert!(
+        missing.is_empty(),
+        "keys docs/scene.md does not list: {missing:?}"
+    );
+    let extra: Vec<_> = documented.difference(&accepted).collect();
+    assert!(
+        extra.iter().all(|k| *k == "fluid.gap"),
+        "keys docs/scene.md lists that the parser refuses: {extra:?}"
+    );
+    // the deprecated name reads as the new one, with one line saying so
+    let new = Scene::from_toml(&shipped, Path::new("scene.toml")).unwrap();
+    assert!(new.deprecations.is_empty());
+    let old = Scene::from_toml(
+        &shipped.replace("film_thickness = ", "gap = "),
+        Path::new("scene.toml"),
+    )
+    .unwrap();
+    assert_eq!(old.fluid, new.fluid);
+    assert_eq!(old.deprecations.len(), 1, "{:?}", old.deprecations);
+    assert!(old.deprecations[0].contains("fluid.film_thickness"));
+    let both = Scene::from_toml(
+        &shipped.replace("film_thickness = ", "gap = 1e-4\nfilm_thickness = "),
+        Path::new("scene.toml"),
+    );
+    assert!(both.is_err(), "both names at once");
+    let design = design_scene(&old, &Target::Bump).unwrap();
+    assert!(
+        design
+            .report
+            .warnings
+            .iter()
+            .any(|w| w.contains("fluid.gap is deprecated")),
+        "{:?}",
+        design.report.warnings
+    );
 }
