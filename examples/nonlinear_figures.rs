@@ -2,11 +2,13 @@
 //! `docs/figures/fig7-*.png`, `fig8-*.png` and `fig9-*.png`, and prints the numbers the
 //! README quotes. All runs use the paper's V_r = -2, nu = 0.5, R_m = 2.
 //!
-//! Run: `cargo run --release --example nonlinear_figures`.
+//! Run: `cargo run --release --example nonlinear_figures [-- OUT_DIR]` (default
+//! `docs/figures`).
 
 use eoshape::axisym::asymptotic::Asymptotics;
 use eoshape::{
-    chart_png, solve_steady, solve_transient, sweep_alpha, AxisymSettings, Panel, Series,
+    chart_png, solve_steady, solve_transient, sweep_alpha, AxisymSettings, FigureData, Panel,
+    Series,
 };
 use std::path::Path;
 
@@ -32,9 +34,22 @@ fn panel(title: &str, x: &str, y: &str, series: Vec<Series>, log: bool) -> Panel
     }
 }
 
+/// Writes a figure and prints the digest of the data it was drawn from
+/// (`figure-data NAME DIGEST`, what `scripts/figures --check` compares).
+fn save(dir: &Path, name: &str, bytes: Vec<u8>) -> Res<()> {
+    std::fs::write(dir.join(name), bytes)?;
+    let digest = FigureData::take().unwrap_or_default();
+    println!("figure-data {name} {digest}");
+    Ok(())
+}
+
 fn main() -> Res<()> {
-    let figs = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/figures");
+    let figs = std::env::args().nth(1).map_or_else(
+        || Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/figures"),
+        std::path::PathBuf::from,
+    );
     std::fs::create_dir_all(&figs)?;
+    FigureData::start();
     let a = Asymptotics {
         vr: -2.0,
         nu: 0.5,
@@ -100,34 +115,47 @@ fn main() -> Res<()> {
         let s = solve_steady(&base.clone().alpha(alpha))?;
         let p = &s.profiles;
         prof_d.push(line(
-            &format!("numerical, alpha = {alpha}"),
+            &format!("alpha = {alpha}"),
             p.r.iter().copied().zip(p.d.iter().copied()).collect(),
             true,
         ));
         prof_d.push(line(
-            &format!("first order, alpha = {alpha}"),
+            "",
             p.r.iter()
                 .map(|r| (*r, a.d0(*r, None) + alpha * a.d1_steady(*r)))
                 .collect(),
             false,
         ));
         prof_t.push(line(
-            &format!("numerical, alpha = {alpha}"),
+            &format!("alpha = {alpha}"),
             p.r.iter().copied().zip(p.tension.iter().copied()).collect(),
             true,
         ));
         prof_t.push(line(
-            &format!("first order, alpha = {alpha}"),
+            "",
             p.r.iter()
                 .map(|r| (*r, 1.0 + alpha * a.t1(*r, None)))
                 .collect(),
             false,
         ));
     }
-    let fig7c = panel("Fig. 7c: steady deflection", "r", "d", prof_d, false);
-    let fig7d = panel("Fig. 7d: steady tension", "r", "T_r", prof_t, false);
-    std::fs::write(
-        figs.join("fig7-weak-nonlinearity.png"),
+    let fig7c = panel(
+        "Fig. 7c: steady deflection (markers: first order)",
+        "r",
+        "d",
+        prof_d,
+        false,
+    );
+    let fig7d = panel(
+        "Fig. 7d: steady tension (markers: first order)",
+        "r",
+        "T_r",
+        prof_t,
+        false,
+    );
+    save(
+        &figs,
+        "fig7-weak-nonlinearity.png",
         chart_png(&[fig7a, fig7b, fig7c, fig7d], 2, 1400, 1000)?,
     )?;
     for r in rows.iter().filter(|r| [0.5, 1.0, 2.0].contains(&r.alpha)) {
@@ -229,8 +257,9 @@ fn main() -> Res<()> {
         bd,
         false,
     ));
-    std::fs::write(
-        figs.join("fig8-film-nonlinearity.png"),
+    save(
+        &figs,
+        "fig8-film-nonlinearity.png",
         chart_png(&fig8, 2, 1400, 1000)?,
     )?;
 
@@ -272,8 +301,9 @@ fn main() -> Res<()> {
             true,
         ));
     }
-    std::fs::write(
-        figs.join("fig9-large-alpha.png"),
+    save(
+        &figs,
+        "fig9-large-alpha.png",
         chart_png(
             &[
                 panel(

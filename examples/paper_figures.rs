@@ -6,8 +6,9 @@ use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
 
 use eoshape::{
-    chart_png, cross_sections_png, design, field_png, forward, DesignSettings, ForwardSettings,
-    GridField, Membrane, Panel, Patch, PatchGrid, PatchSet, Scaling, Series, Target,
+    chart_png, cross_sections_png, design, field_png, forward, Axes, DesignSettings, FigureData,
+    ForwardSettings, GridField, Membrane, Panel, Patch, PatchGrid, PatchSet, Scaling, Series,
+    Target, ValueAxis,
 };
 
 type Res<T> = Result<T, Box<dyn std::error::Error>>;
@@ -32,9 +33,12 @@ fn panel(title: &str, x: &str, y: &str, series: Vec<Series>, log_x: bool, log_y:
     }
 }
 
+/// Writes a figure and prints the digest of the data it was drawn from
+/// (`figure-data NAME DIGEST`, what `scripts/figures --check` compares).
 fn save(dir: &Path, name: &str, bytes: Vec<u8>) -> Res<()> {
     std::fs::write(dir.join(name), bytes)?;
-    println!("wrote {}", dir.join(name).display());
+    let digest = FigureData::take().unwrap_or_default();
+    println!("figure-data {name} {digest}");
     Ok(())
 }
 
@@ -64,7 +68,7 @@ fn fig3(dir: &Path) -> Res<()> {
         "fig3a-deformation-t0.1.png",
         field_png(
             &at.deformation_grid,
-            (m.length, m.width),
+            &Axes::membrane((m.length, m.width)),
             "Fig. 3a: two squares, lambda = 1e-3, t = 0.1",
             "d",
         )?,
@@ -158,13 +162,13 @@ fn fig4(dir: &Path) -> Res<()> {
         };
         let sc = Scaling::new(&sheet, &fluid);
         amp.push(series(
-            &format!("h_m = {} um", h * 1e6),
+            &format!("h_m = {} µm", h * 1e6),
             ks.iter()
                 .map(|&k| (k, sc.sine_amplitude(k, 1.0, -0.07, 1e4).abs()))
                 .collect(),
         ));
         tau.push(series(
-            &format!("h_m = {} um", h * 1e6),
+            &format!("h_m = {} µm", h * 1e6),
             ks.iter().map(|&k| (k, sc.sine_timescale(k, 1.0))).collect(),
         ));
     }
@@ -189,17 +193,17 @@ fn fig4(dir: &Path) -> Res<()> {
         chart_png(
             &[
                 panel(
-                    "Fig. 4b: |d0| [m] against k_x",
+                    "Fig. 4b: |d0| against k_x",
                     "k_x",
-                    "|d0| (m)",
+                    "|d0| [m]",
                     amp,
                     true,
                     true,
                 ),
                 panel(
-                    "Fig. 4c: tau0 [s] against k_x",
+                    "Fig. 4c: tau0 against k_x",
                     "k_x",
-                    "tau0 (s)",
+                    "tau0 [s]",
                     tau,
                     true,
                     true,
@@ -236,12 +240,13 @@ fn fig5(dir: &Path) -> Res<()> {
                 ny: n,
                 values,
             },
-            (PI, PI),
+            &Axes::membrane((PI, PI)),
             "Fig. 5a: the bump (eq. 5.4)",
             "d",
         )?,
     )?;
-    let mut along = vec![series(
+    // the target goes last, drawn over the designs that agree with it
+    let target_series = series(
         "target",
         (0..n)
             .map(|i| {
@@ -249,7 +254,8 @@ fn fig5(dir: &Path) -> Res<()> {
                 (x, target.value_at(&m, x, PI / 2.0))
             })
             .collect(),
-    )];
+    );
+    let mut along = vec![];
     for d in [4, 6, 8] {
         let des = design(
             &target,
@@ -261,7 +267,7 @@ fn fig5(dir: &Path) -> Res<()> {
                 "fig5b-design-d4.png",
                 field_png(
                     &des.rendered,
-                    (PI, PI),
+                    &Axes::membrane((PI, PI)),
                     &format!("Fig. 5b: D = 4 design, max {:.4}", des.report.max),
                     "d",
                 )?,
@@ -275,6 +281,7 @@ fn fig5(dir: &Path) -> Res<()> {
                 .collect(),
         ));
     }
+    along.push(target_series);
     save(
         dir,
         "fig5ef-cross-sections.png",
@@ -305,7 +312,7 @@ fn fig6(dir: &Path) -> Res<()> {
         "fig6b-step-channel-d28.png",
         field_png(
             &des.rendered,
-            (PI, PI),
+            &Axes::membrane((PI, PI)),
             &format!(
                 "Fig. 6b: step channel, D = 28, max {:.3}, min {:.3}",
                 des.report.max, des.report.min
@@ -316,7 +323,12 @@ fn fig6(dir: &Path) -> Res<()> {
     save(
         dir,
         "fig6c-cross-sections.png",
-        cross_sections_png(&des.rendered, &|x, y| target.value_at(&m, x, y), (PI, PI))?,
+        cross_sections_png(
+            &des.rendered,
+            &|x, y| target.value_at(&m, x, y),
+            &Axes::membrane((PI, PI)),
+            &ValueAxis::plain(),
+        )?,
     )?;
     Ok(())
 }
@@ -328,6 +340,7 @@ fn main() -> Res<()> {
             .unwrap_or_else(|| "docs/figures".into()),
     );
     std::fs::create_dir_all(&dir)?;
+    FigureData::start();
     fig3(&dir)?;
     fig4(&dir)?;
     fig5(&dir)?;

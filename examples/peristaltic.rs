@@ -8,12 +8,12 @@
 //! for periods from 40 times to a hundredth of the broadest mode's time scale and prints
 //! what each costs in drive (the sheet follows only by pushing harder).
 //!
-//! Run: `cargo run --release --example peristaltic`.
+//! Run: `cargo run --release --example peristaltic [-- OUT_DIR]` (default `docs/figures`).
 
 use std::f64::consts::PI;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use eoshape::{design_sequence, write_sequence, PatchGrid, SequenceSettings, Target};
+use eoshape::{design_sequence, write_sequence, FigureData, PatchGrid, SequenceSettings, Target};
 
 fn frames(walls: &Target, times: &[f64], period: f64) -> eoshape::Result<Vec<Target>> {
     let Target::Image(walls) = walls else {
@@ -66,9 +66,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Ok((targets, d))
     };
     let (targets, d) = design_for(1.0)?;
-    let out = root.join("out/peristaltic");
+    // OUT_DIR (default docs/figures) takes the figures; the design's folder goes to
+    // out/peristaltic beside the repository's root, or with OUT_DIR to a scratch folder
+    let scratch = tempfile::tempdir()?;
+    let (figs, out) = match std::env::args().nth(1) {
+        Some(dir) => (PathBuf::from(dir), scratch.path().join("peristaltic")),
+        None => (root.join("docs/figures"), root.join("out/peristaltic")),
+    };
+    FigureData::start();
     write_sequence(&out, &d, &targets)?;
-    let figs = root.join("docs/figures");
+    // one digest for the folder's pictures (frames, the error chart, the animation)
+    let digest = FigureData::take().unwrap_or_default();
+    FigureData::stop();
     std::fs::create_dir_all(&figs)?;
     for (from, to) in [
         ("animation.gif", "peristaltic.gif"),
@@ -77,6 +86,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     ] {
         std::fs::copy(out.join(from), figs.join(to))?;
     }
+    println!("figure-data peristaltic.gif+peristaltic-errors.png+peristaltic-frame.png {digest}");
     let r = &d.report;
     println!(
         "period 1: rel_l2_error {:.4} (static floor {:.4}), M = {}, drive in [{:.3e}, {:.3e}], {:.1} ms",

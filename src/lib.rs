@@ -114,7 +114,11 @@ pub use model::timeline::{
 #[cfg(feature = "plot")]
 pub use plot::chart::{png as chart_png, svg as chart_svg, Panel, Series};
 #[cfg(feature = "plot")]
-pub use plot::pictures::{cross_sections_png, field_png};
+pub use plot::digest::FigureData;
+#[cfg(feature = "plot")]
+pub use plot::pictures::{
+    cross_sections_png, electrodes_png, field_png, field_png_scaled, Axes, ValueAxis,
+};
 #[cfg(feature = "plot")]
 pub use plot::render::colour_map;
 pub use problem::constraints::{parse_stuck, parse_tie, Constraints, PatchStatus};

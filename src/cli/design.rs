@@ -123,7 +123,7 @@ pub(crate) fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
     check_out(&out, &inputs)?;
     let mut d = eoshape::design_scene_with(&scene, &target, &qp)?;
     d.report.provenance = provenance(&inputs)?;
-    eoshape::write_scene_design(&out, &d)?;
+    eoshape::write_scene_design(&out, &d, &target)?;
     emit_json(&d.report)?;
     for w in &d.report.warnings {
         warn(w);

@@ -361,7 +361,7 @@ impl Design {
         )
     }
 
-    fn patch_status(&self) -> &[crate::problem::constraints::PatchStatus] {
+    pub(crate) fn patch_status(&self) -> &[crate::problem::constraints::PatchStatus] {
         self.report
             .constraints
             .as_ref()

@@ -5,6 +5,7 @@
 use std::path::Path;
 
 use crate::design::bounded::SceneDesign;
+use crate::design::scene::Hardware;
 use crate::design::sequence::SequenceDesign;
 use crate::design::Design;
 use crate::error::{io_err, Error, Result};
@@ -18,7 +19,8 @@ use crate::model::forward::Forward;
 use crate::model::timeline::TimeSeries;
 use crate::plot::chart::{Panel, Series};
 use crate::plot::pictures::{
-    animation_gif, cross_sections_png, field_png, map_png, map_png_in, side_by_side,
+    animation_gif, cross_sections_png, electrodes_png, field_png, field_png_scaled, map_png_in,
+    side_by_side, Axes, ValueAxis,
 };
 use crate::plot::render::ColourScale;
 use crate::studies::stability::StabilityStudy;
@@ -333,6 +335,7 @@ pub fn write_design(dir: &Path, design: &Design, target: &Target) -> Result<()> 
         .flat_map(|q| (0..nx).map(move |p| (p, q)))
         .map(|(p, q)| design.amplitude(p, q))
         .collect();
+    let axes = Axes::membrane(extent);
     let files = vec![
         (
             "amplitudes.csv".to_string(),
@@ -350,19 +353,24 @@ pub fn write_design(dir: &Path, design: &Design, target: &Target) -> Result<()> 
         ),
         (
             "deformation.png".to_string(),
-            field_png(&design.rendered, extent, &title, "d")?,
+            field_png(&design.rendered, &axes, &title, "d")?,
         ),
         (
             "cross-sections.png".to_string(),
-            cross_sections_png(&design.rendered, &|x, y| target.value_at(&m, x, y), extent)?,
+            cross_sections_png(
+                &design.rendered,
+                &|x, y| target.value_at(&m, x, y),
+                &axes,
+                &ValueAxis::plain(),
+            )?,
         ),
         (
             "amplitudes.png".to_string(),
-            map_png(
+            electrodes_png(
                 &amps,
-                nx,
-                ny,
+                &design.grid,
                 extent,
+                design.patch_status(),
                 &format!("patch amplitudes, {nx} x {ny}"),
                 "a",
             )?,
@@ -374,7 +382,7 @@ pub fn write_design(dir: &Path, design: &Design, target: &Target) -> Result<()> 
 /// `report.json`, `deformation.png` and `pressure.png` of a forward run.
 pub fn write_forward(dir: &Path, run: &Forward) -> Result<()> {
     let m = run.deformation.membrane;
-    let extent = (m.length, m.width);
+    let axes = Axes::membrane((m.length, m.width));
     let files = vec![
         ("report.json".to_string(), json(&run.report)?),
         (
@@ -384,18 +392,24 @@ pub fn write_forward(dir: &Path, run: &Forward) -> Result<()> {
         ("pressure.npy".to_string(), field_npy(&run.pressure_grid)?),
         (
             "deformation.png".to_string(),
-            field_png(&run.deformation_grid, extent, "deformation", "d")?,
+            field_png(&run.deformation_grid, &axes, "deformation", "d")?,
         ),
         (
             "pressure.png".to_string(),
-            field_png(&run.pressure_grid, extent, "pressure", "p")?,
+            field_png(&run.pressure_grid, &axes, "pressure", "p")?,
         ),
     ];
     write_files(dir, &files)
 }
 
-/// `report.json`, `field.csv` or `zeta.csv`, and `deformation.png` (metres) of a scene.
-pub fn write_scene_design(dir: &Path, design: &SceneDesign) -> Result<()> {
+/// The files of a scene design of `target`: `field.csv`/`zeta.csv` and `.npy`,
+/// `electrodes.csv`, `potentials.csv` (field hardware), `deformation.npy`, `report.json`, and
+/// the pictures in SI units at the sheet's aspect: `deformation.png` (mm and m),
+/// `electrodes.png` (every electrode's value by row and column, with the ones a limit holds
+/// marked), `cross-sections.png` (target and achieved through the target's peak, in µm over
+/// mm) and, for field hardware, `potentials.png` (the node voltages along the chain of the
+/// largest |V|).
+pub fn write_scene_design(dir: &Path, design: &SceneDesign, target: &Target) -> Result<()> {
     // potentials.csv: D_x + 1 nodes a row, two counts and two numbers a line
     let nodes = ((design.grid.nx + 1) * design.grid.ny) as f64;
     crate::resources::ensure_bytes(
@@ -405,14 +419,36 @@ pub fn write_scene_design(dir: &Path, design: &SceneDesign) -> Result<()> {
             &design.rendered,
             design.grid.len(),
             2,
-            1,
-        ) + 80.0 * nodes,
+            4,
+        ) + 80.0 * nodes
+            + crate::design::target_bytes(target),
     )?;
     let m = design.deformation.membrane;
-    let title = format!(
-        "bounded design, rel. L2 error {:.3e}",
-        design.report.rel_l2_error
+    let r = &design.report;
+    let title = format!("bounded design, rel. L2 error {:.3e}", r.rel_l2_error);
+    let axes = Axes::metres(design.extent);
+    let (nx, ny) = (design.grid.nx, design.grid.ny);
+    let shown = design.gate_voltages.as_deref().unwrap_or(&design.per_patch);
+    let top_first: Vec<f64> = (0..ny)
+        .rev()
+        .flat_map(|q| shown[q * nx..(q + 1) * nx].iter().copied())
+        .collect();
+    let (what, unit) = match (&design.gate_voltages, design.hardware) {
+        (Some(_), _) => ("gate voltage", "V"),
+        (None, Hardware::Field { .. }) => ("field", "V/m"),
+        (None, Hardware::Zeta { .. }) => ("zeta potential", "V"),
+    };
+    // axes' coordinates to the membrane's, for the target
+    let (sx, sy) = (
+        m.length / axes.extent.0.max(f64::MIN_POSITIVE),
+        m.width / axes.extent.1.max(f64::MIN_POSITIVE),
     );
+    let height = r.target_height;
+    let peak = r
+        .deformation_max
+        .abs()
+        .max(r.deformation_min.abs())
+        .max(height);
     let mut files = vec![
         (
             design.per_patch_file().to_string(),
@@ -430,13 +466,73 @@ pub fn write_scene_design(dir: &Path, design: &SceneDesign) -> Result<()> {
         ("report.json".to_string(), json(&design.report)?),
         (
             "deformation.png".to_string(),
-            field_png(&design.rendered, (m.length, m.width), &title, "d [m]")?,
+            field_png_scaled(&design.rendered, &axes, &title, &ValueAxis::metres(peak))?,
+        ),
+        (
+            "electrodes.png".to_string(),
+            electrodes_png(
+                &top_first,
+                &design.grid,
+                design.extent,
+                &r.solver.patch_status,
+                &format!("{what} per electrode, {nx} x {ny}"),
+                unit,
+            )?,
+        ),
+        (
+            "cross-sections.png".to_string(),
+            cross_sections_png(
+                &design.rendered,
+                &|x, y| height * target.value_at(&m, x * sx, y * sy),
+                &axes,
+                &ValueAxis::metres(peak),
+            )?,
         ),
     ];
     if let Some(p) = &design.potentials {
         files.push(("potentials.csv".to_string(), p.csv().into_bytes()));
+        files.push(("potentials.png".to_string(), potentials_png(p)?));
     }
     write_files(dir, &files)
+}
+
+/// The node voltages along the x-row chain whose largest |V| is the design's peak.
+fn potentials_png(p: &crate::design::electrodes::Potentials) -> Result<Vec<u8>> {
+    let nodes = p.grid.nx + 1;
+    let (worst, _) = p
+        .volts
+        .chunks(nodes)
+        .enumerate()
+        .map(|(q, c)| (q, c.iter().fold(0.0_f64, |a, v| a.max(v.abs()))))
+        .fold(
+            (0, -1.0),
+            |best, cur| if cur.1 > best.1 { cur } else { best },
+        );
+    let (f, unit) = crate::plot::pictures::length_unit(p.pitch * p.grid.nx as f64);
+    let chain = p.volts.chunks(nodes).nth(worst).unwrap_or(&[]);
+    let points: Vec<(f64, f64)> = chain
+        .iter()
+        .enumerate()
+        .map(|(k, v)| (k as f64 * p.pitch * f, *v))
+        .collect();
+    let panel = Panel {
+        title: format!(
+            "node potentials along the chain of the largest |V|: electrode row {} (chain {} of potentials.csv)",
+            p.grid.ny - 1 - worst,
+            worst + 1
+        ),
+        x_label: format!("x [{unit}]"),
+        y_label: "V [V]".into(),
+        series: vec![Series {
+            name: format!("peak |V| = {:.1} V", p.peak),
+            failed: vec![false; points.len()],
+            points,
+            line: true,
+        }],
+        log_x: false,
+        log_y: false,
+    };
+    crate::plot::chart::png(&[panel], 1, 1000, 420)
 }
 
 /// `stability.csv`, `stability.png` and `stability.svg`.
@@ -622,7 +718,7 @@ pub fn write_series_with(dir: &Path, run: &TimeSeries, tick: &(dyn Fn() + Sync))
                 &g.values,
                 g.nx,
                 g.ny,
-                extent,
+                &Axes::membrane(extent),
                 &format!("deformation at t = {}", short(times[f])),
                 "d",
                 scale,
@@ -674,11 +770,11 @@ pub fn write_sequence(dir: &Path, design: &SequenceDesign, targets: &[Target]) -
         design,
         targets,
         &SequenceUnits {
-            extent: (m.length, m.width),
+            axes: Axes::membrane((m.length, m.width)),
             time_factor: 1.0,
             time_unit: "",
             value_factor: 1.0,
-            value_label: "d",
+            value_label: "d".into(),
         },
     )?);
     write_files(dir, &files)
@@ -686,8 +782,8 @@ pub fn write_sequence(dir: &Path, design: &SequenceDesign, targets: &[Target]) -
 
 /// How a sequence's pictures are labelled: membrane units, or a device's metres and seconds.
 struct SequenceUnits {
-    /// The sheet's sides as drawn.
-    extent: (f64, f64),
+    /// The sheet's axes as drawn.
+    axes: Axes,
     /// Times drawn are the design's times times this.
     time_factor: f64,
     /// `""` or `" s"`.
@@ -695,7 +791,7 @@ struct SequenceUnits {
     /// Deformations drawn are the design's times this.
     value_factor: f64,
     /// The colour bar's label.
-    value_label: &'static str,
+    value_label: String,
 }
 
 /// `frame-NN.png`, `errors.png` and `animation.gif` of a sequence design.
@@ -708,7 +804,7 @@ fn sequence_pictures(
         .frames
         .first()
         .map_or_else(Membrane::default, |f| f.membrane);
-    let extent = units.extent;
+    let axes = &units.axes;
     let r = &design.report;
     if targets.len() != r.frames {
         return Err(Error::Invalid(format!(
@@ -771,21 +867,21 @@ fn sequence_pictures(
                 &t.values,
                 t.nx,
                 t.ny,
-                extent,
+                axes,
                 &format!("target, t = {}{tu}", short(fr.time * units.time_factor)),
-                units.value_label,
+                &units.value_label,
                 scale,
             )?;
             let right = map_png_in(
                 &a.values,
                 a.nx,
                 a.ny,
-                extent,
+                axes,
                 &format!(
                     "achieved, rel. L2 error {}",
                     fr.rel_l2_error.map_or("-".into(), short)
                 ),
-                units.value_label,
+                &units.value_label,
                 scale,
             )?;
             Ok((
@@ -813,16 +909,17 @@ fn sequence_pictures(
             format!("t [{}]", tu.trim())
         },
         y_label: "rel. L2 error".into(),
+        // the static floor as markers under the design's line: where they agree, both show
         series: vec![
-            Series {
-                name: "sequence design".into(),
-                points: pts(&|fr| fr.rel_l2_error),
-                failed: vec![],
-                line: true,
-            },
             Series {
                 name: "static (sheet following instantly)".into(),
                 points: pts(&|fr| fr.static_rel_l2_error),
+                failed: vec![],
+                line: false,
+            },
+            Series {
+                name: "sequence design".into(),
+                points: pts(&|fr| fr.rel_l2_error),
                 failed: vec![],
                 line: true,
             },
@@ -871,11 +968,11 @@ pub fn write_scene_sequence(
         &design.sequence,
         targets,
         &SequenceUnits {
-            extent: design.extent,
+            axes: Axes::metres(design.extent),
             time_factor: r.scaling.t_star,
             time_unit: " s",
-            value_factor: r.target_height,
-            value_label: "d [m]",
+            value_factor: r.target_height * ValueAxis::metres(r.target_height).factor,
+            value_label: ValueAxis::metres(r.target_height).label,
         },
     )?);
     write_files(dir, &files)

@@ -35,18 +35,104 @@ pub struct Panel {
     pub log_y: bool,
 }
 
-/// Tick labels: plain for moderate values, scientific otherwise.
-fn tick(v: f64) -> String {
-    let a = v.abs();
-    if a == 0.0 {
-        "0".into()
-    } else if !(1e-3..1e4).contains(&a) {
-        format!("{v:.0e}")
+/// `n` in superscript digits (`⁻³`).
+fn superscript(n: i32) -> String {
+    n.to_string()
+        .chars()
+        .map(|c| match c {
+            '-' => '⁻',
+            '0' => '⁰',
+            '1' => '¹',
+            '2' => '²',
+            '3' => '³',
+            '4' => '⁴',
+            '5' => '⁵',
+            '6' => '⁶',
+            '7' => '⁷',
+            '8' => '⁸',
+            _ => '⁹',
+        })
+        .collect()
+}
+
+/// A log axis' tick: `10ⁿ` on a decade, `m·10ⁿ` between (`2·10⁻³`).
+fn log_tick(v: f64) -> String {
+    if !(v > 0.0 && v.is_finite()) {
+        return String::new();
+    }
+    let e = (v.log10() + 1e-9).floor() as i32;
+    let m = v / 10f64.powi(e);
+    if (m - 1.0).abs() < 1e-6 {
+        format!("10{}", superscript(e))
     } else {
-        let s = format!("{v:.3}");
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
+        let m = format!("{m:.1}");
+        let m = m.trim_end_matches('0').trim_end_matches('.');
+        format!("{m}·10{}", superscript(e))
     }
 }
+
+/// A linear axis' tick labeller over `range`: as many decimals as the tick spacing needs
+/// (about a tenth of the range), so neighbouring ticks never read alike; magnitudes outside
+/// $[10^{-3}, 10^5)$ as `m·10ⁿ` with one exponent for the whole axis; within rounding of
+/// zero, `0`.
+fn linear_ticks(range: std::ops::Range<f64>) -> impl Fn(&f64) -> String {
+    let span = (range.end - range.start).abs();
+    let mag = range.start.abs().max(range.end.abs());
+    let step = if span > 0.0 && span.is_finite() {
+        span / 10.0
+    } else {
+        1.0
+    };
+    let step_e = step.log10().floor() as i32;
+    let mag_e = if mag > 0.0 && mag.is_finite() {
+        mag.log10().floor() as i32
+    } else {
+        0
+    };
+    let scientific = !(-3..5).contains(&mag_e);
+    move |v: &f64| {
+        if v.abs() <= 1e-9 * span {
+            return "0".into();
+        }
+        let trim = |t: String| {
+            if t.contains('.') {
+                t.trim_end_matches('0').trim_end_matches('.').to_string()
+            } else {
+                t
+            }
+        };
+        if scientific {
+            let digits = (mag_e - step_e).clamp(0, 12) as usize;
+            let m = trim(format!("{:.digits$}", v / 10f64.powi(mag_e)));
+            format!("{m}·10{}", superscript(mag_e))
+        } else {
+            let digits = (-step_e).clamp(0, 12) as usize;
+            trim(format!("{v:.digits$}"))
+        }
+    }
+}
+
+/// The colours of a chart's series in order: dark enough on white to read as thin lines
+/// (Tableau 10, its cyan and olive darkened).
+const PALETTE: [(u8, u8, u8); 10] = [
+    (31, 119, 180),
+    (214, 39, 40),
+    (44, 160, 44),
+    (255, 127, 14),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (0, 139, 159),
+    (110, 110, 110),
+    (150, 150, 0),
+];
+
+/// A line series with more points than this is drawn without markers (they would hide the
+/// line).
+const MARKED_LINE_POINTS: usize = 40;
+
+/// A marker series draws at most about this many markers (every k-th point beyond).
+const MARKERS_MAX: usize = 30;
 
 /// Key points of a log axis over `[lo, hi]`: 1-2-5 (or finer) within a few decades, whole
 /// decades (thinned to at most eight) over more, so that a narrow range still gets labels.
@@ -217,19 +303,15 @@ where
     X: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
     Y: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
 {
-    // a tick within rounding of zero (plotters' key points carry it) is labelled 0
-    let near_zero = |r: std::ops::Range<f64>, log: bool| {
-        let span = if log { 0.0 } else { (r.end - r.start).abs() };
-        move |v: &f64| {
-            if v.abs() <= 1e-9 * span {
-                "0".to_string()
-            } else {
-                tick(*v)
-            }
+    let (xr, yr) = (chart.x_range(), chart.y_range());
+    let labeller = |r: std::ops::Range<f64>, log: bool| -> Box<dyn Fn(&f64) -> String> {
+        if log {
+            Box::new(|v: &f64| log_tick(*v))
+        } else {
+            Box::new(linear_ticks(r))
         }
     };
-    let (xr, yr) = (chart.x_range(), chart.y_range());
-    let (xt, yt) = (near_zero(xr, panel.log_x), near_zero(yr, panel.log_y));
+    let (xt, yt) = (labeller(xr, panel.log_x), labeller(yr, panel.log_y));
     chart
         .configure_mesh()
         .x_desc(&panel.x_label)
@@ -239,8 +321,16 @@ where
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(chart_err)?;
-    for (k, s) in panel.series.iter().enumerate() {
-        let colour = Palette99::pick(k).to_rgba();
+    // a series without a name is drawn in the colour of the named one before it (a model
+    // and its reference, say) and has no legend entry of its own
+    let mut named = 0usize;
+    let mut entries = 0usize;
+    for s in &panel.series {
+        if !s.name.is_empty() || named == 0 {
+            named += 1;
+        }
+        let (r, g, b) = PALETTE[(named - 1) % PALETTE.len()];
+        let colour = RGBColor(r, g, b).to_rgba();
         let usable = |x: f64, y: f64| {
             x.is_finite() && y.is_finite() && (!panel.log_x || x > 0.0) && (!panel.log_y || y > 0.0)
         };
@@ -250,19 +340,47 @@ where
             .copied()
             .filter(|&(x, y)| usable(x, y))
             .collect();
-        chart
+        let drawn = chart
             .draw_series(LineSeries::new(
                 if s.line { pts.clone() } else { Vec::new() },
                 colour.stroke_width(2),
             ))
-            .map_err(chart_err)?
-            .label(&s.name)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2))
-            });
-        chart
-            .draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
             .map_err(chart_err)?;
+        let marked = !s.line || pts.len() <= MARKED_LINE_POINTS;
+        if !s.name.is_empty() {
+            entries += 1;
+            let line = s.line;
+            drawn
+                .label(&s.name)
+                .legend(move |(x, y)| -> DynElement<'static, DB, (i32, i32)> {
+                    if line {
+                        PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2))
+                            .into_dyn()
+                    } else {
+                        Circle::new((x + 8, y), 4, colour.stroke_width(2)).into_dyn()
+                    }
+                });
+        }
+        if marked {
+            // a dense marker series (a reference curve sampled on a fine grid) shows every
+            // k-th point, so that the markers stay apart and the lines under them visible
+            let every = if s.line {
+                1
+            } else {
+                pts.len().div_ceil(MARKERS_MAX).max(1)
+            };
+            // a line's points as dots on it, a marker series' as rings around where a line
+            // of the same values would put its dots (both show where they agree)
+            let style = if s.line {
+                colour.filled()
+            } else {
+                colour.stroke_width(2)
+            };
+            let r = if s.line { 3 } else { 4 };
+            chart
+                .draw_series(pts.iter().step_by(every).map(|&p| Circle::new(p, r, style)))
+                .map_err(chart_err)?;
+        }
         let fails: Vec<(f64, f64)> = s
             .points
             .iter()
@@ -315,9 +433,12 @@ where
             }
         }
     }
+    if entries == 0 {
+        return Ok(());
+    }
     chart
         .configure_series_labels()
-        .position(legend_corner(&placed, panel.series.len()))
+        .position(legend_corner(&placed, entries))
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 12))
@@ -344,9 +465,26 @@ where
     Ok(())
 }
 
+/// Records the panels' data for [`crate::FigureData`]: each series' x and y (as
+/// logarithms on a log axis) and the texts.
+fn record(panels: &[Panel]) {
+    use crate::plot::digest::{record, record_text};
+    for p in panels {
+        let mut texts = vec![p.title.as_str(), p.x_label.as_str(), p.y_label.as_str()];
+        texts.extend(p.series.iter().map(|s| s.name.as_str()));
+        record_text(&texts);
+        for s in &p.series {
+            let axis = |log: bool, v: f64| if log { v.log10() } else { v };
+            record(&mut s.points.iter().map(|pt| axis(p.log_x, pt.0)));
+            record(&mut s.points.iter().map(|pt| axis(p.log_y, pt.1)));
+        }
+    }
+}
+
 /// PNG bytes of the panels laid out in `cols` columns.
 pub fn png(panels: &[Panel], cols: usize, width: u32, height: u32) -> Result<Vec<u8>> {
     register_font();
+    record(panels);
     let mut buf = vec![255u8; (width * height * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
@@ -360,6 +498,7 @@ pub fn png(panels: &[Panel], cols: usize, width: u32, height: u32) -> Result<Vec
 /// SVG text of the panels.
 pub fn svg(panels: &[Panel], cols: usize, width: u32, height: u32) -> Result<String> {
     register_font();
+    record(panels);
     let mut out = String::new();
     {
         let root = SVGBackend::with_string(&mut out, (width, height)).into_drawing_area();

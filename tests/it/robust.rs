@@ -29,13 +29,16 @@ fn a_new_run_replaces_the_folder_whole() {
     assert_eq!(
         names(&out),
         [
+            "cross-sections.png",
             "deformation.npy",
             "deformation.png",
             "electrodes.csv",
+            "electrodes.png",
             "eoshape-manifest.json",
             "field.csv",
             "field.npy",
             "potentials.csv",
+            "potentials.png",
             "report.json"
         ]
     );

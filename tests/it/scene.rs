@@ -496,7 +496,7 @@ fn unphysical_or_infeasible_scenes_are_errors() {
         let back = Scene::from_toml(&text, Path::new("back.toml")).expect("and parses back");
         assert_eq!(back.actuation, s.actuation);
     }
-    let typo = scene_text(ok_act, tgt).replace("gap =", "gpa =");
+    let typo = scene_text(ok_act, tgt).replace("film_thickness =", "film_thicknes =");
     assert!(Scene::from_toml(&typo, Path::new("typo.toml")).is_err());
     let s = scene(ok_act, tgt);
     assert_eq!(
