@@ -14,11 +14,20 @@ use std::path::Path;
 
 type Res<T> = Result<T, Box<dyn std::error::Error>>;
 
+/// A series; markers only (`line` false) show at most about 30 points, every k-th of a
+/// reference curve sampled on the solver's fine grid, so that they stay apart and the
+/// numerical line under them shows.
 fn line(name: &str, points: Vec<(f64, f64)>, line: bool) -> Series {
+    let points: Vec<(f64, f64)> = if line {
+        points
+    } else {
+        let every = points.len().div_ceil(30).max(1);
+        points.into_iter().step_by(every).collect()
+    };
     Series {
         name: name.into(),
+        failed: vec![false; points.len()],
         points,
-        failed: vec![],
         line,
     }
 }

@@ -131,9 +131,6 @@ const PALETTE: [(u8, u8, u8); 10] = [
 /// line).
 const MARKED_LINE_POINTS: usize = 40;
 
-/// A marker series draws at most about this many markers (every k-th point beyond).
-const MARKERS_MAX: usize = 30;
-
 /// Key points of a log axis over `[lo, hi]`: 1-2-5 (or finer) within a few decades, whole
 /// decades (thinned to at most eight) over more, so that a narrow range still gets labels.
 fn log_keys(lo: f64, hi: f64) -> Vec<f64> {
@@ -164,8 +161,8 @@ fn log_keys(lo: f64, hi: f64) -> Vec<f64> {
 
 /// The corner of the plot with the fewest points under a legend of `rows` entries (points in
 /// axis fractions, log axes taken in logarithms).
-fn legend_corner(points: &[(f64, f64)], rows: usize) -> SeriesLabelPosition {
-    let h = (0.07 * rows as f64 + 0.04).min(0.6);
+fn legend_corner(points: &[(f64, f64)], rows: usize) -> (usize, SeriesLabelPosition) {
+    let h = legend_height(rows);
     let w = 0.45;
     let corners = [
         (SeriesLabelPosition::UpperRight, 1.0 - w, 1.0 - h),
@@ -183,7 +180,56 @@ fn legend_corner(points: &[(f64, f64)], rows: usize) -> SeriesLabelPosition {
             best = (n, pos);
         }
     }
-    best.1
+    best
+}
+
+/// The height of a legend of `rows` entries, in axis fractions.
+fn legend_height(rows: usize) -> f64 {
+    (0.07 * rows as f64 + 0.04).min(0.6)
+}
+
+/// The panel's points and its lines sampled along each segment, in axis fractions of the
+/// ranges `xr`, `yr` (log axes in logarithms): what a legend would cover.
+fn placed_points(
+    panel: &Panel,
+    xr: &std::ops::Range<f64>,
+    yr: &std::ops::Range<f64>,
+) -> Vec<(f64, f64)> {
+    let frac = |v: f64, r: &std::ops::Range<f64>, log: bool| {
+        if log {
+            (v.ln() - r.start.ln()) / (r.end.ln() - r.start.ln())
+        } else {
+            (v - r.start) / (r.end - r.start)
+        }
+    };
+    let mut placed: Vec<(f64, f64)> = Vec::new();
+    for s in &panel.series {
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .copied()
+            .filter(|&(x, y)| {
+                x.is_finite()
+                    && y.is_finite()
+                    && (!panel.log_x || x > 0.0)
+                    && (!panel.log_y || y > 0.0)
+            })
+            .map(|(x, y)| (frac(x, xr, panel.log_x), frac(y, yr, panel.log_y)))
+            .collect();
+        placed.extend(&pts);
+        if s.line {
+            for w in pts.windows(2) {
+                for k in 1..8 {
+                    let t = f64::from(k) / 8.0;
+                    placed.push((
+                        w[0].0 + t * (w[1].0 - w[0].0),
+                        w[0].1 + t * (w[1].1 - w[0].1),
+                    ));
+                }
+            }
+        }
+    }
+    placed
 }
 
 pub(crate) fn register_font() {
@@ -250,6 +296,28 @@ where
         let pad = 0.05 * (y1 - y0);
         (y0 - pad, y1 + pad)
     };
+    // no corner free for the legend: it goes beside the plot, outside the data
+    let entries = panel.series.iter().filter(|s| !s.name.is_empty()).count();
+    let outside =
+        entries > 0 && legend_corner(&placed_points(panel, &(x0..x1), &(y0..y1)), entries).0 > 0;
+    let (area, side) = if outside {
+        let longest = panel
+            .series
+            .iter()
+            .map(|s| s.name.chars().count())
+            .max()
+            .unwrap_or(0);
+        let width = area.dim_in_pixel().0;
+        let strip = (44 + 7 * longest as u32).min(width / 3);
+        let (a, b) = area.split_horizontally(width - strip);
+        (a, Some(b))
+    } else {
+        (area.clone(), None)
+    };
+    if let Some(side) = &side {
+        draw_side_legend(side, panel)?;
+    }
+    let area = &area;
     let mut builder = ChartBuilder::on(area);
     builder
         .caption(crate::error::tidy_numbers(&panel.title), ("sans-serif", 18))
@@ -265,6 +333,7 @@ where
                 )
                 .map_err(chart_err)?,
             panel,
+            !outside,
         ),
         (false, true) => draw_series(
             builder
@@ -274,6 +343,7 @@ where
                 )
                 .map_err(chart_err)?,
             panel,
+            !outside,
         ),
         (true, false) => draw_series(
             builder
@@ -283,19 +353,68 @@ where
                 )
                 .map_err(chart_err)?,
             panel,
+            !outside,
         ),
         (false, false) => draw_series(
             builder
                 .build_cartesian_2d(x0..x1, y0..y1)
                 .map_err(chart_err)?,
             panel,
+            !outside,
         ),
     }
+}
+
+/// The colour of each series: a series without a name takes the colour of the named one
+/// before it (a model and its reference, say) and has no legend entry of its own.
+fn series_colours(panel: &Panel) -> Vec<RGBColor> {
+    let mut named = 0usize;
+    panel
+        .series
+        .iter()
+        .map(|s| {
+            if !s.name.is_empty() || named == 0 {
+                named += 1;
+            }
+            let (r, g, b) = PALETTE[(named - 1) % PALETTE.len()];
+            RGBColor(r, g, b)
+        })
+        .collect()
+}
+
+/// The legend of `panel`'s named series in a strip of its own beside the plot.
+fn draw_side_legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let colours = series_colours(panel);
+    let mut y = 48;
+    for (s, c) in panel.series.iter().zip(colours) {
+        if s.name.is_empty() {
+            continue;
+        }
+        if s.line {
+            area.draw(&PathElement::new(vec![(4, y), (20, y)], c.stroke_width(2)))
+                .map_err(chart_err)?;
+        } else {
+            area.draw(&Circle::new((12, y), 4, c.stroke_width(2)))
+                .map_err(chart_err)?;
+        }
+        area.draw(&Text::new(
+            s.name.clone(),
+            (26, y - 7),
+            ("sans-serif", 12).into_font(),
+        ))
+        .map_err(chart_err)?;
+        y += 18;
+    }
+    Ok(())
 }
 
 fn draw_series<'a, DB, X, Y>(
     mut chart: ChartContext<'a, DB, Cartesian2d<X, Y>>,
     panel: &Panel,
+    legend: bool,
 ) -> Result<()>
 where
     DB: DrawingBackend + 'a,
@@ -321,16 +440,10 @@ where
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(chart_err)?;
-    // a series without a name is drawn in the colour of the named one before it (a model
-    // and its reference, say) and has no legend entry of its own
-    let mut named = 0usize;
+    let colours = series_colours(panel);
     let mut entries = 0usize;
-    for s in &panel.series {
-        if !s.name.is_empty() || named == 0 {
-            named += 1;
-        }
-        let (r, g, b) = PALETTE[(named - 1) % PALETTE.len()];
-        let colour = RGBColor(r, g, b).to_rgba();
+    for (s, c) in panel.series.iter().zip(colours) {
+        let colour = c.to_rgba();
         let usable = |x: f64, y: f64| {
             x.is_finite() && y.is_finite() && (!panel.log_x || x > 0.0) && (!panel.log_y || y > 0.0)
         };
@@ -347,7 +460,7 @@ where
             ))
             .map_err(chart_err)?;
         let marked = !s.line || pts.len() <= MARKED_LINE_POINTS;
-        if !s.name.is_empty() {
+        if legend && !s.name.is_empty() {
             entries += 1;
             let line = s.line;
             drawn
@@ -362,13 +475,6 @@ where
                 });
         }
         if marked {
-            // a dense marker series (a reference curve sampled on a fine grid) shows every
-            // k-th point, so that the markers stay apart and the lines under them visible
-            let every = if s.line {
-                1
-            } else {
-                pts.len().div_ceil(MARKERS_MAX).max(1)
-            };
             // a line's points as dots on it, a marker series' as rings around where a line
             // of the same values would put its dots (both show where they agree)
             let style = if s.line {
@@ -378,7 +484,7 @@ where
             };
             let r = if s.line { 3 } else { 4 };
             chart
-                .draw_series(pts.iter().step_by(every).map(|&p| Circle::new(p, r, style)))
+                .draw_series(pts.iter().map(|&p| Circle::new(p, r, style)))
                 .map_err(chart_err)?;
         }
         let fails: Vec<(f64, f64)> = s
@@ -397,48 +503,14 @@ where
             .map_err(chart_err)?;
     }
     // the legend goes where it covers the fewest points
-    let frac = |v: f64, r: &std::ops::Range<f64>, log: bool| {
-        if log {
-            (v.ln() - r.start.ln()) / (r.end.ln() - r.start.ln())
-        } else {
-            (v - r.start) / (r.end - r.start)
-        }
-    };
     let (xr, yr) = (chart.x_range(), chart.y_range());
-    let mut placed: Vec<(f64, f64)> = Vec::new();
-    for s in &panel.series {
-        let pts: Vec<(f64, f64)> = s
-            .points
-            .iter()
-            .copied()
-            .filter(|&(x, y)| {
-                x.is_finite()
-                    && y.is_finite()
-                    && (!panel.log_x || x > 0.0)
-                    && (!panel.log_y || y > 0.0)
-            })
-            .map(|(x, y)| (frac(x, &xr, panel.log_x), frac(y, &yr, panel.log_y)))
-            .collect();
-        placed.extend(&pts);
-        if s.line {
-            // the lines count too, sampled along each segment
-            for w in pts.windows(2) {
-                for k in 1..8 {
-                    let t = f64::from(k) / 8.0;
-                    placed.push((
-                        w[0].0 + t * (w[1].0 - w[0].0),
-                        w[0].1 + t * (w[1].1 - w[0].1),
-                    ));
-                }
-            }
-        }
-    }
+    let placed = placed_points(panel, &xr, &yr);
     if entries == 0 {
         return Ok(());
     }
     chart
         .configure_series_labels()
-        .position(legend_corner(&placed, entries))
+        .position(legend_corner(&placed, entries).1)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 12))
@@ -539,7 +611,8 @@ mod tests {
     fn the_legend_goes_to_the_emptiest_corner() {
         // points along the top edge: the legend goes below
         let top: Vec<(f64, f64)> = (0..20).map(|i| (f64::from(i) / 19.0, 0.95)).collect();
-        let c = legend_corner(&top, 2);
+        let (n, c) = legend_corner(&top, 2);
+        assert_eq!(n, 0);
         assert!(
             matches!(
                 c,
@@ -551,7 +624,8 @@ mod tests {
         let diag: Vec<(f64, f64)> = (0..20)
             .map(|i| (f64::from(i) / 19.0, f64::from(i) / 19.0))
             .collect();
-        let c = legend_corner(&diag, 1);
+        let (n, c) = legend_corner(&diag, 1);
+        assert_eq!(n, 0);
         assert!(
             matches!(
                 c,
@@ -559,5 +633,26 @@ mod tests {
             ),
             "{c:?}"
         );
+        // points everywhere: no corner is free (the legend then goes beside the plot)
+        let all: Vec<(f64, f64)> = (0..400)
+            .map(|i| (f64::from(i % 20) / 19.0, f64::from(i / 20) / 19.0))
+            .collect();
+        assert!(legend_corner(&all, 3).0 > 0);
+    }
+
+    #[test]
+    fn ticks_read_apart_and_log_ticks_are_powers_of_ten() {
+        let f = linear_ticks(0.3245..0.3262);
+        let labels: Vec<String> = [0.3250, 0.3255, 0.3260].iter().map(&f).collect();
+        assert_eq!(labels, ["0.325", "0.3255", "0.326"]);
+        let f = linear_ticks(0.0..30000.0);
+        assert_eq!(f(&25000.0), "25000");
+        let f = linear_ticks(0.0..3e-6);
+        assert_eq!(f(&2.5e-6), "2.5·10⁻⁶");
+        assert_eq!(f(&1e-22), "0");
+        assert_eq!(log_tick(1e-4), "10⁻⁴");
+        assert_eq!(log_tick(1e4), "10⁴");
+        assert_eq!(log_tick(0.002), "2·10⁻³");
+        assert_eq!(log_tick(1.0), "10⁰");
     }
 }
