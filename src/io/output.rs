@@ -464,34 +464,44 @@ pub fn write_scene_design(dir: &Path, design: &SceneDesign, target: &Target) -> 
         ),
         ("deformation.npy".to_string(), field_npy(&design.rendered)?),
         ("report.json".to_string(), json(&design.report)?),
-        (
-            "deformation.png".to_string(),
-            field_png_scaled(&design.rendered, &axes, &title, &ValueAxis::metres(peak))?,
-        ),
-        (
-            "electrodes.png".to_string(),
-            electrodes_png(
-                &top_first,
-                &design.grid,
-                design.extent,
-                &r.solver.patch_status,
-                &format!("{what} per electrode, {nx} x {ny}"),
-                unit,
-            )?,
-        ),
-        (
-            "cross-sections.png".to_string(),
-            cross_sections_png(
-                &design.rendered,
-                &|x, y| height * target.value_at(&m, x * sx, y * sy),
-                &axes,
-                &ValueAxis::metres(peak),
-            )?,
-        ),
     ];
-    if let Some(p) = &design.potentials {
+    // the four pictures on both cores
+    let ((deformation, electrodes), (sections, potentials)) = rayon::join(
+        || {
+            rayon::join(
+                || field_png_scaled(&design.rendered, &axes, &title, &ValueAxis::metres(peak)),
+                || {
+                    electrodes_png(
+                        &top_first,
+                        &design.grid,
+                        design.extent,
+                        &r.solver.patch_status,
+                        &format!("{what} per electrode, {nx} x {ny}"),
+                        unit,
+                    )
+                },
+            )
+        },
+        || {
+            rayon::join(
+                || {
+                    cross_sections_png(
+                        &design.rendered,
+                        &|x, y| height * target.value_at(&m, x * sx, y * sy),
+                        &axes,
+                        &ValueAxis::metres(peak),
+                    )
+                },
+                || design.potentials.as_ref().map(potentials_png).transpose(),
+            )
+        },
+    );
+    files.push(("deformation.png".to_string(), deformation?));
+    files.push(("electrodes.png".to_string(), electrodes?));
+    files.push(("cross-sections.png".to_string(), sections?));
+    if let (Some(p), Some(png)) = (&design.potentials, potentials?) {
         files.push(("potentials.csv".to_string(), p.csv().into_bytes()));
-        files.push(("potentials.png".to_string(), potentials_png(p)?));
+        files.push(("potentials.png".to_string(), png));
     }
     write_files(dir, &files)
 }
