@@ -689,7 +689,15 @@ impl<'a> SpectralProblem<'a> {
             .into_par_iter()
             .map(|c| partial(c * width..((c + 1) * width).min(cols)))
             .collect();
-        w * parts.iter().sum::<f64>() + (norm_sq - w * t_sq).max(0.0)
+        // the target's energy outside the block: summed directly where its factors are
+        // known there (the bump: a subtraction from its norm would leave a rounding of
+        // ~1e-16 |t|^2, 1e-4 of the error of a smooth design), else the exact norm minus
+        // the block's sum
+        let tail = self
+            .t
+            .tail_sq(upto, upto)
+            .map_or((norm_sq - w * t_sq).max(0.0), |t| w * t);
+        w * parts.iter().sum::<f64>() + tail
     }
 
     /// The deformation's coefficients $d_{mn} = \kappa_{mn}\hat a_{j(m)l(n)}$, written over

@@ -459,9 +459,13 @@ enum ReaderKind<'a> {
         /// $\tfrac{4}{l_xl_y}\\,l_y/\pi$.
         scale: f64,
     },
+    /// The bump: $t_{mn} = c_x(m)\,c_y(n)$, with the sides to extend the factors beyond
+    /// the block.
     Separable {
         cx: Vec<f64>,
         cy: Vec<f64>,
+        lx: f64,
+        ly: f64,
     },
     Dense(&'a Mat<f64>),
 }
@@ -497,7 +501,7 @@ impl<'a> ColumnReader<'a> {
                     *v = cy * ix * row[*mb];
                 }
             }
-            ReaderKind::Separable { cx, cy } => {
+            ReaderKind::Separable { cx, cy, .. } => {
                 for (v, x) in out.iter_mut().zip(cx) {
                     *v = x * cy[n];
                 }
@@ -507,6 +511,42 @@ impl<'a> ColumnReader<'a> {
                 out.copy_from_slice(&t.col_as_slice(n)[..k]);
             }
         }
+    }
+}
+
+impl ColumnReader<'_> {
+    /// $\sum t_{mn}^2$ over the modes outside the leading `ux` x `uy` block, summed
+    /// directly (no subtraction from $\|t\|^2$) where the target's factors are known beyond
+    /// the block (the bump); `None` otherwise.
+    ///
+    /// With $t_{mn} = c_x(m)c_y(n)$ it is
+    /// $\sum_{m\le u_x}c_x^2\sum_{n>u_y}c_y^2 + \sum_{m>u_x}c_x^2\sum_{n}c_y^2$: each
+    /// one-axis tail summed term by term until the terms fall below $10^{-17}$ of the sum
+    /// (they decay like $m^{-10}$), and $\sum_n c_y^2 = \tfrac{l_y}{2}\int b^2$ by
+    /// Parseval.
+    pub fn tail_sq(&self, ux: usize, uy: usize) -> Option<f64> {
+        let ReaderKind::Separable { lx, ly, .. } = &self.kind else {
+            return None;
+        };
+        let c = 4.0 / (lx * ly);
+        let head = |l: f64, f: f64, upto: usize| -> f64 {
+            (1..=upto)
+                .map(|m| (f * bump_sine_integral(l, m)).powi(2))
+                .sum()
+        };
+        let tail = |l: f64, f: f64, from: usize| -> f64 {
+            let mut s = 0.0;
+            for m in from + 1..from + 1 + (64 * from).max(1 << 16) {
+                let v = (f * bump_sine_integral(l, m)).powi(2);
+                s += v;
+                if m > 2 * from && v <= 1e-17 * s {
+                    break;
+                }
+            }
+            s
+        };
+        let y_all = 0.5 * ly * bump_norm_sq_1d(*ly);
+        Some(head(*lx, c, ux) * tail(*ly, 1.0, uy) + tail(*lx, c, ux) * y_all)
     }
 }
 
@@ -614,6 +654,8 @@ impl CoefficientTable {
             TableKind::Bump => ReaderKind::Separable {
                 cx: (1..=mx).map(|m| c * bump_sine_integral(lx, m)).collect(),
                 cy: (1..=my).map(|n| bump_sine_integral(ly, n)).collect(),
+                lx,
+                ly,
             },
             TableKind::Image {
                 w,

@@ -295,3 +295,70 @@ fn a_million_patch_grid_is_refused_by_dense_methods_before_it_allocates() {
     );
     assert!(t0.elapsed().as_secs_f64() < 5.0);
 }
+
+/// $\int_0^\pi b(x)\sin(mx)\,dx$ of the bump's factor $b = (2/\pi)^6x^3(\pi-x)^3$, in
+/// closed form by parts (written here apart from the library's): $P = x^3(\pi-x)^3$ has
+/// $P = P'' = 0$ at both ends, $P'''' = -72\pi^2$ there and $P^{(6)} = -720$, so the
+/// integral is $(2/\pi)^6(1 - (-1)^m)(1440/m^7 - 144\pi^2/m^5)/2\cdot 2$: zero for even $m$.
+fn bump_integral(m: usize) -> f64 {
+    if m % 2 == 0 {
+        return 0.0;
+    }
+    let k = m as f64;
+    (2.0 / PI).powi(6) * (1440.0 / k.powi(7) - 144.0 * PI * PI / k.powi(5))
+}
+
+/// The bump's reported error is its direct residual: the design's amplitudes driven through
+/// the forward model (patch responses, not the spectral classes) to more modes than the
+/// design used, against the target's coefficients from the closed form above, plus the
+/// target's energy beyond those modes summed term by term (no subtraction from its norm).
+/// Before the target's tail was summed directly, the report was off by 3e-9 (relative) at
+/// D = 8, 2.1e-4 at D = 28 and 22 % at D = 64, where the error squared (1.7e-13) is at the
+/// rounding of $\|t\|^2 - \sum t^2$; now by 3e-10, 6e-11 and 3e-11. What is left is the
+/// design's own deformation beyond its modes, which the report leaves out, so the tolerance
+/// is 2e-9, not rounding.
+#[test]
+fn the_bumps_reported_error_is_its_direct_residual() {
+    // one-axis sums of I(m)^2: over 1..=k, and beyond k (terms fall like m^-10)
+    let head = |k: usize| -> f64 { (1..=k).map(|m| bump_integral(m).powi(2)).sum() };
+    let beyond = |k: usize| -> f64 { (k + 1..=k + 64 * k).map(|m| bump_integral(m).powi(2)).sum() };
+    for d in [8usize, 28, 64] {
+        let grid = PatchGrid::square(d);
+        let des = design(&Target::Bump, &DesignSettings::default().grid(grid)).unwrap();
+        let m = Membrane::default();
+        let k = 1024.max(des.report.modes + 64);
+        let patches: Vec<eoshape::Patch> = (0..d)
+            .flat_map(|q| (0..d).map(move |p| (p, q)))
+            .map(|(p, q)| grid.patch(&m, p, q))
+            .collect();
+        let set = eoshape::PatchSet::steps(patches, &des.amplitudes).unwrap();
+        let mut fs = eoshape::ForwardSettings::default();
+        fs.modes = Some(k);
+        fs.grid = 33;
+        let c = eoshape::forward(&set, &fs).unwrap().deformation.coeffs;
+        // t_mn = (4/pi^2) I(m) I(n)
+        let ii: Vec<f64> = (1..=k)
+            .map(|j| 4.0 / (PI * PI) * bump_integral(j))
+            .collect();
+        let i1: Vec<f64> = (1..=k).map(bump_integral).collect();
+        let mut resid = 0.0;
+        for n in 0..k {
+            for mm in 0..k {
+                resid += (c[(mm, n)] - ii[mm] * i1[n]).powi(2);
+            }
+        }
+        let s = 4.0 / (PI * PI);
+        let (h, b) = (head(k), beyond(k));
+        let tail = s * s * (h * b + b * (h + b));
+        let w = PI * PI / 4.0;
+        // |t|^2 by Parseval on the same sums: (pi^2/4) s^2 (sum_m I^2)^2
+        let norm_sq = w * s * s * (h + b) * (h + b);
+        let direct = (w * (resid + tail) / norm_sq).sqrt();
+        let reported = des.report.rel_l2_error;
+        assert!(
+            ((reported - direct) / direct).abs() < 2e-9,
+            "D = {d}: reported {reported:e}, direct {direct:e} (M = {}, {k} modes here)",
+            des.report.modes
+        );
+    }
+}
