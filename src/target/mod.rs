@@ -521,9 +521,9 @@ impl ColumnReader<'_> {
     ///
     /// With $t_{mn} = c_x(m)c_y(n)$ it is
     /// $\sum_{m\le u_x}c_x^2\sum_{n>u_y}c_y^2 + \sum_{m>u_x}c_x^2\sum_{n}c_y^2$: each
-    /// one-axis tail summed term by term until the terms fall below $10^{-17}$ of the sum
-    /// (they decay like $m^{-10}$), and $\sum_n c_y^2 = \tfrac{l_y}{2}\int b^2$ by
-    /// Parseval.
+    /// one-axis tail summed term by term until what is left is below $10^{-20}$ of the
+    /// axis' energy (the terms decay like $m^{-10}$), and $\sum_n c_y^2 =
+    /// \tfrac{l_y}{2}\int b^2$ by Parseval.
     pub fn tail_sq(&self, ux: usize, uy: usize) -> Option<f64> {
         let ReaderKind::Separable { lx, ly, .. } = &self.kind else {
             return None;
@@ -534,12 +534,17 @@ impl ColumnReader<'_> {
                 .map(|m| (f * bump_sine_integral(l, m)).powi(2))
                 .sum()
         };
+        // a one-axis tail, stopped where what is left (about m v / 9 for terms falling like
+        // m^-10) is below 1e-20 of the axis' whole energy: far below any error it is added
+        // to, in a few terms past the block
         let tail = |l: f64, f: f64, from: usize| -> f64 {
+            let all = f * f * 0.5 * l * bump_norm_sq_1d(l);
             let mut s = 0.0;
             for m in from + 1..from + 1 + (64 * from).max(1 << 16) {
                 let v = (f * bump_sine_integral(l, m)).powi(2);
                 s += v;
-                if m > 2 * from && v <= 1e-17 * s {
+                // (the even terms vanish by the bump's symmetry: judge at the odd ones)
+                if m % 2 == 1 && (m as f64) * v <= 1e-20 * all {
                     break;
                 }
             }
@@ -756,6 +761,40 @@ fn second_derivative(p: &[f64]) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_bumps_tail_and_its_block_add_up_to_its_norm() {
+        // on a rectangle, from a one-mode block up: the block's sum plus the tail summed
+        // beyond it is Parseval's |t|^2 / (l_x l_y / 4), to the rounding of the closed-form
+        // coefficients themselves (the first, (2/l)^6 l^7/pi^5 (1440/pi^2 - 144), loses two
+        // digits to its cancellation: summed to 2e5 terms, one axis' squares differ from
+        // Parseval by 2e-14 to 5e-14)
+        let m = Membrane {
+            length: 2.0,
+            width: 1.3,
+        };
+        let table = CoefficientTable::new(&Target::Bump, &m, 64);
+        let whole = Target::Bump.norm_sq(&m) / m.parseval();
+        for u in [1usize, 2, 3, 8, 64] {
+            let r = table.reader(u, u).unwrap();
+            let mut col = vec![0.0; u];
+            let mut block = 0.0;
+            for n in 0..u {
+                r.column(n, &mut col);
+                block += col.iter().map(|v| v * v).sum::<f64>();
+            }
+            let tail = r.tail_sq(u, u).unwrap();
+            assert!(tail > 0.0, "u = {u}");
+            assert!(
+                ((block + tail) / whole - 1.0).abs() < 2e-13,
+                "u = {u}: {block} + {tail} against {whole}"
+            );
+        }
+        // an image has no such tail
+        let img = Target::from_pixels(2, 2, vec![1.0, 0.0, 0.0, 1.0]).unwrap();
+        let t = CoefficientTable::new(&img, &m, 8);
+        assert!(t.reader(8, 8).unwrap().tail_sq(8, 8).is_none());
+    }
 
     #[test]
     fn bump_sine_integral_matches_quadrature() {
