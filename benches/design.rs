@@ -91,6 +91,15 @@ fn bench_design(c: &mut Criterion) {
     g.bench_function("design, spectral (default, auto modes)", |b| {
         b.iter(|| design(black_box(&target), black_box(&settings)).expect("design"));
     });
+    // the extremes of the design: on the render grid's nodes (what the report gave
+    // before) against Newton on the modal series from the grid's best nodes
+    let d = design(&target, &settings).expect("design");
+    g.bench_function("extremes on the render grid's nodes (baseline)", |b| {
+        b.iter(|| (black_box(&d.rendered).max(), black_box(&d.rendered).min()));
+    });
+    g.bench_function("extremes on the modal series", |b| {
+        b.iter(|| black_box(&d.deformation).extremes(black_box(&d.rendered)));
+    });
     g.bench_function("design, gauge (dense Gram, auto modes)", |b| {
         b.iter(|| design(black_box(&target), black_box(&gauge)).expect("design"));
     });

@@ -88,7 +88,9 @@ pub use design::sequence::{
     design_sequence, travelling_targets, FrameReport, SequenceDesign, SequenceReport,
     SequenceSettings, SequenceTimings, MAX_FRAMES,
 };
-pub use design::{design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings};
+pub use design::{
+    design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings, RENDER_NODES_MAX,
+};
 pub use error::{tidy_numbers, Error, Result};
 pub use huge_pages::HugePages;
 pub use io::folder::{refuse_inputs_inside, MANIFEST};
@@ -102,7 +104,7 @@ pub use io::readback::{read_amplitudes, SavedDesign};
 pub use io::report_json;
 pub use model::basis::{Membrane, ModalBasis};
 pub use model::drive::{Drive, Sine, Steps};
-pub use model::field::{GridField, ModalField};
+pub use model::field::{Extreme, Extremes, GridField, ModalField};
 pub use model::forward::{
     forward, forward_driven, Forward, ForwardReport, ForwardSettings, PatchSet, Units,
 };

@@ -46,6 +46,11 @@ pub(crate) struct DesignArgs {
     /// Output folder (for a scene, `out/<scene name>-scene` when absent).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Nodes per side of deformation.npy and the pictures (edges included) [default: 4 per
+    /// patch, at least 257, at most 2049]; the report's extremes are found on the modal
+    /// series whatever the grid.
+    #[arg(long, value_name = "N")]
+    render: Option<usize>,
     /// A bounded (`--scene`) or constrained design: hand clarabel the full QP (no
     /// active-set reduction, no splitting).
     #[arg(long)]
@@ -79,6 +84,7 @@ pub(crate) fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
         qp_route,
         time_budget,
         limits,
+        render: a_render,
         ..
     } = a;
     if !limits.constraints()?.is_empty() || limits.weight.is_some() {
@@ -94,6 +100,11 @@ pub(crate) fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
     if fill.is_some() {
         anyhow::bail!(
             "--fill belongs to a dimensionless design; a scene takes [actuation] fill or electrode_gap"
+        );
+    }
+    if a_render.is_some() {
+        anyhow::bail!(
+            "--render applies to a dimensionless design for now; a scene draws its pictures on the default grid (the report's extremes are on the modal series)"
         );
     }
     let mut scene = Scene::from_path(scene_path)?;
@@ -174,6 +185,7 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
         time_budget,
         in_time,
         limits,
+        render,
         ..
     } = a;
     let constraints = limits.constraints()?;
@@ -208,6 +220,7 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
         .time(time)
         .method(method)
         .ridge(ridge)
+        .render_points(render)
         .constraints(constraints)
         .qp(qp)
         .weight(
@@ -327,6 +340,11 @@ fn scene_sequence(a: &DesignArgs, scene_path: &Path) -> Result<ExitCode> {
     if a.qp_route.is_some() || a.time_budget.is_some() {
         anyhow::bail!(
             "a device's design in time solves its bounded QP densely: --qp-route and --time-budget do not apply"
+        );
+    }
+    if a.render.is_some() {
+        anyhow::bail!(
+            "--render applies to a dimensionless design for now; a scene draws its pictures on the default grid"
         );
     }
     let mut scene = Scene::from_path(scene_path)?;
@@ -543,7 +561,8 @@ fn sequence(a: &DesignArgs) -> Result<ExitCode> {
         .lambda(a.lambda)
         .frame_times(frame_times)
         .weights(weights)
-        .periodic(a.in_time.periodic);
+        .periodic(a.in_time.periodic)
+        .render_points(a.render);
     settings.validate()?;
     let inputs: Vec<(&str, &std::path::Path)> = input_paths
         .iter()

@@ -133,10 +133,14 @@ pub struct SceneReport {
     pub patches: usize,
     /// Patches held at zero (`dead`).
     pub dead_patches: usize,
-    /// m: extremes of the bounded design's deformation on the render grid.
+    /// m: the largest deformation of the bounded design, on its modal series.
     pub deformation_max: f64,
-    /// m: the smallest deformation on the render grid.
+    /// m: the smallest deformation, on its modal series.
     pub deformation_min: f64,
+    /// m: where the deformation is largest, $[x, y]$ from the sheet's corner.
+    pub deformation_max_at_m: [f64; 2],
+    /// m: where the deformation is smallest.
+    pub deformation_min_at_m: [f64; 2],
     /// V/m: the shared field (zeta hardware).
     pub shared_field: Option<f64>,
     /// V/m (field hardware) or V (zeta hardware): per-patch extremes.
@@ -617,6 +621,7 @@ pub fn design_scene_with(
             ("the deformation", first_bad(&rendered.values)),
         ],
     )?;
+    let extremes = deformation.extremes(&rendered);
     let validity = validity(&scaling, &deformation, &rendered, n_render);
     warnings.extend(validity.warnings.iter().cloned());
     let thin = scene.sheet.thickness / scene.sheet.length.min(scene.sheet.width);
@@ -637,7 +642,7 @@ pub fn design_scene_with(
         &scaling,
         &problem_basis,
         &deformation.coeffs,
-        (rendered.max(), rendered.min()),
+        (extremes.max.value, extremes.min.value),
         n_render,
     );
     let gate = scene.gate_calibration()?;
@@ -690,8 +695,16 @@ pub fn design_scene_with(
         bounds_active,
         patches: grid.len(),
         dead_patches: dead_set.len(),
-        deformation_max: rendered.max(),
-        deformation_min: rendered.min(),
+        deformation_max: extremes.max.value,
+        deformation_min: extremes.min.value,
+        deformation_max_at_m: [
+            extremes.max.x / membrane.length * scene.sheet.length,
+            extremes.max.y / membrane.width * scene.sheet.width,
+        ],
+        deformation_min_at_m: [
+            extremes.min.x / membrane.length * scene.sheet.length,
+            extremes.min.y / membrane.width * scene.sheet.width,
+        ],
         shared_field,
         per_patch_min: per_patch.iter().copied().fold(f64::INFINITY, f64::min),
         per_patch_max: per_patch.iter().copied().fold(f64::NEG_INFINITY, f64::max),

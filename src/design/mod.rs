@@ -178,11 +178,23 @@ impl DesignSettings {
         Ok(())
     }
 
-    /// The render grid: at least 4 points per patch and 257 per side (nodes on the edges).
+    /// The render grid: `render_points` when given, else 4 points per patch, at least 257
+    /// and at most [`RENDER_NODES_MAX`] per side (nodes on the edges). The pictures need no
+    /// more, and the extremes are found on the modal series, not on the nodes.
     pub fn render_nodes(&self) -> usize {
         self.render_points
-            .unwrap_or_else(|| (4 * self.grid.nx.max(self.grid.ny) + 1).max(257))
+            .unwrap_or_else(|| default_render_nodes(self.grid))
     }
+}
+
+/// The largest default render grid per side: a picture a screen shows whole, and a
+/// `deformation.npy` of 34 MB. A finer grid is asked for with `render_points`
+/// (`--render N`).
+pub const RENDER_NODES_MAX: usize = 2049;
+
+/// The default render grid of a patch grid (see [`DesignSettings::render_nodes`]).
+pub(crate) fn default_render_nodes(grid: PatchGrid) -> usize {
+    (4 * grid.nx.max(grid.ny) + 1).clamp(257, RENDER_NODES_MAX)
 }
 
 /// $D$ for a square grid, $[D_x, D_y]$ otherwise.
@@ -259,13 +271,18 @@ pub struct DesignReport {
     pub target: String,
     /// $\\|\sum a_i d_i - d\\| / \\|d\\|$.
     pub rel_l2_error: f64,
-    /// Max and min of the reconstructed deformation on the render grid (the keys
-    /// `deformation_max`/`deformation_min`, as in the scene and forward reports).
+    /// Max and min of the reconstructed deformation on its modal series, refined from the
+    /// render grid's best nodes (the keys `deformation_max`/`deformation_min`, as in the
+    /// scene and forward reports).
     #[serde(rename = "deformation_max")]
     pub max: f64,
     #[serde(rename = "deformation_min")]
-    /// Smallest deformation on the render grid.
+    /// Smallest deformation on the modal series.
     pub min: f64,
+    /// Where the deformation is largest, $[x, y]$ on the membrane.
+    pub deformation_max_at: [f64; 2],
+    /// Where the deformation is smallest.
+    pub deformation_min_at: [f64; 2],
     /// Render grid points per side.
     pub render_points: usize,
     /// $\\|d - d_M\\|/\\|t\\|$: the part of the design's deformation in the evaluation modes
@@ -1136,6 +1153,9 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
             ("the deformation", worst_d),
         ],
     )?;
+    let t_extremes = Stopwatch::start();
+    let extremes = ev.deformation.extremes(&ev.rendered);
+    core.timings.evaluate += t_extremes.ms();
     core.timings.total = start.ms();
     let mut report = DesignReport {
         provenance: crate::provenance::Provenance::default(),
@@ -1155,8 +1175,10 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
         method: settings.method.name(),
         target: target.describe(),
         rel_l2_error: ev.rel_l2_error,
-        max: ev.rendered.max(),
-        min: ev.rendered.min(),
+        max: extremes.max.value,
+        min: extremes.min.value,
+        deformation_max_at: [extremes.max.x, extremes.max.y],
+        deformation_min_at: [extremes.min.x, extremes.min.y],
         render_points: settings.render_nodes(),
         unseen_deformation: ev.unseen_deformation,
         amplitude_min: amp.iter().copied().fold(f64::INFINITY, f64::min),

@@ -10,7 +10,8 @@
 //!   \frac{F(m,n)}{F'(m,n)}\\,\frac{1 - e^{-F'(m,n)t/t^{\*\prime}}}{1 - e^{-F(m,n)t/t^\*}},\qquad
 //!   F = k^4(\lambda k^2 + 1)$$
 //! (eqs. 2.13, 3.2; the last factor is 1 at steady state). The relative $L^2$ change is the
-//! Parseval sum $\\|\tilde d' - \tilde d\\|/\\|\tilde d\\|$; the peak is read off the render grid.
+//! Parseval sum $\\|\tilde d' - \tilde d\\|/\\|\tilde d\\|$; the peak is found on the modal series
+//! from the render grid's best nodes ([`crate::ModalField::extremes`]).
 //! At steady state $h_0$ enters only through $K\propto h_0^{-2}$ ($\pm10\\,\%$ moves the peak by
 //! $1.1^{-2} - 1 = -17.4\\,\%$ and $0.9^{-2} - 1 = +23.5\\,\%$), $\zeta$ linearly, and $\mu$ not at all.
 
@@ -100,7 +101,7 @@ pub const STEP: f64 = 0.1;
 
 /// The sensitivity of the deformation `coeffs` (m) of `scene`, designed on `basis` (its
 /// $\lambda$ and $t/t^\*$) with the scene's `scaling`; `extremes` = (max, min) of its render
-/// grid, `n` x `n` nodes, on which the peaks are read.
+/// grid, `n` x `n` nodes, from whose best nodes the peaks are found on the series.
 pub(crate) fn sensitivity(
     scene: &Scene,
     scaling: &Scaling,
@@ -172,12 +173,16 @@ pub(crate) fn sensitivity(
                 diff += (*w - v) * (*w - v);
             }
         }
-        let g = ModalField {
+        let field = ModalField {
             membrane: basis.membrane,
             coeffs: c,
-        }
-        .evaluate(n, n);
-        let moved_peak = if peak >= 0.0 { g.max() } else { g.min() };
+        };
+        let e = field.extremes(&field.evaluate(n, n));
+        let moved_peak = if peak >= 0.0 {
+            e.max.value
+        } else {
+            e.min.value
+        };
         Change {
             peak: if peak.abs() > 0.0 {
                 moved_peak / peak - 1.0

@@ -128,7 +128,7 @@ impl SequenceSettings {
 
     fn render_nodes(&self) -> usize {
         self.render_points
-            .unwrap_or_else(|| (4 * self.grid.nx.max(self.grid.ny) + 1).max(257))
+            .unwrap_or_else(|| crate::design::default_render_nodes(self.grid))
     }
 
     fn weight(&self, f: usize) -> f64 {
@@ -153,9 +153,9 @@ pub struct FrameReport {
     pub static_rel_l2_error: Option<f64>,
     /// The same when each frame's steady design is held over its interval.
     pub held_rel_l2_error: Option<f64>,
-    /// Extremes of the achieved deformation on the render grid.
+    /// Largest achieved deformation of the frame, on its modal series.
     pub max: f64,
-    /// Smallest deformation of the frame on the render grid.
+    /// Smallest deformation of the frame, on its modal series.
     pub min: f64,
 }
 
@@ -907,6 +907,11 @@ fn sequence_parts(
         .map(|coeffs| ModalField { membrane, coeffs })
         .collect();
     let rendered: Vec<GridField> = frames.par_iter().map(|f| f.evaluate(n, n)).collect();
+    let extremes: Vec<crate::model::field::Extremes> = frames
+        .par_iter()
+        .zip(&rendered)
+        .map(|(f, r)| f.extremes(r))
+        .collect();
     let t_eval = t2.ms();
     let w = membrane.parseval();
     let mut frame_errors = vec![];
@@ -926,8 +931,8 @@ fn sequence_parts(
             rel_l2_error: rel(e2),
             static_rel_l2_error: rel(s2),
             held_rel_l2_error: rel(h2),
-            max: rendered[f].max(),
-            min: rendered[f].min(),
+            max: extremes[f].max.value,
+            min: extremes[f].min.value,
         });
     }
     let all: Vec<f64> = drive.values_flat();

@@ -50,6 +50,128 @@ impl GridField {
     }
 }
 
+/// A value of a field and where it is taken.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Extreme {
+    /// Position along x (membrane units, or metres in a scene).
+    pub x: f64,
+    /// Position along y.
+    pub y: f64,
+    /// The value there.
+    pub value: f64,
+}
+
+/// The largest and the smallest value of a field ([`ModalField::extremes`]).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Extremes {
+    /// The largest value (0 on the edges when the field is nowhere positive).
+    pub max: Extreme,
+    /// The smallest value.
+    pub min: Extreme,
+}
+
+/// One Newton climb of [`ModalField::extremes`] on `sign` times the series.
+struct Climb {
+    sign: f64,
+    x: f64,
+    y: f64,
+    /// The jet at (x, y), of the field itself (not times `sign`).
+    here: [f64; 6],
+    /// The step to try next.
+    step: (f64, f64),
+    halvings: usize,
+    steps: usize,
+    done: bool,
+}
+
+impl Climb {
+    fn new(sign: f64, x: f64, y: f64) -> Self {
+        Climb {
+            sign,
+            x,
+            y,
+            here: [0.0; 6],
+            step: (0.0, 0.0),
+            halvings: 0,
+            steps: 0,
+            done: false,
+        }
+    }
+
+    fn start(&mut self, jet: [f64; 6], cell: (f64, f64), scale: f64) {
+        self.here = jet;
+        self.plan(cell, scale);
+    }
+
+    /// The Newton step where the Hessian of `sign` times the field is negative definite,
+    /// else half a cell up the gradient; at most one cell; done when settled.
+    fn plan(&mut self, cell: (f64, f64), scale: f64) {
+        let [_, fx, fy, fxx, fxy, fyy] = self.here.map(|v| self.sign * v);
+        let det = fxx * fyy - fxy * fxy;
+        let (mut dx, mut dy) = if fxx < 0.0 && det > 0.0 {
+            ((-fyy * fx + fxy * fy) / det, (fxy * fx - fxx * fy) / det)
+        } else {
+            let g = fx.hypot(fy).max(f64::MIN_POSITIVE);
+            (0.5 * cell.0 * fx / g, 0.5 * cell.1 * fy / g)
+        };
+        let over = (dx.abs() / cell.0).max(dy.abs() / cell.1);
+        if over > 1.0 {
+            dx /= over;
+            dy /= over;
+        }
+        // settled: the step is a sliver of a cell, or its predicted gain is at rounding
+        let gain = 0.5 * (fx * dx + fy * dy);
+        self.step = (dx, dy);
+        self.halvings = 0;
+        self.done = !(over > 1e-10 && gain > 1e-15 * scale) || self.steps >= 16;
+    }
+
+    fn trial(&self, lx: f64, ly: f64) -> (f64, f64) {
+        (
+            (self.x + self.step.0).clamp(0.0, lx),
+            (self.y + self.step.1).clamp(0.0, ly),
+        )
+    }
+
+    /// Takes the trial point if it does not lose ground, else halves the step.
+    fn judge(&mut self, at: (f64, f64), jet: [f64; 6], cell: (f64, f64), scale: f64) {
+        if self.sign * jet[0] >= self.sign * self.here[0] {
+            (self.x, self.y, self.here) = (at.0, at.1, jet);
+            self.steps += 1;
+            self.plan(cell, scale);
+        } else {
+            self.step = (0.5 * self.step.0, 0.5 * self.step.1);
+            self.halvings += 1;
+            self.done = self.halvings > 8;
+        }
+    }
+}
+
+impl GridField {
+    /// Up to `count` interior nodes where `sign` times the field is at least all eight
+    /// neighbours and above 0, best first: `(column, row from the bottom, value)`.
+    fn local_extremes(&self, sign: f64, count: usize) -> Vec<(usize, usize, f64)> {
+        let (nx, ny) = (self.nx, self.ny);
+        let mut found = Vec::new();
+        for iy in 1..ny.saturating_sub(1) {
+            for ix in 1..nx - 1 {
+                let v = sign * self.at(ix, iy);
+                if v <= 0.0 {
+                    continue;
+                }
+                let top =
+                    (iy - 1..=iy + 1).all(|j| (ix - 1..=ix + 1).all(|i| sign * self.at(i, j) <= v));
+                if top {
+                    found.push((ix, iy, sign * v));
+                }
+            }
+        }
+        found.sort_by(|a, b| (sign * b.2).total_cmp(&(sign * a.2)));
+        found.truncate(count);
+        found
+    }
+}
+
 /// `n` equally spaced nodes on $[0, l]$, both ends included.
 pub(crate) fn nodes(n: usize, l: f64) -> Vec<f64> {
     if n == 1 {
@@ -260,6 +382,164 @@ impl ModalField {
             }
         }
         acc
+    }
+
+    /// The largest and the smallest value of the series, with where they are.
+    ///
+    /// `grid` is this field on a grid of nodes (edges included, as
+    /// [`ModalField::evaluate`] draws it). Its best interior local maximum and minimum are
+    /// refined by Newton's method on the series itself: value, gradient and Hessian
+    /// $\partial_x^a\partial_y^b f = \sum_{m,n} c_{mn}\,\partial_x^a\sin(k_x x)\,\partial_y^b\sin(k_y y)$,
+    /// each step held within one grid cell and taken only where it does not lose ground
+    /// (halved up to 8 times). A climb stops when its step is below $10^{-10}$ of a cell or
+    /// would gain less than $10^{-15}$ of the field's magnitude. Then up to three more local
+    /// extremes of each sign are refined, those whose node lies within four times the first
+    /// climb's gain of its refined value (the others cannot rise above it unless the grid
+    /// misses far more within a cell than it did there). Climbs advance in lockstep, so that
+    /// each round is one product $C^\top T$ over the coefficients for every point at once
+    /// ($T$ the x-factors of all of them): a large field is read once a round, not once a
+    /// point. The edges hold 0, which bounds both extremes.
+    ///
+    /// What the render grid cannot see is not sought: a dip narrower than a cell beside an
+    /// edge, where a truncated series rings (about $10^{-6}$ of the peak and below in a
+    /// design), is missed, so an extreme that small is the grid's, refined.
+    pub fn extremes(&self, grid: &GridField) -> Extremes {
+        let cell = (
+            self.membrane.length / (grid.nx.max(2) - 1) as f64,
+            self.membrane.width / (grid.ny.max(2) - 1) as f64,
+        );
+        let scale = grid.max().abs().max(grid.min().abs());
+        let found = [grid.local_extremes(1.0, 4), grid.local_extremes(-1.0, 4)];
+        let climb = |sign: f64, &(ix, iy, _): &(usize, usize, f64)| {
+            Climb::new(sign, ix as f64 * cell.0, iy as f64 * cell.1)
+        };
+        // first the best node of each sign
+        let mut climbs: Vec<Climb> = [1.0, -1.0]
+            .iter()
+            .zip(&found)
+            .filter_map(|(&sign, f)| f.first().map(|c| climb(sign, c)))
+            .collect();
+        self.advance(&mut climbs, cell, scale);
+        // then the others whose node lies within four times the first climb's gain of it
+        let mut more: Vec<Climb> = Vec::new();
+        for (sign, f) in [1.0, -1.0].iter().zip(&found) {
+            let Some(first) = climbs.iter().find(|c| (c.sign > 0.0) == (*sign > 0.0)) else {
+                continue;
+            };
+            let top = sign * first.here[0];
+            let gain = top - sign * f[0].2;
+            more.extend(
+                f.iter()
+                    .skip(1)
+                    .filter(|c| sign * c.2 >= top - 4.0 * gain)
+                    .map(|c| climb(*sign, c)),
+            );
+        }
+        self.advance(&mut more, cell, scale);
+        climbs.extend(more);
+        let pick = |sign: f64| {
+            climbs
+                .iter()
+                .filter(|c| (c.sign > 0.0) == (sign > 0.0))
+                .map(|c| Extreme {
+                    x: c.x,
+                    y: c.y,
+                    value: c.here[0],
+                })
+                .fold(
+                    Extreme {
+                        x: 0.0,
+                        y: 0.0,
+                        value: 0.0,
+                    },
+                    |a, b| {
+                        if sign * b.value > sign * a.value {
+                            b
+                        } else {
+                            a
+                        }
+                    },
+                )
+        };
+        Extremes {
+            max: pick(1.0),
+            min: pick(-1.0),
+        }
+    }
+
+    /// Runs `climbs` to their ends in lockstep, one product over the coefficients a round.
+    fn advance(&self, climbs: &mut [Climb], cell: (f64, f64), scale: f64) {
+        if climbs.is_empty() {
+            return;
+        }
+        let points: Vec<(f64, f64)> = climbs.iter().map(|c| (c.x, c.y)).collect();
+        for (c, jet) in climbs.iter_mut().zip(self.jets(&points)) {
+            c.start(jet, cell, scale);
+        }
+        let (lx, ly) = (self.membrane.length, self.membrane.width);
+        for _ in 0..64 {
+            let live: Vec<usize> = (0..climbs.len()).filter(|&i| !climbs[i].done).collect();
+            if live.is_empty() {
+                break;
+            }
+            let trial: Vec<(f64, f64)> = live.iter().map(|&i| climbs[i].trial(lx, ly)).collect();
+            for ((&i, p), jet) in live.iter().zip(&trial).zip(self.jets(&trial)) {
+                climbs[i].judge(*p, jet, cell, scale);
+            }
+        }
+    }
+
+    /// $[f, f_x, f_y, f_{xx}, f_{xy}, f_{yy}]$ at each point: $U = C^\top T$ with the three
+    /// x-factors $[\sin, k_x\cos, -k_x^2\sin]$ of every point as the columns of $T$ (one
+    /// product over the coefficients), then sums over each point's y-factors.
+    fn jets(&self, points: &[(f64, f64)]) -> Vec<[f64; 6]> {
+        let (mx, my) = (self.coeffs.nrows(), self.coeffs.ncols());
+        let pi = std::f64::consts::PI;
+        let (ax, ay) = (pi / self.membrane.length, pi / self.membrane.width);
+        let mut t = Mat::<f64>::zeros(mx, 3 * points.len());
+        for (p, &(x, _)) in points.iter().enumerate() {
+            for m in 0..mx {
+                let k = (m + 1) as f64 * ax;
+                let (s, c) = (k * x).sin_cos();
+                t[(m, 3 * p)] = s;
+                t[(m, 3 * p + 1)] = k * c;
+                t[(m, 3 * p + 2)] = -k * k * s;
+            }
+        }
+        // a product this skinny is not worth the threads below some millions of entries
+        let par = if mx * my >= 1 << 22 {
+            faer::get_global_parallelism()
+        } else {
+            faer::Par::Seq
+        };
+        let mut u = Mat::<f64>::zeros(my, t.ncols());
+        faer::linalg::matmul::matmul(
+            u.as_mut(),
+            faer::Accum::Replace,
+            self.coeffs.transpose(),
+            t.as_ref(),
+            1.0,
+            par,
+        );
+        points
+            .iter()
+            .enumerate()
+            .map(|(p, &(_, y))| {
+                let mut out = [0.0; 6];
+                for n in 0..my {
+                    let k = (n + 1) as f64 * ay;
+                    let (s, c) = (k * y).sin_cos();
+                    let (u0, u1, u2) = (u[(n, 3 * p)], u[(n, 3 * p + 1)], u[(n, 3 * p + 2)]);
+                    out[0] += u0 * s;
+                    out[1] += u1 * s;
+                    out[2] += u0 * k * c;
+                    out[3] += u2 * s;
+                    out[4] += u1 * k * c;
+                    out[5] -= u0 * k * k * s;
+                }
+                out
+            })
+            .collect()
     }
 
     /// The exact $L^2$ norm squared (Parseval).

@@ -186,13 +186,14 @@ pub struct ForwardReport {
     #[serde(flatten)]
     pub provenance: crate::provenance::Provenance,
     #[serde(rename = "deformation_max")]
-    /// Largest deformation on the grid.
+    /// Largest deformation, on its modal series (refined from the grid's best nodes).
     pub d_max: f64,
     #[serde(rename = "deformation_min")]
-    /// Smallest deformation on the grid.
+    /// Smallest deformation, on its modal series.
     pub d_min: f64,
     #[serde(rename = "pressure_max")]
-    /// Largest pressure on the grid.
+    /// Largest pressure on the grid (the pressure of stepped patches jumps at their edges,
+    /// where a truncated series rings: its extremes off the nodes would be the ringing's).
     pub p_max: f64,
     #[serde(rename = "pressure_min")]
     /// Smallest pressure on the grid.
@@ -355,10 +356,11 @@ pub fn forward_driven(act: Actuators<'_>, settings: &ForwardSettings) -> Result<
             ("the pressure", first_bad(&pressure_grid.values)),
         ],
     )?;
+    let extremes = deformation.extremes(&deformation_grid);
     let report = ForwardReport {
         provenance: crate::provenance::Provenance::default(),
-        d_max: deformation_grid.max(),
-        d_min: deformation_grid.min(),
+        d_max: extremes.max.value,
+        d_min: extremes.min.value,
         p_max: pressure_grid.max(),
         p_min: pressure_grid.min(),
         modes: m,

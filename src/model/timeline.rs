@@ -446,11 +446,11 @@ fn grid_coefficients(g: &DriveGrid, basis: &ModalBasis, times: Option<&[f64]>) -
 pub struct SeriesRow {
     /// The time.
     pub time: f64,
-    /// Largest deformation at that time.
+    /// Largest deformation at that time, on its modal series.
     pub d_max: f64,
-    /// Smallest deformation at that time.
+    /// Smallest deformation at that time, on its modal series.
     pub d_min: f64,
-    /// Largest pressure at that time.
+    /// Largest pressure at that time (on the grid's nodes).
     pub p_max: f64,
     /// Smallest pressure at that time.
     pub p_min: f64,
@@ -580,10 +580,11 @@ pub fn forward_series_with(
             };
             let p = d.pressure(&basis).evaluate(n, n);
             let dg = d.evaluate(n, n);
+            let e = d.extremes(&dg);
             let row = SeriesRow {
                 time: *t,
-                d_max: dg.max(),
-                d_min: dg.min(),
+                d_max: e.max.value,
+                d_min: e.min.value,
                 p_max: p.max(),
                 p_min: p.min(),
             };

@@ -723,3 +723,52 @@ fn every_flag_of_every_subcommand_is_described() {
         }
     }
 }
+
+/// `--render N` sets the grid of deformation.npy and the pictures; the report's extremes
+/// do not depend on it (they are the series'), and a scene refuses the flag in one line.
+#[test]
+fn render_sets_the_grid_and_not_the_extremes() {
+    let mut peaks = vec![];
+    for n in ["33", "129"] {
+        let out = scratch(&format!("render-{n}"));
+        let o = eoshape(&[
+            "design",
+            "bump",
+            "--resolution",
+            "6",
+            "--render",
+            n,
+            "--out",
+            s(&out),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let r = read_json(&out.join("report.json"));
+        let n: u64 = n.parse().unwrap();
+        assert_eq!(r["render_points"].as_u64(), Some(n));
+        let bytes = std::fs::metadata(out.join("deformation.npy"))
+            .unwrap()
+            .len();
+        assert!(
+            bytes >= 8 * n * n && bytes < 8 * n * n + 256,
+            "{bytes} bytes for {n}²"
+        );
+        peaks.push(r["deformation_max"].as_f64().unwrap());
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    assert!((peaks[0] - peaks[1]).abs() <= 1e-12 * peaks[1], "{peaks:?}");
+    let scene = repo_path("targets/step-channel.toml");
+    let out = scratch("render-scene");
+    one_line_error(
+        &eoshape(&[
+            "design",
+            "--scene",
+            s(&scene),
+            "--render",
+            "65",
+            "--out",
+            s(&out),
+        ]),
+        "--render applies to a dimensionless design",
+    );
+    assert!(!out.exists());
+}

@@ -362,3 +362,131 @@ fn the_bumps_reported_error_is_its_direct_residual() {
         );
     }
 }
+
+/// The largest value of a modal field by sampling alone: the best node of a fine grid, then
+/// ever smaller 11 x 11 patterns of point values around the best sample (no derivatives,
+/// no Newton), down to spacings where a sample misses the top by $h^2 f''/8 < 10^{-14}$.
+fn sampled_max(f: &eoshape::ModalField, sign: f64) -> (f64, f64, f64) {
+    let n = 1025;
+    let g = f.evaluate(n, n);
+    let (lx, ly) = (f.membrane.length, f.membrane.width);
+    let (mut bx, mut by, mut best) = (0.0, 0.0, 0.0);
+    for iy in 0..n {
+        for ix in 0..n {
+            let v = sign * g.at(ix, iy);
+            if v > best {
+                (bx, by, best) = (
+                    ix as f64 * lx / (n - 1) as f64,
+                    iy as f64 * ly / (n - 1) as f64,
+                    v,
+                );
+            }
+        }
+    }
+    let mut s = lx / (n - 1) as f64;
+    while s > 1e-9 * lx {
+        let (cx, cy) = (bx, by);
+        for j in -5i32..=5 {
+            for i in -5i32..=5 {
+                let (x, y) = (
+                    (cx + f64::from(i) * s).clamp(0.0, lx),
+                    (cy + f64::from(j) * s).clamp(0.0, ly),
+                );
+                let v = sign * f.value_at(x, y);
+                if v > best {
+                    (bx, by, best) = (x, y, v);
+                }
+            }
+        }
+        s *= 0.3;
+    }
+    (bx, by, sign * best)
+}
+
+/// The report's extremes are those of the modal series, not of the render grid's nodes:
+/// they agree with a derivative-free search of the series (a 1025² grid, then shrinking
+/// patterns of point values) to 1e-9 of the peak, for a smooth target, the step channel
+/// (a plateau with ripples) and a signed pixel image, and no node of the fine grid lies
+/// beyond them. An extreme below 1e-3 of the peak (the bump's least value, the ringing of
+/// the truncated series in a dip narrower than a render cell beside an edge, about 1e-6 of
+/// the peak at D = 28) is not sought there, as the documentation says: it is only checked
+/// to be the series' value where it is reported, and no less extreme than the grid's.
+#[test]
+fn the_reported_extremes_are_the_modal_series_extremes() {
+    let cases = [
+        ("bump", Target::Bump),
+        ("step channel", crate::common::step_channel()),
+        ("image", image(9, 7, 3)),
+    ];
+    for (name, target) in &cases {
+        for d in [8usize, 28] {
+            let des = design(
+                target,
+                &DesignSettings::default().grid(PatchGrid::square(d)),
+            )
+            .unwrap();
+            let f = &des.deformation;
+            let r = &des.report;
+            let peak = r.max.abs().max(r.min.abs());
+            let fine = f.evaluate(1025, 1025);
+            for (sign, got, at, node, grid) in [
+                (
+                    1.0,
+                    r.max,
+                    r.deformation_max_at,
+                    fine.max(),
+                    des.rendered.max(),
+                ),
+                (
+                    -1.0,
+                    r.min,
+                    r.deformation_min_at,
+                    fine.min(),
+                    des.rendered.min(),
+                ),
+            ] {
+                let there = f.value_at(at[0], at[1]);
+                assert!(
+                    (there - got).abs() <= 1e-12 * peak,
+                    "{name} D = {d}: the series is {there:e} where {got:e} is reported"
+                );
+                // (the grid is summed by transforms, the point by a product: rounding apart)
+                assert!(
+                    sign * got >= sign * grid - 1e-14 * peak,
+                    "{name} D = {d}: {got:e} short of the grid's {grid:e}"
+                );
+                if got.abs() < 1e-3 * peak {
+                    continue;
+                }
+                assert!(
+                    sign * node <= sign * got + 1e-12 * peak,
+                    "{name} D = {d}: a node at {node:e} beyond the reported {got:e}"
+                );
+                let (x, y, v) = sampled_max(f, sign);
+                assert!(
+                    (got - v).abs() <= 1e-9 * peak,
+                    "{name} D = {d} sign {sign}: reported {got:e} at {at:?}, sampled {v:e} at ({x}, {y})"
+                );
+            }
+            // the render grid's nodes miss the top by more than rounding: the refinement did work
+            if *name == "step channel" && d == 28 {
+                assert!(r.max - des.rendered.max() > 1e-4 * peak);
+            }
+        }
+    }
+}
+
+/// The default render grid stops at 2049 nodes a side however fine the patches, and
+/// `render_points` asks for another.
+#[test]
+fn the_render_grid_follows_the_pictures_not_the_patches() {
+    let s = |d: usize| DesignSettings::default().grid(PatchGrid::square(d));
+    assert_eq!(s(8).render_nodes(), 257);
+    assert_eq!(s(100).render_nodes(), 401);
+    assert_eq!(s(512).render_nodes(), 2049);
+    assert_eq!(s(4000).render_nodes(), eoshape::RENDER_NODES_MAX);
+    assert_eq!(s(4000).render_points(Some(5000)).render_nodes(), 5000);
+    let des = design(&Target::Bump, &s(8).render_points(Some(65))).unwrap();
+    assert_eq!((des.rendered.nx, des.rendered.ny), (65, 65));
+    assert_eq!(des.report.render_points, 65);
+}

@@ -179,14 +179,15 @@ fn a_square_wave_on_the_fig3_pair_matches_fine_time_stepping() {
         }
     }
     assert!(mat_rel(&coeffs, &exact.deformation.coeffs) < 1e-8);
+    // the report's extremes are the series', found from the grid's best nodes: the same here
     let stepped = eoshape::ModalField {
         membrane: eoshape::Membrane::default(),
         coeffs,
-    }
-    .evaluate(129, 129);
-    let (a, b) = (stepped.max(), exact.report.d_max);
+    };
+    let stepped = stepped.extremes(&stepped.evaluate(129, 129));
+    let (a, b) = (stepped.max.value, exact.report.d_max);
     assert!((a - b).abs() < 1e-8 * b.abs(), "d_max {a} vs {b}");
-    let (a, b) = (stepped.min(), exact.report.d_min);
+    let (a, b) = (stepped.min.value, exact.report.d_min);
     assert!((a - b).abs() < 1e-8 * b.abs(), "d_min {a} vs {b}");
 }
 
