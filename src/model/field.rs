@@ -5,7 +5,7 @@
 //! $S_x\\,C\\,S_y^\top$ of two sine tables. The pressure of a deformation is
 //! $p = \lambda\nabla^4 d - \nabla^2 d$ (eq. 2.8), i.e. $p_{mn} = (\lambda k^4 + k^2)d_{mn}$.
 
-use faer::Mat;
+use faer::{Mat, MatRef};
 
 use crate::model::basis::{node_cosine_table, node_sine_table, Membrane, ModalBasis};
 use crate::transform::{rows, transposed, Kind};
@@ -68,6 +68,87 @@ pub struct Extremes {
     pub max: Extreme,
     /// The smallest value.
     pub min: Extreme,
+}
+
+/// Runs `climbs` to their ends in lockstep, one product over the coefficients a round.
+fn advance(
+    c: MatRef<'_, f64>,
+    membrane: &Membrane,
+    climbs: &mut [Climb],
+    cell: (f64, f64),
+    scale: f64,
+) {
+    if climbs.is_empty() {
+        return;
+    }
+    let points: Vec<(f64, f64)> = climbs.iter().map(|c| (c.x, c.y)).collect();
+    for (climb, jet) in climbs.iter_mut().zip(jets(c, membrane, &points)) {
+        climb.start(jet, cell, scale);
+    }
+    let (lx, ly) = (membrane.length, membrane.width);
+    for _ in 0..64 {
+        let live: Vec<usize> = (0..climbs.len()).filter(|&i| !climbs[i].done).collect();
+        if live.is_empty() {
+            break;
+        }
+        let trial: Vec<(f64, f64)> = live.iter().map(|&i| climbs[i].trial(lx, ly)).collect();
+        for ((&i, p), jet) in live.iter().zip(&trial).zip(jets(c, membrane, &trial)) {
+            climbs[i].judge(*p, jet, cell, scale);
+        }
+    }
+}
+
+/// $[f, f_x, f_y, f_{xx}, f_{xy}, f_{yy}]$ at each point: $U = C^\top T$ with the three
+/// x-factors $[\sin, k_x\cos, -k_x^2\sin]$ of every point as the columns of $T$ (one
+/// product over the coefficients), then sums over each point's y-factors.
+fn jets(c: MatRef<'_, f64>, membrane: &Membrane, points: &[(f64, f64)]) -> Vec<[f64; 6]> {
+    let (mx, my) = (c.nrows(), c.ncols());
+    let pi = std::f64::consts::PI;
+    let (ax, ay) = (pi / membrane.length, pi / membrane.width);
+    let mut t = Mat::<f64>::zeros(mx, 3 * points.len());
+    for (p, &(x, _)) in points.iter().enumerate() {
+        for m in 0..mx {
+            let k = (m + 1) as f64 * ax;
+            let (s, c) = (k * x).sin_cos();
+            t[(m, 3 * p)] = s;
+            t[(m, 3 * p + 1)] = k * c;
+            t[(m, 3 * p + 2)] = -k * k * s;
+        }
+    }
+    // a product this skinny is not worth the threads below some millions of entries
+    let par = if mx * my >= 1 << 22 {
+        faer::get_global_parallelism()
+    } else {
+        faer::Par::Seq
+    };
+    let mut u = Mat::<f64>::zeros(my, t.ncols());
+    faer::linalg::matmul::matmul(
+        u.as_mut(),
+        faer::Accum::Replace,
+        c.transpose(),
+        t.as_ref(),
+        1.0,
+        par,
+    );
+    points
+        .iter()
+        .enumerate()
+        .map(|(p, &(_, y))| {
+            let mut out = [0.0; 6];
+            for n in 0..my {
+                let k = (n + 1) as f64 * ay;
+                let (s, c) = (k * y).sin_cos();
+                let (u0, u1, u2) = (u[(n, 3 * p)], u[(n, 3 * p + 1)], u[(n, 3 * p + 2)]);
+                out[0] += u0 * s;
+                out[1] += u1 * s;
+                out[2] += u0 * k * c;
+                out[3] += u2 * s;
+                out[4] += u1 * k * c;
+                out[5] -= u0 * k * k * s;
+            }
+            out
+        })
+        .collect()
 }
 
 /// One Newton climb of [`ModalField::extremes`] on `sign` times the series.
@@ -169,6 +250,31 @@ impl GridField {
         found.sort_by(|a, b| (sign * b.2).total_cmp(&(sign * a.2)));
         found.truncate(count);
         found
+    }
+
+    /// The vertex of the quadratic through the 3 x 3 nodes around interior node
+    /// `(ix, iy)` (central differences), where `sign` times it has a maximum within one
+    /// cell of the node, with the quadratic's value there; else the node and its value.
+    fn vertex(&self, ix: usize, iy: usize, sign: f64, cell: (f64, f64)) -> ((f64, f64), f64) {
+        let f = |i: usize, j: usize| self.at(i, j);
+        let v = f(ix, iy);
+        let (hx, hy) = cell;
+        let gx = (f(ix + 1, iy) - f(ix - 1, iy)) / (2.0 * hx);
+        let gy = (f(ix, iy + 1) - f(ix, iy - 1)) / (2.0 * hy);
+        let fxx = (f(ix + 1, iy) - 2.0 * v + f(ix - 1, iy)) / (hx * hx);
+        let fyy = (f(ix, iy + 1) - 2.0 * v + f(ix, iy - 1)) / (hy * hy);
+        let fxy = (f(ix + 1, iy + 1) - f(ix + 1, iy - 1) - f(ix - 1, iy + 1) + f(ix - 1, iy - 1))
+            / (4.0 * hx * hy);
+        let node = (ix as f64 * hx, iy as f64 * hy);
+        let det = fxx * fyy - fxy * fxy;
+        if !(sign * fxx < 0.0 && det > 0.0) {
+            return (node, v);
+        }
+        let (dx, dy) = ((-fyy * gx + fxy * gy) / det, (fxy * gx - fxx * gy) / det);
+        if !(dx.abs() <= hx && dy.abs() <= hy) {
+            return (node, v);
+        }
+        ((node.0 + dx, node.1 + dy), v + 0.5 * (gx * dx + gy * dy))
     }
 }
 
@@ -387,15 +493,16 @@ impl ModalField {
     /// The largest and the smallest value of the series, with where they are.
     ///
     /// `grid` is this field on a grid of nodes (edges included, as
-    /// [`ModalField::evaluate`] draws it). Its best interior local maximum and minimum are
-    /// refined by Newton's method on the series itself: value, gradient and Hessian
+    /// [`ModalField::evaluate`] draws it). Its best interior local maxima and minima (up to
+    /// four of each) are refined by Newton's method on the series itself, from the vertex
+    /// of the quadratic through each one's 3 x 3 nodes: value, gradient and Hessian
     /// $\partial_x^a\partial_y^b f = \sum_{m,n} c_{mn}\,\partial_x^a\sin(k_x x)\,\partial_y^b\sin(k_y y)$,
     /// each step held within one grid cell and taken only where it does not lose ground
     /// (halved up to 8 times). A climb stops when its step is below $10^{-10}$ of a cell or
-    /// would gain less than $10^{-15}$ of the field's magnitude. Then up to three more local
-    /// extremes of each sign are refined, those whose node lies within four times the first
-    /// climb's gain of its refined value (the others cannot rise above it unless the grid
-    /// misses far more within a cell than it did there). Climbs advance in lockstep, so that
+    /// would gain less than $10^{-15}$ of the field's magnitude. The best vertex is climbed,
+    /// and the others within four times its gain over its node (or $10^{-3}$ of its value)
+    /// of it: the rest cannot rise above it unless the grid misses far more within a cell
+    /// than it does there. Climbs advance in lockstep, so that
     /// each round is one product $C^\top T$ over the coefficients for every point at once
     /// ($T$ the x-factors of all of them): a large field is read once a round, not once a
     /// point. The edges hold 0, which bounds both extremes.
@@ -409,34 +516,40 @@ impl ModalField {
             self.membrane.width / (grid.ny.max(2) - 1) as f64,
         );
         let scale = grid.max().abs().max(grid.min().abs());
-        let found = [grid.local_extremes(1.0, 4), grid.local_extremes(-1.0, 4)];
-        let climb = |sign: f64, &(ix, iy, _): &(usize, usize, f64)| {
-            Climb::new(sign, ix as f64 * cell.0, iy as f64 * cell.1)
-        };
-        // first the best node of each sign
-        let mut climbs: Vec<Climb> = [1.0, -1.0]
-            .iter()
-            .zip(&found)
-            .filter_map(|(&sign, f)| f.first().map(|c| climb(sign, c)))
-            .collect();
-        self.advance(&mut climbs, cell, scale);
-        // then the others whose node lies within four times the first climb's gain of it
-        let mut more: Vec<Climb> = Vec::new();
-        for (sign, f) in [1.0, -1.0].iter().zip(&found) {
-            let Some(first) = climbs.iter().find(|c| (c.sign > 0.0) == (*sign > 0.0)) else {
+        // every sign's best local extremes, started at the vertex of the quadratic through
+        // their 3 x 3 nodes; those whose vertex lies within four times the best one's gain
+        // over its node (or 1e-3 of its value) of it are climbed, all in lockstep
+        let mut climbs: Vec<Climb> = Vec::new();
+        for sign in [1.0, -1.0] {
+            let found: Vec<((f64, f64), f64, f64)> = grid
+                .local_extremes(sign, 4)
+                .into_iter()
+                .map(|(ix, iy, v)| {
+                    let (at, top) = grid.vertex(ix, iy, sign, cell);
+                    (at, top, v)
+                })
+                .collect();
+            let Some(&(_, best, node)) = found
+                .iter()
+                .max_by(|a, b| (sign * a.1).total_cmp(&(sign * b.1)))
+            else {
                 continue;
             };
-            let top = sign * first.here[0];
-            let gain = top - sign * f[0].2;
-            more.extend(
-                f.iter()
-                    .skip(1)
-                    .filter(|c| sign * c.2 >= top - 4.0 * gain)
-                    .map(|c| climb(*sign, c)),
+            let margin = 4.0 * (sign * (best - node)).max(1e-3 * best.abs());
+            climbs.extend(
+                found
+                    .iter()
+                    .filter(|c| sign * c.1 >= sign * best - margin)
+                    .map(|&((x, y), _, _)| Climb::new(sign, x, y)),
             );
         }
-        self.advance(&mut more, cell, scale);
-        climbs.extend(more);
+        advance(
+            self.coeffs.as_ref(),
+            &self.membrane,
+            &mut climbs,
+            cell,
+            scale,
+        );
         let pick = |sign: f64| {
             climbs
                 .iter()
@@ -465,81 +578,6 @@ impl ModalField {
             max: pick(1.0),
             min: pick(-1.0),
         }
-    }
-
-    /// Runs `climbs` to their ends in lockstep, one product over the coefficients a round.
-    fn advance(&self, climbs: &mut [Climb], cell: (f64, f64), scale: f64) {
-        if climbs.is_empty() {
-            return;
-        }
-        let points: Vec<(f64, f64)> = climbs.iter().map(|c| (c.x, c.y)).collect();
-        for (c, jet) in climbs.iter_mut().zip(self.jets(&points)) {
-            c.start(jet, cell, scale);
-        }
-        let (lx, ly) = (self.membrane.length, self.membrane.width);
-        for _ in 0..64 {
-            let live: Vec<usize> = (0..climbs.len()).filter(|&i| !climbs[i].done).collect();
-            if live.is_empty() {
-                break;
-            }
-            let trial: Vec<(f64, f64)> = live.iter().map(|&i| climbs[i].trial(lx, ly)).collect();
-            for ((&i, p), jet) in live.iter().zip(&trial).zip(self.jets(&trial)) {
-                climbs[i].judge(*p, jet, cell, scale);
-            }
-        }
-    }
-
-    /// $[f, f_x, f_y, f_{xx}, f_{xy}, f_{yy}]$ at each point: $U = C^\top T$ with the three
-    /// x-factors $[\sin, k_x\cos, -k_x^2\sin]$ of every point as the columns of $T$ (one
-    /// product over the coefficients), then sums over each point's y-factors.
-    fn jets(&self, points: &[(f64, f64)]) -> Vec<[f64; 6]> {
-        let (mx, my) = (self.coeffs.nrows(), self.coeffs.ncols());
-        let pi = std::f64::consts::PI;
-        let (ax, ay) = (pi / self.membrane.length, pi / self.membrane.width);
-        let mut t = Mat::<f64>::zeros(mx, 3 * points.len());
-        for (p, &(x, _)) in points.iter().enumerate() {
-            for m in 0..mx {
-                let k = (m + 1) as f64 * ax;
-                let (s, c) = (k * x).sin_cos();
-                t[(m, 3 * p)] = s;
-                t[(m, 3 * p + 1)] = k * c;
-                t[(m, 3 * p + 2)] = -k * k * s;
-            }
-        }
-        // a product this skinny is not worth the threads below some millions of entries
-        let par = if mx * my >= 1 << 22 {
-            faer::get_global_parallelism()
-        } else {
-            faer::Par::Seq
-        };
-        let mut u = Mat::<f64>::zeros(my, t.ncols());
-        faer::linalg::matmul::matmul(
-            u.as_mut(),
-            faer::Accum::Replace,
-            self.coeffs.transpose(),
-            t.as_ref(),
-            1.0,
-            par,
-        );
-        points
-            .iter()
-            .enumerate()
-            .map(|(p, &(_, y))| {
-                let mut out = [0.0; 6];
-                for n in 0..my {
-                    let k = (n + 1) as f64 * ay;
-                    let (s, c) = (k * y).sin_cos();
-                    let (u0, u1, u2) = (u[(n, 3 * p)], u[(n, 3 * p + 1)], u[(n, 3 * p + 2)]);
-                    out[0] += u0 * s;
-                    out[1] += u1 * s;
-                    out[2] += u0 * k * c;
-                    out[3] += u2 * s;
-                    out[4] += u1 * k * c;
-                    out[5] -= u0 * k * k * s;
-                }
-                out
-            })
-            .collect()
     }
 
     /// The exact $L^2$ norm squared (Parseval).
