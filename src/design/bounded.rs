@@ -621,7 +621,8 @@ pub fn design_scene_with(
             ("the deformation", first_bad(&rendered.values)),
         ],
     )?;
-    let extremes = deformation.extremes(&rendered);
+    let (extremes, coarse) = crate::design::design_extremes(&deformation, &rendered, grid);
+    warnings.extend(coarse);
     let validity = validity(&scaling, &deformation, &rendered, n_render);
     warnings.extend(validity.warnings.iter().cloned());
     let thin = scene.sheet.thickness / scene.sheet.length.min(scene.sheet.width);

@@ -197,6 +197,43 @@ pub(crate) fn default_render_nodes(grid: PatchGrid) -> usize {
     (4 * grid.nx.max(grid.ny) + 1).clamp(257, RENDER_NODES_MAX)
 }
 
+/// The largest grid that seeds the search for the extremes: 4 nodes a patch up to
+/// D = 1024 (134 MB while it lives), so that the search starts in the right basins.
+pub const SEED_NODES_MAX: usize = 4097;
+
+/// Nodes a side of the grid that seeds [`design_extremes`]: 4 a patch, 257 to
+/// [`SEED_NODES_MAX`].
+pub(crate) fn seed_nodes(grid: PatchGrid) -> usize {
+    (4 * grid.nx.max(grid.ny) + 1).clamp(257, SEED_NODES_MAX)
+}
+
+/// The extremes of a design's deformation on its modal series
+/// ([`ModalField::extremes`]), seeded from `rendered` when it has 4 nodes a patch, else
+/// from a grid that has (evaluated for the search and dropped). Past D = 1024 the seed
+/// is coarser, and the warning says so: seeded from 2 nodes a patch, the step channel's
+/// maxima came out up to 1.6 % low for D up to 512 (from 4, 8 and 16 they agree to 9
+/// digits); at D = 4000 seeds of 0.5 and 1 node a patch gave 1.03 and 1.24.
+pub(crate) fn design_extremes(
+    field: &ModalField,
+    rendered: &GridField,
+    grid: PatchGrid,
+) -> (crate::model::field::Extremes, Option<String>) {
+    let n = seed_nodes(grid);
+    let extremes = if n > rendered.nx.min(rendered.ny) {
+        field.extremes(&field.evaluate(n, n))
+    } else {
+        field.extremes(rendered)
+    };
+    let dmax = grid.nx.max(grid.ny);
+    let per_patch = (rendered.nx.max(n) - 1) as f64 / dmax as f64;
+    let warning = (per_patch < 4.0).then(|| {
+        format!(
+            "the extremes were sought from {per_patch:.1} grid nodes a patch (fewer than 4): a higher maximum between them may be missed (the step channel's at D = 4000 came out 1.03 from 0.5 nodes a patch and 1.24 from 1)"
+        )
+    });
+    (extremes, warning)
+}
+
 /// $D$ for a square grid, $[D_x, D_y]$ otherwise.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Resolution(pub PatchGrid);
@@ -525,7 +562,7 @@ pub(crate) fn design_bytes(target: &Target, settings: &DesignSettings, grid: Pat
     let render = {
         let mut s = settings.clone();
         s.grid = grid;
-        let n = s.render_nodes() as f64;
+        let n = s.render_nodes().max(seed_nodes(grid)) as f64;
         8.0 * 3.0 * n * n
     };
     let (w, h) = match target {
@@ -1154,7 +1191,8 @@ pub fn design(target: &Target, settings: &DesignSettings) -> Result<Design> {
         ],
     )?;
     let t_extremes = Stopwatch::start();
-    let extremes = ev.deformation.extremes(&ev.rendered);
+    let (extremes, coarse) = design_extremes(&ev.deformation, &ev.rendered, grid);
+    core.warnings.extend(coarse);
     core.timings.evaluate += t_extremes.ms();
     core.timings.total = start.ms();
     let mut report = DesignReport {

@@ -910,7 +910,7 @@ fn sequence_parts(
     let extremes: Vec<crate::model::field::Extremes> = frames
         .par_iter()
         .zip(&rendered)
-        .map(|(f, r)| f.extremes(r))
+        .map(|(f, r)| crate::design::design_extremes(f, r, grid).0)
         .collect();
     let t_eval = t2.ms();
     let w = membrane.parseval();

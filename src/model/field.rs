@@ -230,14 +230,18 @@ impl Climb {
 
 impl GridField {
     /// Up to `count` interior nodes where `sign` times the field is at least all eight
-    /// neighbours and above 0, best first: `(column, row from the bottom, value)`.
+    /// neighbours, above 0 and at least half its largest value, best first:
+    /// `(column, row from the bottom, value)`.
     fn local_extremes(&self, sign: f64, count: usize) -> Vec<(usize, usize, f64)> {
         let (nx, ny) = (self.nx, self.ny);
+        // a node below half the best is never climbed (see ModalField::extremes): skip it
+        // before looking at its neighbours
+        let floor = 0.5 * self.values.iter().fold(0.0f64, |a, v| a.max(sign * v));
         let mut found = Vec::new();
         for iy in 1..ny.saturating_sub(1) {
             for ix in 1..nx - 1 {
                 let v = sign * self.at(ix, iy);
-                if v <= 0.0 {
+                if v <= 0.0 || v < floor {
                     continue;
                 }
                 let top =
@@ -494,7 +498,7 @@ impl ModalField {
     ///
     /// `grid` is this field on a grid of nodes (edges included, as
     /// [`ModalField::evaluate`] draws it). Its best interior local maxima and minima (up to
-    /// four of each) are refined by Newton's method on the series itself, from the vertex
+    /// four of each, at least half the best node's magnitude) are refined by Newton's method on the series itself, from the vertex
     /// of the quadratic through each one's 3 x 3 nodes: value, gradient and Hessian
     /// $\partial_x^a\partial_y^b f = \sum_{m,n} c_{mn}\,\partial_x^a\sin(k_x x)\,\partial_y^b\sin(k_y y)$,
     /// each step held within one grid cell and taken only where it does not lose ground

@@ -490,3 +490,24 @@ fn the_render_grid_follows_the_pictures_not_the_patches() {
     assert_eq!((des.rendered.nx, des.rendered.ny), (65, 65));
     assert_eq!(des.report.render_points, 65);
 }
+
+/// A coarse render grid does not coarsen the extremes: they are sought from a grid of 4
+/// nodes a patch whatever the render (at D = 35 the step channel's maximum, seeded from 2
+/// nodes a patch, came out 1.1 % low).
+#[test]
+fn the_extremes_do_not_follow_a_coarse_render_grid() {
+    let step = crate::common::step_channel();
+    let s = DesignSettings::default().grid(PatchGrid::square(35));
+    let fine = design(&step, &s).unwrap().report;
+    let coarse = design(&step, &s.clone().render_points(Some(65)))
+        .unwrap()
+        .report;
+    assert_eq!(coarse.render_points, 65);
+    for (a, b) in [(coarse.max, fine.max), (coarse.min, fine.min)] {
+        assert!((a - b).abs() <= 1e-12 * fine.max.abs(), "{a} vs {b}");
+    }
+    assert!(coarse
+        .warnings
+        .iter()
+        .all(|w| !w.contains("grid nodes a patch")));
+}
