@@ -623,7 +623,8 @@ pub fn design_scene_with(
     )?;
     let (extremes, coarse) = crate::design::design_extremes(&deformation, &rendered, grid);
     warnings.extend(coarse);
-    let validity = validity(&scaling, &deformation, &rendered, n_render);
+    let peak = extremes.max.value.abs().max(extremes.min.value.abs());
+    let validity = validity(&scaling, &deformation, peak, n_render);
     warnings.extend(validity.warnings.iter().cloned());
     let thin = scene.sheet.thickness / scene.sheet.length.min(scene.sheet.width);
     if thin > 0.1 {
@@ -644,7 +645,8 @@ pub fn design_scene_with(
         &problem_basis,
         &deformation.coeffs,
         (extremes.max.value, extremes.min.value),
-        n_render,
+        // the perturbed peaks sought from the same seed as the design's
+        n_render.max(crate::design::seed_nodes(grid)),
     );
     let gate = scene.gate_calibration()?;
     let gate_voltages = match &gate {
@@ -782,21 +784,16 @@ impl SlipBox {
     }
 }
 
-/// $\alpha$, slopes, deflection and $\epsilon$ of a deformation in metres.
-pub(crate) fn validity(
-    scaling: &Scaling,
-    d: &ModalField,
-    rendered: &GridField,
-    n: usize,
-) -> Validity {
+/// $\alpha$, slopes, deflection and $\epsilon$ of a deformation in metres, whose largest
+/// magnitude is `peak` (m).
+pub(crate) fn validity(scaling: &Scaling, d: &ModalField, peak: f64, n: usize) -> Validity {
     // |grad d~|^2 = |grad_x d~|^2 / l*^2 in the dimensionless coordinates
     let g2 = d.gradient_sq(n, n);
     let inv = 1.0 / (scaling.l_star * scaling.l_star);
     let slope_sq_max = g2.max() * inv;
     let slope_rms = (g2.values.iter().sum::<f64>() / g2.values.len() as f64 * inv).sqrt();
     let alpha = slope_sq_max * scaling.stretching_modulus / scaling.tension;
-    let dmax = rendered.max().abs().max(rendered.min().abs());
-    let deflection_to_gap = dmax / scaling.gap;
+    let deflection_to_gap = peak / scaling.gap;
     let mut warnings = Vec::new();
     if alpha > 0.1 {
         warnings.push(format!(
@@ -815,7 +812,7 @@ pub(crate) fn validity(
         ));
     }
     let nonlinear_estimate = if alpha > 0.1 || deflection_to_gap > 0.1 {
-        match nonlinear_estimate(scaling, d, dmax) {
+        match nonlinear_estimate(scaling, d, peak) {
             Ok(e) => {
                 warnings.push(format!(
                     "axisymmetric estimate of the nonlinear sheet (alpha = {:.3e}, beta = {:.3}): the peak deflection would be {:.3} of the linear design's and the peak tension {:.3} times the pre-tension",

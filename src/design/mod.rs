@@ -309,7 +309,7 @@ pub struct DesignReport {
     /// $\\|\sum a_i d_i - d\\| / \\|d\\|$.
     pub rel_l2_error: f64,
     /// Max and min of the reconstructed deformation on its modal series, refined from the
-    /// render grid's best nodes (the keys `deformation_max`/`deformation_min`, as in the
+    /// best nodes of a grid of 4 a patch (fewer past D = 1024, with a warning; the keys `deformation_max`/`deformation_min`, as in the
     /// scene and forward reports).
     #[serde(rename = "deformation_max")]
     pub max: f64,

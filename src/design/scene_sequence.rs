@@ -631,15 +631,11 @@ pub fn design_scene_sequence(
         })
         .collect();
     // the linear model's validity where the sheet moves most
-    let widest = (0..kf)
-        .max_by(|a, b| {
-            let m = |f: usize| {
-                let fe = &frame_errors[f];
-                fe.deformation_max.abs().max(fe.deformation_min.abs())
-            };
-            m(*a).total_cmp(&m(*b))
-        })
-        .unwrap_or(0);
+    let m = |f: usize| {
+        let fe = &frame_errors[f];
+        fe.deformation_max.abs().max(fe.deformation_min.abs())
+    };
+    let widest = (0..kf).max_by(|a, b| m(*a).total_cmp(&m(*b))).unwrap_or(0);
     let frame = &sequence.frames[widest];
     let metres = ModalField {
         membrane: frame.membrane,
@@ -649,14 +645,7 @@ pub fn design_scene_sequence(
             c
         },
     };
-    // the frame's render grid, already evaluated, in metres
-    let drawn = &sequence.rendered[widest];
-    let rendered = crate::model::field::GridField {
-        nx: drawn.nx,
-        ny: drawn.ny,
-        values: drawn.values.iter().map(|v| h * v).collect(),
-    };
-    let validity = validity(&scaling, &metres, &rendered, drawn.nx);
+    let validity = validity(&scaling, &metres, m(widest), sequence.rendered[widest].nx);
     warnings.extend(validity.warnings.iter().map(|w| {
         format!(
             "at t = {:.4e} s (the frame that moves most): {w}",

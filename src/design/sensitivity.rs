@@ -11,7 +11,8 @@
 //!   F = k^4(\lambda k^2 + 1)$$
 //! (eqs. 2.13, 3.2; the last factor is 1 at steady state). The relative $L^2$ change is the
 //! Parseval sum $\\|\tilde d' - \tilde d\\|/\\|\tilde d\\|$; the peak is found on the modal series
-//! from the render grid's best nodes ([`crate::ModalField::extremes`]).
+//! from the best nodes of the grid the design's own peak was sought from
+//! ([`crate::ModalField::extremes`]).
 //! At steady state $h_0$ enters only through $K\propto h_0^{-2}$ ($\pm10\\,\%$ moves the peak by
 //! $1.1^{-2} - 1 = -17.4\\,\%$ and $0.9^{-2} - 1 = +23.5\\,\%$), $\zeta$ linearly, and $\mu$ not at all.
 
@@ -100,8 +101,8 @@ pub struct Sensitivity {
 pub const STEP: f64 = 0.1;
 
 /// The sensitivity of the deformation `coeffs` (m) of `scene`, designed on `basis` (its
-/// $\lambda$ and $t/t^\*$) with the scene's `scaling`; `extremes` = (max, min) of its render
-/// grid, `n` x `n` nodes, from whose best nodes the peaks are found on the series.
+/// $\lambda$ and $t/t^\*$) with the scene's `scaling`; `extremes` = (max, min) of its
+/// series, sought from a grid of `n` x `n` nodes, as the perturbed peaks are.
 pub(crate) fn sensitivity(
     scene: &Scene,
     scaling: &Scaling,

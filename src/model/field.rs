@@ -5,7 +5,7 @@
 //! $S_x\\,C\\,S_y^\top$ of two sine tables. The pressure of a deformation is
 //! $p = \lambda\nabla^4 d - \nabla^2 d$ (eq. 2.8), i.e. $p_{mn} = (\lambda k^4 + k^2)d_{mn}$.
 
-use faer::{Mat, MatRef};
+use faer::Mat;
 
 use crate::model::basis::{node_cosine_table, node_sine_table, Membrane, ModalBasis};
 use crate::transform::{rows, transposed, Kind};
@@ -68,87 +68,6 @@ pub struct Extremes {
     pub max: Extreme,
     /// The smallest value.
     pub min: Extreme,
-}
-
-/// Runs `climbs` to their ends in lockstep, one product over the coefficients a round.
-fn advance(
-    c: MatRef<'_, f64>,
-    membrane: &Membrane,
-    climbs: &mut [Climb],
-    cell: (f64, f64),
-    scale: f64,
-) {
-    if climbs.is_empty() {
-        return;
-    }
-    let points: Vec<(f64, f64)> = climbs.iter().map(|c| (c.x, c.y)).collect();
-    for (climb, jet) in climbs.iter_mut().zip(jets(c, membrane, &points)) {
-        climb.start(jet, cell, scale);
-    }
-    let (lx, ly) = (membrane.length, membrane.width);
-    for _ in 0..64 {
-        let live: Vec<usize> = (0..climbs.len()).filter(|&i| !climbs[i].done).collect();
-        if live.is_empty() {
-            break;
-        }
-        let trial: Vec<(f64, f64)> = live.iter().map(|&i| climbs[i].trial(lx, ly)).collect();
-        for ((&i, p), jet) in live.iter().zip(&trial).zip(jets(c, membrane, &trial)) {
-            climbs[i].judge(*p, jet, cell, scale);
-        }
-    }
-}
-
-/// $[f, f_x, f_y, f_{xx}, f_{xy}, f_{yy}]$ at each point: $U = C^\top T$ with the three
-/// x-factors $[\sin, k_x\cos, -k_x^2\sin]$ of every point as the columns of $T$ (one
-/// product over the coefficients), then sums over each point's y-factors.
-fn jets(c: MatRef<'_, f64>, membrane: &Membrane, points: &[(f64, f64)]) -> Vec<[f64; 6]> {
-    let (mx, my) = (c.nrows(), c.ncols());
-    let pi = std::f64::consts::PI;
-    let (ax, ay) = (pi / membrane.length, pi / membrane.width);
-    let mut t = Mat::<f64>::zeros(mx, 3 * points.len());
-    for (p, &(x, _)) in points.iter().enumerate() {
-        for m in 0..mx {
-            let k = (m + 1) as f64 * ax;
-            let (s, c) = (k * x).sin_cos();
-            t[(m, 3 * p)] = s;
-            t[(m, 3 * p + 1)] = k * c;
-            t[(m, 3 * p + 2)] = -k * k * s;
-        }
-    }
-    // a product this skinny is not worth the threads below some millions of entries
-    let par = if mx * my >= 1 << 22 {
-        faer::get_global_parallelism()
-    } else {
-        faer::Par::Seq
-    };
-    let mut u = Mat::<f64>::zeros(my, t.ncols());
-    faer::linalg::matmul::matmul(
-        u.as_mut(),
-        faer::Accum::Replace,
-        c.transpose(),
-        t.as_ref(),
-        1.0,
-        par,
-    );
-    points
-        .iter()
-        .enumerate()
-        .map(|(p, &(_, y))| {
-            let mut out = [0.0; 6];
-            for n in 0..my {
-                let k = (n + 1) as f64 * ay;
-                let (s, c) = (k * y).sin_cos();
-                let (u0, u1, u2) = (u[(n, 3 * p)], u[(n, 3 * p + 1)], u[(n, 3 * p + 2)]);
-                out[0] += u0 * s;
-                out[1] += u1 * s;
-                out[2] += u0 * k * c;
-                out[3] += u2 * s;
-                out[4] += u1 * k * c;
-                out[5] -= u0 * k * k * s;
-            }
-            out
-        })
-        .collect()
 }
 
 /// One Newton climb of [`ModalField::extremes`] on `sign` times the series.
@@ -547,13 +466,7 @@ impl ModalField {
                     .map(|&((x, y), _, _)| Climb::new(sign, x, y)),
             );
         }
-        advance(
-            self.coeffs.as_ref(),
-            &self.membrane,
-            &mut climbs,
-            cell,
-            scale,
-        );
+        self.advance(&mut climbs, cell, scale);
         let pick = |sign: f64| {
             climbs
                 .iter()
@@ -582,6 +495,76 @@ impl ModalField {
             max: pick(1.0),
             min: pick(-1.0),
         }
+    }
+
+    /// Runs `climbs` to their ends in lockstep, one product over the coefficients a round.
+    fn advance(&self, climbs: &mut [Climb], cell: (f64, f64), scale: f64) {
+        if climbs.is_empty() {
+            return;
+        }
+        let points: Vec<(f64, f64)> = climbs.iter().map(|c| (c.x, c.y)).collect();
+        for (climb, jet) in climbs.iter_mut().zip(self.jets(&points)) {
+            climb.start(jet, cell, scale);
+        }
+        let (lx, ly) = (self.membrane.length, self.membrane.width);
+        for _ in 0..64 {
+            let live: Vec<usize> = (0..climbs.len()).filter(|&i| !climbs[i].done).collect();
+            if live.is_empty() {
+                break;
+            }
+            let trial: Vec<(f64, f64)> = live.iter().map(|&i| climbs[i].trial(lx, ly)).collect();
+            for ((&i, p), jet) in live.iter().zip(&trial).zip(self.jets(&trial)) {
+                climbs[i].judge(*p, jet, cell, scale);
+            }
+        }
+    }
+
+    /// $[f, f_x, f_y, f_{xx}, f_{xy}, f_{yy}]$ at each point: $U = C^\top T$ with the three
+    /// x-factors $[\sin, k_x\cos, -k_x^2\sin]$ of every point as the columns of $T$ (one
+    /// product over the coefficients), then sums over each point's y-factors.
+    fn jets(&self, points: &[(f64, f64)]) -> Vec<[f64; 6]> {
+        let (mx, my) = (self.coeffs.nrows(), self.coeffs.ncols());
+        let pi = std::f64::consts::PI;
+        let (ax, ay) = (pi / self.membrane.length, pi / self.membrane.width);
+        let mut t = Mat::<f64>::zeros(mx, 3 * points.len());
+        for (p, &(x, _)) in points.iter().enumerate() {
+            for m in 0..mx {
+                let k = (m + 1) as f64 * ax;
+                let (s, c) = (k * x).sin_cos();
+                t[(m, 3 * p)] = s;
+                t[(m, 3 * p + 1)] = k * c;
+                t[(m, 3 * p + 2)] = -k * k * s;
+            }
+        }
+        let par = crate::resources::par_for(mx.max(my));
+        let mut u = Mat::<f64>::zeros(my, t.ncols());
+        faer::linalg::matmul::matmul(
+            u.as_mut(),
+            faer::Accum::Replace,
+            self.coeffs.transpose(),
+            t.as_ref(),
+            1.0,
+            par,
+        );
+        points
+            .iter()
+            .enumerate()
+            .map(|(p, &(_, y))| {
+                let mut out = [0.0; 6];
+                for n in 0..my {
+                    let k = (n + 1) as f64 * ay;
+                    let (s, c) = (k * y).sin_cos();
+                    let (u0, u1, u2) = (u[(n, 3 * p)], u[(n, 3 * p + 1)], u[(n, 3 * p + 2)]);
+                    out[0] += u0 * s;
+                    out[1] += u1 * s;
+                    out[2] += u0 * k * c;
+                    out[3] += u2 * s;
+                    out[4] += u1 * k * c;
+                    out[5] -= u0 * k * k * s;
+                }
+                out
+            })
+            .collect()
     }
 
     /// The exact $L^2$ norm squared (Parseval).
