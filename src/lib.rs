@@ -102,16 +102,15 @@ pub use io::output::{
 };
 pub use io::readback::{read_amplitudes, SavedDesign};
 pub use io::report_json;
+pub use model::actuators::{Actuators, DriveGrid, PatchSet};
 pub use model::basis::{Membrane, ModalBasis};
 pub use model::drive::{Drive, Sine, Steps};
 pub use model::field::{Extreme, Extremes, GridField, ModalField};
-pub use model::forward::{
-    forward, forward_driven, Forward, ForwardReport, ForwardSettings, PatchSet, Units,
-};
+pub use model::forward::{forward, forward_driven, Forward, ForwardReport, ForwardSettings, Units};
 pub use model::patches::{patch_response, Fill, Patch, PatchGrid};
 pub use model::timeline::{
-    forward_series, forward_series_with, parse_times, series_estimate, Actuators, DriveGrid,
-    SeriesRow, TimeScales, TimeSeries, TimeSeriesReport,
+    forward_series, forward_series_with, parse_times, series_estimate, SeriesRow, TimeScales,
+    TimeSeries, TimeSeriesReport,
 };
 #[cfg(feature = "plot")]
 pub use plot::chart::{png as chart_png, svg as chart_svg, Panel, Series};

@@ -820,7 +820,8 @@ fn dense_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
 /// The spectral route ([`crate::problem::spectral`]): exact coefficients from one transform of the
 /// image, the decoupled solve on the evaluation modes, the error from the same modes.
 fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
-    use crate::problem::spectral::{auto_problem, bytes_for, synthesise, SpectralProblem};
+    use crate::model::aliasing::synthesise;
+    use crate::problem::spectral::{auto_problem, bytes_for, SpectralProblem};
     let grid = settings.grid;
     let membrane = settings.membrane;
     let t0 = Stopwatch::start();
@@ -971,7 +972,7 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
             }
         }
         early_warnings.extend(report.as_ref().and_then(ConstraintReport::fallback_warning));
-        let ahat_c = crate::problem::spectral::analyse(&grid, &x);
+        let ahat_c = crate::model::aliasing::analyse(&grid, &x);
         let e = problem.error_sq(&ahat_c, norm_sq);
         let unconstrained = (error_sq / norm_sq).sqrt();
         (x, ahat_c, e, report, Some(unconstrained), weighted)

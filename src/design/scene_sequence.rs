@@ -41,10 +41,10 @@ use crate::design::sequence::{
 };
 use crate::design::{Modes, Resolution};
 use crate::error::{invalid, Result};
+use crate::model::aliasing::{analyse, class_norms, synthesise};
 use crate::model::field::ModalField;
 use crate::model::patches::PatchGrid;
 use crate::problem::constraints::PatchStatus;
-use crate::problem::spectral::{analyse, class_norms, synthesise};
 use crate::solvers::constrained::{QpStatus, DENSE_MAX};
 use crate::solvers::qp::{solve_bounded, ActiveSetReport, Bounds, Qp};
 use crate::target::Target;

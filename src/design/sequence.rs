@@ -31,12 +31,13 @@ use serde::Serialize;
 
 use crate::design::{Modes, Resolution};
 use crate::error::{invalid, Error, Result};
+use crate::model::actuators::DriveGrid;
+use crate::model::aliasing::{synthesise, Kappa};
 use crate::model::basis::{validate_lambda_time, Membrane, ModalBasis};
 use crate::model::drive::validate_times;
 use crate::model::field::{GridField, ModalField};
 use crate::model::patches::PatchGrid;
-use crate::model::timeline::{DriveGrid, TimeScales};
-use crate::problem::spectral::{synthesise, Kappa};
+use crate::model::timeline::TimeScales;
 use crate::target::{CoefficientTable, ColumnReader, Target};
 
 /// Settings of a sequence design.
@@ -536,7 +537,7 @@ fn solve_at(
                     }
                 });
                 let b = Mat::from_fn(kf, 1, |r, _| rhs[j * kf + r]);
-                let scale = crate::problem::spectral::col_norm(j, dx, l, dy);
+                let scale = crate::model::aliasing::col_norm(j, dx, l, dy);
                 let (x, rank, piv) = class_solve(&a, &b);
                 let x = match how.fixed {
                     Some(given) if l > 0 => (0..kf).map(|k| given[k][(l - 1) * dx + j]).collect(),
@@ -765,7 +766,7 @@ pub(crate) fn sequence_with_systems(
     )
 }
 
-/// The sequence design of a given drive ($\hat a^k$ per frame, [`analyse`d](crate::problem::spectral::analyse)):
+/// The sequence design of a given drive ($\hat a^k$ per frame, [`analyse`d](crate::model::aliasing::analyse)):
 /// its frames, errors and report, evaluated as [`design_sequence`] evaluates its own.
 pub(crate) fn sequence_of_drive(
     targets: &[Target],

@@ -9,10 +9,10 @@
 use std::path::Path;
 
 use crate::error::{invalid, io_err, Result};
+use crate::model::actuators::DriveGrid;
 use crate::model::basis::Membrane;
 use crate::model::forward::ForwardSettings;
 use crate::model::patches::PatchGrid;
-use crate::model::timeline::DriveGrid;
 use crate::target::arrays::{read_array, Array2};
 
 /// Amplitudes on a patch grid with the settings to simulate them.

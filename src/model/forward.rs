@@ -1,134 +1,21 @@
-//! The forward model: the deformation and pressure of given patches (eq. 3.2 superposed).
+//! The forward model: the deformation and pressure of given patches (eq. 3.2 superposed),
+//! at the steady state or at given times. The modal coefficients in time (per patch, each
+//! drive's closed form; on a grid drive, the aliasing and the per-mode recursion) are those
+//! of [`crate::model::timeline`]'s formulas; this module computes them, that one adds the
+//! time series and its time scales.
 
 use crate::stopwatch::Stopwatch;
-use serde::{Deserialize, Serialize};
-use std::path::Path;
+use faer::Mat;
+use rayon::prelude::*;
+use serde::Serialize;
 
-use crate::error::{invalid, io_err, Result};
+use crate::error::{invalid, Result};
+use crate::model::actuators::{Actuators, DriveGrid, PatchSet};
+use crate::model::aliasing::{analyse, Kappa};
 use crate::model::basis::{validate_lambda_time, Membrane, ModalBasis};
-use crate::model::drive::{drive_from_spec, Drive, OneOrMany, SineSpec, StepsSpec};
+use crate::model::drive::{events, steps_responses, validate_times, Event, StepFactors};
 use crate::model::field::{GridField, ModalField};
-use crate::model::patches::{patch_response, Patch};
-use crate::model::timeline::Actuators;
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct PatchSpec {
-    cx: f64,
-    cy: f64,
-    half_width: Option<f64>,
-    half_width_x: Option<f64>,
-    half_width_y: Option<f64>,
-    /// A step of this value switched on at $t = 0$.
-    amplitude: Option<f64>,
-    /// Piecewise constant: `values[k]` from `times[k]` on.
-    drive: Option<StepsSpec>,
-    /// One sinusoid or a list.
-    sine: Option<OneOrMany<SineSpec>>,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct PatchFile {
-    patches: Vec<PatchSpec>,
-}
-
-/// Patches with their drives, as read from `PATCHES.json`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct PatchSet {
-    /// The patches.
-    pub patches: Vec<Patch>,
-    /// One drive per patch ([`PatchSet::validate`] checks the counts match).
-    pub drives: Vec<Drive>,
-}
-
-impl PatchSet {
-    /// Patches each driven by a step of its amplitude at $t = 0$.
-    pub fn steps(patches: Vec<Patch>, amplitudes: &[f64]) -> Result<PatchSet> {
-        if patches.len() != amplitudes.len() {
-            return Err(invalid(format!(
-                "{} patches but {} amplitudes",
-                patches.len(),
-                amplitudes.len()
-            )));
-        }
-        let drives = amplitudes
-            .iter()
-            .map(|a| Drive::step(*a))
-            .collect::<Result<_>>()?;
-        Ok(PatchSet { patches, drives })
-    }
-
-    /// The amplitudes when every drive is a step at $t = 0$.
-    pub fn step_amplitudes(&self) -> Option<Vec<f64>> {
-        self.drives.iter().map(Drive::as_step).collect()
-    }
-
-    /// Parses `{"patches": [{"cx", "cy", "half_width" (or "half_width_x"/"half_width_y"),
-    /// and "amplitude", "drive": {"times", "values"} or "sine": {"amplitude", "omega",
-    /// "phase"} (a list of sines too; the parts given are summed)}]}`.
-    pub fn from_json(text: &str, origin: &Path) -> Result<PatchSet> {
-        let parse_err = |reason: String| crate::error::parse_error(origin, reason);
-        let file: PatchFile =
-            serde_json::from_str(text).map_err(|e| crate::error::parse_error(origin, e))?;
-        let mut set = PatchSet {
-            patches: Vec::new(),
-            drives: Vec::new(),
-        };
-        for (i, p) in file.patches.into_iter().enumerate() {
-            let (hx, hy) = match (p.half_width, p.half_width_x, p.half_width_y) {
-                (Some(h), None, None) => (h, h),
-                (None, Some(hx), Some(hy)) => (hx, hy),
-                _ => {
-                    return Err(parse_err(format!(
-                        "patch {i}: give either half_width or both half_width_x and half_width_y"
-                    )))
-                }
-            };
-            set.patches.push(Patch {
-                cx: p.cx,
-                cy: p.cy,
-                half_width_x: hx,
-                half_width_y: hy,
-            });
-            let drive = drive_from_spec(p.amplitude, p.drive, p.sine)
-                .map_err(|e| parse_err(format!("patch {i}: {e}")))?;
-            set.drives.push(drive);
-        }
-        Ok(set)
-    }
-
-    /// Reads and parses a patch file.
-    pub fn from_path(path: &Path) -> Result<PatchSet> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| io_err(format!("cannot read {}", path.display()), e))?;
-        PatchSet::from_json(&text, path)
-    }
-
-    /// Checks every patch lies in the membrane and every amplitude is finite.
-    pub fn validate(&self, membrane: &Membrane) -> Result<()> {
-        if self.patches.is_empty() {
-            return Err(invalid("the patch list is empty"));
-        }
-        if self.patches.len() != self.drives.len() {
-            return Err(invalid(format!(
-                "{} patches but {} drives; give one drive per patch",
-                self.patches.len(),
-                self.drives.len()
-            )));
-        }
-        for (p, d) in self.patches.iter().zip(&self.drives) {
-            p.validate(membrane)?;
-            if d.is_empty() {
-                return Err(invalid(format!(
-                    "patch at ({}, {}) has an empty drive",
-                    p.cx, p.cy
-                )));
-            }
-        }
-        Ok(())
-    }
-}
+use crate::model::patches::patch_response;
 
 /// Settings of a forward run.
 #[derive(Clone, Debug, PartialEq)]
@@ -336,7 +223,7 @@ pub fn forward_driven(act: Actuators<'_>, settings: &ForwardSettings) -> Result<
         patch_response(&basis, &set.patches, &a)
     } else {
         let times = settings.time.map(|t| vec![t]);
-        let mut frames = crate::model::timeline::coefficients(act, settings, times.as_deref())?;
+        let mut frames = coefficients(act, settings, times.as_deref())?;
         frames.pop().ok_or_else(|| invalid("no output time"))?
     };
     let deformation = ModalField {
@@ -378,4 +265,165 @@ pub fn forward_driven(act: Actuators<'_>, settings: &ForwardSettings) -> Result<
         pressure_grid,
         report,
     })
+}
+
+pub(super) fn steady_basis(settings: &ForwardSettings) -> ModalBasis {
+    let m = settings.modes_used();
+    ModalBasis::square(settings.membrane, m, settings.lambda, None)
+}
+
+/// Bytes of `outputs` modal frames of $M^2$ coefficients and their work arrays.
+pub(super) fn frames_bytes(m: usize, outputs: usize, patches: usize) -> f64 {
+    8.0 * (m as f64).powi(2) * (outputs as f64 + 3.0) + 8.0 * patches as f64 * m as f64 * 2.0
+}
+
+/// The deformation's coefficients at each of `times` (sorted, strictly increasing), or at
+/// the steady state when `times` is `None`.
+pub(crate) fn coefficients(
+    act: Actuators<'_>,
+    settings: &ForwardSettings,
+    times: Option<&[f64]>,
+) -> Result<Vec<Mat<f64>>> {
+    settings.validate()?;
+    if let Some(t) = times {
+        validate_times(t, "output times")?;
+    }
+    let basis = steady_basis(settings);
+    let m = basis.modes_x;
+    let outputs = times.map_or(1, <[f64]>::len);
+    let npatch = match act {
+        Actuators::Patches(s) => s.patches.len(),
+        Actuators::Grid(g) => g.grid.len(),
+    };
+    crate::resources::ensure_fits(
+        "modes",
+        m,
+        &|mm| frames_bytes(mm, outputs, npatch),
+        "a forward run in time",
+    )?;
+    match act {
+        Actuators::Patches(set) => {
+            set.validate(&settings.membrane)?;
+            patches_coefficients(set, &basis, times)
+        }
+        Actuators::Grid(g) => Ok(grid_coefficients(g, &basis, times)),
+    }
+}
+
+fn patches_coefficients(
+    set: &PatchSet,
+    basis: &ModalBasis,
+    times: Option<&[f64]>,
+) -> Result<Vec<Mat<f64>>> {
+    let (mx, my) = (basis.modes_x, basis.modes_y);
+    let outputs = times.map_or(1, <[f64]>::len);
+    let mut frames = vec![Mat::<f64>::zeros(mx, my); outputs];
+    let rates: Vec<f64> = (0..my)
+        .flat_map(|j| (0..mx).map(move |i| (i, j)))
+        .map(|(i, j)| basis.rate(i + 1, j + 1))
+        .collect();
+    let n = mx * my;
+    for (patch, drive) in set.patches.iter().zip(&set.drives) {
+        let unit = patch_response(basis, std::slice::from_ref(patch), &[1.0]);
+        let ucol = |j: usize| unit.col_as_slice(j);
+        let Some(times) = times else {
+            let v = drive.steady_value()?;
+            for j in 0..my {
+                for (d, u) in frames[0].col_as_slice_mut(j).iter_mut().zip(ucol(j)) {
+                    *d += v * u;
+                }
+            }
+            continue;
+        };
+        let mut r = vec![0.0; n * outputs];
+        for s in drive.steps() {
+            for (a, b) in r.iter_mut().zip(steps_responses(s, &rates, times)) {
+                *a += b;
+            }
+        }
+        for sine in drive.sines() {
+            for (f, t) in times.iter().enumerate() {
+                for (a, rate) in r[f * n..(f + 1) * n].iter_mut().zip(&rates) {
+                    *a += sine.response(*rate, *t);
+                }
+            }
+        }
+        for (f, frame) in frames.iter_mut().enumerate() {
+            for j in 0..my {
+                let rf = &r[f * n + j * mx..f * n + (j + 1) * mx];
+                for ((d, u), g) in frame.col_as_slice_mut(j).iter_mut().zip(ucol(j)).zip(rf) {
+                    *d += u * g;
+                }
+            }
+        }
+    }
+    Ok(frames)
+}
+
+fn grid_coefficients(g: &DriveGrid, basis: &ModalBasis, times: Option<&[f64]>) -> Vec<Mat<f64>> {
+    let grid = g.grid;
+    let (mx, my) = (basis.modes_x, basis.modes_y);
+    let dx = grid.nx;
+    let kap = Kappa::new(&grid, basis);
+    // the transform of each set of values
+    let ahat: Vec<Vec<f64>> = g.values.iter().map(|v| analyse(&grid, v)).collect();
+    let steady_times = [f64::INFINITY];
+    let outputs: &[f64] = times.unwrap_or(&steady_times);
+    let nout = outputs.len();
+    let ev = events(&g.times, outputs);
+    let columns: Vec<Vec<f64>> = (0..my)
+        .into_par_iter()
+        .map(|n| {
+            let mut out = vec![0.0; nout * mx];
+            let mut kcol = vec![0.0; mx];
+            let Some(l) = kap.column(n, &mut kcol) else {
+                return out;
+            };
+            let mut rates = vec![0.0; mx];
+            kap.rates(n, &mut rates);
+            let mut c = vec![0.0; mx];
+            let mut target = vec![0.0; mx];
+            let mut factors = StepFactors::new(mx);
+            let mut now = 0.0f64;
+            for (t, e) in &ev {
+                if *t > now {
+                    if t.is_infinite() {
+                        c.copy_from_slice(&target);
+                    } else {
+                        factors.set(&rates, t - now, *t);
+                        for (((ci, k), gn), v) in c
+                            .iter_mut()
+                            .zip(&factors.keep)
+                            .zip(&factors.gain)
+                            .zip(&target)
+                        {
+                            *ci = k * *ci + gn * v;
+                        }
+                    }
+                    now = *t;
+                }
+                match e {
+                    Event::Break(k) => {
+                        let row = &ahat[*k][(l - 1) * dx..l * dx];
+                        crate::model::aliasing::spread_row(row, &kap.runs, &mut target);
+                        crate::model::aliasing::spread_held(row[0], dx, &mut target);
+                        for (v, k) in target.iter_mut().zip(&kcol) {
+                            *v *= k;
+                        }
+                    }
+                    Event::Output(f) => out[f * mx..(f + 1) * mx].copy_from_slice(&c),
+                }
+            }
+            out
+        })
+        .collect();
+    let mut frames = vec![Mat::<f64>::zeros(mx, my); nout];
+    for (n, col) in columns.iter().enumerate() {
+        for (f, frame) in frames.iter_mut().enumerate() {
+            frame
+                .col_as_slice_mut(n)
+                .copy_from_slice(&col[f * mx..(f + 1) * mx]);
+        }
+    }
+    frames
 }

@@ -21,8 +21,9 @@
 use faer::Mat;
 use std::f64::consts::PI;
 
+use crate::model::aliasing::{analyse, class_norms, synthesise};
 use crate::model::patches::PatchGrid;
-use crate::problem::spectral::{analyse, class_norms, synthesise, Sums};
+use crate::problem::spectral::Sums;
 
 /// $E(a) = \tfrac12a^\top Pa + q^\top a + 1$ of the module docs, for amplitudes scaled by
 /// `scale` ($a = \kappa x$: the operator acts on $x$).

@@ -62,9 +62,10 @@ use faer::Mat;
 use serde::Serialize;
 
 use crate::error::{invalid, Error, Result};
+use crate::model::aliasing::{analyse, class_norms, col_norm, synthesise};
 use crate::model::basis::Membrane;
 use crate::model::patches::PatchGrid;
-use crate::problem::spectral::{analyse, class_norms, col_norm, synthesise, SpectralProblem};
+use crate::problem::spectral::SpectralProblem;
 use crate::target::{CoefficientTable, Target};
 use crate::transform::{rows, Kind};
 

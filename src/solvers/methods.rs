@@ -28,9 +28,10 @@ use faer::linalg::solvers::SolveLstsqCore;
 use faer::Mat;
 
 use crate::error::{invalid, Result};
+use crate::model::aliasing::synthesise;
 use crate::problem::gram::Setup;
 use crate::problem::gram::{gram, gram_apply, rhs};
-use crate::problem::spectral::{synthesise, SpectralProblem};
+use crate::problem::spectral::SpectralProblem;
 use crate::solvers::solve::{
     cholesky_solve, eigen, helmert, inverse_norm1_estimate, norm1, relative_residual,
     residual_check, solve_eig_threshold, Method,
