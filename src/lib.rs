@@ -27,17 +27,21 @@
 //!   active-set reduction, clarabel on the free patches, a certificate on the full QP).
 //!
 //! The source is laid out by the paper's layers, each using only those before it:
-//! `model` (§2–3: basis, patches, fields, the forward map, drives) → `target` (images,
-//! arrays, exact sine coefficients) → `problem` (§5: Gram matrices, the spectral
-//! decoupling, the spectral and weighted quadratic forms, the constraints) → `solvers` (the
-//! dense family, the active-set, conic and splitting routes) → `axisym` (§6, the nonlinear
-//! axisymmetric regime) → `design` (the design, scenes and their bounded design, designs in
-//! time) → `studies` (sweeps, stability) → `plot` (charts and pictures, the studies' charts
-//! among them) → `io` (output folders, reading designs back). One exception: the forward
-//! model's grid drives in time (`model::timeline`) use the aliasing of the uniform grid
-//! from `problem::spectral`. `error`, `resources` (the memory model, thread choices),
-//! `provenance`, `transform` (fast trigonometric transforms) and `huge_pages` serve every
-//! layer.
+//! `model` (§2–3: basis, patches, fields, the aliasing of a uniform grid, the forward map,
+//! drives) → `target` (images, arrays, exact sine coefficients) → `problem` (§5: Gram
+//! matrices, the spectral decoupling, the spectral and weighted quadratic forms, the
+//! constraints) → `solvers` (the dense family, the shared kernels, the active-set, conic,
+//! face and splitting routes) → `axisym` (§6, the nonlinear axisymmetric regime) →
+//! `design` (the design, scenes and their bounded design, designs in time) → `studies`
+//! (sweeps, stability) → `plot` (charts and pictures, the studies' charts among them) →
+//! `io` (output folders, reading designs back). Below them all, `error`, `stopwatch`,
+//! `vector` (slice kernels), `huge_pages`, `transform` (fast trigonometric transforms),
+//! `resources` (the memory model, thread choices) and `provenance` serve every layer;
+//! above them, this root re-exports the API, `settings` adds its builders, and the binary
+//! (`main`, `cli`) uses only the root. No file imports a file that imports it back.
+//!
+//! Layers, lowest first (`<` between layers; the test `house` holds `src/` to it):
+//! `error stopwatch vector huge_pages transform < resources provenance < model < target < problem < solvers < axisym < design < studies < plot < io < lib < settings < main cli`
 //!
 //! Cargo features (all on by default through `cli`): `plot` — charts and pictures
 //! (plotters, an embedded font, colour maps); `io` — the all-or-nothing output folders
@@ -64,14 +68,15 @@ mod stopwatch;
 mod studies;
 mod target;
 mod transform;
+mod vector;
 
 pub use axisym::{
     solve_steady, solve_transient, sweep_alpha, AxisymReport, AxisymSettings, AxisymSolution,
     Forcing, Profiles,
 };
 pub use design::bounded::{
-    design_scene, design_scene_with, ArrayInGrid, BoundedSettings, NonlinearEstimate, SceneDesign,
-    SceneReport, SceneTimeScales, Validity,
+    design_scene, design_scene_with, ArrayInGrid, NonlinearEstimate, SceneDesign, SceneReport,
+    SceneTimeScales, Validity,
 };
 pub use design::electrodes::{electrodes, electrodes_csv, Electrode, Potentials};
 pub use design::gate::{Calibration, GateSpec};
@@ -131,9 +136,12 @@ pub use resources::{
     largest_estimate_bytes, limits, parse_bytes, parse_seconds, peak_resident_bytes, set_limits,
     Estimate, Limits,
 };
-pub use solvers::constrained::{ActiveConstraints, ConstraintReport, QpStatus, Route, RouteChoice};
+pub use solvers::constrained::{
+    ActiveConstraints, BoundedSettings, ConstraintReport, Route, RouteChoice,
+};
 pub use solvers::face::FaceReport;
 pub use solvers::gauge::{GaugeReport, GaugeRoute};
+pub use solvers::kernels::QpStatus;
 pub use solvers::qp::ActiveSetReport;
 pub use solvers::solve::Method;
 pub use solvers::splitting::SplittingReport;

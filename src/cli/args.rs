@@ -1,6 +1,7 @@
 //! The flag groups several subcommands share, and the parsers of the global limits.
 
-use crate::cli::prelude::*;
+use eoshape::{Method, TargetOptions};
+use std::path::PathBuf;
 
 /// The values of `--method`: every method by its name, listed in `--help` and in the
 /// one-line error for any other word.

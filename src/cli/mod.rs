@@ -29,9 +29,8 @@ pub(crate) mod prelude {
     pub(crate) use anyhow::Result;
     pub(crate) use eoshape::{
         DesignSettings, ForwardSettings, Method, Modes, PatchGrid, PatchSet, ResolutionSpec, Scene,
-        StabilitySettings, SweepSettings, Target, TargetOptions,
+        StabilitySettings, SweepSettings, Target,
     };
-    pub(crate) use std::io::IsTerminal;
     pub(crate) use std::path::{Path, PathBuf};
     pub(crate) use std::process::ExitCode;
 }

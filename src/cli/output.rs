@@ -1,7 +1,9 @@
 //! What goes to stdout and stderr: the summary line, the report as JSON, progress, and
 //! a failed run's one-line error.
 
-use crate::cli::prelude::*;
+use anyhow::Result;
+use std::io::IsTerminal;
+use std::process::ExitCode;
 
 /// What goes to stdout: the summary line, the report as JSON, or nothing.
 #[derive(Clone, Copy, Default)]

@@ -23,13 +23,13 @@ use crate::stopwatch::Stopwatch;
 use faer::Mat;
 use serde::{Serialize, Serializer};
 
-use crate::design::bounded::BoundedSettings;
 use crate::error::{invalid, Result};
 use crate::model::basis::{validate_lambda_time, Membrane, ModalBasis};
 use crate::model::field::{GridField, ModalField};
 use crate::model::patches::PatchGrid;
 use crate::problem::constraints::Constraints;
 use crate::problem::gram::{auto_modes, target_tail_sq, ModalBlock, Setup};
+use crate::solvers::constrained::BoundedSettings;
 use crate::solvers::constrained::ConstraintReport;
 use crate::solvers::methods::solve_design;
 use crate::solvers::solve::Method;
@@ -55,7 +55,7 @@ impl Default for Modes {
 }
 
 impl std::str::FromStr for Modes {
-    type Err = crate::Error;
+    type Err = crate::error::Error;
     fn from_str(s: &str) -> Result<Modes> {
         if s == "auto" {
             return Ok(Modes::default());

@@ -33,7 +33,7 @@ use faer::Mat;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::design::bounded::{validity, BoundedSettings, SceneTimeScales, SlipBox, Validity};
+use crate::design::bounded::{validity, SceneTimeScales, SlipBox, Validity};
 use crate::design::electrodes::{electrodes, electrodes_csv, number, Potentials};
 use crate::design::scene::{Hardware, Scaling, Scene};
 use crate::design::sequence::{
@@ -45,7 +45,9 @@ use crate::model::aliasing::{analyse, class_norms, synthesise};
 use crate::model::field::ModalField;
 use crate::model::patches::PatchGrid;
 use crate::problem::constraints::PatchStatus;
-use crate::solvers::constrained::{QpStatus, DENSE_MAX};
+use crate::solvers::constrained::BoundedSettings;
+use crate::solvers::constrained::DENSE_MAX;
+use crate::solvers::kernels::QpStatus;
 use crate::solvers::qp::{solve_bounded, ActiveSetReport, Bounds, Qp};
 use crate::target::Target;
 use std::fmt::Write;

@@ -8,22 +8,6 @@ pub(crate) mod readback;
 
 use crate::error::Result;
 
-/// `rows` as CSV text by the csv crate (RFC 4180: a field with a comma, quote or line end
-/// is quoted; `\n` line ends). Writing into memory cannot fail; if it did, the text would
-/// be cut short, never a panic.
-pub(crate) fn csv_text(rows: &[Vec<String>]) -> String {
-    let mut w = csv::WriterBuilder::new()
-        .terminator(csv::Terminator::Any(b'\n'))
-        .from_writer(Vec::new());
-    for r in rows {
-        if w.write_record(r).is_err() {
-            break;
-        }
-    }
-    let _ = w.flush();
-    String::from_utf8_lossy(w.get_ref()).into_owned()
-}
-
 /// A report as pretty JSON, every `warnings` entry with its numbers tidied
 /// ([`crate::error::tidy_numbers`]): what `report.json`, `--json` and Python's `report` hold.
 pub fn report_json(value: &impl serde::Serialize) -> Result<String> {

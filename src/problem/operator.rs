@@ -329,9 +329,7 @@ pub(crate) fn adjoint(grid: &PatchGrid, v: &[f64], cs: &[f64]) -> Vec<f64> {
 mod tests {
     use super::*;
 
-    fn dot(a: &[f64], b: &[f64]) -> f64 {
-        a.iter().zip(b).map(|(x, y)| x * y).sum()
-    }
+    use crate::vector::dot;
 
     /// An orthonormal basis of the null space of $P$: $U^\top e_k$ for every class $k$
     /// whose eigenvalue is not positive (the gauge classes $j = 0$ of an unshifted

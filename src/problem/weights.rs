@@ -68,6 +68,7 @@ use crate::model::patches::PatchGrid;
 use crate::problem::spectral::SpectralProblem;
 use crate::target::{CoefficientTable, Target};
 use crate::transform::{rows, Kind};
+use crate::vector::{dot, norm};
 
 /// A weight image: row-major, top row first, values $\ge 0$ (1 = counts fully, 0 = don't
 /// care).
@@ -975,14 +976,6 @@ impl<'p, 'a> WeightedObjective<'p, 'a> {
             stop.max_iter
         )))
     }
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
-fn norm(a: &[f64]) -> f64 {
-    dot(a, a).sqrt()
 }
 
 #[cfg(test)]

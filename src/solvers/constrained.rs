@@ -39,13 +39,15 @@
 
 use crate::stopwatch::Stopwatch;
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{SolverStatus, SupportedConeT};
+use clarabel::solver::SupportedConeT;
 use faer::Mat;
 use serde::Serialize;
 
 use crate::error::{invalid, Error, Result};
 use crate::problem::constraints::{Limits, PatchStatus, Reduction};
 use crate::problem::operator::SpectralQuadratic;
+pub(crate) use crate::solvers::kernels::QpStatus;
+use crate::solvers::kernels::POLISH_MAX;
 use crate::solvers::qp::{solve_bounded, ActiveSetReport, Bounds, Qp};
 use crate::solvers::solve::matvec;
 
@@ -111,33 +113,6 @@ pub enum Route {
     /// patches from columns of the Hessian and a Frank–Wolfe certificate
     /// ([`FaceReport`](crate::FaceReport) says how it ran).
     WeightedActiveSet,
-}
-
-/// How the solver ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-#[non_exhaustive]
-pub enum QpStatus {
-    /// Solved to the asked tolerances.
-    Solved,
-    /// Solved to reduced tolerances (a warning says so).
-    AlmostSolved,
-}
-
-impl QpStatus {
-    /// Maps clarabel's status; a solver that stopped short is an error naming why.
-    pub(crate) fn from_clarabel(s: SolverStatus) -> Result<QpStatus> {
-        match s {
-            SolverStatus::Solved => Ok(QpStatus::Solved),
-            SolverStatus::AlmostSolved => Ok(QpStatus::AlmostSolved),
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Err(invalid(
-                "the constraints admit no design (the QP is infeasible)",
-            )),
-            other => Err(Error::StoppedShort(format!(
-                "the constrained design's QP stopped short ({other:?}); nothing was written"
-            ))),
-        }
-    }
 }
 
 /// What binds at the answer (`report.json`, `constraints.active`).
@@ -255,10 +230,100 @@ impl std::str::FromStr for RouteChoice {
             "auto" => Ok(RouteChoice::Auto),
             "dense" => Ok(RouteChoice::Dense),
             "splitting" => Ok(RouteChoice::Splitting),
-            other => Err(crate::error::invalid(format!(
+            other => Err(invalid(format!(
                 "unknown QP route {other:?}: auto, dense or splitting"
             ))),
         }
+    }
+}
+
+/// How the QP of a scene is solved.
+///
+/// With `active_set` (the default): a primal active-set method for bounded-variable least
+/// squares in Gram form (Stark & Parker 1995) proposes which patches sit at which bound;
+/// clarabel solves the QP over the other patches (and the shared field, when free) with
+/// those held; the Frank–Wolfe gap
+/// $G = g^\top x - \min_{y\ \text{admissible}} g^\top y \ge f(x) - f^\*$, $g = Px + q$, of
+/// the full problem certifies the answer, and while $G >$ `gap_rel`$\\,f$ the held patches
+/// that contribute to $G$ are freed and clarabel solves again; a predictor that ends with
+/// every multiplier of the right sign and a certified point needs no clarabel solve at
+/// all. When the predictor would spend more than the full QP's work (very loose bounds),
+/// when the rounds would free more than half, or after six rounds,
+/// clarabel gets the full QP. The answer is the same optimum either way; the report's
+/// `solver.active_set` says which route ran.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[non_exhaustive]
+pub struct BoundedSettings {
+    /// Reduce the QP to the patches an active-set predictor leaves free and certify the
+    /// answer on the full problem (the default); `false` hands clarabel the full QP.
+    pub active_set: bool,
+    /// Relative optimality asked of the answer: the Frank–Wolfe gap (an upper bound on how
+    /// much lower the squared relative error could go) at most `gap_rel` times it.
+    pub gap_rel: f64,
+    /// Which routes may answer: by default the dense ones at small sizes and the splitting
+    /// route ([`crate::Route::Splitting`]) where it is faster or the only one that fits.
+    pub route: RouteChoice,
+    /// Wall-clock seconds the splitting route may take before it stops short (an error
+    /// naming what it reached; nothing is written).
+    pub time_budget_s: f64,
+}
+
+impl Default for BoundedSettings {
+    fn default() -> Self {
+        BoundedSettings {
+            active_set: true,
+            gap_rel: 1e-8,
+            route: RouteChoice::Auto,
+            time_budget_s: 600.0,
+        }
+    }
+}
+
+impl BoundedSettings {
+    /// The settings of `--full-qp`, `--qp-route` and `--time-budget` (the CLI's and
+    /// Python's): `full_qp` hands clarabel the whole QP (the dense routes, no active-set
+    /// reduction); `route` is `auto`, `dense` or `splitting` (not with `full_qp`);
+    /// `time_budget_s` the splitting route's wall-clock seconds (600 when absent). Validated.
+    pub fn from_choices(
+        full_qp: bool,
+        route: Option<&str>,
+        time_budget_s: Option<f64>,
+    ) -> Result<BoundedSettings> {
+        let route = match (full_qp, route) {
+            (true, Some(_)) => {
+                return Err(invalid(
+                    "full_qp and qp_route both choose the route: give one",
+                ))
+            }
+            (true, None) => RouteChoice::Dense,
+            (false, Some(r)) => r.parse()?,
+            (false, None) => RouteChoice::Auto,
+        };
+        let s = BoundedSettings {
+            active_set: !full_qp,
+            route,
+            time_budget_s: time_budget_s.unwrap_or(BoundedSettings::default().time_budget_s),
+            ..BoundedSettings::default()
+        };
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Refuses a budget that is not finite and positive.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.gap_rel.is_finite() && (1e-14..=1e-2).contains(&self.gap_rel)) {
+            return Err(invalid(format!(
+                "gap_rel must lie in [1e-14, 1e-2], got {}",
+                self.gap_rel
+            )));
+        }
+        if !(self.time_budget_s.is_finite() && self.time_budget_s > 0.0) {
+            return Err(invalid(format!(
+                "time_budget_s must be finite and positive, got {}",
+                self.time_budget_s
+            )));
+        }
+        Ok(())
     }
 }
 
@@ -661,7 +726,7 @@ fn splitting(
             &|m| {
                 // the polish's columns and dense solve, the ADMM's vectors; its products,
                 // two transforms on the nodes each
-                let cols = crate::solvers::splitting::POLISH_MAX as f64;
+                let cols = POLISH_MAX as f64;
                 crate::resources::Estimate {
                     bytes: 8.0 * cols * (m as f64 + 3.0 * cols) + 8.0 * 40.0 * m as f64,
                     seconds: solves
@@ -697,7 +762,7 @@ fn splitting(
                 crate::resources::Estimate {
                     bytes: SpectralQuadratic::table_bytes(
                         &crate::model::patches::PatchGrid::square(side),
-                    ) + 8.0 * (crate::solvers::splitting::POLISH_MAX as f64).powi(2) * 2.0
+                    ) + 8.0 * (POLISH_MAX as f64).powi(2) * 2.0
                         + 8.0 * 40.0 * m as f64,
                     seconds: crate::resources::cost::splitting(m as f64) * solves,
                 }
@@ -739,7 +804,7 @@ fn weighted_active_set(
         &|m| {
             // the polish's columns and dense solve, the ADMM's vectors; its products, two
             // transforms on the nodes each
-            let cols = crate::solvers::splitting::POLISH_MAX as f64;
+            let cols = POLISH_MAX as f64;
             crate::resources::Estimate {
                 bytes: 8.0 * cols * (m as f64 + 3.0 * cols) + 8.0 * 20.0 * m as f64,
                 seconds: crate::resources::cost::transforms(nodes, 2.0 * FACE_PRODUCTS),
@@ -1639,7 +1704,8 @@ mod tests {
         assert!(
             matches!(
                 s.solution.status,
-                SolverStatus::Solved | SolverStatus::AlmostSolved
+                clarabel::solver::SolverStatus::Solved
+                    | clarabel::solver::SolverStatus::AlmostSolved
             ),
             "{:?}",
             s.solution.status

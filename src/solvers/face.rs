@@ -64,12 +64,11 @@ use crate::error::{Error, Result};
 use crate::problem::constraints::{Limits, Reduction};
 use crate::problem::operator::SpectralQuadratic;
 use crate::problem::weights::WeightedObjective;
+use crate::solvers::kernels::{
+    dot, gradient_rounding, preconditioned_cg, ALPHA, EPS, MAX_ADMM, POLISH_MAX, ROUNDINGS, SIGMA,
+};
 use crate::solvers::qp::{solve_bounded, Bounds, Qp};
-use crate::solvers::splitting::POLISH_MAX;
 use crate::stopwatch::Stopwatch;
-
-/// Roundings of the gap below which no gap is asked (module docs).
-const ROUNDINGS: f64 = 8.0;
 
 /// How the weighted active-set route ran (`report.json`, `constraints.weighted_active_set`).
 #[derive(Clone, Debug, Serialize, PartialEq)]
@@ -126,10 +125,6 @@ pub(crate) fn refusal(limits: &Limits, red: &Reduction) -> Option<&'static str> 
     }
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
 /// $Px$ in the unknowns $x$ ($P = 2\kappa^2H/c_w$).
 pub(crate) fn product(op: &WeightedObjective, x: &[f64]) -> Vec<f64> {
     let s = 2.0 * op.kappa * op.kappa / op.c;
@@ -162,12 +157,6 @@ pub(crate) fn parts(op: &WeightedObjective) -> Parts {
         ),
         transform_rounding: nodes.log2().max(1.0).sqrt() / (n as f64).sqrt(),
     }
-}
-
-/// The rounding $r_i$ of a transform-based gradient $g_i$ (module docs, **Certificate**),
-/// `gn` $= \|Px\|_2$.
-pub(crate) fn gradient_rounding(g: f64, q: f64, gn: f64, transform_rounding: f64) -> f64 {
-    f64::EPSILON * ((g - q).abs() + q.abs() + transform_rounding * gn)
 }
 
 /// Solves the weighted problem of `limits` (which [`refusal`] takes; `red` its reduction)
@@ -310,15 +299,8 @@ impl Face<'_, '_, '_> {
     }
 }
 
-/// ADMM tolerances tried in turn (relative, on the scaled problem); the polish tries after
-/// each.
-const EPS: [f64; 4] = [1e-3, 1e-4, 1e-5, 1e-6];
-/// ADMM iterations at most (all tolerances).
-const MAX_ADMM: usize = 20_000;
 /// Polish rounds per ADMM tolerance.
 const POLISH_ROUNDS: usize = 30;
-const SIGMA: f64 = 1e-6;
-const ALPHA: f64 = 1.6;
 /// The share of its box inside which the ADMM's $z$ predicts a patch free (module docs).
 pub(crate) const MARGIN: f64 = 0.05;
 
@@ -454,7 +436,7 @@ fn shifted_cg(
             .collect()
     };
     let precond = |r: &[f64]| -> Vec<f64> { pre.apply_inverse(r).iter().map(|a| a / sc).collect() };
-    crate::solvers::splitting::preconditioned_cg(apply, precond, b, v, tol)
+    preconditioned_cg(apply, precond, b, v, tol)
 }
 
 /// Polish rounds from the ADMM state (module docs): `Ok(Ok)` certified, `Ok(Err(gap))` not

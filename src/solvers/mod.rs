@@ -5,6 +5,7 @@ pub(crate) mod active_set;
 pub(crate) mod constrained;
 pub(crate) mod face;
 pub(crate) mod gauge;
+pub(crate) mod kernels;
 pub(crate) mod methods;
 pub(crate) mod qp;
 pub(crate) mod solve;

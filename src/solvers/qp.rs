@@ -48,6 +48,7 @@ use serde::Serialize;
 use crate::error::{invalid, Error, Result};
 use crate::solvers::active_set::{predict, rounding, Hold};
 use crate::solvers::solve::matvec;
+use crate::vector::dot;
 
 /// Reduced solves before the full QP is solved instead.
 pub(crate) const MAX_ROUNDS: usize = 6;
@@ -289,10 +290,6 @@ fn gap_rounding(qp: &Qp, x: &[f64], g: &[f64]) -> f64 {
 /// of order `constant` sets the least.
 pub(crate) fn gap_tolerance(qp: &Qp) -> f64 {
     (qp.gap_rel * qp.floor).max(1e-15 * qp.constant.abs().max(1.0))
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// The Frank–Wolfe gap $G(x) \ge f(x) - f^\*$ (module docs) and each patch's share

@@ -107,23 +107,16 @@ use std::time::Instant;
 use crate::error::{Error, Result};
 use crate::problem::constraints::{Limits, Reduction};
 use crate::problem::operator::SpectralQuadratic;
+use crate::solvers::kernels::{
+    dot, inf_norm, preconditioned_cg, QpStatus, ALPHA, EPS, MAX_ADMM, POLISH_MAX, ROUNDINGS, SIGMA,
+};
 
-/// ADMM iterations before the splitting gives up.
-const MAX_ADMM: usize = 20_000;
 /// Polish rounds per ADMM accuracy.
 const MAX_ROUNDS: usize = 150;
 /// Polish rounds without the best gap halving after which the dense polish leaves this
 /// ADMM accuracy for the next, where there is one (its working sets cycle rather than
 /// converge).
 const STALL_ROUNDS: usize = 10;
-/// ADMM tolerances tried in turn (relative, on the scaled problem): the polish tries after
-/// each, and a tighter ADMM predicts a better active set.
-const EPS: [f64; 4] = [1e-3, 1e-4, 1e-5, 1e-6];
-/// Free components the dense polish takes.
-pub(crate) const POLISH_MAX: usize = 6400;
-/// Roundings of the gap below which no gap is asked on a weighted objective
-/// ([`Problem::rounding`]).
-const ROUNDINGS: f64 = 8.0;
 
 /// How the splitting route ran (`report.json`, `constraints.splitting`).
 #[derive(Clone, Debug, Serialize, PartialEq)]
@@ -315,7 +308,7 @@ impl Problem<'_> {
         (0..self.n())
             .filter(|&i| x[i] > self.lo[i] && x[i] < self.hi[i])
             .map(|i| {
-                crate::solvers::face::gradient_rounding(g[i], q[i], gn, w.transform_rounding)
+                crate::solvers::kernels::gradient_rounding(g[i], q[i], gn, w.transform_rounding)
                     * (self.hi[i] - self.lo[i])
             })
             .sum()
@@ -347,14 +340,6 @@ struct Admm {
     cg: usize,
     primal: f64,
     dual: f64,
-}
-
-fn inf_norm(v: &[f64]) -> f64 {
-    v.iter().fold(0.0, |m, a| m.max(a.abs()))
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// Solves the problem of `limits` on `op` (module docs); `red` is its reduction. The
@@ -567,9 +552,6 @@ fn start(prob: &Problem) -> Admm {
     }
 }
 
-const SIGMA: f64 = 1e-6;
-const ALPHA: f64 = 1.6;
-
 /// The $x$-step's matrix in the eigenbasis, $U(\tilde P + \sigma I + \rho(I + D^\top D))U^\top$,
 /// applied to `v`: the diagonal, and $D^\top D$ through one transform each way.
 fn system(prob: &Problem, rho: f64, v: &[f64]) -> Vec<f64> {
@@ -625,48 +607,6 @@ fn weighted_pcg(prob: &Problem, rho: f64, b: &[f64], x: &mut [f64], tol: f64) ->
         out
     };
     preconditioned_cg(apply, precond, b, x, tol)
-}
-
-/// Conjugate gradients on $Av = b$ from `v` (`apply` the product with the symmetric
-/// positive-definite $A$, `precond` with the preconditioner), to relative residual `tol` or
-/// 200 iterations, stopping early where the curvature is not positive: the iterations
-/// taken.
-pub(crate) fn preconditioned_cg(
-    apply: impl Fn(&[f64]) -> Vec<f64>,
-    precond: impl Fn(&[f64]) -> Vec<f64>,
-    b: &[f64],
-    v: &mut [f64],
-    tol: f64,
-) -> usize {
-    let av = apply(v);
-    let mut r: Vec<f64> = b.iter().zip(&av).map(|(a, c)| a - c).collect();
-    let bn = dot(b, b).sqrt().max(f64::MIN_POSITIVE);
-    let mut z = precond(&r);
-    let mut p = z.clone();
-    let mut rz = dot(&r, &z);
-    for it in 0..200 {
-        if dot(&r, &r).sqrt() <= tol * bn {
-            return it;
-        }
-        let ap = apply(&p);
-        let pap = dot(&p, &ap);
-        if !(pap > 0.0 && pap.is_finite()) {
-            return it;
-        }
-        let a = rz / pap;
-        for ((xi, pi), (ri, api)) in v.iter_mut().zip(&p).zip(r.iter_mut().zip(&ap)) {
-            *xi += a * pi;
-            *ri -= a * api;
-        }
-        z = precond(&r);
-        let rz2 = dot(&r, &z);
-        let beta = rz2 / rz;
-        rz = rz2;
-        for (pi, zi) in p.iter_mut().zip(&z) {
-            *pi = zi + beta * *pi;
-        }
-    }
-    200
 }
 
 /// ADMM iterations until the relative residuals fall below `eps` (module docs).
@@ -1721,7 +1661,7 @@ fn solve_reduced(prob: &Problem, r: &ReducedQp, near: &[f64]) -> Result<(Vec<f64
             start: Some(&start),
         };
         let sol = crate::solvers::qp::solve_bounded(&qp, true)?;
-        crate::solvers::constrained::QpStatus::from_clarabel(sol.status)?;
+        QpStatus::from_clarabel(sol.status)?;
         let mut x = r.x0.clone();
         for &(i, c) in &free {
             x[i] += sol.x[c];
@@ -1807,7 +1747,7 @@ fn solve_reduced(prob: &Problem, r: &ReducedQp, near: &[f64]) -> Result<(Vec<f64
             max_iter: 400,
         },
     )?;
-    crate::solvers::constrained::QpStatus::from_clarabel(sol.status)?;
+    QpStatus::from_clarabel(sol.status)?;
     let mut x = r.x0.clone();
     for &(i, c) in &free {
         x[i] += sol.x[c].clamp(r.lo[c], r.hi[c]);

@@ -4,3 +4,19 @@
 pub(crate) mod spec;
 pub(crate) mod stability;
 pub(crate) mod sweep;
+
+/// `rows` as CSV text by the csv crate (RFC 4180: a field with a comma, quote or line end
+/// is quoted; `\n` line ends). Writing into memory cannot fail; if it did, the text would
+/// be cut short, never a panic.
+pub(crate) fn csv_text(rows: &[Vec<String>]) -> String {
+    let mut w = csv::WriterBuilder::new()
+        .terminator(csv::Terminator::Any(b'\n'))
+        .from_writer(Vec::new());
+    for r in rows {
+        if w.write_record(r).is_err() {
+            break;
+        }
+    }
+    let _ = w.flush();
+    String::from_utf8_lossy(w.get_ref()).into_owned()
+}

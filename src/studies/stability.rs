@@ -417,7 +417,7 @@ impl StabilityStudy {
                 r.status.to_string(),
             ]);
         }
-        crate::io::csv_text(&rows)
+        super::csv_text(&rows)
     }
 }
 

@@ -319,7 +319,7 @@ impl Shard {
 }
 
 impl std::str::FromStr for Shard {
-    type Err = crate::Error;
+    type Err = crate::error::Error;
     fn from_str(s: &str) -> Result<Shard> {
         let bad = || invalid(format!("a shard is I/N, e.g. 1/4 (got '{s}')"));
         let (i, n) = s.split_once('/').ok_or_else(bad)?;
@@ -675,7 +675,7 @@ impl Sweep {
                 format!("{:.3}", r.compute_ms),
             ]);
         }
-        crate::io::csv_text(&rows)
+        super::csv_text(&rows)
     }
 
     /// The coarsest D whose error is at most `max_error`, for each (lambda, method, modes).

@@ -9,6 +9,7 @@ mod fill;
 mod folders;
 mod fuzz;
 mod hardware;
+mod house;
 mod invariants;
 mod io;
 mod limits;
