@@ -14,6 +14,7 @@ macro_rules! summary {
 pub(crate) mod args;
 pub(crate) mod checks;
 pub(crate) mod output;
+pub(crate) mod prelude;
 
 pub(crate) mod axisym;
 pub(crate) mod design;
@@ -21,16 +22,3 @@ pub(crate) mod forward;
 pub(crate) mod merge;
 pub(crate) mod stability;
 pub(crate) mod sweep;
-
-/// What every file of the command line uses.
-pub(crate) mod prelude {
-    pub(crate) use super::args::*;
-    pub(crate) use super::output::*;
-    pub(crate) use anyhow::Result;
-    pub(crate) use eoshape::{
-        DesignSettings, ForwardSettings, Method, Modes, PatchGrid, PatchSet, ResolutionSpec, Scene,
-        StabilitySettings, SweepSettings, Target,
-    };
-    pub(crate) use std::path::{Path, PathBuf};
-    pub(crate) use std::process::ExitCode;
-}

@@ -6,7 +6,7 @@
 //! For any patch set the sum runs over patches, each with its drive's closed form.
 //!
 //! A uniform $D_x\times D_y$ grid driven piecewise constant with common breakpoints
-//! ([`DriveGrid`], `drive.csv`) has, by the aliasing of [`crate::problem::spectral`], the steady
+//! ([`DriveGrid`](crate::model::actuators::DriveGrid), `drive.csv`) has, by the aliasing of [`crate::model::aliasing`], the steady
 //! coefficients $\kappa_{mn}\hat a^{k}\_{j(m)l(n)}$ of its $k$-th set of values, so one
 //! transform per breakpoint and the exact per-mode recursion
 //! $$c_{mn} \leftarrow e^{-F\Delta}c_{mn} + \big(1 - e^{-F\Delta}\big)\kappa_{mn}\hat a^{k}\_{j(m)l(n)}$$

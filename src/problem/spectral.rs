@@ -1,6 +1,6 @@
 //! The spectral design: on a uniform patch grid the least squares of §5 decouples exactly.
 //!
-//! By the aliasing of the grid ([`crate::model::aliasing`]) the deformation of amplitudes
+//! By the aliasing of the grid (`model::aliasing`) the deformation of amplitudes
 //! $a_{pq}$ has the modal coefficients $d_{mn} = \kappa_{mn}\,\hat a_{j(m)\,l(n)}$ with
 //! $\hat a = C^\top a\,S$ (a DCT-II along x, a DST-II along y).
 //!

@@ -110,30 +110,82 @@ fn is_ident(c: char) -> bool {
     c.is_ascii_alphanumeric() || c == '_'
 }
 
-/// Every path that starts at `crate::`, `super::` or `eoshape::` in `code`, as segments
-/// (the start included), with `use a::{b, c::d}` groups expanded.
-fn paths_in(code: &str) -> Vec<Vec<String>> {
+/// Every path that starts at `crate::`, `self::`, `super::` or `eoshape::` in `code`, or at
+/// one of `children` (the modules the file declares, which a path may name without
+/// `self::`), as segments with the start as `crate`, `self`, `super` or `eoshape`, and
+/// `use a::{b, c::d}` groups expanded.
+fn paths_in(code: &str, children: &[String]) -> Vec<(Vec<String>, Vec<String>)> {
+    let mut starts: Vec<(String, Vec<String>)> = ["crate", "self", "super", "eoshape"]
+        .iter()
+        .map(|s| (format!("{s}::"), vec![(*s).to_string()]))
+        .collect();
+    for c in children {
+        starts.push((format!("{c}::"), vec!["self".to_string(), c.clone()]));
+    }
     let mut found = Vec::new();
     let chars: Vec<char> = code.chars().collect();
+    // the inline modules (`mod name { … }`) around the scan, with the depth they opened at
+    let mut inline: Vec<(String, usize)> = Vec::new();
+    let mut depth = 0usize;
     let mut i = 0;
     while i < chars.len() {
-        let starts = ["crate::", "super::", "eoshape::"]
+        let free = i == 0 || !(is_ident(chars[i - 1]) || chars[i - 1] == ':');
+        match chars[i] {
+            '{' => depth += 1,
+            '}' => {
+                depth = depth.saturating_sub(1);
+                if inline.last().is_some_and(|(_, d)| *d == depth) {
+                    inline.pop();
+                }
+            }
+            _ => {}
+        }
+        if free && chars[i..].iter().take(4).copied().eq("mod ".chars()) {
+            let mut k = i + 4;
+            let s = k;
+            while k < chars.len() && is_ident(chars[k]) {
+                k += 1;
+            }
+            let name: String = chars[s..k].iter().collect();
+            while k < chars.len() && chars[k].is_whitespace() {
+                k += 1;
+            }
+            if chars.get(k) == Some(&'{') && !name.is_empty() {
+                inline.push((name, depth));
+                depth += 1;
+                i = k + 1;
+                continue;
+            }
+        }
+        let hit = starts
             .iter()
-            .find(|s| {
-                chars[i..].iter().take(s.len()).copied().eq(s.chars())
-                    && (i == 0 || !is_ident(chars[i - 1]))
-            })
-            .copied();
-        let Some(start) = starts else {
+            .find(|(s, _)| free && chars[i..].iter().take(s.len()).copied().eq(s.chars()));
+        let Some((start, head)) = hit else {
             i += 1;
             continue;
         };
-        let head = start.trim_end_matches(':').to_string();
-        i += start.len();
-        let end = expand(&chars, &mut i, vec![head], &mut found);
-        i = end;
+        i += start.chars().count();
+        let mut paths = Vec::new();
+        i = expand(&chars, &mut i, head.clone(), &mut paths);
+        let around: Vec<String> = inline.iter().map(|(n, _)| n.clone()).collect();
+        found.extend(paths.into_iter().map(|p| (around.clone(), p)));
     }
     found
+}
+
+/// The modules `code` declares (`mod name;`, with any visibility).
+fn children_of(code: &str) -> Vec<String> {
+    code.lines()
+        .filter_map(|l| {
+            let l = l.trim();
+            let rest = l.strip_suffix(';')?;
+            let name = rest.rsplit_once("mod ")?.1;
+            let before = rest.rsplit_once("mod ")?.0.trim();
+            (before.is_empty() || before.starts_with("pub") || before.starts_with("#["))
+                .then(|| name.trim().to_string())
+                .filter(|n| n.chars().all(is_ident))
+        })
+        .collect()
 }
 
 /// Reads `seg::seg::…` or a `{…}` group from `chars[*i..]` after `prefix`; pushes every
@@ -221,10 +273,18 @@ fn graph(sources: &[Source]) -> BTreeMap<String, BTreeSet<String>> {
         let binary = in_binary(&src.path);
         let me = module_of(&src.path);
         let mut uses = BTreeSet::new();
-        for p in paths_in(&code_of(&src.text)) {
+        let code = code_of(&src.text);
+        for (around, p) in paths_in(&code, &children_of(&code)) {
+            let mut me = me.clone();
+            me.extend(around);
             let (module, into_binary) = match p[0].as_str() {
                 "eoshape" => (p[1..].to_vec(), false),
                 "crate" => (p[1..].to_vec(), binary),
+                "self" => {
+                    let mut m = me.clone();
+                    m.extend(p[1..].iter().cloned());
+                    (m, binary)
+                }
                 _ => {
                     // super::super::x: up one module for each
                     let ups = p.iter().take_while(|s| *s == "super").count();
@@ -416,7 +476,9 @@ fn src_has_no_circle_of_imports_and_no_layer_reaching_up() {
     // and the graph is really read: the forward map uses the basis, the binary the library
     let g = graph(&sources);
     assert!(g["model/forward.rs"].contains("model/basis.rs"));
-    assert!(g["design/bounded.rs"].contains("solvers/constrained.rs"));
+    assert!(g["design/bounded.rs"].contains("solvers/constrained/mod.rs"));
+    assert!(g["solvers/splitting/polish.rs"].contains("solvers/splitting/admm.rs"));
+    assert!(g["cli/prelude.rs"].contains("cli/args.rs"));
     assert!(g["cli/design.rs"].contains("lib.rs"));
 }
 
@@ -460,6 +522,37 @@ fn the_house_check_finds_a_planted_circle_and_an_upward_edge() {
     );
     let f = faults(&bad, &order);
     assert_eq!(f.len(), 2, "{f:?}");
+    // a parent that uses its child by a relative path, while the child uses the parent
+    let family = [
+        source("lib.rs", ""),
+        source(
+            "model/mod.rs",
+            "mod kid;\nuse kid::K;\npub(crate) struct P;\n",
+        ),
+        source("model/kid.rs", "use super::P;\npub(crate) struct K;\n"),
+    ];
+    let f2 = faults(&family, &order);
+    // inside an inline module, `super` is the file's own module
+    let inline = [
+        source("lib.rs", ""),
+        source(
+            "model/a.rs",
+            "mod inner {\n    use super::Own;\n    use super::super::b::B;\n}\nstruct Own;\n",
+        ),
+        source("model/b.rs", "pub struct B;\n"),
+    ];
+    assert_eq!(
+        graph(&inline)["model/a.rs"]
+            .iter()
+            .cloned()
+            .collect::<Vec<_>>(),
+        ["model/b.rs"]
+    );
+    assert_eq!(
+        f2,
+        ["a circle of imports: model/kid.rs ↔ model/mod.rs"],
+        "{f2:?}"
+    );
     assert!(
         f[0].starts_with("a circle of imports: model/a.rs ↔ model/b.rs"),
         "{f:?}"
