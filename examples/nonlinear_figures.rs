@@ -52,6 +52,10 @@ fn save(dir: &Path, name: &str, bytes: Vec<u8>) -> Res<()> {
     Ok(())
 }
 
+#[expect(
+    clippy::too_many_lines,
+    reason = "an example: the figures of the nonlinear regime drawn one after another"
+)]
 fn main() -> Res<()> {
     let figs = std::env::args().nth(1).map_or_else(
         || Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/figures"),

@@ -719,12 +719,14 @@ fn forcing_on(g: &EvenGrid, s: &AxisymSettings) -> Vec<f64> {
 
 /// The steady solution on one grid from a guess (or from the linear solution by
 /// continuation).
-fn steady_on(
-    g: &EvenGrid,
-    s: &AxisymSettings,
-    guess: Option<Vec<f64>>,
-) -> Result<(Vec<f64>, f64, usize, usize)> {
+fn steady_on(g: &EvenGrid, s: &AxisymSettings, guess: Option<Vec<f64>>) -> Result<OnGrid> {
     let f = forcing_on(g, s);
+    let on = |(u, residual, newton): (Vec<f64>, f64, usize), continuation| OnGrid {
+        u,
+        residual,
+        newton,
+        continuation,
+    };
     let model = Model {
         g,
         alpha: s.alpha,
@@ -734,20 +736,19 @@ fn steady_on(
         tension: true,
     };
     if let Some(u) = guess {
-        if let Ok((u, r, it)) = newton(&model, u) {
-            return Ok((u, r, it, 0));
+        if let Ok(n) = newton(&model, u) {
+            return Ok(on(n, 0));
         }
     }
     let lin = linear_guess(g, &f)?;
     if s.alpha == 0.0 && s.beta == 0.0 {
-        let (u, r, it) = newton(&model, lin)?;
-        return Ok((u, r, it, 0));
+        return Ok(on(newton(&model, lin)?, 0));
     }
-    if let Ok((u, r, it)) = newton(&model, lin.clone()) {
-        return Ok((u, r, it, 1));
+    if let Ok(n) = newton(&model, lin.clone()) {
+        return Ok(on(n, 1));
     }
     let c = continuation(&model, lin)?;
-    Ok((c.u, c.residual, c.newton, c.steps))
+    Ok(on((c.u, c.residual, c.newton), c.steps))
 }
 
 /// Re-samples a solution onto another grid (the guess there).
@@ -785,10 +786,32 @@ pub const MIN_TIME: f64 = 1e-100;
 /// this is refused, not reported.
 const TRANSIENT_CHANGE_MAX: f64 = 1e-3;
 
-/// The steady solution refined: grid, unknowns, residual, refinement change, Newton
-/// iterations and continuation steps. `start` seeds the first grid.
-type Refined = (EvenGrid, Vec<f64>, f64, f64, usize, usize);
+/// The steady solution refined ([`refine_steady`]).
+struct Refined {
+    /// The grid it settled on.
+    grid: EvenGrid,
+    /// The unknowns $(d, p, T)$ on it.
+    u: Vec<f64>,
+    /// The residual's largest entry.
+    residual: f64,
+    /// The relative change of $d_{\max}$ or $T_{r,\max}$ from the grid before.
+    change: f64,
+    /// Newton iterations over every grid.
+    newton: usize,
+    /// Continuation steps over every grid.
+    continuation: usize,
+}
 
+/// A steady solve on one grid ([`steady_on`]).
+struct OnGrid {
+    u: Vec<f64>,
+    residual: f64,
+    newton: usize,
+    continuation: usize,
+}
+
+/// The steady solution on the grids of `NODES` in turn until $d_{\max}$ and $T_{r,\max}$
+/// settle to the tolerance; `start` seeds the first grid.
 fn refine_steady(s: &AxisymSettings, start: Option<(&EvenGrid, &[f64])>) -> Result<Refined> {
     let mut prev: Option<(EvenGrid, Vec<f64>, f64, f64)> = None;
     let (mut its, mut cont) = (0, 0);
@@ -800,7 +823,12 @@ fn refine_steady(s: &AxisymSettings, start: Option<(&EvenGrid, &[f64])>) -> Resu
             (None, Some((sg, su))) => Some(resample(sg, su, &g)),
             (None, None) => None,
         };
-        let (u, r, it, c) = steady_on(&g, s, guess)?;
+        let OnGrid {
+            u,
+            residual: r,
+            newton: it,
+            continuation: c,
+        } = steady_on(&g, s, guess)?;
         its += it;
         cont += c;
         let (dm, _, tm) = fields_at(&g, &u, true, 0.0);
@@ -808,7 +836,14 @@ fn refine_steady(s: &AxisymSettings, start: Option<(&EvenGrid, &[f64])>) -> Resu
             change = ((dm - pd).abs() / dm.abs().max(f64::MIN_POSITIVE))
                 .max((tm - pt).abs() / tm.abs().max(f64::MIN_POSITIVE));
             if change <= s.tolerance {
-                return Ok((g, u, r, change, its, cont));
+                return Ok(Refined {
+                    grid: g,
+                    u,
+                    residual: r,
+                    change,
+                    newton: its,
+                    continuation: cont,
+                });
             }
         }
         prev = Some((g, u, dm, tm));
@@ -830,7 +865,14 @@ fn refine_steady(s: &AxisymSettings, start: Option<(&EvenGrid, &[f64])>) -> Resu
             .0
             .iter()
             .fold(0.0f64, |m, v| m.max(v.abs()));
-        return Ok((g, u, r, change, its, cont));
+        return Ok(Refined {
+            grid: g,
+            u,
+            residual: r,
+            change,
+            newton: its,
+            continuation: cont,
+        });
     }
     Err(Error::NotConverged(format!(
         "the steady solution still moves by {change:.1e} (relative) at {} points; the tolerance is {:e}",
@@ -936,7 +978,14 @@ fn steady_solution(
     let mut s = s.clone();
     s.time = None;
     s.validate()?;
-    let (g, u, residual, change, its, cont) = refine_steady(&s, seed)?;
+    let Refined {
+        grid: g,
+        u,
+        residual,
+        change,
+        newton: its,
+        continuation: cont,
+    } = refine_steady(&s, seed)?;
     let sol = report_solution(
         &s,
         &g,
@@ -1033,7 +1082,7 @@ pub fn solve_transient(
     // the grid: what the steady state at these parameters needs
     let mut steady = settings.clone();
     steady.time = None;
-    let (gs, _, _, _, _, _) = refine_steady(&steady, None)?;
+    let gs = refine_steady(&steady, None)?.grid;
     let n = gs.len();
     let tension = settings.alpha > 0.0;
     let run = |n: usize, outs: &[f64]| -> Result<Run> {

@@ -58,6 +58,10 @@ pub(crate) struct ForwardArgs {
     out: PathBuf,
 }
 
+#[expect(
+    clippy::too_many_lines,
+    reason = "the forward subcommand's input forms (patches, amplitudes, drive, design, scene) read in one place until the CLI's modes become types"
+)]
 pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
     let ForwardArgs {
         patches,

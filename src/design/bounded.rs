@@ -292,6 +292,10 @@ pub fn design_scene(scene: &Scene, target: &Target) -> Result<SceneDesign> {
 }
 
 /// Designs the bounded actuation of `scene` for `target`.
+#[expect(
+    clippy::too_many_lines,
+    reason = "the scene pipeline in report order (scaling, objective, limits, QP, validity, sensitivity, electrodes), which the report mirrors"
+)]
 pub fn design_scene_with(
     scene: &Scene,
     target: &Target,

@@ -817,18 +817,29 @@ fn dense_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
     })
 }
 
-/// The spectral route ([`crate::problem::spectral`]): exact coefficients from one transform of the
-/// image, the decoupled solve on the evaluation modes, the error from the same modes.
-fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
-    use crate::model::aliasing::synthesise;
+/// The spectral problem at the modes `settings` asks (fixed, or chosen to the tolerance
+/// by [`crate::problem::spectral::auto_problem`]) and its unconstrained solve.
+struct Chosen<'t> {
+    problem: crate::problem::spectral::SpectralProblem<'t>,
+    ahat: Vec<f64>,
+    error_sq: f64,
+    mode_tol: Option<f64>,
+    gram_tail: Option<f64>,
+    rhs_tail: Option<f64>,
+    error_change: Option<f64>,
+}
+
+/// [`Chosen`] for `settings` from the image's `table`; a warning when the error had not
+/// settled to the tolerance goes to `early_warnings`.
+fn choose_modes<'t>(
+    settings: &DesignSettings,
+    table: &'t crate::target::CoefficientTable,
+    norm_sq: f64,
+    early_warnings: &mut Vec<String>,
+) -> Result<Chosen<'t>> {
     use crate::problem::spectral::{auto_problem, bytes_for, SpectralProblem};
     let grid = settings.grid;
     let membrane = settings.membrane;
-    let t0 = Stopwatch::start();
-    let norm_sq = target_norm_sq(target, &membrane)?;
-    let cap = table_modes(&grid, settings.modes);
-    let table = crate::target::CoefficientTable::new(target, &membrane, cap);
-    let t_target = t0.ms();
     let basis_for = |m: usize| ModalBasis::square(membrane, m, settings.lambda, settings.time);
     let check = |m: usize| {
         crate::resources::ensure_fits(
@@ -838,23 +849,27 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
             "the spectral design",
         )
     };
-    let t1 = Stopwatch::start();
-    let mut early_warnings = vec![];
-    let (problem, ahat, error_sq, mode_tol, gram_tail, rhs_tail, error_change) = match settings
-        .modes
-    {
+    Ok(match settings.modes {
         Modes::Fixed(m) => {
             check(m)?;
             let p = SpectralProblem::new(&grid, &basis_for(m), table.reader(m, m)?);
             let ahat = p.solve();
             let e = p.error_sq(&ahat, norm_sq);
-            (p, ahat, e, None, None, None, None)
+            Chosen {
+                problem: p,
+                ahat,
+                error_sq: e,
+                mode_tol: None,
+                gram_tail: None,
+                rhs_tail: None,
+                error_change: None,
+            }
         }
         Modes::Auto { tolerance } => {
             let c = auto_problem(
                 &grid,
                 &basis_for(2 * grid.nx.max(grid.ny)),
-                &table,
+                table,
                 norm_sq,
                 tolerance,
                 &check,
@@ -869,114 +884,204 @@ fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
                         c.bound_modes
                     ));
             }
-            (
-                c.problem,
-                c.ahat,
-                c.error_sq,
-                Some(tolerance),
-                Some(c.gram_tail),
-                Some(c.rhs_tail),
-                Some(c.error_change),
-            )
+            Chosen {
+                problem: c.problem,
+                ahat: c.ahat,
+                error_sq: c.error_sq,
+                mode_tol: Some(tolerance),
+                gram_tail: Some(c.gram_tail),
+                rhs_tail: Some(c.rhs_tail),
+                error_change: Some(c.error_change),
+            }
         }
-    };
+    })
+}
+
+/// The amplitudes of a spectral design from its unconstrained solve `ahat`: that solve (its
+/// row constants fitted where that lowers the error), or with constraints or a weight the
+/// constrained or weighted route's.
+struct Solved {
+    amplitudes: Vec<f64>,
+    ahat: Vec<f64>,
+    error_sq: f64,
+    constraints: Option<ConstraintReport>,
+    /// The unconstrained design's relative error, when constraints or a weight changed it.
+    unconstrained: Option<f64>,
+    weighted: Option<crate::problem::weights::WeightedReport>,
+    /// The row constants were fitted (the near-gauge report says so).
+    fitted_rows: bool,
+}
+
+/// [`Solved`] for `settings` from the unconstrained solve in `chosen` (its `ahat` is
+/// taken); the solver's warnings go to `early_warnings`.
+fn spectral_solve(
+    target: &Target,
+    settings: &DesignSettings,
+    table: &crate::target::CoefficientTable,
+    norm_sq: f64,
+    chosen: &mut Chosen,
+    early_warnings: &mut Vec<String>,
+) -> Result<Solved> {
+    use crate::model::aliasing::synthesise;
+    let problem = &chosen.problem;
+    let ahat = std::mem::take(&mut chosen.ahat);
+    let error_sq = chosen.error_sq;
+    let grid = settings.grid;
+    let membrane = settings.membrane;
+    Ok(
+        if settings.constraints.is_empty() && settings.weight.is_none() {
+            let mut ahat = ahat;
+            let mut error_sq = error_sq;
+            let mut fitted_rows = false;
+            if problem.fit_row_constants(
+                &mut ahat,
+                error_sq,
+                crate::problem::spectral::ROW_CONSTANT_TOLERANCE,
+            ) {
+                fitted_rows = true;
+                error_sq = problem.error_sq(&ahat, norm_sq);
+            }
+            Solved {
+                amplitudes: synthesise(&grid, &ahat),
+                ahat,
+                error_sq,
+                constraints: None,
+                unconstrained: None,
+                weighted: None,
+                fitted_rows,
+            }
+        } else {
+            let free = synthesise(&grid, &ahat);
+            let (x, report, weighted) = match &settings.weight {
+                None => {
+                    let op = crate::problem::operator::SpectralQuadratic::new(
+                        &grid,
+                        &problem.sums,
+                        membrane.parseval(),
+                        norm_sq,
+                        1.0,
+                    );
+                    let (x, r) = constrained_solve(&op, settings)?;
+                    (x, r, None)
+                }
+                Some(w) => {
+                    // the solve over at most 4 D modes (each CG step is two G x G transforms,
+                    // G > M); the errors over all M
+                    let (m_w, small) = crate::problem::weights::model_problem(problem, table)?;
+                    let full = crate::problem::weights::WeightedObjective::new(
+                        problem, target, w, &membrane,
+                    )?;
+                    let model = match &small {
+                        Some(sp) => Some(full.model(sp)?),
+                        None => None,
+                    };
+                    let op = model.as_ref().unwrap_or(&full);
+                    let (x, r, solved) = if settings.constraints.is_empty() {
+                        let mut s = full.solve(model.as_ref())?;
+                        (std::mem::take(&mut s.x), None, Some(s))
+                    } else {
+                        // the constrained route on the solve's modes; errors over all M
+                        let (x, r) = constrained_solve(op, settings)?;
+                        (x, r, None)
+                    };
+                    let error_sq = solved
+                        .as_ref()
+                        .map_or_else(|| full.weighted_error_sq(&x), |s| s.error_sq);
+                    let wr = crate::problem::weights::WeightedReport {
+                        weighted_rel_l2_error: error_sq.max(0.0).sqrt(),
+                        weighted_error_uncertainty: full.error_uncertainty(&x, error_sq),
+                        unweighted_design_weighted_error: full
+                            .weighted_error_sq(&free)
+                            .max(0.0)
+                            .sqrt(),
+                        iterations: solved.as_ref().map(|s| s.iterations),
+                        refinements: solved.as_ref().map(|s| s.refinements),
+                        relative_residual: solved.as_ref().map(|s| s.relative_residual),
+                        gap_estimate: solved.as_ref().map(|s| s.gap_estimate),
+                        solve_modes: m_w,
+                        quadrature_nodes: [full.nodes.0, full.nodes.1],
+                    };
+                    (x, r, Some(wr))
+                }
+            };
+            if report
+                .as_ref()
+                .is_some_and(|r| r.status == crate::solvers::constrained::QpStatus::AlmostSolved)
+            {
+                early_warnings.push(
+                    "the constrained QP was solved only to clarabel's reduced tolerances".into(),
+                );
+            }
+            if let Some(r) = report.as_ref() {
+                let asked = settings.qp.gap_rel * r.objective;
+                if r.optimality_gap
+                    > asked.max(crate::solvers::constrained::GAP_WORTH_A_LINE * r.objective)
+                {
+                    early_warnings.push(format!(
+                    "the constrained design is certified optimal only to {:.1e} in the squared relative error (asked {asked:.1e})",
+                    r.optimality_gap
+                ));
+                }
+            }
+            early_warnings.extend(report.as_ref().and_then(ConstraintReport::fallback_warning));
+            let ahat_c = crate::model::aliasing::analyse(&grid, &x);
+            let e = problem.error_sq(&ahat_c, norm_sq);
+            let unconstrained = (error_sq / norm_sq).sqrt();
+            Solved {
+                amplitudes: x,
+                ahat: ahat_c,
+                error_sq: e,
+                constraints: report,
+                unconstrained: Some(unconstrained),
+                weighted,
+                fitted_rows: false,
+            }
+        },
+    )
+}
+
+/// The spectral route ([`crate::problem::spectral`]): exact coefficients from one transform of the
+/// image, the decoupled solve on the evaluation modes, the error from the same modes.
+fn spectral_core(target: &Target, settings: &DesignSettings) -> Result<Core> {
+    let grid = settings.grid;
+    let membrane = settings.membrane;
+    let t0 = Stopwatch::start();
+    let norm_sq = target_norm_sq(target, &membrane)?;
+    let cap = table_modes(&grid, settings.modes);
+    let table = crate::target::CoefficientTable::new(target, &membrane, cap);
+    let t_target = t0.ms();
+    let t1 = Stopwatch::start();
+    let mut early_warnings = vec![];
+    let mut chosen = choose_modes(settings, &table, norm_sq, &mut early_warnings)?;
     // the decoupled solve itself ran inside the mode choice; what remains is synthesis
     let t_gram = t1.ms();
     let t2 = Stopwatch::start();
     // the error with the row constants held (gaps: what the near-gauge report prices)
-    let held_error_sq = error_sq;
-    let mut fitted_rows = false;
-    let (amplitudes, ahat, error_sq, constraints, unconstrained, weighted) = if settings
-        .constraints
-        .is_empty()
-        && settings.weight.is_none()
-    {
-        let mut ahat = ahat;
-        let mut error_sq = error_sq;
-        if problem.fit_row_constants(
-            &mut ahat,
-            error_sq,
-            crate::problem::spectral::ROW_CONSTANT_TOLERANCE,
-        ) {
-            fitted_rows = true;
-            error_sq = problem.error_sq(&ahat, norm_sq);
-        }
-        (synthesise(&grid, &ahat), ahat, error_sq, None, None, None)
-    } else {
-        let free = synthesise(&grid, &ahat);
-        let (x, report, weighted) = match &settings.weight {
-            None => {
-                let op = crate::problem::operator::SpectralQuadratic::new(
-                    &grid,
-                    &problem.sums,
-                    membrane.parseval(),
-                    norm_sq,
-                    1.0,
-                );
-                let (x, r) = constrained_solve(&op, settings)?;
-                (x, r, None)
-            }
-            Some(w) => {
-                // the solve over at most 4 D modes (each CG step is two G x G transforms,
-                // G > M); the errors over all M
-                let (m_w, small) = crate::problem::weights::model_problem(&problem, &table)?;
-                let full = crate::problem::weights::WeightedObjective::new(
-                    &problem, target, w, &membrane,
-                )?;
-                let model = match &small {
-                    Some(sp) => Some(full.model(sp)?),
-                    None => None,
-                };
-                let op = model.as_ref().unwrap_or(&full);
-                let (x, r, solved) = if settings.constraints.is_empty() {
-                    let mut s = full.solve(model.as_ref())?;
-                    (std::mem::take(&mut s.x), None, Some(s))
-                } else {
-                    // the constrained route on the solve's modes; errors over all M
-                    let (x, r) = constrained_solve(op, settings)?;
-                    (x, r, None)
-                };
-                let error_sq = solved
-                    .as_ref()
-                    .map_or_else(|| full.weighted_error_sq(&x), |s| s.error_sq);
-                let wr = crate::problem::weights::WeightedReport {
-                    weighted_rel_l2_error: error_sq.max(0.0).sqrt(),
-                    weighted_error_uncertainty: full.error_uncertainty(&x, error_sq),
-                    unweighted_design_weighted_error: full.weighted_error_sq(&free).max(0.0).sqrt(),
-                    iterations: solved.as_ref().map(|s| s.iterations),
-                    refinements: solved.as_ref().map(|s| s.refinements),
-                    relative_residual: solved.as_ref().map(|s| s.relative_residual),
-                    gap_estimate: solved.as_ref().map(|s| s.gap_estimate),
-                    solve_modes: m_w,
-                    quadrature_nodes: [full.nodes.0, full.nodes.1],
-                };
-                (x, r, Some(wr))
-            }
-        };
-        if report
-            .as_ref()
-            .is_some_and(|r| r.status == crate::solvers::constrained::QpStatus::AlmostSolved)
-        {
-            early_warnings
-                .push("the constrained QP was solved only to clarabel's reduced tolerances".into());
-        }
-        if let Some(r) = report.as_ref() {
-            let asked = settings.qp.gap_rel * r.objective;
-            if r.optimality_gap
-                > asked.max(crate::solvers::constrained::GAP_WORTH_A_LINE * r.objective)
-            {
-                early_warnings.push(format!(
-                    "the constrained design is certified optimal only to {:.1e} in the squared relative error (asked {asked:.1e})",
-                    r.optimality_gap
-                ));
-            }
-        }
-        early_warnings.extend(report.as_ref().and_then(ConstraintReport::fallback_warning));
-        let ahat_c = crate::model::aliasing::analyse(&grid, &x);
-        let e = problem.error_sq(&ahat_c, norm_sq);
-        let unconstrained = (error_sq / norm_sq).sqrt();
-        (x, ahat_c, e, report, Some(unconstrained), weighted)
-    };
+    let held_error_sq = chosen.error_sq;
+    let Solved {
+        amplitudes,
+        ahat,
+        error_sq,
+        constraints,
+        unconstrained,
+        weighted,
+        fitted_rows,
+    } = spectral_solve(
+        target,
+        settings,
+        &table,
+        norm_sq,
+        &mut chosen,
+        &mut early_warnings,
+    )?;
+    let Chosen {
+        problem,
+        mode_tol,
+        gram_tail,
+        rhs_tail,
+        error_change,
+        ..
+    } = chosen;
     let t_solve = t2.ms();
     let t3 = Stopwatch::start();
     let residual = if constraints.is_none() && weighted.is_none() {

@@ -415,6 +415,10 @@ pub fn scene_frame_times(scene: &Scene, settings: &SceneSequenceSettings) -> Res
 
 /// Designs the drive of `scene` in time: one target per frame (in units of
 /// `target.height`), within the hardware's bounds (module docs).
+#[expect(
+    clippy::too_many_lines,
+    reason = "the scene-in-time pipeline in report order (frames in SI, bounds, the box QP, validity, electrodes), which the report mirrors"
+)]
 pub fn design_scene_sequence(
     scene: &Scene,
     targets: &[Target],

@@ -341,6 +341,10 @@ struct SolveMode<'a> {
     keep_systems: bool,
 }
 
+#[expect(
+    clippy::too_many_lines,
+    reason = "the per-class solve of a sequence: its systems, their solve or a given drive's evaluation, and the overshoot, over one class loop"
+)]
 fn solve_at(
     settings: &SequenceSettings,
     readers: &[ColumnReader<'_>],
@@ -784,6 +788,10 @@ pub(crate) fn sequence_of_drive(
     .design)
 }
 
+#[expect(
+    clippy::too_many_lines,
+    reason = "the sequence design's stages in report order (targets, class systems, frames, errors, report), sharing the per-class tables"
+)]
 fn sequence_parts(
     targets: &[Target],
     settings: &SequenceSettings,

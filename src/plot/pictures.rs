@@ -637,10 +637,6 @@ impl ValueAxis {
 
 /// Target and achieved deformation along x through the target's peak and along y, over
 /// `axes` (`target` takes the axes' coordinates), values as `value` says.
-#[expect(
-    clippy::too_many_lines,
-    reason = "one picture: the peak, then two panels in drawing order"
-)]
 pub fn cross_sections_png(
     achieved: &GridField,
     target: &dyn Fn(f64, f64) -> f64,

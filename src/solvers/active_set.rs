@@ -70,6 +70,10 @@ impl Proposal {
 /// clarabel by the time model ($20n^3/3$ flops, [`crate::resources::cost::dense_qp`]), so
 /// that loose bounds lose at most that before the full QP runs. $P_{FF} = LL^\top$ is kept
 /// as the free set changes ([`Factor`]): $O(|F|^2)$ per step, not a factorisation.
+#[expect(
+    clippy::too_many_lines,
+    reason = "one primal active-set loop: its add, drop and factor-update steps share the kept Cholesky factor, the free set and the work cap"
+)]
 pub(crate) fn predict(
     p: &Mat<f64>,
     q: &[f64],

@@ -98,6 +98,10 @@ fn npy_bytes(n: usize) -> Vec<u8> {
     out
 }
 
+#[expect(
+    clippy::too_many_lines,
+    reason = "one table of routes and sizes, each run measured against its estimate in turn"
+)]
 #[test]
 fn the_memory_estimate_bounds_the_measured_peak_over_routes_and_sizes() {
     let dir = tempfile::tempdir().expect("tempdir");

@@ -76,6 +76,10 @@ pub(super) fn reduce(p: Mat<f64>, q: &[f64], red: &Reduction, homogeneous: bool)
 
 /// clarabel on the reduced problem with every cone (module docs). Returns the unknowns,
 /// $e$, the status, iterations and clarabel's primal–dual gap (in the objective's units).
+#[expect(
+    clippy::too_many_lines,
+    reason = "clarabel's rows in the order of the module docs (box, pairs, L1, L2, the field), each a few lines on one shared row count"
+)]
 pub(super) fn conic(
     sys: &Reduced,
     limits: &Limits,

@@ -39,6 +39,10 @@ pub(super) enum Polished {
 /// components. Each round hands clarabel the problem in the free components alone, every
 /// bound and pair that touches them an inequality; the certificate then either holds or
 /// names the held patches and active pairs that leave the working set.
+#[expect(
+    clippy::too_many_lines,
+    reason = "one polish round over one working set: reduced solve, repair, certificate, and the freeing of what the certificate names"
+)]
 #[allow(clippy::too_many_arguments)]
 pub(super) fn polish(
     prob: &Problem,
