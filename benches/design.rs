@@ -297,7 +297,11 @@ fn weighted_group(
         if let Some(c) = &r.constraints {
             eprintln!(
                 "{name}: route {:?}, objective {:.12}, gap {:.1e}, {:?} {:?}",
-                c.route, c.objective, c.optimality_gap, c.weighted_active_set, c.splitting
+                c.route,
+                c.objective,
+                c.optimality_gap,
+                c.weighted_active_set(),
+                c.splitting()
             );
         }
     }

@@ -137,7 +137,7 @@ pub use resources::{
     Estimate, Limits,
 };
 pub use solvers::constrained::{
-    ActiveConstraints, BoundedSettings, ConstraintReport, Route, RouteChoice,
+    ActiveConstraints, BoundedSettings, ConstraintReport, Route, RouteChoice, RouteDetail,
 };
 pub use solvers::face::FaceReport;
 pub use solvers::gauge::{GaugeReport, GaugeRoute};

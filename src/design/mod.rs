@@ -961,7 +961,7 @@ fn spectral_solve(
                         norm_sq,
                         1.0,
                     );
-                    let (x, r) = constrained_solve(&op, settings)?;
+                    let (x, r) = constrained_solve((&op).into(), settings)?;
                     (x, r, None)
                 }
                 Some(w) => {
@@ -981,7 +981,7 @@ fn spectral_solve(
                         (std::mem::take(&mut s.x), None, Some(s))
                     } else {
                         // the constrained route on the solve's modes; errors over all M
-                        let (x, r) = constrained_solve(op, settings)?;
+                        let (x, r) = constrained_solve(op.into(), settings)?;
                         (x, r, None)
                     };
                     let error_sq = solved
@@ -1229,7 +1229,7 @@ const PLAIN_GAP_REL: f64 = 1e-9;
 
 /// The constrained solve of a plain design (unknowns = amplitudes).
 fn constrained_solve(
-    op: &dyn crate::solvers::constrained::Quadratic,
+    op: crate::solvers::constrained::Objective<'_, '_, '_>,
     settings: &DesignSettings,
 ) -> Result<(Vec<f64>, Option<ConstraintReport>)> {
     let grid = settings.grid;

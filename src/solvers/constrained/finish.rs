@@ -2,8 +2,8 @@
 //! reduction, zero limits put exactly, the projection onto the box, what binds and how
 //! far anything is violated, and the report.
 
-use super::objective::Quadratic;
-use super::report::{ActiveConstraints, Constrained, ConstraintReport, Route};
+use super::objective::Objective;
+use super::report::{ActiveConstraints, Constrained, ConstraintReport, Route, RouteDetail};
 use crate::stopwatch::Stopwatch;
 
 use crate::error::{Error, Result};
@@ -13,7 +13,7 @@ use crate::solvers::qp::ActiveSetReport;
 
 /// [`finish`] for the closed forms (nothing binds but the reduction).
 pub(super) fn spectral_finish(
-    op: &dyn Quadratic,
+    op: Objective<'_, '_, '_>,
     limits: &Limits,
     red: &Reduction,
     x: Vec<f64>,
@@ -84,7 +84,7 @@ fn project_zero_limits(x: &mut [f64], limits: &Limits, red: &Reduction) {
 /// Projects onto the box, measures what binds and how far anything is violated, reports.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn finish(
-    op: &dyn Quadratic,
+    op: Objective<'_, '_, '_>,
     limits: &Limits,
     red: &Reduction,
     mut x: Vec<f64>,
@@ -217,9 +217,7 @@ pub(super) fn finish(
             optimality_gap: gap.max(0.0),
             max_violation: viol.max(0.0),
             active,
-            active_set,
-            splitting: None,
-            weighted_active_set: None,
+            detail: active_set.map_or(RouteDetail::None, RouteDetail::ActiveSet),
             splitting_fallback: None,
             gauge: Some(gauge),
             solve_ms: clock.ms(),

@@ -38,13 +38,13 @@
 //! the budgets cannot pay for) keep $e$ an unknown, on the dense routes.
 
 use self::finish::spectral_finish;
-pub(crate) use self::objective::Quadratic;
+pub(crate) use self::objective::Objective;
 use self::policy::{
     budget_search_faster, splitting_refusal, FACE_MIN, SPLIT_BOX_MIN, SPLIT_CONIC_MIN,
     WEIGHTED_SPLIT_MIN,
 };
 pub(crate) use self::policy::{route_seconds, weighted_route_seconds, DENSE_MAX};
-pub use self::report::{ActiveConstraints, ConstraintReport, Route};
+pub use self::report::{ActiveConstraints, ConstraintReport, Route, RouteDetail};
 pub(crate) use self::report::{Constrained, GAP_WORTH_A_LINE};
 use self::routes::{dense_routes, splitting, weighted_active_set};
 pub(crate) use self::settings::SolveOptions;
@@ -66,11 +66,16 @@ mod settings;
 
 /// Solves the constrained design of `op` under `limits` (module docs): a free shared field
 /// whose limits admit zero is fixed at its bound first ([`Limits::at_full_field`]).
-pub(crate) fn solve(
-    op: &dyn Quadratic,
+pub(crate) fn solve<'o, 'p, 'a>(
+    op: impl Into<Objective<'o, 'p, 'a>>,
     limits: &Limits,
     opts: SolveOptions,
-) -> Result<Constrained> {
+) -> Result<Constrained>
+where
+    'a: 'p,
+    'p: 'o,
+{
+    let op = op.into();
     match limits.at_full_field() {
         Some(full) => solve_as_given(op, &full, opts),
         None => solve_as_given(op, limits, opts),
@@ -78,7 +83,11 @@ pub(crate) fn solve(
 }
 
 /// [`solve`] with the shared field left as `limits` has it.
-fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Result<Constrained> {
+fn solve_as_given(
+    op: Objective<'_, '_, '_>,
+    limits: &Limits,
+    opts: SolveOptions,
+) -> Result<Constrained> {
     let clock = Stopwatch::start();
     let red = limits.reduce()?;
     let n = op.len();
@@ -88,7 +97,11 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
         let x = op.minimiser()?;
         return spectral_finish(op, limits, &red, x, clock);
     }
-    if op.spectral().is_some() && limits.box_only() && nothing_reduced && !limits.homogeneous {
+    if matches!(op, Objective::Spectral(_))
+        && limits.box_only()
+        && nothing_reduced
+        && !limits.homogeneous
+    {
         // bounds the minimum-norm design fits within once its rows are shifted: that is
         // the optimum, exactly (the closed form costs one pass over the spectral sums)
         if let Some(x) = crate::solvers::gauge::shift_into_box(op.minimiser()?, limits) {
@@ -97,7 +110,7 @@ fn solve_as_given(op: &dyn Quadratic, limits: &Limits, opts: SolveOptions) -> Re
     }
     let nu = red.len();
     let mut fallback = None;
-    if let Some(w) = op.weighted() {
+    if let Objective::Weighted(w) = op {
         let takes = crate::solvers::face::refusal(limits, &red).is_none();
         // (a problem it does not take goes to the splitting route, which names why)
         if takes && matrix_free(opts.choice, takes, nu >= FACE_MIN, nu) {

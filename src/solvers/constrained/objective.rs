@@ -1,76 +1,85 @@
-//! The objectives the routes solve: the spectral one and a weighted one, behind one
-//! trait.
+//! The objectives the routes solve: the spectral one and a weighted one, a closed set (the
+//! route policy asks which one it was handed).
 
 use faer::Mat;
 
 use crate::error::Result;
 use crate::problem::operator::SpectralQuadratic;
+use crate::problem::weights::WeightedObjective;
 
 /// An objective $\tfrac12x^\top Px + q^\top x + 1$ the routes can solve: the spectral one,
-/// or a weighted one ([`crate::problem::weights`]).
-pub(crate) trait Quadratic {
-    fn len(&self) -> usize;
+/// or a weighted one ([`crate::problem::weights`]) in the unknowns $x = a/\kappa$.
+#[derive(Clone, Copy)]
+pub(crate) enum Objective<'o, 'p, 'a> {
+    /// The spectral objective (the splitting route needs its operator).
+    Spectral(&'o SpectralQuadratic),
+    /// A weighted objective (the weighted active-set route needs it).
+    Weighted(&'o WeightedObjective<'p, 'a>),
+}
+
+impl<'o> From<&'o SpectralQuadratic> for Objective<'o, '_, '_> {
+    fn from(op: &'o SpectralQuadratic) -> Self {
+        Objective::Spectral(op)
+    }
+}
+
+impl<'o, 'p, 'a> From<&'o WeightedObjective<'p, 'a>> for Objective<'o, 'p, 'a> {
+    fn from(op: &'o WeightedObjective<'p, 'a>) -> Self {
+        Objective::Weighted(op)
+    }
+}
+
+impl Objective<'_, '_, '_> {
+    /// The unknowns.
+    pub(crate) fn len(self) -> usize {
+        match self {
+            Objective::Spectral(op) => op.len(),
+            Objective::Weighted(w) => w.patches(),
+        }
+    }
+
     /// $q$.
-    fn linear(&self) -> Vec<f64>;
+    pub(crate) fn linear(self) -> Vec<f64> {
+        match self {
+            Objective::Spectral(op) => op.q.clone(),
+            Objective::Weighted(w) => {
+                let k = w.kappa;
+                w.linear_term().iter().map(|v| k * v).collect()
+            }
+        }
+    }
+
     /// The dense $P$.
-    fn dense(&self) -> Mat<f64>;
-    fn objective(&self, x: &[f64]) -> f64;
+    pub(crate) fn dense(self) -> Mat<f64> {
+        match self {
+            Objective::Spectral(op) => op.dense(),
+            Objective::Weighted(w) => {
+                let mut p = w.dense();
+                p *= faer::Scale(w.kappa * w.kappa);
+                p
+            }
+        }
+    }
+
+    /// The objective at `x`.
+    pub(crate) fn objective(self, x: &[f64]) -> f64 {
+        match self {
+            Objective::Spectral(op) => op.objective(x),
+            Objective::Weighted(w) => {
+                let a: Vec<f64> = x.iter().map(|v| w.kappa * v).collect();
+                w.objective(&a)
+            }
+        }
+    }
+
     /// The unconstrained minimiser (of least norm where $P$ is singular).
-    fn minimiser(&self) -> Result<Vec<f64>>;
-    /// The spectral operator, when the objective is one (the splitting route needs it).
-    fn spectral(&self) -> Option<&SpectralQuadratic> {
-        None
-    }
-    /// The weighted objective, when the objective is one (the weighted active-set route
-    /// needs it).
-    fn weighted(&self) -> Option<&crate::problem::weights::WeightedObjective<'_, '_>> {
-        None
-    }
-}
-
-impl Quadratic for SpectralQuadratic {
-    fn len(&self) -> usize {
-        SpectralQuadratic::len(self)
-    }
-    fn linear(&self) -> Vec<f64> {
-        self.q.clone()
-    }
-    fn dense(&self) -> Mat<f64> {
-        SpectralQuadratic::dense(self)
-    }
-    fn objective(&self, x: &[f64]) -> f64 {
-        SpectralQuadratic::objective(self, x)
-    }
-    fn minimiser(&self) -> Result<Vec<f64>> {
-        Ok(SpectralQuadratic::minimiser(self))
-    }
-    fn spectral(&self) -> Option<&SpectralQuadratic> {
-        Some(self)
-    }
-}
-
-impl Quadratic for crate::problem::weights::WeightedObjective<'_, '_> {
-    fn len(&self) -> usize {
-        self.patches()
-    }
-    fn linear(&self) -> Vec<f64> {
-        let k = self.kappa;
-        self.linear_term().iter().map(|v| k * v).collect()
-    }
-    fn dense(&self) -> Mat<f64> {
-        let mut p = crate::problem::weights::WeightedObjective::dense(self);
-        p *= faer::Scale(self.kappa * self.kappa);
-        p
-    }
-    fn objective(&self, x: &[f64]) -> f64 {
-        let a: Vec<f64> = x.iter().map(|v| self.kappa * v).collect();
-        crate::problem::weights::WeightedObjective::objective(self, &a)
-    }
-    fn minimiser(&self) -> Result<Vec<f64>> {
-        let a = self.solve(None)?.x;
-        Ok(a.iter().map(|v| v / self.kappa).collect())
-    }
-    fn weighted(&self) -> Option<&crate::problem::weights::WeightedObjective<'_, '_>> {
-        Some(self)
+    pub(crate) fn minimiser(self) -> Result<Vec<f64>> {
+        match self {
+            Objective::Spectral(op) => Ok(op.minimiser()),
+            Objective::Weighted(w) => {
+                let a = w.solve(None)?.x;
+                Ok(a.iter().map(|v| v / w.kappa).collect())
+            }
+        }
     }
 }

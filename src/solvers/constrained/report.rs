@@ -67,12 +67,10 @@ pub struct ConstraintReport {
     pub max_violation: f64,
     /// What binds at the answer, per kind.
     pub active: ActiveConstraints,
-    /// The active-set route's account.
-    pub active_set: Option<ActiveSetReport>,
-    /// The splitting route's account.
-    pub splitting: Option<crate::solvers::splitting::SplittingReport>,
-    /// The weighted active-set route's account.
-    pub weighted_active_set: Option<crate::solvers::face::FaceReport>,
+    /// The answering route's own account (in `report.json` as `active_set`, `splitting`
+    /// and `weighted_active_set`, the one that ran given, the others null).
+    #[serde(flatten)]
+    pub detail: RouteDetail,
     /// Why the matrix-free route tried first (the splitting route on bounds alone, the
     /// weighted active-set route on a weighted objective) did not answer a problem the
     /// dense route then answered (`None` when it was not tried or answered).
@@ -87,7 +85,76 @@ pub struct ConstraintReport {
     pub patch_status: Vec<crate::problem::constraints::PatchStatus>,
 }
 
+/// The account of the route that answered, where it keeps one.
+#[derive(Clone, Debug, Default)]
+#[non_exhaustive]
+pub enum RouteDetail {
+    /// A route with no account of its own (the closed forms, the conic route).
+    #[default]
+    None,
+    /// The active-set route's.
+    ActiveSet(ActiveSetReport),
+    /// The splitting route's.
+    Splitting(crate::solvers::splitting::SplittingReport),
+    /// The weighted active-set route's.
+    WeightedActiveSet(crate::solvers::face::FaceReport),
+}
+
+impl serde::Serialize for RouteDetail {
+    /// As three keys, `active_set`, `splitting` and `weighted_active_set`, the route's own
+    /// given and the others null (the shape `report.json` has always had).
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut map = serializer.serialize_map(Some(3))?;
+        map.serialize_entry("active_set", &self.active_set())?;
+        map.serialize_entry("splitting", &self.splitting())?;
+        map.serialize_entry("weighted_active_set", &self.weighted_active_set())?;
+        map.end()
+    }
+}
+
+impl RouteDetail {
+    /// The active-set route's account, when it answered.
+    pub fn active_set(&self) -> Option<&ActiveSetReport> {
+        match self {
+            RouteDetail::ActiveSet(r) => Some(r),
+            _ => None,
+        }
+    }
+
+    /// The splitting route's account, when it answered.
+    pub fn splitting(&self) -> Option<&crate::solvers::splitting::SplittingReport> {
+        match self {
+            RouteDetail::Splitting(r) => Some(r),
+            _ => None,
+        }
+    }
+
+    /// The weighted active-set route's account, when it answered.
+    pub fn weighted_active_set(&self) -> Option<&crate::solvers::face::FaceReport> {
+        match self {
+            RouteDetail::WeightedActiveSet(r) => Some(r),
+            _ => None,
+        }
+    }
+}
+
 impl ConstraintReport {
+    /// The active-set route's account, when it answered.
+    pub fn active_set(&self) -> Option<&ActiveSetReport> {
+        self.detail.active_set()
+    }
+
+    /// The splitting route's account, when it answered.
+    pub fn splitting(&self) -> Option<&crate::solvers::splitting::SplittingReport> {
+        self.detail.splitting()
+    }
+
+    /// The weighted active-set route's account, when it answered.
+    pub fn weighted_active_set(&self) -> Option<&crate::solvers::face::FaceReport> {
+        self.detail.weighted_active_set()
+    }
+
     /// The warning that the dense route answered for the splitting one, when it did.
     pub(crate) fn fallback_warning(&self) -> Option<String> {
         self.splitting_fallback

@@ -4,11 +4,11 @@
 use super::budget::{budget_search, Budget};
 use super::conic::{conic, reduce};
 use super::finish::{finish, spectral_finish};
-use super::objective::Quadratic;
+use super::objective::Objective;
 use super::policy::{
     route_seconds, splitting_refusal, BUDGET_SOLVES, DENSE_MAX, FACE_PRODUCTS, SPLIT_PRODUCTS,
 };
-use super::report::{Constrained, Route};
+use super::report::{Constrained, Route, RouteDetail};
 use super::settings::SolveOptions;
 use crate::stopwatch::Stopwatch;
 
@@ -22,7 +22,7 @@ use crate::solvers::qp::{solve_bounded, Bounds, Qp};
 /// The dense routes of [`solve_as_given`](super::solve_as_given): the active-set reduction for bounds alone,
 /// clarabel's conic QP otherwise.
 pub(super) fn dense_routes(
-    op: &dyn Quadratic,
+    op: Objective<'_, '_, '_>,
     limits: &Limits,
     red: &Reduction,
     opts: SolveOptions,
@@ -120,7 +120,7 @@ pub(super) fn dense_routes(
 /// with `handover`, a polish too large for it is left to the dense route (an error the caller
 /// takes up).
 pub(super) fn splitting(
-    op: &dyn Quadratic,
+    op: Objective<'_, '_, '_>,
     limits: &Limits,
     red: &Reduction,
     opts: SolveOptions,
@@ -157,7 +157,7 @@ pub(super) fn splitting(
             ),
         }
     };
-    let s = if let Some(w) = op.weighted() {
+    let s = if let Objective::Weighted(w) = op {
         let nodes = (w.nodes.0 * w.nodes.1) as f64;
         crate::resources::ensure_within(
             "unknowns",
@@ -188,7 +188,7 @@ pub(super) fn splitting(
         };
         run(&parts.unweighted, Some(weighted))?
     } else {
-        let Some(spec) = op.spectral() else {
+        let Objective::Spectral(spec) = op else {
             return Err(Error::LinearAlgebra(
                 "the splitting route was handed an objective with no spectral operator".into(),
             ));
@@ -219,7 +219,7 @@ pub(super) fn splitting(
         s.gap,
         clock,
     )?;
-    c.report.splitting = Some(s.report);
+    c.report.detail = RouteDetail::Splitting(s.report);
     Ok(c)
 }
 
@@ -254,7 +254,7 @@ pub(super) fn weighted_active_set(
     let deadline = clock.started() + opts.time_budget;
     let s = crate::solvers::face::solve(w, limits, red, opts.gap_rel, deadline, handover)?;
     let mut c = certified(
-        w,
+        Objective::Weighted(w),
         limits,
         red,
         s.x,
@@ -262,14 +262,14 @@ pub(super) fn weighted_active_set(
         s.gap,
         clock,
     )?;
-    c.report.weighted_active_set = Some(s.report);
+    c.report.detail = RouteDetail::WeightedActiveSet(s.report);
     Ok(c)
 }
 
 /// [`finish`] for a matrix-free route's certified answer `x` at a fixed field: the route
 /// and its iteration count, the gap.
 pub(super) fn certified(
-    op: &dyn Quadratic,
+    op: Objective<'_, '_, '_>,
     limits: &Limits,
     red: &Reduction,
     x: Vec<f64>,

@@ -290,7 +290,7 @@ fn a_free_field_whose_limits_admit_a_uniform_value_is_optimal_at_full_strength()
     for (lo, hi, c, dead) in cases {
         let l = Limits::new(&op.grid, &c, 1.0, "", lo, hi, &dead, true).unwrap();
         assert!(l.at_full_field().is_some());
-        let free = solve_as_given(&op, &l, opts()).unwrap();
+        let free = solve_as_given((&op).into(), &l, opts()).unwrap();
         let full = solve(&op, &l, opts()).unwrap();
         assert_eq!(full.e.to_bits(), 1f64.to_bits(), "{c:?}");
         let (fo, fr) = (free.report.objective, full.report.objective);
@@ -525,7 +525,7 @@ fn the_splitting_route_answers_the_plain_problem_and_its_gap_bounds_the_excess()
             f - f_plain <= gap + 1e-10 * f,
             "{c:?}: {f} - {f_plain} > {gap:e}"
         );
-        let s = got.report.splitting.as_ref().unwrap();
+        let s = got.report.splitting().unwrap();
         assert!(s.admm_iterations > 0 && s.polish_rounds > 0, "{s:?}");
     }
 }
@@ -623,7 +623,7 @@ fn budget_answers_the_plain_problem(
         f - f_plain <= gap + 1e-10 * f,
         "{c:?}: {f} - {f_plain} > {gap:e}"
     );
-    let s = got.report.splitting.as_ref().unwrap();
+    let s = got.report.splitting().unwrap();
     let nu = s.budget_multiplier.expect("a multiplier");
     let active = &got.report.active;
     if binding {
