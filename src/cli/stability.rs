@@ -13,9 +13,10 @@ pub(crate) struct StabilityArgs {
     /// Bending ratios, comma separated.
     #[arg(long, default_value = "0,1e-3,1,10", allow_hyphen_values = true)]
     lambda: String,
-    /// Methods, comma separated.
+    /// Methods, comma separated (`--methods` is the old spelling).
     #[arg(
-        long,
+        long = "method",
+        alias = "methods",
         default_value = "spectral,normal,eig-threshold,gauge,orthogonal,tikhonov",
         value_delimiter = ',',
         value_parser = method_parser()

@@ -234,11 +234,6 @@ pub(crate) fn solve_design(su: &Setup, method: Method, ridge: Option<f64>) -> Re
         }
         Method::Orthogonal => orthogonal(su),
         Method::Tikhonov => tikhonov(su, ridge)?,
-        Method::Bounded => {
-            return Err(invalid(
-                "method 'bounded' needs a physical scene: run `eoshape design --scene SCENE.toml`",
-            ))
-        }
     };
     if !out.failed {
         if out.rank < dim {

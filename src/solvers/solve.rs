@@ -41,8 +41,6 @@ pub enum Method {
     Orthogonal,
     /// Ridge-regularised least squares, weight from the L-curve or given.
     Tikhonov,
-    /// The clarabel QP of a physical scene (needs a scene).
-    Bounded,
     /// The exact decoupling of a uniform grid in a DCT-II x DST-II basis
     /// ([`crate::problem::spectral`]): $D_xD_y$ scalar problems, $O(M^2 + D^2\log D)$.
     #[default]
@@ -51,14 +49,13 @@ pub enum Method {
 
 impl Method {
     /// Every method, in the order reports list them.
-    pub const ALL: [Method; 7] = [
+    pub const ALL: [Method; 6] = [
         Method::Spectral,
         Method::Normal,
         Method::EigThreshold,
         Method::Gauge,
         Method::Orthogonal,
         Method::Tikhonov,
-        Method::Bounded,
     ];
 
     /// The CLI / report name.
@@ -69,7 +66,6 @@ impl Method {
             Method::Gauge => "gauge",
             Method::Orthogonal => "orthogonal",
             Method::Tikhonov => "tikhonov",
-            Method::Bounded => "bounded",
             Method::Spectral => "spectral",
         }
     }
@@ -78,13 +74,19 @@ impl Method {
 impl std::str::FromStr for Method {
     type Err = Error;
     fn from_str(s: &str) -> Result<Method> {
+        if s == "bounded" {
+            return Err(Error::Invalid(
+                "a bounded design is a scene's: run `eoshape design --scene SCENE.toml` (no --method)"
+                    .into(),
+            ));
+        }
         Method::ALL
             .iter()
             .find(|m| m.name() == s)
             .copied()
             .ok_or_else(|| {
                 Error::Invalid(format!(
-                    "unknown method '{s}' (expected spectral, normal, eig-threshold, gauge, orthogonal, tikhonov or bounded)"
+                    "unknown method '{s}' (expected spectral, normal, eig-threshold, gauge, orthogonal or tikhonov)"
                 ))
             })
     }

@@ -44,11 +44,7 @@ impl Default for StabilitySettings {
         StabilitySettings {
             resolutions: (4..=48).step_by(4).collect(),
             lambdas: vec![0.0, 1e-3, 1.0, 10.0],
-            // every method but the bounded design (a scene's)
-            methods: Method::ALL
-                .into_iter()
-                .filter(|m| *m != Method::Bounded)
-                .collect(),
+            methods: Method::ALL.to_vec(),
             excess_threshold: 0.01,
         }
     }
@@ -60,11 +56,6 @@ impl StabilitySettings {
         if self.resolutions.is_empty() || self.lambdas.is_empty() || self.methods.is_empty() {
             return Err(invalid(
                 "the study needs at least one resolution, lambda and method",
-            ));
-        }
-        if self.methods.contains(&Method::Bounded) {
-            return Err(invalid(
-                "the bounded method needs a scene and is not part of the stability study",
             ));
         }
         for &d in &self.resolutions {

@@ -58,7 +58,7 @@ fn counts_past_their_limits_are_refused_before_they_allocate() {
             "at most 100000",
         ),
         (
-            vec!["stability", "--resolutions", "300", "--methods", "gauge"],
+            vec!["stability", "--resolutions", "300", "--method", "gauge"],
             "request too large",
         ),
         (

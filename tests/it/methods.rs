@@ -133,12 +133,15 @@ fn tikhonov_reports_its_weight_and_trades_error_for_amplitude() {
 }
 
 #[test]
-fn bounded_needs_a_scene() {
-    let s = DesignSettings::default()
-        .grid(PatchGrid::square(4))
-        .method(Method::Bounded);
-    let e = design(&Target::Bump, &s).unwrap_err();
-    assert!(e.to_string().contains("scene"));
+fn bounded_is_not_a_method_but_a_scene_design() {
+    // every method names itself back; `bounded` is refused with where it lives
+    for m in Method::ALL {
+        assert_eq!(m.name().parse::<Method>().ok(), Some(m));
+    }
+    let e = "bounded".parse::<Method>().unwrap_err().to_string();
+    assert!(e.contains("--scene"), "{e}");
+    let e = "qr".parse::<Method>().unwrap_err().to_string();
+    assert!(e.contains("tikhonov"), "{e}");
 }
 
 /// At D = 28, lambda = 10 the gauge-reduced Gram matrix's condition (7.6e15) passes

@@ -1,6 +1,6 @@
 //! The stability study and its outputs.
 
-use eoshape::{stability, Method, StabilitySettings, Target};
+use eoshape::{stability, StabilitySettings, Target};
 
 #[test]
 fn study_has_every_point_and_marks_failures() {
@@ -42,7 +42,7 @@ fn study_has_every_point_and_marks_failures() {
 
 #[test]
 fn bad_study_settings_are_errors() {
-    let s = StabilitySettings::default().methods(vec![Method::Bounded]);
+    let s = StabilitySettings::default().methods(vec![]);
     assert!(stability(&Target::Bump, &s).is_err());
     let s = StabilitySettings::default().resolutions(vec![1]);
     assert!(stability(&Target::Bump, &s).is_err());
