@@ -814,7 +814,16 @@ struct OnGrid {
 /// settle to the tolerance; `start` seeds the first grid.
 fn refine_steady(s: &AxisymSettings, start: Option<(&EvenGrid, &[f64])>) -> Result<Refined> {
     let mut prev: Option<(EvenGrid, Vec<f64>, f64, f64)> = None;
-    let (mut its, mut cont) = (0, 0);
+    let its = std::cell::Cell::new(0);
+    let cont = std::cell::Cell::new(0);
+    let refined = |grid, u, residual, change| Refined {
+        grid,
+        u,
+        residual,
+        change,
+        newton: its.get(),
+        continuation: cont.get(),
+    };
     let mut change = f64::INFINITY;
     for &n in &NODES {
         let g = EvenGrid::new(n, s.radius);
@@ -829,21 +838,14 @@ fn refine_steady(s: &AxisymSettings, start: Option<(&EvenGrid, &[f64])>) -> Resu
             newton: it,
             continuation: c,
         } = steady_on(&g, s, guess)?;
-        its += it;
-        cont += c;
+        its.set(its.get() + it);
+        cont.set(cont.get() + c);
         let (dm, _, tm) = fields_at(&g, &u, true, 0.0);
         if let Some((_, _, pd, pt)) = &prev {
             change = ((dm - pd).abs() / dm.abs().max(f64::MIN_POSITIVE))
                 .max((tm - pt).abs() / tm.abs().max(f64::MIN_POSITIVE));
             if change <= s.tolerance {
-                return Ok(Refined {
-                    grid: g,
-                    u,
-                    residual: r,
-                    change,
-                    newton: its,
-                    continuation: cont,
-                });
+                return Ok(refined(g, u, r, change));
             }
         }
         prev = Some((g, u, dm, tm));
@@ -865,14 +867,7 @@ fn refine_steady(s: &AxisymSettings, start: Option<(&EvenGrid, &[f64])>) -> Resu
             .0
             .iter()
             .fold(0.0f64, |m, v| m.max(v.abs()));
-        return Ok(Refined {
-            grid: g,
-            u,
-            residual: r,
-            change,
-            newton: its,
-            continuation: cont,
-        });
+        return Ok(refined(g, u, r, change));
     }
     Err(Error::NotConverged(format!(
         "the steady solution still moves by {change:.1e} (relative) at {} points; the tolerance is {:e}",
