@@ -263,7 +263,7 @@ pub(crate) struct WeightedObjective<'p, 'a> {
     h1: Vec<f64>,
     /// The part of `h1` from the modes beyond the quadrature's, when there are any.
     tail: Option<Vec<f64>>,
-    /// $\kappa$: as a [`crate::solvers::constrained::Quadratic`] the unknowns are $x = a/\kappa$
+    /// $\kappa$: as a [`crate::solvers::constrained::Objective`] the unknowns are $x = a/\kappa$
     /// (a scene's scaled slips); 1 for a plain design.
     pub kappa: f64,
 }
