@@ -296,8 +296,11 @@ impl Scene {
     ) -> PyResult<Solved> {
         let scene = &self.scene;
         let d = solve(py, || {
-            let qp =
-                eoshape::BoundedSettings::from_choices(full_qp, qp_route.as_deref(), time_budget)?;
+            let qp = eoshape::BoundedSettings::from_choices(
+                full_qp,
+                qp_route.as_deref().map(str::parse).transpose()?,
+                time_budget,
+            )?;
             let target = scene.open_target()?;
             eoshape::design_scene_with(scene, &target, &qp)
         })?
@@ -364,9 +367,13 @@ fn design(
 ) -> PyResult<Solved> {
     // the route as asked, with the plain design's own certificate
     let qp = if full_qp || qp_route.is_some() || time_budget.is_some() {
-        eoshape::BoundedSettings::from_choices(full_qp, qp_route.as_deref(), time_budget)
-            .map_err(err)?
-            .gap_rel(DesignSettings::default().qp.gap_rel)
+        eoshape::BoundedSettings::from_choices(
+            full_qp,
+            qp_route.as_deref().map(str::parse).transpose().map_err(err)?,
+            time_budget,
+        )
+        .map_err(err)?
+        .gap_rel(DesignSettings::default().qp.gap_rel)
     } else {
         DesignSettings::default().qp
     };

@@ -11,6 +11,13 @@ pub(crate) fn method_parser() -> impl clap::builder::TypedValueParser<Value = Me
         .try_map(|s| s.parse::<Method>())
 }
 
+/// The values of `--qp-route`: `auto`, `dense` or `splitting`, listed in `--help`.
+pub(crate) fn route_parser() -> impl clap::builder::TypedValueParser<Value = eoshape::RouteChoice> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(["auto", "dense", "splitting"])
+        .try_map(|s| s.parse::<eoshape::RouteChoice>())
+}
+
 /// `4096`, `1.5e9`, `512M`, `8G`: bytes, with an optional power-of-1024 suffix.
 pub(crate) fn parse_bytes(s: &str) -> std::result::Result<f64, String> {
     eoshape::parse_bytes(s).map_err(|e| e.to_string())

@@ -58,8 +58,8 @@ pub(crate) struct DesignArgs {
     /// A bounded or constrained design: which routes may answer (`auto`: the dense ones at
     /// small sizes, the matrix-free ones (splitting; weighted active set) where they are
     /// faster or the only ones that fit).
-    #[arg(long, value_parser = ["auto", "dense", "splitting"], conflicts_with = "full_qp")]
-    qp_route: Option<String>,
+    #[arg(long, value_parser = route_parser(), conflicts_with = "full_qp")]
+    qp_route: Option<eoshape::RouteChoice>,
     /// A bounded or constrained design: wall-clock seconds the matrix-free routes may take
     /// [default: 600].
     #[arg(long, allow_negative_numbers = true)]
@@ -126,7 +126,7 @@ pub(crate) fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
             .map_or_else(|| "scene".into(), |s| s.to_string_lossy().into_owned());
         PathBuf::from("out").join(format!("{stem}-scene"))
     });
-    let qp = eoshape::BoundedSettings::from_choices(full_qp, qp_route.as_deref(), time_budget)?;
+    let qp = eoshape::BoundedSettings::from_choices(full_qp, qp_route, time_budget)?;
     let (tp, wp) = (scene.target_path(), scene.weight_path());
     let mut inputs: Vec<(&str, &std::path::Path)> = vec![("scene", scene_path)];
     inputs.extend(tp.as_deref().map(|p| ("target", p)));
@@ -201,7 +201,7 @@ pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
         );
     }
     // the plain design's own certificate (gap_rel), the route as asked
-    let qp = eoshape::BoundedSettings::from_choices(full_qp, qp_route.as_deref(), time_budget)?
+    let qp = eoshape::BoundedSettings::from_choices(full_qp, qp_route, time_budget)?
         .gap_rel(DesignSettings::default().qp.gap_rel);
     let target =
         target.ok_or_else(|| anyhow::anyhow!("give a TARGET (an image or `bump`) or a --scene"))?;

@@ -93,7 +93,8 @@ fn binding_bounds_give_least_norm_rows_on_every_route() {
         ),
         (
             "splitting",
-            BoundedSettings::from_choices(false, Some("splitting"), None).unwrap(),
+            BoundedSettings::from_choices(false, Some(eoshape::RouteChoice::Splitting), None)
+                .unwrap(),
         ),
     ];
     let mut errors = Vec::new();

@@ -79,11 +79,11 @@ impl Default for BoundedSettings {
 impl BoundedSettings {
     /// The settings of `--full-qp`, `--qp-route` and `--time-budget` (the CLI's and
     /// Python's): `full_qp` hands clarabel the whole QP (the dense routes, no active-set
-    /// reduction); `route` is `auto`, `dense` or `splitting` (not with `full_qp`);
+    /// reduction); `route` chooses the routes (not with `full_qp`);
     /// `time_budget_s` the splitting route's wall-clock seconds (600 when absent). Validated.
     pub fn from_choices(
         full_qp: bool,
-        route: Option<&str>,
+        route: Option<RouteChoice>,
         time_budget_s: Option<f64>,
     ) -> Result<BoundedSettings> {
         let route = match (full_qp, route) {
@@ -93,7 +93,7 @@ impl BoundedSettings {
                 ))
             }
             (true, None) => RouteChoice::Dense,
-            (false, Some(r)) => r.parse()?,
+            (false, Some(r)) => r,
             (false, None) => RouteChoice::Auto,
         };
         let s = BoundedSettings {
