@@ -369,7 +369,11 @@ fn design(
     let qp = if full_qp || qp_route.is_some() || time_budget.is_some() {
         eoshape::BoundedSettings::from_choices(
             full_qp,
-            qp_route.as_deref().map(str::parse).transpose().map_err(err)?,
+            qp_route
+                .as_deref()
+                .map(str::parse)
+                .transpose()
+                .map_err(err)?,
             time_budget,
         )
         .map_err(err)?
