@@ -300,8 +300,8 @@ fn weighted_group(
                 c.route,
                 c.objective,
                 c.optimality_gap,
-                c.weighted_active_set(),
-                c.splitting()
+                c.detail.weighted_active_set(),
+                c.detail.splitting()
             );
         }
     }

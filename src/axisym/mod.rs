@@ -814,17 +814,9 @@ struct OnGrid {
 /// settle to the tolerance; `start` seeds the first grid.
 fn refine_steady(s: &AxisymSettings, start: Option<(&EvenGrid, &[f64])>) -> Result<Refined> {
     let mut prev: Option<(EvenGrid, Vec<f64>, f64, f64)> = None;
-    let its = std::cell::Cell::new(0);
-    let cont = std::cell::Cell::new(0);
-    let refined = |grid, u, residual, change| Refined {
-        grid,
-        u,
-        residual,
-        change,
-        newton: its.get(),
-        continuation: cont.get(),
-    };
+    let (mut its, mut cont) = (0, 0);
     let mut change = f64::INFINITY;
+    let mut settled = None;
     for &n in &NODES {
         let g = EvenGrid::new(n, s.radius);
         let guess = match (&prev, start) {
@@ -838,42 +830,54 @@ fn refine_steady(s: &AxisymSettings, start: Option<(&EvenGrid, &[f64])>) -> Resu
             newton: it,
             continuation: c,
         } = steady_on(&g, s, guess)?;
-        its.set(its.get() + it);
-        cont.set(cont.get() + c);
+        its += it;
+        cont += c;
         let (dm, _, tm) = fields_at(&g, &u, true, 0.0);
         if let Some((_, _, pd, pt)) = &prev {
             change = ((dm - pd).abs() / dm.abs().max(f64::MIN_POSITIVE))
                 .max((tm - pt).abs() / tm.abs().max(f64::MIN_POSITIVE));
             if change <= s.tolerance {
-                return Ok(refined(g, u, r, change));
+                settled = Some((g, u, r));
+                break;
             }
         }
         prev = Some((g, u, dm, tm));
     }
-    let Some((g, u, _, _)) = prev else {
-        return Err(Error::NotConverged("no grid was tried".into()));
+    let (grid, u, residual) = match (settled, prev) {
+        (Some(done), _) => done,
+        (None, None) => return Err(Error::NotConverged("no grid was tried".into())),
+        (None, Some((g, u, _, _))) if change <= 100.0 * s.tolerance => {
+            let model = Model {
+                g: &g,
+                alpha: s.alpha,
+                beta: s.beta,
+                nu: s.nu,
+                f: forcing_on(&g, s),
+                tension: true,
+            };
+            let r = model
+                .steady(&u)
+                .0
+                .iter()
+                .fold(0.0f64, |m, v| m.max(v.abs()));
+            (g, u, r)
+        }
+        (None, Some(_)) => {
+            return Err(Error::NotConverged(format!(
+                "the steady solution still moves by {change:.1e} (relative) at {} points; the tolerance is {:e}",
+                NODES[NODES.len() - 1],
+                s.tolerance
+            )))
+        }
     };
-    if change <= 100.0 * s.tolerance {
-        let model = Model {
-            g: &g,
-            alpha: s.alpha,
-            beta: s.beta,
-            nu: s.nu,
-            f: forcing_on(&g, s),
-            tension: true,
-        };
-        let r = model
-            .steady(&u)
-            .0
-            .iter()
-            .fold(0.0f64, |m, v| m.max(v.abs()));
-        return Ok(refined(g, u, r, change));
-    }
-    Err(Error::NotConverged(format!(
-        "the steady solution still moves by {change:.1e} (relative) at {} points; the tolerance is {:e}",
-        NODES[NODES.len() - 1],
-        s.tolerance
-    )))
+    Ok(Refined {
+        grid,
+        u,
+        residual,
+        change,
+        newton: its,
+        continuation: cont,
+    })
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -448,7 +448,7 @@ pub fn design_scene_with(
         warnings.push("the QP was solved only to clarabel's reduced tolerances".into());
     }
     warnings.extend(sol.report.fallback_warning());
-    if let Some(a) = sol.report.active_set() {
+    if let Some(a) = sol.report.detail.active_set() {
         let certified = qp_settings.gap_rel * a.objective;
         let worth = crate::solvers::constrained::GAP_WORTH_A_LINE * a.objective;
         if !a.full_qp && a.optimality_gap > certified.max(worth) {

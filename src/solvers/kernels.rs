@@ -104,12 +104,10 @@ mod tests {
 
     /// A seeded SPD matrix $A = B^\top B + I$ of size `n`.
     fn spd(n: usize, seed: u64) -> Vec<Vec<f64>> {
-        let mut s = seed;
-        let mut next = || {
-            s = s.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
-            ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
-        let b: Vec<Vec<f64>> = (0..n).map(|_| (0..n).map(|_| next()).collect()).collect();
+        let mut rng = crate::vector::Lcg(seed);
+        let b: Vec<Vec<f64>> = (0..n)
+            .map(|_| (0..n).map(|_| rng.next()).collect())
+            .collect();
         (0..n)
             .map(|i| {
                 (0..n)

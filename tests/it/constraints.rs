@@ -394,7 +394,7 @@ fn above_the_dense_size_the_splitting_route_designs_and_certifies() {
         s.active.neighbour > 0 && s.active.lower + s.active.upper > 0,
         "{s:?}"
     );
-    let sp = s.splitting().expect("splitting account");
+    let sp = s.detail.splitting().expect("splitting account");
     assert!(sp.admm_iterations > 0 && sp.polish_rounds > 0);
     assert!(d.report.rel_l2_error > d.report.unbounded_rel_l2_error);
 }
@@ -563,7 +563,7 @@ fn the_weighted_active_set_route_answers_the_dense_weighted_route() {
     assert!(fd >= ff - sf.optimality_gap - slack, "{ff:e} {fd:e} {sf:?}");
     let asked = eoshape::BoundedSettings::default().gap_rel;
     assert!(sf.optimality_gap <= asked * ff, "{sf:?}");
-    let acc = sf.weighted_active_set().expect("its account");
+    let acc = sf.detail.weighted_active_set().expect("its account");
     assert!(
         acc.admm_iterations > 0 && acc.rounds > 0 && acc.columns > 0,
         "{acc:?}"
@@ -614,7 +614,7 @@ fn weighted_routes_agree(dense: &eoshape::SceneDesign, split: &eoshape::SceneDes
     assert!(fd >= fs - ss.optimality_gap - slack, "{fs:e} {fd:e} {ss:?}");
     let asked = eoshape::BoundedSettings::default().gap_rel;
     assert!(ss.optimality_gap <= asked * fs, "{ss:?}");
-    let acc = ss.splitting().expect("its account");
+    let acc = ss.detail.splitting().expect("its account");
     assert!(
         acc.admm_iterations > 0 && acc.weighted_products > acc.admm_iterations,
         "{acc:?}"
@@ -676,7 +676,7 @@ fn a_weighted_design_with_an_l2_budget_takes_the_splitting_route() {
         "{:?}",
         split.report.solver
     );
-    let acc = split.report.solver.splitting().expect("its account");
+    let acc = split.report.solver.detail.splitting().expect("its account");
     assert!(
         acc.budget_multiplier.is_some_and(|nu| nu > 0.0) && acc.solves > 2,
         "{acc:?}"
@@ -788,7 +788,7 @@ fn above_the_dense_size_an_l1_budget_takes_the_splitting_route() {
     assert_eq!(c.route, eoshape::Route::Splitting);
     assert!(c.optimality_gap <= 1e-9 * c.objective, "{c:?}");
     assert!(c.active.budget_l1, "{c:?}");
-    let acc = c.splitting().expect("its account");
+    let acc = c.detail.splitting().expect("its account");
     assert!(
         acc.budget_multiplier.is_some_and(|nu| nu > 0.0) && acc.solves > 2,
         "{acc:?}"

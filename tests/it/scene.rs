@@ -376,7 +376,7 @@ fn an_l2_budget_by_its_multiplier_agrees_with_the_dense_cone() {
         .per_patch
         .iter()
         .all(|e| e.abs() <= 1e4 * (1.0 + 1e-9)));
-    let sp = split.report.solver.splitting().expect("its account");
+    let sp = split.report.solver.detail.splitting().expect("its account");
     assert!(
         sp.solves > 1 && sp.budget_multiplier.is_some_and(|nu| nu > 0.0),
         "{sp:?}"
@@ -529,7 +529,11 @@ fn the_active_set_reduction_gives_the_full_qp_optimum_on_the_shipped_device() {
         let full = design_scene_with(s, &target, &BoundedSettings::default().active_set(false))
             .expect("full QP")
             .report;
-        let a = fast.solver.active_set().expect("the active-set route");
+        let a = fast
+            .solver
+            .detail
+            .active_set()
+            .expect("the active-set route");
         assert_eq!(fast.solver.route, eoshape::Route::ActiveSet);
         assert!(!a.full_qp && a.reduced_unknowns < 100, "{a:?}");
         // the full QP goes to clarabel whole, with every cone

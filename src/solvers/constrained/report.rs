@@ -140,21 +140,6 @@ impl RouteDetail {
 }
 
 impl ConstraintReport {
-    /// The active-set route's account, when it answered.
-    pub fn active_set(&self) -> Option<&ActiveSetReport> {
-        self.detail.active_set()
-    }
-
-    /// The splitting route's account, when it answered.
-    pub fn splitting(&self) -> Option<&crate::solvers::splitting::SplittingReport> {
-        self.detail.splitting()
-    }
-
-    /// The weighted active-set route's account, when it answered.
-    pub fn weighted_active_set(&self) -> Option<&crate::solvers::face::FaceReport> {
-        self.detail.weighted_active_set()
-    }
-
     /// The warning that the dense route answered for the splitting one, when it did.
     pub(crate) fn fallback_warning(&self) -> Option<String> {
         self.splitting_fallback

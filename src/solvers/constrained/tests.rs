@@ -525,7 +525,7 @@ fn the_splitting_route_answers_the_plain_problem_and_its_gap_bounds_the_excess()
             f - f_plain <= gap + 1e-10 * f,
             "{c:?}: {f} - {f_plain} > {gap:e}"
         );
-        let s = got.report.splitting().unwrap();
+        let s = got.report.detail.splitting().unwrap();
         assert!(s.admm_iterations > 0 && s.polish_rounds > 0, "{s:?}");
     }
 }
@@ -623,7 +623,7 @@ fn budget_answers_the_plain_problem(
         f - f_plain <= gap + 1e-10 * f,
         "{c:?}: {f} - {f_plain} > {gap:e}"
     );
-    let s = got.report.splitting().unwrap();
+    let s = got.report.detail.splitting().unwrap();
     let nu = s.budget_multiplier.expect("a multiplier");
     let active = &got.report.active;
     if binding {

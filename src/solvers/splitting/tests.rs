@@ -12,19 +12,7 @@ use crate::error::Error;
 use crate::problem::constraints::{Constraints, Limits};
 use crate::problem::operator::SpectralQuadratic;
 use crate::solvers::constrained::tests::operator;
-
-/// A seeded generator of uniform values in [-1, 1).
-struct Lcg(u64);
-
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        ((self.0 >> 11) as f64 / (1u64 << 53) as f64).mul_add(2.0, -1.0)
-    }
-}
+use crate::vector::Lcg;
 
 fn limits(op: &SpectralQuadratic, c: &Constraints) -> Limits {
     let (lo, hi) = c.bounds();
