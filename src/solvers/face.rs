@@ -65,7 +65,8 @@ use crate::problem::constraints::{Limits, Reduction};
 use crate::problem::operator::SpectralQuadratic;
 use crate::problem::weights::WeightedObjective;
 use crate::solvers::kernels::{
-    dot, gradient_rounding, preconditioned_cg, ALPHA, EPS, MAX_ADMM, POLISH_MAX, ROUNDINGS, SIGMA,
+    dot, gradient_rounding, iterate, preconditioned_cg, AdmmState, AdmmStop, Splitting, XStep, EPS,
+    POLISH_MAX, ROUNDINGS, SIGMA,
 };
 use crate::solvers::qp::{solve_bounded, Bounds, Qp};
 use crate::stopwatch::Stopwatch;
@@ -213,13 +214,42 @@ pub(crate) fn solve(
         transform_rounding,
         handover,
     };
-    let mut admm = Admm::start(&prob);
+    let n = prob.n();
+    let x: Vec<f64> = (0..n)
+        .map(|i| 0.0f64.clamp(prob.lo[i], prob.hi[i]))
+        .collect();
+    let mut admm = AdmmState::start(x.clone(), Vec::new());
+    let mut step = Step::new(&prob, x, admm.rho);
     let mut columns = std::collections::HashMap::new();
     let mut best = f64::INFINITY;
     for eps in EPS {
         let t = Stopwatch::start();
-        admm.iterate(&prob, eps, deadline, &mut report)?;
+        // the polish's products count against the handover's budget of n
+        let outside = report.products - admm.products;
+        let budget = handover.then(|| n.saturating_sub(outside));
+        let stop = iterate(&prob, &mut step, &mut admm, eps, deadline, budget)?;
+        report.products = outside + admm.products;
+        report.cg_iterations = admm.inner;
+        report.admm_iterations = admm.iterations;
+        report.primal_residual = admm.primal;
+        report.dual_residual = admm.dual;
         report.admm_ms += t.ms();
+        match stop {
+            AdmmStop::Converged | AdmmStop::IterationLimit => {}
+            AdmmStop::ProductBudget => {
+                return Err(Error::StoppedShort(format!(
+                    "its ADMM took {} products without reaching {eps:.0e}, more than the dense route's {n} columns",
+                    report.products
+                )))
+            }
+            AdmmStop::Deadline => {
+                return Err(Error::StoppedShort(format!(
+                    "the weighted constrained design ran past its time budget after {} ADMM iterations (residual {:.1e}); nothing was written",
+                    admm.iterations,
+                    admm.residual()
+                )))
+            }
+        }
         match polish(&prob, &admm, gap_rel, deadline, &mut columns, &mut report)? {
             Ok(f) => return Ok(f),
             Err(gap) => best = best.min(gap),
@@ -304,115 +334,70 @@ const POLISH_ROUNDS: usize = 30;
 /// The share of its box inside which the ADMM's $z$ predicts a patch free (module docs).
 pub(crate) const MARGIN: f64 = 0.05;
 
-/// The ADMM state (scaled problem $\tilde P = P/\max\mu_1$, as [`crate::solvers::splitting`]).
-struct Admm {
-    x: Vec<f64>,
-    /// The last $x$-step's solution, the next one's start.
-    xt: Vec<f64>,
-    z: Vec<f64>,
-    y: Vec<f64>,
-    rho: f64,
+/// The route's problem as the ADMM engine's (scaled, $\tilde P = P/\max\mu_1$; no pairs, no
+/// L1 penalty).
+impl Splitting for Face<'_, '_, '_> {
+    fn lo(&self) -> &[f64] {
+        &self.lo
+    }
+    fn hi(&self) -> &[f64] {
+        &self.hi
+    }
+    fn pair_limit(&self, _: usize) -> f64 {
+        0.0
+    }
+    fn diff(&self, _: &[f64]) -> Vec<f64> {
+        Vec::new()
+    }
+    fn add_diff_t(&self, _: &[f64], _: &mut [f64]) {}
+    fn hessian(&self, x: &[f64]) -> Vec<f64> {
+        product(self.op, x).iter().map(|v| self.scale * v).collect()
+    }
+    fn linear(&self) -> Vec<f64> {
+        self.q.iter().map(|v| self.scale * v).collect()
+    }
+    fn l1(&self) -> f64 {
+        0.0
+    }
 }
 
-impl Admm {
-    fn start(prob: &Face) -> Admm {
-        let n = prob.n();
-        let x: Vec<f64> = (0..n)
-            .map(|i| 0.0f64.clamp(prob.lo[i], prob.hi[i]))
-            .collect();
-        Admm {
-            xt: x.clone(),
-            z: x.clone(),
-            y: vec![0.0; n],
-            x,
-            rho: 0.1,
+/// The route's $x$-step: $(\tilde P + (\sigma + \rho)I)\tilde x = b$ by conjugate gradients
+/// from the last step's answer, preconditioned by $(\tilde P_1 + (\sigma + \rho)I)^{-1}$, exact
+/// in the eigenbasis: its preconditioned spectrum lies in $[\epsilon, w_{\max}]$ on the modes
+/// stiffer than $\sigma + \rho$ and near 1 on the rest.
+struct Step<'f, 'o, 'p, 'a> {
+    prob: &'f Face<'o, 'p, 'a>,
+    /// The last $x$-step's solution, the next one's start (kept across tolerances).
+    xt: Vec<f64>,
+    /// The preconditioner, $\tilde P_1 + \tfrac12(\sigma + \rho)I$ unscaled, and the bits of
+    /// the $\rho$ it was made for.
+    pre: SpectralQuadratic,
+    pre_rho: u64,
+}
+
+impl<'f, 'o, 'p, 'a> Step<'f, 'o, 'p, 'a> {
+    fn new(prob: &'f Face<'o, 'p, 'a>, xt: Vec<f64>, rho: f64) -> Self {
+        Step {
+            prob,
+            xt,
+            pre: prob.unweighted.shifted(0.5 * (SIGMA + rho) / prob.scale),
+            pre_rho: rho.to_bits(),
         }
     }
+}
 
-    /// Iterations until the relative residuals fall below `eps`. The $x$-step
-    /// $(\tilde P + (\sigma + \rho)I)\tilde x = \sigma x - \tilde q + \rho z - y$ is solved by
-    /// conjugate gradients preconditioned by $(\tilde P_1 + (\sigma + \rho)I)^{-1}$, exact in the
-    /// eigenbasis: its preconditioned spectrum lies in $[\epsilon, w_{\max}]$ on the modes
-    /// stiffer than $\sigma + \rho$ and near 1 on the rest.
-    fn iterate(
-        &mut self,
-        prob: &Face,
-        eps: f64,
-        deadline: Instant,
-        report: &mut FaceReport,
-    ) -> Result<()> {
-        let n = prob.n();
-        let sc = prob.scale;
-        let qs: Vec<f64> = prob.q.iter().map(|v| sc * v).collect();
-        let qn = qs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let mut pre = prob.unweighted.shifted(0.5 * (SIGMA + self.rho) / sc);
-        let mut since_rho = 0;
-        loop {
-            let rhs: Vec<f64> = (0..n)
-                .map(|i| SIGMA * self.x[i] - qs[i] + self.rho * self.z[i] - self.y[i])
-                .collect();
-            let shift = SIGMA + self.rho;
-            let tol = (0.1 * eps).clamp(1e-10, 1e-4);
-            let its = shifted_cg(prob, &pre, shift, &rhs, &mut self.xt, tol);
-            report.cg_iterations += its;
-            report.products += its + 1;
-            for i in 0..n {
-                let w = ALPHA * self.xt[i] + (1.0 - ALPHA) * self.z[i];
-                let z = (w + self.y[i] / self.rho).clamp(prob.lo[i], prob.hi[i]);
-                self.y[i] += self.rho * (w - z);
-                self.z[i] = z;
-                self.x[i] = ALPHA * self.xt[i] + (1.0 - ALPHA) * self.x[i];
-            }
-            report.admm_iterations += 1;
-            since_rho += 1;
-            if report.admm_iterations % 10 != 0 {
-                continue;
-            }
-            let px: Vec<f64> = product(prob.op, &self.x).iter().map(|v| sc * v).collect();
-            report.products += 1;
-            let inf = |v: &mut dyn Iterator<Item = f64>| v.fold(0.0f64, |m, a| m.max(a.abs()));
-            let rp = inf(&mut self.x.iter().zip(&self.z).map(|(a, b)| a - b));
-            let rd = inf(&mut (0..n).map(|i| px[i] + qs[i] + self.y[i]));
-            let pscale = inf(&mut self.x.iter().copied())
-                .max(inf(&mut self.z.iter().copied()))
-                .max(f64::MIN_POSITIVE);
-            let dscale = inf(&mut px.iter().copied())
-                .max(inf(&mut self.y.iter().copied()))
-                .max(qn)
-                .max(f64::MIN_POSITIVE);
-            let (primal, dual) = (rp / pscale, rd / dscale);
-            report.primal_residual = primal;
-            report.dual_residual = dual;
-            if !(primal.is_finite() && dual.is_finite()) {
-                return Err(Error::LinearAlgebra(
-                    "the weighted constrained design's ADMM produced non-finite residuals".into(),
-                ));
-            }
-            if (primal <= eps && dual <= eps) || report.admm_iterations >= MAX_ADMM {
-                return Ok(());
-            }
-            if prob.handover && report.products > n {
-                return Err(Error::StoppedShort(format!(
-                    "its ADMM took {} products without reaching {eps:.0e}, more than the dense route's {n} columns",
-                    report.products
-                )));
-            }
-            if Instant::now() > deadline {
-                return Err(Error::StoppedShort(format!(
-                    "the weighted constrained design ran past its time budget after {} ADMM iterations (residual {:.1e}); nothing was written",
-                    report.admm_iterations,
-                    primal.max(dual)
-                )));
-            }
-            if since_rho >= 50 {
-                let ratio = (primal / dual.max(1e-300)).sqrt();
-                if !(0.2..=5.0).contains(&ratio) {
-                    self.rho = (self.rho * ratio).clamp(1e-6, 1e6);
-                    pre = prob.unweighted.shifted(0.5 * (SIGMA + self.rho) / sc);
-                    since_rho = 0;
-                }
-            }
+impl XStep for Step<'_, '_, '_, '_> {
+    fn begin(&mut self, _: &[f64]) {}
+
+    fn solve(&mut self, rho: f64, b: &[f64], eps: f64) -> (Vec<f64>, usize, usize) {
+        let prob = self.prob;
+        if rho.to_bits() != self.pre_rho {
+            self.pre = prob.unweighted.shifted(0.5 * (SIGMA + rho) / prob.scale);
+            self.pre_rho = rho.to_bits();
         }
+        let tol = (0.1 * eps).clamp(1e-10, 1e-4);
+        let its = shifted_cg(prob, &self.pre, SIGMA + rho, b, &mut self.xt, tol);
+        (self.xt.clone(), its, its + 1)
     }
 }
 
@@ -444,7 +429,7 @@ fn shifted_cg(
 /// tolerances.
 fn polish(
     prob: &Face,
-    s: &Admm,
+    s: &AdmmState,
     gap_rel: f64,
     deadline: Instant,
     columns: &mut std::collections::HashMap<usize, Vec<f64>>,
@@ -455,15 +440,15 @@ fn polish(
     let mut free: Vec<bool> = (0..n)
         .map(|i| {
             !prob.fixed(i)
-                && s.z[i] > lo[i] + MARGIN * (hi[i] - lo[i])
-                && s.z[i] < hi[i] - MARGIN * (hi[i] - lo[i])
+                && s.zb[i] > lo[i] + MARGIN * (hi[i] - lo[i])
+                && s.zb[i] < hi[i] - MARGIN * (hi[i] - lo[i])
         })
         .collect();
     let mut x: Vec<f64> = (0..n)
         .map(|i| {
             if free[i] {
-                s.z[i].clamp(lo[i], hi[i])
-            } else if prob.fixed(i) || s.z[i] - lo[i] < hi[i] - s.z[i] {
+                s.zb[i].clamp(lo[i], hi[i])
+            } else if prob.fixed(i) || s.zb[i] - lo[i] < hi[i] - s.zb[i] {
                 lo[i]
             } else {
                 hi[i]

@@ -1,32 +1,17 @@
-//! The ADMM of the splitting route: the $x$-step (exact in the eigenbasis without pairs,
-//! else preconditioned conjugate gradients), the relaxed $z$- and $y$-steps, the residuals
-//! and the $\rho$ update.
-
-#![allow(clippy::needless_range_loop)]
+//! The splitting route's ADMM: its problem as the engine's [`Splitting`] and its $x$-step
+//! (exact in the eigenbasis without pairs, else preconditioned conjugate gradients), on
+//! the one engine of [`crate::solvers::kernels`].
 
 use super::problem::Problem;
 use std::time::Instant;
 
 use crate::error::{Error, Result};
-use crate::solvers::kernels::{inf_norm, preconditioned_cg, ALPHA, MAX_ADMM, SIGMA};
-
-/// The ADMM state.
-#[derive(Clone)]
-pub(super) struct Admm {
-    pub(super) x: Vec<f64>,
-    pub(super) zb: Vec<f64>,
-    pub(super) zp: Vec<f64>,
-    pub(super) yb: Vec<f64>,
-    pub(super) yp: Vec<f64>,
-    pub(super) rho: f64,
-    pub(super) iterations: usize,
-    pub(super) cg: usize,
-    pub(super) primal: f64,
-    pub(super) dual: f64,
-}
+use crate::solvers::kernels::{
+    self, preconditioned_cg, AdmmState, AdmmStop, Splitting, XStep, SIGMA,
+};
 
 /// The starting point: the unconstrained minimiser projected, zero multipliers.
-pub(super) fn start(prob: &Problem) -> Admm {
+pub(super) fn start(prob: &Problem) -> AdmmState {
     // (on a weighted objective from zero: its unweighted minimiser clipped, tried, took
     // the weighted active-set route's ADMM on the step channel from 210 iterations to 3970)
     let x0 = match prob.weighted {
@@ -44,17 +29,33 @@ pub(super) fn start(prob: &Problem) -> Admm {
         .zip(&prob.pairs)
         .map(|(v, p)| v.clamp(-p.d, p.d))
         .collect();
-    Admm {
-        zb: x.clone(),
-        yb: vec![0.0; x.len()],
-        yp: vec![0.0; zp.len()],
-        zp,
-        x,
-        rho: 0.1,
-        iterations: 0,
-        cg: 0,
-        primal: f64::INFINITY,
-        dual: f64::INFINITY,
+    AdmmState::start(x, zp)
+}
+
+impl Splitting for Problem<'_> {
+    fn lo(&self) -> &[f64] {
+        &self.lo
+    }
+    fn hi(&self) -> &[f64] {
+        &self.hi
+    }
+    fn pair_limit(&self, k: usize) -> f64 {
+        self.pairs[k].d
+    }
+    fn diff(&self, x: &[f64]) -> Vec<f64> {
+        Problem::diff(self, x)
+    }
+    fn add_diff_t(&self, w: &[f64], out: &mut [f64]) {
+        Problem::add_diff_t(self, w, out);
+    }
+    fn hessian(&self, x: &[f64]) -> Vec<f64> {
+        self.apply(x).iter().map(|v| self.scale * v).collect()
+    }
+    fn linear(&self) -> Vec<f64> {
+        self.q().iter().map(|v| self.scale * v).collect()
+    }
+    fn l1(&self) -> f64 {
+        self.scale * self.l1
     }
 }
 
@@ -115,115 +116,61 @@ fn weighted_pcg(prob: &Problem, rho: f64, b: &[f64], x: &mut [f64], tol: f64) ->
     preconditioned_cg(apply, precond, b, x, tol)
 }
 
-/// ADMM iterations until the relative residuals fall below `eps` (module docs).
-pub(super) fn iterate(prob: &Problem, s: &mut Admm, eps: f64, deadline: Instant) -> Result<()> {
-    let n = prob.n();
-    let qs: Vec<f64> = prob.q().iter().map(|v| prob.scale * v).collect();
-    let qn = inf_norm(&qs);
-    let weighted = prob.weighted.is_some();
-    // the last x-step's answer, the next one's start: in the eigenbasis, or on a weighted
-    // objective in patch space
-    let mut vt = if weighted {
-        s.x.clone()
-    } else {
-        prob.op.modes_of(&s.x)
-    };
-    let mut since_rho = 0;
-    loop {
-        // x-step
-        let mut rhs: Vec<f64> = (0..n)
-            .map(|i| SIGMA * s.x[i] - qs[i] + s.rho * s.zb[i] - s.yb[i])
-            .collect();
-        let w: Vec<f64> = s.zp.iter().zip(&s.yp).map(|(z, y)| s.rho * z - y).collect();
-        prob.add_diff_t(&w, &mut rhs);
-        let xt = if weighted {
-            let tol = (0.1 * eps).clamp(1e-10, 1e-4);
-            s.cg += weighted_pcg(prob, s.rho, &rhs, &mut vt, tol);
-            vt.clone()
+/// The route's $x$-step: the last answer is the next one's start, in the eigenbasis, or on
+/// a weighted objective in patch space.
+struct Step<'p, 'a> {
+    prob: &'p Problem<'a>,
+    vt: Vec<f64>,
+}
+
+impl XStep for Step<'_, '_> {
+    fn begin(&mut self, x: &[f64]) {
+        self.vt = if self.prob.weighted.is_some() {
+            x.to_vec()
         } else {
-            let bm = prob.op.modes_of(&rhs);
-            if prob.pairs.is_empty() {
-                // the system is diagonal in the eigenbasis
-                for ((v, b), m) in vt.iter_mut().zip(&bm).zip(prob.op.eigenvalues()) {
-                    *v = b / (prob.scale * m + SIGMA + s.rho);
-                }
-                s.cg += 1;
-            } else {
-                let tol = (0.1 * eps).clamp(1e-12, 1e-6);
-                s.cg += pcg(prob, s.rho, &bm, &mut vt, tol);
-            }
-            prob.op.patches_of(&vt)
+            self.prob.op.modes_of(x)
         };
-        let dxt = prob.diff(&xt);
-        // relaxed z- and y-steps
-        // the prox of the L1 penalty within the box: the soft threshold, clipped
-        let kink = prob.scale * prob.l1 / s.rho;
-        for i in 0..n {
-            let w = ALPHA * xt[i] + (1.0 - ALPHA) * s.zb[i];
-            let v = w + s.yb[i] / s.rho;
-            let v = v.signum() * (v.abs() - kink).max(0.0);
-            let z = v.clamp(prob.lo[i], prob.hi[i]);
-            s.yb[i] += s.rho * (w - z);
-            s.zb[i] = z;
-            s.x[i] = ALPHA * xt[i] + (1.0 - ALPHA) * s.x[i];
+    }
+
+    fn solve(&mut self, rho: f64, b: &[f64], eps: f64) -> (Vec<f64>, usize, usize) {
+        let prob = self.prob;
+        if prob.weighted.is_some() {
+            let tol = (0.1 * eps).clamp(1e-10, 1e-4);
+            let its = weighted_pcg(prob, rho, b, &mut self.vt, tol);
+            return (self.vt.clone(), its, its + 1);
         }
-        for (k, p) in prob.pairs.iter().enumerate() {
-            let w = ALPHA * dxt[k] + (1.0 - ALPHA) * s.zp[k];
-            let z = (w + s.yp[k] / s.rho).clamp(-p.d, p.d);
-            s.yp[k] += s.rho * (w - z);
-            s.zp[k] = z;
-        }
-        s.iterations += 1;
-        since_rho += 1;
-        if s.iterations % 10 != 0 {
-            continue;
-        }
-        // residuals
-        let dx = prob.diff(&s.x);
-        let rp =
-            s.x.iter()
-                .zip(&s.zb)
-                .map(|(a, b)| (a - b).abs())
-                .chain(dx.iter().zip(&s.zp).map(|(a, b)| (a - b).abs()))
-                .fold(0.0, f64::max);
-        let px: Vec<f64> = prob.apply(&s.x).iter().map(|v| prob.scale * v).collect();
-        let mut aty = s.yb.clone();
-        prob.add_diff_t(&s.yp, &mut aty);
-        let rd = (0..n)
-            .map(|i| (px[i] + qs[i] + aty[i]).abs())
-            .fold(0.0, f64::max);
-        let pscale = inf_norm(&s.x)
-            .max(inf_norm(&dx))
-            .max(inf_norm(&s.zb))
-            .max(inf_norm(&s.zp))
-            .max(f64::MIN_POSITIVE);
-        let dscale = inf_norm(&px)
-            .max(inf_norm(&aty))
-            .max(qn)
-            .max(f64::MIN_POSITIVE);
-        s.primal = rp / pscale;
-        s.dual = rd / dscale;
-        if !(s.primal.is_finite() && s.dual.is_finite()) {
-            return Err(Error::LinearAlgebra(
-                "the constrained design's ADMM produced non-finite residuals".into(),
-            ));
-        }
-        if s.primal <= eps && s.dual <= eps {
-            return Ok(());
-        }
-        if Instant::now() > deadline {
-            return Err(out_of_time(s.iterations, s.primal.max(s.dual)));
-        }
-        if s.iterations >= MAX_ADMM {
-            // the polish may still certify an answer from here
-            return Ok(());
-        }
-        if since_rho >= 50 {
-            let ratio = (s.primal / s.dual.max(1e-300)).sqrt();
-            if !(0.2..=5.0).contains(&ratio) {
-                s.rho = (s.rho * ratio).clamp(1e-6, 1e6);
-                since_rho = 0;
+        let bm = prob.op.modes_of(b);
+        let its = if prob.pairs.is_empty() {
+            // the system is diagonal in the eigenbasis
+            for ((v, b), m) in self.vt.iter_mut().zip(&bm).zip(prob.op.eigenvalues()) {
+                *v = b / (prob.scale * m + SIGMA + rho);
             }
+            1
+        } else {
+            let tol = (0.1 * eps).clamp(1e-12, 1e-6);
+            pcg(prob, rho, &bm, &mut self.vt, tol)
+        };
+        (prob.op.patches_of(&self.vt), its, 0)
+    }
+}
+
+/// ADMM iterations until the relative residuals fall below `eps` (the engine of
+/// [`crate::solvers::kernels`]); past [`MAX_ADMM`](crate::solvers::kernels::admm::MAX_ADMM)
+/// iterations the polish may still certify the iterate, past the deadline the route stops.
+pub(super) fn iterate(
+    prob: &Problem,
+    s: &mut AdmmState,
+    eps: f64,
+    deadline: Instant,
+) -> Result<()> {
+    let mut step = Step {
+        prob,
+        vt: Vec::new(),
+    };
+    match kernels::iterate(prob, &mut step, s, eps, deadline, None)? {
+        AdmmStop::Converged | AdmmStop::IterationLimit => Ok(()),
+        AdmmStop::Deadline | AdmmStop::ProductBudget => {
+            Err(out_of_time(s.iterations, s.residual()))
         }
     }
 }
@@ -232,7 +179,7 @@ pub(super) fn iterate(prob: &Problem, s: &mut Admm, eps: f64, deadline: Instant)
 /// nearby multiplier), with the scaling its multipliers are in.
 #[derive(Clone)]
 pub(crate) struct Warm {
-    pub(super) admm: Admm,
+    pub(super) admm: AdmmState,
     pub(super) scale: f64,
 }
 

@@ -4,8 +4,8 @@
 
 #![allow(clippy::needless_range_loop)]
 
-use super::admm::Admm;
 use super::problem::Problem;
+use crate::solvers::kernels::AdmmState;
 
 /// Union-find with offsets: $x_i = x_{\text{root}} + o_i$, roots possibly fixed.
 pub(super) struct Components {
@@ -100,7 +100,7 @@ pub(super) enum Hold {
 
 /// The bounds the ADMM finds active (slack below multiplier, as OSQP); fixed patches at
 /// their one value.
-pub(super) fn predicted_hold(prob: &Problem, s: &Admm) -> Vec<Hold> {
+pub(super) fn predicted_hold(prob: &Problem, s: &AdmmState) -> Vec<Hold> {
     (0..prob.n())
         .map(|i| {
             if prob.is_fixed(i) || s.zb[i] - prob.lo[i] < -s.yb[i] {

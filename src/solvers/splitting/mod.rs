@@ -153,7 +153,8 @@ pub(crate) fn solve(
                 *y *= r;
             }
             a.iterations = 0;
-            a.cg = 0;
+            a.inner = 0;
+            a.products = 0;
             a
         }
         _ => start(&prob),
@@ -181,7 +182,7 @@ pub(crate) fn solve(
         iterate(&prob, &mut admm, eps, deadline)?;
         report.admm_ms += t.ms();
         report.admm_iterations = admm.iterations;
-        report.cg_iterations = admm.cg;
+        report.cg_iterations = admm.inner;
         report.primal_residual = admm.primal;
         report.dual_residual = admm.dual;
         report.rho = admm.rho;
@@ -193,7 +194,10 @@ pub(crate) fn solve(
         // cost model's (two transforms per ADMM and CG iteration), not clocks, so that
         // the route taken does not depend on the machine's load
         let allowance = (eps > EPS[EPS.len() - 1]).then(|| {
-            crate::resources::cost::transforms(n as f64, 2.0 * (admm.iterations + admm.cg) as f64)
+            crate::resources::cost::transforms(
+                n as f64,
+                2.0 * (admm.iterations + admm.inner) as f64,
+            )
         });
         let out = if schur_polishes(&prob, &hold) {
             schur_polish(&prob, &admm, hold, red, gap_rel, &mut report, deadline)

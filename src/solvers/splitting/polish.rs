@@ -4,13 +4,13 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::admm::out_of_time;
-use super::admm::Admm;
 use super::certificate::{best_multipliers, certificate, shares, Item};
 use super::components::Hold;
 use super::problem::Problem;
 use super::reduced::{reduced, solve_reduced};
 use super::repair::{repair, working};
 use super::report::SplittingReport;
+use crate::solvers::kernels::AdmmState;
 use std::time::Instant;
 
 use crate::error::{Error, Result};
@@ -46,7 +46,7 @@ pub(super) enum Polished {
 #[allow(clippy::too_many_arguments)]
 pub(super) fn polish(
     prob: &Problem,
-    s: &Admm,
+    s: &AdmmState,
     mut hold: Vec<Hold>,
     red: &Reduction,
     gap_rel: f64,
@@ -289,7 +289,7 @@ pub(super) fn schur_polishes(prob: &Problem, hold: &[Hold]) -> bool {
 /// it, until the certificate of the module docs holds.
 pub(super) fn schur_polish(
     prob: &Problem,
-    s: &Admm,
+    s: &AdmmState,
     mut hold: Vec<Hold>,
     red: &Reduction,
     gap_rel: f64,

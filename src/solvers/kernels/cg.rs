@@ -1,60 +1,6 @@
-//! What the constrained routes share and none of them owns: the status of a finished
-//! solve, preconditioned conjugate gradients, the ADMM's constants and the rounding of a
-//! transform-based gradient. This module uses no route; the routes (`constrained`, `face`,
-//! `splitting`) use it.
+//! Preconditioned conjugate gradients, the inner solve of the matrix-free routes.
 
-use clarabel::solver::SolverStatus;
-use serde::Serialize;
-
-use crate::error::{invalid, Error, Result};
-pub(crate) use crate::vector::{dot, inf_norm};
-
-/// ADMM tolerances tried in turn (relative, on the scaled problem): the polish tries after
-/// each, and a tighter ADMM predicts a better active set.
-pub(crate) const EPS: [f64; 4] = [1e-3, 1e-4, 1e-5, 1e-6];
-/// ADMM iterations before a route gives up (all tolerances).
-pub(crate) const MAX_ADMM: usize = 20_000;
-/// The ADMM's proximal weight $\sigma$ on $x$.
-pub(crate) const SIGMA: f64 = 1e-6;
-/// The ADMM's over-relaxation $\alpha$.
-pub(crate) const ALPHA: f64 = 1.6;
-/// Free components a dense polish takes.
-pub(crate) const POLISH_MAX: usize = 6400;
-/// Roundings of the gap below which no gap is asked on a weighted objective.
-pub(crate) const ROUNDINGS: f64 = 8.0;
-
-/// How the solver ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-#[non_exhaustive]
-pub enum QpStatus {
-    /// Solved to the asked tolerances.
-    Solved,
-    /// Solved to reduced tolerances (a warning says so).
-    AlmostSolved,
-}
-
-impl QpStatus {
-    /// Maps clarabel's status; a solver that stopped short is an error naming why.
-    pub(crate) fn from_clarabel(s: SolverStatus) -> Result<QpStatus> {
-        match s {
-            SolverStatus::Solved => Ok(QpStatus::Solved),
-            SolverStatus::AlmostSolved => Ok(QpStatus::AlmostSolved),
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Err(invalid(
-                "the constraints admit no design (the QP is infeasible)",
-            )),
-            other => Err(Error::StoppedShort(format!(
-                "the constrained design's QP stopped short ({other:?}); nothing was written"
-            ))),
-        }
-    }
-}
-
-/// The rounding $r_i$ of a transform-based gradient $g_i$ (the face route's module docs,
-/// **Certificate**), `gn` $= \|Px\|_2$.
-pub(crate) fn gradient_rounding(g: f64, q: f64, gn: f64, transform_rounding: f64) -> f64 {
-    f64::EPSILON * ((g - q).abs() + q.abs() + transform_rounding * gn)
-}
+use crate::vector::dot;
 
 /// Conjugate gradients on $Av = b$ from `v` (`apply` the product with the symmetric
 /// positive-definite $A$, `precond` with the preconditioner), to relative residual `tol` or
@@ -150,25 +96,5 @@ mod tests {
             0
         );
         assert!(v.iter().all(|x| *x == 0.0));
-    }
-
-    #[test]
-    fn clarabel_statuses_map_to_a_status_or_a_named_refusal() {
-        assert_eq!(
-            QpStatus::from_clarabel(SolverStatus::Solved).ok(),
-            Some(QpStatus::Solved)
-        );
-        assert_eq!(
-            QpStatus::from_clarabel(SolverStatus::AlmostSolved).ok(),
-            Some(QpStatus::AlmostSolved)
-        );
-        assert!(matches!(
-            QpStatus::from_clarabel(SolverStatus::PrimalInfeasible),
-            Err(Error::Invalid(_))
-        ));
-        assert!(matches!(
-            QpStatus::from_clarabel(SolverStatus::MaxIterations),
-            Err(Error::StoppedShort(_))
-        ));
     }
 }
