@@ -447,6 +447,11 @@ pub fn design_scene_with(
     if sol.report.status == QpStatus::AlmostSolved {
         warnings.push("the QP was solved only to clarabel's reduced tolerances".into());
     }
+    warnings.extend(
+        sol.report
+            .status
+            .limit_warning(sol.report.optimality_gap, sol.report.objective),
+    );
     warnings.extend(sol.report.fallback_warning());
     if let Some(a) = sol.report.detail.active_set() {
         let certified = qp_settings.gap_rel * a.objective;

@@ -1011,6 +1011,11 @@ fn spectral_solve(
                     "the constrained QP was solved only to clarabel's reduced tolerances".into(),
                 );
             }
+            early_warnings.extend(
+                report
+                    .as_ref()
+                    .and_then(|r| r.status.limit_warning(r.optimality_gap, r.objective)),
+            );
             if let Some(r) = report.as_ref() {
                 let asked = settings.qp.gap_rel * r.objective;
                 if r.optimality_gap

@@ -65,8 +65,8 @@ use crate::problem::constraints::{Limits, Reduction};
 use crate::problem::operator::SpectralQuadratic;
 use crate::problem::weights::WeightedObjective;
 use crate::solvers::kernels::{
-    dot, gradient_rounding, iterate, preconditioned_cg, AdmmState, AdmmStop, Splitting, XStep, EPS,
-    POLISH_MAX, ROUNDINGS, SIGMA,
+    dot, gradient_rounding, iterate, preconditioned_cg, AdmmState, AdmmStop, QpStatus, Splitting,
+    XStep, EPS, POLISH_MAX, ROUNDINGS, SIGMA,
 };
 use crate::solvers::qp::{solve_bounded, Bounds, Qp};
 use crate::stopwatch::Stopwatch;
@@ -108,6 +108,8 @@ pub(crate) struct Faced {
     pub x: Vec<f64>,
     /// $G\ge f(x) - f^\*$.
     pub gap: f64,
+    /// Solved (certified to the asked gap), or stopped at a limit with the gap above it.
+    pub status: QpStatus,
     pub report: FaceReport,
 }
 
@@ -222,6 +224,7 @@ pub(crate) fn solve(
     let mut step = Step::new(&prob, x, admm.rho);
     let mut columns = std::collections::HashMap::new();
     let mut best = f64::INFINITY;
+    let mut best_x: Option<Vec<f64>> = None;
     for eps in EPS {
         let t = Stopwatch::start();
         // the polish's products count against the handover's budget of n
@@ -251,14 +254,37 @@ pub(crate) fn solve(
             }
         }
         match polish(&prob, &admm, gap_rel, deadline, &mut columns, &mut report)? {
-            Ok(f) => return Ok(f),
-            Err(gap) => best = best.min(gap),
+            Polish::Done(f) => return Ok(f),
+            Polish::Short(gap, x) => {
+                if gap < best {
+                    best_x = x.or(best_x);
+                }
+                best = best.min(gap);
+            }
         }
     }
-    Err(Error::StoppedShort(format!(
-        "the weighted constrained design could not certify its answer (optimality gap {best:.2e} above {gap_rel:.0e} of the objective after {} ADMM iterations and {} active-set rounds); nothing was written",
-        report.admm_iterations, report.rounds
-    )))
+    // every tolerance polished without a certificate: the best design found, stopped at
+    // the route's limit
+    match best_x {
+        Some(x) => Ok(Faced {
+            x,
+            gap: best,
+            status: QpStatus::StoppedAtLimit,
+            report,
+        }),
+        None => Err(Error::StoppedShort(format!(
+            "the weighted constrained design could not certify its answer (optimality gap {best:.2e} above {gap_rel:.0e} of the objective after {} ADMM iterations and {} active-set rounds); nothing was written",
+            report.admm_iterations, report.rounds
+        ))),
+    }
+}
+
+/// What [`polish`] gave.
+enum Polish {
+    /// Certified, or past the deadline with the best design so far.
+    Done(Faced),
+    /// Not certified within [`POLISH_ROUNDS`]: the smallest gap reached and its design.
+    Short(f64, Option<Vec<f64>>),
 }
 
 /// The problem and what its solves share.
@@ -424,9 +450,8 @@ fn shifted_cg(
     preconditioned_cg(apply, precond, b, v, tol)
 }
 
-/// Polish rounds from the ADMM state (module docs): `Ok(Ok)` certified, `Ok(Err(gap))` not
-/// within [`POLISH_ROUNDS`]. `columns` keeps the products $Pe_i$ across rounds and
-/// tolerances.
+/// Polish rounds from the ADMM state (module docs). `columns` keeps the products $Pe_i$
+/// across rounds and tolerances.
 fn polish(
     prob: &Face,
     s: &AdmmState,
@@ -434,7 +459,7 @@ fn polish(
     deadline: Instant,
     columns: &mut std::collections::HashMap<usize, Vec<f64>>,
     report: &mut FaceReport,
-) -> Result<std::result::Result<Faced, f64>> {
+) -> Result<Polish> {
     let n = prob.n();
     let (lo, hi) = (&prob.lo, &prob.hi);
     let mut free: Vec<bool> = (0..n)
@@ -460,12 +485,21 @@ fn polish(
     report.products += 1;
     let mut floor = (prob.value(&x, &g0) - prob.gap(&x, &g0).0).max(0.0);
     let mut best = f64::INFINITY;
+    let mut best_x: Option<Vec<f64>> = None;
     for _ in 0..POLISH_ROUNDS {
         if Instant::now() > deadline {
-            return Err(Error::StoppedShort(format!(
-                "the weighted constrained design ran past its time budget after {} polish rounds (gap {best:.1e}); nothing was written",
-                report.rounds
-            )));
+            return match best_x {
+                Some(x) => Ok(Polish::Done(Faced {
+                    x,
+                    gap: best,
+                    status: QpStatus::StoppedAtLimit,
+                    report: report.clone(),
+                })),
+                None => Err(Error::StoppedShort(format!(
+                    "the weighted constrained design ran past its time budget after {} polish rounds (gap {best:.1e}); nothing was written",
+                    report.rounds
+                ))),
+            };
         }
         report.rounds += 1;
         let idx: Vec<usize> = (0..n).filter(|&i| free[i]).collect();
@@ -534,15 +568,19 @@ fn polish(
         let f = prob.value(&x, &g);
         let (gap, rounding) = prob.gap(&x, &g);
         report.gap_rounding = rounding;
-        best = best.min(gap);
         floor = floor.max(f - gap);
         if gap <= (gap_rel * f.max(0.0)).max(ROUNDINGS * rounding) {
-            return Ok(Ok(Faced {
+            return Ok(Polish::Done(Faced {
                 x,
                 gap,
+                status: QpStatus::Solved,
                 report: report.clone(),
             }));
         }
+        if gap < best {
+            best_x = Some(x.clone());
+        }
+        best = best.min(gap);
         // the held patches with the largest shares of the gap join the free ones
         let share = |i: usize| (g[i] * x[i] - (g[i] * lo[i]).min(g[i] * hi[i])).max(0.0);
         let top = (0..n)
@@ -558,5 +596,5 @@ fn polish(
             }
         }
     }
-    Ok(Err(best))
+    Ok(Polish::Short(best, best_x))
 }

@@ -6,6 +6,7 @@ use super::policy::BUDGET_SOLVES_MAX;
 use crate::error::{Error, Result};
 use crate::problem::constraints::{Limits, Reduction};
 use crate::problem::operator::SpectralQuadratic;
+use crate::solvers::kernels::QpStatus;
 
 /// A budget the splitting route takes by its multiplier: $\sum x_i^2\le P$ or
 /// $\sum|x_i|\le P$.
@@ -124,6 +125,14 @@ pub(super) fn budget_search(
             false,
             last.as_ref(),
         )?;
+        if s.status != QpStatus::Solved {
+            // an inner solve the search cannot build on: as one that stopped short
+            return Err(Error::StoppedShort(format!(
+                "a splitting solve of the {} budget's multiplier search stopped at its limit (gap {:.2e}); nothing was written",
+                budget.name(),
+                s.gap
+            )));
+        }
         warm.replace(Some(s.warm.clone()));
         let norm = budget.norm(&s.x);
         let e = energy(&s.x);
@@ -190,12 +199,10 @@ pub(super) fn budget_search(
             return Ok(done(s_hi, hi, slack));
         }
         if solves.get() >= BUDGET_SOLVES_MAX || std::time::Instant::now() >= deadline {
-            return Err(Error::StoppedShort(format!(
-                "the {} budget's multiplier search stopped after {} splitting solves with the gap at {:.2e} of the objective, above {gap_rel:.0e}; nothing was written",
-                budget.name(),
-                solves.get(),
-                (s_hi.gap + slack) / objective(&s_hi).max(f64::MIN_POSITIVE)
-            )));
+            // the answer at hi meets the budget: the best so far, stopped at the limit
+            let mut s = done(s_hi, hi, slack);
+            s.status = QpStatus::StoppedAtLimit;
+            return Ok(s);
         }
         let mut nu = lo + (hi - lo) * f_lo / (f_lo - f_hi);
         if !(nu > lo && nu < hi) {

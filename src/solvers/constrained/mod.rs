@@ -179,8 +179,8 @@ fn matrix_free(choice: RouteChoice, takes: bool, faster: bool, nu: usize) -> boo
 }
 
 /// Whether a matrix-free route's `answer` goes to the dense route (with `handover`, where
-/// it stopped short or found its polish too large and the time budget is not spent):
-/// `None`, the reason in `fallback`; else the answer to return.
+/// it stopped short, stopped at a limit uncertified, or found its polish too large, and the
+/// time budget is not spent): `None`, the reason in `fallback`; else the answer to return.
 fn handed_over(
     answer: Result<Constrained>,
     handover: bool,
@@ -193,6 +193,13 @@ fn handed_over(
         Err(Error::StoppedShort(why) | Error::TooLarge(why)) if handover && in_time => {
             // (the dense route writes what the matrix-free one did not)
             *fallback = Some(why.trim_end_matches("; nothing was written").to_string());
+            None
+        }
+        Ok(c) if handover && in_time && c.report.status == QpStatus::StoppedAtLimit => {
+            *fallback = Some(format!(
+                "the {:?} route could not certify its answer (optimality gap {:.2e} above {:.0e} of the objective)",
+                c.report.route, c.report.optimality_gap, opts.gap_rel
+            ));
             None
         }
         other => Some(other),

@@ -216,7 +216,7 @@ pub(super) fn splitting(
         red,
         s.x,
         (Route::Splitting, s.report.admm_iterations),
-        s.gap,
+        (s.status, s.gap),
         clock,
     )?;
     c.report.detail = RouteDetail::Splitting(s.report);
@@ -259,36 +259,26 @@ pub(super) fn weighted_active_set(
         red,
         s.x,
         (Route::WeightedActiveSet, s.report.rounds),
-        s.gap,
+        (s.status, s.gap),
         clock,
     )?;
     c.report.detail = RouteDetail::WeightedActiveSet(s.report);
     Ok(c)
 }
 
-/// [`finish`] for a matrix-free route's certified answer `x` at a fixed field: the route
-/// and its iteration count, the gap.
+/// [`finish`] for a matrix-free route's answer `x` at a fixed field: the route and its
+/// iteration count, its status (certified, or stopped at a limit) and gap.
 pub(super) fn certified(
     op: Objective<'_, '_, '_>,
     limits: &Limits,
     red: &Reduction,
     x: Vec<f64>,
     (route, iterations): (Route, usize),
-    gap: f64,
+    (status, gap): (QpStatus, f64),
     clock: Stopwatch,
 ) -> Result<Constrained> {
     let iterations = u32::try_from(iterations).unwrap_or(u32::MAX);
     finish(
-        op,
-        limits,
-        red,
-        x,
-        1.0,
-        route,
-        QpStatus::Solved,
-        iterations,
-        gap,
-        None,
-        clock,
+        op, limits, red, x, 1.0, route, status, iterations, gap, None, clock,
     )
 }

@@ -761,3 +761,42 @@ proptest! {
         prop_assert!(free <= loose * (1.0 + 1e-7) + 1e-12, "{free} > {loose}");
     }
 }
+
+#[test]
+fn a_route_stopped_at_its_limit_comes_back_with_its_design_status_and_warning() {
+    // the splitting route asked for a gap it cannot certify (zero), then the dense route
+    // for comparison: the dispatcher hands back the splitting route's best design with
+    // its status, and the status carries the warning a design shows
+    let op = operator(7, true);
+    let c = Constraints {
+        neighbour_max: Some(0.5),
+        amplitude_max: Some(2.0),
+        ..Constraints::default()
+    };
+    let (lo, hi) = c.bounds();
+    let l = Limits::new(&op.grid, &c, 1.0, "", lo, hi, &[], false).unwrap();
+    let stopped = solve(
+        &op,
+        &l,
+        SolveOptions {
+            choice: RouteChoice::Splitting,
+            gap_rel: 0.0,
+            ..opts()
+        },
+    )
+    .unwrap();
+    let r = &stopped.report;
+    assert_eq!(r.route, Route::Splitting);
+    assert_eq!(r.status, QpStatus::StoppedAtLimit);
+    assert!(r.optimality_gap > 0.0 && r.optimality_gap.is_finite());
+    assert!(r.max_violation <= 1e-9, "violation {:e}", r.max_violation);
+    let w = r.status.limit_warning(r.optimality_gap, r.objective);
+    assert!(w.is_some_and(|w| w.contains("stopped at a limit")));
+    assert!(QpStatus::Solved.limit_warning(1.0, 1.0).is_none());
+    let f_plain = plain(&op, &c).0;
+    assert!(
+        r.objective - f_plain <= r.optimality_gap + 1e-9 * f_plain,
+        "{} vs {f_plain}",
+        r.objective
+    );
+}

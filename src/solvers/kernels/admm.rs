@@ -1,15 +1,17 @@
 //! The one ADMM engine of the matrix-free routes (the OSQP iteration, Stellato et al.
 //! 2020), parameterised by its $x$-step.
 //!
-//! **Problem** (scaled, $\tilde P = P/\max\mu$): $\min_x \tfrac12x^\top\tilde Px + \tilde q^\top x
-//! + \tilde\nu\\|x\\|\_1$ over $\ell\le x\le u$ and $|(Dx)\_k|\le\delta_k$, $D$ the
-//! pair-difference matrix (no pairs: $D$ empty; no L1 budget: $\tilde\nu = 0$). With
-//! $A = [I; D]$ and $z = (z_b, z_p)$ in the box,
+//! **Problem** (scaled, $\tilde P = P/\max\mu$):
+//! $\min_x \tfrac12x^\top\tilde Px + \tilde q^\top x + \tilde\nu\\|x\\|\_1$ over
+//! $\ell\le x\le u$ and $|(Dx)\_k|\le\delta_k$, $D$ the pair-difference matrix (no pairs:
+//! $D$ empty; no L1 budget: $\tilde\nu = 0$). With $A = [I; D]$ and $z = (z_b, z_p)$ in
+//! the box,
 //!
-//! - the $x$-step solves $(\tilde P + \sigma I + \rho(I + D^\top D))\tilde x = \sigma x - \tilde q
-//!   + A^\top(\rho z - y)$, by whatever the route's [`XStep`] is: exact in the eigenbasis
-//!   (the splitting route without pairs), or conjugate gradients preconditioned by the exact
-//!   unweighted solve (pairs, or a weighted objective);
+//! - the $x$-step solves
+//!   $(\tilde P + \sigma I + \rho(I + D^\top D))\tilde x = \sigma x - \tilde q + A^\top(\rho z - y)$
+//!   by whatever the route's [`XStep`] is: exact in the eigenbasis (the splitting route
+//!   without pairs), or conjugate gradients preconditioned by the exact unweighted solve
+//!   (pairs, or a weighted objective);
 //! - the relaxed $z$- and $y$-steps, with $w = \alpha\tilde x + (1-\alpha)z$:
 //!   $z_b = \Pi_{[\ell,u]}\big(\mathcal S_{\tilde\nu/\rho}(w_b + y_b/\rho)\big)$ (the soft
 //!   threshold, the identity at $\tilde\nu = 0$, clipped: the prox of the penalty within the
@@ -167,12 +169,12 @@ pub(crate) fn iterate(
             s.zb[i] = z;
             s.x[i] = ALPHA * xt[i] + (1.0 - ALPHA) * s.x[i];
         }
-        for k in 0..s.zp.len() {
+        for (k, (zp, yp)) in s.zp.iter_mut().zip(s.yp.iter_mut()).enumerate() {
             let d = prob.pair_limit(k);
-            let w = ALPHA * dxt[k] + (1.0 - ALPHA) * s.zp[k];
-            let z = (w + s.yp[k] / s.rho).clamp(-d, d);
-            s.yp[k] += s.rho * (w - z);
-            s.zp[k] = z;
+            let w = ALPHA * dxt[k] + (1.0 - ALPHA) * *zp;
+            let z = (w + *yp / s.rho).clamp(-d, d);
+            *yp += s.rho * (w - z);
+            *zp = z;
         }
         s.iterations += 1;
         since_rho += 1;

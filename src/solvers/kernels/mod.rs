@@ -29,6 +29,24 @@ pub enum QpStatus {
     Solved,
     /// Solved to reduced tolerances (a warning says so).
     AlmostSolved,
+    /// A matrix-free route stopped at a limit (its time budget, its rounds at every ADMM
+    /// tolerance, or a budget's multiplier search out of solves) with a feasible design
+    /// whose certified optimality gap, `optimality_gap` in the report, is above the one
+    /// asked: the design is returned with a warning, and the caller decides.
+    StoppedAtLimit,
+}
+
+impl QpStatus {
+    /// The warning a design with this status carries, if any.
+    pub(crate) fn limit_warning(self, gap: f64, objective: f64) -> Option<String> {
+        (self == QpStatus::StoppedAtLimit).then(|| {
+            format!(
+                "the constrained solve stopped at a limit (time budget or rounds) before certifying its answer: the design is feasible, its objective within {:.1e} of the optimum ({:.1e} relative); a larger time budget may certify it",
+                gap,
+                gap / objective.max(f64::MIN_POSITIVE)
+            )
+        })
+    }
 }
 
 impl QpStatus {

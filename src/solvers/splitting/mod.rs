@@ -125,7 +125,7 @@ use std::time::Instant;
 use crate::error::{Error, Result};
 use crate::problem::constraints::{Limits, Reduction};
 use crate::problem::operator::SpectralQuadratic;
-use crate::solvers::kernels::EPS;
+use crate::solvers::kernels::{QpStatus, EPS};
 
 /// Solves the problem of `limits` on `op` (module docs); `red` is its reduction. The
 /// caller has checked that the box is finite, the field fixed and no budget set.
@@ -177,6 +177,7 @@ pub(crate) fn solve(
         weighted_products: 0,
     };
     let mut last_gap = f64::INFINITY;
+    let mut last_x: Option<Vec<f64>> = None;
     for eps in EPS {
         let t = Stopwatch::start();
         iterate(&prob, &mut admm, eps, deadline)?;
@@ -217,25 +218,53 @@ pub(crate) fn solve(
         if let Some(w) = &prob.weighted {
             report.weighted_products = w.products.get() - products0;
         }
-        match out? {
-            Polished::Certified(x, gap) => {
-                let warm = Warm {
-                    admm,
-                    scale: prob.scale,
-                };
-                return Ok(Split {
-                    x,
-                    gap,
-                    report,
-                    warm,
-                });
+        let (x, gap, status) = match out? {
+            Polished::Certified(x, gap) => (x, gap, QpStatus::Solved),
+            Polished::OutOfTime(x, gap) => (x, gap, QpStatus::StoppedAtLimit),
+            Polished::Short(gap, x) => {
+                if gap < last_gap {
+                    last_x = x.or(last_x);
+                }
+                last_gap = last_gap.min(gap);
+                continue;
             }
-            Polished::Short(gap) => last_gap = last_gap.min(gap),
-            Polished::Deferred => report.polish_deferred += 1,
-        }
+            Polished::Deferred => {
+                report.polish_deferred += 1;
+                continue;
+            }
+        };
+        return Ok(finished(x, gap, status, report, admm, &prob));
     }
-    Err(Error::StoppedShort(format!(
-        "the constrained design's splitting route could not certify its answer (optimality gap {last_gap:.2e} above {gap_rel:.0e} of the objective after {} ADMM iterations); nothing was written",
-        admm.iterations
-    )))
+    // every accuracy polished without a certificate: the best design found, stopped at
+    // the route's limit
+    match last_x {
+        Some(x) => Ok(finished(x, last_gap, QpStatus::StoppedAtLimit, report, admm, &prob)),
+        None => Err(Error::StoppedShort(format!(
+            "the constrained design's splitting route could not certify its answer (optimality gap {last_gap:.2e} above {gap_rel:.0e} of the objective after {} ADMM iterations); nothing was written",
+            admm.iterations
+        ))),
+    }
+}
+
+/// The route's answer `x` with its gap and status, and the ADMM state to start a nearby
+/// problem from.
+fn finished(
+    x: Vec<f64>,
+    gap: f64,
+    status: QpStatus,
+    report: SplittingReport,
+    admm: crate::solvers::kernels::AdmmState,
+    prob: &Problem,
+) -> Split {
+    let warm = Warm {
+        admm,
+        scale: prob.scale,
+    };
+    Split {
+        x,
+        gap,
+        status,
+        report,
+        warm,
+    }
 }

@@ -28,8 +28,10 @@ const STALL_ROUNDS: usize = 10;
 /// What a polish gave.
 pub(super) enum Polished {
     Certified(Vec<f64>, f64),
-    /// Not certified: the smallest gap reached.
-    Short(f64),
+    /// Not certified: the smallest gap reached and its design.
+    Short(f64, Option<Vec<f64>>),
+    /// Past the deadline: the best design so far and its gap.
+    OutOfTime(Vec<f64>, f64),
     /// Not tried: the dense solve would cost more than the allowance.
     Deferred,
 }
@@ -78,6 +80,7 @@ pub(super) fn polish(
     }
     let feas = 1e-9 * span;
     let mut best = f64::INFINITY;
+    let mut best_x: Option<Vec<f64>> = None;
     let mut last_halving = 0;
     // the objective of the last round: where a round leaves it unchanged, releasing the
     // blamed pairs alone moved nothing (both ends pinned through their components), so
@@ -85,7 +88,10 @@ pub(super) fn polish(
     let mut last_f = f64::INFINITY;
     for round in 0..MAX_ROUNDS {
         if Instant::now() > deadline {
-            return Err(out_of_time(s.iterations, best));
+            return match best_x {
+                Some(x) => Ok(Polished::OutOfTime(x, best)),
+                None => Err(out_of_time(s.iterations, best)),
+            };
         }
         let (mut comp, edges) = working(prob, &mut hold, &mut act, 1e-12 * span);
         let red_qp = match reduced(prob, &mut comp, feas) {
@@ -189,10 +195,13 @@ pub(super) fn polish(
         if gap <= 0.5 * best {
             last_halving = round;
         }
+        if gap < best {
+            best_x = Some(x.clone());
+        }
         best = best.min(gap);
         // (a tighter ADMM follows where there is an allowance)
         if allowance.is_some() && round >= last_halving + STALL_ROUNDS && gap > target {
-            return Ok(Polished::Short(best));
+            return Ok(Polished::Short(best, best_x));
         }
         report.active_pairs = prob
             .pairs
@@ -261,7 +270,7 @@ pub(super) fn polish(
             break;
         }
     }
-    Ok(Polished::Short(best))
+    Ok(Polished::Short(best, best_x))
 }
 
 /// Whether the Schur polish takes the problem: no pairs (bounds, stuck patches), a
@@ -301,10 +310,14 @@ pub(super) fn schur_polish(
     let diag = op.inverse_diagonal();
     let pq = op.apply_inverse(&op.q);
     let mut best = f64::INFINITY;
+    let mut best_x: Option<Vec<f64>> = None;
     let mut lambda_prev: Vec<f64> = vec![0.0; n];
     for _ in 0..MAX_ROUNDS {
         if Instant::now() > deadline {
-            return Err(out_of_time(s.iterations, best));
+            return match best_x {
+                Some(x) => Ok(Polished::OutOfTime(x, best)),
+                None => Err(out_of_time(s.iterations, best)),
+            };
         }
         report.polish_rounds += 1;
         let held: Vec<usize> = (0..n).filter(|&i| hold[i] != Hold::Free).collect();
@@ -374,6 +387,9 @@ pub(super) fn schur_polish(
             .collect();
         let (gap, _, g) = certificate(prob, &x, &[], red, &[]);
         let f = op.objective(&x).max(0.0);
+        if gap < best {
+            best_x = Some(x.clone());
+        }
         best = best.min(gap);
         report.held_patches = (0..n)
             .filter(|&i| !prob.is_fixed(i) && prob.at_bound(i, &x))
@@ -409,5 +425,5 @@ pub(super) fn schur_polish(
             break;
         }
     }
-    Ok(Polished::Short(best))
+    Ok(Polished::Short(best, best_x))
 }

@@ -49,6 +49,8 @@ pub(crate) struct Split {
     pub x: Vec<f64>,
     /// $G\ge f(x) - f^\*$ (module docs).
     pub gap: f64,
+    /// Solved (certified to the asked gap) or stopped at a limit with the gap above it.
+    pub status: crate::solvers::kernels::QpStatus,
     pub report: SplittingReport,
     /// The ADMM's last state, a start for a nearby problem.
     pub warm: Warm,

@@ -12,6 +12,7 @@ use crate::error::Error;
 use crate::problem::constraints::{Constraints, Limits};
 use crate::problem::operator::SpectralQuadratic;
 use crate::solvers::constrained::tests::operator;
+use crate::solvers::kernels::QpStatus;
 use crate::vector::Lcg;
 
 fn limits(op: &SpectralQuadratic, c: &Constraints) -> Limits {
@@ -170,4 +171,40 @@ fn a_deadline_already_past_stops_short_and_says_so() {
         Err(e) => panic!("another error: {e}"),
         Ok(s) => panic!("answered past its deadline: {:?}", s.report),
     }
+}
+
+#[test]
+fn an_unreachable_gap_returns_the_best_design_stopped_at_the_limit() {
+    // gap_rel = 0 asks a certificate of exactly zero: the route polishes every accuracy,
+    // then hands back its best design, feasible, with the gap it did certify
+    let op = operator(8, true);
+    let c = Constraints {
+        amplitude_max: Some(2.0),
+        neighbour_max: Some(0.5),
+        ..Constraints::default()
+    };
+    let l = limits(&op, &c);
+    let red = l.reduce().unwrap();
+    let tight = solve(&op, None, 0.0, &l, &red, 1e-12, far(), false, None).unwrap();
+    assert_eq!(tight.status, QpStatus::Solved);
+    let stopped = solve(&op, None, 0.0, &l, &red, 0.0, far(), false, None).unwrap();
+    assert_eq!(stopped.status, QpStatus::StoppedAtLimit);
+    assert!(
+        stopped.gap > 0.0 && stopped.gap.is_finite(),
+        "{:e}",
+        stopped.gap
+    );
+    for v in &stopped.x {
+        assert!(v.abs() <= 2.0, "{v} outside the box");
+    }
+    for (i, j) in l.pairs() {
+        let d = (stopped.x[i] - stopped.x[j]).abs();
+        assert!(d <= 0.5 + 1e-9, "pair ({i}, {j}) differs by {d}");
+    }
+    // its gap bounds its excess over the certified answer
+    let (fs, ft) = (op.objective(&stopped.x), op.objective(&tight.x));
+    assert!(
+        fs - ft <= stopped.gap + tight.gap + 1e-12 * ft,
+        "{fs} - {ft}"
+    );
 }
