@@ -29,8 +29,9 @@
 //! columns $Pe_i$ ($i\in F$, one product each, kept across rounds). The certificate then
 //! either holds or names the held patches with the largest shares of the gap, which join
 //! $F$; each round lowers $f$, as the last answer is feasible for the next. After
-//! [`POLISH_ROUNDS`] a tighter ADMM predicts again; after the last, the solve fails, naming
-//! the gap. The free set is limited to [`POLISH_MAX`] patches; looser bounds are refused,
+//! [`POLISH_ROUNDS`] a tighter ADMM predicts again; after the last (or at the deadline),
+//! the best design comes back with its gap, stopped at the limit
+//! ([`QpStatus::StoppedAtLimit`]); without one, the solve fails, naming the gap. The free set is limited to [`POLISH_MAX`] patches; looser bounds are refused,
 //! naming the count. Within the dense route's size (the route chosen for speed), a polish
 //! that would free more than a quarter of the patches hands the problem to the dense route
 //! instead, which builds $P$ from $n$ products but solves loose bounds faster: on the step

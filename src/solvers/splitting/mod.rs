@@ -59,7 +59,11 @@
 //! the $y$ that makes $G$ smallest, a linear program ([`best_multipliers`](certificate::best_multipliers)). While
 //! $G > \varepsilon f(x)$, the components of the items with the largest shares leave the
 //! working set and the polish repeats; after the rounds, a tighter ADMM predicts again;
-//! after the last, the solve fails, naming the gap.
+//! after the last (or at the deadline, once a polish has a design), the best design found
+//! comes back with its gap and the status
+//! [`StoppedAtLimit`](crate::solvers::kernels::QpStatus::StoppedAtLimit), which the
+//! dispatcher hands to the dense route where it may and the design reports as a warning;
+//! without a design, the solve fails, naming the gap.
 //!
 //! **L1.** An L1 budget goes by its multiplier ([`crate::solvers::constrained`]): the route
 //! then minimises $f(x) + \nu\\|x\\|\_1$. The ADMM's $z$-step becomes the penalty's prox
