@@ -33,15 +33,16 @@
 //! constraints) → `solvers` (the dense family, the shared kernels, the active-set, conic,
 //! face and splitting routes) → `axisym` (§6, the nonlinear axisymmetric regime) →
 //! `design` (the design, scenes and their bounded design, designs in time) → `studies`
-//! (sweeps, stability) → `plot` (charts and pictures, the studies' charts among them) →
-//! `io` (output folders, reading designs back). Below them all, `error`, `stopwatch`,
+//! (sweeps, stability) → `spec` (a request in the command line's terms, which the CLI and
+//! the Python module both map to settings) → `plot` (charts and pictures, the studies'
+//! charts among them) → `io` (output folders, reading designs back). Below them all, `error`, `stopwatch`,
 //! `vector` (slice kernels), `huge_pages`, `transform` (fast trigonometric transforms),
 //! `resources` (the memory model, thread choices) and `provenance` serve every layer;
 //! above them, this root re-exports the API, `settings` adds its builders, and the binary
 //! (`main`, `cli`) uses only the root. No file imports a file that imports it back.
 //!
 //! Layers, lowest first (`<` between layers; the test `house` holds `src/` to it):
-//! `error stopwatch vector huge_pages transform < resources provenance < model < target < problem < solvers < axisym < design < studies < plot < io < lib < settings < main cli`
+//! `error stopwatch vector huge_pages transform < resources provenance < model < target < problem < solvers < axisym < design < studies < spec < plot < io < lib < settings < main cli`
 //!
 //! Cargo features (all on by default through `cli`): `plot` — charts and pictures
 //! (plotters, an embedded font, colour maps); `io` — the all-or-nothing output folders
@@ -64,6 +65,7 @@ mod provenance;
 mod resources;
 mod settings;
 mod solvers;
+mod spec;
 mod stopwatch;
 mod studies;
 mod target;
@@ -112,6 +114,7 @@ pub use model::basis::{Membrane, ModalBasis};
 pub use model::drive::{Drive, Sine, Steps};
 pub use model::field::{Extreme, Extremes, GridField, ModalField};
 pub use model::forward::{forward, forward_driven, Forward, ForwardReport, ForwardSettings, Units};
+pub use model::map::ForwardMap;
 pub use model::patches::{patch_response, Fill, Patch, PatchGrid};
 pub use model::timeline::{
     forward_series, forward_series_with, parse_times, series_estimate, SeriesRow, TimeScales,
@@ -145,6 +148,7 @@ pub use solvers::kernels::QpStatus;
 pub use solvers::qp::ActiveSetReport;
 pub use solvers::solve::Method;
 pub use solvers::splitting::SplittingReport;
+pub use spec::{DesignSpec, ModesSpec, SequenceSpec};
 pub use studies::spec::{parse_numbers, parse_resolutions, MAX_LIST};
 pub use studies::stability::{
     stability, stability_with, StabilityRow, StabilitySettings, StabilityStatus, StabilityStudy,

@@ -98,10 +98,7 @@ fn run() -> Result<ExitCode> {
     let strict = cli.strict;
     let resources = cli.resources;
     let code = match cli.command {
-        Command::Design(mut a) => match a.scene.take() {
-            Some(scene_path) => cli::design::scene(a, &scene_path),
-            None => cli::design::plain(a),
-        },
+        Command::Design(a) => cli::design::run(a),
         Command::Sweep(a) => cli::sweep::run(a),
         Command::Completions { shell } => {
             use std::io::Write;

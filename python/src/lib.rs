@@ -17,8 +17,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyTuple};
 
 use eoshape::{
-    Constraints, DesignSettings, Fill, ForwardSettings, Membrane, Method, ModalField, Modes,
-    PatchGrid, Target, TargetOptions,
+    Fill, ForwardSettings, Membrane, Method, ModalField, Modes, PatchGrid, Target, TargetOptions,
 };
 
 pyo3::create_exception!(
@@ -122,8 +121,7 @@ fn field_grid<'py>(
         )));
     }
     let g = solve(py, || field.evaluate(n, n))?;
-    let bottom_first: Vec<f64> = g.values.chunks(g.nx).rev().flatten().copied().collect();
-    to_array(py, g.ny, g.nx, bottom_first)
+    to_array(py, g.ny, g.nx, bottom_first(&g))
 }
 
 fn f64_bytes(v: &[f64]) -> Vec<u8> {
@@ -326,112 +324,56 @@ fn parse_resolutions(spec: &str) -> PyResult<Vec<usize>> {
     eoshape::parse_resolutions(spec).map_err(err)
 }
 
-/// The design of one target; see `eoshape.design` for the arguments.
+/// A request's JSON (the keys of the library's spec) as the spec, or one line naming the
+/// key or value refused.
+fn spec_from<T: serde::de::DeserializeOwned>(json: &str) -> PyResult<T> {
+    serde_json::from_str(json).map_err(|e| EoshapeError::new_err(e.to_string()))
+}
+
+/// A weight: an array (row 0 at y = 0) or a path.
+fn weight_from(
+    array: Option<PyReadonlyArray2<'_, f64>>,
+    spec: Option<String>,
+) -> PyResult<Option<eoshape::Weight>> {
+    match (array, spec) {
+        (Some(w), None) => {
+            let w = from_array(&w)?.flipped_rows();
+            Ok(Some(
+                eoshape::Weight::from_pixels(w.cols, w.rows, w.values).map_err(err)?,
+            ))
+        }
+        (None, Some(s)) => Ok(Some(eoshape::Weight::open(&s).map_err(err)?)),
+        _ => Ok(None),
+    }
+}
+
+/// The design of one target from its request (`spec_json`, the keys of
+/// `eoshape::DesignSpec`); see `eoshape.design` for the arguments.
 #[pyfunction]
-#[pyo3(signature = (
-    target_array, target_spec, resolution, lam, time, method, modes, tolerance, ridge,
-    membrane, render_points, invert, flip_y, amplitude_min, amplitude_max, neighbour_max,
-    neighbour_diagonal, budget_l1, budget_l2, stuck, tied, weight_array, weight_spec,
-    full_qp=false, qp_route=None, time_budget=None, fill=None
-))]
-#[allow(clippy::too_many_arguments, clippy::fn_params_excessive_bools)]
+#[pyo3(signature = (target_array, target_spec, weight_array, weight_spec, spec_json, invert, flip_y))]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the target and the weight each as an array or a path, the request, and how the target is read"
+)]
 fn design(
     py: Python<'_>,
     target_array: Option<PyReadonlyArray2<'_, f64>>,
     target_spec: Option<String>,
-    resolution: (usize, usize),
-    lam: f64,
-    time: Option<f64>,
-    method: &str,
-    modes: &str,
-    tolerance: f64,
-    ridge: Option<f64>,
-    membrane: (f64, f64),
-    render_points: Option<usize>,
-    invert: bool,
-    flip_y: bool,
-    amplitude_min: Option<f64>,
-    amplitude_max: Option<f64>,
-    neighbour_max: Option<f64>,
-    neighbour_diagonal: bool,
-    budget_l1: Option<f64>,
-    budget_l2: Option<f64>,
-    stuck: Vec<(usize, usize, f64)>,
-    tied: Vec<Vec<(usize, usize)>>,
     weight_array: Option<PyReadonlyArray2<'_, f64>>,
     weight_spec: Option<String>,
-    full_qp: bool,
-    qp_route: Option<String>,
-    time_budget: Option<f64>,
-    fill: Option<(f64, f64)>,
+    spec_json: &str,
+    invert: bool,
+    flip_y: bool,
 ) -> PyResult<Solved> {
-    // the route as asked, with the plain design's own certificate
-    let qp = if full_qp || qp_route.is_some() || time_budget.is_some() {
-        eoshape::BoundedSettings::from_choices(
-            full_qp,
-            qp_route
-                .as_deref()
-                .map(str::parse)
-                .transpose()
-                .map_err(err)?,
-            time_budget,
-        )
-        .map_err(err)?
-        .gap_rel(DesignSettings::default().qp.gap_rel)
-    } else {
-        DesignSettings::default().qp
-    };
+    let spec: eoshape::DesignSpec = spec_from(spec_json)?;
     let target = target_from(
         target_array,
         target_spec.as_deref(),
         TargetOptions::default().invert(invert).flip_y(flip_y),
     )?;
-    let weight = match (weight_array, weight_spec) {
-        (Some(w), None) => {
-            let w = from_array(&w)?.flipped_rows();
-            Some(eoshape::Weight::from_pixels(w.cols, w.rows, w.values).map_err(err)?)
-        }
-        (None, Some(s)) => Some(eoshape::Weight::open(&s).map_err(err)?),
-        _ => None,
-    };
-    let mut modes: Modes = modes.parse().map_err(err)?;
-    if let Modes::Auto { tolerance: t } = &mut modes {
-        *t = tolerance;
-    }
-    let settings = DesignSettings::default()
-        .grid(
-            PatchGrid::new(resolution.0, resolution.1)
-                .with_fill(fill.map_or(Fill::FULL, |(x, y)| Fill { x, y })),
-        )
-        .modes(modes)
-        .lambda(lam)
-        .time(time)
-        .method(method.parse::<Method>().map_err(err)?)
-        .membrane(Membrane {
-            length: membrane.0,
-            width: membrane.1,
-        })
-        .render_points(render_points)
-        .ridge(ridge)
-        .constraints(
-            Constraints::default()
-                .amplitude_min(amplitude_min)
-                .amplitude_max(amplitude_max)
-                .neighbour_max(neighbour_max)
-                .neighbour_diagonal(neighbour_diagonal)
-                .budget_l1(budget_l1)
-                .budget_l2(budget_l2)
-                .stuck(stuck)
-                .tied(
-                    tied.into_iter()
-                        .map(|g| g.into_iter().map(|(r, c)| [r, c]).collect())
-                        .collect(),
-                ),
-        )
-        .weight(weight)
-        .qp(qp);
+    let weight = weight_from(weight_array, weight_spec)?;
     let d = solve(py, || {
-        settings.validate()?;
+        let settings = spec.settings(weight)?;
         eoshape::design(&target, &settings)
     })?
     .map_err(err)?;
@@ -444,22 +386,132 @@ fn design(
     )
 }
 
-/// The forward run of a uniform grid of amplitudes (row 0 at y = 0), or of patches given as
-/// PATCHES.json text; returns (deformation, pressure, report JSON).
+/// A design in time from its request (`spec_json`, the keys of `eoshape::SequenceSpec`):
+/// the frames as arrays or paths (one, moved, with a velocity). Returns (drive values
+/// (K, D_y * D_x), drive times, (D_x, D_y), the achieved frames on the render grid (row 0
+/// at y = 0), report JSON).
 #[pyfunction]
-#[pyo3(signature = (amplitudes, patches_json, lam, time, modes, grid, membrane))]
-#[allow(clippy::too_many_arguments, clippy::type_complexity)]
-fn forward<'py>(
+#[pyo3(signature = (frame_arrays, frame_specs, spec_json, invert, flip_y))]
+#[allow(clippy::type_complexity)]
+fn design_sequence<'py>(
     py: Python<'py>,
-    amplitudes: Option<PyReadonlyArray2<'_, f64>>,
-    patches_json: Option<String>,
+    frame_arrays: Vec<PyReadonlyArray2<'_, f64>>,
+    frame_specs: Vec<String>,
+    spec_json: &str,
+    invert: bool,
+    flip_y: bool,
+) -> PyResult<(
+    Bound<'py, PyArray2<f64>>,
+    Vec<f64>,
+    (usize, usize),
+    Vec<Bound<'py, PyArray2<f64>>>,
+    String,
+)> {
+    let spec: eoshape::SequenceSpec = spec_from(spec_json)?;
+    let options = TargetOptions::default().invert(invert).flip_y(flip_y);
+    let mut given = Vec::new();
+    for a in frame_arrays {
+        given.push(target_from(Some(a), None, options)?);
+    }
+    for s in &frame_specs {
+        given.push(target_from(None, Some(s), options)?);
+    }
+    let d = solve(py, || {
+        let settings = spec.settings(given.len())?;
+        let targets = spec.targets(given, &settings)?;
+        eoshape::design_sequence(&targets, &settings)
+    })?
+    .map_err(err)?;
+    let g = d.drive.grid();
+    let k = d.drive.times().len();
+    let values = d.drive.values_flat();
+    let frames = d
+        .rendered
+        .iter()
+        .map(|f| to_array(py, f.ny, f.nx, bottom_first(f)))
+        .collect::<PyResult<Vec<_>>>()?;
+    Ok((
+        to_array(py, k, g.len(), values)?,
+        d.drive.times().to_vec(),
+        (g.nx, g.ny),
+        frames,
+        report_json(&d.report)?,
+    ))
+}
+
+/// A grid field's values, row 0 at y = 0 (the library's fields list the top row first).
+fn bottom_first(g: &eoshape::GridField) -> Vec<f64> {
+    g.values.chunks(g.nx).rev().flatten().copied().collect()
+}
+
+/// A drive from Python: breakpoint times, one row of values per breakpoint, `(D_x, D_y)`.
+type PyDrive<'a> = (Vec<f64>, PyReadonlyArray2<'a, f64>, (usize, usize));
+
+/// What a forward run drives: a grid (one set of amplitudes, or a drive in time) or
+/// patches given as PATCHES.json.
+enum Driven {
+    Grid(eoshape::DriveGrid),
+    Patches(eoshape::PatchSet),
+}
+
+impl Driven {
+    /// From amplitudes (a 2-D grid, row 0 at y = 0), a drive (breakpoint times and one row
+    /// of values per breakpoint, in the amplitudes' order, on a `(D_x, D_y)` grid) or
+    /// PATCHES.json text; `fill` the grid's electrode width over pitch.
+    fn from_python(
+        amplitudes: Option<PyReadonlyArray2<'_, f64>>,
+        drive: Option<PyDrive<'_>>,
+        patches_json: Option<String>,
+        fill: Option<(f64, f64)>,
+    ) -> PyResult<Driven> {
+        let fill = fill.map_or(Fill::FULL, |(x, y)| Fill { x, y });
+        match (amplitudes, drive, patches_json) {
+            (Some(a), None, None) => {
+                let a = from_array(&a)?;
+                let g = PatchGrid::new(a.cols, a.rows).with_fill(fill);
+                eoshape::DriveGrid::new(g, vec![0.0], vec![a.values])
+                    .map(Driven::Grid)
+                    .map_err(err)
+            }
+            (None, Some((times, values, (nx, ny))), None) => {
+                let v = from_array(&values)?;
+                let rows: Vec<Vec<f64>> = v
+                    .values
+                    .chunks(v.cols.max(1))
+                    .map(<[f64]>::to_vec)
+                    .collect();
+                eoshape::DriveGrid::new(PatchGrid::new(nx, ny).with_fill(fill), times, rows)
+                    .map(Driven::Grid)
+                    .map_err(err)
+            }
+            (None, None, Some(text)) => {
+                eoshape::PatchSet::from_json(&text, std::path::Path::new("patches"))
+                    .map(Driven::Patches)
+                    .map_err(err)
+            }
+            _ => Err(EoshapeError::new_err(
+                "give one of amplitudes (a 2-D array), a drive or patches",
+            )),
+        }
+    }
+
+    fn actuators(&self) -> eoshape::Actuators<'_> {
+        match self {
+            Driven::Grid(g) => eoshape::Actuators::Grid(g),
+            Driven::Patches(p) => eoshape::Actuators::Patches(p),
+        }
+    }
+}
+
+/// The forward settings of Python's keywords.
+fn forward_settings(
     lam: f64,
     time: Option<f64>,
     modes: Option<usize>,
     grid: usize,
     membrane: (f64, f64),
-) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, String)> {
-    let settings = ForwardSettings::default()
+) -> ForwardSettings {
+    ForwardSettings::default()
         .lambda(lam)
         .time(time)
         .modes(modes)
@@ -467,36 +519,214 @@ fn forward<'py>(
         .membrane(Membrane {
             length: membrane.0,
             width: membrane.1,
-        });
-    let run = match (amplitudes, patches_json) {
-        (Some(a), None) => {
-            let a = from_array(&a)?;
-            let g = PatchGrid::new(a.cols, a.rows);
-            solve(py, || {
-                let drive = eoshape::DriveGrid::new(g, vec![0.0], vec![a.values])?;
-                eoshape::forward_driven(eoshape::Actuators::Grid(&drive), &settings)
-            })?
-        }
-        (None, Some(text)) => solve(py, || {
-            let set = eoshape::PatchSet::from_json(&text, std::path::Path::new("patches"))?;
-            eoshape::forward(&set, &settings)
-        })?,
-        _ => {
-            return Err(EoshapeError::new_err(
-                "give amplitudes (a 2-D array) or patches",
-            ))
-        }
-    }
+        })
+}
+
+/// The forward run of amplitudes, a drive or patches (see [`Driven::from_python`]) at one
+/// time or the steady state; returns (deformation, pressure, report JSON).
+#[pyfunction]
+#[pyo3(signature = (amplitudes, drive, patches_json, fill, lam, time, modes, grid, membrane))]
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+fn forward<'py>(
+    py: Python<'py>,
+    amplitudes: Option<PyReadonlyArray2<'_, f64>>,
+    drive: Option<PyDrive<'_>>,
+    patches_json: Option<String>,
+    fill: Option<(f64, f64)>,
+    lam: f64,
+    time: Option<f64>,
+    modes: Option<usize>,
+    grid: usize,
+    membrane: (f64, f64),
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>, String)> {
+    let settings = forward_settings(lam, time, modes, grid, membrane);
+    let driven = Driven::from_python(amplitudes, drive, patches_json, fill)?;
+    let run = solve(py, || {
+        eoshape::forward_driven(driven.actuators(), &settings)
+    })?
     .map_err(err)?;
-    let flip = |g: &eoshape::GridField| -> Vec<f64> {
-        g.values.chunks(g.nx).rev().flatten().copied().collect()
-    };
     let n = run.deformation_grid.nx;
     Ok((
-        to_array(py, n, n, flip(&run.deformation_grid))?,
-        to_array(py, n, n, flip(&run.pressure_grid))?,
+        to_array(py, n, n, bottom_first(&run.deformation_grid))?,
+        to_array(py, n, n, bottom_first(&run.pressure_grid))?,
         report_json(&run.report)?,
     ))
+}
+
+/// The forward run at many output `times` (`eoshape forward --times`); returns (the
+/// deformation at each time on the grid, row 0 at y = 0, report JSON with one row per time).
+#[pyfunction]
+#[pyo3(signature = (amplitudes, drive, patches_json, fill, lam, times, modes, grid, membrane))]
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+fn forward_series<'py>(
+    py: Python<'py>,
+    amplitudes: Option<PyReadonlyArray2<'_, f64>>,
+    drive: Option<PyDrive<'_>>,
+    patches_json: Option<String>,
+    fill: Option<(f64, f64)>,
+    lam: f64,
+    times: Vec<f64>,
+    modes: Option<usize>,
+    grid: usize,
+    membrane: (f64, f64),
+) -> PyResult<(Vec<Bound<'py, PyArray2<f64>>>, String)> {
+    let settings = forward_settings(lam, None, modes, grid, membrane);
+    let driven = Driven::from_python(amplitudes, drive, patches_json, fill)?;
+    let series = solve(py, || {
+        eoshape::forward_series(driven.actuators(), &settings, &times)
+    })?
+    .map_err(err)?;
+    let frames = series
+        .frames
+        .iter()
+        .map(|f| to_array(py, f.ny, f.nx, bottom_first(f)))
+        .collect::<PyResult<Vec<_>>>()?;
+    Ok((frames, report_json(&series.report)?))
+}
+
+/// The forward map of a uniform patch grid as a linear operator, amplitudes (row-major,
+/// row 0 at y = 0) to the deformation on the nodes (the same order), and its adjoint.
+#[pyclass(module = "eoshape._core", frozen)]
+struct ForwardMap {
+    map: eoshape::ForwardMap,
+}
+
+#[pymethods]
+impl ForwardMap {
+    #[new]
+    #[pyo3(signature = (resolution, fill, lam, time, modes, grid, membrane))]
+    fn new(
+        resolution: (usize, usize),
+        fill: Option<(f64, f64)>,
+        lam: f64,
+        time: Option<f64>,
+        modes: Option<usize>,
+        grid: usize,
+        membrane: (f64, f64),
+    ) -> PyResult<ForwardMap> {
+        let g = PatchGrid::new(resolution.0, resolution.1)
+            .with_fill(fill.map_or(Fill::FULL, |(x, y)| Fill { x, y }));
+        let settings = forward_settings(lam, time, modes, grid, membrane);
+        Ok(ForwardMap {
+            map: eoshape::ForwardMap::new(g, &settings).map_err(err)?,
+        })
+    }
+
+    /// (node values, amplitudes): the operator's shape.
+    #[getter]
+    fn shape(&self) -> (usize, usize) {
+        let n = self.map.nodes();
+        (n * n, self.map.grid().len())
+    }
+
+    /// Nodes per side.
+    #[getter]
+    fn nodes(&self) -> usize {
+        self.map.nodes()
+    }
+
+    /// The deformation of `amplitudes` (flat).
+    fn apply(&self, py: Python<'_>, amplitudes: Vec<f64>) -> PyResult<Vec<f64>> {
+        solve(py, || self.map.apply(&amplitudes))?.map_err(err)
+    }
+
+    /// The adjoint of [`ForwardMap::apply`] on node `values` (flat).
+    fn adjoint(&self, py: Python<'_>, values: Vec<f64>) -> PyResult<Vec<f64>> {
+        solve(py, || self.map.adjoint(&values))?.map_err(err)
+    }
+}
+
+/// The nonlinear axisymmetric membrane of §6 (`eoshape axisym`): the Bessel actuation
+/// `vr`, or a slip profile (`slip_r`, `slip_f`). Returns (profiles as (name, values)
+/// pairs, history (t, d_max), report JSON).
+#[pyfunction]
+#[pyo3(signature = (alpha, beta, vr, slip, nu, radius, time, tolerance))]
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+fn axisym(
+    py: Python<'_>,
+    alpha: f64,
+    beta: f64,
+    vr: Option<f64>,
+    slip: Option<(Vec<f64>, Vec<f64>)>,
+    nu: f64,
+    radius: f64,
+    time: Option<f64>,
+    tolerance: f64,
+) -> PyResult<(Vec<(String, Vec<f64>)>, Vec<(f64, f64)>, String)> {
+    let forcing = match (vr, slip) {
+        (_, Some((r, slip))) if vr.is_none() => eoshape::Forcing::Samples { r, slip },
+        (Some(_), Some(_)) => {
+            return Err(EoshapeError::new_err("give vr or a slip profile, not both"))
+        }
+        (v, _) => eoshape::Forcing::Bessel {
+            vr: v.unwrap_or(-2.0),
+        },
+    };
+    let settings = eoshape::AxisymSettings::default()
+        .alpha(alpha)
+        .beta(beta)
+        .nu(nu)
+        .radius(radius)
+        .forcing(forcing)
+        .time(time)
+        .tolerance(tolerance);
+    let sol = solve(py, || {
+        settings.validate()?;
+        match time {
+            None => eoshape::solve_steady(&settings),
+            Some(_) => eoshape::solve_transient(&settings, &[]).map(|(s, _)| s),
+        }
+    })?
+    .map_err(err)?;
+    let p = sol.profiles;
+    let mut profiles = vec![
+        ("r".to_string(), p.r),
+        ("d".to_string(), p.d),
+        ("h".to_string(), p.h),
+        ("tension".to_string(), p.tension),
+        ("p".to_string(), p.p),
+    ];
+    if let Some(d0) = p.d0 {
+        profiles.push(("d0".to_string(), d0));
+    }
+    Ok((profiles, sol.history, report_json(&sol.report)?))
+}
+
+/// The stability study (`eoshape stability`); returns its rows as JSON text.
+#[pyfunction]
+#[pyo3(signature = (target_array, target_spec, resolutions, lams, methods, invert, flip_y))]
+#[allow(clippy::too_many_arguments)]
+fn stability(
+    py: Python<'_>,
+    target_array: Option<PyReadonlyArray2<'_, f64>>,
+    target_spec: Option<String>,
+    resolutions: Vec<usize>,
+    lams: Vec<f64>,
+    methods: Vec<String>,
+    invert: bool,
+    flip_y: bool,
+) -> PyResult<String> {
+    let target = target_from(
+        target_array,
+        target_spec.as_deref(),
+        TargetOptions::default().invert(invert).flip_y(flip_y),
+    )?;
+    let settings = eoshape::StabilitySettings::default()
+        .resolutions(resolutions)
+        .lambdas(lams)
+        .methods(
+            methods
+                .iter()
+                .map(|s| s.parse::<Method>())
+                .collect::<eoshape::Result<_>>()
+                .map_err(err)?,
+        );
+    let study = solve(py, || {
+        settings.validate()?;
+        eoshape::stability(&target, &settings)
+    })?
+    .map_err(err)?;
+    report_json(&study.rows)
 }
 
 /// The settings a design folder records, and its amplitudes: (amplitudes, lambda, time,
@@ -607,8 +837,13 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<Solved>()?;
     m.add_class::<Scene>()?;
+    m.add_class::<ForwardMap>()?;
     m.add_function(wrap_pyfunction!(design, m)?)?;
+    m.add_function(wrap_pyfunction!(design_sequence, m)?)?;
     m.add_function(wrap_pyfunction!(forward, m)?)?;
+    m.add_function(wrap_pyfunction!(forward_series, m)?)?;
+    m.add_function(wrap_pyfunction!(axisym, m)?)?;
+    m.add_function(wrap_pyfunction!(stability, m)?)?;
     m.add_function(wrap_pyfunction!(read_design, m)?)?;
     m.add_function(wrap_pyfunction!(sweep, m)?)?;
     m.add_function(wrap_pyfunction!(parse_resolutions, m)?)?;

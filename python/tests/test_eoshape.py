@@ -13,6 +13,7 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -346,3 +347,154 @@ def test_a_constrained_design_takes_its_route():
         eoshape.design("bump", resolution=8, amplitude_max=5.0, time_budget=-1.0)
     with pytest.raises(eoshape.EoshapeError, match="full_qp and qp_route"):
         eoshape.design("bump", resolution=8, amplitude_max=5.0, full_qp=True, qp_route="dense")
+
+
+def _csv_rows(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_weight_outside_matches_cli(tmp_path):
+    weight = TARGETS / "step-channel-weight.pgm"
+    target = TARGETS / "step-channel.png"
+    cli("design", target, "--resolution", 12, "--weight", weight, "--weight-outside", 0.1,
+        "--out", tmp_path / "w")
+    d = eoshape.design(target, resolution=12, weight=weight, weight_outside=0.1)
+    assert_same_design(d.report, d.amplitudes, tmp_path / "w")
+    cli_report = json.loads((tmp_path / "w" / "report.json").read_text())
+    assert close(d.report["weighted"]["weighted_rel_l2_error"],
+                 cli_report["weighted"]["weighted_rel_l2_error"])
+    # without the outside weight the design differs: the keyword is not ignored
+    plain = eoshape.design(target, resolution=12, weight=weight)
+    assert np.abs(plain.amplitudes - d.amplitudes).max() > 1e-6 * np.abs(d.amplitudes).max()
+
+
+def test_design_sequence_matches_cli(tmp_path):
+    target = TARGETS / "travelling-bump.png"
+    cli("design", target, "--resolution", 12, "--velocity", "0.5,0", "--frame-count", 4,
+        "--frame-interval", 0.2, "--out", tmp_path / "q")
+    with pytest.warns(eoshape.EoshapeWarning, match="lags"):
+        s = eoshape.design_sequence(target, resolution=12, velocity=(0.5, 0.0),
+                                    frame_count=4, frame_interval=0.2)
+    cli_report = json.loads((tmp_path / "q" / "report.json").read_text())
+    for key in ("rel_l2_error", "static_rel_l2_error", "amplitude_min", "amplitude_max"):
+        assert close(s.report[key], cli_report[key]), key
+    rows = _csv_rows(tmp_path / "q" / "drive.csv")
+    assert [float(r["time"]) for r in rows] == s.times
+    for k, r in enumerate(rows):
+        # drive.csv lists the patches top row first
+        v = np.array([[float(r[f"r{i}c{j}"]) for j in range(12)] for i in range(12)])[::-1]
+        assert np.abs(v - s.drive[k]).max() <= 1e-12 * np.abs(v).max()
+    assert len(s.frames) == 4 and s.frames[0].shape[0] == s.frames[0].shape[1] > 2
+    # frames given one by one: the same design as the frames the velocity made
+    with pytest.raises(eoshape.EoshapeError, match="frame_count"):
+        eoshape.design_sequence([target, target], frame_count=2, frame_interval=0.2)
+
+
+def test_forward_with_a_drive_and_times_matches_cli(tmp_path):
+    target = TARGETS / "travelling-bump.png"
+    cli("design", target, "--resolution", 8, "--velocity", "0.5,0", "--frame-count", 3,
+        "--frame-interval", 0.2, "--out", tmp_path / "q")
+    cli("forward", "--drive", tmp_path / "q" / "drive.csv", "--times", "0.2,0.4,0.6",
+        "--out", tmp_path / "f")
+    s = eoshape.design_sequence(target, resolution=8, velocity=(0.5, 0.0),
+                                frame_count=3, frame_interval=0.2)
+    series = eoshape.forward(drive=(s.times, s.drive), times=[0.2, 0.4, 0.6])
+    cli_rows = _csv_rows(tmp_path / "f" / "timeseries.csv")
+    assert len(series.report["rows"]) == len(cli_rows) == 3
+    for r, c in zip(series.report["rows"], cli_rows):
+        for key in ("d_max", "d_min", "p_max", "p_min"):
+            assert close(r[key], float(c[key]), 1e-9), (key, r[key], c[key])
+    assert len(series.frames) == 3
+    # one time: the Forward of the same drive
+    one = eoshape.forward(drive=(s.times, s.drive), time=0.4)
+    assert close(one.report["deformation_max"], series.report["rows"][1]["d_max"], 1e-9)
+    with pytest.raises(eoshape.EoshapeError, match="time or times"):
+        eoshape.forward(drive=(s.times, s.drive), time=0.4, times=[0.4])
+
+
+def test_axisym_matches_cli(tmp_path):
+    cli("axisym", "--alpha", 2, "--beta", 0.1, "--out", tmp_path / "a")
+    a = eoshape.axisym(alpha=2.0, beta=0.1)
+    cli_report = json.loads((tmp_path / "a" / "report.json").read_text())
+    for key in ("d_max", "tension_max", "d0_max", "nodes"):
+        assert close(a.report[key], cli_report[key]), key
+    rows = _csv_rows(tmp_path / "a" / "profiles.csv")
+    for name in ("r", "d", "tension", "p", "d0"):
+        v = np.array([float(r[name]) for r in rows])
+        assert np.abs(v - a.profiles[name]).max() <= 1e-12 * max(np.abs(v).max(), 1.0), name
+    # the paper's §6 regime: at alpha = 2, beta = 0.1 the linear peak is well off
+    assert a.report["d_max"] < a.report["d0_max"]
+    # a transient from rest, as --time
+    cli("axisym", "--alpha", 2, "--beta", 0.1, "--time", 0.5, "--out", tmp_path / "t")
+    t = eoshape.axisym(alpha=2.0, beta=0.1, time=0.5)
+    cli_t = json.loads((tmp_path / "t" / "report.json").read_text())
+    assert close(t.report["d_max"], cli_t["d_max"], 1e-9)
+    assert len(t.history) > 1 and t.history[-1][0] == pytest.approx(0.5)
+
+
+def test_stability_matches_cli(tmp_path):
+    cli("stability", "bump", "--resolutions", "4,8", "--lambda", "0,1", "--method",
+        "spectral,gauge", "--out", tmp_path / "s")
+    rows = eoshape.stability("bump", resolutions=[4, 8], lam=[0.0, 1.0],
+                             method=["spectral", "gauge"])
+    cli_rows = _csv_rows(tmp_path / "s" / "stability.csv")
+    assert len(rows) == len(cli_rows) == 8
+    for r, c in zip(rows, cli_rows):
+        assert (r["method"], r["resolution"]) == (c["method"], int(c["resolution"]))
+        assert close(r["rel_l2_error"], float(c["rel_l2_error"]), 1e-9)
+        assert r["status"] == c["status"]
+
+
+def test_the_forward_operator_is_the_forward_run_and_has_its_adjoint(tmp_path):
+    scipy_linalg = pytest.importorskip("scipy.sparse.linalg")
+    rng = np.random.default_rng(3)
+    a = rng.standard_normal((5, 7))
+    np.save(tmp_path / "a.npy", a)
+    cli("forward", "--amplitudes", tmp_path / "a.npy", "--grid", 33, "--lambda", 0.1,
+        "--out", tmp_path / "f")
+    op = eoshape.forward_operator((7, 5), grid=33, lam=0.1)
+    assert op.shape == (33 * 33, 35)
+    d = (op @ a.ravel()).reshape(33, 33)
+    cli_d = np.load(tmp_path / "f" / "deformation.npy")
+    assert np.abs(d - cli_d).max() <= 1e-11 * np.abs(cli_d).max()
+    g = rng.standard_normal(33 * 33)
+    lhs, rhs = (op @ a.ravel()) @ g, a.ravel() @ (op.T @ g)
+    assert abs(lhs - rhs) <= 1e-12 * max(abs(lhs), abs(rhs))
+    # a user's own solver on it: least squares of a design's own deformation gives back
+    # a design with the same deformation (amplitudes up to the gauge)
+    design = eoshape.design("bump", resolution=6, modes=40, render_points=65)
+    op = eoshape.forward_operator(design)
+    assert op.shape == (65 * 65, 36)
+    target = design.deformation().ravel()
+    x = scipy_linalg.lsqr(op, target, atol=1e-14, btol=1e-14, iter_lim=2000)[0]
+    assert np.abs(op @ x - target).max() <= 1e-8 * np.abs(target).max()
+
+
+def test_every_argument_after_the_first_is_keyword_only_and_refused_as_the_cli_does(tmp_path):
+    with pytest.raises(TypeError):
+        eoshape.design("bump", 8)
+    with pytest.raises(TypeError):
+        eoshape.sweep("bump", "2..4")
+    # the same request refused by the same layer, in the same words
+    run = cli("design", "bump", "--ridge", "1e-3", "--out", tmp_path / "r", check=False)
+    assert run.returncode != 0
+    with pytest.raises(eoshape.EoshapeError, match="tikhonov") as e:
+        eoshape.design("bump", ridge=1e-3)
+    assert str(e.value) in run.stderr
+    run = cli("design", "bump", "--modes", 40, "--tolerance", "1e-3", "--out", tmp_path / "t",
+              check=False)
+    with pytest.raises(eoshape.EoshapeError, match="tolerance") as e:
+        eoshape.design("bump", modes=40, tolerance=1e-3)
+    assert str(e.value) in run.stderr
+    with pytest.raises(eoshape.EoshapeError, match="give a weight"):
+        eoshape.design("bump", weight_outside=0.1)
+
+
+def test_a_reports_warnings_reach_python_as_warnings():
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        s = eoshape.design_sequence(TARGETS / "travelling-bump.png", resolution=12,
+                                    velocity=(0.5, 0.0), frame_count=4, frame_interval=0.2)
+    got = [str(w.message) for w in caught if issubclass(w.category, eoshape.EoshapeWarning)]
+    assert s.report["warnings"] and got == s.report["warnings"]

@@ -27,6 +27,30 @@ pub(crate) fn parse_seconds(s: &str) -> std::result::Result<f64, String> {
     eoshape::parse_seconds(s).map_err(|e| e.to_string())
 }
 
+/// A comma list of finite numbers (`0,1e-3,1,10`): one
+/// flag's value, parsed by clap.
+#[derive(Clone, Debug)]
+pub(crate) struct Numbers(pub(crate) Vec<f64>);
+
+impl std::str::FromStr for Numbers {
+    type Err = eoshape::Error;
+    fn from_str(s: &str) -> eoshape::Result<Numbers> {
+        eoshape::parse_numbers(s, "number list").map(Numbers)
+    }
+}
+
+/// Resolutions `4,6,8`, `2..32` or `2..32:2` (`eoshape::parse_resolutions`): one flag's
+/// value, parsed by clap.
+#[derive(Clone, Debug)]
+pub(crate) struct Resolutions(pub(crate) Vec<usize>);
+
+impl std::str::FromStr for Resolutions {
+    type Err = eoshape::Error;
+    fn from_str(s: &str) -> eoshape::Result<Resolutions> {
+        eoshape::parse_resolutions(s).map(Resolutions)
+    }
+}
+
 /// How a target file is read.
 #[derive(clap::Args, Clone, Copy)]
 pub(crate) struct ReadArgs {
@@ -119,7 +143,7 @@ pub(crate) struct TimeDesign {
     /// Design in time of TARGET moving at `vx,vy` (membrane units per unit time; m/s with
     /// --scene, whose own target moves when TARGET is absent), with --frame-count frames.
     #[arg(long, allow_hyphen_values = true)]
-    pub(crate) velocity: Option<String>,
+    pub(crate) velocity: Option<Numbers>,
     /// Number of frames of a moving target.
     #[arg(long)]
     pub(crate) frame_count: Option<usize>,
@@ -128,10 +152,10 @@ pub(crate) struct TimeDesign {
     pub(crate) frame_interval: Option<f64>,
     /// Frame times `t1,t2,...` (increasing, positive); seconds with --scene.
     #[arg(long)]
-    pub(crate) frame_times: Option<String>,
+    pub(crate) frame_times: Option<Numbers>,
     /// One weight per frame, comma separated.
     #[arg(long)]
-    pub(crate) frame_weights: Option<String>,
+    pub(crate) frame_weights: Option<Numbers>,
     /// The drive repeats with the period of the last frame time; frames are read in
     /// the periodic steady state.
     #[arg(long)]

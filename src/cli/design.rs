@@ -21,30 +21,33 @@ pub(crate) struct DesignArgs {
     /// scene takes [actuation] fill or electrode_gap instead.
     #[arg(long, allow_negative_numbers = true)]
     fill: Option<eoshape::Fill>,
-    /// Modes per direction, or `auto` to converge the Gram matrix and right side.
-    #[arg(long, default_value = "auto")]
-    modes: String,
-    /// Bending-to-stretching ratio lambda.
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-    lambda: f64,
+    /// Modes per direction, or `auto` to converge the Gram matrix and right side
+    /// [default: auto].
+    #[arg(long)]
+    modes: Option<eoshape::ModesSpec>,
+    /// Bending-to-stretching ratio lambda [default: 0].
+    #[arg(long, allow_negative_numbers = true)]
+    lambda: Option<f64>,
     /// Dimensionless time since switch-on (steady state when absent).
     #[arg(long, allow_negative_numbers = true)]
     time: Option<f64>,
     /// spectral (exact decoupling on the uniform grid, the default), normal,
     /// eig-threshold (the paper's route), gauge (exact gauge removal), orthogonal (QR of
     /// the gauge-free responses) or tikhonov (ridge).
-    #[arg(long, default_value = "spectral", value_parser = method_parser())]
-    method: Method,
+    #[arg(long, value_parser = method_parser())]
+    method: Option<Method>,
     /// Ridge weight for `--method tikhonov` (chosen from the L-curve when absent).
     #[arg(long)]
     ridge: Option<f64>,
     #[command(flatten)]
     read: ReadArgs,
-    /// Relative tolerance of `--modes auto`.
-    #[arg(long, default_value_t = 1e-6)]
-    tolerance: f64,
-    /// Output folder (for a scene, `out/<scene name>-scene` when absent).
+    /// Relative tolerance of `--modes auto` [default: 1e-6].
     #[arg(long)]
+    tolerance: Option<f64>,
+    /// Output folder: report.json, amplitudes.csv/.npy, deformation.npy and the pictures
+    /// (drive.csv and frames for a design in time). Required, except with a --scene,
+    /// whose design goes to `out/<scene name>-scene` (`-sequence` in time) when absent.
+    #[arg(long, required_unless_present = "scene")]
     out: Option<PathBuf>,
     /// Nodes per side of deformation.npy and the pictures (edges included) [default: 4 per
     /// patch, at least 257, at most 2049]; the report's extremes are found on the modal
@@ -70,9 +73,114 @@ pub(crate) struct DesignArgs {
     limits: Box<LimitArgs>,
 }
 
-pub(crate) fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
+/// What `eoshape design` was asked for, chosen once from its flags: each mode refuses,
+/// by field, the flags that belong to another.
+enum Mode {
+    /// A dimensionless design of TARGET, constrained or weighted.
+    Plain,
+    /// A dimensionless design in time (`--frames`, `--velocity`).
+    Sequence,
+    /// The bounded design of a device (`--scene`).
+    Scene(PathBuf),
+    /// A device's design in time (`--scene` with `--frames` or `--velocity`).
+    SceneSequence(PathBuf),
+}
+
+impl DesignArgs {
+    fn mode(&mut self) -> Mode {
+        match (self.scene.take(), self.in_time.starts()) {
+            (Some(path), true) => Mode::SceneSequence(path),
+            (Some(path), false) => Mode::Scene(path),
+            (None, true) => Mode::Sequence,
+            (None, false) => Mode::Plain,
+        }
+    }
+
+    /// The flags a scene sets itself (its physics, and a spectral bounded design).
+    fn scene_refuses(&self) -> Result<()> {
+        let given: Vec<&str> = [
+            ("--modes", self.modes.is_some()),
+            ("--lambda", self.lambda.is_some()),
+            ("--time", self.time.is_some()),
+            ("--method", self.method.is_some()),
+            ("--ridge", self.ridge.is_some()),
+            ("--tolerance", self.tolerance.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(flag, on)| on.then_some(flag))
+        .collect();
+        if given.is_empty() {
+            return Ok(());
+        }
+        anyhow::bail!(
+            "{} {} not apply with --scene: the scene file sets the physics, and a scene design is the spectral bounded design (edit the scene, or drop --scene)",
+            given.join(", "),
+            if given.len() == 1 { "does" } else { "do" },
+        )
+    }
+
+    /// The request of a plain design.
+    fn design_spec(&self) -> Result<eoshape::DesignSpec> {
+        let mut spec = eoshape::DesignSpec::default();
+        spec.resolution = self.resolution.map(|g| [g.nx, g.ny]);
+        spec.fill = self.fill;
+        spec.modes = self.modes.unwrap_or_default();
+        spec.tolerance = self.tolerance;
+        spec.lambda = self.lambda.unwrap_or(0.0);
+        spec.time = self.time;
+        spec.method = self.method;
+        spec.ridge = self.ridge;
+        spec.render = self.render;
+        spec.full_qp = self.full_qp;
+        spec.qp_route = self.qp_route;
+        spec.time_budget = self.time_budget;
+        spec.constraints = self.limits.constraints()?;
+        spec.weight_outside = self.limits.weight_outside;
+        Ok(spec)
+    }
+
+    /// The request of a design in time.
+    fn sequence_spec(&self) -> Result<eoshape::SequenceSpec> {
+        let t = &self.in_time;
+        let mut spec = eoshape::SequenceSpec::default();
+        spec.resolution = self.resolution.map(|g| [g.nx, g.ny]);
+        spec.fill = self.fill;
+        spec.modes = self.modes.unwrap_or_default();
+        spec.tolerance = self.tolerance;
+        spec.lambda = self.lambda.unwrap_or(0.0);
+        spec.render = self.render;
+        spec.frame_times = t.frame_times.clone().map(|n| n.0);
+        spec.frame_interval = t.frame_interval;
+        spec.frame_count = t.frame_count;
+        spec.frame_weights = t.frame_weights.clone().map(|n| n.0);
+        spec.periodic = t.periodic;
+        spec.velocity = match &t.velocity {
+            Some(v) => match v.0[..] {
+                [vx, vy] => Some([vx, vy]),
+                _ => anyhow::bail!("--velocity takes two numbers vx,vy"),
+            },
+            None => None,
+        };
+        Ok(spec)
+    }
+}
+
+/// `eoshape design`, in the mode its flags choose.
+pub(crate) fn run(mut a: DesignArgs) -> Result<ExitCode> {
+    match a.mode() {
+        Mode::Plain => plain(a),
+        Mode::Sequence => sequence(&a),
+        Mode::Scene(path) => scene(a, &path),
+        Mode::SceneSequence(path) => scene_sequence(&a, &path),
+    }
+}
+
+fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
+    a.scene_refuses()?;
     if a.in_time.any() {
-        return scene_sequence(&a, scene_path);
+        anyhow::bail!(
+            "--frame-count, --frame-interval, --frame-times, --frame-weights and --periodic belong to a design in time: give --frames or --velocity"
+        );
     }
     let DesignArgs {
         target,
@@ -161,82 +269,31 @@ pub(crate) fn scene(a: DesignArgs, scene_path: &Path) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-pub(crate) fn plain(a: DesignArgs) -> Result<ExitCode> {
-    if a.in_time.starts() {
-        if !a.limits.constraints()?.is_empty() || a.limits.weight.is_some() {
-            anyhow::bail!("a design in time takes no hardware limits or weight yet: drop --amplitude-*, --neighbour-*, --budget-*, --stuck, --tie and --weight");
-        }
-        return sequence(&a);
-    }
-    let DesignArgs {
-        target,
-        resolution,
-        fill,
-        modes,
-        lambda,
-        time,
-        method,
-        ridge,
-        read,
-        tolerance,
-        out,
-        full_qp,
-        qp_route,
-        time_budget,
-        in_time,
-        limits,
-        render,
-        ..
-    } = a;
-    let constraints = limits.constraints()?;
-    if in_time.any() {
+fn plain(a: DesignArgs) -> Result<ExitCode> {
+    if a.in_time.any() {
         anyhow::bail!(
             "--frame-count, --frame-interval, --frame-times, --frame-weights and --periodic belong to a design in time: give --frames or --velocity"
         );
     }
-    let routed = full_qp || qp_route.is_some() || time_budget.is_some();
-    if routed && constraints.is_empty() {
-        anyhow::bail!(
-            "--full-qp, --qp-route and --time-budget apply to a constrained design: give limits (--amplitude-max, --neighbour-max, ...) or a --scene"
-        );
-    }
-    // the plain design's own certificate (gap_rel), the route as asked
-    let qp = eoshape::BoundedSettings::from_choices(full_qp, qp_route, time_budget)?
-        .gap_rel(DesignSettings::default().qp.gap_rel);
+    let spec = a.design_spec()?;
+    let weight = a
+        .limits
+        .weight
+        .as_deref()
+        .map(|p| eoshape::Weight::open(&p.to_string_lossy()))
+        .transpose()?;
+    let settings = spec.settings(weight)?;
+    let resolution = settings.grid;
+    let DesignArgs {
+        target,
+        read,
+        out,
+        limits,
+        ..
+    } = a;
     let target =
         target.ok_or_else(|| anyhow::anyhow!("give a TARGET (an image or `bump`) or a --scene"))?;
     let out = out.ok_or_else(|| anyhow::anyhow!("--out DIR is required"))?;
-    let resolution = resolution
-        .unwrap_or(PatchGrid::square(28))
-        .with_fill(fill.unwrap_or_default());
-    let mut modes: Modes = modes.parse()?;
-    if let Modes::Auto { tolerance: t } = &mut modes {
-        *t = tolerance;
-    }
-    let settings = DesignSettings::default()
-        .grid(resolution)
-        .modes(modes)
-        .lambda(lambda)
-        .time(time)
-        .method(method)
-        .ridge(ridge)
-        .render_points(render)
-        .constraints(constraints)
-        .qp(qp)
-        .weight(
-            limits
-                .weight
-                .as_deref()
-                .map(|p| {
-                    let w = eoshape::Weight::open(&p.to_string_lossy())?;
-                    match limits.weight_outside {
-                        Some(v) => w.outside(v),
-                        None => Ok(w),
-                    }
-                })
-                .transpose()?,
-        );
-    settings.validate()?;
     let target_path = PathBuf::from(&target);
     let mut inputs: Vec<(&str, &std::path::Path)> = vec![("target", &target_path)];
     inputs.extend(limits.weight.as_deref().map(|p| ("weight", p)));
@@ -314,28 +371,16 @@ fn at_resolution(scene: &mut Scene, resolution: Option<PatchGrid>) {
 /// `design --scene S --frames …` or `--velocity …`: a device's design in time, frame times
 /// in seconds and velocities in m/s.
 fn scene_sequence(a: &DesignArgs, scene_path: &Path) -> Result<ExitCode> {
-    if !a.in_time.starts() {
-        anyhow::bail!(
-            "--frame-count, --frame-interval, --frame-times, --frame-weights and --periodic belong to a design in time: give --frames or --velocity"
-        );
-    }
+    a.scene_refuses()?;
     if !a.limits.constraints()?.is_empty() || a.limits.weight.is_some() {
         anyhow::bail!(
             "--amplitude-*, --neighbour-*, --budget-*, --stuck, --tie and --weight belong to a dimensionless design; a scene's limits go in its [actuation] table"
-        );
-    }
-    if a.time.is_some() {
-        anyhow::bail!(
-            "--time does not apply to a design in time: give --frame-times or --frame-interval (seconds with --scene)"
         );
     }
     if a.fill.is_some() {
         anyhow::bail!(
             "--fill belongs to a dimensionless design; a scene takes [actuation] fill or electrode_gap"
         );
-    }
-    if a.method != Method::Spectral || a.ridge.is_some() {
-        anyhow::bail!("a design in time is spectral: --method and --ridge do not apply");
     }
     if a.qp_route.is_some() || a.time_budget.is_some() {
         anyhow::bail!(
@@ -355,20 +400,21 @@ fn scene_sequence(a: &DesignArgs, scene_path: &Path) -> Result<ExitCode> {
     } else {
         None
     };
-    let req = time_request(a, own)?;
+    let spec = a.sequence_spec()?;
+    let (given, input_paths) = frames_given(a, own)?;
     let settings = eoshape::SceneSequenceSettings::default()
-        .frame_times_s(req.frame_times)
-        .weights(req.weights)
-        .periodic(a.in_time.periodic);
+        .frame_times_s(spec.frame_times(given.len())?)
+        .weights(spec.frame_weights.clone())
+        .periodic(spec.periodic);
     let times = eoshape::scene_frame_times(&scene, &settings)?;
-    let targets = match req.moving {
-        Some(v) => eoshape::travelling_targets(
-            &req.targets[0],
+    let targets = match (spec.velocity, &given[..]) {
+        (Some([vx, vy]), [one]) => eoshape::travelling_targets(
+            one,
             &scene.scaling().membrane,
-            eoshape::scene_velocity(&scene, v),
+            eoshape::scene_velocity(&scene, (vx, vy)),
             &times,
         )?,
-        None => req.targets,
+        _ => given,
     };
     let out = a.out.clone().unwrap_or_else(|| {
         let stem = scene_path
@@ -377,7 +423,7 @@ fn scene_sequence(a: &DesignArgs, scene_path: &Path) -> Result<ExitCode> {
         PathBuf::from("out").join(format!("{stem}-sequence"))
     });
     let mut inputs: Vec<(&str, &std::path::Path)> = vec![("scene", scene_path)];
-    inputs.extend(req.input_paths.iter().map(|p| ("target", p.as_path())));
+    inputs.extend(input_paths.iter().map(|p| ("target", p.as_path())));
     check_out(&out, &inputs)?;
     let qp = eoshape::BoundedSettings::from_choices(a.full_qp, None, None)?;
     let mut d = eoshape::design_scene_sequence(&scene, &targets, &settings, &qp)?;
@@ -409,21 +455,14 @@ fn scene_sequence(a: &DesignArgs, scene_path: &Path) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The frames of a design in time as asked: the targets (or the one that moves and its
-/// velocity, in the caller's units), the files read and the frame times.
-struct TimeRequest {
-    targets: Vec<Target>,
-    moving: Option<(f64, f64)>,
-    input_paths: Vec<PathBuf>,
-    frame_times: Vec<f64>,
-    weights: Option<Vec<f64>>,
-}
-
-/// Reads `--frames`/`--velocity` and the frame times; `own` is the target that moves when
-/// no TARGET is given (a scene's).
-fn time_request(a: &DesignArgs, own: Option<(Target, Option<PathBuf>)>) -> Result<TimeRequest> {
-    let input_paths: Vec<PathBuf>;
-    let (targets_in, moving) = match (&a.in_time.frames, &a.in_time.velocity) {
+/// The targets of a design in time as given, and the files read: `--frames` (a list, or a
+/// folder's PNG and NPY files in name order), or the one TARGET that `--velocity` moves
+/// (`own`, a scene's, when none is given).
+fn frames_given(
+    a: &DesignArgs,
+    own: Option<(Target, Option<PathBuf>)>,
+) -> Result<(Vec<Target>, Vec<PathBuf>)> {
+    match (&a.in_time.frames, &a.in_time.velocity) {
         (Some(_), Some(_)) => anyhow::bail!("give --frames or --velocity, not both"),
         (Some(list), None) => {
             if a.target.is_some() || a.in_time.frame_count.is_some() {
@@ -454,81 +493,30 @@ fn time_request(a: &DesignArgs, own: Option<(Target, Option<PathBuf>)>) -> Resul
                 .iter()
                 .map(|p| Target::open(&p.to_string_lossy(), a.read.options()))
                 .collect::<eoshape::Result<Vec<_>>>()?;
-            input_paths = paths;
-            (targets, None)
+            Ok((targets, paths))
         }
-        (None, Some(v)) => {
-            let vel = eoshape::parse_numbers(v, "velocity")?;
-            let [vx, vy] = vel[..] else {
-                anyhow::bail!("--velocity takes two numbers vx,vy");
-            };
-            match (a.target.as_deref(), own) {
-                (Some(t), _) => {
-                    input_paths = vec![PathBuf::from(t)];
-                    (vec![Target::open(t, a.read.options())?], Some((vx, vy)))
-                }
-                (None, Some((t, path))) => {
-                    input_paths = path.into_iter().collect();
-                    (vec![t], Some((vx, vy)))
-                }
-                (None, None) => anyhow::bail!("--velocity moves TARGET: give one"),
-            }
-        }
+        (None, Some(_)) => match (a.target.as_deref(), own) {
+            (Some(t), _) => Ok((
+                vec![Target::open(t, a.read.options())?],
+                vec![PathBuf::from(t)],
+            )),
+            (None, Some((t, path))) => Ok((vec![t], path.into_iter().collect())),
+            (None, None) => anyhow::bail!("--velocity moves TARGET: give one"),
+        },
         (None, None) => anyhow::bail!("give --frames or --velocity"),
-    };
-    let count = match (moving, a.in_time.frame_count) {
-        (Some(_), Some(k)) => k,
-        (Some(_), None) => a
-            .in_time
-            .frame_times
-            .as_deref()
-            .map(|s| s.split(',').count())
-            .ok_or_else(|| {
-                anyhow::anyhow!("a moving target needs --frame-count (or --frame-times)")
-            })?,
-        (None, _) => targets_in.len(),
-    };
-    if count > eoshape::MAX_FRAMES {
-        anyhow::bail!(
-            "--frame-count {count}: at most {} frames",
-            eoshape::MAX_FRAMES
-        );
     }
-    let frame_times = match (a.in_time.frame_interval, &a.in_time.frame_times) {
-        (Some(_), Some(_)) => anyhow::bail!("give --frame-interval or --frame-times, not both"),
-        (Some(dt), None) => {
-            if !(dt.is_finite() && dt > 0.0) {
-                anyhow::bail!("--frame-interval must be finite and positive (got {dt})");
-            }
-            (1..=count).map(|k| k as f64 * dt).collect()
-        }
-        (None, Some(s)) => eoshape::parse_numbers(s, "frame times")?,
-        (None, None) => anyhow::bail!("give --frame-interval or --frame-times"),
-    };
-    if frame_times.len() != count {
-        anyhow::bail!("{} frame times for {count} frames", frame_times.len());
-    }
-    Ok(TimeRequest {
-        targets: targets_in,
-        moving,
-        input_paths,
-        frame_times,
-        weights: a
-            .in_time
-            .frame_weights
-            .as_deref()
-            .map(|w| eoshape::parse_numbers(w, "frame weights"))
-            .transpose()?,
-    })
 }
 
 fn sequence(a: &DesignArgs) -> Result<ExitCode> {
+    if !a.limits.constraints()?.is_empty() || a.limits.weight.is_some() {
+        anyhow::bail!("a design in time takes no hardware limits or weight yet: drop --amplitude-*, --neighbour-*, --budget-*, --stuck, --tie and --weight");
+    }
     if a.time.is_some() {
         anyhow::bail!(
             "--time does not apply to a design in time: give --frame-times or --frame-interval"
         );
     }
-    if a.method != Method::Spectral
+    if a.method.is_some_and(|m| m != Method::Spectral)
         || a.ridge.is_some()
         || a.full_qp
         || a.qp_route.is_some()
@@ -540,44 +528,15 @@ fn sequence(a: &DesignArgs) -> Result<ExitCode> {
         .out
         .clone()
         .ok_or_else(|| anyhow::anyhow!("--out DIR is required"))?;
-    let TimeRequest {
-        targets: targets_in,
-        moving,
-        input_paths,
-        frame_times,
-        weights,
-    } = time_request(a, None)?;
-    let mut modes: Modes = a.modes.parse()?;
-    if let Modes::Auto { tolerance: t } = &mut modes {
-        *t = a.tolerance;
-    }
-    let settings = eoshape::SequenceSettings::default()
-        .grid(
-            a.resolution
-                .unwrap_or(PatchGrid::square(28))
-                .with_fill(a.fill.unwrap_or_default()),
-        )
-        .modes(modes)
-        .lambda(a.lambda)
-        .frame_times(frame_times)
-        .weights(weights)
-        .periodic(a.in_time.periodic)
-        .render_points(a.render);
-    settings.validate()?;
+    let spec = a.sequence_spec()?;
+    let (given, input_paths) = frames_given(a, None)?;
+    let settings = spec.settings(given.len())?;
     let inputs: Vec<(&str, &std::path::Path)> = input_paths
         .iter()
         .map(|p| ("target", p.as_path()))
         .collect();
     check_out(&out, &inputs)?;
-    let targets = match moving {
-        Some(v) => eoshape::travelling_targets(
-            &targets_in[0],
-            &settings.membrane,
-            v,
-            &settings.frame_times,
-        )?,
-        None => targets_in,
-    };
+    let targets = spec.targets(given, &settings)?;
     let mut d = eoshape::design_sequence(&targets, &settings)?;
     d.report.provenance = provenance(&inputs)?;
     eoshape::write_sequence(&out, &d, &targets)?;

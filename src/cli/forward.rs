@@ -46,9 +46,10 @@ pub(crate) struct ForwardArgs {
     /// an animation and cross-sections.
     #[arg(long)]
     times: Option<String>,
-    /// Modes per direction (default: grid - 1).
+    /// Modes per direction, or `auto` for grid - 1 (the default, unless a --design says
+    /// otherwise).
     #[arg(long)]
-    modes: Option<usize>,
+    modes: Option<eoshape::ModesSpec>,
     /// Grid nodes per side (257 unless a --design says otherwise).
     #[arg(long)]
     grid: Option<usize>,
@@ -139,7 +140,7 @@ pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
         .clone()
         .lambda(lambda.unwrap_or(base.lambda))
         .time(time.or(base.time))
-        .modes(modes.or(base.modes))
+        .modes(modes.map_or(base.modes, eoshape::ModesSpec::count))
         .grid(grid.unwrap_or(base.grid));
     settings.validate()?;
     let (set, grid_drive) = match (patches.clone(), drive.clone(), saved) {

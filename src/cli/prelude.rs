@@ -4,8 +4,8 @@ pub(crate) use super::args::*;
 pub(crate) use super::output::*;
 pub(crate) use anyhow::Result;
 pub(crate) use eoshape::{
-    DesignSettings, ForwardSettings, Method, Modes, PatchGrid, PatchSet, ResolutionSpec, Scene,
-    StabilitySettings, SweepSettings, Target,
+    ForwardSettings, Method, PatchGrid, PatchSet, ResolutionSpec, Scene, StabilitySettings,
+    SweepSettings, Target,
 };
 pub(crate) use std::path::{Path, PathBuf};
 pub(crate) use std::process::ExitCode;

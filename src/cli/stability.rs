@@ -9,10 +9,10 @@ pub(crate) struct StabilityArgs {
     target: Option<String>,
     /// Resolutions: `4,6,8`, `4..48` or `4..48:4`.
     #[arg(long, default_value = "4..48:4")]
-    resolutions: String,
+    resolutions: Resolutions,
     /// Bending ratios, comma separated.
     #[arg(long, default_value = "0,1e-3,1,10", allow_hyphen_values = true)]
-    lambda: String,
+    lambda: Numbers,
     /// Methods, comma separated (`--methods` is the old spelling).
     #[arg(
         long = "method",
@@ -40,8 +40,8 @@ pub(crate) fn run(a: StabilityArgs) -> Result<ExitCode> {
         ..
     } = a;
     let settings = StabilitySettings::default()
-        .resolutions(eoshape::parse_resolutions(&resolutions)?)
-        .lambdas(eoshape::parse_numbers(&lambda, "lambda")?)
+        .resolutions(resolutions.0)
+        .lambdas(lambda.0)
         .methods(methods);
     settings.validate()?;
     let target_name = target.as_deref().unwrap_or("bump");

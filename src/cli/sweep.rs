@@ -9,23 +9,23 @@ pub(crate) struct SweepArgs {
     target: String,
     /// Resolutions: `4,6,8`, `2..32` or `2..32:2`.
     #[arg(long)]
-    resolutions: String,
+    resolutions: Resolutions,
     /// Electrode width over pitch at every resolution, F or FX,FY in (0, 1] [default: 1].
     #[arg(long, allow_negative_numbers = true)]
     fill: Option<eoshape::Fill>,
     /// `auto` or a comma list of mode counts (`auto,64,128` mixes both).
-    #[arg(long, default_value = "auto")]
-    modes: String,
-    /// Bending ratios, comma separated.
-    #[arg(long, default_value = "0", allow_hyphen_values = true)]
-    lambda: String,
+    #[arg(long, default_value = "auto", value_delimiter = ',')]
+    modes: Vec<eoshape::ModesSpec>,
+    /// Bending ratios, comma separated [default: 0].
+    #[arg(long, allow_hyphen_values = true)]
+    lambda: Option<Numbers>,
     /// Methods, comma separated.
     #[arg(long, default_value = "spectral", value_delimiter = ',', value_parser = method_parser())]
     method: Vec<Method>,
     /// Dimensionless time (steady state when absent).
     #[arg(long, allow_negative_numbers = true)]
     time: Option<f64>,
-    /// A scene: its lambda, membrane and time replace --lambda and --time.
+    /// A scene: its lambda, membrane and time (refused with --lambda and --time).
     #[arg(long)]
     scene: Option<PathBuf>,
     /// Relative tolerance of every `auto` modes setting.
@@ -65,6 +65,17 @@ pub(crate) fn run(a: SweepArgs) -> Result<ExitCode> {
         ..
     } = a;
     check_max_error(max_error)?;
+    let given: Vec<&str> = [("--lambda", lambda.is_some()), ("--time", time.is_some())]
+        .into_iter()
+        .filter_map(|(flag, on)| on.then_some(flag))
+        .collect();
+    if scene.is_some() && !given.is_empty() {
+        anyhow::bail!(
+            "{} {} not apply with --scene: the scene file sets lambda and time (edit the scene, or drop --scene)",
+            given.join(", "),
+            if given.len() == 1 { "does" } else { "do" }
+        );
+    }
     {
         let target_path = PathBuf::from(&target);
         let mut inputs: Vec<(&str, &std::path::Path)> = vec![("target", &target_path)];
@@ -72,19 +83,9 @@ pub(crate) fn run(a: SweepArgs) -> Result<ExitCode> {
         check_out(&out, &inputs)?;
     }
     let mut settings = SweepSettings::default()
-        .resolutions(eoshape::parse_resolutions(&resolutions)?)
-        .modes(
-            modes
-                .split(',')
-                .map(|s| {
-                    s.trim().parse::<Modes>().map(|m| match m {
-                        Modes::Auto { .. } => Modes::Auto { tolerance },
-                        fixed @ Modes::Fixed(_) => fixed,
-                    })
-                })
-                .collect::<eoshape::Result<_>>()?,
-        )
-        .lambdas(eoshape::parse_numbers(&lambda, "lambda")?)
+        .resolutions(resolutions.0)
+        .modes(modes.iter().map(|m| m.modes(tolerance)).collect())
+        .lambdas(lambda.map_or_else(|| vec![0.0], |l| l.0))
         .methods(method)
         .time(time)
         .fill(fill.unwrap_or_default());

@@ -7,5 +7,6 @@ pub(crate) mod basis;
 pub(crate) mod drive;
 pub(crate) mod field;
 pub(crate) mod forward;
+pub(crate) mod map;
 pub(crate) mod patches;
 pub(crate) mod timeline;

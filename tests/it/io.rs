@@ -487,15 +487,15 @@ fn runs_refuse_the_flags_they_would_ignore() {
     for (extra, want) in [
         (
             &["--ridge", "3"][..],
-            "--ridge is the weight of --method tikhonov",
+            "ridge (--ridge) is the weight of method tikhonov",
         ),
         (
             &["--method", "gauge", "--ridge", "3"][..],
-            "--ridge is the weight of --method tikhonov",
+            "ridge (--ridge) is the weight of method tikhonov",
         ),
         (
             &["--modes", "40", "--tolerance", "1e-3"][..],
-            "--tolerance is the tolerance of --modes auto",
+            "tolerance (--tolerance) is the tolerance of modes auto",
         ),
     ] {
         let mut a = vec!["design", "bump", "--resolution", "4", "--out", s(&out)];

@@ -9,7 +9,7 @@ use serde::Serialize;
 use crate::error::{invalid, Error, Result};
 pub(crate) use crate::vector::dot;
 
-mod admm;
+pub(crate) mod admm;
 mod cg;
 
 pub(crate) use self::admm::{iterate, AdmmState, AdmmStop, Splitting, XStep, EPS, SIGMA};
