@@ -976,7 +976,7 @@ fn spectral_solve(
                     };
                     let op = model.as_ref().unwrap_or(&full);
                     let (x, r, solved) = if settings.constraints.is_empty() {
-                        let mut s = full.solve(model.as_ref())?;
+                        let mut s = crate::solvers::weighted::solve(&full, model.as_ref())?;
                         (std::mem::take(&mut s.x), None, Some(s))
                     } else {
                         // the constrained route on the solve's modes; errors over all M

@@ -10,3 +10,4 @@ pub(crate) mod methods;
 pub(crate) mod qp;
 pub(crate) mod solve;
 pub(crate) mod splitting;
+pub(crate) mod weighted;

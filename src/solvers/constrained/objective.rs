@@ -77,7 +77,7 @@ impl Objective<'_, '_, '_> {
         match self {
             Objective::Spectral(op) => Ok(op.minimiser()),
             Objective::Weighted(w) => {
-                let a = w.solve(None)?.x;
+                let a = crate::solvers::weighted::solve(w, None)?.x;
                 Ok(a.iter().map(|v| v / w.kappa).collect())
             }
         }

@@ -210,17 +210,16 @@ pub(super) fn splitting(
         )?;
         run(spec, None)?
     };
-    let mut c = certified(
+    certified(
         op,
         limits,
         red,
         s.x,
         (Route::Splitting, s.report.admm_iterations),
         (s.status, s.gap),
+        RouteDetail::Splitting(s.report),
         clock,
-    )?;
-    c.report.detail = RouteDetail::Splitting(s.report);
-    Ok(c)
+    )
 }
 
 /// The weighted active-set route ([`crate::solvers::face`]) on a problem its
@@ -253,21 +252,21 @@ pub(super) fn weighted_active_set(
     )?;
     let deadline = clock.started() + opts.time_budget;
     let s = crate::solvers::face::solve(w, limits, red, opts.gap_rel, deadline, handover)?;
-    let mut c = certified(
+    certified(
         Objective::Weighted(w),
         limits,
         red,
         s.x,
         (Route::WeightedActiveSet, s.report.rounds),
         (s.status, s.gap),
+        RouteDetail::WeightedActiveSet(s.report),
         clock,
-    )?;
-    c.report.detail = RouteDetail::WeightedActiveSet(s.report);
-    Ok(c)
+    )
 }
 
 /// [`finish`] for a matrix-free route's answer `x` at a fixed field: the route and its
-/// iteration count, its status (certified, or stopped at a limit) and gap.
+/// iteration count, its status (certified, or stopped at a limit) and gap, its account.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn certified(
     op: Objective<'_, '_, '_>,
     limits: &Limits,
@@ -275,10 +274,13 @@ pub(super) fn certified(
     x: Vec<f64>,
     (route, iterations): (Route, usize),
     (status, gap): (QpStatus, f64),
+    detail: RouteDetail,
     clock: Stopwatch,
 ) -> Result<Constrained> {
     let iterations = u32::try_from(iterations).unwrap_or(u32::MAX);
-    finish(
+    let mut c = finish(
         op, limits, red, x, 1.0, route, status, iterations, gap, None, clock,
-    )
+    )?;
+    c.report.detail = detail;
+    Ok(c)
 }
