@@ -3,7 +3,6 @@
 //! solve.
 
 use super::cost::table_modes;
-use super::electrodes;
 use super::report::{DesignReport, Timings};
 use super::settings::{seed_nodes, DesignSettings, Modes};
 use crate::stopwatch::Stopwatch;
@@ -129,24 +128,6 @@ pub(crate) fn evaluate(setup: &Setup, amp: &[f64], n: usize) -> Evaluation {
         deformation,
         rendered,
     }
-}
-
-/// Values per patch (index $qD_x+p$) as CSV laid out like the image: top row first.
-pub(crate) fn grid_csv(grid: &PatchGrid, values: &[f64]) -> String {
-    // shortest representation that reads back to the same double (ryu)
-    // up to 24 characters a number, and its comma or newline
-    let mut out = String::with_capacity(grid.len() * 25);
-    let mut buf = ryu::Buffer::new();
-    for q in (0..grid.ny).rev() {
-        for p in 0..grid.nx {
-            if p > 0 {
-                out.push(',');
-            }
-            out.push_str(electrodes::number(&mut buf, values[q * grid.nx + p]));
-        }
-        out.push('\n');
-    }
-    out
 }
 
 /// What either route (dense or spectral) hands to the report.
@@ -639,11 +620,6 @@ pub(super) fn plausibility(
     w.extend(target.stretch_warning(&settings.membrane));
     w
 }
-
-/// The certificate a plain (dimensionless) constrained design asks by default
-/// ([`DesignSettings::qp`]): its optimality gap at most this fraction of its squared
-/// relative error (a warning says when it is not).
-pub(super) const PLAIN_GAP_REL: f64 = 1e-9;
 
 /// The constrained solve of a plain design (unknowns = amplitudes).
 pub(super) fn constrained_solve(

@@ -23,8 +23,9 @@ pub(crate) mod sensitivity;
 pub(crate) mod sequence;
 mod settings;
 
-pub(crate) use self::core::{design_extremes, evaluate, grid_csv, setup, target_norm_sq};
+pub(crate) use self::core::{design_extremes, evaluate, setup, target_norm_sq};
 pub(crate) use self::cost::{check_resources, table_modes, target_bytes};
+pub(crate) use self::report::grid_csv;
 pub use self::report::{Design, DesignReport, Resolution, Timings};
 pub(crate) use self::settings::{default_render_nodes, seed_nodes};
 pub use self::settings::{DesignSettings, Modes, RENDER_NODES_MAX};

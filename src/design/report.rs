@@ -1,7 +1,6 @@
 //! What a design gives back: the amplitudes, the deformation and the report
 //! (`report.json`).
 
-use super::core::grid_csv;
 use super::electrodes;
 use serde::{Serialize, Serializer};
 
@@ -197,4 +196,22 @@ impl Design {
             .as_ref()
             .map_or(&[][..], |c| &c.patch_status[..])
     }
+}
+
+/// Values per patch (index $qD_x+p$) as CSV laid out like the image: top row first.
+pub(crate) fn grid_csv(grid: &PatchGrid, values: &[f64]) -> String {
+    // shortest representation that reads back to the same double (ryu)
+    // up to 24 characters a number, and its comma or newline
+    let mut out = String::with_capacity(grid.len() * 25);
+    let mut buf = ryu::Buffer::new();
+    for q in (0..grid.ny).rev() {
+        for p in 0..grid.nx {
+            if p > 0 {
+                out.push(',');
+            }
+            out.push_str(electrodes::number(&mut buf, values[q * grid.nx + p]));
+        }
+        out.push('\n');
+    }
+    out
 }

@@ -1,14 +1,17 @@
 //! The settings of one design: the grid, the modes, the physics, the method, the limits
 //! and the render grid, with their validation.
 
-use super::core::PLAIN_GAP_REL;
-
 use crate::error::{invalid, Result};
 use crate::model::basis::{validate_lambda_time, Membrane};
 use crate::model::patches::PatchGrid;
 use crate::problem::constraints::Constraints;
 use crate::solvers::constrained::BoundedSettings;
 use crate::solvers::solve::Method;
+
+/// The certificate a plain (dimensionless) constrained design asks by default
+/// ([`DesignSettings::qp`]): its optimality gap at most this fraction of its squared
+/// relative error (a warning says when it is not).
+pub(super) const PLAIN_GAP_REL: f64 = 1e-9;
 
 /// How many modes to keep.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
