@@ -72,6 +72,25 @@ mod target;
 mod transform;
 mod vector;
 
+/// What most programs need, in one `use eoshape::prelude::*;` (as Clarabel's prelude): a
+/// design and its settings, targets and limits, scenes, the forward map, the error.
+///
+/// ```
+/// use eoshape::prelude::*;
+/// let d = design(&Target::Bump, &DesignSettings::default().grid(PatchGrid::square(6)))?;
+/// // the paper's bump at D = 6: about 1.2 % relative L2 error
+/// assert!((d.report.rel_l2_error - 1.1896e-2).abs() < 1e-5);
+/// # Ok::<(), eoshape::Error>(())
+/// ```
+pub mod prelude {
+    pub use crate::{
+        design, design_scene, design_sequence, forward, forward_driven, Constraints, Design,
+        DesignSettings, DesignSpec, Error, Fill, ForwardMap, ForwardSettings, Membrane, Method,
+        Modes, PatchGrid, Result, Scene, SequenceSettings, SequenceSpec, Target, TargetOptions,
+        Weight,
+    };
+}
+
 pub use axisym::{
     solve_steady, solve_transient, sweep_alpha, AxisymReport, AxisymSettings, AxisymSolution,
     Forcing, Profiles,
@@ -98,7 +117,12 @@ pub use design::sequence::{
 pub use design::{
     design, Design, DesignReport, DesignSettings, Modes, Resolution, Timings, RENDER_NODES_MAX,
 };
-pub use error::{tidy_numbers, Error, Result};
+/// The binary's allocator and the one-line message formatting the binary and the Python
+/// module share: not library API (hidden from the docs; they may change without notice).
+#[doc(hidden)]
+pub use error::tidy_numbers;
+pub use error::{Error, Result};
+#[doc(hidden)]
 pub use huge_pages::HugePages;
 pub use io::folder::{refuse_inputs_inside, MANIFEST};
 #[cfg(feature = "io")]
