@@ -236,16 +236,10 @@ def design(
     arr, spec = _split_target(target)
     w_arr, w_spec = (None, None) if weight is None else _split_target(weight)
     request = {
-        "resolution": list(_resolution(resolution)),
-        "fill": _fill_spec(fill),
-        "modes": modes if isinstance(modes, str) else int(modes),
-        "tolerance": None if tolerance is None else float(tolerance),
-        "lambda": float(lam),
+        **_grid_request(resolution, fill, modes, tolerance, lam, membrane, render_points),
         "time": None if time is None else float(time),
         "method": None if method is None else str(method),
         "ridge": None if ridge is None else float(ridge),
-        "render": None if render_points is None else int(render_points),
-        "membrane": _membrane_spec(membrane),
         "full_qp": bool(full_qp),
         "qp_route": None if qp_route is None else str(qp_route),
         "time_budget": None if time_budget is None else float(time_budget),
@@ -267,6 +261,19 @@ def design(
     d = Design(inner)
     _warn(d.report)
     return d
+
+
+def _grid_request(resolution, fill, modes, tolerance, lam, membrane, render_points) -> dict:
+    """The keys a design and a design in time share (the library's spec)."""
+    return {
+        "resolution": list(_resolution(resolution)),
+        "fill": _fill_spec(fill),
+        "modes": modes if isinstance(modes, str) else int(modes),
+        "tolerance": None if tolerance is None else float(tolerance),
+        "lambda": float(lam),
+        "membrane": _membrane_spec(membrane),
+        "render": None if render_points is None else int(render_points),
+    }
 
 
 def _fill_spec(fill):
@@ -366,13 +373,7 @@ def design_sequence(
     if arrays and specs:
         raise EoshapeError("give the frames as arrays or as paths, not both")
     request = {
-        "resolution": list(_resolution(resolution)),
-        "fill": _fill_spec(fill),
-        "modes": modes if isinstance(modes, str) else int(modes),
-        "tolerance": None if tolerance is None else float(tolerance),
-        "lambda": float(lam),
-        "membrane": _membrane_spec(membrane),
-        "render": None if render_points is None else int(render_points),
+        **_grid_request(resolution, fill, modes, tolerance, lam, membrane, render_points),
         "frame_times": None if frame_times is None else [float(t) for t in frame_times],
         "frame_interval": None if frame_interval is None else float(frame_interval),
         "frame_count": None if frame_count is None else int(frame_count),

@@ -44,9 +44,9 @@ pub use self::transient::solve_transient;
 #[cfg(test)]
 mod tests {
     use super::cheb::EvenGrid;
+    use super::model::forcing_on;
     use super::model::Model;
     use super::radau::Dae;
-    use super::steady::forcing_on;
     use super::*;
 
     fn model_on(g: &EvenGrid, alpha: f64, beta: f64, tension: bool) -> Model<'_> {
@@ -117,9 +117,9 @@ mod tests {
 #[cfg(test)]
 mod spectrum {
     use super::cheb::EvenGrid;
+    use super::model::forcing_on;
     use super::model::Model;
     use super::radau::Dae;
-    use super::steady::forcing_on;
     use super::*;
     use faer::linalg::solvers::Solve;
     use faer::Mat;

@@ -6,6 +6,7 @@ use faer::Mat;
 
 use super::cheb::EvenGrid;
 use super::radau;
+use super::settings::AxisymSettings;
 use crate::error::{Error, Result};
 
 /// The problem on one grid.
@@ -17,6 +18,36 @@ pub(super) struct Model<'a> {
     pub(super) f: Vec<f64>,
     /// Tension unknowns present (else $T_r = 1$).
     pub(super) tension: bool,
+}
+
+/// The forcing $f_F$ at the grid's points.
+pub(super) fn forcing_on(g: &EvenGrid, s: &AxisymSettings) -> Vec<f64> {
+    g.r.iter().map(|r| s.forcing.at(*r, s.radius)).collect()
+}
+
+impl<'a> Model<'a> {
+    /// The model of `settings` on `g` (with the tension rows when `tension`).
+    pub(super) fn of(g: &'a EvenGrid, settings: &AxisymSettings, tension: bool) -> Model<'a> {
+        Model {
+            g,
+            alpha: settings.alpha,
+            beta: settings.beta,
+            nu: settings.nu,
+            f: forcing_on(g, settings),
+            tension,
+        }
+    }
+
+    /// $d$ and $T_r$ of a transient state `y` ($T_r = 1$ without the tension rows).
+    fn deflection_tension<'y>(&self, y: &'y [f64]) -> (&'y [f64], Vec<f64>) {
+        let n = self.n();
+        let t = if self.tension {
+            y[n..2 * n].to_vec()
+        } else {
+            vec![1.0; n]
+        };
+        (&y[..n], t)
+    }
 }
 
 /// Matrix-vector product of a folded operator.
@@ -167,13 +198,7 @@ impl Model<'_> {
     /// The transient's unknowns $(d[, T_r])$ as the steady layout $(d, p, T_r)$, with
     /// $p = -(T_rd'' + T_rd'/r + T_r'd')$ at every point.
     pub(super) fn full_fields(&self, y: &[f64]) -> Vec<f64> {
-        let n = self.n();
-        let d = &y[..n];
-        let t = if self.tension {
-            y[n..2 * n].to_vec()
-        } else {
-            vec![1.0; n]
-        };
+        let (d, t) = self.deflection_tension(y);
         let p = self.pressure(d, &t);
         let mut u = d.to_vec();
         u.extend(p);
@@ -197,12 +222,7 @@ impl Model<'_> {
         let n = self.n();
         let g = self.g;
         let m = self.tblocks() * n;
-        let d = &y[..n];
-        let t = if self.tension {
-            y[n..2 * n].to_vec()
-        } else {
-            vec![1.0; n]
-        };
+        let (d, t) = self.deflection_tension(y);
         let p = self.pressure(d, &t);
         let q = self.flux(d, &p);
         let dq = apply(&g.de, &q);

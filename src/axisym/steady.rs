@@ -1,7 +1,7 @@
 //! The steady state (the module docs, **Steady state**): solved on one grid, refined until
 //! it settles, reported; and the sweep in alpha.
 
-use super::model::{continuation, fields_at, linear_guess, newton, Model};
+use super::model::{continuation, fields_at, forcing_on, linear_guess, newton, Model};
 use super::report::{AxisymReport, AxisymSolution, Profiles};
 use super::settings::AxisymSettings;
 use crate::stopwatch::Stopwatch;
@@ -11,10 +11,6 @@ use crate::error::{Error, Result};
 
 /// Grid sizes tried, in order.
 pub(super) const NODES: [usize; 9] = [12, 16, 20, 24, 32, 40, 48, 64, 96];
-
-pub(super) fn forcing_on(g: &EvenGrid, s: &AxisymSettings) -> Vec<f64> {
-    g.r.iter().map(|r| s.forcing.at(*r, s.radius)).collect()
-}
 
 /// The steady solution on one grid from a guess (or from the linear solution by
 /// continuation).
@@ -131,14 +127,7 @@ pub(super) fn refine_steady(
         (Some(done), _) => done,
         (None, None) => return Err(Error::NotConverged("no grid was tried".into())),
         (None, Some((g, u, _, _))) if change <= 100.0 * s.tolerance => {
-            let model = Model {
-                g: &g,
-                alpha: s.alpha,
-                beta: s.beta,
-                nu: s.nu,
-                f: forcing_on(&g, s),
-                tension: true,
-            };
+            let model = Model::of(&g, s, true);
             let r = model
                 .steady(&u)
                 .0

@@ -4,7 +4,7 @@
 use super::model::{fields_at, Model};
 use super::report::{AxisymSolution, Profiles};
 use super::settings::AxisymSettings;
-use super::steady::{forcing_on, refine_steady, report_solution};
+use super::steady::{refine_steady, report_solution};
 use crate::stopwatch::Stopwatch;
 
 /// A transient whose refinement check changes $d_{\max}$ or $T_{r,\max}$ by more than
@@ -58,14 +58,7 @@ pub fn solve_transient(
     let tension = settings.alpha > 0.0;
     let run = |n: usize, outs: &[f64]| -> Result<Run> {
         let g = EvenGrid::new(n, settings.radius);
-        let model = Model {
-            g: &g,
-            alpha: settings.alpha,
-            beta: settings.beta,
-            nu: settings.nu,
-            f: forcing_on(&g, settings),
-            tension,
-        };
+        let model = Model::of(&g, settings, tension);
         let m = model.tblocks() * n;
         let mut y0 = vec![0.0; m];
         if tension {
@@ -133,14 +126,7 @@ pub fn solve_transient(
             "the volume balance is off by {balance:.1e} (relative): the edge flux and the volume disagree"
         ));
     }
-    let model = Model {
-        g: &g,
-        alpha: settings.alpha,
-        beta: settings.beta,
-        nu: settings.nu,
-        f: forcing_on(&g, settings),
-        tension,
-    };
+    let model = Model::of(&g, settings, tension);
     // the algebraic rows' residual at the end (the differential rows are the integrator's)
     let yt: Vec<f64> = if tension {
         y[..n].iter().chain(&y[2 * n..]).copied().collect()
