@@ -118,7 +118,7 @@ fn run() -> Result<ExitCode> {
         Command::Merge(a) => cli::merge::run(a),
         Command::Stability(a) => cli::stability::run(a),
         Command::Axisym(a) => cli::axisym::run(a),
-        Command::Forward(a) => cli::forward::run(a),
+        Command::Forward(a) => cli::forward::run(&a),
     }?;
     if resources {
         cli::output::tell(format_args!(

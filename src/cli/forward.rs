@@ -59,180 +59,258 @@ pub(crate) struct ForwardArgs {
     out: PathBuf,
 }
 
-#[expect(
-    clippy::too_many_lines,
-    reason = "the forward subcommand's input forms (patches, amplitudes, drive, design, scene) read in one place until the CLI's modes become types"
-)]
-pub(crate) fn run(a: ForwardArgs) -> Result<ExitCode> {
-    let ForwardArgs {
-        patches,
-        drive,
-        design: design_dir,
-        amplitudes,
-        scene,
-        electrodes,
-        resolution,
-        fill,
-        lambda,
-        time,
-        times,
-        modes,
-        grid,
-        out,
-        ..
-    } = a;
-    let report_file = design_dir.as_ref().map(|d| d.join("report.json"));
-    let amplitude_file = design_dir
+/// What `eoshape forward` replays, chosen once from its flags.
+enum Input {
+    /// PATCHES.json: patches with their own drives.
+    Patches(PathBuf),
+    /// drive.csv of a grid.
+    Drive(PathBuf),
+    /// A design's output folder.
+    Design(PathBuf),
+    /// amplitudes.npy or amplitudes.csv of a grid.
+    Amplitudes(PathBuf),
+    /// A scene's electrodes.csv, in SI.
+    Electrodes { scene: PathBuf, electrodes: PathBuf },
+}
+
+impl ForwardArgs {
+    /// The one input given, or one line naming what is missing or too much; the grid flags
+    /// (`--resolution`, `--fill`) are refused where the input sets its own grid.
+    fn input(&self) -> Result<Input> {
+        let grid_flags = self.resolution.is_some() || self.fill.is_some();
+        if let Some(e) = &self.electrodes {
+            if self.resolution.is_some() {
+                anyhow::bail!("--resolution is the scene's: drop it");
+            }
+            let Some(scene) = &self.scene else {
+                anyhow::bail!("--electrodes and --scene go together");
+            };
+            return Ok(Input::Electrodes {
+                scene: scene.clone(),
+                electrodes: e.clone(),
+            });
+        }
+        if self.design.is_some() && self.amplitudes.is_some() {
+            anyhow::bail!("give --design DIR or --amplitudes FILE, not both");
+        }
+        let saved = self.design.is_some() || self.amplitudes.is_some();
+        match (&self.patches, &self.drive, saved) {
+            (Some(p), None, false) => {
+                if grid_flags {
+                    anyhow::bail!(
+                        "--resolution and --fill apply to a --drive grid or --amplitudes, not to PATCHES.json (whose patches give their half-widths)"
+                    );
+                }
+                Ok(Input::Patches(p.clone()))
+            }
+            (None, Some(d), false) => Ok(Input::Drive(d.clone())),
+            (None, None, true) => match (&self.design, &self.amplitudes) {
+                (Some(dir), _) => {
+                    if grid_flags {
+                        anyhow::bail!(
+                            "--resolution and --fill are read from the design's report: drop them"
+                        );
+                    }
+                    Ok(Input::Design(dir.clone()))
+                }
+                (None, Some(file)) => Ok(Input::Amplitudes(file.clone())),
+                (None, None) => anyhow::bail!("nothing to drive"),
+            },
+            (None, None, false) => {
+                anyhow::bail!(
+                    "give PATCHES.json, --drive drive.csv, --design DIR or --amplitudes FILE"
+                )
+            }
+            _ => anyhow::bail!("give one of PATCHES.json, --drive, --design and --amplitudes"),
+        }
+    }
+}
+
+/// What an input drives, the settings it carries (a saved design's) and, for a scene's
+/// folder, the pressure scale of its SI replay.
+struct Driven {
+    patches: Option<PatchSet>,
+    grid: Option<eoshape::DriveGrid>,
+    base: ForwardSettings,
+    pressure_pa: Option<f64>,
+}
+
+impl Driven {
+    fn read(input: &Input, a: &ForwardArgs) -> Result<Driven> {
+        let fill = a.fill.unwrap_or_default();
+        let from_saved = |saved: eoshape::SavedDesign| -> Result<Driven> {
+            Ok(Driven {
+                grid: Some(saved.drive()?),
+                base: saved.settings.clone(),
+                pressure_pa: saved.pressure_pa,
+                patches: None,
+            })
+        };
+        match input {
+            Input::Patches(p) => Ok(Driven {
+                patches: Some(PatchSet::from_path(p)?),
+                grid: None,
+                base: ForwardSettings::default(),
+                pressure_pa: None,
+            }),
+            Input::Drive(d) => {
+                let text = std::fs::read_to_string(d)
+                    .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", d.display()))?;
+                let drive = eoshape::DriveGrid::from_csv(&text, d, a.resolution)?;
+                Ok(Driven {
+                    patches: None,
+                    grid: Some(drive.with_fill(fill)?),
+                    base: ForwardSettings::default(),
+                    pressure_pa: None,
+                })
+            }
+            Input::Design(dir) => from_saved(eoshape::SavedDesign::from_folder(dir)?),
+            Input::Amplitudes(file) => {
+                let (grid, amplitudes) =
+                    eoshape::read_amplitudes(&file.to_string_lossy(), a.resolution)?;
+                from_saved(eoshape::SavedDesign {
+                    grid: grid.with_fill(fill),
+                    amplitudes,
+                    settings: ForwardSettings::default(),
+                    pressure_pa: None,
+                })
+            }
+            Input::Electrodes { scene, electrodes } => from_saved(
+                eoshape::SavedDesign::from_electrodes(&Scene::from_path(scene)?, electrodes)?,
+            ),
+        }
+    }
+
+    fn actuators(&self) -> Result<eoshape::Actuators<'_>> {
+        match (&self.patches, &self.grid) {
+            (Some(s), _) => Ok(eoshape::Actuators::Patches(s)),
+            (None, Some(g)) => Ok(eoshape::Actuators::Grid(g)),
+            (None, None) => anyhow::bail!("nothing to drive"),
+        }
+    }
+}
+
+pub(crate) fn run(a: &ForwardArgs) -> Result<ExitCode> {
+    let input = a.input()?;
+    let report_file = a.design.as_ref().map(|d| d.join("report.json"));
+    let amplitude_file = a
+        .design
         .as_deref()
         .map(eoshape::SavedDesign::amplitudes_file)
-        .or_else(|| amplitudes.clone());
+        .or_else(|| a.amplitudes.clone());
     let mut inputs: Vec<(&str, &std::path::Path)> = Vec::new();
-    inputs.extend(patches.as_deref().map(|p| ("patches", p)));
-    inputs.extend(drive.as_deref().map(|p| ("drive", p)));
+    inputs.extend(a.patches.as_deref().map(|p| ("patches", p)));
+    inputs.extend(a.drive.as_deref().map(|p| ("drive", p)));
     inputs.extend(report_file.as_deref().map(|p| ("design_report", p)));
     inputs.extend(amplitude_file.as_deref().map(|p| ("amplitudes", p)));
-    inputs.extend(scene.as_deref().map(|p| ("scene", p)));
-    inputs.extend(electrodes.as_deref().map(|p| ("electrodes", p)));
+    inputs.extend(a.scene.as_deref().map(|p| ("scene", p)));
+    inputs.extend(a.electrodes.as_deref().map(|p| ("electrodes", p)));
     {
         let mut all = inputs.clone();
-        all.extend(design_dir.as_deref().map(|p| ("design", p)));
-        check_out(&out, &all)?;
+        all.extend(a.design.as_deref().map(|p| ("design", p)));
+        check_out(&a.out, &all)?;
     }
-    let saved = match (&design_dir, &amplitudes) {
-        _ if electrodes.is_some() && resolution.is_some() => {
-            anyhow::bail!("--resolution is the scene's: drop it")
-        }
-        _ if electrodes.is_some() => match (&scene, &electrodes) {
-            (Some(s), Some(e)) => Some(eoshape::SavedDesign::from_electrodes(
-                &eoshape::Scene::from_path(s)?,
-                e,
-            )?),
-            _ => anyhow::bail!("--electrodes and --scene go together"),
-        },
-        (Some(_), Some(_)) => {
-            anyhow::bail!("give --design DIR or --amplitudes FILE, not both")
-        }
-        (Some(dir), None) => Some(eoshape::SavedDesign::from_folder(dir)?),
-        (None, Some(file)) => {
-            let g = resolution;
-            let (grid, amplitudes) = eoshape::read_amplitudes(&file.to_string_lossy(), g)?;
-            Some(eoshape::SavedDesign {
-                grid: grid.with_fill(fill.unwrap_or_default()),
-                amplitudes,
-                settings: ForwardSettings::default(),
-                pressure_pa: None,
-            })
-        }
-        (None, None) => None,
-    };
-    let pressure_pa = saved.as_ref().and_then(|s| s.pressure_pa);
-    if pressure_pa.is_some() && times.is_some() {
+    let driven = Driven::read(&input, a)?;
+    if driven.pressure_pa.is_some() && a.times.is_some() {
         anyhow::bail!(
             "a scene's folder replays in SI at its own time: drop --times (or replay it with --time)"
         );
     }
     // a saved design's settings, each overridden by a flag given
-    let base = saved
-        .as_ref()
-        .map(|s| s.settings.clone())
-        .unwrap_or_default();
+    let base = &driven.base;
     let settings = base
         .clone()
-        .lambda(lambda.unwrap_or(base.lambda))
-        .time(time.or(base.time))
-        .modes(modes.map_or(base.modes, eoshape::ModesSpec::count))
-        .grid(grid.unwrap_or(base.grid));
+        .lambda(a.lambda.unwrap_or(base.lambda))
+        .time(a.time.or(base.time))
+        .modes(a.modes.map_or(base.modes, eoshape::ModesSpec::count))
+        .grid(a.grid.unwrap_or(base.grid));
     settings.validate()?;
-    let (set, grid_drive) = match (patches.clone(), drive.clone(), saved) {
-        (Some(p), None, None) => {
-            if resolution.is_some() || fill.is_some() {
-                anyhow::bail!(
-                    "--resolution and --fill apply to a --drive grid or --amplitudes, not to PATCHES.json (whose patches give their half-widths)"
-                );
+    let act = driven.actuators()?;
+    match &a.times {
+        Some(times) => {
+            if a.time.is_some() {
+                anyhow::bail!("give --time or --times, not both");
             }
-            (Some(PatchSet::from_path(&p)?), None)
+            series(
+                act,
+                &settings,
+                &eoshape::parse_times(times)?,
+                &inputs,
+                &a.out,
+            )
         }
-        (None, Some(d), None) => {
-            let text = std::fs::read_to_string(&d)
-                .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", d.display()))?;
-            let g = resolution;
-            let drive = eoshape::DriveGrid::from_csv(&text, &d, g)?;
-            (None, Some(drive.with_fill(fill.unwrap_or_default())?))
-        }
-        (None, None, Some(saved)) => {
-            if design_dir.is_some() && (resolution.is_some() || fill.is_some()) {
-                anyhow::bail!(
-                    "--resolution and --fill are read from the design's report: drop them"
-                );
-            }
-            (None, Some(saved.drive()?))
-        }
-        (None, None, None) => {
-            anyhow::bail!("give PATCHES.json, --drive drive.csv, --design DIR or --amplitudes FILE")
-        }
-        _ => anyhow::bail!("give one of PATCHES.json, --drive, --design and --amplitudes"),
-    };
-    let act = match (&set, &grid_drive) {
-        (Some(s), _) => eoshape::Actuators::Patches(s),
-        (None, Some(g)) => eoshape::Actuators::Grid(g),
-        (None, None) => anyhow::bail!("nothing to drive"),
-    };
-    if let Some(times) = times {
-        if time.is_some() {
-            anyhow::bail!("give --time or --times, not both");
-        }
-        let times = eoshape::parse_times(&times)?;
-        // a long run says up front what it will take, and shows a bar on a terminal
-        let estimate = eoshape::series_estimate(act, &settings, times.len());
-        let progress = Progress::new(times.len());
-        if progress.tty && estimate.seconds > 2.0 {
-            tell(format_args!(
-                "{} output times: about {:.0} s to compute by the time model, then a frame each to draw",
-                times.len(),
-                estimate.seconds
-            ));
-        }
-        let run = eoshape::forward_series_with(act, &settings, &times, &|| progress.tick());
-        progress.finish();
-        let mut run = run?;
-        run.report.provenance = provenance(&inputs)?;
-        // drawing a frame per time is most of a long run: its own bar
-        let drawing = Progress::new(run.frames.len());
-        let written = eoshape::write_series_with(&out, &run, &|| drawing.tick());
-        drawing.finish();
-        written?;
-        emit_json(&run.report)?;
-        for n in &run.report.notes {
-            tell(format_args!("note: {n}"));
-        }
-        let r = &run.report;
-        let dmax = r
-            .rows
-            .iter()
-            .map(|x| x.d_max)
-            .fold(f64::NEG_INFINITY, f64::max);
-        let dmin = r.rows.iter().map(|x| x.d_min).fold(f64::INFINITY, f64::min);
-        summary!(
-            "{} times in [{}, {}]: d in [{:.6e}, {:.6e}] (M = {}, grid {}); slowest mode settles in {:.3e}, a patch-sized feature in {:.3e} -> {}",
-            r.rows.len(),
-            times[0],
-            times[times.len() - 1],
-            dmin,
-            dmax,
-            r.modes,
-            r.grid,
-            r.time_scales.slowest,
-            r.time_scales.patch_scale,
-            out.display()
-        );
-        return Ok(ExitCode::SUCCESS);
+        None => steady(act, &settings, driven.pressure_pa, &inputs, &a.out),
     }
-    let mut run = eoshape::forward_driven(act, &settings)?;
+}
+
+/// `forward --times`: the run at every output time, its frames and time series.
+fn series(
+    act: eoshape::Actuators<'_>,
+    settings: &ForwardSettings,
+    times: &[f64],
+    inputs: &[(&str, &std::path::Path)],
+    out: &Path,
+) -> Result<ExitCode> {
+    // a long run says up front what it will take, and shows a bar on a terminal
+    let estimate = eoshape::series_estimate(act, settings, times.len());
+    let progress = Progress::new(times.len());
+    if progress.tty && estimate.seconds > 2.0 {
+        tell(format_args!(
+            "{} output times: about {:.0} s to compute by the time model, then a frame each to draw",
+            times.len(),
+            estimate.seconds
+        ));
+    }
+    let run = eoshape::forward_series_with(act, settings, times, &|| progress.tick());
+    progress.finish();
+    let mut run = run?;
+    run.report.provenance = provenance(inputs)?;
+    // drawing a frame per time is most of a long run: its own bar
+    let drawing = Progress::new(run.frames.len());
+    let written = eoshape::write_series_with(out, &run, &|| drawing.tick());
+    drawing.finish();
+    written?;
+    emit_json(&run.report)?;
+    for n in &run.report.notes {
+        tell(format_args!("note: {n}"));
+    }
+    let r = &run.report;
+    let dmax = r
+        .rows
+        .iter()
+        .map(|x| x.d_max)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let dmin = r.rows.iter().map(|x| x.d_min).fold(f64::INFINITY, f64::min);
+    summary!(
+        "{} times in [{}, {}]: d in [{:.6e}, {:.6e}] (M = {}, grid {}); slowest mode settles in {:.3e}, a patch-sized feature in {:.3e} -> {}",
+        r.rows.len(),
+        times[0],
+        times[times.len() - 1],
+        dmin,
+        dmax,
+        r.modes,
+        r.grid,
+        r.time_scales.slowest,
+        r.time_scales.patch_scale,
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `forward` at one time or the steady state (in SI for a scene's folder).
+fn steady(
+    act: eoshape::Actuators<'_>,
+    settings: &ForwardSettings,
+    pressure_pa: Option<f64>,
+    inputs: &[(&str, &std::path::Path)],
+    out: &Path,
+) -> Result<ExitCode> {
+    let mut run = eoshape::forward_driven(act, settings)?;
     if let Some(pa) = pressure_pa {
         run = run.in_si(pa);
     }
-    run.report.provenance = provenance(&inputs)?;
-    eoshape::write_forward(&out, &run)?;
+    run.report.provenance = provenance(inputs)?;
+    eoshape::write_forward(out, &run)?;
     emit_json(&run.report)?;
     let r = &run.report;
     summary!(
