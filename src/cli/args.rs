@@ -35,7 +35,7 @@ pub(crate) struct Numbers(pub(crate) Vec<f64>);
 impl std::str::FromStr for Numbers {
     type Err = eoshape::Error;
     fn from_str(s: &str) -> eoshape::Result<Numbers> {
-        eoshape::parse_numbers(s, "number list").map(Numbers)
+        eoshape::parse_numbers(s, "number").map(Numbers)
     }
 }
 
