@@ -250,13 +250,8 @@ pub(crate) fn least_span_shift(row: &[f64], c_lo: f64, c_hi: f64) -> f64 {
 mod tests {
     #[test]
     fn the_least_span_shift_is_the_best_of_a_fine_scan_and_no_worse_than_none() {
-        let mut seed = 11u64;
-        let mut next = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rng = crate::vector::Lcg(11);
+        let mut next = || rng.next();
         let span = |row: &[f64], c: f64| {
             let (mut p, mut lo, mut hi) = (0.0_f64, 0.0_f64, 0.0_f64);
             for (k, x) in row.iter().enumerate() {
@@ -292,15 +287,8 @@ mod tests {
     #[test]
     fn the_chain_reproduces_its_field_and_centres_its_row() {
         let grid = PatchGrid::new(5, 3);
-        let mut s = 7u64;
-        let field: Vec<f64> = (0..grid.len())
-            .map(|_| {
-                s = s
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                (s >> 11) as f64 / (1u64 << 53) as f64 * 2e4 - 1e4
-            })
-            .collect();
+        let mut rng = crate::vector::Lcg(7);
+        let field: Vec<f64> = (0..grid.len()).map(|_| 1e4 * rng.next()).collect();
         let pitch = 1e-3;
         let p = Potentials::new(&grid, pitch, &field);
         let back = p.field();

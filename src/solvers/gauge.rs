@@ -479,13 +479,10 @@ mod tests {
     use crate::model::patches::PatchGrid;
     use crate::problem::constraints::Constraints;
 
-    fn stream(mut s: u64) -> impl FnMut() -> f64 {
-        move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        }
+    /// A seeded stream of values in [0, 1).
+    fn stream(s: u64) -> impl FnMut() -> f64 {
+        let mut rng = crate::vector::Lcg(s);
+        move || 0.5 * (rng.next() + 1.0)
     }
 
     fn limits(grid: PatchGrid, c: &Constraints) -> (Limits, Reduction) {

@@ -309,15 +309,9 @@ mod tests {
 
     /// A seeded stream of values in [-1, 1).
     fn lcg(seed: u64) -> impl FnMut() -> f64 {
-        let mut x = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        move || {
-            x = x
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (x >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-        }
+        let mut rng = crate::vector::Lcg(seed);
+        rng.next();
+        move || rng.next()
     }
 
     #[test]
