@@ -385,30 +385,28 @@ impl StabilityStudy {
             "time_ms",
             "status",
         ];
-        let mut rows = vec![head
-            .iter()
-            .map(std::string::ToString::to_string)
-            .collect::<Vec<_>>()];
-        for r in &self.rows {
-            rows.push(vec![
-                r.method.to_string(),
-                r.lambda.to_string(),
-                r.resolution.to_string(),
-                r.modes.to_string(),
-                r.rank.to_string(),
-                r.gauge_free_dim.to_string(),
-                format!("{:e}", r.rel_l2_error),
-                format!("{:e}", r.best_rel_l2_error),
-                format!("{:e}", r.excess_error),
-                format!("{:e}", r.amplitude_deviation),
-                format!("{:e}", r.amplitude_norm),
-                format!("{:e}", r.condition_estimate),
-                format!("{:e}", r.residual_check),
-                format!("{:.3}", r.time_ms),
-                r.status.to_string(),
-            ]);
-        }
-        super::csv_text(&rows)
+        super::csv_text(
+            &head,
+            self.rows.iter().map(|r| {
+                vec![
+                    r.method.to_string(),
+                    r.lambda.to_string(),
+                    r.resolution.to_string(),
+                    r.modes.to_string(),
+                    r.rank.to_string(),
+                    r.gauge_free_dim.to_string(),
+                    format!("{:e}", r.rel_l2_error),
+                    format!("{:e}", r.best_rel_l2_error),
+                    format!("{:e}", r.excess_error),
+                    format!("{:e}", r.amplitude_deviation),
+                    format!("{:e}", r.amplitude_norm),
+                    format!("{:e}", r.condition_estimate),
+                    format!("{:e}", r.residual_check),
+                    format!("{:.3}", r.time_ms),
+                    r.status.to_string(),
+                ]
+            }),
+        )
     }
 }
 

@@ -656,26 +656,24 @@ impl Sweep {
             "amplitude_max",
             "compute_ms",
         ];
-        let mut rows = vec![head
-            .iter()
-            .map(std::string::ToString::to_string)
-            .collect::<Vec<_>>()];
-        for r in &self.rows {
-            rows.push(vec![
-                r.resolution.to_string(),
-                r.modes.to_string(),
-                r.modes_setting.clone(),
-                r.lambda.to_string(),
-                r.method.clone(),
-                format!("{:e}", r.rel_l2_error),
-                format!("{:e}", r.max),
-                format!("{:e}", r.min),
-                format!("{:e}", r.amplitude_min),
-                format!("{:e}", r.amplitude_max),
-                format!("{:.3}", r.compute_ms),
-            ]);
-        }
-        super::csv_text(&rows)
+        super::csv_text(
+            &head,
+            self.rows.iter().map(|r| {
+                vec![
+                    r.resolution.to_string(),
+                    r.modes.to_string(),
+                    r.modes_setting.clone(),
+                    r.lambda.to_string(),
+                    r.method.clone(),
+                    format!("{:e}", r.rel_l2_error),
+                    format!("{:e}", r.max),
+                    format!("{:e}", r.min),
+                    format!("{:e}", r.amplitude_min),
+                    format!("{:e}", r.amplitude_max),
+                    format!("{:.3}", r.compute_ms),
+                ]
+            }),
+        )
     }
 
     /// The coarsest D whose error is at most `max_error`, for each (lambda, method, modes).
