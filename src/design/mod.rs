@@ -24,7 +24,9 @@ pub(crate) mod sequence;
 mod settings;
 
 pub(crate) use self::core::{design_extremes, evaluate, setup, target_norm_sq};
-pub(crate) use self::cost::{check_resources, table_modes, target_bytes};
+#[cfg(feature = "io")]
+pub(crate) use self::cost::target_bytes;
+pub(crate) use self::cost::{check_resources, table_modes};
 pub(crate) use self::report::grid_csv;
 pub use self::report::{Design, DesignReport, Resolution, Timings};
 pub(crate) use self::settings::{default_render_nodes, seed_nodes};
