@@ -179,7 +179,8 @@ pub(crate) fn default_render_nodes(grid: PatchGrid) -> usize {
 /// D = 1024 (134 MB while it lives), so that the search starts in the right basins.
 pub const SEED_NODES_MAX: usize = 4097;
 
-/// Nodes a side of the grid that seeds [`design_extremes`]: 4 a patch, 257 to
+/// Nodes a side of the grid that seeds
+/// [`design_extremes`](super::core::design_extremes): 4 a patch, 257 to
 /// [`SEED_NODES_MAX`].
 pub(crate) fn seed_nodes(grid: PatchGrid) -> usize {
     (4 * grid.nx.max(grid.ny) + 1).clamp(257, SEED_NODES_MAX)

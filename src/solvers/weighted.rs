@@ -42,7 +42,7 @@ pub(crate) const WEIGHTED_GAP_REL: f64 = 1e-6;
 /// At most this many corrections.
 const MAX_REFINEMENTS: usize = 8;
 
-/// The answer of [`WeightedObjective::solve`].
+/// The answer of [`solve`].
 pub(crate) struct WeightedSolve {
     pub x: Vec<f64>,
     pub iterations: usize,
