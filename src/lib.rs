@@ -92,8 +92,8 @@ pub mod prelude {
 }
 
 pub use axisym::{
-    solve_steady, solve_transient, sweep_alpha, AxisymReport, AxisymSettings, AxisymSolution,
-    Forcing, Profiles,
+    solve_axisym, solve_steady, solve_transient, sweep_alpha, AxisymReport, AxisymSettings,
+    AxisymSolution, Forcing, Profiles,
 };
 pub use design::bounded::{
     design_scene, design_scene_with, ArrayInGrid, NonlinearEstimate, SceneDesign, SceneReport,
@@ -172,7 +172,7 @@ pub use solvers::kernels::QpStatus;
 pub use solvers::qp::ActiveSetReport;
 pub use solvers::solve::Method;
 pub use solvers::splitting::SplittingReport;
-pub use spec::{DesignSpec, ModesSpec, SequenceSpec};
+pub use spec::{AxisymSpec, DesignSpec, ModesSpec, SequenceSpec};
 pub use studies::spec::{parse_numbers, parse_resolutions, MAX_LIST};
 pub use studies::stability::{
     stability, stability_with, StabilityRow, StabilitySettings, StabilityStatus, StabilityStudy,

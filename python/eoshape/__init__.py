@@ -608,10 +608,10 @@ def forward_operator(
     )
 
     def matvec(a):
-        return np.asarray(inner.apply(np.asarray(a, dtype=np.float64).ravel().tolist()))
+        return inner.apply(np.ascontiguousarray(a, dtype=np.float64).ravel())
 
     def rmatvec(g):
-        return np.asarray(inner.adjoint(np.asarray(g, dtype=np.float64).ravel().tolist()))
+        return inner.adjoint(np.ascontiguousarray(g, dtype=np.float64).ravel())
 
     return LinearOperator(inner.shape, matvec=matvec, rmatvec=rmatvec, dtype=np.float64)
 
@@ -802,37 +802,38 @@ class Axisym:
 
 def axisym(
     *,
-    alpha: float = 0.0,
-    beta: float = 0.0,
+    alpha: Optional[float] = None,
+    beta: Optional[float] = None,
     vr: Optional[float] = None,
     slip: Optional[tuple] = None,
-    nu: float = 0.5,
-    radius: float = 2.0,
+    nu: Optional[float] = None,
+    radius: Optional[float] = None,
     time: Optional[float] = None,
-    tolerance: float = 1e-10,
+    tolerance: Optional[float] = None,
 ) -> Axisym:
     """The nonlinear axisymmetric membrane of §6 at finite alpha and beta
     (``eoshape axisym``): the steady state, or the transient from rest to ``time``.
 
     Parameters
     ----------
-    alpha : float
-        T_in / T, the tension the deflection induces over the pre-tension.
-    beta : float
-        d* / h0, the deflection over the film thickness.
+    alpha : float, optional
+        T_in / T, the tension the deflection induces over the pre-tension (0).
+    beta : float, optional
+        d* / h0, the deflection over the film thickness (0).
     vr : float, optional
         V_r of the Bessel actuation f_F = V_r J1(chi1 r / R_m) (eq. 6.11; -2 when neither
         this nor ``slip`` is given).
     slip : (r, f), optional
         A slip profile instead: radii from 0 to ``radius`` and the slip at each.
-    nu : float
-        Poisson's ratio.
-    radius : float
-        R_m, the membrane's radius.
+    nu : float, optional
+        Poisson's ratio (0.5).
+    radius : float, optional
+        R_m, the membrane's radius (2).
     time : float, optional
         Time since switch-on (the steady state when None).
-    tolerance : float
-        Relative change of d_max and T_max under grid refinement to stop at.
+    tolerance : float, optional
+        Relative change of d_max and T_max under grid refinement to stop at (1e-10).
+    Absent keywords take the library's defaults, as the CLI's absent flags do.
 
     Returns
     -------
@@ -840,20 +841,21 @@ def axisym(
         The profiles, the history and the report; the report's warnings are issued as
         :class:`EoshapeWarning`.
     """
-    sl = None
-    if slip is not None:
-        r, f = slip
-        sl = ([float(x) for x in r], [float(x) for x in f])
-    profiles, history, report = _core.axisym(
-        float(alpha),
-        float(beta),
-        None if vr is None else float(vr),
-        sl,
-        float(nu),
-        float(radius),
-        None if time is None else float(time),
-        float(tolerance),
-    )
+    def num(v):
+        return None if v is None else float(v)
+
+    request = {
+        "alpha": num(alpha),
+        "beta": num(beta),
+        "vr": num(vr),
+        "slip": None if slip is None else [[float(x) for x in slip[0]],
+                                           [float(x) for x in slip[1]]],
+        "nu": num(nu),
+        "radius": num(radius),
+        "time": num(time),
+        "tolerance": num(tolerance),
+    }
+    profiles, history, report = _core.axisym(json.dumps(request))
     out = Axisym(
         {name: np.asarray(v) for name, v in profiles},
         [tuple(h) for h in history],

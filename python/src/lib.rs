@@ -11,7 +11,7 @@
 )]
 
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray2, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyTuple};
@@ -626,58 +626,39 @@ impl ForwardMap {
     }
 
     /// The deformation of `amplitudes` (flat).
-    fn apply(&self, py: Python<'_>, amplitudes: Vec<f64>) -> PyResult<Vec<f64>> {
-        solve(py, || self.map.apply(&amplitudes))?.map_err(err)
+    fn apply<'py>(
+        &self,
+        py: Python<'py>,
+        amplitudes: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let a = amplitudes.as_array().to_vec();
+        let v = solve(py, || self.map.apply(&a))?.map_err(err)?;
+        Ok(v.into_pyarray(py))
     }
 
     /// The adjoint of [`ForwardMap::apply`] on node `values` (flat).
-    fn adjoint(&self, py: Python<'_>, values: Vec<f64>) -> PyResult<Vec<f64>> {
-        solve(py, || self.map.adjoint(&values))?.map_err(err)
+    fn adjoint<'py>(
+        &self,
+        py: Python<'py>,
+        values: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let g = values.as_array().to_vec();
+        let v = solve(py, || self.map.adjoint(&g))?.map_err(err)?;
+        Ok(v.into_pyarray(py))
     }
 }
 
-/// The nonlinear axisymmetric membrane of §6 (`eoshape axisym`): the Bessel actuation
-/// `vr`, or a slip profile (`slip_r`, `slip_f`). Returns (profiles as (name, values)
+/// The nonlinear axisymmetric membrane of §6 (`eoshape axisym`) from its request
+/// (`spec_json`, the keys of `eoshape::AxisymSpec`). Returns (profiles as (name, values)
 /// pairs, history (t, d_max), report JSON).
 #[pyfunction]
-#[pyo3(signature = (alpha, beta, vr, slip, nu, radius, time, tolerance))]
-#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+#[allow(clippy::type_complexity)]
 fn axisym(
     py: Python<'_>,
-    alpha: f64,
-    beta: f64,
-    vr: Option<f64>,
-    slip: Option<(Vec<f64>, Vec<f64>)>,
-    nu: f64,
-    radius: f64,
-    time: Option<f64>,
-    tolerance: f64,
+    spec_json: &str,
 ) -> PyResult<(Vec<(String, Vec<f64>)>, Vec<(f64, f64)>, String)> {
-    let forcing = match (vr, slip) {
-        (_, Some((r, slip))) if vr.is_none() => eoshape::Forcing::Samples { r, slip },
-        (Some(_), Some(_)) => {
-            return Err(EoshapeError::new_err("give vr or a slip profile, not both"))
-        }
-        (v, _) => eoshape::Forcing::Bessel {
-            vr: v.unwrap_or(-2.0),
-        },
-    };
-    let settings = eoshape::AxisymSettings::default()
-        .alpha(alpha)
-        .beta(beta)
-        .nu(nu)
-        .radius(radius)
-        .forcing(forcing)
-        .time(time)
-        .tolerance(tolerance);
-    let sol = solve(py, || {
-        settings.validate()?;
-        match time {
-            None => eoshape::solve_steady(&settings),
-            Some(_) => eoshape::solve_transient(&settings, &[]).map(|(s, _)| s),
-        }
-    })?
-    .map_err(err)?;
+    let spec: eoshape::AxisymSpec = spec_from(spec_json)?;
+    let sol = solve(py, || eoshape::solve_axisym(&spec.settings()?))?.map_err(err)?;
     let p = sol.profiles;
     let mut profiles = vec![
         ("r".to_string(), p.r),

@@ -41,6 +41,15 @@ pub use self::settings::{AxisymSettings, Forcing};
 pub use self::steady::{solve_steady, sweep_alpha};
 pub use self::transient::solve_transient;
 
+/// The steady state, or the transient from rest to `settings.time` when it has one (what
+/// `eoshape axisym` and `eoshape.axisym` run).
+pub fn solve_axisym(settings: &AxisymSettings) -> crate::error::Result<AxisymSolution> {
+    match settings.time {
+        None => solve_steady(settings),
+        Some(_) => solve_transient(settings, &[]).map(|(s, _)| s),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::cheb::EvenGrid;

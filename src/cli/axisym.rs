@@ -5,30 +5,30 @@ use crate::cli::prelude::*;
 /// The flags of `eoshape axisym`.
 #[derive(clap::Args)]
 pub(crate) struct AxisymArgs {
-    /// alpha = T_in / T: tension the deflection induces over the pre-tension.
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-    alpha: f64,
-    /// beta = d* / h0: deflection over the film thickness.
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-    beta: f64,
-    /// V_r of the Bessel actuation f_F = V_r J1(chi1 r / R_m) (eq. 6.11).
+    /// alpha = T_in / T: tension the deflection induces over the pre-tension [default: 0].
+    #[arg(long, allow_negative_numbers = true)]
+    alpha: Option<f64>,
+    /// beta = d* / h0: deflection over the film thickness [default: 0].
+    #[arg(long, allow_negative_numbers = true)]
+    beta: Option<f64>,
+    /// V_r of the Bessel actuation f_F = V_r J1(chi1 r / R_m) (eq. 6.11) [default: -2].
     #[arg(long, allow_negative_numbers = true, conflicts_with = "slip")]
     vr: Option<f64>,
     /// A slip profile instead: CSV of `r,f` rows from r = 0 (f = 0) to the radius.
     #[arg(long)]
     slip: Option<PathBuf>,
-    /// Poisson's ratio.
-    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
-    nu: f64,
-    /// R_m, the membrane's radius.
-    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
-    radius: f64,
+    /// Poisson's ratio [default: 0.5].
+    #[arg(long, allow_negative_numbers = true)]
+    nu: Option<f64>,
+    /// R_m, the membrane's radius [default: 2].
+    #[arg(long, allow_negative_numbers = true)]
+    radius: Option<f64>,
     /// Time since switch-on (the steady state when absent).
     #[arg(long, allow_negative_numbers = true)]
     time: Option<f64>,
-    /// Relative change of d_max and T_max under grid refinement to stop at.
-    #[arg(long, default_value_t = 1e-10)]
-    tolerance: f64,
+    /// Relative change of d_max and T_max under grid refinement to stop at [default: 1e-10].
+    #[arg(long)]
+    tolerance: Option<f64>,
     /// Output folder: report.json, profiles.csv and profiles.png (a transient adds
     /// history.csv and history.png).
     #[arg(long)]
@@ -52,49 +52,39 @@ pub(crate) fn run(a: AxisymArgs) -> Result<ExitCode> {
     if let Some(p) = &slip_path {
         check_out(&out, &[("slip", p.as_path())])?;
     }
-    let forcing = match slip {
-        None => eoshape::Forcing::Bessel {
-            vr: vr.unwrap_or(-2.0),
-        },
-        Some(path) => {
-            let text = std::fs::read_to_string(&path)
-                .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
-            let (mut r, mut f) = (vec![], vec![]);
-            for (i, line) in text.lines().enumerate() {
-                let line = line.trim();
-                if line.is_empty()
-                    || (i == 0 && line.starts_with(|c: char| c.is_ascii_alphabetic()))
-                {
-                    continue;
-                }
-                let v: Vec<&str> = line.split(',').collect();
-                let [a, b] = v[..] else {
-                    anyhow::bail!("{} line {}: give `r,f`", path.display(), i + 1);
-                };
-                let parse = |s: &str| {
-                    s.trim()
-                        .parse::<f64>()
-                        .map_err(|e| anyhow::anyhow!("{} line {}: {e}", path.display(), i + 1))
-                };
-                r.push(parse(a)?);
-                f.push(parse(b)?);
+    let mut spec = eoshape::AxisymSpec::default();
+    spec.alpha = alpha;
+    spec.beta = beta;
+    spec.vr = vr;
+    spec.nu = nu;
+    spec.radius = radius;
+    spec.time = time;
+    spec.tolerance = tolerance;
+    if let Some(path) = slip {
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
+        let (mut r, mut f) = (vec![], vec![]);
+        for (i, line) in text.lines().enumerate() {
+            let line = line.trim();
+            if line.is_empty() || (i == 0 && line.starts_with(|c: char| c.is_ascii_alphabetic())) {
+                continue;
             }
-            eoshape::Forcing::Samples { r, slip: f }
+            let v: Vec<&str> = line.split(',').collect();
+            let [a, b] = v[..] else {
+                anyhow::bail!("{} line {}: give `r,f`", path.display(), i + 1);
+            };
+            let parse = |s: &str| {
+                s.trim()
+                    .parse::<f64>()
+                    .map_err(|e| anyhow::anyhow!("{} line {}: {e}", path.display(), i + 1))
+            };
+            r.push(parse(a)?);
+            f.push(parse(b)?);
         }
-    };
-    let settings = eoshape::AxisymSettings::default()
-        .alpha(alpha)
-        .beta(beta)
-        .nu(nu)
-        .radius(radius)
-        .forcing(forcing)
-        .time(time)
-        .tolerance(tolerance);
-    settings.validate()?;
-    let mut sol = match time {
-        None => eoshape::solve_steady(&settings)?,
-        Some(_) => eoshape::solve_transient(&settings, &[])?.0,
-    };
+        spec.slip = Some((r, f));
+    }
+    let settings = spec.settings()?;
+    let mut sol = eoshape::solve_axisym(&settings)?;
     let inputs: Vec<(&str, &std::path::Path)> =
         slip_path.iter().map(|p| ("slip", p.as_path())).collect();
     sol.report.provenance = provenance(&inputs)?;

@@ -8,13 +8,16 @@
 //!   `eoshape.design`);
 //! - [`SequenceSpec`]: a design in time (`design --frames` or `--velocity`,
 //!   `eoshape.design_sequence`);
+//! - [`AxisymSpec`]: the nonlinear axisymmetric run (`eoshape axisym`, `eoshape.axisym`);
 //! - [`ModesSpec`]: `auto` or a count, as `--modes` takes it everywhere.
 
+mod axisym;
 mod design;
 mod modes;
 mod parse;
 mod sequence;
 
+pub use self::axisym::AxisymSpec;
 pub use self::design::DesignSpec;
 pub use self::modes::ModesSpec;
 pub use self::sequence::SequenceSpec;
